@@ -1,0 +1,3 @@
+//! Controllers and desired motions.
+
+pub mod trajectory;

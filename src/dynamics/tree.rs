@@ -1,0 +1,223 @@
+//! Recursive algorithms over the *extended* kinematic tree: the model's link bodies plus,
+//! for the `full` rotor coupling, one rotor body per rotor (SPEC §2.1).
+//!
+//! Each tree body b has a joint coordinate y_b = s_b x_{c(b)}, a fixed multiple of one
+//! generalized coordinate of x = [q; θ]: link bodies use their joint's q (s = 1); the rotor of
+//! joint j spins relative to its carrier (the joint's parent body) at N θ̇_j for a compliant
+//! joint or N q̇_j for a rigid one (s = N). So ẏ = S ẋ with a constant selection-and-gear
+//! matrix S, and the mass matrix and bias forces in x are Sᵀ M_y S and Sᵀ b_y.
+//!
+//! The rotor body is massless (its mass is part of the carrier link's URDF inertia) with
+//! the axial inertia J_r a aᵀ, J_r = J / N², about the joint axis a at the joint origin, so
+//! its kinetic energy is ½ J_r (a·ω_carrier + N θ̇)²: reflected inertia J, rotor–carrier
+//! coupling J/N, and the gyroscopic torques of its spin when the carrier turns about
+//! another axis.
+
+use super::spatial::{Force, Motion, SpatialInertia, Xform};
+use crate::model::{JointKind, Model};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+
+/// One body of the extended tree.
+#[derive(Debug, Clone)]
+pub struct TreeBody {
+    /// Parent tree body (`None` = base).
+    pub parent: Option<usize>,
+    /// Pose of the joint frame in the parent frame at y = 0.
+    pub origin: Xform,
+    /// Unit joint axis in the joint frame.
+    pub axis: Vector3<f64>,
+    /// Revolute or prismatic.
+    pub kind: JointKind,
+    /// Spatial inertia about the body frame origin.
+    pub inertia: SpatialInertia,
+    /// Index of the generalized coordinate in x that drives it.
+    pub coord: usize,
+    /// y = scale · x[coord].
+    pub scale: f64,
+}
+
+/// The extended tree and its per-evaluation workspace.
+#[derive(Debug, Clone)]
+pub struct Tree {
+    /// Bodies in topological order (parents first).
+    pub bodies: Vec<TreeBody>,
+    /// Dimension of x.
+    pub n_x: usize,
+}
+
+/// Scratch space of the recursive algorithms (the mutable "data" half of the model/data
+/// split); reused across calls so stepping allocates nothing for the tree passes.
+#[derive(Debug, Clone, Default)]
+pub struct TreeData {
+    xf: Vec<Xform>,
+    vel: Vec<Motion>,
+    acc: Vec<Motion>,
+    force: Vec<Force>,
+    ic: Vec<SpatialInertia>,
+}
+
+impl Tree {
+    /// Builds the tree of the model's links, with rotor bodies when `with_rotors`.
+    pub fn new(model: &Model, with_rotors: bool) -> Tree {
+        let mut bodies = Vec::new();
+        for (i, j) in model.joints.iter().enumerate() {
+            let b = &model.bodies[i].inertia;
+            bodies.push(TreeBody {
+                parent: j.parent,
+                origin: Xform::from_pose(&j.origin),
+                axis: j.axis.into_inner(),
+                kind: j.kind,
+                inertia: SpatialInertia::from_com(b.mass, b.com, b.inertia_com),
+                coord: i,
+                scale: 1.0,
+            });
+        }
+        if with_rotors {
+            for (i, j) in model.joints.iter().enumerate() {
+                let Some(r) = j.rotor else { continue };
+                if r.inertia <= 0.0 {
+                    continue;
+                }
+                let a = j.axis.into_inner();
+                let jr = r.rotor_side_inertia();
+                bodies.push(TreeBody {
+                    parent: j.parent,
+                    origin: Xform::from_pose(&j.origin),
+                    axis: a,
+                    kind: JointKind::Revolute,
+                    inertia: SpatialInertia {
+                        mass: 0.0,
+                        h: Vector3::zeros(),
+                        i_o: a * a.transpose() * jr,
+                    },
+                    coord: model.actuated_dof(i),
+                    scale: r.gear_ratio,
+                });
+            }
+        }
+        Tree {
+            bodies,
+            n_x: model.n_dof(),
+        }
+    }
+
+    fn joint_xform(b: &TreeBody, y: f64) -> Xform {
+        let local = match b.kind {
+            JointKind::Revolute => Xform {
+                rot: *Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(b.axis), y)
+                    .matrix(),
+                pos: Vector3::zeros(),
+            },
+            JointKind::Prismatic => Xform {
+                rot: Matrix3::identity(),
+                pos: b.axis * y,
+            },
+        };
+        b.origin.compose(&local)
+    }
+
+    fn subspace(b: &TreeBody) -> Motion {
+        match b.kind {
+            JointKind::Revolute => Motion::new(b.axis, Vector3::zeros()),
+            JointKind::Prismatic => Motion::new(Vector3::zeros(), b.axis),
+        }
+    }
+
+    fn prepare(&self, d: &mut TreeData, x: &DVector<f64>) {
+        let nb = self.bodies.len();
+        d.xf.resize(nb, Xform::from_pose(&nalgebra::Isometry3::identity()));
+        d.vel.resize(nb, Motion::zero());
+        d.acc.resize(nb, Motion::zero());
+        d.force.resize(nb, Force::default());
+        d.ic.resize(nb, SpatialInertia::zero());
+        for (k, b) in self.bodies.iter().enumerate() {
+            d.xf[k] = Self::joint_xform(b, b.scale * x[b.coord]);
+        }
+    }
+
+    /// Recursive Newton–Euler: generalized forces Sᵀ τ_y needed for accelerations ẍ at
+    /// (x, ẋ) under gravity `g` (base frame, m/s²). With ẍ = 0 this is the bias vector
+    /// b = C ẋ + g(x).
+    pub fn rnea(
+        &self,
+        d: &mut TreeData,
+        x: &DVector<f64>,
+        xd: &DVector<f64>,
+        xdd: &DVector<f64>,
+        g: &Vector3<f64>,
+        out: &mut DVector<f64>,
+    ) {
+        self.prepare(d, x);
+        let base_acc = Motion::new(Vector3::zeros(), -g);
+        for (k, b) in self.bodies.iter().enumerate() {
+            let s = Self::subspace(b);
+            let yd = b.scale * xd[b.coord];
+            let ydd = b.scale * xdd[b.coord];
+            let (vp, ap) = match b.parent {
+                Some(p) => (d.vel[p], d.acc[p]),
+                None => (Motion::zero(), base_acc),
+            };
+            let xf = d.xf[k];
+            let sv = s.scale(yd);
+            let v = xf.apply_motion(&vp) + sv;
+            let a = xf.apply_motion(&ap) + s.scale(ydd) + v.cross_motion(&sv);
+            let iv = b.inertia.mul_motion(&v);
+            d.force[k] = b.inertia.mul_motion(&a) + v.cross_force(&iv);
+            d.vel[k] = v;
+            d.acc[k] = a;
+        }
+        out.fill(0.0);
+        for k in (0..self.bodies.len()).rev() {
+            let b = &self.bodies[k];
+            let s = Self::subspace(b);
+            out[b.coord] += b.scale * s.dot(&d.force[k]);
+            if let Some(p) = b.parent {
+                let fp = d.xf[k].apply_force_inv(&d.force[k]);
+                d.force[p] += fp;
+            }
+        }
+    }
+
+    /// Composite-rigid-body algorithm: the joint-space mass matrix Sᵀ M_y S at x.
+    pub fn crba(&self, d: &mut TreeData, x: &DVector<f64>, out: &mut DMatrix<f64>) {
+        self.prepare(d, x);
+        for (k, b) in self.bodies.iter().enumerate() {
+            d.ic[k] = b.inertia;
+        }
+        for k in (0..self.bodies.len()).rev() {
+            if let Some(p) = self.bodies[k].parent {
+                let ip = d.ic[k].to_parent(&d.xf[k]);
+                d.ic[p] += ip;
+            }
+        }
+        out.fill(0.0);
+        for (k, b) in self.bodies.iter().enumerate() {
+            let s = Self::subspace(b);
+            let mut f = d.ic[k].mul_motion(&s);
+            out[(b.coord, b.coord)] += b.scale * b.scale * s.dot(&f);
+            let mut j = k;
+            while let Some(p) = self.bodies[j].parent {
+                f = d.xf[j].apply_force_inv(&f);
+                j = p;
+                let bj = &self.bodies[j];
+                let m = b.scale * bj.scale * Self::subspace(bj).dot(&f);
+                out[(b.coord, bj.coord)] += m;
+                out[(bj.coord, b.coord)] += m;
+            }
+        }
+    }
+
+    /// World (base-frame) pose of every tree body at x, as (rotation, origin).
+    pub fn world_poses(&self, d: &mut TreeData, x: &DVector<f64>) -> Vec<Xform> {
+        self.prepare(d, x);
+        let mut out: Vec<Xform> = Vec::with_capacity(self.bodies.len());
+        for (k, b) in self.bodies.iter().enumerate() {
+            let w = match b.parent {
+                Some(p) => out[p].compose(&d.xf[k]),
+                None => d.xf[k],
+            };
+            out.push(w);
+        }
+        out
+    }
+}

@@ -1,0 +1,261 @@
+//! Friction laws with an implicit (backward-Euler) step, stable at any time step.
+//!
+//! Each simulation step first advances the smooth dynamics without friction, giving the
+//! friction-free end-of-step velocity `v_free` and mean velocity `v_mean_free` = Δθ/h of every
+//! friction coordinate. A constant friction torque τ over the step then changes them linearly:
+//!
+//! ```text
+//! v_end  = v_free      − w τ          (w = h (M⁻¹)_jj, s/(kg·m²))
+//! v_mean = v_mean_free − c w τ        (c = ½ for RK4, 1 for semi-implicit Euler)
+//! ```
+//!
+//! and the law finds τ consistent with its own end-of-step state: an implicit friction impulse,
+//! as physics engines treat dry friction. Set-valued laws (Coulomb, Stribeck) stick exactly
+//! (v_end = 0 with no position creep for constant loads); the LuGre bristle state is advanced
+//! with its exact exponential solution for frozen velocity over the mean velocity of the step,
+//! so its stiffness σ0 never limits the step (SPEC §2.2).
+
+use super::{Branch, FrictionKind, FrictionSpec};
+
+/// Mutable state of one joint's friction (cheap to copy and batch).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FrictionState {
+    /// LuGre bristle deflection z, rad (0 for the static laws).
+    pub z: f64,
+    /// |v| at the end of the previous step, rad/s (for the start/end stiction switch).
+    pub prev_speed: f64,
+    /// True while the joint decelerates (uses the end-of-motion stiction).
+    pub decelerating: bool,
+}
+
+/// The linearized effect of a constant friction torque over one step (see module docs).
+#[derive(Debug, Clone, Copy)]
+pub struct StepCoupling {
+    /// Friction-free end-of-step velocity, rad/s.
+    pub v_free: f64,
+    /// Friction-free mean velocity over the step (Δθ/h), rad/s.
+    pub v_mean_free: f64,
+    /// End-velocity compliance w = h (M⁻¹)_jj, rad/s per N·m.
+    pub w: f64,
+    /// Mean-velocity factor c (½ for RK4, 1 for semi-implicit Euler).
+    pub c: f64,
+    /// Step, s.
+    pub h: f64,
+}
+
+/// Result of an implicit friction step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepResult {
+    /// Friction torque held over the step, N·m (opposes positive velocity when positive).
+    pub tau: f64,
+    /// New friction state.
+    pub state: FrictionState,
+}
+
+/// A joint friction law acting on one coordinate's velocity.
+#[derive(Debug, Clone)]
+pub struct FrictionLaw {
+    spec: FrictionSpec,
+}
+
+impl FrictionLaw {
+    /// Builds the law from a validated spec.
+    pub fn new(spec: FrictionSpec) -> FrictionLaw {
+        FrictionLaw { spec }
+    }
+
+    /// The parameters.
+    pub fn spec(&self) -> &FrictionSpec {
+        &self.spec
+    }
+
+    /// Branch for the sign of `v` (the positive branch at v = 0 only matters for LuGre, where
+    /// g is even in the data anyway).
+    fn branch(&self, v: f64, decel: bool) -> Branch {
+        let mut b = if v >= 0.0 {
+            self.spec.positive
+        } else {
+            self.spec.negative
+        };
+        if decel {
+            if let Some((p, n)) = self.spec.stiction_end {
+                b.stiction = if v >= 0.0 { p } else { n };
+            }
+        }
+        b
+    }
+
+    /// LuGre g(v) > 0 for the branch of v (N·m).
+    fn g(&self, v: f64, decel: bool) -> f64 {
+        self.branch(v, decel).g(v).max(1e-12)
+    }
+
+    /// Exact solution of dz/dt = v − σ0 |v| z / g(v) over time h with v frozen.
+    pub fn bristle_update(&self, z: f64, v: f64, h: f64, decel: bool) -> f64 {
+        if v == 0.0 {
+            return z;
+        }
+        let s0 = self.spec.sigma0;
+        let a = s0 * v.abs() / self.g(v, decel);
+        let x = a * h;
+        // z(h) = z e^{-x} + v h φ(x), φ(x) = (1 − e^{-x}) / x, evaluated without cancellation.
+        let phi = if x < 1e-8 { 1.0 - 0.5 * x } else { -(-x).exp_m1() / x };
+        z * (-x).exp() + v * h * phi
+    }
+
+    /// Explicit friction torque for a given velocity and state (for reporting and for
+    /// explicit use), N·m. For the set-valued laws at v = 0 this returns 0.
+    pub fn torque(&self, v: f64, st: &FrictionState) -> f64 {
+        match self.spec.kind {
+            FrictionKind::Lugre => {
+                let zdot = v - self.spec.sigma0 * v.abs() * st.z / self.g(v, st.decelerating);
+                self.spec.sigma0 * st.z + self.spec.sigma1 * zdot + self.branch(v, false).viscous * v
+            }
+            _ => self.spec.steady_state(v),
+        }
+    }
+
+    /// Implicit step: the friction torque that, held constant over the step, is consistent
+    /// with the end-of-step velocity (and for LuGre the end-of-step bristle state).
+    pub fn implicit_step(&self, st: &FrictionState, k: &StepCoupling) -> StepResult {
+        let tau = match self.spec.kind {
+            FrictionKind::CoulombViscous => {
+                let (bp, bn) = (self.spec.positive, self.spec.negative);
+                set_valued(k, bp.coulomb, bn.coulomb, |v| {
+                    if v > 0.0 {
+                        bp.coulomb + bp.viscous * v
+                    } else {
+                        -bn.coulomb + bn.viscous * v
+                    }
+                })
+            }
+            FrictionKind::Stribeck => {
+                let (bp, bn) = (self.spec.positive, self.spec.negative);
+                set_valued(k, bp.stiction, bn.stiction, |v| {
+                    if v > 0.0 {
+                        bp.g(v) + bp.viscous * v
+                    } else {
+                        -bn.g(v) + bn.viscous * v
+                    }
+                })
+            }
+            FrictionKind::Lugre => return self.lugre_step(st, k),
+        };
+        let v_end = k.v_free - k.w * tau;
+        StepResult {
+            tau,
+            state: FrictionState {
+                z: 0.0,
+                prev_speed: v_end.abs(),
+                decelerating: v_end.abs() < st.prev_speed,
+            },
+        }
+    }
+
+    fn lugre_step(&self, st: &FrictionState, k: &StepCoupling) -> StepResult {
+        let sp = &self.spec;
+        let decel = st.decelerating;
+        // F(τ): friction implied by the end-of-step state reached under τ.
+        let eval = |tau: f64| -> (f64, f64) {
+            let v_end = k.v_free - k.w * tau;
+            let v_mean = k.v_mean_free - k.c * k.w * tau;
+            let z1 = self.bristle_update(st.z, v_mean, k.h, decel);
+            let visc = self.branch(v_end, false).viscous;
+            let f = sp.sigma0 * z1 + sp.sigma1 * (z1 - st.z) / k.h + visc * v_end;
+            (f, z1)
+        };
+        // r(τ) = τ − F(τ) is increasing (F decreases with τ), so the root lies between 0 and
+        // F(0); refine by the Illinois variant of regula falsi.
+        let f0 = eval(0.0).0;
+        let (mut a, mut b) = if f0 >= 0.0 { (0.0, f0) } else { (f0, 0.0) };
+        let r = |t: f64| t - eval(t).0;
+        let (mut ra, mut rb) = (r(a), r(b));
+        let mut tau = if ra.abs() < rb.abs() { a } else { b };
+        if ra != 0.0 && rb != 0.0 {
+            let tol = 1e-13 * (1.0 + f0.abs());
+            let mut side = 0i8;
+            for _ in 0..100 {
+                let t = if (rb - ra).abs() > 0.0 {
+                    (a * rb - b * ra) / (rb - ra)
+                } else {
+                    0.5 * (a + b)
+                };
+                let t = if t > a.min(b) && t < a.max(b) {
+                    t
+                } else {
+                    0.5 * (a + b)
+                };
+                let rt = r(t);
+                tau = t;
+                if rt.abs() <= tol || (b - a).abs() <= tol {
+                    break;
+                }
+                if (rt < 0.0) == (ra < 0.0) {
+                    a = t;
+                    ra = rt;
+                    if side == -1 {
+                        rb *= 0.5;
+                    }
+                    side = -1;
+                } else {
+                    b = t;
+                    rb = rt;
+                    if side == 1 {
+                        ra *= 0.5;
+                    }
+                    side = 1;
+                }
+            }
+        }
+        let (_, z1) = eval(tau);
+        let v_end = k.v_free - k.w * tau;
+        let speed = v_end.abs();
+        // Start/end stiction switch with a small hysteresis so constant-speed noise does not
+        // toggle it: decelerating once the speed falls by more than 0.1 %.
+        let decelerating = if speed < 1e-9 {
+            false
+        } else if speed < st.prev_speed * (1.0 - 1e-3) {
+            true
+        } else if speed > st.prev_speed * (1.0 + 1e-3) {
+            false
+        } else {
+            st.decelerating
+        };
+        StepResult {
+            tau,
+            state: FrictionState {
+                z: z1,
+                prev_speed: speed,
+                decelerating,
+            },
+        }
+    }
+}
+
+/// Implicit step of a set-valued law: sticks (v_end = 0) when the impulse needed stays inside
+/// [−w τ_lim⁻, w τ_lim⁺]; otherwise finds the sliding velocity v with
+/// v = v_free − w τ(v) by bisection on the side of v_free.
+fn set_valued(k: &StepCoupling, lim_pos: f64, lim_neg: f64, map: impl Fn(f64) -> f64) -> f64 {
+    let vf = k.v_free;
+    if vf <= k.w * lim_pos && vf >= -k.w * lim_neg {
+        return vf / k.w;
+    }
+    // f(v) = v + w map(v) − v_free changes sign on (0, v_free] (or [v_free, 0)).
+    let f = |v: f64| v + k.w * map(v) - vf;
+    let (mut lo, mut hi) = if vf > 0.0 { (0.0, vf) } else { (vf, 0.0) };
+    // f increases through zero on the bracket in both directions of motion.
+    let tiny = if vf > 0.0 { f64::MIN_POSITIVE } else { -f64::MIN_POSITIVE };
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if f(if mid == 0.0 { tiny } else { mid }) > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+        if (hi - lo).abs() <= 1e-15 * (1.0 + vf.abs()) {
+            break;
+        }
+    }
+    let v = 0.5 * (lo + hi);
+    (vf - v) / k.w
+}

@@ -1,0 +1,22 @@
+//! # flexarm
+//!
+//! Simulation and control of robot manipulators with elastic, friction-laden joints
+//! (harmonic drives, belts) and flexible links, after the source thesis digested in
+//! `SPEC.md`.
+//!
+//! * [`model`]: the immutable robot description, loaded from URDF with the flexarm extension.
+//! * [`dynamics`]: mass matrix, bias forces and integrators for the three rotor-coupling
+//!   variants (`reduced`, `full`, `thesis`).
+//! * [`friction`]: joint friction laws (LuGre, Stribeck, Coulomb + viscous).
+//! * [`control`]: desired trajectories and controllers.
+//! * [`scenario`]: TOML scenarios, the runner and its outputs (CSV, JSON, PNG).
+//! * [`cli`]: the `flexarm` command line.
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod control;
+pub mod dynamics;
+pub mod friction;
+pub mod model;
+pub mod output;
+pub mod scenario;

@@ -1,0 +1,977 @@
+//! URDF loading with the flexarm extension.
+//!
+//! Standard URDF is read with `urdf-rs`: links' `<inertial>` (mass, origin, full inertia
+//! tensor), joints' origin, axis, type (revolute, continuous, prismatic, fixed), limits,
+//! `<dynamics damping friction>`. The document is also walked with `roxmltree` (urdf-rs keeps
+//! no positions and ignores unknown elements) to give errors with line numbers, to read
+//! `<transmission>` reductions and the flexarm extension: child elements of `<joint>` in the
+//! XML namespace `urn:flexarm` (bound to the prefix `flexarm`):
+//!
+//! ```xml
+//! <robot name="arm" xmlns:flexarm="urn:flexarm">
+//!   <joint name="shoulder" type="revolute"> …
+//!     <flexarm:compliance stiffness="10.3" damping="0.0"/>   <!-- N·m/rad, N·m·s/rad -->
+//!     <flexarm:rotor inertia="0.011" gear_ratio="80"/>      <!-- kg·m² link side, N -->
+//!     <flexarm:friction model="lugre" preset="trlfj_shoulder" sigma0="1e5"/>
+//!   </joint>
+//! ```
+//!
+//! `<flexarm:friction>` attributes: `model` (lugre | stribeck | coulomb_viscous, required),
+//! `preset` (trlfj_shoulder | trlfj_elbow | srlfj), then any of `stiction`, `coulomb` (N·m),
+//! `stribeck_velocity` (rad/s), `viscous` (N·m·s/rad) for v > 0 and the same names with
+//! `_neg` for v < 0 (magnitudes; default: the v > 0 values), `sigma0` (N·m/rad), `sigma1`
+//! (N·m·s/rad), `stiction_end`, `stiction_end_neg` (N·m, stiction when coming to rest).
+//!
+//! A joint without `<flexarm:compliance>` is rigid. Every value is checked; an error names the
+//! file, the element (with its line) and the attribute.
+
+use super::{Body, Compliance, Frame, Inertia, Joint, JointKind, Limits, Model, Rotor};
+use crate::friction::{self, Branch, FrictionKind, FrictionSpec};
+use nalgebra::{
+    Isometry3, Matrix3, SymmetricEigen, Translation3, Unit, UnitQuaternion, Vector3,
+};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// The XML namespace of the flexarm URDF extension.
+pub const FLEXARM_NS: &str = "urn:flexarm";
+
+/// Error while loading a robot description. Messages name the file, the element (with its
+/// line) and the attribute.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The file could not be read.
+    #[error("{file}: cannot read file: {source}")]
+    Io {
+        /// File path.
+        file: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Malformed XML.
+    #[error("{file}: malformed XML: {message}")]
+    Xml {
+        /// File path.
+        file: String,
+        /// Parser message (with line and column).
+        message: String,
+    },
+    /// A bad or missing value.
+    #[error("{file}: {element}: attribute '{attribute}': {message}")]
+    Invalid {
+        /// File path.
+        file: String,
+        /// Element, e.g. `line 12 <joint name="elbow">`.
+        element: String,
+        /// Attribute (or child element) concerned.
+        attribute: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A structural problem of the tree (dangling parent, cycle, several roots…).
+    #[error("{file}: {element}: {message}")]
+    Structure {
+        /// File path.
+        file: String,
+        /// Element concerned.
+        element: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Loads a URDF file.
+pub fn load_file(path: &Path) -> Result<Model, ModelError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
+        file: path.display().to_string(),
+        source: e,
+    })?;
+    load_str(&text, &path.display().to_string())
+}
+
+/// Loads a URDF document from a string; `file` names it in error messages.
+pub fn load_str(text: &str, file: &str) -> Result<Model, ModelError> {
+    Loader::new(text, file)?.build()
+}
+
+/// Parsed flexarm extension and positions of one joint.
+#[derive(Default)]
+struct JointExt {
+    line: String,
+    compliance: Option<Compliance>,
+    rotor: Option<(f64, Option<f64>)>,
+    friction: Option<FrictionSpec>,
+}
+
+struct Loader<'a> {
+    file: String,
+    doc: roxmltree::Document<'a>,
+    robot: urdf_rs::Robot,
+}
+
+fn describe(doc: &roxmltree::Document, n: roxmltree::Node) -> String {
+    let pos = doc.text_pos_at(n.range().start);
+    let name = n
+        .attribute("name")
+        .map(|s| format!(" name=\"{s}\""))
+        .unwrap_or_default();
+    let tag = match n.tag_name().namespace() {
+        Some(FLEXARM_NS) => format!("flexarm:{}", n.tag_name().name()),
+        _ => n.tag_name().name().to_string(),
+    };
+    format!("line {} <{tag}{name}>", pos.row)
+}
+
+impl<'a> Loader<'a> {
+    fn new(text: &'a str, file: &str) -> Result<Loader<'a>, ModelError> {
+        let doc = roxmltree::Document::parse(text).map_err(|e| ModelError::Xml {
+            file: file.to_string(),
+            message: e.to_string(),
+        })?;
+        let root = doc.root_element();
+        if root.tag_name().name() != "robot" {
+            return Err(ModelError::Structure {
+                file: file.to_string(),
+                element: describe(&doc, root),
+                message: "the root element must be <robot>".into(),
+            });
+        }
+        let l = Loader {
+            file: file.to_string(),
+            doc,
+            robot: urdf_rs::Robot {
+                name: String::new(),
+                version: None,
+                links: vec![],
+                joints: vec![],
+                materials: vec![],
+            },
+        };
+        l.precheck()?;
+        let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Xml {
+            file: file.to_string(),
+            message: format!("URDF parser: {e}"),
+        })?;
+        Ok(Loader { robot, ..l })
+    }
+
+    fn invalid(&self, n: roxmltree::Node, attr: &str, msg: impl Into<String>) -> ModelError {
+        ModelError::Invalid {
+            file: self.file.clone(),
+            element: describe(&self.doc, n),
+            attribute: attr.to_string(),
+            message: msg.into(),
+        }
+    }
+
+    fn structure(&self, element: String, msg: impl Into<String>) -> ModelError {
+        ModelError::Structure {
+            file: self.file.clone(),
+            element,
+            message: msg.into(),
+        }
+    }
+
+    /// Checks done on the raw XML before urdf-rs, so that its terse serde errors never reach
+    /// the user: element presence, joint types and numeric attributes.
+    fn precheck(&self) -> Result<(), ModelError> {
+        let root = self.doc.root_element();
+        for n in root.descendants().filter(|n| n.is_element()) {
+            if n.tag_name().namespace() == Some(FLEXARM_NS) {
+                let parent_is_joint = n
+                    .parent_element()
+                    .is_some_and(|p| p.tag_name().name() == "joint" && p.parent() == Some(root));
+                if !parent_is_joint {
+                    return Err(self.invalid(
+                        n,
+                        "(element)",
+                        "flexarm extension elements must be direct children of a <joint>",
+                    ));
+                }
+            }
+        }
+        for link in root.children().filter(|n| n.has_tag_name("link")) {
+            if link.attribute("name").is_none_or(|s| s.is_empty()) {
+                return Err(self.invalid(link, "name", "missing link name"));
+            }
+            if let Some(inertial) = link.children().find(|n| n.has_tag_name("inertial")) {
+                let mass = inertial.children().find(|n| n.has_tag_name("mass"));
+                let Some(mass) = mass else {
+                    return Err(self.invalid(inertial, "mass", "<inertial> has no <mass>"));
+                };
+                self.number(mass, "value")?;
+                let Some(inertia) = inertial.children().find(|n| n.has_tag_name("inertia")) else {
+                    return Err(self.invalid(inertial, "inertia", "<inertial> has no <inertia>"));
+                };
+                for a in ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"] {
+                    self.number(inertia, a)?;
+                }
+                if let Some(o) = inertial.children().find(|n| n.has_tag_name("origin")) {
+                    self.vector(o, "xyz")?;
+                    self.vector(o, "rpy")?;
+                }
+            }
+        }
+        for joint in root.children().filter(|n| n.has_tag_name("joint")) {
+            if joint.attribute("name").is_none_or(|s| s.is_empty()) {
+                return Err(self.invalid(joint, "name", "missing joint name"));
+            }
+            match joint.attribute("type") {
+                None => return Err(self.invalid(joint, "type", "missing joint type")),
+                Some("revolute" | "continuous" | "prismatic" | "fixed") => {}
+                Some(t @ ("floating" | "planar" | "spherical")) => {
+                    return Err(self.invalid(
+                        joint,
+                        "type",
+                        format!(
+                            "joint type '{t}' is not supported (flexarm models fixed-base \
+                             chains of revolute, continuous, prismatic and fixed joints)"
+                        ),
+                    ))
+                }
+                Some(t) => {
+                    return Err(self.invalid(
+                        joint,
+                        "type",
+                        format!(
+                            "unknown joint type '{t}' (expected revolute, continuous, \
+                             prismatic or fixed)"
+                        ),
+                    ))
+                }
+            }
+            for tag in ["parent", "child"] {
+                let Some(e) = joint.children().find(|n| n.has_tag_name(tag)) else {
+                    return Err(self.invalid(joint, tag, format!("missing <{tag} link=…>")));
+                };
+                if e.attribute("link").is_none_or(|s| s.is_empty()) {
+                    return Err(self.invalid(e, "link", "missing link name"));
+                }
+            }
+            if let Some(o) = joint.children().find(|n| n.has_tag_name("origin")) {
+                self.vector(o, "xyz")?;
+                self.vector(o, "rpy")?;
+            }
+            if let Some(a) = joint.children().find(|n| n.has_tag_name("axis")) {
+                self.vector(a, "xyz")?;
+            }
+            if let Some(l) = joint.children().find(|n| n.has_tag_name("limit")) {
+                for a in ["lower", "upper", "effort", "velocity"] {
+                    if l.attribute(a).is_some() {
+                        self.number(l, a)?;
+                    }
+                }
+                let t = joint.attribute("type").unwrap_or("");
+                if (t == "revolute" || t == "prismatic") && l.attribute("velocity").is_none() {
+                    return Err(self.invalid(l, "velocity", "required by URDF for <limit>"));
+                }
+            }
+            if let Some(d) = joint.children().find(|n| n.has_tag_name("dynamics")) {
+                for a in ["damping", "friction"] {
+                    if d.attribute(a).is_some() {
+                        let v = self.number(d, a)?;
+                        if v < 0.0 {
+                            return Err(self.invalid(d, a, format!("{v} must be ≥ 0")));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Parses a required finite number attribute.
+    fn number(&self, n: roxmltree::Node, attr: &str) -> Result<f64, ModelError> {
+        let Some(s) = n.attribute(attr) else {
+            return Err(self.invalid(n, attr, "missing"));
+        };
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| self.invalid(n, attr, format!("'{s}' is not a number")))?;
+        if !v.is_finite() && !(attr == "lower" || attr == "upper") {
+            return Err(self.invalid(n, attr, format!("'{s}' is not a finite number")));
+        }
+        if v.is_nan() {
+            return Err(self.invalid(n, attr, format!("'{s}' is not a number")));
+        }
+        Ok(v)
+    }
+
+    /// Checks an optional "x y z" attribute.
+    fn vector(&self, n: roxmltree::Node, attr: &str) -> Result<(), ModelError> {
+        let Some(s) = n.attribute(attr) else {
+            return Ok(());
+        };
+        let parts: Vec<&str> = s.split_whitespace().collect();
+        if parts.len() != 3 {
+            return Err(self.invalid(n, attr, format!("'{s}' must be three numbers")));
+        }
+        for p in parts {
+            match p.parse::<f64>() {
+                Ok(v) if v.is_finite() => {}
+                _ => {
+                    return Err(self.invalid(n, attr, format!("'{s}' must be three finite numbers")))
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn joint_nodes(&self) -> HashMap<String, roxmltree::Node<'_, 'a>> {
+        self.doc
+            .root_element()
+            .children()
+            .filter(|n| n.has_tag_name("joint"))
+            .filter_map(|n| n.attribute("name").map(|s| (s.to_string(), n)))
+            .collect()
+    }
+
+    /// Reads `<transmission>` elements: joint name → mechanical reduction.
+    fn transmissions(&self) -> Result<HashMap<String, f64>, ModelError> {
+        let mut out = HashMap::new();
+        let root = self.doc.root_element();
+        for t in root.children().filter(|n| n.has_tag_name("transmission")) {
+            let joints: Vec<_> = t.children().filter(|n| n.has_tag_name("joint")).collect();
+            let reduction_node = t
+                .descendants()
+                .find(|n| n.has_tag_name("mechanicalReduction"));
+            let Some(rn) = reduction_node else { continue };
+            let txt = rn.text().unwrap_or("").trim();
+            let r: f64 = txt
+                .parse()
+                .map_err(|_| self.invalid(rn, "(text)", format!("'{txt}' is not a number")))?;
+            if !r.is_finite() || r == 0.0 {
+                return Err(self.invalid(
+                    rn,
+                    "(text)",
+                    format!("mechanicalReduction {r} must be finite and non-zero"),
+                ));
+            }
+            for j in joints {
+                if let Some(name) = j.attribute("name") {
+                    out.insert(name.to_string(), r.abs());
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn joint_extension(&self, jn: roxmltree::Node) -> Result<JointExt, ModelError> {
+        let mut ext = JointExt {
+            line: describe(&self.doc, jn),
+            ..Default::default()
+        };
+        for e in jn.children().filter(|n| n.is_element()) {
+            if e.tag_name().namespace() != Some(FLEXARM_NS) {
+                continue;
+            }
+            let name = e.tag_name().name();
+            let allowed: &[&str] = match name {
+                "compliance" => &["stiffness", "damping"],
+                "rotor" => &["inertia", "gear_ratio"],
+                "friction" => &[
+                    "model",
+                    "preset",
+                    "stiction",
+                    "coulomb",
+                    "stribeck_velocity",
+                    "viscous",
+                    "stiction_neg",
+                    "coulomb_neg",
+                    "stribeck_velocity_neg",
+                    "viscous_neg",
+                    "sigma0",
+                    "sigma1",
+                    "stiction_end",
+                    "stiction_end_neg",
+                ],
+                other => {
+                    return Err(self.invalid(
+                        e,
+                        "(element)",
+                        format!(
+                            "unknown flexarm element '{other}' (expected compliance, rotor or \
+                             friction)"
+                        ),
+                    ))
+                }
+            };
+            for a in e.attributes() {
+                if !allowed.contains(&a.name()) || a.namespace().is_some() {
+                    return Err(self.invalid(
+                        e,
+                        a.name(),
+                        format!(
+                            "unknown attribute of flexarm:{name} (allowed: {})",
+                            allowed.join(", ")
+                        ),
+                    ));
+                }
+            }
+            let seen = match name {
+                "compliance" => ext.compliance.is_some(),
+                "rotor" => ext.rotor.is_some(),
+                _ => ext.friction.is_some(),
+            };
+            if seen {
+                return Err(self.invalid(e, "(element)", "given twice in one joint"));
+            }
+            match name {
+                "compliance" => {
+                    let k = self.number(e, "stiffness")?;
+                    if k <= 0.0 {
+                        return Err(self.invalid(e, "stiffness", format!("{k} must be > 0")));
+                    }
+                    let d = if e.attribute("damping").is_some() {
+                        self.number(e, "damping")?
+                    } else {
+                        0.0
+                    };
+                    if d < 0.0 {
+                        return Err(self.invalid(e, "damping", format!("{d} must be ≥ 0")));
+                    }
+                    ext.compliance = Some(Compliance {
+                        stiffness: k,
+                        damping: d,
+                    });
+                }
+                "rotor" => {
+                    let j = self.number(e, "inertia")?;
+                    if j < 0.0 {
+                        return Err(self.invalid(e, "inertia", format!("{j} must be ≥ 0")));
+                    }
+                    let n = if e.attribute("gear_ratio").is_some() {
+                        let n = self.number(e, "gear_ratio")?;
+                        if n <= 0.0 {
+                            return Err(self.invalid(e, "gear_ratio", format!("{n} must be > 0")));
+                        }
+                        Some(n)
+                    } else {
+                        None
+                    };
+                    ext.rotor = Some((j, n));
+                }
+                _ => ext.friction = Some(self.friction(e)?),
+            }
+        }
+        Ok(ext)
+    }
+
+    fn friction(&self, e: roxmltree::Node) -> Result<FrictionSpec, ModelError> {
+        let Some(model) = e.attribute("model") else {
+            return Err(self.invalid(
+                e,
+                "model",
+                "missing (lugre, stribeck or coulomb_viscous)",
+            ));
+        };
+        let Some(kind) = FrictionKind::parse(model) else {
+            return Err(self.invalid(
+                e,
+                "model",
+                format!("unknown friction model '{model}' (lugre, stribeck or coulomb_viscous)"),
+            ));
+        };
+        let mut spec = match e.attribute("preset") {
+            Some(p) => friction::preset(p).ok_or_else(|| {
+                self.invalid(
+                    e,
+                    "preset",
+                    format!(
+                        "unknown preset '{p}' (known: {})",
+                        friction::PRESET_NAMES.join(", ")
+                    ),
+                )
+            })?,
+            None => {
+                let zero = Branch {
+                    stiction: f64::NAN,
+                    coulomb: f64::NAN,
+                    stribeck_velocity: f64::NAN,
+                    viscous: 0.0,
+                };
+                FrictionSpec {
+                    kind,
+                    positive: zero,
+                    negative: zero,
+                    sigma0: friction::DEFAULT_SIGMA0,
+                    sigma1: friction::DEFAULT_SIGMA1,
+                    stiction_end: None,
+                }
+            }
+        };
+        spec.kind = kind;
+        let opt = |a: &str| -> Result<Option<f64>, ModelError> {
+            if e.attribute(a).is_some() {
+                self.number(e, a).map(Some)
+            } else {
+                Ok(None)
+            }
+        };
+        let mut neg_given = [false; 4];
+        for (i, a) in ["stiction", "coulomb", "stribeck_velocity", "viscous"]
+            .iter()
+            .enumerate()
+        {
+            if let Some(v) = opt(a)? {
+                let f = field(&mut spec.positive, i);
+                *f = v;
+            }
+            if let Some(v) = opt(&format!("{a}_neg"))? {
+                *field(&mut spec.negative, i) = v;
+                neg_given[i] = true;
+            }
+        }
+        if e.attribute("preset").is_none() {
+            // Without a preset the negative branch defaults to the positive one.
+            for (i, given) in neg_given.iter().enumerate() {
+                if !given {
+                    let v = *field(&mut spec.positive, i);
+                    *field(&mut spec.negative, i) = v;
+                }
+            }
+            if kind == FrictionKind::CoulombViscous {
+                spec.positive.stiction = spec.positive.coulomb;
+                spec.negative.stiction = spec.negative.coulomb;
+                spec.positive.stribeck_velocity = 1.0;
+                spec.negative.stribeck_velocity = 1.0;
+            }
+            let missing = match kind {
+                FrictionKind::CoulombViscous => vec!["coulomb"],
+                _ => vec!["stiction", "coulomb", "stribeck_velocity"],
+            };
+            for (i, a) in ["stiction", "coulomb", "stribeck_velocity"].iter().enumerate() {
+                if missing.contains(a) && field(&mut spec.positive, i).is_nan() {
+                    return Err(self.invalid(e, a, "missing (no preset given)"));
+                }
+            }
+        }
+        if let Some(v) = opt("sigma0")? {
+            spec.sigma0 = v;
+        }
+        if let Some(v) = opt("sigma1")? {
+            spec.sigma1 = v;
+        }
+        let se = opt("stiction_end")?;
+        let sen = opt("stiction_end_neg")?;
+        if se.is_some() || sen.is_some() {
+            let p = se.unwrap_or(spec.positive.stiction);
+            spec.stiction_end = Some((p, sen.unwrap_or(p)));
+        }
+        spec.validate().map_err(|msg| {
+            let attr = msg.split_whitespace().next().unwrap_or("").to_string();
+            self.invalid(e, &attr, msg)
+        })?;
+        Ok(spec)
+    }
+
+    fn build(self) -> Result<Model, ModelError> {
+        let jnodes = self.joint_nodes();
+        let trans = self.transmissions()?;
+        let root_el = self.doc.root_element();
+        let link_nodes: HashMap<&str, roxmltree::Node> = root_el
+            .children()
+            .filter(|n| n.has_tag_name("link"))
+            .filter_map(|n| n.attribute("name").map(|s| (s, n)))
+            .collect();
+        let link_desc = |name: &str| {
+            link_nodes
+                .get(name)
+                .map(|n| describe(&self.doc, *n))
+                .unwrap_or_else(|| format!("<link name=\"{name}\">"))
+        };
+        // Unique names.
+        let mut link_idx: HashMap<&str, usize> = HashMap::new();
+        for (i, l) in self.robot.links.iter().enumerate() {
+            if link_idx.insert(l.name.as_str(), i).is_some() {
+                return Err(self.structure(link_desc(&l.name), "duplicate link name"));
+            }
+        }
+        if self.robot.links.is_empty() {
+            return Err(self.structure("<robot>".into(), "the robot has no links"));
+        }
+        let jdesc = |name: &str| {
+            jnodes
+                .get(name)
+                .map(|n| describe(&self.doc, *n))
+                .unwrap_or_else(|| format!("<joint name=\"{name}\">"))
+        };
+        let mut seen_joint = std::collections::HashSet::new();
+        let mut parent_joint: HashMap<&str, usize> = HashMap::new();
+        for (ji, j) in self.robot.joints.iter().enumerate() {
+            if !seen_joint.insert(j.name.as_str()) {
+                return Err(self.structure(jdesc(&j.name), "duplicate joint name"));
+            }
+            for (role, l) in [("parent", &j.parent.link), ("child", &j.child.link)] {
+                if !link_idx.contains_key(l.as_str()) {
+                    return Err(self.structure(
+                        jdesc(&j.name),
+                        format!("{role} link '{l}' is not defined (dangling reference)"),
+                    ));
+                }
+            }
+            if j.parent.link == j.child.link {
+                return Err(self.structure(jdesc(&j.name), "parent and child are the same link"));
+            }
+            if let Some(prev) = parent_joint.insert(j.child.link.as_str(), ji) {
+                return Err(self.structure(
+                    jdesc(&j.name),
+                    format!(
+                        "link '{}' is the child of two joints ('{}' and '{}'): not a tree",
+                        j.child.link, self.robot.joints[prev].name, j.name
+                    ),
+                ));
+            }
+        }
+        let roots: Vec<&str> = self
+            .robot
+            .links
+            .iter()
+            .map(|l| l.name.as_str())
+            .filter(|n| !parent_joint.contains_key(n))
+            .collect();
+        if roots.is_empty() {
+            return Err(self.structure(
+                "<robot>".into(),
+                "every link has a parent joint: the joints form a cycle",
+            ));
+        }
+        if roots.len() > 1 {
+            return Err(self.structure(
+                link_desc(roots[1]),
+                format!(
+                    "several root links ({}): the links are not connected into one tree, or \
+                     a cycle detaches some of them",
+                    roots.join(", ")
+                ),
+            ));
+        }
+        let root = roots[0];
+        // Children lists in document order.
+        let mut children: HashMap<&str, Vec<usize>> = HashMap::new();
+        for (ji, j) in self.robot.joints.iter().enumerate() {
+            children.entry(j.parent.link.as_str()).or_default().push(ji);
+        }
+        // Depth-first walk from the root; unreached links lie on a cycle.
+        let mut order: Vec<usize> = Vec::new(); // joint indices, preorder
+        let mut stack: Vec<usize> = children.get(root).cloned().unwrap_or_default();
+        stack.reverse();
+        let mut reached = std::collections::HashSet::from([root]);
+        while let Some(ji) = stack.pop() {
+            let j = &self.robot.joints[ji];
+            if !reached.insert(j.child.link.as_str()) {
+                return Err(self.structure(jdesc(&j.name), "the joints form a cycle"));
+            }
+            order.push(ji);
+            if let Some(ch) = children.get(j.child.link.as_str()) {
+                for &c in ch.iter().rev() {
+                    stack.push(c);
+                }
+            }
+        }
+        if let Some(l) = self
+            .robot
+            .links
+            .iter()
+            .find(|l| !reached.contains(l.name.as_str()))
+        {
+            return Err(self.structure(
+                link_desc(&l.name),
+                "this link is not connected to the root: the joints form a cycle",
+            ));
+        }
+
+        // Link inertias (validated).
+        let mut link_inertia: HashMap<&str, Option<Inertia>> = HashMap::new();
+        for l in &self.robot.links {
+            let node = link_nodes[l.name.as_str()];
+            let has = node.children().any(|n| n.has_tag_name("inertial"));
+            if !has {
+                link_inertia.insert(l.name.as_str(), None);
+                continue;
+            }
+            let inode = node.children().find(|n| n.has_tag_name("inertial")).unwrap_or(node);
+            let m = l.inertial.mass.value;
+            let mnode = inode.children().find(|n| n.has_tag_name("mass")).unwrap_or(inode);
+            if !(m >= 0.0) || !m.is_finite() {
+                return Err(self.invalid(mnode, "value", format!("mass {m} must be finite and ≥ 0")));
+            }
+            let i = &l.inertial.inertia;
+            let tensor = Matrix3::new(
+                i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+            );
+            let inode2 = inode
+                .children()
+                .find(|n| n.has_tag_name("inertia"))
+                .unwrap_or(inode);
+            let eig = SymmetricEigen::new(tensor).eigenvalues;
+            let scale = tensor.abs().max().max(1e-30);
+            if eig.iter().any(|&e| e < -1e-9 * scale) {
+                return Err(self.invalid(
+                    inode2,
+                    "ixx..izz",
+                    format!(
+                        "inertia tensor is not positive semi-definite (eigenvalues {:.4e}, \
+                         {:.4e}, {:.4e} kg·m²)",
+                        eig[0], eig[1], eig[2]
+                    ),
+                ));
+            }
+            let (a, b, c) = (eig[0], eig[1], eig[2]);
+            let tol = 1e-9 * scale;
+            if a + b < c - tol || a + c < b - tol || b + c < a - tol {
+                return Err(self.invalid(
+                    inode2,
+                    "ixx..izz",
+                    format!(
+                        "principal moments {a:.4e}, {b:.4e}, {c:.4e} kg·m² violate the triangle \
+                         inequality: no physical body has this inertia"
+                    ),
+                ));
+            }
+            let pose = pose_of(&l.inertial.origin);
+            let inertia = Inertia {
+                mass: m,
+                com: Vector3::zeros(),
+                inertia_com: tensor,
+            }
+            .transformed(&pose);
+            link_inertia.insert(l.name.as_str(), Some(inertia));
+        }
+
+        // Movable joints become bodies; fixed joints merge into the parent body.
+        // For every link: (body index or None for base, pose of link frame in that body frame).
+        let mut link_body: HashMap<&str, (Option<usize>, Isometry3<f64>)> = HashMap::new();
+        link_body.insert(root, (None, Isometry3::identity()));
+        let mut joints: Vec<Joint> = Vec::new();
+        let mut bodies: Vec<Body> = Vec::new();
+        for &ji in &order {
+            let uj = &self.robot.joints[ji];
+            let jnode = jnodes[&uj.name];
+            let (pbody, poff) = link_body[uj.parent.link.as_str()];
+            let origin = poff * pose_of(&uj.origin);
+            let movable = uj.joint_type != urdf_rs::JointType::Fixed;
+            let ext = self.joint_extension(jnode)?;
+            if !movable {
+                if ext.compliance.is_some() || ext.rotor.is_some() || ext.friction.is_some() {
+                    return Err(self.invalid(
+                        jnode,
+                        "(flexarm extension)",
+                        "a fixed joint cannot carry compliance, rotor or friction",
+                    ));
+                }
+                link_body.insert(uj.child.link.as_str(), (pbody, origin));
+                if let Some(Some(inr)) = link_inertia.get(uj.child.link.as_str()) {
+                    if let Some(b) = pbody {
+                        bodies[b].inertia = bodies[b].inertia.combined(&inr.transformed(&origin));
+                    }
+                }
+                continue;
+            }
+            let axis_v = Vector3::from(uj.axis.xyz.0);
+            let axis_node = jnode.children().find(|n| n.has_tag_name("axis")).unwrap_or(jnode);
+            if axis_v.norm() < 1e-12 {
+                return Err(self.invalid(axis_node, "xyz", "the joint axis is zero"));
+            }
+            let axis = Unit::new_normalize(axis_v);
+            let (kind, continuous) = match uj.joint_type {
+                urdf_rs::JointType::Revolute => (JointKind::Revolute, false),
+                urdf_rs::JointType::Continuous => (JointKind::Revolute, true),
+                urdf_rs::JointType::Prismatic => (JointKind::Prismatic, false),
+                _ => unreachable!("prechecked joint types"),
+            };
+            let limits = if continuous {
+                Some(Limits {
+                    lower: f64::NEG_INFINITY,
+                    upper: f64::INFINITY,
+                    effort: inf_if_zero(uj.limit.effort),
+                    velocity: inf_if_zero(uj.limit.velocity),
+                })
+            } else if jnode.children().any(|n| n.has_tag_name("limit")) {
+                let l = &uj.limit;
+                let lnode = jnode.children().find(|n| n.has_tag_name("limit")).unwrap_or(jnode);
+                if l.lower > l.upper {
+                    return Err(self.invalid(
+                        lnode,
+                        "lower",
+                        format!("lower limit {} exceeds upper limit {}", l.lower, l.upper),
+                    ));
+                }
+                if l.effort < 0.0 || l.velocity < 0.0 {
+                    return Err(self.invalid(lnode, "effort", "effort and velocity must be ≥ 0"));
+                }
+                Some(Limits {
+                    lower: l.lower,
+                    upper: l.upper,
+                    effort: inf_if_zero(l.effort),
+                    velocity: inf_if_zero(l.velocity),
+                })
+            } else {
+                None
+            };
+            let (damping, coulomb) = uj
+                .dynamics
+                .as_ref()
+                .map_or((0.0, 0.0), |d| (d.damping, d.friction));
+            let reduction = trans.get(&uj.name).copied();
+            let rotor = match ext.rotor {
+                Some((inertia, ratio)) => {
+                    let gear_ratio = match (ratio, reduction) {
+                        (Some(n), Some(r)) if ((n - r) / r).abs() > 1e-9 => {
+                            return Err(self.invalid(
+                                jnode,
+                                "flexarm:rotor gear_ratio",
+                                format!(
+                                    "gear_ratio {n} contradicts the <transmission> \
+                                     mechanicalReduction {r}"
+                                ),
+                            ))
+                        }
+                        (Some(n), _) => n,
+                        (None, Some(r)) => r,
+                        (None, None) => 1.0,
+                    };
+                    Some(Rotor {
+                        inertia,
+                        gear_ratio,
+                    })
+                }
+                None => None,
+            };
+            if ext.compliance.is_some() {
+                if kind != JointKind::Revolute {
+                    return Err(self.invalid(
+                        jnode,
+                        "flexarm:compliance",
+                        "compliance is supported on revolute and continuous joints only",
+                    ));
+                }
+                if rotor.is_none_or(|r| r.inertia <= 0.0) {
+                    return Err(self.invalid(
+                        jnode,
+                        "flexarm:rotor inertia",
+                        "a compliant joint needs a <flexarm:rotor inertia=…> > 0 (the motor \
+                         coordinate has no other inertia)",
+                    ));
+                }
+            }
+            if rotor.is_some() && kind != JointKind::Revolute {
+                return Err(self.invalid(
+                    jnode,
+                    "flexarm:rotor",
+                    "rotors are supported on revolute and continuous joints only",
+                ));
+            }
+            let child_inertia = match link_inertia.get(uj.child.link.as_str()) {
+                Some(Some(i)) => *i,
+                _ => {
+                    return Err(self.invalid(
+                        link_nodes[uj.child.link.as_str()],
+                        "inertial",
+                        format!(
+                            "link '{}' is moved by joint '{}' but has no <inertial>",
+                            uj.child.link, uj.name
+                        ),
+                    ))
+                }
+            };
+            let _ = &ext.line;
+            let bi = bodies.len();
+            joints.push(Joint {
+                name: uj.name.clone(),
+                kind,
+                continuous,
+                parent: pbody,
+                origin,
+                axis,
+                limits,
+                damping,
+                coulomb_friction: coulomb,
+                compliance: ext.compliance,
+                rotor,
+                friction: ext.friction,
+                transmission_reduction: reduction,
+            });
+            bodies.push(Body {
+                link: uj.child.link.clone(),
+                inertia: child_inertia,
+            });
+            link_body.insert(uj.child.link.as_str(), (Some(bi), Isometry3::identity()));
+        }
+        if joints.is_empty() {
+            return Err(self.structure("<robot>".into(), "the robot has no movable joint"));
+        }
+        // A body whose whole inertia is zero makes the mass matrix singular.
+        for (i, b) in bodies.iter().enumerate() {
+            let inr = &b.inertia;
+            if inr.mass <= 0.0 && inr.inertia_com.norm() <= 0.0 {
+                return Err(self.invalid(
+                    link_nodes[b.link.as_str()],
+                    "inertial",
+                    format!(
+                        "link '{}' (moved by joint '{}') has zero mass and inertia: the mass \
+                         matrix would be singular",
+                        b.link, joints[i].name
+                    ),
+                ));
+            }
+        }
+        let frames = self
+            .robot
+            .links
+            .iter()
+            .map(|l| {
+                let (body, offset) = link_body[l.name.as_str()];
+                Frame {
+                    name: l.name.clone(),
+                    body,
+                    offset,
+                }
+            })
+            .collect();
+        Ok(Model::new(
+            self.robot.name.clone(),
+            root.to_string(),
+            joints,
+            bodies,
+            frames,
+        ))
+    }
+}
+
+fn field(b: &mut Branch, i: usize) -> &mut f64 {
+    match i {
+        0 => &mut b.stiction,
+        1 => &mut b.coulomb,
+        2 => &mut b.stribeck_velocity,
+        _ => &mut b.viscous,
+    }
+}
+
+fn inf_if_zero(v: f64) -> f64 {
+    if v > 0.0 {
+        v
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// URDF pose (xyz, fixed-axis roll-pitch-yaw) as an isometry.
+pub fn pose_of(p: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [r, pi, y] = p.rpy.0;
+    Isometry3::from_parts(
+        Translation3::new(p.xyz.0[0], p.xyz.0[1], p.xyz.0[2]),
+        UnitQuaternion::from_euler_angles(r, pi, y),
+    )
+}
+
+/// The path of a URDF file given relative to another file (e.g. a scenario).
+pub fn resolve_relative(base_file: &Path, rel: &str) -> PathBuf {
+    let p = Path::new(rel);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base_file.parent().unwrap_or(Path::new(".")).join(p)
+    }
+}

@@ -1,0 +1,3 @@
+//! Result files: PNG plots (headless, embedded font), CSV and JSON helpers.
+
+pub mod plot;
