@@ -1,1 +1,194 @@
-pub fn main() -> std::process::ExitCode { std::process::ExitCode::SUCCESS }
+//! The `flexarm` command line.
+//!
+//! * `flexarm run [SCENARIO.toml] [--out DIR]` — runs a scenario (default: the built-in
+//!   app.II open-loop TRLFJ) and writes `timeseries.csv`, `summary.json` and PNG plots.
+//! * `flexarm check FILE` — validates a URDF or a scenario and prints the model facts.
+
+use crate::model::{Model, urdf};
+use crate::scenario::{Scenario, report, runner};
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Elastic-joint robot arm simulation and control.
+#[derive(Debug, Parser)]
+#[command(name = "flexarm", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a scenario and write timeseries.csv, summary.json and plots.
+    Run {
+        /// Scenario TOML file; omitted: the built-in default scenario.
+        scenario: Option<PathBuf>,
+        /// Output directory (default: out/<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
+    Check {
+        /// The file.
+        file: PathBuf,
+    },
+}
+
+/// Entry point of the binary.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match execute(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Executes a parsed command line.
+pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
+    match cli.command {
+        Command::Run { scenario, out, quiet } => {
+            let sc = match &scenario {
+                Some(p) => Scenario::load(p)?,
+                None => Scenario::builtin(),
+            };
+            let dir = out.unwrap_or_else(|| Path::new("out").join(&sc.spec.name));
+            eprintln!(
+                "running '{}' ({}; {} s at Δt = {:e} s, {}, {})",
+                sc.spec.name,
+                sc.source,
+                sc.spec.simulation.duration,
+                sc.spec.simulation.dt,
+                sc.spec.simulation.integrator.name(),
+                sc.spec.simulation.rotor_coupling.name()
+            );
+            let res = runner::run(&sc, runner::RunOptions { progress: !quiet });
+            let files = report::write_all(&dir, &res)?;
+            print_summary(&res.summary);
+            for f in files {
+                println!("wrote {}", f.display());
+            }
+            Ok(if res.summary.stable {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
+        Command::Check { file } => {
+            let is_toml = file.extension().is_some_and(|e| e == "toml");
+            let model = if is_toml {
+                let sc = Scenario::load(&file)?;
+                println!(
+                    "scenario '{}': {} s at Δt = {:e} s, integrator {}, rotor coupling {}, tip link '{}'",
+                    sc.spec.name,
+                    sc.spec.simulation.duration,
+                    sc.spec.simulation.dt,
+                    sc.spec.simulation.integrator.name(),
+                    sc.spec.simulation.rotor_coupling.name(),
+                    sc.model.frames[sc.tip_frame].name
+                );
+                sc.model
+            } else {
+                urdf::load_file(&file)?
+            };
+            print_model(&model);
+            println!("ok");
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+/// Prints DOF, masses and compliant joints with their locked-rotor natural frequencies.
+pub fn print_model(m: &Model) {
+    println!(
+        "robot '{}': {} movable joints, {} compliant → {} degrees of freedom (q: {}, θ: {})",
+        m.name,
+        m.n_links(),
+        m.n_motors(),
+        m.n_dof(),
+        m.n_links(),
+        m.n_motors()
+    );
+    println!("moving mass {:.4} kg", m.moving_mass());
+    for (i, j) in m.joints.iter().enumerate() {
+        let b = &m.bodies[i];
+        println!(
+            "  joint '{}' ({:?}{}) moves '{}' : {:.4} kg, centre of mass [{:.4}, {:.4}, {:.4}] m",
+            j.name,
+            j.kind,
+            if j.continuous { ", continuous" } else { "" },
+            b.link,
+            b.inertia.mass,
+            b.inertia.com.x,
+            b.inertia.com.y,
+            b.inertia.com.z
+        );
+        if let Some(r) = j.rotor {
+            println!(
+                "      rotor: J = {:.5} kg·m² (link side), N = {}",
+                r.inertia, r.gear_ratio
+            );
+        }
+        if let Some(c) = j.compliance {
+            let d = m.outboard_inertia_about_axis(i, &vec![0.0; m.n_links()]);
+            println!(
+                "      compliant: k = {} N·m/rad, d = {} N·m·s/rad; outboard inertia {:.5} kg·m² at q = 0; \
+                 locked-rotor natural frequency √(k(1/J + 1/D))/2π = {:.4} Hz",
+                c.stiffness,
+                c.damping,
+                d,
+                m.natural_frequency_hz(i).unwrap_or(f64::NAN)
+            );
+        }
+        if let Some(f) = &j.friction {
+            println!(
+                "      friction: {:?}, breakaway +{:.4}/−{:.4} N·m",
+                f.kind,
+                f.breakaway_level(1.0),
+                f.breakaway_level(-1.0)
+            );
+        }
+    }
+}
+
+fn print_summary(s: &runner::Summary) {
+    if s.stable {
+        println!(
+            "'{}' finished: {} steps, {:.3} s simulated in {:.3} s wall",
+            s.scenario, s.steps, s.simulated_s, s.wall_time_s
+        );
+    } else if let Some(u) = &s.unstable {
+        println!(
+            "'{}' UNSTABLE at t = {:.4} s (joint '{}'): {}",
+            s.scenario, u.t, u.joint, u.what
+        );
+    }
+    for j in &s.joints {
+        if let (Some(r), Some(m)) = (j.rmse_rad, j.max_abs_err_rad) {
+            println!(
+                "  {}: RMSE {:.4e} rad, max |e| {:.4e} rad, max norm. {:.4} %, SSE {:.4} %",
+                j.joint,
+                r,
+                m,
+                j.max_norm_err_pct.unwrap_or(f64::NAN),
+                j.sse_pct.unwrap_or(f64::NAN)
+            );
+        }
+    }
+    if let Some(t) = &s.tip {
+        println!(
+            "  tip '{}': max error {:.4} mm, RMSE {:.4} mm",
+            t.link,
+            t.max_err_m * 1e3,
+            t.rmse_m * 1e3
+        );
+    }
+}

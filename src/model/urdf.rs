@@ -36,6 +36,24 @@ use std::path::{Path, PathBuf};
 /// The XML namespace of the flexarm URDF extension.
 pub const FLEXARM_NS: &str = "urn:flexarm";
 
+/// Attributes of `<flexarm:friction>`.
+const FRICTION_ATTRS: &[&str] = &[
+    "model",
+    "preset",
+    "stiction",
+    "coulomb",
+    "stribeck_velocity",
+    "viscous",
+    "stiction_neg",
+    "coulomb_neg",
+    "stribeck_velocity_neg",
+    "viscous_neg",
+    "sigma0",
+    "sigma1",
+    "stiction_end",
+    "stiction_end_neg",
+];
+
 /// Error while loading a robot description. Messages name the file, the element (with its
 /// line) and the attribute.
 #[derive(Debug, thiserror::Error)]
@@ -119,7 +137,17 @@ fn describe(doc: &roxmltree::Document, n: roxmltree::Node) -> String {
         Some(FLEXARM_NS) => format!("flexarm:{}", n.tag_name().name()),
         _ => n.tag_name().name().to_string(),
     };
-    format!("line {} <{tag}{name}>", pos.row)
+    // A nested element (<mass>, <axis>, <flexarm:…>…) also names the <link>/<joint> it is in.
+    let owner = n
+        .ancestors()
+        .skip(1)
+        .find(|a| a.parent_element() == Some(doc.root_element()))
+        .and_then(|a| {
+            a.attribute("name")
+                .map(|s| format!(" in <{} name=\"{s}\">", a.tag_name().name()))
+        })
+        .unwrap_or_default();
+    format!("line {} <{tag}{name}>{owner}", pos.row)
 }
 
 impl<'a> Loader<'a> {
@@ -370,22 +398,7 @@ impl<'a> Loader<'a> {
             let allowed: &[&str] = match name {
                 "compliance" => &["stiffness", "damping"],
                 "rotor" => &["inertia", "gear_ratio"],
-                "friction" => &[
-                    "model",
-                    "preset",
-                    "stiction",
-                    "coulomb",
-                    "stribeck_velocity",
-                    "viscous",
-                    "stiction_neg",
-                    "coulomb_neg",
-                    "stribeck_velocity_neg",
-                    "viscous_neg",
-                    "sigma0",
-                    "sigma1",
-                    "stiction_end",
-                    "stiction_end_neg",
-                ],
+                "friction" => FRICTION_ATTRS,
                 other => {
                     return Err(self.invalid(
                         e,
@@ -560,8 +573,17 @@ impl<'a> Loader<'a> {
             spec.stiction_end = Some((p, sen.unwrap_or(p)));
         }
         spec.validate().map_err(|msg| {
-            let attr = msg.split_whitespace().next().unwrap_or("").to_string();
-            self.invalid(e, &attr, msg)
+            // The attribute(s) the message is about: the attribute names it mentions, in order
+            // (e.g. "sigma0 = 0 must be > 0", "LuGre needs stiction or coulomb > 0 …").
+            let mut attrs: Vec<&str> = Vec::new();
+            for w in msg.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')) {
+                if let Some(a) = FRICTION_ATTRS.iter().find(|a| **a == w)
+                    && !attrs.contains(a)
+                {
+                    attrs.push(a);
+                }
+            }
+            self.invalid(e, &attrs.join(", "), msg)
         })?;
         Ok(spec)
     }
@@ -632,9 +654,30 @@ impl<'a> Loader<'a> {
             .filter(|n| !parent_joint.contains_key(n))
             .collect();
         if roots.is_empty() {
+            // Follow parent joints from the first link until a link repeats: that is a cycle.
+            let mut on_path: Vec<usize> = Vec::new();
+            let mut link = self.robot.links[0].name.as_str();
+            let cycle = loop {
+                let ji = parent_joint[link];
+                if let Some(p) = on_path.iter().position(|&k| k == ji) {
+                    break on_path.split_off(p);
+                }
+                on_path.push(ji);
+                link = self.robot.joints[ji].parent.link.as_str();
+            };
+            let first = *cycle.iter().min().unwrap_or(&0);
+            let names: Vec<String> = cycle
+                .iter()
+                .rev()
+                .map(|&k| format!("'{}'", self.robot.joints[k].name))
+                .collect();
             return Err(self.structure(
-                "<robot>".into(),
-                "every link has a parent joint: the joints form a cycle",
+                jdesc(&self.robot.joints[first].name),
+                format!(
+                    "the joints {} form a cycle (every link has a parent joint, so there is \
+                     no root link)",
+                    names.join(", ")
+                ),
             ));
         }
         if roots.len() > 1 {
@@ -774,7 +817,9 @@ impl<'a> Loader<'a> {
             if axis_v.norm() < 1e-12 {
                 return Err(self.invalid(axis_node, "xyz", "the joint axis is zero"));
             }
-            let axis = Unit::new_normalize(axis_v);
+            // Scale by the largest component first: the norm of e.g. (1e300, 1e300, 0)
+            // overflows and would normalize to the zero vector.
+            let axis = Unit::new_normalize(axis_v / axis_v.amax());
             let (kind, continuous) = match uj.joint_type {
                 urdf_rs::JointType::Revolute => (JointKind::Revolute, false),
                 urdf_rs::JointType::Continuous => (JointKind::Revolute, true),

@@ -1,1 +1,330 @@
-//! Scenario files and the runner.
+//! Scenario files (TOML): which robot, plant options, controller, desired motion and
+//! simulation settings; and the runner that executes them and writes the results.
+//!
+//! ```toml
+//! name = "trlfj_appII_open_loop"
+//! robot = "../urdf/trlfj_appII.urdf"   # relative to this file
+//! gravity = [0.0, 0.0, 0.0]            # m/s², base frame
+//! tip_link = "payload"                 # optional: default the last link
+//!
+//! [simulation]
+//! dt = 1e-4                # s
+//! duration = 2.0           # s
+//! integrator = "rk4"       # or "semi_implicit_euler"
+//! rotor_coupling = "full"  # "reduced" | "full" | "thesis"
+//!
+//! [controller]
+//! kind = "open_loop"
+//! torque = { shoulder = 0.3, elbow = 0.1 }   # N·m; a number or a signal table per joint
+//!
+//! [trajectory]             # optional desired link motion (metrics, controllers)
+//! shoulder = { kind = "polynomial", order = 9, target = 1.0, duration = 2.0 }
+//! ```
+//!
+//! Unknown keys are errors.
+
+pub mod report;
+pub mod runner;
+
+use crate::control::trajectory::ReferenceSpec;
+use crate::dynamics::{Integrator, RotorCoupling};
+use crate::model::{Model, urdf};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Error loading or validating a scenario; the message names the file and the key.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// File not readable.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// File.
+        file: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// TOML syntax or schema error (unknown key, wrong type…).
+    #[error("{file}: {message}")]
+    Parse {
+        /// File.
+        file: String,
+        /// Parser message with the key and position.
+        message: String,
+    },
+    /// A value is wrong.
+    #[error("{file}: key '{key}': {message}")]
+    Invalid {
+        /// File.
+        file: String,
+        /// Dotted key path.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The robot description failed to load.
+    #[error(transparent)]
+    Model(#[from] urdf::ModelError),
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// Integration step Δt, s.
+    pub dt: f64,
+    /// Simulated duration, s.
+    pub duration: f64,
+    /// Integrator (default RK4).
+    #[serde(default = "default_integrator")]
+    pub integrator: Integrator,
+    /// Rotor coupling variant (default full).
+    #[serde(default = "default_coupling")]
+    pub rotor_coupling: RotorCoupling,
+    /// Steps between rows of `timeseries.csv`; default: every step up to 20 000 rows.
+    pub record_every: Option<usize>,
+}
+
+fn default_integrator() -> Integrator {
+    Integrator::Rk4
+}
+fn default_coupling() -> RotorCoupling {
+    RotorCoupling::Full
+}
+
+/// Initial state, per joint name (missing joints start at 0). rad, rad/s.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSpec {
+    /// Link positions.
+    #[serde(default)]
+    pub q_link: BTreeMap<String, f64>,
+    /// Motor positions (compliant joints; default: equal to the link position).
+    #[serde(default)]
+    pub q_motor: BTreeMap<String, f64>,
+    /// Link velocities.
+    #[serde(default)]
+    pub v_link: BTreeMap<String, f64>,
+    /// Motor velocities (default: equal to the link velocity).
+    #[serde(default)]
+    pub v_motor: BTreeMap<String, f64>,
+}
+
+/// A torque given as a constant or as a time signal.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum SignalSpec {
+    /// Constant value.
+    Value(f64),
+    /// A signal (`kind = "table" | "ramp" | …`).
+    Signal(ReferenceSpec),
+}
+
+/// Controller section.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ControllerSpec {
+    /// Motor torques as functions of time, N·m; joints not listed get 0.
+    OpenLoop {
+        /// Per joint name.
+        #[serde(default)]
+        torque: BTreeMap<String, SignalSpec>,
+    },
+}
+
+/// Plant options.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSpec {
+    /// Joint friction of the plant: "urdf" (as the URDF says, the default) or "none".
+    #[serde(default)]
+    pub friction: PlantFriction,
+}
+
+/// Plant friction selection.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlantFriction {
+    /// Friction as given in the URDF.
+    #[default]
+    Urdf,
+    /// No friction at all.
+    None,
+}
+
+/// A whole scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioSpec {
+    /// Name, used in outputs.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// URDF path, relative to the scenario file.
+    pub robot: String,
+    /// Gravity in the base frame, m/s².
+    #[serde(default)]
+    pub gravity: [f64; 3],
+    /// Link whose origin is the tip (default: the last link of the chain).
+    pub tip_link: Option<String>,
+    /// Simulation settings.
+    pub simulation: SimulationSpec,
+    /// Initial state.
+    #[serde(default)]
+    pub initial: InitialSpec,
+    /// Plant options.
+    #[serde(default)]
+    pub plant: PlantSpec,
+    /// Controller.
+    pub controller: ControllerSpec,
+    /// Desired link motion per joint name.
+    #[serde(default)]
+    pub trajectory: BTreeMap<String, ReferenceSpec>,
+}
+
+/// A loaded, validated scenario with its robot model.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The parsed file.
+    pub spec: ScenarioSpec,
+    /// Where it came from (a path or `builtin:…`).
+    pub source: String,
+    /// The robot (gravity applied).
+    pub model: Model,
+    /// Tip frame index in `model.frames`.
+    pub tip_frame: usize,
+}
+
+/// The built-in default scenario (app.II open-loop TRLFJ) and its URDF, embedded so that
+/// `flexarm run` works from any directory.
+pub const BUILTIN_SCENARIO: &str = include_str!("../../scenarios/trlfj_appII_open_loop.toml");
+/// URDF of the built-in scenario.
+pub const BUILTIN_URDF: &str = include_str!("../../urdf/trlfj_appII.urdf");
+
+impl Scenario {
+    /// Loads a scenario file and its robot.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+            file: file.clone(),
+            source: e,
+        })?;
+        let spec = parse_spec(&text, &file)?;
+        let urdf_path: PathBuf = urdf::resolve_relative(path, &spec.robot);
+        let model = urdf::load_file(&urdf_path)?;
+        Self::assemble(spec, file, model)
+    }
+
+    /// The built-in default scenario.
+    pub fn builtin() -> Scenario {
+        let file = "builtin:scenarios/trlfj_appII_open_loop.toml".to_string();
+        let spec = parse_spec(BUILTIN_SCENARIO, &file).expect("built-in scenario parses");
+        let model = urdf::load_str(BUILTIN_URDF, "builtin:urdf/trlfj_appII.urdf")
+            .expect("built-in URDF loads");
+        Self::assemble(spec, file, model).expect("built-in scenario is valid")
+    }
+
+    /// Validates a parsed spec against its model.
+    pub fn assemble(spec: ScenarioSpec, file: String, model: Model) -> Result<Scenario, ScenarioError> {
+        let inv = |key: &str, message: String| ScenarioError::Invalid {
+            file: file.clone(),
+            key: key.to_string(),
+            message,
+        };
+        let sim = &spec.simulation;
+        if !(sim.dt.is_finite() && sim.dt > 0.0) {
+            return Err(inv("simulation.dt", format!("{} must be a positive number of seconds", sim.dt)));
+        }
+        if !(sim.duration.is_finite() && sim.duration > 0.0) {
+            return Err(inv(
+                "simulation.duration",
+                format!("{} must be a positive number of seconds", sim.duration),
+            ));
+        }
+        if sim.duration / sim.dt > 1e9 {
+            return Err(inv("simulation.dt", "more than 1e9 steps requested".into()));
+        }
+        if sim.record_every == Some(0) {
+            return Err(inv("simulation.record_every", "must be ≥ 1".into()));
+        }
+        if spec.gravity.iter().any(|g| !g.is_finite()) {
+            return Err(inv("gravity", format!("{:?} must be finite", spec.gravity)));
+        }
+        let known = |section: &str, names: &mut dyn Iterator<Item = &String>| -> Result<(), ScenarioError> {
+            for n in names {
+                if model.joint_index(n).is_none() {
+                    return Err(inv(
+                        &format!("{section}.{n}"),
+                        format!(
+                            "no movable joint '{n}' in robot '{}' (joints: {})",
+                            model.name,
+                            model.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
+                        ),
+                    ));
+                }
+            }
+            Ok(())
+        };
+        known("initial.q_link", &mut spec.initial.q_link.keys())?;
+        known("initial.q_motor", &mut spec.initial.q_motor.keys())?;
+        known("initial.v_link", &mut spec.initial.v_link.keys())?;
+        known("initial.v_motor", &mut spec.initial.v_motor.keys())?;
+        known("trajectory", &mut spec.trajectory.keys())?;
+        for (sec, map) in [
+            ("initial.q_link", &spec.initial.q_link),
+            ("initial.q_motor", &spec.initial.q_motor),
+            ("initial.v_link", &spec.initial.v_link),
+            ("initial.v_motor", &spec.initial.v_motor),
+        ] {
+            for (k, v) in map {
+                if !v.is_finite() {
+                    return Err(inv(&format!("{sec}.{k}"), format!("{v} is not finite")));
+                }
+            }
+        }
+        for (k, t) in &spec.trajectory {
+            t.build().map_err(|e| inv(&format!("trajectory.{k}"), e.to_string()))?;
+        }
+        match &spec.controller {
+            ControllerSpec::OpenLoop { torque } => {
+                known("controller.torque", &mut torque.keys())?;
+                for (k, s) in torque {
+                    match s {
+                        SignalSpec::Value(v) if !v.is_finite() => {
+                            return Err(inv(&format!("controller.torque.{k}"), format!("{v} is not finite")));
+                        }
+                        SignalSpec::Signal(r) => {
+                            r.build()
+                                .map_err(|e| inv(&format!("controller.torque.{k}"), e.to_string()))?;
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+        let tip_frame = match &spec.tip_link {
+            Some(l) => model
+                .frame_index(l)
+                .ok_or_else(|| inv("tip_link", format!("no link '{l}' in robot '{}'", model.name)))?,
+            None => model.default_tip_frame(),
+        };
+        let model = model.with_gravity(nalgebra::Vector3::from(spec.gravity));
+        crate::dynamics::Dynamics::new(std::sync::Arc::new(model.clone()), spec.simulation.rotor_coupling)
+            .map_err(|e| inv("simulation.rotor_coupling", e.to_string()))?;
+        Ok(Scenario {
+            spec,
+            source: file,
+            model,
+            tip_frame,
+        })
+    }
+}
+
+/// Parses scenario TOML text (`file` names it in errors).
+pub fn parse_spec(text: &str, file: &str) -> Result<ScenarioSpec, ScenarioError> {
+    toml::from_str(text).map_err(|e| ScenarioError::Parse {
+        file: file.to_string(),
+        message: e.to_string().trim_end().to_string(),
+    })
+}

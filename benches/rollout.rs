@@ -1,0 +1,35 @@
+//! Open-loop TRLFJ (app.II) rollout: simulated steps per second for RK4 at Δt = 1e-4 s, for
+//! each rotor-coupling variant (foundation issue benchmark). Criterion reports the throughput
+//! in elements/s = steps/s.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use flexarm::dynamics::{Dynamics, Integrator, RotorCoupling, Simulator};
+use flexarm::model::urdf;
+use std::hint::black_box;
+use std::sync::Arc;
+
+const STEPS: usize = 2_000;
+
+fn rollout(c: &mut Criterion) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/trlfj_appII.urdf");
+    let model = Arc::new(urdf::load_file(std::path::Path::new(path)).unwrap());
+    let mut g = c.benchmark_group("trlfj_appII_open_loop_rk4_1e-4");
+    g.throughput(Throughput::Elements(STEPS as u64));
+    for v in [RotorCoupling::Reduced, RotorCoupling::Full, RotorCoupling::Thesis] {
+        let mut sim = Simulator::new(Dynamics::new(model.clone(), v).unwrap(), Integrator::Rk4, 1e-4);
+        let init = sim.rest_state();
+        g.bench_function(v.name(), |b| {
+            b.iter(|| {
+                let mut s = init.clone();
+                for _ in 0..STEPS {
+                    sim.step(&mut s, black_box(&[0.3, 0.1]));
+                }
+                black_box(s.x[0])
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, rollout);
+criterion_main!(benches);

@@ -1,0 +1,249 @@
+//! Writes a run's results: `timeseries.csv`, `summary.json` and PNG plots.
+
+use super::runner::{RunResult, TimeSeries};
+use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
+use std::path::{Path, PathBuf};
+
+/// Error writing results; names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// I/O.
+    #[error("{path}: {message}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        message: String,
+    },
+    /// Plotting.
+    #[error(transparent)]
+    Plot(#[from] crate::output::plot::PlotError),
+}
+
+fn io_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
+    ReportError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// Writes `timeseries.csv`: `t`, then per joint J `q_link.J, q_motor.J, v_link.J, v_motor.J,
+/// q_des.J, tau_motor.J, tau_friction.J`, then `tip_x, tip_y, tip_z, tip_des_x, tip_des_y,
+/// tip_des_z`. SI units; empty cells where a value does not exist (no desired motion).
+pub fn write_timeseries(path: &Path, s: &TimeSeries) -> Result<(), ReportError> {
+    let mut w = csv::Writer::from_path(path).map_err(|e| io_err(path, e))?;
+    let mut header = vec!["t".to_string()];
+    for j in &s.joints {
+        for c in ["q_link", "q_motor", "v_link", "v_motor", "q_des", "tau_motor", "tau_friction"] {
+            header.push(format!("{c}.{j}"));
+        }
+    }
+    for c in ["tip_x", "tip_y", "tip_z", "tip_des_x", "tip_des_y", "tip_des_z"] {
+        header.push(c.to_string());
+    }
+    w.write_record(&header).map_err(|e| io_err(path, e))?;
+    let fmt = |v: f64| if v.is_finite() { format!("{v:.10e}") } else { String::new() };
+    let mut row = Vec::with_capacity(header.len());
+    for r in 0..s.t.len() {
+        row.clear();
+        row.push(fmt(s.t[r]));
+        for j in 0..s.joints.len() {
+            for col in [
+                &s.q_link[j],
+                &s.q_motor[j],
+                &s.v_link[j],
+                &s.v_motor[j],
+                &s.q_des[j],
+                &s.tau_motor[j],
+                &s.tau_friction[j],
+            ] {
+                row.push(fmt(col[r]));
+            }
+        }
+        for a in 0..3 {
+            row.push(fmt(s.tip[a][r]));
+        }
+        for a in 0..3 {
+            row.push(fmt(s.tip_des[a][r]));
+        }
+        w.write_record(&row).map_err(|e| io_err(path, e))?;
+    }
+    w.flush().map_err(|e| io_err(path, e))
+}
+
+/// Writes any serializable value as pretty JSON.
+pub fn write_json<T: serde::Serialize>(path: &Path, v: &T) -> Result<(), ReportError> {
+    let text = serde_json::to_string_pretty(v).map_err(|e| io_err(path, e))?;
+    std::fs::write(path, text + "\n").map_err(|e| io_err(path, e))
+}
+
+fn panel<'a>(title: String, x: &str, y: &str, series: Vec<Series<'a>>) -> Panel<'a> {
+    Panel {
+        title,
+        x_label: x.to_string(),
+        y_label: y.to_string(),
+        series,
+        equal_aspect: false,
+    }
+}
+
+fn line<'a>(label: &str, x: &'a [f64], y: &'a [f64], style: LineStyle) -> Series<'a> {
+    Series {
+        label: label.to_string(),
+        x,
+        y,
+        style,
+    }
+}
+
+/// Writes every output of a run into `dir` (created if needed); returns the files written.
+pub fn write_all(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportError> {
+    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    let mut files = vec![];
+    let p = dir.join("timeseries.csv");
+    write_timeseries(&p, &res.series)?;
+    files.push(p);
+    let p = dir.join("summary.json");
+    write_json(&p, &res.summary)?;
+    files.push(p);
+    files.extend(write_plots(dir, res)?);
+    Ok(files)
+}
+
+/// The standard plots of a run: link vs desired angle, normalized (or absolute) error, motor
+/// and friction torque, tip path.
+pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportError> {
+    let s = &res.series;
+    let sm = &res.summary;
+    let title = format!(
+        "{} — {} / {} / {}",
+        sm.scenario, sm.backend, sm.rotor_coupling, sm.controller
+    );
+    let nj = s.joints.len();
+    let cols = nj.min(2).max(1);
+    let mut files = vec![];
+
+    // Link vs desired angle.
+    let panels = (0..nj)
+        .map(|j| {
+            let mut ser = vec![
+                line("link q", &s.t, &s.q_link[j], LineStyle::Solid),
+                line("motor θ", &s.t, &s.q_motor[j], LineStyle::Solid),
+            ];
+            if s.q_des[j].iter().any(|v| v.is_finite()) {
+                ser.push(line("desired", &s.t, &s.q_des[j], LineStyle::Dashed));
+            }
+            panel(format!("joint {}", s.joints[j]), "t [s]", "angle [rad]", ser)
+        })
+        .collect();
+    files.push(fig(dir, "angles.png", &title, panels, cols)?);
+
+    // Error: normalized by the motion amplitude when a desired motion exists.
+    let err: Vec<Vec<f64>> = (0..nj)
+        .map(|j| {
+            let d = &s.q_des[j];
+            let span = {
+                let f: Vec<f64> = d.iter().copied().filter(|v| v.is_finite()).collect();
+                f.last().copied().unwrap_or(0.0) - f.first().copied().unwrap_or(0.0)
+            };
+            (0..s.t.len())
+                .map(|r| {
+                    let e = s.q_link[j][r] - d[r];
+                    if span.abs() > 1e-12 { e / span * 100.0 } else { e }
+                })
+                .collect()
+        })
+        .collect();
+    let has_des: Vec<bool> = (0..nj).map(|j| s.q_des[j].iter().any(|v| v.is_finite())).collect();
+    let defl: Vec<Vec<f64>> = (0..nj)
+        .map(|j| (0..s.t.len()).map(|r| s.q_motor[j][r] - s.q_link[j][r]).collect())
+        .collect();
+    let panels = (0..nj)
+        .map(|j| {
+            if has_des[j] {
+                panel(
+                    format!("joint {}: normalized error", s.joints[j]),
+                    "t [s]",
+                    "(q − q_d)/q_f [%]",
+                    vec![line("error", &s.t, &err[j], LineStyle::Solid)],
+                )
+            } else {
+                panel(
+                    format!("joint {}: spring deflection", s.joints[j]),
+                    "t [s]",
+                    "θ − q [rad]",
+                    vec![line("deflection", &s.t, &defl[j], LineStyle::Solid)],
+                )
+            }
+        })
+        .collect();
+    files.push(fig(dir, "error.png", &title, panels, cols)?);
+
+    // Torques.
+    let panels = (0..nj)
+        .map(|j| {
+            panel(
+                format!("joint {}: torques", s.joints[j]),
+                "t [s]",
+                "torque [N·m]",
+                vec![
+                    line("motor", &s.t, &s.tau_motor[j], LineStyle::Solid),
+                    line("friction", &s.t, &s.tau_friction[j], LineStyle::Solid),
+                ],
+            )
+        })
+        .collect();
+    files.push(fig(dir, "torque.png", &title, panels, cols)?);
+
+    // Tip path in the plane of largest spread, and tip error over time.
+    let spread = |v: &Vec<f64>| {
+        let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+        hi - lo
+    };
+    let mut axes: Vec<usize> = vec![0, 1, 2];
+    axes.sort_by(|&a, &b| spread(&s.tip[b]).total_cmp(&spread(&s.tip[a])));
+    let (a0, a1) = (axes[0].min(axes[1]), axes[0].max(axes[1]));
+    let names = ["x", "y", "z"];
+    let mut path_series = vec![line("tip", &s.tip[a0], &s.tip[a1], LineStyle::Solid)];
+    let has_tip_des = s.tip_des[0].iter().any(|v| v.is_finite());
+    if has_tip_des {
+        path_series.push(line("desired", &s.tip_des[a0], &s.tip_des[a1], LineStyle::Dashed));
+    }
+    let mut path_panel = panel(
+        "tip path".into(),
+        &format!("{} [m]", names[a0]),
+        &format!("{} [m]", names[a1]),
+        path_series,
+    );
+    path_panel.equal_aspect = true;
+    let tip_err: Vec<f64> = (0..s.t.len())
+        .map(|r| {
+            let d: f64 = (0..3).map(|a| (s.tip[a][r] - s.tip_des[a][r]).powi(2)).sum();
+            d.sqrt() * 1000.0
+        })
+        .collect();
+    let mut panels = vec![path_panel];
+    if has_tip_des {
+        panels.push(panel(
+            "tip error".into(),
+            "t [s]",
+            "‖p − p_d‖ [mm]",
+            vec![line("tip error", &s.t, &tip_err, LineStyle::Solid)],
+        ));
+    }
+    let n = panels.len();
+    files.push(fig(dir, "tip.png", &title, panels, n)?);
+    Ok(files)
+}
+
+fn fig(dir: &Path, name: &str, title: &str, panels: Vec<Panel>, columns: usize) -> Result<PathBuf, ReportError> {
+    let p = dir.join(name);
+    let f = Figure {
+        title: title.to_string(),
+        panels,
+        columns,
+        panel_size: (640, 420),
+    };
+    write_png(&p, &f)?;
+    Ok(p)
+}

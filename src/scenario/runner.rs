@@ -1,0 +1,481 @@
+//! Executes a scenario: builds the plant and controller, steps them at the control rate,
+//! records the time series and computes the error measures of SPEC §4.
+
+use super::{ControllerSpec, PlantFriction, Scenario, SignalSpec};
+use crate::control::open_loop::OpenLoop;
+use crate::control::plant::NativePlant;
+use crate::control::trajectory::{Constant, Reference, Sample};
+use crate::control::{Controller, Plant, Unstable};
+use crate::dynamics::{Dynamics, Simulator};
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Recorded signals, one row per recorded instant; per-joint vectors indexed [joint][row].
+#[derive(Debug, Clone, Default)]
+pub struct TimeSeries {
+    /// Joint names.
+    pub joints: Vec<String>,
+    /// Time, s.
+    pub t: Vec<f64>,
+    /// Link angle q, rad.
+    pub q_link: Vec<Vec<f64>>,
+    /// Motor angle θ (link side), rad.
+    pub q_motor: Vec<Vec<f64>>,
+    /// Link velocity, rad/s.
+    pub v_link: Vec<Vec<f64>>,
+    /// Motor velocity, rad/s.
+    pub v_motor: Vec<Vec<f64>>,
+    /// Desired link angle, rad (NaN where the joint has no desired motion).
+    pub q_des: Vec<Vec<f64>>,
+    /// Commanded motor torque, N·m.
+    pub tau_motor: Vec<Vec<f64>>,
+    /// Joint friction torque, N·m.
+    pub tau_friction: Vec<Vec<f64>>,
+    /// Tip position, m.
+    pub tip: [Vec<f64>; 3],
+    /// Desired tip position, m (NaN when not every joint has a desired motion).
+    pub tip_des: [Vec<f64>; 3],
+}
+
+/// Per-joint error measures (SPEC §4); `None` when the joint has no desired motion.
+#[derive(Debug, Clone, Serialize)]
+pub struct JointMetrics {
+    /// Joint name.
+    pub joint: String,
+    /// sqrt((1/t_f) ∫₀^{t_f} e² dt), rad.
+    pub rmse_rad: Option<f64>,
+    /// max |q_L − q_d|, rad.
+    pub max_abs_err_rad: Option<f64>,
+    /// max |q_L − q_d| / |q_f − q_0| · 100, %.
+    pub max_norm_err_pct: Option<f64>,
+    /// e(end) / (q_f − q_0) · 100, % (signed: negative = short of the target).
+    pub sse_pct: Option<f64>,
+    /// e(end) = q_L − q_d at the end of the run, rad.
+    pub final_err_rad: Option<f64>,
+}
+
+/// Tip error measures.
+#[derive(Debug, Clone, Serialize)]
+pub struct TipMetrics {
+    /// Tip link name.
+    pub link: String,
+    /// max ‖p_tip − p_tip,d‖, m.
+    pub max_err_m: f64,
+    /// sqrt((1/t_f) ∫₀^{t_f} ‖e‖² dt), m.
+    pub rmse_m: f64,
+    /// ‖e‖ at the end, m.
+    pub final_err_m: f64,
+}
+
+/// Where and when a run diverged.
+#[derive(Debug, Clone, Serialize)]
+pub struct Divergence {
+    /// Time, s.
+    pub t: f64,
+    /// Joint.
+    pub joint: String,
+    /// What.
+    pub what: String,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub source: String,
+    /// Robot name.
+    pub robot: String,
+    /// Simulation backend.
+    pub backend: String,
+    /// Rotor coupling variant of the plant.
+    pub rotor_coupling: String,
+    /// Controller name.
+    pub controller: String,
+    /// Integrator.
+    pub integrator: String,
+    /// Step, s.
+    pub dt_s: f64,
+    /// Steps taken.
+    pub steps: usize,
+    /// Simulated time reached, s.
+    pub simulated_s: f64,
+    /// Wall-clock time of the simulation, s.
+    pub wall_time_s: f64,
+    /// Window of the RMS measures [0, t_f], s.
+    pub metrics_window_s: f64,
+    /// False when the simulation diverged.
+    pub stable: bool,
+    /// Divergence details.
+    pub unstable: Option<Divergence>,
+    /// Per-joint metrics (null values when unstable or without a desired motion).
+    pub joints: Vec<JointMetrics>,
+    /// Tip metrics (null when unstable or without a full desired motion).
+    pub tip: Option<TipMetrics>,
+}
+
+/// Result of a run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// The summary.
+    pub summary: Summary,
+    /// Recorded signals.
+    pub series: TimeSeries,
+}
+
+/// Run options.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RunOptions {
+    /// Show a progress bar on stderr (hidden automatically when stderr is not a terminal).
+    pub progress: bool,
+}
+
+/// Builds the native simulator of a scenario.
+pub fn build_simulator(sc: &Scenario) -> Simulator {
+    let spec = &sc.spec;
+    let mut model = sc.model.clone();
+    if spec.plant.friction == PlantFriction::None {
+        model = model.with_joints_edited(|_, j| {
+            j.friction = None;
+            j.coulomb_friction = 0.0;
+        });
+    }
+    let dynamics = Dynamics::new(Arc::new(model), spec.simulation.rotor_coupling)
+        .expect("variant validated when the scenario was assembled");
+    Simulator::new(dynamics, spec.simulation.integrator, spec.simulation.dt)
+}
+
+/// Initial state from the scenario's `[initial]` section.
+pub fn initial_state(sc: &Scenario, sim: &Simulator) -> crate::dynamics::State {
+    let m = sim.dynamics().model();
+    let n = m.n_links();
+    let mut st = sim.rest_state();
+    let init = &sc.spec.initial;
+    for (j, joint) in m.joints.iter().enumerate() {
+        let q = init.q_link.get(&joint.name).copied().unwrap_or(0.0);
+        let v = init.v_link.get(&joint.name).copied().unwrap_or(0.0);
+        st.x[j] = q;
+        st.v[j] = v;
+        if let Some(mi) = m.motor_of_joint(j) {
+            st.x[n + mi] = init.q_motor.get(&joint.name).copied().unwrap_or(q);
+            st.v[n + mi] = init.v_motor.get(&joint.name).copied().unwrap_or(v);
+        }
+    }
+    st
+}
+
+/// Desired motion of every joint (`None` for joints without one).
+pub fn desired_motions(sc: &Scenario) -> Vec<Option<Box<dyn Reference>>> {
+    sc.model
+        .joints
+        .iter()
+        .map(|j| {
+            sc.spec
+                .trajectory
+                .get(&j.name)
+                .map(|r| r.build().expect("validated"))
+        })
+        .collect()
+}
+
+/// Builds the scenario's controller.
+pub fn build_controller(sc: &Scenario) -> Box<dyn Controller> {
+    match &sc.spec.controller {
+        ControllerSpec::OpenLoop { torque } => {
+            let signals = sc
+                .model
+                .joints
+                .iter()
+                .map(|j| -> Box<dyn Reference> {
+                    match torque.get(&j.name) {
+                        Some(SignalSpec::Value(v)) => Box::new(Constant::new(*v).expect("finite")),
+                        Some(SignalSpec::Signal(r)) => r.build().expect("validated"),
+                        None => Box::new(Constant::new(0.0).expect("finite")),
+                    }
+                })
+                .collect();
+            Box::new(OpenLoop::new(signals))
+        }
+    }
+}
+
+/// Runs a scenario on the native backend.
+pub fn run(sc: &Scenario, opts: RunOptions) -> RunResult {
+    let sim = build_simulator(sc);
+    let st = initial_state(sc, &sim);
+    let variant = sim.dynamics().variant().name().to_string();
+    let integrator = sim.integrator().name().to_string();
+    let mut plant = NativePlant::new(sim, st);
+    let mut controller = build_controller(sc);
+    let desired = desired_motions(sc);
+    let mut rec = Recorder::new(sc, &desired);
+    let dt = sc.spec.simulation.dt;
+    let steps = (sc.spec.simulation.duration / dt).round() as usize;
+    let record_every = sc
+        .spec
+        .simulation
+        .record_every
+        .unwrap_or_else(|| steps.div_ceil(20_000).max(1));
+    let bar = progress_bar(opts.progress, steps as u64, &sc.spec.name);
+    let start = Instant::now();
+    let mut unstable: Option<Unstable> = None;
+    let mut taken = 0;
+    let n = sc.model.n_links();
+    let mut des = vec![Sample::default(); n];
+    for k in 0..=steps {
+        let meas = plant.measure();
+        for (j, d) in desired.iter().enumerate() {
+            des[j] = match d {
+                Some(r) => r.sample(meas.t),
+                None => Sample {
+                    pos: meas.q_link[j],
+                    ..Default::default()
+                },
+            };
+        }
+        let tau = controller.update(&meas, &des);
+        plant.apply(&tau);
+        let truth = NativePlant::ideal_measurement(plant.simulator(), plant.state());
+        rec.accumulate(&truth, &des, dt, k == steps);
+        if k % record_every == 0 || k == steps {
+            rec.record(&truth, &des, &tau, &plant.friction_torques());
+        }
+        if k == steps {
+            break;
+        }
+        if let Err(u) = plant.advance(dt) {
+            unstable = Some(u);
+            break;
+        }
+        taken += 1;
+        if taken % 1000 == 0 {
+            bar.set_position(taken as u64);
+        }
+    }
+    bar.finish_and_clear();
+    let wall = start.elapsed().as_secs_f64();
+    let summary = rec.summary(sc, &desired, SummaryInfo {
+        backend: "native".into(),
+        rotor_coupling: variant,
+        controller: controller.name().to_string(),
+        integrator,
+        steps: taken,
+        simulated: plant.time(),
+        wall,
+        unstable,
+    });
+    RunResult {
+        summary,
+        series: rec.series,
+    }
+}
+
+/// A progress bar for `len` steps (hidden when not wanted or not on a terminal).
+pub fn progress_bar(show: bool, len: u64, name: &str) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {percent:>3}% {elapsed}/{duration}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message(name.to_string());
+    bar
+}
+
+/// Facts about a finished run that the recorder does not know.
+#[derive(Debug, Clone)]
+pub struct SummaryInfo {
+    /// Backend name.
+    pub backend: String,
+    /// Rotor coupling variant.
+    pub rotor_coupling: String,
+    /// Controller name.
+    pub controller: String,
+    /// Integrator name.
+    pub integrator: String,
+    /// Steps taken.
+    pub steps: usize,
+    /// Simulated time reached, s.
+    pub simulated: f64,
+    /// Wall time, s.
+    pub wall: f64,
+    /// Divergence, if any.
+    pub unstable: Option<Unstable>,
+}
+
+/// Accumulates the time series and the error integrals of a run.
+#[derive(Debug, Clone)]
+pub struct Recorder {
+    /// Recorded rows.
+    pub series: TimeSeries,
+    tip_frame: usize,
+    model: crate::model::Model,
+    window: f64,
+    has_des: Vec<bool>,
+    sq_err: Vec<f64>,
+    max_err: Vec<f64>,
+    last_err: Vec<f64>,
+    tip_sq: f64,
+    tip_max: f64,
+    tip_last: f64,
+}
+
+impl Recorder {
+    /// A recorder for a scenario with the given desired motions.
+    pub fn new(sc: &Scenario, desired: &[Option<Box<dyn Reference>>]) -> Recorder {
+        let n = sc.model.n_links();
+        let tf = desired
+            .iter()
+            .flatten()
+            .map(|r| r.final_time())
+            .fold(0.0, f64::max);
+        let dur = sc.spec.simulation.duration;
+        let window = if tf > 0.0 { tf.min(dur) } else { dur };
+        let series = TimeSeries {
+            joints: sc.model.joints.iter().map(|j| j.name.clone()).collect(),
+            q_link: vec![vec![]; n],
+            q_motor: vec![vec![]; n],
+            v_link: vec![vec![]; n],
+            v_motor: vec![vec![]; n],
+            q_des: vec![vec![]; n],
+            tau_motor: vec![vec![]; n],
+            tau_friction: vec![vec![]; n],
+            ..Default::default()
+        };
+        Recorder {
+            series,
+            tip_frame: sc.tip_frame,
+            model: sc.model.clone(),
+            window,
+            has_des: desired.iter().map(|d| d.is_some()).collect(),
+            sq_err: vec![0.0; n],
+            max_err: vec![0.0; n],
+            last_err: vec![0.0; n],
+            tip_sq: 0.0,
+            tip_max: 0.0,
+            tip_last: 0.0,
+        }
+    }
+
+    fn tip_of(&self, q: &[f64]) -> Vector3<f64> {
+        self.model.frame_position(q, self.tip_frame)
+    }
+
+    /// Adds one control instant to the error integrals (rectangle rule on [t, t + dt)).
+    pub fn accumulate(&mut self, m: &crate::control::Measurement, des: &[Sample], dt: f64, last: bool) {
+        let in_window = m.t < self.window - 1e-12;
+        for j in 0..self.has_des.len() {
+            if !self.has_des[j] {
+                continue;
+            }
+            let e = m.q_link[j] - des[j].pos;
+            if in_window {
+                self.sq_err[j] += e * e * dt;
+            }
+            self.max_err[j] = self.max_err[j].max(e.abs());
+            if last {
+                self.last_err[j] = e;
+            }
+        }
+        if self.has_des.iter().all(|&h| h) {
+            let qd: Vec<f64> = des.iter().map(|d| d.pos).collect();
+            let e = (self.tip_of(&m.q_link) - self.tip_of(&qd)).norm();
+            if in_window {
+                self.tip_sq += e * e * dt;
+            }
+            self.tip_max = self.tip_max.max(e);
+            if last {
+                self.tip_last = e;
+            }
+        }
+    }
+
+    /// Records one row.
+    pub fn record(&mut self, m: &crate::control::Measurement, des: &[Sample], tau: &[f64], fric: &[f64]) {
+        let s = &mut self.series;
+        s.t.push(m.t);
+        for j in 0..m.q_link.len() {
+            s.q_link[j].push(m.q_link[j]);
+            s.q_motor[j].push(m.q_motor[j]);
+            s.v_link[j].push(m.v_link[j]);
+            s.v_motor[j].push(m.v_motor[j]);
+            s.q_des[j].push(if self.has_des[j] { des[j].pos } else { f64::NAN });
+            s.tau_motor[j].push(tau[j]);
+            s.tau_friction[j].push(fric[j]);
+        }
+        let tip = self.tip_of(&m.q_link);
+        let all = self.has_des.iter().all(|&h| h);
+        let tip_d = if all {
+            let qd: Vec<f64> = des.iter().map(|d| d.pos).collect();
+            self.tip_of(&qd)
+        } else {
+            Vector3::repeat(f64::NAN)
+        };
+        for a in 0..3 {
+            self.series.tip[a].push(tip[a]);
+            self.series.tip_des[a].push(tip_d[a]);
+        }
+    }
+
+    /// Builds the summary.
+    pub fn summary(&self, sc: &Scenario, desired: &[Option<Box<dyn Reference>>], info: SummaryInfo) -> Summary {
+        let stable = info.unstable.is_none();
+        let joints = sc
+            .model
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(j, joint)| {
+                let ok = stable && self.has_des[j];
+                let span = desired[j].as_ref().map(|r| {
+                    let tf = r.final_time();
+                    r.sample(tf).pos - r.sample(0.0).pos
+                });
+                let norm = |e: f64| {
+                    span.filter(|s| s.abs() > 1e-12).map(|s| e / s * 100.0)
+                };
+                JointMetrics {
+                    joint: joint.name.clone(),
+                    rmse_rad: ok.then(|| (self.sq_err[j] / self.window).sqrt()),
+                    max_abs_err_rad: ok.then_some(self.max_err[j]),
+                    max_norm_err_pct: if ok { norm(self.max_err[j]).map(f64::abs) } else { None },
+                    sse_pct: if ok { norm(self.last_err[j]) } else { None },
+                    final_err_rad: ok.then_some(self.last_err[j]),
+                }
+            })
+            .collect();
+        let tip = (stable && self.has_des.iter().all(|&h| h)).then(|| TipMetrics {
+            link: self.model.frames[self.tip_frame].name.clone(),
+            max_err_m: self.tip_max,
+            rmse_m: (self.tip_sq / self.window).sqrt(),
+            final_err_m: self.tip_last,
+        });
+        Summary {
+            scenario: sc.spec.name.clone(),
+            source: sc.source.clone(),
+            robot: sc.model.name.clone(),
+            backend: info.backend,
+            rotor_coupling: info.rotor_coupling,
+            controller: info.controller,
+            integrator: info.integrator,
+            dt_s: sc.spec.simulation.dt,
+            steps: info.steps,
+            simulated_s: info.simulated,
+            wall_time_s: info.wall,
+            metrics_window_s: self.window,
+            stable,
+            unstable: info.unstable.map(|u| Divergence {
+                t: u.t,
+                joint: u.joint,
+                what: u.what,
+            }),
+            joints,
+            tip,
+        }
+    }
+}
