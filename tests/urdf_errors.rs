@@ -172,9 +172,7 @@ fn corpus_is_complete() {
 #[test]
 fn missing_file_is_an_io_error() {
     let path = broken_dir().join("does_not_exist.urdf");
-    let err = load_no_panic(&path)
-        .err()
-        .expect("a missing file must be an error");
+    let err = load_no_panic(&path).expect_err("a missing file must be an error");
     assert!(matches!(err, ModelError::Io { .. }), "{err:?}");
     let msg = err.to_string();
     assert!(msg.contains("does_not_exist.urdf"), "{msg}");
@@ -227,9 +225,11 @@ fn shipped_trlfj_loads() {
     // Merged centre of mass of body 0: (1.0·0.1115 + 2.76144·0.223) / 3.76144 along x.
     let cx = (1.0 * 0.1115 + 2.761440 * 0.223) / (1.0 + 2.761440);
     assert!(close(m.bodies[0].inertia.com.x, cx));
-    // Limits ±3.1416 rad, effort 20 / 5 N·m.
+    // Limits ±3.1416 rad (the value written in the file, not π), effort 5 N·m.
     let l = e.limits.unwrap();
-    assert_eq!((l.lower, l.upper, l.effort), (-3.1416, 3.1416, 5.0));
+    #[allow(clippy::approx_constant)]
+    let file_limit = 3.1416;
+    assert_eq!((l.lower, l.upper, l.effort), (-file_limit, file_limit, 5.0));
 }
 
 #[test]
@@ -344,8 +344,7 @@ fn namespace_really_matters() {
     let undeclared = ns_doc("unused", None, r#"<flexarm:compliance stiffness="10"/>"#)
         .replace(r#" xmlns:flexarm="urn:flexarm""#, "");
     let err = load_str_no_panic(&undeclared, "undeclared.urdf")
-        .err()
-        .expect("undeclared prefix must be an error");
+        .expect_err("undeclared prefix must be an error");
     assert!(matches!(err, ModelError::Xml { .. }), "{err:?}");
     let msg = err.to_string();
     assert!(

@@ -96,8 +96,8 @@ impl PlanarChain {
         let mut r = Vec::with_capacity(n);
         let mut m = Vec::with_capacity(n);
         let mut inertia = Vec::with_capacity(n);
-        for i in 0..n {
-            let ib = model.bodies[i].inertia.transformed(&poses[i]);
+        for (i, pose) in poses.iter().enumerate() {
+            let ib = model.bodies[i].inertia.transformed(pose);
             c.push(proj(ib.com - origin(i)));
             m.push(ib.mass);
             inertia.push(nrm.dot(&(ib.inertia_com * nrm)));

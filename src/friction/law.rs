@@ -77,10 +77,8 @@ impl FrictionLaw {
         } else {
             self.spec.negative
         };
-        if decel {
-            if let Some((p, n)) = self.spec.stiction_end {
-                b.stiction = if v >= 0.0 { p } else { n };
-            }
+        if let (true, Some((p, n))) = (decel, self.spec.stiction_end) {
+            b.stiction = if v >= 0.0 { p } else { n };
         }
         b
     }

@@ -368,11 +368,11 @@ impl Model {
         let axis_w = jp.rotation * self.joints[j].axis.into_inner();
         let origin_w = jp.translation.vector;
         let mut total = 0.0;
-        for b in 0..self.n_links() {
+        for (b, pose) in poses.iter().enumerate() {
             if !self.is_descendant(b, j) {
                 continue;
             }
-            let ib = self.bodies[b].inertia.transformed(&poses[b]);
+            let ib = self.bodies[b].inertia.transformed(pose);
             match self.joints[j].kind {
                 JointKind::Revolute => {
                     let r = ib.com - origin_w;

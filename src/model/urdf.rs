@@ -317,7 +317,7 @@ impl<'a> Loader<'a> {
             .trim()
             .parse()
             .map_err(|_| self.invalid(n, attr, format!("'{s}' is not a number")))?;
-        if !v.is_finite() && !(attr == "lower" || attr == "upper") {
+        if !v.is_finite() && attr != "lower" && attr != "upper" {
             return Err(self.invalid(n, attr, format!("'{s}' is not a finite number")));
         }
         if v.is_nan() {
@@ -737,7 +737,7 @@ impl<'a> Loader<'a> {
             let inode = node.children().find(|n| n.has_tag_name("inertial")).unwrap_or(node);
             let m = l.inertial.mass.value;
             let mnode = inode.children().find(|n| n.has_tag_name("mass")).unwrap_or(inode);
-            if !(m >= 0.0) || !m.is_finite() {
+            if !m.is_finite() || m < 0.0 {
                 return Err(self.invalid(mnode, "value", format!("mass {m} must be finite and ≥ 0")));
             }
             let i = &l.inertial.inertia;
@@ -805,10 +805,10 @@ impl<'a> Loader<'a> {
                     ));
                 }
                 link_body.insert(uj.child.link.as_str(), (pbody, origin));
-                if let Some(Some(inr)) = link_inertia.get(uj.child.link.as_str()) {
-                    if let Some(b) = pbody {
-                        bodies[b].inertia = bodies[b].inertia.combined(&inr.transformed(&origin));
-                    }
+                if let Some(Some(inr)) = link_inertia.get(uj.child.link.as_str())
+                    && let Some(b) = pbody
+                {
+                    bodies[b].inertia = bodies[b].inertia.combined(&inr.transformed(&origin));
                 }
                 continue;
             }

@@ -120,7 +120,7 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
         sm.scenario, sm.backend, sm.rotor_coupling, sm.controller
     );
     let nj = s.joints.len();
-    let cols = nj.min(2).max(1);
+    let cols = nj.clamp(1, 2);
     let mut files = vec![];
 
     // Link vs desired angle.

@@ -369,11 +369,11 @@ impl Recorder {
     /// Adds one control instant to the error integrals (rectangle rule on [t, t + dt)).
     pub fn accumulate(&mut self, m: &crate::control::Measurement, des: &[Sample], dt: f64, last: bool) {
         let in_window = m.t < self.window - 1e-12;
-        for j in 0..self.has_des.len() {
+        for (j, d) in des.iter().enumerate() {
             if !self.has_des[j] {
                 continue;
             }
-            let e = m.q_link[j] - des[j].pos;
+            let e = m.q_link[j] - d.pos;
             if in_window {
                 self.sq_err[j] += e * e * dt;
             }
