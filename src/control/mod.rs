@@ -44,10 +44,16 @@ pub trait Plant {
     fn joint_names(&self) -> Vec<String>;
     /// Current time, s.
     fn time(&self) -> f64;
-    /// The sensor readings now.
+    /// The sensor readings now (each call is one sampling instant of the sensors).
     fn measure(&mut self) -> Measurement;
+    /// The true state, for recording and metrics (never for control).
+    fn truth(&self) -> Measurement;
     /// Sets the motor torques (N·m, link side), held until the next call.
     fn apply(&mut self, tau: &[f64]);
+    /// The motor torques actually applied (after any saturation), N·m.
+    fn applied(&self) -> Vec<f64>;
+    /// Joint friction torques during the last step, N·m (0 where unknown).
+    fn friction_torques(&self) -> Vec<f64>;
     /// Advances the plant by `duration` seconds.
     fn advance(&mut self, duration: f64) -> Result<(), Unstable>;
 }

@@ -1,4 +1,9 @@
-//! The native plant: flexarm's own dynamics ([`Simulator`]) behind the [`Plant`] trait.
+//! Plants: flexarm's own dynamics behind the [`Plant`] trait ([`NativePlant`], ideal sensors),
+//! and [`SensedPlant`], which puts the hardware's imperfections between any plant and its
+//! controller (SPEC §1, §6): encoder quantization, velocities from a low-pass filtered
+//! difference of encoder positions, and motor torque saturation. Sampled control with
+//! zero-order hold comes from the runner calling the controller at the control rate while the
+//! plant holds the torque (see [`crate::scenario::runner`]).
 
 use super::{Measurement, Plant, Unstable};
 use crate::dynamics::{Simulator, State, StepReport};
@@ -28,14 +33,6 @@ impl NativePlant {
     /// The true state.
     pub fn state(&self) -> &State {
         &self.state
-    }
-    /// Motor torques being applied, N·m.
-    pub fn applied(&self) -> &[f64] {
-        &self.tau
-    }
-    /// Friction torque of each joint during the last step, N·m.
-    pub fn friction_torques(&self) -> Vec<f64> {
-        self.sim.joint_friction_torques(&self.state)
     }
     /// Exact measurement from a state (no sensor effects).
     pub fn ideal_measurement(sim: &Simulator, s: &State) -> Measurement {
@@ -75,8 +72,17 @@ impl Plant for NativePlant {
     fn measure(&mut self) -> Measurement {
         Self::ideal_measurement(&self.sim, &self.state)
     }
+    fn truth(&self) -> Measurement {
+        Self::ideal_measurement(&self.sim, &self.state)
+    }
     fn apply(&mut self, tau: &[f64]) {
         self.tau.copy_from_slice(tau);
+    }
+    fn applied(&self) -> Vec<f64> {
+        self.tau.clone()
+    }
+    fn friction_torques(&self) -> Vec<f64> {
+        self.sim.joint_friction_torques(&self.state)
     }
     fn advance(&mut self, duration: f64) -> Result<(), Unstable> {
         let steps = (duration / self.sim.dt()).round().max(1.0) as usize;
@@ -87,5 +93,132 @@ impl Plant for NativePlant {
             }
         }
         Ok(())
+    }
+}
+
+/// Sensor and actuator imperfections; `None` / infinite = ideal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorOptions {
+    /// Encoder resolution on motors and links, rad/count (thesis hardware: 0.0015). Counts are
+    /// rounded to the nearest count from the position at start-up (encoders are zeroed there).
+    pub encoder_resolution: Option<f64>,
+    /// Cut-off of the first-order low-pass filter applied to the difference quotient of the
+    /// (quantized) positions, Hz; `None` = the plant's exact velocity.
+    pub velocity_filter_hz: Option<f64>,
+    /// Motor torque limit per joint, N·m (current limit × K_t); `f64::INFINITY` = none.
+    pub torque_limit: Vec<f64>,
+}
+
+impl SensorOptions {
+    /// Ideal sensors and unlimited torque for `n` joints.
+    pub fn ideal(n: usize) -> SensorOptions {
+        SensorOptions {
+            encoder_resolution: None,
+            velocity_filter_hz: None,
+            torque_limit: vec![f64::INFINITY; n],
+        }
+    }
+}
+
+/// A plant seen through encoders, a velocity filter and saturating amplifiers.
+#[derive(Debug, Clone)]
+pub struct SensedPlant<P: Plant> {
+    inner: P,
+    opts: SensorOptions,
+    zero: Option<Measurement>,
+    prev: Option<Measurement>,
+    v_link: Vec<f64>,
+    v_motor: Vec<f64>,
+}
+
+impl<P: Plant> SensedPlant<P> {
+    /// Wraps `inner`.
+    pub fn new(inner: P, opts: SensorOptions) -> SensedPlant<P> {
+        SensedPlant {
+            inner,
+            opts,
+            zero: None,
+            prev: None,
+            v_link: vec![],
+            v_motor: vec![],
+        }
+    }
+    /// The wrapped plant.
+    pub fn inner(&self) -> &P {
+        &self.inner
+    }
+
+    fn quantize(&self, q: f64, q0: f64) -> f64 {
+        match self.opts.encoder_resolution {
+            Some(r) => q0 + ((q - q0) / r).round() * r,
+            None => q,
+        }
+    }
+}
+
+/// Discrete first-order low-pass step: y += α (u − y), α = 1 − exp(−2π f_c Δt).
+pub fn low_pass(y: f64, u: f64, fc_hz: f64, dt: f64) -> f64 {
+    let a = 1.0 - (-2.0 * std::f64::consts::PI * fc_hz * dt).exp();
+    y + a * (u - y)
+}
+
+impl<P: Plant> Plant for SensedPlant<P> {
+    fn joint_names(&self) -> Vec<String> {
+        self.inner.joint_names()
+    }
+    fn time(&self) -> f64 {
+        self.inner.time()
+    }
+    fn measure(&mut self) -> Measurement {
+        let truth = self.inner.measure();
+        let zero = self.zero.get_or_insert_with(|| truth.clone()).clone();
+        let mut m = truth.clone();
+        for j in 0..m.q_link.len() {
+            m.q_link[j] = self.quantize(truth.q_link[j], zero.q_link[j]);
+            m.q_motor[j] = self.quantize(truth.q_motor[j], zero.q_motor[j]);
+        }
+        if let Some(fc) = self.opts.velocity_filter_hz {
+            match &self.prev {
+                Some(p) if m.t > p.t => {
+                    let dt = m.t - p.t;
+                    for j in 0..m.q_link.len() {
+                        let dl = (m.q_link[j] - p.q_link[j]) / dt;
+                        let dm = (m.q_motor[j] - p.q_motor[j]) / dt;
+                        self.v_link[j] = low_pass(self.v_link[j], dl, fc, dt);
+                        self.v_motor[j] = low_pass(self.v_motor[j], dm, fc, dt);
+                    }
+                }
+                Some(_) => {}
+                None => {
+                    // Start from the true velocity (the filter has been running before t0).
+                    self.v_link = truth.v_link.clone();
+                    self.v_motor = truth.v_motor.clone();
+                }
+            }
+            m.v_link = self.v_link.clone();
+            m.v_motor = self.v_motor.clone();
+            self.prev = Some(m.clone());
+        }
+        m
+    }
+    fn truth(&self) -> Measurement {
+        self.inner.truth()
+    }
+    fn apply(&mut self, tau: &[f64]) {
+        let sat: Vec<f64> = tau
+            .iter()
+            .zip(&self.opts.torque_limit)
+            .map(|(t, l)| t.clamp(-l, *l))
+            .collect();
+        self.inner.apply(&sat);
+    }
+    fn applied(&self) -> Vec<f64> {
+        self.inner.applied()
+    }
+    fn friction_torques(&self) -> Vec<f64> {
+        self.inner.friction_torques()
+    }
+    fn advance(&mut self, duration: f64) -> Result<(), Unstable> {
+        self.inner.advance(duration)
     }
 }

@@ -28,6 +28,7 @@ pub mod runner;
 
 use crate::control::trajectory::ReferenceSpec;
 use crate::dynamics::{Integrator, RotorCoupling};
+use crate::friction::{self, FrictionKind, FrictionSpec};
 use crate::model::{Model, urdf};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -132,13 +133,117 @@ pub enum ControllerSpec {
     },
 }
 
-/// Plant options.
+/// Plant options (SPEC §6: what made the experiments differ from simulation). Every option is
+/// off unless the scenario sets it.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSpec {
     /// Joint friction of the plant: "urdf" (as the URDF says, the default) or "none".
     #[serde(default)]
     pub friction: PlantFriction,
+    /// Per joint: changes to the plant's true friction on top of the URDF.
+    #[serde(default)]
+    pub true_friction: BTreeMap<String, FrictionOverride>,
+    /// Per joint: the friction the controller's compensator assumes, as changes on top of the
+    /// plant's true friction (default: the true parameters; compensators use its
+    /// steady-state map).
+    #[serde(default)]
+    pub model_friction: BTreeMap<String, FrictionOverride>,
+    /// Sampled control with zero-order hold at this rate, Hz (the thesis hardware: 1000);
+    /// omitted: the controller runs at every integration step.
+    pub control_rate_hz: Option<f64>,
+    /// Encoder resolution on motors and links, rad/count (thesis hardware: 0.0015).
+    pub encoder_resolution_rad: Option<f64>,
+    /// Velocities from a first-order low-pass filtered difference of the encoder positions,
+    /// with this cut-off, Hz; omitted: exact velocities.
+    pub velocity_filter_hz: Option<f64>,
+    /// Amplifier current limit per joint, A (with `torque_constant_nm_per_a` gives the
+    /// motor torque limit, link side).
+    #[serde(default)]
+    pub current_limit_a: BTreeMap<String, f64>,
+    /// Torque constant per joint, N·m/A, link side (thesis: 8.92 shoulder, 1.31 elbow).
+    #[serde(default)]
+    pub torque_constant_nm_per_a: BTreeMap<String, f64>,
+}
+
+/// Changes to a joint's friction parameters (same names as the URDF `<flexarm:friction>`
+/// attributes), applied on top of a base set; `scale` multiplies every level (stiction,
+/// Coulomb, viscous, end stiction) of both directions, e.g. 1.1 for +10 %.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct FrictionOverride {
+    /// lugre | stribeck | coulomb_viscous
+    pub model: Option<String>,
+    /// trlfj_shoulder | trlfj_elbow | srlfj: replaces the base set.
+    pub preset: Option<String>,
+    pub scale: Option<f64>,
+    pub stiction: Option<f64>,
+    pub coulomb: Option<f64>,
+    pub stribeck_velocity: Option<f64>,
+    pub viscous: Option<f64>,
+    pub stiction_neg: Option<f64>,
+    pub coulomb_neg: Option<f64>,
+    pub stribeck_velocity_neg: Option<f64>,
+    pub viscous_neg: Option<f64>,
+    pub sigma0: Option<f64>,
+    pub sigma1: Option<f64>,
+    pub stiction_end: Option<f64>,
+    pub stiction_end_neg: Option<f64>,
+}
+
+impl FrictionOverride {
+    /// Applies the changes to `base` (None: no friction so far); the error names the key.
+    pub fn apply(&self, base: Option<FrictionSpec>) -> Result<FrictionSpec, String> {
+        let mut spec = match (&self.preset, base) {
+            (Some(p), _) => friction::preset(p).ok_or_else(|| {
+                format!("preset: unknown preset '{p}' (known: {})", friction::PRESET_NAMES.join(", "))
+            })?,
+            (None, Some(b)) => b,
+            (None, None) => {
+                let c = self.coulomb.ok_or(
+                    "the joint has no friction to modify: give a preset, or at least coulomb",
+                )?;
+                FrictionSpec::coulomb_viscous(c, self.viscous.unwrap_or(0.0))
+            }
+        };
+        if let Some(m) = &self.model {
+            spec.kind = FrictionKind::parse(m)
+                .ok_or_else(|| format!("model: unknown friction model '{m}' (lugre, stribeck, coulomb_viscous)"))?;
+        }
+        let set = |dst: &mut f64, v: Option<f64>| {
+            if let Some(v) = v {
+                *dst = v;
+            }
+        };
+        set(&mut spec.positive.stiction, self.stiction);
+        set(&mut spec.positive.coulomb, self.coulomb);
+        set(&mut spec.positive.stribeck_velocity, self.stribeck_velocity);
+        set(&mut spec.positive.viscous, self.viscous);
+        set(&mut spec.negative.stiction, self.stiction_neg);
+        set(&mut spec.negative.coulomb, self.coulomb_neg);
+        set(&mut spec.negative.stribeck_velocity, self.stribeck_velocity_neg);
+        set(&mut spec.negative.viscous, self.viscous_neg);
+        set(&mut spec.sigma0, self.sigma0);
+        set(&mut spec.sigma1, self.sigma1);
+        if self.stiction_end.is_some() || self.stiction_end_neg.is_some() {
+            let p = self.stiction_end.unwrap_or(spec.positive.stiction);
+            spec.stiction_end = Some((p, self.stiction_end_neg.unwrap_or(p)));
+        }
+        if let Some(k) = self.scale {
+            if !(k.is_finite() && k >= 0.0) {
+                return Err(format!("scale: {k} must be a finite factor ≥ 0"));
+            }
+            for b in [&mut spec.positive, &mut spec.negative] {
+                b.stiction *= k;
+                b.coulomb *= k;
+                b.viscous *= k;
+            }
+            spec.stiction_end = spec.stiction_end.map(|(p, n)| (p * k, n * k));
+        }
+        spec.validate()?;
+        Ok(spec)
+    }
 }
 
 /// Plant friction selection.
@@ -225,6 +330,28 @@ impl Scenario {
         Self::assemble(spec, file, model).expect("built-in scenario is valid")
     }
 
+    /// The plant's true friction of joint `j` (None: frictionless).
+    pub fn true_friction(&self, j: usize) -> Option<FrictionSpec> {
+        match self.spec.plant.friction {
+            PlantFriction::None => None,
+            PlantFriction::Urdf => {
+                let jt = &self.model.joints[j];
+                jt.friction.or_else(|| {
+                    (jt.coulomb_friction > 0.0).then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
+                })
+            }
+        }
+    }
+
+    /// The friction the controller's compensator assumes for joint `j`.
+    pub fn model_friction(&self, j: usize) -> Option<FrictionSpec> {
+        let name = &self.model.joints[j].name;
+        match self.spec.plant.model_friction.get(name) {
+            Some(o) => o.apply(self.true_friction(j)).ok(),
+            None => self.true_friction(j),
+        }
+    }
+
     /// Validates a parsed spec against its model.
     pub fn assemble(spec: ScenarioSpec, file: String, model: Model) -> Result<Scenario, ScenarioError> {
         let inv = |key: &str, message: String| ScenarioError::Invalid {
@@ -302,6 +429,61 @@ impl Scenario {
                     }
                 }
             }
+        }
+        let p = &spec.plant;
+        known("plant.true_friction", &mut p.true_friction.keys())?;
+        known("plant.model_friction", &mut p.model_friction.keys())?;
+        known("plant.current_limit_a", &mut p.current_limit_a.keys())?;
+        known("plant.torque_constant_nm_per_a", &mut p.torque_constant_nm_per_a.keys())?;
+        let positive = |key: &str, v: Option<f64>| -> Result<(), ScenarioError> {
+            match v {
+                Some(x) if !(x.is_finite() && x > 0.0) => Err(inv(key, format!("{x} must be a positive number"))),
+                _ => Ok(()),
+            }
+        };
+        positive("plant.control_rate_hz", p.control_rate_hz)?;
+        positive("plant.encoder_resolution_rad", p.encoder_resolution_rad)?;
+        positive("plant.velocity_filter_hz", p.velocity_filter_hz)?;
+        for (k, v) in p.current_limit_a.iter().chain(&p.torque_constant_nm_per_a) {
+            positive(&format!("plant.{k}"), Some(*v))?;
+        }
+        for k in p.current_limit_a.keys() {
+            if !p.torque_constant_nm_per_a.contains_key(k) {
+                return Err(inv(
+                    &format!("plant.current_limit_a.{k}"),
+                    "needs plant.torque_constant_nm_per_a for the same joint".into(),
+                ));
+            }
+        }
+        if let Some(rate) = p.control_rate_hz {
+            let ratio = 1.0 / (rate * sim.dt);
+            if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
+                return Err(inv(
+                    "plant.control_rate_hz",
+                    format!(
+                        "the control period 1/{rate} s must be a whole multiple of simulation.dt = {} s",
+                        sim.dt
+                    ),
+                ));
+            }
+        }
+        let mut model = model;
+        for (name, o) in &p.true_friction {
+            let j = model.joint_index(name).expect("checked above");
+            let base = model.joints[j].friction;
+            let spec_j = o
+                .apply(base)
+                .map_err(|e| inv(&format!("plant.true_friction.{name}"), e))?;
+            model = model.with_joints_edited(|i, jt| {
+                if i == j {
+                    jt.friction = Some(spec_j);
+                }
+            });
+        }
+        for (name, o) in &p.model_friction {
+            let j = model.joint_index(name).expect("checked above");
+            o.apply(model.joints[j].friction)
+                .map_err(|e| inv(&format!("plant.model_friction.{name}"), e))?;
         }
         let tip_frame = match &spec.tip_link {
             Some(l) => model

@@ -3,7 +3,7 @@
 
 use super::{ControllerSpec, PlantFriction, Scenario, SignalSpec};
 use crate::control::open_loop::OpenLoop;
-use crate::control::plant::NativePlant;
+use crate::control::plant::{NativePlant, SensedPlant, SensorOptions};
 use crate::control::trajectory::{Constant, Reference, Sample};
 use crate::control::{Controller, Plant, Unstable};
 use crate::dynamics::{Dynamics, Simulator};
@@ -202,30 +202,83 @@ pub fn build_controller(sc: &Scenario) -> Box<dyn Controller> {
     }
 }
 
+/// Sensor and actuator options of the scenario's `[plant]` section.
+pub fn sensor_options(sc: &Scenario) -> SensorOptions {
+    let p = &sc.spec.plant;
+    SensorOptions {
+        encoder_resolution: p.encoder_resolution_rad,
+        velocity_filter_hz: p.velocity_filter_hz,
+        torque_limit: sc
+            .model
+            .joints
+            .iter()
+            .map(|j| match (p.current_limit_a.get(&j.name), p.torque_constant_nm_per_a.get(&j.name)) {
+                (Some(i), Some(k)) => i * k,
+                _ => f64::INFINITY,
+            })
+            .collect(),
+    }
+}
+
+/// Control period of the scenario, s: 1 / `plant.control_rate_hz`, or the integration step.
+pub fn control_period(sc: &Scenario) -> f64 {
+    sc.spec
+        .plant
+        .control_rate_hz
+        .map_or(sc.spec.simulation.dt, |r| 1.0 / r)
+}
+
 /// Runs a scenario on the native backend.
 pub fn run(sc: &Scenario, opts: RunOptions) -> RunResult {
     let sim = build_simulator(sc);
     let st = initial_state(sc, &sim);
-    let variant = sim.dynamics().variant().name().to_string();
-    let integrator = sim.integrator().name().to_string();
-    let mut plant = NativePlant::new(sim, st);
+    let info = BackendInfo {
+        backend: "native".into(),
+        rotor_coupling: sim.dynamics().variant().name().to_string(),
+        integrator: sim.integrator().name().to_string(),
+    };
+    let mut plant = SensedPlant::new(NativePlant::new(sim, st), sensor_options(sc));
     let mut controller = build_controller(sc);
+    run_loop(sc, &mut plant, controller.as_mut(), info, opts)
+}
+
+/// Names of the backend, variant and integrator, for the summary.
+#[derive(Debug, Clone)]
+pub struct BackendInfo {
+    /// "native", "rapier", …
+    pub backend: String,
+    /// Rotor coupling variant.
+    pub rotor_coupling: String,
+    /// Integrator.
+    pub integrator: String,
+}
+
+/// The control loop: at every control instant measure, compute the controller's torques,
+/// apply them (held: zero-order hold) and advance the plant by one control period; record the
+/// true state and accumulate the error measures.
+pub fn run_loop(
+    sc: &Scenario,
+    plant: &mut dyn Plant,
+    controller: &mut dyn Controller,
+    info: BackendInfo,
+    opts: RunOptions,
+) -> RunResult {
     let desired = desired_motions(sc);
     let mut rec = Recorder::new(sc, &desired);
-    let dt = sc.spec.simulation.dt;
-    let steps = (sc.spec.simulation.duration / dt).round() as usize;
+    let hc = control_period(sc);
+    let periods = (sc.spec.simulation.duration / hc).round() as usize;
     let record_every = sc
         .spec
         .simulation
         .record_every
-        .unwrap_or_else(|| steps.div_ceil(20_000).max(1));
-    let bar = progress_bar(opts.progress, steps as u64, &sc.spec.name);
+        .unwrap_or_else(|| periods.div_ceil(20_000).max(1));
+    let bar = progress_bar(opts.progress, periods as u64, &sc.spec.name);
     let start = Instant::now();
     let mut unstable: Option<Unstable> = None;
     let mut taken = 0;
     let n = sc.model.n_links();
     let mut des = vec![Sample::default(); n];
-    for k in 0..=steps {
+    for k in 0..=periods {
         let meas = plant.measure();
         for (j, d) in desired.iter().enumerate() {
             des[j] = match d {
@@ -238,35 +291,40 @@ pub fn run(sc: &Scenario, opts: RunOptions) -> RunResult {
         }
         let tau = controller.update(&meas, &des);
         plant.apply(&tau);
-        let truth = NativePlant::ideal_measurement(plant.simulator(), plant.state());
-        rec.accumulate(&truth, &des, dt, k == steps);
-        if k % record_every == 0 || k == steps {
-            rec.record(&truth, &des, &tau, &plant.friction_torques());
+        let truth = plant.truth();
+        rec.accumulate(&truth, &des, hc, k == periods);
+        if k % record_every == 0 || k == periods {
+            rec.record(&truth, &des, &plant.applied(), &plant.friction_torques());
         }
-        if k == steps {
+        if k == periods {
             break;
         }
-        if let Err(u) = plant.advance(dt) {
+        if let Err(u) = plant.advance(hc) {
             unstable = Some(u);
             break;
         }
         taken += 1;
-        if taken % 1000 == 0 {
+        if taken % 256 == 0 {
             bar.set_position(taken as u64);
         }
     }
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
-    let summary = rec.summary(sc, &desired, SummaryInfo {
-        backend: "native".into(),
-        rotor_coupling: variant,
-        controller: controller.name().to_string(),
-        integrator,
-        steps: taken,
-        simulated: plant.time(),
-        wall,
-        unstable,
-    });
+    let steps = (plant.time() / sc.spec.simulation.dt).round() as usize;
+    let summary = rec.summary(
+        sc,
+        &desired,
+        SummaryInfo {
+            backend: info.backend,
+            rotor_coupling: info.rotor_coupling,
+            controller: controller.name().to_string(),
+            integrator: info.integrator,
+            steps,
+            simulated: plant.time(),
+            wall,
+            unstable,
+        },
+    );
     RunResult {
         summary,
         series: rec.series,
