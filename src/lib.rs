@@ -9,6 +9,7 @@
 //!   variants (`reduced`, `full`, `thesis`).
 //! * [`friction`]: joint friction laws (LuGre, Stribeck, Coulomb + viscous).
 //! * [`control`]: desired trajectories and controllers.
+//! * [`identify`]: the thesis' identification experiments on the simulated plant.
 //! * [`scenario`]: TOML scenarios, the runner and its outputs (CSV, JSON, PNG).
 //! * [`cli`]: the `flexarm` command line.
 #![warn(missing_docs)]
@@ -17,6 +18,7 @@ pub mod cli;
 pub mod control;
 pub mod dynamics;
 pub mod friction;
+pub mod identify;
 pub mod model;
 pub mod output;
 pub mod scenario;

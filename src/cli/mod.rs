@@ -33,10 +33,30 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Identification experiments on the simulated plant.
+    Identify {
+        /// Which experiment.
+        #[command(subcommand)]
+        what: IdentifyWhat,
+    },
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
         /// The file.
         file: PathBuf,
+    },
+}
+
+/// Identification experiments.
+#[derive(Debug, Subcommand)]
+pub enum IdentifyWhat {
+    /// Friction map by triangle-wave experiments and LM fit, plus the breakaway ramp;
+    /// writes points.csv, fit.json and friction_fit.png.
+    Friction {
+        /// Scenario with the plant (and an optional [identification] section).
+        scenario: PathBuf,
+        /// Output directory (default: out/<scenario name>/identify_friction).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -81,6 +101,26 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             } else {
                 ExitCode::from(1)
             })
+        }
+        Command::Identify {
+            what: IdentifyWhat::Friction { scenario, out },
+        } => {
+            let sc = Scenario::load(&scenario)?;
+            let spec = sc.spec.identification.clone().unwrap_or_default();
+            let dir = out.unwrap_or_else(|| Path::new("out").join(&sc.spec.name).join("identify_friction"));
+            eprintln!(
+                "identifying friction on '{}' ({} speeds per joint, control at {} Hz)",
+                sc.spec.name,
+                spec.speed_list().len(),
+                1.0 / runner::control_period(&sc)
+            );
+            let ids = crate::identify::identify_friction(&sc, &spec)?;
+            let reps = crate::identify::report::reports(&ids);
+            print!("{}", crate::identify::report::table(&reps));
+            for f in crate::identify::report::write(&dir, &ids)? {
+                println!("wrote {}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::Check { file } => {
             let is_toml = file.extension().is_some_and(|e| e == "toml");

@@ -5,6 +5,7 @@
 //! model ([`plant::NativePlant`]) or on any other backend implementing the trait.
 
 pub mod open_loop;
+pub mod pid;
 pub mod plant;
 pub mod trajectory;
 

@@ -73,6 +73,8 @@ pub enum LineStyle {
     Solid,
     /// Dashed line (e.g. desired / reference trajectories).
     Dashed,
+    /// Unconnected markers (e.g. measured points of an identification).
+    Markers,
 }
 
 /// One line in a panel: `y` against `x`, both of the same length.
@@ -515,7 +517,7 @@ fn draw_panel<DB: DrawingBackend>(
         let style = ShapeStyle::from(&color).stroke_width(2);
         let mut labelled = spec.label.is_empty();
         for seg in &prep.segments {
-            let anno = if seg.len() == 1 {
+            let anno = if seg.len() == 1 || spec.style == LineStyle::Markers {
                 chart
                     .draw_series(seg.iter().map(|&p| Circle::new(p, 3, color.filled())))
                     .map_err(draw_err)?
@@ -527,6 +529,7 @@ fn draw_panel<DB: DrawingBackend>(
                     LineStyle::Dashed => chart
                         .draw_series(DashedLineSeries::new(seg.iter().copied(), 9, 6, style))
                         .map_err(draw_err)?,
+                    LineStyle::Markers => unreachable!("markers are drawn as circles above"),
                 }
             };
             if !labelled {
@@ -541,6 +544,9 @@ fn draw_panel<DB: DrawingBackend>(
                         anno.legend(move |(x, y)| {
                             DashedPathElement::new([(x, y), (x + 24, y)], 6, 4, style)
                         });
+                    }
+                    LineStyle::Markers => {
+                        anno.legend(move |(x, y)| Circle::new((x + 12, y), 3, color.filled()));
                     }
                 }
             }

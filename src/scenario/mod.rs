@@ -286,6 +286,8 @@ pub struct ScenarioSpec {
     /// Desired link motion per joint name.
     #[serde(default)]
     pub trajectory: BTreeMap<String, ReferenceSpec>,
+    /// Settings of `flexarm identify friction` (defaults when omitted).
+    pub identification: Option<crate::identify::IdentificationSpec>,
 }
 
 /// A loaded, validated scenario with its robot model.
@@ -428,6 +430,15 @@ impl Scenario {
                         _ => {}
                     }
                 }
+            }
+        }
+        if let Some(id) = &spec.identification {
+            id.validate().map_err(|(k, m)| inv(&k, m))?;
+            if let Some(js) = &id.joints {
+                known("identification.joints", &mut js.iter())?;
+            }
+            if let crate::identify::PerJoint::Each(m) = &id.pid_bandwidth_hz {
+                known("identification.pid_bandwidth_hz", &mut m.keys())?;
             }
         }
         let p = &spec.plant;

@@ -1,0 +1,429 @@
+//! Identification experiments on the simulated plant, as the thesis ran them on hardware.
+//!
+//! * Friction map (ch.2 §3.2, ch.3 §3.1): a PID holds the motor of one joint on a triangle-wave
+//!   position reference at N speeds (the other joints held at their start). On each
+//!   constant-velocity segment the motor acceleration is zero, so the applied torque balances
+//!   friction (plus the spring torque k(θ − q), which the encoders on motor and link measure
+//!   and which is subtracted when `spring_correction` is on — the thesis did not, its arms were
+//!   identified with the links attached); the mean over the settled part of the segment is one
+//!   (v, τ) point. A Levenberg–Marquardt fit gives ψ = [τ_s, τ_c, v_s, c_m] for each sign of v
+//!   with 95 % confidence intervals from the Jacobian at the optimum.
+//! * Breakaway (Work–Energy method, ch.3 §3.2): the motor torque is ramped open loop until the
+//!   encoder sees the motor move by more than `breakaway_threshold_rad`; the torque then is the
+//!   breakaway torque `a`.
+
+pub mod fit;
+pub mod report;
+
+use crate::control::pid::{MotorPid, PidGains};
+use crate::control::plant::{NativePlant, SensedPlant};
+use crate::control::trajectory::{Reference, Sample, TriangleWave};
+use crate::control::{Controller, Plant};
+use crate::friction::FrictionSpec;
+use crate::scenario::{Scenario, runner};
+use fit::{FitResult, fit_branch};
+use serde::{Deserialize, Serialize};
+
+/// `[identification]` section of a scenario.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IdentificationSpec {
+    /// Joints to identify (default: every joint with friction).
+    pub joints: Option<Vec<String>>,
+    /// Explicit test speeds, rad/s (motor, link side); default: `n_speeds` log-spaced in
+    /// [`speed_min`, `speed_max`].
+    pub speeds: Option<Vec<f64>>,
+    /// Lowest test speed, rad/s.
+    #[serde(default = "d_speed_min")]
+    pub speed_min: f64,
+    /// Highest test speed, rad/s.
+    #[serde(default = "d_speed_max")]
+    pub speed_max: f64,
+    /// Number of speeds (the thesis used 22–57 runs).
+    #[serde(default = "d_n_speeds")]
+    pub n_speeds: usize,
+    /// Wanted duration of each constant-velocity segment, s.
+    #[serde(default = "d_segment")]
+    pub segment_s: f64,
+    /// Largest triangle amplitude, rad.
+    #[serde(default = "d_max_amp")]
+    pub max_amplitude_rad: f64,
+    /// Fraction of each segment skipped before averaging (PID and spring transients).
+    #[serde(default = "d_settle")]
+    pub settle_fraction: f64,
+    /// Bandwidth of the position PID, Hz: one number, or a table per joint name (gains from the
+    /// rotor inertia, see [`PidGains::for_inertia`]). With quantized encoders the bandwidth
+    /// trades tracking against torque chatter (K_P × resolution should stay well below the
+    /// joint's friction) and must stay clear of the joint's spring resonance.
+    #[serde(default = "d_bw")]
+    pub pid_bandwidth_hz: PerJoint,
+    /// Subtract the measured spring torque k(θ − q) from the applied torque.
+    #[serde(default = "d_true")]
+    pub spring_correction: bool,
+    /// Breakaway torque ramp rate, N·m/s.
+    #[serde(default = "d_rate")]
+    pub breakaway_rate: f64,
+    /// Motor displacement that counts as "moving", rad (raised to 2 encoder counts when the
+    /// plant has encoders).
+    #[serde(default = "d_thr")]
+    pub breakaway_threshold_rad: f64,
+}
+
+fn d_speed_min() -> f64 {
+    0.02
+}
+fn d_speed_max() -> f64 {
+    2.0
+}
+fn d_n_speeds() -> usize {
+    20
+}
+fn d_segment() -> f64 {
+    1.5
+}
+fn d_max_amp() -> f64 {
+    1.5
+}
+fn d_settle() -> f64 {
+    0.3
+}
+fn d_bw() -> PerJoint {
+    PerJoint::All(20.0)
+}
+
+/// A value for every joint, or one per joint name.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum PerJoint {
+    /// Same value for all joints.
+    All(f64),
+    /// Per joint name (joints not listed: 20).
+    Each(std::collections::BTreeMap<String, f64>),
+}
+
+impl PerJoint {
+    /// Value for joint `name`.
+    pub fn get(&self, name: &str) -> f64 {
+        match self {
+            PerJoint::All(v) => *v,
+            PerJoint::Each(m) => m.get(name).copied().unwrap_or(20.0),
+        }
+    }
+    fn values(&self) -> Vec<(String, f64)> {
+        match self {
+            PerJoint::All(v) => vec![(String::new(), *v)],
+            PerJoint::Each(m) => m.iter().map(|(k, v)| (format!(".{k}"), *v)).collect(),
+        }
+    }
+}
+fn d_true() -> bool {
+    true
+}
+fn d_rate() -> f64 {
+    0.05
+}
+fn d_thr() -> f64 {
+    1e-3
+}
+
+impl Default for IdentificationSpec {
+    fn default() -> Self {
+        IdentificationSpec {
+            joints: None,
+            speeds: None,
+            speed_min: d_speed_min(),
+            speed_max: d_speed_max(),
+            n_speeds: d_n_speeds(),
+            segment_s: d_segment(),
+            max_amplitude_rad: d_max_amp(),
+            settle_fraction: d_settle(),
+            pid_bandwidth_hz: d_bw(),
+            spring_correction: true,
+            breakaway_rate: d_rate(),
+            breakaway_threshold_rad: d_thr(),
+        }
+    }
+}
+
+impl IdentificationSpec {
+    /// Checks the values; the error names the key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let pos = |k: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err((format!("identification.{k}"), format!("{v} must be > 0")))
+            }
+        };
+        pos("speed_min", self.speed_min)?;
+        pos("speed_max", self.speed_max)?;
+        pos("segment_s", self.segment_s)?;
+        pos("max_amplitude_rad", self.max_amplitude_rad)?;
+        for (k, v) in self.pid_bandwidth_hz.values() {
+            pos(&format!("pid_bandwidth_hz{k}"), v)?;
+        }
+        pos("breakaway_rate", self.breakaway_rate)?;
+        pos("breakaway_threshold_rad", self.breakaway_threshold_rad)?;
+        if self.speed_max <= self.speed_min {
+            return Err(("identification.speed_max".into(), "must exceed speed_min".into()));
+        }
+        if self.n_speeds < 5 {
+            return Err((
+                "identification.n_speeds".into(),
+                format!("{} is too few for a 4-parameter fit per sign (≥ 5)", self.n_speeds),
+            ));
+        }
+        if !(0.0..0.9).contains(&self.settle_fraction) {
+            return Err((
+                "identification.settle_fraction".into(),
+                format!("{} must be in [0, 0.9)", self.settle_fraction),
+            ));
+        }
+        if let Some(s) = &self.speeds {
+            if s.len() < 5 || s.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err((
+                    "identification.speeds".into(),
+                    "needs at least 5 positive speeds".into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The test speeds, rad/s.
+    pub fn speed_list(&self) -> Vec<f64> {
+        match &self.speeds {
+            Some(s) => s.clone(),
+            None => {
+                let (a, b) = (self.speed_min.ln(), self.speed_max.ln());
+                (0..self.n_speeds)
+                    .map(|i| (a + (b - a) * i as f64 / (self.n_speeds - 1) as f64).exp())
+                    .collect()
+            }
+        }
+    }
+}
+
+/// One measured friction point.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct FrictionPoint {
+    /// Mean motor velocity over the averaged window, rad/s.
+    pub v: f64,
+    /// Mean friction torque, N·m.
+    pub tau: f64,
+    /// Commanded speed of the segment, rad/s (signed).
+    pub v_ref: f64,
+    /// Samples averaged.
+    pub samples: usize,
+}
+
+/// Identification result for one joint.
+#[derive(Debug, Clone, Serialize)]
+pub struct JointIdentification {
+    /// Joint name.
+    pub joint: String,
+    /// The plant's true friction (for comparison), if any.
+    pub truth: Option<FrictionSpec>,
+    /// Measured points.
+    pub points: Vec<FrictionPoint>,
+    /// Fit for v > 0.
+    pub positive: Option<FitResult>,
+    /// Fit for v < 0 (magnitudes).
+    pub negative: Option<FitResult>,
+    /// Breakaway torque for a positive push, N·m.
+    pub breakaway_pos: Option<f64>,
+    /// Breakaway torque for a negative push (magnitude), N·m.
+    pub breakaway_neg: Option<f64>,
+}
+
+/// Error of an identification run.
+#[derive(Debug, thiserror::Error)]
+pub enum IdentifyError {
+    /// Bad settings.
+    #[error("{file}: key '{key}': {message}")]
+    Invalid {
+        /// File.
+        file: String,
+        /// Key.
+        key: String,
+        /// Message.
+        message: String,
+    },
+    /// The plant diverged.
+    #[error(transparent)]
+    Unstable(#[from] crate::control::Unstable),
+}
+
+fn make_plant(sc: &Scenario) -> SensedPlant<NativePlant> {
+    let sim = runner::build_simulator(sc);
+    let st = runner::initial_state(sc, &sim);
+    SensedPlant::new(NativePlant::new(sim, st), runner::sensor_options(sc))
+}
+
+fn pid_for(sc: &Scenario, spec: &IdentificationSpec) -> Vec<PidGains> {
+    sc.model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| {
+            let inertia = if j.is_compliant() {
+                j.rotor_inertia()
+            } else {
+                sc.model.outboard_inertia_about_axis(i, &vec![0.0; sc.model.n_links()]) + j.rotor_inertia()
+            };
+            PidGains::for_inertia(inertia, spec.pid_bandwidth_hz.get(&j.name))
+        })
+        .collect()
+}
+
+/// Runs the friction-map experiment and the breakaway ramps on every selected joint.
+pub fn identify_friction(sc: &Scenario, spec: &IdentificationSpec) -> Result<Vec<JointIdentification>, IdentifyError> {
+    spec.validate().map_err(|(key, message)| IdentifyError::Invalid {
+        file: sc.source.clone(),
+        key,
+        message,
+    })?;
+    let joints: Vec<usize> = match &spec.joints {
+        Some(names) => names
+            .iter()
+            .map(|n| {
+                sc.model.joint_index(n).ok_or_else(|| IdentifyError::Invalid {
+                    file: sc.source.clone(),
+                    key: "identification.joints".into(),
+                    message: format!("no joint '{n}'"),
+                })
+            })
+            .collect::<Result<_, _>>()?,
+        None => (0..sc.model.n_links())
+            .filter(|&j| sc.true_friction(j).is_some())
+            .collect(),
+    };
+    let mut out = vec![];
+    for j in joints {
+        let points = friction_points(sc, spec, j)?;
+        let pos: Vec<(f64, f64)> = points.iter().filter(|p| p.v > 0.0).map(|p| (p.v, p.tau)).collect();
+        let neg: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.v < 0.0)
+            .map(|p| (-p.v, -p.tau))
+            .collect();
+        let (bp, bn) = breakaway(sc, spec, j)?;
+        out.push(JointIdentification {
+            joint: sc.model.joints[j].name.clone(),
+            truth: sc.true_friction(j),
+            positive: fit_branch(&pos),
+            negative: fit_branch(&neg),
+            points,
+            breakaway_pos: bp,
+            breakaway_neg: bn,
+        });
+    }
+    Ok(out)
+}
+
+/// Simulates the triangle-wave experiments of joint `j` and extracts the (v, τ) points.
+pub fn friction_points(sc: &Scenario, spec: &IdentificationSpec, j: usize) -> Result<Vec<FrictionPoint>, IdentifyError> {
+    let hc = runner::control_period(sc);
+    let gains = pid_for(sc, spec);
+    let n = sc.model.n_links();
+    let k_spring = sc.model.joints[j].compliance.map_or(0.0, |c| c.stiffness);
+    let mut points = vec![];
+    for v in spec.speed_list() {
+        let amp = (v * spec.segment_s / 2.0).min(spec.max_amplitude_rad);
+        let tri = TriangleWave::new(0.0, amp, v, 0.0, 2).expect("validated parameters");
+        let mut plant = make_plant(sc);
+        let mut pid = MotorPid::new(gains.clone());
+        let start = plant.measure();
+        let hold: Vec<f64> = start.q_motor.clone();
+        let t_end = tri.final_time();
+        let periods = (t_end / hc).round() as usize;
+        let mut log_t = Vec::with_capacity(periods + 1);
+        let mut log_q = Vec::with_capacity(periods + 1);
+        let mut log_tau = Vec::with_capacity(periods + 1);
+        let mut des = vec![Sample::default(); n];
+        for _ in 0..=periods {
+            let m = plant.measure();
+            for (i, d) in des.iter_mut().enumerate() {
+                *d = if i == j {
+                    let mut s = tri.sample(m.t);
+                    s.pos += hold[i];
+                    s
+                } else {
+                    Sample {
+                        pos: hold[i],
+                        ..Default::default()
+                    }
+                };
+            }
+            let tau = pid.update(&m, &des);
+            plant.apply(&tau);
+            let applied = plant.applied()[j];
+            let spring = k_spring * (m.q_motor[j] - m.q_link[j]);
+            log_t.push(m.t);
+            log_q.push(m.q_motor[j]);
+            log_tau.push(if spec.spring_correction { applied - spring } else { applied });
+            plant.advance(hc)?;
+        }
+        // Inner (full-length) segments only: the first and last run from/to rest.
+        let segs = tri.constant_velocity_segments();
+        for &(t0, t1, vel) in segs.iter().skip(1).take(segs.len().saturating_sub(2)) {
+            let ta = t0 + spec.settle_fraction * (t1 - t0);
+            let idx: Vec<usize> = (0..log_t.len()).filter(|&k| log_t[k] >= ta && log_t[k] < t1).collect();
+            if idx.len() < 10 {
+                continue;
+            }
+            let (a, b) = (idx[0], *idx.last().expect("non-empty"));
+            let vm = (log_q[b] - log_q[a]) / (log_t[b] - log_t[a]);
+            let tm = idx.iter().map(|&k| log_tau[k]).sum::<f64>() / idx.len() as f64;
+            points.push(FrictionPoint {
+                v: vm,
+                tau: tm,
+                v_ref: vel,
+                samples: idx.len(),
+            });
+        }
+    }
+    Ok(points)
+}
+
+/// Breakaway torques of joint `j` for a positive and a negative ramp (others held by the PID).
+pub fn breakaway(sc: &Scenario, spec: &IdentificationSpec, j: usize) -> Result<(Option<f64>, Option<f64>), IdentifyError> {
+    let hc = runner::control_period(sc);
+    let gains = pid_for(sc, spec);
+    let n = sc.model.n_links();
+    let thr = spec
+        .breakaway_threshold_rad
+        .max(2.0 * sc.spec.plant.encoder_resolution_rad.unwrap_or(0.0));
+    let limit = sc
+        .true_friction(j)
+        .map_or(10.0, |f| 3.0 * f.breakaway_level(1.0).max(f.breakaway_level(-1.0)).max(0.1));
+    let mut res = [None, None];
+    for (k, sign) in [1.0f64, -1.0].into_iter().enumerate() {
+        let mut plant = make_plant(sc);
+        let mut pid = MotorPid::new(gains.clone());
+        let rate = spec.breakaway_rate;
+        pid.set_open_loop(j, Box::new(move |t| sign * rate * t));
+        let m0 = plant.measure();
+        let hold = m0.q_motor.clone();
+        let des: Vec<Sample> = (0..n)
+            .map(|i| Sample {
+                pos: hold[i],
+                ..Default::default()
+            })
+            .collect();
+        let t_max = limit / rate;
+        let mut t = 0.0;
+        while t < t_max {
+            let m = plant.measure();
+            if (m.q_motor[j] - hold[j]).abs() > thr {
+                res[k] = Some(plant.applied()[j].abs());
+                break;
+            }
+            let tau = pid.update(&m, &des);
+            plant.apply(&tau);
+            plant.advance(hc)?;
+            t = m.t + hc;
+        }
+    }
+    Ok((res[0], res[1]))
+}
