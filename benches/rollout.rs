@@ -31,5 +31,31 @@ fn rollout(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, rollout);
+/// Cost of LuGre friction per step: the TRLFJ (thesis presets on both joints) open-loop
+/// rollout with and without its friction, full variant, RK4 at Δt = 1e-4 s; the difference of
+/// the per-step times divided by 2 joints is the cost of one LuGre joint.
+fn lugre_cost(c: &mut Criterion) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/trlfj.urdf");
+    let with = urdf::load_file(std::path::Path::new(path)).unwrap();
+    let without = with.with_joints_edited(|_, j| j.friction = None);
+    let mut g = c.benchmark_group("trlfj_open_loop_friction_rk4_1e-4");
+    g.throughput(Throughput::Elements(STEPS as u64));
+    for (name, m) in [("no_friction", without), ("lugre_2_joints", with)] {
+        let d = Dynamics::new(Arc::new(m), RotorCoupling::Full).unwrap();
+        let mut sim = Simulator::new(d, Integrator::Rk4, 1e-4);
+        let init = sim.rest_state();
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut s = init.clone();
+                for _ in 0..STEPS {
+                    sim.step(&mut s, black_box(&[1.5, 0.5]));
+                }
+                black_box(s.x[0])
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, rollout, lugre_cost);
 criterion_main!(benches);

@@ -68,7 +68,7 @@ fn bad_values_are_errors_naming_the_key() {
 #[test]
 fn run_writes_the_three_outputs_with_the_documented_columns() {
     let sc = Scenario::builtin();
-    let res = runner::run(&sc, runner::RunOptions::default());
+    let res = runner::run(&sc, runner::RunOptions::default()).unwrap();
     assert!(res.summary.stable);
     assert_eq!(res.summary.steps, 20_000);
     assert_eq!(res.summary.rotor_coupling, "full");
@@ -114,7 +114,7 @@ fn tracking_metrics_follow_their_definitions() {
     let spec = parse_spec(&text, "m.toml").unwrap();
     let model = flexarm::model::urdf::load_file(&root().join("urdf/trlfj_appII.urdf")).unwrap();
     let sc = Scenario::assemble(spec, "m.toml".into(), model).unwrap();
-    let res = runner::run(&sc, runner::RunOptions::default());
+    let res = runner::run(&sc, runner::RunOptions::default()).unwrap();
     let s = &res.summary;
     assert!((s.metrics_window_s - 2.0).abs() < 1e-12);
     for (j, r) in [(0, 0.5f64), (1, -0.25f64)] {
@@ -140,7 +140,7 @@ fn a_diverging_run_is_reported_unstable_without_nan_metrics() {
     let spec = parse_spec(&text, "u.toml").unwrap();
     let model = flexarm::model::urdf::load_file(&root().join("urdf/trlfj_appII.urdf")).unwrap();
     let sc = Scenario::assemble(spec, "u.toml".into(), model).unwrap();
-    let res = runner::run(&sc, runner::RunOptions::default());
+    let res = runner::run(&sc, runner::RunOptions::default()).unwrap();
     assert!(!res.summary.stable);
     let u = res.summary.unstable.as_ref().unwrap();
     assert!(u.t > 0.0 && u.t < 50.0 && !u.joint.is_empty(), "{u:?}");

@@ -4,6 +4,7 @@
 //! the sensors give) and writes motor torques. So a controller runs unchanged on the native
 //! model ([`plant::NativePlant`]) or on any other backend implementing the trait.
 
+pub mod model_based;
 pub mod open_loop;
 pub mod pid;
 pub mod plant;

@@ -250,6 +250,33 @@ impl Dynamics {
         }
     }
 
+    /// Inverse dynamics M ẍ + b in any scalar type (`reduced` and `full` variants; `None` for
+    /// `thesis`, whose closed form is f64 only). With second-order dual numbers carrying the
+    /// first and second time derivatives of (x, ẋ, ẍ) along a trajectory, the result carries
+    /// the exact time derivatives of the generalized forces (used for the composite
+    /// controller's ξ̈0, SPEC §3.3).
+    pub fn inverse_dynamics_generic<T: spatial::Scalar>(
+        &self,
+        x: &DVector<T>,
+        xd: &DVector<T>,
+        xdd: &DVector<T>,
+    ) -> Option<DVector<T>> {
+        if self.planar.is_some() {
+            return None;
+        }
+        let mut data = TreeData::<T>::default();
+        let mut out = DVector::from_element(self.n_x(), T::zero());
+        let g = self.model.gravity.map(nalgebra::convert::<f64, T>);
+        self.tree.rnea(&mut data, x, xd, xdd, &g, &mut out);
+        if self.variant == RotorCoupling::Reduced {
+            for (i, j) in self.model.joints.iter().enumerate() {
+                let dof = self.model.actuated_dof(i);
+                out[dof] += xdd[dof] * nalgebra::convert::<f64, T>(j.rotor_inertia());
+            }
+        }
+        Some(out)
+    }
+
     /// Applied generalized forces Q(x, ẋ, τ) of the springs, spring dampers, URDF joint
     /// damping and motor torques `tau` (one per joint, N·m), into `data.force`.
     pub fn applied_forces(&self, data: &mut Data, x: &DVector<f64>, xd: &DVector<f64>, tau: &[f64]) {

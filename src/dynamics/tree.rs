@@ -13,9 +13,13 @@
 //! coupling J/N, and the gyroscopic torques of its spin when the carrier turns about
 //! another axis.
 
-use super::spatial::{Force, Motion, SpatialInertia, Xform};
+use super::spatial::{Force, Motion, Scalar, SpatialInertia, Xform};
 use crate::model::{JointKind, Model};
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+
+fn c<T: Scalar>(v: f64) -> T {
+    nalgebra::convert(v)
+}
 
 /// One body of the extended tree.
 #[derive(Debug, Clone)]
@@ -47,13 +51,25 @@ pub struct Tree {
 
 /// Scratch space of the recursive algorithms (the mutable "data" half of the model/data
 /// split); reused across calls so stepping allocates nothing for the tree passes.
-#[derive(Debug, Clone, Default)]
-pub struct TreeData {
-    xf: Vec<Xform>,
-    vel: Vec<Motion>,
-    acc: Vec<Motion>,
-    force: Vec<Force>,
-    ic: Vec<SpatialInertia>,
+#[derive(Debug, Clone)]
+pub struct TreeData<T: Scalar = f64> {
+    xf: Vec<Xform<T>>,
+    vel: Vec<Motion<T>>,
+    acc: Vec<Motion<T>>,
+    force: Vec<Force<T>>,
+    ic: Vec<SpatialInertia<T>>,
+}
+
+impl<T: Scalar> Default for TreeData<T> {
+    fn default() -> Self {
+        TreeData {
+            xf: vec![],
+            vel: vec![],
+            acc: vec![],
+            force: vec![],
+            ic: vec![],
+        }
+    }
 }
 
 impl Tree {
@@ -101,58 +117,64 @@ impl Tree {
         }
     }
 
-    fn joint_xform(b: &TreeBody, y: f64) -> Xform {
+    fn joint_xform<T: Scalar>(b: &TreeBody, y: T) -> Xform<T> {
+        let axis: Vector3<T> = b.axis.map(c);
         let local = match b.kind {
             JointKind::Revolute => Xform {
-                rot: *Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(b.axis), y)
-                    .matrix(),
+                rot: *Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis), y).matrix(),
                 pos: Vector3::zeros(),
             },
             JointKind::Prismatic => Xform {
                 rot: Matrix3::identity(),
-                pos: b.axis * y,
+                pos: axis * y,
             },
         };
-        b.origin.compose(&local)
+        b.origin.cast::<T>().compose(&local)
     }
 
-    fn subspace(b: &TreeBody) -> Motion {
+    fn subspace<T: Scalar>(b: &TreeBody) -> Motion<T> {
+        let axis: Vector3<T> = b.axis.map(c);
         match b.kind {
-            JointKind::Revolute => Motion::new(b.axis, Vector3::zeros()),
-            JointKind::Prismatic => Motion::new(Vector3::zeros(), b.axis),
+            JointKind::Revolute => Motion::new(axis, Vector3::zeros()),
+            JointKind::Prismatic => Motion::new(Vector3::zeros(), axis),
         }
     }
 
-    fn prepare(&self, d: &mut TreeData, x: &DVector<f64>) {
+    fn prepare<T: Scalar>(&self, d: &mut TreeData<T>, x: &DVector<T>) {
         let nb = self.bodies.len();
-        d.xf.resize(nb, Xform::from_pose(&nalgebra::Isometry3::identity()));
+        d.xf.resize(nb, Xform::identity());
         d.vel.resize(nb, Motion::zero());
         d.acc.resize(nb, Motion::zero());
-        d.force.resize(nb, Force::default());
+        d.force.resize(nb, Force::zero());
         d.ic.resize(nb, SpatialInertia::zero());
         for (k, b) in self.bodies.iter().enumerate() {
-            d.xf[k] = Self::joint_xform(b, b.scale * x[b.coord]);
+            d.xf[k] = Self::joint_xform(b, x[b.coord] * c::<T>(b.scale));
         }
     }
 
     /// Recursive Newton–Euler: generalized forces Sᵀ τ_y needed for accelerations ẍ at
     /// (x, ẋ) under gravity `g` (base frame, m/s²). With ẍ = 0 this is the bias vector
     /// b = C ẋ + g(x).
-    pub fn rnea(
+    ///
+    /// Generic in the scalar: with dual numbers whose derivative parts carry the time
+    /// derivatives of (x, ẋ, ẍ) along a trajectory it returns the exact time derivatives of
+    /// the generalized forces.
+    pub fn rnea<T: Scalar>(
         &self,
-        d: &mut TreeData,
-        x: &DVector<f64>,
-        xd: &DVector<f64>,
-        xdd: &DVector<f64>,
-        g: &Vector3<f64>,
-        out: &mut DVector<f64>,
+        d: &mut TreeData<T>,
+        x: &DVector<T>,
+        xd: &DVector<T>,
+        xdd: &DVector<T>,
+        g: &Vector3<T>,
+        out: &mut DVector<T>,
     ) {
         self.prepare(d, x);
         let base_acc = Motion::new(Vector3::zeros(), -g);
         for (k, b) in self.bodies.iter().enumerate() {
-            let s = Self::subspace(b);
-            let yd = b.scale * xd[b.coord];
-            let ydd = b.scale * xdd[b.coord];
+            let s = Self::subspace::<T>(b);
+            let yd = xd[b.coord] * c::<T>(b.scale);
+            let ydd = xdd[b.coord] * c::<T>(b.scale);
+            let inertia = b.inertia.cast::<T>();
             let (vp, ap) = match b.parent {
                 Some(p) => (d.vel[p], d.acc[p]),
                 None => (Motion::zero(), base_acc),
@@ -161,16 +183,16 @@ impl Tree {
             let sv = s.scale(yd);
             let v = xf.apply_motion(&vp) + sv;
             let a = xf.apply_motion(&ap) + s.scale(ydd) + v.cross_motion(&sv);
-            let iv = b.inertia.mul_motion(&v);
-            d.force[k] = b.inertia.mul_motion(&a) + v.cross_force(&iv);
+            let iv = inertia.mul_motion(&v);
+            d.force[k] = inertia.mul_motion(&a) + v.cross_force(&iv);
             d.vel[k] = v;
             d.acc[k] = a;
         }
-        out.fill(0.0);
+        out.fill(T::zero());
         for k in (0..self.bodies.len()).rev() {
             let b = &self.bodies[k];
-            let s = Self::subspace(b);
-            out[b.coord] += b.scale * s.dot(&d.force[k]);
+            let s = Self::subspace::<T>(b);
+            out[b.coord] += s.dot(&d.force[k]) * c::<T>(b.scale);
             if let Some(p) = b.parent {
                 let fp = d.xf[k].apply_force_inv(&d.force[k]);
                 d.force[p] += fp;
@@ -192,7 +214,7 @@ impl Tree {
         }
         out.fill(0.0);
         for (k, b) in self.bodies.iter().enumerate() {
-            let s = Self::subspace(b);
+            let s = Self::subspace::<f64>(b);
             let mut f = d.ic[k].mul_motion(&s);
             out[(b.coord, b.coord)] += b.scale * b.scale * s.dot(&f);
             let mut j = k;
@@ -200,24 +222,10 @@ impl Tree {
                 f = d.xf[j].apply_force_inv(&f);
                 j = p;
                 let bj = &self.bodies[j];
-                let m = b.scale * bj.scale * Self::subspace(bj).dot(&f);
+                let m = b.scale * bj.scale * Self::subspace::<f64>(bj).dot(&f);
                 out[(b.coord, bj.coord)] += m;
                 out[(bj.coord, b.coord)] += m;
             }
         }
-    }
-
-    /// World (base-frame) pose of every tree body at x, as (rotation, origin).
-    pub fn world_poses(&self, d: &mut TreeData, x: &DVector<f64>) -> Vec<Xform> {
-        self.prepare(d, x);
-        let mut out: Vec<Xform> = Vec::with_capacity(self.bodies.len());
-        for (k, b) in self.bodies.iter().enumerate() {
-            let w = match b.parent {
-                Some(p) => out[p].compose(&d.xf[k]),
-                None => d.xf[k],
-            };
-            out.push(w);
-        }
-        out
     }
 }

@@ -162,12 +162,30 @@ impl FrictionLaw {
             let f = sp.sigma0 * z1 + sp.sigma1 * (z1 - st.z) / k.h + visc * v_end;
             (f, z1)
         };
-        // r(τ) = τ − F(τ) is increasing (F decreases with τ), so the root lies between 0 and
-        // F(0); refine by the Illinois variant of regula falsi.
+        // r(τ) = τ − F(τ) is increasing. With rising friction F decreases with τ, so the root
+        // lies between 0 and F(0); with falling (Stribeck) friction, g(v) grows as the
+        // friction impulse slows the joint, F increases with τ (slope < 1) and the root lies
+        // beyond F(0): widen the bracket outward until r changes sign. Then refine by the
+        // Illinois variant of regula falsi.
         let f0 = eval(0.0).0;
         let (mut a, mut b) = if f0 >= 0.0 { (0.0, f0) } else { (f0, 0.0) };
         let r = |t: f64| t - eval(t).0;
         let (mut ra, mut rb) = (r(a), r(b));
+        let mut grow = (b - a).max(1e-12 * (1.0 + f0.abs()));
+        for _ in 0..64 {
+            if ra > 0.0 && rb > 0.0 {
+                (b, rb) = (a, ra);
+                a -= grow;
+                ra = r(a);
+            } else if ra < 0.0 && rb < 0.0 {
+                (a, ra) = (b, rb);
+                b += grow;
+                rb = r(b);
+            } else {
+                break;
+            }
+            grow *= 2.0;
+        }
         let mut tau = if ra.abs() < rb.abs() { a } else { b };
         if ra != 0.0 && rb != 0.0 {
             let tol = 1e-13 * (1.0 + f0.abs());

@@ -131,6 +131,81 @@ pub enum ControllerSpec {
         #[serde(default)]
         torque: BTreeMap<String, SignalSpec>,
     },
+    /// Rigid computed torque τ_c0 = ID_rigid(q_d) + PID on the link error (SPEC §3.2).
+    Rigid {
+        /// Internal model variant: "reduced" or "full" (default full).
+        #[serde(default = "default_coupling")]
+        model: RotorCoupling,
+        /// Link PID [K_P, K_D, K_I] per joint.
+        gains: BTreeMap<String, [f64; 3]>,
+        /// Gains of the unit-inertia error equation e⃛ + K_D ë + K_P ė + K_I e = 0, scaled
+        /// by the rigid mass matrix (default, the thesis' form); false: plain N·m/rad gains.
+        #[serde(default = "default_true")]
+        normalize_gains: bool,
+        /// Friction compensator.
+        #[serde(default)]
+        compensator: CompensatorSpec,
+    },
+    /// Composite controller: τ_c0 + J K⁻¹ σ̈0 plus fast feedback on η = σ − σ0 (SPEC §3.3).
+    Composite {
+        /// Internal model variant: "reduced" or "full" (default full).
+        #[serde(default = "default_coupling")]
+        model: RotorCoupling,
+        /// Link PID [K_P, K_D, K_I] per joint.
+        gains: BTreeMap<String, [f64; 3]>,
+        /// As for `rigid`.
+        #[serde(default = "default_true")]
+        normalize_gains: bool,
+        /// Fast gains [K_P,f (–), K_D,f (s)] per compliant joint; default by the damping rule
+        /// with `fast_kp` and `fast_zeta`.
+        #[serde(default)]
+        fast: BTreeMap<String, [f64; 2]>,
+        /// K_P,f of the default rule (default 1).
+        #[serde(default = "default_fast_kp")]
+        fast_kp: f64,
+        /// Damping ratio of the default rule (default 0.7).
+        #[serde(default = "default_fast_zeta")]
+        fast_zeta: f64,
+        /// Friction compensator.
+        #[serde(default)]
+        compensator: CompensatorSpec,
+    },
+}
+
+/// Friction compensator of a model-based controller.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum CompensatorSpec {
+    /// None.
+    #[default]
+    None,
+    /// LuGre-PD: the assumed steady-state map (`[plant.model_friction]`, default the true
+    /// friction) plus PD on the motor error (SPEC §3.5).
+    LugrePd {
+        /// Map velocity: "desired" (default) or "measured".
+        #[serde(default = "default_map_velocity")]
+        velocity: crate::control::model_based::MapVelocity,
+        /// Motor PD [K_p N·m/rad, K_d N·m·s/rad] per joint (thesis: shoulder [500, 40],
+        /// elbow [15, 8]).
+        gains: BTreeMap<String, [f64; 2]>,
+        /// Use the friction map (false: the motor PD alone).
+        #[serde(default = "default_true")]
+        use_map: bool,
+    },
+}
+
+fn default_map_velocity() -> crate::control::model_based::MapVelocity {
+    crate::control::model_based::MapVelocity::Desired
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_fast_kp() -> f64 {
+    1.0
+}
+fn default_fast_zeta() -> f64 {
+    0.7
 }
 
 /// Plant options (SPEC §6: what made the experiments differ from simulation). Every option is
@@ -416,6 +491,27 @@ impl Scenario {
             t.build().map_err(|e| inv(&format!("trajectory.{k}"), e.to_string()))?;
         }
         match &spec.controller {
+            ControllerSpec::Rigid { gains, compensator, .. }
+            | ControllerSpec::Composite { gains, compensator, .. } => {
+                known("controller.gains", &mut gains.keys())?;
+                if let CompensatorSpec::LugrePd { gains: cg, .. } = compensator {
+                    known("controller.compensator.gains", &mut cg.keys())?;
+                }
+                for (k, g) in gains {
+                    if g.iter().any(|v| !v.is_finite()) {
+                        return Err(inv(&format!("controller.gains.{k}"), format!("{g:?} must be finite")));
+                    }
+                }
+                if let ControllerSpec::Composite { fast, fast_zeta, fast_kp, .. } = &spec.controller {
+                    known("controller.fast", &mut fast.keys())?;
+                    if !(fast_zeta.is_finite() && *fast_zeta > 0.0) {
+                        return Err(inv("controller.fast_zeta", format!("{fast_zeta} must be > 0")));
+                    }
+                    if !fast_kp.is_finite() {
+                        return Err(inv("controller.fast_kp", format!("{fast_kp} must be finite")));
+                    }
+                }
+            }
             ControllerSpec::OpenLoop { torque } => {
                 known("controller.torque", &mut torque.keys())?;
                 for (k, s) in torque {

@@ -1,7 +1,10 @@
 //! Executes a scenario: builds the plant and controller, steps them at the control rate,
 //! records the time series and computes the error measures of SPEC §4.
 
-use super::{ControllerSpec, PlantFriction, Scenario, SignalSpec};
+use super::{CompensatorSpec, ControllerSpec, PlantFriction, Scenario, SignalSpec};
+use crate::control::model_based::{
+    CompositeController, ControllerError, FastGains, LinkPid, LugrePd, RigidController, SlowModel,
+};
 use crate::control::open_loop::OpenLoop;
 use crate::control::plant::{NativePlant, SensedPlant, SensorOptions};
 use crate::control::trajectory::{Constant, Reference, Sample};
@@ -181,9 +184,76 @@ pub fn desired_motions(sc: &Scenario) -> Vec<Option<Box<dyn Reference>>> {
         .collect()
 }
 
-/// Builds the scenario's controller.
-pub fn build_controller(sc: &Scenario) -> Box<dyn Controller> {
-    match &sc.spec.controller {
+/// Builds the scenario's controller; model-based controllers use the plant's model (with its
+/// URDF parameters) and their own rotor-coupling variant.
+pub fn build_controller(sc: &Scenario) -> Result<Box<dyn Controller>, ControllerError> {
+    let link_gains = |g: &std::collections::BTreeMap<String, [f64; 3]>| -> Vec<LinkPid> {
+        sc.model
+            .joints
+            .iter()
+            .map(|j| {
+                let v = g.get(&j.name).copied().unwrap_or([0.0; 3]);
+                LinkPid {
+                    kp: v[0],
+                    kd: v[1],
+                    ki: v[2],
+                }
+            })
+            .collect()
+    };
+    Ok(match &sc.spec.controller {
+        ControllerSpec::Rigid {
+            model,
+            gains,
+            normalize_gains,
+            compensator,
+        } => {
+            let m = SlowModel::new(&sc.model, *model)?;
+            let mut c = RigidController::new(m, link_gains(gains), *normalize_gains);
+            if let Some(comp) = build_compensator(sc, compensator) {
+                c = c.with_compensator(comp);
+            }
+            Box::new(c)
+        }
+        ControllerSpec::Composite {
+            model,
+            gains,
+            normalize_gains,
+            fast,
+            fast_kp,
+            fast_zeta,
+            compensator,
+        } => {
+            let m = SlowModel::new(&sc.model, *model)?;
+            let desired = desired_motions(sc);
+            let sample_at = |t: f64| -> Vec<Sample> {
+                desired
+                    .iter()
+                    .enumerate()
+                    .map(|(j, d)| match d {
+                        Some(r) => r.sample(t),
+                        None => Sample {
+                            pos: initial_q(sc, j),
+                            ..Default::default()
+                        },
+                    })
+                    .collect()
+            };
+            let q0: Vec<f64> = sample_at(0.0).iter().map(|s| s.pos).collect();
+            let mut fg = CompositeController::default_fast_gains(&m, &q0, *fast_kp, *fast_zeta);
+            for (name, g) in fast {
+                let j = sc.model.joint_index(name).expect("validated");
+                fg[j] = Some(FastGains { kp: g[0], kd: g[1] });
+            }
+            let dur = sc.spec.simulation.duration;
+            let checks: Vec<(f64, Vec<Sample>)> =
+                (0..=20).map(|i| dur * i as f64 / 20.0).map(|t| (t, sample_at(t))).collect();
+            let mut c = CompositeController::new(m, link_gains(gains), *normalize_gains, fg, &checks)?;
+            if let Some(comp) = build_compensator(sc, compensator) {
+                c = c.with_compensator(comp);
+            }
+            Box::new(c)
+        }
         ControllerSpec::OpenLoop { torque } => {
             let signals = sc
                 .model
@@ -199,7 +269,38 @@ pub fn build_controller(sc: &Scenario) -> Box<dyn Controller> {
                 .collect();
             Box::new(OpenLoop::new(signals))
         }
+    })
+}
+
+fn build_compensator(sc: &Scenario, spec: &CompensatorSpec) -> Option<LugrePd> {
+    match spec {
+        CompensatorSpec::None => None,
+        CompensatorSpec::LugrePd {
+            velocity,
+            gains,
+            use_map,
+        } => Some(LugrePd {
+            map: (0..sc.model.n_links())
+                .map(|j| if *use_map { sc.model_friction(j) } else { None })
+                .collect(),
+            gains: sc
+                .model
+                .joints
+                .iter()
+                .map(|j| gains.get(&j.name).copied().unwrap_or([0.0, 0.0]))
+                .collect(),
+            velocity: *velocity,
+        }),
     }
+}
+
+fn initial_q(sc: &Scenario, j: usize) -> f64 {
+    sc.spec
+        .initial
+        .q_link
+        .get(&sc.model.joints[j].name)
+        .copied()
+        .unwrap_or(0.0)
 }
 
 /// Sensor and actuator options of the scenario's `[plant]` section.
@@ -228,8 +329,9 @@ pub fn control_period(sc: &Scenario) -> f64 {
         .map_or(sc.spec.simulation.dt, |r| 1.0 / r)
 }
 
-/// Runs a scenario on the native backend.
-pub fn run(sc: &Scenario, opts: RunOptions) -> RunResult {
+/// Runs a scenario on the native backend; errors only when the controller cannot be built
+/// (e.g. fast gains that are not Hurwitz).
+pub fn run(sc: &Scenario, opts: RunOptions) -> Result<RunResult, ControllerError> {
     let sim = build_simulator(sc);
     let st = initial_state(sc, &sim);
     let info = BackendInfo {
@@ -238,8 +340,8 @@ pub fn run(sc: &Scenario, opts: RunOptions) -> RunResult {
         integrator: sim.integrator().name().to_string(),
     };
     let mut plant = SensedPlant::new(NativePlant::new(sim, st), sensor_options(sc));
-    let mut controller = build_controller(sc);
-    run_loop(sc, &mut plant, controller.as_mut(), info, opts)
+    let mut controller = build_controller(sc)?;
+    Ok(run_loop(sc, &mut plant, controller.as_mut(), info, opts))
 }
 
 /// Names of the backend, variant and integrator, for the summary.

@@ -1,0 +1,465 @@
+//! Model-based controllers of the thesis: the rigid computed-torque controller τ_c0
+//! (SPEC §3.2) and the composite controller from singular perturbation (SPEC §3.3).
+//!
+//! Notation (relative joint coordinates): σ = k (θ − q) is the spring torque on the link
+//! (the thesis' elastic torque is ξ = K (q_L − q_m) = −σ) and μ = 1/k.
+//!
+//! **Slow manifold.** Along the desired link motion q_d(t) the rigid limit (θ = q) needs the
+//! motor torque τ_c0 = ID_rigid(q_d, q̇_d, q̈_d), of which the spring must carry σ0(t), the link
+//! rows of the inverse dynamics (for the `full` variant they include the rotor–carrier
+//! coupling). The motor then runs on θ = q_d + K⁻¹ σ0, whose acceleration needs the extra
+//! torque J K⁻¹ σ̈0: τ_c,s = τ_c0 + J K⁻¹ σ̈0, the thesis' τ_c0 + μ b3⁻¹ ξ̈0 (b3 ≈ −J⁻¹ in
+//! relative coordinates, ξ0 = −σ0). σ0, σ̇0 and σ̈0 are computed exactly by running the
+//! recursive Newton–Euler algorithm on second-order dual numbers seeded with the desired
+//! motion's derivatives up to the fourth (hence the 9th-order references).
+//!
+//! **Fast part.** η = σ − σ0 measured from the motor and link encoders;
+//! τ_c,f = −K_P,f η − K_D,f η̇. The fast subsystem (links frozen on the slow time scale)
+//! η̈ = K [J⁻¹ τ_c,f − (J⁻¹ + D⁻¹) η] has the state matrix
+//! A_f = [[0, I], [−K (J⁻¹ (I + K_P,f) + D⁻¹), −K J⁻¹ K_D,f]],
+//! whose eigenvalues are checked at construction along the desired motion.
+
+use super::{Controller, Measurement, Sample};
+use crate::dynamics::{Dynamics, RotorCoupling};
+use crate::model::Model;
+use nalgebra::{DMatrix, DVector};
+use num_dual::Dual2;
+use std::sync::Arc;
+
+type D2 = Dual2<f64, f64>;
+
+/// PID gains on the link error e = q_d − q. With inertia normalization (the thesis' form,
+/// ch.4 eq.4–8) the feedback is M_rigid(q_d) (K_P e + K_D ė + K_I ∫e) so that the rigid error
+/// equation is e⃛ + K_D ë + K_P ė + K_I e = 0 (K_P in 1/s², K_D in 1/s, K_I in 1/s³);
+/// without it the gains are torques: N·m/rad, N·m·s/rad, N·m/(rad·s).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LinkPid {
+    /// Proportional gain.
+    pub kp: f64,
+    /// Derivative gain.
+    pub kd: f64,
+    /// Integral gain.
+    pub ki: f64,
+}
+
+/// Slow-manifold quantities of the controller's model along the desired motion.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManifoldPoint {
+    /// Rigid inverse dynamics τ_c0 feed-forward per joint, N·m.
+    pub tau_rigid: Vec<f64>,
+    /// Spring torque σ0 per joint (0 for rigid joints), N·m.
+    pub sigma: Vec<f64>,
+    /// dσ0/dt, N·m/s.
+    pub sigma_dot: Vec<f64>,
+    /// d²σ0/dt², N·m/s².
+    pub sigma_ddot: Vec<f64>,
+}
+
+/// The controller's internal model: the plant model (or another one) with a chosen rotor
+/// coupling variant, evaluated on the slow manifold.
+#[derive(Debug, Clone)]
+pub struct SlowModel {
+    dynamics: Dynamics,
+}
+
+/// Error building a model-based controller.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControllerError {
+    /// The fast subsystem is not asymptotically stable with these gains.
+    #[error(
+        "fast subsystem not Hurwitz with these gains: eigenvalue {re:.4e} {im:+.4e}i at t = {t:.3} s \
+         of the desired motion (fast gains must satisfy K_D,f > 0 and 1 + K_P,f > −J/D)"
+    )]
+    NotHurwitz {
+        /// Real part of the offending eigenvalue, 1/s.
+        re: f64,
+        /// Imaginary part, 1/s.
+        im: f64,
+        /// Where along the desired motion, s.
+        t: f64,
+    },
+    /// The model does not suit the controller.
+    #[error("{0}")]
+    Model(String),
+}
+
+impl SlowModel {
+    /// Builds the internal model for `variant` (`reduced` or `full`).
+    pub fn new(model: &Model, variant: RotorCoupling) -> Result<SlowModel, ControllerError> {
+        if variant == RotorCoupling::Thesis {
+            return Err(ControllerError::Model(
+                "the controllers' internal model must be 'reduced' or 'full'".into(),
+            ));
+        }
+        let dynamics = Dynamics::new(Arc::new(model.clone()), variant)
+            .map_err(|e| ControllerError::Model(e.to_string()))?;
+        Ok(SlowModel { dynamics })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        self.dynamics.model()
+    }
+
+    /// σ0, σ̇0, σ̈0 and τ_c0 at the desired samples (one per joint).
+    pub fn evaluate(&self, des: &[Sample]) -> ManifoldPoint {
+        let m = self.dynamics.model();
+        let n = m.n_links();
+        let nx = m.n_dof();
+        let mut x = DVector::from_element(nx, D2::from_re(0.0));
+        let mut xd = x.clone();
+        let mut xdd = x.clone();
+        for j in 0..n {
+            let s = des[j];
+            let (p, v, a) = (
+                D2::new(s.pos, s.vel, s.acc),
+                D2::new(s.vel, s.acc, s.jerk),
+                D2::new(s.acc, s.jerk, s.snap),
+            );
+            x[j] = p;
+            xd[j] = v;
+            xdd[j] = a;
+            if let Some(mi) = m.motor_of_joint(j) {
+                x[n + mi] = p;
+                xd[n + mi] = v;
+                xdd[n + mi] = a;
+            }
+        }
+        let out = self
+            .dynamics
+            .inverse_dynamics_generic(&x, &xd, &xdd)
+            .expect("reduced/full variants are generic");
+        let mut p = ManifoldPoint {
+            tau_rigid: vec![0.0; n],
+            sigma: vec![0.0; n],
+            sigma_dot: vec![0.0; n],
+            sigma_ddot: vec![0.0; n],
+        };
+        for j in 0..n {
+            match m.motor_of_joint(j) {
+                Some(mi) => {
+                    p.tau_rigid[j] = out[j].re + out[n + mi].re;
+                    p.sigma[j] = out[j].re;
+                    p.sigma_dot[j] = out[j].v1;
+                    p.sigma_ddot[j] = out[j].v2;
+                }
+                None => p.tau_rigid[j] = out[j].re,
+            }
+        }
+        p
+    }
+
+    /// Mass matrix of the rigid model (θ ≡ q), (D + J + couplings)(q), kg·m².
+    pub fn rigid_inertia(&self, q: &[f64]) -> DMatrix<f64> {
+        let m = self.dynamics.model();
+        let n = m.n_links();
+        let full = self.full_mass(q);
+        let rows = |i: usize| -> Vec<usize> {
+            let mut v = vec![i];
+            if let Some(mi) = m.motor_of_joint(i) {
+                v.push(n + mi);
+            }
+            v
+        };
+        DMatrix::from_fn(n, n, |i, j| {
+            rows(i)
+                .iter()
+                .flat_map(|&a| rows(j).into_iter().map(move |b| (a, b)))
+                .map(|(a, b)| full[(a, b)])
+                .sum()
+        })
+    }
+
+    fn full_mass(&self, q: &[f64]) -> DMatrix<f64> {
+        let m = self.dynamics.model();
+        let n = m.n_links();
+        let mut x = DVector::zeros(m.n_dof());
+        for j in 0..n {
+            x[j] = q[j];
+            if let Some(mi) = m.motor_of_joint(j) {
+                x[n + mi] = q[j];
+            }
+        }
+        let mut data = self.dynamics.data();
+        self.dynamics.mass_matrix(&mut data, &x);
+        data.mass.clone()
+    }
+
+    /// Link-block mass matrix D(q) of the model with θ = q, kg·m².
+    pub fn link_inertia(&self, q: &[f64]) -> DMatrix<f64> {
+        let n = self.dynamics.model().n_links();
+        self.full_mass(q).view((0, 0), (n, n)).into_owned()
+    }
+}
+
+/// Link PID with integral state.
+#[derive(Debug, Clone)]
+pub(crate) struct PidState {
+    pub(crate) gains: Vec<LinkPid>,
+    integral: Vec<f64>,
+    last_t: Option<f64>,
+    normalized: bool,
+}
+
+impl PidState {
+    pub(crate) fn new(gains: Vec<LinkPid>, normalized: bool) -> PidState {
+        let n = gains.len();
+        PidState {
+            gains,
+            integral: vec![0.0; n],
+            last_t: None,
+            normalized,
+        }
+    }
+    /// Feedback torque; `model` supplies M_rigid(q_d) when normalized.
+    pub(crate) fn torque(&mut self, m: &Measurement, des: &[Sample], model: &SlowModel) -> Vec<f64> {
+        let dt = self.last_t.map_or(0.0, |t| m.t - t);
+        self.last_t = Some(m.t);
+        let u: Vec<f64> = (0..self.gains.len())
+            .map(|j| {
+                let g = self.gains[j];
+                let e = des[j].pos - m.q_link[j];
+                let ed = des[j].vel - m.v_link[j];
+                self.integral[j] += e * dt;
+                g.kp * e + g.kd * ed + g.ki * self.integral[j]
+            })
+            .collect();
+        if self.normalized {
+            let q: Vec<f64> = des.iter().map(|s| s.pos).collect();
+            let mr = model.rigid_inertia(&q);
+            (mr * DVector::from_vec(u)).iter().copied().collect()
+        } else {
+            u
+        }
+    }
+}
+
+/// Rigid computed-torque controller τ_c0 = ID_rigid(q_d, q̇_d, q̈_d) + PID(e) (SPEC §3.2).
+#[derive(Debug, Clone)]
+pub struct RigidController {
+    model: SlowModel,
+    pid: PidState,
+    comp: Option<LugrePd>,
+}
+
+impl RigidController {
+    /// With the controller's model and link PID gains per joint (`normalized`: see
+    /// [`LinkPid`]).
+    pub fn new(model: SlowModel, gains: Vec<LinkPid>, normalized: bool) -> RigidController {
+        RigidController {
+            model,
+            pid: PidState::new(gains, normalized),
+            comp: None,
+        }
+    }
+    /// Adds a friction compensator (motor desired motion θ_d = q_d).
+    pub fn with_compensator(mut self, c: LugrePd) -> Self {
+        self.comp = Some(c);
+        self
+    }
+}
+
+impl Controller for RigidController {
+    fn name(&self) -> &str {
+        "rigid"
+    }
+    fn update(&mut self, m: &Measurement, des: &[Sample]) -> Vec<f64> {
+        let p = self.model.evaluate(des);
+        let fb = self.pid.torque(m, des, &self.model);
+        (0..des.len())
+            .map(|j| {
+                let c = self.comp.as_ref().map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
+                p.tau_rigid[j] + fb[j] + c
+            })
+            .collect()
+    }
+}
+
+/// Fast-feedback gains of one compliant joint: τ_c,f = −K_P,f η − K_D,f η̇ (η in N·m,
+/// K_P,f dimensionless, K_D,f in s).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FastGains {
+    /// K_P,f.
+    pub kp: f64,
+    /// K_D,f, s.
+    pub kd: f64,
+}
+
+impl FastGains {
+    /// The documented rule: keep K_P,f = `kp` and place the decoupled fast mode of each joint,
+    /// η̈ + (k K_D,f / J) η̇ + k ((1 + K_P,f)/J + 1/D_jj) η = 0, at damping ratio ζ:
+    /// K_D,f = 2 ζ ω_f J / k with ω_f² = k ((1 + K_P,f)/J + 1/D_jj).
+    pub fn by_damping(k: f64, j: f64, d_jj: f64, kp: f64, zeta: f64) -> FastGains {
+        let w = (k * ((1.0 + kp) / j + 1.0 / d_jj)).sqrt();
+        FastGains {
+            kp,
+            kd: 2.0 * zeta * w * j / k,
+        }
+    }
+}
+
+/// Composite controller τ = τ_c0 + J K⁻¹ σ̈0 − K_P,f η − K_D,f η̇ (module docs; SPEC §3.3).
+#[derive(Debug, Clone)]
+pub struct CompositeController {
+    model: SlowModel,
+    pid: PidState,
+    fast: Vec<Option<FastGains>>,
+    comp: Option<LugrePd>,
+}
+
+impl CompositeController {
+    /// Builds the controller and checks that the fast subsystem is Hurwitz at the samples
+    /// `check_along` of the desired motion (each a full set of per-joint samples with its time).
+    pub fn new(
+        model: SlowModel,
+        gains: Vec<LinkPid>,
+        normalized: bool,
+        fast: Vec<Option<FastGains>>,
+        check_along: &[(f64, Vec<Sample>)],
+    ) -> Result<CompositeController, ControllerError> {
+        let c = CompositeController {
+            model,
+            pid: PidState::new(gains, normalized),
+            fast,
+            comp: None,
+        };
+        for (t, des) in check_along {
+            let q: Vec<f64> = des.iter().map(|s| s.pos).collect();
+            if let Some((re, im)) = c.unstable_fast_eigenvalue(&q) {
+                return Err(ControllerError::NotHurwitz { re, im, t: *t });
+            }
+        }
+        Ok(c)
+    }
+
+    /// Adds a friction compensator (motor desired motion on the slow manifold,
+    /// θ_d = q_d + K⁻¹ σ0).
+    pub fn with_compensator(mut self, c: LugrePd) -> Self {
+        self.comp = Some(c);
+        self
+    }
+
+    /// Default fast gains by [`FastGains::by_damping`] with K_P,f = `kp`, ζ = `zeta`, using
+    /// the controller model's D_jj at configuration q.
+    pub fn default_fast_gains(model: &SlowModel, q: &[f64], kp: f64, zeta: f64) -> Vec<Option<FastGains>> {
+        let d = model.link_inertia(q);
+        model
+            .model()
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| {
+                j.compliance
+                    .map(|c| FastGains::by_damping(c.stiffness, j.rotor_inertia(), d[(i, i)], kp, zeta))
+            })
+            .collect()
+    }
+
+    /// The fast-subsystem state matrix A_f at configuration q (compliant joints only).
+    pub fn fast_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        let m = self.model.model();
+        let idx: Vec<usize> = (0..m.n_links()).filter(|&j| m.joints[j].is_compliant()).collect();
+        let nm = idx.len();
+        let d = self.model.link_inertia(q);
+        let dinv = d.clone().try_inverse().unwrap_or_else(|| DMatrix::zeros(d.nrows(), d.ncols()));
+        let mut a = DMatrix::zeros(2 * nm, 2 * nm);
+        for r in 0..nm {
+            a[(r, nm + r)] = 1.0;
+            let jr = idx[r];
+            let k = m.joints[jr].compliance.map_or(0.0, |c| c.stiffness);
+            let jm = m.joints[jr].rotor_inertia();
+            let g = self.fast[jr].unwrap_or(FastGains { kp: 0.0, kd: 0.0 });
+            for cidx in 0..nm {
+                let jc = idx[cidx];
+                let mut stiff = k * dinv[(jr, jc)];
+                if cidx == r {
+                    stiff += k * (1.0 + g.kp) / jm;
+                    a[(nm + r, nm + cidx)] = -k * g.kd / jm;
+                }
+                a[(nm + r, cidx)] = -stiff;
+            }
+        }
+        a
+    }
+
+    fn unstable_fast_eigenvalue(&self, q: &[f64]) -> Option<(f64, f64)> {
+        let a = self.fast_matrix(q);
+        if a.nrows() == 0 {
+            return None;
+        }
+        let ev = a.complex_eigenvalues();
+        ev.iter().find(|e| e.re >= 0.0).map(|e| (e.re, e.im))
+    }
+}
+
+impl Controller for CompositeController {
+    fn name(&self) -> &str {
+        "composite"
+    }
+    fn update(&mut self, m: &Measurement, des: &[Sample]) -> Vec<f64> {
+        let p = self.model.evaluate(des);
+        let fb = self.pid.torque(m, des, &self.model);
+        let model = self.model.model();
+        (0..des.len())
+            .map(|j| {
+                let mut tau = p.tau_rigid[j] + fb[j];
+                let (mut th, mut thd) = (des[j].pos, des[j].vel);
+                if let Some(c) = model.joints[j].compliance {
+                    th += p.sigma[j] / c.stiffness;
+                    thd += p.sigma_dot[j] / c.stiffness;
+                }
+                if let Some(c) = &self.comp {
+                    tau += c.torque(j, m, th, thd);
+                }
+                if let (Some(c), Some(g)) = (model.joints[j].compliance, self.fast[j]) {
+                    let k = c.stiffness;
+                    let jm = model.joints[j].rotor_inertia();
+                    tau += jm / k * p.sigma_ddot[j];
+                    let eta = k * (m.q_motor[j] - m.q_link[j]) - p.sigma[j];
+                    let eta_d = k * (m.v_motor[j] - m.v_link[j]) - p.sigma_dot[j];
+                    tau -= g.kp * eta + g.kd * eta_d;
+                }
+                tau
+            })
+            .collect()
+    }
+}
+
+/// Which velocity the LuGre-PD compensator evaluates its steady-state map at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MapVelocity {
+    /// The desired motor velocity (noise-free; the thesis' choice).
+    Desired,
+    /// The measured (filtered) motor velocity.
+    Measured,
+}
+
+/// LuGre-PD friction compensator (SPEC §3.5, ch.4 eq.21):
+/// τ_f = τ_f^LG(v) + K_p (θ_d − θ) + K_d (θ̇_d − θ̇) on the motor, with τ_f^LG the
+/// steady-state map the controller assumes and θ_d the desired motor motion of the
+/// controller (q_d for the rigid controller, q_d + K⁻¹ σ0 on the slow manifold for the
+/// composite one). The PD on the motor error is also the collocated damping that makes a
+/// link-side PID through an undamped spring stable.
+#[derive(Debug, Clone)]
+pub struct LugrePd {
+    /// Assumed friction per joint (None: no map, PD only).
+    pub map: Vec<Option<crate::friction::FrictionSpec>>,
+    /// Motor PD gains [K_p N·m/rad, K_d N·m·s/rad] per joint.
+    pub gains: Vec<[f64; 2]>,
+    /// Where the map is evaluated.
+    pub velocity: MapVelocity,
+}
+
+impl LugrePd {
+    /// Compensation torque of joint `j` for desired motor position/velocity.
+    pub fn torque(&self, j: usize, m: &Measurement, theta_d: f64, theta_d_dot: f64) -> f64 {
+        let v = match self.velocity {
+            MapVelocity::Desired => theta_d_dot,
+            MapVelocity::Measured => m.v_motor[j],
+        };
+        let map = self.map[j].map_or(0.0, |f| f.steady_state(v));
+        let [kp, kd] = self.gains[j];
+        map + kp * (theta_d - m.q_motor[j]) + kd * (theta_d_dot - m.v_motor[j])
+    }
+}
