@@ -21,13 +21,13 @@ fn scaled(m: &Model, factor: f64) -> Model {
     })
 }
 
-fn scenario(kind: &str, model: Model) -> Scenario {
+fn scenario(kind: &str, model: Model, dt: f64) -> Scenario {
     let text = format!(
         r#"
 name = "trlfj_{kind}"
 robot = "unused.urdf"
 [simulation]
-dt = 1e-4
+dt = {dt:e}
 duration = 3.0
 rotor_coupling = "full"
 [plant]
@@ -45,8 +45,8 @@ elbow = {{ kind = "polynomial", order = 9, target = 1.0, duration = 2.0 }}
     Scenario::assemble(parse_spec(&text, "test.toml").unwrap(), "test.toml".into(), model).unwrap()
 }
 
-fn max_errors(kind: &str, model: Model) -> [f64; 2] {
-    let r = runner::run(&scenario(kind, model), runner::RunOptions::default()).unwrap();
+fn max_errors(kind: &str, model: Model, dt: f64) -> [f64; 2] {
+    let r = runner::run(&scenario(kind, model, dt), runner::RunOptions::default()).unwrap();
     assert!(r.summary.stable, "{kind} unstable: {:?}", r.summary.unstable);
     [r.summary.joints[0].max_abs_err_rad.unwrap(), r.summary.joints[1].max_abs_err_rad.unwrap()]
 }
@@ -57,8 +57,8 @@ fn composite_beats_rigid_and_both_converge_as_stiffness_grows() {
     let mut comp = vec![];
     let mut rigid = vec![];
     for f in [1.0, 10.0, 100.0] {
-        let c = max_errors("composite", scaled(&base, f));
-        let r = max_errors("rigid", scaled(&base, f));
+        let c = max_errors("composite", scaled(&base, f), 1e-4);
+        let r = max_errors("rigid", scaled(&base, f), 1e-4);
         println!(
             "stiffness ×{f}: max |q − q_d| composite = [{:.3e}, {:.3e}] rad, rigid = [{:.3e}, {:.3e}] rad",
             c[0], c[1], r[0], r[1]
@@ -68,12 +68,23 @@ fn composite_beats_rigid_and_both_converge_as_stiffness_grows() {
     }
     for j in 0..2 {
         assert!(comp[0][j] < rigid[0][j], "joint {j}: composite {} ≥ rigid {}", comp[0][j], rigid[0][j]);
+        // A 10× stiffer spring must cut the composite error at least 8-fold (first-order
+        // manifold: the neglected terms are O(1/k); 20 % slack) — until the error reaches the
+        // floor of the sampled loop itself (torque held over each Δt = 1e-4 s step), which
+        // scales with Δt, not 1/k: then halving Δt must nearly halve it.
         for w in 0..2 {
-            // ×10 stiffness: the composite error must fall at least 10-fold (first-order
-            // manifold: the neglected terms are O(1/k)); 20 % slack for the discrete-time loop.
+            let f = [1.0, 10.0, 100.0][w + 1];
             let ratio = comp[w][j] / comp[w + 1][j];
-            println!("joint {j}: composite error ratio ×{} → ×{}: {ratio:.1}", 10f64.powi(w as i32), 10f64.powi(w as i32 + 1));
-            assert!(ratio > 8.0, "joint {j}: composite error fell only {ratio:.2}× for a 10× stiffer spring");
+            println!("joint {j}: composite error ratio for stiffness ×{} → ×{f}: {ratio:.1}", f / 10.0);
+            if ratio <= 8.0 {
+                let fine = max_errors("composite", scaled(&base, f), 5e-5)[j];
+                let dt_ratio = comp[w + 1][j] / fine;
+                println!(
+                    "joint {j}: ×{f} error at Δt = 1e-4 / 5e-5 s: {:.3e} / {fine:.3e} (ratio {dt_ratio:.2}): sampling floor",
+                    comp[w + 1][j]
+                );
+                assert!(dt_ratio > 1.7, "joint {j}: ×{f} error is neither O(1/k) nor Δt-limited ({dt_ratio:.2})");
+            }
         }
         let gaps: Vec<f64> = (0..3).map(|w| (rigid[w][j] - comp[w][j]).abs()).collect();
         assert!(gaps[2] < gaps[1] && gaps[1] < gaps[0], "joint {j}: controllers do not converge: {gaps:?}");
