@@ -4,10 +4,12 @@
 //! the sensors give) and writes motor torques. So a controller runs unchanged on the native
 //! model ([`plant::NativePlant`]) or on any other backend implementing the trait.
 
+pub mod compensate;
 pub mod model_based;
 pub mod open_loop;
 pub mod pid;
 pub mod plant;
+pub mod swarm;
 pub mod trajectory;
 
 pub use trajectory::{Reference, Sample};
@@ -67,4 +69,18 @@ pub trait Controller {
     /// Motor torques (N·m, one per joint) from the measurement and the desired link motion
     /// (one sample per joint; position and up to four derivatives).
     fn update(&mut self, m: &Measurement, desired: &[Sample]) -> Vec<f64>;
+    /// Internal signals worth recording (e.g. adaptive gain histories), if any.
+    fn histories(&self) -> Option<Histories> {
+        None
+    }
+}
+
+/// Named internal signals of a controller sampled at times `t` (written to
+/// `controller.csv` and plotted).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Histories {
+    /// Sample times, s.
+    pub t: Vec<f64>,
+    /// (column name with unit, values).
+    pub columns: Vec<(String, Vec<f64>)>,
 }

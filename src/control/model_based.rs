@@ -19,6 +19,7 @@
 //! A_f = [[0, I], [−K (J⁻¹ (I + K_P,f) + D⁻¹), −K J⁻¹ K_D,f]],
 //! whose eigenvalues are checked at construction along the desired motion.
 
+use super::compensate::Compensator;
 use super::{Controller, Measurement, Sample};
 use crate::dynamics::{Dynamics, RotorCoupling};
 use crate::model::Model;
@@ -235,11 +236,11 @@ impl PidState {
 }
 
 /// Rigid computed-torque controller τ_c0 = ID_rigid(q_d, q̇_d, q̈_d) + PID(e) (SPEC §3.2).
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct RigidController {
     model: SlowModel,
     pid: PidState,
-    comp: Option<LugrePd>,
+    comp: Option<Box<dyn Compensator>>,
 }
 
 impl RigidController {
@@ -253,7 +254,7 @@ impl RigidController {
         }
     }
     /// Adds a friction compensator (motor desired motion θ_d = q_d).
-    pub fn with_compensator(mut self, c: LugrePd) -> Self {
+    pub fn with_compensator(mut self, c: Box<dyn Compensator>) -> Self {
         self.comp = Some(c);
         self
     }
@@ -268,7 +269,7 @@ impl Controller for RigidController {
         let fb = self.pid.torque(m, des, &self.model);
         (0..des.len())
             .map(|j| {
-                let c = self.comp.as_ref().map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
+                let c = self.comp.as_mut().map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
                 p.tau_rigid[j] + fb[j] + c
             })
             .collect()
@@ -299,12 +300,12 @@ impl FastGains {
 }
 
 /// Composite controller τ = τ_c0 + J K⁻¹ σ̈0 − K_P,f η − K_D,f η̇ (module docs; SPEC §3.3).
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct CompositeController {
     model: SlowModel,
     pid: PidState,
     fast: Vec<Option<FastGains>>,
-    comp: Option<LugrePd>,
+    comp: Option<Box<dyn Compensator>>,
 }
 
 impl CompositeController {
@@ -334,7 +335,7 @@ impl CompositeController {
 
     /// Adds a friction compensator (motor desired motion on the slow manifold,
     /// θ_d = q_d + K⁻¹ σ0).
-    pub fn with_compensator(mut self, c: LugrePd) -> Self {
+    pub fn with_compensator(mut self, c: Box<dyn Compensator>) -> Self {
         self.comp = Some(c);
         self
     }
@@ -408,7 +409,7 @@ impl Controller for CompositeController {
                     th += p.sigma[j] / c.stiffness;
                     thd += p.sigma_dot[j] / c.stiffness;
                 }
-                if let Some(c) = &self.comp {
+                if let Some(c) = self.comp.as_mut() {
                     tau += c.torque(j, m, th, thd);
                 }
                 if let (Some(c), Some(g)) = (model.joints[j].compliance, self.fast[j]) {
@@ -425,41 +426,3 @@ impl Controller for CompositeController {
     }
 }
 
-/// Which velocity the LuGre-PD compensator evaluates its steady-state map at.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum MapVelocity {
-    /// The desired motor velocity (noise-free; the thesis' choice).
-    Desired,
-    /// The measured (filtered) motor velocity.
-    Measured,
-}
-
-/// LuGre-PD friction compensator (SPEC §3.5, ch.4 eq.21):
-/// τ_f = τ_f^LG(v) + K_p (θ_d − θ) + K_d (θ̇_d − θ̇) on the motor, with τ_f^LG the
-/// steady-state map the controller assumes and θ_d the desired motor motion of the
-/// controller (q_d for the rigid controller, q_d + K⁻¹ σ0 on the slow manifold for the
-/// composite one). The PD on the motor error is also the collocated damping that makes a
-/// link-side PID through an undamped spring stable.
-#[derive(Debug, Clone)]
-pub struct LugrePd {
-    /// Assumed friction per joint (None: no map, PD only).
-    pub map: Vec<Option<crate::friction::FrictionSpec>>,
-    /// Motor PD gains [K_p N·m/rad, K_d N·m·s/rad] per joint.
-    pub gains: Vec<[f64; 2]>,
-    /// Where the map is evaluated.
-    pub velocity: MapVelocity,
-}
-
-impl LugrePd {
-    /// Compensation torque of joint `j` for desired motor position/velocity.
-    pub fn torque(&self, j: usize, m: &Measurement, theta_d: f64, theta_d_dot: f64) -> f64 {
-        let v = match self.velocity {
-            MapVelocity::Desired => theta_d_dot,
-            MapVelocity::Measured => m.v_motor[j],
-        };
-        let map = self.map[j].map_or(0.0, |f| f.steady_state(v));
-        let [kp, kd] = self.gains[j];
-        map + kp * (theta_d - m.q_motor[j]) + kd * (theta_d_dot - m.v_motor[j])
-    }
-}

@@ -170,6 +170,36 @@ pub enum ControllerSpec {
         #[serde(default)]
         compensator: CompensatorSpec,
     },
+    /// Swarm controller: inverse dynamics + variable-gain PID (SPEC §3.4).
+    Swarm {
+        /// Internal model variant (default full).
+        #[serde(default = "default_coupling")]
+        model: RotorCoupling,
+        /// Initial [K_P, K_D, K_I] per joint of the unit-inertia error equation (thesis:
+        /// shoulder [300, 40, 1], elbow [60, 5, 1]).
+        initial_gains: BTreeMap<String, [f64; 3]>,
+        /// α for [P, D, I], 1/(rad·s) (default 20 each).
+        #[serde(default = "default_swarm_coef")]
+        alpha: [f64; 3],
+        /// β for [P, D, I], 1/(m·s) (default 20 each).
+        #[serde(default = "default_swarm_coef")]
+        beta: [f64; 3],
+        /// Gain update period Δ, s (default 0.01).
+        #[serde(default = "default_update_period")]
+        update_period: f64,
+        /// Freeze time, s (default: the end of the desired motion, t_f).
+        freeze_at: Option<f64>,
+        /// Friction compensator.
+        #[serde(default)]
+        compensator: CompensatorSpec,
+    },
+}
+
+fn default_swarm_coef() -> [f64; 3] {
+    [20.0; 3]
+}
+fn default_update_period() -> f64 {
+    0.01
 }
 
 /// Friction compensator of a model-based controller.
@@ -184,7 +214,7 @@ pub enum CompensatorSpec {
     LugrePd {
         /// Map velocity: "desired" (default) or "measured".
         #[serde(default = "default_map_velocity")]
-        velocity: crate::control::model_based::MapVelocity,
+        velocity: crate::control::compensate::MapVelocity,
         /// Motor PD [K_p N·m/rad, K_d N·m·s/rad] per joint (thesis: shoulder [500, 40],
         /// elbow [15, 8]).
         gains: BTreeMap<String, [f64; 2]>,
@@ -194,8 +224,8 @@ pub enum CompensatorSpec {
     },
 }
 
-fn default_map_velocity() -> crate::control::model_based::MapVelocity {
-    crate::control::model_based::MapVelocity::Desired
+fn default_map_velocity() -> crate::control::compensate::MapVelocity {
+    crate::control::compensate::MapVelocity::Desired
 }
 
 fn default_true() -> bool {
@@ -491,6 +521,32 @@ impl Scenario {
             t.build().map_err(|e| inv(&format!("trajectory.{k}"), e.to_string()))?;
         }
         match &spec.controller {
+            ControllerSpec::Swarm {
+                initial_gains,
+                alpha,
+                beta,
+                update_period,
+                compensator,
+                ..
+            } => {
+                known("controller.initial_gains", &mut initial_gains.keys())?;
+                for (k, g) in initial_gains {
+                    if g.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+                        return Err(inv(&format!("controller.initial_gains.{k}"), format!("{g:?} must be finite and ≥ 0")));
+                    }
+                }
+                for (k, v) in [("alpha", alpha), ("beta", beta)] {
+                    if v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+                        return Err(inv(&format!("controller.{k}"), format!("{v:?} must be finite and ≥ 0")));
+                    }
+                }
+                if !(update_period.is_finite() && *update_period > 0.0) {
+                    return Err(inv("controller.update_period", format!("{update_period} must be > 0")));
+                }
+                if let CompensatorSpec::LugrePd { gains: cg, .. } = compensator {
+                    known("controller.compensator.gains", &mut cg.keys())?;
+                }
+            }
             ControllerSpec::Rigid { gains, compensator, .. }
             | ControllerSpec::Composite { gains, compensator, .. } => {
                 known("controller.gains", &mut gains.keys())?;

@@ -107,7 +107,52 @@ pub fn write_all(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportErro
     write_json(&p, &res.summary)?;
     files.push(p);
     files.extend(write_plots(dir, res)?);
+    if let Some(h) = &res.controller {
+        if !h.t.is_empty() {
+            files.extend(write_histories(dir, h, &res.summary.controller)?);
+        }
+    }
     Ok(files)
+}
+
+/// Writes a controller's internal signals as `controller.csv` and `controller.png`.
+pub fn write_histories(dir: &Path, h: &crate::control::Histories, name: &str) -> Result<Vec<PathBuf>, ReportError> {
+    let p = dir.join("controller.csv");
+    let mut w = csv::Writer::from_path(&p).map_err(|e| io_err(&p, e))?;
+    let mut header = vec!["t [s]".to_string()];
+    header.extend(h.columns.iter().map(|c| c.0.clone()));
+    w.write_record(&header).map_err(|e| io_err(&p, e))?;
+    for r in 0..h.t.len() {
+        let mut row = vec![format!("{:.6e}", h.t[r])];
+        row.extend(h.columns.iter().map(|c| format!("{:.6e}", c.1[r])));
+        w.write_record(&row).map_err(|e| io_err(&p, e))?;
+    }
+    w.flush().map_err(|e| io_err(&p, e))?;
+    // One panel per unit group ([K_P], [K_D], [K_I], tip error).
+    let mut groups: Vec<(String, Vec<usize>)> = vec![];
+    for (i, (col, _)) in h.columns.iter().enumerate() {
+        let unit = col.split('[').nth(1).unwrap_or("").trim_end_matches(']').to_string();
+        let key = format!("{} [{unit}]", col.split('.').next().unwrap_or(col));
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) => g.1.push(i),
+            None => groups.push((key, vec![i])),
+        }
+    }
+    let panels = groups
+        .iter()
+        .map(|(title, idx)| {
+            panel(
+                title.clone(),
+                "t [s]",
+                title,
+                idx.iter()
+                    .map(|&i| line(&h.columns[i].0, &h.t, &h.columns[i].1, LineStyle::Solid))
+                    .collect(),
+            )
+        })
+        .collect();
+    let png = fig(dir, "controller.png", &format!("{name}: internal signals"), panels, 2)?;
+    Ok(vec![p, png])
 }
 
 /// The standard plots of a run: link vs desired angle, normalized (or absolute) error, motor

@@ -3,9 +3,11 @@
 
 use super::{CompensatorSpec, ControllerSpec, PlantFriction, Scenario, SignalSpec};
 use crate::control::model_based::{
-    CompositeController, ControllerError, FastGains, LinkPid, LugrePd, RigidController, SlowModel,
+    CompositeController, ControllerError, FastGains, LinkPid, RigidController, SlowModel,
 };
+use crate::control::compensate::{Compensator, LugrePd};
 use crate::control::open_loop::OpenLoop;
+use crate::control::swarm::{ProportionalGrowth, SwarmController};
 use crate::control::plant::{NativePlant, SensedPlant, SensorOptions};
 use crate::control::trajectory::{Constant, Reference, Sample};
 use crate::control::{Controller, Plant, Unstable};
@@ -127,6 +129,8 @@ pub struct RunResult {
     pub summary: Summary,
     /// Recorded signals.
     pub series: TimeSeries,
+    /// The controller's internal signals (e.g. swarm gain histories).
+    pub controller: Option<crate::control::Histories>,
 }
 
 /// Run options.
@@ -254,6 +258,38 @@ pub fn build_controller(sc: &Scenario) -> Result<Box<dyn Controller>, Controller
             }
             Box::new(c)
         }
+        ControllerSpec::Swarm {
+            model,
+            initial_gains,
+            alpha,
+            beta,
+            update_period,
+            freeze_at,
+            compensator,
+        } => {
+            let m = SlowModel::new(&sc.model, *model)?;
+            let tf = desired_motions(sc)
+                .iter()
+                .flatten()
+                .map(|r| r.final_time())
+                .fold(0.0, f64::max);
+            let law = ProportionalGrowth {
+                alpha: *alpha,
+                beta: *beta,
+            };
+            let mut c = SwarmController::new(
+                m,
+                link_gains(initial_gains),
+                Box::new(law),
+                *update_period,
+                freeze_at.unwrap_or(tf),
+                sc.tip_frame,
+            );
+            if let Some(comp) = build_compensator(sc, compensator) {
+                c = c.with_compensator(comp);
+            }
+            Box::new(c)
+        }
         ControllerSpec::OpenLoop { torque } => {
             let signals = sc
                 .model
@@ -272,14 +308,14 @@ pub fn build_controller(sc: &Scenario) -> Result<Box<dyn Controller>, Controller
     })
 }
 
-fn build_compensator(sc: &Scenario, spec: &CompensatorSpec) -> Option<LugrePd> {
+fn build_compensator(sc: &Scenario, spec: &CompensatorSpec) -> Option<Box<dyn Compensator>> {
     match spec {
         CompensatorSpec::None => None,
         CompensatorSpec::LugrePd {
             velocity,
             gains,
             use_map,
-        } => Some(LugrePd {
+        } => Some(Box::new(LugrePd {
             map: (0..sc.model.n_links())
                 .map(|j| if *use_map { sc.model_friction(j) } else { None })
                 .collect(),
@@ -290,7 +326,7 @@ fn build_compensator(sc: &Scenario, spec: &CompensatorSpec) -> Option<LugrePd> {
                 .map(|j| gains.get(&j.name).copied().unwrap_or([0.0, 0.0]))
                 .collect(),
             velocity: *velocity,
-        }),
+        })),
     }
 }
 
@@ -430,6 +466,7 @@ pub fn run_loop(
     RunResult {
         summary,
         series: rec.series,
+        controller: controller.histories(),
     }
 }
 

@@ -1,0 +1,48 @@
+//! Friction compensators (SPEC §3.5): torques added by a controller to cancel joint friction.
+
+use super::Measurement;
+
+/// A friction compensator: the torque to add on joint `j` given the measurement and the
+/// controller's desired motor position and velocity (rad, rad/s).
+pub trait Compensator: std::fmt::Debug + Send {
+    /// Compensation torque, N·m.
+    fn torque(&mut self, j: usize, m: &Measurement, theta_d: f64, theta_d_dot: f64) -> f64;
+}
+
+/// Which velocity the LuGre-PD compensator evaluates its steady-state map at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MapVelocity {
+    /// The desired motor velocity (noise-free; the thesis' choice).
+    Desired,
+    /// The measured (filtered) motor velocity.
+    Measured,
+}
+
+/// LuGre-PD friction compensator (SPEC §3.5, ch.4 eq.21):
+/// τ_f = τ_f^LG(v) + K_p (θ_d − θ) + K_d (θ̇_d − θ̇) on the motor, with τ_f^LG the
+/// steady-state map the controller assumes and θ_d the desired motor motion of the
+/// controller (q_d for the rigid controller, q_d + K⁻¹ σ0 on the slow manifold for the
+/// composite one). The PD on the motor error is also the collocated damping that makes a
+/// link-side PID through an undamped spring stable.
+#[derive(Debug, Clone)]
+pub struct LugrePd {
+    /// Assumed friction per joint (None: no map, PD only).
+    pub map: Vec<Option<crate::friction::FrictionSpec>>,
+    /// Motor PD gains [K_p N·m/rad, K_d N·m·s/rad] per joint.
+    pub gains: Vec<[f64; 2]>,
+    /// Where the map is evaluated.
+    pub velocity: MapVelocity,
+}
+
+impl Compensator for LugrePd {
+    fn torque(&mut self, j: usize, m: &Measurement, theta_d: f64, theta_d_dot: f64) -> f64 {
+        let v = match self.velocity {
+            MapVelocity::Desired => theta_d_dot,
+            MapVelocity::Measured => m.v_motor[j],
+        };
+        let map = self.map[j].map_or(0.0, |f| f.steady_state(v));
+        let [kp, kd] = self.gains[j];
+        map + kp * (theta_d - m.q_motor[j]) + kd * (theta_d_dot - m.v_motor[j])
+    }
+}
