@@ -156,3 +156,52 @@ fn fast_subsystem_is_hurwitz_for_the_thesis_arms_and_bad_gains_are_refused() {
         }
     }
 }
+
+#[test]
+fn swarm_gains_freeze_after_tf_and_never_go_negative_and_divergence_is_reported() {
+    let text = r#"
+name = "trlfj_swarm"
+robot = "unused.urdf"
+tip_link = "tip"
+[simulation]
+dt = 1e-4
+duration = 3.0
+[plant]
+# Thesis motor PD (K_d = 40 N·m·s/rad on J = 0.011 kg·m²) needs the hardware's filtered
+# velocity at 1 kHz; with exact velocities the controller runs at every 1e-4 s step.
+velocity_filter_hz = 200
+[controller]
+kind = "swarm"
+initial_gains = { shoulder = [300.0, 40.0, 1.0], elbow = [60.0, 5.0, 1.0] }
+compensator = { kind = "lugre_pd", gains = { shoulder = [500.0, 40.0], elbow = [15.0, 8.0] } }
+[trajectory]
+shoulder = { kind = "polynomial", order = 9, target = 1.0, duration = 2.0 }
+elbow = { kind = "polynomial", order = 9, target = 1.0, duration = 2.0 }
+"#;
+    let sc = Scenario::assemble(parse_spec(text, "s.toml").unwrap(), "s.toml".into(), trlfj()).unwrap();
+    let r = runner::run(&sc, runner::RunOptions::default()).unwrap();
+    assert!(r.summary.stable);
+    let h = r.controller.expect("the swarm controller records its gains");
+    // Gains are recorded at every update; none after t_f = 2 s, all ≥ their start and ≥ 0,
+    // and they grew (the errors are not zero).
+    assert!(h.t.iter().all(|&t| t < 2.0 + 1e-9), "an update after t_f");
+    for (name, col) in h.columns.iter().filter(|c| c.0.starts_with('k')) {
+        assert!(col.iter().all(|&k| k >= 0.0), "{name} negative");
+        assert!(col.windows(2).all(|w| w[1] >= w[0]), "{name} decreased");
+        println!("{name}: {:.3} → {:.3}", col[0], col.last().unwrap());
+    }
+    let kp = &h.columns[0].1;
+    assert!(kp.last().unwrap() > &kp[0]);
+    // An absurd initial gain set makes the loop diverge: reported unstable, no NaN metrics.
+    let bad = text.replace("shoulder = [300.0, 40.0, 1.0]", "shoulder = [3.0e6, -4.0e4, 1.0e6]");
+    match Scenario::assemble(parse_spec(&bad, "b.toml").unwrap(), "b.toml".into(), trlfj()) {
+        Err(e) => assert!(e.to_string().contains("initial_gains"), "{e}"),
+        Ok(_) => panic!("negative initial gains accepted"),
+    }
+    let huge = text.replace("shoulder = [300.0, 40.0, 1.0]", "shoulder = [3.0e7, 0.0, 1.0e7]");
+    let sc = Scenario::assemble(parse_spec(&huge, "h.toml").unwrap(), "h.toml".into(), trlfj()).unwrap();
+    let r = runner::run(&sc, runner::RunOptions::default()).unwrap();
+    assert!(!r.summary.stable, "a 3e7 1/s² gain on a 1 kHz loop should diverge");
+    assert!(r.summary.joints.iter().all(|j| j.max_abs_err_rad.is_none()));
+    assert!(!serde_json::to_string(&r.summary).unwrap().contains("NaN"));
+}

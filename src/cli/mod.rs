@@ -58,6 +58,11 @@ pub enum IdentifyWhat {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Work–Energy compensation: breakaway a, calibration works, slope b (SPEC §3.5).
+    WorkEnergy {
+        /// Scenario with a model-based controller and a desired rest-to-rest motion.
+        scenario: PathBuf,
+    },
 }
 
 /// Entry point of the binary.
@@ -119,6 +124,23 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             print!("{}", crate::identify::report::table(&reps));
             for f in crate::identify::report::write(&dir, &ids)? {
                 println!("wrote {}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Identify {
+            what: IdentifyWhat::WorkEnergy { scenario },
+        } => {
+            let sc = Scenario::load(&scenario)?;
+            let spec = sc.spec.identification.clone().unwrap_or_default();
+            let res = crate::identify::work_energy::work_energy(&sc, &spec)?;
+            for r in &res {
+                println!("joint {}:", r.joint);
+                println!("  breakaway torque a      = {:.4} N·m", r.a);
+                println!("  W_τc  (applied torque)  = {:.4} J", r.w_tau_c);
+                println!("  W_viscous (c_m = {:.3})  = {:.4} J", r.c_m, r.w_viscous);
+                println!("  W_coulomb (τ_c = {:.3}) = {:.4} J", r.tau_coulomb, r.w_coulomb);
+                println!("  W_τf = −W_τc + W_viscous + W_coulomb = {:.4} J", r.w_tau_f);
+                println!("  b = {:.4} N·m/s  →  τ_f^WE = {:.4} {:+.4} t + {:.3} θ̇  (0 < t < {:.3} s)", r.b, r.a, r.b, r.c_m, -r.a / r.b);
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -46,3 +46,28 @@ impl Compensator for LugrePd {
         map + kp * (theta_d - m.q_motor[j]) + kd * (theta_d_dot - m.v_motor[j])
     }
 }
+
+/// Work–Energy friction compensator (SPEC §3.5, thesis ch.3 §3.2):
+/// τ_f^WE = s (a + b t) for 0 ≤ t < −a/b (then 0), plus c_m θ̇ (measured motor velocity), with
+/// s the direction of the desired motion. `a` is the breakaway torque, `b` (< 0) solves the
+/// energy balance of a rest-to-rest motion (see [`crate::identify::work_energy`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorkEnergy {
+    /// Per joint: (a N·m, b N·m/s, c_m N·m·s/rad, direction s = ±1).
+    pub joints: Vec<(f64, f64, f64, f64)>,
+}
+
+impl WorkEnergy {
+    /// The feed-forward part s (a + b t) of joint `j` at time t, N·m.
+    pub fn feedforward(&self, j: usize, t: f64) -> f64 {
+        let (a, b, _, s) = self.joints[j];
+        let active = t >= 0.0 && (b >= 0.0 || t < -a / b);
+        if active { s * (a + b * t) } else { 0.0 }
+    }
+}
+
+impl Compensator for WorkEnergy {
+    fn torque(&mut self, j: usize, m: &Measurement, _theta_d: f64, _theta_d_dot: f64) -> f64 {
+        self.feedforward(j, m.t) + self.joints[j].2 * m.v_motor[j]
+    }
+}

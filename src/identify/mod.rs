@@ -14,6 +14,7 @@
 
 pub mod fit;
 pub mod report;
+pub mod work_energy;
 
 use crate::control::pid::{MotorPid, PidGains};
 use crate::control::plant::{NativePlant, SensedPlant};

@@ -222,6 +222,20 @@ pub enum CompensatorSpec {
         #[serde(default = "default_true")]
         use_map: bool,
     },
+    /// Work–Energy: s (a + b t) for 0 < t < −a/b, plus c_m θ̇ (SPEC §3.5). `flexarm identify
+    /// work-energy` computes a and b.
+    WorkEnergy {
+        /// Breakaway torque a per joint, N·m (joints not listed: 0).
+        #[serde(default)]
+        a: BTreeMap<String, f64>,
+        /// Slope b per joint, N·m/s (joints not listed: 0).
+        #[serde(default)]
+        b: BTreeMap<String, f64>,
+        /// c_m per joint, N·m·s/rad (default: the viscous coefficient of the model friction,
+        /// average of both directions).
+        #[serde(default)]
+        viscous: BTreeMap<String, f64>,
+    },
 }
 
 fn default_map_velocity() -> crate::control::compensate::MapVelocity {
@@ -500,6 +514,23 @@ impl Scenario {
             }
             Ok(())
         };
+        let check_compensator = |c: &CompensatorSpec| -> Result<(), ScenarioError> {
+            match c {
+                CompensatorSpec::None => Ok(()),
+                CompensatorSpec::LugrePd { gains, .. } => known("controller.compensator.gains", &mut gains.keys()),
+                CompensatorSpec::WorkEnergy { a, b, viscous } => {
+                    for (key, map) in [("a", a), ("b", b), ("viscous", viscous)] {
+                        known(&format!("controller.compensator.{key}"), &mut map.keys())?;
+                        for (j, v) in map {
+                            if !v.is_finite() {
+                                return Err(inv(&format!("controller.compensator.{key}.{j}"), format!("{v} is not finite")));
+                            }
+                        }
+                    }
+                    Ok(())
+                }
+            }
+        };
         known("initial.q_link", &mut spec.initial.q_link.keys())?;
         known("initial.q_motor", &mut spec.initial.q_motor.keys())?;
         known("initial.v_link", &mut spec.initial.v_link.keys())?;
@@ -543,16 +574,12 @@ impl Scenario {
                 if !(update_period.is_finite() && *update_period > 0.0) {
                     return Err(inv("controller.update_period", format!("{update_period} must be > 0")));
                 }
-                if let CompensatorSpec::LugrePd { gains: cg, .. } = compensator {
-                    known("controller.compensator.gains", &mut cg.keys())?;
-                }
+                check_compensator(compensator)?;
             }
             ControllerSpec::Rigid { gains, compensator, .. }
             | ControllerSpec::Composite { gains, compensator, .. } => {
                 known("controller.gains", &mut gains.keys())?;
-                if let CompensatorSpec::LugrePd { gains: cg, .. } = compensator {
-                    known("controller.compensator.gains", &mut cg.keys())?;
-                }
+                check_compensator(compensator)?;
                 for (k, g) in gains {
                     if g.iter().any(|v| !v.is_finite()) {
                         return Err(inv(&format!("controller.gains.{k}"), format!("{g:?} must be finite")));

@@ -5,7 +5,7 @@ use super::{CompensatorSpec, ControllerSpec, PlantFriction, Scenario, SignalSpec
 use crate::control::model_based::{
     CompositeController, ControllerError, FastGains, LinkPid, RigidController, SlowModel,
 };
-use crate::control::compensate::{Compensator, LugrePd};
+use crate::control::compensate::{Compensator, LugrePd, WorkEnergy};
 use crate::control::open_loop::OpenLoop;
 use crate::control::swarm::{ProportionalGrowth, SwarmController};
 use crate::control::plant::{NativePlant, SensedPlant, SensorOptions};
@@ -327,6 +327,41 @@ fn build_compensator(sc: &Scenario, spec: &CompensatorSpec) -> Option<Box<dyn Co
                 .collect(),
             velocity: *velocity,
         })),
+        CompensatorSpec::WorkEnergy { a, b, viscous } => Some(Box::new(work_energy_compensator(sc, a, b, viscous))),
+    }
+}
+
+/// The Work–Energy compensator of a scenario for given a, b (per joint name).
+pub fn work_energy_compensator(
+    sc: &Scenario,
+    a: &std::collections::BTreeMap<String, f64>,
+    b: &std::collections::BTreeMap<String, f64>,
+    viscous: &std::collections::BTreeMap<String, f64>,
+) -> WorkEnergy {
+    let desired = desired_motions(sc);
+    WorkEnergy {
+        joints: sc
+            .model
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(j, jt)| {
+                let cm = viscous.get(&jt.name).copied().unwrap_or_else(|| {
+                    sc.model_friction(j)
+                        .map_or(0.0, |f| 0.5 * (f.positive.viscous + f.negative.viscous))
+                });
+                let dir = desired[j].as_ref().map_or(1.0, |r| {
+                    let d = r.sample(r.final_time()).pos - r.sample(0.0).pos;
+                    if d < 0.0 { -1.0 } else { 1.0 }
+                });
+                (
+                    a.get(&jt.name).copied().unwrap_or(0.0),
+                    b.get(&jt.name).copied().unwrap_or(0.0),
+                    cm,
+                    dir,
+                )
+            })
+            .collect(),
     }
 }
 
