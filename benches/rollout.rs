@@ -15,8 +15,16 @@ fn rollout(c: &mut Criterion) {
     let model = Arc::new(urdf::load_file(std::path::Path::new(path)).unwrap());
     let mut g = c.benchmark_group("trlfj_appII_open_loop_rk4_1e-4");
     g.throughput(Throughput::Elements(STEPS as u64));
-    for v in [RotorCoupling::Reduced, RotorCoupling::Full, RotorCoupling::Thesis] {
-        let mut sim = Simulator::new(Dynamics::new(model.clone(), v).unwrap(), Integrator::Rk4, 1e-4);
+    for v in [
+        RotorCoupling::Reduced,
+        RotorCoupling::Full,
+        RotorCoupling::Thesis,
+    ] {
+        let mut sim = Simulator::new(
+            Dynamics::new(model.clone(), v).unwrap(),
+            Integrator::Rk4,
+            1e-4,
+        );
         let init = sim.rest_state();
         g.bench_function(v.name(), |b| {
             b.iter(|| {

@@ -9,9 +9,24 @@ fn bin() -> Command {
 #[test]
 fn run_default_scenario_writes_outputs() {
     let dir = std::env::temp_dir().join(format!("flexarm-cli-{}", std::process::id()));
-    let out = bin().args(["run", "--quiet", "--out"]).arg(&dir).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for f in ["timeseries.csv", "summary.json", "angles.png", "error.png", "torque.png", "tip.png"] {
+    let out = bin()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "timeseries.csv",
+        "summary.json",
+        "angles.png",
+        "error.png",
+        "torque.png",
+        "tip.png",
+    ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -26,15 +41,24 @@ fn check_prints_dof_and_natural_frequencies() {
     assert!(s.contains("4 degrees of freedom"), "{s}");
     // √(10.3 (1/0.011 + 1/0.23)) / 2π = 4.985 Hz
     assert!(s.contains("4.985"), "{s}");
-    let sc = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/trlfj_appII_open_loop.toml");
+    let sc = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/trlfj_appII_open_loop.toml"
+    );
     let out = bin().args(["check", sc]).output().unwrap();
     assert!(out.status.success());
 }
 
 #[test]
 fn errors_are_reported_not_panics() {
-    let out = bin().args(["check", "/nonexistent/robot.urdf"]).output().unwrap();
+    let out = bin()
+        .args(["check", "/nonexistent/robot.urdf"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let e = String::from_utf8_lossy(&out.stderr);
-    assert!(e.contains("/nonexistent/robot.urdf") && !e.contains("panicked"), "{e}");
+    assert!(
+        e.contains("/nonexistent/robot.urdf") && !e.contains("panicked"),
+        "{e}"
+    );
 }

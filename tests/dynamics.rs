@@ -26,7 +26,12 @@ fn sim(m: Model, v: RotorCoupling, integ: Integrator, dt: f64) -> Simulator {
     Simulator::new(Dynamics::new(Arc::new(m), v).unwrap(), integ, dt)
 }
 
-fn run(s: &mut Simulator, st: &mut flexarm::dynamics::State, t_end: f64, tau: impl Fn(f64) -> Vec<f64>) {
+fn run(
+    s: &mut Simulator,
+    st: &mut flexarm::dynamics::State,
+    t_end: f64,
+    tau: impl Fn(f64) -> Vec<f64>,
+) {
     let steps = (t_end / s.dt()).round() as usize;
     for _ in 0..steps {
         let u = tau(st.t);
@@ -68,11 +73,27 @@ fn energy_is_conserved_without_friction_or_torque() {
         ("appII full", appii.clone(), RotorCoupling::Full),
         ("appII reduced", appii.clone(), RotorCoupling::Reduced),
         ("appII thesis", appii.clone(), RotorCoupling::Thesis),
-        ("appII full, gravity", appii.clone().with_gravity(g_inplane), RotorCoupling::Full),
-        ("appII thesis, gravity", appii.clone().with_gravity(g_inplane), RotorCoupling::Thesis),
+        (
+            "appII full, gravity",
+            appii.clone().with_gravity(g_inplane),
+            RotorCoupling::Full,
+        ),
+        (
+            "appII thesis, gravity",
+            appii.clone().with_gravity(g_inplane),
+            RotorCoupling::Thesis,
+        ),
         ("trlfj full", trlfj.clone(), RotorCoupling::Full),
-        ("arm3d full, gravity", arm3d.clone().with_gravity(g_3d), RotorCoupling::Full),
-        ("arm3d reduced, gravity", arm3d.with_gravity(g_3d), RotorCoupling::Reduced),
+        (
+            "arm3d full, gravity",
+            arm3d.clone().with_gravity(g_3d),
+            RotorCoupling::Full,
+        ),
+        (
+            "arm3d reduced, gravity",
+            arm3d.with_gravity(g_3d),
+            RotorCoupling::Reduced,
+        ),
     ];
     for (name, m, v) in cases {
         let drift = energy_drift(m, v);
@@ -107,7 +128,12 @@ fn stiff_springs_give_the_rigid_arm() {
             let steps = 10_000;
             let mut gap: f64 = 0.0;
             // March both together to compare along the whole second.
-            let mut sr2 = sim(base.with_joints_edited(|_, j| j.compliance = None), v, Integrator::Rk4, 1e-4);
+            let mut sr2 = sim(
+                base.with_joints_edited(|_, j| j.compliance = None),
+                v,
+                Integrator::Rk4,
+                1e-4,
+            );
             let mut r2 = sr2.rest_state();
             for _ in 0..steps {
                 let u = torque(st.t);
@@ -123,7 +149,10 @@ fn stiff_springs_give_the_rigid_arm() {
         assert!(gaps[1] < 1e-4, "{v}: gap {} at k = 1e5", gaps[1]);
         let ratio = gaps[0] / gaps[1];
         println!("{v}: gap ratio for a 10x stiffer spring = {ratio:.2}");
-        assert!((7.0..14.0).contains(&ratio), "{v}: gap should shrink like 1/k, ratio {ratio}");
+        assert!(
+            (7.0..14.0).contains(&ratio),
+            "{v}: gap should shrink like 1/k, ratio {ratio}"
+        );
         let _ = &str_;
     }
 }
@@ -181,7 +210,10 @@ fn thesis_and_full_agree_for_direct_drive_and_full_tends_to_reduced_with_gear() 
     }
     for w in d.windows(2) {
         let ratio = w[0] / w[1];
-        assert!((1.7..2.3).contains(&ratio), "difference should halve when N doubles: {ratio}");
+        assert!(
+            (1.7..2.3).contains(&ratio),
+            "difference should halve when N doubles: {ratio}"
+        );
     }
 }
 
@@ -218,7 +250,9 @@ fn kinetic_energy_fk(m: &Model, v: RotorCoupling, x: &DVector<f64>, xd: &DVector
             RotorCoupling::Full => {
                 let carrier = j.parent.map(|p| (omega[p], p0[p]));
                 let (wc, axis_w) = match carrier {
-                    Some((w, pose)) => (w, pose.rotation * (j.origin.rotation * j.axis.into_inner())),
+                    Some((w, pose)) => {
+                        (w, pose.rotation * (j.origin.rotation * j.axis.into_inner()))
+                    }
                     None => (Vector3::zeros(), j.origin.rotation * j.axis.into_inner()),
                 };
                 let spin = axis_w.dot(&wc) + r.gear_ratio * xd[dof];
@@ -272,7 +306,10 @@ fn mass_matrix_is_spd_and_the_hessian_of_kinetic_energy_and_rnea_round_trips() {
                 let asym = (&mm - mm.transpose()).amax();
                 assert!(asym < 1e-12, "{file} {v}: M not symmetric ({asym:e})");
                 let eig = mm.clone().symmetric_eigen().eigenvalues.min();
-                assert!(eig > 0.0, "{file} {v}: M not positive definite (λmin {eig:e})");
+                assert!(
+                    eig > 0.0,
+                    "{file} {v}: M not positive definite (λmin {eig:e})"
+                );
                 // Hessian of an independently computed kinetic energy.
                 let t_fk = kinetic_energy_fk(&m, v, &x, &xd);
                 let t_m = 0.5 * xd.dot(&(&mm * &xd));
@@ -284,7 +321,9 @@ fn mass_matrix_is_spd_and_the_hessian_of_kinetic_energy_and_rnea_round_trips() {
                 let tau = dyn_.inverse_dynamics(&mut data, &x, &xd, &xdd);
                 dyn_.mass_and_bias(&mut data, &x, &xd);
                 let chol = mm.clone().cholesky().unwrap();
-                let xdd2 = chol.solve(&(&tau - dyn_.inverse_dynamics(&mut data, &x, &xd, &DVector::zeros(nx))));
+                let xdd2 = chol.solve(
+                    &(&tau - dyn_.inverse_dynamics(&mut data, &x, &xd, &DVector::zeros(nx))),
+                );
                 let err = (&xdd2 - &xdd).amax();
                 assert!(err < 1e-10, "{file} {v}: round trip error {err:e}");
             }
@@ -354,7 +393,11 @@ fn general_algorithms_equal_the_closed_form_planar_two_link() {
         i2: b2.inertia_com[(2, 2)],
     };
     let mut rng = StdRng::seed_from_u64(11);
-    for v in [RotorCoupling::Reduced, RotorCoupling::Full, RotorCoupling::Thesis] {
+    for v in [
+        RotorCoupling::Reduced,
+        RotorCoupling::Full,
+        RotorCoupling::Thesis,
+    ] {
         let d = Dynamics::new(Arc::new(m.clone()), v).unwrap();
         let mut data = d.data();
         for _ in 0..100 {
@@ -368,9 +411,10 @@ fn general_algorithms_equal_the_closed_form_planar_two_link() {
             let g = p.gravity(q, 9.81);
             d.mass_matrix(&mut data, &x);
             let mut maxerr: f64 = 0.0;
-            for i in 0..2 {
-                for j in 0..2 {
-                    maxerr = maxerr.max((data_mass(&d, &x)[(i, j)] - mm[i][j]).abs());
+            let md = data_mass(&d, &x);
+            for (i, row) in mm.iter().enumerate() {
+                for (j, v) in row.iter().enumerate() {
+                    maxerr = maxerr.max((md[(i, j)] - v).abs());
                 }
             }
             let b = d.inverse_dynamics(&mut data, &x, &xd, &DVector::zeros(2));
@@ -423,7 +467,11 @@ fn linearized_joint_frequency_matches_closed_form() {
     let j = m.joints[0].rotor_inertia();
     let d = m.outboard_inertia_about_axis(0, &[0.0]);
     let f_expected = (k * (1.0 / j + 1.0 / d)).sqrt() / (2.0 * std::f64::consts::PI);
-    for v in [RotorCoupling::Reduced, RotorCoupling::Full, RotorCoupling::Thesis] {
+    for v in [
+        RotorCoupling::Reduced,
+        RotorCoupling::Full,
+        RotorCoupling::Thesis,
+    ] {
         let mut s = sim(m.clone(), v, Integrator::Rk4, 1e-4);
         let mut st = s.rest_state();
         st.x[1] = 1e-3; // motor deflected, link at rest

@@ -11,7 +11,9 @@ fn scenario(realistic: bool) -> Scenario {
     if !realistic {
         text = text
             .lines()
-            .filter(|l| !l.starts_with("encoder_resolution_rad") && !l.starts_with("velocity_filter_hz"))
+            .filter(|l| {
+                !l.starts_with("encoder_resolution_rad") && !l.starts_with("velocity_filter_hz")
+            })
             .collect::<Vec<_>>()
             .join("\n");
     }
@@ -31,15 +33,30 @@ fn check(realistic: bool, tol_pct: f64) {
         for b in &r.branches {
             let e = b.rel_err_pct.expect("fit against a known truth");
             for (k, v) in e.iter().enumerate() {
-                assert!(v.abs() < tol_pct, "{} {} parameter {k}: {v:+.2} % (tolerance {tol_pct} %)", r.joint, b.sign);
+                assert!(
+                    v.abs() < tol_pct,
+                    "{} {} parameter {k}: {v:+.2} % (tolerance {tol_pct} %)",
+                    r.joint,
+                    b.sign
+                );
             }
             let rms = b.rms_vs_truth_nm.unwrap();
-            assert!(rms.is_finite() && rms < 0.05, "{} {}: RMS {rms}", r.joint, b.sign);
+            assert!(
+                rms.is_finite() && rms < 0.05,
+                "{} {}: RMS {rms}",
+                r.joint,
+                b.sign
+            );
             let a = b.breakaway_nm.expect("the ramp breaks the joint loose");
             let s = b.breakaway_truth_nm.unwrap();
             // The ramp overshoots the stiction level by the creep needed to pass the motion
             // threshold: δ ≈ sqrt(2 c_m rate threshold), under 6 % for these settings.
-            assert!(a >= s * 0.99 && a < s * 1.06, "{} {}: breakaway {a} vs stiction {s}", r.joint, b.sign);
+            assert!(
+                a >= s * 0.99 && a < s * 1.06,
+                "{} {}: breakaway {a} vs stiction {s}",
+                r.joint,
+                b.sign
+            );
         }
     }
 }

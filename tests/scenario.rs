@@ -25,13 +25,26 @@ fn shipped_scenarios_load() {
 
 #[test]
 fn unknown_keys_are_errors_naming_the_key() {
-    let base = std::fs::read_to_string(root().join("scenarios/trlfj_appII_open_loop.toml")).unwrap();
+    let base =
+        std::fs::read_to_string(root().join("scenarios/trlfj_appII_open_loop.toml")).unwrap();
     let cases = [
-        (base.replace("duration = 2.0", "duration = 2.0\ndurration = 3.0"), "durration"),
+        (
+            base.replace("duration = 2.0", "duration = 2.0\ndurration = 3.0"),
+            "durration",
+        ),
         (base.replace("gravity =", "gravityy ="), "gravityy"),
-        (base.replace("kind = \"open_loop\"", "kind = \"open_loop\"\ngain = 3"), "gain"),
-        (base.replace("integrator = \"rk4\"", "integrator = \"rk5\""), "rk5"),
-        (base.replace("rotor_coupling = \"full\"", "rotor_coupling = \"fulll\""), "fulll"),
+        (
+            base.replace("kind = \"open_loop\"", "kind = \"open_loop\"\ngain = 3"),
+            "gain",
+        ),
+        (
+            base.replace("integrator = \"rk4\"", "integrator = \"rk5\""),
+            "rk5",
+        ),
+        (
+            base.replace("rotor_coupling = \"full\"", "rotor_coupling = \"fulll\""),
+            "fulll",
+        ),
     ];
     for (text, key) in cases {
         let err = parse_spec(&text, "test.toml").unwrap_err().to_string();
@@ -41,13 +54,23 @@ fn unknown_keys_are_errors_naming_the_key() {
 
 #[test]
 fn bad_values_are_errors_naming_the_key() {
-    let base = std::fs::read_to_string(root().join("scenarios/trlfj_appII_open_loop.toml")).unwrap();
+    let base =
+        std::fs::read_to_string(root().join("scenarios/trlfj_appII_open_loop.toml")).unwrap();
     let model = || flexarm::model::urdf::load_file(&root().join("urdf/trlfj_appII.urdf")).unwrap();
     let cases = [
         (base.replace("dt = 1e-4", "dt = -1e-4"), "simulation.dt"),
-        (base.replace("duration = 2.0", "duration = 0.0"), "simulation.duration"),
-        (base.replace("shoulder = 0.3", "shouldr = 0.3"), "controller.torque.shouldr"),
-        (base.replace("tip_link = \"payload\"", "tip_link = \"nothing\""), "tip_link"),
+        (
+            base.replace("duration = 2.0", "duration = 0.0"),
+            "simulation.duration",
+        ),
+        (
+            base.replace("shoulder = 0.3", "shouldr = 0.3"),
+            "controller.torque.shouldr",
+        ),
+        (
+            base.replace("tip_link = \"payload\"", "tip_link = \"nothing\""),
+            "tip_link",
+        ),
         (
             base + "\n[trajectory]\nelbow = { kind = \"polynomial\", order = 4, target = 1.0, duration = 2.0 }\n",
             "trajectory.elbow",
@@ -74,19 +97,44 @@ fn run_writes_the_three_outputs_with_the_documented_columns() {
     assert_eq!(res.summary.rotor_coupling, "full");
     let dir = tmpdir("run");
     let files = report::write_all(&dir, &res).unwrap();
-    for f in ["timeseries.csv", "summary.json", "angles.png", "error.png", "torque.png", "tip.png"] {
+    for f in [
+        "timeseries.csv",
+        "summary.json",
+        "angles.png",
+        "error.png",
+        "torque.png",
+        "tip.png",
+    ] {
         let p = dir.join(f);
-        assert!(files.contains(&p) && p.metadata().unwrap().len() > 100, "{f}");
+        assert!(
+            files.contains(&p) && p.metadata().unwrap().len() > 100,
+            "{f}"
+        );
     }
     let mut rd = csv::Reader::from_path(dir.join("timeseries.csv")).unwrap();
     let header: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
     let mut expect = vec!["t".to_string()];
     for j in ["shoulder", "elbow"] {
-        for c in ["q_link", "q_motor", "v_link", "v_motor", "q_des", "tau_motor", "tau_friction"] {
+        for c in [
+            "q_link",
+            "q_motor",
+            "v_link",
+            "v_motor",
+            "q_des",
+            "tau_motor",
+            "tau_friction",
+        ] {
             expect.push(format!("{c}.{j}"));
         }
     }
-    for c in ["tip_x", "tip_y", "tip_z", "tip_des_x", "tip_des_y", "tip_des_z"] {
+    for c in [
+        "tip_x",
+        "tip_y",
+        "tip_z",
+        "tip_des_x",
+        "tip_des_y",
+        "tip_des_z",
+    ] {
         expect.push(c.into());
     }
     assert_eq!(header, expect);
@@ -97,7 +145,15 @@ fn run_writes_the_three_outputs_with_the_documented_columns() {
     assert!((first[15].parse::<f64>().unwrap() - 1.0).abs() < 1e-12);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    for k in ["scenario", "rotor_coupling", "integrator", "dt_s", "steps", "wall_time_s", "stable"] {
+    for k in [
+        "scenario",
+        "rotor_coupling",
+        "integrator",
+        "dt_s",
+        "steps",
+        "wall_time_s",
+        "stable",
+    ] {
         assert!(json.get(k).is_some(), "summary.json lacks {k}");
     }
     let _ = std::fs::remove_dir_all(&dir);
@@ -107,7 +163,8 @@ fn run_writes_the_three_outputs_with_the_documented_columns() {
 fn tracking_metrics_follow_their_definitions() {
     // A rigid-body check of the metric code: with the motors commanded to zero torque the arm
     // stays at rest, so against a desired ramp q_d = r t the error is −r t exactly.
-    let base = std::fs::read_to_string(root().join("scenarios/trlfj_appII_open_loop.toml")).unwrap();
+    let base =
+        std::fs::read_to_string(root().join("scenarios/trlfj_appII_open_loop.toml")).unwrap();
     let text = base.replace("torque = { shoulder = 0.3, elbow = 0.1 }", "torque = {}")
         + "\n[trajectory]\nshoulder = { kind = \"ramp\", rate = 0.5, end_time = 2.0 }\n\
            elbow = { kind = \"ramp\", rate = -0.25, end_time = 2.0 }\n";
@@ -132,10 +189,13 @@ fn tracking_metrics_follow_their_definitions() {
 
 #[test]
 fn a_diverging_run_is_reported_unstable_without_nan_metrics() {
-    let base = std::fs::read_to_string(root().join("scenarios/trlfj_appII_open_loop.toml")).unwrap();
+    let base =
+        std::fs::read_to_string(root().join("scenarios/trlfj_appII_open_loop.toml")).unwrap();
     // 1e-2 s steps on 30 N·m/rad springs and 1e-3 kg·m² rotors: ω Δt ≈ 2.4 (RK4 limit 2.8)
     // is still stable; 5e-2 s is not.
-    let text = base.replace("dt = 1e-4", "dt = 5e-2").replace("duration = 2.0", "duration = 50.0")
+    let text = base
+        .replace("dt = 1e-4", "dt = 5e-2")
+        .replace("duration = 2.0", "duration = 50.0")
         + "\n[trajectory]\nshoulder = { kind = \"constant\", value = 0.0 }\nelbow = { kind = \"constant\", value = 0.0 }\n";
     let spec = parse_spec(&text, "u.toml").unwrap();
     let model = flexarm::model::urdf::load_file(&root().join("urdf/trlfj_appII.urdf")).unwrap();

@@ -26,7 +26,7 @@ pub enum Command {
     Run {
         /// Scenario TOML file; omitted: the built-in default scenario.
         scenario: Option<PathBuf>,
-        /// Output directory (default: out/<scenario name>).
+        /// Output directory (default: `out/<scenario name>`).
         #[arg(long)]
         out: Option<PathBuf>,
         /// No progress bar.
@@ -52,9 +52,9 @@ pub enum IdentifyWhat {
     /// Friction map by triangle-wave experiments and LM fit, plus the breakaway ramp;
     /// writes points.csv, fit.json and friction_fit.png.
     Friction {
-        /// Scenario with the plant (and an optional [identification] section).
+        /// Scenario with the plant (and an optional `[identification]` section).
         scenario: PathBuf,
-        /// Output directory (default: out/<scenario name>/identify_friction).
+        /// Output directory (default: `out/<scenario name>/identify_friction`).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -80,7 +80,11 @@ pub fn main() -> ExitCode {
 /// Executes a parsed command line.
 pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
     match cli.command {
-        Command::Run { scenario, out, quiet } => {
+        Command::Run {
+            scenario,
+            out,
+            quiet,
+        } => {
             let sc = match &scenario {
                 Some(p) => Scenario::load(p)?,
                 None => Scenario::builtin(),
@@ -112,7 +116,11 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
         } => {
             let sc = Scenario::load(&scenario)?;
             let spec = sc.spec.identification.clone().unwrap_or_default();
-            let dir = out.unwrap_or_else(|| Path::new("out").join(&sc.spec.name).join("identify_friction"));
+            let dir = out.unwrap_or_else(|| {
+                Path::new("out")
+                    .join(&sc.spec.name)
+                    .join("identify_friction")
+            });
             eprintln!(
                 "identifying friction on '{}' ({} speeds per joint, control at {} Hz)",
                 sc.spec.name,
@@ -138,9 +146,22 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 println!("  breakaway torque a      = {:.4} N·m", r.a);
                 println!("  W_τc  (applied torque)  = {:.4} J", r.w_tau_c);
                 println!("  W_viscous (c_m = {:.3})  = {:.4} J", r.c_m, r.w_viscous);
-                println!("  W_coulomb (τ_c = {:.3}) = {:.4} J", r.tau_coulomb, r.w_coulomb);
-                println!("  W_τf = −W_τc + W_viscous + W_coulomb = {:.4} J", r.w_tau_f);
-                println!("  b = {:.4} N·m/s  →  τ_f^WE = {:.4} {:+.4} t + {:.3} θ̇  (0 < t < {:.3} s)", r.b, r.a, r.b, r.c_m, -r.a / r.b);
+                println!(
+                    "  W_coulomb (τ_c = {:.3}) = {:.4} J",
+                    r.tau_coulomb, r.w_coulomb
+                );
+                println!(
+                    "  W_τf = −W_τc + W_viscous + W_coulomb = {:.4} J",
+                    r.w_tau_f
+                );
+                println!(
+                    "  b = {:.4} N·m/s  →  τ_f^WE = {:.4} {:+.4} t + {:.3} θ̇  (0 < t < {:.3} s)",
+                    r.b,
+                    r.a,
+                    r.b,
+                    r.c_m,
+                    -r.a / r.b
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

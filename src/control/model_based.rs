@@ -213,7 +213,12 @@ impl PidState {
         }
     }
     /// Feedback torque; `model` supplies M_rigid(q_d) when normalized.
-    pub(crate) fn torque(&mut self, m: &Measurement, des: &[Sample], model: &SlowModel) -> Vec<f64> {
+    pub(crate) fn torque(
+        &mut self,
+        m: &Measurement,
+        des: &[Sample],
+        model: &SlowModel,
+    ) -> Vec<f64> {
         let dt = self.last_t.map_or(0.0, |t| m.t - t);
         self.last_t = Some(m.t);
         let u: Vec<f64> = (0..self.gains.len())
@@ -269,7 +274,10 @@ impl Controller for RigidController {
         let fb = self.pid.torque(m, des, &self.model);
         (0..des.len())
             .map(|j| {
-                let c = self.comp.as_mut().map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
+                let c = self
+                    .comp
+                    .as_mut()
+                    .map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
                 p.tau_rigid[j] + fb[j] + c
             })
             .collect()
@@ -342,7 +350,12 @@ impl CompositeController {
 
     /// Default fast gains by [`FastGains::by_damping`] with K_P,f = `kp`, ζ = `zeta`, using
     /// the controller model's D_jj at configuration q.
-    pub fn default_fast_gains(model: &SlowModel, q: &[f64], kp: f64, zeta: f64) -> Vec<Option<FastGains>> {
+    pub fn default_fast_gains(
+        model: &SlowModel,
+        q: &[f64],
+        kp: f64,
+        zeta: f64,
+    ) -> Vec<Option<FastGains>> {
         let d = model.link_inertia(q);
         model
             .model()
@@ -350,8 +363,9 @@ impl CompositeController {
             .iter()
             .enumerate()
             .map(|(i, j)| {
-                j.compliance
-                    .map(|c| FastGains::by_damping(c.stiffness, j.rotor_inertia(), d[(i, i)], kp, zeta))
+                j.compliance.map(|c| {
+                    FastGains::by_damping(c.stiffness, j.rotor_inertia(), d[(i, i)], kp, zeta)
+                })
             })
             .collect()
     }
@@ -359,10 +373,15 @@ impl CompositeController {
     /// The fast-subsystem state matrix A_f at configuration q (compliant joints only).
     pub fn fast_matrix(&self, q: &[f64]) -> DMatrix<f64> {
         let m = self.model.model();
-        let idx: Vec<usize> = (0..m.n_links()).filter(|&j| m.joints[j].is_compliant()).collect();
+        let idx: Vec<usize> = (0..m.n_links())
+            .filter(|&j| m.joints[j].is_compliant())
+            .collect();
         let nm = idx.len();
         let d = self.model.link_inertia(q);
-        let dinv = d.clone().try_inverse().unwrap_or_else(|| DMatrix::zeros(d.nrows(), d.ncols()));
+        let dinv = d
+            .clone()
+            .try_inverse()
+            .unwrap_or_else(|| DMatrix::zeros(d.nrows(), d.ncols()));
         let mut a = DMatrix::zeros(2 * nm, 2 * nm);
         for r in 0..nm {
             a[(r, nm + r)] = 1.0;
@@ -425,4 +444,3 @@ impl Controller for CompositeController {
             .collect()
     }
 }
-

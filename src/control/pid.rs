@@ -28,6 +28,9 @@ impl PidGains {
     }
 }
 
+/// An open-loop torque as a function of time, N·m.
+pub type TorqueFn = Box<dyn Fn(f64) -> f64 + Send>;
+
 /// PID on every joint's motor coordinate, tracking the references given as `desired`, with an
 /// optional feed-forward torque per joint from a closure of time.
 pub struct MotorPid {
@@ -35,12 +38,14 @@ pub struct MotorPid {
     integral: Vec<f64>,
     last_t: Option<f64>,
     /// Joints whose torque is not the PID's but `open_loop(t)` (used by the breakaway ramp).
-    open_loop: Vec<Option<Box<dyn Fn(f64) -> f64 + Send>>>,
+    open_loop: Vec<Option<TorqueFn>>,
 }
 
 impl std::fmt::Debug for MotorPid {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MotorPid").field("gains", &self.gains).finish()
+        f.debug_struct("MotorPid")
+            .field("gains", &self.gains)
+            .finish()
     }
 }
 
@@ -56,7 +61,7 @@ impl MotorPid {
         }
     }
     /// Drives joint `j` open loop with τ_j = f(t) instead of the PID.
-    pub fn set_open_loop(&mut self, j: usize, f: Box<dyn Fn(f64) -> f64 + Send>) {
+    pub fn set_open_loop(&mut self, j: usize, f: TorqueFn) {
         self.open_loop[j] = Some(f);
     }
 }

@@ -87,7 +87,8 @@ impl Plant for NativePlant {
     fn advance(&mut self, duration: f64) -> Result<(), Unstable> {
         let steps = (duration / self.sim.dt()).round().max(1.0) as usize;
         for _ in 0..steps {
-            if let StepReport::Unstable { t, joint, what } = self.sim.step(&mut self.state, &self.tau)
+            if let StepReport::Unstable { t, joint, what } =
+                self.sim.step(&mut self.state, &self.tau)
             {
                 return Err(Unstable { t, joint, what });
             }

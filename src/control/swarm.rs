@@ -93,7 +93,12 @@ impl SwarmController {
     ) -> SwarmController {
         let k0: Vec<[f64; 3]> = initial.iter().map(|g| [g.kp, g.kd, g.ki]).collect();
         let n = k0.len();
-        let names = model.model().joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>();
+        let names = model
+            .model()
+            .joints
+            .iter()
+            .map(|j| j.name.clone())
+            .collect::<Vec<_>>();
         let mut columns = vec![];
         for name in &names {
             for (x, unit) in [("kp", "1/s²"), ("kd", "1/s"), ("ki", "1/s³")] {
@@ -149,9 +154,10 @@ impl Controller for SwarmController {
             } else {
                 0.0
             };
-            for j in 0..n {
+            for (j, ej) in e.iter().enumerate() {
                 let k0 = self.k0[j];
-                self.law.update(&mut self.k[j], &k0, e[j].abs(), tip_err, step);
+                self.law
+                    .update(&mut self.k[j], &k0, ej.abs(), tip_err, step);
             }
             self.last_update = m.t;
             self.hist.t.push(m.t);
@@ -175,7 +181,10 @@ impl Controller for SwarmController {
         let p = self.model.evaluate(des);
         (0..n)
             .map(|j| {
-                let c = self.comp.as_mut().map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
+                let c = self
+                    .comp
+                    .as_mut()
+                    .map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
                 p.tau_rigid[j] + fb[j] + c
             })
             .collect()

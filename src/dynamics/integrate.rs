@@ -234,7 +234,10 @@ impl Simulator {
             let mut change: f64 = 0.0;
             for a in 0..nf {
                 let dof = self.friction[a].1;
-                let others: f64 = (0..nf).filter(|&b| b != a).map(|b| w[(a, b)] * tau[b]).sum();
+                let others: f64 = (0..nf)
+                    .filter(|&b| b != a)
+                    .map(|b| w[(a, b)] * tau[b])
+                    .sum();
                 let k = StepCoupling {
                     v_free: s.v[dof] - others,
                     v_mean_free: (s.x[dof] - x0[dof]) / h - c * others,

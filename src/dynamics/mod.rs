@@ -179,13 +179,7 @@ impl Dynamics {
     /// Bias forces b(x, ẋ) = C(x, ẋ) ẋ + g(x) (N·m) into `data.bias`.
     pub fn bias(&self, data: &mut Data, x: &DVector<f64>, xd: &DVector<f64>) {
         match &self.planar {
-            Some(p) => p.mass_and_bias(
-                x,
-                xd,
-                &self.model.gravity,
-                &mut data.mass,
-                &mut data.bias,
-            ),
+            Some(p) => p.mass_and_bias(x, xd, &self.model.gravity, &mut data.mass, &mut data.bias),
             None => {
                 let zero = std::mem::replace(&mut data.zero, DVector::zeros(0));
                 self.tree.rnea(
@@ -204,13 +198,7 @@ impl Dynamics {
     /// Both M and b in one call (`data.mass`, `data.bias`).
     pub fn mass_and_bias(&self, data: &mut Data, x: &DVector<f64>, xd: &DVector<f64>) {
         match &self.planar {
-            Some(p) => p.mass_and_bias(
-                x,
-                xd,
-                &self.model.gravity,
-                &mut data.mass,
-                &mut data.bias,
-            ),
+            Some(p) => p.mass_and_bias(x, xd, &self.model.gravity, &mut data.mass, &mut data.bias),
             None => {
                 self.mass_matrix(data, x);
                 self.bias(data, x, xd);
@@ -279,7 +267,13 @@ impl Dynamics {
 
     /// Applied generalized forces Q(x, ẋ, τ) of the springs, spring dampers, URDF joint
     /// damping and motor torques `tau` (one per joint, N·m), into `data.force`.
-    pub fn applied_forces(&self, data: &mut Data, x: &DVector<f64>, xd: &DVector<f64>, tau: &[f64]) {
+    pub fn applied_forces(
+        &self,
+        data: &mut Data,
+        x: &DVector<f64>,
+        xd: &DVector<f64>,
+        tau: &[f64],
+    ) {
         let m = &self.model;
         let n = m.n_links();
         let f = &mut data.force;

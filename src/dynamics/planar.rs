@@ -63,7 +63,11 @@ impl PlanarChain {
                 return Err(format!("joint '{}' is not revolute", j.name));
             }
             if i > 0 && j.parent != Some(i - 1) {
-                return Err(format!("joint '{}' does not follow joint {}", j.name, i - 1));
+                return Err(format!(
+                    "joint '{}' does not follow joint {}",
+                    j.name,
+                    i - 1
+                ));
             }
         }
         let q0 = vec![0.0; n];
@@ -168,11 +172,7 @@ impl PlanarChain {
         DMatrix::from_fn(n, n, |j, k| {
             let dl = phi[k] - phi[j];
             let base = self.a[(j, k)] * dl.cos() - self.b[(j, k)] * dl.sin();
-            if j == k {
-                base + self.inertia[j]
-            } else {
-                base
-            }
+            if j == k { base + self.inertia[j] } else { base }
         })
     }
 

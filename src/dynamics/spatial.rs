@@ -227,8 +227,9 @@ impl<T: Scalar> SpatialInertia<T> {
         let rh = r * self.h;
         let ri = r * self.i_o * r.transpose();
         let two = T::one() + T::one();
-        let i_o = ri + Matrix3::identity() * (p.dot(&rh) * two) - rh * p.transpose() - p * rh.transpose()
-            + (Matrix3::identity() * p.dot(p) - p * p.transpose()) * self.mass;
+        let i_o =
+            ri + Matrix3::identity() * (p.dot(&rh) * two) - rh * p.transpose() - p * rh.transpose()
+                + (Matrix3::identity() * p.dot(p) - p * p.transpose()) * self.mass;
         SpatialInertia {
             mass: self.mass,
             h: rh + p * self.mass,

@@ -36,7 +36,7 @@ pub struct TreeBody {
     pub inertia: SpatialInertia,
     /// Index of the generalized coordinate in x that drives it.
     pub coord: usize,
-    /// y = scale · x[coord].
+    /// y = scale · `x[coord]`.
     pub scale: f64,
 }
 

@@ -97,7 +97,11 @@ impl FrictionLaw {
         let a = s0 * v.abs() / self.g(v, decel);
         let x = a * h;
         // z(h) = z e^{-x} + v h φ(x), φ(x) = (1 − e^{-x}) / x, evaluated without cancellation.
-        let phi = if x < 1e-8 { 1.0 - 0.5 * x } else { -(-x).exp_m1() / x };
+        let phi = if x < 1e-8 {
+            1.0 - 0.5 * x
+        } else {
+            -(-x).exp_m1() / x
+        };
         z * (-x).exp() + v * h * phi
     }
 
@@ -107,7 +111,9 @@ impl FrictionLaw {
         match self.spec.kind {
             FrictionKind::Lugre => {
                 let zdot = v - self.spec.sigma0 * v.abs() * st.z / self.g(v, st.decelerating);
-                self.spec.sigma0 * st.z + self.spec.sigma1 * zdot + self.branch(v, false).viscous * v
+                self.spec.sigma0 * st.z
+                    + self.spec.sigma1 * zdot
+                    + self.branch(v, false).viscous * v
             }
             _ => self.spec.steady_state(v),
         }
@@ -260,7 +266,11 @@ fn set_valued(k: &StepCoupling, lim_pos: f64, lim_neg: f64, map: impl Fn(f64) ->
     let f = |v: f64| v + k.w * map(v) - vf;
     let (mut lo, mut hi) = if vf > 0.0 { (0.0, vf) } else { (vf, 0.0) };
     // f increases through zero on the bracket in both directions of motion.
-    let tiny = if vf > 0.0 { f64::MIN_POSITIVE } else { -f64::MIN_POSITIVE };
+    let tiny = if vf > 0.0 {
+        f64::MIN_POSITIVE
+    } else {
+        -f64::MIN_POSITIVE
+    };
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
         if f(if mid == 0.0 { tiny } else { mid }) > 0.0 {

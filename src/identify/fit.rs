@@ -42,7 +42,15 @@ impl FitResult {
     }
     /// Fitted map at speed v ≥ 0, N·m.
     pub fn eval(&self, v: f64) -> f64 {
-        model(&Vector4::new(self.stiction, self.coulomb, self.stribeck_velocity, self.viscous), v)
+        model(
+            &Vector4::new(
+                self.stiction,
+                self.coulomb,
+                self.stribeck_velocity,
+                self.viscous,
+            ),
+            v,
+        )
     }
 }
 
@@ -71,7 +79,10 @@ impl LeastSquaresProblem<f64, Dyn, U4> for Problem {
     fn residuals(&self) -> Option<DVector<f64>> {
         Some(DVector::from_iterator(
             self.v.len(),
-            self.v.iter().zip(&self.tau).map(|(&v, &t)| model(&self.p, v) - t),
+            self.v
+                .iter()
+                .zip(&self.tau)
+                .map(|(&v, &t)| model(&self.p, v) - t),
         ))
     }
     fn jacobian(&self) -> Option<nalgebra::OMatrix<f64, Dyn, U4>> {
@@ -143,7 +154,8 @@ pub fn fit_branch(points: &[(f64, f64)]) -> Option<FitResult> {
     let dof = (n as f64 - 4.0).max(1.0);
     let s2 = ssr / dof;
     let j = res.jacobian()?;
-    let jtj: DMatrix<f64> = DMatrix::from_fn(4, 4, |a, b| (0..n).map(|k| j[(k, a)] * j[(k, b)]).sum());
+    let jtj: DMatrix<f64> =
+        DMatrix::from_fn(4, 4, |a, b| (0..n).map(|k| j[(k, a)] * j[(k, b)]).sum());
     let ci = match jtj.try_inverse() {
         Some(inv) => {
             let t = t975(dof);
@@ -190,7 +202,10 @@ mod tests {
             })
             .collect();
         let f = fit_branch(&pts).unwrap();
-        for (a, b) in [f.stiction, f.coulomb, f.stribeck_velocity, f.viscous].iter().zip(truth.iter()) {
+        for (a, b) in [f.stiction, f.coulomb, f.stribeck_velocity, f.viscous]
+            .iter()
+            .zip(truth.iter())
+        {
             assert!((a - b).abs() < 1e-6 * b.abs(), "{a} vs {b}");
         }
         assert!(f.rms_residual < 1e-9);

@@ -166,12 +166,18 @@ impl IdentificationSpec {
         pos("breakaway_rate", self.breakaway_rate)?;
         pos("breakaway_threshold_rad", self.breakaway_threshold_rad)?;
         if self.speed_max <= self.speed_min {
-            return Err(("identification.speed_max".into(), "must exceed speed_min".into()));
+            return Err((
+                "identification.speed_max".into(),
+                "must exceed speed_min".into(),
+            ));
         }
         if self.n_speeds < 5 {
             return Err((
                 "identification.n_speeds".into(),
-                format!("{} is too few for a 4-parameter fit per sign (≥ 5)", self.n_speeds),
+                format!(
+                    "{} is too few for a 4-parameter fit per sign (≥ 5)",
+                    self.n_speeds
+                ),
             ));
         }
         if !(0.0..0.9).contains(&self.settle_fraction) {
@@ -180,13 +186,13 @@ impl IdentificationSpec {
                 format!("{} must be in [0, 0.9)", self.settle_fraction),
             ));
         }
-        if let Some(s) = &self.speeds {
-            if s.len() < 5 || s.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-                return Err((
-                    "identification.speeds".into(),
-                    "needs at least 5 positive speeds".into(),
-                ));
-            }
+        if let Some(s) = &self.speeds
+            && (s.len() < 5 || s.iter().any(|v| !(v.is_finite() && *v > 0.0)))
+        {
+            return Err((
+                "identification.speeds".into(),
+                "needs at least 5 positive speeds".into(),
+            ));
         }
         Ok(())
     }
@@ -270,7 +276,9 @@ fn pid_for(sc: &Scenario, spec: &IdentificationSpec) -> Vec<PidGains> {
             let inertia = if j.is_compliant() {
                 j.rotor_inertia()
             } else {
-                sc.model.outboard_inertia_about_axis(i, &vec![0.0; sc.model.n_links()]) + j.rotor_inertia()
+                sc.model
+                    .outboard_inertia_about_axis(i, &vec![0.0; sc.model.n_links()])
+                    + j.rotor_inertia()
             };
             PidGains::for_inertia(inertia, spec.pid_bandwidth_hz.get(&j.name))
         })
@@ -278,21 +286,27 @@ fn pid_for(sc: &Scenario, spec: &IdentificationSpec) -> Vec<PidGains> {
 }
 
 /// Runs the friction-map experiment and the breakaway ramps on every selected joint.
-pub fn identify_friction(sc: &Scenario, spec: &IdentificationSpec) -> Result<Vec<JointIdentification>, IdentifyError> {
-    spec.validate().map_err(|(key, message)| IdentifyError::Invalid {
-        file: sc.source.clone(),
-        key,
-        message,
-    })?;
+pub fn identify_friction(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+) -> Result<Vec<JointIdentification>, IdentifyError> {
+    spec.validate()
+        .map_err(|(key, message)| IdentifyError::Invalid {
+            file: sc.source.clone(),
+            key,
+            message,
+        })?;
     let joints: Vec<usize> = match &spec.joints {
         Some(names) => names
             .iter()
             .map(|n| {
-                sc.model.joint_index(n).ok_or_else(|| IdentifyError::Invalid {
-                    file: sc.source.clone(),
-                    key: "identification.joints".into(),
-                    message: format!("no joint '{n}'"),
-                })
+                sc.model
+                    .joint_index(n)
+                    .ok_or_else(|| IdentifyError::Invalid {
+                        file: sc.source.clone(),
+                        key: "identification.joints".into(),
+                        message: format!("no joint '{n}'"),
+                    })
             })
             .collect::<Result<_, _>>()?,
         None => (0..sc.model.n_links())
@@ -302,7 +316,11 @@ pub fn identify_friction(sc: &Scenario, spec: &IdentificationSpec) -> Result<Vec
     let mut out = vec![];
     for j in joints {
         let points = friction_points(sc, spec, j)?;
-        let pos: Vec<(f64, f64)> = points.iter().filter(|p| p.v > 0.0).map(|p| (p.v, p.tau)).collect();
+        let pos: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.v > 0.0)
+            .map(|p| (p.v, p.tau))
+            .collect();
         let neg: Vec<(f64, f64)> = points
             .iter()
             .filter(|p| p.v < 0.0)
@@ -323,7 +341,11 @@ pub fn identify_friction(sc: &Scenario, spec: &IdentificationSpec) -> Result<Vec
 }
 
 /// Simulates the triangle-wave experiments of joint `j` and extracts the (v, τ) points.
-pub fn friction_points(sc: &Scenario, spec: &IdentificationSpec, j: usize) -> Result<Vec<FrictionPoint>, IdentifyError> {
+pub fn friction_points(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+    j: usize,
+) -> Result<Vec<FrictionPoint>, IdentifyError> {
     let hc = runner::control_period(sc);
     let gains = pid_for(sc, spec);
     let n = sc.model.n_links();
@@ -362,14 +384,20 @@ pub fn friction_points(sc: &Scenario, spec: &IdentificationSpec, j: usize) -> Re
             let spring = k_spring * (m.q_motor[j] - m.q_link[j]);
             log_t.push(m.t);
             log_q.push(m.q_motor[j]);
-            log_tau.push(if spec.spring_correction { applied - spring } else { applied });
+            log_tau.push(if spec.spring_correction {
+                applied - spring
+            } else {
+                applied
+            });
             plant.advance(hc)?;
         }
         // Inner (full-length) segments only: the first and last run from/to rest.
         let segs = tri.constant_velocity_segments();
         for &(t0, t1, vel) in segs.iter().skip(1).take(segs.len().saturating_sub(2)) {
             let ta = t0 + spec.settle_fraction * (t1 - t0);
-            let idx: Vec<usize> = (0..log_t.len()).filter(|&k| log_t[k] >= ta && log_t[k] < t1).collect();
+            let idx: Vec<usize> = (0..log_t.len())
+                .filter(|&k| log_t[k] >= ta && log_t[k] < t1)
+                .collect();
             if idx.len() < 10 {
                 continue;
             }
@@ -388,16 +416,20 @@ pub fn friction_points(sc: &Scenario, spec: &IdentificationSpec, j: usize) -> Re
 }
 
 /// Breakaway torques of joint `j` for a positive and a negative ramp (others held by the PID).
-pub fn breakaway(sc: &Scenario, spec: &IdentificationSpec, j: usize) -> Result<(Option<f64>, Option<f64>), IdentifyError> {
+pub fn breakaway(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+    j: usize,
+) -> Result<(Option<f64>, Option<f64>), IdentifyError> {
     let hc = runner::control_period(sc);
     let gains = pid_for(sc, spec);
     let n = sc.model.n_links();
     let thr = spec
         .breakaway_threshold_rad
         .max(2.0 * sc.spec.plant.encoder_resolution_rad.unwrap_or(0.0));
-    let limit = sc
-        .true_friction(j)
-        .map_or(10.0, |f| 3.0 * f.breakaway_level(1.0).max(f.breakaway_level(-1.0)).max(0.1));
+    let limit = sc.true_friction(j).map_or(10.0, |f| {
+        3.0 * f.breakaway_level(1.0).max(f.breakaway_level(-1.0)).max(0.1)
+    });
     let mut res = [None, None];
     for (k, sign) in [1.0f64, -1.0].into_iter().enumerate() {
         let mut plant = make_plant(sc);

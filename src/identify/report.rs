@@ -46,38 +46,51 @@ fn arr(b: &Branch) -> [f64; 4] {
 pub fn reports(ids: &[JointIdentification]) -> Vec<JointReport> {
     ids.iter()
         .map(|id| {
-            let branches = [("positive", &id.positive, 1.0), ("negative", &id.negative, -1.0)]
-                .into_iter()
-                .map(|(name, fit, sign)| {
-                    let tb = id.truth.map(|t| if sign > 0.0 { t.positive } else { t.negative });
-                    let vs: Vec<f64> = id
-                        .points
-                        .iter()
-                        .filter(|p| p.v * sign > 0.0)
-                        .map(|p| p.v.abs())
-                        .collect();
-                    let (vmin, vmax) = vs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
-                    BranchReport {
-                        sign: name.into(),
-                        truth: tb.as_ref().map(arr),
-                        fit: fit.clone(),
-                        rel_err_pct: match (fit, &tb) {
-                            (Some(f), Some(t)) => {
-                                let a = arr(&f.branch());
-                                let b = arr(t);
-                                Some([0, 1, 2, 3].map(|k| (a[k] - b[k]) / b[k] * 100.0))
-                            }
-                            _ => None,
-                        },
-                        rms_vs_truth_nm: match (fit, &tb) {
-                            (Some(f), Some(t)) if vmax > 0.0 => Some(rms_against(f, t, vmin, vmax, 200)),
-                            _ => None,
-                        },
-                        breakaway_nm: if sign > 0.0 { id.breakaway_pos } else { id.breakaway_neg },
-                        breakaway_truth_nm: id.truth.map(|t| t.breakaway_level(sign)),
-                    }
-                })
-                .collect();
+            let branches = [
+                ("positive", &id.positive, 1.0),
+                ("negative", &id.negative, -1.0),
+            ]
+            .into_iter()
+            .map(|(name, fit, sign)| {
+                let tb = id
+                    .truth
+                    .map(|t| if sign > 0.0 { t.positive } else { t.negative });
+                let vs: Vec<f64> = id
+                    .points
+                    .iter()
+                    .filter(|p| p.v * sign > 0.0)
+                    .map(|p| p.v.abs())
+                    .collect();
+                let (vmin, vmax) = vs
+                    .iter()
+                    .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+                BranchReport {
+                    sign: name.into(),
+                    truth: tb.as_ref().map(arr),
+                    fit: fit.clone(),
+                    rel_err_pct: match (fit, &tb) {
+                        (Some(f), Some(t)) => {
+                            let a = arr(&f.branch());
+                            let b = arr(t);
+                            Some([0, 1, 2, 3].map(|k| (a[k] - b[k]) / b[k] * 100.0))
+                        }
+                        _ => None,
+                    },
+                    rms_vs_truth_nm: match (fit, &tb) {
+                        (Some(f), Some(t)) if vmax > 0.0 => {
+                            Some(rms_against(f, t, vmin, vmax, 200))
+                        }
+                        _ => None,
+                    },
+                    breakaway_nm: if sign > 0.0 {
+                        id.breakaway_pos
+                    } else {
+                        id.breakaway_neg
+                    },
+                    breakaway_truth_nm: id.truth.map(|t| t.breakaway_level(sign)),
+                }
+            })
+            .collect();
             JointReport {
                 joint: id.joint.clone(),
                 branches,
@@ -92,8 +105,17 @@ pub fn table(reps: &[JointReport]) -> String {
     let names = ["τ_s [N·m]", "τ_c [N·m]", "v_s [rad/s]", "c_m [N·m·s/rad]"];
     for r in reps {
         for b in &r.branches {
-            let _ = writeln!(s, "joint {} (v {}):", r.joint, if b.sign == "positive" { "> 0" } else { "< 0" });
-            let _ = writeln!(s, "  {:<16} {:>10} {:>22} {:>9}", "parameter", "true", "identified ± 95 %", "error");
+            let _ = writeln!(
+                s,
+                "joint {} (v {}):",
+                r.joint,
+                if b.sign == "positive" { "> 0" } else { "< 0" }
+            );
+            let _ = writeln!(
+                s,
+                "  {:<16} {:>10} {:>22} {:>9}",
+                "parameter", "true", "identified ± 95 %", "error"
+            );
             let Some(f) = &b.fit else {
                 let _ = writeln!(s, "  (too few points to fit)");
                 continue;
@@ -101,14 +123,26 @@ pub fn table(reps: &[JointReport]) -> String {
             let fa = arr(&f.branch());
             for k in 0..4 {
                 let t = b.truth.map_or("—".to_string(), |t| format!("{:.4}", t[k]));
-                let e = b.rel_err_pct.map_or("—".to_string(), |e| format!("{:+.2} %", e[k]));
-                let _ = writeln!(s, "  {:<16} {:>10} {:>13.4} ± {:<7.4} {:>9}", names[k], t, fa[k], f.ci95[k], e);
+                let e = b
+                    .rel_err_pct
+                    .map_or("—".to_string(), |e| format!("{:+.2} %", e[k]));
+                let _ = writeln!(
+                    s,
+                    "  {:<16} {:>10} {:>13.4} ± {:<7.4} {:>9}",
+                    names[k], t, fa[k], f.ci95[k], e
+                );
             }
             if let Some(r) = b.rms_vs_truth_nm {
-                let _ = writeln!(s, "  RMS of fitted − true map over the tested speeds: {r:.2e} N·m ({} points)", f.points);
+                let _ = writeln!(
+                    s,
+                    "  RMS of fitted − true map over the tested speeds: {r:.2e} N·m ({} points)",
+                    f.points
+                );
             }
             if let Some(a) = b.breakaway_nm {
-                let t = b.breakaway_truth_nm.map_or(String::new(), |t| format!(" (model stiction {t:.4} N·m)"));
+                let t = b
+                    .breakaway_truth_nm
+                    .map_or(String::new(), |t| format!(" (model stiction {t:.4} N·m)"));
                 let _ = writeln!(s, "  breakaway torque a = {a:.4} N·m{t}");
             }
         }
@@ -158,13 +192,22 @@ pub fn write(dir: &Path, ids: &[JointIdentification]) -> Result<Vec<PathBuf>, Re
     let curves: Vec<Curves> = ids
         .iter()
         .map(|id| {
-            let vmax = id.points.iter().map(|p| p.v.abs()).fold(0.0, f64::max).max(1e-3);
-            let v: Vec<f64> = (-200..=200).map(|i| i as f64 / 200.0 * vmax).filter(|v| *v != 0.0).collect();
+            let vmax = id
+                .points
+                .iter()
+                .map(|p| p.v.abs())
+                .fold(0.0, f64::max)
+                .max(1e-3);
+            let v: Vec<f64> = (-200..=200)
+                .map(|i| i as f64 / 200.0 * vmax)
+                .filter(|v| *v != 0.0)
+                .collect();
             let fit = v
                 .iter()
                 .map(|&x| {
                     let f = if x > 0.0 { &id.positive } else { &id.negative };
-                    f.as_ref().map_or(f64::NAN, |f| x.signum() * f.eval(x.abs()))
+                    f.as_ref()
+                        .map_or(f64::NAN, |f| x.signum() * f.eval(x.abs()))
                 })
                 .collect();
             let truth = v
@@ -216,7 +259,8 @@ pub fn write(dir: &Path, ids: &[JointIdentification]) -> Result<Vec<PathBuf>, Re
         write_png(
             &p,
             &Figure {
-                title: "friction identification (triangle-wave experiments, LM fit per sign)".into(),
+                title: "friction identification (triangle-wave experiments, LM fit per sign)"
+                    .into(),
                 panels,
                 columns: n.min(2),
                 panel_size: (640, 460),

@@ -58,7 +58,11 @@ pub fn with_compensator(c: &ControllerSpec, comp: CompensatorSpec) -> Controller
 }
 
 /// Runs `sc` with Work–Energy compensation (a, b per joint) and returns the run.
-pub fn run_with(sc: &Scenario, a: &BTreeMap<String, f64>, b: &BTreeMap<String, f64>) -> Result<runner::RunResult, IdentifyError> {
+pub fn run_with(
+    sc: &Scenario,
+    a: &BTreeMap<String, f64>,
+    b: &BTreeMap<String, f64>,
+) -> Result<runner::RunResult, IdentifyError> {
     let mut s2 = sc.clone();
     s2.spec.controller = with_compensator(
         &sc.spec.controller,
@@ -82,7 +86,13 @@ pub fn run_with(sc: &Scenario, a: &BTreeMap<String, f64>, b: &BTreeMap<String, f
         key: "controller".into(),
         message: e.to_string(),
     })?;
-    let r = runner::run_loop(&s2, &mut plant, ctl.as_mut(), info, runner::RunOptions::default());
+    let r = runner::run_loop(
+        &s2,
+        &mut plant,
+        ctl.as_mut(),
+        info,
+        runner::RunOptions::default(),
+    );
     if let Some(u) = &r.summary.unstable {
         return Err(IdentifyError::Unstable(crate::control::Unstable {
             t: u.t,
@@ -94,16 +104,23 @@ pub fn run_with(sc: &Scenario, a: &BTreeMap<String, f64>, b: &BTreeMap<String, f
 }
 
 /// Runs the procedure on every joint with a desired motion and friction.
-pub fn work_energy(sc: &Scenario, spec: &IdentificationSpec) -> Result<Vec<WorkEnergyJoint>, IdentifyError> {
+pub fn work_energy(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+) -> Result<Vec<WorkEnergyJoint>, IdentifyError> {
     if matches!(sc.spec.controller, ControllerSpec::OpenLoop { .. }) {
         return Err(IdentifyError::Invalid {
             file: sc.source.clone(),
             key: "controller.kind".into(),
-            message: "the Work–Energy procedure needs a rigid, composite or swarm controller".into(),
+            message: "the Work–Energy procedure needs a rigid, composite or swarm controller"
+                .into(),
         });
     }
     let joints: Vec<usize> = (0..sc.model.n_links())
-        .filter(|&j| sc.spec.trajectory.contains_key(&sc.model.joints[j].name) && sc.model_friction(j).is_some())
+        .filter(|&j| {
+            sc.spec.trajectory.contains_key(&sc.model.joints[j].name)
+                && sc.model_friction(j).is_some()
+        })
         .collect();
     let desired = runner::desired_motions(sc);
     let mut a_map = BTreeMap::new();
@@ -133,7 +150,11 @@ pub fn work_energy(sc: &Scenario, spec: &IdentificationSpec) -> Result<Vec<WorkE
             let v = s.v_motor[j][k];
             wt += s.tau_motor[j][k] * v * dt;
             let vd = r.sample(s.t[k]).vel;
-            let tc = if vd >= 0.0 { f.positive.coulomb } else { f.negative.coulomb };
+            let tc = if vd >= 0.0 {
+                f.positive.coulomb
+            } else {
+                f.negative.coulomb
+            };
             wv += c_m * vd * vd * dt;
             wc += tc * vd.abs() * dt;
             pts.push((s.t[k], v.abs(), dt));

@@ -377,8 +377,7 @@ impl Model {
                 JointKind::Revolute => {
                     let r = ib.com - origin_w;
                     let perp = r - axis_w * axis_w.dot(&r);
-                    total +=
-                        axis_w.dot(&(ib.inertia_com * axis_w)) + ib.mass * perp.norm_squared();
+                    total += axis_w.dot(&(ib.inertia_com * axis_w)) + ib.mass * perp.norm_squared();
                 }
                 JointKind::Prismatic => total += ib.mass,
             }

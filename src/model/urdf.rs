@@ -27,9 +27,7 @@
 
 use super::{Body, Compliance, Frame, Inertia, Joint, JointKind, Limits, Model, Rotor};
 use crate::friction::{self, Branch, FrictionKind, FrictionSpec};
-use nalgebra::{
-    Isometry3, Matrix3, SymmetricEigen, Translation3, Unit, UnitQuaternion, Vector3,
-};
+use nalgebra::{Isometry3, Matrix3, SymmetricEigen, Translation3, Unit, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -255,7 +253,7 @@ impl<'a> Loader<'a> {
                             "joint type '{t}' is not supported (flexarm models fixed-base \
                              chains of revolute, continuous, prismatic and fixed joints)"
                         ),
-                    ))
+                    ));
                 }
                 Some(t) => {
                     return Err(self.invalid(
@@ -265,7 +263,7 @@ impl<'a> Loader<'a> {
                             "unknown joint type '{t}' (expected revolute, continuous, \
                              prismatic or fixed)"
                         ),
-                    ))
+                    ));
                 }
             }
             for tag in ["parent", "child"] {
@@ -339,7 +337,11 @@ impl<'a> Loader<'a> {
             match p.parse::<f64>() {
                 Ok(v) if v.is_finite() => {}
                 _ => {
-                    return Err(self.invalid(n, attr, format!("'{s}' must be three finite numbers")))
+                    return Err(self.invalid(
+                        n,
+                        attr,
+                        format!("'{s}' must be three finite numbers"),
+                    ));
                 }
             }
         }
@@ -407,7 +409,7 @@ impl<'a> Loader<'a> {
                             "unknown flexarm element '{other}' (expected compliance, rotor or \
                              friction)"
                         ),
-                    ))
+                    ));
                 }
             };
             for a in e.attributes() {
@@ -473,11 +475,7 @@ impl<'a> Loader<'a> {
 
     fn friction(&self, e: roxmltree::Node) -> Result<FrictionSpec, ModelError> {
         let Some(model) = e.attribute("model") else {
-            return Err(self.invalid(
-                e,
-                "model",
-                "missing (lugre, stribeck or coulomb_viscous)",
-            ));
+            return Err(self.invalid(e, "model", "missing (lugre, stribeck or coulomb_viscous)"));
         };
         let Some(kind) = FrictionKind::parse(model) else {
             return Err(self.invalid(
@@ -554,7 +552,10 @@ impl<'a> Loader<'a> {
                 FrictionKind::CoulombViscous => vec!["coulomb"],
                 _ => vec!["stiction", "coulomb", "stribeck_velocity"],
             };
-            for (i, a) in ["stiction", "coulomb", "stribeck_velocity"].iter().enumerate() {
+            for (i, a) in ["stiction", "coulomb", "stribeck_velocity"]
+                .iter()
+                .enumerate()
+            {
                 if missing.contains(a) && field(&mut spec.positive, i).is_nan() {
                     return Err(self.invalid(e, a, "missing (no preset given)"));
                 }
@@ -734,11 +735,21 @@ impl<'a> Loader<'a> {
                 link_inertia.insert(l.name.as_str(), None);
                 continue;
             }
-            let inode = node.children().find(|n| n.has_tag_name("inertial")).unwrap_or(node);
+            let inode = node
+                .children()
+                .find(|n| n.has_tag_name("inertial"))
+                .unwrap_or(node);
             let m = l.inertial.mass.value;
-            let mnode = inode.children().find(|n| n.has_tag_name("mass")).unwrap_or(inode);
+            let mnode = inode
+                .children()
+                .find(|n| n.has_tag_name("mass"))
+                .unwrap_or(inode);
             if !m.is_finite() || m < 0.0 {
-                return Err(self.invalid(mnode, "value", format!("mass {m} must be finite and ≥ 0")));
+                return Err(self.invalid(
+                    mnode,
+                    "value",
+                    format!("mass {m} must be finite and ≥ 0"),
+                ));
             }
             let i = &l.inertial.inertia;
             let tensor = Matrix3::new(
@@ -813,7 +824,10 @@ impl<'a> Loader<'a> {
                 continue;
             }
             let axis_v = Vector3::from(uj.axis.xyz.0);
-            let axis_node = jnode.children().find(|n| n.has_tag_name("axis")).unwrap_or(jnode);
+            let axis_node = jnode
+                .children()
+                .find(|n| n.has_tag_name("axis"))
+                .unwrap_or(jnode);
             if axis_v.norm() < 1e-12 {
                 return Err(self.invalid(axis_node, "xyz", "the joint axis is zero"));
             }
@@ -835,7 +849,10 @@ impl<'a> Loader<'a> {
                 })
             } else if jnode.children().any(|n| n.has_tag_name("limit")) {
                 let l = &uj.limit;
-                let lnode = jnode.children().find(|n| n.has_tag_name("limit")).unwrap_or(jnode);
+                let lnode = jnode
+                    .children()
+                    .find(|n| n.has_tag_name("limit"))
+                    .unwrap_or(jnode);
                 if l.lower > l.upper {
                     return Err(self.invalid(
                         lnode,
@@ -871,7 +888,7 @@ impl<'a> Loader<'a> {
                                     "gear_ratio {n} contradicts the <transmission> \
                                      mechanicalReduction {r}"
                                 ),
-                            ))
+                            ));
                         }
                         (Some(n), _) => n,
                         (None, Some(r)) => r,
@@ -918,7 +935,7 @@ impl<'a> Loader<'a> {
                             "link '{}' is moved by joint '{}' but has no <inertial>",
                             uj.child.link, uj.name
                         ),
-                    ))
+                    ));
                 }
             };
             let _ = &ext.line;
@@ -995,11 +1012,7 @@ fn field(b: &mut Branch, i: usize) -> &mut f64 {
 }
 
 fn inf_if_zero(v: f64) -> f64 {
-    if v > 0.0 {
-        v
-    } else {
-        f64::INFINITY
-    }
+    if v > 0.0 { v } else { f64::INFINITY }
 }
 
 /// URDF pose (xyz, fixed-axis roll-pitch-yaw) as an isometry.

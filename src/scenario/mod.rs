@@ -316,7 +316,10 @@ impl FrictionOverride {
     pub fn apply(&self, base: Option<FrictionSpec>) -> Result<FrictionSpec, String> {
         let mut spec = match (&self.preset, base) {
             (Some(p), _) => friction::preset(p).ok_or_else(|| {
-                format!("preset: unknown preset '{p}' (known: {})", friction::PRESET_NAMES.join(", "))
+                format!(
+                    "preset: unknown preset '{p}' (known: {})",
+                    friction::PRESET_NAMES.join(", ")
+                )
             })?,
             (None, Some(b)) => b,
             (None, None) => {
@@ -327,8 +330,9 @@ impl FrictionOverride {
             }
         };
         if let Some(m) = &self.model {
-            spec.kind = FrictionKind::parse(m)
-                .ok_or_else(|| format!("model: unknown friction model '{m}' (lugre, stribeck, coulomb_viscous)"))?;
+            spec.kind = FrictionKind::parse(m).ok_or_else(|| {
+                format!("model: unknown friction model '{m}' (lugre, stribeck, coulomb_viscous)")
+            })?;
         }
         let set = |dst: &mut f64, v: Option<f64>| {
             if let Some(v) = v {
@@ -341,7 +345,10 @@ impl FrictionOverride {
         set(&mut spec.positive.viscous, self.viscous);
         set(&mut spec.negative.stiction, self.stiction_neg);
         set(&mut spec.negative.coulomb, self.coulomb_neg);
-        set(&mut spec.negative.stribeck_velocity, self.stribeck_velocity_neg);
+        set(
+            &mut spec.negative.stribeck_velocity,
+            self.stribeck_velocity_neg,
+        );
         set(&mut spec.negative.viscous, self.viscous_neg);
         set(&mut spec.sigma0, self.sigma0);
         set(&mut spec.sigma1, self.sigma1);
@@ -458,7 +465,8 @@ impl Scenario {
             PlantFriction::Urdf => {
                 let jt = &self.model.joints[j];
                 jt.friction.or_else(|| {
-                    (jt.coulomb_friction > 0.0).then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
+                    (jt.coulomb_friction > 0.0)
+                        .then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
                 })
             }
         }
@@ -474,7 +482,11 @@ impl Scenario {
     }
 
     /// Validates a parsed spec against its model.
-    pub fn assemble(spec: ScenarioSpec, file: String, model: Model) -> Result<Scenario, ScenarioError> {
+    pub fn assemble(
+        spec: ScenarioSpec,
+        file: String,
+        model: Model,
+    ) -> Result<Scenario, ScenarioError> {
         let inv = |key: &str, message: String| ScenarioError::Invalid {
             file: file.clone(),
             key: key.to_string(),
@@ -482,7 +494,10 @@ impl Scenario {
         };
         let sim = &spec.simulation;
         if !(sim.dt.is_finite() && sim.dt > 0.0) {
-            return Err(inv("simulation.dt", format!("{} must be a positive number of seconds", sim.dt)));
+            return Err(inv(
+                "simulation.dt",
+                format!("{} must be a positive number of seconds", sim.dt),
+            ));
         }
         if !(sim.duration.is_finite() && sim.duration > 0.0) {
             return Err(inv(
@@ -499,7 +514,9 @@ impl Scenario {
         if spec.gravity.iter().any(|g| !g.is_finite()) {
             return Err(inv("gravity", format!("{:?} must be finite", spec.gravity)));
         }
-        let known = |section: &str, names: &mut dyn Iterator<Item = &String>| -> Result<(), ScenarioError> {
+        let known = |section: &str,
+                     names: &mut dyn Iterator<Item = &String>|
+         -> Result<(), ScenarioError> {
             for n in names {
                 if model.joint_index(n).is_none() {
                     return Err(inv(
@@ -507,7 +524,12 @@ impl Scenario {
                         format!(
                             "no movable joint '{n}' in robot '{}' (joints: {})",
                             model.name,
-                            model.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", ")
+                            model
+                                .joints
+                                .iter()
+                                .map(|j| j.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
                         ),
                     ));
                 }
@@ -517,13 +539,18 @@ impl Scenario {
         let check_compensator = |c: &CompensatorSpec| -> Result<(), ScenarioError> {
             match c {
                 CompensatorSpec::None => Ok(()),
-                CompensatorSpec::LugrePd { gains, .. } => known("controller.compensator.gains", &mut gains.keys()),
+                CompensatorSpec::LugrePd { gains, .. } => {
+                    known("controller.compensator.gains", &mut gains.keys())
+                }
                 CompensatorSpec::WorkEnergy { a, b, viscous } => {
                     for (key, map) in [("a", a), ("b", b), ("viscous", viscous)] {
                         known(&format!("controller.compensator.{key}"), &mut map.keys())?;
                         for (j, v) in map {
                             if !v.is_finite() {
-                                return Err(inv(&format!("controller.compensator.{key}.{j}"), format!("{v} is not finite")));
+                                return Err(inv(
+                                    &format!("controller.compensator.{key}.{j}"),
+                                    format!("{v} is not finite"),
+                                ));
                             }
                         }
                     }
@@ -549,7 +576,8 @@ impl Scenario {
             }
         }
         for (k, t) in &spec.trajectory {
-            t.build().map_err(|e| inv(&format!("trajectory.{k}"), e.to_string()))?;
+            t.build()
+                .map_err(|e| inv(&format!("trajectory.{k}"), e.to_string()))?;
         }
         match &spec.controller {
             ControllerSpec::Swarm {
@@ -563,35 +591,63 @@ impl Scenario {
                 known("controller.initial_gains", &mut initial_gains.keys())?;
                 for (k, g) in initial_gains {
                     if g.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-                        return Err(inv(&format!("controller.initial_gains.{k}"), format!("{g:?} must be finite and ≥ 0")));
+                        return Err(inv(
+                            &format!("controller.initial_gains.{k}"),
+                            format!("{g:?} must be finite and ≥ 0"),
+                        ));
                     }
                 }
                 for (k, v) in [("alpha", alpha), ("beta", beta)] {
                     if v.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
-                        return Err(inv(&format!("controller.{k}"), format!("{v:?} must be finite and ≥ 0")));
+                        return Err(inv(
+                            &format!("controller.{k}"),
+                            format!("{v:?} must be finite and ≥ 0"),
+                        ));
                     }
                 }
                 if !(update_period.is_finite() && *update_period > 0.0) {
-                    return Err(inv("controller.update_period", format!("{update_period} must be > 0")));
+                    return Err(inv(
+                        "controller.update_period",
+                        format!("{update_period} must be > 0"),
+                    ));
                 }
                 check_compensator(compensator)?;
             }
-            ControllerSpec::Rigid { gains, compensator, .. }
-            | ControllerSpec::Composite { gains, compensator, .. } => {
+            ControllerSpec::Rigid {
+                gains, compensator, ..
+            }
+            | ControllerSpec::Composite {
+                gains, compensator, ..
+            } => {
                 known("controller.gains", &mut gains.keys())?;
                 check_compensator(compensator)?;
                 for (k, g) in gains {
                     if g.iter().any(|v| !v.is_finite()) {
-                        return Err(inv(&format!("controller.gains.{k}"), format!("{g:?} must be finite")));
+                        return Err(inv(
+                            &format!("controller.gains.{k}"),
+                            format!("{g:?} must be finite"),
+                        ));
                     }
                 }
-                if let ControllerSpec::Composite { fast, fast_zeta, fast_kp, .. } = &spec.controller {
+                if let ControllerSpec::Composite {
+                    fast,
+                    fast_zeta,
+                    fast_kp,
+                    ..
+                } = &spec.controller
+                {
                     known("controller.fast", &mut fast.keys())?;
                     if !(fast_zeta.is_finite() && *fast_zeta > 0.0) {
-                        return Err(inv("controller.fast_zeta", format!("{fast_zeta} must be > 0")));
+                        return Err(inv(
+                            "controller.fast_zeta",
+                            format!("{fast_zeta} must be > 0"),
+                        ));
                     }
                     if !fast_kp.is_finite() {
-                        return Err(inv("controller.fast_kp", format!("{fast_kp} must be finite")));
+                        return Err(inv(
+                            "controller.fast_kp",
+                            format!("{fast_kp} must be finite"),
+                        ));
                     }
                 }
             }
@@ -600,11 +656,15 @@ impl Scenario {
                 for (k, s) in torque {
                     match s {
                         SignalSpec::Value(v) if !v.is_finite() => {
-                            return Err(inv(&format!("controller.torque.{k}"), format!("{v} is not finite")));
+                            return Err(inv(
+                                &format!("controller.torque.{k}"),
+                                format!("{v} is not finite"),
+                            ));
                         }
                         SignalSpec::Signal(r) => {
-                            r.build()
-                                .map_err(|e| inv(&format!("controller.torque.{k}"), e.to_string()))?;
+                            r.build().map_err(|e| {
+                                inv(&format!("controller.torque.{k}"), e.to_string())
+                            })?;
                         }
                         _ => {}
                     }
@@ -624,10 +684,15 @@ impl Scenario {
         known("plant.true_friction", &mut p.true_friction.keys())?;
         known("plant.model_friction", &mut p.model_friction.keys())?;
         known("plant.current_limit_a", &mut p.current_limit_a.keys())?;
-        known("plant.torque_constant_nm_per_a", &mut p.torque_constant_nm_per_a.keys())?;
+        known(
+            "plant.torque_constant_nm_per_a",
+            &mut p.torque_constant_nm_per_a.keys(),
+        )?;
         let positive = |key: &str, v: Option<f64>| -> Result<(), ScenarioError> {
             match v {
-                Some(x) if !(x.is_finite() && x > 0.0) => Err(inv(key, format!("{x} must be a positive number"))),
+                Some(x) if !(x.is_finite() && x > 0.0) => {
+                    Err(inv(key, format!("{x} must be a positive number")))
+                }
                 _ => Ok(()),
             }
         };
@@ -676,14 +741,20 @@ impl Scenario {
                 .map_err(|e| inv(&format!("plant.model_friction.{name}"), e))?;
         }
         let tip_frame = match &spec.tip_link {
-            Some(l) => model
-                .frame_index(l)
-                .ok_or_else(|| inv("tip_link", format!("no link '{l}' in robot '{}'", model.name)))?,
+            Some(l) => model.frame_index(l).ok_or_else(|| {
+                inv(
+                    "tip_link",
+                    format!("no link '{l}' in robot '{}'", model.name),
+                )
+            })?,
             None => model.default_tip_frame(),
         };
         let model = model.with_gravity(nalgebra::Vector3::from(spec.gravity));
-        crate::dynamics::Dynamics::new(std::sync::Arc::new(model.clone()), spec.simulation.rotor_coupling)
-            .map_err(|e| inv("simulation.rotor_coupling", e.to_string()))?;
+        crate::dynamics::Dynamics::new(
+            std::sync::Arc::new(model.clone()),
+            spec.simulation.rotor_coupling,
+        )
+        .map_err(|e| inv("simulation.rotor_coupling", e.to_string()))?;
         Ok(Scenario {
             spec,
             source: file,

@@ -34,15 +34,36 @@ pub fn write_timeseries(path: &Path, s: &TimeSeries) -> Result<(), ReportError> 
     let mut w = csv::Writer::from_path(path).map_err(|e| io_err(path, e))?;
     let mut header = vec!["t".to_string()];
     for j in &s.joints {
-        for c in ["q_link", "q_motor", "v_link", "v_motor", "q_des", "tau_motor", "tau_friction"] {
+        for c in [
+            "q_link",
+            "q_motor",
+            "v_link",
+            "v_motor",
+            "q_des",
+            "tau_motor",
+            "tau_friction",
+        ] {
             header.push(format!("{c}.{j}"));
         }
     }
-    for c in ["tip_x", "tip_y", "tip_z", "tip_des_x", "tip_des_y", "tip_des_z"] {
+    for c in [
+        "tip_x",
+        "tip_y",
+        "tip_z",
+        "tip_des_x",
+        "tip_des_y",
+        "tip_des_z",
+    ] {
         header.push(c.to_string());
     }
     w.write_record(&header).map_err(|e| io_err(path, e))?;
-    let fmt = |v: f64| if v.is_finite() { format!("{v:.10e}") } else { String::new() };
+    let fmt = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.10e}")
+        } else {
+            String::new()
+        }
+    };
     let mut row = Vec::with_capacity(header.len());
     for r in 0..s.t.len() {
         row.clear();
@@ -107,16 +128,18 @@ pub fn write_all(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportErro
     write_json(&p, &res.summary)?;
     files.push(p);
     files.extend(write_plots(dir, res)?);
-    if let Some(h) = &res.controller {
-        if !h.t.is_empty() {
-            files.extend(write_histories(dir, h, &res.summary.controller)?);
-        }
+    if let Some(h) = res.controller.as_ref().filter(|h| !h.t.is_empty()) {
+        files.extend(write_histories(dir, h, &res.summary.controller)?);
     }
     Ok(files)
 }
 
 /// Writes a controller's internal signals as `controller.csv` and `controller.png`.
-pub fn write_histories(dir: &Path, h: &crate::control::Histories, name: &str) -> Result<Vec<PathBuf>, ReportError> {
+pub fn write_histories(
+    dir: &Path,
+    h: &crate::control::Histories,
+    name: &str,
+) -> Result<Vec<PathBuf>, ReportError> {
     let p = dir.join("controller.csv");
     let mut w = csv::Writer::from_path(&p).map_err(|e| io_err(&p, e))?;
     let mut header = vec!["t [s]".to_string()];
@@ -131,7 +154,12 @@ pub fn write_histories(dir: &Path, h: &crate::control::Histories, name: &str) ->
     // One panel per unit group ([K_P], [K_D], [K_I], tip error).
     let mut groups: Vec<(String, Vec<usize>)> = vec![];
     for (i, (col, _)) in h.columns.iter().enumerate() {
-        let unit = col.split('[').nth(1).unwrap_or("").trim_end_matches(']').to_string();
+        let unit = col
+            .split('[')
+            .nth(1)
+            .unwrap_or("")
+            .trim_end_matches(']')
+            .to_string();
         let key = format!("{} [{unit}]", col.split('.').next().unwrap_or(col));
         match groups.iter_mut().find(|g| g.0 == key) {
             Some(g) => g.1.push(i),
@@ -151,7 +179,13 @@ pub fn write_histories(dir: &Path, h: &crate::control::Histories, name: &str) ->
             )
         })
         .collect();
-    let png = fig(dir, "controller.png", &format!("{name}: internal signals"), panels, 2)?;
+    let png = fig(
+        dir,
+        "controller.png",
+        &format!("{name}: internal signals"),
+        panels,
+        2,
+    )?;
     Ok(vec![p, png])
 }
 
@@ -178,7 +212,12 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             if s.q_des[j].iter().any(|v| v.is_finite()) {
                 ser.push(line("desired", &s.t, &s.q_des[j], LineStyle::Dashed));
             }
-            panel(format!("joint {}", s.joints[j]), "t [s]", "angle [rad]", ser)
+            panel(
+                format!("joint {}", s.joints[j]),
+                "t [s]",
+                "angle [rad]",
+                ser,
+            )
         })
         .collect();
     files.push(fig(dir, "angles.png", &title, panels, cols)?);
@@ -194,14 +233,24 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             (0..s.t.len())
                 .map(|r| {
                     let e = s.q_link[j][r] - d[r];
-                    if span.abs() > 1e-12 { e / span * 100.0 } else { e }
+                    if span.abs() > 1e-12 {
+                        e / span * 100.0
+                    } else {
+                        e
+                    }
                 })
                 .collect()
         })
         .collect();
-    let has_des: Vec<bool> = (0..nj).map(|j| s.q_des[j].iter().any(|v| v.is_finite())).collect();
+    let has_des: Vec<bool> = (0..nj)
+        .map(|j| s.q_des[j].iter().any(|v| v.is_finite()))
+        .collect();
     let defl: Vec<Vec<f64>> = (0..nj)
-        .map(|j| (0..s.t.len()).map(|r| s.q_motor[j][r] - s.q_link[j][r]).collect())
+        .map(|j| {
+            (0..s.t.len())
+                .map(|r| s.q_motor[j][r] - s.q_link[j][r])
+                .collect()
+        })
         .collect();
     let panels = (0..nj)
         .map(|j| {
@@ -242,7 +291,11 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
 
     // Tip path in the plane of largest spread, and tip error over time.
     let spread = |v: &Vec<f64>| {
-        let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
         hi - lo
     };
     let mut axes: Vec<usize> = vec![0, 1, 2];
@@ -252,7 +305,12 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
     let mut path_series = vec![line("tip", &s.tip[a0], &s.tip[a1], LineStyle::Solid)];
     let has_tip_des = s.tip_des[0].iter().any(|v| v.is_finite());
     if has_tip_des {
-        path_series.push(line("desired", &s.tip_des[a0], &s.tip_des[a1], LineStyle::Dashed));
+        path_series.push(line(
+            "desired",
+            &s.tip_des[a0],
+            &s.tip_des[a1],
+            LineStyle::Dashed,
+        ));
     }
     let mut path_panel = panel(
         "tip path".into(),
@@ -263,7 +321,9 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
     path_panel.equal_aspect = true;
     let tip_err: Vec<f64> = (0..s.t.len())
         .map(|r| {
-            let d: f64 = (0..3).map(|a| (s.tip[a][r] - s.tip_des[a][r]).powi(2)).sum();
+            let d: f64 = (0..3)
+                .map(|a| (s.tip[a][r] - s.tip_des[a][r]).powi(2))
+                .sum();
             d.sqrt() * 1000.0
         })
         .collect();
@@ -281,7 +341,13 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
     Ok(files)
 }
 
-fn fig(dir: &Path, name: &str, title: &str, panels: Vec<Panel>, columns: usize) -> Result<PathBuf, ReportError> {
+fn fig(
+    dir: &Path,
+    name: &str,
+    title: &str,
+    panels: Vec<Panel>,
+    columns: usize,
+) -> Result<PathBuf, ReportError> {
     let p = dir.join(name);
     let f = Figure {
         title: title.to_string(),

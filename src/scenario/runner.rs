@@ -2,13 +2,13 @@
 //! records the time series and computes the error measures of SPEC §4.
 
 use super::{CompensatorSpec, ControllerSpec, PlantFriction, Scenario, SignalSpec};
+use crate::control::compensate::{Compensator, LugrePd, WorkEnergy};
 use crate::control::model_based::{
     CompositeController, ControllerError, FastGains, LinkPid, RigidController, SlowModel,
 };
-use crate::control::compensate::{Compensator, LugrePd, WorkEnergy};
 use crate::control::open_loop::OpenLoop;
-use crate::control::swarm::{ProportionalGrowth, SwarmController};
 use crate::control::plant::{NativePlant, SensedPlant, SensorOptions};
+use crate::control::swarm::{ProportionalGrowth, SwarmController};
 use crate::control::trajectory::{Constant, Reference, Sample};
 use crate::control::{Controller, Plant, Unstable};
 use crate::dynamics::{Dynamics, Simulator};
@@ -17,7 +17,7 @@ use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Recorded signals, one row per recorded instant; per-joint vectors indexed [joint][row].
+/// Recorded signals, one row per recorded instant; per-joint vectors indexed `[joint][row]`.
 #[derive(Debug, Clone, Default)]
 pub struct TimeSeries {
     /// Joint names.
@@ -250,9 +250,12 @@ pub fn build_controller(sc: &Scenario) -> Result<Box<dyn Controller>, Controller
                 fg[j] = Some(FastGains { kp: g[0], kd: g[1] });
             }
             let dur = sc.spec.simulation.duration;
-            let checks: Vec<(f64, Vec<Sample>)> =
-                (0..=20).map(|i| dur * i as f64 / 20.0).map(|t| (t, sample_at(t))).collect();
-            let mut c = CompositeController::new(m, link_gains(gains), *normalize_gains, fg, &checks)?;
+            let checks: Vec<(f64, Vec<Sample>)> = (0..=20)
+                .map(|i| dur * i as f64 / 20.0)
+                .map(|t| (t, sample_at(t)))
+                .collect();
+            let mut c =
+                CompositeController::new(m, link_gains(gains), *normalize_gains, fg, &checks)?;
             if let Some(comp) = build_compensator(sc, compensator) {
                 c = c.with_compensator(comp);
             }
@@ -327,7 +330,9 @@ fn build_compensator(sc: &Scenario, spec: &CompensatorSpec) -> Option<Box<dyn Co
                 .collect(),
             velocity: *velocity,
         })),
-        CompensatorSpec::WorkEnergy { a, b, viscous } => Some(Box::new(work_energy_compensator(sc, a, b, viscous))),
+        CompensatorSpec::WorkEnergy { a, b, viscous } => {
+            Some(Box::new(work_energy_compensator(sc, a, b, viscous)))
+        }
     }
 }
 
@@ -384,9 +389,14 @@ pub fn sensor_options(sc: &Scenario) -> SensorOptions {
             .model
             .joints
             .iter()
-            .map(|j| match (p.current_limit_a.get(&j.name), p.torque_constant_nm_per_a.get(&j.name)) {
-                (Some(i), Some(k)) => i * k,
-                _ => f64::INFINITY,
+            .map(|j| {
+                match (
+                    p.current_limit_a.get(&j.name),
+                    p.torque_constant_nm_per_a.get(&j.name),
+                ) {
+                    (Some(i), Some(k)) => i * k,
+                    _ => f64::INFINITY,
+                }
             })
             .collect(),
     }
@@ -512,8 +522,10 @@ pub fn progress_bar(show: bool, len: u64, name: &str) -> indicatif::ProgressBar 
     }
     let bar = indicatif::ProgressBar::new(len);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {percent:>3}% {elapsed}/{duration}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40}] {percent:>3}% {elapsed}/{duration}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_message(name.to_string());
     bar
@@ -599,7 +611,13 @@ impl Recorder {
     }
 
     /// Adds one control instant to the error integrals (rectangle rule on [t, t + dt)).
-    pub fn accumulate(&mut self, m: &crate::control::Measurement, des: &[Sample], dt: f64, last: bool) {
+    pub fn accumulate(
+        &mut self,
+        m: &crate::control::Measurement,
+        des: &[Sample],
+        dt: f64,
+        last: bool,
+    ) {
         let in_window = m.t < self.window - 1e-12;
         for (j, d) in des.iter().enumerate() {
             if !self.has_des[j] {
@@ -628,7 +646,13 @@ impl Recorder {
     }
 
     /// Records one row.
-    pub fn record(&mut self, m: &crate::control::Measurement, des: &[Sample], tau: &[f64], fric: &[f64]) {
+    pub fn record(
+        &mut self,
+        m: &crate::control::Measurement,
+        des: &[Sample],
+        tau: &[f64],
+        fric: &[f64],
+    ) {
         let s = &mut self.series;
         s.t.push(m.t);
         for j in 0..m.q_link.len() {
@@ -636,7 +660,11 @@ impl Recorder {
             s.q_motor[j].push(m.q_motor[j]);
             s.v_link[j].push(m.v_link[j]);
             s.v_motor[j].push(m.v_motor[j]);
-            s.q_des[j].push(if self.has_des[j] { des[j].pos } else { f64::NAN });
+            s.q_des[j].push(if self.has_des[j] {
+                des[j].pos
+            } else {
+                f64::NAN
+            });
             s.tau_motor[j].push(tau[j]);
             s.tau_friction[j].push(fric[j]);
         }
@@ -655,7 +683,12 @@ impl Recorder {
     }
 
     /// Builds the summary.
-    pub fn summary(&self, sc: &Scenario, desired: &[Option<Box<dyn Reference>>], info: SummaryInfo) -> Summary {
+    pub fn summary(
+        &self,
+        sc: &Scenario,
+        desired: &[Option<Box<dyn Reference>>],
+        info: SummaryInfo,
+    ) -> Summary {
         let stable = info.unstable.is_none();
         let joints = sc
             .model
@@ -668,14 +701,16 @@ impl Recorder {
                     let tf = r.final_time();
                     r.sample(tf).pos - r.sample(0.0).pos
                 });
-                let norm = |e: f64| {
-                    span.filter(|s| s.abs() > 1e-12).map(|s| e / s * 100.0)
-                };
+                let norm = |e: f64| span.filter(|s| s.abs() > 1e-12).map(|s| e / s * 100.0);
                 JointMetrics {
                     joint: joint.name.clone(),
                     rmse_rad: ok.then(|| (self.sq_err[j] / self.window).sqrt()),
                     max_abs_err_rad: ok.then_some(self.max_err[j]),
-                    max_norm_err_pct: if ok { norm(self.max_err[j]).map(f64::abs) } else { None },
+                    max_norm_err_pct: if ok {
+                        norm(self.max_err[j]).map(f64::abs)
+                    } else {
+                        None
+                    },
                     sse_pct: if ok { norm(self.last_err[j]) } else { None },
                     final_err_rad: ok.then_some(self.last_err[j]),
                 }
