@@ -11,6 +11,7 @@
 //! * [`control`]: desired trajectories and controllers.
 //! * [`identify`]: the thesis' identification experiments on the simulated plant.
 //! * [`scenario`]: TOML scenarios, the runner and its outputs (CSV, JSON, PNG).
+//! * [`reproduce`]: the thesis experiments side by side with the thesis' figures.
 //! * [`cli`]: the `flexarm` command line.
 #![warn(missing_docs)]
 
@@ -21,4 +22,5 @@ pub mod friction;
 pub mod identify;
 pub mod model;
 pub mod output;
+pub mod reproduce;
 pub mod scenario;

@@ -39,6 +39,16 @@ pub enum Command {
         #[command(subcommand)]
         what: IdentifyWhat,
     },
+    /// Run the thesis experiments on the simulated realistic plant and write the tables of
+    /// thesis figures beside ours, with a verdict on each conclusion.
+    Reproduce {
+        /// Output directory (default: `out/reproduce`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// One case per table (as CI runs it).
+        #[arg(long)]
+        quick: bool,
+    },
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
         /// The file.
@@ -163,6 +173,27 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     -r.a / r.b
                 );
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Reproduce { out, quick } => {
+            let dir = out.unwrap_or_else(|| Path::new("out").join("reproduce"));
+            eprintln!("reproducing the thesis experiments into {}", dir.display());
+            let rep = crate::reproduce::reproduce(&dir, quick, true)?;
+            let held = rep.verdicts.iter().filter(|v| v.holds).count();
+            for v in &rep.verdicts {
+                println!(
+                    "[{}] {} — {} ({})",
+                    if v.holds { "holds" } else { "FAILS" },
+                    v.table,
+                    v.conclusion,
+                    v.evidence
+                );
+            }
+            println!(
+                "{held} of {} thesis conclusions hold; tables in {}",
+                rep.verdicts.len(),
+                dir.join("reproduce.md").display()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Check { file } => {
