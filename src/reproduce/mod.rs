@@ -459,7 +459,10 @@ fn trlfj_swarm(
         table: t4.into(),
         conclusion: "the shoulder error grows with speed (t_f = 4 → 3 → 2.5 s)".into(),
         holds: grows,
-        evidence: format!("shoulder max error {:?} rad", sh),
+        evidence: format!(
+            "shoulder max error {} rad",
+            sh.iter().map(|v| fmt_e(*v, 1.0, 4)).collect::<Vec<_>>().join(" → ")
+        ),
     });
     // Table 5: ±20 % initial gains.
     let t5 = "ch.4 Table 5 (TRLFJ swarm, q_f = 1.5, t_f = 4 s)";
