@@ -272,16 +272,27 @@ impl Controller for RigidController {
     fn update(&mut self, m: &Measurement, des: &[Sample]) -> Vec<f64> {
         let p = self.model.evaluate(des);
         let fb = self.pid.torque(m, des, &self.model);
-        (0..des.len())
-            .map(|j| {
-                let c = self
-                    .comp
-                    .as_mut()
-                    .map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
-                p.tau_rigid[j] + fb[j] + c
-            })
-            .collect()
+        rigid_torque(&p, &fb, self.comp.as_deref_mut(), m, des)
     }
+}
+
+/// τ = τ_c0 feed-forward + feedback + compensation (motor desired motion θ_d = q_d): the
+/// torque of the rigid and swarm controllers.
+pub(crate) fn rigid_torque(
+    p: &ManifoldPoint,
+    fb: &[f64],
+    mut comp: Option<&mut (dyn Compensator + 'static)>,
+    m: &Measurement,
+    des: &[Sample],
+) -> Vec<f64> {
+    (0..des.len())
+        .map(|j| {
+            let c = comp
+                .as_deref_mut()
+                .map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
+            p.tau_rigid[j] + fb[j] + c
+        })
+        .collect()
 }
 
 /// Fast-feedback gains of one compliant joint: τ_c,f = −K_P,f η − K_D,f η̇ (η in N·m,

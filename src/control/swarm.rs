@@ -20,7 +20,7 @@
 //! [`GainLaw`].
 
 use super::compensate::Compensator;
-use super::model_based::{LinkPid, SlowModel};
+use super::model_based::{LinkPid, SlowModel, rigid_torque};
 use super::{Controller, Histories, Measurement, Sample};
 use nalgebra::DVector;
 
@@ -179,15 +179,8 @@ impl Controller for SwarmController {
             .collect();
         let fb = self.model.rigid_inertia(&qd) * DVector::from_vec(u);
         let p = self.model.evaluate(des);
-        (0..n)
-            .map(|j| {
-                let c = self
-                    .comp
-                    .as_mut()
-                    .map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
-                p.tau_rigid[j] + fb[j] + c
-            })
-            .collect()
+        let fb: Vec<f64> = fb.iter().copied().collect();
+        rigid_torque(&p, &fb, self.comp.as_deref_mut(), m, des)
     }
     fn histories(&self) -> Option<Histories> {
         Some(self.hist.clone())

@@ -461,7 +461,10 @@ fn trlfj_swarm(
         holds: grows,
         evidence: format!(
             "shoulder max error {} rad",
-            sh.iter().map(|v| fmt_e(*v, 1.0, 4)).collect::<Vec<_>>().join(" → ")
+            sh.iter()
+                .map(|v| fmt_e(*v, 1.0, 4))
+                .collect::<Vec<_>>()
+                .join(" → ")
         ),
     });
     // Table 5: ±20 % initial gains.
