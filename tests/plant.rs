@@ -50,7 +50,10 @@ impl Plant for Ramp {
 fn encoders_quantize_from_the_start_position_and_velocities_are_filtered_differences() {
     let res = 0.0015;
     let mut p = SensedPlant::new(
-        Ramp { t: 0.0, tau: vec![0.0] },
+        Ramp {
+            t: 0.0,
+            tau: vec![0.0],
+        },
         SensorOptions {
             encoder_resolution: Some(res),
             velocity_filter_hz: Some(50.0),
@@ -64,15 +67,26 @@ fn encoders_quantize_from_the_start_position_and_velocities_are_filtered_differe
         let truth = p.truth();
         // Counts are whole multiples of the resolution away from the start position.
         let counts = (m.q_link[0] - 0.1234) / res;
-        assert!((counts - counts.round()).abs() < 1e-9, "not a whole count at step {k}");
+        assert!(
+            (counts - counts.round()).abs() < 1e-9,
+            "not a whole count at step {k}"
+        );
         assert!((m.q_link[0] - truth.q_link[0]).abs() <= 0.5 * res + 1e-12);
         last = m;
         p.advance(dt).unwrap();
     }
     // After 0.4 s (20 filter time constants) the filtered difference of a 1 rad/s ramp is
     // 1 rad/s up to the quantization of one step's difference (res/dt = 1.5 rad/s, averaged).
-    assert!((last.v_link[0] - 1.0).abs() < 0.05, "filtered link velocity {}", last.v_link[0]);
-    assert!((last.v_motor[0] - 2.0).abs() < 0.05, "filtered motor velocity {}", last.v_motor[0]);
+    assert!(
+        (last.v_link[0] - 1.0).abs() < 0.05,
+        "filtered link velocity {}",
+        last.v_link[0]
+    );
+    assert!(
+        (last.v_motor[0] - 2.0).abs() < 0.05,
+        "filtered motor velocity {}",
+        last.v_motor[0]
+    );
     // Saturation: the applied torque is clamped to ±2 N·m.
     p.apply(&[5.0]);
     assert_eq!(p.applied(), vec![2.0]);
@@ -98,7 +112,8 @@ fn low_pass_has_the_first_order_step_response() {
 
 fn appii_spec(extra: &str) -> Result<Scenario, ScenarioError> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("scenarios/trlfj_appII_open_loop.toml")).unwrap() + extra;
+    let text =
+        std::fs::read_to_string(root.join("scenarios/trlfj_appII_open_loop.toml")).unwrap() + extra;
     let model = flexarm::model::urdf::load_file(&root.join("urdf/trlfj.urdf")).unwrap();
     let text = text.replace("tip_link = \"payload\"", "tip_link = \"tip\"");
     Scenario::assemble(parse_spec(&text, "p.toml")?, "p.toml".into(), model)
@@ -116,12 +131,14 @@ fn sampled_control_holds_the_torque_between_samples_and_saturation_is_recorded()
     sc.spec.controller = flexarm::scenario::ControllerSpec::OpenLoop {
         torque: [(
             "elbow".to_string(),
-            flexarm::scenario::SignalSpec::Signal(flexarm::control::trajectory::ReferenceSpec::Ramp {
-                start: 0.0,
-                rate: 10.0,
-                start_time: 0.0,
-                end_time: None,
-            }),
+            flexarm::scenario::SignalSpec::Signal(
+                flexarm::control::trajectory::ReferenceSpec::Ramp {
+                    start: 0.0,
+                    rate: 10.0,
+                    start_time: 0.0,
+                    end_time: None,
+                },
+            ),
         )]
         .into_iter()
         .collect(),
@@ -134,21 +151,49 @@ fn sampled_control_holds_the_torque_between_samples_and_saturation_is_recorded()
     assert!((dt - 0.01).abs() < 1e-12, "rows every {dt} s");
     for (k, &t) in s.t.iter().enumerate() {
         let want = (10.0 * t).min(0.5 * 1.31);
-        assert!((s.tau_motor[1][k] - want).abs() < 1e-9, "t = {t}: {} vs {want}", s.tau_motor[1][k]);
+        assert!(
+            (s.tau_motor[1][k] - want).abs() < 1e-9,
+            "t = {t}: {} vs {want}",
+            s.tau_motor[1][k]
+        );
     }
 }
 
 #[test]
 fn plant_options_are_validated() {
     for (extra, key) in [
-        ("\n[plant]\ncontrol_rate_hz = 3000\n", "plant.control_rate_hz"),
-        ("\n[plant]\nencoder_resolution_rad = -1.0\n", "plant.encoder_resolution_rad"),
-        ("\n[plant]\ncurrent_limit_a = { elbow = 1.0 }\n", "plant.current_limit_a.elbow"),
-        ("\n[plant.true_friction.elbow]\nsigma0 = 0.0\n", "plant.true_friction.elbow"),
-        ("\n[plant.true_friction.elbow]\nstribeck_velocity = 0.0\n", "plant.true_friction.elbow"),
-        ("\n[plant.true_friction.elbow]\nstiction = -1.0\n", "plant.true_friction.elbow"),
-        ("\n[plant.model_friction.elbow]\npreset = \"nope\"\n", "plant.model_friction.elbow"),
-        ("\n[plant.model_friction.wrist]\nscale = 1.1\n", "plant.model_friction.wrist"),
+        (
+            "\n[plant]\ncontrol_rate_hz = 3000\n",
+            "plant.control_rate_hz",
+        ),
+        (
+            "\n[plant]\nencoder_resolution_rad = -1.0\n",
+            "plant.encoder_resolution_rad",
+        ),
+        (
+            "\n[plant]\ncurrent_limit_a = { elbow = 1.0 }\n",
+            "plant.current_limit_a.elbow",
+        ),
+        (
+            "\n[plant.true_friction.elbow]\nsigma0 = 0.0\n",
+            "plant.true_friction.elbow",
+        ),
+        (
+            "\n[plant.true_friction.elbow]\nstribeck_velocity = 0.0\n",
+            "plant.true_friction.elbow",
+        ),
+        (
+            "\n[plant.true_friction.elbow]\nstiction = -1.0\n",
+            "plant.true_friction.elbow",
+        ),
+        (
+            "\n[plant.model_friction.elbow]\npreset = \"nope\"\n",
+            "plant.model_friction.elbow",
+        ),
+        (
+            "\n[plant.model_friction.wrist]\nscale = 1.1\n",
+            "plant.model_friction.wrist",
+        ),
     ] {
         match appii_spec(extra) {
             Err(e) => {
@@ -178,9 +223,15 @@ fn true_and_model_friction_overrides_apply_on_top_of_the_urdf() {
     assert!((m.negative.viscous - 1.1 * urdf.negative.viscous).abs() < 1e-12);
     let e = sc.model_friction(1).unwrap();
     assert_eq!(e.kind, flexarm::friction::FrictionKind::Stribeck);
-    assert_eq!(e.positive.coulomb, flexarm::friction::preset("srlfj").unwrap().positive.coulomb);
+    assert_eq!(
+        e.positive.coulomb,
+        flexarm::friction::preset("srlfj").unwrap().positive.coulomb
+    );
     // friction = "none" removes the plant's friction but keeps an explicit model friction.
-    let sc = appii_spec("\n[plant]\nfriction = \"none\"\n[plant.model_friction.elbow]\npreset = \"srlfj\"\n").unwrap();
+    let sc = appii_spec(
+        "\n[plant]\nfriction = \"none\"\n[plant.model_friction.elbow]\npreset = \"srlfj\"\n",
+    )
+    .unwrap();
     assert!(sc.true_friction(1).is_none());
     assert!(sc.model_friction(1).is_some());
     let sim = runner::build_simulator(&sc);

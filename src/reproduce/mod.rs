@@ -181,6 +181,9 @@ fn trlfj_controller(kind: &str, gains: [[f64; 3]; 2]) -> String {
     );
     match kind {
         "swarm" => format!("[controller]\nkind = \"swarm\"\ninitial_gains = {g}\n{LUGRE_PD}\n"),
+        "composite_reduced" => format!(
+            "[controller]\nkind = \"composite\"\nmodel = \"reduced\"\ngains = {g}\n{LUGRE_PD}\n"
+        ),
         k => format!("[controller]\nkind = \"{k}\"\nmodel = \"full\"\ngains = {g}\n{LUGRE_PD}\n"),
     }
 }
@@ -196,6 +199,7 @@ pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction
     let mut rows = vec![];
     let mut verdicts = vec![];
     trlfj_composite_vs_rigid(&ctx, quick, &mut rows, &mut verdicts)?;
+    rotor_coupling_claim(&ctx, &mut rows, &mut verdicts)?;
     trlfj_swarm(&ctx, quick, &mut rows, &mut verdicts)?;
     srlfj_compensators(&ctx, quick, &mut rows, &mut verdicts)?;
     let rep = Reproduction { rows, verdicts };
@@ -308,6 +312,97 @@ fn trlfj_composite_vs_rigid(
             });
         }
     }
+    Ok(())
+}
+
+/// ch.3 claim: modelling the rotor–carrier coupling (`full` internal model) makes the composite
+/// controller more accurate than building it on Spong's `reduced` model. The plant is `full`.
+fn rotor_coupling_claim(
+    ctx: &Ctx,
+    rows: &mut Vec<Row>,
+    verdicts: &mut Vec<Verdict>,
+) -> Result<(), ReproduceError> {
+    let table = "ch.3 claim (TRLFJ [1.0, 1.0], composite, full-variant plant)";
+    let mut errs = vec![];
+    for (kind, label) in [("composite", "full"), ("composite_reduced", "reduced")] {
+        let name = format!("trlfj_composite_model_{label}");
+        let toml = trlfj_toml(&name, 1.0, 1.0, 2.0, &trlfj_controller(kind, THESIS_GAINS));
+        let r = ctx.run(&name, &toml, TRLFJ, "builtin:urdf/trlfj.urdf")?.1;
+        let e = [
+            r.summary.joints[0].max_abs_err_rad,
+            r.summary.joints[1].max_abs_err_rad,
+        ];
+        rows.push(Row {
+            table: table.into(),
+            case: format!("internal model {label}"),
+            quantity: "max err s/e [rad]".into(),
+            thesis: "full more accurate".into(),
+            ours: format!("{} / {}", fmt_e(e[0], 1.0, 5), fmt_e(e[1], 1.0, 5)),
+        });
+        errs.push(e);
+    }
+    // The same with direct-drive rotors (N = 1), ideal sensors and no friction: where the
+    // rotor–carrier coupling is largest and nothing else masks it.
+    let dd_urdf = TRLFJ
+        .replace("gear_ratio=\"80\"", "gear_ratio=\"1\"")
+        .replace("gear_ratio=\"100\"", "gear_ratio=\"1\"")
+        .replace(
+            "<mechanicalReduction>80</mechanicalReduction>",
+            "<mechanicalReduction>1</mechanicalReduction>",
+        )
+        .replace(
+            "<mechanicalReduction>100</mechanicalReduction>",
+            "<mechanicalReduction>1</mechanicalReduction>",
+        );
+    let mut errs_dd = vec![];
+    for (kind, label) in [("composite", "full"), ("composite_reduced", "reduced")] {
+        let name = format!("trlfj_direct_drive_composite_model_{label}");
+        let toml = trlfj_toml(&name, 1.0, 1.0, 2.0, &trlfj_controller(kind, THESIS_GAINS)).replace(
+            "control_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n",
+            "friction = \"none\"\n",
+        );
+        let toml = toml
+            .lines()
+            .filter(|l| !l.starts_with("[plant.true_friction") && !l.starts_with("stiction_end"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let r = ctx
+            .run(&name, &toml, &dd_urdf, "builtin:urdf/trlfj.urdf")?
+            .1;
+        let e = [
+            r.summary.joints[0].max_abs_err_rad,
+            r.summary.joints[1].max_abs_err_rad,
+        ];
+        rows.push(Row {
+            table: table.into(),
+            case: format!("direct drive (N = 1), ideal plant, internal model {label}"),
+            quantity: "max err s/e [rad]".into(),
+            thesis: "—".into(),
+            ours: format!("{} / {}", fmt_e(e[0], 1.0, 6), fmt_e(e[1], 1.0, 6)),
+        });
+        errs_dd.push(e);
+    }
+    let sum = |e: &[Option<f64>; 2]| e.iter().map(|v| v.unwrap_or(f64::INFINITY)).sum::<f64>();
+    verdicts.push(Verdict {
+        table: table.into(),
+        conclusion: "with direct-drive rotors, the full-coupling composite controller is more accurate than the reduced one".into(),
+        holds: sum(&errs_dd[0]) < sum(&errs_dd[1]),
+        evidence: format!(
+            "sum of max link errors: full {:.2e} rad, reduced {:.2e} rad",
+            sum(&errs_dd[0]),
+            sum(&errs_dd[1])
+        ),
+    });
+    verdicts.push(Verdict {
+        table: table.into(),
+        conclusion: "a composite controller built on the full rotor-coupling model is more accurate than one on the reduced model".into(),
+        holds: sum(&errs[0]) < sum(&errs[1]),
+        evidence: format!(
+            "sum of max link errors: full {:.5} rad, reduced {:.5} rad (gear ratios 80 / 100: the J/N coupling is small)",
+            sum(&errs[0]),
+            sum(&errs[1])
+        ),
+    });
     Ok(())
 }
 
