@@ -817,3 +817,75 @@ fn presets_reproduce_thesis_fits() {
         }
     }
 }
+
+/// Start/end stiction (SPEC §6): a motion imposed on the law (w = 0) accelerates from rest to
+/// 0.5 rad/s and decelerates back; at 0.01 rad/s the steady friction uses the start stiction
+/// while accelerating and the end stiction while decelerating:
+/// g(0.01) = τ_c + (τ_s − τ_c) exp(−(0.01/0.05)²). A ringing motion with |v| ≤ 1e-4 rad/s
+/// (below 5 % of v_s) never switches to the end level.
+#[test]
+fn start_and_end_stiction_apply_to_acceleration_and_deceleration() {
+    let mut spec = classic(FrictionKind::Lugre, 1e5);
+    spec.positive.stiction = 1.2;
+    spec.negative.stiction = 1.2;
+    spec.stiction_end = Some((0.9, 0.9));
+    let law = FrictionLaw::new(spec);
+    let g = |ts: f64| {
+        spec.positive.coulomb + (ts - spec.positive.coulomb) * (-(0.01f64 / 0.05).powi(2)).exp()
+    };
+    let h = 1e-4;
+    let mut st = FrictionState::default();
+    let mut step = |st: &mut FrictionState, v: f64| {
+        let k = StepCoupling {
+            v_free: v,
+            v_mean_free: v,
+            w: 0.0,
+            c: 0.5,
+            h,
+        };
+        let r = law.implicit_step(st, &k);
+        *st = r.state;
+        r.tau
+    };
+    // Ringing while stuck: tiny alternating velocities keep the start level.
+    for i in 0..2000 {
+        step(&mut st, 1e-4 * (i as f64 * 0.3).sin());
+    }
+    assert!(
+        !st.decelerating,
+        "micro-motion switched to the end stiction"
+    );
+    // Accelerate slowly through 0.01 rad/s (the bristle settles long before: σ0 |v| / g h ≫ 1).
+    let mut tau_acc = f64::NAN;
+    let mut tau_dec = f64::NAN;
+    let n = 100_000;
+    for i in 0..=n {
+        let v = 0.5 * i as f64 / n as f64;
+        let t = step(&mut st, v);
+        if (v - 0.01).abs() < 0.5 * 0.5 / n as f64 {
+            tau_acc = t;
+        }
+    }
+    for i in (0..n).rev() {
+        let v = 0.5 * i as f64 / n as f64;
+        let t = step(&mut st, v);
+        if (v - 0.01).abs() < 0.5 * 0.5 / n as f64 {
+            tau_dec = t;
+        }
+    }
+    let visc = spec.positive.viscous * 0.01;
+    println!(
+        "at 0.01 rad/s: accelerating τ_f = {tau_acc:.4} (start map {:.4}), decelerating {tau_dec:.4} (end map {:.4}) N·m",
+        g(1.2) + visc,
+        g(0.9) + visc
+    );
+    // The σ1 ż term of a slowly varying motion is O(σ1 v̇ / σ0 …) ≪ 1 %: 1 % tolerance.
+    assert!(
+        (tau_acc - (g(1.2) + visc)).abs() < 0.01 * g(1.2),
+        "{tau_acc}"
+    );
+    assert!(
+        (tau_dec - (g(0.9) + visc)).abs() < 0.01 * g(0.9),
+        "{tau_dec}"
+    );
+}

@@ -22,8 +22,8 @@ use super::{Branch, FrictionKind, FrictionSpec};
 pub struct FrictionState {
     /// LuGre bristle deflection z, rad (0 for the static laws).
     pub z: f64,
-    /// |v| at the end of the previous step, rad/s (for the start/end stiction switch).
-    pub prev_speed: f64,
+    /// Peak |v| of the current motion, rad/s (0 at rest; for the start/end stiction switch).
+    pub peak_speed: f64,
     /// True while the joint decelerates (uses the end-of-motion stiction).
     pub decelerating: bool,
 }
@@ -145,14 +145,10 @@ impl FrictionLaw {
             }
             FrictionKind::Lugre => return self.lugre_step(st, k),
         };
-        let v_end = k.v_free - k.w * tau;
+        // The static laws carry no state (their stiction is set-valued at v = 0).
         StepResult {
             tau,
-            state: FrictionState {
-                z: 0.0,
-                prev_speed: v_end.abs(),
-                decelerating: v_end.abs() < st.prev_speed,
-            },
+            state: FrictionState::default(),
         }
     }
 
@@ -232,22 +228,31 @@ impl FrictionLaw {
         let (_, z1) = eval(tau);
         let v_end = k.v_free - k.w * tau;
         let speed = v_end.abs();
-        // Start/end stiction switch with a small hysteresis so constant-speed noise does not
-        // toggle it: decelerating once the speed falls by more than 0.1 %.
-        let decelerating = if speed < 1e-9 {
-            false
-        } else if speed < st.prev_speed * (1.0 - 1e-3) {
-            true
-        } else if speed > st.prev_speed * (1.0 + 1e-3) {
-            false
+        // Start/end stiction switch: "decelerating" means coming to rest from gross sliding:
+        // the speed has fallen 0.1 % below the peak of the current motion, and that peak
+        // exceeded 5 % of the Stribeck velocity. A new peak (accelerating) clears it, a stop
+        // resets the motion. Micro-motions while stuck (pre-sliding, a ringing link) never
+        // count as the end of a motion, so breakaway always meets the start stiction.
+        let gross = 0.05
+            * self
+                .spec
+                .positive
+                .stribeck_velocity
+                .min(self.spec.negative.stribeck_velocity);
+        let (decelerating, peak) = if speed < 1e-9 {
+            (false, 0.0)
+        } else if speed >= st.peak_speed {
+            (false, speed)
+        } else if speed < st.peak_speed * (1.0 - 1e-3) && st.peak_speed > gross {
+            (true, st.peak_speed)
         } else {
-            st.decelerating
+            (st.decelerating, st.peak_speed)
         };
         StepResult {
             tau,
             state: FrictionState {
                 z: z1,
-                prev_speed: speed,
+                peak_speed: peak,
                 decelerating,
             },
         }

@@ -313,6 +313,17 @@ pub fn identify_friction(
             .filter(|&j| sc.true_friction(j).is_some())
             .collect(),
     };
+    if joints.is_empty() {
+        return Err(IdentifyError::Invalid {
+            file: sc.source.clone(),
+            key: "identification.joints".into(),
+            message: format!(
+                "no joint of robot '{}' has friction to identify (the plant's friction is none or \
+                 the URDF gives no <flexarm:friction>)",
+                sc.model.name
+            ),
+        });
+    }
     let mut out = vec![];
     for j in joints {
         let points = friction_points(sc, spec, j)?;

@@ -4,8 +4,9 @@
 //! The plant is "realistic" (SPEC §6): control sampled at 1 kHz with zero-order hold,
 //! 0.0015 rad/count encoders on motors and links, velocities from a 50 Hz low-pass filtered
 //! difference, and true friction = dynamic LuGre (the thesis' fitted maps, σ0 = 1e5 N·m/rad)
-//! whose stiction when coming to rest equals the Coulomb level instead of the (lower) fitted
-//! start stiction — the start/end difference the thesis blames for its experimental errors.
+//! whose stiction at the start of a motion is higher than the fitted level (scaled by the
+//! SRLFJ's measured breakaway over its fitted stiction) while the fitted level holds when
+//! coming to rest — the start/end difference the thesis blames for its experimental errors.
 //! The compensators see the steady-state fit only.
 //!
 //! Every generated scenario is written next to its results so that any run can be repeated
@@ -78,8 +79,16 @@ pub enum ReproduceError {
     Identify(#[from] crate::identify::IdentifyError),
 }
 
+/// Ratio of the true start (breakaway) stiction to the fitted map's stiction: the SRLFJ
+/// breakaway torque measured on the hardware, a = 1.2 N·m (ch.3 §5.2), over the fitted
+/// τ_s = 1.57 − 0.792 = 0.778 N·m (ch.3 eq.10).
+pub const START_STICTION_RATIO: f64 = 1.2 / 0.778;
+
 /// The realistic plant block shared by every experiment (module docs), for the given joints
-/// and their preset names.
+/// and their preset names: the true friction is the preset's LuGre whose stiction at the start
+/// of a motion is [`START_STICTION_RATIO`] × the fitted one, while the fitted level applies
+/// when coming to rest (the thesis: "the stiction at the beginning of the manoeuvre is usually
+/// greater than that at the end").
 fn plant_block(joints: &[(&str, &str)]) -> String {
     let mut s = String::from(
         "[plant]\ncontrol_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n",
@@ -88,8 +97,11 @@ fn plant_block(joints: &[(&str, &str)]) -> String {
         let f = crate::friction::preset(preset).expect("known preset");
         let _ = writeln!(
             s,
-            "[plant.true_friction.{j}]\nstiction_end = {}\nstiction_end_neg = {}",
-            f.positive.coulomb, f.negative.coulomb
+            "[plant.true_friction.{j}]\nstiction = {:.4}\nstiction_neg = {:.4}\nstiction_end = {:.4}\nstiction_end_neg = {:.4}",
+            f.positive.stiction * START_STICTION_RATIO,
+            f.negative.stiction * START_STICTION_RATIO,
+            f.positive.stiction,
+            f.negative.stiction
         );
     }
     s
@@ -160,15 +172,27 @@ fn fmt_e(v: Option<f64>, scale: f64, digits: usize) -> String {
     }
 }
 
-/// TRLFJ scenario text: two joints to (qs, qe) in tf, controller section given.
+/// TRLFJ scenario text on the realistic plant: two joints to (qs, qe) in tf, controller
+/// section given.
 fn trlfj_toml(name: &str, qs: f64, qe: f64, tf: f64, controller: &str) -> String {
+    trlfj_toml_on(
+        name,
+        qs,
+        qe,
+        tf,
+        controller,
+        &plant_block(&[("shoulder", "trlfj_shoulder"), ("elbow", "trlfj_elbow")]),
+    )
+}
+
+/// TRLFJ scenario text with a given `[plant]` block.
+fn trlfj_toml_on(name: &str, qs: f64, qe: f64, tf: f64, controller: &str, plant: &str) -> String {
     format!(
         "name = \"{name}\"\nrobot = \"../urdf/trlfj.urdf\"\ntip_link = \"tip\"\n\n[simulation]\ndt = 1e-4\n\
          duration = {dur}\nrotor_coupling = \"full\"\nrecord_every = 5\n\n{plant}\n{controller}\n\
          [trajectory]\nshoulder = {{ kind = \"polynomial\", order = 9, target = {qs}, duration = {tf} }}\n\
          elbow = {{ kind = \"polynomial\", order = 9, target = {qe}, duration = {tf} }}\n",
         dur = tf + 1.0,
-        plant = plant_block(&[("shoulder", "trlfj_shoulder"), ("elbow", "trlfj_elbow")]),
     )
 }
 
@@ -357,15 +381,14 @@ fn rotor_coupling_claim(
     let mut errs_dd = vec![];
     for (kind, label) in [("composite", "full"), ("composite_reduced", "reduced")] {
         let name = format!("trlfj_direct_drive_composite_model_{label}");
-        let toml = trlfj_toml(&name, 1.0, 1.0, 2.0, &trlfj_controller(kind, THESIS_GAINS)).replace(
-            "control_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n",
-            "friction = \"none\"\n",
+        let toml = trlfj_toml_on(
+            &name,
+            1.0,
+            1.0,
+            2.0,
+            &trlfj_controller(kind, THESIS_GAINS),
+            "[plant]\nfriction = \"none\"\n",
         );
-        let toml = toml
-            .lines()
-            .filter(|l| !l.starts_with("[plant.true_friction") && !l.starts_with("stiction_end"))
-            .collect::<Vec<_>>()
-            .join("\n");
         let r = ctx
             .run(&name, &toml, &dd_urdf, "builtin:urdf/trlfj.urdf")?
             .1;
@@ -590,7 +613,11 @@ fn trlfj_swarm(
         conclusion: "±20 % initial gains change the max tip error by less than ±25 %".into(),
         holds: spread < 0.5,
         evidence: format!(
-            "max tip errors {tips:?} mm (spread {:.0} % of nominal)",
+            "max tip errors {} mm for ×0.8 / ×1 / ×1.2 (spread {:.0} % of nominal)",
+            tips.iter()
+                .map(|v| fmt_e(*v, 1.0, 2))
+                .collect::<Vec<_>>()
+                .join(" / "),
             spread * 100.0
         ),
     });
@@ -690,20 +717,21 @@ fn srlfj_compensators(
             rmse.push(j.rmse_rad);
             rows.push(Row {
                 table: table.into(),
-                case: format!(
-                    "order {order}, {label} (b = {:.3})",
-                    if label.starts_with("WE") {
-                        b * if label.contains("1.2") {
-                            1.2
-                        } else if label.contains("0.8") {
-                            0.8
-                        } else {
-                            1.0
-                        }
+                case: if label.starts_with("WE") {
+                    let f = if label.contains("1.2") {
+                        1.2
+                    } else if label.contains("0.8") {
+                        0.8
                     } else {
-                        0.0
-                    }
-                ),
+                        1.0
+                    };
+                    format!(
+                        "order {order}, {label} (a = {a:.3} N·m, b = {:.3} N·m/s)",
+                        f * b
+                    )
+                } else {
+                    format!("order {order}, steady-state LuGre map")
+                },
                 quantity: "RMSE ×1e-2 rad / |SSE| %".into(),
                 thesis: if order == 9 {
                     format!("{th_rmse} / {th_sse}")
@@ -784,18 +812,20 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
     std::fs::create_dir_all(out).map_err(|e| io(out, &e))?;
     let mut md = String::from(
         "# flexarm reproduce: thesis figures beside ours\n\nSimulated realistic plant: 1 kHz sampled control, \
-         0.0015 rad encoders, 50 Hz velocity filter, dynamic LuGre friction with end stiction = Coulomb \
-         level; compensators see the steady-state fit. \"unstable\" = the simulation diverged.\n\n## Conclusions\n\n\
+         0.0015 rad encoders, 50 Hz velocity filter, dynamic LuGre friction whose start stiction is 1.54 × \
+         the fitted level (end: fitted); compensators see the steady-state fit. \"unstable\" = the \
+         simulation diverged.\n\n## Conclusions\n\n\
          | table | thesis conclusion | holds here | our numbers |\n|---|---|---|---|\n",
     );
+    let c = |t: &str| t.replace('|', "\\|");
     for v in &rep.verdicts {
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} |",
-            v.table,
-            v.conclusion,
+            c(&v.table),
+            c(&v.conclusion),
             if v.holds { "yes" } else { "**no**" },
-            v.evidence
+            c(&v.evidence)
         );
     }
     md.push_str(
@@ -805,7 +835,11 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} | {} |",
-            r.table, r.case, r.quantity, r.thesis, r.ours
+            c(&r.table),
+            c(&r.case),
+            c(&r.quantity),
+            c(&r.thesis),
+            c(&r.ours)
         );
     }
     let p_md = out.join("reproduce.md");
