@@ -835,7 +835,7 @@ fn start_and_end_stiction_apply_to_acceleration_and_deceleration() {
     };
     let h = 1e-4;
     let mut st = FrictionState::default();
-    let mut step = |st: &mut FrictionState, v: f64| {
+    let step = |st: &mut FrictionState, v: f64| {
         let k = StepCoupling {
             v_free: v,
             v_mean_free: v,
