@@ -4,6 +4,8 @@
 //!   app.II open-loop TRLFJ) and writes `timeseries.csv`, `summary.json` and PNG plots.
 //! * `flexarm check FILE` — validates a URDF or a scenario and prints the model facts.
 
+pub mod bench;
+
 use crate::model::{Model, urdf};
 use crate::scenario::{Scenario, report, runner};
 use clap::{Parser, Subcommand};
@@ -48,6 +50,15 @@ pub enum Command {
         /// One case per table (as CI runs it).
         #[arg(long)]
         quick: bool,
+    },
+    /// Quick built-in throughput measurement (steps/s per rotor-coupling variant, LuGre cost).
+    Bench {
+        /// Steps per repetition.
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+        /// Repetitions (the best is reported).
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
     },
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
@@ -194,6 +205,18 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 rep.verdicts.len(),
                 dir.join("reproduce.md").display()
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { steps, reps } => {
+            println!("{:<45} {:>14} {:>12}", "case", "steps/s", "µs/step");
+            for r in bench::run(steps.max(1), reps.max(1)) {
+                let sps = if r.steps_per_s.is_finite() {
+                    format!("{:.0}", r.steps_per_s)
+                } else {
+                    "—".into()
+                };
+                println!("{:<45} {:>14} {:>12.3}", r.case, sps, r.us_per_step);
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Check { file } => {
