@@ -22,5 +22,7 @@ pub mod friction;
 pub mod identify;
 pub mod model;
 pub mod output;
+#[cfg(any(feature = "f32", feature = "f64"))]
+pub mod rapier;
 pub mod reproduce;
 pub mod scenario;

@@ -1,0 +1,429 @@
+//! The rapier backend: flexarm models as rapier multibodies with compliant joints and LuGre
+//! friction, inside any rapier world, and [`RapierPlant`] so every controller runs on rapier.
+//!
+//! One source serves both precisions: the default feature `f32` uses `rapier3d`, the
+//! feature `f64` uses `rapier3d-f64` (and wins when both are on); [`Real`] is the engine's
+//! scalar. flexarm's own math stays nalgebra f64; conversion happens here only.
+//!
+//! Which rapier feature realizes which part of the model (design and measurements in
+//! `docs/rapier-design.md`):
+//!
+//! * **Links**: dynamic rigid bodies with the URDF inertia (mass, centre of mass, full tensor),
+//!   joined by revolute/prismatic multibody joints (reduced coordinates).
+//! * **Compliant joint** (rotor + spring + link, `full` coupling): a *rotor chain*
+//!   carrier →(revolute, θ)→ rotor →(revolute, δ = q − θ)→ link on the same axis and origin, so
+//!   q = θ + δ; the motor torque and the gear friction act on θ, the spring on δ. The rotor
+//!   body is massless with axial inertia J/N (the rotor–carrier coupling), rapier's per-DoF
+//!   **armature** adds J − J/N on θ (reflected inertia J), and J/N − J/N² is taken off the
+//!   carrier's inertia about the joint axis: exactly the `full` model's rotor energy
+//!   ½ J_r (a·ω_c + N θ̇)².
+//! * **Spring**: split between rapier's **implicit per-DoF spring** (α k) and an explicit
+//!   per-step torque −(1 − α) k δ + α k Δt δ̇, α = 1/4: no numerical damping of the fast
+//!   rotor–link mode and stable at any step (an implicit spring alone damps it; an explicit
+//!   one alone is unstable at 1/60 s). The spring damper d uses rapier's per-DoF **damping**.
+//! * **LuGre friction** on θ as a per-step velocity constraint: a force-based **joint motor**
+//!   with damping c = σ0 Δt + σ1 + σ2 and target velocity −σ0 z / c (so the motor force is
+//!   σ0 z⁺ + (σ1 + σ2) v⁺ with z⁺ = z + Δt v⁺, the bristle law in stick), limited to the sliding
+//!   level g(v) + σ2 |v|; after the step the bristle state advances by its exact exponential
+//!   update. Coulomb + viscous friction uses rapier's per-DoF **dry friction** and damping.
+//! * **Rigid joints with a rotor**: armature J on q (Spong's `reduced` coupling for that
+//!   joint).
+//! * **Motor torques**: equal and opposite moments on the two bodies of the DoF (rapier has no
+//!   public per-DoF force), re-applied every step.
+
+mod plant;
+
+pub use plant::RapierPlant;
+
+#[cfg(feature = "f64")]
+pub use rapier3d_f64 as engine;
+
+#[cfg(all(feature = "f32", not(feature = "f64")))]
+pub use rapier3d as engine;
+
+use crate::friction::{FrictionKind, FrictionLaw, FrictionState};
+use crate::model::{JointKind, Model};
+use ::nalgebra::{Isometry3, Matrix3, Vector3};
+use engine::prelude::*;
+
+/// The engine's scalar (f32 with the default feature, f64 with `f64`).
+pub type Real = engine::math::Real;
+
+/// Share of the joint spring realized by rapier's implicit per-DoF spring.
+pub const SPRING_SPLIT: f64 = 0.25;
+
+fn r(x: f64) -> Real {
+    x as Real
+}
+
+fn vec3(v: &Vector3<f64>) -> Vector {
+    Vector::new(r(v.x), r(v.y), r(v.z))
+}
+
+/// nalgebra pose (f64) → rapier pose.
+pub fn to_pose(iso: &Isometry3<f64>) -> Pose {
+    let q = iso.rotation.quaternion();
+    Pose::from_parts(
+        vec3(&iso.translation.vector),
+        Rotation::from_xyzw(r(q.i), r(q.j), r(q.k), r(q.w)).normalize(),
+    )
+}
+
+fn to_mat3(m: &Matrix3<f64>) -> Matrix {
+    Matrix::from_cols(
+        Vector::new(r(m[(0, 0)]), r(m[(1, 0)]), r(m[(2, 0)])),
+        Vector::new(r(m[(0, 1)]), r(m[(1, 1)]), r(m[(2, 1)])),
+        Vector::new(r(m[(0, 2)]), r(m[(1, 2)]), r(m[(2, 2)])),
+    )
+}
+
+/// Rotation taking the joint frame's X axis (rapier's free axis) onto the joint axis `a`.
+fn align_x(a: &Vector3<f64>) -> Rotation {
+    Rotation::from_rotation_arc(Vector::X, vec3(a).normalize())
+}
+
+/// Error while building a rapier multibody.
+#[derive(Debug, thiserror::Error)]
+pub enum RapierError {
+    /// The model uses something the rapier backend does not realize.
+    #[error("robot '{robot}', joint '{joint}': {message}")]
+    Unsupported {
+        /// Robot.
+        robot: String,
+        /// Joint.
+        joint: String,
+        /// What.
+        message: String,
+    },
+    /// The robot description failed to load.
+    #[error(transparent)]
+    Model(#[from] crate::model::urdf::ModelError),
+}
+
+/// Handles of one flexarm joint in the rapier sets.
+#[derive(Debug, Clone)]
+pub struct JointHandles {
+    /// URDF joint name.
+    pub name: String,
+    /// Body moved by the joint (the link).
+    pub link_body: RigidBodyHandle,
+    /// Body carrying the stator (the parent link or the base).
+    pub carrier_body: RigidBodyHandle,
+    /// The rotor body of a compliant joint.
+    pub rotor_body: Option<RigidBodyHandle>,
+    /// Multibody joint of the motor coordinate θ (compliant joints) — else of q.
+    pub motor_joint: MultibodyJointHandle,
+    /// Multibody joint of δ = q − θ (compliant joints only).
+    pub spring_joint: Option<MultibodyJointHandle>,
+    /// Joint axis in the joint frame.
+    pub axis: Vector3<f64>,
+    /// Revolute or prismatic.
+    pub kind: JointKind,
+}
+
+/// A flexarm model inserted into rapier sets: the handle map from URDF joint names to rapier
+/// handles and DoFs.
+#[derive(Debug, Clone)]
+pub struct RapierArm {
+    /// Robot name.
+    pub robot: String,
+    /// The fixed base body.
+    pub base: RigidBodyHandle,
+    /// Per joint, in the model's joint order.
+    pub joints: Vec<JointHandles>,
+    /// Every body created (links and rotors), for bookkeeping.
+    pub bodies: Vec<RigidBodyHandle>,
+}
+
+/// Checks that the rapier backend can realize `model` (called before anything is inserted,
+/// so a refused model leaves the caller's sets untouched).
+pub fn check_model(model: &Model) -> Result<(), RapierError> {
+    for j in &model.joints {
+        let unsupported = |m: &str| RapierError::Unsupported {
+            robot: model.name.clone(),
+            joint: j.name.clone(),
+            message: m.to_string(),
+        };
+        if let Some(f) = &j.friction {
+            if f.kind == FrictionKind::Stribeck {
+                return Err(unsupported(
+                    "Stribeck friction without bristles is not realized on the rapier backend (use lugre or coulomb_viscous)",
+                ));
+            }
+            if f.kind == FrictionKind::CoulombViscous
+                && (f.positive.coulomb != f.negative.coulomb
+                    || f.positive.viscous != f.negative.viscous)
+            {
+                return Err(unsupported(
+                    "asymmetric Coulomb + viscous friction is not realized on the rapier backend (use lugre)",
+                ));
+            }
+        }
+        if let (Some(r), true) = (j.rotor, j.is_compliant())
+            && r.gear_ratio <= 0.0
+        {
+            return Err(unsupported("gear ratio must be > 0"));
+        }
+    }
+    Ok(())
+}
+
+/// Inserts `model` at `base_pose` into the caller's sets; the base link becomes a fixed body.
+/// The model is validated first: on error nothing has been inserted.
+pub fn insert(
+    model: &Model,
+    base_pose: &Isometry3<f64>,
+    bodies: &mut RigidBodySet,
+    multibody_joints: &mut MultibodyJointSet,
+) -> Result<RapierArm, RapierError> {
+    check_model(model)?;
+    let n = model.n_links();
+    let poses = model.body_poses(&vec![0.0; n]);
+    // Carrier inertia corrections −(J/N − J/N²) a aᵀ about the joint origin, per body.
+    let mut correction = vec![Matrix3::<f64>::zeros(); n];
+    for j in &model.joints {
+        if let (Some(rt), true, Some(p)) = (j.rotor, j.is_compliant(), j.parent) {
+            let nn = rt.gear_ratio;
+            let c = rt.inertia / nn - rt.inertia / (nn * nn);
+            let a = j.origin.rotation * j.axis.into_inner();
+            // A massless axial inertia is the same tensor about any point: subtract it from
+            // the parent's inertia about its centre of mass, in the parent frame.
+            correction[p] += a * a.transpose() * c;
+        }
+    }
+    let base = bodies.insert(RigidBodyBuilder::fixed().pose(to_pose(base_pose)).build());
+    let mut link_bodies = Vec::with_capacity(n);
+    let mut all = vec![];
+    for (i, b) in model.bodies.iter().enumerate() {
+        let inr = &b.inertia;
+        let tensor = inr.inertia_com - correction[i];
+        let mp = MassProperties::with_inertia_matrix(vec3(&inr.com), r(inr.mass), to_mat3(&tensor));
+        let h = bodies.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(to_pose(&(base_pose * poses[i])))
+                .additional_mass_properties(mp)
+                .can_sleep(false)
+                .build(),
+        );
+        link_bodies.push(h);
+        all.push(h);
+    }
+    let mut joints = vec![];
+    for (i, j) in model.joints.iter().enumerate() {
+        let carrier = j.parent.map_or(base, |p| link_bodies[p]);
+        let a = j.axis.into_inner();
+        let rot = align_x(&a);
+        let locked = match j.kind {
+            JointKind::Revolute => JointAxesMask::LOCKED_REVOLUTE_AXES,
+            JointKind::Prismatic => JointAxesMask::LOCKED_PRISMATIC_AXES,
+        };
+        let frame1 = to_pose(&j.origin) * Pose::from_rotation(rot);
+        let frame_child = Pose::from_rotation(rot);
+        let joint = |f1: Pose, f2: Pose| -> GenericJoint {
+            GenericJointBuilder::new(locked)
+                .local_frame1(f1)
+                .local_frame2(f2)
+                .contacts_enabled(false)
+                .build()
+        };
+        let insert_err = |what: &str| RapierError::Unsupported {
+            robot: model.name.clone(),
+            joint: j.name.clone(),
+            message: format!("rapier refused the {what} multibody joint"),
+        };
+        match (j.compliance, j.rotor) {
+            (Some(_), Some(rt)) => {
+                // Rotor body at the joint frame, massless, axial inertia J/N.
+                let parent_pose = j.parent.map_or(Isometry3::identity(), |p| poses[p]);
+                let rotor_pose = base_pose * parent_pose * j.origin;
+                let jn = rt.inertia / rt.gear_ratio;
+                let tiny = 1e-12_f64.max(jn * 1e-9);
+                let axial =
+                    a * a.transpose() * jn + (Matrix3::identity() - a * a.transpose()) * tiny;
+                let mp = MassProperties::with_inertia_matrix(Vector::ZERO, 0.0, to_mat3(&axial));
+                let rotor = bodies.insert(
+                    RigidBodyBuilder::dynamic()
+                        .pose(to_pose(&rotor_pose))
+                        .additional_mass_properties(mp)
+                        .can_sleep(false)
+                        .build(),
+                );
+                all.push(rotor);
+                let mj = multibody_joints
+                    .insert(carrier, rotor, joint(frame1, frame_child), true)
+                    .ok_or_else(|| insert_err("motor"))?;
+                let sj = multibody_joints
+                    .insert(rotor, link_bodies[i], joint(frame_child, frame_child), true)
+                    .ok_or_else(|| insert_err("spring"))?;
+                joints.push(JointHandles {
+                    name: j.name.clone(),
+                    link_body: link_bodies[i],
+                    carrier_body: carrier,
+                    rotor_body: Some(rotor),
+                    motor_joint: mj,
+                    spring_joint: Some(sj),
+                    axis: a,
+                    kind: j.kind,
+                });
+            }
+            _ => {
+                let mj = multibody_joints
+                    .insert(carrier, link_bodies[i], joint(frame1, frame_child), true)
+                    .ok_or_else(|| insert_err("joint"))?;
+                joints.push(JointHandles {
+                    name: j.name.clone(),
+                    link_body: link_bodies[i],
+                    carrier_body: carrier,
+                    rotor_body: None,
+                    motor_joint: mj,
+                    spring_joint: None,
+                    axis: a,
+                    kind: j.kind,
+                });
+            }
+        }
+    }
+    let arm = RapierArm {
+        robot: model.name.clone(),
+        base,
+        joints,
+        bodies: all,
+    };
+    arm.configure(model, multibody_joints);
+    Ok(arm)
+}
+
+impl RapierArm {
+    /// Per-DoF settings: zero rapier's default damping, then armature, springs, damping and
+    /// Coulomb friction from the model.
+    fn configure(&self, model: &Model, mj: &mut MultibodyJointSet) {
+        if let Some((mb, _)) = self.joints.first().and_then(|f| mj.get_mut(f.motor_joint)) {
+            mb.damping_mut().fill(0.0);
+        }
+        for (jh, j) in self.joints.iter().zip(&model.joints) {
+            let (mb, id) = mj.get_mut(jh.motor_joint).expect("inserted");
+            let dof = mb.link(id).expect("link").assembly_id();
+            let rotor = j.rotor.map_or(0.0, |r| r.inertia);
+            let armature = match (j.compliance, j.rotor) {
+                (Some(_), Some(rt)) => rt.inertia - rt.inertia / rt.gear_ratio,
+                _ => rotor,
+            };
+            mb.armature_mut()[dof] = r(armature);
+            let mut damping = j.damping;
+            if let Some(f) = &j.friction {
+                if f.kind == FrictionKind::CoulombViscous {
+                    damping += f.positive.viscous;
+                    mb.frictions_mut()[dof] = r(f.positive.coulomb);
+                }
+            } else if j.coulomb_friction > 0.0 {
+                mb.frictions_mut()[dof] = r(j.coulomb_friction);
+            }
+            mb.damping_mut()[dof] = r(damping);
+            if let (Some(sj), Some(c)) = (jh.spring_joint, j.compliance) {
+                let (mb, id) = mj.get_mut(sj).expect("inserted");
+                let dof = mb.link(id).expect("link").assembly_id();
+                mb.damping_mut()[dof] = r(c.damping);
+                mb.link_mut(id).expect("link").joint.set_spring(
+                    3,
+                    r(SPRING_SPLIT * c.stiffness),
+                    0.0,
+                );
+            }
+        }
+    }
+
+    /// Coordinate and velocity of the single DoF of a multibody joint.
+    fn dof(mj: &MultibodyJointSet, h: MultibodyJointHandle, kind: JointKind) -> (f64, f64) {
+        let (mb, id) = mj.get(h).expect("inserted");
+        let link = mb.link(id).expect("link");
+        let c = link.joint().coords();
+        let q = match kind {
+            JointKind::Revolute => c[3],
+            JointKind::Prismatic => c[0],
+        };
+        (q as f64, mb.joint_velocity(link)[0] as f64)
+    }
+
+    /// (q, θ, q̇, θ̇) of joint `j` (θ = q for a rigid joint), rad and rad/s.
+    pub fn joint_state(&self, mj: &MultibodyJointSet, j: usize) -> (f64, f64, f64, f64) {
+        let jh = &self.joints[j];
+        let (th, thd) = Self::dof(mj, jh.motor_joint, jh.kind);
+        match jh.spring_joint {
+            Some(sj) => {
+                let (d, dd) = Self::dof(mj, sj, jh.kind);
+                (th + d, th, thd + dd, thd)
+            }
+            None => (th, th, thd, thd),
+        }
+    }
+
+    /// Applies a generalized force `f` (N·m or N) on the DoF between `parent` and `child` about
+    /// or along the world direction of `axis` (joint frame), as equal and opposite moments or
+    /// forces.
+    fn add_dof_force(
+        bodies: &mut RigidBodySet,
+        base: RigidBodyHandle,
+        parent: RigidBodyHandle,
+        child: RigidBodyHandle,
+        axis: &Vector3<f64>,
+        kind: JointKind,
+        f: f64,
+    ) {
+        let world_axis = {
+            let rot = *bodies[child].rotation();
+            rot * vec3(axis).normalize()
+        };
+        let v = world_axis * r(f);
+        match kind {
+            JointKind::Revolute => {
+                bodies[child].add_torque(v, true);
+                if parent != base {
+                    bodies[parent].add_torque(-v, true);
+                }
+            }
+            JointKind::Prismatic => {
+                bodies[child].add_force(v, true);
+                if parent != base {
+                    bodies[parent].add_force(-v, true);
+                }
+            }
+        }
+    }
+}
+
+/// Per-joint LuGre state of the rapier backend.
+#[derive(Debug, Clone)]
+pub(crate) struct LugreJoint {
+    pub(crate) joint: usize,
+    pub(crate) law: FrictionLaw,
+    pub(crate) state: FrictionState,
+    pub(crate) last_torque: f64,
+}
+
+/// Sets the LuGre joint motor of the θ DoF for the coming step (module docs).
+pub(crate) fn set_lugre_motor(
+    mj: &mut MultibodyJointSet,
+    jh: &JointHandles,
+    lg: &LugreJoint,
+    v_prev: f64,
+    dt: f64,
+) {
+    let s = lg.law.spec();
+    let branch = if v_prev >= 0.0 {
+        s.positive
+    } else {
+        s.negative
+    };
+    let c = s.sigma0 * dt + s.sigma1 + branch.viscous;
+    let target = -s.sigma0 * lg.state.z / c;
+    let bound = branch.g(v_prev) + branch.viscous * v_prev.abs();
+    let (mb, id) = mj.get_mut(jh.motor_joint).expect("inserted");
+    let data = &mut mb.link_mut(id).expect("link").joint.data;
+    let axis = match jh.kind {
+        JointKind::Revolute => JointAxis::AngX,
+        JointKind::Prismatic => JointAxis::LinX,
+    };
+    data.set_motor_model(axis, MotorModel::ForceBased);
+    data.set_motor(axis, 0.0, r(target), 0.0, r(c));
+    data.set_motor_max_force(axis, r(bound));
+}
