@@ -69,3 +69,91 @@ fn geared_rotors_match_the_native_full_model() {
     );
     assert!(el < tolerance() && em < tolerance(), "{el} {em}");
 }
+
+#[test]
+fn scenario_backend_rapier_runs_through_the_runner() {
+    use flexarm::scenario::{Backend, Scenario, runner};
+    let mut sc = Scenario::builtin();
+    let native = runner::run(&sc, runner::RunOptions::default()).unwrap();
+    sc.spec.simulation.backend = Backend::Rapier;
+    let rap = runner::run(&sc, runner::RunOptions::default()).unwrap();
+    assert!(rap.summary.stable && rap.summary.backend.starts_with("rapier"));
+    let last = native.series.t.len() - 1;
+    for j in 0..2 {
+        let d = (native.series.q_link[j][last] - rap.series.q_link[j][last]).abs();
+        println!(
+            "joint {j}: final q native {:.6} rapier {:.6} (Δ {d:.2e} rad)",
+            native.series.q_link[j][last], rap.series.q_link[j][last]
+        );
+        assert!(d < tolerance());
+    }
+    // The rapier backend refuses what it does not realize, naming the scenario key.
+    sc.spec.simulation.rotor_coupling = RotorCoupling::Reduced;
+    let e = runner::run(&sc, runner::RunOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("backend") && e.contains("full"), "{e}");
+}
+
+#[test]
+fn a_refused_model_leaves_the_callers_sets_untouched() {
+    use flexarm::rapier::engine::prelude::*;
+    let mut bodies = RigidBodySet::new();
+    let mut joints = MultibodyJointSet::new();
+    bodies.insert(RigidBodyBuilder::dynamic().build());
+    // Stribeck friction without bristles is not realized by the rapier backend.
+    let mut m = load("urdf/trlfj.urdf");
+    m = m.with_joints_edited(|_, j| {
+        if let Some(f) = j.friction.as_mut() {
+            f.kind = flexarm::friction::FrictionKind::Stribeck;
+        }
+    });
+    let e = flexarm::rapier::insert(
+        &m,
+        &::nalgebra::Isometry3::<f64>::identity(),
+        &mut bodies,
+        &mut joints,
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("shoulder") && e.to_string().contains("Stribeck"),
+        "{e}"
+    );
+    assert_eq!(bodies.len(), 1);
+    assert_eq!(joints.multibodies().count(), 0);
+    // Broken URDFs never reach rapier: flexarm's loader reports them first (same errors).
+    let broken =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/broken/negative_stiffness.urdf");
+    if broken.exists() {
+        assert!(urdf::load_file(&broken).is_err());
+    }
+}
+
+#[test]
+fn stiff_springs_and_stiff_bristles_are_stable_at_one_sixtieth_of_a_second() {
+    // TRLFJ with 100× stiffer springs and σ0 = 1e6: 60 s at Δt = 1/60 s, at rest, no torque:
+    // no drift, no NaN. (Under a held load of 0.9 τ_s the rapier LuGre row still creeps by
+    // ≈ 5e-6 rad/s — an open defect of this backend, see the closing note.)
+    let m = load("urdf/trlfj.urdf").with_joints_edited(|_, j| {
+        if let Some(c) = j.compliance.as_mut() {
+            c.stiffness *= 100.0;
+        }
+        if let Some(f) = j.friction.as_mut() {
+            f.sigma0 = 1e6;
+            f.sigma1 = 2.0 * (1e6f64 * 0.0094).sqrt();
+        }
+    });
+    let dt = 1.0 / 60.0;
+    let mut p = RapierPlant::new(&m, dt).unwrap();
+    p.apply(&[0.0, 0.0]);
+    let mut max_dev: f64 = 0.0;
+    for _ in 0..3600 {
+        p.advance(dt).unwrap();
+        let s = p.truth();
+        for j in 0..2 {
+            max_dev = max_dev.max(s.q_link[j].abs()).max(s.q_motor[j].abs());
+        }
+    }
+    println!("60 s at 1/60 s, stiff springs, σ0 = 1e6, at rest: max |q|, |θ| = {max_dev:.3e} rad");
+    assert!(max_dev < 1e-6, "the arm at rest moved by {max_dev}");
+}

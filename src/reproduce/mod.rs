@@ -71,9 +71,9 @@ pub enum ReproduceError {
     /// Writing results.
     #[error(transparent)]
     Report(#[from] ReportError),
-    /// A controller could not be built.
+    /// A run could not start.
     #[error(transparent)]
-    Controller(#[from] crate::control::model_based::ControllerError),
+    Run(#[from] crate::scenario::runner::RunError),
     /// Identification failed.
     #[error(transparent)]
     Identify(#[from] crate::identify::IdentifyError),

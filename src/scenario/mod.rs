@@ -84,6 +84,20 @@ pub struct SimulationSpec {
     pub rotor_coupling: RotorCoupling,
     /// Steps between rows of `timeseries.csv`; default: every step up to 20 000 rows.
     pub record_every: Option<usize>,
+    /// Simulation backend: "native" (flexarm's own dynamics, default) or "rapier".
+    #[serde(default)]
+    pub backend: Backend,
+}
+
+/// Which engine simulates the plant.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// flexarm's native dynamics (any rotor coupling, RK4 / semi-implicit Euler).
+    #[default]
+    Native,
+    /// A rapier multibody (`full` coupling; rapier's own integrator at Δt).
+    Rapier,
 }
 
 fn default_integrator() -> Integrator {

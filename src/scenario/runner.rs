@@ -1,7 +1,7 @@
 //! Executes a scenario: builds the plant and controller, steps them at the control rate,
 //! records the time series and computes the error measures of SPEC §4.
 
-use super::{CompensatorSpec, ControllerSpec, PlantFriction, Scenario, SignalSpec};
+use super::{Backend, CompensatorSpec, ControllerSpec, PlantFriction, Scenario, SignalSpec};
 use crate::control::compensate::{Compensator, LugrePd, WorkEnergy};
 use crate::control::model_based::{
     CompositeController, ControllerError, FastGains, LinkPid, RigidController, SlowModel,
@@ -410,19 +410,87 @@ pub fn control_period(sc: &Scenario) -> f64 {
         .map_or(sc.spec.simulation.dt, |r| 1.0 / r)
 }
 
-/// Runs a scenario on the native backend; errors only when the controller cannot be built
-/// (e.g. fast gains that are not Hurwitz).
-pub fn run(sc: &Scenario, opts: RunOptions) -> Result<RunResult, ControllerError> {
-    let sim = build_simulator(sc);
-    let st = initial_state(sc, &sim);
-    let info = BackendInfo {
-        backend: "native".into(),
-        rotor_coupling: sim.dynamics().variant().name().to_string(),
-        integrator: sim.integrator().name().to_string(),
-    };
-    let mut plant = SensedPlant::new(NativePlant::new(sim, st), sensor_options(sc));
+/// Error of a scenario run (before any step is taken).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The controller could not be built (e.g. fast gains that are not Hurwitz).
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+    /// The rapier backend cannot realize this scenario.
+    #[error("{0}")]
+    Backend(String),
+}
+
+/// Runs a scenario on its backend (`simulation.backend`, native by default).
+pub fn run(sc: &Scenario, opts: RunOptions) -> Result<RunResult, RunError> {
     let mut controller = build_controller(sc)?;
-    Ok(run_loop(sc, &mut plant, controller.as_mut(), info, opts))
+    match sc.spec.simulation.backend {
+        Backend::Native => {
+            let sim = build_simulator(sc);
+            let st = initial_state(sc, &sim);
+            let info = BackendInfo {
+                backend: "native".into(),
+                rotor_coupling: sim.dynamics().variant().name().to_string(),
+                integrator: sim.integrator().name().to_string(),
+            };
+            let mut plant = SensedPlant::new(NativePlant::new(sim, st), sensor_options(sc));
+            Ok(run_loop(sc, &mut plant, controller.as_mut(), info, opts))
+        }
+        Backend::Rapier => run_rapier(sc, controller.as_mut(), opts),
+    }
+}
+
+#[cfg(any(feature = "f32", feature = "f64"))]
+fn run_rapier(
+    sc: &Scenario,
+    controller: &mut dyn Controller,
+    opts: RunOptions,
+) -> Result<RunResult, RunError> {
+    let bad = |m: String| {
+        RunError::Backend(format!(
+            "{}: simulation.backend = \"rapier\": {m}",
+            sc.source
+        ))
+    };
+    let spec = &sc.spec;
+    if spec.simulation.rotor_coupling != crate::dynamics::RotorCoupling::Full {
+        return Err(bad(format!(
+            "rapier realizes the `full` rotor coupling, not `{}`",
+            spec.simulation.rotor_coupling.name()
+        )));
+    }
+    let init = &spec.initial;
+    if !(init.q_link.is_empty()
+        && init.q_motor.is_empty()
+        && init.v_link.is_empty()
+        && init.v_motor.is_empty())
+    {
+        return Err(bad(
+            "a non-zero [initial] state is not supported on the rapier backend yet".into(),
+        ));
+    }
+    let sim = build_simulator(sc);
+    let model = sim.dynamics().model().as_ref().clone();
+    let plant = crate::rapier::RapierPlant::new(&model, spec.simulation.dt)
+        .map_err(|e| bad(e.to_string()))?;
+    let info = BackendInfo {
+        backend: format!(
+            "rapier ({} bytes per real)",
+            std::mem::size_of::<crate::rapier::Real>()
+        ),
+        rotor_coupling: "full".into(),
+        integrator: "rapier".into(),
+    };
+    let mut plant = SensedPlant::new(plant, sensor_options(sc));
+    Ok(run_loop(sc, &mut plant, controller, info, opts))
+}
+
+#[cfg(not(any(feature = "f32", feature = "f64")))]
+fn run_rapier(sc: &Scenario, _: &mut dyn Controller, _: RunOptions) -> Result<RunResult, RunError> {
+    Err(RunError::Backend(format!(
+        "{}: flexarm was built without a rapier feature (f32 or f64)",
+        sc.source
+    )))
 }
 
 /// Names of the backend, variant and integrator, for the summary.
