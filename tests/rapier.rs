@@ -157,3 +157,64 @@ fn stiff_springs_and_stiff_bristles_are_stable_at_one_sixtieth_of_a_second() {
     println!("60 s at 1/60 s, stiff springs, σ0 = 1e6, at rest: max |q|, |θ| = {max_dev:.3e} rad");
     assert!(max_dev < 1e-6, "the arm at rest moved by {max_dev}");
 }
+
+/// Mechanical energy of a rapier state, evaluated with flexarm's native model (independent
+/// of rapier): ½ ẋᵀ M ẋ + springs, J.
+fn native_energy(m: &Model, s: &flexarm::control::Measurement) -> f64 {
+    let d = Dynamics::new(Arc::new(m.clone()), RotorCoupling::Full).unwrap();
+    let mut data = d.data();
+    let n = m.n_links();
+    let mut x = nalgebra::DVector::zeros(m.n_dof());
+    let mut v = nalgebra::DVector::zeros(m.n_dof());
+    for j in 0..n {
+        x[j] = s.q_link[j];
+        v[j] = s.v_link[j];
+        if let Some(mi) = m.motor_of_joint(j) {
+            x[n + mi] = s.q_motor[j];
+            v[n + mi] = s.v_motor[j];
+        }
+    }
+    d.kinetic_energy(&mut data, &x, &v) + d.potential_energy(&x)
+}
+
+#[test]
+fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() {
+    // Excite the stiff-spring TRLFJ (100× springs, σ0 = 1e6) with 1 s of torque, then let it go:
+    // friction only dissipates, so the energy measured by the native model never grows.
+    let m = load("urdf/trlfj.urdf").with_joints_edited(|_, j| {
+        if let Some(c) = j.compliance.as_mut() {
+            c.stiffness *= 100.0;
+        }
+        if let Some(f) = j.friction.as_mut() {
+            f.sigma0 = 1e6;
+            f.sigma1 = 2.0 * (1e6f64 * 0.0094).sqrt();
+        }
+    });
+    let dt = 1.0 / 60.0;
+    let mut p = RapierPlant::new(&m, dt).unwrap();
+    p.apply(&[3.0, 1.0]);
+    for _ in 0..60 {
+        p.advance(dt).unwrap();
+    }
+    p.apply(&[0.0, 0.0]);
+    // At Δt = 1/60 s the fast rotor–link mode (ω ≈ 314 rad/s, ω Δt ≈ 5) is not resolved: the
+    // split-spring scheme conserves a modified energy, so the true energy sampled at the steps
+    // oscillates within each window. "No energy gain" is therefore asked of the envelope: the
+    // maximum energy of each 5 s window never exceeds that of the window before (1 % slack).
+    let e0 = native_energy(&m, &p.truth());
+    let mut windows = vec![];
+    for _ in 0..11 {
+        let mut w: f64 = 0.0;
+        for _ in 0..300 {
+            p.advance(dt).unwrap();
+            w = w.max(native_energy(&m, &p.truth()));
+        }
+        windows.push(w);
+    }
+    println!("energy after the push {e0:.4e} J; max energy per 5 s window: {windows:?}");
+    assert!(e0 > 1e-3, "the push did not move the arm");
+    assert!(windows[0] <= e0 * 1.2, "energy grew right after the push");
+    for w in windows.windows(2) {
+        assert!(w[1] <= w[0] * 1.01, "energy envelope grew: {windows:?}");
+    }
+}
