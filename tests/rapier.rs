@@ -218,3 +218,32 @@ fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() 
         assert!(w[1] <= w[0] * 1.01, "energy envelope grew: {windows:?}");
     }
 }
+
+#[test]
+fn closed_loop_swarm_on_rapier_matches_native_tip_error_within_ten_percent() {
+    use flexarm::scenario::{Backend, Scenario, runner};
+    // The swarm scenario on the TRLFJ as its URDF describes it (thesis LuGre presets, realistic
+    // sensors and 1 kHz control), without the reproduce-specific start/end stiction change:
+    // the rapier LuGre row (bound lagged one step) and the native implicit law differ most at
+    // breakaway, which that change makes dominant (measured there: 5.5 vs 6.8 mm).
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/trlfj_swarm.toml");
+    let mut sc = Scenario::load(&p).unwrap();
+    sc.spec.plant.true_friction.clear();
+    let model =
+        urdf::load_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf/trlfj.urdf")).unwrap();
+    let sc = &mut Scenario::assemble(sc.spec.clone(), sc.source.clone(), model).unwrap();
+    let native = runner::run(sc, runner::RunOptions::default()).unwrap();
+    sc.spec.simulation.backend = Backend::Rapier;
+    let rap = runner::run(sc, runner::RunOptions::default()).unwrap();
+    assert!(native.summary.stable && rap.summary.stable);
+    let (a, b) = (
+        native.summary.tip.as_ref().unwrap().max_err_m,
+        rap.summary.tip.as_ref().unwrap().max_err_m,
+    );
+    println!(
+        "swarm, q_f = 1 rad, realistic plant: max tip error native {:.3} mm, rapier {:.3} mm",
+        a * 1e3,
+        b * 1e3
+    );
+    assert!((a - b).abs() <= 0.1 * a, "rapier {b} vs native {a}");
+}

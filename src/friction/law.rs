@@ -83,8 +83,9 @@ impl FrictionLaw {
         b
     }
 
-    /// LuGre g(v) > 0 for the branch of v (N·m).
-    fn g(&self, v: f64, decel: bool) -> f64 {
+    /// LuGre g(v) > 0 for the branch of v, with the end-of-motion stiction when `decel`
+    /// (N·m).
+    pub fn g(&self, v: f64, decel: bool) -> f64 {
         self.branch(v, decel).g(v).max(1e-12)
     }
 
@@ -103,6 +104,30 @@ impl FrictionLaw {
             -(-x).exp_m1() / x
         };
         z * (-x).exp() + v * h * phi
+    }
+
+    /// Start/end stiction switch after a step ending at `speed` (rad/s): returns the new
+    /// (decelerating, peak speed). "Decelerating" means coming to rest from gross sliding: the
+    /// speed has fallen 0.1 % below the peak of the current motion, and that peak exceeded 5 %
+    /// of the Stribeck velocity. A new peak (accelerating) clears it, a stop resets the motion.
+    /// Micro-motions while stuck (pre-sliding, a ringing link) never count as the end of a
+    /// motion, so breakaway always meets the start stiction.
+    pub fn motion_phase(&self, st: &FrictionState, speed: f64) -> (bool, f64) {
+        let gross = 0.05
+            * self
+                .spec
+                .positive
+                .stribeck_velocity
+                .min(self.spec.negative.stribeck_velocity);
+        if speed < 1e-9 {
+            (false, 0.0)
+        } else if speed >= st.peak_speed {
+            (false, speed)
+        } else if speed < st.peak_speed * (1.0 - 1e-3) && st.peak_speed > gross {
+            (true, st.peak_speed)
+        } else {
+            (st.decelerating, st.peak_speed)
+        }
     }
 
     /// Explicit friction torque for a given velocity and state (for reporting and for
@@ -228,26 +253,7 @@ impl FrictionLaw {
         let (_, z1) = eval(tau);
         let v_end = k.v_free - k.w * tau;
         let speed = v_end.abs();
-        // Start/end stiction switch: "decelerating" means coming to rest from gross sliding:
-        // the speed has fallen 0.1 % below the peak of the current motion, and that peak
-        // exceeded 5 % of the Stribeck velocity. A new peak (accelerating) clears it, a stop
-        // resets the motion. Micro-motions while stuck (pre-sliding, a ringing link) never
-        // count as the end of a motion, so breakaway always meets the start stiction.
-        let gross = 0.05
-            * self
-                .spec
-                .positive
-                .stribeck_velocity
-                .min(self.spec.negative.stribeck_velocity);
-        let (decelerating, peak) = if speed < 1e-9 {
-            (false, 0.0)
-        } else if speed >= st.peak_speed {
-            (false, speed)
-        } else if speed < st.peak_speed * (1.0 - 1e-3) && st.peak_speed > gross {
-            (true, st.peak_speed)
-        } else {
-            (st.decelerating, st.peak_speed)
-        };
+        let (decelerating, peak) = self.motion_phase(st, speed);
         StepResult {
             tau,
             state: FrictionState {
