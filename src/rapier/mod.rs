@@ -56,6 +56,12 @@ fn r(x: f64) -> Real {
     x as Real
 }
 
+/// Engine scalar → f64 (a no-op in the f64 build).
+#[allow(clippy::unnecessary_cast)]
+fn f(x: Real) -> f64 {
+    x as f64
+}
+
 fn vec3(v: &Vector3<f64>) -> Vector {
     Vector::new(r(v.x), r(v.y), r(v.z))
 }
@@ -341,7 +347,7 @@ impl RapierArm {
             JointKind::Revolute => c[3],
             JointKind::Prismatic => c[0],
         };
-        (q as f64, mb.joint_velocity(link)[0] as f64)
+        (f(q), f(mb.joint_velocity(link)[0]))
     }
 
     /// (q, θ, q̇, θ̇) of joint `j` (θ = q for a rigid joint), rad and rad/s.
