@@ -33,7 +33,7 @@
 
 mod plant;
 
-pub use plant::RapierPlant;
+pub use plant::{ArmDriver, RapierPlant};
 
 #[cfg(feature = "f64")]
 pub use rapier3d_f64 as engine;

@@ -1,4 +1,6 @@
-//! [`RapierPlant`]: a rapier world holding a flexarm arm, behind the [`Plant`] trait.
+//! Driving a flexarm arm inside rapier: [`ArmDriver`] (for embedding in an existing rapier
+//! app: call `pre_step` before and `post_step` after each pipeline step) and [`RapierPlant`]
+//! (a world of its own behind the [`Plant`] trait).
 
 use super::{
     LugreJoint, RapierArm, RapierError, SPRING_SPLIT, engine::prelude::*, r, set_lugre_motor,
@@ -8,44 +10,27 @@ use crate::friction::{FrictionKind, FrictionLaw, FrictionState};
 use crate::model::Model;
 use ::nalgebra::Isometry3;
 
-/// A rapier physics world with one flexarm arm; steps at a fixed Δt.
-pub struct RapierPlant {
-    /// The rapier world (bodies, joints, colliders, pipeline), open for embedding extra
-    /// objects.
-    pub world: PhysicsWorld,
+/// The per-step work of a flexarm arm in rapier: motor torques (held), the explicit part of
+/// the split spring, the LuGre friction rows and their bristle states.
+#[derive(Debug, Clone)]
+pub struct ArmDriver {
     /// The arm's handles.
     pub arm: RapierArm,
     model: Model,
-    dt: f64,
-    t: f64,
     tau: Vec<f64>,
     lugre: Vec<LugreJoint>,
 }
 
-impl std::fmt::Debug for RapierPlant {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RapierPlant")
-            .field("robot", &self.arm.robot)
-            .field("dt", &self.dt)
-            .field("t", &self.t)
-            .finish()
-    }
-}
-
-impl RapierPlant {
-    /// A new world (gravity from the model) with the arm at the origin, stepping at `dt` s.
-    pub fn new(model: &Model, dt: f64) -> Result<RapierPlant, RapierError> {
-        let mut world = PhysicsWorld::new();
-        let g = model.gravity;
-        world.gravity = Vector::new(r(g.x), r(g.y), r(g.z));
-        world.integration_parameters.dt = r(dt);
-        world.integration_parameters.num_solver_iterations = 1;
-        let arm = super::insert(
-            model,
-            &Isometry3::identity(),
-            &mut world.bodies,
-            &mut world.multibody_joints,
-        )?;
+impl ArmDriver {
+    /// Inserts `model` at `base_pose` into the given sets (untouched on error) and returns its
+    /// driver.
+    pub fn insert(
+        model: &Model,
+        base_pose: &Isometry3<f64>,
+        bodies: &mut RigidBodySet,
+        multibody_joints: &mut MultibodyJointSet,
+    ) -> Result<ArmDriver, RapierError> {
+        let arm = super::insert(model, base_pose, bodies, multibody_joints)?;
         let lugre = model
             .joints
             .iter()
@@ -61,32 +46,37 @@ impl RapierPlant {
                     })
             })
             .collect();
-        Ok(RapierPlant {
-            world,
+        Ok(ArmDriver {
             arm,
             model: model.clone(),
-            dt,
-            t: 0.0,
             tau: vec![0.0; model.n_links()],
             lugre,
         })
     }
 
-    fn step_once(&mut self) {
-        let h = self.dt;
+    /// Sets the motor torques (N·m, link side), held until changed.
+    pub fn set_torques(&mut self, tau: &[f64]) {
+        self.tau.copy_from_slice(tau);
+    }
+
+    /// Motor torques being applied.
+    pub fn torques(&self) -> &[f64] {
+        &self.tau
+    }
+
+    /// Call before each rapier step of length `dt` (s): applies the motor torques, the
+    /// explicit spring part and sets the LuGre rows.
+    pub fn pre_step(&self, bodies: &mut RigidBodySet, mj: &mut MultibodyJointSet, dt: f64) {
         for b in &self.arm.bodies {
-            self.world.bodies[*b].reset_torques(false);
-            self.world.bodies[*b].reset_forces(false);
+            bodies[*b].reset_torques(false);
+            bodies[*b].reset_forces(false);
         }
         for (i, jh) in self.arm.joints.iter().enumerate() {
-            let (motor_parent, motor_child) = match jh.rotor_body {
-                Some(rot) => (jh.carrier_body, rot),
-                None => (jh.carrier_body, jh.link_body),
-            };
+            let motor_child = jh.rotor_body.unwrap_or(jh.link_body);
             RapierArm::add_dof_force(
-                &mut self.world.bodies,
+                bodies,
                 self.arm.base,
-                motor_parent,
+                jh.carrier_body,
                 motor_child,
                 &jh.axis,
                 jh.kind,
@@ -97,11 +87,11 @@ impl RapierPlant {
                 self.model.joints[i].compliance,
                 jh.rotor_body,
             ) {
-                let (d, dd) = RapierArm::dof(&self.world.multibody_joints, sj, jh.kind);
+                let (d, dd) = RapierArm::dof(mj, sj, jh.kind);
                 let k = c.stiffness;
-                let f = -(1.0 - SPRING_SPLIT) * k * d + SPRING_SPLIT * k * h * dd;
+                let f = -(1.0 - SPRING_SPLIT) * k * d + SPRING_SPLIT * k * dt * dd;
                 RapierArm::add_dof_force(
-                    &mut self.world.bodies,
+                    bodies,
                     self.arm.base,
                     rot,
                     jh.link_body,
@@ -113,25 +103,114 @@ impl RapierPlant {
         }
         for lg in &self.lugre {
             let jh = &self.arm.joints[lg.joint];
-            let (_, _, _, v) = self.arm.joint_state(&self.world.multibody_joints, lg.joint);
-            set_lugre_motor(&mut self.world.multibody_joints, jh, lg, v, h);
+            let (_, _, _, v) = self.arm.joint_state(mj, lg.joint);
+            set_lugre_motor(mj, jh, lg, v, dt);
         }
-        self.world.step();
+    }
+
+    /// Call after each rapier step: advances the LuGre bristle states.
+    pub fn post_step(&mut self, mj: &MultibodyJointSet, dt: f64) {
         for lg in &mut self.lugre {
-            let (_, _, _, v) = self.arm.joint_state(&self.world.multibody_joints, lg.joint);
-            let z = lg
+            let (_, _, _, v) = self.arm.joint_state(mj, lg.joint);
+            lg.state.z = lg
                 .law
-                .bristle_update(lg.state.z, v, h, lg.state.decelerating);
-            lg.state.z = z;
+                .bristle_update(lg.state.z, v, dt, lg.state.decelerating);
+            let (decel, peak) = lg.law.motion_phase(&lg.state, v.abs());
+            lg.state.decelerating = decel;
+            lg.state.peak_speed = peak;
             lg.last_torque = lg.law.torque(v, &lg.state);
         }
-        self.t += h;
+    }
+
+    /// Joint friction torques (N·m) of the last step.
+    pub fn friction_torques(&self) -> Vec<f64> {
+        let mut out = vec![0.0; self.model.n_links()];
+        for lg in &self.lugre {
+            out[lg.joint] = lg.last_torque;
+        }
+        out
+    }
+
+    /// Link and motor positions and velocities of every joint.
+    pub fn measurement(&self, mj: &MultibodyJointSet, t: f64) -> Measurement {
+        let mut m = Measurement {
+            t,
+            ..Default::default()
+        };
+        for j in 0..self.model.n_links() {
+            let (q, th, qd, thd) = self.arm.joint_state(mj, j);
+            m.q_link.push(q);
+            m.q_motor.push(th);
+            m.v_link.push(qd);
+            m.v_motor.push(thd);
+        }
+        m
+    }
+}
+
+/// A rapier physics world with one flexarm arm; steps at a fixed Δt.
+pub struct RapierPlant {
+    /// The rapier world (bodies, joints, colliders, pipeline), open for embedding extra
+    /// objects.
+    pub world: PhysicsWorld,
+    /// The arm and its per-step driver.
+    pub driver: ArmDriver,
+    dt: f64,
+    t: f64,
+}
+
+impl std::fmt::Debug for RapierPlant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RapierPlant")
+            .field("robot", &self.driver.arm.robot)
+            .field("dt", &self.dt)
+            .field("t", &self.t)
+            .finish()
+    }
+}
+
+impl RapierPlant {
+    /// A new world (gravity from the model) with the arm at the origin, stepping at `dt` s.
+    pub fn new(model: &Model, dt: f64) -> Result<RapierPlant, RapierError> {
+        let mut world = PhysicsWorld::new();
+        let g = model.gravity;
+        world.gravity = Vector::new(r(g.x), r(g.y), r(g.z));
+        world.integration_parameters.dt = r(dt);
+        world.integration_parameters.num_solver_iterations = 1;
+        let driver = ArmDriver::insert(
+            model,
+            &Isometry3::identity(),
+            &mut world.bodies,
+            &mut world.multibody_joints,
+        )?;
+        Ok(RapierPlant {
+            world,
+            driver,
+            dt,
+            t: 0.0,
+        })
+    }
+
+    fn step_once(&mut self) {
+        self.driver.pre_step(
+            &mut self.world.bodies,
+            &mut self.world.multibody_joints,
+            self.dt,
+        );
+        self.world.step();
+        self.driver.post_step(&self.world.multibody_joints, self.dt);
+        self.t += self.dt;
     }
 }
 
 impl Plant for RapierPlant {
     fn joint_names(&self) -> Vec<String> {
-        self.model.joints.iter().map(|j| j.name.clone()).collect()
+        self.driver
+            .arm
+            .joints
+            .iter()
+            .map(|j| j.name.clone())
+            .collect()
     }
     fn time(&self) -> f64 {
         self.t
@@ -140,32 +219,17 @@ impl Plant for RapierPlant {
         self.truth()
     }
     fn truth(&self) -> Measurement {
-        let n = self.model.n_links();
-        let mut m = Measurement {
-            t: self.t,
-            ..Default::default()
-        };
-        for j in 0..n {
-            let (q, th, qd, thd) = self.arm.joint_state(&self.world.multibody_joints, j);
-            m.q_link.push(q);
-            m.q_motor.push(th);
-            m.v_link.push(qd);
-            m.v_motor.push(thd);
-        }
-        m
+        self.driver
+            .measurement(&self.world.multibody_joints, self.t)
     }
     fn apply(&mut self, tau: &[f64]) {
-        self.tau.copy_from_slice(tau);
+        self.driver.set_torques(tau);
     }
     fn applied(&self) -> Vec<f64> {
-        self.tau.clone()
+        self.driver.torques().to_vec()
     }
     fn friction_torques(&self) -> Vec<f64> {
-        let mut out = vec![0.0; self.model.n_links()];
-        for lg in &self.lugre {
-            out[lg.joint] = lg.last_torque;
-        }
-        out
+        self.driver.friction_torques()
     }
     fn advance(&mut self, duration: f64) -> Result<(), Unstable> {
         let steps = (duration / self.dt).round().max(1.0) as usize;
@@ -173,7 +237,7 @@ impl Plant for RapierPlant {
             let t0 = self.t;
             self.step_once();
             let m = self.truth();
-            for (j, name) in self.model.joints.iter().map(|j| &j.name).enumerate() {
+            for (j, name) in self.joint_names().iter().enumerate() {
                 let bad = |x: f64| {
                     !x.is_finite() || x.abs() > crate::dynamics::integrate::DIVERGENCE_LIMIT
                 };
