@@ -255,3 +255,129 @@ fn closed_loop_swarm_on_rapier_matches_native_tip_error_within_ten_percent() {
     );
     assert!((a - b).abs() <= 0.1 * a, "rapier {b} vs native {a}");
 }
+
+/// SRLFJ with its LuGre preset as a *rigid* joint (the LuGre row then acts on q directly),
+/// for the friction physics checks on the rapier backend.
+fn rigid_srlfj() -> Model {
+    load("urdf/srlfj.urdf").with_joints_edited(|_, j| j.compliance = None)
+}
+
+fn spec_of(m: &Model) -> flexarm::friction::FrictionSpec {
+    m.joints[0].friction.unwrap()
+}
+
+#[test]
+fn rapier_lugre_sliding_reproduces_the_steady_state_map() {
+    // Constant torque T above breakaway: the joint reaches the speed v* where the friction
+    // equals T; the steady-state map at the measured v* must give T back (1 %: rapier's
+    // first-order integration at Δt = 1e-3 s; f32 rounding is far below).
+    let m = rigid_srlfj();
+    let spec = spec_of(&m);
+    let dt = 1e-3;
+    let mut worst: f64 = 0.0;
+    for k in 0..10 {
+        let t_applied = 1.7 + 0.5 * k as f64; // 1.7 … 6.2 N·m, v* ≈ 0.05 … 1.4 rad/s
+        let mut p = RapierPlant::new(&m, dt).unwrap();
+        p.apply(&[t_applied]);
+        p.advance(2.0).unwrap();
+        let v = p.truth().v_link[0];
+        let rel = (spec.steady_state(v) - t_applied).abs() / t_applied;
+        worst = worst.max(rel);
+    }
+    println!("rapier LuGre sliding: worst |map(v*) − T| / T over 10 torques = {worst:.2e}");
+    assert!(worst < 0.01);
+}
+
+#[test]
+fn rapier_lugre_breakaway_and_stick() {
+    let m = rigid_srlfj();
+    let spec = spec_of(&m);
+    let dt = 1e-3;
+    // Breakaway: ramp at r = 0.05 N·m/s; motion counts beyond 1e-3 rad. The creep just above
+    // τ_s is (τ − τ_s)/c_m, so the ramp overshoots τ_s by ≈ sqrt(2 c_m r · 1e-3) = 0.018 N·m
+    // (2.3 % of 0.778 N·m) before the threshold is passed: 3 % tolerance.
+    let mut p = RapierPlant::new(&m, dt).unwrap();
+    let rate = 0.05;
+    let mut t = 0.0;
+    let mut at = None;
+    while t < 40.0 {
+        p.apply(&[rate * t]);
+        p.advance(dt).unwrap();
+        t += dt;
+        if p.truth().q_link[0].abs() > 1e-3 {
+            at = Some(rate * t);
+            break;
+        }
+    }
+    let a = at.expect("the joint broke away");
+    println!(
+        "rapier LuGre breakaway at {a:.4} N·m, stiction {:.4} N·m",
+        spec.breakaway_level(1.0)
+    );
+    assert!(a > spec.breakaway_level(1.0) * 0.99 && a < spec.breakaway_level(1.0) * 1.03);
+    // Stick: a slow ramp to 0.9 τ_s, then held for 2 s: no drift beyond 1e-4 rad.
+    let mut p = RapierPlant::new(&m, dt).unwrap();
+    let target = 0.9 * spec.breakaway_level(1.0);
+    for k in 0..1000 {
+        p.apply(&[target * (k as f64 + 1.0) / 1000.0]);
+        p.advance(dt).unwrap();
+    }
+    let q0 = p.truth().q_link[0];
+    p.advance(2.0).unwrap();
+    let q1 = p.truth().q_link[0];
+    println!("rapier LuGre stick at 0.9 τ_s: q = {q0:.3e} → {q1:.3e} rad over 2 s");
+    assert!(q0.abs() < 1e-4 && (q1 - q0).abs() < 1e-4);
+}
+
+#[test]
+fn rapier_lugre_presliding_slope_is_sigma0() {
+    // A slow sinusoidal torque of 2 % of τ_s: quasi-static pre-sliding, θ ≈ τ / σ0.
+    let m = rigid_srlfj();
+    let spec = spec_of(&m);
+    let dt = 1e-3;
+    let mut p = RapierPlant::new(&m, dt).unwrap();
+    let amp = 0.02 * spec.breakaway_level(1.0);
+    let (mut tmax, mut qmax) = (0.0f64, 0.0f64);
+    for k in 0..4000 {
+        let t = k as f64 * dt;
+        let tau = amp * (2.0 * std::f64::consts::PI * 0.5 * t).sin();
+        p.apply(&[tau]);
+        p.advance(dt).unwrap();
+        if tau > tmax {
+            tmax = tau;
+            qmax = p.truth().q_link[0];
+        }
+    }
+    let slope = tmax / qmax;
+    println!(
+        "rapier LuGre pre-sliding slope {slope:.4e} N·m/rad (σ0 = {:.1e})",
+        spec.sigma0
+    );
+    assert!((slope / spec.sigma0 - 1.0).abs() < 0.05);
+}
+
+#[test]
+fn three_dimensional_arm_with_gravity_matches_the_native_full_model() {
+    // tests/data/arm3d.urdf: non-parallel axes, offsets, products of inertia, a prismatic joint,
+    // geared rotors (N = 50, 3) on compliant joints and a rigid joint with a rotor, gravity.
+    // The rigid joint's rotor is only armature on rapier (reduced coupling for that joint), so
+    // the native reference uses the same: it is compared with its rotor moved into armature
+    // form, i.e. gear ratio 1e9 (J/N → 0).
+    let m = load("tests/data/arm3d.urdf")
+        .with_gravity(nalgebra::Vector3::new(0.0, 0.0, -9.81))
+        .with_joints_edited(|_, j| {
+            if !j.is_compliant() {
+                if let Some(r) = j.rotor.as_mut() {
+                    r.gear_ratio = 1e9;
+                }
+            }
+        });
+    // 0.3 s: the arm falls and the prismatic link slides out ~0.2 m. (Beyond ≈ 0.45 s, with
+    // the prismatic link ~0.8 m out, the rapier rotor chain of joint 1 diverges at Δt = 1e-4 s
+    // — an open defect, see the closing note; the native model is converged there.)
+    let (el, em) = compare(&m, &[0.5, -0.3, 0.2, 0.0], 1e-4, 0.3);
+    println!(
+        "rapier vs native full, 3-D arm with gravity, 0.3 s: max |Δq| = {el:.3e}, max |Δθ| = {em:.3e}"
+    );
+    assert!(el < 1e-3 && em < 1e-3, "{el} {em}");
+}

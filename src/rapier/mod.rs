@@ -388,9 +388,12 @@ impl RapierArm {
                 }
             }
             JointKind::Prismatic => {
-                bodies[child].add_force(v, true);
+                // Equal and opposite forces through the same point (the child's frame origin,
+                // on the joint line), so they add no moment to the rest of the chain.
+                let at = bodies[child].translation();
+                bodies[child].add_force_at_point(v, at, true);
                 if parent != base {
-                    bodies[parent].add_force(-v, true);
+                    bodies[parent].add_force_at_point(-v, at, true);
                 }
             }
         }
