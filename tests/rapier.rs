@@ -366,10 +366,8 @@ fn three_dimensional_arm_with_gravity_matches_the_native_full_model() {
     let m = load("tests/data/arm3d.urdf")
         .with_gravity(nalgebra::Vector3::new(0.0, 0.0, -9.81))
         .with_joints_edited(|_, j| {
-            if !j.is_compliant() {
-                if let Some(r) = j.rotor.as_mut() {
-                    r.gear_ratio = 1e9;
-                }
+            if let (false, Some(r)) = (j.is_compliant(), j.rotor.as_mut()) {
+                r.gear_ratio = 1e9;
             }
         });
     // 0.3 s: the arm falls and the prismatic link slides out ~0.2 m. (Beyond ≈ 0.45 s, with
