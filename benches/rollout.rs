@@ -65,5 +65,47 @@ fn lugre_cost(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, rollout, lugre_cost);
+criterion_group!(benches, rollout, lugre_cost, rapier_cost);
 criterion_main!(benches);
+
+/// rapier backend: per-step cost of the plugin (compliant joints + LuGre) vs the same rapier
+/// multibody with plain rigid joints, and rapier steps/s vs the native model, TRLFJ, Δt = 1e-4 s.
+#[cfg(any(feature = "f32", feature = "f64"))]
+fn rapier_cost(c: &mut Criterion) {
+    use flexarm::control::Plant;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/trlfj.urdf");
+    let full = urdf::load_file(std::path::Path::new(path)).unwrap();
+    let rigid = full.with_joints_edited(|_, j| {
+        j.compliance = None;
+        j.friction = None;
+        j.rotor = None;
+    });
+    let mut g = c.benchmark_group("trlfj_rapier_vs_native_1e-4");
+    g.throughput(Throughput::Elements(STEPS as u64));
+    for (name, m) in [("rapier_rigid_multibody", &rigid), ("rapier_compliant_lugre", &full)] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut p = flexarm::rapier::RapierPlant::new(m, 1e-4).unwrap();
+                p.apply(black_box(&[1.5, 0.5]));
+                p.advance(STEPS as f64 * 1e-4).unwrap();
+                black_box(p.truth().q_link[0])
+            })
+        });
+    }
+    let d = Dynamics::new(Arc::new(full.clone()), RotorCoupling::Full).unwrap();
+    let mut sim = Simulator::new(d, Integrator::Rk4, 1e-4);
+    let init = sim.rest_state();
+    g.bench_function("native_compliant_lugre", |b| {
+        b.iter(|| {
+            let mut s = init.clone();
+            for _ in 0..STEPS {
+                sim.step(&mut s, black_box(&[1.5, 0.5]));
+            }
+            black_box(s.x[0])
+        })
+    });
+    g.finish();
+}
+
+#[cfg(not(any(feature = "f32", feature = "f64")))]
+fn rapier_cost(_: &mut Criterion) {}
