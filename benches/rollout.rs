@@ -82,7 +82,10 @@ fn rapier_cost(c: &mut Criterion) {
     });
     let mut g = c.benchmark_group("trlfj_rapier_vs_native_1e-4");
     g.throughput(Throughput::Elements(STEPS as u64));
-    for (name, m) in [("rapier_rigid_multibody", &rigid), ("rapier_compliant_lugre", &full)] {
+    for (name, m) in [
+        ("rapier_rigid_multibody", &rigid),
+        ("rapier_compliant_lugre", &full),
+    ] {
         g.bench_function(name, |b| {
             b.iter(|| {
                 let mut p = flexarm::rapier::RapierPlant::new(m, 1e-4).unwrap();

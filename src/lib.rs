@@ -15,6 +15,10 @@
 //! * [`cli`]: the `flexarm` command line.
 #![warn(missing_docs)]
 
+/// The linear-algebra crate of flexarm's own math (f64), re-exported so that applications use
+/// the same version as the API (rapier brings its own).
+pub use nalgebra;
+
 pub mod cli;
 pub mod control;
 pub mod dynamics;

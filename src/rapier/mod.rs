@@ -58,9 +58,11 @@ fn r(x: f64) -> Real {
 
 /// Engine scalar → f64 (a no-op in the f64 build).
 #[allow(clippy::unnecessary_cast)]
-fn f(x: Real) -> f64 {
+pub fn to_f64(x: Real) -> f64 {
     x as f64
 }
+
+use to_f64 as f;
 
 fn vec3(v: &Vector3<f64>) -> Vector {
     Vector::new(r(v.x), r(v.y), r(v.z))
