@@ -19,6 +19,9 @@ fn frictionless(m: &Model) -> Model {
         j.friction = None;
         j.coulomb_friction = 0.0;
         j.damping = 0.0;
+        if let Some(c) = j.compliance.as_mut() {
+            c.damping = 0.0;
+        }
     })
 }
 
@@ -67,6 +70,8 @@ fn energy_is_conserved_without_friction_or_torque() {
     let appii = frictionless(&load("urdf/trlfj_appII.urdf"));
     let trlfj = frictionless(&load("urdf/trlfj.urdf"));
     let arm3d = frictionless(&load("tests/data/arm3d.urdf"));
+    let puma =
+        frictionless(&load("urdf/puma560_flex.urdf")).with_gravity(Vector3::new(0.0, 0.0, -9.81));
     let g_inplane = Vector3::new(0.0, -9.81, 0.0);
     let g_3d = Vector3::new(0.0, 0.0, -9.81);
     let cases = [
@@ -94,6 +99,7 @@ fn energy_is_conserved_without_friction_or_torque() {
             arm3d.with_gravity(g_3d),
             RotorCoupling::Reduced,
         ),
+        ("puma560 full, gravity", puma, RotorCoupling::Full),
     ];
     for (name, m, v) in cases {
         let drift = energy_drift(m, v);
@@ -271,6 +277,7 @@ fn mass_matrix_is_spd_and_the_hessian_of_kinetic_energy_and_rnea_round_trips() {
         ("tests/data/arm3d.urdf", Vector3::new(0.0, 0.0, -9.81)),
         ("urdf/trlfj.urdf", Vector3::zeros()),
         ("urdf/trlfj_appII.urdf", Vector3::new(0.0, -9.81, 0.0)),
+        ("urdf/puma560_flex.urdf", Vector3::new(0.0, 0.0, -9.81)),
     ] {
         let m = load(file).with_gravity(g);
         let nx = m.n_dof();
@@ -494,3 +501,4 @@ fn linearized_joint_frequency_matches_closed_form() {
         assert!(rel < 1e-3);
     }
 }
+
