@@ -501,4 +501,3 @@ fn linearized_joint_frequency_matches_closed_form() {
         assert!(rel < 1e-3);
     }
 }
-

@@ -370,12 +370,45 @@ fn three_dimensional_arm_with_gravity_matches_the_native_full_model() {
                 r.gear_ratio = 1e9;
             }
         });
-    // 0.3 s: the arm falls and the prismatic link slides out ~0.2 m. (Beyond ≈ 0.45 s, with
-    // the prismatic link ~0.8 m out, the rapier rotor chain of joint 1 diverges at Δt = 1e-4 s
-    // — an open defect, see the closing note; the native model is converged there.)
-    let (el, em) = compare(&m, &[0.5, -0.3, 0.2, 0.0], 1e-4, 0.3);
+    // 0.5 s: the arm falls and the prismatic link slides out ~1.2 m (native: converged to
+    // 1e-12 rad between Δt = 1e-4 and 5e-5 s there).
+    let (el, em) = compare(&m, &[0.5, -0.3, 0.2, 0.0], 1e-4, 0.5);
     println!(
-        "rapier vs native full, 3-D arm with gravity, 0.3 s: max |Δq| = {el:.3e}, max |Δθ| = {em:.3e}"
+        "rapier vs native full, 3-D arm with gravity, 0.5 s: max |Δq| = {el:.3e}, max |Δθ| = {em:.3e}"
     );
     assert!(el < 1e-3 && em < 1e-3, "{el} {em}");
+}
+
+#[test]
+fn six_dof_puma_scenario_agrees_on_both_backends() {
+    // PUMA 560 with compliant joints 1–3, LuGre friction, gravity, composite controller.
+    // Tolerance: 1e-3 rad on every link angle (the open-loop bound) and 5 % on the max tool
+    // error (measured 6e-5 rad and 0.6 %).
+    use flexarm::scenario::{Backend, Scenario, runner};
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/puma560_composite.toml");
+    let mut sc = Scenario::load(&p).unwrap();
+    let native = runner::run(&sc, runner::RunOptions::default()).unwrap();
+    sc.spec.simulation.backend = Backend::Rapier;
+    let rap = runner::run(&sc, runner::RunOptions::default()).unwrap();
+    assert!(
+        native.summary.stable && rap.summary.stable,
+        "{:?}",
+        rap.summary.unstable
+    );
+    let mut dq: f64 = 0.0;
+    for j in 0..6 {
+        for (a, b) in native.series.q_link[j].iter().zip(&rap.series.q_link[j]) {
+            dq = dq.max((a - b).abs());
+        }
+    }
+    let (ta, tb) = (
+        native.summary.tip.as_ref().unwrap().max_err_m,
+        rap.summary.tip.as_ref().unwrap().max_err_m,
+    );
+    println!(
+        "PUMA 560 composite: max |Δq| native vs rapier {dq:.2e} rad; max tool error {:.3} vs {:.3} mm",
+        ta * 1e3,
+        tb * 1e3
+    );
+    assert!(dq < 1e-3 && (ta - tb).abs() < 0.05 * ta);
 }

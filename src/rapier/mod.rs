@@ -85,6 +85,14 @@ fn to_mat3(m: &Matrix3<f64>) -> Matrix {
     )
 }
 
+/// Transverse inertia given to a rotor proxy of axial inertia `jn` on a moving carrier (a disk:
+/// half the axial one) and taken off the carrier again, kg·m²: an axisymmetric transverse
+/// inertia turns with the carrier, so the total is unchanged, while a near-zero transverse
+/// inertia makes rapier's multibody ill-conditioned in 3-D.
+fn rotor_transverse(jn: f64) -> f64 {
+    0.5 * jn
+}
+
 /// Rotation taking the joint frame's X axis (rapier's free axis) onto the joint axis `a`.
 fn align_x(a: &Vector3<f64>) -> Rotation {
     Rotation::from_rotation_arc(Vector::X, vec3(a).normalize())
@@ -189,14 +197,51 @@ pub fn insert(
     let poses = model.body_poses(&vec![0.0; n]);
     // Carrier inertia corrections −(J/N − J/N²) a aᵀ about the joint origin, per body.
     let mut correction = vec![Matrix3::<f64>::zeros(); n];
-    for j in &model.joints {
+    // Transverse inertia of each rotor proxy (see `rotor_transverse`), at most a quarter of the
+    // carrier's smallest principal moment so that the carrier stays physical.
+    let mut transverse = vec![0.0; n];
+    for (i, j) in model.joints.iter().enumerate() {
+        if let (Some(rt), true) = (j.rotor, j.is_compliant()) {
+            let jn = rt.inertia / rt.gear_ratio;
+            transverse[i] = match j.parent {
+                Some(p) => {
+                    let lam = model.bodies[p]
+                        .inertia
+                        .inertia_com
+                        .symmetric_eigen()
+                        .eigenvalues
+                        .min();
+                    rotor_transverse(jn).min(0.25 * lam.max(0.0)).max(1e-12)
+                }
+                None => 1e-12_f64.max(jn * 1e-9),
+            };
+        }
+    }
+    for (i, j) in model.joints.iter().enumerate() {
         if let (Some(rt), true, Some(p)) = (j.rotor, j.is_compliant(), j.parent) {
             let nn = rt.gear_ratio;
             let c = rt.inertia / nn - rt.inertia / (nn * nn);
             let a = j.origin.rotation * j.axis.into_inner();
             // A massless axial inertia is the same tensor about any point: subtract it from
-            // the parent's inertia about its centre of mass, in the parent frame.
-            correction[p] += a * a.transpose() * c;
+            // the parent's inertia about its centre of mass, in the parent frame. The rotor's
+            // transverse inertia turns with the carrier, so it is taken off too.
+            correction[p] +=
+                a * a.transpose() * c + (Matrix3::identity() - a * a.transpose()) * transverse[i];
+        }
+    }
+    for (i, b) in model.bodies.iter().enumerate() {
+        let corrected = b.inertia.inertia_com - correction[i];
+        let min_eig = corrected.symmetric_eigen().eigenvalues.min();
+        if correction[i].norm() > 0.0 && min_eig <= 0.0 {
+            return Err(RapierError::Unsupported {
+                robot: model.name.clone(),
+                joint: model.joints[i].name.clone(),
+                message: format!(
+                    "link '{}' is too light to carry its children's rotors in rapier: its inertia \
+                     minus the rotors' carrier correction has eigenvalue {min_eig:.3e} kg·m²",
+                    b.link
+                ),
+            });
         }
     }
     let base = bodies.insert(RigidBodyBuilder::fixed().pose(to_pose(base_pose)).build());
@@ -245,9 +290,8 @@ pub fn insert(
                 let parent_pose = j.parent.map_or(Isometry3::identity(), |p| poses[p]);
                 let rotor_pose = base_pose * parent_pose * j.origin;
                 let jn = rt.inertia / rt.gear_ratio;
-                let tiny = 1e-12_f64.max(jn * 1e-9);
-                let axial =
-                    a * a.transpose() * jn + (Matrix3::identity() - a * a.transpose()) * tiny;
+                let tr = transverse[i];
+                let axial = a * a.transpose() * jn + (Matrix3::identity() - a * a.transpose()) * tr;
                 let mp = MassProperties::with_inertia_matrix(Vector::ZERO, 0.0, to_mat3(&axial));
                 let rotor = bodies.insert(
                     RigidBodyBuilder::dynamic()
