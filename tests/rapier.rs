@@ -132,8 +132,7 @@ fn a_refused_model_leaves_the_callers_sets_untouched() {
 #[test]
 fn stiff_springs_and_stiff_bristles_are_stable_at_one_sixtieth_of_a_second() {
     // TRLFJ with 100× stiffer springs and σ0 = 1e6: 60 s at Δt = 1/60 s, at rest, no torque:
-    // no drift, no NaN. (Under a held load of 0.9 τ_s the rapier LuGre row still creeps by
-    // ≈ 5e-6 rad/s — an open defect of this backend, see the closing note.)
+    // no drift, no NaN.
     let m = load("urdf/trlfj.urdf").with_joints_edited(|_, j| {
         if let Some(c) = j.compliance.as_mut() {
             c.stiffness *= 100.0;
@@ -411,4 +410,36 @@ fn six_dof_puma_scenario_agrees_on_both_backends() {
         tb * 1e3
     );
     assert!(dq < 1e-3 && (ta - tb).abs() < 0.05 * ta);
+}
+
+#[test]
+fn a_held_load_below_breakaway_does_not_creep_at_one_sixtieth_of_a_second() {
+    // Stiff-spring TRLFJ (100× springs, σ0 = 1e6), Δt = 1/60 s: the shoulder torque is ramped
+    // to 0.9 τ_s over 5 s (no ringing from a step) and held; from 10 s to 60 s the motor must
+    // not drift beyond 1e-4 rad (the friction issue's stick criterion; measured ≈ 5e-7 rad in
+    // f32 and 2e-5 rad in f64 with the 0.3 spring split — 5e-4 rad with a ¼ split).
+    let m = load("urdf/trlfj.urdf").with_joints_edited(|_, j| {
+        if let Some(c) = j.compliance.as_mut() {
+            c.stiffness *= 100.0;
+        }
+        if let Some(f) = j.friction.as_mut() {
+            f.sigma0 = 1e6;
+            f.sigma1 = 2.0 * (1e6f64 * 0.0094).sqrt();
+        }
+    });
+    let dt = 1.0 / 60.0;
+    let mut p = RapierPlant::new(&m, dt).unwrap();
+    let tau = 0.9 * 0.7810;
+    let mut th10 = 0.0;
+    for k in 0..3600 {
+        let t = (k as f64 + 1.0) * dt;
+        p.apply(&[tau * (t / 5.0).min(1.0), 0.0]);
+        p.advance(dt).unwrap();
+        if k == 599 {
+            th10 = p.truth().q_motor[0];
+        }
+    }
+    let th60 = p.truth().q_motor[0];
+    println!("held 0.9 τ_s: θ(10 s) = {th10:.3e}, θ(60 s) = {th60:.3e} rad");
+    assert!(th10.abs() < 1e-4 && (th60 - th10).abs() < 1e-4);
 }

@@ -18,9 +18,14 @@
 //!   carrier's inertia about the joint axis: exactly the `full` model's rotor energy
 //!   ½ J_r (a·ω_c + N θ̇)².
 //! * **Spring**: split between rapier's **implicit per-DoF spring** (α k) and an explicit
-//!   per-step torque −(1 − α) k δ + α k Δt δ̇, α = 1/4: no numerical damping of the fast
-//!   rotor–link mode and stable at any step (an implicit spring alone damps it; an explicit
-//!   one alone is unstable at 1/60 s). The spring damper d uses rapier's per-DoF **damping**.
+//!   per-step torque −(1 − α) k δ + α k Δt δ̇, α = 0.3 ([`SPRING_SPLIT`]): almost no numerical
+//!   damping of the fast rotor–link mode and stable at any step (an implicit spring alone
+//!   damps it; an explicit one alone is unstable at 1/60 s). The spring damper d uses
+//!   rapier's per-DoF **damping**.
+//! * **Rotor proxy transverse inertia**: a disk's J/2N (capped at a quarter of the carrier's
+//!   smallest principal moment) is given to the rotor and taken off the carrier — exact, since
+//!   an axisymmetric transverse inertia turns with the carrier — because a near-zero one makes
+//!   rapier's multibody diverge in 3-D.
 //! * **LuGre friction** on θ as a per-step velocity constraint: a force-based **joint motor**
 //!   with damping c = σ0 Δt + σ1 + σ2 and target velocity −σ0 z / c (so the motor force is
 //!   σ0 z⁺ + (σ1 + σ2) v⁺ with z⁺ = z + Δt v⁺, the bristle law in stick), limited to the sliding
@@ -49,8 +54,13 @@ use engine::prelude::*;
 /// The engine's scalar (f32 with the default feature, f64 with `f64`).
 pub type Real = engine::math::Real;
 
-/// Share of the joint spring realized by rapier's implicit per-DoF spring.
-pub const SPRING_SPLIT: f64 = 0.25;
+/// Share α of the joint spring realized by rapier's implicit per-DoF spring; the rest is the
+/// explicit torque −(1 − α) k δ + α k Δt δ̇. α = ¼ is the area-preserving split (no numerical
+/// damping of a linear spring); 0.3 adds a little for the unresolved fast mode at large Δt,
+/// which stops a stuck motor under a ringing link from creeping (measured at 1/60 s on the
+/// stiff-spring TRLFJ: 5e-4 rad over 50 s with ¼, 5e-7 (f32) / 2e-5 rad (f64) with 0.3) and
+/// leaves the open-loop accuracy unchanged.
+pub const SPRING_SPLIT: f64 = 0.3;
 
 fn r(x: f64) -> Real {
     x as Real
