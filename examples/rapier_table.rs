@@ -55,22 +55,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &mut world.bodies,
         &mut world.multibody_joints,
     )?;
-    for jh in &arm.arm.joints {
-        // Massless capsules along each 0.223 m link, so the links can touch the box; the arm's
-        // own capsules (overlapping at the elbow) do not collide with each other.
-        let capsule = ColliderBuilder::capsule_x(0.1115, 0.02)
-            .translation(Vector::new(0.1115, 0.0, 0.0))
-            .density(0.0)
-            .collision_groups(InteractionGroups::new(
-                Group::GROUP_2,
-                Group::ALL.difference(Group::GROUP_2),
-                InteractionTestMode::And,
-            ))
-            .build();
-        world
-            .colliders
-            .insert_with_parent(capsule, jh.link_body, &mut world.bodies);
-    }
+    // The URDF's <collision> capsules (2 cm along each link), massless, not colliding with
+    // each other (they overlap at the elbow), so the links can touch the box.
+    arm.arm
+        .insert_colliders(&model, &mut world.colliders, &mut world.bodies);
 
     // --- flexarm's composite controller with LuGre-PD compensation -------------------------
     let slow = SlowModel::new(&model, RotorCoupling::Full)?;

@@ -443,3 +443,32 @@ fn a_held_load_below_breakaway_does_not_creep_at_one_sixtieth_of_a_second() {
     println!("held 0.9 τ_s: θ(10 s) = {th10:.3e}, θ(60 s) = {th60:.3e} rad");
     assert!(th10.abs() < 1e-4 && (th60 - th10).abs() < 1e-4);
 }
+
+#[test]
+fn urdf_collisions_become_massless_colliders_on_the_links() {
+    use flexarm::rapier::engine::prelude::*;
+    let m = load("urdf/trlfj.urdf");
+    assert_eq!(
+        m.bodies.iter().map(|b| b.collisions.len()).sum::<usize>(),
+        2
+    );
+    let mut bodies = RigidBodySet::new();
+    let mut joints = MultibodyJointSet::new();
+    let mut colliders = ColliderSet::new();
+    let arm = flexarm::rapier::insert(
+        &m,
+        &::nalgebra::Isometry3::<f64>::identity(),
+        &mut bodies,
+        &mut joints,
+    )
+    .unwrap();
+    let handles = arm.insert_colliders(&m, &mut colliders, &mut bodies);
+    assert_eq!(handles.len(), 2);
+    for (j, jh) in arm.joints.iter().enumerate() {
+        let c = &colliders[handles[j]];
+        assert_eq!(c.parent(), Some(jh.link_body));
+        // Massless: the link keeps its URDF mass (the colliders add none).
+        assert_eq!(flexarm::rapier::to_f64(c.density()), 0.0);
+        assert_eq!(flexarm::rapier::to_f64(c.mass()), 0.0);
+    }
+}

@@ -21,6 +21,7 @@
 
   Motors (link side, after the gear): J = 0.0110 / 0.0094 kg m^2, harmonic drive ratios
   80 / 100, spring stiffness K = 10.30 / 3.930 N m/rad (the other spring set: 7.93 / 2.94).
+  Collision: a 2 cm capsule along each link (for contacts in rapier worlds).
   Joint friction: the thesis' fitted LuGre maps (SPEC §2.2) with the default bristle
   parameters of flexarm::friction (sigma0 = 1e5 N m/rad, sigma1 = 60 N m s/rad).
 -->
@@ -32,6 +33,10 @@
       <mass value="1.0"/>
       <inertia ixx="1e-4" ixy="0" ixz="0" iyy="0.00419408" iyz="0" izz="0.00414408"/>
     </inertial>
+    <collision>
+      <origin xyz="0.1115 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><capsule radius="0.02" length="0.223"/></geometry>
+    </collision>
   </link>
   <link name="elbow_drive">
     <inertial>
@@ -45,6 +50,10 @@
       <mass value="0.645499"/>
       <inertia ixx="5e-5" ixy="0" ixz="0" iyy="0.002700" iyz="0" izz="0.002675"/>
     </inertial>
+    <collision>
+      <origin xyz="0.1115 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><capsule radius="0.02" length="0.223"/></geometry>
+    </collision>
   </link>
   <link name="tip"/>
 

@@ -169,6 +169,44 @@ impl Inertia {
     }
 }
 
+/// A URDF `<collision>` primitive (m); meshes are not kept.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub enum Shape {
+    /// Box with full edge lengths.
+    Box {
+        /// Edge lengths x, y, z.
+        size: [f64; 3],
+    },
+    /// Cylinder along the local z axis.
+    Cylinder {
+        /// Radius.
+        radius: f64,
+        /// Length.
+        length: f64,
+    },
+    /// Capsule along the local z axis (length of the cylindrical part).
+    Capsule {
+        /// Radius.
+        radius: f64,
+        /// Length.
+        length: f64,
+    },
+    /// Sphere.
+    Sphere {
+        /// Radius.
+        radius: f64,
+    },
+}
+
+/// A collision primitive placed in a body frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Collision {
+    /// Pose of the shape in the body frame.
+    pub origin: Isometry3<f64>,
+    /// The primitive.
+    pub shape: Shape,
+}
+
 /// A rigid body of the tree: a URDF link plus every link fixed to it.
 #[derive(Debug, Clone)]
 pub struct Body {
@@ -176,6 +214,8 @@ pub struct Body {
     pub link: String,
     /// Inertia in the body frame.
     pub inertia: Inertia,
+    /// Collision primitives (URDF `<collision>` of this link and the links fixed to it).
+    pub collisions: Vec<Collision>,
 }
 
 /// A named URDF link frame, rigidly attached to a body (or the base).

@@ -821,6 +821,15 @@ impl<'a> Loader<'a> {
                 {
                     bodies[b].inertia = bodies[b].inertia.combined(&inr.transformed(&origin));
                 }
+                if let Some(b) = pbody {
+                    let child = &self.robot.links[link_idx[uj.child.link.as_str()]];
+                    for c in collisions_of(child) {
+                        bodies[b].collisions.push(super::Collision {
+                            origin: origin * c.origin,
+                            shape: c.shape,
+                        });
+                    }
+                }
                 continue;
             }
             let axis_v = Vector3::from(uj.axis.xyz.0);
@@ -958,6 +967,7 @@ impl<'a> Loader<'a> {
             bodies.push(Body {
                 link: uj.child.link.clone(),
                 inertia: child_inertia,
+                collisions: collisions_of(&self.robot.links[link_idx[uj.child.link.as_str()]]),
             });
             link_body.insert(uj.child.link.as_str(), (Some(bi), Isometry3::identity()));
         }
@@ -1000,6 +1010,33 @@ impl<'a> Loader<'a> {
             frames,
         ))
     }
+}
+
+/// The link's `<collision>` primitives in the link frame (meshes are skipped: flexarm keeps no
+/// mesh geometry).
+fn collisions_of(l: &urdf_rs::Link) -> Vec<super::Collision> {
+    l.collision
+        .iter()
+        .filter_map(|c| {
+            let shape = match &c.geometry {
+                urdf_rs::Geometry::Box { size } => super::Shape::Box { size: size.0 },
+                urdf_rs::Geometry::Cylinder { radius, length } => super::Shape::Cylinder {
+                    radius: *radius,
+                    length: *length,
+                },
+                urdf_rs::Geometry::Capsule { radius, length } => super::Shape::Capsule {
+                    radius: *radius,
+                    length: *length,
+                },
+                urdf_rs::Geometry::Sphere { radius } => super::Shape::Sphere { radius: *radius },
+                urdf_rs::Geometry::Mesh { .. } => return None,
+            };
+            Some(super::Collision {
+                origin: pose_of(&c.origin),
+                shape,
+            })
+        })
+        .collect()
 }
 
 fn field(b: &mut Branch, i: usize) -> &mut f64 {

@@ -355,7 +355,66 @@ pub fn insert(
     Ok(arm)
 }
 
+/// Collision groups of an arm's colliders: they collide with everything except each other
+/// (neighbouring links overlap at their joints).
+pub fn arm_collision_groups() -> InteractionGroups {
+    InteractionGroups::new(
+        Group::GROUP_2,
+        Group::ALL.difference(Group::GROUP_2),
+        InteractionTestMode::And,
+    )
+}
+
 impl RapierArm {
+    /// Adds the model's URDF `<collision>` primitives (boxes, cylinders, capsules, spheres;
+    /// meshes are not kept by flexarm) as massless colliders on the link bodies, in
+    /// [`arm_collision_groups`]; returns their handles.
+    pub fn insert_colliders(
+        &self,
+        model: &Model,
+        colliders: &mut ColliderSet,
+        bodies: &mut RigidBodySet,
+    ) -> Vec<ColliderHandle> {
+        use crate::model::Shape;
+        let mut out = vec![];
+        for (i, b) in model.bodies.iter().enumerate() {
+            for c in &b.collisions {
+                // rapier cylinders run along y; URDF cylinders and capsules along z.
+                let (builder, fix) = match c.shape {
+                    Shape::Box { size } => (
+                        ColliderBuilder::cuboid(
+                            r(size[0] / 2.0),
+                            r(size[1] / 2.0),
+                            r(size[2] / 2.0),
+                        ),
+                        false,
+                    ),
+                    Shape::Cylinder { radius, length } => {
+                        (ColliderBuilder::cylinder(r(length / 2.0), r(radius)), true)
+                    }
+                    Shape::Capsule { radius, length } => (
+                        ColliderBuilder::capsule_z(r(length / 2.0), r(radius)),
+                        false,
+                    ),
+                    Shape::Sphere { radius } => (ColliderBuilder::ball(r(radius)), false),
+                };
+                let mut pose = to_pose(&c.origin);
+                if fix {
+                    pose *= Pose::from_rotation(Rotation::from_rotation_x(r(
+                        std::f64::consts::FRAC_PI_2,
+                    )));
+                }
+                let col = builder
+                    .position(pose)
+                    .density(0.0)
+                    .collision_groups(arm_collision_groups())
+                    .build();
+                out.push(colliders.insert_with_parent(col, self.joints[i].link_body, bodies));
+            }
+        }
+        out
+    }
+
     /// Per-DoF settings: zero rapier's default damping, then armature, springs, damping and
     /// Coulomb friction from the model.
     fn configure(&self, model: &Model, mj: &mut MultibodyJointSet) {
