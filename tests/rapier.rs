@@ -129,11 +129,10 @@ fn a_refused_model_leaves_the_callers_sets_untouched() {
     }
 }
 
-#[test]
-fn stiff_springs_and_stiff_bristles_are_stable_at_one_sixtieth_of_a_second() {
-    // TRLFJ with 100× stiffer springs and σ0 = 1e6: 60 s at Δt = 1/60 s, at rest, no torque:
-    // no drift, no NaN.
-    let m = load("urdf/trlfj.urdf").with_joints_edited(|_, j| {
+/// The TRLFJ with 100× stiffer springs and σ0 = 1e6 (critically damped bristles on the elbow
+/// rotor): the stability cases of the rapier issue.
+fn stiff_trlfj() -> Model {
+    load("urdf/trlfj.urdf").with_joints_edited(|_, j| {
         if let Some(c) = j.compliance.as_mut() {
             c.stiffness *= 100.0;
         }
@@ -141,7 +140,14 @@ fn stiff_springs_and_stiff_bristles_are_stable_at_one_sixtieth_of_a_second() {
             f.sigma0 = 1e6;
             f.sigma1 = 2.0 * (1e6f64 * 0.0094).sqrt();
         }
-    });
+    })
+}
+
+#[test]
+fn stiff_springs_and_stiff_bristles_are_stable_at_one_sixtieth_of_a_second() {
+    // TRLFJ with 100× stiffer springs and σ0 = 1e6: 60 s at Δt = 1/60 s, at rest, no torque:
+    // no drift, no NaN.
+    let m = stiff_trlfj();
     let dt = 1.0 / 60.0;
     let mut p = RapierPlant::new(&m, dt).unwrap();
     p.apply(&[0.0, 0.0]);
@@ -180,15 +186,7 @@ fn native_energy(m: &Model, s: &flexarm::control::Measurement) -> f64 {
 fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() {
     // Excite the stiff-spring TRLFJ (100× springs, σ0 = 1e6) with 1 s of torque, then let it go:
     // friction only dissipates, so the energy measured by the native model never grows.
-    let m = load("urdf/trlfj.urdf").with_joints_edited(|_, j| {
-        if let Some(c) = j.compliance.as_mut() {
-            c.stiffness *= 100.0;
-        }
-        if let Some(f) = j.friction.as_mut() {
-            f.sigma0 = 1e6;
-            f.sigma1 = 2.0 * (1e6f64 * 0.0094).sqrt();
-        }
-    });
+    let m = stiff_trlfj();
     let dt = 1.0 / 60.0;
     let mut p = RapierPlant::new(&m, dt).unwrap();
     p.apply(&[3.0, 1.0]);
@@ -418,15 +416,7 @@ fn a_held_load_below_breakaway_does_not_creep_at_one_sixtieth_of_a_second() {
     // to 0.9 τ_s over 5 s (no ringing from a step) and held; from 10 s to 60 s the motor must
     // not drift beyond 1e-4 rad (the friction issue's stick criterion; measured ≈ 5e-7 rad in
     // f32 and 2e-5 rad in f64 with the 0.3 spring split — 5e-4 rad with a ¼ split).
-    let m = load("urdf/trlfj.urdf").with_joints_edited(|_, j| {
-        if let Some(c) = j.compliance.as_mut() {
-            c.stiffness *= 100.0;
-        }
-        if let Some(f) = j.friction.as_mut() {
-            f.sigma0 = 1e6;
-            f.sigma1 = 2.0 * (1e6f64 * 0.0094).sqrt();
-        }
-    });
+    let m = stiff_trlfj();
     let dt = 1.0 / 60.0;
     let mut p = RapierPlant::new(&m, dt).unwrap();
     let tau = 0.9 * 0.7810;
