@@ -347,24 +347,50 @@ fn rotor_coupling_claim(
     verdicts: &mut Vec<Verdict>,
 ) -> Result<(), ReproduceError> {
     let table = "ch.3 claim (TRLFJ [1.0, 1.0], composite, full-variant plant)";
-    let mut errs = vec![];
-    for (kind, label) in [("composite", "full"), ("composite_reduced", "reduced")] {
-        let name = format!("trlfj_composite_model_{label}");
-        let toml = trlfj_toml(&name, 1.0, 1.0, 2.0, &trlfj_controller(kind, THESIS_GAINS));
-        let r = ctx.run(&name, &toml, TRLFJ, "builtin:urdf/trlfj.urdf")?.1;
-        let e = [
-            r.summary.joints[0].max_abs_err_rad,
-            r.summary.joints[1].max_abs_err_rad,
-        ];
-        rows.push(Row {
-            table: table.into(),
-            case: format!("internal model {label}"),
-            quantity: "max err s/e [rad]".into(),
-            thesis: "full more accurate".into(),
-            ours: format!("{} / {}", fmt_e(e[0], 1.0, 5), fmt_e(e[1], 1.0, 5)),
-        });
-        errs.push(e);
-    }
+    // Runs the composite controller on its `full` and on its `reduced` internal model and
+    // records one row each; returns the max link errors of both.
+    let mut pair =
+        |prefix: &str, case: &str, plant: &str, urdf: &str, digits: usize, thesis: &str| {
+            let mut errs = vec![];
+            for (kind, label) in [("composite", "full"), ("composite_reduced", "reduced")] {
+                let name = format!("{prefix}_{label}");
+                let toml = trlfj_toml_on(
+                    &name,
+                    1.0,
+                    1.0,
+                    2.0,
+                    &trlfj_controller(kind, THESIS_GAINS),
+                    plant,
+                );
+                let r = ctx.run(&name, &toml, urdf, "builtin:urdf/trlfj.urdf")?.1;
+                let e = [
+                    r.summary.joints[0].max_abs_err_rad,
+                    r.summary.joints[1].max_abs_err_rad,
+                ];
+                rows.push(Row {
+                    table: table.into(),
+                    case: format!("{case}internal model {label}"),
+                    quantity: "max err s/e [rad]".into(),
+                    thesis: thesis.into(),
+                    ours: format!(
+                        "{} / {}",
+                        fmt_e(e[0], 1.0, digits),
+                        fmt_e(e[1], 1.0, digits)
+                    ),
+                });
+                errs.push(e);
+            }
+            Ok::<_, ReproduceError>(errs)
+        };
+    let realistic = plant_block(&[("shoulder", "trlfj_shoulder"), ("elbow", "trlfj_elbow")]);
+    let errs = pair(
+        "trlfj_composite_model",
+        "",
+        &realistic,
+        TRLFJ,
+        5,
+        "full more accurate",
+    )?;
     // The same with direct-drive rotors (N = 1), ideal sensors and no friction: where the
     // rotor–carrier coupling is largest and nothing else masks it.
     let dd_urdf = TRLFJ
@@ -378,33 +404,14 @@ fn rotor_coupling_claim(
             "<mechanicalReduction>100</mechanicalReduction>",
             "<mechanicalReduction>1</mechanicalReduction>",
         );
-    let mut errs_dd = vec![];
-    for (kind, label) in [("composite", "full"), ("composite_reduced", "reduced")] {
-        let name = format!("trlfj_direct_drive_composite_model_{label}");
-        let toml = trlfj_toml_on(
-            &name,
-            1.0,
-            1.0,
-            2.0,
-            &trlfj_controller(kind, THESIS_GAINS),
-            "[plant]\nfriction = \"none\"\n",
-        );
-        let r = ctx
-            .run(&name, &toml, &dd_urdf, "builtin:urdf/trlfj.urdf")?
-            .1;
-        let e = [
-            r.summary.joints[0].max_abs_err_rad,
-            r.summary.joints[1].max_abs_err_rad,
-        ];
-        rows.push(Row {
-            table: table.into(),
-            case: format!("direct drive (N = 1), ideal plant, internal model {label}"),
-            quantity: "max err s/e [rad]".into(),
-            thesis: "—".into(),
-            ours: format!("{} / {}", fmt_e(e[0], 1.0, 6), fmt_e(e[1], 1.0, 6)),
-        });
-        errs_dd.push(e);
-    }
+    let errs_dd = pair(
+        "trlfj_direct_drive_composite_model",
+        "direct drive (N = 1), ideal plant, ",
+        "[plant]\nfriction = \"none\"\n",
+        &dd_urdf,
+        6,
+        "—",
+    )?;
     let sum = |e: &[Option<f64>; 2]| e.iter().map(|v| v.unwrap_or(f64::INFINITY)).sum::<f64>();
     verdicts.push(Verdict {
         table: table.into(),
