@@ -62,3 +62,30 @@ fn errors_are_reported_not_panics() {
         "{e}"
     );
 }
+
+#[test]
+fn identify_work_energy_prints_the_works_and_the_refined_slope() {
+    let sc = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/srlfj_work_energy.toml"
+    );
+    let out = bin()
+        .args(["identify", "work-energy", sc, "--refine", "8"])
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{s}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for needle in [
+        "breakaway torque a",
+        "W_viscous",
+        "W_coulomb",
+        "b = ",
+        "refined b[joint]",
+    ] {
+        assert!(s.contains(needle), "'{needle}' missing in:\n{s}");
+    }
+}

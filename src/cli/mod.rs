@@ -9,6 +9,7 @@ pub mod bench;
 use crate::model::{Model, urdf};
 use crate::scenario::{Scenario, report, runner};
 use clap::{Parser, Subcommand};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -83,6 +84,11 @@ pub enum IdentifyWhat {
     WorkEnergy {
         /// Scenario with a model-based controller and a desired rest-to-rest motion.
         scenario: PathBuf,
+        /// Then repeat the calibration with the compensator in place until the energy
+        /// balance closes on the compensated run (at most this many runs; see
+        /// `identify::work_energy::refine`).
+        #[arg(long, value_name = "MAX_RUNS", num_args = 0..=1, default_missing_value = "20")]
+        refine: Option<usize>,
     },
 }
 
@@ -157,7 +163,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Identify {
-            what: IdentifyWhat::WorkEnergy { scenario },
+            what: IdentifyWhat::WorkEnergy { scenario, refine },
         } => {
             let sc = Scenario::load(&scenario)?;
             let spec = sc.spec.identification.clone().unwrap_or_default();
@@ -183,6 +189,30 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     r.c_m,
                     -r.a / r.b
                 );
+            }
+            if let Some(max_runs) = refine {
+                let a: BTreeMap<String, f64> = res.iter().map(|r| (r.joint.clone(), r.a)).collect();
+                let b0: BTreeMap<String, f64> = res
+                    .iter()
+                    .map(|r| (r.joint.clone(), if r.b.is_finite() { r.b } else { -10.0 }))
+                    .collect();
+                let rf = crate::identify::work_energy::refine(&sc, &a, &b0, max_runs, 1e-4)?;
+                println!("refinement (energy balance on the compensated run):");
+                for (k, it) in rf.iterates.iter().enumerate() {
+                    for (name, w) in &it.works {
+                        println!(
+                            "  run {k} joint {name}: b = {:+.5} N·m/s, missing energy {:+.3e} J, \
+                             final error {:+.3e} rad",
+                            it.b[name], w.missing, w.final_err_rad
+                        );
+                    }
+                }
+                for (name, b) in &rf.b {
+                    println!(
+                        "  refined b[{name}] = {b:.5} N·m/s{}",
+                        if rf.converged { "" } else { " (not converged)" }
+                    );
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

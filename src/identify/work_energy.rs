@@ -162,30 +162,11 @@ pub fn work_energy(
         let rhs = -wt + wv + wc;
         let a = a_map[&name];
         let tau_c = 0.5 * (f.positive.coulomb + f.negative.coulomb);
-        let work = |tcut: f64| -> f64 {
-            pts.iter()
-                .filter(|p| p.0 < tcut)
-                .map(|&(t, v, dt)| a * (1.0 - t / tcut) * v * dt)
-                .sum()
-        };
         let b = if rhs <= 0.0 || a <= 0.0 {
             // Nothing to supply: the shortest possible pulse.
             f64::NEG_INFINITY
         } else {
-            let t_end = s.t.last().copied().unwrap_or(1.0);
-            let (mut lo, mut hi) = (1e-6, 100.0 * t_end);
-            for _ in 0..200 {
-                let mid = (lo * hi).sqrt();
-                if work(mid) < rhs {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-                if hi / lo < 1.0 + 1e-12 {
-                    break;
-                }
-            }
-            -a / (0.5 * (lo + hi))
+            solve_slope(&pts, a, rhs, s.t.last().copied().unwrap_or(1.0))
         };
         out.push(WorkEnergyJoint {
             joint: name,
@@ -200,4 +181,254 @@ pub fn work_energy(
         });
     }
     Ok(out)
+}
+
+/// The slope b < 0 for which the ramp a (1 − t/t_cut), t_cut = −a/b, does the work `target`
+/// (J) against the motion `pts` = (t s, velocity along the direction of the desired motion
+/// rad/s, dt s): a one-dimensional monotone root, by bisection on t_cut in
+/// [1e-6 s, 100 t_end]; a target beyond the longest ramp gives b = −a/(100 t_end).
+fn solve_slope(pts: &[(f64, f64, f64)], a: f64, target: f64, t_end: f64) -> f64 {
+    let work = |tcut: f64| -> f64 {
+        pts.iter()
+            .filter(|p| p.0 < tcut)
+            .map(|&(t, v, dt)| a * (1.0 - t / tcut) * v * dt)
+            .sum()
+    };
+    let (mut lo, mut hi) = (1e-6, 100.0 * t_end.max(1e-3));
+    if work(hi) <= target {
+        return -a / hi;
+    }
+    for _ in 0..200 {
+        let mid = (lo * hi).sqrt();
+        if work(mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi / lo < 1.0 + 1e-12 {
+            break;
+        }
+    }
+    -a / (0.5 * (lo + hi))
+}
+
+/// Energy accounting of one joint on one run of a Work–Energy compensated controller, J.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunWorks {
+    /// ∫ τ θ̇ dt of all applied motor torque (controller + compensator).
+    pub w_motor: f64,
+    /// ∫ s (a + b t) θ̇ dt of the compensator's ramp.
+    pub w_ramp: f64,
+    /// ∫ c_m θ̇² dt on the run (the compensator's viscous model).
+    pub w_viscous_run: f64,
+    /// ∫ τ_c |θ̇| dt on the run (the compensator's Coulomb model).
+    pub w_coulomb_run: f64,
+    /// ∫ τ_c |q̇_d| dt along the desired motion.
+    pub w_coulomb_desired: f64,
+    /// Energy the run lacked to dissipate the desired motion's Coulomb work:
+    /// W_coulomb(desired) + W_viscous(run) − W_motor (positive: the run stopped short).
+    pub missing: f64,
+    /// Final link error q_L − q_d at the end of the run, rad.
+    pub final_err_rad: f64,
+}
+
+/// One iterate of [`refine`].
+#[derive(Debug, Clone, Serialize)]
+pub struct RefineIterate {
+    /// Slope b per joint used on this run, N·m/s.
+    pub b: BTreeMap<String, f64>,
+    /// Energy accounting per joint.
+    pub works: BTreeMap<String, RunWorks>,
+}
+
+/// Result of [`refine`].
+#[derive(Debug, Clone, Serialize)]
+pub struct Refinement {
+    /// Breakaway torques a per joint, N·m (held fixed).
+    pub a: BTreeMap<String, f64>,
+    /// The refined slopes, N·m/s.
+    pub b: BTreeMap<String, f64>,
+    /// Every run, in order (the last one used `b`).
+    pub iterates: Vec<RefineIterate>,
+    /// Whether every joint's missing energy fell below the tolerance (or b stopped moving).
+    pub converged: bool,
+}
+
+/// (t s, velocity along the direction of the desired motion rad/s, dt s).
+type Sample = (f64, f64, f64);
+
+/// Energy accounting of every Work–Energy joint of `sc` on the run `r` with ramps (a, b).
+fn run_works(
+    sc: &Scenario,
+    r: &runner::RunResult,
+    a: &BTreeMap<String, f64>,
+    b: &BTreeMap<String, f64>,
+) -> BTreeMap<String, (RunWorks, Vec<Sample>)> {
+    let desired = runner::desired_motions(sc);
+    let comp = runner::work_energy_compensator(sc, a, b, &BTreeMap::new());
+    let s = &r.series;
+    let mut out = BTreeMap::new();
+    for (j, d) in desired.iter().enumerate() {
+        let name = &sc.model.joints[j].name;
+        let (Some(f), Some(d)) = (sc.model_friction(j), d.as_ref()) else {
+            continue;
+        };
+        if !a.contains_key(name) {
+            continue;
+        }
+        let c_m = comp.joints[j].2;
+        let dir = comp.joints[j].3;
+        let coul = |v: f64| {
+            if v >= 0.0 {
+                f.positive.coulomb
+            } else {
+                f.negative.coulomb
+            }
+        };
+        let mut w = RunWorks {
+            w_motor: 0.0,
+            w_ramp: 0.0,
+            w_viscous_run: 0.0,
+            w_coulomb_run: 0.0,
+            w_coulomb_desired: 0.0,
+            missing: 0.0,
+            final_err_rad: 0.0,
+        };
+        let mut pts = vec![];
+        for k in 0..s.t.len().saturating_sub(1) {
+            let dt = s.t[k + 1] - s.t[k];
+            let v = s.v_motor[j][k];
+            let vd = d.sample(s.t[k]).vel;
+            w.w_motor += s.tau_motor[j][k] * v * dt;
+            w.w_ramp += comp.feedforward(j, s.t[k]) * v * dt;
+            w.w_viscous_run += c_m * v * v * dt;
+            w.w_coulomb_run += coul(v) * v.abs() * dt;
+            w.w_coulomb_desired += coul(vd) * vd.abs() * dt;
+            pts.push((s.t[k], dir * v, dt));
+        }
+        w.missing = w.w_coulomb_desired + w.w_viscous_run - w.w_motor;
+        let n = s.t.len() - 1;
+        w.final_err_rad = s.q_link[j][n] - d.sample(s.t[n]).pos;
+        out.insert(name.clone(), (w, pts));
+    }
+    out
+}
+
+/// Iterated Work–Energy procedure: repeats the calibration with the compensator in place
+/// until the energy balance closes on the compensated run itself.
+///
+/// Why: the one-shot procedure ([`work_energy`], the thesis' ch.3 §3.2) measures W_τc on a
+/// run without the ramp. Once the ramp is added the controller's own feedback does less work
+/// (it no longer has to push through the friction deficit), so the one-shot b over-shortens
+/// the ramp whenever the controller has position feedback. Here each run k with (a, b_k)
+/// is accounted as W_motor = W_viscous + W_coulomb (+ ΔE = 0, rest to rest); with the
+/// compensator's c_m θ̇ covering the viscous part on whatever motion happens, the ramp must
+/// deliver R = W_coulomb(desired) + W_viscous(run) − (W_motor − W_ramp), and b_{k+1} makes
+/// the ramp do the work R against the run's own velocity (the bisection of the one-shot
+/// procedure). That first step alone converges slowly under position feedback (the feedback
+/// gives back most of what the ramp adds), so later steps treat the missing energy
+/// W_coulomb(desired) + W_viscous(run) − W_motor as a function of b and find its root: by
+/// secant while it keeps its sign, by regula falsi (Illinois) once two iterates bracket it. Stops when every joint's missing energy is below `tol_rel` × W_coulomb(desired),
+/// when b stops moving, or after `max_iter` runs.
+///
+/// Only energies enter the iteration, never the position error: that the refined b also
+/// zeroes the final position error (see tests/work_energy.rs) is an independent check of
+/// the energy balance.
+pub fn refine(
+    sc: &Scenario,
+    a: &BTreeMap<String, f64>,
+    b0: &BTreeMap<String, f64>,
+    max_iter: usize,
+    tol_rel: f64,
+) -> Result<Refinement, IdentifyError> {
+    let mut b = b0.clone();
+    let mut iterates: Vec<RefineIterate> = vec![];
+    // Per joint: the last bracket (b, missing) on each side of zero missing energy.
+    let mut lo: BTreeMap<String, (f64, f64)> = BTreeMap::new();
+    let mut hi: BTreeMap<String, (f64, f64)> = BTreeMap::new();
+    let mut side: BTreeMap<String, i8> = BTreeMap::new();
+    let mut seen: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    let mut converged = false;
+    for _ in 0..max_iter.max(1) {
+        let r = run_with(sc, a, &b)?;
+        let t_end = r.series.t.last().copied().unwrap_or(1.0);
+        let works = run_works(sc, &r, a, &b);
+        let mut next = b.clone();
+        let mut done = true;
+        for (name, (w, pts)) in &works {
+            let bj = b[name];
+            let aj = a[name];
+            if w.missing.abs() <= tol_rel * w.w_coulomb_desired.abs().max(1e-12) || aj <= 0.0 {
+                continue;
+            }
+            // Missing energy > 0: the run stopped short, the ramp must last longer (b up).
+            if w.missing > 0.0 {
+                lo.insert(name.clone(), (bj, w.missing));
+            } else {
+                hi.insert(name.clone(), (bj, w.missing));
+            }
+            let b_max = -aj / (100.0 * t_end.max(1e-3));
+            let hist = seen.entry(name.clone()).or_default();
+            hist.push((bj, w.missing));
+            let nb = match (lo.get(name), hi.get(name)) {
+                (Some(&(bl, ml)), Some(&(bh, mh))) => {
+                    // Bracketed: Illinois (halve the stale end's weight when a side repeats).
+                    let s_now: i8 = if w.missing > 0.0 { 1 } else { -1 };
+                    let (mut ml, mut mh) = (ml, mh);
+                    if side.get(name) == Some(&s_now) {
+                        if s_now > 0 {
+                            mh *= 0.5;
+                            hi.insert(name.clone(), (bh, mh));
+                        } else {
+                            ml *= 0.5;
+                            lo.insert(name.clone(), (bl, ml));
+                        }
+                    }
+                    side.insert(name.clone(), s_now);
+                    (bl * mh - bh * ml) / (mh - ml)
+                }
+                _ if hist.len() >= 2 => {
+                    // Secant on the missing energy, kept on the admissible side b < 0.
+                    let (b1, m1) = hist[hist.len() - 2];
+                    let (b2, m2) = hist[hist.len() - 1];
+                    let sec = if (m2 - m1).abs() > 0.0 {
+                        b2 - m2 * (b2 - b1) / (m2 - m1)
+                    } else {
+                        f64::NAN
+                    };
+                    if sec.is_finite() && sec < 0.0 {
+                        sec.min(b_max)
+                    } else if w.missing > 0.0 {
+                        0.5 * (bj + b_max)
+                    } else {
+                        2.0 * bj
+                    }
+                }
+                _ => {
+                    // First step: the ramp work the energy balance asks for, on this run's
+                    // velocity.
+                    solve_slope(pts, aj, w.w_ramp + w.missing, t_end)
+                }
+            };
+            if (nb - bj).abs() > 1e-9 * (1.0 + bj.abs()) {
+                done = false;
+            }
+            next.insert(name.clone(), nb);
+        }
+        iterates.push(RefineIterate {
+            b: b.clone(),
+            works: works.into_iter().map(|(k, (w, _))| (k, w)).collect(),
+        });
+        if done {
+            converged = true;
+            break;
+        }
+        b = next;
+    }
+    Ok(Refinement {
+        a: a.clone(),
+        b: iterates.last().map(|it| it.b.clone()).unwrap_or(b),
+        iterates,
+        converged,
+    })
 }

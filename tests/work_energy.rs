@@ -1,0 +1,216 @@
+//! Work–Energy friction compensation (SPEC §3.5, thesis ch.3 §3.2): the energy balance is
+//! checked against an independent one-dimensional search over b on the final position error.
+//!
+//! Why the plain "computed b within 5 % of the b that zeroes the final error" cannot be
+//! asserted on a pure Coulomb + viscous plant: there the measured breakaway a equals the
+//! Coulomb level τ_c, so any ramp a + b t with b < 0 under-supplies Coulomb friction and the
+//! controller's position feedback must make up the rest; the arm then sticks in the feedback's
+//! dead band unless the ramp is still at ≈ τ_c when it stops, i.e. b* → 0⁻ (constant, exact
+//! Coulomb compensation). `coulomb_plant_*` shows exactly that, and that the energy balance
+//! evaluated on the compensated run finds the same b ≈ 0, while the thesis' one-shot b from an
+//! uncompensated calibration run (−0.97 N·m/s) leaves the dead-band error. The ramp models what
+//! the thesis built it for — stiction at the start of a motion above the friction while
+//! sliding — so the 5 % comparison is made on the compensator's Coulomb + viscous model with a
+//! breakaway level above τ_c (`breakaway_above_coulomb_*`).
+
+use flexarm::identify::work_energy::{Refinement, refine, run_with, work_energy};
+use flexarm::scenario::{Scenario, parse_spec};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+const TARGET: f64 = 0.5;
+
+/// The SRLFJ Work–Energy scenario (ideal sensors, 9th-order motion to 0.5 rad in 2 s, run for
+/// 4 s) with link gains `gains` and, when `stiction` = (τ_c, τ_s) is given, a plant whose
+/// friction is the compensator's Coulomb + viscous model (τ_c, c_m = 3.26) with a breakaway
+/// level τ_s reached below 5 mm/s.
+fn scenario(gains: [f64; 3], stiction: Option<(f64, f64)>) -> Scenario {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let p = root.join("scenarios/srlfj_work_energy.toml");
+    let mut text = std::fs::read_to_string(&p)
+        .unwrap()
+        .replace(
+            "joint = [300.0, 40.0, 0.0]",
+            &format!("joint = [{:?}, {:?}, {:?}]", gains[0], gains[1], gains[2]),
+        )
+        .replace("duration = 3.0", "duration = 4.0");
+    if let Some((tc, ts)) = stiction {
+        text = text
+            .replace(
+                "model = \"coulomb_viscous\"\ncoulomb = 1.2",
+                &format!(
+                    "model = \"stribeck\"\nstiction = {ts:?}\nstiction_neg = {ts:?}\n\
+                     stribeck_velocity = 0.005\nstribeck_velocity_neg = 0.005\ncoulomb = {tc:?}"
+                ),
+            )
+            .replace(
+                "coulomb_neg = 1.2",
+                &format!(
+                    "coulomb_neg = {tc:?}\n[plant.model_friction.joint]\nmodel = \"coulomb_viscous\"\n"
+                ),
+            );
+    }
+    let spec = parse_spec(&text, "srlfj_work_energy.toml").unwrap();
+    let model = flexarm::model::urdf::load_file(&root.join("urdf/srlfj.urdf")).unwrap();
+    Scenario::assemble(spec, p.display().to_string(), model).unwrap()
+}
+
+fn one(v: f64) -> BTreeMap<String, f64> {
+    BTreeMap::from([("joint".to_string(), v)])
+}
+
+/// Final link error q_L(end) − q_f of the compensated run with slope b, rad.
+fn final_error(sc: &Scenario, a: f64, b: f64) -> f64 {
+    let r = run_with(sc, &one(a), &one(b)).unwrap();
+    *r.series.q_link[0].last().unwrap() - TARGET
+}
+
+/// The b ∈ [−3, −1e-3] N·m/s that zeroes the final error, by bisection (independent of any
+/// energy computation).
+fn search(sc: &Scenario, a: f64) -> f64 {
+    let (mut lo, mut hi) = (-3.0, -1e-3);
+    let (elo, ehi) = (final_error(sc, a, lo), final_error(sc, a, hi));
+    assert!(
+        elo < 0.0 && ehi > 0.0,
+        "no sign change of the final error on [−3, −1e-3]: {elo:.3e}, {ehi:.3e}"
+    );
+    for _ in 0..20 {
+        let m = 0.5 * (lo + hi);
+        if final_error(sc, a, m) < 0.0 {
+            lo = m;
+        } else {
+            hi = m;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+struct Case {
+    a: f64,
+    b_one_shot: f64,
+    refined: Refinement,
+}
+
+fn procedure(sc: &Scenario) -> Case {
+    let spec = sc.spec.identification.clone().unwrap();
+    let we = work_energy(sc, &spec).unwrap();
+    let (a, b_one_shot) = (we[0].a, we[0].b);
+    println!(
+        "one-shot: a = {a:.4} N·m, W_τc = {:.4} J, W_viscous = {:.4} J, W_coulomb = {:.4} J, \
+         b = {b_one_shot:.4} N·m/s",
+        we[0].w_tau_c, we[0].w_viscous, we[0].w_coulomb
+    );
+    let b0 = if b_one_shot.is_finite() {
+        b_one_shot
+    } else {
+        -10.0
+    };
+    let refined = refine(sc, &one(a), &one(b0), 20, 1e-4).unwrap();
+    for (k, it) in refined.iterates.iter().enumerate() {
+        let w = &it.works["joint"];
+        println!(
+            "  iterate {k}: b = {:+.5} N·m/s, missing energy {:+.3e} J, final error {:+.3e} rad",
+            it.b["joint"], w.missing, w.final_err_rad
+        );
+    }
+    assert!(refined.converged, "the refinement did not converge");
+    Case {
+        a,
+        b_one_shot,
+        refined,
+    }
+}
+
+#[test]
+fn energy_balance_closes_on_a_rest_to_rest_run() {
+    // Plant friction = the compensator's Coulomb + viscous model, so the model works on the
+    // run's own velocity are what the plant dissipates: W_motor = W_viscous + W_coulomb at
+    // rest (spring relaxed by the run's end up to the stuck deflection, whose energy is
+    // bounded by τ_c²/(2k)).
+    let sc = scenario([300.0, 40.0, 0.0], None);
+    for b in [-2.0, -0.8, -0.2] {
+        let r = run_with(&sc, &one(1.2), &one(b)).unwrap();
+        let s = &r.series;
+        let (mut wm, mut wd) = (0.0, 0.0);
+        for k in 0..s.t.len() - 1 {
+            let dt = s.t[k + 1] - s.t[k];
+            let v = s.v_motor[0][k];
+            wm += s.tau_motor[0][k] * v * dt;
+            wd += (3.26 * v * v + 1.2 * v.abs()) * dt;
+        }
+        let n = s.t.len() - 1;
+        let defl = s.q_motor[0][n] - s.q_link[0][n];
+        let e_end = 0.5 * 10.3 * defl * defl;
+        println!(
+            "b = {b}: W_motor = {wm:.6} J, W_viscous + W_coulomb = {wd:.6} J, spring energy at \
+             the end {e_end:.2e} J"
+        );
+        assert!(
+            (wm - wd - e_end).abs() < 1e-3 * wm,
+            "energy balance off by {:.3e} J",
+            wm - wd - e_end
+        );
+    }
+}
+
+#[test]
+fn coulomb_plant_needs_the_constant_ramp_and_the_balance_finds_it() {
+    let sc = scenario([300.0, 40.0, 0.0], None);
+    let c = procedure(&sc);
+    let e_one_shot = final_error(&sc, c.a, c.b_one_shot);
+    let b_ref = c.refined.b["joint"];
+    let e_ref = final_error(&sc, c.a, b_ref);
+    let b_star = search(&sc, c.a);
+    println!(
+        "Coulomb plant: one-shot b = {:.4} (final error {e_one_shot:+.3e} rad), refined b = \
+         {b_ref:.5} (final error {e_ref:+.3e} rad), search b* = {b_star:.5} N·m/s",
+        c.b_one_shot
+    );
+    // a equals τ_c (to the ramp experiment's resolution): b* vanishes on the scale of the
+    // one-shot b, and so does the refined b.
+    assert!(
+        (c.a - 1.2).abs() < 0.01 * 1.2,
+        "breakaway {:.4} vs τ_c 1.2",
+        c.a
+    );
+    assert!(b_star.abs() < 0.01 * c.b_one_shot.abs(), "b* = {b_star}");
+    assert!(
+        (b_ref - b_star).abs() < 0.05 * c.b_one_shot.abs(),
+        "refined b {b_ref} vs b* {b_star}"
+    );
+    assert!(e_ref.abs() < 0.01 * e_one_shot.abs());
+}
+
+#[test]
+fn breakaway_above_coulomb_feedforward_b_within_5_percent_of_the_search() {
+    // Feed-forward only (exact flexible-joint inverse dynamics, no link feedback): the final
+    // position is set by the energy the ramp delivers.
+    let sc = scenario([0.0, 0.0, 0.0], Some((0.9, 1.2)));
+    let c = procedure(&sc);
+    let b_ref = c.refined.b["joint"];
+    let b_star = search(&sc, c.a);
+    let rel = (b_ref - b_star).abs() / b_star.abs();
+    println!(
+        "feed-forward, τ_s 1.2 > τ_c 0.9: refined b = {b_ref:.5}, search b* = {b_star:.5} N·m/s \
+         ({:.2} %)",
+        100.0 * rel
+    );
+    assert!(rel < 0.05, "refined b {b_ref} vs b* {b_star}");
+}
+
+#[test]
+fn breakaway_above_coulomb_with_feedback_refinement_removes_the_error() {
+    let sc = scenario([300.0, 40.0, 0.0], Some((0.9, 1.2)));
+    let c = procedure(&sc);
+    let b_ref = c.refined.b["joint"];
+    let e_one_shot = final_error(&sc, c.a, c.b_one_shot);
+    let e_ref = final_error(&sc, c.a, b_ref);
+    let b_star = search(&sc, c.a);
+    println!(
+        "PD, τ_s 1.2 > τ_c 0.9: one-shot b = {:.4} (final error {e_one_shot:+.3e} rad), refined \
+         b = {b_ref:.5} (final error {e_ref:+.3e} rad), search b* = {b_star:.5} N·m/s ({:.1} %)",
+        c.b_one_shot,
+        100.0 * (b_ref - b_star).abs() / b_star.abs()
+    );
+    assert!(e_ref.abs() < 0.05 * e_one_shot.abs());
+}
