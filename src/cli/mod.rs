@@ -181,14 +181,22 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     "  W_τf = −W_τc + W_viscous + W_coulomb = {:.4} J",
                     r.w_tau_f
                 );
-                println!(
-                    "  b = {:.4} N·m/s  →  τ_f^WE = {:.4} {:+.4} t + {:.3} θ̇  (0 < t < {:.3} s)",
-                    r.b,
-                    r.a,
-                    r.b,
-                    r.c_m,
-                    -r.a / r.b
-                );
+                if r.b.is_finite() {
+                    println!(
+                        "  b = {:.4} N·m/s  →  τ_f^WE = {:.4} {:+.4} t + {:.3} θ̇  (0 < t < {:.3} s)",
+                        r.b,
+                        r.a,
+                        r.b,
+                        r.c_m,
+                        -r.a / r.b
+                    );
+                } else {
+                    println!(
+                        "  b = −∞: W_τf ≤ 0, the calibration run already delivers what the model \
+                         dissipates; no ramp (τ_f^WE = {:.3} θ̇)",
+                        r.c_m
+                    );
+                }
             }
             if let Some(max_runs) = refine {
                 let a: BTreeMap<String, f64> = res.iter().map(|r| (r.joint.clone(), r.a)).collect();

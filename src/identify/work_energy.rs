@@ -7,7 +7,8 @@
 //!
 //! 1. `a` = breakaway torque from a slow torque ramp ([`super::breakaway`]);
 //! 2. a calibration run of the scenario's controller with only the viscous part c_m θ̇ of the
-//!    compensator measures W_τc = ∫ τ θ̇ dt (all applied motor torque); the compensator's
+//!    compensator measures W_τc = ∫ τ θ̇ dt (all applied motor torque, θ̇ the motor velocity
+//!    as the controller measured it: encoder and filter under realistic sensors); the compensator's
 //!    Coulomb + viscous model gives what the desired motion dissipates, W_viscous = ∫ c_m q̇_d² dt
 //!    and W_coulomb = ∫ τ_c |q̇_d| dt (in simulation with exact friction, the works along the
 //!    run's own motion would balance W_τc identically: the deficit is the energy the run
@@ -15,6 +16,9 @@
 //! 3. `b` solves ∫₀^{min(t_end, −a/b)} (a + b t) |θ̇| dt = −W_τc + W_viscous + W_coulomb on the
 //!    calibration velocity (a one-dimensional monotone root, found by bisection on the cut-off
 //!    time −a/b).
+//!
+//! [`refine`] then repeats the calibration with the compensator in place until the balance
+//! closes on the compensated run itself (the one-shot b is too steep under position feedback).
 
 use super::{IdentificationSpec, IdentifyError, breakaway};
 use crate::control::plant::{NativePlant, SensedPlant};
@@ -39,9 +43,9 @@ pub struct WorkEnergyJoint {
     pub w_tau_f: f64,
     /// Slope b, N·m/s.
     pub b: f64,
-    /// Viscous coefficient c_m used, N·m·s/rad.
+    /// Viscous coefficient c_m in the direction of the motion, N·m·s/rad.
     pub c_m: f64,
-    /// Coulomb level τ_c used, N·m.
+    /// Coulomb level τ_c in the direction of the motion, N·m.
     pub tau_coulomb: f64,
 }
 
@@ -138,16 +142,24 @@ pub fn work_energy(
     for &j in &joints {
         let name = sc.model.joints[j].name.clone();
         let f = sc.model_friction(j).expect("filtered");
-        let c_m = 0.5 * (f.positive.viscous + f.negative.viscous);
+        let vis = |v: f64| {
+            if v >= 0.0 {
+                f.positive.viscous
+            } else {
+                f.negative.viscous
+            }
+        };
         // W_τc: work the motor torque delivered on the calibration run; W_viscous and
         // W_coulomb: what the model says the *desired* motion dissipates. Their difference is
         // the energy the calibration run lacked to complete the desired motion.
         let r = desired[j].as_ref().expect("joints with a trajectory");
+        let up = r.sample(r.final_time()).pos >= r.sample(0.0).pos;
+        let c_m = vis(if up { 1.0 } else { -1.0 });
         let (mut wt, mut wv, mut wc) = (0.0, 0.0, 0.0);
         let mut pts = vec![];
         for k in 0..s.t.len().saturating_sub(1) {
             let dt = s.t[k + 1] - s.t[k];
-            let v = s.v_motor[j][k];
+            let v = s.v_motor_measured[j][k];
             wt += s.tau_motor[j][k] * v * dt;
             let vd = r.sample(s.t[k]).vel;
             let tc = if vd >= 0.0 {
@@ -155,13 +167,17 @@ pub fn work_energy(
             } else {
                 f.negative.coulomb
             };
-            wv += c_m * vd * vd * dt;
+            wv += vis(vd) * vd * vd * dt;
             wc += tc * vd.abs() * dt;
             pts.push((s.t[k], v.abs(), dt));
         }
         let rhs = -wt + wv + wc;
         let a = a_map[&name];
-        let tau_c = 0.5 * (f.positive.coulomb + f.negative.coulomb);
+        let tau_c = if up {
+            f.positive.coulomb
+        } else {
+            f.negative.coulomb
+        };
         let b = if rhs <= 0.0 || a <= 0.0 {
             // Nothing to supply: the shortest possible pulse.
             f64::NEG_INFINITY
@@ -250,7 +266,9 @@ pub struct Refinement {
     pub b: BTreeMap<String, f64>,
     /// Every run, in order (the last one used `b`).
     pub iterates: Vec<RefineIterate>,
-    /// Whether every joint's missing energy fell below the tolerance (or b stopped moving).
+    /// Whether every joint's missing energy fell below the tolerance on the last run (false
+    /// also when b stopped moving without balancing, e.g. at the longest ramp considered,
+    /// −a/(100 t_end), when the compensator's friction model dissipates less than the plant).
     pub converged: bool,
 }
 
@@ -297,7 +315,7 @@ fn run_works(
         let mut pts = vec![];
         for k in 0..s.t.len().saturating_sub(1) {
             let dt = s.t[k + 1] - s.t[k];
-            let v = s.v_motor[j][k];
+            let v = s.v_motor_measured[j][k];
             let vd = d.sample(s.t[k]).vel;
             w.w_motor += s.tau_motor[j][k] * v * dt;
             w.w_ramp += comp.feedforward(j, s.t[k]) * v * dt;
@@ -355,12 +373,14 @@ pub fn refine(
         let works = run_works(sc, &r, a, &b);
         let mut next = b.clone();
         let mut done = true;
+        let mut within = true;
         for (name, (w, pts)) in &works {
             let bj = b[name];
             let aj = a[name];
             if w.missing.abs() <= tol_rel * w.w_coulomb_desired.abs().max(1e-12) || aj <= 0.0 {
                 continue;
             }
+            within = false;
             // Missing energy > 0: the run stopped short, the ramp must last longer (b up).
             if w.missing > 0.0 {
                 lo.insert(name.clone(), (bj, w.missing));
@@ -396,12 +416,13 @@ pub fn refine(
                     } else {
                         f64::NAN
                     };
-                    if sec.is_finite() && sec < 0.0 {
+                    // Missing energy > 0 asks for a longer ramp (b up), < 0 for a shorter one;
+                    // a secant against that (noise, stick-slip) falls back to the energy step.
+                    let wanted_up = w.missing > 0.0;
+                    if sec.is_finite() && sec < 0.0 && ((sec > bj) == wanted_up) {
                         sec.min(b_max)
-                    } else if w.missing > 0.0 {
-                        0.5 * (bj + b_max)
                     } else {
-                        2.0 * bj
+                        solve_slope(pts, aj, w.w_ramp + w.missing, t_end)
                     }
                 }
                 _ => {
@@ -420,7 +441,9 @@ pub fn refine(
             works: works.into_iter().map(|(k, (w, _))| (k, w)).collect(),
         });
         if done {
-            converged = true;
+            // Every joint balanced, or b stopped moving (at the longest ramp considered, or a
+            // fixed point of a noisy balance): only the former counts as converged.
+            converged = within;
             break;
         }
         b = next;

@@ -673,8 +673,14 @@ fn srlfj_compensators(
             .clone()
             .unwrap_or_else(IdentificationSpec::default);
         let we = work_energy(&sc, &spec)?;
-        let (a, b) = we.first().map_or((0.0, 0.0), |w| (w.a, w.b));
-        let b = if b.is_finite() { b } else { -a / 1e-3 };
+        let (a, b, w_tau_f) = we
+            .first()
+            .map_or((0.0, f64::NEG_INFINITY, 0.0), |w| (w.a, w.b, w.w_tau_f));
+        // W_τf ≤ 0: the calibration run already delivered what the model dissipates, so the
+        // procedure asks for no ramp (a pulse shorter than a control period stands for it) and
+        // there is no slope to mis-tune.
+        let ramp = b.is_finite();
+        let b = if ramp { b } else { -a / 1e-6 };
         let comps = [
             (
                 "WE",
@@ -709,6 +715,10 @@ fn srlfj_compensators(
                 "9.72",
             ),
         ];
+        let comps: Vec<_> = comps
+            .into_iter()
+            .filter(|c| ramp || !c.0.contains('×'))
+            .collect();
         let mut sse = vec![];
         let mut rmse = vec![];
         for (label, comp, th_rmse, th_sse) in &comps {
@@ -732,10 +742,16 @@ fn srlfj_compensators(
                     } else {
                         1.0
                     };
-                    format!(
-                        "order {order}, {label} (a = {a:.3} N·m, b = {:.3} N·m/s)",
-                        f * b
-                    )
+                    if ramp {
+                        format!(
+                            "order {order}, {label} (a = {a:.3} N·m, b = {:.3} N·m/s)",
+                            f * b
+                        )
+                    } else {
+                        format!(
+                            "order {order}, WE without ramp (W_τf = {w_tau_f:.4} J ≤ 0: c_m θ̇ only)"
+                        )
+                    }
                 } else {
                     format!("order {order}, steady-state LuGre map")
                 },
@@ -755,23 +771,31 @@ fn srlfj_compensators(
         verdicts.push(Verdict {
             table: table.into(),
             conclusion: format!("order {order}: WE SSE below LuGre SSE"),
-            holds: matches!((sse[0], sse[3]), (Some(a), Some(b)) if a < b),
+            holds: matches!((sse[0], sse[sse.len() - 1]), (Some(a), Some(b)) if a < b),
             evidence: format!(
                 "|SSE| WE {} %, LuGre {} %",
                 fmt_e(sse[0], 1.0, 3),
-                fmt_e(sse[3], 1.0, 3)
+                fmt_e(sse[sse.len() - 1], 1.0, 3)
             ),
         });
         verdicts.push(Verdict {
             table: table.into(),
             conclusion: format!("order {order}: computed b beats the ±20 % mis-tuned slopes (SSE)"),
-            holds: matches!((sse[0], sse[1], sse[2]), (Some(a), Some(b), Some(c)) if a < b && a < c),
-            evidence: format!(
-                "|SSE| WE {} %, ×1.2 {} %, ×0.8 {} %",
-                fmt_e(sse[0], 1.0, 3),
-                fmt_e(sse[1], 1.0, 3),
-                fmt_e(sse[2], 1.0, 3)
-            ),
+            holds: ramp
+                && matches!((sse[0], sse[1], sse[2]), (Some(a), Some(b), Some(c)) if a < b && a < c),
+            evidence: if ramp {
+                format!(
+                    "|SSE| WE {} %, ×1.2 {} %, ×0.8 {} %",
+                    fmt_e(sse[0], 1.0, 3),
+                    fmt_e(sse[1], 1.0, 3),
+                    fmt_e(sse[2], 1.0, 3)
+                )
+            } else {
+                format!(
+                    "not testable: the one-shot procedure gives W_τf = {w_tau_f:.4} J ≤ 0 (the \
+                     calibration run already delivers the model's dissipation), no slope to mis-tune"
+                )
+            },
         });
         if order == 9 {
             let comp = &comps[0].1;

@@ -32,6 +32,9 @@ pub struct TimeSeries {
     pub v_link: Vec<Vec<f64>>,
     /// Motor velocity, rad/s.
     pub v_motor: Vec<Vec<f64>>,
+    /// Motor velocity as the controller measured it (encoder + filter; = `v_motor` with ideal
+    /// sensors), rad/s. Identification procedures compute works from this, as on hardware.
+    pub v_motor_measured: Vec<Vec<f64>>,
     /// Desired link angle, rad (NaN where the joint has no desired motion).
     pub q_des: Vec<Vec<f64>>,
     /// Commanded motor torque, N·m.
@@ -351,13 +354,19 @@ pub fn work_energy_compensator(
             .iter()
             .enumerate()
             .map(|(j, jt)| {
-                let cm = viscous.get(&jt.name).copied().unwrap_or_else(|| {
-                    sc.model_friction(j)
-                        .map_or(0.0, |f| 0.5 * (f.positive.viscous + f.negative.viscous))
-                });
                 let dir = desired[j].as_ref().map_or(1.0, |r| {
                     let d = r.sample(r.final_time()).pos - r.sample(0.0).pos;
                     if d < 0.0 { -1.0 } else { 1.0 }
+                });
+                // Default c_m: the model's viscous coefficient in the direction of the motion.
+                let cm = viscous.get(&jt.name).copied().unwrap_or_else(|| {
+                    sc.model_friction(j).map_or(0.0, |f| {
+                        if dir > 0.0 {
+                            f.positive.viscous
+                        } else {
+                            f.negative.viscous
+                        }
+                    })
                 });
                 (
                     a.get(&jt.name).copied().unwrap_or(0.0),
@@ -546,6 +555,9 @@ pub fn run_loop(
         rec.accumulate(&truth, &des, hc, k == periods);
         if k % record_every == 0 || k == periods {
             rec.record(&truth, &des, &plant.applied(), &plant.friction_torques());
+            for (j, v) in meas.v_motor.iter().enumerate() {
+                rec.series.v_motor_measured[j].push(*v);
+            }
         }
         if k == periods {
             break;
@@ -654,6 +666,7 @@ impl Recorder {
             q_motor: vec![vec![]; n],
             v_link: vec![vec![]; n],
             v_motor: vec![vec![]; n],
+            v_motor_measured: vec![vec![]; n],
             q_des: vec![vec![]; n],
             tau_motor: vec![vec![]; n],
             tau_friction: vec![vec![]; n],
