@@ -168,6 +168,14 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             let sc = Scenario::load(&scenario)?;
             let spec = sc.spec.identification.clone().unwrap_or_default();
             let res = crate::identify::work_energy::work_energy(&sc, &spec)?;
+            if sc.model.n_links() > 1 {
+                println!(
+                    "note: {} joints — each joint's balance leaves out the work the joints do on \
+                     each other, so the procedure is exact only for a single joint (the thesis \
+                     uses it on the SRLFJ)",
+                    sc.model.n_links()
+                );
+            }
             for r in &res {
                 println!("joint {}:", r.joint);
                 println!("  breakaway torque a      = {:.4} N·m", r.a);

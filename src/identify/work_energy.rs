@@ -17,6 +17,12 @@
 //!    calibration velocity (a one-dimensional monotone root, found by bisection on the cut-off
 //!    time −a/b).
 //!
+//! The balance is per joint: on a chain of several joints each joint's motor also does work on
+//! (and receives work from) the others through the coupling torques, which no per-joint account
+//! holds, so the procedure is exact only for a single joint (the thesis applies it to the SRLFJ)
+//! and approximate elsewhere. The model's friction enters W_viscous and W_coulomb: where the
+//! plant dissipates differently (dynamic LuGre, start stiction), the balance has a bias.
+//!
 //! [`refine`] then repeats the calibration with the compensator in place until the balance
 //! closes on the compensated run itself (the one-shot b is too steep under position feedback).
 
