@@ -20,37 +20,31 @@ use std::path::Path;
 
 const TARGET: f64 = 0.5;
 
-/// The SRLFJ Work–Energy scenario (ideal sensors, 9th-order motion to 0.5 rad in 2 s, run for
-/// 4 s) with link gains `gains` and, when `stiction` = (τ_c, τ_s) is given, a plant whose
-/// friction is the compensator's Coulomb + viscous model (τ_c, c_m = 3.26) with a breakaway
-/// level τ_s reached below 5 mm/s.
-fn scenario(gains: [f64; 3], stiction: Option<(f64, f64)>) -> Scenario {
+/// The SRLFJ Work–Energy scenarios (ideal sensors, 9th-order motion to 0.5 rad in 2 s, run for
+/// 4 s) with link gains `gains`: `scenarios/srlfj_work_energy.toml` (plant = the compensator's
+/// Coulomb + viscous model, τ_c = 1.2, c_m = 3.26) or, with `breakaway`,
+/// `scenarios/srlfj_work_energy_breakaway.toml` (the same model with τ_c = 0.9 and a breakaway
+/// level τ_s = 1.2 N·m reached below 5 mm/s).
+fn scenario(gains: [f64; 3], breakaway: bool) -> Scenario {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let p = root.join("scenarios/srlfj_work_energy.toml");
-    let mut text = std::fs::read_to_string(&p)
+    let (file, line) = if breakaway {
+        (
+            "srlfj_work_energy_breakaway.toml",
+            "joint = [0.0, 0.0, 0.0]",
+        )
+    } else {
+        ("srlfj_work_energy.toml", "joint = [300.0, 40.0, 0.0]")
+    };
+    let p = root.join("scenarios").join(file);
+    let text = std::fs::read_to_string(&p)
         .unwrap()
         .replace(
-            "joint = [300.0, 40.0, 0.0]",
+            line,
             &format!("joint = [{:?}, {:?}, {:?}]", gains[0], gains[1], gains[2]),
         )
         .replace("duration = 3.0", "duration = 4.0");
-    if let Some((tc, ts)) = stiction {
-        text = text
-            .replace(
-                "model = \"coulomb_viscous\"\ncoulomb = 1.2",
-                &format!(
-                    "model = \"stribeck\"\nstiction = {ts:?}\nstiction_neg = {ts:?}\n\
-                     stribeck_velocity = 0.005\nstribeck_velocity_neg = 0.005\ncoulomb = {tc:?}"
-                ),
-            )
-            .replace(
-                "coulomb_neg = 1.2",
-                &format!(
-                    "coulomb_neg = {tc:?}\n[plant.model_friction.joint]\nmodel = \"coulomb_viscous\"\n"
-                ),
-            );
-    }
-    let spec = parse_spec(&text, "srlfj_work_energy.toml").unwrap();
+    assert!(text.contains("duration = 4.0"));
+    let spec = parse_spec(&text, file).unwrap();
     let model = flexarm::model::urdf::load_file(&root.join("urdf/srlfj.urdf")).unwrap();
     Scenario::assemble(spec, p.display().to_string(), model).unwrap()
 }
@@ -127,7 +121,7 @@ fn energy_balance_closes_on_a_rest_to_rest_run() {
     // run's own velocity are what the plant dissipates: W_motor = W_viscous + W_coulomb at
     // rest (spring relaxed by the run's end up to the stuck deflection, whose energy is
     // bounded by τ_c²/(2k)).
-    let sc = scenario([300.0, 40.0, 0.0], None);
+    let sc = scenario([300.0, 40.0, 0.0], false);
     for b in [-2.0, -0.8, -0.2] {
         let r = run_with(&sc, &one(1.2), &one(b)).unwrap();
         let s = &r.series;
@@ -155,7 +149,7 @@ fn energy_balance_closes_on_a_rest_to_rest_run() {
 
 #[test]
 fn coulomb_plant_needs_the_constant_ramp_and_the_balance_finds_it() {
-    let sc = scenario([300.0, 40.0, 0.0], None);
+    let sc = scenario([300.0, 40.0, 0.0], false);
     let c = procedure(&sc);
     let e_one_shot = final_error(&sc, c.a, c.b_one_shot);
     let b_ref = c.refined.b["joint"];
@@ -185,7 +179,7 @@ fn coulomb_plant_needs_the_constant_ramp_and_the_balance_finds_it() {
 fn breakaway_above_coulomb_feedforward_b_within_5_percent_of_the_search() {
     // Feed-forward only (exact flexible-joint inverse dynamics, no link feedback): the final
     // position is set by the energy the ramp delivers.
-    let sc = scenario([0.0, 0.0, 0.0], Some((0.9, 1.2)));
+    let sc = scenario([0.0, 0.0, 0.0], true);
     let c = procedure(&sc);
     let b_ref = c.refined.b["joint"];
     let b_star = search(&sc, c.a);
@@ -200,7 +194,7 @@ fn breakaway_above_coulomb_feedforward_b_within_5_percent_of_the_search() {
 
 #[test]
 fn breakaway_above_coulomb_with_feedback_refinement_removes_the_error() {
-    let sc = scenario([300.0, 40.0, 0.0], Some((0.9, 1.2)));
+    let sc = scenario([300.0, 40.0, 0.0], true);
     let c = procedure(&sc);
     let b_ref = c.refined.b["joint"];
     let e_one_shot = final_error(&sc, c.a, c.b_one_shot);

@@ -198,6 +198,12 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                         r.c_m,
                         -r.a / r.b
                     );
+                    if r.saturated {
+                        println!(
+                            "  (saturated: even this longest ramp cannot deliver W_τf along the \
+                             calibration run's motion; try --refine)"
+                        );
+                    }
                 } else {
                     println!(
                         "  b = −∞: W_τf ≤ 0, the calibration run already delivers what the model \

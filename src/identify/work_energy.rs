@@ -53,6 +53,10 @@ pub struct WorkEnergyJoint {
     pub c_m: f64,
     /// Coulomb level τ_c in the direction of the motion, N·m.
     pub tau_coulomb: f64,
+    /// Even the longest ramp considered (−a/b = 100 t_end) cannot deliver W_τf along the
+    /// calibration run's motion (e.g. a feed-forward calibration run that never broke away):
+    /// b is then that bound and says nothing; use [`refine`].
+    pub saturated: bool,
 }
 
 /// Replaces the compensator of a model-based controller spec.
@@ -184,11 +188,11 @@ pub fn work_energy(
         } else {
             f.negative.coulomb
         };
-        let b = if rhs <= 0.0 || a <= 0.0 {
+        let (b, saturated) = if rhs <= 0.0 || a <= 0.0 {
             // Nothing to supply: the shortest possible pulse.
-            f64::NEG_INFINITY
+            (f64::NEG_INFINITY, false)
         } else {
-            solve_slope(&pts, a, rhs, s.t.last().copied().unwrap_or(1.0))
+            solve_slope_checked(&pts, a, rhs, s.t.last().copied().unwrap_or(1.0))
         };
         out.push(WorkEnergyJoint {
             joint: name,
@@ -200,6 +204,7 @@ pub fn work_energy(
             b,
             c_m,
             tau_coulomb: tau_c,
+            saturated,
         });
     }
     Ok(out)
@@ -210,6 +215,11 @@ pub fn work_energy(
 /// rad/s, dt s): a one-dimensional monotone root, by bisection on t_cut in
 /// [1e-6 s, 100 t_end]; a target beyond the longest ramp gives b = −a/(100 t_end).
 fn solve_slope(pts: &[(f64, f64, f64)], a: f64, target: f64, t_end: f64) -> f64 {
+    solve_slope_checked(pts, a, target, t_end).0
+}
+
+/// [`solve_slope`], and whether the target was beyond the longest ramp (b saturated).
+fn solve_slope_checked(pts: &[(f64, f64, f64)], a: f64, target: f64, t_end: f64) -> (f64, bool) {
     let work = |tcut: f64| -> f64 {
         pts.iter()
             .filter(|p| p.0 < tcut)
@@ -218,7 +228,7 @@ fn solve_slope(pts: &[(f64, f64, f64)], a: f64, target: f64, t_end: f64) -> f64 
     };
     let (mut lo, mut hi) = (1e-6, 100.0 * t_end.max(1e-3));
     if work(hi) <= target {
-        return -a / hi;
+        return (-a / hi, true);
     }
     for _ in 0..200 {
         let mid = (lo * hi).sqrt();
@@ -231,7 +241,7 @@ fn solve_slope(pts: &[(f64, f64, f64)], a: f64, target: f64, t_end: f64) -> f64 
             break;
         }
     }
-    -a / (0.5 * (lo + hi))
+    (-a / (0.5 * (lo + hi)), false)
 }
 
 /// Energy accounting of one joint on one run of a Work–Energy compensated controller, J.
