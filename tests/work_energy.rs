@@ -13,7 +13,7 @@
 //! sliding — so the 5 % comparison is made on the compensator's Coulomb + viscous model with a
 //! breakaway level above τ_c (`breakaway_above_coulomb_*`).
 
-use flexarm::identify::work_energy::{Refinement, refine, run_with, work_energy};
+use flexarm::identify::work_energy::{Refinement, refine, run_with, run_with_energy, work_energy};
 use flexarm::scenario::{Scenario, parse_spec};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -53,30 +53,54 @@ fn one(v: f64) -> BTreeMap<String, f64> {
     BTreeMap::from([("joint".to_string(), v)])
 }
 
-/// Final link error q_L(end) − q_f of the compensated run with slope b, rad.
+/// Final rest-position error of the compensated run with slope b, rad: the motor's final
+/// position (link side) minus q_f. The motor sticks at the end; without link damping the link
+/// keeps ringing on its spring about that position, so a snapshot of q_L would sample the
+/// ringing's phase.
 fn final_error(sc: &Scenario, a: f64, b: f64) -> f64 {
+    let (e, moving) = final_error_and_motion(sc, a, b);
+    assert!(!moving, "motor still moving at the end (b = {b})");
+    e
+}
+
+/// The final rest-position error, and whether the motor is still moving at the end.
+fn final_error_and_motion(sc: &Scenario, a: f64, b: f64) -> (f64, bool) {
     let r = run_with(sc, &one(a), &one(b)).unwrap();
-    *r.series.q_link[0].last().unwrap() - TARGET
+    let n = r.series.t.len() - 1;
+    (
+        r.series.q_motor[0][n] - TARGET,
+        r.series.v_motor[0][n].abs() > 1e-6,
+    )
 }
 
 /// The b ∈ [−3, −1e-3] N·m/s that zeroes the final error, by bisection (independent of any
-/// energy computation).
+/// energy computation). A run whose motor is still moving at the end has overshot (the ramp
+/// outlasts the motion); at the root the motor must be at rest.
 fn search(sc: &Scenario, a: f64) -> f64 {
     let (mut lo, mut hi) = (-3.0, -1e-3);
-    let (elo, ehi) = (final_error(sc, a, lo), final_error(sc, a, hi));
+    let (elo, ehi) = (
+        final_error_and_motion(sc, a, lo).0,
+        final_error_and_motion(sc, a, hi).0,
+    );
     assert!(
         elo < 0.0 && ehi > 0.0,
         "no sign change of the final error on [−3, −1e-3]: {elo:.3e}, {ehi:.3e}"
     );
     for _ in 0..20 {
         let m = 0.5 * (lo + hi);
-        if final_error(sc, a, m) < 0.0 {
+        if final_error_and_motion(sc, a, m).0 < 0.0 {
             lo = m;
         } else {
             hi = m;
         }
     }
-    0.5 * (lo + hi)
+    let b = 0.5 * (lo + hi);
+    let (e, moving) = final_error_and_motion(sc, a, b);
+    assert!(
+        !moving && e.abs() < 1e-4,
+        "search ended at b = {b}: error {e:.3e}, moving {moving}"
+    );
+    b
 }
 
 struct Case {
@@ -103,8 +127,9 @@ fn procedure(sc: &Scenario) -> Case {
     for (k, it) in refined.iterates.iter().enumerate() {
         let w = &it.works["joint"];
         println!(
-            "  iterate {k}: b = {:+.5} N·m/s, missing energy {:+.3e} J, final error {:+.3e} rad",
-            it.b["joint"], w.missing, w.final_err_rad
+            "  iterate {k}: b = {:+.5} N·m/s, missing energy {:+.3e} J, stored {:+.3e} J, final \
+             error motor {:+.3e} / link {:+.3e} rad",
+            it.b["joint"], w.missing, w.e_stored, w.final_motor_err_rad, w.final_err_rad
         );
     }
     assert!(refined.converged, "the refinement did not converge");
@@ -118,12 +143,11 @@ fn procedure(sc: &Scenario) -> Case {
 #[test]
 fn energy_balance_closes_on_a_rest_to_rest_run() {
     // Plant friction = the compensator's Coulomb + viscous model, so the model works on the
-    // run's own velocity are what the plant dissipates: W_motor = W_viscous + W_coulomb at
-    // rest (spring relaxed by the run's end up to the stuck deflection, whose energy is
-    // bounded by τ_c²/(2k)).
+    // run's own velocity are what the plant dissipates: W_motor = W_viscous + W_coulomb + ΔE,
+    // ΔE the mechanical energy still stored at the end (kinetic + spring).
     let sc = scenario([300.0, 40.0, 0.0], false);
     for b in [-2.0, -0.8, -0.2] {
-        let r = run_with(&sc, &one(1.2), &one(b)).unwrap();
+        let (r, de) = run_with_energy(&sc, &one(1.2), &one(b)).unwrap();
         let s = &r.series;
         let (mut wm, mut wd) = (0.0, 0.0);
         for k in 0..s.t.len() - 1 {
@@ -132,17 +156,15 @@ fn energy_balance_closes_on_a_rest_to_rest_run() {
             wm += s.tau_motor[0][k] * v * dt;
             wd += (3.26 * v * v + 1.2 * v.abs()) * dt;
         }
-        let n = s.t.len() - 1;
-        let defl = s.q_motor[0][n] - s.q_link[0][n];
-        let e_end = 0.5 * 10.3 * defl * defl;
         println!(
-            "b = {b}: W_motor = {wm:.6} J, W_viscous + W_coulomb = {wd:.6} J, spring energy at \
-             the end {e_end:.2e} J"
+            "b = {b}: W_motor = {wm:.6} J, W_viscous + W_coulomb = {wd:.6} J, stored at the end \
+             {:.2e} J",
+            de[0]
         );
         assert!(
-            (wm - wd - e_end).abs() < 1e-3 * wm,
+            (wm - wd - de[0]).abs() < 1e-3 * wm,
             "energy balance off by {:.3e} J",
-            wm - wd - e_end
+            wm - wd - de[0]
         );
     }
 }
@@ -193,7 +215,7 @@ fn breakaway_above_coulomb_feedforward_b_within_5_percent_of_the_search() {
 }
 
 #[test]
-fn breakaway_above_coulomb_with_feedback_refinement_removes_the_error() {
+fn breakaway_above_coulomb_with_feedback_b_within_5_percent_and_error_removed() {
     let sc = scenario([300.0, 40.0, 0.0], true);
     let c = procedure(&sc);
     let b_ref = c.refined.b["joint"];
@@ -207,4 +229,8 @@ fn breakaway_above_coulomb_with_feedback_refinement_removes_the_error() {
         100.0 * (b_ref - b_star).abs() / b_star.abs()
     );
     assert!(e_ref.abs() < 0.05 * e_one_shot.abs());
+    assert!(
+        (b_ref - b_star).abs() < 0.05 * b_star.abs(),
+        "refined b {b_ref} vs b* {b_star}"
+    );
 }

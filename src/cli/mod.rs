@@ -89,6 +89,9 @@ pub enum IdentifyWhat {
         /// `identify::work_energy::refine`).
         #[arg(long, value_name = "MAX_RUNS", num_args = 0..=1, default_missing_value = "20")]
         refine: Option<usize>,
+        /// Output directory (default: `out/<scenario name>/identify_work_energy`).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 
@@ -163,7 +166,12 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Identify {
-            what: IdentifyWhat::WorkEnergy { scenario, refine },
+            what:
+                IdentifyWhat::WorkEnergy {
+                    scenario,
+                    refine,
+                    out,
+                },
         } => {
             let sc = Scenario::load(&scenario)?;
             let spec = sc.spec.identification.clone().unwrap_or_default();
@@ -212,6 +220,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     );
                 }
             }
+            let mut refinement = None;
             if let Some(max_runs) = refine {
                 let a: BTreeMap<String, f64> = res.iter().map(|r| (r.joint.clone(), r.a)).collect();
                 let b0: BTreeMap<String, f64> = res
@@ -224,8 +233,8 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     for (name, w) in &it.works {
                         println!(
                             "  run {k} joint {name}: b = {:+.5} N·m/s, missing energy {:+.3e} J, \
-                             final error {:+.3e} rad",
-                            it.b[name], w.missing, w.final_err_rad
+                             final error link {:+.3e} / motor {:+.3e} rad",
+                            it.b[name], w.missing, w.final_err_rad, w.final_motor_err_rad
                         );
                     }
                 }
@@ -235,6 +244,15 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                         if rf.converged { "" } else { " (not converged)" }
                     );
                 }
+                refinement = Some(rf);
+            }
+            let dir = out.unwrap_or_else(|| {
+                Path::new("out")
+                    .join(&sc.spec.name)
+                    .join("identify_work_energy")
+            });
+            for f in crate::identify::work_energy::write(&dir, &sc, &res, refinement.as_ref())? {
+                println!("wrote {}", f.display());
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -77,6 +77,18 @@ pub fn run_with(
     a: &BTreeMap<String, f64>,
     b: &BTreeMap<String, f64>,
 ) -> Result<runner::RunResult, IdentifyError> {
+    run_with_energy(sc, a, b).map(|(r, _)| r)
+}
+
+/// [`run_with`], and per joint (model order) the change of the mechanical energy stored in
+/// that joint from start to end, J: ½ Σ ẋ_c (M ẋ)_c over its link and motor coordinates c (an
+/// exact split of the kinetic energy) plus its spring's ½ k (θ − q)². On a one-joint model the
+/// change of gravity's potential is included; on chains it is not split per joint.
+pub fn run_with_energy(
+    sc: &Scenario,
+    a: &BTreeMap<String, f64>,
+    b: &BTreeMap<String, f64>,
+) -> Result<(runner::RunResult, Vec<f64>), IdentifyError> {
     let mut s2 = sc.clone();
     s2.spec.controller = with_compensator(
         &sc.spec.controller,
@@ -89,6 +101,7 @@ pub fn run_with(
     s2.spec.simulation.record_every = Some(1);
     let sim = runner::build_simulator(&s2);
     let st = runner::initial_state(&s2, &sim);
+    let st0 = st.clone();
     let info = runner::BackendInfo {
         backend: "native".into(),
         rotor_coupling: sim.dynamics().variant().name().into(),
@@ -114,7 +127,56 @@ pub fn run_with(
             what: u.what.clone(),
         }));
     }
-    Ok(r)
+    let sim = plant.inner().simulator();
+    let e1 = joint_energies(sim, plant.inner().state());
+    let e0 = joint_energies(sim, &st0);
+    let mut de: Vec<f64> = e1.iter().zip(&e0).map(|(x, y)| x - y).collect();
+    if de.len() == 1 {
+        // Gravity's share of the potential energy (the springs are already counted).
+        let gravity = |s: &crate::dynamics::State| {
+            sim.dynamics().potential_energy(&s.x) - spring_energy(sim, s)
+        };
+        de[0] += gravity(plant.inner().state()) - gravity(&st0);
+    }
+    Ok((r, de))
+}
+
+/// Spring energy ½ Σ k (θ − q)² of a state, J.
+fn spring_energy(sim: &crate::dynamics::Simulator, s: &crate::dynamics::State) -> f64 {
+    let m = sim.dynamics().model();
+    let n = m.n_links();
+    (0..n)
+        .filter_map(|j| {
+            let c = m.joints[j].compliance.as_ref()?;
+            let t = n + m.motor_of_joint(j)?;
+            let d = s.x[t] - s.x[j];
+            Some(0.5 * c.stiffness * d * d)
+        })
+        .sum()
+}
+
+/// Per joint: ½ Σ ẋ_c (M ẋ)_c over its link and motor coordinates + its spring energy, J.
+fn joint_energies(sim: &crate::dynamics::Simulator, s: &crate::dynamics::State) -> Vec<f64> {
+    let dy = sim.dynamics();
+    let m = dy.model();
+    let n = m.n_links();
+    let mut data = crate::dynamics::Data::new(s.x.len());
+    dy.mass_matrix(&mut data, &s.x);
+    let p = &data.mass * &s.v;
+    (0..n)
+        .map(|j| {
+            let mut e = 0.5 * s.v[j] * p[j];
+            if let Some(mi) = m.motor_of_joint(j) {
+                let t = n + mi;
+                e += 0.5 * s.v[t] * p[t];
+                if let Some(c) = m.joints[j].compliance.as_ref() {
+                    let d = s.x[t] - s.x[j];
+                    e += 0.5 * c.stiffness * d * d;
+                }
+            }
+            e
+        })
+        .collect()
 }
 
 /// Runs the procedure on every joint with a desired motion and friction.
@@ -257,11 +319,18 @@ pub struct RunWorks {
     pub w_coulomb_run: f64,
     /// ∫ τ_c |q̇_d| dt along the desired motion.
     pub w_coulomb_desired: f64,
+    /// Mechanical energy still stored in the joint at the end of the run minus at its start
+    /// (kinetic + spring; [`run_with_energy`]), J: a link ringing on its spring about a stuck
+    /// motor holds energy the friction has not dissipated.
+    pub e_stored: f64,
     /// Energy the run lacked to dissipate the desired motion's Coulomb work:
-    /// W_coulomb(desired) + W_viscous(run) − W_motor (positive: the run stopped short).
+    /// W_coulomb(desired) + W_viscous(run) + ΔE_stored − W_motor (positive: stopped short).
     pub missing: f64,
     /// Final link error q_L − q_d at the end of the run, rad.
     pub final_err_rad: f64,
+    /// Final motor error θ − q_d at the end of the run (link side), rad: the rest position
+    /// the link rings about when the motor has stuck.
+    pub final_motor_err_rad: f64,
 }
 
 /// One iterate of [`refine`].
@@ -295,6 +364,7 @@ type Sample = (f64, f64, f64);
 fn run_works(
     sc: &Scenario,
     r: &runner::RunResult,
+    stored: &[f64],
     a: &BTreeMap<String, f64>,
     b: &BTreeMap<String, f64>,
 ) -> BTreeMap<String, (RunWorks, Vec<Sample>)> {
@@ -325,8 +395,10 @@ fn run_works(
             w_viscous_run: 0.0,
             w_coulomb_run: 0.0,
             w_coulomb_desired: 0.0,
+            e_stored: stored.get(j).copied().unwrap_or(0.0),
             missing: 0.0,
             final_err_rad: 0.0,
+            final_motor_err_rad: 0.0,
         };
         let mut pts = vec![];
         for k in 0..s.t.len().saturating_sub(1) {
@@ -340,9 +412,10 @@ fn run_works(
             w.w_coulomb_desired += coul(vd) * vd.abs() * dt;
             pts.push((s.t[k], dir * v, dt));
         }
-        w.missing = w.w_coulomb_desired + w.w_viscous_run - w.w_motor;
+        w.missing = w.w_coulomb_desired + w.w_viscous_run + w.e_stored - w.w_motor;
         let n = s.t.len() - 1;
         w.final_err_rad = s.q_link[j][n] - d.sample(s.t[n]).pos;
+        w.final_motor_err_rad = s.q_motor[j][n] - d.sample(s.t[n]).pos;
         out.insert(name.clone(), (w, pts));
     }
     out
@@ -357,11 +430,12 @@ fn run_works(
 /// the ramp whenever the controller has position feedback. Here each run k with (a, b_k)
 /// is accounted as W_motor = W_viscous + W_coulomb (+ ΔE = 0, rest to rest); with the
 /// compensator's c_m θ̇ covering the viscous part on whatever motion happens, the ramp must
-/// deliver R = W_coulomb(desired) + W_viscous(run) − (W_motor − W_ramp), and b_{k+1} makes
+/// deliver R = W_coulomb(desired) + W_viscous(run) + ΔE_stored − (W_motor − W_ramp) (ΔE_stored:
+/// what the joint still holds at the end, e.g. a link ringing about a stuck motor), and b_{k+1} makes
 /// the ramp do the work R against the run's own velocity (the bisection of the one-shot
 /// procedure). That first step alone converges slowly under position feedback (the feedback
 /// gives back most of what the ramp adds), so later steps treat the missing energy
-/// W_coulomb(desired) + W_viscous(run) − W_motor as a function of b and find its root: by
+/// W_coulomb(desired) + W_viscous(run) + ΔE_stored − W_motor as a function of b and find its root: by
 /// secant while it keeps its sign, by regula falsi (Illinois) once two iterates bracket it. Stops when every joint's missing energy is below `tol_rel` × W_coulomb(desired),
 /// when b stops moving, or after `max_iter` runs.
 ///
@@ -384,9 +458,9 @@ pub fn refine(
     let mut seen: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
     let mut converged = false;
     for _ in 0..max_iter.max(1) {
-        let r = run_with(sc, a, &b)?;
+        let (r, stored) = run_with_energy(sc, a, &b)?;
         let t_end = r.series.t.last().copied().unwrap_or(1.0);
-        let works = run_works(sc, &r, a, &b);
+        let works = run_works(sc, &r, &stored, a, &b);
         let mut next = b.clone();
         let mut done = true;
         let mut within = true;
@@ -435,7 +509,8 @@ pub fn refine(
                     // Missing energy > 0 asks for a longer ramp (b up), < 0 for a shorter one;
                     // a secant against that (noise, stick-slip) falls back to the energy step.
                     let wanted_up = w.missing > 0.0;
-                    if sec.is_finite() && sec < 0.0 && ((sec > bj) == wanted_up) {
+                    if sec.is_finite() && ((sec > bj) == wanted_up) {
+                        // Beyond the longest ramp (or b ≥ 0): try the longest ramp.
                         sec.min(b_max)
                     } else {
                         solve_slope(pts, aj, w.w_ramp + w.missing, t_end)
@@ -470,4 +545,174 @@ pub fn refine(
         iterates,
         converged,
     })
+}
+
+/// Writes the results of `flexarm identify work-energy` into `dir`: `work_energy.json` (the
+/// one-shot procedure and, if run, the refinement), `refine.csv` (one row per run and joint)
+/// and `work_energy.png` (link error and motor torque per joint for the calibration run, the
+/// one-shot b and the refined b; the runs are repeated here).
+pub fn write(
+    dir: &std::path::Path,
+    sc: &Scenario,
+    one_shot: &[WorkEnergyJoint],
+    refinement: Option<&Refinement>,
+) -> Result<Vec<std::path::PathBuf>, IdentifyOutputError> {
+    use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
+    use crate::scenario::report::{ReportError, write_json};
+    let io = |p: &std::path::Path, e: &dyn std::fmt::Display| ReportError::Io {
+        path: p.display().to_string(),
+        message: e.to_string(),
+    };
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, &e))?;
+    let mut files = vec![];
+    #[derive(Serialize)]
+    struct Out<'a> {
+        one_shot: &'a [WorkEnergyJoint],
+        refinement: Option<&'a Refinement>,
+    }
+    let p = dir.join("work_energy.json");
+    write_json(
+        &p,
+        &Out {
+            one_shot,
+            refinement,
+        },
+    )?;
+    files.push(p);
+    if let Some(rf) = refinement {
+        let p = dir.join("refine.csv");
+        let mut w = csv::Writer::from_path(&p).map_err(|e| io(&p, &e))?;
+        w.write_record([
+            "run",
+            "joint",
+            "b_nm_per_s",
+            "missing_energy_j",
+            "w_motor_j",
+            "w_ramp_j",
+            "w_viscous_run_j",
+            "w_coulomb_run_j",
+            "w_coulomb_desired_j",
+            "e_stored_j",
+            "final_err_rad",
+            "final_motor_err_rad",
+        ])
+        .map_err(|e| io(&p, &e))?;
+        for (k, it) in rf.iterates.iter().enumerate() {
+            for (name, x) in &it.works {
+                w.write_record([
+                    k.to_string(),
+                    name.clone(),
+                    format!("{:.6e}", it.b[name]),
+                    format!("{:.6e}", x.missing),
+                    format!("{:.6e}", x.w_motor),
+                    format!("{:.6e}", x.w_ramp),
+                    format!("{:.6e}", x.w_viscous_run),
+                    format!("{:.6e}", x.w_coulomb_run),
+                    format!("{:.6e}", x.w_coulomb_desired),
+                    format!("{:.6e}", x.e_stored),
+                    format!("{:.6e}", x.final_err_rad),
+                    format!("{:.6e}", x.final_motor_err_rad),
+                ])
+                .map_err(|e| io(&p, &e))?;
+            }
+        }
+        w.flush().map_err(|e| io(&p, &e))?;
+        files.push(p);
+    }
+    // The runs behind the numbers.
+    let a: BTreeMap<String, f64> = one_shot.iter().map(|r| (r.joint.clone(), r.a)).collect();
+    let zero: BTreeMap<String, f64> = BTreeMap::new();
+    type PerJoint = BTreeMap<String, f64>;
+    let mut cases: Vec<(String, PerJoint, PerJoint)> =
+        vec![("calibration (no ramp)".into(), zero.clone(), zero.clone())];
+    // A saturated one-shot b says nothing (and its endless ramp would swamp the plot).
+    if one_shot.iter().all(|r| r.b.is_finite() && !r.saturated) {
+        let b = one_shot.iter().map(|r| (r.joint.clone(), r.b)).collect();
+        cases.push(("one-shot b".into(), a.clone(), b));
+    }
+    if let Some(rf) = refinement {
+        cases.push(("refined b".into(), a.clone(), rf.b.clone()));
+    }
+    let mut runs = vec![];
+    for (label, a, b) in &cases {
+        runs.push((label.clone(), run_with(sc, a, b)?));
+    }
+    let errs: Vec<Vec<Vec<f64>>> = runs
+        .iter()
+        .map(|(_, r)| {
+            let s = &r.series;
+            (0..s.joints.len())
+                .map(|j| {
+                    s.q_link[j]
+                        .iter()
+                        .zip(&s.q_des[j])
+                        .map(|(q, d)| 1e3 * (q - d))
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+    let mut panels = vec![];
+    for r in one_shot {
+        let Some(j) = runs[0].1.series.joints.iter().position(|n| *n == r.joint) else {
+            continue;
+        };
+        panels.push(Panel {
+            title: format!("joint {}: link error q_L − q_d", r.joint),
+            x_label: "time [s]".into(),
+            y_label: "error [mrad]".into(),
+            series: runs
+                .iter()
+                .zip(&errs)
+                .map(|((label, run), e)| Series {
+                    label: label.clone(),
+                    x: &run.series.t,
+                    y: &e[j],
+                    style: LineStyle::Solid,
+                })
+                .collect(),
+            equal_aspect: false,
+        });
+        panels.push(Panel {
+            title: format!("joint {}: motor torque", r.joint),
+            x_label: "time [s]".into(),
+            y_label: "torque [N·m]".into(),
+            series: runs
+                .iter()
+                .map(|(label, run)| Series {
+                    label: label.clone(),
+                    x: &run.series.t,
+                    y: &run.series.tau_motor[j],
+                    style: LineStyle::Solid,
+                })
+                .collect(),
+            equal_aspect: false,
+        });
+    }
+    if !panels.is_empty() {
+        let p = dir.join("work_energy.png");
+        write_png(
+            &p,
+            &Figure {
+                title: format!("Work–Energy compensation on '{}'", sc.spec.name),
+                panels,
+                columns: 2,
+                panel_size: (640, 420),
+            },
+        )
+        .map_err(ReportError::from)?;
+        files.push(p);
+    }
+    Ok(files)
+}
+
+/// Errors of [`write`].
+#[derive(Debug, thiserror::Error)]
+pub enum IdentifyOutputError {
+    /// Writing a file.
+    #[error(transparent)]
+    Report(#[from] crate::scenario::report::ReportError),
+    /// Repeating a run.
+    #[error(transparent)]
+    Identify(#[from] IdentifyError),
 }
