@@ -95,6 +95,18 @@ pub enum IdentifyWhat {
     },
 }
 
+/// Identification experiments run on flexarm's native dynamics; say so when the scenario asks
+/// for another backend.
+fn note_identification_backend(sc: &Scenario) {
+    if sc.spec.simulation.backend != crate::scenario::Backend::Native {
+        eprintln!(
+            "note: {}: identification experiments run on the native backend (the scenario's \
+             simulation.backend is used by `flexarm run`)",
+            sc.source
+        );
+    }
+}
+
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -145,6 +157,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             what: IdentifyWhat::Friction { scenario, out },
         } => {
             let sc = Scenario::load(&scenario)?;
+            note_identification_backend(&sc);
             let spec = sc.spec.identification.clone().unwrap_or_default();
             let dir = out.unwrap_or_else(|| {
                 Path::new("out")
@@ -174,6 +187,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 },
         } => {
             let sc = Scenario::load(&scenario)?;
+            note_identification_backend(&sc);
             let spec = sc.spec.identification.clone().unwrap_or_default();
             let res = crate::identify::work_energy::work_energy(&sc, &spec)?;
             if sc.model.n_links() > 1 {
