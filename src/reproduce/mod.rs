@@ -643,6 +643,11 @@ fn srlfj_toml(name: &str, order: u32, kind: &str, compensator: &str) -> String {
     )
 }
 
+/// The thesis' Work–Energy compensator on the SRLFJ (ch.3 eq.21): a = 1.2 N·m, b = −0.9941 N·m/s.
+const THESIS_WE_A: f64 = 1.2;
+/// See [`THESIS_WE_A`].
+const THESIS_WE_B: f64 = -0.9941;
+
 /// ch.3 Table 1: SRLFJ compensators (WE with computed b, mis-tuned ±20 %, steady-state LuGre)
 /// and rigid vs composite.
 fn srlfj_compensators(
@@ -678,51 +683,66 @@ fn srlfj_compensators(
             .map_or((0.0, f64::NEG_INFINITY, 0.0), |w| (w.a, w.b, w.w_tau_f));
         // W_τf ≤ 0: the calibration run already delivered what the model dissipates, so the
         // procedure asks for no ramp (a pulse shorter than a control period stands for it) and
-        // there is no slope to mis-tune.
+        // there is no slope of ours to mis-tune; the sensitivity study then uses the thesis'
+        // own compensator τ = 1.2 − 0.9941 t (+ c_m θ̇) and its ±20 % slopes on our plant.
         let ramp = b.is_finite();
         let b = if ramp { b } else { -a / 1e-6 };
-        let comps = [
-            (
-                "WE",
+        let (sa, sb, whose) = if ramp {
+            (a, b, "computed")
+        } else {
+            (THESIS_WE_A, THESIS_WE_B, "thesis'")
+        };
+        let we = |a: f64, b: f64| {
+            format!(
+                "compensator = {{ kind = \"work_energy\", a = {{ joint = {a} }}, b = {{ joint = {b} }} }}"
+            )
+        };
+        // (label, run-name suffix, compensator, thesis RMSE, thesis SSE, case text)
+        let mut comps: Vec<(&str, &str, String, &str, &str, String)> = vec![];
+        comps.push((
+            "WE",
+            "WE",
+            we(a, b),
+            if ramp { "2.55" } else { "—" },
+            if ramp { "0.428" } else { "—" },
+            if ramp {
+                format!("order {order}, WE (a = {a:.3} N·m, b = {b:.3} N·m/s)")
+            } else {
+                format!("order {order}, WE without ramp (W_τf = {w_tau_f:.4} J ≤ 0: c_m θ̇ only)")
+            },
+        ));
+        for (f, label, suffix, th_rmse, th_sse) in [
+            (1.0, "WE ×1.0 b", "WE_b1_0", "2.55", "0.428"),
+            (1.2, "WE ×1.2 b", "WE_b1_2", "4.16", "14.6"),
+            (0.8, "WE ×0.8 b", "WE_b0_8", "4.25", "8.43"),
+        ] {
+            if ramp && f == 1.0 {
+                continue; // the computed b is the "WE" row itself
+            }
+            comps.push((
+                label,
+                suffix,
+                we(sa, f * sb),
+                th_rmse,
+                th_sse,
                 format!(
-                    "compensator = {{ kind = \"work_energy\", a = {{ joint = {a} }}, b = {{ joint = {b} }} }}"
+                    "order {order}, {label}, {whose} (a = {sa:.3} N·m, b = {:.3} N·m/s)",
+                    f * sb
                 ),
-                "2.55",
-                "0.428",
-            ),
-            (
-                "WE ×1.2 b",
-                format!(
-                    "compensator = {{ kind = \"work_energy\", a = {{ joint = {a} }}, b = {{ joint = {} }} }}",
-                    1.2 * b
-                ),
-                "4.16",
-                "14.6",
-            ),
-            (
-                "WE ×0.8 b",
-                format!(
-                    "compensator = {{ kind = \"work_energy\", a = {{ joint = {a} }}, b = {{ joint = {} }} }}",
-                    0.8 * b
-                ),
-                "4.25",
-                "8.43",
-            ),
-            (
-                "LuGre",
-                "compensator = { kind = \"lugre_pd\", gains = { joint = [0.0, 0.0] } }".to_string(),
-                "3.44",
-                "9.72",
-            ),
-        ];
-        let comps: Vec<_> = comps
-            .into_iter()
-            .filter(|c| ramp || !c.0.contains('×'))
-            .collect();
-        let mut sse = vec![];
-        let mut rmse = vec![];
-        for (label, comp, th_rmse, th_sse) in &comps {
-            let name = format!("srlfj_o{order}_{}", label.replace([' ', '×', '.'], "_"));
+            ));
+        }
+        comps.push((
+            "LuGre",
+            "LuGre",
+            "compensator = { kind = \"lugre_pd\", gains = { joint = [0.0, 0.0] } }".to_string(),
+            "3.44",
+            "9.72",
+            format!("order {order}, steady-state LuGre map"),
+        ));
+        let mut sse = std::collections::BTreeMap::new();
+        let mut rmse = std::collections::BTreeMap::new();
+        for (label, suffix, comp, th_rmse, th_sse, case) in &comps {
+            let name = format!("srlfj_o{order}_{suffix}");
             let (_, r) = ctx.run(
                 &name,
                 &srlfj_toml(&name, order, "composite", comp),
@@ -730,31 +750,11 @@ fn srlfj_compensators(
                 "builtin:urdf/srlfj.urdf",
             )?;
             let j = &r.summary.joints[0];
-            sse.push(j.sse_pct.map(f64::abs));
-            rmse.push(j.rmse_rad);
+            sse.insert(*label, j.sse_pct.map(f64::abs));
+            rmse.insert(*label, j.rmse_rad);
             rows.push(Row {
                 table: table.into(),
-                case: if label.starts_with("WE") {
-                    let f = if label.contains("1.2") {
-                        1.2
-                    } else if label.contains("0.8") {
-                        0.8
-                    } else {
-                        1.0
-                    };
-                    if ramp {
-                        format!(
-                            "order {order}, {label} (a = {a:.3} N·m, b = {:.3} N·m/s)",
-                            f * b
-                        )
-                    } else {
-                        format!(
-                            "order {order}, WE without ramp (W_τf = {w_tau_f:.4} J ≤ 0: c_m θ̇ only)"
-                        )
-                    }
-                } else {
-                    format!("order {order}, steady-state LuGre map")
-                },
+                case: case.clone(),
                 quantity: "RMSE ×1e-2 rad / |SSE| %".into(),
                 thesis: if order == 9 {
                     format!("{th_rmse} / {th_sse}")
@@ -771,34 +771,38 @@ fn srlfj_compensators(
         verdicts.push(Verdict {
             table: table.into(),
             conclusion: format!("order {order}: WE SSE below LuGre SSE"),
-            holds: matches!((sse[0], sse[sse.len() - 1]), (Some(a), Some(b)) if a < b),
+            holds: matches!((sse["WE"], sse["LuGre"]), (Some(a), Some(b)) if a < b),
             evidence: format!(
                 "|SSE| WE {} %, LuGre {} %",
-                fmt_e(sse[0], 1.0, 3),
-                fmt_e(sse[sse.len() - 1], 1.0, 3)
+                fmt_e(sse["WE"], 1.0, 3),
+                fmt_e(sse["LuGre"], 1.0, 3)
             ),
         });
+        let nominal = if ramp { "WE" } else { "WE ×1.0 b" };
+        let (s0, s1, s2) = (sse[nominal], sse["WE ×1.2 b"], sse["WE ×0.8 b"]);
         verdicts.push(Verdict {
             table: table.into(),
-            conclusion: format!("order {order}: computed b beats the ±20 % mis-tuned slopes (SSE)"),
-            holds: ramp
-                && matches!((sse[0], sse[1], sse[2]), (Some(a), Some(b), Some(c)) if a < b && a < c),
-            evidence: if ramp {
-                format!(
-                    "|SSE| WE {} %, ×1.2 {} %, ×0.8 {} %",
-                    fmt_e(sse[0], 1.0, 3),
-                    fmt_e(sse[1], 1.0, 3),
-                    fmt_e(sse[2], 1.0, 3)
-                )
-            } else {
-                format!(
-                    "not testable: the one-shot procedure gives W_τf = {w_tau_f:.4} J ≤ 0 (the \
-                     calibration run already delivers the model's dissipation), no slope to mis-tune"
-                )
-            },
+            conclusion: format!(
+                "order {order}: the energy-balance b beats the ±20 % mis-tuned slopes (SSE)"
+            ),
+            holds: matches!((s0, s1, s2), (Some(a), Some(b), Some(c)) if a < b && a < c),
+            evidence: format!(
+                "{}|SSE| b {} %, ×1.2 {} %, ×0.8 {} %",
+                if ramp {
+                    String::new()
+                } else {
+                    format!(
+                        "our one-shot procedure gives W_τf = {w_tau_f:.4} J ≤ 0 (no ramp), so the \
+                         thesis' a = {THESIS_WE_A}, b = {THESIS_WE_B} are used: "
+                    )
+                },
+                fmt_e(s0, 1.0, 3),
+                fmt_e(s1, 1.0, 3),
+                fmt_e(s2, 1.0, 3)
+            ),
         });
         if order == 9 {
-            let comp = &comps[0].1;
+            let comp = &comps[0].2;
             let name = format!("srlfj_o{order}_rigid_WE");
             let (_, r) = ctx.run(
                 &name,
@@ -821,11 +825,11 @@ fn srlfj_compensators(
             verdicts.push(Verdict {
                 table: table.into(),
                 conclusion: "composite + WE beats rigid + WE (RMSE)".into(),
-                holds: matches!((rmse[0], j.rmse_rad), (Some(a), Some(b)) if a < b)
-                    || (rmse[0].is_some() && !r.summary.stable),
+                holds: matches!((rmse["WE"], j.rmse_rad), (Some(a), Some(b)) if a < b)
+                    || (rmse["WE"].is_some() && !r.summary.stable),
                 evidence: format!(
                     "RMSE composite {} , rigid {} ×1e-2 rad",
-                    fmt_e(rmse[0], 100.0, 2),
+                    fmt_e(rmse["WE"], 100.0, 2),
                     fmt_e(j.rmse_rad, 100.0, 2)
                 ),
             });
