@@ -449,6 +449,14 @@ pub fn refine(
     max_iter: usize,
     tol_rel: f64,
 ) -> Result<Refinement, IdentifyError> {
+    if let Some(k) = a.keys().find(|k| !b0.contains_key(*k)) {
+        return Err(IdentifyError::Invalid {
+            file: sc.source.clone(),
+            key: format!("b.{k}"),
+            message: "the refinement needs a starting slope for every joint with a breakaway a"
+                .into(),
+        });
+    }
     let mut b = b0.clone();
     let mut iterates: Vec<RefineIterate> = vec![];
     // Per joint: the last bracket (b, missing) on each side of zero missing energy.
