@@ -245,8 +245,8 @@ pub enum CompensatorSpec {
         /// Slope b per joint, N·m/s (joints not listed: 0).
         #[serde(default)]
         b: BTreeMap<String, f64>,
-        /// c_m per joint, N·m·s/rad (default: the viscous coefficient of the model friction,
-        /// average of both directions).
+        /// c_m per joint, N·m·s/rad (default: the viscous coefficient of the model friction
+        /// in the direction of the desired motion).
         #[serde(default)]
         viscous: BTreeMap<String, f64>,
     },
