@@ -207,10 +207,18 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     "  W_coulomb (τ_c = {:.3}) = {:.4} J",
                     r.tau_coulomb, r.w_coulomb
                 );
-                println!(
-                    "  W_τf = −W_τc + W_viscous + W_coulomb = {:.4} J",
-                    r.w_tau_f
-                );
+                if r.e_stored.abs() > 1e-4 * r.w_tau_c.abs().max(1e-9) {
+                    println!("  ΔE_stored (calibration end) = {:.4} J", r.e_stored);
+                    println!(
+                        "  W_τf = −(W_τc − ΔE_stored) + W_viscous + W_coulomb = {:.4} J",
+                        r.w_tau_f
+                    );
+                } else {
+                    println!(
+                        "  W_τf = −W_τc + W_viscous + W_coulomb = {:.4} J",
+                        r.w_tau_f
+                    );
+                }
                 if r.b.is_finite() {
                     println!(
                         "  b = {:.4} N·m/s  →  τ_f^WE = {:.4} {:+.4} t + {:.3} θ̇  (0 < t < {:.3} s)",

@@ -45,8 +45,11 @@ pub struct WorkEnergyJoint {
     pub w_viscous: f64,
     /// Coulomb dissipation ∫ τ_c |θ̇| dt, J.
     pub w_coulomb: f64,
-    /// Energy the compensator must supply, −W_τc + W_viscous + W_coulomb, J.
+    /// Energy the compensator must supply, −(W_τc − ΔE_stored) + W_viscous + W_coulomb, J.
     pub w_tau_f: f64,
+    /// Mechanical energy the joint still holds at the end of the calibration run (kinetic +
+    /// spring, [`run_with_energy`]; ≈ 0 for a run that ends at rest), J.
+    pub e_stored: f64,
     /// Slope b, N·m/s.
     pub b: f64,
     /// Viscous coefficient c_m in the direction of the motion, N·m·s/rad.
@@ -208,7 +211,7 @@ pub fn work_energy(
         a_map.insert(sc.model.joints[j].name.clone(), a);
     }
     let zero: BTreeMap<String, f64> = BTreeMap::new();
-    let calib = run_with(sc, &zero, &zero)?;
+    let (calib, stored) = run_with_energy(sc, &zero, &zero)?;
     let s = &calib.series;
     let mut out = vec![];
     for &j in &joints {
@@ -243,7 +246,9 @@ pub fn work_energy(
             wc += tc * vd.abs() * dt;
             pts.push((s.t[k], v.abs(), dt));
         }
-        let rhs = -wt + wv + wc;
+        // Energy the calibration run still holds at its end was delivered but not dissipated.
+        let e_stored = stored.get(j).copied().unwrap_or(0.0);
+        let rhs = -(wt - e_stored) + wv + wc;
         let a = a_map[&name];
         let tau_c = if up {
             f.positive.coulomb
@@ -263,6 +268,7 @@ pub fn work_energy(
             w_viscous: wv,
             w_coulomb: wc,
             w_tau_f: rhs,
+            e_stored,
             b,
             c_m,
             tau_coulomb: tau_c,
