@@ -472,27 +472,31 @@ fn trlfj_swarm(
         let pair = |a: Option<f64>, b: Option<f64>, d| {
             format!("{} / {}", fmt_e(a, 1.0, d), fmt_e(b, 1.0, d))
         };
-        rows.push(Row {
-            table: t2.into(),
-            case: format!("q_f = {q}"),
-            quantity: "max err s/e [rad]".into(),
-            thesis: err.to_string(),
-            ours: pair(j[0].max_abs_err_rad, j[1].max_abs_err_rad, 4),
-        });
-        rows.push(Row {
-            table: t2.into(),
-            case: format!("q_f = {q}"),
-            quantity: "max norm. s/e [%]".into(),
-            thesis: norm.to_string(),
-            ours: pair(j[0].max_norm_err_pct, j[1].max_norm_err_pct, 2),
-        });
-        rows.push(Row {
-            table: t2.into(),
-            case: format!("q_f = {q}"),
-            quantity: "max tip error".into(),
-            thesis: tip.to_string(),
-            ours: format!("{} mm", fmt_e(tip_mm(&r), 1.0, 2)),
-        });
+        for (quantity, thesis, ours) in [
+            (
+                "max err s/e [rad]",
+                err.to_string(),
+                pair(j[0].max_abs_err_rad, j[1].max_abs_err_rad, 4),
+            ),
+            (
+                "max norm. s/e [%]",
+                norm.to_string(),
+                pair(j[0].max_norm_err_pct, j[1].max_norm_err_pct, 2),
+            ),
+            (
+                "max tip error",
+                tip.to_string(),
+                format!("{} mm", fmt_e(tip_mm(&r), 1.0, 2)),
+            ),
+        ] {
+            rows.push(Row {
+                table: t2.into(),
+                case: format!("q_f = {q}"),
+                quantity: quantity.into(),
+                thesis,
+                ours,
+            });
+        }
     }
     verdicts.push(Verdict {
         table: t2.into(),
