@@ -297,6 +297,47 @@ pub struct PlantSpec {
     /// Torque constant per joint, N·m/A, link side (thesis: 8.92 shoulder, 1.31 elbow).
     #[serde(default)]
     pub torque_constant_nm_per_a: BTreeMap<String, f64>,
+    /// The true arm where it differs from the URDF (`[plant.robot.joints.<joint>]`,
+    /// `[plant.robot.links.<link>]`): the plant simulates these values while the controllers'
+    /// internal models keep the URDF's (an uncertain or mis-identified plant). Sweep paths
+    /// `robot.…` are short for `plant.robot.…`.
+    #[serde(default)]
+    pub robot: PlantRobotSpec,
+}
+
+/// Differences of the true arm from its URDF (see [`PlantSpec::robot`]).
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantRobotSpec {
+    /// Per joint name.
+    #[serde(default)]
+    pub joints: BTreeMap<String, JointEdit>,
+    /// Per URDF link name.
+    #[serde(default)]
+    pub links: BTreeMap<String, LinkEdit>,
+}
+
+/// True values of a joint that differ from the URDF; each replaces the URDF's value.
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointEdit {
+    /// Spring stiffness k, N·m/rad (compliant joints only).
+    pub stiffness: Option<f64>,
+    /// Spring damping d, N·m·s/rad (compliant joints only).
+    pub damping: Option<f64>,
+    /// Link-side rotor inertia J, kg·m² (joints with a rotor only).
+    pub rotor_inertia: Option<f64>,
+    /// Gear ratio N (joints with a rotor only).
+    pub gear_ratio: Option<f64>,
+}
+
+/// Changes to a link of the true arm.
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkEdit {
+    /// A point mass at the link frame's origin (e.g. a payload at the tip frame), kg, added to
+    /// the body the link belongs to.
+    pub added_mass: Option<f64>,
 }
 
 /// Changes to a joint's friction parameters (same names as the URDF `<flexarm:friction>`
@@ -437,8 +478,11 @@ pub struct Scenario {
     pub spec: ScenarioSpec,
     /// Where it came from (a path or `builtin:…`).
     pub source: String,
-    /// The robot (gravity applied).
+    /// The robot as the URDF describes it, with the plant's true friction and gravity applied:
+    /// what the controllers' internal models use.
     pub model: Model,
+    /// The true arm the plant simulates: `model` with the `[plant.robot]` changes.
+    pub plant_model: Model,
     /// Tip frame index in `model.frames`.
     pub tip_frame: usize,
 }
@@ -764,8 +808,9 @@ impl Scenario {
             None => model.default_tip_frame(),
         };
         let model = model.with_gravity(nalgebra::Vector3::from(spec.gravity));
+        let plant_model = apply_plant_robot(&model, &p.robot).map_err(|(k, m)| inv(&k, m))?;
         crate::dynamics::Dynamics::new(
-            std::sync::Arc::new(model.clone()),
+            std::sync::Arc::new(plant_model.clone()),
             spec.simulation.rotor_coupling,
         )
         .map_err(|e| inv("simulation.rotor_coupling", e.to_string()))?;
@@ -773,9 +818,118 @@ impl Scenario {
             spec,
             source: file,
             model,
+            plant_model,
             tip_frame,
         })
     }
+}
+
+/// The true arm: `model` with the `[plant.robot]` changes; the error is (key, message).
+fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (String, String)> {
+    let mut out = model.clone();
+    for (name, e) in &edits.joints {
+        let key = |f: &str| format!("plant.robot.joints.{name}.{f}");
+        let Some(j) = model.joint_index(name) else {
+            return Err((
+                format!("plant.robot.joints.{name}"),
+                format!(
+                    "no movable joint '{name}' in robot '{}' (joints: {})",
+                    model.name,
+                    model
+                        .joints
+                        .iter()
+                        .map(|j| j.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        };
+        let jt = &mut out.joints[j];
+        let check = |f: &str, v: f64, strictly: bool| -> Result<f64, (String, String)> {
+            if !v.is_finite() || v < 0.0 || (strictly && v <= 0.0) {
+                let bound = if strictly { "> 0" } else { "≥ 0" };
+                return Err((key(f), format!("{v} must be finite and {bound}")));
+            }
+            Ok(v)
+        };
+        if e.stiffness.is_some() || e.damping.is_some() {
+            let Some(c) = jt.compliance.as_mut() else {
+                let f = if e.stiffness.is_some() {
+                    "stiffness"
+                } else {
+                    "damping"
+                };
+                return Err((
+                    key(f),
+                    format!("joint '{name}' is rigid in the URDF (no <flexarm:compliance>)"),
+                ));
+            };
+            if let Some(k) = e.stiffness {
+                c.stiffness = check("stiffness", k, true)?;
+            }
+            if let Some(d) = e.damping {
+                c.damping = check("damping", d, false)?;
+            }
+        }
+        if e.rotor_inertia.is_some() || e.gear_ratio.is_some() {
+            let Some(r) = jt.rotor.as_mut() else {
+                let f = if e.rotor_inertia.is_some() {
+                    "rotor_inertia"
+                } else {
+                    "gear_ratio"
+                };
+                return Err((
+                    key(f),
+                    format!("joint '{name}' has no rotor in the URDF (no <flexarm:rotor>)"),
+                ));
+            };
+            if let Some(v) = e.rotor_inertia {
+                r.inertia = check("rotor_inertia", v, true)?;
+            }
+            if let Some(v) = e.gear_ratio {
+                r.gear_ratio = check("gear_ratio", v, true)?;
+            }
+        }
+    }
+    for (name, e) in &edits.links {
+        let Some(f) = model.frame_index(name) else {
+            return Err((
+                format!("plant.robot.links.{name}"),
+                format!(
+                    "no link '{name}' in robot '{}' (links: {})",
+                    model.name,
+                    model
+                        .frames
+                        .iter()
+                        .map(|f| f.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        };
+        if let Some(m) = e.added_mass {
+            if !(m.is_finite() && m >= 0.0) {
+                return Err((
+                    format!("plant.robot.links.{name}.added_mass"),
+                    format!("{m} must be finite and ≥ 0"),
+                ));
+            }
+            let fr = &model.frames[f];
+            let Some(b) = fr.body else {
+                return Err((
+                    format!("plant.robot.links.{name}.added_mass"),
+                    format!("link '{name}' is fixed to the base: a mass there does not move"),
+                ));
+            };
+            let point = crate::model::Inertia {
+                mass: m,
+                com: fr.offset.translation.vector,
+                inertia_com: nalgebra::Matrix3::zeros(),
+            };
+            out.bodies[b].inertia = out.bodies[b].inertia.combined(&point);
+        }
+    }
+    Ok(out.with_joints_edited(|_, _| {}))
 }
 
 /// Parses scenario TOML text (`file` names it in errors).

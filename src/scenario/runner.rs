@@ -146,7 +146,7 @@ pub struct RunOptions {
 /// Builds the native simulator of a scenario.
 pub fn build_simulator(sc: &Scenario) -> Simulator {
     let spec = &sc.spec;
-    let mut model = sc.model.clone();
+    let mut model = sc.plant_model.clone();
     if spec.plant.friction == PlantFriction::None {
         model = model.with_joints_edited(|_, j| {
             j.friction = None;
