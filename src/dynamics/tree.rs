@@ -229,3 +229,108 @@ impl Tree {
         }
     }
 }
+
+impl Tree {
+    /// Joint transforms of every tree body at x (f64), computed once per evaluation and shared
+    /// by [`Self::mass_and_bias_f64`]'s two passes: Rodrigues' formula with one sin/cos per
+    /// revolute body.
+    fn prepare_f64(&self, d: &mut TreeData, x: &[f64]) {
+        let nb = self.bodies.len();
+        d.xf.resize(nb, Xform::identity());
+        d.vel.resize(nb, Motion::zero());
+        d.acc.resize(nb, Motion::zero());
+        d.force.resize(nb, Force::zero());
+        d.ic.resize(nb, SpatialInertia::zero());
+        for (k, b) in self.bodies.iter().enumerate() {
+            let y = x[b.coord] * b.scale;
+            let a = b.axis;
+            d.xf[k] = match b.kind {
+                JointKind::Revolute => {
+                    let (s, cth) = y.sin_cos();
+                    let t = 1.0 - cth;
+                    let r = Matrix3::new(
+                        cth + t * a.x * a.x,
+                        t * a.x * a.y - s * a.z,
+                        t * a.x * a.z + s * a.y,
+                        t * a.x * a.y + s * a.z,
+                        cth + t * a.y * a.y,
+                        t * a.y * a.z - s * a.x,
+                        t * a.x * a.z - s * a.y,
+                        t * a.y * a.z + s * a.x,
+                        cth + t * a.z * a.z,
+                    );
+                    Xform {
+                        rot: b.origin.rot * r,
+                        pos: b.origin.pos,
+                    }
+                }
+                JointKind::Prismatic => Xform {
+                    rot: b.origin.rot,
+                    pos: b.origin.pos + b.origin.rot * (a * y),
+                },
+            };
+        }
+    }
+
+    /// Mass matrix Sᵀ M_y S (row-major n_x × n_x into `m_out`) and bias forces
+    /// Sᵀ b_y = C ẋ + g(x) (into `b_out`) at (x, ẋ) under gravity `g` (base frame, m/s²), f64:
+    /// the composite-rigid-body and Newton–Euler passes of [`Self::crba`] and [`Self::rnea`]
+    /// on one set of joint transforms, without allocation after the first call.
+    pub fn mass_and_bias_f64(
+        &self,
+        d: &mut TreeData,
+        x: &[f64],
+        xd: &[f64],
+        g: &Vector3<f64>,
+        m_out: &mut [f64],
+        b_out: &mut [f64],
+    ) {
+        let nx = self.n_x;
+        self.prepare_f64(d, x);
+        let base_acc = Motion::new(Vector3::zeros(), -g);
+        for (k, b) in self.bodies.iter().enumerate() {
+            let s = Self::subspace::<f64>(b);
+            let yd = xd[b.coord] * b.scale;
+            let (vp, ap) = match b.parent {
+                Some(p) => (d.vel[p], d.acc[p]),
+                None => (Motion::zero(), base_acc),
+            };
+            let xf = d.xf[k];
+            let sv = s.scale(yd);
+            let v = xf.apply_motion(&vp) + sv;
+            let a = xf.apply_motion(&ap) + v.cross_motion(&sv);
+            let iv = b.inertia.mul_motion(&v);
+            d.force[k] = b.inertia.mul_motion(&a) + v.cross_force(&iv);
+            d.vel[k] = v;
+            d.acc[k] = a;
+            d.ic[k] = b.inertia;
+        }
+        b_out.fill(0.0);
+        m_out.fill(0.0);
+        for k in (0..self.bodies.len()).rev() {
+            let b = &self.bodies[k];
+            let s = Self::subspace::<f64>(b);
+            b_out[b.coord] += s.dot(&d.force[k]) * b.scale;
+            if let Some(p) = b.parent {
+                let fp = d.xf[k].apply_force_inv(&d.force[k]);
+                d.force[p] += fp;
+                let ip = d.ic[k].to_parent(&d.xf[k]);
+                d.ic[p] += ip;
+            }
+        }
+        for (k, b) in self.bodies.iter().enumerate() {
+            let s = Self::subspace::<f64>(b);
+            let mut f = d.ic[k].mul_motion(&s);
+            m_out[b.coord * nx + b.coord] += b.scale * b.scale * s.dot(&f);
+            let mut j = k;
+            while let Some(p) = self.bodies[j].parent {
+                f = d.xf[j].apply_force_inv(&f);
+                j = p;
+                let bj = &self.bodies[j];
+                let m = b.scale * bj.scale * Self::subspace::<f64>(bj).dot(&f);
+                m_out[b.coord * nx + bj.coord] += m;
+                m_out[bj.coord * nx + b.coord] += m;
+            }
+        }
+    }
+}

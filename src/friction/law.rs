@@ -149,14 +149,18 @@ impl FrictionLaw {
     pub fn implicit_step(&self, st: &FrictionState, k: &StepCoupling) -> StepResult {
         let tau = match self.spec.kind {
             FrictionKind::CoulombViscous => {
+                // Stick inside the cone; else v = v_free − w (±τ_c + c_m v) in closed form.
                 let (bp, bn) = (self.spec.positive, self.spec.negative);
-                set_valued(k, bp.coulomb, bn.coulomb, |v| {
-                    if v > 0.0 {
-                        bp.coulomb + bp.viscous * v
-                    } else {
-                        -bn.coulomb + bn.viscous * v
-                    }
-                })
+                let vf = k.v_free;
+                if vf <= k.w * bp.coulomb && vf >= -k.w * bn.coulomb {
+                    vf / k.w
+                } else if vf > 0.0 {
+                    let v = (vf - k.w * bp.coulomb) / (1.0 + k.w * bp.viscous);
+                    bp.coulomb + bp.viscous * v
+                } else {
+                    let v = (vf + k.w * bn.coulomb) / (1.0 + k.w * bn.viscous);
+                    -bn.coulomb + bn.viscous * v
+                }
             }
             FrictionKind::Stribeck => {
                 let (bp, bn) = (self.spec.positive, self.spec.negative);
@@ -168,7 +172,7 @@ impl FrictionLaw {
                     }
                 })
             }
-            FrictionKind::Lugre => return self.lugre_step(st, k),
+            FrictionKind::Lugre => return self.lugre_newton(st, k, 0.0),
         };
         // The static laws carry no state (their stiction is set-valued at v = 0).
         StepResult {
@@ -177,7 +181,142 @@ impl FrictionLaw {
         }
     }
 
-    fn lugre_step(&self, st: &FrictionState, k: &StepCoupling) -> StepResult {
+    /// [`Self::implicit_step`] warm-started at `tau_guess` (N·m), e.g. the previous step's
+    /// friction torque: for LuGre a safeguarded Newton iteration on r(τ) = τ − F(τ) with the
+    /// analytic derivative (one `expm1` and one `exp` per evaluation), falling back to
+    /// Illinois regula falsi inside the bracket it keeps; typically 2–4 evaluations.
+    pub fn implicit_step_from(
+        &self,
+        st: &FrictionState,
+        k: &StepCoupling,
+        tau_guess: f64,
+    ) -> StepResult {
+        match self.spec.kind {
+            FrictionKind::Lugre => self.lugre_newton(st, k, tau_guess),
+            _ => self.implicit_step(st, k),
+        }
+    }
+
+    /// The reference LuGre solver (bracket from F(0), then Illinois regula falsi), kept to
+    /// cross-check [`Self::implicit_step_from`] in the tests.
+    pub fn implicit_step_reference(&self, st: &FrictionState, k: &StepCoupling) -> StepResult {
+        match self.spec.kind {
+            FrictionKind::Lugre => self.lugre_step_bracketed(st, k),
+            _ => self.implicit_step(st, k),
+        }
+    }
+
+    /// End-of-step bristle state z1 = z_ss + (z0 − z_ss) e^{−x} (x = σ0 |v| h / g(v),
+    /// z_ss = sgn(v) g(v)/σ0: the exact solution for frozen v, as [`Self::bristle_update`]) and
+    /// its derivative dz1/dv.
+    fn bristle_and_slope(&self, z0: f64, v: f64, h: f64, decel: bool) -> (f64, f64) {
+        let s0 = self.spec.sigma0;
+        if v == 0.0 {
+            return (z0, h);
+        }
+        let br = self.branch(v, decel);
+        let r = v / br.stribeck_velocity;
+        let ex = (-r * r).exp();
+        let graw = br.coulomb + (br.stiction - br.coulomb) * ex;
+        let (g, dg) = if graw > 1e-12 {
+            (
+                graw,
+                (br.stiction - br.coulomb)
+                    * ex
+                    * (-2.0 * v / (br.stribeck_velocity * br.stribeck_velocity)),
+            )
+        } else {
+            (1e-12, 0.0)
+        };
+        let sgn = v.signum();
+        let av = v.abs();
+        let x = s0 * av * h / g;
+        let em = (-x).exp_m1();
+        let e = 1.0 + em;
+        let zss = sgn * g / s0;
+        let z1 = z0 * e - zss * em;
+        let dzss = sgn * dg / s0;
+        let dx = s0 * h * (sgn * g - av * dg) / (g * g);
+        (z1, -dzss * em - (z0 - zss) * dx * e)
+    }
+
+    fn lugre_newton(&self, st: &FrictionState, k: &StepCoupling, tau_guess: f64) -> StepResult {
+        let sp = &self.spec;
+        let decel = st.decelerating;
+        let damp = sp.sigma0 + sp.sigma1 / k.h;
+        // r(τ) = τ − F(τ) and r'(τ); F = σ0 z1 + σ1 (z1 − z0)/h + c_m(v_end) v_end.
+        let eval = |tau: f64| -> (f64, f64, f64) {
+            let v_end = k.v_free - k.w * tau;
+            let v_mean = k.v_mean_free - k.c * k.w * tau;
+            let (z1, dz) = self.bristle_and_slope(st.z, v_mean, k.h, decel);
+            let visc = self.branch(v_end, false).viscous;
+            let f = sp.sigma0 * z1 + sp.sigma1 * (z1 - st.z) / k.h + visc * v_end;
+            (tau - f, 1.0 + damp * k.c * k.w * dz + visc * k.w, z1)
+        };
+        let mut tau = if tau_guess.is_finite() {
+            tau_guess
+        } else {
+            0.0
+        };
+        let (mut r, mut dr, mut z1) = eval(tau);
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        let (mut r_lo, mut r_hi) = (f64::NAN, f64::NAN);
+        let mut side = 0i8;
+        for _ in 0..100 {
+            let tol = 1e-13 * (1.0 + tau.abs());
+            if r.abs() <= tol {
+                break;
+            }
+            if r < 0.0 {
+                lo = tau;
+                r_lo = r;
+                if side == -1 {
+                    r_hi *= 0.5;
+                }
+                side = -1;
+            } else {
+                hi = tau;
+                r_hi = r;
+                if side == 1 {
+                    r_lo *= 0.5;
+                }
+                side = 1;
+            }
+            if hi - lo <= tol {
+                break;
+            }
+            let newton = if dr > 0.0 && dr.is_finite() {
+                tau - r / dr
+            } else {
+                f64::NAN
+            };
+            let next = if newton > lo && newton < hi {
+                newton
+            } else if lo.is_finite() && hi.is_finite() {
+                // Illinois regula falsi inside the bracket.
+                let t = (lo * r_hi - hi * r_lo) / (r_hi - r_lo);
+                if t > lo && t < hi { t } else { 0.5 * (lo + hi) }
+            } else {
+                // No bracket yet and no usable slope: step outward by the residual, doubling.
+                let step = r.abs().max(1e-12) * 2.0;
+                if r < 0.0 { tau + step } else { tau - step }
+            };
+            tau = next;
+            (r, dr, z1) = eval(tau);
+        }
+        let v_end = k.v_free - k.w * tau;
+        let (decelerating, peak) = self.motion_phase(st, v_end.abs());
+        StepResult {
+            tau,
+            state: FrictionState {
+                z: z1,
+                peak_speed: peak,
+                decelerating,
+            },
+        }
+    }
+
+    fn lugre_step_bracketed(&self, st: &FrictionState, k: &StepCoupling) -> StepResult {
         let sp = &self.spec;
         let decel = st.decelerating;
         // F(τ): friction implied by the end-of-step state reached under τ.

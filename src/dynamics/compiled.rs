@@ -1,0 +1,929 @@
+//! The compiled model and the allocation-free step (Pinocchio's `Model`/`Data`, MuJoCo's
+//! `mjModel`/`mjData`): a [`CompiledModel`] is built once from a [`Model`] and a rotor-coupling
+//! variant and shared (`Arc`) by every rollout; all mutable work space lives in a [`Scratch`]
+//! sized by the model, one per thread; the per-rollout state is the plain [`State`].
+//!
+//! **Coordinate layout.** The generalized coordinates are a flat vector split into address
+//! blocks ([`Layout`], [`Block`]): the link coordinates q of every movable joint, then the
+//! link-side motor coordinates θ of the compliant joints. Per joint, [`JointAddr`] gives where
+//! its q, its θ and its actuated coordinate sit (MuJoCo's `jnt_qposadr`). Later blocks (modal
+//! amplitudes of flexible links, piezo and filter states) are appended as further block kinds.
+//!
+//! **Mass matrix structure.** For every rotor-coupling variant the motor block of M is diagonal
+//! (a rotor couples only to the links that carry it), so
+//!
+//! ```text
+//! M = [ A   B ]      A: links × links, B: links × motors, J = diag(J_θ)
+//!     [ Bᵀ  J ]
+//! ```
+//!
+//! and M ẍ = f is solved through the Schur complement S = A − B J⁻¹ Bᵀ (one n_links × n_links
+//! Cholesky factorization per evaluation, instead of one of size n_links + n_motors). The
+//! factorization of the step's first stage is kept for the friction stage.
+//!
+//! **Planar fast path.** When the chain is serial, every joint revolute and every axis
+//! parallel, M and b come from the closed-form planar expressions of [`super::planar`] evaluated
+//! in relative coordinates (one sin/cos pair per link, O(n²) sums); rotors add a constant matrix
+//! (massless rotors spinning about the common axis carry no velocity-dependent terms). Otherwise
+//! the f64 composite-rigid-body and Newton–Euler passes of [`super::tree`] share one set of
+//! joint transforms.
+//!
+//! The linear algebra is written out by hand (flat row-major slices, fixed loop order) because
+//! it is the CPU twin of the WGSL kernels: the same operations in the same order, with no
+//! allocation, which nalgebra's dynamically sized decompositions do not offer.
+
+use super::integrate::{DIVERGENCE_LIMIT, Integrator, State, StepReport};
+use super::tree::{Tree, TreeData};
+use super::{DynamicsError, RotorCoupling};
+use crate::friction::law::{FrictionLaw, StepCoupling};
+use crate::model::{JointKind, Model};
+use nalgebra::{Vector2, Vector3};
+use std::sync::Arc;
+
+/// What an address block of the coordinate vector holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BlockKind {
+    /// Link coordinates q, one per movable joint (rad or m).
+    LinkAngles,
+    /// Link-side motor coordinates θ, one per compliant joint (rad or m).
+    MotorAngles,
+}
+
+/// A contiguous range of the generalized coordinate vector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Block {
+    /// What it holds.
+    pub kind: BlockKind,
+    /// First index.
+    pub start: usize,
+    /// Number of coordinates.
+    pub len: usize,
+}
+
+/// Where one joint's coordinates sit in the generalized coordinate vector.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct JointAddr {
+    /// Index of its link coordinate q.
+    pub q: usize,
+    /// Index of its motor coordinate θ (compliant joints).
+    pub theta: Option<usize>,
+    /// Index of the coordinate the motor torque and the joint friction act on: θ for a
+    /// compliant joint, q for a rigid one.
+    pub actuated: usize,
+}
+
+/// The coordinate layout of a compiled model.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Layout {
+    /// Number of link coordinates.
+    pub n_links: usize,
+    /// Number of motor coordinates.
+    pub n_motors: usize,
+    /// Total number of generalized coordinates.
+    pub n_x: usize,
+    /// Address of every joint, in model joint order.
+    pub joints: Vec<JointAddr>,
+    /// Address blocks in order.
+    pub blocks: Vec<Block>,
+}
+
+impl Layout {
+    /// The layout of `model`: [q (links); θ (motors)].
+    pub fn of(model: &Model) -> Layout {
+        let n = model.n_links();
+        let m = model.n_motors();
+        let joints = (0..n)
+            .map(|j| {
+                let theta = model.motor_of_joint(j).map(|mi| n + mi);
+                JointAddr {
+                    q: j,
+                    theta,
+                    actuated: theta.unwrap_or(j),
+                }
+            })
+            .collect();
+        let mut blocks = vec![Block {
+            kind: BlockKind::LinkAngles,
+            start: 0,
+            len: n,
+        }];
+        if m > 0 {
+            blocks.push(Block {
+                kind: BlockKind::MotorAngles,
+                start: n,
+                len: m,
+            });
+        }
+        Layout {
+            n_links: n,
+            n_motors: m,
+            n_x: n + m,
+            joints,
+            blocks,
+        }
+    }
+}
+
+/// Applied-force parameters of one joint.
+#[derive(Debug, Clone, Copy)]
+struct JointForce {
+    q: usize,
+    actuated: usize,
+    /// (θ index, k N·m/rad, d N·m·s/rad) of a compliant joint.
+    spring: Option<(usize, f64, f64)>,
+    /// URDF joint damping on the actuated coordinate, N·m·s/rad.
+    damping: f64,
+}
+
+/// A joint with friction: its joint index, friction coordinate and law.
+#[derive(Debug, Clone)]
+pub struct FrictionCoord {
+    /// Joint index.
+    pub joint: usize,
+    /// Coordinate index (the joint's actuated coordinate).
+    pub dof: usize,
+    /// The law.
+    pub law: FrictionLaw,
+}
+
+/// Closed-form planar chain in relative coordinates (module docs; the expressions of
+/// [`super::planar`]).
+#[derive(Debug, Clone)]
+struct PlanarFast {
+    n: usize,
+    sign: Vec<f64>,
+    /// a_jk, b_jk of D_jk(φ) = a_jk cos(φ_k − φ_j) − b_jk sin(φ_k − φ_j) + δ_jk I_j (n × n).
+    a: Vec<f64>,
+    b: Vec<f64>,
+    inertia: Vec<f64>,
+    /// Σ_i m_i u_ij per j (planar first moments for gravity).
+    grav: Vec<Vector2<f64>>,
+    e1: Vector3<f64>,
+    e2: Vector3<f64>,
+}
+
+/// How M and b are evaluated.
+#[derive(Debug, Clone)]
+enum Kinematics {
+    Planar(PlanarFast),
+    Tree(Tree),
+}
+
+/// The compiled model: immutable, shared by every rollout and thread (module docs).
+#[derive(Debug, Clone)]
+pub struct CompiledModel {
+    model: Arc<Model>,
+    variant: RotorCoupling,
+    layout: Layout,
+    kin: Kinematics,
+    /// Constant part of M (rotor inertias of the planar path, reduced rotors), n_x × n_x.
+    mass_const: Vec<f64>,
+    forces: Vec<JointForce>,
+    friction: Vec<FrictionCoord>,
+    gravity: Vector3<f64>,
+    integrator: Integrator,
+    dt: f64,
+}
+
+impl CompiledModel {
+    /// Compiles `model` for `variant`, integrated by `integrator` at step `dt` (s); the
+    /// friction laws come from the joints (`<flexarm:friction>`, else URDF `<dynamics
+    /// friction>` as Coulomb friction).
+    pub fn new(
+        model: Arc<Model>,
+        variant: RotorCoupling,
+        integrator: Integrator,
+        dt: f64,
+    ) -> Result<CompiledModel, DynamicsError> {
+        let layout = Layout::of(&model);
+        let nx = layout.n_x;
+        let planar = planar_fast(&model);
+        let kin = match (variant, planar) {
+            (_, Ok(p)) => Kinematics::Planar(p),
+            (RotorCoupling::Thesis, Err(reason)) => {
+                return Err(DynamicsError::Variant {
+                    variant: variant.name(),
+                    robot: model.name.clone(),
+                    reason,
+                });
+            }
+            (_, Err(_)) => Kinematics::Tree(Tree::new(&model, variant == RotorCoupling::Full)),
+        };
+        let mut mass_const = vec![0.0; nx * nx];
+        let planar_kin = matches!(kin, Kinematics::Planar(_));
+        for (i, j) in model.joints.iter().enumerate() {
+            let Some(r) = j.rotor else { continue };
+            if r.inertia <= 0.0 {
+                continue;
+            }
+            let dof = layout.joints[i].actuated;
+            match variant {
+                RotorCoupling::Reduced => mass_const[dof * nx + dof] += r.inertia,
+                RotorCoupling::Full | RotorCoupling::Thesis if planar_kin => {
+                    // Rotor speed about the common axis: ψ̇ = Σ_{k ≤ carrier} s_k q̇_k + s_j N ẋ_dof
+                    // (N = 1 for the thesis variant); energy ½ J_r ψ̇², J_r = J / N².
+                    let Kinematics::Planar(p) = &kin else {
+                        unreachable!()
+                    };
+                    let gear = if variant == RotorCoupling::Full {
+                        r.gear_ratio
+                    } else {
+                        1.0
+                    };
+                    let jr = r.inertia / (gear * gear);
+                    let mut bv = vec![0.0; nx];
+                    if let Some(c) = j.parent {
+                        for k in 0..=c {
+                            bv[k] += p.sign[k];
+                        }
+                    }
+                    bv[dof] += p.sign[i] * gear;
+                    for a in 0..nx {
+                        for b in 0..nx {
+                            mass_const[a * nx + b] += jr * bv[a] * bv[b];
+                        }
+                    }
+                }
+                _ => {} // full variant on the tree: rotor bodies of the extended tree
+            }
+        }
+        let forces = model
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| {
+                let a = layout.joints[i];
+                JointForce {
+                    q: a.q,
+                    actuated: a.actuated,
+                    spring: match (j.compliance, a.theta) {
+                        (Some(c), Some(t)) => Some((t, c.stiffness, c.damping)),
+                        _ => None,
+                    },
+                    damping: j.damping,
+                }
+            })
+            .collect();
+        let friction = model
+            .joints
+            .iter()
+            .enumerate()
+            .filter_map(|(i, j)| {
+                let spec = match (&j.friction, j.coulomb_friction) {
+                    (Some(s), _) => Some(*s),
+                    (None, c) if c > 0.0 => {
+                        Some(crate::friction::FrictionSpec::coulomb_viscous(c, 0.0))
+                    }
+                    _ => None,
+                }?;
+                Some(FrictionCoord {
+                    joint: i,
+                    dof: layout.joints[i].actuated,
+                    law: FrictionLaw::new(spec),
+                })
+            })
+            .collect();
+        Ok(CompiledModel {
+            gravity: model.gravity,
+            model,
+            variant,
+            layout,
+            kin,
+            mass_const,
+            forces,
+            friction,
+            integrator,
+            dt,
+        })
+    }
+
+    /// The source model.
+    pub fn model(&self) -> &Arc<Model> {
+        &self.model
+    }
+    /// The rotor-coupling variant.
+    pub fn variant(&self) -> RotorCoupling {
+        self.variant
+    }
+    /// The coordinate layout.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+    /// The integrator.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+    /// The step, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// True when the planar fast path evaluates M and b.
+    pub fn is_planar(&self) -> bool {
+        matches!(self.kin, Kinematics::Planar(_))
+    }
+    /// Joints with friction, in the order of [`State::friction`].
+    pub fn friction(&self) -> &[FrictionCoord] {
+        &self.friction
+    }
+
+    /// Replaces the friction law of joint `joint` (`None` removes it).
+    pub fn set_friction(&mut self, joint: usize, law: Option<FrictionLaw>) {
+        self.friction.retain(|f| f.joint != joint);
+        if let Some(l) = law {
+            let dof = self.layout.joints[joint].actuated;
+            self.friction.push(FrictionCoord { joint, dof, law: l });
+            self.friction.sort_by_key(|f| f.joint);
+        }
+    }
+
+    /// Fresh scratch space for this model.
+    pub fn scratch(&self) -> Scratch {
+        let n = self.layout.n_links;
+        let m = self.layout.n_motors;
+        let nx = self.layout.n_x;
+        let nf = self.friction.len();
+        Scratch {
+            cphi: vec![0.0; n],
+            sphi: vec![0.0; n],
+            phid: vec![0.0; n],
+            dmat: vec![0.0; n * n],
+            hg: vec![0.0; n],
+            tree: TreeData::default(),
+            mass: vec![0.0; nx * nx],
+            bias: vec![0.0; nx],
+            force: vec![0.0; nx],
+            schur: vec![0.0; n * n],
+            jinv: vec![0.0; m],
+            tq: vec![0.0; n],
+            x0: vec![0.0; nx],
+            v0: vec![0.0; nx],
+            xs: vec![0.0; nx],
+            vs: vec![0.0; nx],
+            a: vec![0.0; nx],
+            acc_x: vec![0.0; nx],
+            acc_v: vec![0.0; nx],
+            y: vec![0.0; nx * nf],
+            w: vec![0.0; nf * nf],
+            ftau: vec![0.0; nf],
+            fstates: vec![Default::default(); nf],
+        }
+    }
+
+    /// A state at rest at x = 0 with friction states at zero.
+    pub fn rest_state(&self) -> State {
+        let nx = self.layout.n_x;
+        let nf = self.friction.len();
+        State {
+            t: 0.0,
+            x: nalgebra::DVector::zeros(nx),
+            v: nalgebra::DVector::zeros(nx),
+            friction: vec![Default::default(); nf],
+            friction_torque: vec![0.0; nf],
+        }
+    }
+
+    /// Mass matrix M(x) into `s.mass` (row-major n_x × n_x) and bias forces
+    /// b(x, ẋ) = C ẋ + g(x) into `s.bias`, N·m (SPEC §2.1).
+    pub fn mass_and_bias(&self, s: &mut Scratch, x: &[f64], v: &[f64]) {
+        let nx = self.layout.n_x;
+        match &self.kin {
+            Kinematics::Planar(p) => planar_mass_and_bias(p, s, x, v, &self.gravity, nx),
+            Kinematics::Tree(t) => {
+                t.mass_and_bias_f64(&mut s.tree, x, v, &self.gravity, &mut s.mass, &mut s.bias)
+            }
+        }
+        for (m, c) in s.mass.iter_mut().zip(&self.mass_const) {
+            *m += c;
+        }
+    }
+
+    /// Applied generalized forces Q(x, ẋ, τ) of the springs, spring dampers, URDF joint
+    /// damping and motor torques `tau` (one per joint, N·m) into `s.force`.
+    pub fn applied_forces(&self, s: &mut Scratch, x: &[f64], v: &[f64], tau: &[f64]) {
+        let f = &mut s.force;
+        f.fill(0.0);
+        for (i, j) in self.forces.iter().enumerate() {
+            f[j.actuated] += tau[i] - j.damping * v[j.actuated];
+            if let Some((t, k, d)) = j.spring {
+                let sp = k * (x[t] - x[j.q]) + d * (v[t] - v[j.q]);
+                f[j.q] += sp;
+                f[t] -= sp;
+            }
+        }
+    }
+
+    /// Factorizes `s.mass` through the Schur complement of its diagonal motor block (module
+    /// docs) into `s.schur` (Cholesky factor L, lower, row-major) and `s.jinv`. False when M
+    /// is not positive definite.
+    pub fn factor(&self, s: &mut Scratch) -> bool {
+        let n = self.layout.n_links;
+        let m = self.layout.n_motors;
+        let nx = self.layout.n_x;
+        for i in 0..m {
+            let d = s.mass[(n + i) * nx + n + i];
+            if !(d > 0.0) {
+                return false;
+            }
+            s.jinv[i] = 1.0 / d;
+        }
+        for i in 0..n {
+            for k in 0..=i {
+                let mut v = s.mass[i * nx + k];
+                for mi in 0..m {
+                    v -= s.mass[i * nx + n + mi] * s.mass[k * nx + n + mi] * s.jinv[mi];
+                }
+                s.schur[i * n + k] = v;
+            }
+        }
+        cholesky_in_place(&mut s.schur, n)
+    }
+
+    /// Solves M a = rhs with the factorization of [`Self::factor`], in place on `rhs`.
+    pub fn solve_in_place(&self, s: &mut Scratch, rhs: &mut [f64]) {
+        let n = self.layout.n_links;
+        let m = self.layout.n_motors;
+        let nx = self.layout.n_x;
+        // t_q = f_q − B J⁻¹ f_θ
+        for i in 0..n {
+            let mut v = rhs[i];
+            for mi in 0..m {
+                v -= s.mass[i * nx + n + mi] * s.jinv[mi] * rhs[n + mi];
+            }
+            s.tq[i] = v;
+        }
+        cholesky_solve(&s.schur, n, &mut s.tq);
+        rhs[..n].copy_from_slice(&s.tq);
+        // a_θ = J⁻¹ (f_θ − Bᵀ a_q)
+        for mi in 0..m {
+            let mut v = rhs[n + mi];
+            for i in 0..n {
+                v -= s.mass[i * nx + n + mi] * rhs[i];
+            }
+            rhs[n + mi] = v * s.jinv[mi];
+        }
+    }
+
+    /// Forward dynamics ẍ = M⁻¹ (Q − b) into `s.a`; false when M is not positive definite.
+    pub fn accel(&self, s: &mut Scratch, x: &[f64], v: &[f64], tau: &[f64]) -> bool {
+        self.mass_and_bias(s, x, v);
+        self.applied_forces(s, x, v, tau);
+        for i in 0..self.layout.n_x {
+            s.a[i] = s.force[i] - s.bias[i];
+        }
+        if !self.factor(s) {
+            return false;
+        }
+        let mut a = std::mem::take(&mut s.a);
+        self.solve_in_place(s, &mut a);
+        s.a = a;
+        true
+    }
+
+    /// Y = M⁻¹ Eᵀ for the friction coordinates (velocity change per unit impulse), from the
+    /// current factorization, into `s.y` (column k at `s.y[k * n_x ..]`).
+    fn friction_response(&self, s: &mut Scratch) {
+        let nx = self.layout.n_x;
+        let mut y = std::mem::take(&mut s.y);
+        for (k, f) in self.friction.iter().enumerate() {
+            let col = &mut y[k * nx..(k + 1) * nx];
+            col.fill(0.0);
+            col[f.dof] = 1.0;
+            self.solve_in_place(s, col);
+        }
+        s.y = y;
+    }
+
+    /// Advances `st` by one step with motor torques `tau` (N·m, one per joint) held constant
+    /// (zero-order hold): the smooth dynamics by RK4 or semi-implicit Euler, then the implicit
+    /// friction stage (see [`super::integrate`]). Allocates nothing.
+    pub fn step(&self, s: &mut Scratch, st: &mut State, tau: &[f64]) -> StepReport {
+        let h = self.dt;
+        s.x0.copy_from_slice(st.x.as_slice());
+        s.v0.copy_from_slice(st.v.as_slice());
+        let x0 = std::mem::take(&mut s.x0);
+        let v0 = std::mem::take(&mut s.v0);
+        let ok = match self.integrator {
+            Integrator::Rk4 => self.rk4(s, &x0, &v0, tau, st),
+            Integrator::SemiImplicitEuler => self.semi_implicit(s, &x0, &v0, tau, st),
+        };
+        if ok && !self.friction.is_empty() {
+            self.friction_stage(s, st, &x0);
+        }
+        s.x0 = x0;
+        s.v0 = v0;
+        if !ok {
+            return StepReport::Unstable {
+                t: st.t,
+                joint: String::new(),
+                what: "mass matrix not positive definite".into(),
+            };
+        }
+        st.t += h;
+        self.check(st)
+    }
+
+    fn rk4(&self, s: &mut Scratch, x0: &[f64], v0: &[f64], tau: &[f64], st: &mut State) -> bool {
+        let h = self.dt;
+        let nx = self.layout.n_x;
+        // Stage 1 at (x0, v0); its factorization serves the friction stage.
+        if !self.accel(s, x0, v0, tau) {
+            return false;
+        }
+        if !self.friction.is_empty() {
+            self.friction_response(s);
+        }
+        // acc_x = v1 + 2 v2 + 2 v3 + v4, acc_v = a1 + 2 a2 + 2 a3 + a4 (in that order).
+        for i in 0..nx {
+            s.acc_x[i] = v0[i];
+            s.acc_v[i] = s.a[i];
+            s.xs[i] = x0[i] + v0[i] * (0.5 * h);
+            s.vs[i] = v0[i] + s.a[i] * (0.5 * h);
+        }
+        for stage in 0..3 {
+            let (xs, vs) = (std::mem::take(&mut s.xs), std::mem::take(&mut s.vs));
+            let ok = self.accel(s, &xs, &vs, tau);
+            s.xs = xs;
+            s.vs = vs;
+            if !ok {
+                return false;
+            }
+            let weight = if stage < 2 { 2.0 } else { 1.0 };
+            let frac = if stage == 0 { 0.5 * h } else { h };
+            for i in 0..nx {
+                s.acc_x[i] += s.vs[i] * weight;
+                s.acc_v[i] += s.a[i] * weight;
+                if stage < 2 {
+                    s.xs[i] = x0[i] + s.vs[i] * frac;
+                    s.vs[i] = v0[i] + s.a[i] * frac;
+                }
+            }
+        }
+        let x = st.x.as_mut_slice();
+        let v = st.v.as_mut_slice();
+        for i in 0..nx {
+            x[i] = x0[i] + s.acc_x[i] * (h / 6.0);
+            v[i] = v0[i] + s.acc_v[i] * (h / 6.0);
+        }
+        true
+    }
+
+    fn semi_implicit(
+        &self,
+        s: &mut Scratch,
+        x0: &[f64],
+        v0: &[f64],
+        tau: &[f64],
+        st: &mut State,
+    ) -> bool {
+        let h = self.dt;
+        if !self.accel(s, x0, v0, tau) {
+            return false;
+        }
+        if !self.friction.is_empty() {
+            self.friction_response(s);
+        }
+        let x = st.x.as_mut_slice();
+        let v = st.v.as_mut_slice();
+        for i in 0..self.layout.n_x {
+            v[i] = v0[i] + s.a[i] * h;
+            x[i] = x0[i] + v[i] * h;
+        }
+        true
+    }
+
+    /// The implicit friction impulse of [`super::integrate`]: projected Gauss–Seidel over the
+    /// friction coordinates on W = h E M⁻¹ Eᵀ, each scalar law solved implicitly, warm-started
+    /// from the previous step's torques.
+    fn friction_stage(&self, s: &mut Scratch, st: &mut State, x0: &[f64]) {
+        let h = self.dt;
+        let c = self.integrator.mean_velocity_factor();
+        let nf = self.friction.len();
+        let nx = self.layout.n_x;
+        for a in 0..nf {
+            for b in 0..nf {
+                s.w[a * nf + b] = h * s.y[b * nx + self.friction[a].dof];
+            }
+        }
+        if st.friction_torque.len() == nf {
+            s.ftau.copy_from_slice(&st.friction_torque);
+        } else {
+            s.ftau.fill(0.0);
+        }
+        s.fstates.copy_from_slice(&st.friction);
+        let max_iter = if nf == 1 { 1 } else { 50 };
+        for _ in 0..max_iter {
+            let mut change: f64 = 0.0;
+            for a in 0..nf {
+                let dof = self.friction[a].dof;
+                let mut others = 0.0;
+                for b in 0..nf {
+                    if b != a {
+                        others += s.w[a * nf + b] * s.ftau[b];
+                    }
+                }
+                let k = StepCoupling {
+                    v_free: st.v[dof] - others,
+                    v_mean_free: (st.x[dof] - x0[dof]) / h - c * others,
+                    w: s.w[a * nf + a],
+                    c,
+                    h,
+                };
+                let r = self.friction[a]
+                    .law
+                    .implicit_step_from(&st.friction[a], &k, s.ftau[a]);
+                change = change.max((r.tau - s.ftau[a]).abs());
+                s.ftau[a] = r.tau;
+                s.fstates[a] = r.state;
+            }
+            let scale = s.ftau.iter().fold(0.0f64, |m, t| m.max(t.abs()));
+            if change <= 1e-12 * (1.0 + scale) {
+                break;
+            }
+        }
+        let x = st.x.as_mut_slice();
+        let v = st.v.as_mut_slice();
+        for i in 0..nx {
+            let mut dv = 0.0;
+            for k in 0..nf {
+                dv += s.y[k * nx + i] * s.ftau[k];
+            }
+            let dv = dv * h;
+            v[i] -= dv;
+            x[i] -= dv * (c * h);
+        }
+        st.friction.copy_from_slice(&s.fstates);
+        if st.friction_torque.len() == nf {
+            st.friction_torque.copy_from_slice(&s.ftau);
+        } else {
+            st.friction_torque = s.ftau.clone();
+        }
+    }
+
+    fn check(&self, st: &State) -> StepReport {
+        let bad = |v: f64| !v.is_finite() || v.abs() > DIVERGENCE_LIMIT;
+        for i in 0..st.x.len() {
+            if bad(st.x[i]) || bad(st.v[i]) {
+                return self.unstable_at(st.t - self.dt, i, st.x[i], st.v[i]);
+            }
+        }
+        StepReport::Ok
+    }
+
+    fn unstable_at(&self, t: f64, coord: usize, x: f64, v: f64) -> StepReport {
+        let m = &self.model;
+        let n = m.n_links();
+        let (joint, kind) = if coord < n {
+            (m.joints[coord].name.clone(), "link")
+        } else {
+            (m.joints[m.joint_of_motor(coord - n)].name.clone(), "motor")
+        };
+        StepReport::Unstable {
+            t,
+            joint,
+            what: format!("{kind} coordinate diverged (position {x:e}, velocity {v:e})"),
+        }
+    }
+}
+
+/// Work space of one thread's evaluations and steps (the mutable "data" half), sized by
+/// [`CompiledModel::scratch`]; nothing in it outlives a call.
+#[derive(Debug, Clone)]
+pub struct Scratch {
+    cphi: Vec<f64>,
+    sphi: Vec<f64>,
+    phid: Vec<f64>,
+    dmat: Vec<f64>,
+    hg: Vec<f64>,
+    tree: TreeData,
+    /// M(x), row-major n_x × n_x, kg·m² (after [`CompiledModel::mass_and_bias`]).
+    pub mass: Vec<f64>,
+    /// b(x, ẋ), N·m.
+    pub bias: Vec<f64>,
+    /// Q(x, ẋ, τ), N·m.
+    pub force: Vec<f64>,
+    schur: Vec<f64>,
+    jinv: Vec<f64>,
+    tq: Vec<f64>,
+    x0: Vec<f64>,
+    v0: Vec<f64>,
+    xs: Vec<f64>,
+    vs: Vec<f64>,
+    /// ẍ of the last [`CompiledModel::accel`].
+    pub a: Vec<f64>,
+    acc_x: Vec<f64>,
+    acc_v: Vec<f64>,
+    y: Vec<f64>,
+    w: Vec<f64>,
+    ftau: Vec<f64>,
+    fstates: Vec<crate::friction::FrictionState>,
+}
+
+/// In-place Cholesky factorization of the lower triangle of the row-major n × n matrix `a`
+/// (A = L Lᵀ, L overwrites the lower triangle); false if A is not positive definite.
+pub fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        let inv = 1.0 / d;
+        for i in (j + 1)..n {
+            let mut v = a[i * n + j];
+            for k in 0..j {
+                v -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = v * inv;
+        }
+    }
+    true
+}
+
+/// Solves L Lᵀ x = b in place with the factor of [`cholesky_in_place`].
+pub fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut v = b[i];
+        for k in 0..i {
+            v -= l[i * n + k] * b[k];
+        }
+        b[i] = v / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for k in (i + 1)..n {
+            v -= l[k * n + i] * b[k];
+        }
+        b[i] = v / l[i * n + i];
+    }
+}
+
+/// The planar fast path's parameters, or why the model is not a planar serial chain of
+/// revolute joints with parallel axes.
+fn planar_fast(model: &Model) -> Result<PlanarFast, String> {
+    let n = model.n_links();
+    if n == 0 {
+        return Err("the model has no movable joint".into());
+    }
+    if !model.is_serial_chain() {
+        return Err("the thesis variant needs a serial chain".into());
+    }
+    for (i, j) in model.joints.iter().enumerate() {
+        if j.kind != JointKind::Revolute {
+            return Err(format!("joint '{}' is not revolute", j.name));
+        }
+        if i > 0 && j.parent != Some(i - 1) {
+            return Err(format!(
+                "joint '{}' does not follow joint {}",
+                j.name,
+                i - 1
+            ));
+        }
+    }
+    let q0 = vec![0.0; n];
+    let poses = model.body_poses(&q0);
+    let axis_w = |i: usize| poses[i].rotation * model.joints[i].axis.into_inner();
+    let nrm = axis_w(0);
+    let mut sign = Vec::with_capacity(n);
+    for i in 0..n {
+        let d = axis_w(i).dot(&nrm);
+        if (d.abs() - 1.0).abs() > 1e-9 {
+            return Err(format!(
+                "joint '{}' axis is not parallel to the first joint axis",
+                model.joints[i].name
+            ));
+        }
+        sign.push(d.signum());
+    }
+    let e1 = {
+        let t = if nrm.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        (t - nrm * nrm.dot(&t)).normalize()
+    };
+    let e2 = nrm.cross(&e1);
+    let proj = |v: Vector3<f64>| Vector2::new(v.dot(&e1), v.dot(&e2));
+    let origin = |i: usize| poses[i].translation.vector;
+    let mut c = Vec::with_capacity(n);
+    let mut r = Vec::with_capacity(n);
+    let mut m = Vec::with_capacity(n);
+    let mut inertia = Vec::with_capacity(n);
+    for (i, pose) in poses.iter().enumerate() {
+        let ib = model.bodies[i].inertia.transformed(pose);
+        c.push(proj(ib.com - origin(i)));
+        m.push(ib.mass);
+        inertia.push(nrm.dot(&(ib.inertia_com * nrm)));
+        r.push(if i + 1 < n {
+            proj(origin(i + 1) - origin(i))
+        } else {
+            Vector2::zeros()
+        });
+    }
+    let u = |i: usize, j: usize| -> Vector2<f64> {
+        if j < i {
+            r[j]
+        } else if j == i {
+            c[i]
+        } else {
+            Vector2::zeros()
+        }
+    };
+    let mut a = vec![0.0; n * n];
+    let mut b = vec![0.0; n * n];
+    let mut grav = vec![Vector2::zeros(); n];
+    for j in 0..n {
+        for k in 0..n {
+            for (i, &mi) in m.iter().enumerate().skip(j.max(k)) {
+                let (uj, uk) = (u(i, j), u(i, k));
+                a[j * n + k] += mi * uj.dot(&uk);
+                b[j * n + k] += mi * (uj.x * uk.y - uj.y * uk.x);
+            }
+        }
+        for (i, &mi) in m.iter().enumerate().skip(j) {
+            grav[j] += u(i, j) * mi;
+        }
+    }
+    Ok(PlanarFast {
+        n,
+        sign,
+        a,
+        b,
+        inertia,
+        grav,
+        e1,
+        e2,
+    })
+}
+
+/// M and b of the planar chain in relative coordinates: with φ_i = Σ_{k≤i} s_k q_k,
+/// M_q,ik = s_i s_k Σ_{j≥i} Σ_{l≥k} D_jl(φ) and b_q,i = s_i Σ_{j≥i} (h_j + G_j) (the
+/// expressions of [`super::planar`]; A_jk = s_k for k ≤ j maps relative to absolute rates).
+fn planar_mass_and_bias(
+    p: &PlanarFast,
+    s: &mut Scratch,
+    x: &[f64],
+    v: &[f64],
+    g: &Vector3<f64>,
+    nx: usize,
+) {
+    let n = p.n;
+    let (mut phi, mut phid) = (0.0, 0.0);
+    for i in 0..n {
+        phi += p.sign[i] * x[i];
+        phid += p.sign[i] * v[i];
+        let (sn, cs) = phi.sin_cos();
+        s.sphi[i] = sn;
+        s.cphi[i] = cs;
+        s.phid[i] = phid;
+    }
+    let gx = g.dot(&p.e1);
+    let gy = g.dot(&p.e2);
+    // D(φ) (absolute), and h + G.
+    for j in 0..n {
+        let mut hj = 0.0;
+        for k in 0..n {
+            // Δ = φ_k − φ_j
+            let cd = s.cphi[k] * s.cphi[j] + s.sphi[k] * s.sphi[j];
+            let sd = s.sphi[k] * s.cphi[j] - s.cphi[k] * s.sphi[j];
+            let a = p.a[j * n + k];
+            let b = p.b[j * n + k];
+            let mut d = a * cd - b * sd;
+            if j == k {
+                d += p.inertia[j];
+            }
+            s.dmat[j * n + k] = d;
+            hj += (-a * sd - b * cd) * s.phid[k] * s.phid[k];
+        }
+        // G_j = −g · R(φ_j + π/2) grav_j
+        let u = p.grav[j];
+        let rx = -s.sphi[j] * u.x - s.cphi[j] * u.y;
+        let ry = s.cphi[j] * u.x - s.sphi[j] * u.y;
+        s.hg[j] = hj - (gx * rx + gy * ry);
+    }
+    // Suffix sums: row suffix over l ≥ k, then column suffix over j ≥ i.
+    for j in 0..n {
+        for k in (0..n.saturating_sub(1)).rev() {
+            s.dmat[j * n + k] += s.dmat[j * n + k + 1];
+        }
+    }
+    for j in (0..n.saturating_sub(1)).rev() {
+        for k in 0..n {
+            s.dmat[j * n + k] += s.dmat[(j + 1) * n + k];
+        }
+        s.hg[j] += s.hg[j + 1];
+    }
+    s.mass.fill(0.0);
+    s.bias.fill(0.0);
+    for i in 0..n {
+        for k in 0..n {
+            s.mass[i * nx + k] = p.sign[i] * p.sign[k] * s.dmat[i * n + k];
+        }
+        s.bias[i] = p.sign[i] * s.hg[i];
+    }
+}
