@@ -7,7 +7,7 @@
 //! ```
 
 use flexarm::control::Controller;
-use flexarm::control::compensate::{LugrePd, MapVelocity};
+use flexarm::control::compensate::{Compensator, LugrePd, MapVelocity};
 use flexarm::control::model_based::{CompositeController, LinkPid, SlowModel};
 use flexarm::control::trajectory::{PolyOrder, Polynomial, Reference, Sample};
 use flexarm::dynamics::RotorCoupling;
@@ -83,13 +83,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let checks: Vec<(f64, Vec<Sample>)> = (0..=10)
         .map(|i| (0.3 * i as f64, at(0.3 * i as f64)))
         .collect();
-    let mut ctl = CompositeController::new(slow, pid, true, fast, &checks)?.with_compensator(
-        Box::new(LugrePd {
-            map: model.joints.iter().map(|j| j.friction).collect(),
-            gains: vec![[500.0, 40.0], [15.0, 8.0]],
-            velocity: MapVelocity::Desired,
-        }),
+    let ctl = Controller::Composite(
+        CompositeController::new(slow, pid, true, fast, &checks)?.with_compensator(
+            Compensator::LugrePd(LugrePd {
+                map: model.joints.iter().map(|j| j.friction).collect(),
+                gains: vec![[500.0, 40.0], [15.0, 8.0]],
+                velocity: MapVelocity::Desired,
+            }),
+        ),
     );
+    let mut cst = ctl.initial_state(false, 4.0); // the controller's per-run state
+    let mut tau = vec![0.0; model.n_links()];
 
     // --- the loop: controller → ArmDriver → rapier step -------------------------------------
     let tip = model.frame_index("tip").expect("tip link");
@@ -99,7 +103,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     while t < t_end {
         let m = arm.measurement(&world.multibody_joints, t);
         let des = at(t);
-        let tau = ctl.update(&m, &des);
+        ctl.update(&mut cst, &m, &des, &mut tau);
         arm.set_torques(&tau);
         arm.pre_step(&mut world.bodies, &mut world.multibody_joints, dt);
         world.step();

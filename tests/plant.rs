@@ -127,8 +127,8 @@ fn sampled_control_holds_the_torque_between_samples_and_saturation_is_recorded()
          torque_constant_nm_per_a = { elbow = 1.31 }\n",
     )
     .unwrap();
-    let mut sc = sc;
-    sc.spec.controller = flexarm::scenario::ControllerSpec::OpenLoop {
+    let mut spec = sc.spec.clone();
+    spec.controller = flexarm::scenario::ControllerSpec::OpenLoop {
         torque: [(
             "elbow".to_string(),
             flexarm::scenario::SignalSpec::Signal(
@@ -143,6 +143,7 @@ fn sampled_control_holds_the_torque_between_samples_and_saturation_is_recorded()
         .into_iter()
         .collect(),
     };
+    let sc = sc.with_spec(spec).unwrap();
     let r = runner::run(&sc, runner::RunOptions::default()).unwrap();
     let s = &r.series;
     // One row per 10 ms control period; the applied torque is the sample at the period start

@@ -141,7 +141,13 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 sc.spec.simulation.integrator.name(),
                 sc.spec.simulation.rotor_coupling.name()
             );
-            let res = runner::run(&sc, runner::RunOptions { progress: !quiet })?;
+            let res = runner::run(
+                &sc,
+                runner::RunOptions {
+                    progress: !quiet,
+                    ..Default::default()
+                },
+            )?;
             let files = report::write_all(&dir, &res)?;
             print_summary(&res.summary);
             for f in files {

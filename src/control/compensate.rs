@@ -2,11 +2,24 @@
 
 use super::Measurement;
 
-/// A friction compensator: the torque to add on joint `j` given the measurement and the
-/// controller's desired motor position and velocity (rad, rad/s).
-pub trait Compensator: std::fmt::Debug + Send {
-    /// Compensation torque, N·m.
-    fn torque(&mut self, j: usize, m: &Measurement, theta_d: f64, theta_d_dot: f64) -> f64;
+/// A friction compensator (shared parameters; both kinds are stateless).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Compensator {
+    /// LuGre-PD.
+    LugrePd(LugrePd),
+    /// Work–Energy.
+    WorkEnergy(WorkEnergy),
+}
+
+impl Compensator {
+    /// The torque to add on joint `j` given the measurement and the controller's desired
+    /// motor position and velocity (rad, rad/s), N·m.
+    pub fn torque(&self, j: usize, m: &Measurement, theta_d: f64, theta_d_dot: f64) -> f64 {
+        match self {
+            Compensator::LugrePd(c) => c.torque(j, m, theta_d, theta_d_dot),
+            Compensator::WorkEnergy(c) => c.torque(j, m),
+        }
+    }
 }
 
 /// Which velocity the LuGre-PD compensator evaluates its steady-state map at.
@@ -25,7 +38,7 @@ pub enum MapVelocity {
 /// controller (q_d for the rigid controller, q_d + K⁻¹ σ0 on the slow manifold for the
 /// composite one). The PD on the motor error is also the collocated damping that makes a
 /// link-side PID through an undamped spring stable.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct LugrePd {
     /// Assumed friction per joint (None: no map, PD only).
     pub map: Vec<Option<crate::friction::FrictionSpec>>,
@@ -35,8 +48,9 @@ pub struct LugrePd {
     pub velocity: MapVelocity,
 }
 
-impl Compensator for LugrePd {
-    fn torque(&mut self, j: usize, m: &Measurement, theta_d: f64, theta_d_dot: f64) -> f64 {
+impl LugrePd {
+    /// τ_f^LG(v) + K_p (θ_d − θ) + K_d (θ̇_d − θ̇) of joint `j`, N·m.
+    pub fn torque(&self, j: usize, m: &Measurement, theta_d: f64, theta_d_dot: f64) -> f64 {
         let v = match self.velocity {
             MapVelocity::Desired => theta_d_dot,
             MapVelocity::Measured => m.v_motor[j],
@@ -66,8 +80,9 @@ impl WorkEnergy {
     }
 }
 
-impl Compensator for WorkEnergy {
-    fn torque(&mut self, j: usize, m: &Measurement, _theta_d: f64, _theta_d_dot: f64) -> f64 {
+impl WorkEnergy {
+    /// s (a + b t) + c_m θ̇ of joint `j`, N·m.
+    pub fn torque(&self, j: usize, m: &Measurement) -> f64 {
         self.feedforward(j, m.t) + self.joints[j].2 * m.v_motor[j]
     }
 }

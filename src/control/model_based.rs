@@ -20,7 +20,8 @@
 //! whose eigenvalues are checked at construction along the desired motion.
 
 use super::compensate::Compensator;
-use super::{Controller, Measurement, Sample};
+use super::feedforward::{FeedForward, FfBuf, FfRow};
+use super::{ControllerState, Measurement, Sample};
 use crate::dynamics::{Dynamics, RotorCoupling};
 use crate::model::Model;
 use nalgebra::{DMatrix, DVector};
@@ -95,6 +96,11 @@ impl SlowModel {
         let dynamics = Dynamics::new(Arc::new(model.clone()), variant)
             .map_err(|e| ControllerError::Model(e.to_string()))?;
         Ok(SlowModel { dynamics })
+    }
+
+    /// The rotor-coupling variant of the internal model.
+    pub fn variant(&self) -> RotorCoupling {
+        self.dynamics.variant()
     }
 
     /// The model.
@@ -193,59 +199,77 @@ impl SlowModel {
     }
 }
 
-/// Link PID with integral state.
-#[derive(Debug, Clone)]
-pub(crate) struct PidState {
-    pub(crate) gains: Vec<LinkPid>,
-    integral: Vec<f64>,
-    last_t: Option<f64>,
-    normalized: bool,
+/// The feed-forward row for this update: the table's row when it has one for this tick and
+/// time, else computed on the fly into `buf`.
+pub(crate) fn ff_row<'a>(
+    table: &'a Option<Arc<FeedForward>>,
+    buf: &'a mut FfBuf,
+    model: &SlowModel,
+    tip_frame: Option<usize>,
+    tick: usize,
+    t: f64,
+    des: &[Sample],
+) -> FfRow<'a> {
+    if let Some(row) = table.as_ref().and_then(|f| f.row_at(tick, t)) {
+        return row;
+    }
+    buf.compute(model, tip_frame, des);
+    buf.row()
 }
 
-impl PidState {
-    pub(crate) fn new(gains: Vec<LinkPid>, normalized: bool) -> PidState {
-        let n = gains.len();
-        PidState {
-            gains,
-            integral: vec![0.0; n],
-            last_t: None,
-            normalized,
-        }
+/// Link PID u_j = K_P e + K_D ė + K_I ∫e (e = q_d − q) into `u`, integral in `integral`;
+/// then, when `normalized`, u ← M_rigid(q_d) u (the thesis' unit-inertia form, [`LinkPid`]).
+fn link_pid(
+    gains: &[LinkPid],
+    normalized: bool,
+    m_rigid: &[f64],
+    m: &Measurement,
+    des: &[Sample],
+    dt: f64,
+    integral: &mut [f64],
+    u: &mut [f64],
+    out: &mut [f64],
+) {
+    let n = gains.len();
+    for j in 0..n {
+        let g = gains[j];
+        let e = des[j].pos - m.q_link[j];
+        let ed = des[j].vel - m.v_link[j];
+        integral[j] += e * dt;
+        u[j] = g.kp * e + g.kd * ed + g.ki * integral[j];
     }
-    /// Feedback torque; `model` supplies M_rigid(q_d) when normalized.
-    pub(crate) fn torque(
-        &mut self,
-        m: &Measurement,
-        des: &[Sample],
-        model: &SlowModel,
-    ) -> Vec<f64> {
-        let dt = self.last_t.map_or(0.0, |t| m.t - t);
-        self.last_t = Some(m.t);
-        let u: Vec<f64> = (0..self.gains.len())
-            .map(|j| {
-                let g = self.gains[j];
-                let e = des[j].pos - m.q_link[j];
-                let ed = des[j].vel - m.v_link[j];
-                self.integral[j] += e * dt;
-                g.kp * e + g.kd * ed + g.ki * self.integral[j]
-            })
-            .collect();
-        if self.normalized {
-            let q: Vec<f64> = des.iter().map(|s| s.pos).collect();
-            let mr = model.rigid_inertia(&q);
-            (mr * DVector::from_vec(u)).iter().copied().collect()
-        } else {
-            u
+    if normalized {
+        mat_vec(m_rigid, u, out);
+    } else {
+        out[..n].copy_from_slice(u);
+    }
+}
+
+/// out = M u for a row-major n × n matrix (sums in column order, as nalgebra's gemv).
+pub(crate) fn mat_vec(m: &[f64], u: &[f64], out: &mut [f64]) {
+    let n = u.len();
+    for i in 0..n {
+        let mut v = 0.0;
+        for j in 0..n {
+            v += m[i * n + j] * u[j];
         }
+        out[i] = v;
     }
 }
 
 /// Rigid computed-torque controller τ_c0 = ID_rigid(q_d, q̇_d, q̈_d) + PID(e) (SPEC §3.2).
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct RigidController {
-    model: SlowModel,
-    pid: PidState,
-    comp: Option<Box<dyn Compensator>>,
+    /// The controller's internal model.
+    pub model: SlowModel,
+    /// Link PID gains per joint.
+    pub gains: Vec<LinkPid>,
+    /// Inertia-normalized PID ([`LinkPid`]).
+    pub normalized: bool,
+    /// Friction compensator (motor desired motion θ_d = q_d).
+    pub comp: Option<Compensator>,
+    /// Feed-forward table along the desired motion, if tabulated.
+    pub ff: Option<Arc<FeedForward>>,
 }
 
 impl RigidController {
@@ -254,45 +278,57 @@ impl RigidController {
     pub fn new(model: SlowModel, gains: Vec<LinkPid>, normalized: bool) -> RigidController {
         RigidController {
             model,
-            pid: PidState::new(gains, normalized),
+            gains,
+            normalized,
             comp: None,
+            ff: None,
         }
     }
     /// Adds a friction compensator (motor desired motion θ_d = q_d).
-    pub fn with_compensator(mut self, c: Box<dyn Compensator>) -> Self {
+    pub fn with_compensator(mut self, c: Compensator) -> Self {
         self.comp = Some(c);
         self
     }
+
+    /// Torques into `out`.
+    pub fn update(
+        &self,
+        st: &mut ControllerState,
+        m: &Measurement,
+        des: &[Sample],
+        out: &mut [f64],
+    ) {
+        let dt = st.last_t.map_or(0.0, |t| m.t - t);
+        st.last_t = Some(m.t);
+        let row = ff_row(&self.ff, &mut st.ff, &self.model, None, st.tick, m.t, des);
+        link_pid(
+            &self.gains,
+            self.normalized,
+            row.m_rigid,
+            m,
+            des,
+            dt,
+            &mut st.integral,
+            &mut st.u,
+            out,
+        );
+        rigid_torque(&row, self.comp.as_ref(), m, des, out);
+    }
 }
 
-impl Controller for RigidController {
-    fn name(&self) -> &str {
-        "rigid"
-    }
-    fn update(&mut self, m: &Measurement, des: &[Sample]) -> Vec<f64> {
-        let p = self.model.evaluate(des);
-        let fb = self.pid.torque(m, des, &self.model);
-        rigid_torque(&p, &fb, self.comp.as_deref_mut(), m, des)
-    }
-}
-
-/// τ = τ_c0 feed-forward + feedback + compensation (motor desired motion θ_d = q_d): the
-/// torque of the rigid and swarm controllers.
+/// out ← τ_c0 feed-forward + feedback (in `out`) + compensation (motor desired motion
+/// θ_d = q_d): the torque of the rigid and swarm controllers.
 pub(crate) fn rigid_torque(
-    p: &ManifoldPoint,
-    fb: &[f64],
-    mut comp: Option<&mut (dyn Compensator + 'static)>,
+    row: &FfRow,
+    comp: Option<&Compensator>,
     m: &Measurement,
     des: &[Sample],
-) -> Vec<f64> {
-    (0..des.len())
-        .map(|j| {
-            let c = comp
-                .as_deref_mut()
-                .map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
-            p.tau_rigid[j] + fb[j] + c
-        })
-        .collect()
+    out: &mut [f64],
+) {
+    for j in 0..des.len() {
+        let c = comp.map_or(0.0, |c| c.torque(j, m, des[j].pos, des[j].vel));
+        out[j] = row.tau_rigid[j] + out[j] + c;
+    }
 }
 
 /// Fast-feedback gains of one compliant joint: τ_c,f = −K_P,f η − K_D,f η̇ (η in N·m,
@@ -319,12 +355,20 @@ impl FastGains {
 }
 
 /// Composite controller τ = τ_c0 + J K⁻¹ σ̈0 − K_P,f η − K_D,f η̇ (module docs; SPEC §3.3).
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct CompositeController {
-    model: SlowModel,
-    pid: PidState,
-    fast: Vec<Option<FastGains>>,
-    comp: Option<Box<dyn Compensator>>,
+    /// The controller's internal model.
+    pub model: SlowModel,
+    /// Link PID gains per joint.
+    pub gains: Vec<LinkPid>,
+    /// Inertia-normalized PID ([`LinkPid`]).
+    pub normalized: bool,
+    /// Fast gains per joint (compliant joints).
+    pub fast: Vec<Option<FastGains>>,
+    /// Friction compensator (motor desired motion on the slow manifold).
+    pub comp: Option<Compensator>,
+    /// Feed-forward table along the desired motion, if tabulated.
+    pub ff: Option<Arc<FeedForward>>,
 }
 
 impl CompositeController {
@@ -339,9 +383,11 @@ impl CompositeController {
     ) -> Result<CompositeController, ControllerError> {
         let c = CompositeController {
             model,
-            pid: PidState::new(gains, normalized),
+            gains,
+            normalized,
             fast,
             comp: None,
+            ff: None,
         };
         for (t, des) in check_along {
             let q: Vec<f64> = des.iter().map(|s| s.pos).collect();
@@ -354,11 +400,10 @@ impl CompositeController {
 
     /// Adds a friction compensator (motor desired motion on the slow manifold,
     /// θ_d = q_d + K⁻¹ σ0).
-    pub fn with_compensator(mut self, c: Box<dyn Compensator>) -> Self {
+    pub fn with_compensator(mut self, c: Compensator) -> Self {
         self.comp = Some(c);
         self
     }
-
     /// Default fast gains by [`FastGains::by_damping`] with K_P,f = `kp`, ζ = `zeta`, using
     /// the controller model's D_jj at configuration q.
     pub fn default_fast_gains(
@@ -421,37 +466,49 @@ impl CompositeController {
         let ev = a.complex_eigenvalues();
         ev.iter().find(|e| e.re >= 0.0).map(|e| (e.re, e.im))
     }
-}
 
-impl Controller for CompositeController {
-    fn name(&self) -> &str {
-        "composite"
-    }
-    fn update(&mut self, m: &Measurement, des: &[Sample]) -> Vec<f64> {
-        let p = self.model.evaluate(des);
-        let fb = self.pid.torque(m, des, &self.model);
+    /// Torques into `out`.
+    pub fn update(
+        &self,
+        st: &mut ControllerState,
+        m: &Measurement,
+        des: &[Sample],
+        out: &mut [f64],
+    ) {
+        let dt = st.last_t.map_or(0.0, |t| m.t - t);
+        st.last_t = Some(m.t);
+        let row = ff_row(&self.ff, &mut st.ff, &self.model, None, st.tick, m.t, des);
+        link_pid(
+            &self.gains,
+            self.normalized,
+            row.m_rigid,
+            m,
+            des,
+            dt,
+            &mut st.integral,
+            &mut st.u,
+            out,
+        );
         let model = self.model.model();
-        (0..des.len())
-            .map(|j| {
-                let mut tau = p.tau_rigid[j] + fb[j];
-                let (mut th, mut thd) = (des[j].pos, des[j].vel);
-                if let Some(c) = model.joints[j].compliance {
-                    th += p.sigma[j] / c.stiffness;
-                    thd += p.sigma_dot[j] / c.stiffness;
-                }
-                if let Some(c) = self.comp.as_mut() {
-                    tau += c.torque(j, m, th, thd);
-                }
-                if let (Some(c), Some(g)) = (model.joints[j].compliance, self.fast[j]) {
-                    let k = c.stiffness;
-                    let jm = model.joints[j].rotor_inertia();
-                    tau += jm / k * p.sigma_ddot[j];
-                    let eta = k * (m.q_motor[j] - m.q_link[j]) - p.sigma[j];
-                    let eta_d = k * (m.v_motor[j] - m.v_link[j]) - p.sigma_dot[j];
-                    tau -= g.kp * eta + g.kd * eta_d;
-                }
-                tau
-            })
-            .collect()
+        for j in 0..des.len() {
+            let mut tau = row.tau_rigid[j] + out[j];
+            let (mut th, mut thd) = (des[j].pos, des[j].vel);
+            if let Some(c) = model.joints[j].compliance {
+                th += row.sigma[j] / c.stiffness;
+                thd += row.sigma_dot[j] / c.stiffness;
+            }
+            if let Some(c) = self.comp.as_ref() {
+                tau += c.torque(j, m, th, thd);
+            }
+            if let (Some(c), Some(g)) = (model.joints[j].compliance, self.fast[j]) {
+                let k = c.stiffness;
+                let jm = model.joints[j].rotor_inertia();
+                tau += jm / k * row.sigma_ddot[j];
+                let eta = k * (m.q_motor[j] - m.q_link[j]) - row.sigma[j];
+                let eta_d = k * (m.v_motor[j] - m.v_link[j]) - row.sigma_dot[j];
+                tau -= g.kp * eta + g.kd * eta_d;
+            }
+            out[j] = tau;
+        }
     }
 }

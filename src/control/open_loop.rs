@@ -1,26 +1,25 @@
 //! Open-loop control: motor torques as given functions of time (constant, tabulated, or any
-//! [`Reference`] signal), ignoring the measurement.
+//! reference signal), ignoring the measurement.
 
-use super::{Controller, Measurement, Reference, Sample};
+use super::{Measurement, Trajectory};
 
 /// Applies τ_j(t) from one signal per joint (N·m).
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct OpenLoop {
-    signals: Vec<Box<dyn Reference>>,
+    /// One torque signal per joint (its `pos` is the torque, N·m).
+    pub signals: Vec<Trajectory>,
 }
 
 impl OpenLoop {
     /// One torque signal per joint.
-    pub fn new(signals: Vec<Box<dyn Reference>>) -> OpenLoop {
+    pub fn new(signals: Vec<Trajectory>) -> OpenLoop {
         OpenLoop { signals }
     }
-}
 
-impl Controller for OpenLoop {
-    fn name(&self) -> &str {
-        "open_loop"
-    }
-    fn update(&mut self, m: &Measurement, _desired: &[Sample]) -> Vec<f64> {
-        self.signals.iter().map(|s| s.sample(m.t).pos).collect()
+    /// τ_j = signal_j(t) into `out`.
+    pub fn update(&self, m: &Measurement, out: &mut [f64]) {
+        for (o, s) in out.iter_mut().zip(&self.signals) {
+            *o = s.sample(m.t).pos;
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! Independent-joint PID on the motor coordinates, as used by the identification experiments
 //! (a PID holds each motor on its position reference, SPEC §2.2).
 
-use super::{Controller, Measurement, Sample};
+use super::{Measurement, Sample};
 
 /// PID gains of one joint: τ = K_P e + K_I ∫e dt + K_D ė with e = θ_ref − θ (rad).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -28,25 +28,14 @@ impl PidGains {
     }
 }
 
-/// An open-loop torque as a function of time, N·m.
-pub type TorqueFn = Box<dyn Fn(f64) -> f64 + Send>;
-
-/// PID on every joint's motor coordinate, tracking the references given as `desired`, with an
-/// optional feed-forward torque per joint from a closure of time.
+/// PID on every joint's motor coordinate, tracking the references given as `desired`; a joint
+/// may instead be driven open loop by a torque ramp τ = rate · t (the breakaway experiment).
+#[derive(Debug, Clone, PartialEq)]
 pub struct MotorPid {
-    gains: Vec<PidGains>,
-    integral: Vec<f64>,
-    last_t: Option<f64>,
-    /// Joints whose torque is not the PID's but `open_loop(t)` (used by the breakaway ramp).
-    open_loop: Vec<Option<TorqueFn>>,
-}
-
-impl std::fmt::Debug for MotorPid {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MotorPid")
-            .field("gains", &self.gains)
-            .finish()
-    }
+    /// Gains per joint.
+    pub gains: Vec<PidGains>,
+    /// Per joint: `Some(rate)` (N·m/s) drives it with τ = rate · t instead of the PID.
+    pub ramp: Vec<Option<f64>>,
 }
 
 impl MotorPid {
@@ -55,35 +44,34 @@ impl MotorPid {
         let n = gains.len();
         MotorPid {
             gains,
-            integral: vec![0.0; n],
-            last_t: None,
-            open_loop: (0..n).map(|_| None).collect(),
+            ramp: vec![None; n],
         }
     }
-    /// Drives joint `j` open loop with τ_j = f(t) instead of the PID.
-    pub fn set_open_loop(&mut self, j: usize, f: TorqueFn) {
-        self.open_loop[j] = Some(f);
+    /// Drives joint `j` open loop with τ_j = rate · t (N·m/s) instead of the PID.
+    pub fn set_ramp(&mut self, j: usize, rate: f64) {
+        self.ramp[j] = Some(rate);
     }
-}
 
-impl Controller for MotorPid {
-    fn name(&self) -> &str {
-        "motor_pid"
-    }
-    fn update(&mut self, m: &Measurement, desired: &[Sample]) -> Vec<f64> {
-        let dt = self.last_t.map_or(0.0, |t| m.t - t);
-        self.last_t = Some(m.t);
-        (0..self.gains.len())
-            .map(|j| {
-                if let Some(f) = &self.open_loop[j] {
-                    return f(m.t);
-                }
-                let g = self.gains[j];
-                let e = desired[j].pos - m.q_motor[j];
-                let ed = desired[j].vel - m.v_motor[j];
-                self.integral[j] += e * dt;
-                g.kp * e + g.ki * self.integral[j] + g.kd * ed
-            })
-            .collect()
+    /// Torques into `out`: K_P e + K_I ∫e dt + K_D ė per joint, or the ramp.
+    pub fn update(
+        &self,
+        st: &mut super::ControllerState,
+        m: &Measurement,
+        desired: &[Sample],
+        out: &mut [f64],
+    ) {
+        let dt = st.last_t.map_or(0.0, |t| m.t - t);
+        st.last_t = Some(m.t);
+        for j in 0..self.gains.len() {
+            if let Some(rate) = self.ramp[j] {
+                out[j] = rate * m.t;
+                continue;
+            }
+            let g = self.gains[j];
+            let e = desired[j].pos - m.q_motor[j];
+            let ed = desired[j].vel - m.v_motor[j];
+            st.integral[j] += e * dt;
+            out[j] = g.kp * e + g.ki * st.integral[j] + g.kd * ed;
+        }
     }
 }

@@ -36,23 +36,30 @@ impl NativePlant {
     }
     /// Exact measurement from a state (no sensor effects).
     pub fn ideal_measurement(sim: &Simulator, s: &State) -> Measurement {
-        let m = sim.dynamics().model();
-        let n = m.n_links();
-        let mut out = Measurement {
-            t: s.t,
-            q_link: Vec::with_capacity(n),
-            q_motor: Vec::with_capacity(n),
-            v_link: Vec::with_capacity(n),
-            v_motor: Vec::with_capacity(n),
-        };
-        for j in 0..n {
-            let d = m.actuated_dof(j);
-            out.q_link.push(s.x[j]);
-            out.v_link.push(s.v[j]);
-            out.q_motor.push(s.x[d]);
-            out.v_motor.push(s.v[d]);
-        }
+        let mut out = Measurement::zeros(sim.dynamics().model().n_links());
+        Self::ideal_measurement_into(sim, s, &mut out);
         out
+    }
+
+    /// [`Self::ideal_measurement`] into a buffer of the right size (no allocation).
+    pub fn ideal_measurement_into(sim: &Simulator, s: &State, out: &mut Measurement) {
+        let lay = sim.compiled().layout();
+        let n = lay.joints.len();
+        for v in [
+            &mut out.q_link,
+            &mut out.q_motor,
+            &mut out.v_link,
+            &mut out.v_motor,
+        ] {
+            v.resize(n, 0.0);
+        }
+        out.t = s.t;
+        for (j, a) in lay.joints.iter().enumerate() {
+            out.q_link[j] = s.x[a.q];
+            out.v_link[j] = s.v[a.q];
+            out.q_motor[j] = s.x[a.actuated];
+            out.v_motor[j] = s.v[a.actuated];
+        }
     }
 }
 
@@ -72,8 +79,20 @@ impl Plant for NativePlant {
     fn measure(&mut self) -> Measurement {
         Self::ideal_measurement(&self.sim, &self.state)
     }
+    fn measure_into(&mut self, out: &mut Measurement) {
+        Self::ideal_measurement_into(&self.sim, &self.state, out);
+    }
     fn truth(&self) -> Measurement {
         Self::ideal_measurement(&self.sim, &self.state)
+    }
+    fn truth_into(&self, out: &mut Measurement) {
+        Self::ideal_measurement_into(&self.sim, &self.state, out);
+    }
+    fn applied_into(&self, out: &mut [f64]) {
+        out.copy_from_slice(&self.tau);
+    }
+    fn friction_torques_into(&self, out: &mut [f64]) {
+        self.sim.joint_friction_torques_into(&self.state, out);
     }
     fn apply(&mut self, tau: &[f64]) {
         self.tau.copy_from_slice(tau);
@@ -128,8 +147,10 @@ pub struct SensedPlant<P: Plant> {
     opts: SensorOptions,
     zero: Option<Measurement>,
     prev: Option<Measurement>,
+    truth: Measurement,
     v_link: Vec<f64>,
     v_motor: Vec<f64>,
+    sat: Vec<f64>,
 }
 
 impl<P: Plant> SensedPlant<P> {
@@ -140,8 +161,10 @@ impl<P: Plant> SensedPlant<P> {
             opts,
             zero: None,
             prev: None,
+            truth: Measurement::default(),
             v_link: vec![],
             v_motor: vec![],
+            sat: vec![],
         }
     }
     /// The wrapped plant.
@@ -171,15 +194,25 @@ impl<P: Plant> Plant for SensedPlant<P> {
         self.inner.time()
     }
     fn measure(&mut self) -> Measurement {
-        let truth = self.inner.measure();
-        let zero = self.zero.get_or_insert_with(|| truth.clone()).clone();
-        let mut m = truth.clone();
-        for j in 0..m.q_link.len() {
-            m.q_link[j] = self.quantize(truth.q_link[j], zero.q_link[j]);
-            m.q_motor[j] = self.quantize(truth.q_motor[j], zero.q_motor[j]);
+        let mut m = Measurement::default();
+        self.measure_into(&mut m);
+        m
+    }
+    fn measure_into(&mut self, m: &mut Measurement) {
+        let mut truth = std::mem::take(&mut self.truth);
+        self.inner.measure_into(&mut truth);
+        if self.zero.is_none() {
+            self.zero = Some(truth.clone());
+        }
+        m.copy_from(&truth);
+        if let Some(zero) = self.zero.as_ref() {
+            for j in 0..m.q_link.len() {
+                m.q_link[j] = self.quantize(truth.q_link[j], zero.q_link[j]);
+                m.q_motor[j] = self.quantize(truth.q_motor[j], zero.q_motor[j]);
+            }
         }
         if let Some(fc) = self.opts.velocity_filter_hz {
-            match &self.prev {
+            match &mut self.prev {
                 Some(p) if m.t > p.t => {
                     let dt = m.t - p.t;
                     for j in 0..m.q_link.len() {
@@ -196,28 +229,41 @@ impl<P: Plant> Plant for SensedPlant<P> {
                     self.v_motor = truth.v_motor.clone();
                 }
             }
-            m.v_link = self.v_link.clone();
-            m.v_motor = self.v_motor.clone();
-            self.prev = Some(m.clone());
+            m.v_link.copy_from_slice(&self.v_link);
+            m.v_motor.copy_from_slice(&self.v_motor);
+            match &mut self.prev {
+                Some(p) => p.copy_from(m),
+                None => self.prev = Some(m.clone()),
+            }
         }
-        m
+        self.truth = truth;
     }
     fn truth(&self) -> Measurement {
         self.inner.truth()
     }
+    fn truth_into(&self, out: &mut Measurement) {
+        self.inner.truth_into(out);
+    }
     fn apply(&mut self, tau: &[f64]) {
-        let sat: Vec<f64> = tau
-            .iter()
-            .zip(&self.opts.torque_limit)
-            .map(|(t, l)| t.clamp(-l, *l))
-            .collect();
-        self.inner.apply(&sat);
+        self.sat.clear();
+        self.sat.extend(
+            tau.iter()
+                .zip(&self.opts.torque_limit)
+                .map(|(t, l)| t.clamp(-l, *l)),
+        );
+        self.inner.apply(&self.sat);
     }
     fn applied(&self) -> Vec<f64> {
         self.inner.applied()
     }
+    fn applied_into(&self, out: &mut [f64]) {
+        self.inner.applied_into(out);
+    }
     fn friction_torques(&self) -> Vec<f64> {
         self.inner.friction_torques()
+    }
+    fn friction_torques_into(&self, out: &mut [f64]) {
+        self.inner.friction_torques_into(out);
     }
     fn advance(&mut self, duration: f64) -> Result<(), Unstable> {
         self.inner.advance(duration)

@@ -16,19 +16,30 @@
 //! and global errors (α in 1/(rad·s), β in 1/(m·s)). Gains never decrease and never become
 //! negative. Like the rigid controller, the PID is normalized by the rigid mass matrix so the
 //! initial gains (shoulder [300, 40, 1], elbow [60, 5, 1] as [K_P, K_D, K_I]) make the rigid
-//! error equation e⃛ + K_D ë + K_P ė + K_I e = 0 stable. Any other law can be plugged in through
+//! error equation e⃛ + K_D ë + K_P ė + K_I e = 0 stable. Other laws are further variants of
 //! [`GainLaw`].
 
 use super::compensate::Compensator;
-use super::model_based::{LinkPid, SlowModel, rigid_torque};
-use super::{Controller, Histories, Measurement, Sample};
-use nalgebra::DVector;
+use super::feedforward::FeedForward;
+use super::model_based::{LinkPid, SlowModel, ff_row, mat_vec, rigid_torque};
+use super::{ControllerState, Histories, Measurement, Sample};
+use std::sync::Arc;
 
-/// A gain-regeneration law.
-pub trait GainLaw: std::fmt::Debug + Send {
+/// A gain-regeneration law (shared parameters, dispatched by kind).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub enum GainLaw {
+    /// The default law (module docs).
+    Proportional(ProportionalGrowth),
+}
+
+impl GainLaw {
     /// Updates `k` = [K_P, K_D, K_I] of a joint given its initial gains, its error |e_i|
     /// (rad), the tip error E (m) and the update step Δ (s).
-    fn update(&self, k: &mut [f64; 3], k0: &[f64; 3], e_abs: f64, tip_err: f64, dt: f64);
+    pub fn update(&self, k: &mut [f64; 3], k0: &[f64; 3], e_abs: f64, tip_err: f64, dt: f64) {
+        match self {
+            GainLaw::Proportional(p) => p.update(k, k0, e_abs, tip_err, dt),
+        }
+    }
 }
 
 /// The default law (module docs): relative growth driven by local and global errors.
@@ -52,8 +63,9 @@ impl Default for ProportionalGrowth {
     }
 }
 
-impl GainLaw for ProportionalGrowth {
-    fn update(&self, k: &mut [f64; 3], k0: &[f64; 3], e_abs: f64, tip_err: f64, dt: f64) {
+impl ProportionalGrowth {
+    /// K_X ← max(0, K_X + max(0, K_X(0) (α_X |e| + β_X E) Δ)).
+    pub fn update(&self, k: &mut [f64; 3], k0: &[f64; 3], e_abs: f64, tip_err: f64, dt: f64) {
         for x in 0..3 {
             let inc = k0[x] * (self.alpha[x] * e_abs + self.beta[x] * tip_err) * dt;
             k[x] = (k[x] + inc.max(0.0)).max(0.0);
@@ -61,23 +73,25 @@ impl GainLaw for ProportionalGrowth {
     }
 }
 
-/// The swarm controller.
-#[derive(Debug)]
+/// The swarm controller (shared parameters; gains and integrals live in the state).
+#[derive(Debug, Clone)]
 pub struct SwarmController {
-    model: SlowModel,
-    tip_frame: usize,
-    k0: Vec<[f64; 3]>,
-    k: Vec<[f64; 3]>,
-    law: Box<dyn GainLaw>,
+    /// The controller's internal model.
+    pub model: SlowModel,
+    /// Frame whose origin is the tip (for E).
+    pub tip_frame: usize,
+    /// Initial gains [K_P, K_D, K_I] per joint.
+    pub k0: Vec<[f64; 3]>,
+    /// The gain law.
+    pub law: GainLaw,
     /// Gain update period Δ, s.
-    update_period: f64,
+    pub update_period: f64,
     /// Gains frozen from this time on, s (t_f of the desired motion).
-    freeze_at: f64,
-    integral: Vec<f64>,
-    last_t: Option<f64>,
-    last_update: f64,
-    comp: Option<Box<dyn Compensator>>,
-    hist: Histories,
+    pub freeze_at: f64,
+    /// Friction compensator (motor desired motion θ_d = q_d).
+    pub comp: Option<Compensator>,
+    /// Feed-forward table along the desired motion, if tabulated.
+    pub ff: Option<Arc<FeedForward>>,
 }
 
 impl SwarmController {
@@ -86,103 +100,101 @@ impl SwarmController {
     pub fn new(
         model: SlowModel,
         initial: Vec<LinkPid>,
-        law: Box<dyn GainLaw>,
+        law: GainLaw,
         update_period: f64,
         freeze_at: f64,
         tip_frame: usize,
     ) -> SwarmController {
-        let k0: Vec<[f64; 3]> = initial.iter().map(|g| [g.kp, g.kd, g.ki]).collect();
-        let n = k0.len();
-        let names = model
-            .model()
-            .joints
-            .iter()
-            .map(|j| j.name.clone())
-            .collect::<Vec<_>>();
-        let mut columns = vec![];
-        for name in &names {
-            for (x, unit) in [("kp", "1/s²"), ("kd", "1/s"), ("ki", "1/s³")] {
-                columns.push((format!("{x}.{name} [{unit}]"), vec![]));
-            }
-        }
-        columns.push(("tip_error [m]".to_string(), vec![]));
         SwarmController {
             model,
             tip_frame,
-            k: k0.clone(),
-            k0,
+            k0: initial.iter().map(|g| [g.kp, g.kd, g.ki]).collect(),
             law,
             update_period,
             freeze_at,
-            integral: vec![0.0; n],
-            last_t: None,
-            last_update: f64::NEG_INFINITY,
             comp: None,
-            hist: Histories { t: vec![], columns },
+            ff: None,
         }
     }
 
     /// Adds a friction compensator (motor desired motion θ_d = q_d).
-    pub fn with_compensator(mut self, c: Box<dyn Compensator>) -> Self {
+    pub fn with_compensator(mut self, c: Compensator) -> Self {
         self.comp = Some(c);
         self
     }
 
-    /// Current gains [K_P, K_D, K_I] per joint.
-    pub fn gains(&self) -> &[[f64; 3]] {
-        &self.k
+    /// Empty gain histories with room for every update of a run of `duration` s.
+    pub(crate) fn history_template(&self, duration: f64) -> Histories {
+        let updates = (duration.min(self.freeze_at) / self.update_period).max(0.0);
+        let cap = (updates.min(1e7) as usize) + 2;
+        let mut columns = vec![];
+        for j in &self.model.model().joints {
+            for (x, unit) in [("kp", "1/s²"), ("kd", "1/s"), ("ki", "1/s³")] {
+                columns.push((format!("{x}.{} [{unit}]", j.name), Vec::with_capacity(cap)));
+            }
+        }
+        columns.push(("tip_error [m]".to_string(), Vec::with_capacity(cap)));
+        Histories {
+            t: Vec::with_capacity(cap),
+            columns,
+        }
     }
-}
 
-impl Controller for SwarmController {
-    fn name(&self) -> &str {
-        "swarm"
-    }
-    fn update(&mut self, m: &Measurement, des: &[Sample]) -> Vec<f64> {
+    /// Torques into `out` (module docs).
+    pub fn update(
+        &self,
+        st: &mut ControllerState,
+        m: &Measurement,
+        des: &[Sample],
+        out: &mut [f64],
+    ) {
         let n = des.len();
-        let dt = self.last_t.map_or(0.0, |t| m.t - t);
-        self.last_t = Some(m.t);
+        let dt = st.last_t.map_or(0.0, |t| m.t - t);
+        st.last_t = Some(m.t);
         let model = self.model.model();
-        let qd: Vec<f64> = des.iter().map(|s| s.pos).collect();
-        let tip_err = (model.frame_position(&m.q_link, self.tip_frame)
-            - model.frame_position(&qd, self.tip_frame))
-        .norm();
-        let e: Vec<f64> = (0..n).map(|j| des[j].pos - m.q_link[j]).collect();
-        if m.t < self.freeze_at && m.t - self.last_update >= self.update_period - 1e-12 {
-            let step = if self.last_update.is_finite() {
-                m.t - self.last_update
+        let row = ff_row(
+            &self.ff,
+            &mut st.ff,
+            &self.model,
+            Some(self.tip_frame),
+            st.tick,
+            m.t,
+            des,
+        );
+        let tip = model.frame_position_with(&m.q_link, self.tip_frame, &mut st.poses);
+        let tip_err = (tip - nalgebra::Vector3::from(row.tip_des)).norm();
+        if m.t < self.freeze_at && m.t - st.last_update >= self.update_period - 1e-12 {
+            let step = if st.last_update.is_finite() {
+                m.t - st.last_update
             } else {
                 0.0
             };
-            for (j, ej) in e.iter().enumerate() {
+            for j in 0..n {
+                let e = des[j].pos - m.q_link[j];
                 let k0 = self.k0[j];
                 self.law
-                    .update(&mut self.k[j], &k0, ej.abs(), tip_err, step);
+                    .update(&mut st.gains[j], &k0, e.abs(), tip_err, step);
             }
-            self.last_update = m.t;
-            self.hist.t.push(m.t);
-            let mut c = 0;
-            for j in 0..n {
-                for x in 0..3 {
-                    self.hist.columns[c].1.push(self.k[j][x]);
-                    c += 1;
+            st.last_update = m.t;
+            if let Some(h) = st.history.as_mut() {
+                h.t.push(m.t);
+                let mut c = 0;
+                for j in 0..n {
+                    for x in 0..3 {
+                        h.columns[c].1.push(st.gains[j][x]);
+                        c += 1;
+                    }
                 }
+                h.columns[c].1.push(tip_err);
             }
-            self.hist.columns[c].1.push(tip_err);
         }
-        let u: Vec<f64> = (0..n)
-            .map(|j| {
-                self.integral[j] += e[j] * dt;
-                let [kp, kd, ki] = self.k[j];
-                kp * e[j] + kd * (des[j].vel - m.v_link[j]) + ki * self.integral[j]
-            })
-            .collect();
-        let fb = self.model.rigid_inertia(&qd) * DVector::from_vec(u);
-        let p = self.model.evaluate(des);
-        let fb: Vec<f64> = fb.iter().copied().collect();
-        rigid_torque(&p, &fb, self.comp.as_deref_mut(), m, des)
-    }
-    fn histories(&self) -> Option<Histories> {
-        Some(self.hist.clone())
+        for j in 0..n {
+            let e = des[j].pos - m.q_link[j];
+            st.integral[j] += e * dt;
+            let [kp, kd, ki] = st.gains[j];
+            st.u[j] = kp * e + kd * (des[j].vel - m.v_link[j]) + ki * st.integral[j];
+        }
+        mat_vec(row.m_rigid, &st.u, out);
+        rigid_torque(&row, self.comp.as_ref(), m, des, out);
     }
 }

@@ -858,9 +858,58 @@ pub enum ReferenceSpec {
     },
 }
 
+/// A validated reference of any kind, as plain data (Clone, no Box): what
+/// [`ReferenceSpec::build`] returns and what controllers and runners hold. It samples itself
+/// by dispatching on its kind.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Trajectory {
+    /// See [`Polynomial`].
+    Polynomial(Polynomial),
+    /// See [`Constant`].
+    Constant(Constant),
+    /// See [`Ramp`].
+    Ramp(Ramp),
+    /// See [`TriangleWave`].
+    Triangle(TriangleWave),
+    /// See [`Table`].
+    Table(Table),
+}
+
+impl Trajectory {
+    /// Desired position and derivatives at time `t` (s) ([`Reference::sample`]).
+    pub fn sample(&self, t: f64) -> Sample {
+        Reference::sample(self, t)
+    }
+    /// End of the defined motion, s ([`Reference::final_time`]).
+    pub fn final_time(&self) -> f64 {
+        Reference::final_time(self)
+    }
+}
+
+impl Reference for Trajectory {
+    fn sample(&self, t: f64) -> Sample {
+        match self {
+            Trajectory::Polynomial(r) => r.sample(t),
+            Trajectory::Constant(r) => r.sample(t),
+            Trajectory::Ramp(r) => r.sample(t),
+            Trajectory::Triangle(r) => r.sample(t),
+            Trajectory::Table(r) => r.sample(t),
+        }
+    }
+    fn final_time(&self) -> f64 {
+        match self {
+            Trajectory::Polynomial(r) => r.final_time(),
+            Trajectory::Constant(r) => r.final_time(),
+            Trajectory::Ramp(r) => r.final_time(),
+            Trajectory::Triangle(r) => r.final_time(),
+            Trajectory::Table(r) => r.final_time(),
+        }
+    }
+}
+
 impl ReferenceSpec {
     /// Validates the configuration and builds the reference it describes.
-    pub fn build(&self) -> Result<Box<dyn Reference>, TrajectoryError> {
+    pub fn build(&self) -> Result<Trajectory, TrajectoryError> {
         Ok(match self {
             Self::Polynomial {
                 order,
@@ -868,34 +917,36 @@ impl ReferenceSpec {
                 target,
                 start_time,
                 duration,
-            } => Box::new(Polynomial::new(
+            } => Trajectory::Polynomial(Polynomial::new(
                 PolyOrder::from_degree(*order)?,
                 *start,
                 *target,
                 *start_time,
                 *duration,
             )?),
-            Self::Constant { value } => Box::new(Constant::new(*value)?),
+            Self::Constant { value } => Trajectory::Constant(Constant::new(*value)?),
             Self::Ramp {
                 start,
                 rate,
                 start_time,
                 end_time,
-            } => Box::new(Ramp::new(*start, *rate, *start_time, *end_time)?),
+            } => Trajectory::Ramp(Ramp::new(*start, *rate, *start_time, *end_time)?),
             Self::Triangle {
                 center,
                 amplitude,
                 speed,
                 start_time,
                 cycles,
-            } => Box::new(TriangleWave::new(
+            } => Trajectory::Triangle(TriangleWave::new(
                 *center,
                 *amplitude,
                 *speed,
                 *start_time,
                 *cycles,
             )?),
-            Self::Table { times, values } => Box::new(Table::new(times.clone(), values.clone())?),
+            Self::Table { times, values } => {
+                Trajectory::Table(Table::new(times.clone(), values.clone())?)
+            }
         })
     }
 }

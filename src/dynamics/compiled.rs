@@ -32,6 +32,8 @@
 //! it is the CPU twin of the WGSL kernels: the same operations in the same order, with no
 //! allocation, which nalgebra's dynamically sized decompositions do not offer.
 
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)] // index loops mirror the WGSL twins; `!(d > 0.0)` also rejects NaN
+
 use super::integrate::{DIVERGENCE_LIMIT, Integrator, State, StepReport};
 use super::tree::{Tree, TreeData};
 use super::{DynamicsError, RotorCoupling};

@@ -101,6 +101,17 @@ impl Simulator {
         }
     }
 
+    /// A simulator from an already compiled model (of the same model and variant as
+    /// `dynamics`).
+    pub fn from_compiled(dynamics: Dynamics, compiled: Arc<CompiledModel>) -> Simulator {
+        let scratch = compiled.scratch();
+        Simulator {
+            dynamics,
+            compiled,
+            scratch,
+        }
+    }
+
     /// Replaces the friction law of joint `joint` (None removes it).
     pub fn set_friction(&mut self, joint: usize, law: Option<FrictionLaw>) {
         Arc::make_mut(&mut self.compiled).set_friction(joint, law);

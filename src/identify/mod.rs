@@ -19,197 +19,13 @@ pub mod work_energy;
 use crate::control::pid::{MotorPid, PidGains};
 use crate::control::plant::{NativePlant, SensedPlant};
 use crate::control::trajectory::{Reference, Sample, TriangleWave};
-use crate::control::{Controller, Plant};
+use crate::control::{ControllerState, Plant};
 use crate::friction::FrictionSpec;
 use crate::scenario::{Scenario, runner};
 use fit::{FitResult, fit_branch};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-/// `[identification]` section of a scenario.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct IdentificationSpec {
-    /// Joints to identify (default: every joint with friction).
-    pub joints: Option<Vec<String>>,
-    /// Explicit test speeds, rad/s (motor, link side); default: `n_speeds` log-spaced in
-    /// [`speed_min`, `speed_max`].
-    pub speeds: Option<Vec<f64>>,
-    /// Lowest test speed, rad/s.
-    #[serde(default = "d_speed_min")]
-    pub speed_min: f64,
-    /// Highest test speed, rad/s.
-    #[serde(default = "d_speed_max")]
-    pub speed_max: f64,
-    /// Number of speeds (the thesis used 22–57 runs).
-    #[serde(default = "d_n_speeds")]
-    pub n_speeds: usize,
-    /// Wanted duration of each constant-velocity segment, s.
-    #[serde(default = "d_segment")]
-    pub segment_s: f64,
-    /// Largest triangle amplitude, rad.
-    #[serde(default = "d_max_amp")]
-    pub max_amplitude_rad: f64,
-    /// Fraction of each segment skipped before averaging (PID and spring transients).
-    #[serde(default = "d_settle")]
-    pub settle_fraction: f64,
-    /// Bandwidth of the position PID, Hz: one number, or a table per joint name (gains from the
-    /// rotor inertia, see [`PidGains::for_inertia`]). With quantized encoders the bandwidth
-    /// trades tracking against torque chatter (K_P × resolution should stay well below the
-    /// joint's friction) and must stay clear of the joint's spring resonance.
-    #[serde(default = "d_bw")]
-    pub pid_bandwidth_hz: PerJoint,
-    /// Subtract the measured spring torque k(θ − q) from the applied torque.
-    #[serde(default = "d_true")]
-    pub spring_correction: bool,
-    /// Breakaway torque ramp rate, N·m/s.
-    #[serde(default = "d_rate")]
-    pub breakaway_rate: f64,
-    /// Motor displacement that counts as "moving", rad (raised to 2 encoder counts when the
-    /// plant has encoders).
-    #[serde(default = "d_thr")]
-    pub breakaway_threshold_rad: f64,
-}
-
-fn d_speed_min() -> f64 {
-    0.02
-}
-fn d_speed_max() -> f64 {
-    2.0
-}
-fn d_n_speeds() -> usize {
-    20
-}
-fn d_segment() -> f64 {
-    1.5
-}
-fn d_max_amp() -> f64 {
-    1.5
-}
-fn d_settle() -> f64 {
-    0.3
-}
-fn d_bw() -> PerJoint {
-    PerJoint::All(20.0)
-}
-
-/// A value for every joint, or one per joint name.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
-pub enum PerJoint {
-    /// Same value for all joints.
-    All(f64),
-    /// Per joint name (joints not listed: 20).
-    Each(std::collections::BTreeMap<String, f64>),
-}
-
-impl PerJoint {
-    /// Value for joint `name`.
-    pub fn get(&self, name: &str) -> f64 {
-        match self {
-            PerJoint::All(v) => *v,
-            PerJoint::Each(m) => m.get(name).copied().unwrap_or(20.0),
-        }
-    }
-    fn values(&self) -> Vec<(String, f64)> {
-        match self {
-            PerJoint::All(v) => vec![(String::new(), *v)],
-            PerJoint::Each(m) => m.iter().map(|(k, v)| (format!(".{k}"), *v)).collect(),
-        }
-    }
-}
-fn d_true() -> bool {
-    true
-}
-fn d_rate() -> f64 {
-    0.05
-}
-fn d_thr() -> f64 {
-    1e-3
-}
-
-impl Default for IdentificationSpec {
-    fn default() -> Self {
-        IdentificationSpec {
-            joints: None,
-            speeds: None,
-            speed_min: d_speed_min(),
-            speed_max: d_speed_max(),
-            n_speeds: d_n_speeds(),
-            segment_s: d_segment(),
-            max_amplitude_rad: d_max_amp(),
-            settle_fraction: d_settle(),
-            pid_bandwidth_hz: d_bw(),
-            spring_correction: true,
-            breakaway_rate: d_rate(),
-            breakaway_threshold_rad: d_thr(),
-        }
-    }
-}
-
-impl IdentificationSpec {
-    /// Checks the values; the error names the key.
-    pub fn validate(&self) -> Result<(), (String, String)> {
-        let pos = |k: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err((format!("identification.{k}"), format!("{v} must be > 0")))
-            }
-        };
-        pos("speed_min", self.speed_min)?;
-        pos("speed_max", self.speed_max)?;
-        pos("segment_s", self.segment_s)?;
-        pos("max_amplitude_rad", self.max_amplitude_rad)?;
-        for (k, v) in self.pid_bandwidth_hz.values() {
-            pos(&format!("pid_bandwidth_hz{k}"), v)?;
-        }
-        pos("breakaway_rate", self.breakaway_rate)?;
-        pos("breakaway_threshold_rad", self.breakaway_threshold_rad)?;
-        if self.speed_max <= self.speed_min {
-            return Err((
-                "identification.speed_max".into(),
-                "must exceed speed_min".into(),
-            ));
-        }
-        if self.n_speeds < 5 {
-            return Err((
-                "identification.n_speeds".into(),
-                format!(
-                    "{} is too few for a 4-parameter fit per sign (≥ 5)",
-                    self.n_speeds
-                ),
-            ));
-        }
-        if !(0.0..0.9).contains(&self.settle_fraction) {
-            return Err((
-                "identification.settle_fraction".into(),
-                format!("{} must be in [0, 0.9)", self.settle_fraction),
-            ));
-        }
-        if let Some(s) = &self.speeds
-            && (s.len() < 5 || s.iter().any(|v| !(v.is_finite() && *v > 0.0)))
-        {
-            return Err((
-                "identification.speeds".into(),
-                "needs at least 5 positive speeds".into(),
-            ));
-        }
-        Ok(())
-    }
-
-    /// The test speeds, rad/s.
-    pub fn speed_list(&self) -> Vec<f64> {
-        match &self.speeds {
-            Some(s) => s.clone(),
-            None => {
-                let (a, b) = (self.speed_min.ln(), self.speed_max.ln());
-                (0..self.n_speeds)
-                    .map(|i| (a + (b - a) * i as f64 / (self.n_speeds - 1) as f64).exp())
-                    .collect()
-            }
-        }
-    }
-}
+pub use crate::scenario::spec::{IdentificationSpec, PerJoint};
 
 /// One measured friction point.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -366,7 +182,12 @@ pub fn friction_points(
         let amp = (v * spec.segment_s / 2.0).min(spec.max_amplitude_rad);
         let tri = TriangleWave::new(0.0, amp, v, 0.0, 2).expect("validated parameters");
         let mut plant = make_plant(sc);
-        let mut pid = MotorPid::new(gains.clone());
+        let pid = MotorPid::new(gains.clone());
+        let mut cst = ControllerState {
+            integral: vec![0.0; n],
+            ..Default::default()
+        };
+        let mut tau = vec![0.0; n];
         let start = plant.measure();
         let hold: Vec<f64> = start.q_motor.clone();
         let t_end = tri.final_time();
@@ -389,7 +210,7 @@ pub fn friction_points(
                     }
                 };
             }
-            let tau = pid.update(&m, &des);
+            pid.update(&mut cst, &m, &des, &mut tau);
             plant.apply(&tau);
             let applied = plant.applied()[j];
             let spring = k_spring * (m.q_motor[j] - m.q_link[j]);
@@ -446,7 +267,12 @@ pub fn breakaway(
         let mut plant = make_plant(sc);
         let mut pid = MotorPid::new(gains.clone());
         let rate = spec.breakaway_rate;
-        pid.set_open_loop(j, Box::new(move |t| sign * rate * t));
+        pid.set_ramp(j, sign * rate);
+        let mut cst = ControllerState {
+            integral: vec![0.0; n],
+            ..Default::default()
+        };
+        let mut tau = vec![0.0; n];
         let m0 = plant.measure();
         let hold = m0.q_motor.clone();
         let des: Vec<Sample> = (0..n)
@@ -463,7 +289,7 @@ pub fn breakaway(
                 res[k] = Some(plant.applied()[j].abs());
                 break;
             }
-            let tau = pid.update(&m, &des);
+            pid.update(&mut cst, &m, &des, &mut tau);
             plant.apply(&tau);
             plant.advance(hc)?;
             t = m.t + hc;

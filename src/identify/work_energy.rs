@@ -92,8 +92,8 @@ pub fn run_with_energy(
     a: &BTreeMap<String, f64>,
     b: &BTreeMap<String, f64>,
 ) -> Result<(runner::RunResult, Vec<f64>), IdentifyError> {
-    let mut s2 = sc.clone();
-    s2.spec.controller = with_compensator(
+    let mut spec = sc.spec.clone();
+    spec.controller = with_compensator(
         &sc.spec.controller,
         CompensatorSpec::WorkEnergy {
             a: a.clone(),
@@ -101,7 +101,12 @@ pub fn run_with_energy(
             viscous: BTreeMap::new(),
         },
     );
-    s2.spec.simulation.record_every = Some(1);
+    spec.simulation.record_every = Some(1);
+    let s2 = sc.with_spec(spec).map_err(|e| IdentifyError::Invalid {
+        file: sc.source.clone(),
+        key: "controller.compensator".into(),
+        message: e.to_string(),
+    })?;
     let sim = runner::build_simulator(&s2);
     let st = runner::initial_state(&s2, &sim);
     let st0 = st.clone();
@@ -111,18 +116,12 @@ pub fn run_with_energy(
         integrator: sim.integrator().name().into(),
     };
     let mut plant = SensedPlant::new(NativePlant::new(sim, st), runner::sensor_options(&s2));
-    let mut ctl = runner::build_controller(&s2).map_err(|e| IdentifyError::Invalid {
+    let ctl = runner::build_controller(&s2).map_err(|e| IdentifyError::Invalid {
         file: sc.source.clone(),
         key: "controller".into(),
         message: e.to_string(),
     })?;
-    let r = runner::run_loop(
-        &s2,
-        &mut plant,
-        ctl.as_mut(),
-        info,
-        runner::RunOptions::default(),
-    );
+    let r = runner::run_loop(&s2, &mut plant, &ctl, info, runner::RunOptions::default());
     if let Some(u) = &r.summary.unstable {
         return Err(IdentifyError::Unstable(crate::control::Unstable {
             t: u.t,

@@ -381,6 +381,27 @@ impl Model {
         self.frame_position_from(&poses, frame)
     }
 
+    /// [`Self::body_poses`] into `poses` (cleared first; no allocation once it has capacity).
+    pub fn body_poses_into(&self, q: &[f64], poses: &mut Vec<Isometry3<f64>>) {
+        poses.clear();
+        for (i, j) in self.joints.iter().enumerate() {
+            let parent = j.parent.map_or(Isometry3::identity(), |p| poses[p]);
+            poses.push(parent * j.origin * joint_motion(j, q[i]));
+        }
+    }
+
+    /// [`Self::frame_position`] with a caller-owned pose buffer (no allocation once it has
+    /// capacity for every body), m.
+    pub fn frame_position_with(
+        &self,
+        q: &[f64],
+        frame: usize,
+        poses: &mut Vec<Isometry3<f64>>,
+    ) -> Vector3<f64> {
+        self.body_poses_into(q, poses);
+        self.frame_position_from(poses, frame)
+    }
+
     /// Position of frame `frame` from precomputed body poses, m.
     pub fn frame_position_from(&self, poses: &[Isometry3<f64>], frame: usize) -> Vector3<f64> {
         let f = &self.frames[frame];

@@ -1,0 +1,351 @@
+//! Metrics: the recorded time series and the error measures of SPEC §4, accumulated while a
+//! run goes (preallocated: recording allocates nothing per step), and the run summary.
+
+use super::Scenario;
+use crate::control::Unstable;
+use crate::control::trajectory::{Sample, Trajectory};
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// Recorded signals, one row per recorded instant; per-joint vectors indexed `[joint][row]`.
+#[derive(Debug, Clone, Default)]
+pub struct TimeSeries {
+    /// Joint names.
+    pub joints: Vec<String>,
+    /// Time, s.
+    pub t: Vec<f64>,
+    /// Link angle q, rad.
+    pub q_link: Vec<Vec<f64>>,
+    /// Motor angle θ (link side), rad.
+    pub q_motor: Vec<Vec<f64>>,
+    /// Link velocity, rad/s.
+    pub v_link: Vec<Vec<f64>>,
+    /// Motor velocity, rad/s.
+    pub v_motor: Vec<Vec<f64>>,
+    /// Motor velocity as the controller measured it (encoder + filter; = `v_motor` with ideal
+    /// sensors), rad/s. Identification procedures compute works from this, as on hardware.
+    pub v_motor_measured: Vec<Vec<f64>>,
+    /// Desired link angle, rad (NaN where the joint has no desired motion).
+    pub q_des: Vec<Vec<f64>>,
+    /// Commanded motor torque, N·m.
+    pub tau_motor: Vec<Vec<f64>>,
+    /// Joint friction torque, N·m.
+    pub tau_friction: Vec<Vec<f64>>,
+    /// Tip position, m.
+    pub tip: [Vec<f64>; 3],
+    /// Desired tip position, m (NaN when not every joint has a desired motion).
+    pub tip_des: [Vec<f64>; 3],
+}
+
+/// Per-joint error measures (SPEC §4); `None` when the joint has no desired motion.
+#[derive(Debug, Clone, Serialize)]
+pub struct JointMetrics {
+    /// Joint name.
+    pub joint: String,
+    /// sqrt((1/t_f) ∫₀^{t_f} e² dt), rad.
+    pub rmse_rad: Option<f64>,
+    /// max |q_L − q_d|, rad.
+    pub max_abs_err_rad: Option<f64>,
+    /// max |q_L − q_d| / |q_f − q_0| · 100, %.
+    pub max_norm_err_pct: Option<f64>,
+    /// e(end) / (q_f − q_0) · 100, % (signed: negative = short of the target).
+    pub sse_pct: Option<f64>,
+    /// e(end) = q_L − q_d at the end of the run, rad.
+    pub final_err_rad: Option<f64>,
+}
+
+/// Tip error measures.
+#[derive(Debug, Clone, Serialize)]
+pub struct TipMetrics {
+    /// Tip link name.
+    pub link: String,
+    /// max ‖p_tip − p_tip,d‖, m.
+    pub max_err_m: f64,
+    /// sqrt((1/t_f) ∫₀^{t_f} ‖e‖² dt), m.
+    pub rmse_m: f64,
+    /// ‖e‖ at the end, m.
+    pub final_err_m: f64,
+}
+
+/// Where and when a run diverged.
+#[derive(Debug, Clone, Serialize)]
+pub struct Divergence {
+    /// Time, s.
+    pub t: f64,
+    /// Joint.
+    pub joint: String,
+    /// What.
+    pub what: String,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Scenario file.
+    pub source: String,
+    /// Robot name.
+    pub robot: String,
+    /// Simulation backend.
+    pub backend: String,
+    /// Rotor coupling variant of the plant.
+    pub rotor_coupling: String,
+    /// Controller name.
+    pub controller: String,
+    /// Integrator.
+    pub integrator: String,
+    /// Step, s.
+    pub dt_s: f64,
+    /// Steps taken.
+    pub steps: usize,
+    /// Simulated time reached, s.
+    pub simulated_s: f64,
+    /// Wall-clock time of the simulation, s.
+    pub wall_time_s: f64,
+    /// Window of the RMS measures [0, t_f], s.
+    pub metrics_window_s: f64,
+    /// False when the simulation diverged.
+    pub stable: bool,
+    /// Divergence details.
+    pub unstable: Option<Divergence>,
+    /// Per-joint metrics (null values when unstable or without a desired motion).
+    pub joints: Vec<JointMetrics>,
+    /// Tip metrics (null when unstable or without a full desired motion).
+    pub tip: Option<TipMetrics>,
+}
+
+/// Facts about a finished run that the recorder does not know.
+#[derive(Debug, Clone)]
+pub struct SummaryInfo {
+    /// Backend name.
+    pub backend: String,
+    /// Rotor coupling variant.
+    pub rotor_coupling: String,
+    /// Controller name.
+    pub controller: String,
+    /// Integrator name.
+    pub integrator: String,
+    /// Steps taken.
+    pub steps: usize,
+    /// Simulated time reached, s.
+    pub simulated: f64,
+    /// Wall time, s.
+    pub wall: f64,
+    /// Divergence, if any.
+    pub unstable: Option<Unstable>,
+}
+
+/// Accumulates the time series and the error integrals of a run.
+#[derive(Debug, Clone)]
+pub struct Recorder {
+    /// Recorded rows.
+    pub series: TimeSeries,
+    tip_frame: usize,
+    model: crate::model::Model,
+    window: f64,
+    has_des: Vec<bool>,
+    sq_err: Vec<f64>,
+    max_err: Vec<f64>,
+    last_err: Vec<f64>,
+    tip_sq: f64,
+    tip_max: f64,
+    tip_last: f64,
+    poses: Vec<nalgebra::Isometry3<f64>>,
+    qd: Vec<f64>,
+}
+
+impl Recorder {
+    /// A recorder for a scenario with the given desired motions, with room for `rows`
+    /// recorded rows (so recording allocates nothing while the run goes).
+    pub fn new(sc: &Scenario, desired: &[Option<Trajectory>], rows: usize) -> Recorder {
+        let n = sc.model.n_links();
+        let tf = desired
+            .iter()
+            .flatten()
+            .map(|r| r.final_time())
+            .fold(0.0, f64::max);
+        let dur = sc.spec.simulation.duration;
+        let window = if tf > 0.0 { tf.min(dur) } else { dur };
+        let col = || Vec::with_capacity(rows);
+        let cols = || (0..n).map(|_| col()).collect::<Vec<_>>();
+        let series = TimeSeries {
+            joints: sc.model.joints.iter().map(|j| j.name.clone()).collect(),
+            t: col(),
+            q_link: cols(),
+            q_motor: cols(),
+            v_link: cols(),
+            v_motor: cols(),
+            v_motor_measured: cols(),
+            q_des: cols(),
+            tau_motor: cols(),
+            tau_friction: cols(),
+            tip: [col(), col(), col()],
+            tip_des: [col(), col(), col()],
+        };
+        Recorder {
+            series,
+            tip_frame: sc.tip_frame,
+            model: sc.model.clone(),
+            window,
+            has_des: desired.iter().map(|d| d.is_some()).collect(),
+            sq_err: vec![0.0; n],
+            max_err: vec![0.0; n],
+            last_err: vec![0.0; n],
+            tip_sq: 0.0,
+            tip_max: 0.0,
+            tip_last: 0.0,
+            poses: Vec::with_capacity(n),
+            qd: vec![0.0; n],
+        }
+    }
+
+    /// Tip positions of the measured q and of the desired samples (allocation-free).
+    fn tips(&mut self, q: &[f64], des: &[Sample]) -> (Vector3<f64>, Vector3<f64>) {
+        for (d, s) in self.qd.iter_mut().zip(des) {
+            *d = s.pos;
+        }
+        let tip = self
+            .model
+            .frame_position_with(q, self.tip_frame, &mut self.poses);
+        let tip_d = self
+            .model
+            .frame_position_with(&self.qd, self.tip_frame, &mut self.poses);
+        (tip, tip_d)
+    }
+
+    /// Adds one control instant to the error integrals (rectangle rule on [t, t + dt)).
+    pub fn accumulate(
+        &mut self,
+        m: &crate::control::Measurement,
+        des: &[Sample],
+        dt: f64,
+        last: bool,
+    ) {
+        let in_window = m.t < self.window - 1e-12;
+        for (j, d) in des.iter().enumerate() {
+            if !self.has_des[j] {
+                continue;
+            }
+            let e = m.q_link[j] - d.pos;
+            if in_window {
+                self.sq_err[j] += e * e * dt;
+            }
+            self.max_err[j] = self.max_err[j].max(e.abs());
+            if last {
+                self.last_err[j] = e;
+            }
+        }
+        if self.has_des.iter().all(|&h| h) {
+            let (tip, tip_d) = self.tips(&m.q_link, des);
+            let e = (tip - tip_d).norm();
+            if in_window {
+                self.tip_sq += e * e * dt;
+            }
+            self.tip_max = self.tip_max.max(e);
+            if last {
+                self.tip_last = e;
+            }
+        }
+    }
+
+    /// Records one row.
+    pub fn record(
+        &mut self,
+        m: &crate::control::Measurement,
+        des: &[Sample],
+        tau: &[f64],
+        fric: &[f64],
+    ) {
+        let s = &mut self.series;
+        s.t.push(m.t);
+        for j in 0..m.q_link.len() {
+            s.q_link[j].push(m.q_link[j]);
+            s.q_motor[j].push(m.q_motor[j]);
+            s.v_link[j].push(m.v_link[j]);
+            s.v_motor[j].push(m.v_motor[j]);
+            s.q_des[j].push(if self.has_des[j] {
+                des[j].pos
+            } else {
+                f64::NAN
+            });
+            s.tau_motor[j].push(tau[j]);
+            s.tau_friction[j].push(fric[j]);
+        }
+        let (tip, tip_d) = self.tips(&m.q_link, des);
+        let all = self.has_des.iter().all(|&h| h);
+        let tip_d = if all {
+            tip_d
+        } else {
+            Vector3::repeat(f64::NAN)
+        };
+        for a in 0..3 {
+            self.series.tip[a].push(tip[a]);
+            self.series.tip_des[a].push(tip_d[a]);
+        }
+    }
+
+    /// Builds the summary.
+    pub fn summary(
+        &self,
+        sc: &Scenario,
+        desired: &[Option<Trajectory>],
+        info: SummaryInfo,
+    ) -> Summary {
+        let stable = info.unstable.is_none();
+        let joints = sc
+            .model
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(j, joint)| {
+                let ok = stable && self.has_des[j];
+                let span = desired[j].as_ref().map(|r| {
+                    let tf = r.final_time();
+                    r.sample(tf).pos - r.sample(0.0).pos
+                });
+                let norm = |e: f64| span.filter(|s| s.abs() > 1e-12).map(|s| e / s * 100.0);
+                JointMetrics {
+                    joint: joint.name.clone(),
+                    rmse_rad: ok.then(|| (self.sq_err[j] / self.window).sqrt()),
+                    max_abs_err_rad: ok.then_some(self.max_err[j]),
+                    max_norm_err_pct: if ok {
+                        norm(self.max_err[j]).map(f64::abs)
+                    } else {
+                        None
+                    },
+                    sse_pct: if ok { norm(self.last_err[j]) } else { None },
+                    final_err_rad: ok.then_some(self.last_err[j]),
+                }
+            })
+            .collect();
+        let tip = (stable && self.has_des.iter().all(|&h| h)).then(|| TipMetrics {
+            link: self.model.frames[self.tip_frame].name.clone(),
+            max_err_m: self.tip_max,
+            rmse_m: (self.tip_sq / self.window).sqrt(),
+            final_err_m: self.tip_last,
+        });
+        Summary {
+            scenario: sc.spec.name.clone(),
+            source: sc.source.clone(),
+            robot: sc.model.name.clone(),
+            backend: info.backend,
+            rotor_coupling: info.rotor_coupling,
+            controller: info.controller,
+            integrator: info.integrator,
+            dt_s: sc.spec.simulation.dt,
+            steps: info.steps,
+            simulated_s: info.simulated,
+            wall_time_s: info.wall,
+            metrics_window_s: self.window,
+            stable,
+            unstable: info.unstable.map(|u| Divergence {
+                t: u.t,
+                joint: u.joint,
+                what: u.what,
+            }),
+            joints,
+            tip,
+        }
+    }
+}
