@@ -66,7 +66,40 @@ pub fn run(steps: usize, reps: usize) -> Vec<BenchRow> {
         steps_per_s: f64::NAN,
         us_per_step: (t1 - t0) / 2.0 * 1e6,
     });
+    let sw = crate::scenario::parse_spec(SWARM, "builtin:scenarios/trlfj_swarm.toml")
+        .and_then(|spec| {
+            crate::scenario::Scenario::assemble(
+                spec,
+                "builtin:scenarios/trlfj_swarm.toml".into(),
+                urdf::load_str(TRLFJ, "builtin:urdf/trlfj.urdf").expect("built-in URDF"),
+            )
+        })
+        .expect("built-in scenario");
+    let sps = closed_loop_steps_per_s(&sw, reps);
+    out.push(BenchRow {
+        case: "TRLFJ closed loop, swarm + LuGre-PD, realistic".into(),
+        steps_per_s: sps,
+        us_per_step: 1e6 / sps,
+    });
     out
 }
 
 const TRLFJ: &str = include_str!("../../urdf/trlfj.urdf");
+const SWARM: &str = include_str!("../../scenarios/trlfj_swarm.toml");
+
+/// Closed-loop rollout of a scenario (metrics only, no recording): steps/s of the best of
+/// `reps` runs, one thread.
+pub fn closed_loop_steps_per_s(sc: &crate::scenario::Scenario, reps: usize) -> f64 {
+    use crate::scenario::runner;
+    let opts = runner::RunOptions {
+        progress: false,
+        record: runner::Recording::Off,
+        no_histories: true,
+    };
+    let mut best: f64 = 0.0;
+    for _ in 0..reps {
+        let r = runner::run(sc, opts).expect("the built-in scenario runs");
+        best = best.max(r.summary.steps as f64 / r.summary.wall_time_s);
+    }
+    best
+}

@@ -144,7 +144,7 @@ pub struct BackendInfo {
 /// The control loop: at every control instant measure, compute the controller's torques,
 /// apply them (held: zero-order hold) and advance the plant by one control period; record the
 /// true state and accumulate the error measures. With a native plant and a fully specified
-/// desired motion it allocates nothing once started.
+/// desired motion it allocates nothing once started (see [`Rollout`]).
 pub fn run_loop<P: Plant>(
     sc: &Scenario,
     plant: &mut P,
@@ -152,91 +152,156 @@ pub fn run_loop<P: Plant>(
     info: BackendInfo,
     opts: RunOptions,
 ) -> RunResult {
-    let desired = &sc.desired;
-    let hc = control_period(sc);
-    let periods = (sc.spec.simulation.duration / hc).round() as usize;
-    let record_every = match opts.record {
-        Recording::Scenario => Some(
-            sc.spec
-                .simulation
-                .record_every
-                .unwrap_or_else(|| periods.div_ceil(20_000).max(1)),
-        ),
-        Recording::Every(k) => Some(k.max(1)),
-        Recording::Off => None,
-    };
-    let rows = record_every.map_or(0, |k| periods / k + 2);
-    let mut rec = Recorder::new(sc, desired, rows);
-    let mut cst = controller.initial_state(!opts.no_histories, sc.spec.simulation.duration);
-    let bar = progress_bar(opts.progress, periods as u64, &sc.spec.name);
+    let mut r = Rollout::new(sc, plant, controller, opts);
+    let bar = progress_bar(opts.progress, r.periods as u64, &sc.spec.name);
     let start = Instant::now();
-    let mut unstable: Option<Unstable> = None;
-    let mut taken = 0;
-    let n = sc.model.n_links();
-    let mut des = vec![Sample::default(); n];
-    let mut meas = Measurement::zeros(n);
-    let mut truth = Measurement::zeros(n);
-    let mut tau = vec![0.0; n];
-    let mut applied = vec![0.0; n];
-    let mut fric = vec![0.0; n];
-    for k in 0..=periods {
-        plant.measure_into(&mut meas);
-        for (j, d) in desired.iter().enumerate() {
-            des[j] = match d {
-                Some(r) => r.sample(meas.t),
+    while r.period() {
+        if r.k % 256 == 0 {
+            bar.set_position(r.k as u64);
+        }
+    }
+    bar.finish_and_clear();
+    r.finish(info, start.elapsed().as_secs_f64())
+}
+
+/// One rollout of a scenario's control loop, advanced one control period at a time by
+/// [`Rollout::period`]: the state of [`run_loop`] (controller state, buffers, recorder), all
+/// preallocated when it is created.
+pub struct Rollout<'a, P: Plant> {
+    sc: &'a Scenario,
+    plant: &'a mut P,
+    controller: &'a Controller,
+    cst: crate::control::ControllerState,
+    rec: Recorder,
+    record_every: Option<usize>,
+    hc: f64,
+    /// Number of control periods of the run.
+    pub periods: usize,
+    /// Control instants handled so far.
+    pub k: usize,
+    done: bool,
+    unstable: Option<Unstable>,
+    des: Vec<Sample>,
+    meas: Measurement,
+    truth: Measurement,
+    tau: Vec<f64>,
+    applied: Vec<f64>,
+    fric: Vec<f64>,
+}
+
+impl<'a, P: Plant> Rollout<'a, P> {
+    /// A rollout at the plant's current state.
+    pub fn new(
+        sc: &'a Scenario,
+        plant: &'a mut P,
+        controller: &'a Controller,
+        opts: RunOptions,
+    ) -> Rollout<'a, P> {
+        let hc = control_period(sc);
+        let periods = (sc.spec.simulation.duration / hc).round() as usize;
+        let record_every = match opts.record {
+            Recording::Scenario => Some(
+                sc.spec
+                    .simulation
+                    .record_every
+                    .unwrap_or_else(|| periods.div_ceil(20_000).max(1)),
+            ),
+            Recording::Every(k) => Some(k.max(1)),
+            Recording::Off => None,
+        };
+        let rows = record_every.map_or(0, |k| periods / k + 2);
+        let n = sc.model.n_links();
+        Rollout {
+            sc,
+            rec: Recorder::new(sc, &sc.desired, rows),
+            cst: controller.initial_state(!opts.no_histories, sc.spec.simulation.duration),
+            plant,
+            controller,
+            record_every,
+            hc,
+            periods,
+            k: 0,
+            done: false,
+            unstable: None,
+            des: vec![Sample::default(); n],
+            meas: Measurement::zeros(n),
+            truth: Measurement::zeros(n),
+            tau: vec![0.0; n],
+            applied: vec![0.0; n],
+            fric: vec![0.0; n],
+        }
+    }
+
+    /// Handles control instant k (measure, control, record) and, unless it is the last,
+    /// advances the plant by one control period. False once the run is over (last instant
+    /// handled, or the plant diverged).
+    pub fn period(&mut self) -> bool {
+        if self.done {
+            return false;
+        }
+        let k = self.k;
+        let last = k == self.periods;
+        self.plant.measure_into(&mut self.meas);
+        for (j, d) in self.sc.desired.iter().enumerate() {
+            self.des[j] = match d {
+                Some(r) => r.sample(self.meas.t),
                 None => Sample {
-                    pos: meas.q_link[j],
+                    pos: self.meas.q_link[j],
                     ..Default::default()
                 },
             };
         }
-        controller.update(&mut cst, &meas, &des, &mut tau);
-        plant.apply(&tau);
-        plant.truth_into(&mut truth);
-        rec.accumulate(&truth, &des, hc, k == periods);
-        if let Some(every) = record_every
-            && (k % every == 0 || k == periods)
+        self.controller
+            .update(&mut self.cst, &self.meas, &self.des, &mut self.tau);
+        self.plant.apply(&self.tau);
+        self.plant.truth_into(&mut self.truth);
+        self.rec.accumulate(&self.truth, &self.des, self.hc, last);
+        if let Some(every) = self.record_every
+            && (k % every == 0 || last)
         {
-            plant.applied_into(&mut applied);
-            plant.friction_torques_into(&mut fric);
-            rec.record(&truth, &des, &applied, &fric);
-            for (j, v) in meas.v_motor.iter().enumerate() {
-                rec.series.v_motor_measured[j].push(*v);
+            self.plant.applied_into(&mut self.applied);
+            self.plant.friction_torques_into(&mut self.fric);
+            self.rec
+                .record(&self.truth, &self.des, &self.applied, &self.fric);
+            for (j, v) in self.meas.v_motor.iter().enumerate() {
+                self.rec.series.v_motor_measured[j].push(*v);
             }
         }
-        if k == periods {
-            break;
+        if last {
+            self.done = true;
+            return false;
         }
-        if let Err(u) = plant.advance(hc) {
-            unstable = Some(u);
-            break;
+        if let Err(u) = self.plant.advance(self.hc) {
+            self.unstable = Some(u);
+            self.done = true;
+            return false;
         }
-        taken += 1;
-        if taken % 256 == 0 {
-            bar.set_position(taken as u64);
-        }
+        self.k += 1;
+        true
     }
-    bar.finish_and_clear();
-    let wall = start.elapsed().as_secs_f64();
-    let steps = (plant.time() / sc.spec.simulation.dt).round() as usize;
-    let summary = rec.summary(
-        sc,
-        desired,
-        SummaryInfo {
-            backend: info.backend,
-            rotor_coupling: info.rotor_coupling,
-            controller: controller.name().to_string(),
-            integrator: info.integrator,
-            steps,
-            simulated: plant.time(),
-            wall,
-            unstable,
-        },
-    );
-    RunResult {
-        summary,
-        series: rec.series,
-        controller: cst.history,
+
+    /// The result (`wall`: the wall-clock time it took, s).
+    pub fn finish(self, info: BackendInfo, wall: f64) -> RunResult {
+        let steps = (self.plant.time() / self.sc.spec.simulation.dt).round() as usize;
+        let summary = self.rec.summary(
+            self.sc,
+            &self.sc.desired,
+            SummaryInfo {
+                backend: info.backend,
+                rotor_coupling: info.rotor_coupling,
+                controller: self.controller.name().to_string(),
+                integrator: info.integrator,
+                steps,
+                simulated: self.plant.time(),
+                wall,
+                unstable: self.unstable,
+            },
+        );
+        RunResult {
+            summary,
+            series: self.rec.series,
+            controller: self.cst.history,
+        }
     }
 }
 

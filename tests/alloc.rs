@@ -1,0 +1,163 @@
+//! Zero heap allocations per step in steady state (batch engine, part 1): a counting global
+//! allocator (per thread, so parallel tests do not disturb each other) around the closed-loop
+//! TRLFJ swarm + LuGre rollout and the open-loop rollout of every rotor-coupling variant.
+
+use flexarm::control::plant::{NativePlant, SensedPlant};
+use flexarm::dynamics::{Dynamics, Integrator, RotorCoupling, Simulator, StepReport};
+use flexarm::model::urdf;
+use flexarm::scenario::Scenario;
+use flexarm::scenario::runner::{self, Recording, Rollout, RunOptions};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::path::Path;
+use std::sync::Arc;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocs() -> usize {
+    ALLOCS.with(|c| c.get())
+}
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Allocations during control periods 2 … end of a scenario's rollout (period 1 is the
+/// warm-up: the first measurement starts the sensor filters).
+fn closed_loop_allocations(file: &str, record: Recording) -> (usize, usize) {
+    let sc = Scenario::load(&root().join(file)).unwrap();
+    let controller = runner::build_controller(&sc).unwrap();
+    let sim = runner::build_simulator(&sc);
+    let st = runner::initial_state(&sc, &sim);
+    let mut plant = SensedPlant::new(NativePlant::new(sim, st), runner::sensor_options(&sc));
+    let opts = RunOptions {
+        progress: false,
+        record,
+        no_histories: false,
+    };
+    let mut r = Rollout::new(&sc, &mut plant, &controller, opts);
+    assert!(r.period());
+    let before = allocs();
+    let mut periods = 1;
+    while r.period() {
+        periods += 1;
+    }
+    let n = allocs() - before;
+    let res = r.finish(
+        runner::BackendInfo {
+            backend: "native".into(),
+            rotor_coupling: "full".into(),
+            integrator: "rk4".into(),
+        },
+        0.0,
+    );
+    assert!(res.summary.stable, "{file}: {:?}", res.summary.unstable);
+    (n, periods)
+}
+
+#[test]
+fn the_counter_counts() {
+    let before = allocs();
+    let v = std::hint::black_box(vec![1.0f64; 16]);
+    assert_eq!(allocs() - before, 1, "{v:?}");
+}
+
+#[test]
+fn closed_loop_swarm_lugre_rollout_allocates_nothing_per_step() {
+    // The realistic plant: 1 kHz sampled control, encoders, velocity filter, two LuGre joints,
+    // swarm gains (with their histories recorded) and LuGre-PD; 10 integration steps per period.
+    for record in [Recording::Off, Recording::Scenario] {
+        let (n, periods) = closed_loop_allocations("scenarios/trlfj_swarm.toml", record);
+        println!("swarm, {record:?}: {n} allocations over {periods} control periods");
+        assert_eq!(n, 0, "{record:?}: {n} allocations over {periods} periods");
+    }
+    let (n, periods) = closed_loop_allocations("scenarios/trlfj_composite.toml", Recording::Off);
+    assert_eq!(n, 0, "composite: {n} allocations over {periods} periods");
+}
+
+#[test]
+fn open_loop_steps_allocate_nothing_for_every_variant() {
+    let appii = urdf::load_file(&root().join("urdf/trlfj_appII.urdf")).unwrap();
+    let trlfj = urdf::load_file(&root().join("urdf/trlfj.urdf")).unwrap();
+    let puma = urdf::load_file(&root().join("urdf/puma560_flex.urdf"))
+        .unwrap()
+        .with_gravity(nalgebra::Vector3::new(0.0, 0.0, -9.81));
+    let cases = [
+        (
+            "app.II reduced",
+            appii.clone(),
+            RotorCoupling::Reduced,
+            Integrator::Rk4,
+        ),
+        (
+            "app.II full",
+            appii.clone(),
+            RotorCoupling::Full,
+            Integrator::Rk4,
+        ),
+        (
+            "app.II thesis",
+            appii.clone(),
+            RotorCoupling::Thesis,
+            Integrator::Rk4,
+        ),
+        (
+            "app.II full, semi-implicit",
+            appii,
+            RotorCoupling::Full,
+            Integrator::SemiImplicitEuler,
+        ),
+        (
+            "TRLFJ full, LuGre",
+            trlfj,
+            RotorCoupling::Full,
+            Integrator::Rk4,
+        ),
+        (
+            "PUMA 560 full (tree)",
+            puma.clone(),
+            RotorCoupling::Full,
+            Integrator::Rk4,
+        ),
+        (
+            "PUMA 560 reduced (tree)",
+            puma,
+            RotorCoupling::Reduced,
+            Integrator::Rk4,
+        ),
+    ];
+    for (name, m, v, integ) in cases {
+        let n = m.n_links();
+        let tau: Vec<f64> = (0..n).map(|i| 0.3 / (1.0 + i as f64)).collect();
+        let mut sim = Simulator::new(Dynamics::new(Arc::new(m), v).unwrap(), integ, 1e-4);
+        let mut st = sim.rest_state();
+        assert_eq!(sim.step(&mut st, &tau), StepReport::Ok);
+        let before = allocs();
+        for _ in 0..2000 {
+            assert_eq!(sim.step(&mut st, &tau), StepReport::Ok, "{name}");
+        }
+        let a = allocs() - before;
+        assert_eq!(a, 0, "{name}: {a} allocations in 2000 steps");
+    }
+}
