@@ -501,3 +501,77 @@ fn linearized_joint_frequency_matches_closed_form() {
         assert!(rel < 1e-3);
     }
 }
+
+/// The compiled model's M(x) and b(x, ẋ) (planar fast path for the planar arms, f64 tree pass
+/// with shared transforms for the 3-D ones) against the reference `Dynamics` (recursive
+/// CRBA/RNEA on the extended tree; the closed-form planar Lagrangian for `thesis`), at random
+/// states: independent implementations of the same equations.
+#[test]
+fn compiled_mass_matrix_and_bias_match_the_reference_dynamics() {
+    use flexarm::dynamics::compiled::CompiledModel;
+    let g_inplane = Vector3::new(0.0, -9.81, 0.0);
+    let g_3d = Vector3::new(0.0, 0.0, -9.81);
+    let cases = [
+        (
+            "appII",
+            load("urdf/trlfj_appII.urdf").with_gravity(g_inplane),
+            true,
+        ),
+        (
+            "trlfj",
+            load("urdf/trlfj.urdf").with_gravity(g_inplane),
+            true,
+        ),
+        (
+            "arm3d",
+            load("tests/data/arm3d.urdf").with_gravity(g_3d),
+            false,
+        ),
+        (
+            "puma560",
+            load("urdf/puma560_flex.urdf").with_gravity(g_3d),
+            false,
+        ),
+    ];
+    let mut seed = 0x9e3779b97f4a7c15u64;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    for (name, m, planar) in cases {
+        let m = Arc::new(m);
+        for v in [
+            RotorCoupling::Reduced,
+            RotorCoupling::Full,
+            RotorCoupling::Thesis,
+        ] {
+            let Ok(reference) = Dynamics::new(m.clone(), v) else {
+                assert!(!planar, "{name}: thesis must apply to a planar arm");
+                continue;
+            };
+            let cm = CompiledModel::new(m.clone(), v, Integrator::Rk4, 1e-4).unwrap();
+            assert_eq!(cm.is_planar(), planar, "{name}");
+            let nx = m.n_dof();
+            let mut s = cm.scratch();
+            let mut data = reference.data();
+            for _ in 0..20 {
+                let x = nalgebra::DVector::from_fn(nx, |_, _| 2.0 * rnd());
+                let xd = nalgebra::DVector::from_fn(nx, |_, _| 3.0 * rnd());
+                cm.mass_and_bias(&mut s, x.as_slice(), xd.as_slice());
+                reference.mass_and_bias(&mut data, &x, &xd);
+                let scale = data.mass().amax().max(1e-9);
+                let bscale = data.bias().amax().max(1e-9);
+                for i in 0..nx {
+                    for k in 0..nx {
+                        let d = (s.mass[i * nx + k] - data.mass()[(i, k)]).abs();
+                        assert!(d < 1e-12 * scale, "{name} {v}: M[{i},{k}] differs by {d:e}");
+                    }
+                    let d = (s.bias[i] - data.bias()[i]).abs();
+                    assert!(d < 1e-11 * bscale, "{name} {v}: b[{i}] differs by {d:e}");
+                }
+            }
+        }
+    }
+}

@@ -889,3 +889,50 @@ fn start_and_end_stiction_apply_to_acceleration_and_deceleration() {
         "{tau_dec}"
     );
 }
+
+/// The Newton solve of the implicit LuGre step against the reference bracketed Illinois
+/// solver, over random couplings and states: the same bracket, so the same root (to 1e-13).
+#[test]
+fn lugre_newton_step_matches_the_bracketed_reference_solver() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    use rand::{Rng, SeedableRng};
+    let mut worst: f64 = 0.0;
+    for name in ["trlfj_shoulder", "trlfj_elbow", "srlfj"] {
+        let mut spec = preset(name).unwrap();
+        spec.stiction_end = Some((0.6 * spec.positive.stiction, 0.6 * spec.negative.stiction));
+        for sigma0 in [1e3, 1e5, 1e6] {
+            spec.sigma0 = sigma0;
+            let law = FrictionLaw::new(spec);
+            for _ in 0..2000 {
+                let h = 1e-4;
+                let w = h / rng.random_range(0.001..0.5);
+                let v_free =
+                    rng.random_range(-2.0..2.0) * if rng.random_bool(0.3) { 1e-3 } else { 1.0 };
+                let k = StepCoupling {
+                    v_free,
+                    v_mean_free: v_free + rng.random_range(-1e-3..1e-3),
+                    w,
+                    c: if rng.random_bool(0.5) { 0.5 } else { 1.0 },
+                    h,
+                };
+                let st = FrictionState {
+                    z: rng.random_range(-1.5..1.5) * spec.positive.stiction / sigma0,
+                    peak_speed: rng.random_range(0.0..1.0),
+                    decelerating: rng.random_bool(0.5),
+                };
+                let a = law.implicit_step(&st, &k);
+                let b = law.implicit_step_reference(&st, &k);
+                let d = (a.tau - b.tau).abs() / (1.0 + b.tau.abs());
+                worst = worst.max(d);
+                assert!(
+                    d < 1e-9,
+                    "{name} σ0 = {sigma0}: {} vs {} ({k:?}, {st:?})",
+                    a.tau,
+                    b.tau
+                );
+                assert!((a.state.z - b.state.z).abs() <= 1e-9 * (1e-12 + b.state.z.abs()) + 1e-15);
+            }
+        }
+    }
+    println!("worst relative difference {worst:e}");
+}

@@ -390,13 +390,15 @@ impl CompiledModel {
     pub fn mass_and_bias(&self, s: &mut Scratch, x: &[f64], v: &[f64]) {
         let nx = self.layout.n_x;
         match &self.kin {
-            Kinematics::Planar(p) => planar_mass_and_bias(p, s, x, v, &self.gravity, nx),
-            Kinematics::Tree(t) => {
-                t.mass_and_bias_f64(&mut s.tree, x, v, &self.gravity, &mut s.mass, &mut s.bias)
+            Kinematics::Planar(p) => {
+                planar_mass_and_bias(p, s, x, v, &self.gravity, nx, &self.mass_const)
             }
-        }
-        for (m, c) in s.mass.iter_mut().zip(&self.mass_const) {
-            *m += c;
+            Kinematics::Tree(t) => {
+                t.mass_and_bias_f64(&mut s.tree, x, v, &self.gravity, &mut s.mass, &mut s.bias);
+                for (m, c) in s.mass.iter_mut().zip(&self.mass_const) {
+                    *m += c;
+                }
+            }
         }
     }
 
@@ -595,8 +597,8 @@ impl CompiledModel {
     }
 
     /// The implicit friction impulse of [`super::integrate`]: projected Gauss–Seidel over the
-    /// friction coordinates on W = h E M⁻¹ Eᵀ, each scalar law solved implicitly, warm-started
-    /// from the previous step's torques.
+    /// friction coordinates on W = h E M⁻¹ Eᵀ, each scalar law solved implicitly, starting from
+    /// the previous step's torques.
     fn friction_stage(&self, s: &mut Scratch, st: &mut State, x0: &[f64]) {
         let h = self.dt;
         let c = self.integrator.mean_velocity_factor();
@@ -631,9 +633,7 @@ impl CompiledModel {
                     c,
                     h,
                 };
-                let r = self.friction[a]
-                    .law
-                    .implicit_step_from(&st.friction[a], &k, s.ftau[a]);
+                let r = self.friction[a].law.implicit_step(&st.friction[a], &k);
                 change = change.max((r.tau - s.ftau[a]).abs());
                 s.ftau[a] = r.tau;
                 s.fstates[a] = r.state;
@@ -873,6 +873,7 @@ fn planar_mass_and_bias(
     v: &[f64],
     g: &Vector3<f64>,
     nx: usize,
+    mass_const: &[f64],
 ) {
     let n = p.n;
     let (mut phi, mut phid) = (0.0, 0.0);
@@ -920,12 +921,16 @@ fn planar_mass_and_bias(
         }
         s.hg[j] += s.hg[j + 1];
     }
-    s.mass.fill(0.0);
-    s.bias.fill(0.0);
+    // M = (link block) + the constant rotor part; b has no motor-row terms.
+    s.mass.copy_from_slice(mass_const);
     for i in 0..n {
+        let (row, drow) = (&mut s.mass[i * nx..i * nx + n], &s.dmat[i * n..(i + 1) * n]);
         for k in 0..n {
-            s.mass[i * nx + k] = p.sign[i] * p.sign[k] * s.dmat[i * n + k];
+            row[k] += p.sign[i] * p.sign[k] * drow[k];
         }
         s.bias[i] = p.sign[i] * s.hg[i];
+    }
+    for b in &mut s.bias[n..] {
+        *b = 0.0;
     }
 }

@@ -96,6 +96,15 @@ pub struct Data {
 }
 
 impl Data {
+    /// The mass matrix of the last evaluation, kg·m².
+    pub fn mass(&self) -> &DMatrix<f64> {
+        &self.mass
+    }
+    /// The bias forces of the last evaluation, N·m.
+    pub fn bias(&self) -> &DVector<f64> {
+        &self.bias
+    }
+
     /// Scratch sized for a model of `n_x` coordinates.
     pub fn new(n_x: usize) -> Data {
         Data {

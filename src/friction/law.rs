@@ -172,28 +172,12 @@ impl FrictionLaw {
                     }
                 })
             }
-            FrictionKind::Lugre => return self.lugre_newton(st, k, 0.0),
+            FrictionKind::Lugre => return self.lugre_newton(st, k),
         };
         // The static laws carry no state (their stiction is set-valued at v = 0).
         StepResult {
             tau,
             state: FrictionState::default(),
-        }
-    }
-
-    /// [`Self::implicit_step`] warm-started at `tau_guess` (N·m), e.g. the previous step's
-    /// friction torque: for LuGre a safeguarded Newton iteration on r(τ) = τ − F(τ) with the
-    /// analytic derivative (one `expm1` and one `exp` per evaluation), falling back to
-    /// Illinois regula falsi inside the bracket it keeps; typically 2–4 evaluations.
-    pub fn implicit_step_from(
-        &self,
-        st: &FrictionState,
-        k: &StepCoupling,
-        tau_guess: f64,
-    ) -> StepResult {
-        match self.spec.kind {
-            FrictionKind::Lugre => self.lugre_newton(st, k, tau_guess),
-            _ => self.implicit_step(st, k),
         }
     }
 
@@ -240,7 +224,13 @@ impl FrictionLaw {
         (z1, -dzss * em - (z0 - zss) * dx * e)
     }
 
-    fn lugre_newton(&self, st: &FrictionState, k: &StepCoupling, tau_guess: f64) -> StepResult {
+    /// The implicit LuGre step: the root of r(τ) = τ − F(τ) in the same bracket as the
+    /// reference solver ([0, F(0)], widened outward while r keeps its sign — r need not be
+    /// monotone for very stiff bristles and light rotors, so the bracket selects the root),
+    /// refined by Newton's method with the analytic slope (one `expm1` and one `exp` per
+    /// evaluation) kept inside the shrinking bracket, with an Illinois regula-falsi step
+    /// whenever Newton would leave it: typically 4–5 evaluations instead of ≈ 30.
+    fn lugre_newton(&self, st: &FrictionState, k: &StepCoupling) -> StepResult {
         let sp = &self.spec;
         let decel = st.decelerating;
         let damp = sp.sigma0 + sp.sigma1 / k.h;
@@ -253,56 +243,76 @@ impl FrictionLaw {
             let f = sp.sigma0 * z1 + sp.sigma1 * (z1 - st.z) / k.h + visc * v_end;
             (tau - f, 1.0 + damp * k.c * k.w * dz + visc * k.w, z1)
         };
-        let mut tau = if tau_guess.is_finite() {
-            tau_guess
-        } else {
-            0.0
-        };
-        let (mut r, mut dr, mut z1) = eval(tau);
-        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-        let (mut r_lo, mut r_hi) = (f64::NAN, f64::NAN);
-        let mut side = 0i8;
-        for _ in 0..100 {
-            let tol = 1e-13 * (1.0 + tau.abs());
-            if r.abs() <= tol {
-                break;
-            }
-            if r < 0.0 {
-                lo = tau;
-                r_lo = r;
-                if side == -1 {
-                    r_hi *= 0.5;
+        let (r0, d0, z0) = eval(0.0);
+        let f0 = -r0;
+        let tol = 1e-13 * (1.0 + f0.abs());
+        let (mut tau, mut z1) = (0.0, z0);
+        if r0.abs() > tol {
+            // Bracket exactly as the reference solver does.
+            let (mut a, mut b) = if f0 >= 0.0 { (0.0, f0) } else { (f0, 0.0) };
+            let eb = eval(if f0 >= 0.0 { b } else { a });
+            let (mut ra, mut rb) = if f0 >= 0.0 { (r0, eb.0) } else { (eb.0, r0) };
+            let (mut da, mut db) = if f0 >= 0.0 { (d0, eb.1) } else { (eb.1, d0) };
+            let (mut za, mut zb) = if f0 >= 0.0 { (z0, eb.2) } else { (eb.2, z0) };
+            let mut grow = (b - a).max(1e-12 * (1.0 + f0.abs()));
+            for _ in 0..64 {
+                if ra > 0.0 && rb > 0.0 {
+                    (b, rb, db, zb) = (a, ra, da, za);
+                    a -= grow;
+                    (ra, da, za) = eval(a);
+                } else if ra < 0.0 && rb < 0.0 {
+                    (a, ra, da, za) = (b, rb, db, zb);
+                    b += grow;
+                    (rb, db, zb) = eval(b);
+                } else {
+                    break;
                 }
-                side = -1;
+                grow *= 2.0;
+            }
+            let (mut r, mut dr);
+            (tau, r, dr, z1) = if ra.abs() < rb.abs() {
+                (a, ra, da, za)
             } else {
-                hi = tau;
-                r_hi = r;
-                if side == 1 {
-                    r_lo *= 0.5;
+                (b, rb, db, zb)
+            };
+            let mut side = 0i8;
+            for _ in 0..100 {
+                if r.abs() <= tol || (b - a).abs() <= tol || ra == 0.0 || rb == 0.0 {
+                    break;
                 }
-                side = 1;
+                let newton = if dr > 0.0 && dr.is_finite() {
+                    tau - r / dr
+                } else {
+                    f64::NAN
+                };
+                let next = if newton > a.min(b) && newton < a.max(b) {
+                    newton
+                } else {
+                    let t = (a * rb - b * ra) / (rb - ra);
+                    if t > a.min(b) && t < a.max(b) {
+                        t
+                    } else {
+                        0.5 * (a + b)
+                    }
+                };
+                tau = next;
+                (r, dr, z1) = eval(tau);
+                if (r < 0.0) == (ra < 0.0) {
+                    a = tau;
+                    ra = r;
+                    if side == -1 {
+                        rb *= 0.5;
+                    }
+                    side = -1;
+                } else {
+                    b = tau;
+                    rb = r;
+                    if side == 1 {
+                        ra *= 0.5;
+                    }
+                    side = 1;
+                }
             }
-            if hi - lo <= tol {
-                break;
-            }
-            let newton = if dr > 0.0 && dr.is_finite() {
-                tau - r / dr
-            } else {
-                f64::NAN
-            };
-            let next = if newton > lo && newton < hi {
-                newton
-            } else if lo.is_finite() && hi.is_finite() {
-                // Illinois regula falsi inside the bracket.
-                let t = (lo * r_hi - hi * r_lo) / (r_hi - r_lo);
-                if t > lo && t < hi { t } else { 0.5 * (lo + hi) }
-            } else {
-                // No bracket yet and no usable slope: step outward by the residual, doubling.
-                let step = r.abs().max(1e-12) * 2.0;
-                if r < 0.0 { tau + step } else { tau - step }
-            };
-            tau = next;
-            (r, dr, z1) = eval(tau);
         }
         let v_end = k.v_free - k.w * tau;
         let (decelerating, peak) = self.motion_phase(st, v_end.abs());
