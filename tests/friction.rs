@@ -920,8 +920,11 @@ fn lugre_newton_step_matches_the_bracketed_reference_solver() {
                     peak_speed: rng.random_range(0.0..1.0),
                     decelerating: rng.random_bool(0.5),
                 };
-                let a = law.implicit_step(&st, &k);
                 let b = law.implicit_step_reference(&st, &k);
+                let guess = rng.random_range(-3.0..3.0);
+                let a = law.implicit_step_from(&st, &k, guess);
+                let a0 = law.implicit_step(&st, &k);
+                assert!((a0.tau - b.tau).abs() < 1e-9 * (1.0 + b.tau.abs()));
                 let d = (a.tau - b.tau).abs() / (1.0 + b.tau.abs());
                 worst = worst.max(d);
                 assert!(

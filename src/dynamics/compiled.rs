@@ -421,50 +421,27 @@ impl CompiledModel {
     /// docs) into `s.schur` (Cholesky factor L, lower, row-major) and `s.jinv`. False when M
     /// is not positive definite.
     pub fn factor(&self, s: &mut Scratch) -> bool {
-        let n = self.layout.n_links;
-        let m = self.layout.n_motors;
-        let nx = self.layout.n_x;
-        for i in 0..m {
-            let d = s.mass[(n + i) * nx + n + i];
-            if !(d > 0.0) {
-                return false;
-            }
-            s.jinv[i] = 1.0 / d;
+        match (self.layout.n_links, self.layout.n_motors) {
+            (2, 2) => factor_kernel::<2, 2>(s, 2, 2),
+            (2, 0) => factor_kernel::<2, 0>(s, 2, 0),
+            (3, 3) => factor_kernel::<3, 3>(s, 3, 3),
+            (4, 4) => factor_kernel::<4, 4>(s, 4, 4),
+            (6, 3) => factor_kernel::<6, 3>(s, 6, 3),
+            (6, 6) => factor_kernel::<6, 6>(s, 6, 6),
+            (n, m) => factor_kernel::<0, 0>(s, n, m),
         }
-        for i in 0..n {
-            for k in 0..=i {
-                let mut v = s.mass[i * nx + k];
-                for mi in 0..m {
-                    v -= s.mass[i * nx + n + mi] * s.mass[k * nx + n + mi] * s.jinv[mi];
-                }
-                s.schur[i * n + k] = v;
-            }
-        }
-        cholesky_in_place(&mut s.schur, n)
     }
 
     /// Solves M a = rhs with the factorization of [`Self::factor`], in place on `rhs`.
     pub fn solve_in_place(&self, s: &mut Scratch, rhs: &mut [f64]) {
-        let n = self.layout.n_links;
-        let m = self.layout.n_motors;
-        let nx = self.layout.n_x;
-        // t_q = f_q − B J⁻¹ f_θ
-        for i in 0..n {
-            let mut v = rhs[i];
-            for mi in 0..m {
-                v -= s.mass[i * nx + n + mi] * s.jinv[mi] * rhs[n + mi];
-            }
-            s.tq[i] = v;
-        }
-        cholesky_solve(&s.schur, n, &mut s.tq);
-        rhs[..n].copy_from_slice(&s.tq);
-        // a_θ = J⁻¹ (f_θ − Bᵀ a_q)
-        for mi in 0..m {
-            let mut v = rhs[n + mi];
-            for i in 0..n {
-                v -= s.mass[i * nx + n + mi] * rhs[i];
-            }
-            rhs[n + mi] = v * s.jinv[mi];
+        match (self.layout.n_links, self.layout.n_motors) {
+            (2, 2) => solve_kernel::<2, 2>(s, rhs, 2, 2),
+            (2, 0) => solve_kernel::<2, 0>(s, rhs, 2, 0),
+            (3, 3) => solve_kernel::<3, 3>(s, rhs, 3, 3),
+            (4, 4) => solve_kernel::<4, 4>(s, rhs, 4, 4),
+            (6, 3) => solve_kernel::<6, 3>(s, rhs, 6, 3),
+            (6, 6) => solve_kernel::<6, 6>(s, rhs, 6, 6),
+            (n, m) => solve_kernel::<0, 0>(s, rhs, n, m),
         }
     }
 
@@ -633,7 +610,9 @@ impl CompiledModel {
                     c,
                     h,
                 };
-                let r = self.friction[a].law.implicit_step(&st.friction[a], &k);
+                let r = self.friction[a]
+                    .law
+                    .implicit_step_from(&st.friction[a], &k, s.ftau[a]);
                 change = change.max((r.tau - s.ftau[a]).abs());
                 s.ftau[a] = r.tau;
                 s.fstates[a] = r.state;
@@ -721,9 +700,74 @@ pub struct Scratch {
     fstates: Vec<crate::friction::FrictionState>,
 }
 
+/// [`CompiledModel::factor`] for N links and M motors (N = 0: the dynamic sizes `n`, `m`);
+/// fixed sizes let the compiler unroll, with the same arithmetic in the same order.
+fn factor_kernel<const N: usize, const M: usize>(s: &mut Scratch, n: usize, m: usize) -> bool {
+    let (n, m) = if N == 0 { (n, m) } else { (N, M) };
+    let nx = n + m;
+    let mass = &s.mass[..nx * nx];
+    let jinv = &mut s.jinv[..m];
+    for i in 0..m {
+        let d = mass[(n + i) * nx + n + i];
+        if !(d > 0.0) {
+            return false;
+        }
+        jinv[i] = 1.0 / d;
+    }
+    let schur = &mut s.schur[..n * n];
+    for i in 0..n {
+        for k in 0..=i {
+            let mut v = mass[i * nx + k];
+            for mi in 0..m {
+                v -= mass[i * nx + n + mi] * mass[k * nx + n + mi] * jinv[mi];
+            }
+            schur[i * n + k] = v;
+        }
+    }
+    cholesky_in_place(schur, n)
+}
+
+/// [`CompiledModel::solve_in_place`] for N links and M motors (N = 0: dynamic sizes).
+fn solve_kernel<const N: usize, const M: usize>(
+    s: &mut Scratch,
+    rhs: &mut [f64],
+    n: usize,
+    m: usize,
+) {
+    let (n, m) = if N == 0 { (n, m) } else { (N, M) };
+    let nx = n + m;
+    let (mass, jinv, tq, schur) = (
+        &s.mass[..nx * nx],
+        &s.jinv[..m],
+        &mut s.tq[..n],
+        &s.schur[..n * n],
+    );
+    let rhs = &mut rhs[..nx];
+    // t_q = f_q − B J⁻¹ f_θ
+    for i in 0..n {
+        let mut v = rhs[i];
+        for mi in 0..m {
+            v -= mass[i * nx + n + mi] * jinv[mi] * rhs[n + mi];
+        }
+        tq[i] = v;
+    }
+    cholesky_solve(schur, n, tq);
+    rhs[..n].copy_from_slice(tq);
+    // a_θ = J⁻¹ (f_θ − Bᵀ a_q)
+    for mi in 0..m {
+        let mut v = rhs[n + mi];
+        for i in 0..n {
+            v -= mass[i * nx + n + mi] * rhs[i];
+        }
+        rhs[n + mi] = v * jinv[mi];
+    }
+}
+
 /// In-place Cholesky factorization of the lower triangle of the row-major n × n matrix `a`
 /// (A = L Lᵀ, L overwrites the lower triangle); false if A is not positive definite.
+#[inline(always)]
 pub fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    let a = &mut a[..n * n];
     for j in 0..n {
         let mut d = a[j * n + j];
         for k in 0..j {
@@ -747,7 +791,9 @@ pub fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Solves L Lᵀ x = b in place with the factor of [`cholesky_in_place`].
+#[inline(always)]
 pub fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    let (l, b) = (&l[..n * n], &mut b[..n]);
     for i in 0..n {
         let mut v = b[i];
         for k in 0..i {
@@ -875,15 +921,41 @@ fn planar_mass_and_bias(
     nx: usize,
     mass_const: &[f64],
 ) {
-    let n = p.n;
+    // Fixed sizes for the common chains let the compiler unroll the loops and drop the bounds
+    // checks; the arithmetic (and so every result bit) is the same for every N.
+    match p.n {
+        1 => planar_kernel::<1>(p, s, x, v, g, nx, mass_const),
+        2 => planar_kernel::<2>(p, s, x, v, g, nx, mass_const),
+        3 => planar_kernel::<3>(p, s, x, v, g, nx, mass_const),
+        4 => planar_kernel::<4>(p, s, x, v, g, nx, mass_const),
+        6 => planar_kernel::<6>(p, s, x, v, g, nx, mass_const),
+        _ => planar_kernel::<0>(p, s, x, v, g, nx, mass_const),
+    }
+}
+
+/// [`planar_mass_and_bias`] for N links (N = 0: any number, `p.n`).
+fn planar_kernel<const N: usize>(
+    p: &PlanarFast,
+    s: &mut Scratch,
+    x: &[f64],
+    v: &[f64],
+    g: &Vector3<f64>,
+    nx: usize,
+    mass_const: &[f64],
+) {
+    let n = if N == 0 { p.n } else { N };
+    let (x, v, sign) = (&x[..n], &v[..n], &p.sign[..n]);
+    let (sphi, cphi, phidv) = (&mut s.sphi[..n], &mut s.cphi[..n], &mut s.phid[..n]);
+    let (dmat, hg) = (&mut s.dmat[..n * n], &mut s.hg[..n]);
+    let (pa, pb, inertia, grav) = (&p.a[..n * n], &p.b[..n * n], &p.inertia[..n], &p.grav[..n]);
     let (mut phi, mut phid) = (0.0, 0.0);
     for i in 0..n {
-        phi += p.sign[i] * x[i];
-        phid += p.sign[i] * v[i];
+        phi += sign[i] * x[i];
+        phid += sign[i] * v[i];
         let (sn, cs) = phi.sin_cos();
-        s.sphi[i] = sn;
-        s.cphi[i] = cs;
-        s.phid[i] = phid;
+        sphi[i] = sn;
+        cphi[i] = cs;
+        phidv[i] = phid;
     }
     let gx = g.dot(&p.e1);
     let gy = g.dot(&p.e2);
@@ -892,43 +964,43 @@ fn planar_mass_and_bias(
         let mut hj = 0.0;
         for k in 0..n {
             // Δ = φ_k − φ_j
-            let cd = s.cphi[k] * s.cphi[j] + s.sphi[k] * s.sphi[j];
-            let sd = s.sphi[k] * s.cphi[j] - s.cphi[k] * s.sphi[j];
-            let a = p.a[j * n + k];
-            let b = p.b[j * n + k];
+            let cd = cphi[k] * cphi[j] + sphi[k] * sphi[j];
+            let sd = sphi[k] * cphi[j] - cphi[k] * sphi[j];
+            let a = pa[j * n + k];
+            let b = pb[j * n + k];
             let mut d = a * cd - b * sd;
             if j == k {
-                d += p.inertia[j];
+                d += inertia[j];
             }
-            s.dmat[j * n + k] = d;
-            hj += (-a * sd - b * cd) * s.phid[k] * s.phid[k];
+            dmat[j * n + k] = d;
+            hj += (-a * sd - b * cd) * phidv[k] * phidv[k];
         }
         // G_j = −g · R(φ_j + π/2) grav_j
-        let u = p.grav[j];
-        let rx = -s.sphi[j] * u.x - s.cphi[j] * u.y;
-        let ry = s.cphi[j] * u.x - s.sphi[j] * u.y;
-        s.hg[j] = hj - (gx * rx + gy * ry);
+        let u = grav[j];
+        let rx = -sphi[j] * u.x - cphi[j] * u.y;
+        let ry = cphi[j] * u.x - sphi[j] * u.y;
+        hg[j] = hj - (gx * rx + gy * ry);
     }
     // Suffix sums: row suffix over l ≥ k, then column suffix over j ≥ i.
     for j in 0..n {
         for k in (0..n.saturating_sub(1)).rev() {
-            s.dmat[j * n + k] += s.dmat[j * n + k + 1];
+            dmat[j * n + k] += dmat[j * n + k + 1];
         }
     }
     for j in (0..n.saturating_sub(1)).rev() {
         for k in 0..n {
-            s.dmat[j * n + k] += s.dmat[(j + 1) * n + k];
+            dmat[j * n + k] += dmat[(j + 1) * n + k];
         }
-        s.hg[j] += s.hg[j + 1];
+        hg[j] += hg[j + 1];
     }
     // M = (link block) + the constant rotor part; b has no motor-row terms.
     s.mass.copy_from_slice(mass_const);
     for i in 0..n {
-        let (row, drow) = (&mut s.mass[i * nx..i * nx + n], &s.dmat[i * n..(i + 1) * n]);
+        let (row, drow) = (&mut s.mass[i * nx..i * nx + n], &dmat[i * n..(i + 1) * n]);
         for k in 0..n {
-            row[k] += p.sign[i] * p.sign[k] * drow[k];
+            row[k] += sign[i] * sign[k] * drow[k];
         }
-        s.bias[i] = p.sign[i] * s.hg[i];
+        s.bias[i] = sign[i] * hg[i];
     }
     for b in &mut s.bias[n..] {
         *b = 0.0;

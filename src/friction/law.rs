@@ -172,12 +172,27 @@ impl FrictionLaw {
                     }
                 })
             }
-            FrictionKind::Lugre => return self.lugre_newton(st, k),
+            FrictionKind::Lugre => return self.lugre_newton(st, k, 0.0),
         };
         // The static laws carry no state (their stiction is set-valued at v = 0).
         StepResult {
             tau,
             state: FrictionState::default(),
+        }
+    }
+
+    /// [`Self::implicit_step`] with a warm start `tau_guess` (N·m, e.g. the previous step's
+    /// friction torque) for the Newton iteration of the LuGre law; the root is the same one
+    /// (inside the reference bracket), only found in fewer evaluations.
+    pub fn implicit_step_from(
+        &self,
+        st: &FrictionState,
+        k: &StepCoupling,
+        tau_guess: f64,
+    ) -> StepResult {
+        match self.spec.kind {
+            FrictionKind::Lugre => self.lugre_newton(st, k, tau_guess),
+            _ => self.implicit_step(st, k),
         }
     }
 
@@ -230,7 +245,7 @@ impl FrictionLaw {
     /// refined by Newton's method with the analytic slope (one `expm1` and one `exp` per
     /// evaluation) kept inside the shrinking bracket, with an Illinois regula-falsi step
     /// whenever Newton would leave it: typically 4–5 evaluations instead of ≈ 30.
-    fn lugre_newton(&self, st: &FrictionState, k: &StepCoupling) -> StepResult {
+    fn lugre_newton(&self, st: &FrictionState, k: &StepCoupling, guess: f64) -> StepResult {
         let sp = &self.spec;
         let decel = st.decelerating;
         let damp = sp.sigma0 + sp.sigma1 / k.h;
@@ -247,6 +262,35 @@ impl FrictionLaw {
         let f0 = -r0;
         let tol = 1e-13 * (1.0 + f0.abs());
         let (mut tau, mut z1) = (0.0, z0);
+        // Fast path: Newton from the warm start (the previous step's torque) confined to
+        // [0, F(0)], where the reference bracket puts the root whenever friction does not
+        // fall with speed. Accepted only if it converges inside that interval.
+        if r0.abs() > tol && guess.is_finite() {
+            let (lo, hi) = (f0.min(0.0), f0.max(0.0));
+            let mut t = guess.clamp(lo, hi);
+            for _ in 0..8 {
+                let (r, dr, z) = eval(t);
+                if r.abs() <= tol {
+                    let v_end = k.v_free - k.w * t;
+                    let (decelerating, peak) = self.motion_phase(st, v_end.abs());
+                    return StepResult {
+                        tau: t,
+                        state: FrictionState {
+                            z,
+                            peak_speed: peak,
+                            decelerating,
+                        },
+                    };
+                }
+                if !(dr > 0.0 && dr.is_finite()) {
+                    break;
+                }
+                t -= r / dr;
+                if !(t >= lo && t <= hi) {
+                    break;
+                }
+            }
+        }
         if r0.abs() > tol {
             // Bracket exactly as the reference solver does.
             let (mut a, mut b) = if f0 >= 0.0 { (0.0, f0) } else { (f0, 0.0) };
