@@ -1,0 +1,129 @@
+//! Parallel execution of rollouts with in-order delivery.
+
+use super::params::{BaseScenario, ParamPath};
+use super::rollout::{RolloutRecord, run_rollout};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+/// How [`run_jobs`] runs.
+#[derive(Debug, Clone, Default)]
+pub struct ExecOptions {
+    /// Worker threads (None: rayon's default, the number of logical CPUs).
+    pub threads: Option<usize>,
+    /// Show a progress bar on stderr (hidden anyway when stderr is not a terminal).
+    pub progress: bool,
+    /// When set to true, no new job is started (running ones finish and are delivered).
+    pub cancel: Option<Arc<AtomicBool>>,
+    /// Text in front of the progress bar.
+    pub label: String,
+}
+
+/// Runs one job: the base scenario with `values` set, then the rollout; errors (invalid
+/// values, a controller that cannot be built, a panic in the simulation) become messages.
+pub fn run_one(base: &BaseScenario, values: &[(ParamPath, f64)]) -> Result<RolloutRecord, String> {
+    let sc = base.scenario_with(values).map_err(|e| e.to_string())?;
+    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_rollout(&sc)));
+    match res {
+        Ok(Ok(r)) => Ok(r),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(p) => Err(format!(
+            "the simulation panicked: {}",
+            p.downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| p.downcast_ref::<&str>().copied())
+                .unwrap_or("(no message)")
+        )),
+    }
+}
+
+/// Runs `jobs` (index, values) in parallel on a rayon pool of `threads`; calls `on_done`
+/// IN THE ORDER OF `jobs` (a reorder buffer) as results become available, so streamed
+/// output is deterministic. Jobs are started in that order too, so when `cancel` is set
+/// the finished jobs are always a prefix of `jobs`: no new job starts, the running ones
+/// finish and are delivered. Progress bar (indicatif) on stderr with rollouts/s and ETA.
+/// Returns how many were completed (delivered).
+pub fn run_jobs(
+    base: &BaseScenario,
+    jobs: &[(usize, Vec<(ParamPath, f64)>)],
+    opts: &ExecOptions,
+    mut on_done: impl FnMut(usize, Result<RolloutRecord, String>),
+) -> usize {
+    if jobs.is_empty() {
+        return 0;
+    }
+    let threads = opts
+        .threads
+        .unwrap_or_else(rayon::current_num_threads)
+        .clamp(1, jobs.len());
+    let bar = progress_bar(opts.progress, jobs.len() as u64, &opts.label);
+    let never = Arc::new(AtomicBool::new(false));
+    let cancel = opts.cancel.clone().unwrap_or(never);
+    let next = AtomicUsize::new(0);
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, Option<Result<RolloutRecord, String>>)>();
+    let mut delivered = 0;
+    let work = |tx: std::sync::mpsc::Sender<_>| {
+        loop {
+            if cancel.load(Ordering::SeqCst) {
+                break;
+            }
+            let k = next.fetch_add(1, Ordering::SeqCst);
+            if k >= jobs.len() {
+                break;
+            }
+            let r = run_one(base, &jobs[k].1);
+            if tx.send((k, Some(r))).is_err() {
+                break;
+            }
+        }
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build();
+    let mut receive = |rx: std::sync::mpsc::Receiver<(usize, Option<Result<RolloutRecord, String>>)>| {
+        let mut buffer: BTreeMap<usize, Result<RolloutRecord, String>> = BTreeMap::new();
+        let mut want = 0;
+        for (k, r) in rx.iter() {
+            if let Some(r) = r {
+                buffer.insert(k, r);
+            }
+            while let Some(r) = buffer.remove(&want) {
+                on_done(jobs[want].0, r);
+                want += 1;
+                delivered += 1;
+                bar.inc(1);
+            }
+        }
+    };
+    match pool {
+        Ok(pool) => pool.in_place_scope(|s| {
+            for _ in 0..threads {
+                let tx = tx.clone();
+                s.spawn(|_| work(tx));
+            }
+            drop(tx);
+            receive(rx);
+        }),
+        Err(_) => {
+            // No pool could be built: run on this thread.
+            work(tx);
+            receive(rx);
+        }
+    }
+    bar.finish_and_clear();
+    delivered
+}
+
+/// A progress bar with rollouts/s and ETA (hidden when not wanted or not on a terminal).
+fn progress_bar(show: bool, len: u64, label: &str) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40}] {pos}/{len} rollouts, {per_sec}, ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message(label.to_string());
+    bar
+}

@@ -1,0 +1,16 @@
+//! Batch rollouts: grid and Monte Carlo parameter sweeps of a base scenario
+//! (`flexarm sweep`).
+//!
+//! * [`params`]: parameter paths into a scenario and the base scenario of a sweep.
+//! * [`montecarlo`]: seeded distributions of uncertain parameters.
+//! * [`aggregate`]: robust aggregates over MC samples and Pareto fronts.
+//! * [`rollout`]: one rollout and its flattened metrics (the one call into the simulation).
+//! * [`exec`]: parallel execution with in-order delivery, cancellation and progress.
+//! * [`sweep`]: sweep files, `results.csv`, `summary.json`, shards, resume and merge.
+
+pub mod aggregate;
+pub mod exec;
+pub mod montecarlo;
+pub mod params;
+pub mod rollout;
+pub mod sweep;

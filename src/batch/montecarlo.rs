@@ -1,0 +1,192 @@
+//! Monte Carlo sampling of uncertain parameters (seeded, reproducible).
+//!
+//! Sample `s` of a sweep draws its values from a `ChaCha8Rng` seeded with
+//! [`sample_seed`]`(seed, s)`, one draw per parameter in the order the `[monte_carlo]` table
+//! lists them; so a sample's values depend only on (seed, sample, the list of
+//! distributions), and every grid point sees the same plants (common random numbers).
+
+use super::params::{BaseScenario, ParamPath};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+/// Distribution of one uncertain parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Distribution {
+    /// Gaussian with this mean and standard deviation (in the parameter's unit).
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation, ≥ 0.
+        std: f64,
+    },
+    /// Gaussian relative to the base value: base × N(mean_scale, std_scale²).
+    NormalScale {
+        /// Mean factor (1 = the base value).
+        mean_scale: f64,
+        /// Standard deviation of the factor, ≥ 0.
+        std_scale: f64,
+    },
+    /// Uniform on [lo, hi] (the parameter's unit).
+    Uniform {
+        /// Lower bound.
+        lo: f64,
+        /// Upper bound, ≥ lo.
+        hi: f64,
+    },
+    /// Uniform relative to the base value: base × U(lo, hi).
+    UniformScale {
+        /// Lower factor.
+        lo: f64,
+        /// Upper factor, ≥ lo.
+        hi: f64,
+    },
+}
+
+impl Distribution {
+    /// True for the forms that multiply the base value.
+    pub fn is_scale(&self) -> bool {
+        matches!(
+            self,
+            Distribution::NormalScale { .. } | Distribution::UniformScale { .. }
+        )
+    }
+}
+
+fn num(v: &toml::Value, key: &str) -> Result<f64, String> {
+    let x = match v {
+        toml::Value::Integer(i) => *i as f64,
+        toml::Value::Float(f) => *f,
+        other => return Err(format!("{key}: expected a number, found a {}", other.type_str())),
+    };
+    if !x.is_finite() {
+        return Err(format!("{key}: {x} is not a finite number"));
+    }
+    Ok(x)
+}
+
+fn pair(v: &toml::Value, key: &str) -> Result<(f64, f64), String> {
+    let a = v
+        .as_array()
+        .filter(|a| a.len() == 2)
+        .ok_or_else(|| format!("{key}: expected [lo, hi]"))?;
+    let lo = num(&a[0], key)?;
+    let hi = num(&a[1], key)?;
+    if lo > hi {
+        return Err(format!("{key}: reversed range [{lo}, {hi}] (lo > hi)"));
+    }
+    Ok((lo, hi))
+}
+
+/// Parses `{ normal = { mean_scale, std_scale } }`, `{ normal = { mean, std } }`,
+/// `{ uniform = [lo, hi] }`, `{ uniform_scale = [lo, hi] }` (scale forms multiply the base
+/// value). `key` names the parameter in error messages.
+pub fn parse_distribution(v: &toml::Value, key: &str) -> Result<Distribution, String> {
+    let t = v.as_table().filter(|t| t.len() == 1).ok_or_else(|| {
+        format!(
+            "{key}: expected one of {{ normal = {{ mean, std }} }}, {{ normal = {{ mean_scale, \
+             std_scale }} }}, {{ uniform = [lo, hi] }}, {{ uniform_scale = [lo, hi] }}"
+        )
+    })?;
+    let (kind, body) = t.iter().next().ok_or_else(|| format!("{key}: empty"))?;
+    match kind.as_str() {
+        "normal" => {
+            let b = body
+                .as_table()
+                .ok_or_else(|| format!("{key}.normal: expected a table {{ mean, std }}"))?;
+            let get = |k: &str| -> Result<Option<f64>, String> {
+                b.get(k).map(|x| num(x, &format!("{key}.normal.{k}"))).transpose()
+            };
+            for k in b.keys() {
+                if !["mean", "std", "mean_scale", "std_scale"].contains(&k.as_str()) {
+                    return Err(format!(
+                        "{key}.normal.{k}: unknown key (mean, std or mean_scale, std_scale)"
+                    ));
+                }
+            }
+            let d = match (get("mean")?, get("std")?, get("mean_scale")?, get("std_scale")?) {
+                (Some(mean), Some(std), None, None) => Distribution::Normal { mean, std },
+                (None, None, Some(mean_scale), Some(std_scale)) => Distribution::NormalScale {
+                    mean_scale,
+                    std_scale,
+                },
+                _ => {
+                    return Err(format!(
+                        "{key}.normal: give either mean and std, or mean_scale and std_scale"
+                    ));
+                }
+            };
+            match d {
+                Distribution::Normal { std, .. }
+                | Distribution::NormalScale { std_scale: std, .. }
+                    if std < 0.0 =>
+                {
+                    Err(format!("{key}.normal: negative standard deviation {std}"))
+                }
+                d => Ok(d),
+            }
+        }
+        "uniform" => {
+            let (lo, hi) = pair(body, &format!("{key}.uniform"))?;
+            Ok(Distribution::Uniform { lo, hi })
+        }
+        "uniform_scale" => {
+            let (lo, hi) = pair(body, &format!("{key}.uniform_scale"))?;
+            Ok(Distribution::UniformScale { lo, hi })
+        }
+        other => Err(format!(
+            "{key}: unknown distribution '{other}' (normal, uniform, uniform_scale)"
+        )),
+    }
+}
+
+/// splitmix64 finalizer.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The RNG seed of MC sample `sample` (0-based) of a sweep with seed `seed`: a splitmix64
+/// hash of both, so neighbouring samples get unrelated streams.
+pub fn sample_seed(seed: u64, sample: usize) -> u64 {
+    mix(mix(seed) ^ (sample as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93))
+}
+
+/// Values of MC sample `sample` (0-based): depend only on (seed, sample), so every grid
+/// point sees the same plants (common random numbers). Deterministic:
+/// `rand_chacha::ChaCha8Rng`. Scale forms need a base value (error otherwise).
+pub fn sample_values(
+    dists: &[(ParamPath, Distribution)],
+    base: &BaseScenario,
+    seed: u64,
+    sample: usize,
+) -> Result<Vec<(ParamPath, f64)>, String> {
+    let mut rng = ChaCha8Rng::seed_from_u64(sample_seed(seed, sample));
+    let mut out = Vec::with_capacity(dists.len());
+    for (p, d) in dists {
+        let base_v = || {
+            base.base_value(p).ok_or_else(|| {
+                format!(
+                    "{p}: a *_scale distribution needs a base value, and the base scenario has \
+                     none for this path; give absolute bounds instead"
+                )
+            })
+        };
+        // Draw first, so that the stream does not depend on the distribution kinds.
+        let u: f64 = rng.random();
+        let z: f64 = rng.sample(StandardNormal);
+        let v = match *d {
+            Distribution::Normal { mean, std } => mean + std * z,
+            Distribution::NormalScale {
+                mean_scale,
+                std_scale,
+            } => base_v()? * (mean_scale + std_scale * z),
+            Distribution::Uniform { lo, hi } => lo + (hi - lo) * u,
+            Distribution::UniformScale { lo, hi } => base_v()? * (lo + (hi - lo) * u),
+        };
+        out.push((p.clone(), v));
+    }
+    Ok(out)
+}

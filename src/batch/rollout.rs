@@ -1,0 +1,93 @@
+//! One closed-loop rollout and its flattened metrics: the only place where the batch engine
+//! calls the simulation core.
+
+use crate::scenario::Scenario;
+use crate::scenario::runner::{self, RunError, RunOptions};
+use std::collections::BTreeMap;
+
+/// Metrics of one rollout, flattened from [`runner::Summary`]: `"tip.max_err_m"`,
+/// `"tip.rmse_m"`, `"tip.final_err_m"` (m), `"joints.<name>.rmse_rad"`, `max_abs_err_rad`,
+/// `final_err_rad` (rad), `max_norm_err_pct`, `sse_pct` (%). Missing (no desired motion, or
+/// unstable) = absent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutRecord {
+    /// Metric name → value.
+    pub metrics: BTreeMap<String, f64>,
+    /// False when the simulation diverged.
+    pub stable: bool,
+    /// Time of the divergence, s.
+    pub unstable_t_s: Option<f64>,
+    /// Joint that diverged.
+    pub unstable_joint: Option<String>,
+    /// Integration steps taken.
+    pub steps: usize,
+}
+
+/// Every metric name a rollout of a scenario with these joints may report (sorted).
+pub fn metric_names(sc: &Scenario) -> Vec<String> {
+    let mut out: Vec<String> = ["tip.max_err_m", "tip.rmse_m", "tip.final_err_m"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for j in &sc.model.joints {
+        for m in [
+            "rmse_rad",
+            "max_abs_err_rad",
+            "max_norm_err_pct",
+            "sse_pct",
+            "final_err_rad",
+        ] {
+            out.push(format!("joints.{}.{m}", j.name));
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Flattens a run summary into a record.
+pub fn record_of(s: &runner::Summary) -> RolloutRecord {
+    let mut metrics = BTreeMap::new();
+    if let Some(t) = &s.tip {
+        metrics.insert("tip.max_err_m".into(), t.max_err_m);
+        metrics.insert("tip.rmse_m".into(), t.rmse_m);
+        metrics.insert("tip.final_err_m".into(), t.final_err_m);
+    }
+    for j in &s.joints {
+        for (m, v) in [
+            ("rmse_rad", j.rmse_rad),
+            ("max_abs_err_rad", j.max_abs_err_rad),
+            ("max_norm_err_pct", j.max_norm_err_pct),
+            ("sse_pct", j.sse_pct),
+            ("final_err_rad", j.final_err_rad),
+        ] {
+            if let Some(v) = v {
+                metrics.insert(format!("joints.{}.{m}", j.joint), v);
+            }
+        }
+    }
+    RolloutRecord {
+        metrics,
+        stable: s.stable,
+        unstable_t_s: s.unstable.as_ref().map(|u| u.t),
+        unstable_joint: s.unstable.as_ref().map(|u| u.joint.clone()),
+        steps: s.steps,
+    }
+}
+
+/// Runs one rollout (no progress bar) and flattens its summary.
+pub fn run_rollout(sc: &Scenario) -> Result<RolloutRecord, RunError> {
+    let res = runner::run(sc, RunOptions { progress: false })?;
+    Ok(record_of(&res.summary))
+}
+
+/// Objective value for aggregation: the metric, or +inf when the rollout is unstable or
+/// lacks it (NaN also becomes +inf).
+pub fn objective(r: &RolloutRecord, name: &str) -> f64 {
+    if !r.stable {
+        return f64::INFINITY;
+    }
+    match r.metrics.get(name) {
+        Some(v) if !v.is_nan() => *v,
+        _ => f64::INFINITY,
+    }
+}
