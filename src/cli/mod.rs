@@ -2,9 +2,11 @@
 //!
 //! * `flexarm run [SCENARIO.toml] [--out DIR]` — runs a scenario (default: the built-in
 //!   app.II open-loop TRLFJ) and writes `timeseries.csv`, `summary.json` and PNG plots.
+//! * `flexarm sweep FILE` — grid / Monte Carlo sweep (see [`sweep`]).
 //! * `flexarm check FILE` — validates a URDF or a scenario and prints the model facts.
 
 pub mod bench;
+pub mod sweep;
 
 use crate::model::{Model, urdf};
 use crate::scenario::{Scenario, report, runner};
@@ -61,6 +63,9 @@ pub enum Command {
         #[arg(long, default_value_t = 5)]
         reps: usize,
     },
+    /// Grid / Monte Carlo parameter sweep of a base scenario (results.csv, summary.json,
+    /// plots); `flexarm sweep merge DIR…` joins `--shard` outputs.
+    Sweep(sweep::SweepArgs),
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
         /// The file.
@@ -311,6 +316,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Sweep(args) => sweep::execute(args),
         Command::Check { file } => {
             let is_toml = file.extension().is_some_and(|e| e == "toml");
             let model = if is_toml {

@@ -1,3 +1,4 @@
 //! Result files: PNG plots (headless, embedded font), CSV and JSON helpers.
 
+pub mod charts;
 pub mod plot;

@@ -1,0 +1,172 @@
+//! `flexarm sweep FILE [--out DIR] [--threads N] [--resume] [--shard i/N] [--force]` and
+//! `flexarm sweep merge DIR… [--out DIR]`: grid / Monte Carlo sweeps of a base scenario
+//! (see [`crate::batch::sweep`] for the file format and the outputs).
+
+use crate::batch::sweep::{self, Shard, SweepOptions, SweepSpec};
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Arguments of `flexarm sweep`.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct SweepArgs {
+    /// `merge`: join shard directories.
+    #[command(subcommand)]
+    pub action: Option<SweepAction>,
+    /// The sweep file (TOML).
+    #[arg(required = true)]
+    pub file: Option<PathBuf>,
+    /// Output directory (default: `out/<sweep file stem>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Worker threads (default: all CPUs).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Continue an interrupted sweep in the output directory.
+    #[arg(long, conflicts_with = "force")]
+    pub resume: bool,
+    /// Start over: remove the outputs of a previous sweep in the output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Run block i (0-based) of N contiguous blocks of the rollout indices, e.g. `0/4`.
+    #[arg(long, value_name = "i/N")]
+    pub shard: Option<String>,
+    /// Stop after this many rollouts (tests).
+    #[arg(long, hide = true)]
+    pub stop_after: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Subcommands of `flexarm sweep`.
+#[derive(Debug, Subcommand)]
+pub enum SweepAction {
+    /// Join the output directories of `--shard` runs into the unsharded output.
+    Merge {
+        /// Shard output directories.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output directory (default: `out/<sweep file stem>`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+fn default_out(file: &Path) -> PathBuf {
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "sweep".into());
+    Path::new("out").join(stem)
+}
+
+fn report(o: &sweep::SweepOutcome) {
+    let s = &o.summary;
+    println!(
+        "{} of {} rollouts in {} ({}); ran {} in {:.2} s ({:.2} rollouts/s, {:.3e} steps/s, {} threads)",
+        o.rows,
+        s["range"][1].as_u64().unwrap_or(0) - s["range"][0].as_u64().unwrap_or(0),
+        o.out.join("results.csv").display(),
+        if o.complete { "complete" } else { "INCOMPLETE" },
+        o.ran,
+        s["wall_time_s"].as_f64().unwrap_or(0.0),
+        s["rollouts_per_s"].as_f64().unwrap_or(0.0),
+        s["steps_per_s"].as_f64().unwrap_or(0.0),
+        s["threads"]
+    );
+    if let Some(best) = s["best"].as_object() {
+        for (k, b) in best {
+            if b.is_null() {
+                println!("  best {k}: none (no complete grid point with a finite value)");
+            } else {
+                println!(
+                    "  best {k}: {} = {} at grid point {} {}",
+                    s["robust"].as_str().unwrap_or(""),
+                    b["value"],
+                    b["grid_point"],
+                    b["values"]
+                );
+            }
+        }
+    }
+    if let Some(p) = s["pareto"].as_array() {
+        println!("  Pareto front: {} grid points", p.len());
+    }
+    for f in &o.files {
+        println!("wrote {}", f.display());
+    }
+}
+
+/// Executes `flexarm sweep …`. Exit status: 0 done (or stopped by `--stop-after`),
+/// 130 interrupted by Ctrl-C (`--resume` continues).
+pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
+    if let Some(SweepAction::Merge { dirs, out }) = a.action {
+        let out = match out {
+            Some(o) => o,
+            None => {
+                let sp = dirs[0].join("summary.json");
+                let v: serde_json::Value = serde_json::from_str(
+                    &std::fs::read_to_string(&sp).map_err(|e| format!("{}: {e}", sp.display()))?,
+                )
+                .map_err(|e| format!("{}: {e}", sp.display()))?;
+                default_out(Path::new(v["sweep_file"].as_str().unwrap_or("sweep")))
+            }
+        };
+        let o = sweep::merge(&dirs, &out)?;
+        report(&o);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let file = a.file.ok_or("a sweep file is required")?;
+    let shard = a.shard.as_deref().map(Shard::parse).transpose()?;
+    if a.threads == Some(0) {
+        return Err("--threads: must be ≥ 1".into());
+    }
+    let spec = SweepSpec::load(&file)?;
+    for n in &spec.notes {
+        eprintln!("{n}");
+    }
+    let out = a.out.unwrap_or_else(|| default_out(&file));
+    let cancel = Arc::new(AtomicBool::new(false));
+    let flag = cancel.clone();
+    let interrupted = Arc::new(AtomicBool::new(false));
+    let seen = interrupted.clone();
+    // A second handler cannot be installed in the same process; then run without one.
+    let _ = ctrlc::set_handler(move || {
+        seen.store(true, Ordering::SeqCst);
+        flag.store(true, Ordering::SeqCst);
+        eprintln!("\ninterrupted: finishing the running rollouts (run again with --resume)");
+    });
+    eprintln!(
+        "sweep {}: {} grid points × {} samples = {} rollouts{} → {}",
+        file.display(),
+        spec.grid_points(),
+        spec.samples(),
+        spec.rollouts(),
+        shard.map_or(String::new(), |s| {
+            let (lo, hi) = s.range(spec.rollouts());
+            format!(" (shard {}/{}: {lo}..{hi})", s.index, s.count)
+        }),
+        out.display()
+    );
+    let opts = SweepOptions {
+        out,
+        threads: a.threads,
+        resume: a.resume,
+        force: a.force,
+        shard,
+        stop_after: a.stop_after,
+        progress: !a.quiet,
+        cancel: Some(cancel),
+    };
+    let o = sweep::run_sweep(&spec, &opts)?;
+    report(&o);
+    Ok(if interrupted.load(Ordering::SeqCst) && !o.complete {
+        ExitCode::from(130)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
