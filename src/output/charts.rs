@@ -104,8 +104,8 @@ pub fn heatmap(
         .x_label_area_size(50)
         .y_label_area_size(80)
         .build_cartesian_2d(
-            (0..nx as i32).into_segmented(),
-            (0..ny as i32).into_segmented(),
+            (0..nx as i32 - 1).into_segmented(),
+            (0..ny as i32 - 1).into_segmented(),
         )
         .map_err(|x| e(&x))?;
     let xs = x.1.to_vec();
@@ -164,7 +164,7 @@ pub fn heatmap(
             };
             if !label.is_empty() {
                 let dark = !v.is_finite() || norm(v) < 0.6;
-                let style = font(if v.is_finite() { 11.0 } else { 22.0 })
+                let style = font(if v.is_finite() { 13.0 } else { 24.0 })
                     .color(if dark { &WHITE } else { &BLACK })
                     .pos(plotters::style::text_anchor::Pos::new(
                         plotters::style::text_anchor::HPos::Center,
@@ -258,7 +258,13 @@ pub fn histogram(
         .x_labels(7)
         .y_labels(6)
         .x_label_formatter(&|v: &f64| short(*v))
-        .y_label_formatter(&|v: &f64| format!("{v:.0}"))
+        .y_label_formatter(&|v: &f64| {
+            if v.fract().abs() < 1e-9 {
+                format!("{v:.0}")
+            } else {
+                String::new()
+            }
+        })
         .label_style(font(13.0))
         .axis_desc_style(font(15.0))
         .x_desc(x_label)
