@@ -1,0 +1,496 @@
+//! The batch sweep engine: determinism, shards, resume, equality with `runner::run`,
+//! validation errors, Monte Carlo sampling, aggregates and the CLI.
+
+use flexarm::batch::aggregate::{Robust, aggregate, pareto_front};
+use flexarm::batch::montecarlo::{Distribution, parse_distribution, sample_values};
+use flexarm::batch::params::{BaseScenario, ParamPath};
+use flexarm::batch::rollout::{objective, run_rollout};
+use flexarm::batch::sweep::{Shard, SweepOptions, SweepSpec, merge, run_sweep};
+use flexarm::scenario::{Scenario, runner};
+use std::path::{Path, PathBuf};
+
+/// A fresh temporary directory for one test.
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("flexarm_sweep_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A short TRLFJ swarm scenario (0.3 s at Δt = 1e-4 s) referencing the repo's URDF.
+fn write_base(dir: &Path) -> PathBuf {
+    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/trlfj.urdf");
+    let text = format!(
+        r#"name = "short_swarm"
+robot = "{urdf}"
+tip_link = "tip"
+[simulation]
+dt = 1e-4
+duration = 0.3
+record_every = 10
+[plant]
+control_rate_hz = 1000
+encoder_resolution_rad = 0.0015
+velocity_filter_hz = 50
+[plant.true_friction.shoulder]
+stiction = 1.2046
+[controller]
+kind = "swarm"
+initial_gains = {{ shoulder = [300.0, 40.0, 1.0], elbow = [60.0, 5.0, 1.0] }}
+compensator = {{ kind = "lugre_pd", gains = {{ shoulder = [500.0, 40.0], elbow = [15.0, 8.0] }} }}
+[trajectory]
+shoulder = {{ kind = "polynomial", order = 9, target = 0.3, duration = 0.25 }}
+elbow = {{ kind = "polynomial", order = 9, target = 0.3, duration = 0.25 }}
+"#
+    );
+    let p = dir.join("base.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const SWEEP: &str = r#"base = "base.toml"
+[grid]
+"controller.alpha" = { values = [0.0, 30.0] }
+"controller.beta[0]" = { linspace = [10.0, 40.0, 3] }
+[monte_carlo]
+samples = 3
+seed = 7
+"robot.joints.shoulder.stiffness" = { normal = { mean_scale = 1.0, std_scale = 0.1 } }
+"plant.true_friction.elbow.scale" = { uniform = [0.7, 1.3] }
+[objectives]
+minimize = ["tip.max_err_m", "joints.shoulder.max_abs_err_rad"]
+robust = "worst"
+report = ["mean", "cvar95"]
+"#;
+
+fn write_sweep(dir: &Path, text: &str) -> PathBuf {
+    write_base(dir);
+    let p = dir.join("sweep.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn opts(out: PathBuf, threads: usize) -> SweepOptions {
+    SweepOptions {
+        out,
+        threads: Some(threads),
+        ..Default::default()
+    }
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap()
+}
+
+/// summary.json without the fields that describe the invocation.
+fn summary_sans_timing(dir: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_str(&read(&dir.join("summary.json"))).unwrap();
+    let o = v.as_object_mut().unwrap();
+    for k in [
+        "threads",
+        "wall_time_s",
+        "rollouts_run",
+        "steps_run",
+        "rollouts_per_s",
+        "steps_per_s",
+    ] {
+        o.remove(k);
+    }
+    v
+}
+
+#[test]
+fn same_sweep_twice_is_byte_identical_whatever_the_threads() {
+    let d = tmp("twice");
+    let f = write_sweep(&d, SWEEP);
+    let spec = SweepSpec::load(&f).unwrap();
+    assert_eq!(spec.rollouts(), 18);
+    let a = run_sweep(&spec, &opts(d.join("a"), 2)).unwrap();
+    let b = run_sweep(&spec, &opts(d.join("b"), 1)).unwrap();
+    assert!(a.complete && b.complete);
+    assert_eq!(a.rows, 18);
+    let ra = read(&d.join("a/results.csv"));
+    assert_eq!(ra, read(&d.join("b/results.csv")));
+    assert_eq!(ra.lines().count(), 19);
+    assert_eq!(summary_sans_timing(&d.join("a")), summary_sans_timing(&d.join("b")));
+    let s = &a.summary;
+    assert_eq!(s["complete"], true);
+    assert_eq!(s["backend"], "cpu");
+    assert_eq!(s["points"].as_array().unwrap().len(), 6);
+    assert!(s["best"]["tip.max_err_m"]["grid_point"].is_u64());
+    assert!(!s["pareto"].as_array().unwrap().is_empty());
+    for f in ["heatmap_tip.max_err_m.png", "hist_tip.max_err_m.png", "pareto.png"] {
+        assert!(d.join("a").join(f).is_file(), "{f}");
+    }
+    // Grid order: the first key varies slowest.
+    let row3: Vec<&str> = ra.lines().nth(4).unwrap().split(',').collect();
+    assert_eq!(&row3[..6], &["3", "1", "0", row3[3], "0", "25"]);
+    // The best scenario file reproduces the best grid point on the nominal plant.
+    let best = d.join("a/best_tip.max_err_m.toml");
+    let sc = Scenario::load(&best).unwrap();
+    assert!(runner::run(&sc, runner::RunOptions::default()).unwrap().summary.stable);
+}
+
+#[test]
+fn shards_merged_equal_the_unsharded_sweep() {
+    let d = tmp("shards");
+    let f = write_sweep(&d, SWEEP);
+    let spec = SweepSpec::load(&f).unwrap();
+    run_sweep(&spec, &opts(d.join("full"), 2)).unwrap();
+    let mut dirs = Vec::new();
+    for i in 0..3 {
+        let mut o = opts(d.join(format!("s{i}")), 1);
+        o.shard = Some(Shard { index: i, count: 3 });
+        let r = run_sweep(&spec, &o).unwrap();
+        assert_eq!(r.rows, 6);
+        assert!(r.complete);
+        dirs.push(d.join(format!("s{i}")));
+    }
+    dirs.reverse(); // order of the arguments does not matter
+    let m = merge(&dirs, &d.join("merged")).unwrap();
+    assert!(m.complete);
+    assert_eq!(
+        read(&d.join("full/results.csv")),
+        read(&d.join("merged/results.csv"))
+    );
+    assert_eq!(
+        summary_sans_timing(&d.join("full")),
+        summary_sans_timing(&d.join("merged"))
+    );
+    assert!(d.join("merged/pareto.png").is_file());
+}
+
+#[test]
+fn stopped_then_resumed_equals_uninterrupted() {
+    let d = tmp("resume");
+    let f = write_sweep(&d, SWEEP);
+    let spec = SweepSpec::load(&f).unwrap();
+    run_sweep(&spec, &opts(d.join("full"), 2)).unwrap();
+    let mut o = opts(d.join("part"), 2);
+    o.stop_after = Some(5);
+    let r = run_sweep(&spec, &o).unwrap();
+    assert_eq!(r.rows, 5);
+    assert!(!r.complete);
+    assert_eq!(r.summary["complete"], false);
+    // Refused without --resume or --force.
+    let err = run_sweep(&spec, &opts(d.join("part"), 2)).unwrap_err().to_string();
+    assert!(err.contains("results.csv") && err.contains("--resume"), "{err}");
+    // A torn last line (killed mid-write) is dropped on resume.
+    let rp = d.join("part/results.csv");
+    let mut text = read(&rp);
+    text.push_str("5,1,2,123");
+    std::fs::write(&rp, text).unwrap();
+    let mut o = opts(d.join("part"), 2);
+    o.resume = true;
+    let r = run_sweep(&spec, &o).unwrap();
+    assert!(r.complete);
+    assert_eq!(r.ran, 13);
+    assert_eq!(read(&d.join("full/results.csv")), read(&rp));
+    assert_eq!(
+        summary_sans_timing(&d.join("full")),
+        summary_sans_timing(&d.join("part"))
+    );
+    // --force starts over.
+    let mut o = opts(d.join("part"), 2);
+    o.force = true;
+    o.stop_after = Some(2);
+    assert_eq!(run_sweep(&spec, &o).unwrap().rows, 2);
+}
+
+#[test]
+fn a_batched_rollout_equals_runner_run_on_its_written_scenario() {
+    let d = tmp("equal");
+    let f = write_sweep(&d, SWEEP);
+    let spec = SweepSpec::load(&f).unwrap();
+    let values = spec.rollout_values(13).unwrap();
+    let batched = run_rollout(&spec.base.scenario_with(&values).unwrap()).unwrap();
+    let p = d.join("rollout13.toml");
+    std::fs::write(&p, toml::to_string(&spec.base.table_with(&values)).unwrap()).unwrap();
+    let sc = Scenario::load(&p).unwrap();
+    let s = runner::run(&sc, runner::RunOptions::default()).unwrap().summary;
+    let direct = flexarm::batch::rollout::record_of(&s);
+    assert_eq!(batched.metrics.len(), 13);
+    for (k, v) in &batched.metrics {
+        assert_eq!(v.to_bits(), direct.metrics[k].to_bits(), "{k}");
+    }
+    assert_eq!(batched, direct);
+    // The same values reach results.csv.
+    let out = run_sweep(&spec, &opts(d.join("o"), 2)).unwrap();
+    assert_eq!(out.rows, 18);
+    let csv = read(&d.join("o/results.csv"));
+    let row = csv.lines().nth(14).unwrap();
+    assert_eq!(row, spec.csv_row(13, &values, &batched));
+    assert_eq!(
+        objective(&batched, "tip.max_err_m"),
+        batched.metrics["tip.max_err_m"]
+    );
+}
+
+#[test]
+fn bad_sweep_files_name_the_file_and_key_and_write_nothing() {
+    let d = tmp("bad");
+    let cases: &[(&str, &str, &str)] = &[
+        (
+            "unknown path",
+            "base = \"base.toml\"\n[grid]\n\"controller.alpah\" = { values = [1.0] }\n",
+            "controller.alpha",
+        ),
+        (
+            "unknown schema key",
+            "base = \"base.toml\"\n[grid]\n\"plant.robot.joints.shoulder.stifness\" = { values = [1.0] }\n",
+            "stiffness",
+        ),
+        (
+            "empty range",
+            "base = \"base.toml\"\n[grid]\n\"controller.alpha\" = { linspace = [0.0, 1.0, 0] }\n",
+            "n = 0",
+        ),
+        (
+            "empty values",
+            "base = \"base.toml\"\n[grid]\n\"controller.alpha\" = { values = [] }\n",
+            "empty",
+        ),
+        (
+            "reversed",
+            "base = \"base.toml\"\n[grid]\n\"controller.alpha\" = { linspace = [5.0, 1.0, 3] }\n",
+            "reversed",
+        ),
+        (
+            "nan",
+            "base = \"base.toml\"\n[grid]\n\"controller.alpha\" = { values = [1.0, nan] }\n",
+            "finite",
+        ),
+        (
+            "inf",
+            "base = \"base.toml\"\n[monte_carlo]\nsamples = 2\n\"controller.alpha\" = { uniform = [0.0, inf] }\n",
+            "finite",
+        ),
+        (
+            "negative std",
+            "base = \"base.toml\"\n[monte_carlo]\nsamples = 2\n\"controller.alpha\" = { normal = { mean = 1.0, std = -1.0 } }\n",
+            "negative",
+        ),
+        (
+            "zero samples",
+            "base = \"base.toml\"\n[monte_carlo]\nsamples = 0\n",
+            "monte_carlo.samples",
+        ),
+        (
+            "unknown objective",
+            "base = \"base.toml\"\n[objectives]\nminimize = [\"joints.wrist.rmse_rad\"]\n",
+            "objectives.minimize",
+        ),
+        (
+            "unknown robust",
+            "base = \"base.toml\"\n[objectives]\nrobust = \"median\"\n",
+            "objectives.robust",
+        ),
+        (
+            "invalid value",
+            "base = \"base.toml\"\n[grid]\n\"robot.joints.shoulder.stiffness\" = { values = [10.0, -1.0] }\n",
+            "-1",
+        ),
+        (
+            "unknown top-level key",
+            "base = \"base.toml\"\n[gird]\n",
+            "gird",
+        ),
+    ];
+    for (what, text, needle) in cases {
+        let f = write_sweep(&d, text);
+        let out = d.join("out");
+        let err = SweepSpec::load(&f)
+            .and_then(|s| run_sweep(&s, &opts(out.clone(), 1)))
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("sweep.toml"), "{what}: {err}");
+        assert!(err.contains(needle), "{what}: {err}");
+        assert!(!out.exists(), "{what}: output written");
+    }
+    for bad in ["3/2", "0/0", "x/2", "1", "1/y", "-1/2"] {
+        let e = Shard::parse(bad).unwrap_err();
+        assert!(e.contains("--shard") && e.contains(bad), "{e}");
+    }
+    assert_eq!(Shard::parse("2/3").unwrap(), Shard { index: 2, count: 3 });
+    let s = Shard { index: 1, count: 3 };
+    assert_eq!(s.range(10), (3, 6));
+}
+
+#[test]
+fn parameter_paths_resolve_set_and_suggest() {
+    let d = tmp("paths");
+    let base = BaseScenario::load(&write_base(&d)).unwrap();
+    let p = ParamPath::parse("robot.joints.shoulder.stiffness").unwrap();
+    assert_eq!(p.as_str(), "robot.joints.shoulder.stiffness");
+    assert_eq!(p.resolved(), "plant.robot.joints.shoulder.stiffness");
+    assert!(base.check_path(&p).is_ok());
+    let k = base.model.joints[0].compliance.unwrap().stiffness;
+    assert_eq!(base.base_value(&p), Some(k));
+    let tip = ParamPath::parse("robot.links.tip.added_mass").unwrap();
+    assert!(base.check_path(&tip).is_ok());
+    assert_eq!(base.base_value(&tip), Some(0.0));
+    let scale = ParamPath::parse("plant.true_friction.elbow.scale").unwrap();
+    assert!(base.check_path(&scale).is_ok());
+    assert_eq!(base.base_value(&scale), Some(1.0));
+    // A scalar sets every entry; an index sets one (from the schema default 20).
+    let a = ParamPath::parse("controller.alpha").unwrap();
+    let b0 = ParamPath::parse("controller.beta[0]").unwrap();
+    let t = base.table_with(&[(a.clone(), 30.0), (b0.clone(), 5.0)]);
+    assert_eq!(
+        t["controller"]["alpha"],
+        toml::Value::Array(vec![toml::Value::Float(30.0); 3])
+    );
+    let beta: Vec<f64> = t["controller"]["beta"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_float().unwrap())
+        .collect();
+    assert_eq!(beta, vec![5.0, 20.0, 20.0]);
+    let sc = base.scenario_with(&[(a, 30.0), (b0, 5.0)]).unwrap();
+    match sc.spec.controller {
+        flexarm::scenario::ControllerSpec::Swarm { alpha, beta, .. } => {
+            assert_eq!(alpha, [30.0; 3]);
+            assert_eq!(beta, [5.0, 20.0, 20.0]);
+        }
+        _ => panic!("swarm expected"),
+    }
+    // Unknown paths are refused with the nearest valid ones.
+    let e = base
+        .check_path(&ParamPath::parse("controller.alpah").unwrap())
+        .unwrap_err();
+    assert!(e.contains("controller.alpha"), "{e}");
+    let e = base
+        .check_path(&ParamPath::parse("robot.joints.shoulder.stifness").unwrap())
+        .unwrap_err();
+    assert!(e.contains("plant.robot.joints.shoulder.stiffness"), "{e}");
+    assert!(
+        base.check_path(&ParamPath::parse("controller.kind").unwrap())
+            .is_err()
+    );
+    assert!(
+        base.check_path(&ParamPath::parse("controller.beta[3]").unwrap())
+            .is_err()
+    );
+    for bad in ["", "a..b", "a[x]", "a[1", "a b"] {
+        assert!(ParamPath::parse(bad).is_err(), "{bad}");
+    }
+    // Invalid values name the path and the value.
+    let e = base
+        .scenario_with(&[(p, -3.0)])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("robot.joints.shoulder.stiffness") && e.contains("-3"), "{e}");
+}
+
+#[test]
+fn monte_carlo_values_are_reproducible_from_the_seed_and_differ_between_samples() {
+    let d = tmp("mc");
+    let base = BaseScenario::load(&write_base(&d)).unwrap();
+    let v = |s: &str| -> toml::Value { toml::from_str::<toml::Table>(&format!("x = {s}")).unwrap()["x"].clone() };
+    let k = ParamPath::parse("robot.joints.shoulder.stiffness").unwrap();
+    let f = ParamPath::parse("plant.true_friction.elbow.scale").unwrap();
+    let dk = parse_distribution(&v("{ normal = { mean_scale = 1.0, std_scale = 0.1 } }"), "k").unwrap();
+    let df = parse_distribution(&v("{ uniform = [0.7, 1.3] }"), "f").unwrap();
+    assert_eq!(df, Distribution::Uniform { lo: 0.7, hi: 1.3 });
+    let dists = vec![(k, dk), (f, df)];
+    let s0 = sample_values(&dists, &base, 7, 0).unwrap();
+    assert_eq!(s0, sample_values(&dists, &base, 7, 0).unwrap());
+    let s1 = sample_values(&dists, &base, 7, 1).unwrap();
+    assert_ne!(s0[0].1, s1[0].1);
+    assert_ne!(s0[1].1, s1[1].1);
+    assert_ne!(s0, sample_values(&dists, &base, 8, 0).unwrap());
+    let mut sum = 0.0;
+    for s in 0..400 {
+        let x = sample_values(&dists, &base, 7, s).unwrap();
+        assert!((0.7..=1.3).contains(&x[1].1));
+        sum += x[0].1;
+    }
+    let k0 = base.model.joints[0].compliance.unwrap().stiffness;
+    assert!((sum / 400.0 / k0 - 1.0).abs() < 0.03, "mean {}", sum / 400.0);
+    for (bad, needle) in [
+        ("{ normal = { mean = 1.0, std = -0.1 } }", "negative"),
+        ("{ uniform = [2.0, 1.0] }", "reversed"),
+        ("{ uniform_scale = [1.0] }", "[lo, hi]"),
+        ("{ gamma = [1.0, 2.0] }", "unknown distribution"),
+        ("{ normal = { mean = 1.0 } }", "mean and std"),
+    ] {
+        let e = parse_distribution(&v(bad), "key.x").unwrap_err();
+        assert!(e.contains("key.x") && e.contains(needle), "{e}");
+    }
+}
+
+#[test]
+fn aggregates_have_their_closed_forms() {
+    let v: Vec<f64> = (1..=20).map(f64::from).collect();
+    assert_eq!(aggregate(&v, Robust::Worst), 20.0);
+    assert_eq!(aggregate(&v, Robust::Mean), 10.5);
+    // ⌈0.05·20⌉ = 1 → the largest value.
+    assert_eq!(aggregate(&v, Robust::Cvar95), 20.0);
+    let w: Vec<f64> = (1..=100).map(f64::from).collect();
+    // ⌈0.05·100⌉ = 5 → mean of 96..=100.
+    assert_eq!(aggregate(&w, Robust::Cvar95), 98.0);
+    let x: Vec<f64> = (1..=30).map(f64::from).collect();
+    // ⌈1.5⌉ = 2 → mean of 29, 30.
+    assert_eq!(aggregate(&x, Robust::Cvar95), 29.5);
+    let unstable = [1.0, f64::INFINITY, 2.0];
+    for r in [Robust::Worst, Robust::Mean, Robust::Cvar95] {
+        assert_eq!(aggregate(&unstable, r), f64::INFINITY);
+        assert_eq!(aggregate(&[1.0, f64::NAN], r), f64::INFINITY);
+        assert!(aggregate(&[], r).is_nan());
+    }
+    assert_eq!(Robust::parse("cvar95"), Some(Robust::Cvar95));
+    assert_eq!(Robust::parse("median"), None);
+}
+
+#[test]
+fn pareto_fronts_of_hand_made_sets() {
+    let p = |v: &[[f64; 2]]| v.iter().map(|x| x.to_vec()).collect::<Vec<_>>();
+    assert_eq!(
+        pareto_front(&p(&[[1.0, 5.0], [2.0, 2.0], [5.0, 1.0], [3.0, 3.0], [2.0, 6.0]])),
+        vec![0, 1, 2]
+    );
+    assert_eq!(pareto_front(&p(&[[1.0, 1.0], [1.0, 1.0]])), vec![0, 1]);
+    assert_eq!(pareto_front(&p(&[[1.0, 1.0], [1.0, 2.0]])), vec![0]);
+    assert_eq!(pareto_front(&p(&[[f64::NAN, 0.0], [1.0, 1.0]])), vec![0, 1]);
+    assert_eq!(pareto_front(&p(&[[f64::INFINITY, 1.0], [1.0, 1.0]])), vec![1]);
+    assert!(pareto_front(&[]).is_empty());
+    assert_eq!(pareto_front(&[vec![3.0], vec![1.0], vec![2.0]]), vec![1]);
+}
+
+#[test]
+fn cli_smoke() {
+    let d = tmp("cli");
+    let f = write_sweep(
+        &d,
+        "base = \"base.toml\"\n[grid]\n\"controller.alpha\" = { values = [0.0, 20.0] }\n",
+    );
+    let exe = env!("CARGO_BIN_EXE_flexarm");
+    let out = d.join("o");
+    let run = |args: &[&str]| {
+        std::process::Command::new(exe)
+            .arg("sweep")
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let fs = f.to_str().unwrap();
+    let os = out.to_str().unwrap();
+    let r = run(&[fs, "--out", os, "--threads", "2", "--quiet"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(read(&out.join("results.csv")).lines().count(), 3);
+    assert!(out.join("line_tip.max_err_m.png").is_file());
+    assert!(out.join("best_tip.max_err_m.toml").is_file());
+    let r = run(&[fs, "--out", os]);
+    assert_eq!(r.status.code(), Some(2));
+    let bad_out = d.join("bad");
+    let r = run(&[fs, "--out", bad_out.to_str().unwrap(), "--shard", "3/2"]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--shard"));
+    assert!(!bad_out.exists());
+    let m = d.join("m");
+    let r = run(&["merge", os, "--out", m.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(read(&m.join("results.csv")), read(&out.join("results.csv")));
+}
