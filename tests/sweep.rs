@@ -112,14 +112,21 @@ fn same_sweep_twice_is_byte_identical_whatever_the_threads() {
     let ra = read(&d.join("a/results.csv"));
     assert_eq!(ra, read(&d.join("b/results.csv")));
     assert_eq!(ra.lines().count(), 19);
-    assert_eq!(summary_sans_timing(&d.join("a")), summary_sans_timing(&d.join("b")));
+    assert_eq!(
+        summary_sans_timing(&d.join("a")),
+        summary_sans_timing(&d.join("b"))
+    );
     let s = &a.summary;
     assert_eq!(s["complete"], true);
     assert_eq!(s["backend"], "cpu");
     assert_eq!(s["points"].as_array().unwrap().len(), 6);
     assert!(s["best"]["tip.max_err_m"]["grid_point"].is_u64());
     assert!(!s["pareto"].as_array().unwrap().is_empty());
-    for f in ["heatmap_tip.max_err_m.png", "hist_tip.max_err_m.png", "pareto.png"] {
+    for f in [
+        "heatmap_tip.max_err_m.png",
+        "hist_tip.max_err_m.png",
+        "pareto.png",
+    ] {
         assert!(d.join("a").join(f).is_file(), "{f}");
     }
     // Grid order: the first key varies slowest.
@@ -128,7 +135,12 @@ fn same_sweep_twice_is_byte_identical_whatever_the_threads() {
     // The best scenario file reproduces the best grid point on the nominal plant.
     let best = d.join("a/best_tip.max_err_m.toml");
     let sc = Scenario::load(&best).unwrap();
-    assert!(runner::run(&sc, runner::RunOptions::default()).unwrap().summary.stable);
+    assert!(
+        runner::run(&sc, runner::RunOptions::default())
+            .unwrap()
+            .summary
+            .stable
+    );
 }
 
 #[test]
@@ -173,8 +185,13 @@ fn stopped_then_resumed_equals_uninterrupted() {
     assert!(!r.complete);
     assert_eq!(r.summary["complete"], false);
     // Refused without --resume or --force.
-    let err = run_sweep(&spec, &opts(d.join("part"), 2)).unwrap_err().to_string();
-    assert!(err.contains("results.csv") && err.contains("--resume"), "{err}");
+    let err = run_sweep(&spec, &opts(d.join("part"), 2))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("results.csv") && err.contains("--resume"),
+        "{err}"
+    );
     // A torn last line (killed mid-write) is dropped on resume.
     let rp = d.join("part/results.csv");
     let mut text = read(&rp);
@@ -207,7 +224,9 @@ fn a_batched_rollout_equals_runner_run_on_its_written_scenario() {
     let p = d.join("rollout13.toml");
     std::fs::write(&p, toml::to_string(&spec.base.table_with(&values)).unwrap()).unwrap();
     let sc = Scenario::load(&p).unwrap();
-    let s = runner::run(&sc, runner::RunOptions::default()).unwrap().summary;
+    let s = runner::run(&sc, runner::RunOptions::default())
+        .unwrap()
+        .summary;
     let direct = flexarm::batch::rollout::record_of(&s);
     assert_eq!(batched.metrics.len(), 13);
     for (k, v) in &batched.metrics {
@@ -377,21 +396,27 @@ fn parameter_paths_resolve_set_and_suggest() {
         assert!(ParamPath::parse(bad).is_err(), "{bad}");
     }
     // Invalid values name the path and the value.
-    let e = base
-        .scenario_with(&[(p, -3.0)])
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("robot.joints.shoulder.stiffness") && e.contains("-3"), "{e}");
+    let e = base.scenario_with(&[(p, -3.0)]).unwrap_err().to_string();
+    assert!(
+        e.contains("robot.joints.shoulder.stiffness") && e.contains("-3"),
+        "{e}"
+    );
 }
 
 #[test]
 fn monte_carlo_values_are_reproducible_from_the_seed_and_differ_between_samples() {
     let d = tmp("mc");
     let base = BaseScenario::load(&write_base(&d)).unwrap();
-    let v = |s: &str| -> toml::Value { toml::from_str::<toml::Table>(&format!("x = {s}")).unwrap()["x"].clone() };
+    let v = |s: &str| -> toml::Value {
+        toml::from_str::<toml::Table>(&format!("x = {s}")).unwrap()["x"].clone()
+    };
     let k = ParamPath::parse("robot.joints.shoulder.stiffness").unwrap();
     let f = ParamPath::parse("plant.true_friction.elbow.scale").unwrap();
-    let dk = parse_distribution(&v("{ normal = { mean_scale = 1.0, std_scale = 0.1 } }"), "k").unwrap();
+    let dk = parse_distribution(
+        &v("{ normal = { mean_scale = 1.0, std_scale = 0.1 } }"),
+        "k",
+    )
+    .unwrap();
     let df = parse_distribution(&v("{ uniform = [0.7, 1.3] }"), "f").unwrap();
     assert_eq!(df, Distribution::Uniform { lo: 0.7, hi: 1.3 });
     let dists = vec![(k, dk), (f, df)];
@@ -408,7 +433,11 @@ fn monte_carlo_values_are_reproducible_from_the_seed_and_differ_between_samples(
         sum += x[0].1;
     }
     let k0 = base.model.joints[0].compliance.unwrap().stiffness;
-    assert!((sum / 400.0 / k0 - 1.0).abs() < 0.03, "mean {}", sum / 400.0);
+    assert!(
+        (sum / 400.0 / k0 - 1.0).abs() < 0.03,
+        "mean {}",
+        sum / 400.0
+    );
     for (bad, needle) in [
         ("{ normal = { mean = 1.0, std = -0.1 } }", "negative"),
         ("{ uniform = [2.0, 1.0] }", "reversed"),
@@ -448,13 +477,22 @@ fn aggregates_have_their_closed_forms() {
 fn pareto_fronts_of_hand_made_sets() {
     let p = |v: &[[f64; 2]]| v.iter().map(|x| x.to_vec()).collect::<Vec<_>>();
     assert_eq!(
-        pareto_front(&p(&[[1.0, 5.0], [2.0, 2.0], [5.0, 1.0], [3.0, 3.0], [2.0, 6.0]])),
+        pareto_front(&p(&[
+            [1.0, 5.0],
+            [2.0, 2.0],
+            [5.0, 1.0],
+            [3.0, 3.0],
+            [2.0, 6.0]
+        ])),
         vec![0, 1, 2]
     );
     assert_eq!(pareto_front(&p(&[[1.0, 1.0], [1.0, 1.0]])), vec![0, 1]);
     assert_eq!(pareto_front(&p(&[[1.0, 1.0], [1.0, 2.0]])), vec![0]);
     assert_eq!(pareto_front(&p(&[[f64::NAN, 0.0], [1.0, 1.0]])), vec![0, 1]);
-    assert_eq!(pareto_front(&p(&[[f64::INFINITY, 1.0], [1.0, 1.0]])), vec![1]);
+    assert_eq!(
+        pareto_front(&p(&[[f64::INFINITY, 1.0], [1.0, 1.0]])),
+        vec![1]
+    );
     assert!(pareto_front(&[]).is_empty());
     assert_eq!(pareto_front(&[vec![3.0], vec![1.0], vec![2.0]]), vec![1]);
 }

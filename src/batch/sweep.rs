@@ -77,7 +77,9 @@ pub enum SweepError {
         message: String,
     },
     /// A rollout failed (invalid values, controller not buildable…).
-    #[error("{file}: rollout {index} (grid point {grid_point}, sample {sample}; {values}): {message}")]
+    #[error(
+        "{file}: rollout {index} (grid point {grid_point}, sample {sample}; {values}): {message}"
+    )]
     Rollout {
         /// Sweep file.
         file: String,
@@ -128,8 +130,14 @@ impl Shard {
     pub fn parse(s: &str) -> Result<Shard, String> {
         let bad = |why: &str| format!("--shard '{s}': {why} (expected i/N with 0 ≤ i < N)");
         let (a, b) = s.split_once('/').ok_or_else(|| bad("no '/'"))?;
-        let index: usize = a.trim().parse().map_err(|_| bad("i is not a whole number"))?;
-        let count: usize = b.trim().parse().map_err(|_| bad("N is not a whole number"))?;
+        let index: usize = a
+            .trim()
+            .parse()
+            .map_err(|_| bad("i is not a whole number"))?;
+        let count: usize = b
+            .trim()
+            .parse()
+            .map_err(|_| bad("N is not a whole number"))?;
         if count == 0 {
             return Err(bad("N must be ≥ 1"));
         }
@@ -244,7 +252,9 @@ fn grid_values(v: &toml::Value, file: &str, key: &str) -> Result<Vec<f64>, Sweep
             return Err(err(format!("{what}: empty range (n = 0)")));
         }
         if lo > hi {
-            return Err(err(format!("{what}: reversed range [{lo}, {hi}] (lo > hi)")));
+            return Err(err(format!(
+                "{what}: reversed range [{lo}, {hi}] (lo > hi)"
+            )));
         }
         if n > 1_000_000 {
             return Err(err(format!("{what}: n = {n} is more than 1e6 values")));
@@ -324,8 +334,15 @@ impl SweepSpec {
             message: e.to_string().trim_end().to_string(),
         })?;
         for k in top.keys() {
-            if !["base", "grid", "monte_carlo", "objectives", "name", "description"]
-                .contains(&k.as_str())
+            if ![
+                "base",
+                "grid",
+                "monte_carlo",
+                "objectives",
+                "name",
+                "description",
+            ]
+            .contains(&k.as_str())
             {
                 return Err(spec_err(
                     k,
@@ -426,7 +443,10 @@ impl SweepSpec {
             }
             if let Some(m) = t.get("minimize") {
                 let a = m.as_array().ok_or_else(|| {
-                    spec_err("objectives.minimize", "expected a list of metric names".into())
+                    spec_err(
+                        "objectives.minimize",
+                        "expected a list of metric names".into(),
+                    )
                 })?;
                 objectives.clear();
                 for v in a {
@@ -487,7 +507,11 @@ impl SweepSpec {
         let varied: Vec<&ParamPath> = grid
             .iter()
             .map(|a| &a.path)
-            .chain(monte_carlo.iter().flat_map(|m| m.dists.iter().map(|d| &d.0)))
+            .chain(
+                monte_carlo
+                    .iter()
+                    .flat_map(|m| m.dists.iter().map(|d| &d.0)),
+            )
             .collect();
         for p in &varied {
             let s = p.segments();
@@ -814,7 +838,9 @@ fn owned_output(name: &str) -> bool {
         || name == "summary.json"
         || name == "pareto.png"
         || (name.starts_with("best_") && name.ends_with(".toml"))
-        || ((name.starts_with("heatmap_") || name.starts_with("hist_") || name.starts_with("line_"))
+        || ((name.starts_with("heatmap_")
+            || name.starts_with("hist_")
+            || name.starts_with("line_"))
             && name.ends_with(".png"))
 }
 
@@ -924,7 +950,10 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
         .append(true)
         .open(&results)
         .map_err(|e| io_err(&results, e))?;
-    let threads = opts.threads.unwrap_or_else(rayon::current_num_threads).max(1);
+    let threads = opts
+        .threads
+        .unwrap_or_else(rayon::current_num_threads)
+        .max(1);
     let cancel = opts
         .cancel
         .clone()
@@ -944,8 +973,7 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
     let mut first_err: Option<SweepError> = None;
     let mut write_err: Option<SweepError> = None;
     let mut ran = 0usize;
-    let by_index: BTreeMap<usize, usize> =
-        jobs.iter().enumerate().map(|(k, j)| (j.0, k)).collect();
+    let by_index: BTreeMap<usize, usize> = jobs.iter().enumerate().map(|(k, j)| (j.0, k)).collect();
     run_jobs(&spec.base, &jobs, &exec, |index, r| {
         if first_err.is_some() || write_err.is_some() {
             return;
@@ -1069,7 +1097,10 @@ fn finish(
         .filter(|&g| robust_of[g].iter().all(|v| v.is_finite()))
         .collect();
     let pts: Vec<Vec<f64>> = eligible.iter().map(|&g| robust_of[g].clone()).collect();
-    let front: Vec<usize> = pareto_front(&pts).into_iter().map(|i| eligible[i]).collect();
+    let front: Vec<usize> = pareto_front(&pts)
+        .into_iter()
+        .map(|i| eligible[i])
+        .collect();
     let pareto: Vec<Value> = front
         .iter()
         .map(|&g| {
@@ -1172,7 +1203,10 @@ fn finish(
 /// time, rollouts and steps run = their sums.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepOutcome, SweepError> {
     if dirs.is_empty() {
-        return Err(io_err(out, "sweep merge needs at least one shard directory"));
+        return Err(io_err(
+            out,
+            "sweep merge needs at least one shard directory",
+        ));
     }
     let mut sweep_file: Option<String> = None;
     let mut facts = RunFacts::default();
@@ -1196,7 +1230,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepOutcome, SweepError> {
             }
             _ => {}
         }
-        facts.threads = facts.threads.max(v["threads"].as_u64().unwrap_or(0) as usize);
+        facts.threads = facts
+            .threads
+            .max(v["threads"].as_u64().unwrap_or(0) as usize);
         facts.wall_time_s += v["wall_time_s"].as_f64().unwrap_or(0.0);
         facts.rollouts_run += v["rollouts_run"].as_u64().unwrap_or(0) as usize;
         facts.steps_run += v["steps_run"].as_u64().unwrap_or(0) as usize;

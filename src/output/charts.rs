@@ -42,7 +42,11 @@ fn ramp(t: f64) -> RGBColor {
         (94, 201, 98),
         (253, 231, 37),
     ];
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let x = t * (STOPS.len() - 1) as f64;
     let i = (x.floor() as usize).min(STOPS.len() - 2);
     let f = x - i as f64;
@@ -132,11 +136,7 @@ pub fn heatmap(
         .draw()
         .map_err(|x| e(&x))?;
     let norm = |v: f64| {
-        if hi > lo {
-            (v - lo) / (hi - lo)
-        } else {
-            0.5
-        }
+        if hi > lo { (v - lo) / (hi - lo) } else { 0.5 }
     };
     let annotate = nx * ny <= 196;
     for iy in 0..ny {
@@ -188,7 +188,11 @@ pub fn heatmap(
         .y_label_area_size(60)
         .build_cartesian_2d(
             0f64..1f64,
-            if hi > lo { lo..hi } else { (lo - 1.0)..(lo + 1.0) },
+            if hi > lo {
+                lo..hi
+            } else {
+                (lo - 1.0)..(lo + 1.0)
+            },
         )
         .map_err(|x| e(&x))?;
     if fin.is_empty() {
@@ -203,7 +207,11 @@ pub fn heatmap(
         .draw()
         .map_err(|x| e(&x))?;
     let steps = 100;
-    let (a, b) = if hi > lo { (lo, hi) } else { (lo - 1.0, lo + 1.0) };
+    let (a, b) = if hi > lo {
+        (lo, hi)
+    } else {
+        (lo - 1.0, lo + 1.0)
+    };
     cb.draw_series((0..steps).map(|k| {
         let y0 = a + (b - a) * k as f64 / steps as f64;
         let y1 = a + (b - a) * (k + 1) as f64 / steps as f64;
@@ -236,7 +244,10 @@ pub fn histogram(
     } else if hi > lo {
         (lo, hi)
     } else {
-        (lo - 0.5 * lo.abs().max(1e-12), hi + 0.5 * hi.abs().max(1e-12))
+        (
+            lo - 0.5 * lo.abs().max(1e-12),
+            hi + 0.5 * hi.abs().max(1e-12),
+        )
     };
     let bins = bins.max(1);
     let wdt = (hi - lo) / bins as f64;
@@ -294,6 +305,11 @@ pub fn sweep_plots(
 ) -> Result<Vec<PathBuf>, String> {
     let mut files = Vec::new();
     let rname = spec.robust.name();
+    let over = if spec.samples() > 1 {
+        format!("{rname} over {} samples", spec.samples())
+    } else {
+        "nominal plant".to_string()
+    };
     for (k, o) in spec.objectives.iter().enumerate() {
         let z: Vec<f64> = robust
             .iter()
@@ -308,7 +324,10 @@ pub fn sweep_plots(
                 let p = dir.join(format!("heatmap_{}.png", safe(o)));
                 heatmap(
                     &p,
-                    &format!("{o} ({rname} over {} samples; × = unstable)", spec.samples()),
+                    &format!(
+                        "{o} ({rname} over {} samples; × = unstable)",
+                        spec.samples()
+                    ),
                     (spec.grid[1].path.as_str(), &spec.grid[1].values),
                     (spec.grid[0].path.as_str(), &spec.grid[0].values),
                     &z,
@@ -322,7 +341,7 @@ pub fn sweep_plots(
                 let fig = Figure {
                     title: String::new(),
                     panels: vec![Panel {
-                        title: format!("{o} ({rname} over {} samples)", spec.samples()),
+                        title: format!("{o} ({over})"),
                         x_label: spec.grid[0].path.as_str().to_string(),
                         y_label: o.clone(),
                         series: vec![
