@@ -324,10 +324,7 @@ pub fn sweep_plots(
                 let p = dir.join(format!("heatmap_{}.png", safe(o)));
                 heatmap(
                     &p,
-                    &format!(
-                        "{o} ({rname} over {} samples; × = unstable)",
-                        spec.samples()
-                    ),
+                    &format!("{o} ({over}; × = unstable)"),
                     (spec.grid[1].path.as_str(), &spec.grid[1].values),
                     (spec.grid[0].path.as_str(), &spec.grid[0].values),
                     &z,
