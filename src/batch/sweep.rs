@@ -33,7 +33,8 @@
 //!   `[monte_carlo]`).
 //! * `summary.json`: per grid point the robust aggregate of each objective over its MC
 //!   samples (null when +inf, i.e. some sample unstable or lacking the metric) and the count
-//!   of unstable samples; the best grid point per objective (only grid points with every
+//!   of unstable samples (and, under `stable_only`, the same aggregates over the samples with
+//!   a finite value); the best grid point per objective (only grid points with every
 //!   sample done, finite aggregate, lowest index on ties); the Pareto front over the
 //!   objectives' robust aggregates (grid points with every sample done and every aggregate
 //!   finite). The run fields `threads`, `wall_time_s`, `rollouts_run`, `steps_run`,
@@ -1064,6 +1065,13 @@ fn finish(
                 "unstable".into(),
                 json!(vals.iter().filter(|v| !v.is_finite()).count()),
             );
+            // The same aggregates over the samples with a finite value only (null if none).
+            let fin: Vec<f64> = vals.iter().copied().filter(|v| v.is_finite()).collect();
+            let mut st = serde_json::Map::new();
+            for r in std::iter::once(&spec.robust).chain(&spec.report) {
+                st.insert(r.name().into(), num(aggregate(&fin, *r)));
+            }
+            m.insert("stable_only".into(), Value::Object(st));
             objs.insert(o.clone(), Value::Object(m));
         }
         points.push(json!({
