@@ -366,9 +366,26 @@ pub fn sweep_plots(
             _ => {}
         }
         if spec.samples() > 1 {
+            // The best grid point; when none has a finite aggregate (some sample unstable
+            // everywhere), the one with the fewest unstable samples.
+            let unstable = |g: usize| {
+                per_point[g]
+                    .iter()
+                    .filter(|r| !objective(&r.record, o).is_finite())
+                    .count()
+            };
             let best = (0..robust.len())
-                .filter(|&g| robust[g][k].is_finite())
-                .min_by(|&a, &b| robust[a][k].total_cmp(&robust[b][k]));
+                .filter(|&g| !per_point[g].is_empty())
+                .min_by(|&a, &b| {
+                    let key = |g: usize| {
+                        let v = robust[g][k];
+                        if v.is_finite() { v } else { f64::INFINITY }
+                    };
+                    key(a)
+                        .total_cmp(&key(b))
+                        .then(unstable(a).cmp(&unstable(b)))
+                        .then(a.cmp(&b))
+                });
             if let Some(g) = best {
                 let vals: Vec<f64> = per_point[g]
                     .iter()
@@ -378,8 +395,9 @@ pub fn sweep_plots(
                 histogram(
                     &p,
                     &format!(
-                        "{o} over {} MC samples at the best grid point {g}",
-                        vals.len()
+                        "{o}: {} MC samples at grid point {g} ({} unstable, not shown)",
+                        vals.len(),
+                        unstable(g)
                     ),
                     o,
                     &vals,
