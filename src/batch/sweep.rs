@@ -37,7 +37,8 @@
 //!   a finite value); the best grid point per objective (only grid points with every
 //!   sample done, finite aggregate, lowest index on ties); the Pareto front over the
 //!   objectives' robust aggregates (grid points with every sample done and every aggregate
-//!   finite). The run fields `threads`, `wall_time_s`, `rollouts_run`, `steps_run`,
+//!   finite). The run fields `threads`, `wall_time_s`, `rollouts_run`, `steps_run`
+//!   (summed over the invocations of a resumed sweep and over merged shards),
 //!   `rollouts_per_s`, `steps_per_s` describe the invocation(s), everything else depends
 //!   on the sweep only.
 
@@ -858,6 +859,17 @@ fn remove_owned(dir: &Path) -> Result<(), SweepError> {
     Ok(())
 }
 
+/// The run fields of an earlier summary.json (None if absent or unreadable).
+fn previous_facts(path: &Path) -> Option<RunFacts> {
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
+    Some(RunFacts {
+        threads: v["threads"].as_u64()? as usize,
+        wall_time_s: v["wall_time_s"].as_f64()?,
+        rollouts_run: v["rollouts_run"].as_u64()? as usize,
+        steps_run: v["steps_run"].as_u64()? as usize,
+    })
+}
+
 /// Facts about the invocation(s) for summary.json.
 #[derive(Debug, Clone, Default)]
 pub struct RunFacts {
@@ -888,6 +900,7 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
         .collect::<Vec<_>>()
         .join(",");
     let mut done = 0usize;
+    let mut previous: Option<RunFacts> = None;
     if results.exists() {
         if opts.force {
             remove_owned(dir)?;
@@ -917,6 +930,7 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
                 return Err(io_err(&results, "more rows than this shard has rollouts"));
             }
             done = rows.len();
+            previous = previous_facts(&dir.join("summary.json"));
             // Drop a torn last line and rewrite the file as its complete rows.
             let mut text = format!("{header_line}\n");
             for r in &rows {
@@ -997,12 +1011,18 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
         }
     });
     drop(file);
-    let facts = RunFacts {
+    let mut facts = RunFacts {
         threads,
         wall_time_s: start.elapsed().as_secs_f64(),
         rollouts_run: ran,
         steps_run: steps,
     };
+    if let Some(p) = &previous {
+        // A resumed sweep reports the invocations together.
+        facts.wall_time_s += p.wall_time_s;
+        facts.rollouts_run += p.rollouts_run;
+        facts.steps_run += p.steps_run;
+    }
     if let Some(e) = write_err {
         return Err(e);
     }

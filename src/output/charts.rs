@@ -395,7 +395,8 @@ pub fn sweep_plots(
                 histogram(
                     &p,
                     &format!(
-                        "{o}: {} MC samples at grid point {g} ({} unstable, not shown)",
+                        "{o}: {} of {} MC samples at grid point {g} ({} unstable, not shown)",
+                        vals.len() - unstable(g),
                         vals.len(),
                         unstable(g)
                     ),
