@@ -18,6 +18,13 @@ fn shipped_scenarios_load() {
     for e in std::fs::read_dir(root().join("scenarios")).unwrap() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") {
+            // Sweep and tune files (a top-level `base` scenario) are checked by their own
+            // tests (tests/sweep.rs, tests/tune.rs).
+            let text = std::fs::read_to_string(&p).unwrap();
+            let table: toml::Table = toml::from_str(&text).unwrap();
+            if table.contains_key("base") {
+                continue;
+            }
             Scenario::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         }
     }

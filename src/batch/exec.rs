@@ -1,7 +1,7 @@
 //! Parallel execution of rollouts with in-order delivery.
 
 use super::params::{BaseScenario, ParamPath};
-use super::rollout::{RolloutRecord, run_rollout};
+use super::rollout::{RolloutRecord, run_rollout_cached};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -23,7 +23,9 @@ pub struct ExecOptions {
 /// values, a controller that cannot be built, a panic in the simulation) become messages.
 pub fn run_one(base: &BaseScenario, values: &[(ParamPath, f64)]) -> Result<RolloutRecord, String> {
     let sc = base.scenario_with(values).map_err(|e| e.to_string())?;
-    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_rollout(&sc)));
+    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run_rollout_cached(&sc, Some(&base.ff_cache))
+    }));
     match res {
         Ok(Ok(r)) => Ok(r),
         Ok(Err(e)) => Err(e.to_string()),

@@ -132,6 +132,8 @@ pub struct BaseScenario {
     pub model: Model,
     /// The base scenario, validated.
     pub scenario: Scenario,
+    /// Feed-forward tables shared by the rollouts (built once per distinct desired motion).
+    pub ff_cache: std::sync::Arc<crate::scenario::build::FeedForwardCache>,
     /// Every settable numeric path of this scenario, resolved (for suggestions).
     catalogue: Vec<String>,
 }
@@ -179,6 +181,7 @@ impl BaseScenario {
             table,
             model,
             scenario,
+            ff_cache: Default::default(),
             catalogue: Vec::new(),
         };
         base.catalogue = base.build_catalogue();

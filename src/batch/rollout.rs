@@ -74,9 +74,24 @@ pub fn record_of(s: &runner::Summary) -> RolloutRecord {
     }
 }
 
-/// Runs one rollout (no progress bar) and flattens its summary.
+/// Runs one rollout (no progress bar, nothing recorded: the metrics are accumulated the same
+/// way whatever is recorded, so they equal `flexarm run`'s bit for bit) and flattens its
+/// summary.
 pub fn run_rollout(sc: &Scenario) -> Result<RolloutRecord, RunError> {
-    let res = runner::run(sc, RunOptions { progress: false })?;
+    run_rollout_cached(sc, None)
+}
+
+/// [`run_rollout`] taking the controller's feed-forward table from a batch's cache.
+pub fn run_rollout_cached(
+    sc: &Scenario,
+    cache: Option<&crate::scenario::build::FeedForwardCache>,
+) -> Result<RolloutRecord, RunError> {
+    let opts = RunOptions {
+        progress: false,
+        record: runner::Recording::Off,
+        no_histories: true,
+    };
+    let res = runner::run_with(sc, opts, cache)?;
     Ok(record_of(&res.summary))
 }
 

@@ -60,7 +60,16 @@ pub enum RunError {
 
 /// Runs a scenario on its backend (`simulation.backend`, native by default).
 pub fn run(sc: &Scenario, opts: RunOptions) -> Result<RunResult, RunError> {
-    let controller = build_controller(sc)?;
+    run_with(sc, opts, None)
+}
+
+/// [`run`] taking the controller's feed-forward table from a batch's cache.
+pub fn run_with(
+    sc: &Scenario,
+    opts: RunOptions,
+    cache: Option<&FeedForwardCache>,
+) -> Result<RunResult, RunError> {
+    let controller = build_controller_with(sc, cache)?;
     match sc.spec.simulation.backend {
         Backend::Native => {
             let sim = build_simulator(sc);
