@@ -1,10 +1,27 @@
-//! `flexarm bench`: a quick built-in throughput measurement (no criterion needed), printed as a
-//! table. All numbers of one call are measured side by side in the same process; use
-//! `cargo bench` for statistically careful figures.
+//! `flexarm bench [--json FILE]`: the built-in throughput table (no criterion needed). All
+//! numbers of one call are measured side by side in the same process (the machines here are
+//! noisy: compare ratios within one table); use `cargo bench` for statistically careful
+//! figures of the single-rollout cases.
+//!
+//! Cases (rows `{case, backend, threads, batch, steps_per_s, …}`):
+//! * open-loop app.II (SPEC §1) per rotor-coupling variant, RK4 at Δt = 1e-4 s, one thread;
+//! * the TRLFJ open loop with and without its two LuGre joints (the cost of one LuGre joint);
+//! * closed-loop TRLFJ swarm and composite controllers with LuGre-PD on the realistic plant
+//!   (1 kHz sampled control, encoders, velocity filter), one rollout, one thread;
+//! * batches of 1e2 … 1e5 short closed-loop swarm rollouts (each its own α) through the sweep
+//!   engine, on one thread and on all threads: steps/s and rollouts/s including every
+//!   per-rollout cost (scenario assembly, plant compilation, controller build);
+//! * per-step cost of planar compliant chains of 2 … 12 links (open loop, `full`), and the
+//!   fitted growth exponent.
+//!
+//! Rows with a target (batch engine, part 1) say whether it is met and by how much it is
+//! missed.
 
+use crate::batch::exec::{ExecOptions, run_jobs};
+use crate::batch::params::{BaseScenario, ParamPath};
 use crate::dynamics::{Dynamics, Integrator, RotorCoupling, Simulator};
 use crate::model::{Model, urdf};
-use crate::scenario::BUILTIN_URDF;
+use crate::scenario::{BUILTIN_URDF, Scenario, parse_spec, runner};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -13,10 +30,57 @@ use std::time::Instant;
 pub struct BenchRow {
     /// What was run.
     pub case: String,
-    /// Simulated steps per wall-clock second (best of the repetitions).
+    /// "cpu".
+    pub backend: String,
+    /// Worker threads.
+    pub threads: usize,
+    /// Rollouts in the batch (1 for single-rollout cases).
+    pub batch: usize,
+    /// Simulated steps per wall-clock second (best of the repetitions), or NaN for derived
+    /// rows.
     pub steps_per_s: f64,
     /// Wall-clock time per step, µs.
     pub us_per_step: f64,
+    /// Rollouts per second (batch rows).
+    pub rollouts_per_s: Option<f64>,
+    /// The target of the batch-engine issue for this case, steps/s.
+    pub target_steps_per_s: Option<f64>,
+    /// steps_per_s / target (≥ 1: met).
+    pub target_ratio: Option<f64>,
+}
+
+impl BenchRow {
+    fn new(case: String, threads: usize, batch: usize, steps_per_s: f64) -> BenchRow {
+        BenchRow {
+            case,
+            backend: "cpu".into(),
+            threads,
+            batch,
+            steps_per_s,
+            us_per_step: 1e6 / steps_per_s,
+            rollouts_per_s: None,
+            target_steps_per_s: None,
+            target_ratio: None,
+        }
+    }
+    fn target(mut self, t: f64) -> BenchRow {
+        self.target_steps_per_s = Some(t);
+        self.target_ratio = Some(self.steps_per_s / t);
+        self
+    }
+}
+
+/// Options of [`run`].
+#[derive(Debug, Clone, Copy)]
+pub struct BenchOptions {
+    /// Steps per repetition of the open-loop cases.
+    pub steps: usize,
+    /// Repetitions (the best is reported).
+    pub reps: usize,
+    /// Largest batch (rollouts) of the batch cases.
+    pub max_batch: usize,
+    /// Threads of the "all threads" batch rows (default: all CPUs).
+    pub threads: Option<usize>,
 }
 
 fn time_steps(model: Model, variant: RotorCoupling, tau: &[f64], steps: usize, reps: usize) -> f64 {
@@ -36,61 +100,9 @@ fn time_steps(model: Model, variant: RotorCoupling, tau: &[f64], steps: usize, r
     best / steps as f64
 }
 
-/// Runs the benchmark: the app.II open-loop rollout per rotor-coupling variant and the TRLFJ
-/// with and without its LuGre friction (RK4, Δt = 1e-4 s).
-pub fn run(steps: usize, reps: usize) -> Vec<BenchRow> {
-    let row = |case: String, per_step: f64| BenchRow {
-        case,
-        steps_per_s: 1.0 / per_step,
-        us_per_step: per_step * 1e6,
-    };
-    let appii =
-        urdf::load_str(BUILTIN_URDF, "builtin:urdf/trlfj_appII.urdf").expect("built-in URDF");
-    let mut out = vec![];
-    for v in [
-        RotorCoupling::Reduced,
-        RotorCoupling::Full,
-        RotorCoupling::Thesis,
-    ] {
-        let t = time_steps(appii.clone(), v, &[0.3, 0.1], steps, reps);
-        out.push(row(format!("app.II open loop, {v}, RK4 1e-4 s"), t));
-    }
-    let trlfj = urdf::load_str(TRLFJ, "builtin:urdf/trlfj.urdf").expect("built-in URDF");
-    let bare = trlfj.with_joints_edited(|_, j| j.friction = None);
-    let t0 = time_steps(bare, RotorCoupling::Full, &[1.5, 0.5], steps, reps);
-    let t1 = time_steps(trlfj, RotorCoupling::Full, &[1.5, 0.5], steps, reps);
-    out.push(row("TRLFJ open loop, full, no friction".into(), t0));
-    out.push(row("TRLFJ open loop, full, 2 LuGre joints".into(), t1));
-    out.push(BenchRow {
-        case: "cost of one LuGre joint per step".into(),
-        steps_per_s: f64::NAN,
-        us_per_step: (t1 - t0) / 2.0 * 1e6,
-    });
-    let sw = crate::scenario::parse_spec(SWARM, "builtin:scenarios/trlfj_swarm.toml")
-        .and_then(|spec| {
-            crate::scenario::Scenario::assemble(
-                spec,
-                "builtin:scenarios/trlfj_swarm.toml".into(),
-                urdf::load_str(TRLFJ, "builtin:urdf/trlfj.urdf").expect("built-in URDF"),
-            )
-        })
-        .expect("built-in scenario");
-    let sps = closed_loop_steps_per_s(&sw, reps);
-    out.push(BenchRow {
-        case: "TRLFJ closed loop, swarm + LuGre-PD, realistic".into(),
-        steps_per_s: sps,
-        us_per_step: 1e6 / sps,
-    });
-    out
-}
-
-const TRLFJ: &str = include_str!("../../urdf/trlfj.urdf");
-const SWARM: &str = include_str!("../../scenarios/trlfj_swarm.toml");
-
 /// Closed-loop rollout of a scenario (metrics only, no recording): steps/s of the best of
 /// `reps` runs, one thread.
-pub fn closed_loop_steps_per_s(sc: &crate::scenario::Scenario, reps: usize) -> f64 {
-    use crate::scenario::runner;
+pub fn closed_loop_steps_per_s(sc: &Scenario, reps: usize) -> f64 {
     let opts = runner::RunOptions {
         progress: false,
         record: runner::Recording::Off,
@@ -103,3 +115,197 @@ pub fn closed_loop_steps_per_s(sc: &crate::scenario::Scenario, reps: usize) -> f
     }
     best
 }
+
+fn builtin_scenario(text: &str, name: &str) -> Scenario {
+    let model = urdf::load_str(TRLFJ, "builtin:urdf/trlfj.urdf").expect("built-in URDF");
+    let spec = parse_spec(text, name).expect("built-in scenario parses");
+    Scenario::assemble(spec, name.into(), model).expect("built-in scenario is valid")
+}
+
+/// A planar chain of `n` compliant links (0.3 m, 1 kg, rotors 0.01 kg·m², N = 50, k = 50),
+/// URDF text.
+pub fn planar_chain_urdf(n: usize) -> String {
+    let mut s =
+        String::from("<robot name=\"chain\" xmlns:flexarm=\"urn:flexarm\">\n<link name=\"l0\"/>\n");
+    for i in 1..=n {
+        s += &format!(
+            "<link name=\"l{i}\"><inertial><origin xyz=\"0.15 0 0\"/><mass value=\"1\"/>\
+             <inertia ixx=\"1e-4\" ixy=\"0\" ixz=\"0\" iyy=\"0.0075\" iyz=\"0\" izz=\"0.0075\"/>\
+             </inertial></link>\n<joint name=\"j{i}\" type=\"continuous\"><parent link=\"l{}\"/>\
+             <child link=\"l{i}\"/><origin xyz=\"{}\"/><axis xyz=\"0 0 1\"/>\
+             <flexarm:compliance stiffness=\"50\"/><flexarm:rotor inertia=\"0.01\" gear_ratio=\"50\"/>\
+             </joint>\n",
+            i - 1,
+            if i == 1 { "0 0 0" } else { "0.3 0 0" }
+        );
+    }
+    s + "</robot>\n"
+}
+
+/// Runs the benchmark (module docs).
+pub fn run(o: BenchOptions) -> Vec<BenchRow> {
+    let (steps, reps) = (o.steps.max(1), o.reps.max(1));
+    let appii =
+        urdf::load_str(BUILTIN_URDF, "builtin:urdf/trlfj_appII.urdf").expect("built-in URDF");
+    let mut out = vec![];
+    for v in [
+        RotorCoupling::Reduced,
+        RotorCoupling::Full,
+        RotorCoupling::Thesis,
+    ] {
+        let t = time_steps(appii.clone(), v, &[0.3, 0.1], steps, reps);
+        let mut row = BenchRow::new(format!("app.II open loop, {v}, RK4 1e-4 s"), 1, 1, 1.0 / t);
+        if v == RotorCoupling::Full {
+            row = row.target(3e6);
+        }
+        out.push(row);
+    }
+    let trlfj = urdf::load_str(TRLFJ, "builtin:urdf/trlfj.urdf").expect("built-in URDF");
+    let bare = trlfj.with_joints_edited(|_, j| j.friction = None);
+    let t0 = time_steps(bare, RotorCoupling::Full, &[1.5, 0.5], steps, reps);
+    let t1 = time_steps(trlfj, RotorCoupling::Full, &[1.5, 0.5], steps, reps);
+    out.push(BenchRow::new(
+        "TRLFJ open loop, full, no friction".into(),
+        1,
+        1,
+        1.0 / t0,
+    ));
+    out.push(BenchRow::new(
+        "TRLFJ open loop, full, 2 LuGre joints".into(),
+        1,
+        1,
+        1.0 / t1,
+    ));
+    let mut lugre = BenchRow::new("cost of one LuGre joint per step".into(), 1, 1, f64::NAN);
+    lugre.us_per_step = (t1 - t0) / 2.0 * 1e6;
+    out.push(lugre);
+    let sw = builtin_scenario(SWARM, "builtin:scenarios/trlfj_swarm.toml");
+    let sps = closed_loop_steps_per_s(&sw, reps);
+    out.push(
+        BenchRow::new(
+            "TRLFJ closed loop, swarm + LuGre-PD, realistic".into(),
+            1,
+            1,
+            sps,
+        )
+        .target(1.5e6),
+    );
+    let co = builtin_scenario(COMPOSITE, "builtin:scenarios/trlfj_composite.toml");
+    let sps = closed_loop_steps_per_s(&co, reps);
+    out.push(BenchRow::new(
+        "TRLFJ closed loop, composite + LuGre-PD, realistic".into(),
+        1,
+        1,
+        sps,
+    ));
+    out.extend(batch_rows(&o));
+    out.extend(scaling_rows(steps.min(5000), reps));
+    out
+}
+
+/// Batches of short swarm rollouts through the sweep engine (module docs).
+fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
+    let dir = std::env::temp_dir().join(format!("flexarm-bench-{}", std::process::id()));
+    let file = dir.join("trlfj_swarm_short.toml");
+    let urdf_path = dir.join("trlfj.urdf");
+    let text = SWARM
+        .replace("robot = \"../urdf/trlfj.urdf\"", "robot = \"trlfj.urdf\"")
+        .replace("duration = 5", "duration = 0.05")
+        .replace("duration = 4 }", "duration = 0.04 }");
+    if std::fs::create_dir_all(&dir).is_err()
+        || std::fs::write(&urdf_path, TRLFJ).is_err()
+        || std::fs::write(&file, text).is_err()
+    {
+        return vec![];
+    }
+    let base = BaseScenario::load(&file);
+    let _ = std::fs::remove_dir_all(&dir);
+    let Ok(base) = base else { return vec![] };
+    let alpha = ParamPath::parse("controller.alpha").expect("valid path");
+    let all = o.threads.unwrap_or_else(rayon::current_num_threads).max(1);
+    let mut out = vec![];
+    let mut batch = 100;
+    while batch <= o.max_batch.max(100) {
+        let jobs: Vec<(usize, Vec<(ParamPath, f64)>)> = (0..batch)
+            .map(|i| (i, vec![(alpha.clone(), 10.0 + (i % 50) as f64)]))
+            .collect();
+        let mut threads_list = vec![1];
+        if all > 1 {
+            threads_list.push(all);
+        }
+        for threads in threads_list {
+            let opts = ExecOptions {
+                threads: Some(threads),
+                progress: false,
+                cancel: None,
+                label: String::new(),
+            };
+            let mut steps = 0usize;
+            let t = Instant::now();
+            let done = run_jobs(&base, &jobs, &opts, |_, r| {
+                if let Ok(r) = r {
+                    steps += r.steps;
+                }
+            });
+            let wall = t.elapsed().as_secs_f64();
+            let mut row = BenchRow::new(
+                format!("batch: TRLFJ swarm + LuGre, {batch} rollouts × 0.05 s"),
+                threads,
+                batch,
+                steps as f64 / wall,
+            );
+            row.rollouts_per_s = Some(done as f64 / wall);
+            if threads > 1 {
+                row = row.target(3e6);
+            }
+            out.push(row);
+        }
+        batch *= 10;
+    }
+    out
+}
+
+/// Per-step cost of planar compliant chains of n = 2 … 12 links and the fitted exponent of
+/// cost ∝ n^p (target p ≤ 1.5).
+fn scaling_rows(steps: usize, reps: usize) -> Vec<BenchRow> {
+    let mut out = vec![];
+    let mut pts = vec![];
+    for n in [2usize, 3, 4, 6, 8, 10, 12] {
+        let Ok(m) = urdf::load_str(&planar_chain_urdf(n), "builtin:chain.urdf") else {
+            continue;
+        };
+        let tau: Vec<f64> = (0..n).map(|i| 0.5 / (1.0 + i as f64)).collect();
+        let t = time_steps(m, RotorCoupling::Full, &tau, steps, reps);
+        pts.push(((n as f64).ln(), t.ln()));
+        out.push(BenchRow::new(
+            format!("planar chain, {n} compliant links, open loop, full"),
+            1,
+            1,
+            1.0 / t,
+        ));
+    }
+    if pts.len() >= 2 {
+        let k = pts.len() as f64;
+        let (mx, my) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / k,
+            pts.iter().map(|p| p.1).sum::<f64>() / k,
+        );
+        let p = pts.iter().map(|q| (q.0 - mx) * (q.1 - my)).sum::<f64>()
+            / pts.iter().map(|q| (q.0 - mx).powi(2)).sum::<f64>();
+        let mut row = BenchRow::new(
+            format!("per-step cost growth exponent p (cost ∝ n^p, n = 2 … 12): {p:.2}"),
+            1,
+            1,
+            f64::NAN,
+        );
+        row.us_per_step = f64::NAN;
+        row.target_steps_per_s = None;
+        row.target_ratio = Some(1.5 / p);
+        out.push(row);
+    }
+    out
+}
+
+const TRLFJ: &str = include_str!("../../urdf/trlfj.urdf");
+const SWARM: &str = include_str!("../../scenarios/trlfj_swarm.toml");
+const COMPOSITE: &str = include_str!("../../scenarios/trlfj_composite.toml");

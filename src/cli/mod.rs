@@ -56,12 +56,21 @@ pub enum Command {
     },
     /// Quick built-in throughput measurement (steps/s per rotor-coupling variant, LuGre cost).
     Bench {
-        /// Steps per repetition.
+        /// Steps per repetition of the open-loop cases.
         #[arg(long, default_value_t = 20_000)]
         steps: usize,
         /// Repetitions (the best is reported).
         #[arg(long, default_value_t = 5)]
         reps: usize,
+        /// Largest batch of the batch cases (1e2, 1e3, … up to this many rollouts).
+        #[arg(long, default_value_t = 10_000)]
+        max_batch: usize,
+        /// Threads of the all-threads batch rows (default: all CPUs).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Also write the rows as JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Grid / Monte Carlo parameter sweep of a base scenario (results.csv, summary.json,
     /// plots); `flexarm sweep merge DIR…` joins `--shard` outputs.
@@ -310,15 +319,57 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { steps, reps } => {
-            println!("{:<45} {:>14} {:>12}", "case", "steps/s", "µs/step");
-            for r in bench::run(steps.max(1), reps.max(1)) {
-                let sps = if r.steps_per_s.is_finite() {
-                    format!("{:.0}", r.steps_per_s)
+        Command::Bench {
+            steps,
+            reps,
+            max_batch,
+            threads,
+            json,
+        } => {
+            if let Some(p) = &json {
+                // Fail now, not after minutes of measuring.
+                std::fs::write(p, "").map_err(|e| format!("{}: {e}", p.display()))?;
+            }
+            eprintln!("measuring (all rows in one process, side by side)…");
+            let rows = bench::run(bench::BenchOptions {
+                steps,
+                reps,
+                max_batch,
+                threads,
+            });
+            println!(
+                "{:<62} {:>7} {:>7} {:>13} {:>10} {:>12} {:>8}",
+                "case", "threads", "batch", "steps/s", "µs/step", "rollouts/s", "target"
+            );
+            let num = |v: f64, d: usize| {
+                if v.is_finite() {
+                    format!("{v:.d$}")
                 } else {
                     "—".into()
+                }
+            };
+            for r in &rows {
+                let target = match (r.target_steps_per_s, r.target_ratio) {
+                    (Some(t), Some(x)) if x >= 1.0 => format!("met ({:.1e})", t),
+                    (Some(t), Some(x)) => format!("{:.0} % of {:.1e}", 100.0 * x, t),
+                    (None, Some(x)) if x >= 1.0 => "≤ 1.5: met".into(),
+                    (None, Some(_)) => "> 1.5: missed".into(),
+                    _ => String::new(),
                 };
-                println!("{:<45} {:>14} {:>12.3}", r.case, sps, r.us_per_step);
+                println!(
+                    "{:<62} {:>7} {:>7} {:>13} {:>10} {:>12} {}",
+                    r.case,
+                    r.threads,
+                    r.batch,
+                    num(r.steps_per_s, 0),
+                    num(r.us_per_step, 3),
+                    r.rollouts_per_s.map_or(String::new(), |v| num(v, 0)),
+                    target
+                );
+            }
+            if let Some(p) = &json {
+                report::write_json(p, &rows)?;
+                println!("wrote {}", p.display());
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -181,6 +181,9 @@ pub struct CompiledModel {
     kin: Kinematics,
     /// Constant part of M (rotor inertias of the planar path, reduced rotors), n_x × n_x.
     mass_const: Vec<f64>,
+    /// B J⁻¹ Bᵀ (n_links × n_links) and J⁻¹ when the motor blocks of M are constant (the
+    /// planar path): the Schur complement then costs O(n²), not O(n² m).
+    schur_const: Option<(Vec<f64>, Vec<f64>)>,
     forces: Vec<JointForce>,
     friction: Vec<FrictionCoord>,
     gravity: Vector3<f64>,
@@ -250,6 +253,22 @@ impl CompiledModel {
                 _ => {} // full variant on the tree: rotor bodies of the extended tree
             }
         }
+        let schur_const = planar_kin.then(|| {
+            let (n, m) = (layout.n_links, layout.n_motors);
+            let jinv: Vec<f64> = (0..m)
+                .map(|i| 1.0 / mass_const[(n + i) * nx + n + i])
+                .collect();
+            let mut c = vec![0.0; n * n];
+            for i in 0..n {
+                for k in 0..n {
+                    for (mi, ji) in jinv.iter().enumerate() {
+                        c[i * n + k] +=
+                            mass_const[i * nx + n + mi] * mass_const[k * nx + n + mi] * ji;
+                    }
+                }
+            }
+            (c, jinv)
+        });
         let forces = model
             .joints
             .iter()
@@ -293,6 +312,7 @@ impl CompiledModel {
             layout,
             kin,
             mass_const,
+            schur_const,
             forces,
             friction,
             integrator,
@@ -421,28 +441,57 @@ impl CompiledModel {
     /// docs) into `s.schur` (Cholesky factor L, lower, row-major) and `s.jinv`. False when M
     /// is not positive definite.
     pub fn factor(&self, s: &mut Scratch) -> bool {
-        match (self.layout.n_links, self.layout.n_motors) {
-            (2, 2) => factor_kernel::<2, 2>(s, 2, 2),
-            (2, 0) => factor_kernel::<2, 0>(s, 2, 0),
-            (3, 3) => factor_kernel::<3, 3>(s, 3, 3),
-            (4, 4) => factor_kernel::<4, 4>(s, 4, 4),
-            (6, 3) => factor_kernel::<6, 3>(s, 6, 3),
-            (6, 6) => factor_kernel::<6, 6>(s, 6, 6),
-            (n, m) => factor_kernel::<0, 0>(s, n, m),
+        let (n, m) = (self.layout.n_links, self.layout.n_motors);
+        if let Some((c, jinv)) = &self.schur_const {
+            return factor_const(s, n, c, jinv);
         }
+        macro_rules! sizes {
+            ($(($a:literal, $b:literal)),*) => {
+                match (n, m) {
+                    $(($a, $b) => factor_kernel::<$a, $b>(s, $a, $b),)*
+                    (n, m) => factor_kernel::<0, 0>(s, n, m),
+                }
+            };
+        }
+        sizes!(
+            (2, 2),
+            (2, 0),
+            (3, 3),
+            (3, 0),
+            (4, 4),
+            (6, 3),
+            (6, 6),
+            (6, 0)
+        )
     }
 
     /// Solves M a = rhs with the factorization of [`Self::factor`], in place on `rhs`.
     pub fn solve_in_place(&self, s: &mut Scratch, rhs: &mut [f64]) {
-        match (self.layout.n_links, self.layout.n_motors) {
-            (2, 2) => solve_kernel::<2, 2>(s, rhs, 2, 2),
-            (2, 0) => solve_kernel::<2, 0>(s, rhs, 2, 0),
-            (3, 3) => solve_kernel::<3, 3>(s, rhs, 3, 3),
-            (4, 4) => solve_kernel::<4, 4>(s, rhs, 4, 4),
-            (6, 3) => solve_kernel::<6, 3>(s, rhs, 6, 3),
-            (6, 6) => solve_kernel::<6, 6>(s, rhs, 6, 6),
-            (n, m) => solve_kernel::<0, 0>(s, rhs, n, m),
+        let (n, m) = (self.layout.n_links, self.layout.n_motors);
+        macro_rules! sizes {
+            ($(($a:literal, $b:literal)),*) => {
+                match (n, m) {
+                    $(($a, $b) => solve_kernel::<$a, $b>(s, rhs, $a, $b),)*
+                    (n, m) => solve_kernel::<0, 0>(s, rhs, n, m),
+                }
+            };
         }
+        sizes!(
+            (1, 1),
+            (2, 2),
+            (2, 0),
+            (3, 3),
+            (3, 0),
+            (4, 4),
+            (5, 5),
+            (6, 3),
+            (6, 6),
+            (6, 0),
+            (7, 7),
+            (8, 8),
+            (10, 10),
+            (12, 12)
+        )
     }
 
     /// Forward dynamics ẍ = M⁻¹ (Q − b) into `s.a`; false when M is not positive definite.
@@ -700,6 +749,20 @@ pub struct Scratch {
     fstates: Vec<crate::friction::FrictionState>,
 }
 
+/// [`CompiledModel::factor`] with a constant B J⁻¹ Bᵀ (`c`) and J⁻¹: S = A − c, then
+/// Cholesky.
+fn factor_const(s: &mut Scratch, n: usize, c: &[f64], jinv: &[f64]) -> bool {
+    let nx = n + jinv.len();
+    s.jinv.copy_from_slice(jinv);
+    let (mass, schur) = (&s.mass[..nx * nx], &mut s.schur[..n * n]);
+    for i in 0..n {
+        for k in 0..=i {
+            schur[i * n + k] = mass[i * nx + k] - c[i * n + k];
+        }
+    }
+    cholesky_in_place(schur, n)
+}
+
 /// [`CompiledModel::factor`] for N links and M motors (N = 0: the dynamic sizes `n`, `m`);
 /// fixed sizes let the compiler unroll, with the same arithmetic in the same order.
 fn factor_kernel<const N: usize, const M: usize>(s: &mut Scratch, n: usize, m: usize) -> bool {
@@ -923,14 +986,15 @@ fn planar_mass_and_bias(
 ) {
     // Fixed sizes for the common chains let the compiler unroll the loops and drop the bounds
     // checks; the arithmetic (and so every result bit) is the same for every N.
-    match p.n {
-        1 => planar_kernel::<1>(p, s, x, v, g, nx, mass_const),
-        2 => planar_kernel::<2>(p, s, x, v, g, nx, mass_const),
-        3 => planar_kernel::<3>(p, s, x, v, g, nx, mass_const),
-        4 => planar_kernel::<4>(p, s, x, v, g, nx, mass_const),
-        6 => planar_kernel::<6>(p, s, x, v, g, nx, mass_const),
-        _ => planar_kernel::<0>(p, s, x, v, g, nx, mass_const),
+    macro_rules! sizes {
+        ($($a:literal),*) => {
+            match p.n {
+                $($a => planar_kernel::<$a>(p, s, x, v, g, nx, mass_const),)*
+                _ => planar_kernel::<0>(p, s, x, v, g, nx, mass_const),
+            }
+        };
     }
+    sizes!(1, 2, 3, 4, 5, 6, 7, 8, 10, 12)
 }
 
 /// [`planar_mass_and_bias`] for N links (N = 0: any number, `p.n`).
