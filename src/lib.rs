@@ -19,6 +19,7 @@
 /// the same version as the API (rapier brings its own).
 pub use nalgebra;
 
+pub mod batch;
 pub mod cli;
 pub mod control;
 pub mod dynamics;

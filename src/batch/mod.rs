@@ -1,0 +1,3 @@
+//! Batch runs (placeholder until the sweep branch's foundation is merged).
+
+pub mod tune;
