@@ -78,21 +78,22 @@ pub fn run_jobs(
         }
     };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build();
-    let mut receive = |rx: std::sync::mpsc::Receiver<(usize, Option<Result<RolloutRecord, String>>)>| {
-        let mut buffer: BTreeMap<usize, Result<RolloutRecord, String>> = BTreeMap::new();
-        let mut want = 0;
-        for (k, r) in rx.iter() {
-            if let Some(r) = r {
-                buffer.insert(k, r);
+    let mut receive =
+        |rx: std::sync::mpsc::Receiver<(usize, Option<Result<RolloutRecord, String>>)>| {
+            let mut buffer: BTreeMap<usize, Result<RolloutRecord, String>> = BTreeMap::new();
+            let mut want = 0;
+            for (k, r) in rx.iter() {
+                if let Some(r) = r {
+                    buffer.insert(k, r);
+                }
+                while let Some(r) = buffer.remove(&want) {
+                    on_done(jobs[want].0, r);
+                    want += 1;
+                    delivered += 1;
+                    bar.inc(1);
+                }
             }
-            while let Some(r) = buffer.remove(&want) {
-                on_done(jobs[want].0, r);
-                want += 1;
-                delivered += 1;
-                bar.inc(1);
-            }
-        }
-    };
+        };
     match pool {
         Ok(pool) => pool.in_place_scope(|s| {
             for _ in 0..threads {

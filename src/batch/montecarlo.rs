@@ -57,7 +57,12 @@ fn num(v: &toml::Value, key: &str) -> Result<f64, String> {
     let x = match v {
         toml::Value::Integer(i) => *i as f64,
         toml::Value::Float(f) => *f,
-        other => return Err(format!("{key}: expected a number, found a {}", other.type_str())),
+        other => {
+            return Err(format!(
+                "{key}: expected a number, found a {}",
+                other.type_str()
+            ));
+        }
     };
     if !x.is_finite() {
         return Err(format!("{key}: {x} is not a finite number"));
@@ -95,7 +100,9 @@ pub fn parse_distribution(v: &toml::Value, key: &str) -> Result<Distribution, St
                 .as_table()
                 .ok_or_else(|| format!("{key}.normal: expected a table {{ mean, std }}"))?;
             let get = |k: &str| -> Result<Option<f64>, String> {
-                b.get(k).map(|x| num(x, &format!("{key}.normal.{k}"))).transpose()
+                b.get(k)
+                    .map(|x| num(x, &format!("{key}.normal.{k}")))
+                    .transpose()
             };
             for k in b.keys() {
                 if !["mean", "std", "mean_scale", "std_scale"].contains(&k.as_str()) {
@@ -104,7 +111,12 @@ pub fn parse_distribution(v: &toml::Value, key: &str) -> Result<Distribution, St
                     ));
                 }
             }
-            let d = match (get("mean")?, get("std")?, get("mean_scale")?, get("std_scale")?) {
+            let d = match (
+                get("mean")?,
+                get("std")?,
+                get("mean_scale")?,
+                get("std_scale")?,
+            ) {
                 (Some(mean), Some(std), None, None) => Distribution::Normal { mean, std },
                 (None, None, Some(mean_scale), Some(std_scale)) => Distribution::NormalScale {
                     mean_scale,

@@ -321,14 +321,13 @@ impl BaseScenario {
             Err(e) => return fail(e),
         };
         match toml::Value::Table(table).try_into::<ScenarioSpec>() {
-            Ok(spec) => match Scenario::assemble(
-                spec,
-                self.file.display().to_string(),
-                self.model.clone(),
-            ) {
-                Ok(_) => Ok(()),
-                Err(e) => fail(e.to_string()),
-            },
+            Ok(spec) => {
+                match Scenario::assemble(spec, self.file.display().to_string(), self.model.clone())
+                {
+                    Ok(_) => Ok(()),
+                    Err(e) => fail(e.to_string()),
+                }
+            }
             Err(e) => fail(e.to_string().trim_end().replace('\n', " ")),
         }
     }
@@ -363,7 +362,12 @@ impl BaseScenario {
                     _ => None,
                 }
             }
-            ["plant", sec @ ("true_friction" | "model_friction"), j, field] => {
+            [
+                "plant",
+                sec @ ("true_friction" | "model_friction"),
+                j,
+                field,
+            ] => {
                 let ji = m.joint_index(j)?;
                 let f = if *sec == "true_friction" {
                     sc.true_friction(ji)?
@@ -383,9 +387,7 @@ impl BaseScenario {
                     "sigma0" => Some(f.sigma0),
                     "sigma1" => Some(f.sigma1),
                     "stiction_end" => Some(f.stiction_end.map_or(f.positive.stiction, |s| s.0)),
-                    "stiction_end_neg" => {
-                        Some(f.stiction_end.map_or(f.negative.stiction, |s| s.1))
-                    }
+                    "stiction_end_neg" => Some(f.stiction_end.map_or(f.negative.stiction, |s| s.1)),
                     _ => None,
                 }
             }
@@ -406,10 +408,7 @@ impl BaseScenario {
     }
 
     /// The validated scenario with these values set (errors name the path and value).
-    pub fn scenario_with(
-        &self,
-        values: &[(ParamPath, f64)],
-    ) -> Result<Scenario, ScenarioError> {
+    pub fn scenario_with(&self, values: &[(ParamPath, f64)]) -> Result<Scenario, ScenarioError> {
         let file = self.file.display().to_string();
         let what = || {
             values

@@ -3,8 +3,11 @@
 //! * `flexarm run [SCENARIO.toml] [--out DIR]` — runs a scenario (default: the built-in
 //!   app.II open-loop TRLFJ) and writes `timeseries.csv`, `summary.json` and PNG plots.
 //! * `flexarm check FILE` — validates a URDF or a scenario and prints the model facts.
+//! * `flexarm tune FILE.toml [--out DIR] [--threads N]` — robust tuning by CMA-ES over
+//!   Monte-Carlo plants (see [`tune`]).
 
 pub mod bench;
+pub mod tune;
 
 use crate::model::{Model, urdf};
 use crate::scenario::{Scenario, report, runner};
@@ -60,6 +63,24 @@ pub enum Command {
         /// Repetitions (the best is reported).
         #[arg(long, default_value_t = 5)]
         reps: usize,
+    },
+    /// Robust tuning of design variables by CMA-ES over Monte-Carlo plant variations; writes
+    /// generations.csv, convergence.png, summary.json and best.toml.
+    Tune {
+        /// Tune file (TOML, see `flexarm::cli::tune`).
+        file: PathBuf,
+        /// Output directory (default: `out/<file stem>`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Rollout threads (default: all logical CPUs).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Write into an existing output directory.
+        #[arg(long)]
+        force: bool,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
@@ -311,6 +332,13 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Tune {
+            file,
+            out,
+            threads,
+            force,
+            quiet,
+        } => tune::run(&file, out, threads, force, quiet),
         Command::Check { file } => {
             let is_toml = file.extension().is_some_and(|e| e == "toml");
             let model = if is_toml {
