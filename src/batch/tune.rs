@@ -946,6 +946,18 @@ pub struct Candidate {
     pub unstable: usize,
 }
 
+impl Candidate {
+    /// What CMA-ES minimizes and "best" means: the robust objective when finite, else
+    /// [`UNSTABLE_PENALTY`] · (1 + unstable samples) (fewer failures rank better).
+    pub fn rank(&self) -> f64 {
+        if self.robust.is_finite() {
+            self.robust
+        } else {
+            UNSTABLE_PENALTY * (1.0 + self.unstable.max(1) as f64)
+        }
+    }
+}
+
 /// One generation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Generation {
@@ -1125,20 +1137,11 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
             })
             .collect();
         if g > 0 {
-            let ranked: Vec<f64> = cands
-                .iter()
-                .map(|c| {
-                    if c.robust.is_finite() {
-                        c.robust
-                    } else {
-                        UNSTABLE_PENALTY * (1.0 + c.unstable.max(1) as f64)
-                    }
-                })
-                .collect();
+            let ranked: Vec<f64> = cands.iter().map(Candidate::rank).collect();
             es.tell(&ranked).map_err(TuneError::Run)?;
         }
         for c in &cands {
-            if best.as_ref().is_none_or(|b| c.robust < b.robust) {
+            if best.as_ref().is_none_or(|b| c.rank() < b.rank()) {
                 best = Some(c.clone());
             }
         }
@@ -1401,7 +1404,7 @@ fn write_outputs(dir: &Path, spec: &TuneSpec, res: &mut TuneResult) -> Result<()
     let mut cur: Option<&Candidate> = None;
     for g in &res.generations {
         for c in &g.candidates {
-            if cur.is_none_or(|b| c.robust < b.robust) {
+            if cur.is_none_or(|b| c.rank() < b.rank()) {
                 cur = Some(c);
             }
         }
