@@ -2,11 +2,13 @@
 //!
 //! * `flexarm run [SCENARIO.toml] [--out DIR]` — runs a scenario (default: the built-in
 //!   app.II open-loop TRLFJ) and writes `timeseries.csv`, `summary.json` and PNG plots.
+//! * `flexarm sweep FILE` — grid / Monte Carlo sweep (see [`sweep`]).
 //! * `flexarm check FILE` — validates a URDF or a scenario and prints the model facts.
 //! * `flexarm tune FILE.toml [--out DIR] [--threads N]` — robust tuning by CMA-ES over
 //!   Monte-Carlo plants (see [`tune`]).
 
 pub mod bench;
+pub mod sweep;
 pub mod tune;
 
 use crate::model::{Model, urdf};
@@ -64,6 +66,9 @@ pub enum Command {
         #[arg(long, default_value_t = 5)]
         reps: usize,
     },
+    /// Grid / Monte Carlo parameter sweep of a base scenario (results.csv, summary.json,
+    /// plots); `flexarm sweep merge DIR…` joins `--shard` outputs.
+    Sweep(sweep::SweepArgs),
     /// Robust tuning of design variables by CMA-ES over Monte-Carlo plant variations; writes
     /// generations.csv, convergence.png, summary.json and best.toml.
     Tune {
@@ -332,6 +337,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Sweep(args) => sweep::execute(args),
         Command::Tune {
             file,
             out,
