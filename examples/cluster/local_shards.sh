@@ -20,32 +20,32 @@ if [[ -e "$WORK" ]]; then
     echo "$WORK exists: remove it or give another WORKDIR" >&2
     exit 2
 fi
-mkdir -p "$WORK"
+mkdir -p "$WORK/logs"
 
 # 1. The shards, in parallel, each in its own directory (as the array tasks / pods do).
 pids=()
 for ((i = 0; i < N; i++)); do
     "$FLEXARM" sweep "$FILE" --out "$WORK/shard_$i" --shard "$i/$N" --threads "$THREADS" \
-        >"$WORK/shard_$i.log" 2>&1 &
+        >"$WORK/logs/shard_$i.log" 2>&1 &
     pids+=($!)
 done
 fail=0
 for ((i = 0; i < N; i++)); do
     if ! wait "${pids[$i]}"; then
-        echo "shard $i/$N failed (rc != 0), see $WORK/shard_$i.log" >&2
+        echo "shard $i/$N failed (rc != 0), see $WORK/logs/shard_$i.log" >&2
         fail=1
     fi
 done
-# Exit status 1 of a sweep may only mean "some rollouts were unstable": the merge decides.
+# A failed shard leaves an incomplete shard directory: the merge refuses it.
 [[ $fail == 0 ]] || echo "note: a shard exited non-zero; merging anyway" >&2
 
 # 2. The merge job.
-"$FLEXARM" sweep merge "$WORK"/shard_* --out "$WORK/merged" >"$WORK/merge.log" 2>&1 ||
-    { cat "$WORK/merge.log" >&2; exit 2; }
+"$FLEXARM" sweep merge "$WORK"/shard_* --out "$WORK/merged" >"$WORK/logs/merge.log" 2>&1 ||
+    { cat "$WORK/logs/merge.log" >&2; exit 2; }
 
 # 3. The reference: the same file, unsharded.
 "$FLEXARM" sweep "$FILE" --out "$WORK/unsharded" --threads "$THREADS" \
-    >"$WORK/unsharded.log" 2>&1 || true
+    >"$WORK/logs/unsharded.log" 2>&1 || true
 
 if cmp "$WORK/merged/results.csv" "$WORK/unsharded/results.csv"; then
     echo "ok: $N shards merged == unsharded ($(($(wc -l <"$WORK/merged/results.csv") - 1)) rows)"

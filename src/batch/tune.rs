@@ -1420,15 +1420,47 @@ fn write_outputs(dir: &Path, spec: &TuneSpec, res: &mut TuneResult) -> Result<()
             )
         })
         .collect();
+    // Metres and radians are plotted in milli-units (the axis labels keep 3 digits).
+    let (unit, k) = if spec.objective.ends_with("_m") {
+        ("mm", 1e3)
+    } else if spec.objective.ends_with("_rad") {
+        ("mrad", 1e3)
+    } else {
+        ("", 1.0)
+    };
+    let so_far: Vec<f64> = so_far.iter().map(|v| v * k).collect();
+    let gen_best: Vec<f64> = gen_best.iter().map(|v| v * k).collect();
+    let unstable: Vec<f64> = res
+        .generations
+        .iter()
+        .map(|g| g.candidates.iter().map(|c| c.unstable).sum::<usize>() as f64)
+        .collect();
+    let evaluated: Vec<f64> = res
+        .generations
+        .iter()
+        .map(|g| (g.candidates.len() * spec.samples) as f64)
+        .collect();
+    let base_note = if res.base.robust.is_finite() {
+        format!("base {:.4} {unit}", res.base.robust * k)
+    } else {
+        format!(
+            "base unstable in {}/{} samples",
+            res.base.unstable, spec.samples
+        )
+    };
     let mut panels = vec![Panel {
         title: format!(
-            "{} {} over {} MC samples",
+            "{} {} over {} MC samples ({base_note})",
             spec.robust.name(),
             spec.objective,
             spec.samples
         ),
         x_label: "generation".into(),
-        y_label: spec.objective.clone(),
+        y_label: if unit.is_empty() {
+            spec.objective.clone()
+        } else {
+            format!("{} [{unit}]", spec.objective)
+        },
         series: vec![
             Series {
                 label: "best so far".into(),
@@ -1445,6 +1477,26 @@ fn write_outputs(dir: &Path, spec: &TuneSpec, res: &mut TuneResult) -> Result<()
         ],
         equal_aspect: false,
     }];
+    panels.push(Panel {
+        title: "unstable (or failed) rollouts per generation".into(),
+        x_label: "generation".into(),
+        y_label: "rollouts".into(),
+        series: vec![
+            Series {
+                label: "unstable".into(),
+                x: &gens,
+                y: &unstable,
+                style: LineStyle::Solid,
+            },
+            Series {
+                label: "run".into(),
+                x: &gens,
+                y: &evaluated,
+                style: LineStyle::Dashed,
+            },
+        ],
+        equal_aspect: false,
+    });
     for (d, (bx, mx)) in spec.design.iter().zip(&per_var) {
         panels.push(Panel {
             title: format!("{} [{}, {}]", d.name, d.lo, d.hi),
