@@ -87,7 +87,7 @@ spec:
           image: registry.example.org/flexarm:latest
           workingDir: /work
           command: [/bin/sh, -c]
-          # Refuses (non-zero exit) if a shard is missing, incomplete or from another file.
+          # Refuses shards of another sweep file; prints "incomplete" if rows are missing.
           args:
             - exec flexarm sweep merge /out/shard_* --out /out
           resources:

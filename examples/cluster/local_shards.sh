@@ -36,7 +36,7 @@ for ((i = 0; i < N; i++)); do
         fail=1
     fi
 done
-# A failed shard leaves an incomplete shard directory: the merge refuses it.
+# A failed shard leaves rows missing: the merge says "incomplete" and the cmp below fails.
 [[ $fail == 0 ]] || echo "note: a shard exited non-zero; merging anyway" >&2
 
 # 2. The merge job.
