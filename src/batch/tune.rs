@@ -1312,15 +1312,29 @@ fn thesis_reference(spec: &TuneSpec) -> Option<serde_json::Value> {
         return None;
     }
     // ch.4 Table 2: swarm + LuGre-PD, 9th order, t_f = 4 s, both links to q_f.
-    let targets: Vec<f64> = spec
-        .base
-        .scenario
-        .spec
-        .trajectory
+    // The table's motion: 9th order from rest at 0, t_f = 4 s, both links to the same q_f.
+    use crate::control::trajectory::ReferenceSpec;
+    let traj = &spec.base.scenario.spec.trajectory;
+    let targets: Vec<f64> = traj
         .values()
-        .filter_map(|r| serde_json::to_value(r).ok())
-        .filter_map(|v| v.get("target").and_then(|t| t.as_f64()))
+        .filter_map(|r| match r {
+            ReferenceSpec::Polynomial {
+                order: 9,
+                start,
+                target,
+                start_time,
+                duration,
+            } if *start == 0.0 && *start_time == 0.0 && (duration - 4.0).abs() < 1e-9 => {
+                Some(*target)
+            }
+            _ => None,
+        })
         .collect();
+    let targets = if targets.len() == traj.len() {
+        targets
+    } else {
+        vec![]
+    };
     let qf = targets.first().copied();
     let same = qf.is_some_and(|q| targets.iter().all(|t| (t - q).abs() < 1e-9));
     let reported = match qf {
