@@ -7,6 +7,7 @@
 //! * [`rollout`]: one rollout and its flattened metrics (the one call into the simulation).
 //! * [`exec`]: parallel execution with in-order delivery, cancellation and progress.
 //! * [`sweep`]: sweep files, `results.csv`, `summary.json`, shards, resume and merge.
+//! * [`tune`]: robust tuning of design variables by CMA-ES (`flexarm tune`).
 
 pub mod aggregate;
 pub mod exec;
@@ -14,3 +15,4 @@ pub mod montecarlo;
 pub mod params;
 pub mod rollout;
 pub mod sweep;
+pub mod tune;
