@@ -89,3 +89,56 @@ fn identify_work_energy_prints_the_works_and_the_refined_slope() {
         assert!(s.contains(needle), "'{needle}' missing in:\n{s}");
     }
 }
+
+#[test]
+fn bench_json_has_every_case_and_the_targets() {
+    let dir = std::env::temp_dir().join(format!("flexarm-bench-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("bench.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
+        .args([
+            "bench",
+            "--steps",
+            "200",
+            "--reps",
+            "1",
+            "--max-batch",
+            "100",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let cases: Vec<&str> = rows.iter().map(|r| r["case"].as_str().unwrap()).collect();
+    for want in [
+        "app.II open loop, reduced",
+        "app.II open loop, full",
+        "app.II open loop, thesis",
+        "TRLFJ closed loop, swarm",
+        "TRLFJ closed loop, composite",
+        "batch: TRLFJ swarm + LuGre, 100 rollouts",
+        "planar chain, 12 compliant links",
+        "growth exponent",
+    ] {
+        assert!(
+            cases.iter().any(|c| c.contains(want)),
+            "no row '{want}' in {cases:?}"
+        );
+    }
+    for r in &rows {
+        for k in ["case", "backend", "threads", "batch", "steps_per_s"] {
+            assert!(r.get(k).is_some(), "row {r} lacks {k}");
+        }
+    }
+    // The targeted rows say how far they are from the target.
+    let targeted = rows.iter().filter(|r| !r["target_ratio"].is_null()).count();
+    assert!(targeted >= 3, "{targeted} targeted rows");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -147,6 +147,8 @@ pub fn run(o: BenchOptions) -> Vec<BenchRow> {
     let (steps, reps) = (o.steps.max(1), o.reps.max(1));
     let appii =
         urdf::load_str(BUILTIN_URDF, "builtin:urdf/trlfj_appII.urdf").expect("built-in URDF");
+    // Warm-up (CPU frequency, caches): the first case once, not reported.
+    time_steps(appii.clone(), RotorCoupling::Full, &[0.3, 0.1], steps, 2);
     let mut out = vec![];
     for v in [
         RotorCoupling::Reduced,

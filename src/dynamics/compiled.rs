@@ -642,7 +642,7 @@ impl CompiledModel {
         }
         s.fstates.copy_from_slice(&st.friction);
         let max_iter = if nf == 1 { 1 } else { 50 };
-        for _ in 0..max_iter {
+        for sweep in 0..max_iter {
             let mut change: f64 = 0.0;
             for a in 0..nf {
                 let dof = self.friction[a].dof;
@@ -659,9 +659,12 @@ impl CompiledModel {
                     c,
                     h,
                 };
-                let r = self.friction[a]
-                    .law
-                    .implicit_step_from(&st.friction[a], &k, s.ftau[a]);
+                let law = &self.friction[a].law;
+                let r = if sweep == 0 {
+                    law.implicit_step_from(&st.friction[a], &k, s.ftau[a])
+                } else {
+                    law.implicit_step_refine(&st.friction[a], &k, s.ftau[a])
+                };
                 change = change.max((r.tau - s.ftau[a]).abs());
                 s.ftau[a] = r.tau;
                 s.fstates[a] = r.state;

@@ -245,19 +245,61 @@ impl FrictionLaw {
     /// refined by Newton's method with the analytic slope (one `expm1` and one `exp` per
     /// evaluation) kept inside the shrinking bracket, with an Illinois regula-falsi step
     /// whenever Newton would leave it: typically 4–5 evaluations instead of ≈ 30.
-    fn lugre_newton(&self, st: &FrictionState, k: &StepCoupling, guess: f64) -> StepResult {
+    /// r(τ) = τ − F(τ), r'(τ) and the end-of-step bristle state z1 of the implicit LuGre
+    /// step, F = σ0 z1 + σ1 (z1 − z0)/h + c_m(v_end) v_end.
+    fn lugre_residual(&self, st: &FrictionState, k: &StepCoupling, tau: f64) -> (f64, f64, f64) {
         let sp = &self.spec;
-        let decel = st.decelerating;
         let damp = sp.sigma0 + sp.sigma1 / k.h;
-        // r(τ) = τ − F(τ) and r'(τ); F = σ0 z1 + σ1 (z1 − z0)/h + c_m(v_end) v_end.
-        let eval = |tau: f64| -> (f64, f64, f64) {
-            let v_end = k.v_free - k.w * tau;
-            let v_mean = k.v_mean_free - k.c * k.w * tau;
-            let (z1, dz) = self.bristle_and_slope(st.z, v_mean, k.h, decel);
-            let visc = self.branch(v_end, false).viscous;
-            let f = sp.sigma0 * z1 + sp.sigma1 * (z1 - st.z) / k.h + visc * v_end;
-            (tau - f, 1.0 + damp * k.c * k.w * dz + visc * k.w, z1)
-        };
+        let v_end = k.v_free - k.w * tau;
+        let v_mean = k.v_mean_free - k.c * k.w * tau;
+        let (z1, dz) = self.bristle_and_slope(st.z, v_mean, k.h, st.decelerating);
+        let visc = self.branch(v_end, false).viscous;
+        let f = sp.sigma0 * z1 + sp.sigma1 * (z1 - st.z) / k.h + visc * v_end;
+        (tau - f, 1.0 + damp * k.c * k.w * dz + visc * k.w, z1)
+    }
+
+    /// Re-solves the implicit step after a small change of the coupling (a later
+    /// Gauss–Seidel sweep), starting at the root `tau_prev` found for the previous coupling:
+    /// Newton's method only, accepted when it converges within a relative change of 1e-6
+    /// (the same branch of roots); otherwise the full [`Self::implicit_step_from`].
+    pub fn implicit_step_refine(
+        &self,
+        st: &FrictionState,
+        k: &StepCoupling,
+        tau_prev: f64,
+    ) -> StepResult {
+        if self.spec.kind != FrictionKind::Lugre || !tau_prev.is_finite() {
+            return self.implicit_step_from(st, k, tau_prev);
+        }
+        let mut t = tau_prev;
+        for _ in 0..4 {
+            let (r, dr, z) = self.lugre_residual(st, k, t);
+            let tol = 1e-13 * (1.0 + t.abs());
+            if r.abs() <= tol {
+                if (t - tau_prev).abs() > 1e-6 * (1.0 + tau_prev.abs()) {
+                    break;
+                }
+                let v_end = k.v_free - k.w * t;
+                let (decelerating, peak) = self.motion_phase(st, v_end.abs());
+                return StepResult {
+                    tau: t,
+                    state: FrictionState {
+                        z,
+                        peak_speed: peak,
+                        decelerating,
+                    },
+                };
+            }
+            if !(dr > 0.0 && dr.is_finite()) {
+                break;
+            }
+            t -= r / dr;
+        }
+        self.implicit_step_from(st, k, tau_prev)
+    }
+
+    fn lugre_newton(&self, st: &FrictionState, k: &StepCoupling, guess: f64) -> StepResult {
+        let eval = |tau: f64| self.lugre_residual(st, k, tau);
         let (r0, d0, z0) = eval(0.0);
         let f0 = -r0;
         let tol = 1e-13 * (1.0 + f0.abs());
