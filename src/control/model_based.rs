@@ -217,6 +217,7 @@ pub(crate) fn ff_row<'a>(
     buf.row()
 }
 
+#[allow(clippy::too_many_arguments)] // the flat inputs of the WGSL twin
 /// Link PID u_j = K_P e + K_D ė + K_I ∫e (e = q_d − q) into `u`, integral in `integral`;
 /// then, when `normalized`, u ← M_rigid(q_d) u (the thesis' unit-inertia form, [`LinkPid`]).
 fn link_pid(
@@ -243,6 +244,36 @@ fn link_pid(
     } else {
         out[..n].copy_from_slice(u);
     }
+}
+
+/// The feed-forward row of this update and the link PID feedback into `out` (the common
+/// start of the rigid and composite laws).
+#[allow(clippy::too_many_arguments)]
+fn feedforward_and_pid<'a>(
+    table: &'a Option<Arc<FeedForward>>,
+    model: &SlowModel,
+    gains: &[LinkPid],
+    normalized: bool,
+    st: &'a mut ControllerState,
+    m: &Measurement,
+    des: &[Sample],
+    out: &mut [f64],
+) -> FfRow<'a> {
+    let dt = st.last_t.map_or(0.0, |t| m.t - t);
+    st.last_t = Some(m.t);
+    let row = ff_row(table, &mut st.ff, model, None, st.tick, m.t, des);
+    link_pid(
+        gains,
+        normalized,
+        row.m_rigid,
+        m,
+        des,
+        dt,
+        &mut st.integral,
+        &mut st.u,
+        out,
+    );
+    row
 }
 
 /// out = M u for a row-major n × n matrix (sums in column order, as nalgebra's gemv).
@@ -298,18 +329,14 @@ impl RigidController {
         des: &[Sample],
         out: &mut [f64],
     ) {
-        let dt = st.last_t.map_or(0.0, |t| m.t - t);
-        st.last_t = Some(m.t);
-        let row = ff_row(&self.ff, &mut st.ff, &self.model, None, st.tick, m.t, des);
-        link_pid(
+        let row = feedforward_and_pid(
+            &self.ff,
+            &self.model,
             &self.gains,
             self.normalized,
-            row.m_rigid,
+            st,
             m,
             des,
-            dt,
-            &mut st.integral,
-            &mut st.u,
             out,
         );
         rigid_torque(&row, self.comp.as_ref(), m, des, out);
@@ -475,18 +502,14 @@ impl CompositeController {
         des: &[Sample],
         out: &mut [f64],
     ) {
-        let dt = st.last_t.map_or(0.0, |t| m.t - t);
-        st.last_t = Some(m.t);
-        let row = ff_row(&self.ff, &mut st.ff, &self.model, None, st.tick, m.t, des);
-        link_pid(
+        let row = feedforward_and_pid(
+            &self.ff,
+            &self.model,
             &self.gains,
             self.normalized,
-            row.m_rigid,
+            st,
             m,
             des,
-            dt,
-            &mut st.integral,
-            &mut st.u,
             out,
         );
         let model = self.model.model();

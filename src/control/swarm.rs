@@ -141,6 +141,7 @@ impl SwarmController {
     }
 
     /// Torques into `out` (module docs).
+    #[allow(clippy::needless_range_loop)] // per-joint loops over several parallel arrays
     pub fn update(
         &self,
         st: &mut ControllerState,

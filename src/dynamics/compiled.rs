@@ -149,20 +149,25 @@ pub struct FrictionCoord {
     pub law: FrictionLaw,
 }
 
-/// Closed-form planar chain in relative coordinates (module docs; the expressions of
-/// [`super::planar`]).
+/// Parameters of a planar serial chain (the expressions of [`super::planar`]), shared by the
+/// planar fast path here (relative coordinates) and [`super::planar::PlanarChain`] (absolute
+/// angles, the `thesis` variant's reference form).
 #[derive(Debug, Clone)]
-struct PlanarFast {
-    n: usize,
-    sign: Vec<f64>,
-    /// a_jk, b_jk of D_jk(φ) = a_jk cos(φ_k − φ_j) − b_jk sin(φ_k − φ_j) + δ_jk I_j (n × n).
-    a: Vec<f64>,
-    b: Vec<f64>,
-    inertia: Vec<f64>,
-    /// Σ_i m_i u_ij per j (planar first moments for gravity).
-    grav: Vec<Vector2<f64>>,
-    e1: Vector3<f64>,
-    e2: Vector3<f64>,
+pub(crate) struct PlanarFast {
+    pub(crate) n: usize,
+    /// Sign of each joint axis along the common normal.
+    pub(crate) sign: Vec<f64>,
+    /// a_jk, b_jk of D_jk(φ) = a_jk cos(φ_k − φ_j) − b_jk sin(φ_k − φ_j) + δ_jk I_j (n × n,
+    /// row-major).
+    pub(crate) a: Vec<f64>,
+    pub(crate) b: Vec<f64>,
+    /// Link inertias about the axis at their centres of mass, kg·m².
+    pub(crate) inertia: Vec<f64>,
+    /// Σ_i m_i u_ij per j (planar first moments for gravity), kg·m.
+    pub(crate) grav: Vec<Vector2<f64>>,
+    /// In-plane basis (e1, e2) with e1 × e2 = the common normal.
+    pub(crate) e1: Vector3<f64>,
+    pub(crate) e2: Vector3<f64>,
 }
 
 /// How M and b are evaluated.
@@ -203,7 +208,7 @@ impl CompiledModel {
     ) -> Result<CompiledModel, DynamicsError> {
         let layout = Layout::of(&model);
         let nx = layout.n_x;
-        let planar = planar_fast(&model);
+        let planar = planar_params(&model);
         let kin = match (variant, planar) {
             (_, Ok(p)) => Kinematics::Planar(p),
             (RotorCoupling::Thesis, Err(reason)) => {
@@ -878,7 +883,7 @@ pub fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
 
 /// The planar fast path's parameters, or why the model is not a planar serial chain of
 /// revolute joints with parallel axes.
-fn planar_fast(model: &Model) -> Result<PlanarFast, String> {
+pub(crate) fn planar_params(model: &Model) -> Result<PlanarFast, String> {
     let n = model.n_links();
     if n == 0 {
         return Err("the model has no movable joint".into());

@@ -18,7 +18,7 @@
 //! between rotor j and link j−1 — the H matrix of the thesis in absolute coordinates, and
 //! simply τ_j on θ_j in relative ones.
 
-use crate::model::{JointKind, Model};
+use crate::model::Model;
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
 /// Planar chain parameters extracted from a model.
@@ -41,10 +41,6 @@ pub struct PlanarChain {
     n_x: usize,
 }
 
-fn cross2(u: &Vector2<f64>, w: &Vector2<f64>) -> f64 {
-    u.x * w.y - u.y * w.x
-}
-
 fn rot2(phi: f64, u: &Vector2<f64>) -> Vector2<f64> {
     let (s, c) = phi.sin_cos();
     Vector2::new(c * u.x - s * u.y, s * u.x + c * u.y)
@@ -54,86 +50,11 @@ impl PlanarChain {
     /// Extracts the planar chain; errors when the model is not a planar serial chain of
     /// revolute joints with parallel axes.
     pub fn new(model: &Model) -> Result<PlanarChain, String> {
-        let n = model.n_links();
-        if !model.is_serial_chain() {
-            return Err("the thesis variant needs a serial chain".into());
-        }
-        for (i, j) in model.joints.iter().enumerate() {
-            if j.kind != JointKind::Revolute {
-                return Err(format!("joint '{}' is not revolute", j.name));
-            }
-            if i > 0 && j.parent != Some(i - 1) {
-                return Err(format!(
-                    "joint '{}' does not follow joint {}",
-                    j.name,
-                    i - 1
-                ));
-            }
-        }
-        let q0 = vec![0.0; n];
-        let poses = model.body_poses(&q0);
-        let axis_w = |i: usize| poses[i].rotation * model.joints[i].axis.into_inner();
-        let nrm = axis_w(0);
-        let mut sign = Vec::with_capacity(n);
-        for i in 0..n {
-            let d = axis_w(i).dot(&nrm);
-            if (d.abs() - 1.0).abs() > 1e-9 {
-                return Err(format!(
-                    "joint '{}' axis is not parallel to the first joint axis",
-                    model.joints[i].name
-                ));
-            }
-            sign.push(d.signum());
-        }
-        let e1 = {
-            let t = if nrm.x.abs() < 0.9 {
-                Vector3::x()
-            } else {
-                Vector3::y()
-            };
-            (t - nrm * nrm.dot(&t)).normalize()
-        };
-        let e2 = nrm.cross(&e1);
-        let proj = |v: Vector3<f64>| Vector2::new(v.dot(&e1), v.dot(&e2));
-        let origin = |i: usize| poses[i].translation.vector;
-        let mut c = Vec::with_capacity(n);
-        let mut r = Vec::with_capacity(n);
-        let mut m = Vec::with_capacity(n);
-        let mut inertia = Vec::with_capacity(n);
-        for (i, pose) in poses.iter().enumerate() {
-            let ib = model.bodies[i].inertia.transformed(pose);
-            c.push(proj(ib.com - origin(i)));
-            m.push(ib.mass);
-            inertia.push(nrm.dot(&(ib.inertia_com * nrm)));
-            r.push(if i + 1 < n {
-                proj(origin(i + 1) - origin(i))
-            } else {
-                Vector2::zeros()
-            });
-        }
-        let u = |i: usize, j: usize| -> Vector2<f64> {
-            if j < i {
-                r[j]
-            } else if j == i {
-                c[i]
-            } else {
-                Vector2::zeros()
-            }
-        };
-        let mut a = DMatrix::zeros(n, n);
-        let mut b = DMatrix::zeros(n, n);
-        let mut grav = vec![Vector2::zeros(); n];
-        for j in 0..n {
-            for k in 0..n {
-                for (i, &mi) in m.iter().enumerate().skip(j.max(k)) {
-                    a[(j, k)] += mi * u(i, j).dot(&u(i, k));
-                    b[(j, k)] += mi * cross2(&u(i, j), &u(i, k));
-                }
-            }
-            for (i, &mi) in m.iter().enumerate().skip(j) {
-                grav[j] += u(i, j) * mi;
-            }
-        }
+        let p = crate::dynamics::compiled::planar_params(model)?;
+        let n = p.n;
+        let a = DMatrix::from_row_slice(n, n, &p.a);
+        let b = DMatrix::from_row_slice(n, n, &p.b);
+        let (sign, inertia, grav, e1, e2) = (p.sign, p.inertia, p.grav, p.e1, p.e2);
         let rotors = model
             .joints
             .iter()

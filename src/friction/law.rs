@@ -279,16 +279,7 @@ impl FrictionLaw {
                 if (t - tau_prev).abs() > 1e-6 * (1.0 + tau_prev.abs()) {
                     break;
                 }
-                let v_end = k.v_free - k.w * t;
-                let (decelerating, peak) = self.motion_phase(st, v_end.abs());
-                return StepResult {
-                    tau: t,
-                    state: FrictionState {
-                        z,
-                        peak_speed: peak,
-                        decelerating,
-                    },
-                };
+                return self.lugre_result(st, k, t, z);
             }
             if !(dr > 0.0 && dr.is_finite()) {
                 break;
@@ -313,16 +304,7 @@ impl FrictionLaw {
             for _ in 0..8 {
                 let (r, dr, z) = eval(t);
                 if r.abs() <= tol {
-                    let v_end = k.v_free - k.w * t;
-                    let (decelerating, peak) = self.motion_phase(st, v_end.abs());
-                    return StepResult {
-                        tau: t,
-                        state: FrictionState {
-                            z,
-                            peak_speed: peak,
-                            decelerating,
-                        },
-                    };
+                    return self.lugre_result(st, k, t, z);
                 }
                 if !(dr > 0.0 && dr.is_finite()) {
                     break;
@@ -400,12 +382,18 @@ impl FrictionLaw {
                 }
             }
         }
+        self.lugre_result(st, k, tau, z1)
+    }
+
+    /// The step's result for the torque `tau` and end-of-step bristle state `z`, with the
+    /// start/end stiction phase after it.
+    fn lugre_result(&self, st: &FrictionState, k: &StepCoupling, tau: f64, z: f64) -> StepResult {
         let v_end = k.v_free - k.w * tau;
         let (decelerating, peak) = self.motion_phase(st, v_end.abs());
         StepResult {
             tau,
             state: FrictionState {
-                z: z1,
+                z,
                 peak_speed: peak,
                 decelerating,
             },

@@ -165,7 +165,7 @@ pub fn run_loop<P: Plant>(
     let bar = progress_bar(opts.progress, r.periods as u64, &sc.spec.name);
     let start = Instant::now();
     while r.period() {
-        if r.k % 256 == 0 {
+        if r.k.is_multiple_of(256) {
             bar.set_position(r.k as u64);
         }
     }
@@ -266,7 +266,7 @@ impl<'a, P: Plant> Rollout<'a, P> {
         self.plant.truth_into(&mut self.truth);
         self.rec.accumulate(&self.truth, &self.des, self.hc, last);
         if let Some(every) = self.record_every
-            && (k % every == 0 || last)
+            && (k.is_multiple_of(every) || last)
         {
             self.plant.applied_into(&mut self.applied);
             self.plant.friction_torques_into(&mut self.fric);
