@@ -65,8 +65,34 @@ fn lugre_cost(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, rollout, lugre_cost, rapier_cost);
+criterion_group!(benches, rollout, lugre_cost, closed_loop, rapier_cost);
 criterion_main!(benches);
+
+/// Closed-loop TRLFJ rollouts on the realistic plant (1 kHz control, encoders, velocity
+/// filter, two LuGre joints), swarm and composite controllers with LuGre-PD, 0.5 s (5,000
+/// steps) each, nothing recorded, including the controller build (its feed-forward table, which
+/// a batch builds once and shares).
+fn closed_loop(c: &mut Criterion) {
+    use flexarm::scenario::{Scenario, runner};
+    let mut g = c.benchmark_group("trlfj_closed_loop_realistic_1e-4");
+    g.throughput(Throughput::Elements(5_000));
+    for name in ["trlfj_swarm", "trlfj_composite"] {
+        let path = format!("{}/scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        let sc = Scenario::load(std::path::Path::new(&path)).unwrap();
+        let mut spec = sc.spec.clone();
+        spec.simulation.duration = 0.5;
+        let sc = sc.with_spec(spec).unwrap();
+        let opts = runner::RunOptions {
+            progress: false,
+            record: runner::Recording::Off,
+            no_histories: true,
+        };
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(runner::run(&sc, opts).unwrap().summary.steps))
+        });
+    }
+    g.finish();
+}
 
 /// rapier backend: per-step cost of the plugin (compliant joints + LuGre) vs the same rapier
 /// multibody with plain rigid joints, and rapier steps/s vs the native model, TRLFJ, Δt = 1e-4 s.
