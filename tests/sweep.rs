@@ -532,3 +532,50 @@ fn cli_smoke() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     assert_eq!(read(&m.join("results.csv")), read(&out.join("results.csv")));
 }
+
+/// `[trajectories] every = K` keeps each rollout's decimated trajectory: one file per rollout
+/// with the `timeseries.csv` columns, a row every K control instants (0.3 s at 1 kHz, K = 10:
+/// 31 rows), the metrics unchanged (results.csv byte-identical to the run without), and the
+/// files come along through shards and merge.
+#[test]
+fn decimated_trajectories_are_written_and_leave_the_results_unchanged() {
+    let d = tmp("traj");
+    let f = write_sweep(&d, SWEEP);
+    let spec = SweepSpec::load(&f).unwrap();
+    run_sweep(&spec, &opts(d.join("plain"), 2)).unwrap();
+    let g = d.join("sweep_traj.toml");
+    std::fs::write(&g, format!("{SWEEP}[trajectories]\nevery = 10\n")).unwrap();
+    let spec_t = SweepSpec::load(&g).unwrap();
+    assert_eq!(spec_t.trajectory_every, Some(10));
+    run_sweep(&spec_t, &opts(d.join("traj"), 2)).unwrap();
+    assert_eq!(
+        read(&d.join("plain/results.csv")),
+        read(&d.join("traj/results.csv"))
+    );
+    let n = spec_t.rollouts();
+    for i in 0..n {
+        let t = read(&d.join(format!("traj/trajectories/rollout_{i}.csv")));
+        let lines: Vec<&str> = t.lines().collect();
+        assert!(lines[0].starts_with("t,q_link.shoulder"), "{}", lines[0]);
+        assert_eq!(lines.len(), 1 + 31, "rollout {i}");
+    }
+    let mut dirs = vec![];
+    for i in 0..2 {
+        let mut o = opts(d.join(format!("s{i}")), 1);
+        o.shard = Some(Shard { index: i, count: 2 });
+        run_sweep(&spec_t, &o).unwrap();
+        dirs.push(d.join(format!("s{i}")));
+    }
+    merge(&dirs, &d.join("merged")).unwrap();
+    for i in 0..n {
+        let name = format!("trajectories/rollout_{i}.csv");
+        assert_eq!(
+            read(&d.join("traj").join(&name)),
+            read(&d.join("merged").join(&name))
+        );
+    }
+    // A bad value is an error naming the key.
+    std::fs::write(&g, format!("{SWEEP}[trajectories]\nevery = 0\n")).unwrap();
+    let e = SweepSpec::load(&g).unwrap_err().to_string();
+    assert!(e.contains("trajectories.every"), "{e}");
+}

@@ -17,14 +17,20 @@ pub struct ExecOptions {
     pub cancel: Option<Arc<AtomicBool>>,
     /// Text in front of the progress bar.
     pub label: String,
+    /// Keep each rollout's trajectory every this many control instants.
+    pub trajectory_every: Option<usize>,
 }
 
 /// Runs one job: the base scenario with `values` set, then the rollout; errors (invalid
 /// values, a controller that cannot be built, a panic in the simulation) become messages.
-pub fn run_one(base: &BaseScenario, values: &[(ParamPath, f64)]) -> Result<RolloutRecord, String> {
+pub fn run_one(
+    base: &BaseScenario,
+    values: &[(ParamPath, f64)],
+    trajectory_every: Option<usize>,
+) -> Result<RolloutRecord, String> {
     let sc = base.scenario_with(values).map_err(|e| e.to_string())?;
     let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        run_rollout_cached(&sc, Some(&base.ff_cache))
+        run_rollout_cached(&sc, Some(&base.ff_cache), trajectory_every)
     }));
     match res {
         Ok(Ok(r)) => Ok(r),
@@ -73,7 +79,7 @@ pub fn run_jobs(
             if k >= jobs.len() {
                 break;
             }
-            let r = run_one(base, &jobs[k].1);
+            let r = run_one(base, &jobs[k].1, opts.trajectory_every);
             if tx.send((k, Some(r))).is_err() {
                 break;
             }

@@ -21,6 +21,8 @@ pub struct RolloutRecord {
     pub unstable_joint: Option<String>,
     /// Integration steps taken.
     pub steps: usize,
+    /// The decimated trajectory, when asked for ([`run_rollout_cached`]).
+    pub trajectory: Option<Box<crate::scenario::runner::TimeSeries>>,
 }
 
 /// Every metric name a rollout of a scenario with these joints may report (sorted).
@@ -71,6 +73,7 @@ pub fn record_of(s: &runner::Summary) -> RolloutRecord {
         unstable_t_s: s.unstable.as_ref().map(|u| u.t),
         unstable_joint: s.unstable.as_ref().map(|u| u.joint.clone()),
         steps: s.steps,
+        trajectory: None,
     }
 }
 
@@ -78,21 +81,27 @@ pub fn record_of(s: &runner::Summary) -> RolloutRecord {
 /// way whatever is recorded, so they equal `flexarm run`'s bit for bit) and flattens its
 /// summary.
 pub fn run_rollout(sc: &Scenario) -> Result<RolloutRecord, RunError> {
-    run_rollout_cached(sc, None)
+    run_rollout_cached(sc, None, None)
 }
 
-/// [`run_rollout`] taking the controller's feed-forward table from a batch's cache.
+/// [`run_rollout`] taking the controller's feed-forward table from a batch's cache, and
+/// keeping the trajectory every `trajectory_every` control instants when asked.
 pub fn run_rollout_cached(
     sc: &Scenario,
     cache: Option<&crate::scenario::build::FeedForwardCache>,
+    trajectory_every: Option<usize>,
 ) -> Result<RolloutRecord, RunError> {
     let opts = RunOptions {
         progress: false,
-        record: runner::Recording::Off,
+        record: trajectory_every.map_or(runner::Recording::Off, runner::Recording::Every),
         no_histories: true,
     };
     let res = runner::run_with(sc, opts, cache)?;
-    Ok(record_of(&res.summary))
+    let mut rec = record_of(&res.summary);
+    if trajectory_every.is_some() {
+        rec.trajectory = Some(Box::new(res.series));
+    }
+    Ok(rec)
 }
 
 /// Objective value for aggregation: the metric, or +inf when the rollout is unstable or

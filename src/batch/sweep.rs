@@ -15,6 +15,8 @@
 //! minimize = ["tip.max_err_m", "joints.shoulder.max_abs_err_rad"]
 //! robust = "worst"                           # or "mean", "cvar95"
 //! report = ["mean"]                          # optional: further aggregates in summary.json
+//! [trajectories]                             # optional: each rollout's decimated trajectory
+//! every = 10                                 # control instants → trajectories/rollout_<i>.csv
 //! ```
 //!
 //! * `linspace = [lo, hi, n]`: n equally spaced values from lo to hi (both included);
@@ -181,6 +183,9 @@ pub struct SweepSpec {
     pub metrics: Vec<String>,
     /// Notes for the user (e.g. a compensator that follows the varied true friction).
     pub notes: Vec<String>,
+    /// `[trajectories] every = K`: write each rollout's trajectory, every K control
+    /// instants, to `trajectories/rollout_<index>.csv` (the `timeseries.csv` columns).
+    pub trajectory_every: Option<usize>,
 }
 
 fn keys_in_file_order(text: &str, section: &str, t: &toml::Table) -> Vec<String> {
@@ -341,6 +346,7 @@ impl SweepSpec {
                 "grid",
                 "monte_carlo",
                 "objectives",
+                "trajectories",
                 "name",
                 "description",
             ]
@@ -348,7 +354,9 @@ impl SweepSpec {
             {
                 return Err(spec_err(
                     k,
-                    "unknown key (base, grid, monte_carlo, objectives, name, description)".into(),
+                    "unknown key (base, grid, monte_carlo, objectives, trajectories, name, \
+                     description)"
+                        .into(),
                 ));
             }
         }
@@ -532,8 +540,36 @@ impl SweepSpec {
                 }
             }
         }
+        let mut trajectory_every = None;
+        if let Some(t) = top.get("trajectories") {
+            let t = t
+                .as_table()
+                .ok_or_else(|| spec_err("trajectories", "expected a table".into()))?;
+            for k in t.keys() {
+                if k != "every" {
+                    return Err(spec_err(
+                        &format!("trajectories.{k}"),
+                        "unknown key (every)".into(),
+                    ));
+                }
+            }
+            match t.get("every").map(|v| v.as_integer()) {
+                Some(Some(e)) if e >= 1 => trajectory_every = Some(e as usize),
+                Some(_) => {
+                    return Err(spec_err(
+                        "trajectories.every",
+                        format!(
+                            "{} must be a whole number ≥ 1 of control instants",
+                            t["every"]
+                        ),
+                    ));
+                }
+                None => return Err(spec_err("trajectories.every", "missing".into())),
+            }
+        }
         let file_abs = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
         Ok(SweepSpec {
+            trajectory_every,
             file: path.to_path_buf(),
             file_abs,
             base_key,
@@ -822,6 +858,7 @@ pub fn read_results(path: &Path) -> Result<(Vec<String>, Vec<Row>), SweepError> 
             },
             unstable_joint: (!f[cj].is_empty()).then(|| f[cj].clone()),
             steps: 0,
+            trajectory: None,
         };
         rows.push(Row {
             raw: line.to_string(),
@@ -847,6 +884,10 @@ fn owned_output(name: &str) -> bool {
 }
 
 fn remove_owned(dir: &Path) -> Result<(), SweepError> {
+    let traj = dir.join("trajectories");
+    if traj.is_dir() {
+        std::fs::remove_dir_all(&traj).map_err(|e| io_err(&traj, e))?;
+    }
     let Ok(rd) = std::fs::read_dir(dir) else {
         return Ok(());
     };
@@ -982,7 +1023,12 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default(),
+        trajectory_every: spec.trajectory_every,
     };
+    let traj_dir = dir.join("trajectories");
+    if spec.trajectory_every.is_some() {
+        std::fs::create_dir_all(&traj_dir).map_err(|e| io_err(&traj_dir, e))?;
+    }
     let start = std::time::Instant::now();
     let mut steps = 0usize;
     let mut first_err: Option<SweepError> = None;
@@ -998,6 +1044,14 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
             Ok(rec) => {
                 steps += rec.steps;
                 ran += 1;
+                if let Some(t) = &rec.trajectory {
+                    let p = traj_dir.join(format!("rollout_{index}.csv"));
+                    if let Err(e) = crate::scenario::report::write_timeseries(&p, t) {
+                        write_err = Some(io_err(&p, e));
+                        cancel.store(true, std::sync::atomic::Ordering::SeqCst);
+                        return;
+                    }
+                }
                 let line = spec.csv_row(index, values, &rec);
                 if let Err(e) = writeln!(file, "{line}").and_then(|_| file.flush()) {
                     write_err = Some(io_err(&results, e));
@@ -1309,6 +1363,19 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepOutcome, SweepError> {
         text.push('\n');
     }
     std::fs::write(&rp, text).map_err(|e| io_err(&rp, e))?;
+    // Per-rollout trajectories (`[trajectories]`) come along.
+    for d in dirs.iter().filter(|d| *d != out) {
+        let td = d.join("trajectories");
+        let Ok(rd) = std::fs::read_dir(&td) else {
+            continue;
+        };
+        let to = out.join("trajectories");
+        std::fs::create_dir_all(&to).map_err(|e| io_err(&to, e))?;
+        for e in rd.flatten() {
+            let dst = to.join(e.file_name());
+            std::fs::copy(e.path(), &dst).map_err(|er| io_err(&dst, er))?;
+        }
+    }
     let total = spec.rollouts();
     let complete_cover = all.len() == total && all.iter().enumerate().all(|(k, r)| r.index == k);
     let mut o = finish(&spec, out, &all, (0, total), None, &facts)?;

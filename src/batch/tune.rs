@@ -1032,6 +1032,7 @@ impl Evaluator<'_> {
             progress: self.opts.progress,
             cancel: self.opts.cancel.clone(),
             label: label.to_string(),
+            trajectory_every: None,
         };
         let objective_name = &self.spec.objective;
         let first_error = &mut self.first_error;
@@ -1233,6 +1234,7 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
             progress: false,
             cancel: opts.cancel.clone(),
             label: "nominal".into(),
+            trajectory_every: None,
         };
         run_jobs(&spec.base, &jobs, &exec, |_, r| recs.push(r));
         ev.rollouts += recs.len();

@@ -241,6 +241,7 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
                 progress: false,
                 cancel: None,
                 label: String::new(),
+                trajectory_every: None,
             };
             let mut steps = 0usize;
             let t = Instant::now();

@@ -8,7 +8,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 /// Recorded signals, one row per recorded instant; per-joint vectors indexed `[joint][row]`.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct TimeSeries {
     /// Joint names.
     pub joints: Vec<String>,
