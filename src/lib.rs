@@ -5,13 +5,16 @@
 //! `SPEC.md`.
 //!
 //! * [`model`]: the immutable robot description, loaded from URDF with the flexarm extension.
-//! * [`dynamics`]: mass matrix, bias forces and integrators for the three rotor-coupling
-//!   variants (`reduced`, `full`, `thesis`).
+//! * [`dynamics`]: the compiled model (coordinate layout, allocation-free step over plain
+//!   state), mass matrix, bias forces and integrators for the three rotor-coupling variants
+//!   (`reduced`, `full`, `thesis`).
 //! * [`friction`]: joint friction laws (LuGre, Stribeck, Coulomb + viscous).
-//! * [`control`]: desired trajectories and controllers.
+//! * [`control`]: desired trajectories, controllers (shared parameters + plain state) and
+//!   their feed-forward tables.
 //! * [`identify`]: the thesis' identification experiments on the simulated plant.
 //! * [`scenario`]: TOML scenarios, the runner and its outputs (CSV, JSON, PNG).
 //! * [`reproduce`]: the thesis experiments side by side with the thesis' figures.
+//! * [`batch`]: the CPU batch engine: grid / Monte Carlo sweeps and robust tuning.
 //! * [`cli`]: the `flexarm` command line.
 #![warn(missing_docs)]
 

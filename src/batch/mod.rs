@@ -7,9 +7,11 @@
 //! * [`rollout`]: one rollout and its flattened metrics (the one call into the simulation).
 //! * [`exec`]: parallel execution with in-order delivery, cancellation and progress.
 //! * [`sweep`]: sweep files, `results.csv`, `summary.json`, shards, resume and merge.
+//! * [`charts`]: the sweep's heat maps, histograms and Pareto plot.
 //! * [`tune`]: robust tuning of design variables by CMA-ES (`flexarm tune`).
 
 pub mod aggregate;
+pub mod charts;
 pub mod exec;
 pub mod montecarlo;
 pub mod params;

@@ -1266,7 +1266,7 @@ fn finish(
             files.push(p);
         }
     }
-    let plots = crate::output::charts::sweep_plots(dir, spec, &per_point, &robust_of, &front)
+    let plots = super::charts::sweep_plots(dir, spec, &per_point, &robust_of, &front)
         .map_err(|e| io_err(dir, e))?;
     files.extend(plots);
     Ok(SweepOutcome {

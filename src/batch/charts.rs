@@ -1,0 +1,167 @@
+//! The charts of a sweep (heat maps, line plots, histograms, Pareto front) from its rows,
+//! drawn with the generic charts of [`crate::output`].
+
+use super::rollout::objective;
+use super::sweep::{Row, SweepSpec};
+use crate::output::charts::{heatmap, histogram, safe};
+use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
+use std::path::{Path, PathBuf};
+
+/// Every chart of a finished (or partial) sweep in `dir`; returns the files written.
+/// `robust[g][k]` is objective k's robust aggregate at grid point g (NaN: incomplete),
+/// `front` the Pareto grid points.
+pub fn sweep_plots(
+    dir: &Path,
+    spec: &SweepSpec,
+    per_point: &[Vec<&Row>],
+    robust: &[Vec<f64>],
+    front: &[usize],
+) -> Result<Vec<PathBuf>, String> {
+    let mut files = Vec::new();
+    let rname = spec.robust.name();
+    let over = if spec.samples() > 1 {
+        format!("{rname} over {} samples", spec.samples())
+    } else {
+        "nominal plant".to_string()
+    };
+    for (k, o) in spec.objectives.iter().enumerate() {
+        let z: Vec<f64> = robust
+            .iter()
+            .map(|r| if r[k].is_nan() { f64::INFINITY } else { r[k] })
+            .collect();
+        let any_data = per_point.iter().any(|p| !p.is_empty());
+        if !any_data {
+            break;
+        }
+        match spec.grid.len() {
+            2 => {
+                let p = dir.join(format!("heatmap_{}.png", safe(o)));
+                heatmap(
+                    &p,
+                    &format!("{o} ({over}; × = unstable)"),
+                    (spec.grid[1].path.as_str(), &spec.grid[1].values),
+                    (spec.grid[0].path.as_str(), &spec.grid[0].values),
+                    &z,
+                )?;
+                files.push(p);
+            }
+            1 => {
+                let p = dir.join(format!("line_{}.png", safe(o)));
+                let xs = &spec.grid[0].values;
+                let y: Vec<f64> = robust.iter().map(|r| r[k]).collect();
+                let fig = Figure {
+                    title: String::new(),
+                    panels: vec![Panel {
+                        title: format!("{o} ({over})"),
+                        x_label: spec.grid[0].path.as_str().to_string(),
+                        y_label: o.clone(),
+                        series: vec![
+                            Series {
+                                label: rname.to_string(),
+                                x: xs,
+                                y: &y,
+                                style: LineStyle::Solid,
+                            },
+                            Series {
+                                label: String::new(),
+                                x: xs,
+                                y: &y,
+                                style: LineStyle::Markers,
+                            },
+                        ],
+                        equal_aspect: false,
+                    }],
+                    columns: 1,
+                    panel_size: (900, 600),
+                };
+                write_png(&p, &fig).map_err(|e| e.to_string())?;
+                files.push(p);
+            }
+            _ => {}
+        }
+        if spec.samples() > 1 {
+            // The best grid point; when none has a finite aggregate (some sample unstable
+            // everywhere), the one with the fewest unstable samples.
+            let unstable = |g: usize| {
+                per_point[g]
+                    .iter()
+                    .filter(|r| !objective(&r.record, o).is_finite())
+                    .count()
+            };
+            let best = (0..robust.len())
+                .filter(|&g| !per_point[g].is_empty())
+                .min_by(|&a, &b| {
+                    let key = |g: usize| {
+                        let v = robust[g][k];
+                        if v.is_finite() { v } else { f64::INFINITY }
+                    };
+                    key(a)
+                        .total_cmp(&key(b))
+                        .then(unstable(a).cmp(&unstable(b)))
+                        .then(a.cmp(&b))
+                });
+            if let Some(g) = best {
+                let vals: Vec<f64> = per_point[g]
+                    .iter()
+                    .map(|r| objective(&r.record, o))
+                    .collect();
+                let p = dir.join(format!("hist_{}.png", safe(o)));
+                histogram(
+                    &p,
+                    &format!(
+                        "{o}: {} of {} MC samples at grid point {g} ({} unstable, not shown)",
+                        vals.len() - unstable(g),
+                        vals.len(),
+                        unstable(g)
+                    ),
+                    o,
+                    &vals,
+                    30,
+                )?;
+                files.push(p);
+            }
+        }
+    }
+    if spec.objectives.len() >= 2 {
+        let pick = |gs: &mut dyn Iterator<Item = usize>| -> (Vec<f64>, Vec<f64>) {
+            gs.filter(|&g| robust[g][0].is_finite() && robust[g][1].is_finite())
+                .map(|g| (robust[g][0], robust[g][1]))
+                .unzip()
+        };
+        let (ax, ay) = pick(&mut (0..robust.len()));
+        let mut fr: Vec<usize> = front.to_vec();
+        fr.sort_by(|&a, &b| robust[a][0].total_cmp(&robust[b][0]));
+        let (fx, fy) = pick(&mut fr.into_iter());
+        if !ax.is_empty() {
+            let p = dir.join("pareto.png");
+            let fig = Figure {
+                title: String::new(),
+                panels: vec![Panel {
+                    title: format!("{rname} aggregates per grid point; Pareto front"),
+                    x_label: spec.objectives[0].clone(),
+                    y_label: spec.objectives[1].clone(),
+                    series: vec![
+                        Series {
+                            label: "grid points".into(),
+                            x: &ax,
+                            y: &ay,
+                            style: LineStyle::Markers,
+                        },
+                        Series {
+                            label: "Pareto front".into(),
+                            x: &fx,
+                            y: &fy,
+                            style: LineStyle::Solid,
+                        },
+                    ],
+                    equal_aspect: false,
+                }],
+                columns: 1,
+                panel_size: (900, 650),
+            };
+            write_png(&p, &fig).map_err(|e| e.to_string())?;
+            files.push(p);
+        }
+    }
+    Ok(files)
+}
