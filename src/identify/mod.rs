@@ -180,7 +180,11 @@ pub fn friction_points(
     let mut points = vec![];
     for v in spec.speed_list() {
         let amp = (v * spec.segment_s / 2.0).min(spec.max_amplitude_rad);
-        let tri = TriangleWave::new(0.0, amp, v, 0.0, 2).expect("validated parameters");
+        let tri = TriangleWave::new(0.0, amp, v, 0.0, 2).map_err(|e| IdentifyError::Invalid {
+            file: sc.source.clone(),
+            key: "identification.speeds".into(),
+            message: format!("speed {v} rad/s: {e}"),
+        })?;
         let mut plant = make_plant(sc);
         let pid = MotorPid::new(gains.clone());
         let mut cst = ControllerState {

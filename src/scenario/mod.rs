@@ -399,8 +399,11 @@ impl Scenario {
             }
         }
         let mut model = model;
-        for (name, o) in &p.true_friction {
-            let j = model.joint_index(name).expect("checked above");
+        let names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
+        for (j, name) in names.into_iter().enumerate() {
+            let Some(o) = p.true_friction.get(&name) else {
+                continue;
+            };
             let base = model.joints[j].friction;
             let spec_j = o
                 .apply(base)
@@ -411,10 +414,11 @@ impl Scenario {
                 }
             });
         }
-        for (name, o) in &p.model_friction {
-            let j = model.joint_index(name).expect("checked above");
-            o.apply(model.joints[j].friction)
-                .map_err(|e| inv(&format!("plant.model_friction.{name}"), e))?;
+        for (j, jt) in model.joints.iter().enumerate() {
+            if let Some(o) = p.model_friction.get(&jt.name) {
+                o.apply(model.joints[j].friction)
+                    .map_err(|e| inv(&format!("plant.model_friction.{}", jt.name), e))?;
+            }
         }
         let tip_frame = match &spec.tip_link {
             Some(l) => model.frame_index(l).ok_or_else(|| {
