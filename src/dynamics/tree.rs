@@ -140,13 +140,18 @@ impl Tree {
         }
     }
 
-    fn prepare<T: Scalar>(&self, d: &mut TreeData<T>, x: &DVector<T>) {
+    /// Sizes the workspace for this tree (no allocation once sized).
+    fn size_workspace<T: Scalar>(&self, d: &mut TreeData<T>) {
         let nb = self.bodies.len();
         d.xf.resize(nb, Xform::identity());
         d.vel.resize(nb, Motion::zero());
         d.acc.resize(nb, Motion::zero());
         d.force.resize(nb, Force::zero());
         d.ic.resize(nb, SpatialInertia::zero());
+    }
+
+    fn prepare<T: Scalar>(&self, d: &mut TreeData<T>, x: &DVector<T>) {
+        self.size_workspace(d);
         for (k, b) in self.bodies.iter().enumerate() {
             d.xf[k] = Self::joint_xform(b, x[b.coord] * c::<T>(b.scale));
         }
@@ -235,12 +240,7 @@ impl Tree {
     /// by [`Self::mass_and_bias_f64`]'s two passes: Rodrigues' formula with one sin/cos per
     /// revolute body.
     fn prepare_f64(&self, d: &mut TreeData, x: &[f64]) {
-        let nb = self.bodies.len();
-        d.xf.resize(nb, Xform::identity());
-        d.vel.resize(nb, Motion::zero());
-        d.acc.resize(nb, Motion::zero());
-        d.force.resize(nb, Force::zero());
-        d.ic.resize(nb, SpatialInertia::zero());
+        self.size_workspace(d);
         for (k, b) in self.bodies.iter().enumerate() {
             let y = x[b.coord] * b.scale;
             let a = b.axis;
