@@ -15,6 +15,7 @@
 //! coordinate of each joint (θ̇ for compliant joints: rotor velocity relative to its stator).
 //! M and b depend on the [`RotorCoupling`] variant.
 
+pub mod beam;
 pub mod compiled;
 pub mod integrate;
 pub mod planar;
