@@ -613,3 +613,30 @@ impl ModeShape {
         self.mesh.interpolate(&self.nodal, x_m).1
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The typed-in element matrices equal ∫ ρA NᵀN ds and ∫ EI N″ᵀN″ ds by Gauss quadrature
+    /// of the shape functions (an independent path through [`hermite`]).
+    #[test]
+    fn element_matrices_match_quadrature_of_the_shape_functions() {
+        let (h, ei, ra) = (0.13, 2.7, 0.9);
+        let (mut mq, mut kq) = (Matrix4::<f64>::zeros(), Matrix4::<f64>::zeros());
+        for &(xi, w) in &GAUSS4 {
+            let (n, _, dd) = hermite(xi, h);
+            mq += n * n.transpose() * (w * h * ra);
+            kq += dd * dd.transpose() * (w * h * ei);
+        }
+        assert!((mq - element_mass(ra, h)).abs().max() < 1e-15);
+        assert!((kq - element_stiffness(ei, h)).abs().max() < 1e-10 * kq.abs().max());
+        // Derivatives of the shape functions by central differences.
+        let (xi, e) = (0.37, 1e-6);
+        let (_, d, dd) = hermite(xi, h);
+        let (np, dp, _) = hermite(xi + e, h);
+        let (nm, dm, _) = hermite(xi - e, h);
+        assert!(((np - nm) / (2.0 * e * h) - d).abs().max() < 1e-8);
+        assert!(((dp - dm) / (2.0 * e * h) - dd).abs().max() < 1e-6);
+    }
+}
