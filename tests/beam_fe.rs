@@ -22,7 +22,11 @@ fn uniform_cantilever_matches_closed_form_with_ten_elements() {
         let exact = omega_of(*bl);
         let rel = (modes.omega_rad_s[j] - exact) / exact;
         // FE with consistent mass converges from above; the 4th mode is ≈ 2e-5 high.
-        assert!(rel.abs() < 1e-3, "mode {j}: {} vs {exact} ({rel:e})", modes.omega_rad_s[j]);
+        assert!(
+            rel.abs() < 1e-3,
+            "mode {j}: {} vs {exact} ({rel:e})",
+            modes.omega_rad_s[j]
+        );
         assert!(rel > -1e-6, "mode {j} below the exact value ({rel:e})");
         let hz = modes.freq_hz[j] * 2.0 * std::f64::consts::PI;
         assert!((hz - modes.omega_rad_s[j]).abs() < 1e-12 * hz);
@@ -131,7 +135,11 @@ fn check_against_char(fe: &BeamFe, skip: usize, clamped: bool, j0: f64, m1: f64,
     let modes = fe.modes(skip + 4).unwrap();
     let betas = roots(|b| char_det(b, clamped, j0, m1, j1), 4);
     for j in 0..skip {
-        assert!(modes.freq_hz[j].abs() < 1e-6, "rigid mode {j}: {} Hz", modes.freq_hz[j]);
+        assert!(
+            modes.freq_hz[j].abs() < 1e-6,
+            "rigid mode {j}: {} Hz",
+            modes.freq_hz[j]
+        );
     }
     for (k, beta) in betas.iter().enumerate() {
         let exact = beta * beta * (EI / RHO_A).sqrt();
@@ -185,8 +193,16 @@ fn clamped_beam_with_tip_mass_matches_characteristic_equation() {
     // first agrees to 5e-5 (measured 3.6764 Hz); the second is 0.28 % below the listing
     // (measured 24.793 Hz; the characteristic equation gives the same), so the listing's
     // second value is not the exact clamped-with-end-load mode: bound 0.5 %.
-    assert!((m.freq_hz[0] / 3.6762 - 1.0).abs() < 2e-4, "{}", m.freq_hz[0]);
-    assert!((m.freq_hz[1] / 24.8624 - 1.0).abs() < 5e-3, "{}", m.freq_hz[1]);
+    assert!(
+        (m.freq_hz[0] / 3.6762 - 1.0).abs() < 2e-4,
+        "{}",
+        m.freq_hz[0]
+    );
+    assert!(
+        (m.freq_hz[1] / 24.8624 - 1.0).abs() < 5e-3,
+        "{}",
+        m.freq_hz[1]
+    );
 }
 
 #[test]
@@ -202,10 +218,19 @@ fn free_free_beam_has_two_rigid_modes_then_closed_form() {
         assert!(rel.abs() < 3e-4, "mode {j}: {rel:e}");
     }
     // Free hub: one rigid mode.
-    let hub = BeamFe::uniform(L, EI, RHO_A, 12, LeftEnd::Hub { inertia_kg_m2: 0.01 }, &[])
-        .unwrap()
-        .modes(2)
-        .unwrap();
+    let hub = BeamFe::uniform(
+        L,
+        EI,
+        RHO_A,
+        12,
+        LeftEnd::Hub {
+            inertia_kg_m2: 0.01,
+        },
+        &[],
+    )
+    .unwrap()
+    .modes(2)
+    .unwrap();
     assert!(hub.omega_rad_s[0] < 1e-6 * scale && hub.omega_rad_s[1] > 1.0);
 }
 
@@ -233,7 +258,8 @@ fn modal_mass(
         }
     }
     for p in fe.point_masses() {
-        s += p.mass_kg * a.w(p.x_m) * b.w(p.x_m) + p.inertia_kg_m2 * a.slope(p.x_m) * b.slope(p.x_m);
+        s +=
+            p.mass_kg * a.w(p.x_m) * b.w(p.x_m) + p.inertia_kg_m2 * a.slope(p.x_m) * b.slope(p.x_m);
     }
     s
 }
@@ -260,7 +286,12 @@ fn modes_are_mass_normalized_and_orthogonal() {
     for (left, hj) in [
         (LeftEnd::Clamped, 0.0),
         (LeftEnd::Pinned, 0.0),
-        (LeftEnd::Hub { inertia_kg_m2: 0.03 }, 0.03),
+        (
+            LeftEnd::Hub {
+                inertia_kg_m2: 0.03,
+            },
+            0.03,
+        ),
     ] {
         let fe = BeamFe::new(&segs, 5, left, &[tip]).unwrap();
         let m = fe.modes(5).unwrap();
@@ -285,7 +316,10 @@ fn modes_are_mass_normalized_and_orthogonal() {
 #[test]
 fn bad_input_is_an_error_naming_the_value() {
     let e = BeamFe::uniform(L, -1.0, RHO_A, 4, LeftEnd::Clamped, &[]).unwrap_err();
-    assert!(e.to_string().contains("ei_n_m2") && e.to_string().contains("-1"), "{e}");
+    assert!(
+        e.to_string().contains("ei_n_m2") && e.to_string().contains("-1"),
+        "{e}"
+    );
     let p = PointMass {
         x_m: 0.7,
         mass_kg: 1.0,

@@ -959,9 +959,10 @@ impl FfrArm {
         })
     }
 
-    /// The clamped-at-the-hub beam model of link `i` alone (for comparisons with
-    /// [`super::fe::BeamFe`]): left end as given, point masses of the link (hub, attachments,
-    /// payload on the last link).
+    /// The beam model of link `i` alone (for comparisons with [`super::fe::BeamFe`]): its
+    /// segments and mesh, left end as given, and the link's bodies as point masses (the hub at
+    /// x = 0 — so pair it with a massless `LeftEnd::Hub { inertia_kg_m2: 0.0 }` or a clamp —,
+    /// attachments, and the payload on the last link).
     pub fn link_beam(&self, i: usize, left: LeftEnd) -> Result<super::fe::BeamFe, BeamError> {
         let l = &self.spec.links[i];
         let mut masses = vec![PointMass {
