@@ -6,7 +6,54 @@
 use flexarm::dynamics::beam::{BeamFe, FfrArm, FfrArmSpec, LeftEnd, PointMass};
 use flexarm::dynamics::{Dynamics, Integrator, RotorCoupling, Simulator, StepReport};
 use flexarm::model::urdf;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::Arc;
+
+/// Counting allocator (per thread, so parallel tests do not disturb each other).
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn step_and_accessors_allocate_nothing() {
+    let mut arm = FfrArm::new(FfrArmSpec::tflfj(4)).unwrap();
+    arm.step(1e-4, &[0.1, 0.0]);
+    let before = ALLOCS.with(|c| c.get());
+    let mut acc = 0.0;
+    for k in 0..500 {
+        assert_eq!(arm.step(1e-4, &[0.1, -0.05 * (k as f64 * 1e-2).sin()]), StepReport::Ok);
+        let tip = arm.tip_position();
+        let shadow = arm.shadow_tip_position();
+        acc += tip[0] + shadow[1] + arm.tip_deflection(1) + arm.tip_slope(0);
+        acc += arm.link_angles()[1] + arm.rotor_angles()[0] + arm.deflection(0, 0.3).0;
+    }
+    let after = ALLOCS.with(|c| c.get());
+    assert!(acc.is_finite());
+    // The counter counts (sanity), then the loop above did not allocate.
+    let v = vec![1u8; 3];
+    assert!(ALLOCS.with(|c| c.get()) > after && v.len() == 3);
+    assert_eq!(after - before, 0, "allocations in 500 steps");
+}
 
 /// A free, undamped TFLFJ (`ne` elements per link) in a large-angle, fast initial state:
 /// relative energy drift over 2 s at RK4 step `dt`.
