@@ -333,3 +333,32 @@ fn bad_input_is_an_error_naming_the_value() {
         .unwrap_err();
     assert!(e.to_string().contains("5 modes"), "{e}");
 }
+
+#[test]
+fn tflfj_link_frequencies_with_the_listed_end_loads() {
+    // SPEC §1: link 1 clamped carrying 0.8 kg (elbow hub 0.5 + link 2 0.2 + payload 0.1) and
+    // 0.0522 kg·m² about the elbow (rotor 2 0.01 + link 2 0.2·0.5²/3 + payload
+    // 0.1·0.5² + 5e-4), no first-moment term; listed 1.2220 and 4.5214 Hz.
+    let j = 0.01 + 0.2 * 0.25 / 3.0 + 0.1 * 0.25 + 5e-4;
+    let tip = PointMass {
+        x_m: L,
+        mass_kg: 0.8,
+        inertia_kg_m2: j,
+    };
+    let fe = BeamFe::uniform(L, EI, RHO_A, 10, LeftEnd::Clamped, &[tip]).unwrap();
+    check_against_char(&fe, 0, true, 0.0, 0.8, j);
+    let m = fe.modes(2).unwrap();
+    println!("TFLFJ link 1 clamped with end load: {:?} Hz", m.freq_hz);
+    // Measured 1.22228 and 4.52045 Hz with E = 202.6 GPa (the fit of SPEC §1): both within
+    // 2.3e-4 of the listing (its 4 digits and E's 4 digits); bound 5e-4.
+    assert!(
+        (m.freq_hz[0] / 1.2220 - 1.0).abs() < 5e-4,
+        "{}",
+        m.freq_hz[0]
+    );
+    assert!(
+        (m.freq_hz[1] / 4.5214 - 1.0).abs() < 5e-4,
+        "{}",
+        m.freq_hz[1]
+    );
+}

@@ -41,7 +41,10 @@ fn step_and_accessors_allocate_nothing() {
     let before = ALLOCS.with(|c| c.get());
     let mut acc = 0.0;
     for k in 0..500 {
-        assert_eq!(arm.step(1e-4, &[0.1, -0.05 * (k as f64 * 1e-2).sin()]), StepReport::Ok);
+        assert_eq!(
+            arm.step(1e-4, &[0.1, -0.05 * (k as f64 * 1e-2).sin()]),
+            StepReport::Ok
+        );
         let tip = arm.tip_position();
         let shadow = arm.shadow_tip_position();
         acc += tip[0] + shadow[1] + arm.tip_deflection(1) + arm.tip_slope(0);
@@ -324,4 +327,35 @@ fn divergence_is_reported_not_nan() {
         StepReport::Ok => panic!("expected divergence"),
     }
     assert!(arm.positions().iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn tflfj_linearized_frequencies_converge_under_mesh_refinement() {
+    // The full TFLFJ arm linearized at rest (two free rotor–link rotations at 0 Hz, then the
+    // coupled joint/link modes): frequencies with 2, 4, 8 and 16 elements per link. The
+    // Hermite mesh converges as h⁴, so the successive differences fall ≈ 16× per halving; the
+    // 16-element values are the converged FE reference for the assumed-modes comparison.
+    let mut prev: Option<Vec<f64>> = None;
+    let mut prev_diff: Option<Vec<f64>> = None;
+    for ne in [2, 4, 8, 16] {
+        let arm = FfrArm::new(FfrArmSpec::tflfj(ne)).unwrap();
+        let f = arm.linearized_frequencies_hz().unwrap()[2..8].to_vec();
+        println!("{ne:2} elements/link: {f:.5?} Hz");
+        if let Some(p) = &prev {
+            let d: Vec<f64> = f.iter().zip(p).map(|(a, b)| (b - a) / a).collect();
+            // Consistent mass: the FE frequencies fall monotonically towards the limit.
+            assert!(d.iter().all(|&x| x > -1e-12), "{d:?}");
+            if let Some(pd) = &prev_diff {
+                for j in 0..6 {
+                    let order = (pd[j] / d[j]).log2();
+                    // Each mode that has not reached round-off (1e-11) converges at ≈ h⁴.
+                    if d[j] > 1e-11 {
+                        assert!(order > 3.5, "mode {j}: order {order} ({d:?})");
+                    }
+                }
+            }
+            prev_diff = Some(d);
+        }
+        prev = Some(f);
+    }
 }

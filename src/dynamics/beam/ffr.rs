@@ -981,3 +981,115 @@ impl FfrArm {
         super::fe::BeamFe::new(&l.segments, l.elements_per_segment, left, &masses)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Positions, velocities and accelerations of every mass point as the visitor reports
+    /// them, keyed by visit order.
+    fn points(
+        arm: &FfrArm,
+        x: &[f64],
+        v: &[f64],
+    ) -> Vec<(Vec<usize>, Vec<[f64; 2]>, Vec<f64>, [f64; 2], [f64; 2])> {
+        let mut w = arm.w.clone();
+        let mut out = Vec::new();
+        FfrArm::visit(
+            &arm.links,
+            arm.n,
+            arm.nx,
+            &arm.spec.joints,
+            x,
+            v,
+            &mut w,
+            |p| {
+                // Rotors (mass 0) report no translational Jacobian: bodies with mass only.
+                if p.mass > 0.0 {
+                    out.push((p.idx.to_vec(), p.jt.to_vec(), p.jr.to_vec(), p.bias, p.r));
+                }
+            },
+        );
+        out
+    }
+
+    /// The Jacobians the equations of motion are built from equal the finite-difference
+    /// derivatives of the point positions r(x) (and of the body angles), and the bias J̇ẋ
+    /// equals the derivative of J ẋ along ẋ: M and b are those of the stated kinematics.
+    #[test]
+    fn jacobians_and_bias_match_finite_differences_of_the_kinematics() {
+        let mut spec = FfrArmSpec::tflfj(3);
+        spec.links[0].point_masses.push(PointMass {
+            x_m: 0.2,
+            mass_kg: 0.05,
+            inertia_kg_m2: 1e-4,
+        });
+        let arm = FfrArm::new(spec).unwrap();
+        let nx = arm.nx;
+        // A bent, moving state (deflections of cm, slopes of 0.1 rad).
+        let x: Vec<f64> = (0..nx)
+            .map(|i| {
+                0.3 * ((i as f64 * 1.7).sin()) * if (2..nx - 2).contains(&i) { 0.1 } else { 1.0 }
+            })
+            .collect();
+        let v: Vec<f64> = (0..nx)
+            .map(|i| 0.8 * (i as f64 * 0.9 + 0.3).cos())
+            .collect();
+        let base = points(&arm, &x, &v);
+        let h = 1e-6;
+        // Translational Jacobians against central differences of r(x); the angular Jacobians
+        // (angle = φ_i + w′, linear in x) must not change with x.
+        for k in 0..nx {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[k] += h;
+            xm[k] -= h;
+            let (pp, pm) = (points(&arm, &xp, &v), points(&arm, &xm, &v));
+            for (p, (a, b)) in base.iter().zip(pp.iter().zip(&pm)) {
+                let col = p.0.iter().position(|&c| c == k);
+                let (jx, jy) = col.map_or((0.0, 0.0), |c| (p.1[c][0], p.1[c][1]));
+                let fx = (a.4[0] - b.4[0]) / (2.0 * h);
+                let fy = (a.4[1] - b.4[1]) / (2.0 * h);
+                assert!(
+                    (fx - jx).abs() < 1e-7 && (fy - jy).abs() < 1e-7,
+                    "dr/dx{k}: ({fx}, {fy}) vs ({jx}, {jy}) at {:?} {:?}",
+                    p.0,
+                    p.1
+                );
+                // Angular Jacobians are constant (angles are linear in x).
+                assert_eq!(a.2, p.2);
+            }
+        }
+        // Bias: J̇ ẋ = d/dε [J(x + ε ẋ) ẋ] at ε = 0.
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        for i in 0..nx {
+            xp[i] += h * v[i];
+            xm[i] -= h * v[i];
+        }
+        let (pp, pm) = (points(&arm, &xp, &v), points(&arm, &xm, &v));
+        let jv = |p: &(Vec<usize>, Vec<[f64; 2]>, Vec<f64>, [f64; 2], [f64; 2])| {
+            let mut s = [0.0; 2];
+            for (c, &i) in p.0.iter().enumerate() {
+                s[0] += p.1[c][0] * v[i];
+                s[1] += p.1[c][1] * v[i];
+            }
+            s
+        };
+        for (p, (a, b)) in base.iter().zip(pp.iter().zip(&pm)) {
+            let (ja, jb) = (jv(a), jv(b));
+            for d in 0..2 {
+                let fd = (ja[d] - jb[d]) / (2.0 * h);
+                assert!(
+                    (fd - p.3[d]).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "bias {d}: {fd} vs {}",
+                    p.3[d]
+                );
+            }
+        }
+        // The last point of link 1 (the payload) sits at the arm's tip.
+        let tip = base.last().unwrap().4;
+        let mut a2 = arm.clone();
+        a2.set_state(&x, &v);
+        let t = a2.tip_position();
+        assert!((tip[0] - t[0]).abs() < 1e-14 && (tip[1] - t[1]).abs() < 1e-14);
+    }
+}
