@@ -175,6 +175,15 @@ struct LinkData {
     cols: Vec<usize>,
     /// ∂φ_i/∂x on `cols`.
     phic: Vec<f64>,
+    /// Translational mass invariants of the link's mass points (beam Gauss points and
+    /// attached bodies), in the link frame: Σ m, Σ m x, Σ m x², Σ m N (ne), Σ m x N (ne),
+    /// Σ m N Nᵀ (ne × ne, row-major), N the shape functions of the elastic dofs.
+    m_tot: f64,
+    sx: f64,
+    sxx: f64,
+    s1: Vec<f64>,
+    s2: Vec<f64>,
+    mee: Vec<f64>,
 }
 
 impl LinkData {
@@ -201,6 +210,12 @@ struct Work {
     jt: Vec<[f64; 2]>,
     jr: Vec<f64>,
     jo: Vec<[f64; 2]>,
+    mv: Vec<f64>,
+    /// L_E⁻¹ M_EC (nE × nC, row-major), the Schur complement S (nC × nC) and its factor.
+    y: Vec<f64>,
+    sc: Vec<f64>,
+    ze: Vec<f64>,
+    zc: Vec<f64>,
 }
 
 /// One evaluated mass point handed to a visitor.
@@ -226,6 +241,17 @@ pub struct FfrArm {
     links: Vec<LinkData>,
     n: usize,
     nx: usize,
+    /// The constant part of M (row-major): every rotational inertia (angles are linear in x)
+    /// and the elastic–elastic blocks Σ m N Nᵀ.
+    m_const: Vec<f64>,
+    /// The structured solve (see [`FfrArm::solve`]): interior elastic dofs E (their block of
+    /// M is constant and banded), coupling dofs C (joint and rotor angles, tip dofs of links
+    /// carrying a next link), the constant band Cholesky factor L_E (nE × nE, row-major) and
+    /// its half-bandwidth.
+    e_idx: Vec<usize>,
+    c_idx: Vec<usize>,
+    le: Vec<f64>,
+    bw: usize,
     x: Vec<f64>,
     v: Vec<f64>,
     t: f64,
@@ -383,6 +409,28 @@ impl FfrArm {
                 .iter()
                 .map(|el| element_stiffness(el.ei_n_m2, el.h_m))
                 .collect();
+            let (mut m_tot, mut sx, mut sxx) = (0.0, 0.0, 0.0);
+            let (mut s1, mut s2, mut mee) = (vec![0.0; ne], vec![0.0; ne], vec![0.0; ne * ne]);
+            for p in &points {
+                m_tot += p.mass;
+                sx += p.mass * p.x;
+                sxx += p.mass * p.x * p.x;
+                let (nn, _, _) = hermite(p.xi, mesh.elements[p.elem].h_m);
+                for a in 0..4 {
+                    let la = 2 * p.elem + a;
+                    if la < 2 {
+                        continue;
+                    }
+                    s1[la - 2] += p.mass * nn[a];
+                    s2[la - 2] += p.mass * p.x * nn[a];
+                    for b in 0..4 {
+                        let lb = 2 * p.elem + b;
+                        if lb >= 2 {
+                            mee[(la - 2) * ne + lb - 2] += p.mass * nn[a] * nn[b];
+                        }
+                    }
+                }
+            }
             links.push(LinkData {
                 mesh,
                 length,
@@ -393,6 +441,12 @@ impl FfrArm {
                 points,
                 cols: cols.clone(),
                 phic: phic.clone(),
+                m_tot,
+                sx,
+                sxx,
+                s1,
+                s2,
+                mee,
             });
             eoff += ne;
         }
@@ -405,13 +459,31 @@ impl FfrArm {
             jt: Vec::with_capacity(cap),
             jr: Vec::with_capacity(cap),
             jo: Vec::with_capacity(cap),
+            mv: vec![0.0; links.iter().map(|l| l.ne).max().unwrap_or(0)],
+            y: Vec::new(),
+            sc: Vec::new(),
+            ze: Vec::new(),
+            zc: Vec::new(),
         };
+        let mut c_idx: Vec<usize> = (0..n).collect();
+        for l in links.iter().take(n - 1) {
+            c_idx.push(l.tip_w());
+            c_idx.push(l.tip_s());
+        }
+        c_idx.extend(nx - n..nx);
+        c_idx.sort_unstable();
+        let e_idx: Vec<usize> = (0..nx).filter(|i| !c_idx.contains(i)).collect();
         let z = vec![0.0; nx];
-        let arm = FfrArm {
+        let mut arm = FfrArm {
             spec,
             links,
             n,
             nx,
+            m_const: vec![0.0; nx * nx],
+            e_idx,
+            c_idx,
+            le: Vec::new(),
+            bw: 0,
             x: z.clone(),
             v: z.clone(),
             t: 0.0,
@@ -424,6 +496,8 @@ impl FfrArm {
             kv: z.clone(),
             acc: z,
         };
+        arm.m_const = arm.constant_mass();
+        arm.factor_interior()?;
         // Positive definite mass matrix at rest (catches massless links or rotors).
         let mut probe = arm.clone();
         let (x, v) = (arm.x.clone(), arm.v.clone());
@@ -690,8 +764,11 @@ impl FfrArm {
         }
     }
 
-    /// Assembles M(x) (row-major, full) in `w.m` and Q − b in `w.rhs`.
-    fn assemble(&mut self, x: &[f64], v: &[f64], tau: &[f64]) {
+    /// Assembles M(x) (row-major, full) in `w.m` and Q − b in `w.rhs` point by point from
+    /// the visitor's Jacobians: the direct form of the equations, kept as the reference the
+    /// invariant form [`FfrArm::assemble`] is tested against.
+    #[cfg_attr(not(test), allow(dead_code))]
+    fn assemble_points(&mut self, x: &[f64], v: &[f64], tau: &[f64]) {
         let nx = self.nx;
         let n = self.n;
         let g = self.spec.gravity_m_s2;
@@ -713,6 +790,151 @@ impl FfrArm {
                 }
             }
         });
+        self.add_internal_forces(x, v, tau, &mut rhs);
+        let w = &mut self.w;
+        w.m = m;
+        w.rhs = rhs;
+    }
+
+    /// The constant part of M: rotational inertias and Σ m N Nᵀ (see `m_const`).
+    fn constant_mass(&self) -> Vec<f64> {
+        let nx = self.nx;
+        let mut m = vec![0.0; nx * nx];
+        let mut w = self.w.clone();
+        let z = vec![0.0; nx];
+        let links = &self.links;
+        // Points are visited link by link; the element entries follow the nc common ones.
+        let mut link_of_point: Vec<usize> = Vec::new();
+        for (i, l) in links.iter().enumerate() {
+            link_of_point.push(i); // the rotor
+            link_of_point.extend(std::iter::repeat_n(i, l.points.len()));
+        }
+        let mut k = 0;
+        Self::visit(links, self.n, nx, &self.spec.joints, &z, &z, &mut w, |p| {
+            let nc = links[link_of_point[k]].cols.len();
+            k += 1;
+            for a in 0..p.idx.len() {
+                for b in 0..p.idx.len() {
+                    let mut v = p.inertia * p.jr[a] * p.jr[b];
+                    if a >= nc && b >= nc {
+                        v += p.mass * (p.jt[a][0] * p.jt[b][0] + p.jt[a][1] * p.jt[b][1]);
+                    }
+                    m[p.idx[a] * nx + p.idx[b]] += v;
+                }
+            }
+        });
+        m
+    }
+
+    /// Assembles M(x) (row-major, full) in `w.m` and Q − b in `w.rhs` from the links' mass
+    /// invariants: with u = (x, w) the link-frame position of a point, SRu·Re_y = x,
+    /// Re_y·Re_y = 1 and SRu·SRe_y = w, the sums over mass points reduce to
+    ///
+    /// ```text
+    /// M_kl += m jo_k·jo_l + (φc_l jo_k + φc_k jo_l)·S R Σmu + φc_k φc_l (Σmx² + eᵀ Mee e)
+    /// M_ka += (jo_k·R e_y) Σ m N_a + φc_k Σ m x N_a
+    /// f_k  += jo_k·(m G + φ̇² R Σmu − 2 φ̇ (Σ m ẇ) S R e_y) + φc_k ((S R Σmu)·G − 2 φ̇ eᵀ Mee ė)
+    /// f_a  += Σ m N_a (R e_y·G) + φ̇² (Mee e)_a,     G = g − Ö_i,bias
+    /// ```
+    ///
+    /// (k, l over the common columns, a over the link's elastic dofs, jo = ∂O_i/∂x); the
+    /// constant rest of M is copied from `m_const`.
+    fn assemble(&mut self, x: &[f64], v: &[f64], tau: &[f64]) {
+        let nx = self.nx;
+        let g = self.spec.gravity_m_s2;
+        let w = &mut self.w;
+        w.m.copy_from_slice(&self.m_const);
+        w.rhs.iter_mut().for_each(|a| *a = 0.0);
+        let (m, rhs) = (&mut w.m, &mut w.rhs);
+        let mut ao = [0.0f64; 2];
+        w.jo.clear();
+        for (i, l) in self.links.iter().enumerate() {
+            let nc = l.cols.len();
+            while w.jo.len() < nc {
+                w.jo.push([0.0, 0.0]);
+            }
+            let (mut phi, mut phid) = (0.0, 0.0);
+            for k in 0..nc {
+                phi += l.phic[k] * x[l.cols[k]];
+                phid += l.phic[k] * v[l.cols[k]];
+            }
+            let (c, s) = (phi.cos(), phi.sin());
+            let rey = [-s, c];
+            let srey = [-c, -s];
+            let ne = l.ne;
+            let (e, ed) = (&x[l.eoff..l.eoff + ne], &v[l.eoff..l.eoff + ne]);
+            let (mut se, mut sed, mut emee_ed, mut emee_e) = (0.0, 0.0, 0.0, 0.0);
+            for a in 0..ne {
+                se += l.s1[a] * e[a];
+                sed += l.s1[a] * ed[a];
+                let row = &l.mee[a * ne..(a + 1) * ne];
+                let mut mva = 0.0;
+                for b in 0..ne {
+                    mva += row[b] * e[b];
+                }
+                w.mv[a] = mva;
+                emee_e += mva * e[a];
+                emee_ed += mva * ed[a];
+            }
+            let rsmu = [c * l.sx - s * se, s * l.sx + c * se];
+            let srsmu = [-rsmu[1], rsmu[0]];
+            let smuu = l.sxx + emee_e;
+            let gg = [g[0] - ao[0], g[1] - ao[1]];
+            let pd2 = phid * phid;
+            let f = [
+                l.m_tot * gg[0] + pd2 * rsmu[0] - 2.0 * phid * sed * srey[0],
+                l.m_tot * gg[1] + pd2 * rsmu[1] - 2.0 * phid * sed * srey[1],
+            ];
+            let fphi = srsmu[0] * gg[0] + srsmu[1] * gg[1] - 2.0 * phid * emee_ed;
+            for k in 0..nc {
+                let ck = l.cols[k];
+                let (jk, pk) = (w.jo[k], l.phic[k]);
+                let jk_s = jk[0] * srsmu[0] + jk[1] * srsmu[1];
+                for ll in 0..nc {
+                    let (jl, pl) = (w.jo[ll], l.phic[ll]);
+                    let jl_s = jl[0] * srsmu[0] + jl[1] * srsmu[1];
+                    m[ck * nx + l.cols[ll]] += l.m_tot * (jk[0] * jl[0] + jk[1] * jl[1])
+                        + pl * jk_s
+                        + pk * jl_s
+                        + pk * pl * smuu;
+                }
+                let jk_rey = jk[0] * rey[0] + jk[1] * rey[1];
+                for a in 0..ne {
+                    let val = jk_rey * l.s1[a] + pk * l.s2[a];
+                    m[ck * nx + l.eoff + a] += val;
+                    m[(l.eoff + a) * nx + ck] += val;
+                }
+                rhs[ck] += jk[0] * f[0] + jk[1] * f[1] + pk * fphi;
+            }
+            let rey_g = rey[0] * gg[0] + rey[1] * gg[1];
+            for a in 0..ne {
+                rhs[l.eoff + a] += l.s1[a] * rey_g + pd2 * w.mv[a];
+            }
+            if i + 1 < self.links.len() {
+                let (d, dd) = (x[l.tip_w()], v[l.tip_w()]);
+                let ru = [c * l.length - s * d, s * l.length + c * d];
+                let sru = [-ru[1], ru[0]];
+                for k in 0..nc {
+                    w.jo[k][0] += sru[0] * l.phic[k];
+                    w.jo[k][1] += sru[1] * l.phic[k];
+                }
+                w.jo.push(rey);
+                w.jo.push([0.0, 0.0]);
+                w.jo.push([0.0, 0.0]);
+                ao = [
+                    ao[0] - pd2 * ru[0] + 2.0 * phid * dd * srey[0],
+                    ao[1] - pd2 * ru[1] + 2.0 * phid * dd * srey[1],
+                ];
+            }
+        }
+        let mut rhs = std::mem::take(&mut self.w.rhs);
+        self.add_internal_forces(x, v, tau, &mut rhs);
+        self.w.rhs = rhs;
+    }
+
+    /// Elastic forces −K (e + β ė), joint springs, dampers and motor torques, into `rhs`.
+    fn add_internal_forces(&self, x: &[f64], v: &[f64], tau: &[f64], rhs: &mut [f64]) {
+        let (nx, n) = (self.nx, self.n);
         // Elastic forces −K (e + β ė), element by element.
         for l in &self.links {
             for (e, ke) in l.ke.iter().enumerate() {
@@ -743,18 +965,119 @@ impl FfrArm {
             rhs[i] += f;
             rhs[r] += tau[i] - f;
         }
-        w.m = m;
-        w.rhs = rhs;
     }
 
     /// Accelerations ẍ at (x, ẋ, τ) into `acc`; false if M is not positive definite.
     fn accel(&mut self, x: &[f64], v: &[f64], tau: &[f64]) -> bool {
         self.assemble(x, v, tau);
-        if !cholesky_in_place(&mut self.w.m, self.nx) {
+        self.solve()
+    }
+
+    /// Factors the constant interior block M_EE = L_E L_Eᵀ once (banded Cholesky) and sizes
+    /// the work space of [`FfrArm::solve`].
+    fn factor_interior(&mut self) -> Result<(), BeamError> {
+        let (nx, ne, nc) = (self.nx, self.e_idx.len(), self.c_idx.len());
+        let mut le = vec![0.0; ne * ne];
+        let mut bw = 0;
+        for (r, &i) in self.e_idx.iter().enumerate() {
+            for (c, &j) in self.e_idx.iter().enumerate() {
+                let v = self.m_const[i * nx + j];
+                le[r * ne + c] = v;
+                if v != 0.0 {
+                    bw = bw.max(r.abs_diff(c));
+                }
+            }
+        }
+        // Dense factorization of a banded matrix keeps the band (no fill outside it), so the
+        // per-step solves below may loop over the band only.
+        if !cholesky_in_place(&mut le, ne) {
+            return Err(BeamError::MassNotPositiveDefinite);
+        }
+        self.le = le;
+        self.bw = bw;
+        self.w.y = vec![0.0; ne * nc];
+        self.w.sc = vec![0.0; nc * nc];
+        self.w.ze = vec![0.0; ne];
+        self.w.zc = vec![0.0; nc];
+        Ok(())
+    }
+
+    /// Solves M a = f (M in `w.m`, f in `w.rhs`) into `acc` by the Schur complement on the
+    /// coupling dofs, hand-written because it exploits this model's structure (no crate does):
+    ///
+    /// ```text
+    /// Y = L_E⁻¹ M_EC,  S = M_CC − Yᵀ Y = L_S L_Sᵀ,  z_E = L_E⁻¹ f_E,
+    /// a_C = S⁻¹ (f_C − Yᵀ z_E),  a_E = L_E⁻ᵀ (z_E − Y a_C)
+    /// ```
+    ///
+    /// with band-limited triangular solves against the constant L_E: O(nE · bw · nC) per call
+    /// instead of the O(n³) dense factorization. False if S is not positive definite.
+    fn solve(&mut self) -> bool {
+        let (nx, ne, nc, bw) = (self.nx, self.e_idx.len(), self.c_idx.len(), self.bw);
+        let (le, e_idx, c_idx) = (&self.le, &self.e_idx, &self.c_idx);
+        let w = &mut self.w;
+        let (m, f) = (&w.m, &w.rhs);
+        // Y = L_E⁻¹ M_EC and z_E = L_E⁻¹ f_E by banded forward substitution.
+        for r in 0..ne {
+            let lo = r.saturating_sub(bw);
+            let lrow = &le[r * ne..(r + 1) * ne];
+            let inv = 1.0 / lrow[r];
+            let mr = &m[e_idx[r] * nx..(e_idx[r] + 1) * nx];
+            for c in 0..nc {
+                let mut v = mr[c_idx[c]];
+                for k in lo..r {
+                    v -= lrow[k] * w.y[k * nc + c];
+                }
+                w.y[r * nc + c] = v * inv;
+            }
+            let mut v = f[e_idx[r]];
+            for k in lo..r {
+                v -= lrow[k] * w.ze[k];
+            }
+            w.ze[r] = v * inv;
+        }
+        // S = M_CC − Yᵀ Y and the reduced right-hand side f_C − Yᵀ z_E.
+        for a in 0..nc {
+            let ma = &m[c_idx[a] * nx..(c_idx[a] + 1) * nx];
+            for b in 0..nc {
+                let mut v = ma[c_idx[b]];
+                for r in 0..ne {
+                    v -= w.y[r * nc + a] * w.y[r * nc + b];
+                }
+                w.sc[a * nc + b] = v;
+            }
+            let mut v = f[c_idx[a]];
+            for r in 0..ne {
+                v -= w.y[r * nc + a] * w.ze[r];
+            }
+            w.zc[a] = v;
+        }
+        if !cholesky_in_place(&mut w.sc, nc) {
             return false;
         }
-        cholesky_solve(&self.w.m, self.nx, &mut self.w.rhs);
-        self.acc.copy_from_slice(&self.w.rhs);
+        cholesky_solve(&w.sc, nc, &mut w.zc);
+        // a_E = L_E⁻ᵀ (z_E − Y a_C) by banded back substitution.
+        for r in 0..ne {
+            let mut v = w.ze[r];
+            for c in 0..nc {
+                v -= w.y[r * nc + c] * w.zc[c];
+            }
+            w.ze[r] = v;
+        }
+        for r in (0..ne).rev() {
+            let hi = (r + bw + 1).min(ne);
+            let mut v = w.ze[r];
+            for k in r + 1..hi {
+                v -= le[k * ne + r] * w.ze[k];
+            }
+            w.ze[r] = v / le[r * ne + r];
+        }
+        for (c, &i) in c_idx.iter().enumerate() {
+            self.acc[i] = w.zc[c];
+        }
+        for (r, &i) in e_idx.iter().enumerate() {
+            self.acc[i] = w.ze[r];
+        }
         true
     }
 
@@ -1085,6 +1408,42 @@ mod tests {
                 );
             }
         }
+        // The invariant assembly equals the point-by-point one (M and Q − b), with gravity.
+        let mut a1 = arm.clone();
+        a1.spec.gravity_m_s2 = [1.3, -9.81];
+        let mut a2 = a1.clone();
+        let tau = [0.2, -0.1];
+        a1.assemble(&x, &v, &tau);
+        a2.assemble_points(&x, &v, &tau);
+        let dm =
+            a1.w.m
+                .iter()
+                .zip(&a2.w.m)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+        let df =
+            a1.w.rhs
+                .iter()
+                .zip(&a2.w.rhs)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+        let scale = a2.w.m.iter().map(|p| p.abs()).fold(0.0, f64::max);
+        assert!(dm < 1e-13 * scale, "M differs by {dm:e} (scale {scale:e})");
+        assert!(df < 1e-11, "Q − b differs by {df:e}");
+        // The structured (Schur complement) solve equals a dense Cholesky solve of M a = f.
+        assert!(a1.solve());
+        let mut dense = a1.w.m.clone();
+        let mut sol = a1.w.rhs.clone();
+        assert!(cholesky_in_place(&mut dense, nx));
+        cholesky_solve(&dense, nx, &mut sol);
+        let da = a1
+            .acc
+            .iter()
+            .zip(&sol)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        let sa = sol.iter().map(|p| p.abs()).fold(0.0, f64::max);
+        assert!(da < 1e-9 * sa, "solve differs by {da:e} (scale {sa:e})");
         // The last point of link 1 (the payload) sits at the arm's tip.
         let tip = base.last().unwrap().4;
         let mut a2 = arm.clone();
