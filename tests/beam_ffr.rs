@@ -359,3 +359,25 @@ fn tflfj_linearized_frequencies_converge_under_mesh_refinement() {
         prev = Some(f);
     }
 }
+
+#[test]
+fn substeps_keep_the_thesis_mesh_stable_at_the_thesis_step() {
+    // Ten elements per link (the thesis' mesh) is unstable with one RK4 step of 1e-4 s
+    // (limit ≈ 4.8e-5 s) and stable with the suggested substeps.
+    let arm = FfrArm::new(FfrArmSpec::tflfj(10)).unwrap();
+    let lim = arm.max_stable_dt().unwrap();
+    assert!(lim < 1e-4 && lim > 4e-5, "{lim:e}");
+    let sub = arm.substeps_for(1e-4).unwrap();
+    assert_eq!(sub, (1e-4 / (0.5 * lim)).ceil() as usize);
+    let mut arm = arm;
+    for k in 0..2000 {
+        let t = k as f64 * 1e-4;
+        for _ in 0..sub {
+            assert_eq!(
+                arm.step(1e-4 / sub as f64, &[0.3 * (10.0 * t).sin(), 0.0]),
+                StepReport::Ok
+            );
+        }
+    }
+    assert!(arm.tip_deflection(0).abs() > 1e-4 && arm.tip_deflection(0).abs() < 0.1);
+}

@@ -1282,6 +1282,14 @@ impl FfrArm {
         })
     }
 
+    /// Number of equal RK4 substeps to split a step of `dt` seconds into so that each is at
+    /// most half the linear stability limit [`FfrArm::max_stable_dt`] about the current
+    /// configuration (≥ 1). Unresolved high FE modes are then damped by RK4, not amplified.
+    pub fn substeps_for(&self, dt: f64) -> Result<usize, BeamError> {
+        let lim = 0.5 * self.max_stable_dt()?;
+        Ok(((dt / lim).ceil() as usize).max(1))
+    }
+
     /// The beam model of link `i` alone (for comparisons with [`super::fe::BeamFe`]): its
     /// segments and mesh, left end as given, and the link's bodies as point masses (the hub at
     /// x = 0 — so pair it with a massless `LeftEnd::Hub { inertia_kg_m2: 0.0 }` or a clamp —,
