@@ -21,7 +21,8 @@ fn uniform_cantilever_matches_closed_form_with_ten_elements() {
     for (j, bl) in [1.875104, 4.694091, 7.854757, 10.995541].iter().enumerate() {
         let exact = omega_of(*bl);
         let rel = (modes.omega_rad_s[j] - exact) / exact;
-        // FE with consistent mass converges from above; the 4th mode is ≈ 2e-5 high.
+        println!("cantilever mode {j}: relative error {rel:e}");
+        // FE with consistent mass converges from above.
         assert!(
             rel.abs() < 1e-3,
             "mode {j}: {} vs {exact} ({rel:e})",

@@ -53,8 +53,8 @@ fn step_and_accessors_allocate_nothing() {
     let after = ALLOCS.with(|c| c.get());
     assert!(acc.is_finite());
     // The counter counts (sanity), then the loop above did not allocate.
-    let v = vec![1u8; 3];
-    assert!(ALLOCS.with(|c| c.get()) > after && v.len() == 3);
+    let v: Vec<u8> = Vec::with_capacity(3);
+    assert!(ALLOCS.with(|c| c.get()) > after && v.capacity() >= 3);
     assert_eq!(after - before, 0, "allocations in 500 steps");
 }
 

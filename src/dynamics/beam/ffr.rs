@@ -646,7 +646,9 @@ impl FfrArm {
     }
 
     /// Visits every mass point (beam Gauss points, attached bodies) and rotor with its
-    /// Jacobians at (x, ẋ). Rotors come as points of zero mass.
+    /// Jacobians at (x, ẋ). Rotors come as points of zero mass. (An associated function on
+    /// disjoint borrows of the arm's fields, so callers can keep `w` apart from the rest.)
+    #[allow(clippy::too_many_arguments)]
     fn visit(
         links: &[LinkData],
         n: usize,
@@ -1025,16 +1027,17 @@ impl FfrArm {
             let mr = &m[e_idx[r] * nx..(e_idx[r] + 1) * nx];
             for c in 0..nc {
                 let mut v = mr[c_idx[c]];
-                for k in lo..r {
-                    v -= lrow[k] * w.y[k * nc + c];
+                for (k, lk) in (lo..r).zip(&lrow[lo..r]) {
+                    v -= lk * w.y[k * nc + c];
                 }
                 w.y[r * nc + c] = v * inv;
             }
-            let mut v = f[e_idx[r]];
-            for k in lo..r {
-                v -= lrow[k] * w.ze[k];
-            }
-            w.ze[r] = v * inv;
+            let dot: f64 = lrow[lo..r]
+                .iter()
+                .zip(&w.ze[lo..r])
+                .map(|(a, b)| a * b)
+                .sum();
+            w.ze[r] = (f[e_idx[r]] - dot) * inv;
         }
         // S = M_CC − Yᵀ Y and the reduced right-hand side f_C − Yᵀ z_E.
         for a in 0..nc {
@@ -1167,7 +1170,7 @@ impl FfrArm {
         for (k, l) in self.links.iter().enumerate() {
             if (l.eoff..l.eoff + l.ne).contains(&i) {
                 let r = i - l.eoff;
-                let what = if r % 2 == 0 { "w" } else { "slope" };
+                let what = if r.is_multiple_of(2) { "w" } else { "slope" };
                 return format!("link {k} node {} {what}", r / 2 + 1);
             }
         }
@@ -1317,13 +1320,12 @@ impl FfrArm {
 mod tests {
     use super::*;
 
-    /// Positions, velocities and accelerations of every mass point as the visitor reports
-    /// them, keyed by visit order.
-    fn points(
-        arm: &FfrArm,
-        x: &[f64],
-        v: &[f64],
-    ) -> Vec<(Vec<usize>, Vec<[f64; 2]>, Vec<f64>, [f64; 2], [f64; 2])> {
+    /// (columns, ∂r/∂x, ∂angle/∂x, J̇ẋ, r) of one mass point.
+    type Pt = (Vec<usize>, Vec<[f64; 2]>, Vec<f64>, [f64; 2], [f64; 2]);
+
+    /// Jacobians, bias and position of every mass point (not the rotors) as the visitor
+    /// reports them, in visit order.
+    fn points(arm: &FfrArm, x: &[f64], v: &[f64]) -> Vec<Pt> {
         let mut w = arm.w.clone();
         let mut out = Vec::new();
         FfrArm::visit(
@@ -1397,7 +1399,7 @@ mod tests {
             xm[i] -= h * v[i];
         }
         let (pp, pm) = (points(&arm, &xp, &v), points(&arm, &xm, &v));
-        let jv = |p: &(Vec<usize>, Vec<[f64; 2]>, Vec<f64>, [f64; 2], [f64; 2])| {
+        let jv = |p: &Pt| {
             let mut s = [0.0; 2];
             for (c, &i) in p.0.iter().enumerate() {
                 s[0] += p.1[c][0] * v[i];
