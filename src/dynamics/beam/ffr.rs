@@ -19,8 +19,11 @@
 //! with d_i = w_i(L_i), s_i = w_i′(L_i) the tip deflection and slope: link i's tip, including
 //! its deflection and slope, carries link i + 1's joint (the "carrier frame" of joint i + 1
 //! has angle φ_i + s_i; the base is the carrier of joint 0). Axial shortening and geometric
-//! stiffening are not modelled (linear elasticity in the floating frame; the usual FFR
-//! small-strain assumption).
+//! (centrifugal) stiffening are not modelled: linear elasticity in the floating frame, the
+//! same assumption as the thesis' assumed-modes model (SPEC §2.3), so the two are comparable.
+//! Its known consequence: a link spinning at Ω softens, ω² ≈ ω₀² − Ω² for its bending modes
+//! (the "spin-up" defect of Kane, Ryan & Banerjee 1987), which matters when Ω approaches the
+//! first clamped frequency (TFLFJ link 1: 7.7 rad/s) and is absent from a real steel link.
 //!
 //! # Coordinates
 //! x = [q_0 … q_{n−1}, e_0, …, e_{n−1}, θ_0 … θ_{n−1}]: joint angles q_i of link i relative to
