@@ -445,3 +445,66 @@ fn tflfj_pulse_response_converges_under_mesh_refinement() {
         );
     }
 }
+
+#[test]
+fn spinning_link_softens_as_linear_ffr_predicts() {
+    // One link on a hub of huge inertia spinning at Ω (so Ω stays constant), released with a
+    // 1 mm tip deflection in its first clamped mode. Linear FFR without geometric stiffening
+    // gives M_ee ë + (K − Ω² M_ee) e = 0 in the rotating frame: the mode vibrates at
+    // √(ω₀² − Ω²), ω₀ from `fe.rs` (the documented spin-softening of the model; it checks the
+    // centrifugal velocity terms). Frequency from zero crossings of the tip deflection.
+    let ne = 6;
+    let omega_spin = 20.0;
+    let mut spec = FfrArmSpec::tflfj(ne);
+    spec.links.truncate(1);
+    spec.joints.truncate(1);
+    spec.joints[0].stiffness_n_m_per_rad = 0.0;
+    spec.links[0].hub_inertia_kg_m2 = 1e5;
+    spec.payload_mass_kg = 0.0;
+    spec.payload_inertia_kg_m2 = 0.0;
+    let mut arm = FfrArm::new(spec).unwrap();
+    let beam = arm.link_beam(0, LeftEnd::Clamped).unwrap();
+    let modes = beam.modes(1).unwrap();
+    let w0 = modes.omega_rad_s[0];
+    let shape = &modes.shapes[0];
+    let scale = 1e-3 / shape.w(0.5);
+    let mut x = vec![0.0; arm.dofs()];
+    let mut v = vec![0.0; arm.dofs()];
+    let er = arm.elastic_range(0);
+    for (k, i) in er.clone().enumerate() {
+        x[i] = scale * shape.dofs[k];
+    }
+    v[0] = omega_spin;
+    arm.set_state(&x, &v);
+    let dt = 1e-4;
+    let (mut prev, mut first, mut last, mut count) = (arm.tip_deflection(0), None, 0.0, 0);
+    for _ in 0..20000 {
+        assert_eq!(arm.step(dt, &[0.0]), StepReport::Ok);
+        let d = arm.tip_deflection(0);
+        if prev.signum() != d.signum() {
+            // Linear interpolation of the crossing time.
+            let t = arm.time() - dt * d / (d - prev);
+            if first.is_none() {
+                first = Some(t);
+            } else {
+                count += 1;
+            }
+            last = t;
+        }
+        prev = d;
+    }
+    let measured = std::f64::consts::PI * count as f64 / (last - first.unwrap());
+    let predicted = (w0 * w0 - omega_spin * omega_spin).sqrt();
+    let spin_end = arm.velocities()[0];
+    println!(
+        "ω₀ {w0:.4} rad/s, Ω {omega_spin}: predicted {predicted:.4}, measured {measured:.4} \
+         ({count} half periods, Ω at the end {spin_end:.6})"
+    );
+    assert!((spin_end - omega_spin).abs() < 1e-3 * omega_spin);
+    // Measured equal to 6 digits (35.6338); bound 5e-4 for the zero-crossing estimate.
+    assert!(
+        (measured / predicted - 1.0).abs() < 5e-4,
+        "{measured} vs {predicted}"
+    );
+    assert!(measured < 0.9 * w0, "the softening is large here");
+}
