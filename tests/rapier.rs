@@ -76,6 +76,9 @@ fn scenario_backend_rapier_runs_through_the_runner() {
     let mut sc = Scenario::builtin();
     let native = runner::run(&sc, runner::RunOptions::default()).unwrap();
     sc.spec.simulation.backend = Backend::Rapier;
+    // The built-in scenario asks for rk4 explicitly, which rapier refuses (see
+    // tests/rapier_lugre.rs); rapier's own integrator is taken when the key is left out.
+    sc.spec.simulation.integrator = None;
     let rap = runner::run(&sc, runner::RunOptions::default()).unwrap();
     assert!(rap.summary.stable && rap.summary.backend.starts_with("rapier"));
     let last = native.series.t.len() - 1;
@@ -227,16 +230,14 @@ fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() 
 #[test]
 fn closed_loop_swarm_on_rapier_matches_native_tip_error_within_ten_percent() {
     use flexarm::scenario::{Backend, Scenario, runner};
-    // The swarm scenario on the TRLFJ as its URDF describes it (thesis LuGre presets, realistic
-    // sensors and 1 kHz control), without the reproduce-specific start/end stiction change:
-    // the rapier LuGre row (bound lagged one step) and the native implicit law differ most at
-    // breakaway, which that change makes dominant (measured there: 5.5 vs 6.8 mm).
+    // The swarm scenario as `flexarm reproduce` writes it: the realistic plant (thesis LuGre
+    // presets with the reproduce plant's start/end stiction, sensors, 1 kHz control).
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/trlfj_swarm.toml");
-    let mut sc = Scenario::load(&p).unwrap();
-    sc.spec.plant.true_friction.clear();
-    let model =
-        urdf::load_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf/trlfj.urdf")).unwrap();
-    let sc = &mut Scenario::assemble(sc.spec.clone(), sc.source.clone(), model).unwrap();
+    let sc = &mut Scenario::load(&p).unwrap();
+    assert!(
+        sc.model.joints.iter().all(|j| j.friction.unwrap().stiction_end.is_some()),
+        "the plant must carry start/end stiction"
+    );
     let native = runner::run(sc, runner::RunOptions::default()).unwrap();
     sc.spec.simulation.backend = Backend::Rapier;
     let rap = runner::run(sc, runner::RunOptions::default()).unwrap();

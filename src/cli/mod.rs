@@ -168,13 +168,12 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             };
             let dir = out.unwrap_or_else(|| Path::new("out").join(&sc.spec.name));
             eprintln!(
-                "running '{}' ({}; {} s at Δt = {:e} s, {}, {})",
+                "running '{}' ({}; {} s at Δt = {:e} s, {})",
                 sc.spec.name,
                 sc.source,
                 sc.spec.simulation.duration,
                 sc.spec.simulation.dt,
-                sc.spec.simulation.integrator.name(),
-                sc.spec.simulation.rotor_coupling.name()
+                backend_line(&sc.spec.simulation)
             );
             let res = runner::run(
                 &sc,
@@ -411,7 +410,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     sc.spec.name,
                     sc.spec.simulation.duration,
                     sc.spec.simulation.dt,
-                    sc.spec.simulation.integrator.name(),
+                    sc.spec.simulation.integrator().name(),
                     sc.spec.simulation.rotor_coupling.name(),
                     sc.model.frames[sc.tip_frame].name
                 );
@@ -510,5 +509,21 @@ fn print_summary(s: &runner::Summary) {
             t.max_err_m * 1e3,
             t.rmse_m * 1e3
         );
+    }
+}
+
+/// The backend, integrator and rotor coupling of a run, as the console header shows them.
+fn backend_line(sim: &crate::scenario::spec::SimulationSpec) -> String {
+    match sim.backend {
+        crate::scenario::Backend::Native => format!(
+            "native, {}, {}",
+            sim.integrator().name(),
+            sim.rotor_coupling.name()
+        ),
+        crate::scenario::Backend::Rapier => format!(
+            "rapier backend ({}), rapier's semi-implicit Euler, {}",
+            if cfg!(feature = "f64") { "f64" } else { "f32" },
+            sim.rotor_coupling.name()
+        ),
     }
 }

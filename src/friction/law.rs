@@ -258,6 +258,19 @@ impl FrictionLaw {
         (tau - f, 1.0 + damp * k.c * k.w * dz + visc * k.w, z1)
     }
 
+    /// The LuGre friction of one implicit step as a function of the step's velocity `v`
+    /// (rad/s), for an integrator whose mean velocity over the step equals its end velocity
+    /// (semi-implicit Euler, c = 1 — rapier's): returns (F, dF/dv, z1) with
+    /// z1 = z_ss + (z0 − z_ss) e^{−σ0 |v| h / g(v)} (the exact bristle update for frozen v) and
+    /// F = σ0 z1 + σ1 (z1 − z0)/h + c_m v, N·m — the same law [`Self::implicit_step`] solves.
+    pub fn lugre_force(&self, st: &FrictionState, v: f64, h: f64) -> (f64, f64, f64) {
+        let sp = &self.spec;
+        let (z1, dz) = self.bristle_and_slope(st.z, v, h, st.decelerating);
+        let visc = self.branch(v, false).viscous;
+        let f = sp.sigma0 * z1 + sp.sigma1 * (z1 - st.z) / h + visc * v;
+        (f, (sp.sigma0 + sp.sigma1 / h) * dz + visc, z1)
+    }
+
     /// Re-solves the implicit step after a small change of the coupling (a later
     /// Gauss–Seidel sweep), starting at the root `tau_prev` found for the previous coupling:
     /// Newton's method only, accepted when it converges within a relative change of 1e-6

@@ -46,6 +46,7 @@ pub use rapier3d_f64 as engine;
 #[cfg(all(feature = "f32", not(feature = "f64")))]
 pub use rapier3d as engine;
 
+use crate::friction::law::StepCoupling;
 use crate::friction::{FrictionKind, FrictionLaw, FrictionState};
 use crate::model::{JointKind, Model};
 use ::nalgebra::{Isometry3, Matrix3, Vector3};
@@ -515,39 +516,93 @@ impl RapierArm {
     }
 }
 
-/// Per-joint LuGre state of the rapier backend.
+/// Per-joint LuGre state of the rapier backend and the linearized row of the coming step.
 #[derive(Debug, Clone)]
 pub(crate) struct LugreJoint {
+    /// Joint index (model order).
     pub(crate) joint: usize,
     pub(crate) law: FrictionLaw,
     pub(crate) state: FrictionState,
+    /// The θ DoF's own damping (the joint's), N·m·s/rad; the row's slope is added to it.
+    pub(crate) base_damping: f64,
+    /// Row of the coming step: friction a + b v⁺ (N·m; b ≥ 0, N·m·s/rad, implicit).
+    pub(crate) a: f64,
+    pub(crate) b: f64,
+    /// θ̇ at the start of the step, rad/s.
+    pub(crate) v0: f64,
+    /// Motor torque on θ during the step, N·m.
+    pub(crate) tau_motor: f64,
+    /// Friction-free velocity increment of the last step, rad/s (v_free − v0).
+    pub(crate) incr: f64,
+    /// Velocity change per unit constant torque on θ over the last step, rad/s per N·m
+    /// (w = h (M⁻¹)_θθ of rapier's augmented mass without the row; NaN before the first step).
+    pub(crate) w: f64,
+    /// Friction torque applied in the last step, N·m.
     pub(crate) last_torque: f64,
 }
 
-/// Sets the LuGre joint motor of the θ DoF for the coming step (module docs).
-pub(crate) fn set_lugre_motor(
-    mj: &mut MultibodyJointSet,
-    jh: &JointHandles,
-    lg: &LugreJoint,
-    v_prev: f64,
-    dt: f64,
-) {
-    let s = lg.law.spec();
-    let branch = if v_prev >= 0.0 {
-        s.positive
-    } else {
-        s.negative
-    };
-    let c = s.sigma0 * dt + s.sigma1 + branch.viscous;
-    let target = -s.sigma0 * lg.state.z / c;
-    let bound = branch.g(v_prev) + branch.viscous * v_prev.abs();
-    let (mb, id) = mj.get_mut(jh.motor_joint).expect("inserted");
-    let data = &mut mb.link_mut(id).expect("link").joint.data;
-    let axis = match jh.kind {
-        JointKind::Revolute => JointAxis::AngX,
-        JointKind::Prismatic => JointAxis::LinX,
-    };
-    data.set_motor_model(axis, MotorModel::ForceBased);
-    data.set_motor(axis, 0.0, r(target), 0.0, r(c));
-    data.set_motor_max_force(axis, r(bound));
+impl LugreJoint {
+    pub(crate) fn new(joint: usize, law: FrictionLaw, base_damping: f64) -> LugreJoint {
+        LugreJoint {
+            joint,
+            law,
+            state: FrictionState::default(),
+            base_damping,
+            a: 0.0,
+            b: 0.0,
+            v0: 0.0,
+            tau_motor: 0.0,
+            incr: 0.0,
+            w: f64::NAN,
+            last_torque: 0.0,
+        }
+    }
+
+    /// Sets the row (a, b) of the coming step from θ̇ = `v0` and the motor torque `tau_motor`
+    /// (module docs): the native implicit LuGre step solved against the predicted
+    /// friction-free end velocity v_free = v0 + incr + w (τ_m − τ_m,prev) and compliance w, then
+    /// F linearized about that root v*: b = max(F'(v*), 0), a = F(v*) − b v*.
+    pub(crate) fn plan(&mut self, v0: f64, tau_motor: f64, dt: f64) {
+        let v_star = if self.w.is_finite() && self.w > 0.0 {
+            let v_free = v0 + self.incr + self.w * (tau_motor - self.tau_motor);
+            let k = StepCoupling {
+                v_free,
+                v_mean_free: v_free,
+                w: self.w,
+                c: 1.0,
+                h: dt,
+            };
+            let res = self.law.implicit_step_from(&self.state, &k, self.last_torque);
+            v_free - self.w * res.tau
+        } else {
+            v0
+        };
+        let (f, df, _) = self.law.lugre_force(&self.state, v_star, dt);
+        self.b = if df.is_finite() { df.max(0.0) } else { 0.0 };
+        self.a = f - self.b * v_star;
+        self.v0 = v0;
+        self.tau_motor = tau_motor;
+    }
+
+    /// After the step: θ̇ = `v1` reached, `m` = (A⁻¹)_θθ of rapier's augmented mass A (which
+    /// holds the row's h b on its diagonal; `None` if unavailable). Records the applied
+    /// friction, the compliance and friction-free increment for the next prediction, and
+    /// advances the bristle state and the start/end stiction phase as the native law does.
+    pub(crate) fn finish(&mut self, v1: f64, m: Option<f64>, h: f64) {
+        let tau = self.a + self.b * v1;
+        self.last_torque = tau;
+        if let Some(m) = m.filter(|m| m.is_finite() && *m > 0.0) {
+            // Sherman–Morrison: A = A₀ + h b e eᵀ ⇒ (A₀⁻¹)_θθ = m / (1 − h b m).
+            let m0 = m / (1.0 - h * self.b * m);
+            if m0.is_finite() && m0 > 0.0 {
+                self.w = h * m0;
+                self.incr = v1 + self.w * tau - self.v0;
+            }
+        }
+        let st = self.state;
+        self.state.z = self.law.bristle_update(st.z, v1, h, st.decelerating);
+        let (decel, peak) = self.law.motion_phase(&st, v1.abs());
+        self.state.decelerating = decel;
+        self.state.peak_speed = peak;
+    }
 }

@@ -3,15 +3,27 @@
 //! (a world of its own behind the [`Plant`] trait).
 
 use super::{
-    LugreJoint, RapierArm, RapierError, SPRING_SPLIT, engine::prelude::*, r, set_lugre_motor,
+    LugreJoint, RapierArm, RapierError, Real, SPRING_SPLIT, engine, engine::prelude::*, r, to_f64,
 };
 use crate::control::{Measurement, Plant, Unstable};
-use crate::friction::{FrictionKind, FrictionLaw, FrictionState};
+use crate::friction::{FrictionKind, FrictionLaw};
 use crate::model::Model;
 use ::nalgebra::Isometry3;
 
+/// Coulomb + viscous joint realized by rapier's dry-friction row and damping, for reporting its
+/// torque.
+#[derive(Debug, Clone, Copy)]
+struct CoulombJoint {
+    joint: usize,
+    coulomb: f64,
+    viscous: f64,
+    v0: f64,
+}
+
 /// The per-step work of a flexarm arm in rapier: motor torques (held), the explicit part of
-/// the split spring, the LuGre friction rows and their bristle states.
+/// the split spring, the LuGre rows and their bristle states. Forces the host app put on the
+/// arm's bodies are kept: [`ArmDriver::pre_step`] adds the arm's forces on top of them and
+/// [`ArmDriver::post_step`] puts back exactly what the host had.
 #[derive(Debug, Clone)]
 pub struct ArmDriver {
     /// The arm's handles.
@@ -19,6 +31,17 @@ pub struct ArmDriver {
     model: Model,
     tau: Vec<f64>,
     lugre: Vec<LugreJoint>,
+    coulomb: Vec<CoulombJoint>,
+    /// Per joint: index into `lugre`, if it has a LuGre row.
+    lugre_of: Vec<Option<usize>>,
+    /// Per joint: the spring stiffness k of a compliant joint, N·m/rad.
+    stiffness: Vec<Option<f64>>,
+    /// Host force and torque of each arm body when `pre_step` ran.
+    host: Vec<(Vector, AngVector)>,
+    /// Friction torque of each joint in the last step, N·m.
+    friction: Vec<f64>,
+    /// Scratch for the augmented-mass solves (no allocation per step).
+    scratch: engine::math::DVector,
 }
 
 impl ArmDriver {
@@ -31,26 +54,47 @@ impl ArmDriver {
         multibody_joints: &mut MultibodyJointSet,
     ) -> Result<ArmDriver, RapierError> {
         let arm = super::insert(model, base_pose, bodies, multibody_joints)?;
-        let lugre = model
+        let mut lugre = vec![];
+        let mut coulomb = vec![];
+        let mut lugre_of = vec![None; model.n_links()];
+        for (i, j) in model.joints.iter().enumerate() {
+            match j.friction {
+                Some(f) if f.kind == FrictionKind::Lugre => {
+                    lugre_of[i] = Some(lugre.len());
+                    lugre.push(LugreJoint::new(i, FrictionLaw::new(f), j.damping));
+                }
+                Some(f) if f.kind == FrictionKind::CoulombViscous => coulomb.push(CoulombJoint {
+                    joint: i,
+                    coulomb: f.positive.coulomb,
+                    viscous: f.positive.viscous,
+                    v0: 0.0,
+                }),
+                None if j.coulomb_friction > 0.0 => coulomb.push(CoulombJoint {
+                    joint: i,
+                    coulomb: j.coulomb_friction,
+                    viscous: 0.0,
+                    v0: 0.0,
+                }),
+                _ => {}
+            }
+        }
+        let stiffness = model
             .joints
             .iter()
-            .enumerate()
-            .filter_map(|(i, j)| {
-                j.friction
-                    .filter(|f| f.kind == FrictionKind::Lugre)
-                    .map(|f| LugreJoint {
-                        joint: i,
-                        law: FrictionLaw::new(f),
-                        state: FrictionState::default(),
-                        last_torque: 0.0,
-                    })
-            })
+            .map(|j| j.compliance.filter(|_| j.rotor.is_some()).map(|c| c.stiffness))
             .collect();
+        let nb = arm.bodies.len();
         Ok(ArmDriver {
             arm,
             model: model.clone(),
             tau: vec![0.0; model.n_links()],
             lugre,
+            coulomb,
+            lugre_of,
+            stiffness,
+            host: vec![(Vector::ZERO, AngVector::ZERO); nb],
+            friction: vec![0.0; model.n_links()],
+            scratch: engine::math::DVector::zeros(0),
         })
     }
 
@@ -64,15 +108,86 @@ impl ArmDriver {
         &self.tau
     }
 
-    /// Call before each rapier step of length `dt` (s): applies the motor torques, the
-    /// explicit spring part and sets the LuGre rows.
-    pub fn pre_step(&self, bodies: &mut RigidBodySet, mj: &mut MultibodyJointSet, dt: f64) {
-        for b in &self.arm.bodies {
-            bodies[*b].reset_torques(false);
-            bodies[*b].reset_forces(false);
+    /// Puts the arm in the state `m` (per joint: link and motor positions, rad, and
+    /// velocities, rad/s; `q_motor`/`v_motor` are ignored for rigid joints), with relaxed
+    /// bristles. Call before stepping or between steps.
+    pub fn set_state(
+        &mut self,
+        bodies: &mut RigidBodySet,
+        mj: &mut MultibodyJointSet,
+        m: &Measurement,
+    ) {
+        let Some(first) = self.arm.joints.first() else {
+            return;
+        };
+        {
+            let (mb, _) = mj.get_mut(first.motor_joint).expect("inserted");
+            // Collapses the fixed root so that the DoF indices are final.
+            mb.forward_kinematics(bodies, false);
+        }
+        let ndofs = mj.get(first.motor_joint).expect("inserted").0.ndofs();
+        let mut disp = vec![0.0 as Real; ndofs];
+        let mut vel = vec![0.0 as Real; ndofs];
+        for (j, jh) in self.arm.joints.iter().enumerate() {
+            let (th0, _) = RapierArm::dof(mj, jh.motor_joint, jh.kind);
+            let (th, thd) = match jh.spring_joint {
+                Some(_) => (m.q_motor[j], m.v_motor[j]),
+                None => (m.q_link[j], m.v_link[j]),
+            };
+            let id = Self::dof_index(mj, jh.motor_joint);
+            disp[id] = r(th - th0);
+            vel[id] = r(thd);
+            if let Some(sj) = jh.spring_joint {
+                let (d0, _) = RapierArm::dof(mj, sj, jh.kind);
+                let id = Self::dof_index(mj, sj);
+                disp[id] = r(m.q_link[j] - th - d0);
+                vel[id] = r(m.v_link[j] - thd);
+            }
+        }
+        let (mb, _) = mj.get_mut(first.motor_joint).expect("inserted");
+        mb.apply_displacements(&disp);
+        let n = mb.ndofs();
+        mb.generalized_velocity_mut().copy_from_slice(&vel[..n]);
+        mb.forward_kinematics(bodies, false);
+        mb.update_rigid_bodies(bodies, true);
+        for lg in &mut self.lugre {
+            let d = lg.base_damping;
+            *lg = LugreJoint::new(lg.joint, lg.law.clone(), d);
+        }
+    }
+
+    /// Index of a multibody joint's single DoF in its multibody's generalized vectors.
+    fn dof_index(mj: &MultibodyJointSet, h: MultibodyJointHandle) -> usize {
+        let (mb, id) = mj.get(h).expect("inserted");
+        mb.link(id).expect("link").assembly_id()
+    }
+
+    /// Call before each rapier step of length `dt` (s): adds the motor torques, the explicit
+    /// spring part and the LuGre rows' constant parts to the bodies' forces (on top of the
+    /// host's) and sets the rows' slopes as implicit per-DoF damping.
+    pub fn pre_step(&mut self, bodies: &mut RigidBodySet, mj: &mut MultibodyJointSet, dt: f64) {
+        for (h, b) in self.host.iter_mut().zip(&self.arm.bodies) {
+            let rb = &bodies[*b];
+            *h = (rb.user_force(), rb.user_torque());
+        }
+        for cj in &mut self.coulomb {
+            cj.v0 = self.arm.joint_state(mj, cj.joint).3;
         }
         for (i, jh) in self.arm.joints.iter().enumerate() {
             let motor_child = jh.rotor_body.unwrap_or(jh.link_body);
+            let mut generalized = self.tau[i];
+            if let Some(l) = self.lugre_of[i] {
+                let lg = &mut self.lugre[l];
+                let (v0, dof) = {
+                    let (mb, id) = mj.get(jh.motor_joint).expect("inserted");
+                    let link = mb.link(id).expect("link");
+                    (to_f64(mb.joint_velocity(link)[0]), link.assembly_id())
+                };
+                lg.plan(v0, self.tau[i], dt);
+                generalized -= lg.a;
+                let (mb, _) = mj.get_mut(jh.motor_joint).expect("inserted");
+                mb.damping_mut()[dof] = r(lg.base_damping + lg.b);
+            }
             RapierArm::add_dof_force(
                 bodies,
                 self.arm.base,
@@ -80,15 +195,12 @@ impl ArmDriver {
                 motor_child,
                 &jh.axis,
                 jh.kind,
-                self.tau[i],
+                generalized,
             );
-            if let (Some(sj), Some(c), Some(rot)) = (
-                jh.spring_joint,
-                self.model.joints[i].compliance,
-                jh.rotor_body,
-            ) {
+            if let (Some(sj), Some(k), Some(rot)) =
+                (jh.spring_joint, self.stiffness[i], jh.rotor_body)
+            {
                 let (d, dd) = RapierArm::dof(mj, sj, jh.kind);
-                let k = c.stiffness;
                 let f = -(1.0 - SPRING_SPLIT) * k * d + SPRING_SPLIT * k * dt * dd;
                 RapierArm::add_dof_force(
                     bodies,
@@ -101,34 +213,77 @@ impl ArmDriver {
                 );
             }
         }
-        for lg in &self.lugre {
-            let jh = &self.arm.joints[lg.joint];
-            let (_, _, _, v) = self.arm.joint_state(mj, lg.joint);
-            set_lugre_motor(mj, jh, lg, v, dt);
-        }
     }
 
-    /// Call after each rapier step: advances the LuGre bristle states.
-    pub fn post_step(&mut self, mj: &MultibodyJointSet, dt: f64) {
+    /// Call after each rapier step: puts the host's forces back on the arm's bodies, records
+    /// the friction torques and advances the LuGre bristle states.
+    pub fn post_step(&mut self, bodies: &mut RigidBodySet, mj: &MultibodyJointSet, dt: f64) {
+        for (h, b) in self.host.iter().zip(&self.arm.bodies) {
+            let rb = &mut bodies[*b];
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+            rb.add_force(h.0, false);
+            rb.add_torque(h.1, false);
+        }
+        let Some(first) = self.arm.joints.first() else {
+            return;
+        };
+        let (mb, _) = mj.get(first.motor_joint).expect("inserted");
+        let lu = mb.inv_augmented_mass();
+        // The factorization is in rapier's kinematic-reduced DoF order, which is the plain
+        // order when no DoF is kinematic (always so for a flexarm arm): only then is it used.
+        let usable = lu.l().nrows() == mb.ndofs();
+        if self.scratch.len() != mb.ndofs() {
+            self.scratch = engine::math::DVector::zeros(mb.ndofs());
+        }
         for lg in &mut self.lugre {
-            let (_, _, _, v) = self.arm.joint_state(mj, lg.joint);
-            lg.state.z = lg
-                .law
-                .bristle_update(lg.state.z, v, dt, lg.state.decelerating);
-            let (decel, peak) = lg.law.motion_phase(&lg.state, v.abs());
-            lg.state.decelerating = decel;
-            lg.state.peak_speed = peak;
-            lg.last_torque = lg.law.torque(v, &lg.state);
+            let jh = &self.arm.joints[lg.joint];
+            let (mb, id) = mj.get(jh.motor_joint).expect("inserted");
+            let link = mb.link(id).expect("link");
+            let dof = link.assembly_id();
+            let v1 = to_f64(mb.joint_velocity(link)[0]);
+            let m = if usable {
+                self.scratch.fill(0.0);
+                self.scratch[dof] = 1.0;
+                lu.solve_mut(&mut self.scratch)
+                    .then(|| to_f64(self.scratch[dof]))
+            } else {
+                None
+            };
+            lg.finish(v1, m, dt);
+            self.friction[lg.joint] = lg.last_torque;
+        }
+        for cj in &self.coulomb {
+            let jh = &self.arm.joints[cj.joint];
+            let (mb, id) = mj.get(jh.motor_joint).expect("inserted");
+            let link = mb.link(id).expect("link");
+            let dof = link.assembly_id();
+            let v1 = to_f64(mb.joint_velocity(link)[0]);
+            // The dry-friction row's impulse, from the velocity it took away from the
+            // row-free end velocity v0 + h a (a: rapier's generalized acceleration of the
+            // step, damping implicit): λ = (v0 + h a − v1) / (A⁻¹)_jj, clamped to the row's
+            // bound (exact when it is the only row acting on the multibody).
+            let acc = to_f64(mb.generalized_acceleration()[dof]);
+            let m = if usable {
+                self.scratch.fill(0.0);
+                self.scratch[dof] = 1.0;
+                lu.solve_mut(&mut self.scratch)
+                    .then(|| to_f64(self.scratch[dof]))
+            } else {
+                None
+            };
+            let dry = match m {
+                Some(m) if m > 0.0 => ((cj.v0 + dt * acc - v1) / (dt * m)).clamp(-cj.coulomb, cj.coulomb),
+                _ => cj.coulomb * v1.signum() * (v1 != 0.0) as u8 as f64,
+            };
+            self.friction[cj.joint] = dry + cj.viscous * v1;
         }
     }
 
-    /// Joint friction torques (N·m) of the last step.
-    pub fn friction_torques(&self) -> Vec<f64> {
-        let mut out = vec![0.0; self.model.n_links()];
-        for lg in &self.lugre {
-            out[lg.joint] = lg.last_torque;
-        }
-        out
+    /// Joint friction torques (N·m) of the last step: the LuGre rows' a + b θ̇⁺ and, for
+    /// Coulomb + viscous joints, the dry-friction row's impulse / Δt + c_m θ̇⁺.
+    pub fn friction_torques(&self) -> &[f64] {
+        &self.friction
     }
 
     /// Link and motor positions and velocities of every joint.
@@ -145,6 +300,17 @@ impl ArmDriver {
             m.v_motor.push(thd);
         }
         m
+    }
+
+    /// The first joint whose state is not finite or beyond
+    /// [`crate::dynamics::integrate::DIVERGENCE_LIMIT`], if any (allocation-free).
+    pub fn diverged(&self, mj: &MultibodyJointSet) -> Option<usize> {
+        let bad =
+            |x: f64| !x.is_finite() || x.abs() > crate::dynamics::integrate::DIVERGENCE_LIMIT;
+        (0..self.arm.joints.len()).find(|&j| {
+            let (q, th, qd, thd) = self.arm.joint_state(mj, j);
+            bad(q) || bad(th) || bad(qd) || bad(thd)
+        })
     }
 }
 
@@ -191,6 +357,15 @@ impl RapierPlant {
         })
     }
 
+    /// Puts the arm in the state `m` (see [`ArmDriver::set_state`]); the time is unchanged.
+    pub fn set_state(&mut self, m: &Measurement) {
+        self.driver.set_state(
+            &mut self.world.bodies,
+            &mut self.world.multibody_joints,
+            m,
+        );
+    }
+
     fn step_once(&mut self) {
         self.driver.pre_step(
             &mut self.world.bodies,
@@ -198,7 +373,11 @@ impl RapierPlant {
             self.dt,
         );
         self.world.step();
-        self.driver.post_step(&self.world.multibody_joints, self.dt);
+        self.driver.post_step(
+            &mut self.world.bodies,
+            &self.world.multibody_joints,
+            self.dt,
+        );
         self.t += self.dt;
     }
 }
@@ -229,25 +408,19 @@ impl Plant for RapierPlant {
         self.driver.torques().to_vec()
     }
     fn friction_torques(&self) -> Vec<f64> {
-        self.driver.friction_torques()
+        self.driver.friction_torques().to_vec()
     }
     fn advance(&mut self, duration: f64) -> Result<(), Unstable> {
         let steps = (duration / self.dt).round().max(1.0) as usize;
         for _ in 0..steps {
             let t0 = self.t;
             self.step_once();
-            let m = self.truth();
-            for (j, name) in self.joint_names().iter().enumerate() {
-                let bad = |x: f64| {
-                    !x.is_finite() || x.abs() > crate::dynamics::integrate::DIVERGENCE_LIMIT
-                };
-                if bad(m.q_link[j]) || bad(m.v_link[j]) || bad(m.q_motor[j]) || bad(m.v_motor[j]) {
-                    return Err(Unstable {
-                        t: t0,
-                        joint: name.clone(),
-                        what: "rapier state diverged".into(),
-                    });
-                }
+            if let Some(j) = self.driver.diverged(&self.world.multibody_joints) {
+                return Err(Unstable {
+                    t: t0,
+                    joint: self.driver.arm.joints[j].name.clone(),
+                    what: "rapier state diverged".into(),
+                });
             }
         }
         Ok(())

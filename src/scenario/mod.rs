@@ -444,7 +444,7 @@ impl Scenario {
         let plant = crate::dynamics::compiled::CompiledModel::new(
             arc,
             sim.rotor_coupling,
-            sim.integrator,
+            sim.integrator(),
             sim.dt,
         )
         .map_err(|e| inv("simulation.rotor_coupling", e.to_string()))?;

@@ -105,27 +105,39 @@ fn run_rapier(
             spec.simulation.rotor_coupling.name()
         )));
     }
-    let init = &spec.initial;
-    if !(init.q_link.is_empty()
-        && init.q_motor.is_empty()
-        && init.v_link.is_empty()
-        && init.v_motor.is_empty())
-    {
+    if spec.simulation.integrator == Some(crate::dynamics::Integrator::Rk4) {
         return Err(bad(
-            "a non-zero [initial] state is not supported on the rapier backend yet".into(),
+            "simulation.integrator = \"rk4\" is not available: rapier integrates with its own \
+             semi-implicit Euler (set integrator = \"semi_implicit_euler\" or leave it out)"
+                .into(),
         ));
     }
     let sim = build_simulator(sc);
     let model = sim.dynamics().model().as_ref().clone();
-    let plant = crate::rapier::RapierPlant::new(&model, spec.simulation.dt)
+    let mut plant = crate::rapier::RapierPlant::new(&model, spec.simulation.dt)
         .map_err(|e| bad(e.to_string()))?;
+    // The [initial] state, as the native backend reads it (bristles relaxed).
+    let st = initial_state(sc, &sim);
+    let n = model.n_links();
+    let mut m0 = crate::control::Measurement::default();
+    for j in 0..n {
+        let (th, thd) = match model.motor_of_joint(j) {
+            Some(mi) => (st.x[n + mi], st.v[n + mi]),
+            None => (st.x[j], st.v[j]),
+        };
+        m0.q_link.push(st.x[j]);
+        m0.v_link.push(st.v[j]);
+        m0.q_motor.push(th);
+        m0.v_motor.push(thd);
+    }
+    plant.set_state(&m0);
     let info = BackendInfo {
         backend: format!(
             "rapier ({} bytes per real)",
             std::mem::size_of::<crate::rapier::Real>()
         ),
         rotor_coupling: "full".into(),
-        integrator: "rapier".into(),
+        integrator: "semi_implicit_euler (rapier)".into(),
     };
     let mut plant = SensedPlant::new(plant, sensor_options(sc));
     Ok(run_loop(sc, &mut plant, controller, info, opts))

@@ -16,9 +16,11 @@ pub struct SimulationSpec {
     pub dt: f64,
     /// Simulated duration, s.
     pub duration: f64,
-    /// Integrator (default RK4).
-    #[serde(default = "default_integrator")]
-    pub integrator: Integrator,
+    /// Integrator of the native backend (default RK4, see [`SimulationSpec::integrator`]);
+    /// `None` when the file does not set it. The rapier backend integrates with rapier's own
+    /// semi-implicit Euler and refuses `rk4` set explicitly.
+    #[serde(default)]
+    pub integrator: Option<Integrator>,
     /// Rotor coupling variant (default full).
     #[serde(default = "default_coupling")]
     pub rotor_coupling: RotorCoupling,
@@ -40,9 +42,13 @@ pub enum Backend {
     Rapier,
 }
 
-fn default_integrator() -> Integrator {
-    Integrator::Rk4
+impl SimulationSpec {
+    /// The native backend's integrator: the file's, else RK4.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator.unwrap_or(Integrator::Rk4)
+    }
 }
+
 fn default_coupling() -> RotorCoupling {
     RotorCoupling::Full
 }
