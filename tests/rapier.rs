@@ -235,7 +235,10 @@ fn closed_loop_swarm_on_rapier_matches_native_tip_error_within_ten_percent() {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/trlfj_swarm.toml");
     let sc = &mut Scenario::load(&p).unwrap();
     assert!(
-        sc.model.joints.iter().all(|j| j.friction.unwrap().stiction_end.is_some()),
+        sc.plant_model
+            .joints
+            .iter()
+            .all(|j| j.friction.unwrap().stiction_end.is_some()),
         "the plant must carry start/end stiction"
     );
     let native = runner::run(sc, runner::RunOptions::default()).unwrap();
