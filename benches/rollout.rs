@@ -95,9 +95,12 @@ fn closed_loop(c: &mut Criterion) {
 }
 
 /// rapier backend: per-step cost of the plugin (compliant joints + LuGre) vs the same rapier
-/// multibody with plain rigid joints, and rapier steps/s vs the native model, TRLFJ, Δt = 1e-4 s.
+/// multibody with plain rigid joints, split into the rotor chains alone (compliant, no
+/// friction) and the LuGre rows, and rapier steps/s vs the native model, TRLFJ, Δt = 1e-4 s,
+/// all in one run. The world is built outside the timed part.
 #[cfg(any(feature = "f32", feature = "f64"))]
 fn rapier_cost(c: &mut Criterion) {
+    use criterion::BatchSize;
     use flexarm::control::Plant;
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/trlfj.urdf");
     let full = urdf::load_file(std::path::Path::new(path)).unwrap();
@@ -106,19 +109,32 @@ fn rapier_cost(c: &mut Criterion) {
         j.friction = None;
         j.rotor = None;
     });
+    let rigid_lugre = full.with_joints_edited(|_, j| {
+        j.compliance = None;
+        j.rotor = None;
+    });
+    let compliant = full.with_joints_edited(|_, j| j.friction = None);
     let mut g = c.benchmark_group("trlfj_rapier_vs_native_1e-4");
     g.throughput(Throughput::Elements(STEPS as u64));
     for (name, m) in [
         ("rapier_rigid_multibody", &rigid),
+        ("rapier_rigid_lugre", &rigid_lugre),
+        ("rapier_compliant_no_friction", &compliant),
         ("rapier_compliant_lugre", &full),
     ] {
         g.bench_function(name, |b| {
-            b.iter(|| {
-                let mut p = flexarm::rapier::RapierPlant::new(m, 1e-4).unwrap();
-                p.apply(black_box(&[1.5, 0.5]));
-                p.advance(STEPS as f64 * 1e-4).unwrap();
-                black_box(p.truth().q_link[0])
-            })
+            b.iter_batched(
+                || {
+                    let mut p = flexarm::rapier::RapierPlant::new(m, 1e-4).unwrap();
+                    p.apply(&[1.5, 0.5]);
+                    p
+                },
+                |mut p| {
+                    p.advance(STEPS as f64 * 1e-4).unwrap();
+                    black_box(p.truth().q_link[0])
+                },
+                BatchSize::LargeInput,
+            )
         });
     }
     let d = Dynamics::new(Arc::new(full.clone()), RotorCoupling::Full).unwrap();

@@ -107,7 +107,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         arm.set_torques(&tau);
         arm.pre_step(&mut world.bodies, &mut world.multibody_joints, dt);
         world.step();
-        arm.post_step(&mut world.bodies, &world.multibody_joints, dt);
+        arm.post_step(&mut world.bodies, &mut world.multibody_joints, dt);
         t += dt;
         let qd: Vec<f64> = des.iter().map(|s| s.pos).collect();
         let e = (model.frame_position(&m.q_link, tip) - model.frame_position(&qd, tip)).norm();

@@ -183,20 +183,29 @@ fn presliding_displacement_matches_the_native_model_within_one_percent() {
         let mut native = NativePlant::new(sim, st);
         let mut rap = RapierPlant::new(&m, dt).unwrap();
         let level = 0.4 * spec.breakaway_level(1.0).min(spec.positive.coulomb);
+        // Ramp over 0.3 s, hold to 1 s; the displacement is the mean over the last 0.5 s (the
+        // undamped bristles of σ1 = 0 ring about it).
+        let (mut a, mut b) = (0.0, 0.0);
         for k in 0..10_000 {
             let tau = [level * (k as f64 / 3000.0).min(1.0)];
             native.apply(&tau);
             rap.apply(&tau);
             native.advance(dt).unwrap();
             rap.advance(dt).unwrap();
+            if k >= 5_000 {
+                a += native.truth().q_link[0] / 5_000.0;
+                b += rap.truth().q_link[0] / 5_000.0;
+            }
         }
-        let (a, b) = (native.truth().q_link[0], rap.truth().q_link[0]);
         let rel = (b - a).abs() / a.abs();
         println!(
             "{name}: pre-sliding θ native {a:.4e}, rapier {b:.4e} rad (rel {rel:.2e}; τ/σ0 = {:.4e})",
             level / spec.sigma0
         );
-        assert!(a > 0.0 && a < 10.0 * level / spec.sigma0, "not pre-sliding: {a}");
+        assert!(
+            a > 0.0 && a < 10.0 * level / spec.sigma0,
+            "not pre-sliding: {a}"
+        );
         assert!(rel < 0.01, "{name}: {rel}");
     }
 }
@@ -268,7 +277,10 @@ fn reported_friction_torques_are_the_applied_ones() {
             println!("{name}: τ = {tau}: friction {f:.6} N·m at v = {v:.4e} rad/s");
             // Steady state (acceleration ≈ 0): friction = applied torque (1e-4 relative:
             // the residual acceleration after the settling time; f32 rounding is below).
-            assert!((f - tau).abs() < 1e-4 * tau.abs().max(1.0), "{name} {tau}: {f}");
+            assert!(
+                (f - tau).abs() < 1e-4 * tau.abs().max(1.0),
+                "{name} {tau}: {f}"
+            );
         }
     }
 }
@@ -303,48 +315,36 @@ fn rapier_backend_starts_from_the_initial_state_and_refuses_rk4() {
     let e = runner::run(&sc, runner::RunOptions::default())
         .unwrap_err()
         .to_string();
-    assert!(e.contains("simulation.integrator") && e.contains("rk4"), "{e}");
+    assert!(
+        e.contains("simulation.integrator") && e.contains("rk4"),
+        "{e}"
+    );
     sc.spec.simulation.integrator = Some(Integrator::SemiImplicitEuler);
     let r = runner::run(&sc, runner::RunOptions::default()).unwrap();
     assert!(r.summary.integrator.contains("semi_implicit_euler"));
 }
 
+/// Not a check: a fixed workload for `valgrind --tool=callgrind` (where the plugin's time
+/// goes): 20 000 steps of the TRLFJ on rapier at Δt = 1e-4 s, compliant + LuGre, and the same
+/// multibody with rigid joints. Run with `--ignored profile_workload`.
 #[test]
-fn zz_diag_creep() {
-    let m = urdf::load_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf/trlfj.urdf"))
-        .unwrap()
-        .with_joints_edited(|_, j| {
-            if let Some(c) = j.compliance.as_mut() {
-                c.stiffness *= 100.0;
-            }
-            if let Some(f) = j.friction.as_mut() {
-                f.sigma0 = 1e6;
-                f.sigma1 = 2.0 * (1e6f64 * 0.0094).sqrt();
-            }
-        });
-    for dt in [1.0 / 60.0] {
-        let mut p = RapierPlant::new(&m, dt).unwrap();
-        let tau = 0.9 * 0.7810;
-        let mut th10 = 0.0;
-        let n = (60.0 / dt) as usize;
-        let mut vmax: f64 = 0.0;
-        for k in 0..n {
-            let t = (k as f64 + 1.0) * dt;
-            p.apply(&[tau * (t / 5.0).min(1.0), 0.0]);
-            p.advance(dt).unwrap();
-            if (t - 10.0).abs() < dt / 2.0 {
-                th10 = p.truth().q_motor[0];
-            }
-            if t > 10.0 {
-                vmax = vmax.max(p.truth().v_motor[0].abs());
-            }
-            if k % 600 == 599 {
-                let s = p.truth();
-                println!("t {t:.1}: θ {:.3e} q {:.3e} θ̇max {vmax:.3e} z-fric {:.4}", s.q_motor[0], s.q_link[0], p.friction_torques()[0]);
-                vmax = 0.0;
-            }
+#[ignore]
+fn profile_workload() {
+    let full =
+        urdf::load_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf/trlfj.urdf")).unwrap();
+    let rigid = full.with_joints_edited(|_, j| {
+        j.compliance = None;
+        j.friction = None;
+        j.rotor = None;
+    });
+    let which = std::env::var("FLEXARM_PROFILE").unwrap_or_default();
+    for (name, m) in [("rigid", &rigid), ("full", &full)] {
+        if !which.is_empty() && which != name {
+            continue;
         }
-        let th = p.truth().q_motor[0];
-        println!("dt {dt}: θ10 {th10:.3e} θ20 {th:.3e} creep {:.3e}, max |θ̇| after 10 s {vmax:.3e}", th - th10);
+        let mut p = RapierPlant::new(m, 1e-4).unwrap();
+        p.apply(&[1.5, 0.5]);
+        p.advance(2.0).unwrap();
+        println!("{name}: q = {:?}", p.truth().q_link);
     }
 }

@@ -572,7 +572,9 @@ impl LugreJoint {
                 c: 1.0,
                 h: dt,
             };
-            let res = self.law.implicit_step_from(&self.state, &k, self.last_torque);
+            let res = self
+                .law
+                .implicit_step_from(&self.state, &k, self.last_torque);
             v_free - self.w * res.tau
         } else {
             v0
@@ -584,25 +586,45 @@ impl LugreJoint {
         self.tau_motor = tau_motor;
     }
 
-    /// After the step: θ̇ = `v1` reached, `m` = (A⁻¹)_θθ of rapier's augmented mass A (which
-    /// holds the row's h b on its diagonal; `None` if unavailable). Records the applied
-    /// friction, the compliance and friction-free increment for the next prediction, and
-    /// advances the bristle state and the start/end stiction phase as the native law does.
-    pub(crate) fn finish(&mut self, v1: f64, m: Option<f64>, h: f64) {
-        let tau = self.a + self.b * v1;
-        self.last_torque = tau;
-        if let Some(m) = m.filter(|m| m.is_finite() && *m > 0.0) {
-            // Sherman–Morrison: A = A₀ + h b e eᵀ ⇒ (A₀⁻¹)_θθ = m / (1 − h b m).
-            let m0 = m / (1.0 - h * self.b * m);
-            if m0.is_finite() && m0 > 0.0 {
-                self.w = h * m0;
-                self.incr = v1 + self.w * tau - self.v0;
+    /// After the step: θ̇ = `v1` reached, `m` = (A⁻¹)_θθ of rapier's augmented mass A for the
+    /// step (which holds the row's h b on its diagonal; `None` if unavailable). Solves the
+    /// native implicit LuGre step exactly against the step's friction-free end velocity
+    /// v_free = v1 + w (a + b v1) and compliance w = h (A₀⁻¹)_θθ (Sherman–Morrison:
+    /// (A₀⁻¹)_θθ = m / (1 − h b m)), advances the bristle state and the start/end stiction phase
+    /// as the native law does, and returns the end velocity of that solution, v_end (the
+    /// caller moves the multibody onto it; equal to `v1` up to the prediction error).
+    pub(crate) fn finish(&mut self, v1: f64, m: Option<f64>, h: f64) -> f64 {
+        let applied = self.a + self.b * v1;
+        let w = m
+            .filter(|m| m.is_finite() && *m > 0.0)
+            .map(|m| h * m / (1.0 - h * self.b * m))
+            .filter(|w| w.is_finite() && *w > 0.0);
+        let st = self.state;
+        match w {
+            Some(w) => {
+                let v_free = v1 + w * applied;
+                let k = StepCoupling {
+                    v_free,
+                    v_mean_free: v_free,
+                    w,
+                    c: 1.0,
+                    h,
+                };
+                let res = self.law.implicit_step_from(&st, &k, applied);
+                self.w = w;
+                self.incr = v_free - self.v0;
+                self.last_torque = res.tau;
+                self.state = res.state;
+                v_free - w * res.tau
+            }
+            None => {
+                self.last_torque = applied;
+                self.state.z = self.law.bristle_update(st.z, v1, h, st.decelerating);
+                let (decel, peak) = self.law.motion_phase(&st, v1.abs());
+                self.state.decelerating = decel;
+                self.state.peak_speed = peak;
+                v1
             }
         }
-        let st = self.state;
-        self.state.z = self.law.bristle_update(st.z, v1, h, st.decelerating);
-        let (decel, peak) = self.law.motion_phase(&st, v1.abs());
-        self.state.decelerating = decel;
-        self.state.peak_speed = peak;
     }
 }

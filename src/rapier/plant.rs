@@ -10,6 +10,11 @@ use crate::friction::{FrictionKind, FrictionLaw};
 use crate::model::Model;
 use ::nalgebra::Isometry3;
 
+/// Velocity defect (relative to 1 + |θ̇|, rad/s) between rapier's end velocity and the exact
+/// implicit LuGre step above which [`ArmDriver::post_step`] moves the multibody onto the exact
+/// solution; below it the defect is left (a position error < 1e-7 Δt per step).
+const CORRECTION_TOLERANCE: f64 = 1e-7;
+
 /// Coulomb + viscous joint realized by rapier's dry-friction row and damping, for reporting its
 /// torque.
 #[derive(Debug, Clone, Copy)]
@@ -42,6 +47,8 @@ pub struct ArmDriver {
     friction: Vec<f64>,
     /// Scratch for the augmented-mass solves (no allocation per step).
     scratch: engine::math::DVector,
+    /// Dimension of rapier's augmented-mass factorization when `scratch` was sized.
+    lu_dim: Option<usize>,
 }
 
 impl ArmDriver {
@@ -81,7 +88,11 @@ impl ArmDriver {
         let stiffness = model
             .joints
             .iter()
-            .map(|j| j.compliance.filter(|_| j.rotor.is_some()).map(|c| c.stiffness))
+            .map(|j| {
+                j.compliance
+                    .filter(|_| j.rotor.is_some())
+                    .map(|c| c.stiffness)
+            })
             .collect();
         let nb = arm.bodies.len();
         Ok(ArmDriver {
@@ -95,6 +106,7 @@ impl ArmDriver {
             host: vec![(Vector::ZERO, AngVector::ZERO); nb],
             friction: vec![0.0; model.n_links()],
             scratch: engine::math::DVector::zeros(0),
+            lu_dim: None,
         })
     }
 
@@ -217,7 +229,7 @@ impl ArmDriver {
 
     /// Call after each rapier step: puts the host's forces back on the arm's bodies, records
     /// the friction torques and advances the LuGre bristle states.
-    pub fn post_step(&mut self, bodies: &mut RigidBodySet, mj: &MultibodyJointSet, dt: f64) {
+    pub fn post_step(&mut self, bodies: &mut RigidBodySet, mj: &mut MultibodyJointSet, dt: f64) {
         for (h, b) in self.host.iter().zip(&self.arm.bodies) {
             let rb = &mut bodies[*b];
             rb.reset_forces(false);
@@ -229,30 +241,55 @@ impl ArmDriver {
             return;
         };
         let (mb, _) = mj.get(first.motor_joint).expect("inserted");
-        let lu = mb.inv_augmented_mass();
         // The factorization is in rapier's kinematic-reduced DoF order, which is the plain
         // order when no DoF is kinematic (always so for a flexarm arm): only then is it used.
-        let usable = lu.l().nrows() == mb.ndofs();
-        if self.scratch.len() != mb.ndofs() {
+        // (Checked when the DoF count changes: `l()` unpacks, i.e. allocates.)
+        if self.scratch.len() != mb.ndofs() || self.lu_dim.is_none() {
             self.scratch = engine::math::DVector::zeros(mb.ndofs());
+            self.lu_dim = Some(mb.inv_augmented_mass().l().nrows());
         }
+        let usable = self.lu_dim == Some(mb.ndofs());
+        // Each LuGre joint in turn (Gauss–Seidel over joints): the exact native step against
+        // this step's coupling; where the end velocity differs from rapier's (the row was
+        // linearized about a predicted velocity), the difference is applied as the impulse on θ
+        // that makes it, through the multibody's response column A⁻¹ e_θ (velocities, and
+        // coordinates by h Δv as rapier's semi-implicit Euler would have moved them).
+        let mut moved = false;
         for lg in &mut self.lugre {
             let jh = &self.arm.joints[lg.joint];
-            let (mb, id) = mj.get(jh.motor_joint).expect("inserted");
-            let link = mb.link(id).expect("link");
-            let dof = link.assembly_id();
-            let v1 = to_f64(mb.joint_velocity(link)[0]);
+            let (mb, id) = mj.get_mut(jh.motor_joint).expect("inserted");
+            let dof = mb.link(id).expect("link").assembly_id();
+            let v1 = to_f64(mb.generalized_velocity()[dof]);
             let m = if usable {
                 self.scratch.fill(0.0);
                 self.scratch[dof] = 1.0;
-                lu.solve_mut(&mut self.scratch)
+                mb.inv_augmented_mass()
+                    .solve_mut(&mut self.scratch)
                     .then(|| to_f64(self.scratch[dof]))
             } else {
                 None
             };
-            lg.finish(v1, m, dt);
+            let v_end = lg.finish(v1, m, dt);
             self.friction[lg.joint] = lg.last_torque;
+            let dv = v_end - v1;
+            if let Some(m) = m
+                && dv.abs() > CORRECTION_TOLERANCE * (1.0 + v1.abs())
+            {
+                let s = r(dv / m);
+                self.scratch.scale_mut(s);
+                mb.generalized_velocity_mut().axpy(1.0, &self.scratch, 1.0);
+                self.scratch.scale_mut(r(dt));
+                mb.apply_displacements(self.scratch.as_slice());
+                moved = true;
+            }
         }
+        if moved {
+            let (mb, _) = mj.get_mut(first.motor_joint).expect("inserted");
+            mb.forward_kinematics(bodies, false);
+            mb.update_rigid_bodies(bodies, true);
+        }
+        let (mb, _) = mj.get(first.motor_joint).expect("inserted");
+        let lu = mb.inv_augmented_mass();
         for cj in &self.coulomb {
             let jh = &self.arm.joints[cj.joint];
             let (mb, id) = mj.get(jh.motor_joint).expect("inserted");
@@ -273,7 +310,9 @@ impl ArmDriver {
                 None
             };
             let dry = match m {
-                Some(m) if m > 0.0 => ((cj.v0 + dt * acc - v1) / (dt * m)).clamp(-cj.coulomb, cj.coulomb),
+                Some(m) if m > 0.0 => {
+                    ((cj.v0 + dt * acc - v1) / (dt * m)).clamp(-cj.coulomb, cj.coulomb)
+                }
                 _ => cj.coulomb * v1.signum() * (v1 != 0.0) as u8 as f64,
             };
             self.friction[cj.joint] = dry + cj.viscous * v1;
@@ -305,8 +344,7 @@ impl ArmDriver {
     /// The first joint whose state is not finite or beyond
     /// [`crate::dynamics::integrate::DIVERGENCE_LIMIT`], if any (allocation-free).
     pub fn diverged(&self, mj: &MultibodyJointSet) -> Option<usize> {
-        let bad =
-            |x: f64| !x.is_finite() || x.abs() > crate::dynamics::integrate::DIVERGENCE_LIMIT;
+        let bad = |x: f64| !x.is_finite() || x.abs() > crate::dynamics::integrate::DIVERGENCE_LIMIT;
         (0..self.arm.joints.len()).find(|&j| {
             let (q, th, qd, thd) = self.arm.joint_state(mj, j);
             bad(q) || bad(th) || bad(qd) || bad(thd)
@@ -359,11 +397,8 @@ impl RapierPlant {
 
     /// Puts the arm in the state `m` (see [`ArmDriver::set_state`]); the time is unchanged.
     pub fn set_state(&mut self, m: &Measurement) {
-        self.driver.set_state(
-            &mut self.world.bodies,
-            &mut self.world.multibody_joints,
-            m,
-        );
+        self.driver
+            .set_state(&mut self.world.bodies, &mut self.world.multibody_joints, m);
     }
 
     fn step_once(&mut self) {
@@ -375,7 +410,7 @@ impl RapierPlant {
         self.world.step();
         self.driver.post_step(
             &mut self.world.bodies,
-            &self.world.multibody_joints,
+            &mut self.world.multibody_joints,
             self.dt,
         );
         self.t += self.dt;
