@@ -559,23 +559,15 @@ impl LugreJoint {
     }
 
     /// Sets the row (a, b) of the coming step from θ̇ = `v0` and the motor torque `tau_motor`
-    /// (module docs): the native implicit LuGre step solved against the predicted
-    /// friction-free end velocity v_free = v0 + incr + w (τ_m − τ_m,prev) and compliance w, then
-    /// F linearized about that root v*: b = max(F'(v*), 0), a = F(v*) − b v*.
+    /// (module docs): F linearized about the predicted end velocity
+    /// v* = v_free − w τ_prev, with the friction-free end velocity predicted from the last step,
+    /// v_free = v0 + incr + w (τ_m − τ_m,prev), and the last step's friction τ_prev:
+    /// b = max(F'(v*), 0), a = F(v*) − b v*. (A cheap prediction: [`Self::finish`] solves the
+    /// step exactly afterwards and corrects the rare step where it was off.)
     pub(crate) fn plan(&mut self, v0: f64, tau_motor: f64, dt: f64) {
         let v_star = if self.w.is_finite() && self.w > 0.0 {
             let v_free = v0 + self.incr + self.w * (tau_motor - self.tau_motor);
-            let k = StepCoupling {
-                v_free,
-                v_mean_free: v_free,
-                w: self.w,
-                c: 1.0,
-                h: dt,
-            };
-            let res = self
-                .law
-                .implicit_step_from(&self.state, &k, self.last_torque);
-            v_free - self.w * res.tau
+            v_free - self.w * self.last_torque
         } else {
             v0
         };
@@ -610,7 +602,7 @@ impl LugreJoint {
                     c: 1.0,
                     h,
                 };
-                let res = self.law.implicit_step_from(&st, &k, applied);
+                let res = self.law.implicit_step_refine(&st, &k, applied);
                 self.w = w;
                 self.incr = v_free - self.v0;
                 self.last_torque = res.tau;
