@@ -105,9 +105,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let des = at(t);
         ctl.update(&mut cst, &m, &des, &mut tau);
         arm.set_torques(&tau);
-        arm.pre_step(&mut world.bodies, &mut world.multibody_joints, dt);
+        arm.pre_step(
+            &mut world.bodies,
+            &mut world.multibody_joints,
+            &world.integration_parameters,
+        );
         world.step();
-        arm.post_step(&mut world.bodies, &mut world.multibody_joints, dt);
+        arm.post_step(
+            &mut world.bodies,
+            &mut world.multibody_joints,
+            &world.integration_parameters,
+        );
         t += dt;
         let qd: Vec<f64> = des.iter().map(|s| s.pos).collect();
         let e = (model.frame_position(&m.q_link, tip) - model.frame_position(&qd, tip)).norm();

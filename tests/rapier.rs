@@ -199,11 +199,10 @@ fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() 
     p.apply(&[0.0, 0.0]);
     // At Δt = 1/60 s the fast rotor–link mode (ω ≈ 314 rad/s, ω Δt ≈ 5) is not resolved: the
     // split-spring scheme conserves a modified energy, so the true energy sampled at the steps
-    // oscillates within each window. Asked here: no NaN, and no net energy gain — every 5 s
-    // window's maximum stays below the energy right after the push. (Measured: the envelope
-    // first decays 70×, then, with the motor stuck and the undamped link ringing on its
-    // spring, stays flat in f32 but creeps up by ≈ 0.2–1.5 % per window in f64 — an open
-    // defect of the LuGre row / split spring combination, reported in the closing note.)
+    // oscillates within each window. Asked here: no NaN, no net energy gain — every 5 s
+    // window's maximum stays below the energy right after the push — and, once the push is
+    // over, a window maximum that never grows (measured: 3.8e-2 J, then 9.6e-4 J falling
+    // steadily to 6.6e-4 J in f32 and f64 alike with the native LuGre law on the rows).
     let e0 = native_energy(&m, &p.truth());
     let mut windows = vec![];
     for _ in 0..11 {
@@ -220,6 +219,12 @@ fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() 
     assert!(e0 > 1e-3, "the push did not move the arm");
     for w in &windows {
         assert!(*w <= e0, "energy gain: {windows:?} after {e0}");
+    }
+    for k in 1..windows.len() - 1 {
+        assert!(
+            windows[k + 1] <= windows[k],
+            "the energy envelope grew: {windows:?}"
+        );
     }
     assert!(
         windows[10] < 0.05 * e0,
@@ -418,8 +423,10 @@ fn six_dof_puma_scenario_agrees_on_both_backends() {
 fn a_held_load_below_breakaway_does_not_creep_at_one_sixtieth_of_a_second() {
     // Stiff-spring TRLFJ (100× springs, σ0 = 1e6), Δt = 1/60 s: the shoulder torque is ramped
     // to 0.9 τ_s over 5 s (no ringing from a step) and held; from 10 s to 60 s the motor must
-    // not drift beyond 1e-4 rad (the friction issue's stick criterion; measured ≈ 5e-7 rad in
-    // f32 and 2e-5 rad in f64 with the 0.3 spring split — 5e-4 rad with a ¼ split).
+    // not drift beyond 1e-4 rad (the friction issue's stick criterion; measured 1.5e-8 rad in
+    // f32 and f64 with the exact native LuGre step. A LuGre law linearized about a mispredicted
+    // velocity let the ringing link grow and crept 5e-4 rad: the LuGre bristles drift under
+    // vibration, ⟨θ̇⟩ ≈ 0.9 ⟨|θ̇|⟩ at z = 0.9 g/σ0).
     let m = stiff_trlfj();
     let dt = 1.0 / 60.0;
     let mut p = RapierPlant::new(&m, dt).unwrap();

@@ -348,3 +348,31 @@ fn profile_workload() {
         println!("{name}: q = {:?}", p.truth().q_link);
     }
 }
+
+#[test]
+fn substeps_keep_the_native_lugre_law() {
+    // rapier's default of 4 substeps per step (what an embedding app usually runs): the rows
+    // take the substep from the integration parameters; the same bounds as with one substep.
+    let dt = 1e-4;
+    for (name, spec) in cases().into_iter().step_by(2) {
+        let m = rotor(Some(spec));
+        let d = Dynamics::new(Arc::new(m.clone()), RotorCoupling::Full).unwrap();
+        let sim = Simulator::new(d, Integrator::Rk4, dt);
+        let st = sim.rest_state();
+        let mut native = NativePlant::new(sim, st);
+        let mut rap = RapierPlant::new(&m, dt).unwrap();
+        rap.world.integration_parameters.num_solver_iterations = 4;
+        let s = spec.breakaway_level(1.0).max(spec.positive.coulomb);
+        let mut worst: f64 = 0.0;
+        for k in 0..20_000 {
+            let tau = [profile(0, s, k as f64 * dt)];
+            native.apply(&tau);
+            rap.apply(&tau);
+            native.advance(dt).unwrap();
+            rap.advance(dt).unwrap();
+            worst = worst.max((native.truth().q_link[0] - rap.truth().q_link[0]).abs());
+        }
+        println!("{name}, 4 substeps: max |Δθ| {worst:.2e} rad");
+        assert!(worst <= 1e-3, "{name}: {worst}");
+    }
+}

@@ -26,15 +26,26 @@
 //!   smallest principal moment) is given to the rotor and taken off the carrier — exact, since
 //!   an axisymmetric transverse inertia turns with the carrier — because a near-zero one makes
 //!   rapier's multibody diverge in 3-D.
-//! * **LuGre friction** on θ as a per-step velocity constraint: a force-based **joint motor**
-//!   with damping c = σ0 Δt + σ1 + σ2 and target velocity −σ0 z / c (so the motor force is
-//!   σ0 z⁺ + (σ1 + σ2) v⁺ with z⁺ = z + Δt v⁺, the bristle law in stick), limited to the sliding
-//!   level g(v) + σ2 |v|; after the step the bristle state advances by its exact exponential
-//!   update. Coulomb + viscous friction uses rapier's per-DoF **dry friction** and damping.
+//! * **LuGre friction** on θ with the native model's discrete law (SPEC §2.2; `friction::law`):
+//!   per step the friction F(v) = σ0 z1 + σ1 (z1 − z0)/Δt + σ2 v, z1 the exact bristle update
+//!   for frozen v, held over the step and consistent with the end velocity v (rapier's
+//!   semi-implicit Euler: mean velocity = end velocity). Before the step F is linearized about
+//!   the predicted end velocity v* (from the last step's friction-free velocity increment and
+//!   compliance w = Δt (A⁻¹)_θθ, read from rapier's augmented mass A): the slope b = F'(v*) ≥ 0
+//!   goes into rapier's implicit per-DoF **damping** and the rest a = F(v*) − b v* is a torque.
+//!   After the step the native implicit step is solved exactly against that step's coupling
+//!   (v_free = v⁺ + w (a + b v⁺)); if its end velocity differs from rapier's by more than
+//!   1e-7 rad/s the multibody is moved onto it through the response column A⁻¹ e_θ
+//!   (velocities, and coordinates by Δt Δv). The bristle state and the start/end stiction
+//!   phase (`stiction_end`) advance exactly as in the native model. Coulomb + viscous
+//!   friction uses rapier's per-DoF **dry friction** row and damping; its torque is reported
+//!   from the row's impulse.
+//! * **Host forces**: `ArmDriver::pre_step` adds the arm's forces on top of whatever the host
+//!   put on the arm's bodies and `post_step` restores the host's exactly.
 //! * **Rigid joints with a rotor**: armature J on q (Spong's `reduced` coupling for that
 //!   joint).
 //! * **Motor torques**: equal and opposite moments on the two bodies of the DoF (rapier has no
-//!   public per-DoF force), re-applied every step.
+//!   public per-DoF force), added every step and taken off again after it.
 
 mod plant;
 
@@ -582,14 +593,16 @@ impl LugreJoint {
     /// step (which holds the row's h b on its diagonal; `None` if unavailable). Solves the
     /// native implicit LuGre step exactly against the step's friction-free end velocity
     /// v_free = v1 + w (a + b v1) and compliance w = h (A₀⁻¹)_θθ (Sherman–Morrison:
-    /// (A₀⁻¹)_θθ = m / (1 − h b m)), advances the bristle state and the start/end stiction phase
+    /// (A₀⁻¹)_θθ = m / (1 − h b m), h the substep), advances the bristle state and the start/end stiction phase
     /// as the native law does, and returns the end velocity of that solution, v_end (the
     /// caller moves the multibody onto it; equal to `v1` up to the prediction error).
-    pub(crate) fn finish(&mut self, v1: f64, m: Option<f64>, h: f64) -> f64 {
+    /// With substeps of length `h_sub` < `h` the damping enters A per substep and the
+    /// compliance of the whole step is w ≈ h (A₀⁻¹)_θθ.
+    pub(crate) fn finish(&mut self, v1: f64, m: Option<f64>, h: f64, h_sub: f64) -> f64 {
         let applied = self.a + self.b * v1;
         let w = m
             .filter(|m| m.is_finite() && *m > 0.0)
-            .map(|m| h * m / (1.0 - h * self.b * m))
+            .map(|m| h * m / (1.0 - h_sub * self.b * m))
             .filter(|w| w.is_finite() && *w > 0.0);
         let st = self.state;
         match w {

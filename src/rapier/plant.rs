@@ -174,10 +174,18 @@ impl ArmDriver {
         mb.link(id).expect("link").assembly_id()
     }
 
-    /// Call before each rapier step of length `dt` (s): adds the motor torques, the explicit
-    /// spring part and the LuGre rows' constant parts to the bodies' forces (on top of the
-    /// host's) and sets the rows' slopes as implicit per-DoF damping.
-    pub fn pre_step(&mut self, bodies: &mut RigidBodySet, mj: &mut MultibodyJointSet, dt: f64) {
+    /// Call before each rapier step with the pipeline's integration parameters (step Δt and
+    /// substeps `num_solver_iterations`): adds the motor torques, the explicit spring part and
+    /// the LuGre rows' constant parts to the bodies' forces (on top of the host's) and sets the
+    /// rows' slopes as implicit per-DoF damping.
+    pub fn pre_step(
+        &mut self,
+        bodies: &mut RigidBodySet,
+        mj: &mut MultibodyJointSet,
+        params: &IntegrationParameters,
+    ) {
+        let dt = to_f64(params.dt);
+        let h_sub = dt / params.num_solver_iterations.max(1) as f64;
         for (h, b) in self.host.iter_mut().zip(&self.arm.bodies) {
             let rb = &bodies[*b];
             *h = (rb.user_force(), rb.user_torque());
@@ -213,7 +221,8 @@ impl ArmDriver {
                 (jh.spring_joint, self.stiffness[i], jh.rotor_body)
             {
                 let (d, dd) = RapierArm::dof(mj, sj, jh.kind);
-                let f = -(1.0 - SPRING_SPLIT) * k * d + SPRING_SPLIT * k * dt * dd;
+                // (Balances the implicit part's −α k h v⁺ of each substep h.)
+                let f = -(1.0 - SPRING_SPLIT) * k * d + SPRING_SPLIT * k * h_sub * dd;
                 RapierArm::add_dof_force(
                     bodies,
                     self.arm.base,
@@ -227,9 +236,18 @@ impl ArmDriver {
         }
     }
 
-    /// Call after each rapier step: puts the host's forces back on the arm's bodies, records
-    /// the friction torques and advances the LuGre bristle states.
-    pub fn post_step(&mut self, bodies: &mut RigidBodySet, mj: &mut MultibodyJointSet, dt: f64) {
+    /// Call after each rapier step (same integration parameters): puts the host's forces back
+    /// on the arm's bodies, solves the LuGre steps exactly (moving the multibody onto that
+    /// solution where the row's prediction was off), advances the bristle states and records
+    /// the friction torques.
+    pub fn post_step(
+        &mut self,
+        bodies: &mut RigidBodySet,
+        mj: &mut MultibodyJointSet,
+        params: &IntegrationParameters,
+    ) {
+        let dt = to_f64(params.dt);
+        let h_sub = dt / params.num_solver_iterations.max(1) as f64;
         for (h, b) in self.host.iter().zip(&self.arm.bodies) {
             let rb = &mut bodies[*b];
             rb.reset_forces(false);
@@ -269,7 +287,7 @@ impl ArmDriver {
             } else {
                 None
             };
-            let v_end = lg.finish(v1, m, dt);
+            let v_end = lg.finish(v1, m, dt, h_sub);
             self.friction[lg.joint] = lg.last_torque;
             let dv = v_end - v1;
             if let Some(m) = m
@@ -299,7 +317,8 @@ impl ArmDriver {
             // The dry-friction row's impulse, from the velocity it took away from the
             // row-free end velocity v0 + h a (a: rapier's generalized acceleration of the
             // step, damping implicit): λ = (v0 + h a − v1) / (A⁻¹)_jj, clamped to the row's
-            // bound (exact when it is the only row acting on the multibody).
+            // bound (exact with one substep when it is the only row acting on the multibody;
+            // with substeps the last substep's acceleration stands for the step's).
             let acc = to_f64(mb.generalized_acceleration()[dof]);
             let m = if usable {
                 self.scratch.fill(0.0);
@@ -405,13 +424,13 @@ impl RapierPlant {
         self.driver.pre_step(
             &mut self.world.bodies,
             &mut self.world.multibody_joints,
-            self.dt,
+            &self.world.integration_parameters,
         );
         self.world.step();
         self.driver.post_step(
             &mut self.world.bodies,
             &mut self.world.multibody_joints,
-            self.dt,
+            &self.world.integration_parameters,
         );
         self.t += self.dt;
     }
