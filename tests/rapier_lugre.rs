@@ -11,6 +11,12 @@ use flexarm::rapier::{RapierPlant, Real};
 use std::path::Path;
 use std::sync::Arc;
 
+/// f64 → the engine's scalar (a no-op in the f64 build).
+#[allow(clippy::unnecessary_cast)]
+fn real(x: f64) -> Real {
+    x as Real
+}
+
 fn is_f64() -> bool {
     std::mem::size_of::<Real>() == 8
 }
@@ -228,9 +234,9 @@ fn a_host_force_on_a_link_survives_the_step() {
     let axis = {
         let ax = jh.axis;
         let rot = *b.world.bodies[jh.link_body].rotation();
-        rot * Vector::new(ax.x as Real, ax.y as Real, ax.z as Real)
+        rot * Vector::new(real(ax.x), real(ax.y), real(ax.z))
     };
-    let host = axis * (torque as Real);
+    let host = axis * real(torque);
     b.world.bodies[jh.link_body].add_torque(host, true);
     for _ in 0..500 {
         a.advance(dt).unwrap();
