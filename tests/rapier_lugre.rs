@@ -331,8 +331,9 @@ fn rapier_backend_starts_from_the_initial_state_and_refuses_rk4() {
 }
 
 /// Not a check: a fixed workload for `valgrind --tool=callgrind` (where the plugin's time
-/// goes): 20 000 steps of the TRLFJ on rapier at Δt = 1e-4 s, compliant + LuGre, and the same
-/// multibody with rigid joints. Run with `--ignored profile_workload`.
+/// goes): 20 000 steps of the TRLFJ on rapier at Δt = 1e-4 s — rigid joints without and with
+/// LuGre, compliant without friction, compliant + LuGre (`FLEXARM_PROFILE=rigid | rigid_lugre
+/// | compliant | full` picks one). Run with `--ignored profile_workload`.
 #[test]
 #[ignore]
 fn profile_workload() {
@@ -343,8 +344,18 @@ fn profile_workload() {
         j.friction = None;
         j.rotor = None;
     });
+    let rigid_lugre = full.with_joints_edited(|_, j| {
+        j.compliance = None;
+        j.rotor = None;
+    });
+    let compliant = full.with_joints_edited(|_, j| j.friction = None);
     let which = std::env::var("FLEXARM_PROFILE").unwrap_or_default();
-    for (name, m) in [("rigid", &rigid), ("full", &full)] {
+    for (name, m) in [
+        ("rigid", &rigid),
+        ("rigid_lugre", &rigid_lugre),
+        ("compliant", &compliant),
+        ("full", &full),
+    ] {
         if !which.is_empty() && which != name {
             continue;
         }
