@@ -393,3 +393,39 @@ fn substeps_keep_the_native_lugre_law() {
         assert!(worst <= 1e-3, "{name}: {worst}");
     }
 }
+
+#[test]
+fn flexarm_run_names_the_rapier_backend_in_its_header() {
+    // The swarm scenario, 0.05 s, on rapier: the console header names the backend and rapier's
+    // integrator, never the native default "rk4".
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("scenarios/trlfj_swarm.toml"))
+        .unwrap()
+        .replace(
+            "robot = \"../urdf/trlfj.urdf\"",
+            &format!(
+                "robot = {:?}",
+                root.join("urdf/trlfj.urdf").display().to_string()
+            ),
+        )
+        .replace("duration = 5", "duration = 0.05\nbackend = \"rapier\"");
+    let dir = std::env::temp_dir().join(format!("flexarm-rapier-header-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("swarm_rapier.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
+        .args(["run", file.to_str().unwrap(), "--quiet", "--out"])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    println!("{err}");
+    assert!(out.status.success(), "{err}");
+    let header = err.lines().find(|l| l.starts_with("running")).unwrap();
+    assert!(
+        header.contains("rapier backend") && header.contains("semi-implicit Euler"),
+        "{header}"
+    );
+    assert!(!header.contains("rk4"), "{header}");
+    std::fs::remove_dir_all(&dir).ok();
+}
