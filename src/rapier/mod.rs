@@ -67,11 +67,12 @@ use engine::prelude::*;
 pub type Real = engine::math::Real;
 
 /// Share α of the joint spring realized by rapier's implicit per-DoF spring; the rest is the
-/// explicit torque −(1 − α) k δ + α k Δt δ̇. α = ¼ is the area-preserving split (no numerical
-/// damping of a linear spring); 0.3 adds a little for the unresolved fast mode at large Δt,
-/// which stops a stuck motor under a ringing link from creeping (measured at 1/60 s on the
-/// stiff-spring TRLFJ: 5e-4 rad over 50 s with ¼, 5e-7 (f32) / 2e-5 rad (f64) with 0.3) and
-/// leaves the open-loop accuracy unchanged.
+/// explicit torque −(1 − α) k δ + α k h δ̇ (h the substep): the net spring force is
+/// −k δ − α k h (δ̇⁺ − δ̇). For a single linear oscillator that step map has determinant 1 for
+/// every α (no numerical damping) and is stable at any step for α ≥ ¼. 0.3 was chosen with the
+/// earlier LuGre row, where it reduced a held load's creep at 1/60 s (5e-4 rad over 50 s with
+/// ¼); with the exact native LuGre step that load creeps 1.5e-8 rad with 0.3 (tests/rapier.rs;
+/// ¼ not re-measured). The open-loop accuracy is the same for both.
 pub const SPRING_SPLIT: f64 = 0.3;
 
 fn r(x: f64) -> Real {
