@@ -76,6 +76,9 @@ fn scenario_backend_rapier_runs_through_the_runner() {
     let mut sc = Scenario::builtin();
     let native = runner::run(&sc, runner::RunOptions::default()).unwrap();
     sc.spec.simulation.backend = Backend::Rapier;
+    // The built-in scenario asks for rk4 explicitly, which rapier refuses (see
+    // tests/rapier_lugre.rs); rapier's own integrator is taken when the key is left out.
+    sc.spec.simulation.integrator = None;
     let rap = runner::run(&sc, runner::RunOptions::default()).unwrap();
     assert!(rap.summary.stable && rap.summary.backend.starts_with("rapier"));
     let last = native.series.t.len() - 1;
@@ -196,11 +199,10 @@ fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() 
     p.apply(&[0.0, 0.0]);
     // At Δt = 1/60 s the fast rotor–link mode (ω ≈ 314 rad/s, ω Δt ≈ 5) is not resolved: the
     // split-spring scheme conserves a modified energy, so the true energy sampled at the steps
-    // oscillates within each window. Asked here: no NaN, and no net energy gain — every 5 s
-    // window's maximum stays below the energy right after the push. (Measured: the envelope
-    // first decays 70×, then, with the motor stuck and the undamped link ringing on its
-    // spring, stays flat in f32 but creeps up by ≈ 0.2–1.5 % per window in f64 — an open
-    // defect of the LuGre row / split spring combination, reported in the closing note.)
+    // oscillates within each window. Asked here: no NaN, no net energy gain — every 5 s
+    // window's maximum stays below the energy right after the push — and, once the push is
+    // over, a window maximum that never grows (measured: 3.8e-2 J, then 9.6e-4 J falling
+    // steadily to 6.6e-4 J in f32 and f64 alike with the native LuGre law on the rows).
     let e0 = native_energy(&m, &p.truth());
     let mut windows = vec![];
     for _ in 0..11 {
@@ -218,6 +220,12 @@ fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() 
     for w in &windows {
         assert!(*w <= e0, "energy gain: {windows:?} after {e0}");
     }
+    for k in 1..windows.len() - 1 {
+        assert!(
+            windows[k + 1] <= windows[k],
+            "the energy envelope grew: {windows:?}"
+        );
+    }
     assert!(
         windows[10] < 0.05 * e0,
         "the energy did not decay: {windows:?}"
@@ -227,16 +235,17 @@ fn no_energy_gain_at_one_sixtieth_of_a_second_with_stiff_springs_and_bristles() 
 #[test]
 fn closed_loop_swarm_on_rapier_matches_native_tip_error_within_ten_percent() {
     use flexarm::scenario::{Backend, Scenario, runner};
-    // The swarm scenario on the TRLFJ as its URDF describes it (thesis LuGre presets, realistic
-    // sensors and 1 kHz control), without the reproduce-specific start/end stiction change:
-    // the rapier LuGre row (bound lagged one step) and the native implicit law differ most at
-    // breakaway, which that change makes dominant (measured there: 5.5 vs 6.8 mm).
+    // The swarm scenario as `flexarm reproduce` writes it: the realistic plant (thesis LuGre
+    // presets with the reproduce plant's start/end stiction, sensors, 1 kHz control).
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/trlfj_swarm.toml");
-    let mut sc = Scenario::load(&p).unwrap();
-    sc.spec.plant.true_friction.clear();
-    let model =
-        urdf::load_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf/trlfj.urdf")).unwrap();
-    let sc = &mut Scenario::assemble(sc.spec.clone(), sc.source.clone(), model).unwrap();
+    let sc = &mut Scenario::load(&p).unwrap();
+    assert!(
+        sc.plant_model
+            .joints
+            .iter()
+            .all(|j| j.friction.unwrap().stiction_end.is_some()),
+        "the plant must carry start/end stiction"
+    );
     let native = runner::run(sc, runner::RunOptions::default()).unwrap();
     sc.spec.simulation.backend = Backend::Rapier;
     let rap = runner::run(sc, runner::RunOptions::default()).unwrap();
@@ -414,8 +423,10 @@ fn six_dof_puma_scenario_agrees_on_both_backends() {
 fn a_held_load_below_breakaway_does_not_creep_at_one_sixtieth_of_a_second() {
     // Stiff-spring TRLFJ (100× springs, σ0 = 1e6), Δt = 1/60 s: the shoulder torque is ramped
     // to 0.9 τ_s over 5 s (no ringing from a step) and held; from 10 s to 60 s the motor must
-    // not drift beyond 1e-4 rad (the friction issue's stick criterion; measured ≈ 5e-7 rad in
-    // f32 and 2e-5 rad in f64 with the 0.3 spring split — 5e-4 rad with a ¼ split).
+    // not drift beyond 1e-4 rad (the friction issue's stick criterion; measured 1.5e-8 rad in
+    // f32 and f64 with the exact native LuGre step. A LuGre law linearized about a mispredicted
+    // velocity let the ringing link grow and crept 5e-4 rad: the LuGre bristles drift under
+    // vibration, ⟨θ̇⟩ ≈ 0.9 ⟨|θ̇|⟩ at z = 0.9 g/σ0).
     let m = stiff_trlfj();
     let dt = 1.0 / 60.0;
     let mut p = RapierPlant::new(&m, dt).unwrap();
