@@ -103,9 +103,24 @@ const CASES: &[Case] = &[
     Case { file: "inertia_triangle.urdf", element: LINK, attribute: "ixx..izz", cause: "triangle inequality", kind: Kind::Invalid },
     Case { file: "zero_axis.urdf", element: JOINT, attribute: "xyz", cause: "the joint axis is zero", kind: Kind::Invalid },
     Case { file: "limits_inverted.urdf", element: JOINT, attribute: "lower", cause: "lower limit 2 exceeds upper limit 1", kind: Kind::Invalid },
-    Case { file: "malformed_unclosed.urdf", element: "expected 'link' tag", attribute: "", cause: "malformed XML", kind: Kind::Xml },
+    Case { file: "malformed_unclosed.urdf", element: "line 16, column 1: expected 'link' tag", attribute: "", cause: "malformed XML", kind: Kind::Xml },
     Case { file: "empty_robot.urdf", element: "<robot", attribute: "", cause: "the robot has no links", kind: Kind::Structure },
     Case { file: "no_movable_joint.urdf", element: "<robot", attribute: "", cause: "no movable joint", kind: Kind::Structure },
+    // Bad input beyond the schema: nesting, encoding, truncation, geometry, absurd magnitudes.
+    Case { file: "deep_nesting.urdf", element: "line 67", attribute: "", cause: "elements nested 65 deep", kind: Kind::Xml },
+    Case { file: "non_utf8.urdf", element: "line 5, column 18", attribute: "", cause: "not UTF-8 text: invalid byte at offset", kind: Kind::Xml },
+    Case { file: "truncated.urdf", element: "line 15", attribute: "", cause: "malformed XML", kind: Kind::Xml },
+    Case { file: "collision_radius_not_number.urdf", element: r#"line 12 <cylinder> in <link name="arm">"#, attribute: "radius", cause: "'true' is not a number", kind: Kind::Invalid },
+    Case { file: "collision_rpy_one_value.urdf", element: r#"line 11 <origin> in <link name="arm">"#, attribute: "rpy", cause: "'1e-300' must be three numbers (found 1 value)", kind: Kind::Invalid },
+    Case { file: "collision_no_geometry.urdf", element: r#"line 10 <collision> in <link name="arm">"#, attribute: "geometry", cause: "<collision> has no <geometry>", kind: Kind::Invalid },
+    Case { file: "visual_box_negative_size.urdf", element: r#"line 12 <box> in <link name="arm">"#, attribute: "size", cause: "must be three numbers, each positive", kind: Kind::Invalid },
+    Case { file: "visual_unknown_geometry.urdf", element: r#"line 12 <cone> in <link name="arm">"#, attribute: "(element)", cause: "unknown geometry <cone>", kind: Kind::Invalid },
+    Case { file: "material_rgba_three.urdf", element: r#"line 13 <color> in <link name="arm">"#, attribute: "rgba", cause: "must be four numbers (found 3 values)", kind: Kind::Invalid },
+    Case { file: "huge_attribute_value.urdf", element: r#"line 7 <mass> in <link name="arm">"#, attribute: "value", cause: "(5000 characters in all)", kind: Kind::Invalid },
+    Case { file: "mass_absurd.urdf", element: r#"line 7 <mass> in <link name="arm">"#, attribute: "value", cause: "1.0000e300 is beyond 1e12 in magnitude", kind: Kind::Invalid },
+    Case { file: "gear_ratio_absurd.urdf", element: r#"line 17 <flexarm:rotor> in <joint name="elbow">"#, attribute: "gear_ratio", cause: "1.0000e308 is beyond 1e12 in magnitude", kind: Kind::Invalid },
+    Case { file: "coulomb_absurd.urdf", element: r#"line 18 <flexarm:friction> in <joint name="elbow">"#, attribute: "coulomb", cause: "1.0000e300 is beyond 1e12 in magnitude", kind: Kind::Invalid },
+    Case { file: "safety_controller_not_number.urdf", element: r#"line 18 <safety_controller> in <joint name="elbow">"#, attribute: "k_velocity", cause: "'fast' is not a number", kind: Kind::Invalid },
 ];
 
 #[test]
@@ -114,7 +129,8 @@ fn every_broken_file_is_rejected_with_a_precise_message() {
     for c in CASES {
         let path = broken_dir().join(c.file);
         assert!(path.is_file(), "corpus file {} is missing", path.display());
-        let text = std::fs::read_to_string(&path).unwrap();
+        // Lossy: one file of the corpus is deliberately not UTF-8.
+        let text = String::from_utf8_lossy(&std::fs::read(&path).unwrap()).into_owned();
         assert!(
             text.contains("<!-- BROKEN:"),
             "{}: no comment saying what is broken",
@@ -129,6 +145,14 @@ fn every_broken_file_is_rejected_with_a_precise_message() {
         };
         let msg = err.to_string();
         eprintln!("{msg}"); // shown with --nocapture, to review the messages
+        // Every message points at a line, except the whole-robot ones, and stays short
+        // whatever the size of the bad value.
+        if !c.element.starts_with("<robot") && !msg.contains("line ") {
+            failures.push(format!("{}: message gives no line: {msg}", c.file));
+        }
+        if msg.len() > 600 {
+            failures.push(format!("{}: message of {} bytes", c.file, msg.len()));
+        }
         let mut want = vec![c.file, c.element, c.cause];
         if !c.attribute.is_empty() {
             want.push(c.attribute);
@@ -166,7 +190,7 @@ fn corpus_is_complete() {
     let mut listed: Vec<String> = CASES.iter().map(|c| c.file.to_string()).collect();
     listed.sort();
     assert_eq!(on_disk, listed);
-    assert!(CASES.len() >= 30);
+    assert!(CASES.len() >= 46);
 }
 
 #[test]
@@ -367,4 +391,54 @@ fn huge_axis_is_normalized() {
         (a.x - h).abs() < 1e-12 && (a.y - h).abs() < 1e-12 && a.z == 0.0,
         "{a:?}"
     );
+}
+
+/// 100 000 nested elements inside `<robot>` (once a stack overflow, rc 134) are refused before
+/// any parser recurses, naming the line where the nesting passes the limit.
+#[test]
+fn hundred_thousand_nested_elements_do_not_crash() {
+    let n = 100_000;
+    let doc = format!(
+        "<robot name=\"deep\">\n{}{}</robot>",
+        "<link>".repeat(n),
+        "</link>".repeat(n)
+    );
+    let err = load_str_no_panic(&doc, "deep.urdf").expect_err("refused");
+    let msg = err.to_string();
+    assert!(matches!(err, ModelError::Xml { .. }), "{err:?}");
+    assert!(
+        msg.contains("deep.urdf") && msg.contains("line 2") && msg.contains("nested"),
+        "{msg}"
+    );
+}
+
+/// A device that never ends (`/dev/urandom`) is cut at the size limit: an error, not an
+/// exhausted memory.
+#[cfg(unix)]
+#[test]
+fn endless_input_is_cut_at_the_size_limit() {
+    let p = Path::new("/dev/urandom");
+    if !p.exists() {
+        return;
+    }
+    let err = load_no_panic(p).expect_err("refused");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("/dev/urandom") && msg.contains("larger than the 16 MiB limit"),
+        "{msg}"
+    );
+}
+
+/// A 200 kB attribute value gives a message of a few hundred bytes (it once echoed it all).
+#[test]
+fn huge_values_are_shortened_in_messages() {
+    let big = "7".repeat(200_000);
+    let doc = ns_doc("unused", Some("urn:unused"), "").replace(
+        r#"<axis xyz="0 0 1"/>"#,
+        &format!(r#"<axis xyz="0 0 {big}x"/>"#),
+    );
+    let err = load_str_no_panic(&doc, "big.urdf").expect_err("refused");
+    let msg = err.to_string();
+    assert!(msg.len() < 400, "{} bytes: {}", msg.len(), &msg[..400]);
+    assert!(msg.contains("(200005 characters in all)") && msg.contains("xyz"), "{msg}");
 }

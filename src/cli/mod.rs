@@ -11,7 +11,9 @@ pub mod bench;
 pub mod sweep;
 pub mod tune;
 
+use crate::model::input::num;
 use crate::model::{Model, urdf};
+use crate::output::policy::OutputDir;
 use crate::scenario::{Scenario, report, runner};
 use clap::{Parser, Subcommand};
 use std::collections::BTreeMap;
@@ -31,15 +33,37 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run a scenario and write timeseries.csv, summary.json and plots.
+    ///
+    /// Example: `flexarm run scenarios/trlfj_swarm.toml --duration 1 --set controller.alpha=30`.
     Run {
-        /// Scenario TOML file; omitted: the built-in default scenario.
+        /// Scenario TOML file (see scenarios/); omitted: the built-in default scenario.
         scenario: Option<PathBuf>,
-        /// Output directory (default: `out/<scenario name>`).
+        /// Output directory (default: `out/<scenario name>`). A non-empty directory that
+        /// flexarm did not write is refused unless --force.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write into a non-empty output directory flexarm did not write (nothing in it is
+        /// deleted).
+        #[arg(long)]
+        force: bool,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Override `simulation.duration`, s.
+        #[arg(long, value_name = "SECONDS")]
+        duration: Option<f64>,
+        /// Override `simulation.dt` (the integration step), s.
+        #[arg(long, value_name = "SECONDS")]
+        dt: Option<f64>,
+        /// Set a number of the scenario, as a sweep file's path names it (repeatable), e.g.
+        /// `--set controller.alpha=30`, `--set robot.joints.elbow.stiffness=4.5`,
+        /// `--set plant.true_friction.shoulder.scale=1.2`.
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+        /// Do not saturate motor torques at the URDF effort limits (same as the scenario key
+        /// `plant.urdf_effort_limits = false`).
+        #[arg(long)]
+        ignore_effort_limits: bool,
     },
     /// Identification experiments on the simulated plant.
     Identify {
@@ -160,13 +184,27 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
         Command::Run {
             scenario,
             out,
+            force,
             quiet,
+            duration,
+            dt,
+            set,
+            ignore_effort_limits,
         } => {
-            let sc = match &scenario {
-                Some(p) => Scenario::load(p)?,
-                None => Scenario::builtin(),
-            };
+            let mut sc = load_with_overrides(scenario.as_deref(), duration, dt, &set)?;
+            if ignore_effort_limits {
+                let mut spec = sc.spec.clone();
+                spec.plant.urdf_effort_limits = false;
+                sc = sc.with_spec(spec)?;
+            }
             let dir = out.unwrap_or_else(|| Path::new("out").join(&sc.spec.name));
+            let od = OutputDir::prepare(&dir, force)?;
+            if let Some(p) = crate::scenario::checks::step_problem(&sc) {
+                eprintln!("warning: {}: {p}", sc.source);
+            }
+            for w in crate::scenario::checks::limit_warnings(&sc) {
+                eprintln!("warning: {}: {w}", sc.source);
+            }
             eprintln!(
                 "running '{}' ({}; {} s at Δt = {:e} s, {}, {})",
                 sc.spec.name,
@@ -184,7 +222,13 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 },
             )?;
             let files = report::write_all(&dir, &res)?;
+            od.finish()?;
             print_summary(&res.summary);
+            if !res.summary.stable
+                && let Some(p) = crate::scenario::checks::step_problem(&sc)
+            {
+                println!("  likely cause: {p}");
+            }
             for f in files {
                 println!("wrote {}", f.display());
             }
@@ -347,6 +391,14 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             threads,
             json,
         } => {
+            for (flag, v) in [("--steps", steps), ("--reps", reps), ("--max-batch", max_batch)] {
+                if v == 0 {
+                    return Err(format!("bench {flag} must be ≥ 1").into());
+                }
+            }
+            if threads == Some(0) {
+                return Err("bench --threads must be ≥ 1".into());
+            }
             if let Some(p) = &json {
                 // Fail now, not after minutes of measuring.
                 std::fs::write(p, "").map_err(|e| format!("{}: {e}", p.display()))?;
@@ -404,26 +456,113 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
         } => tune::run(&file, out, threads, force, quiet),
         Command::Check { file } => {
             let is_toml = file.extension().is_some_and(|e| e == "toml");
-            let model = if is_toml {
-                let sc = Scenario::load(&file)?;
+            if !is_toml {
+                let model = urdf::load_file(&file)?;
+                print_model(&model);
+                println!("ok");
+                return Ok(ExitCode::SUCCESS);
+            }
+            let sc = Scenario::load(&file)?;
+            let sim = &sc.spec.simulation;
+            println!(
+                "scenario '{}': {} s at Δt = {} s ({} steps), integrator {}, rotor coupling {}, \
+                 backend {}, tip link '{}'",
+                sc.spec.name,
+                num(sim.duration),
+                num(sim.dt),
+                (sim.duration / sim.dt).round(),
+                sim.integrator.name(),
+                sim.rotor_coupling.name(),
+                match sim.backend {
+                    crate::scenario::Backend::Native => "native",
+                    crate::scenario::Backend::Rapier => "rapier",
+                },
+                sc.model.frames[sc.tip_frame].name
+            );
+            print_model(&sc.model);
+            if let Some(l) = crate::scenario::checks::stability_limit(&sc) {
                 println!(
-                    "scenario '{}': {} s at Δt = {:e} s, integrator {}, rotor coupling {}, tip link '{}'",
-                    sc.spec.name,
-                    sc.spec.simulation.duration,
-                    sc.spec.simulation.dt,
-                    sc.spec.simulation.integrator.name(),
-                    sc.spec.simulation.rotor_coupling.name(),
-                    sc.model.frames[sc.tip_frame].name
+                    "largest stable Δt of {} ≈ {:.3e} s (fastest spring mode: joint '{}', {:.4} Hz, \
+                     ζ = {:.3}; friction is implicit and adds no bound)",
+                    sim.integrator.name(),
+                    l.dt_max,
+                    l.joint,
+                    l.freq_hz,
+                    l.zeta
                 );
-                sc.model
-            } else {
-                urdf::load_file(&file)?
-            };
-            print_model(&model);
-            println!("ok");
+            }
+            let warnings = crate::scenario::checks::limit_warnings(&sc);
+            for w in &warnings {
+                println!("warning: {w}");
+            }
+            if let Some(p) = crate::scenario::checks::step_problem(&sc) {
+                eprintln!("error: {}: {p}", sc.source);
+                return Ok(ExitCode::from(1));
+            }
+            println!(
+                "ok{}",
+                if warnings.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({} warning{})", warnings.len(), if warnings.len() == 1 { "" } else { "s" })
+                }
+            );
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// Loads the scenario (or the built-in one) with the command line's overrides applied:
+/// `--duration`, `--dt` and `--set PATH=VALUE` (paths as in sweep files, see
+/// [`crate::batch::params`]); every override is validated like the file itself.
+pub fn load_with_overrides(
+    scenario: Option<&Path>,
+    duration: Option<f64>,
+    dt: Option<f64>,
+    set: &[String],
+) -> Result<Scenario, Box<dyn std::error::Error>> {
+    use crate::batch::params::{BaseScenario, ParamPath};
+    let mut values: Vec<(ParamPath, f64)> = Vec::new();
+    for (k, v) in [("simulation.duration", duration), ("simulation.dt", dt)] {
+        if let Some(v) = v {
+            values.push((ParamPath::parse(k)?, v));
+        }
+    }
+    for s in set {
+        let Some((k, v)) = s.split_once('=') else {
+            return Err(format!(
+                "--set '{}': expected PATH=VALUE, e.g. controller.alpha=30",
+                crate::model::input::shorten(s)
+            )
+            .into());
+        };
+        let p = ParamPath::parse(k).map_err(|e| format!("--set: {e}"))?;
+        let x: f64 = v.trim().parse().map_err(|_| {
+            format!(
+                "--set {}: '{}' is not a number",
+                p.as_str(),
+                crate::model::input::shorten(v.trim())
+            )
+        })?;
+        values.push((p, x));
+    }
+    let Some(path) = scenario else {
+        if values.is_empty() {
+            return Ok(Scenario::builtin());
+        }
+        return Err("--duration, --dt and --set need a scenario file (the built-in one is \
+                    scenarios/trlfj_appII_open_loop.toml)"
+            .into());
+    };
+    if values.is_empty() {
+        return Ok(Scenario::load(path)?);
+    }
+    let base = BaseScenario::load(path)?;
+    for (p, _) in &values {
+        base.check_path(p)
+            .map_err(|e| format!("{}: --set {e}", path.display()))?;
+    }
+    Ok(base.scenario_with(&values)?)
 }
 
 /// Prints DOF, masses and compliant joints with their locked-rotor natural frequencies.
@@ -441,20 +580,24 @@ pub fn print_model(m: &Model) {
     for (i, j) in m.joints.iter().enumerate() {
         let b = &m.bodies[i];
         println!(
-            "  joint '{}' ({:?}{}) moves '{}' : {:.4} kg, centre of mass [{:.4}, {:.4}, {:.4}] m",
+            "  joint '{}' ({}) moves '{}': {} kg, centre of mass [{:.4}, {:.4}, {:.4}] m",
             j.name,
-            j.kind,
-            if j.continuous { ", continuous" } else { "" },
+            match (j.kind, j.continuous) {
+                (_, true) => "continuous",
+                (crate::model::JointKind::Revolute, false) => "revolute",
+                (crate::model::JointKind::Prismatic, false) => "prismatic",
+            },
             b.link,
-            b.inertia.mass,
+            num(b.inertia.mass),
             b.inertia.com.x,
             b.inertia.com.y,
             b.inertia.com.z
         );
         if let Some(r) = j.rotor {
             println!(
-                "      rotor: J = {:.5} kg·m² (link side), N = {}",
-                r.inertia, r.gear_ratio
+                "      rotor: J = {} kg·m² (link side), N = {}",
+                num(r.inertia),
+                num(r.gear_ratio)
             );
         }
         if let Some(c) = j.compliance {
@@ -462,18 +605,38 @@ pub fn print_model(m: &Model) {
             println!(
                 "      compliant: k = {} N·m/rad, d = {} N·m·s/rad; outboard inertia {:.5} kg·m² at q = 0; \
                  locked-rotor natural frequency √(k(1/J + 1/D))/2π = {:.4} Hz",
-                c.stiffness,
-                c.damping,
+                num(c.stiffness),
+                num(c.damping),
                 d,
                 m.natural_frequency_hz(i).unwrap_or(f64::NAN)
             );
         }
+        if let Some(l) = j.limits {
+            let unit = if j.kind == crate::model::JointKind::Prismatic { ("m", "N") } else { ("rad", "N·m") };
+            let mut parts = Vec::new();
+            if l.lower.is_finite() || l.upper.is_finite() {
+                parts.push(format!("position [{}, {}] {}", num(l.lower), num(l.upper), unit.0));
+            }
+            if l.velocity.is_finite() {
+                parts.push(format!("velocity {} {}/s", num(l.velocity), unit.0));
+            }
+            if l.effort.is_finite() {
+                parts.push(format!("effort {} {}", num(l.effort), unit.1));
+            }
+            if !parts.is_empty() {
+                println!("      limits: {}", parts.join(", "));
+            }
+        }
         if let Some(f) = &j.friction {
             println!(
-                "      friction: {:?}, breakaway +{:.4}/−{:.4} N·m",
-                f.kind,
-                f.breakaway_level(1.0),
-                f.breakaway_level(-1.0)
+                "      friction: {}, breakaway +{}/−{} N·m",
+                match f.kind {
+                    crate::friction::FrictionKind::Lugre => "LuGre",
+                    crate::friction::FrictionKind::Stribeck => "Stribeck",
+                    crate::friction::FrictionKind::CoulombViscous => "Coulomb + viscous",
+                },
+                num(f.breakaway_level(1.0)),
+                num(f.breakaway_level(-1.0))
             );
         }
     }
@@ -486,9 +649,31 @@ fn print_summary(s: &runner::Summary) {
             s.scenario, s.steps, s.simulated_s, s.wall_time_s
         );
     } else if let Some(u) = &s.unstable {
+        let joint = if u.joint.is_empty() {
+            String::new()
+        } else {
+            format!(" (joint '{}')", u.joint)
+        };
         println!(
-            "'{}' UNSTABLE at t = {:.4} s (joint '{}'): {}",
-            s.scenario, u.t, u.joint, u.what
+            "'{}' UNSTABLE at t = {:.4} s{joint}: {}",
+            s.scenario, u.t, u.what
+        );
+    }
+    for v in &s.limit_violations {
+        let unit = match v.kind.as_str() {
+            "position" => "rad",
+            "velocity" => "rad/s",
+            _ => "N·m",
+        };
+        println!(
+            "  limit: joint '{}' {} {} {unit} beyond the URDF limit {} {unit} at t = {:.4} s (extreme {} {unit}){}",
+            v.joint,
+            v.kind,
+            num(v.value),
+            num(v.limit),
+            v.t_s,
+            num(v.peak),
+            if v.saturated { "; the applied torque was saturated at the limit" } else { "" }
         );
     }
     for j in &s.joints {

@@ -6,6 +6,7 @@
 //! simulation; the mutable part lives in [`crate::dynamics::State`] and the scratch space in
 //! [`crate::dynamics::Data`], as MuJoCo separates `mjModel` from `mjData`.
 
+pub mod input;
 pub mod urdf;
 
 use crate::friction::FrictionSpec;

@@ -25,6 +25,7 @@
 //! A joint without `<flexarm:compliance>` is rigid. Every value is checked; an error names the
 //! file, the element (with its line) and the attribute.
 
+use super::input::{self, shorten};
 use super::{Body, Compliance, Frame, Inertia, Joint, JointKind, Limits, Model, Rotor};
 use crate::friction::{self, Branch, FrictionKind, FrictionSpec};
 use nalgebra::{Isometry3, Matrix3, SymmetricEigen, Translation3, Unit, UnitQuaternion, Vector3};
@@ -33,6 +34,12 @@ use std::path::{Path, PathBuf};
 
 /// The XML namespace of the flexarm URDF extension.
 pub const FLEXARM_NS: &str = "urn:flexarm";
+
+/// Largest magnitude accepted for any numeric attribute (SI units): far beyond any arm
+/// (a LuGre σ0 of 1e8 N·m/rad is stiff), far below where squares and products overflow.
+pub const MAX_MAGNITUDE: f64 = 1e12;
+/// Largest gear ratio accepted (harmonic drives reach a few hundred).
+pub const MAX_GEAR_RATIO: f64 = 1e4;
 
 /// Attributes of `<flexarm:friction>`.
 const FRICTION_ATTRS: &[&str] = &[
@@ -96,13 +103,21 @@ pub enum ModelError {
     },
 }
 
-/// Loads a URDF file.
+/// Loads a URDF file (at most [`input::MAX_URDF_BYTES`] bytes of UTF-8 text).
 pub fn load_file(path: &Path) -> Result<Model, ModelError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ModelError::Io {
-        file: path.display().to_string(),
-        source: e,
+    let file = path.display().to_string();
+    let text = input::read_text(path, input::MAX_URDF_BYTES).map_err(|e| match e {
+        input::ReadError::Io(source) => ModelError::Io { file: file.clone(), source },
+        input::ReadError::TooLarge(_) => ModelError::Io {
+            file: file.clone(),
+            source: std::io::Error::other(e.to_string()),
+        },
+        input::ReadError::NotUtf8 { .. } => ModelError::Xml {
+            file: file.clone(),
+            message: e.to_string(),
+        },
     })?;
-    load_str(&text, &path.display().to_string())
+    load_str(&text, &file)
 }
 
 /// Loads a URDF document from a string; `file` names it in error messages.
@@ -129,7 +144,7 @@ fn describe(doc: &roxmltree::Document, n: roxmltree::Node) -> String {
     let pos = doc.text_pos_at(n.range().start);
     let name = n
         .attribute("name")
-        .map(|s| format!(" name=\"{s}\""))
+        .map(|s| format!(" name=\"{}\"", shorten(s)))
         .unwrap_or_default();
     let tag = match n.tag_name().namespace() {
         Some(FLEXARM_NS) => format!("flexarm:{}", n.tag_name().name()),
@@ -142,7 +157,7 @@ fn describe(doc: &roxmltree::Document, n: roxmltree::Node) -> String {
         .find(|a| a.parent_element() == Some(doc.root_element()))
         .and_then(|a| {
             a.attribute("name")
-                .map(|s| format!(" in <{} name=\"{s}\">", a.tag_name().name()))
+                .map(|s| format!(" in <{} name=\"{}\">", a.tag_name().name(), shorten(s)))
         })
         .unwrap_or_default();
     format!("line {} <{tag}{name}>{owner}", pos.row)
@@ -150,9 +165,38 @@ fn describe(doc: &roxmltree::Document, n: roxmltree::Node) -> String {
 
 impl<'a> Loader<'a> {
     fn new(text: &'a str, file: &str) -> Result<Loader<'a>, ModelError> {
-        let doc = roxmltree::Document::parse(text).map_err(|e| ModelError::Xml {
-            file: file.to_string(),
-            message: e.to_string(),
+        // Nesting is bounded before any parser sees the text: urdf-rs (serde) recurses per
+        // level and a 100 000-deep document overflows the stack.
+        if let Some((line, depth)) = input::xml_too_deep(text, input::MAX_XML_DEPTH) {
+            return Err(ModelError::Xml {
+                file: file.to_string(),
+                message: format!(
+                    "line {line}: elements nested {depth} deep (a URDF needs at most 5; the \
+                     limit is {})",
+                    input::MAX_XML_DEPTH
+                ),
+            });
+        }
+        let doc = roxmltree::Document::parse(text).map_err(|e| {
+            let pos = match e {
+                // roxmltree gives no position for these: the end of the text is where the
+                // document stops.
+                roxmltree::Error::UnexpectedEndOfStream => {
+                    let (l, c) = input::line_col(text.as_bytes(), text.len());
+                    roxmltree::TextPos::new(l as u32, c as u32)
+                }
+                _ => e.pos(),
+            };
+            let mut message = input::clip_lines(&e.to_string(), 200);
+            let at = format!(" at {}:{}", pos.row, pos.col);
+            if let Some(stripped) = message.strip_suffix(&at) {
+                message = stripped.to_string();
+            }
+            message = format!("line {}, column {}: {message}", pos.row, pos.col);
+            ModelError::Xml {
+                file: file.to_string(),
+                message,
+            }
         })?;
         let root = doc.root_element();
         if root.tag_name().name() != "robot" {
@@ -176,7 +220,7 @@ impl<'a> Loader<'a> {
         l.precheck()?;
         let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Xml {
             file: file.to_string(),
-            message: format!("URDF parser: {e}"),
+            message: format!("URDF parser: {}", input::clip_lines(&e.to_string(), 200)),
         })?;
         Ok(Loader { robot, ..l })
     }
@@ -216,10 +260,14 @@ impl<'a> Loader<'a> {
                 }
             }
         }
+        for m in root.children().filter(|n| n.has_tag_name("material")) {
+            self.precheck_material(m)?;
+        }
         for link in root.children().filter(|n| n.has_tag_name("link")) {
             if link.attribute("name").is_none_or(|s| s.is_empty()) {
                 return Err(self.invalid(link, "name", "missing link name"));
             }
+            self.precheck_shapes(link)?;
             if let Some(inertial) = link.children().find(|n| n.has_tag_name("inertial")) {
                 let mass = inertial.children().find(|n| n.has_tag_name("mass"));
                 let Some(mass) = mass else {
@@ -281,8 +329,38 @@ impl<'a> Loader<'a> {
             if let Some(a) = joint.children().find(|n| n.has_tag_name("axis")) {
                 self.vector(a, "xyz")?;
             }
+            for (tag, attrs) in [
+                ("calibration", &["rising", "falling"][..]),
+                ("mimic", &["multiplier", "offset"][..]),
+                (
+                    "safety_controller",
+                    &["soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"][..],
+                ),
+            ] {
+                if let Some(e) = joint.children().find(|n| n.has_tag_name(tag)) {
+                    for a in attrs {
+                        if e.attribute(*a).is_some() {
+                            self.number(e, a)?;
+                        }
+                    }
+                    if tag == "safety_controller" && e.attribute("k_velocity").is_none() {
+                        return Err(self.invalid(e, "k_velocity", "required by URDF"));
+                    }
+                    if tag == "mimic" && e.attribute("joint").is_none() {
+                        return Err(self.invalid(e, "joint", "required by URDF"));
+                    }
+                }
+            }
             if let Some(l) = joint.children().find(|n| n.has_tag_name("limit")) {
-                for a in ["lower", "upper", "effort", "velocity"] {
+                for a in [
+                    "lower",
+                    "upper",
+                    "effort",
+                    "velocity",
+                    "acceleration",
+                    "deceleration",
+                    "jerk",
+                ] {
                     if l.attribute(a).is_some() {
                         self.number(l, a)?;
                     }
@@ -314,36 +392,161 @@ impl<'a> Loader<'a> {
         let v: f64 = s
             .trim()
             .parse()
-            .map_err(|_| self.invalid(n, attr, format!("'{s}' is not a number")))?;
+            .map_err(|_| self.invalid(n, attr, format!("'{}' is not a number", shorten(s))))?;
         if !v.is_finite() && attr != "lower" && attr != "upper" {
-            return Err(self.invalid(n, attr, format!("'{s}' is not a finite number")));
+            return Err(self.invalid(
+                n,
+                attr,
+                format!("'{}' is not a finite number", shorten(s)),
+            ));
         }
         if v.is_nan() {
-            return Err(self.invalid(n, attr, format!("'{s}' is not a number")));
+            return Err(self.invalid(n, attr, format!("'{}' is not a number", shorten(s))));
+        }
+        if v.is_finite() && v.abs() > MAX_MAGNITUDE {
+            return Err(self.invalid(
+                n,
+                attr,
+                format!(
+                    "{} is beyond {MAX_MAGNITUDE:e} in magnitude: not a physical value for a \
+                     robot arm in SI units (the dynamics would overflow)",
+                    input::num(v)
+                ),
+            ));
         }
         Ok(v)
     }
 
     /// Checks an optional "x y z" attribute.
     fn vector(&self, n: roxmltree::Node, attr: &str) -> Result<(), ModelError> {
+        self.numbers(n, attr, 3, false).map(|_| ())
+    }
+
+    /// Checks an optional attribute of `count` finite numbers (`positive`: each > 0).
+    fn numbers(
+        &self,
+        n: roxmltree::Node,
+        attr: &str,
+        count: usize,
+        positive: bool,
+    ) -> Result<Option<Vec<f64>>, ModelError> {
         let Some(s) = n.attribute(attr) else {
-            return Ok(());
+            return Ok(None);
         };
+        let words = ["", "one number", "two numbers", "three numbers", "four numbers"];
+        let what = words.get(count).copied().unwrap_or("numbers");
         let parts: Vec<&str> = s.split_whitespace().collect();
-        if parts.len() != 3 {
-            return Err(self.invalid(n, attr, format!("'{s}' must be three numbers")));
+        if parts.len() != count {
+            return Err(self.invalid(
+                n,
+                attr,
+                format!(
+                    "'{}' must be {what} (found {} value{})",
+                    shorten(s),
+                    parts.len(),
+                    if parts.len() == 1 { "" } else { "s" }
+                ),
+            ));
         }
+        let mut out = Vec::with_capacity(count);
         for p in parts {
             match p.parse::<f64>() {
-                Ok(v) if v.is_finite() => {}
+                Ok(v) if v.is_finite() && (!positive || v > 0.0) => out.push(v),
                 _ => {
+                    let kind = if positive { "positive" } else { "finite" };
                     return Err(self.invalid(
                         n,
                         attr,
-                        format!("'{s}' must be three finite numbers"),
+                        format!("'{}' must be {what}, each {kind}", shorten(s)),
                     ));
                 }
             }
+        }
+        Ok(Some(out))
+    }
+
+    /// Checks the `<visual>` and `<collision>` elements of a link: origin, exactly one known
+    /// geometry with positive finite sizes, and a visual's material colour.
+    fn precheck_shapes(&self, link: roxmltree::Node) -> Result<(), ModelError> {
+        for v in link
+            .children()
+            .filter(|n| n.has_tag_name("visual") || n.has_tag_name("collision"))
+        {
+            let kind = v.tag_name().name();
+            if let Some(o) = v.children().find(|n| n.has_tag_name("origin")) {
+                self.vector(o, "xyz")?;
+                self.vector(o, "rpy")?;
+            }
+            let Some(g) = v.children().find(|n| n.has_tag_name("geometry")) else {
+                return Err(self.invalid(v, "geometry", format!("<{kind}> has no <geometry>")));
+            };
+            let shapes: Vec<_> = g.children().filter(|n| n.is_element()).collect();
+            let [shape] = shapes.as_slice() else {
+                return Err(self.invalid(
+                    g,
+                    "(element)",
+                    format!(
+                        "<geometry> must hold exactly one of <box>, <cylinder>, <capsule>, \
+                         <sphere>, <mesh> (found {})",
+                        shapes.len()
+                    ),
+                ));
+            };
+            let required: &[&str] = match shape.tag_name().name() {
+                "box" => &["size"],
+                "cylinder" | "capsule" => &["radius", "length"],
+                "sphere" => &["radius"],
+                "mesh" => &["filename"],
+                other => {
+                    return Err(self.invalid(
+                        *shape,
+                        "(element)",
+                        format!(
+                            "unknown geometry <{}> (expected box, cylinder, capsule, sphere \
+                             or mesh)",
+                            shorten(other)
+                        ),
+                    ));
+                }
+            };
+            for a in required {
+                if shape.attribute(*a).is_none() {
+                    return Err(self.invalid(*shape, a, "missing"));
+                }
+                match *a {
+                    "size" => {
+                        self.numbers(*shape, a, 3, true)?;
+                    }
+                    "filename" => {}
+                    _ => {
+                        let x = self.number(*shape, a)?;
+                        if x <= 0.0 {
+                            return Err(self.invalid(
+                                *shape,
+                                a,
+                                format!("{} must be > 0 m", input::num(x)),
+                            ));
+                        }
+                    }
+                }
+            }
+            if shape.has_tag_name("mesh") {
+                self.numbers(*shape, "scale", 3, false)?;
+            }
+            if let Some(m) = v.children().find(|n| n.has_tag_name("material")) {
+                self.precheck_material(m)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// A `<material>`: `<color rgba="r g b a">` with four finite numbers.
+    fn precheck_material(&self, m: roxmltree::Node) -> Result<(), ModelError> {
+        if let Some(c) = m.children().find(|n| n.has_tag_name("color")) {
+            if c.attribute("rgba").is_none() {
+                return Err(self.invalid(c, "rgba", "missing"));
+            }
+            self.numbers(c, "rgba", 4, false)?;
         }
         Ok(())
     }
@@ -458,8 +661,15 @@ impl<'a> Loader<'a> {
                     }
                     let n = if e.attribute("gear_ratio").is_some() {
                         let n = self.number(e, "gear_ratio")?;
-                        if n <= 0.0 {
-                            return Err(self.invalid(e, "gear_ratio", format!("{n} must be > 0")));
+                        if n <= 0.0 || n > MAX_GEAR_RATIO {
+                            return Err(self.invalid(
+                                e,
+                                "gear_ratio",
+                                format!(
+                                    "{} must be > 0 and ≤ {MAX_GEAR_RATIO:e}",
+                                    input::num(n)
+                                ),
+                            ));
                         }
                         Some(n)
                     } else {

@@ -2,3 +2,4 @@
 
 pub mod charts;
 pub mod plot;
+pub mod policy;

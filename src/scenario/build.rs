@@ -321,13 +321,18 @@ pub fn sensor_options(sc: &Scenario) -> SensorOptions {
             .joints
             .iter()
             .map(|j| {
-                match (
+                let current = match (
                     p.current_limit_a.get(&j.name),
                     p.torque_constant_nm_per_a.get(&j.name),
                 ) {
                     (Some(i), Some(k)) => i * k,
                     _ => f64::INFINITY,
-                }
+                };
+                let effort = match j.limits {
+                    Some(l) if p.urdf_effort_limits => l.effort,
+                    _ => f64::INFINITY,
+                };
+                current.min(effort)
             })
             .collect(),
     }

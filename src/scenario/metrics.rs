@@ -67,6 +67,137 @@ pub struct TipMetrics {
     pub final_err_m: f64,
 }
 
+/// A URDF limit a run went beyond (first crossing and the extreme over the run), in
+/// `summary.json` and on the console.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LimitViolation {
+    /// Joint.
+    pub joint: String,
+    /// "position" (rad or m), "velocity" (rad/s or m/s) of the link, or "effort" (N·m or N:
+    /// the torque the controller demanded).
+    pub kind: String,
+    /// First time the limit was exceeded, s.
+    pub t_s: f64,
+    /// The value at that time.
+    pub value: f64,
+    /// The limit it crossed (the lower or upper bound, or the magnitude limit).
+    pub limit: f64,
+    /// The most extreme value over the run (largest magnitude beyond the limit).
+    pub peak: f64,
+    /// Effort only: the plant saturated the torque at the limit (`plant.urdf_effort_limits`).
+    pub saturated: bool,
+}
+
+/// Watches the URDF limits at every control instant without allocating: link positions
+/// against `[lower, upper]`, link speeds against `velocity`, demanded motor torques against
+/// `effort`. It also stops a diverging run: a link beyond its position limits by more than
+/// their span, or faster than 10 × its velocity limit, has left any physical motion (the
+/// model has no joint stops), so the run is reported unstable there instead of running on to
+/// NaN.
+#[derive(Debug, Clone)]
+pub struct LimitMonitor {
+    limits: Vec<crate::model::Limits>,
+    saturating: bool,
+    /// Per joint and kind (position, velocity, effort): (first t, value at first, limit, peak).
+    first: Vec<[Option<(f64, f64, f64, f64)>; 3]>,
+}
+
+impl LimitMonitor {
+    /// A monitor for the scenario's joints.
+    pub fn new(sc: &Scenario) -> LimitMonitor {
+        let inf = crate::model::Limits {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            effort: f64::INFINITY,
+            velocity: f64::INFINITY,
+        };
+        let limits: Vec<_> = sc
+            .model
+            .joints
+            .iter()
+            .map(|j| j.limits.unwrap_or(inf))
+            .collect();
+        LimitMonitor {
+            first: vec![[None; 3]; limits.len()],
+            limits,
+            saturating: sc.spec.plant.urdf_effort_limits,
+        }
+    }
+
+    fn note(slot: &mut Option<(f64, f64, f64, f64)>, t: f64, v: f64, limit: f64) {
+        match slot {
+            None => *slot = Some((t, v, limit, v)),
+            Some(s) if v.abs() > s.3.abs() => s.3 = v,
+            _ => {}
+        }
+    }
+
+    /// Checks one control instant (`q`, `v`: true link positions and velocities, `tau`: the
+    /// demanded motor torques); returns `(joint, what)` when the run must stop as diverged.
+    pub fn observe(&mut self, t: f64, q: &[f64], v: &[f64], tau: &[f64]) -> Option<(usize, String)> {
+        let mut stop = None;
+        for (j, l) in self.limits.iter().enumerate() {
+            let slot = &mut self.first[j];
+            if q[j] < l.lower || q[j] > l.upper {
+                let lim = if q[j] < l.lower { l.lower } else { l.upper };
+                Self::note(&mut slot[0], t, q[j], lim);
+                let span = l.upper - l.lower;
+                if stop.is_none() && (q[j] < l.lower - span || q[j] > l.upper + span) {
+                    stop = Some((
+                        j,
+                        format!(
+                            "the link reached q = {:.4} rad, beyond its URDF position limits                              [{}, {}] rad by more than their span (first outside at t = {:.4} s):                              diverging",
+                            q[j],
+                            l.lower,
+                            l.upper,
+                            slot[0].map_or(t, |s| s.0)
+                        ),
+                    ));
+                }
+            }
+            if v[j].abs() > l.velocity {
+                Self::note(&mut slot[1], t, v[j], l.velocity);
+                if stop.is_none() && v[j].abs() > 10.0 * l.velocity {
+                    stop = Some((
+                        j,
+                        format!(
+                            "the link speed reached {:.4} rad/s, 10 × its URDF velocity limit {}                              rad/s (first beyond at t = {:.4} s): diverging",
+                            v[j],
+                            l.velocity,
+                            slot[1].map_or(t, |s| s.0)
+                        ),
+                    ));
+                }
+            }
+            if tau[j].abs() > l.effort {
+                Self::note(&mut slot[2], t, tau[j], l.effort);
+            }
+        }
+        stop
+    }
+
+    /// The limits exceeded, joint by joint (position, velocity, effort).
+    pub fn violations(&self, names: &[String]) -> Vec<LimitViolation> {
+        let mut out = Vec::new();
+        for (j, kinds) in self.first.iter().enumerate() {
+            for (k, slot) in kinds.iter().enumerate() {
+                if let Some((t, value, limit, peak)) = slot {
+                    out.push(LimitViolation {
+                        joint: names[j].clone(),
+                        kind: ["position", "velocity", "effort"][k].into(),
+                        t_s: *t,
+                        value: *value,
+                        limit: if k == 0 { *limit } else { limit.abs() },
+                        peak: *peak,
+                        saturated: k == 2 && self.saturating,
+                    });
+                }
+            }
+        }
+        out
+    }
+}
+
 /// Where and when a run diverged.
 #[derive(Debug, Clone, Serialize)]
 pub struct Divergence {
@@ -113,6 +244,8 @@ pub struct Summary {
     pub joints: Vec<JointMetrics>,
     /// Tip metrics (null when unstable or without a full desired motion).
     pub tip: Option<TipMetrics>,
+    /// URDF limits exceeded during the run (empty: none).
+    pub limit_violations: Vec<LimitViolation>,
 }
 
 /// Facts about a finished run that the recorder does not know.
@@ -134,6 +267,8 @@ pub struct SummaryInfo {
     pub wall: f64,
     /// Divergence, if any.
     pub unstable: Option<Unstable>,
+    /// URDF limits exceeded.
+    pub limit_violations: Vec<LimitViolation>,
 }
 
 /// Accumulates the time series and the error integrals of a run.
@@ -335,7 +470,8 @@ impl Recorder {
             integrator: info.integrator,
             dt_s: sc.spec.simulation.dt,
             steps: info.steps,
-            simulated_s: info.simulated,
+            // Whole steps: drop the rounding residue of summing Δt (1.9999999999997962).
+            simulated_s: (info.simulated * 1e9).round() / 1e9,
             wall_time_s: info.wall,
             metrics_window_s: self.window,
             stable,
@@ -346,6 +482,7 @@ impl Recorder {
             }),
             joints,
             tip,
+            limit_violations: info.limit_violations,
         }
     }
 }

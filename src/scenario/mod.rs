@@ -24,6 +24,7 @@
 //! Unknown keys are errors.
 
 pub mod build;
+pub mod checks;
 pub mod metrics;
 pub mod report;
 pub mod runner;
@@ -70,6 +71,11 @@ pub enum ScenarioError {
     Model(#[from] urdf::ModelError),
 }
 
+/// Largest gravity magnitude accepted, m/s² (100 g: beyond it the arm is not an arm).
+pub const MAX_GRAVITY: f64 = 1e3;
+
+use crate::model::input::num;
+
 /// A loaded, validated scenario with its robot model.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -108,10 +114,7 @@ impl Scenario {
     /// Loads a scenario file and its robot.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
-            file: file.clone(),
-            source: e,
-        })?;
+        let text = read_toml_file(path)?;
         let spec = parse_spec(&text, &file)?;
         let urdf_path: PathBuf = urdf::resolve_relative(path, &spec.robot);
         let model = urdf::load_file(&urdf_path)?;
@@ -168,6 +171,7 @@ impl Scenario {
             key: key.to_string(),
             message,
         };
+        check_name(&spec.name).map_err(|m| inv("name", m))?;
         let sim = &spec.simulation;
         if !(sim.dt.is_finite() && sim.dt > 0.0) {
             return Err(inv(
@@ -184,11 +188,39 @@ impl Scenario {
         if sim.duration / sim.dt > 1e9 {
             return Err(inv("simulation.dt", "more than 1e9 steps requested".into()));
         }
+        if sim.dt > sim.duration {
+            return Err(inv(
+                "simulation.dt",
+                format!(
+                    "Δt = {} s is longer than the duration {} s: the run would take no step",
+                    num(sim.dt),
+                    num(sim.duration)
+                ),
+            ));
+        }
+        if sim.backend == Backend::Rapier
+            && sim.rotor_coupling != crate::dynamics::RotorCoupling::Full
+        {
+            return Err(inv(
+                "simulation.rotor_coupling",
+                format!(
+                    "the rapier backend realizes the `full` rotor coupling, not `{}`",
+                    sim.rotor_coupling.name()
+                ),
+            ));
+        }
         if sim.record_every == Some(0) {
             return Err(inv("simulation.record_every", "must be ≥ 1".into()));
         }
-        if spec.gravity.iter().any(|g| !g.is_finite()) {
-            return Err(inv("gravity", format!("{:?} must be finite", spec.gravity)));
+        let g_norm = spec.gravity.iter().map(|g| g * g).sum::<f64>().sqrt();
+        if spec.gravity.iter().any(|g| !g.is_finite()) || !(g_norm <= MAX_GRAVITY) {
+            return Err(inv(
+                "gravity",
+                format!(
+                    "[{}] m/s² must be finite and at most {MAX_GRAVITY} m/s² in magnitude",
+                    spec.gravity.map(num).join(", ")
+                ),
+            ));
         }
         let known = |section: &str,
                      names: &mut dyn Iterator<Item = &String>|
@@ -512,9 +544,17 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
         };
         let jt = &mut out.joints[j];
         let check = |f: &str, v: f64, strictly: bool| -> Result<f64, (String, String)> {
-            if !v.is_finite() || v < 0.0 || (strictly && v <= 0.0) {
+            let cap = if f == "gear_ratio" {
+                urdf::MAX_GEAR_RATIO
+            } else {
+                urdf::MAX_MAGNITUDE
+            };
+            if !v.is_finite() || v < 0.0 || (strictly && v <= 0.0) || v > cap {
                 let bound = if strictly { "> 0" } else { "≥ 0" };
-                return Err((key(f), format!("{v} must be finite and {bound}")));
+                return Err((
+                    key(f),
+                    format!("{} must be finite, {bound} and ≤ {cap:e}", num(v)),
+                ));
             }
             Ok(v)
         };
@@ -598,10 +638,64 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
     Ok(out.with_joints_edited(|_, _| {}))
 }
 
-/// Parses scenario TOML text (`file` names it in errors).
+/// Reads a scenario (or sweep, tune) TOML file: at most
+/// [`crate::model::input::MAX_TOML_BYTES`] bytes of UTF-8 text; the error names the file.
+/// A URDF given by mistake gets a hint.
+pub fn read_toml_file(path: &Path) -> Result<String, ScenarioError> {
+    use crate::model::input;
+    let file = path.display().to_string();
+    if path.extension().is_some_and(|e| e == "urdf" || e == "xml") {
+        return Err(ScenarioError::Parse {
+            file,
+            message: "this is a robot description, not a scenario: a scenario is a TOML file \
+                      naming the robot (`robot = \"path/to/robot.urdf\"`), see \
+                      scenarios/*.toml; `flexarm check FILE.urdf` validates a URDF"
+                .into(),
+        });
+    }
+    input::read_text(path, input::MAX_TOML_BYTES).map_err(|e| match e {
+        input::ReadError::Io(source) => ScenarioError::Io { file, source },
+        other => ScenarioError::Parse {
+            file,
+            message: other.to_string(),
+        },
+    })
+}
+
+/// A scenario's `name` is used as a directory name under the output folder: it must be one
+/// plain path component (no `/`, `\\`, `..`, `.`, leading dot, control characters; 1–100
+/// characters). The error says why.
+pub fn check_name(name: &str) -> Result<(), String> {
+    use crate::model::input::shorten;
+    if name.trim().is_empty() {
+        return Err("the name is empty (it names the output directory)".into());
+    }
+    if name.chars().count() > 100 {
+        return Err(format!("'{}' is longer than 100 characters", shorten(name)));
+    }
+    if name == "." || name == ".." || name.starts_with('.') {
+        return Err(format!(
+            "'{name}' must not start with '.' (it names a directory under --out)"
+        ));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| matches!(c, '/' | '\\' | ':') || c.is_control())
+    {
+        return Err(format!(
+            "'{}' contains {c:?}: the name must be a single directory name (letters, \
+             digits, '_', '-', '.', spaces)",
+            shorten(name)
+        ));
+    }
+    Ok(())
+}
+
+/// Parses scenario TOML text (`file` names it in errors; the parser's quote of the offending
+/// line is shortened).
 pub fn parse_spec(text: &str, file: &str) -> Result<ScenarioSpec, ScenarioError> {
     toml::from_str(text).map_err(|e| ScenarioError::Parse {
         file: file.to_string(),
-        message: e.to_string().trim_end().to_string(),
+        message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
     })
 }

@@ -196,6 +196,7 @@ pub struct Rollout<'a, P: Plant> {
     tau: Vec<f64>,
     applied: Vec<f64>,
     fric: Vec<f64>,
+    limits: LimitMonitor,
 }
 
 impl<'a, P: Plant> Rollout<'a, P> {
@@ -238,6 +239,7 @@ impl<'a, P: Plant> Rollout<'a, P> {
             tau: vec![0.0; n],
             applied: vec![0.0; n],
             fric: vec![0.0; n],
+            limits: LimitMonitor::new(sc),
         }
     }
 
@@ -264,6 +266,18 @@ impl<'a, P: Plant> Rollout<'a, P> {
             .update(&mut self.cst, &self.meas, &self.des, &mut self.tau);
         self.plant.apply(&self.tau);
         self.plant.truth_into(&mut self.truth);
+        if let Some((j, what)) =
+            self.limits
+                .observe(self.truth.t, &self.truth.q_link, &self.truth.v_link, &self.tau)
+        {
+            self.unstable = Some(Unstable {
+                t: self.truth.t,
+                joint: self.sc.model.joints[j].name.clone(),
+                what,
+            });
+            self.done = true;
+            return false;
+        }
         self.rec.accumulate(&self.truth, &self.des, self.hc, last);
         if let Some(every) = self.record_every
             && (k.is_multiple_of(every) || last)
@@ -304,6 +318,7 @@ impl<'a, P: Plant> Rollout<'a, P> {
                 simulated: self.plant.time(),
                 wall,
                 unstable: self.unstable,
+                limit_violations: self.limits.violations(&self.rec.series.joints),
             },
         );
         RunResult {

@@ -208,7 +208,7 @@ fn default_fast_zeta() -> f64 {
 
 /// Plant options (SPEC §6: what made the experiments differ from simulation). Every option is
 /// off unless the scenario sets it.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSpec {
     /// Joint friction of the plant: "urdf" (as the URDF says, the default) or "none".
@@ -237,12 +237,34 @@ pub struct PlantSpec {
     /// Torque constant per joint, N·m/A, link side (thesis: 8.92 shoulder, 1.31 elbow).
     #[serde(default)]
     pub torque_constant_nm_per_a: BTreeMap<String, f64>,
+    /// Saturate each motor torque at its joint's URDF `<limit effort>` (default true; the
+    /// tighter of this and the current limit applies). `false` lets the controller apply any
+    /// torque (`flexarm run --ignore-effort-limits`).
+    #[serde(default = "d_true")]
+    pub urdf_effort_limits: bool,
     /// The true arm where it differs from the URDF (`[plant.robot.joints.<joint>]`,
     /// `[plant.robot.links.<link>]`): the plant simulates these values while the controllers'
     /// internal models keep the URDF's (an uncertain or mis-identified plant). Sweep paths
     /// `robot.…` are short for `plant.robot.…`.
     #[serde(default)]
     pub robot: PlantRobotSpec,
+}
+
+impl Default for PlantSpec {
+    fn default() -> Self {
+        PlantSpec {
+            friction: PlantFriction::default(),
+            true_friction: BTreeMap::new(),
+            model_friction: BTreeMap::new(),
+            control_rate_hz: None,
+            encoder_resolution_rad: None,
+            velocity_filter_hz: None,
+            current_limit_a: BTreeMap::new(),
+            torque_constant_nm_per_a: BTreeMap::new(),
+            urdf_effort_limits: true,
+            robot: PlantRobotSpec::default(),
+        }
+    }
 }
 
 /// Differences of the true arm from its URDF (see [`PlantSpec::robot`]).
@@ -411,6 +433,9 @@ pub struct ScenarioSpec {
     pub identification: Option<IdentificationSpec>,
 }
 
+/// Most test speeds an identification may ask for.
+pub const MAX_ID_SPEEDS: usize = 200;
+
 /// `[identification]` section of a scenario.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -563,6 +588,27 @@ impl IdentificationSpec {
                 format!(
                     "{} is too few for a 4-parameter fit per sign (≥ 5)",
                     self.n_speeds
+                ),
+            ));
+        }
+        if self.n_speeds > MAX_ID_SPEEDS || self.speeds.as_ref().is_some_and(|s| s.len() > MAX_ID_SPEEDS) {
+            let n = self.speeds.as_ref().map_or(self.n_speeds, |s| s.len());
+            return Err((
+                if self.speeds.is_some() { "identification.speeds" } else { "identification.n_speeds" }.into(),
+                format!(
+                    "{n} speeds is more than {MAX_ID_SPEEDS} (each is a triangle-wave run; the \
+                     thesis used 22–57)"
+                ),
+            ));
+        }
+        if self.breakaway_threshold_rad >= self.max_amplitude_rad {
+            return Err((
+                "identification.breakaway_threshold_rad".into(),
+                format!(
+                    "{} rad must be below max_amplitude_rad = {} rad (the motion that counts \
+                     as breakaway must be small; default 1e-3 rad)",
+                    crate::model::input::num(self.breakaway_threshold_rad),
+                    crate::model::input::num(self.max_amplitude_rad)
                 ),
             ));
         }

@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<!-- BROKEN: a visual material colour has three values, rgba needs four (line 13) -->
+<robot name="broken" xmlns:flexarm="urn:flexarm">
+  <link name="base"/>
+  <link name="arm">
+    <inertial>
+      <mass value="1.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+    </inertial>
+    <visual>
+      <geometry><sphere radius="0.1"/></geometry>
+      <material name="red">
+        <color rgba="1 0 0"/>
+      </material>
+    </visual>
+  </link>
+  <joint name="elbow" type="revolute">
+    <parent link="base"/>
+    <child link="arm"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="10" velocity="10"/>
+    <flexarm:compliance stiffness="10" damping="0"/>
+    <flexarm:rotor inertia="0.01" gear_ratio="50"/>
+  </joint>
+</robot>

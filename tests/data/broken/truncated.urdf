@@ -1,0 +1,15 @@
+<?xml version="1.0"?>
+<!-- BROKEN: the file ends in the middle of the <joint> element (line 15) -->
+<robot name="broken" xmlns:flexarm="urn:flexarm">
+  <link name="base"/>
+  <link name="arm">
+    <inertial>
+      <mass value="1.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+    </inertial>
+  </link>
+  <joint name="elbow" type="revolute">
+    <parent link="base"/>
+    <child link="arm"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-1" up
