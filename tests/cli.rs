@@ -69,10 +69,13 @@ fn identify_work_energy_prints_the_works_and_the_refined_slope() {
         env!("CARGO_MANIFEST_DIR"),
         "/scenarios/srlfj_work_energy.toml"
     );
+    let dir = std::env::temp_dir().join(format!("flexarm-cli-we-{}", std::process::id()));
     let out = bin()
-        .args(["identify", "work-energy", sc, "--refine", "8"])
+        .args(["identify", "work-energy", sc, "--refine", "8", "--out"])
+        .arg(&dir)
         .output()
         .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
     let s = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),

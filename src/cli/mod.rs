@@ -77,6 +77,9 @@ pub enum Command {
         /// Output directory (default: `out/reproduce`).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write into a non-empty output directory flexarm did not write.
+        #[arg(long)]
+        force: bool,
         /// One case per table (as CI runs it).
         #[arg(long)]
         quick: bool,
@@ -138,6 +141,9 @@ pub enum IdentifyWhat {
         /// Output directory (default: `out/<scenario name>/identify_friction`).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write into a non-empty output directory flexarm did not write.
+        #[arg(long)]
+        force: bool,
     },
     /// Work–Energy compensation: breakaway a, calibration works, slope b (SPEC §3.5).
     WorkEnergy {
@@ -151,6 +157,9 @@ pub enum IdentifyWhat {
         /// Output directory (default: `out/<scenario name>/identify_work_energy`).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write into a non-empty output directory flexarm did not write.
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -239,7 +248,12 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             })
         }
         Command::Identify {
-            what: IdentifyWhat::Friction { scenario, out },
+            what:
+                IdentifyWhat::Friction {
+                    scenario,
+                    out,
+                    force,
+                },
         } => {
             let sc = Scenario::load(&scenario)?;
             note_identification_backend(&sc);
@@ -249,6 +263,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     .join(&sc.spec.name)
                     .join("identify_friction")
             });
+            let od = OutputDir::prepare(&dir, force)?;
             eprintln!(
                 "identifying friction on '{}' ({} speeds per joint, control at {} Hz)",
                 sc.spec.name,
@@ -258,7 +273,9 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             let ids = crate::identify::identify_friction(&sc, &spec)?;
             let reps = crate::identify::report::reports(&ids);
             print!("{}", crate::identify::report::table(&reps));
-            for f in crate::identify::report::write(&dir, &ids)? {
+            let written = crate::identify::report::write(&dir, &ids)?;
+            od.finish()?;
+            for f in written {
                 println!("wrote {}", f.display());
             }
             Ok(ExitCode::SUCCESS)
@@ -269,10 +286,17 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     scenario,
                     refine,
                     out,
+                    force,
                 },
         } => {
             let sc = Scenario::load(&scenario)?;
             note_identification_backend(&sc);
+            let dir = out.unwrap_or_else(|| {
+                Path::new("out")
+                    .join(&sc.spec.name)
+                    .join("identify_work_energy")
+            });
+            let od = OutputDir::prepare(&dir, force)?;
             let spec = sc.spec.identification.clone().unwrap_or_default();
             let res = crate::identify::work_energy::work_energy(&sc, &spec)?;
             if sc.model.n_links() > 1 {
@@ -353,20 +377,20 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 }
                 refinement = Some(rf);
             }
-            let dir = out.unwrap_or_else(|| {
-                Path::new("out")
-                    .join(&sc.spec.name)
-                    .join("identify_work_energy")
-            });
-            for f in crate::identify::work_energy::write(&dir, &sc, &res, refinement.as_ref())? {
+            let written =
+                crate::identify::work_energy::write(&dir, &sc, &res, refinement.as_ref())?;
+            od.finish()?;
+            for f in written {
                 println!("wrote {}", f.display());
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Reproduce { out, quick } => {
+        Command::Reproduce { out, quick, force } => {
             let dir = out.unwrap_or_else(|| Path::new("out").join("reproduce"));
+            let od = OutputDir::prepare(&dir, force)?;
             eprintln!("reproducing the thesis experiments into {}", dir.display());
             let rep = crate::reproduce::reproduce(&dir, quick, true)?;
+            od.finish()?;
             let held = rep.verdicts.iter().filter(|v| v.holds).count();
             for v in &rep.verdicts {
                 println!(
