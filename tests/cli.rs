@@ -23,7 +23,8 @@ fn run_default_scenario_writes_outputs() {
         "timeseries.csv",
         "summary.json",
         "angles.png",
-        "error.png",
+        // open loop, no desired motion: the spring deflection, named for what it is
+        "deflection.png",
         "torque.png",
         "tip.png",
     ] {

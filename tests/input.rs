@@ -56,7 +56,8 @@ fn check(p: &Path) -> Output {
 fn scenario_names_are_single_path_components() {
     let d = tmp("names");
     for (name, why) in [
-        ("../../x", "contains '/'"),
+        ("../../x", "must not start with '.'"),
+        ("a/../../x", "contains '/'"),
         ("/abs", "contains '/'"),
         ("", "the name is empty"),
         ("..", "must not start with '.'"),
@@ -320,8 +321,8 @@ fn urdf_limits_are_enforced_and_reported() {
     assert_eq!(effort["t_s"], 0.0);
     assert_eq!((effort["value"].as_f64(), effort["limit"].as_f64()), (Some(30.0), Some(20.0)));
     assert_eq!(effort["saturated"], true);
-    let vel = v.iter().find(|x| x["kind"] == "velocity").expect("velocity violation");
-    assert!(vel["value"].as_f64().unwrap() > 10.0);
+    // 0.3 s of 20 N·m stays inside ±3.1416 rad and 10 rad/s: no other violation.
+    assert_eq!(v.len(), 1, "{v:?}");
     // Off: the full 30 N·m is applied.
     let out2 = d.join("nosat");
     let o = bin()
@@ -351,6 +352,12 @@ fn urdf_limits_are_enforced_and_reported() {
     assert!(u["what"].as_str().unwrap().contains("beyond its URDF position limits"), "{u}");
     assert!(u["t"].as_f64().unwrap() < 3.0);
     assert!(peak(&out3, "q_link.shoulder") < 3.0 * 3.1416 + 1.0);
+    let v = s["limit_violations"].as_array().unwrap();
+    let pos = v.iter().find(|x| x["kind"] == "position").expect("position violation");
+    assert_eq!(pos["limit"].as_f64(), Some(3.1416));
+    assert!(pos["value"].as_f64().unwrap() > 3.1416);
+    assert!(pos["t_s"].as_f64().unwrap() < u["t"].as_f64().unwrap());
+    assert!(text(&o).contains("limit: joint 'shoulder' position 3.1418 rad"), "{}", text(&o));
     let _ = std::fs::remove_dir_all(&d);
 }
 

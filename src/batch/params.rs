@@ -159,13 +159,10 @@ impl BaseScenario {
     /// Loads a scenario file and its URDF (relative to the file) and validates it.
     pub fn load(path: &Path) -> Result<BaseScenario, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
-            file: file.clone(),
-            source: e,
-        })?;
+        let text = crate::scenario::read_toml_file(path)?;
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
             file: file.clone(),
-            message: e.to_string().trim_end().to_string(),
+            message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
         })?;
         let spec = parse_spec(&text, &file)?;
         let urdf_path: PathBuf = urdf::resolve_relative(path, &spec.robot);

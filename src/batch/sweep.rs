@@ -331,14 +331,19 @@ impl SweepSpec {
             key: key.into(),
             message: m,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| SweepError::Output {
+        // Bounded read (size cap, UTF-8 with position) shared with scenario files.
+        let text = crate::scenario::read_toml_file(path).map_err(|e| SweepError::Output {
             file: file.clone(),
-            message: format!("cannot read: {e}"),
+            // The error names the file already; keep it once.
+            message: e
+                .to_string()
+                .trim_start_matches(&format!("{file}: "))
+                .to_string(),
         })?;
         let top: toml::Table = toml::from_str(&text).map_err(|e| SweepError::Spec {
             file: file.clone(),
             key: "(syntax)".into(),
-            message: e.to_string().trim_end().to_string(),
+            message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
         })?;
         for k in top.keys() {
             if ![

@@ -503,13 +503,18 @@ impl TuneSpec {
     /// file (or the scenario file) and the key, and nothing is run or written.
     pub fn load(path: &Path) -> Result<TuneSpec, TuneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| TuneError::Parse {
+        // Bounded read (size cap, UTF-8 with position) shared with scenario files.
+        let text = crate::scenario::read_toml_file(path).map_err(|e| TuneError::Parse {
             file: file.clone(),
-            message: format!("cannot read: {e}"),
+            // The error names the file already; keep it once.
+            message: e
+                .to_string()
+                .trim_start_matches(&format!("{file}: "))
+                .to_string(),
         })?;
         let table: toml::Table = toml::from_str(&text).map_err(|e| TuneError::Parse {
             file: file.clone(),
-            message: e.to_string().trim_end().to_string(),
+            message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
         })?;
         let inv = |key: &str, message: String| TuneError::Invalid {
             file: file.clone(),

@@ -666,6 +666,17 @@ pub fn print_model(m: &Model) {
     }
 }
 
+/// Five significant digits, plain for ordinary magnitudes.
+fn sig(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && (1e-3..1e6).contains(&v.abs()) {
+        let d = (4 - v.abs().log10().floor() as i32).max(0) as usize;
+        let s = format!("{v:.d$}");
+        let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+        return s;
+    }
+    num(v)
+}
+
 fn print_summary(s: &runner::Summary) {
     if s.stable {
         println!(
@@ -690,13 +701,14 @@ fn print_summary(s: &runner::Summary) {
             _ => "N·m",
         };
         println!(
-            "  limit: joint '{}' {} {} {unit} beyond the URDF limit {} {unit} at t = {:.4} s (extreme {} {unit}){}",
+            "  limit: joint '{}' {} {} {unit} beyond the URDF limit {} {unit} at t = {:.4} s \
+             (extreme {} {unit}){}",
             v.joint,
             v.kind,
-            num(v.value),
+            sig(v.value),
             num(v.limit),
             v.t_s,
-            num(v.peak),
+            sig(v.peak),
             if v.saturated { "; the applied torque was saturated at the limit" } else { "" }
         );
     }

@@ -512,11 +512,17 @@ fn draw_panel<DB: DrawingBackend>(
         .map_err(draw_err)?;
 
     let mut any_label = false;
-    for (i, (spec, prep)) in panel.series.iter().zip(series).enumerate() {
+    // Everything drawn stays inside the frame: segments are clipped to the axis ranges
+    // (values beyond the ±1e300 range clamp, e.g. of a diverging run, once crossed titles).
+    let clipped: Vec<Vec<Vec<(f64, f64)>>> = series
+        .iter()
+        .map(|p| p.segments.iter().flat_map(|s| clip_polyline(s, xr, yr)).collect())
+        .collect();
+    for (i, (spec, segs)) in panel.series.iter().zip(&clipped).enumerate() {
         let color = PALETTE[i % PALETTE.len()];
         let style = ShapeStyle::from(&color).stroke_width(2);
         let mut labelled = spec.label.is_empty();
-        for seg in &prep.segments {
+        for seg in segs {
             let anno = if seg.len() == 1 || spec.style == LineStyle::Markers {
                 chart
                     .draw_series(seg.iter().map(|&p| Circle::new(p, 3, color.filled())))
@@ -554,9 +560,12 @@ fn draw_panel<DB: DrawingBackend>(
     }
 
     if any_label {
+        let n_labels = panel.series.iter().filter(|s| !s.label.is_empty()).count();
+        let (w, h) = chart.plotting_area().dim_in_pixel();
+        let corner = legend_corner(&clipped, xr, yr, (w, h), n_labels, panel);
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(corner)
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(150, 150, 150))
             .label_font(font(13.0))
@@ -564,6 +573,108 @@ fn draw_panel<DB: DrawingBackend>(
             .map_err(draw_err)?;
     }
     Ok(())
+}
+
+/// Liang–Barsky clipping of a polyline to the rectangle `xr` × `yr`: the visible pieces.
+fn clip_polyline(pts: &[(f64, f64)], xr: (f64, f64), yr: (f64, f64)) -> Vec<Vec<(f64, f64)>> {
+    let inside = |p: &(f64, f64)| p.0 >= xr.0 && p.0 <= xr.1 && p.1 >= yr.0 && p.1 <= yr.1;
+    if pts.len() == 1 {
+        return if inside(&pts[0]) { vec![pts.to_vec()] } else { vec![] };
+    }
+    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        let mut visible = true;
+        for (p, q) in [
+            (-dx, a.0 - xr.0),
+            (dx, xr.1 - a.0),
+            (-dy, a.1 - yr.0),
+            (dy, yr.1 - a.1),
+        ] {
+            if p == 0.0 {
+                if q < 0.0 {
+                    visible = false;
+                    break;
+                }
+            } else {
+                let r = q / p;
+                if p < 0.0 {
+                    t0 = t0.max(r);
+                } else {
+                    t1 = t1.min(r);
+                }
+            }
+        }
+        if !visible || t0 > t1 || !t0.is_finite() || !t1.is_finite() {
+            if cur.len() > 1 {
+                out.push(std::mem::take(&mut cur));
+            }
+            cur.clear();
+            continue;
+        }
+        let pa = (a.0 + t0 * dx, a.1 + t0 * dy);
+        let pb = (a.0 + t1 * dx, a.1 + t1 * dy);
+        if cur.is_empty() || t0 > 0.0 {
+            if cur.len() > 1 {
+                out.push(std::mem::take(&mut cur));
+            }
+            cur = vec![pa];
+        }
+        cur.push(pb);
+        if t1 < 1.0 {
+            out.push(std::mem::take(&mut cur));
+        }
+    }
+    if cur.len() > 1 {
+        out.push(cur);
+    }
+    out
+}
+
+/// The legend corner that covers the fewest drawn points (ties: upper right, upper left,
+/// lower right, lower left). The legend box is estimated from its entries: about 18 px per
+/// label and 8 px per character of the longest label.
+fn legend_corner(
+    segs: &[Vec<Vec<(f64, f64)>>],
+    xr: (f64, f64),
+    yr: (f64, f64),
+    (w, h): (u32, u32),
+    n_labels: usize,
+    panel: &Panel,
+) -> SeriesLabelPosition {
+    let longest = panel.series.iter().map(|s| s.label.chars().count()).max().unwrap_or(0);
+    let bw = ((longest * 8 + 50) as f64 / f64::from(w.max(1))).min(1.0);
+    let bh = ((n_labels * 18 + 14) as f64 / f64::from(h.max(1))).min(1.0);
+    let corners = [
+        (SeriesLabelPosition::UpperRight, 1.0 - bw, 1.0 - bh),
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0 - bh),
+        (SeriesLabelPosition::LowerRight, 1.0 - bw, 0.0),
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+    ];
+    let mut best = (usize::MAX, 0);
+    for (k, (_, x0, y0)) in corners.iter().enumerate() {
+        let mut n = 0usize;
+        for seg in segs.iter().flatten() {
+            // Sample the polyline densely enough that a line crossing the box is counted.
+            for win in seg.windows(2).chain(seg.len().eq(&1).then_some(&seg[..]).into_iter()) {
+                let (a, b) = (win[0], *win.last().unwrap_or(&win[0]));
+                for t in [0.0, 0.25, 0.5, 0.75] {
+                    let u = ((a.0 + t * (b.0 - a.0)) - xr.0) / (xr.1 - xr.0);
+                    let v = ((a.1 + t * (b.1 - a.1)) - yr.0) / (yr.1 - yr.0);
+                    if u >= *x0 && u <= x0 + bw && v >= *y0 && v <= y0 + bh {
+                        n += 1;
+                    }
+                }
+            }
+        }
+        if n < best.0 {
+            best = (n, k);
+        }
+    }
+    corners[best.1].0.clone()
 }
 
 #[cfg(test)]
@@ -926,5 +1037,25 @@ mod tests {
             panel_size: (640, 420),
         };
         write_png(Path::new(&path), &fig).expect("example");
+    }
+
+    /// Lines are cut at the frame: a piece leaving the box ends on its edge, a piece wholly
+    /// outside disappears, one crossing it is kept between its two edge points.
+    #[test]
+    fn polylines_are_clipped_to_the_frame() {
+        let (xr, yr) = ((0.0, 10.0), (-1.0, 1.0));
+        let out = clip_polyline(&[(0.0, 0.0), (5.0, 0.5), (6.0, 1e305), (7.0, 0.0)], xr, yr);
+        assert_eq!(out.len(), 2, "{out:?}");
+        assert_eq!(out[0][0], (0.0, 0.0));
+        let exit = *out[0].last().unwrap();
+        assert!((exit.1 - 1.0).abs() < 1e-12 && exit.0 > 5.0 && exit.0 < 5.0 + 1e-9, "{exit:?}");
+        let entry = out[1][0];
+        assert!((entry.1 - 1.0).abs() < 1e-9 && entry.0 >= 6.0, "{entry:?}");
+        for p in out.iter().flatten() {
+            assert!(p.0 >= xr.0 && p.0 <= xr.1 && p.1 >= yr.0 && p.1 <= yr.1, "{p:?}");
+        }
+        assert!(clip_polyline(&[(20.0, 0.0), (30.0, 0.0)], xr, yr).is_empty());
+        let through = clip_polyline(&[(-5.0, 0.0), (15.0, 0.0)], xr, yr);
+        assert_eq!(through, vec![vec![(0.0, 0.0), (10.0, 0.0)]]);
     }
 }

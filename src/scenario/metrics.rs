@@ -146,7 +146,9 @@ impl LimitMonitor {
                     stop = Some((
                         j,
                         format!(
-                            "the link reached q = {:.4} rad, beyond its URDF position limits                              [{}, {}] rad by more than their span (first outside at t = {:.4} s):                              diverging",
+                            "the link reached q = {:.4} rad, beyond its URDF position limits \
+                             [{}, {}] rad by more than their span (first outside at t = {:.4} s): \
+                             diverging",
                             q[j],
                             l.lower,
                             l.upper,
@@ -161,7 +163,8 @@ impl LimitMonitor {
                     stop = Some((
                         j,
                         format!(
-                            "the link speed reached {:.4} rad/s, 10 × its URDF velocity limit {}                              rad/s (first beyond at t = {:.4} s): diverging",
+                            "the link speed reached {:.4} rad/s, 10 × its URDF velocity limit {} \
+                             rad/s (first beyond at t = {:.4} s): diverging",
                             v[j],
                             l.velocity,
                             slot[1].map_or(t, |s| s.0)

@@ -151,30 +151,60 @@ pub fn write_histories(
         w.write_record(&row).map_err(|e| io_err(&p, e))?;
     }
     w.flush().map_err(|e| io_err(&p, e))?;
-    // One panel per unit group ([K_P], [K_D], [K_I], tip error).
-    let mut groups: Vec<(String, Vec<usize>)> = vec![];
+    // One panel per unit group ([K_P], [K_D], [K_I], tip error). Columns are named
+    // "K_P.shoulder [1/s²]", "tip_error [m]"; lengths are drawn in mm as in tip.png.
+    let split = |col: &str| -> (String, String) {
+        let (name, unit) = match col.split_once(" [") {
+            Some((n, u)) => (n.to_string(), u.trim_end_matches(']').to_string()),
+            None => (col.to_string(), String::new()),
+        };
+        (name, unit)
+    };
+    let mm: Vec<Vec<f64>> = h
+        .columns
+        .iter()
+        .map(|(col, v)| {
+            if split(col).1 == "m" {
+                v.iter().map(|x| x * 1e3).collect()
+            } else {
+                Vec::new()
+            }
+        })
+        .collect();
+    let mut groups: Vec<(String, String, Vec<usize>)> = vec![];
     for (i, (col, _)) in h.columns.iter().enumerate() {
-        let unit = col
-            .split('[')
-            .nth(1)
-            .unwrap_or("")
-            .trim_end_matches(']')
-            .to_string();
-        let key = format!("{} [{unit}]", col.split('.').next().unwrap_or(col));
+        let (name, unit) = split(col);
+        let unit = if unit == "m" { "mm".to_string() } else { unit };
+        let quantity = name.split('.').next().unwrap_or(&name).replace('_', " ");
+        let key = if unit.is_empty() {
+            quantity.clone()
+        } else {
+            format!("{quantity} [{unit}]")
+        };
         match groups.iter_mut().find(|g| g.0 == key) {
-            Some(g) => g.1.push(i),
-            None => groups.push((key, vec![i])),
+            Some(g) => g.2.push(i),
+            None => groups.push((key, quantity, vec![i])),
         }
     }
     let panels = groups
         .iter()
-        .map(|(title, idx)| {
+        .map(|(axis, quantity, idx)| {
             panel(
-                title.clone(),
+                quantity.clone(),
                 "t [s]",
-                title,
+                axis,
                 idx.iter()
-                    .map(|&i| line(&h.columns[i].0, &h.t, &h.columns[i].1, LineStyle::Solid))
+                    .map(|&i| {
+                        let (name, _) = split(&h.columns[i].0);
+                        // The legend names the joint (the panel names the quantity).
+                        let label = name.split_once('.').map_or("", |(_, j)| j);
+                        let y: &[f64] = if mm[i].is_empty() {
+                            &h.columns[i].1
+                        } else {
+                            &mm[i]
+                        };
+                        line(label, &h.t, y, LineStyle::Solid)
+                    })
                     .collect(),
             )
         })
@@ -189,8 +219,20 @@ pub fn write_histories(
     Ok(vec![p, png])
 }
 
-/// The standard plots of a run: link vs desired angle, normalized (or absolute) error, motor
-/// and friction torque, tip path.
+/// "joint shoulder", but "joint" alone for a joint already called e.g. "joint" or "joint1".
+pub fn joint_title(name: &str) -> String {
+    if name.to_lowercase().starts_with("joint") {
+        name.to_string()
+    } else {
+        format!("joint {name}")
+    }
+}
+
+/// The standard plots of a run: `angles.png` (link, motor and desired angles), `error.png`
+/// (normalized tracking error; a joint without desired motion shows its spring deflection,
+/// and a run without any desired motion writes `deflection.png` instead), `torque.png`
+/// (applied motor and friction torques) and `tip.png` (tip path with start and end markers,
+/// and tip error, both in mm). A diverged run marks the divergence time in every time plot.
 pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportError> {
     let s = &res.series;
     let sm = &res.summary;
@@ -201,8 +243,23 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
     let nj = s.joints.len();
     let cols = nj.clamp(1, 2);
     let mut files = vec![];
+    let t_div = sm.unstable.as_ref().map(|u| u.t);
+    // A vertical dashed line at the divergence over the range of `ys`.
+    let div_x: Vec<f64> = t_div.map_or(vec![], |t| vec![t, t]);
+    let span_of = |ys: &[&Vec<f64>]| -> Vec<f64> {
+        let (lo, hi) = ys
+            .iter()
+            .flat_map(|v| v.iter())
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+        if lo <= hi { vec![lo, hi] } else { vec![0.0, 0.0] }
+    };
+    let div_label = t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)"));
 
     // Link vs desired angle.
+    let angle_spans: Vec<Vec<f64>> = (0..nj)
+        .map(|j| span_of(&[&s.q_link[j], &s.q_motor[j]]))
+        .collect();
     let panels = (0..nj)
         .map(|j| {
             let mut ser = vec![
@@ -212,12 +269,10 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             if s.q_des[j].iter().any(|v| v.is_finite()) {
                 ser.push(line("desired", &s.t, &s.q_des[j], LineStyle::Dashed));
             }
-            panel(
-                format!("joint {}", s.joints[j]),
-                "t [s]",
-                "angle [rad]",
-                ser,
-            )
+            if t_div.is_some() {
+                ser.push(line(&div_label, &div_x, &angle_spans[j], LineStyle::Dashed));
+            }
+            panel(joint_title(&s.joints[j]), "t [s]", "angle [rad]", ser)
         })
         .collect();
     files.push(fig(dir, "angles.png", &title, panels, cols)?);
@@ -252,44 +307,64 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
                 .collect()
         })
         .collect();
+    let err_spans: Vec<Vec<f64>> = (0..nj)
+        .map(|j| span_of(&[if has_des[j] { &err[j] } else { &defl[j] }]))
+        .collect();
     let panels = (0..nj)
         .map(|j| {
-            if has_des[j] {
+            let mut p = if has_des[j] {
                 panel(
-                    format!("joint {}: normalized error", s.joints[j]),
+                    format!("{}: normalized error", joint_title(&s.joints[j])),
                     "t [s]",
                     "(q − q_d)/q_f [%]",
-                    vec![line("error", &s.t, &err[j], LineStyle::Solid)],
+                    vec![line("", &s.t, &err[j], LineStyle::Solid)],
                 )
             } else {
                 panel(
-                    format!("joint {}: spring deflection", s.joints[j]),
+                    format!("{}: spring deflection (no desired motion)", joint_title(&s.joints[j])),
                     "t [s]",
                     "θ − q [rad]",
-                    vec![line("deflection", &s.t, &defl[j], LineStyle::Solid)],
+                    vec![line("", &s.t, &defl[j], LineStyle::Solid)],
                 )
+            };
+            if t_div.is_some() {
+                p.series
+                    .push(line(&div_label, &div_x, &err_spans[j], LineStyle::Dashed));
             }
+            p
         })
         .collect();
-    files.push(fig(dir, "error.png", &title, panels, cols)?);
+    let err_name = if has_des.iter().any(|&h| h) {
+        "error.png"
+    } else {
+        "deflection.png"
+    };
+    files.push(fig(dir, err_name, &title, panels, cols)?);
 
     // Torques.
+    let tau_spans: Vec<Vec<f64>> = (0..nj)
+        .map(|j| span_of(&[&s.tau_motor[j], &s.tau_friction[j]]))
+        .collect();
     let panels = (0..nj)
         .map(|j| {
+            let mut ser = vec![
+                line("motor (applied)", &s.t, &s.tau_motor[j], LineStyle::Solid),
+                line("friction", &s.t, &s.tau_friction[j], LineStyle::Solid),
+            ];
+            if t_div.is_some() {
+                ser.push(line(&div_label, &div_x, &tau_spans[j], LineStyle::Dashed));
+            }
             panel(
-                format!("joint {}: torques", s.joints[j]),
+                format!("{}: torques", joint_title(&s.joints[j])),
                 "t [s]",
                 "torque [N·m]",
-                vec![
-                    line("motor", &s.t, &s.tau_motor[j], LineStyle::Solid),
-                    line("friction", &s.t, &s.tau_friction[j], LineStyle::Solid),
-                ],
+                ser,
             )
         })
         .collect();
     files.push(fig(dir, "torque.png", &title, panels, cols)?);
 
-    // Tip path in the plane of largest spread, and tip error over time.
+    // Tip path in the plane of largest spread, and tip error over time, in mm.
     let spread = |v: &Vec<f64>| {
         let (lo, hi) = v
             .iter()
@@ -302,20 +377,34 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
     axes.sort_by(|&a, &b| spread(&s.tip[b]).total_cmp(&spread(&s.tip[a])));
     let (a0, a1) = (axes[0].min(axes[1]), axes[0].max(axes[1]));
     let names = ["x", "y", "z"];
-    let mut path_series = vec![line("tip", &s.tip[a0], &s.tip[a1], LineStyle::Solid)];
+    let mm = |v: &Vec<f64>| -> Vec<f64> { v.iter().map(|x| x * 1e3).collect() };
+    let (px, py) = (mm(&s.tip[a0]), mm(&s.tip[a1]));
+    let (dx, dy) = (mm(&s.tip_des[a0]), mm(&s.tip_des[a1]));
+    let ends = |v: &Vec<f64>, last: bool| -> Vec<f64> {
+        let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        match (last, f.first(), f.last()) {
+            (false, Some(a), _) => vec![*a],
+            (true, _, Some(b)) => vec![*b],
+            _ => vec![],
+        }
+    };
+    let (sx, sy, ex, ey) = (ends(&px, false), ends(&py, false), ends(&px, true), ends(&py, true));
+    let mut path_series = vec![line("tip", &px, &py, LineStyle::Solid)];
     let has_tip_des = s.tip_des[0].iter().any(|v| v.is_finite());
     if has_tip_des {
-        path_series.push(line(
-            "desired",
-            &s.tip_des[a0],
-            &s.tip_des[a1],
-            LineStyle::Dashed,
-        ));
+        path_series.push(line("desired", &dx, &dy, LineStyle::Dashed));
     }
+    path_series.push(line("start", &sx, &sy, LineStyle::Markers));
+    path_series.push(line(
+        if t_div.is_some() { "end (diverged)" } else { "end" },
+        &ex,
+        &ey,
+        LineStyle::Markers,
+    ));
     let mut path_panel = panel(
         "tip path".into(),
-        &format!("{} [m]", names[a0]),
-        &format!("{} [m]", names[a1]),
+        &format!("{} [mm]", names[a0]),
+        &format!("{} [mm]", names[a1]),
         path_series,
     );
     path_panel.equal_aspect = true;
@@ -327,14 +416,14 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             d.sqrt() * 1000.0
         })
         .collect();
+    let tip_span = span_of(&[&tip_err]);
     let mut panels = vec![path_panel];
     if has_tip_des {
-        panels.push(panel(
-            "tip error".into(),
-            "t [s]",
-            "‖p − p_d‖ [mm]",
-            vec![line("tip error", &s.t, &tip_err, LineStyle::Solid)],
-        ));
+        let mut ser = vec![line("", &s.t, &tip_err, LineStyle::Solid)];
+        if t_div.is_some() {
+            ser.push(line(&div_label, &div_x, &tip_span, LineStyle::Dashed));
+        }
+        panels.push(panel("tip error".into(), "t [s]", "‖p − p_d‖ [mm]", ser));
     }
     let n = panels.len();
     files.push(fig(dir, "tip.png", &title, panels, n)?);
