@@ -28,16 +28,67 @@ fn root() -> PathBuf {
 }
 
 const EDGE_NUMBERS: &[&str] = &[
-    "NaN", "nan", "inf", "-inf", "1e308", "-1e308", "1e309", "-0", "0", "1e-320", "5e-324",
-    "-1", "1e12", "1e13", "3.4028235e38", "99999999999999999999999999999999", "0x10", "1_0",
-    "", " ", "true", "1e", ".", "-", "+1", "2.5e-3", "1000000",
+    "NaN",
+    "nan",
+    "inf",
+    "-inf",
+    "1e308",
+    "-1e308",
+    "1e309",
+    "-0",
+    "0",
+    "1e-320",
+    "5e-324",
+    "-1",
+    "1e12",
+    "1e13",
+    "3.4028235e38",
+    "99999999999999999999999999999999",
+    "0x10",
+    "1_0",
+    "",
+    " ",
+    "true",
+    "1e",
+    ".",
+    "-",
+    "+1",
+    "2.5e-3",
+    "1000000",
 ];
 const FRAGMENTS: &[&str] = &[
-    "<", ">", "/>", "</joint>", "<link name=\"x\"/>", "<joint name=\"j\" type=\"revolute\">",
-    "<!--", "-->", "<![CDATA[", "\"", "'", "&amp;", "&bogus;", "<flexarm:compliance stiffness=\"1\"/>",
-    "<flexarm:flexible_link/>", "<collision><geometry><box size=\"1 1\"/></geometry></collision>",
-    "[", "]", "=", "{", "}", "[simulation]", "[controller]", "kind = \"swarm\"", "dt = 0",
-    "\u{0}", "\u{feff}", "é", "\n", "[[x]]", "a.b.c = 1", "[plant.robot.joints.elbow]",
+    "<",
+    ">",
+    "/>",
+    "</joint>",
+    "<link name=\"x\"/>",
+    "<joint name=\"j\" type=\"revolute\">",
+    "<!--",
+    "-->",
+    "<![CDATA[",
+    "\"",
+    "'",
+    "&amp;",
+    "&bogus;",
+    "<flexarm:compliance stiffness=\"1\"/>",
+    "<flexarm:flexible_link/>",
+    "<collision><geometry><box size=\"1 1\"/></geometry></collision>",
+    "[",
+    "]",
+    "=",
+    "{",
+    "}",
+    "[simulation]",
+    "[controller]",
+    "kind = \"swarm\"",
+    "dt = 0",
+    "\u{0}",
+    "\u{feff}",
+    "é",
+    "\n",
+    "[[x]]",
+    "a.b.c = 1",
+    "[plant.robot.joints.elbow]",
 ];
 
 /// One random mutation of `s`.
@@ -51,7 +102,10 @@ fn mutate(rng: &mut ChaCha8Rng, s: &str) -> String {
                     .char_indices()
                     .filter(|(i, c)| {
                         (c.is_ascii_digit() || *c == '-')
-                            && out[..*i].chars().last().is_none_or(|p| !p.is_ascii_alphanumeric())
+                            && out[..*i]
+                                .chars()
+                                .last()
+                                .is_none_or(|p| !p.is_ascii_alphanumeric())
                     })
                     .map(|(i, _)| i)
                     .collect();
@@ -91,7 +145,11 @@ fn mutate(rng: &mut ChaCha8Rng, s: &str) -> String {
             // Insert a fragment at a char boundary.
             3 | 4 => {
                 let b: Vec<usize> = out.char_indices().map(|(i, _)| i).collect();
-                let at = if b.is_empty() { 0 } else { b[rng.random_range(0..b.len())] };
+                let at = if b.is_empty() {
+                    0
+                } else {
+                    b[rng.random_range(0..b.len())]
+                };
                 let f = FRAGMENTS[rng.random_range(0..FRAGMENTS.len())];
                 format!("{}{f}{}", &out[..at], &out[at..])
             }
@@ -131,13 +189,20 @@ fn generate_urdf(rng: &mut ChaCha8Rng) -> String {
         }
     };
     let n = 1 + (v(1.0).len() % 4);
-    let mut s = String::from("<robot name=\"gen\" xmlns:flexarm=\"urn:flexarm\">\n<link name=\"l0\"/>\n");
+    let mut s =
+        String::from("<robot name=\"gen\" xmlns:flexarm=\"urn:flexarm\">\n<link name=\"l0\"/>\n");
     for i in 1..=n {
         s += &format!(
             "<link name=\"l{i}\"><inertial><origin xyz=\"{} 0 0\"/><mass value=\"{}\"/>\
              <inertia ixx=\"{}\" ixy=\"0\" ixz=\"0\" iyy=\"{}\" iyz=\"0\" izz=\"{}\"/></inertial>\
              <collision><geometry><cylinder radius=\"{}\" length=\"{}\"/></geometry></collision></link>\n",
-            v(0.2), v(1.0), v(0.01), v(0.01), v(0.01), v(0.02), v(0.3)
+            v(0.2),
+            v(1.0),
+            v(0.01),
+            v(0.01),
+            v(0.01),
+            v(0.02),
+            v(0.3)
         );
         s += &format!(
             "<joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{i}\"/>\
@@ -147,15 +212,30 @@ fn generate_urdf(rng: &mut ChaCha8Rng) -> String {
              <flexarm:rotor inertia=\"{}\" gear_ratio=\"{}\"/>\
              <flexarm:friction model=\"lugre\" stiction=\"{}\" coulomb=\"{}\" stribeck_velocity=\"{}\" sigma0=\"{}\"/>\
              </joint>\n",
-            i - 1, v(0.4), v(3.0), v(3.0), v(20.0), v(10.0), v(10.0), v(0.0), v(0.01), v(50.0),
-            v(1.0), v(0.8), v(0.1), v(1e5)
+            i - 1,
+            v(0.4),
+            v(3.0),
+            v(3.0),
+            v(20.0),
+            v(10.0),
+            v(10.0),
+            v(0.0),
+            v(0.01),
+            v(50.0),
+            v(1.0),
+            v(0.8),
+            v(0.1),
+            v(1e5)
         );
     }
     s + "</robot>\n"
 }
 
 fn short_and_named(msg: &str, file: &str, what: &str) {
-    assert!(msg.contains(file), "{what}: message does not name {file}: {msg}");
+    assert!(
+        msg.contains(file),
+        "{what}: message does not name {file}: {msg}"
+    );
     assert!(msg.len() <= 2000, "{what}: message of {} bytes", msg.len());
 }
 
@@ -207,7 +287,11 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
     for k in 0..6000 {
         let doc = if k % 4 == 0 {
             let g = generate_urdf(&mut rng);
-            if rng.random_bool(0.5) { mutate(&mut rng, &g) } else { g }
+            if rng.random_bool(0.5) {
+                mutate(&mut rng, &g)
+            } else {
+                g
+            }
         } else {
             let base = &urdfs[rng.random_range(0..urdfs.len())];
             mutate(&mut rng, base)
@@ -226,7 +310,9 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
     for e in std::fs::read_dir(root().join("scenarios")).unwrap() {
         let p = e.unwrap().path();
         let text = read(&p);
-        let Ok(spec) = parse_spec(&text, "x") else { continue };
+        let Ok(spec) = parse_spec(&text, "x") else {
+            continue;
+        };
         let model = urdf::load_file(&urdf::resolve_relative(&p, &spec.robot)).unwrap();
         scenarios.push((text, model));
     }
@@ -264,7 +350,10 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
     std::fs::create_dir_all(&dir).unwrap();
     let sweep_base = read(&root().join("scenarios/sweep_swarm_gains.toml")).replace(
         "base = \"trlfj_swarm.toml\"",
-        &format!("base = \"{}\"", root().join("scenarios/trlfj_swarm.toml").display()),
+        &format!(
+            "base = \"{}\"",
+            root().join("scenarios/trlfj_swarm.toml").display()
+        ),
     );
     let extras = [
         "\n[monte_carlo]\nsamples = 4\nseed = 1\n\"robot.joints.elbow.stiffness\" = { normal = [3.9, 0.2] }\n",
@@ -284,11 +373,18 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 
-    assert!(count >= 10_000, "{count}");
+    assert_eq!(count, 10_100, "the README states this count");
     // The generator is not so destructive that nothing passes validation.
-    assert!(accepted > 100 && built > 100, "accepted {accepted} URDFs, built {built} scenarios");
+    assert!(
+        accepted > 100 && built > 100,
+        "accepted {accepted} URDFs, built {built} scenarios"
+    );
     if let (Some(a), Some(b)) = (rss0, rss_bytes()) {
-        assert!(b.saturating_sub(a) < 512 << 20, "resident memory grew by {} MiB", (b - a) >> 20);
+        assert!(
+            b.saturating_sub(a) < 512 << 20,
+            "resident memory grew by {} MiB",
+            (b - a) >> 20
+        );
     }
     eprintln!("{count} inputs: {accepted} URDFs accepted, {built} scenarios built, 0 panics");
 }

@@ -70,7 +70,10 @@ fn scenario_names_are_single_path_components() {
         let o = bin().arg("run").arg(&p).arg("--quiet").output().unwrap();
         let msg = text(&o);
         assert_eq!(o.status.code(), Some(2), "{name}: {msg}");
-        assert!(msg.contains("key 'name'") && msg.contains(why), "{name}: {msg}");
+        assert!(
+            msg.contains("key 'name'") && msg.contains(why),
+            "{name}: {msg}"
+        );
     }
     // Nothing was written outside.
     assert!(!root().join("../x").exists());
@@ -162,7 +165,21 @@ fn check_refuses_what_run_cannot_do() {
             SIM,
             OPEN,
             "gear",
-            &["plant.robot.joints.shoulder.gear_ratio", "1.0000e308", "≤ 1e4"],
+            &[
+                "plant.robot.joints.shoulder.gear_ratio",
+                "1.0000e308",
+                "≤ 1e4",
+            ],
+        ),
+        (
+            "[plant.true_friction.shoulder]\ncoulomb = 1e300",
+            SIM,
+            OPEN,
+            "coulomb",
+            &[
+                "plant.true_friction.shoulder",
+                "coulomb: 1.0000e300 is beyond 1e12",
+            ],
         ),
         (
             "[identification]\nn_speeds = 100000",
@@ -176,7 +193,11 @@ fn check_refuses_what_run_cannot_do() {
             SIM,
             OPEN,
             "threshold",
-            &["identification.breakaway_threshold_rad", "1.0000e308", "below max_amplitude_rad"],
+            &[
+                "identification.breakaway_threshold_rad",
+                "1.0000e308",
+                "below max_amplitude_rad",
+            ],
         ),
     ];
     for (top, sim, ctrl, file, needles) in cases {
@@ -219,9 +240,16 @@ fn step_beyond_the_stability_limit_is_an_error_with_the_estimate() {
         .unwrap();
     let msg = text(&o);
     assert_eq!(o.status.code(), Some(1), "{msg}");
-    assert!(msg.contains("UNSTABLE") && msg.contains("likely cause"), "{msg}");
+    assert!(
+        msg.contains("UNSTABLE") && msg.contains("likely cause"),
+        "{msg}"
+    );
     // The shipped scenarios are inside their limit.
-    for f in ["trlfj_swarm.toml", "trlfj_composite.toml", "srlfj_work_energy.toml"] {
+    for f in [
+        "trlfj_swarm.toml",
+        "trlfj_composite.toml",
+        "srlfj_work_energy.toml",
+    ] {
         let o = check(&root().join("scenarios").join(f));
         assert!(o.status.success(), "{f}: {}", text(&o));
         assert!(text(&o).contains("largest stable Δt"), "{f}: {}", text(&o));
@@ -255,17 +283,27 @@ fn endless_and_huge_inputs_give_short_errors() {
     let p = d.join("u.toml");
     std::fs::write(
         &p,
-        format!("name = \"u\"\nrobot = \"/dev/urandom\"\n[simulation]\n{SIM}\n[controller]\n{OPEN}\n"),
+        format!(
+            "name = \"u\"\nrobot = \"/dev/urandom\"\n[simulation]\n{SIM}\n[controller]\n{OPEN}\n"
+        ),
     )
     .unwrap();
     let o = check(&p);
     assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o).contains("larger than the 16 MiB limit"), "{}", text(&o));
+    assert!(
+        text(&o).contains("larger than the 16 MiB limit"),
+        "{}",
+        text(&o)
+    );
     let p = d.join("big.toml");
     std::fs::write(&p, format!("name = \"{}", "x".repeat(2_000_000))).unwrap();
     let o = check(&p);
     assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o).contains("larger than the 1 MiB limit"), "{}", text(&o));
+    assert!(
+        text(&o).contains("larger than the 1 MiB limit"),
+        "{}",
+        text(&o)
+    );
     assert!(text(&o).len() < 1000);
     // Below the cap, the parser's quote of the bad line is shortened.
     std::fs::write(&p, format!("name = \"{}", "x".repeat(500_000))).unwrap();
@@ -311,7 +349,11 @@ fn urdf_limits_are_enforced_and_reported() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("limit: joint 'shoulder' effort 30 N·m"), "{}", text(&o));
+    assert!(
+        text(&o).contains("limit: joint 'shoulder' effort 30 N·m"),
+        "{}",
+        text(&o)
+    );
     let applied = peak(&out, "tau_motor.shoulder");
     assert!((applied - 20.0).abs() < 1e-9, "{applied}");
     let s = summary(&out);
@@ -319,7 +361,10 @@ fn urdf_limits_are_enforced_and_reported() {
     let effort = v.iter().find(|x| x["kind"] == "effort").unwrap();
     assert_eq!(effort["joint"], "shoulder");
     assert_eq!(effort["t_s"], 0.0);
-    assert_eq!((effort["value"].as_f64(), effort["limit"].as_f64()), (Some(30.0), Some(20.0)));
+    assert_eq!(
+        (effort["value"].as_f64(), effort["limit"].as_f64()),
+        (Some(30.0), Some(20.0))
+    );
     assert_eq!(effort["saturated"], true);
     // 0.3 s of 20 N·m stays inside ±3.1416 rad and 10 rad/s: no other violation.
     assert_eq!(v.len(), 1, "{v:?}");
@@ -349,15 +394,28 @@ fn urdf_limits_are_enforced_and_reported() {
     assert_eq!(s["stable"], false);
     let u = &s["unstable"];
     assert_eq!(u["joint"], "shoulder");
-    assert!(u["what"].as_str().unwrap().contains("beyond its URDF position limits"), "{u}");
+    assert!(
+        u["what"]
+            .as_str()
+            .unwrap()
+            .contains("beyond its URDF position limits"),
+        "{u}"
+    );
     assert!(u["t"].as_f64().unwrap() < 3.0);
     assert!(peak(&out3, "q_link.shoulder") < 3.0 * 3.1416 + 1.0);
     let v = s["limit_violations"].as_array().unwrap();
-    let pos = v.iter().find(|x| x["kind"] == "position").expect("position violation");
+    let pos = v
+        .iter()
+        .find(|x| x["kind"] == "position")
+        .expect("position violation");
     assert_eq!(pos["limit"].as_f64(), Some(3.1416));
     assert!(pos["value"].as_f64().unwrap() > 3.1416);
     assert!(pos["t_s"].as_f64().unwrap() < u["t"].as_f64().unwrap());
-    assert!(text(&o).contains("limit: joint 'shoulder' position 3.1418 rad"), "{}", text(&o));
+    assert!(
+        text(&o).contains("limit: joint 'shoulder' position 3.1418 rad"),
+        "{}",
+        text(&o)
+    );
     let _ = std::fs::remove_dir_all(&d);
 }
 
@@ -374,7 +432,10 @@ fn check_warns_when_the_controller_will_exceed_the_limits() {
     let o = check(&p);
     assert!(o.status.success(), "{}", text(&o));
     let t = text(&o);
-    assert!(t.contains("warning: joint 'shoulder': the open-loop torque reaches 30.0 N·m"), "{t}");
+    assert!(
+        t.contains("warning: joint 'shoulder': the open-loop torque reaches 30.0 N·m"),
+        "{t}"
+    );
     assert!(t.contains("ok (1 warning)"), "{t}");
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -414,7 +475,11 @@ fn run_overrides_duration_dt_and_set() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o).contains("robot.joints.shoulder.stiffness"), "{}", text(&o));
+    assert!(
+        text(&o).contains("robot.joints.shoulder.stiffness"),
+        "{}",
+        text(&o)
+    );
     let o = bin()
         .arg("run")
         .arg(&sc)
@@ -429,7 +494,11 @@ fn run_overrides_duration_dt_and_set() {
 /// No Rust debug text or doubled words in what `check` prints.
 #[test]
 fn check_output_reads_as_text() {
-    for f in ["urdf/srlfj.urdf", "urdf/trlfj.urdf", "scenarios/trlfj_swarm.toml"] {
+    for f in [
+        "urdf/srlfj.urdf",
+        "urdf/trlfj.urdf",
+        "scenarios/trlfj_swarm.toml",
+    ] {
         let o = check(&root().join(f));
         let t = text(&o);
         assert!(o.status.success(), "{t}");

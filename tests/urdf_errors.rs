@@ -440,5 +440,8 @@ fn huge_values_are_shortened_in_messages() {
     let err = load_str_no_panic(&doc, "big.urdf").expect_err("refused");
     let msg = err.to_string();
     assert!(msg.len() < 400, "{} bytes: {}", msg.len(), &msg[..400]);
-    assert!(msg.contains("(200005 characters in all)") && msg.contains("xyz"), "{msg}");
+    assert!(
+        msg.contains("(200005 characters in all)") && msg.contains("xyz"),
+        "{msg}"
+    );
 }

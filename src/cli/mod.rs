@@ -108,7 +108,7 @@ pub enum Command {
     /// Robust tuning of design variables by CMA-ES over Monte-Carlo plant variations; writes
     /// generations.csv, convergence.png, summary.json and best.toml.
     Tune {
-        /// Tune file (TOML, see `flexarm::cli::tune`).
+        /// Tune file (TOML; README, Robust tuning; example scenarios/tune_swarm_robust.toml).
         file: PathBuf,
         /// Output directory (default: `out/<file stem>`).
         #[arg(long)]
@@ -145,13 +145,13 @@ pub enum IdentifyWhat {
         #[arg(long)]
         force: bool,
     },
-    /// Work–Energy compensation: breakaway a, calibration works, slope b (SPEC §3.5).
+    /// Work–Energy friction compensation: breakaway torque a, calibration works, slope b
+    /// (README, Identification).
     WorkEnergy {
         /// Scenario with a model-based controller and a desired rest-to-rest motion.
         scenario: PathBuf,
         /// Then repeat the calibration with the compensator in place until the energy
-        /// balance closes on the compensated run (at most this many runs; see
-        /// `identify::work_energy::refine`).
+        /// balance closes on the compensated run (at most this many runs, default 20).
         #[arg(long, value_name = "MAX_RUNS", num_args = 0..=1, default_missing_value = "20")]
         refine: Option<usize>,
         /// Output directory (default: `out/<scenario name>/identify_work_energy`).
@@ -270,7 +270,21 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 spec.speed_list().len(),
                 1.0 / runner::control_period(&sc)
             );
-            let ids = crate::identify::identify_friction(&sc, &spec)?;
+            let n_joints = spec.joints.as_ref().map_or_else(
+                || {
+                    (0..sc.model.n_links())
+                        .filter(|&j| sc.true_friction(j).is_some())
+                        .count()
+                },
+                |j| j.len(),
+            );
+            let per = crate::identify::experiments_per_joint(&spec);
+            let bar = runner::progress_bar(true, (n_joints * per) as u64, "identify friction");
+            let ids = crate::identify::identify_friction_with(&sc, &spec, &mut |joint, done| {
+                bar.set_message(format!("identify friction: joint '{joint}'"));
+                bar.set_position(done as u64);
+            })?;
+            bar.finish_and_clear();
             let reps = crate::identify::report::reports(&ids);
             print!("{}", crate::identify::report::table(&reps));
             let written = crate::identify::report::write(&dir, &ids)?;
@@ -415,7 +429,11 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             threads,
             json,
         } => {
-            for (flag, v) in [("--steps", steps), ("--reps", reps), ("--max-batch", max_batch)] {
+            for (flag, v) in [
+                ("--steps", steps),
+                ("--reps", reps),
+                ("--max-batch", max_batch),
+            ] {
                 if v == 0 {
                     return Err(format!("bench {flag} must be ≥ 1").into());
                 }
@@ -528,7 +546,11 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 if warnings.is_empty() {
                     String::new()
                 } else {
-                    format!(" ({} warning{})", warnings.len(), if warnings.len() == 1 { "" } else { "s" })
+                    format!(
+                        " ({} warning{})",
+                        warnings.len(),
+                        if warnings.len() == 1 { "" } else { "s" }
+                    )
                 }
             );
             Ok(ExitCode::SUCCESS)
@@ -574,9 +596,11 @@ pub fn load_with_overrides(
         if values.is_empty() {
             return Ok(Scenario::builtin());
         }
-        return Err("--duration, --dt and --set need a scenario file (the built-in one is \
+        return Err(
+            "--duration, --dt and --set need a scenario file (the built-in one is \
                     scenarios/trlfj_appII_open_loop.toml)"
-            .into());
+                .into(),
+        );
     };
     if values.is_empty() {
         return Ok(Scenario::load(path)?);
@@ -636,10 +660,19 @@ pub fn print_model(m: &Model) {
             );
         }
         if let Some(l) = j.limits {
-            let unit = if j.kind == crate::model::JointKind::Prismatic { ("m", "N") } else { ("rad", "N·m") };
+            let unit = if j.kind == crate::model::JointKind::Prismatic {
+                ("m", "N")
+            } else {
+                ("rad", "N·m")
+            };
             let mut parts = Vec::new();
             if l.lower.is_finite() || l.upper.is_finite() {
-                parts.push(format!("position [{}, {}] {}", num(l.lower), num(l.upper), unit.0));
+                parts.push(format!(
+                    "position [{}, {}] {}",
+                    num(l.lower),
+                    num(l.upper),
+                    unit.0
+                ));
             }
             if l.velocity.is_finite() {
                 parts.push(format!("velocity {} {}/s", num(l.velocity), unit.0));
@@ -671,7 +704,11 @@ fn sig(v: f64) -> String {
     if v != 0.0 && v.is_finite() && (1e-3..1e6).contains(&v.abs()) {
         let d = (4 - v.abs().log10().floor() as i32).max(0) as usize;
         let s = format!("{v:.d$}");
-        let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+        let s = if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        };
         return s;
     }
     num(v)
@@ -709,7 +746,11 @@ fn print_summary(s: &runner::Summary) {
             num(v.limit),
             v.t_s,
             sig(v.peak),
-            if v.saturated { "; the applied torque was saturated at the limit" } else { "" }
+            if v.saturated {
+                "; the applied torque was saturated at the limit"
+            } else {
+                ""
+            }
         );
     }
     for j in &s.joints {

@@ -106,6 +106,22 @@ pub fn identify_friction(
     sc: &Scenario,
     spec: &IdentificationSpec,
 ) -> Result<Vec<JointIdentification>, IdentifyError> {
+    identify_friction_with(sc, spec, &mut |_, _| {})
+}
+
+/// Number of simulated experiments [`identify_friction`] runs per joint: one triangle wave per
+/// speed and two breakaway ramps.
+pub fn experiments_per_joint(spec: &IdentificationSpec) -> usize {
+    spec.speed_list().len() + 2
+}
+
+/// [`identify_friction`], calling `progress(joint, experiments done)` after every simulated
+/// experiment (see [`experiments_per_joint`]).
+pub fn identify_friction_with(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+    progress: &mut dyn FnMut(&str, usize),
+) -> Result<Vec<JointIdentification>, IdentifyError> {
     spec.validate()
         .map_err(|(key, message)| IdentifyError::Invalid {
             file: sc.source.clone(),
@@ -141,8 +157,13 @@ pub fn identify_friction(
         });
     }
     let mut out = vec![];
+    let mut done = 0usize;
     for j in joints {
-        let points = friction_points(sc, spec, j)?;
+        let name = sc.model.joints[j].name.clone();
+        let points = friction_points_with(sc, spec, j, &mut |_| {
+            done += 1;
+            progress(&name, done);
+        })?;
         let pos: Vec<(f64, f64)> = points
             .iter()
             .filter(|p| p.v > 0.0)
@@ -154,6 +175,8 @@ pub fn identify_friction(
             .map(|p| (-p.v, -p.tau))
             .collect();
         let (bp, bn) = breakaway(sc, spec, j)?;
+        done += 2;
+        progress(&name, done);
         out.push(JointIdentification {
             joint: sc.model.joints[j].name.clone(),
             truth: sc.true_friction(j),
@@ -173,12 +196,22 @@ pub fn friction_points(
     spec: &IdentificationSpec,
     j: usize,
 ) -> Result<Vec<FrictionPoint>, IdentifyError> {
+    friction_points_with(sc, spec, j, &mut |_| {})
+}
+
+/// [`friction_points`], calling `progress(speed index)` after each speed's experiment.
+pub fn friction_points_with(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+    j: usize,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Vec<FrictionPoint>, IdentifyError> {
     let hc = runner::control_period(sc);
     let gains = pid_for(sc, spec);
     let n = sc.model.n_links();
     let k_spring = sc.model.joints[j].compliance.map_or(0.0, |c| c.stiffness);
     let mut points = vec![];
-    for v in spec.speed_list() {
+    for (speed_index, v) in spec.speed_list().into_iter().enumerate() {
         let amp = (v * spec.segment_s / 2.0).min(spec.max_amplitude_rad);
         let tri = TriangleWave::new(0.0, amp, v, 0.0, 2).map_err(|e| IdentifyError::Invalid {
             file: sc.source.clone(),
@@ -247,6 +280,7 @@ pub fn friction_points(
                 samples: idx.len(),
             });
         }
+        progress(speed_index);
     }
     Ok(points)
 }

@@ -181,88 +181,146 @@ pub fn write(dir: &Path, ids: &[JointIdentification]) -> Result<Vec<PathBuf>, Re
     write_json(&p, &reps)?;
     files.push(p);
 
-    // Plot: points and fitted / true maps over ±v per joint.
+    // Plot per joint: |τ| against |v| on a log₁₀ velocity axis (the Stribeck region at low
+    // speed is visible), both directions, measured points, fitted and true maps; and the
+    // residuals (measured − fitted) per direction.
     struct Curves {
-        pv: Vec<f64>,
-        pt: Vec<f64>,
-        v: Vec<f64>,
-        fit: Vec<f64>,
-        truth: Vec<f64>,
+        lv: [Vec<f64>; 2],
+        pt: [Vec<f64>; 2],
+        res: [Vec<f64>; 2],
+        lgrid: Vec<f64>,
+        fit: [Vec<f64>; 2],
+        truth: [Vec<f64>; 2],
+        zero_x: Vec<f64>,
+        zero_y: Vec<f64>,
     }
     let curves: Vec<Curves> = ids
         .iter()
         .map(|id| {
-            let vmax = id
+            let speeds: Vec<f64> = id
                 .points
                 .iter()
                 .map(|p| p.v.abs())
-                .fold(0.0, f64::max)
-                .max(1e-3);
-            let v: Vec<f64> = (-200..=200)
-                .map(|i| i as f64 / 200.0 * vmax)
-                .filter(|v| *v != 0.0)
+                .filter(|v| *v > 0.0)
                 .collect();
-            let fit = v
-                .iter()
-                .map(|&x| {
-                    let f = if x > 0.0 { &id.positive } else { &id.negative };
-                    f.as_ref()
-                        .map_or(f64::NAN, |f| x.signum() * f.eval(x.abs()))
-                })
+            let vmax = speeds.iter().copied().fold(1e-3, f64::max);
+            let vmin = speeds.iter().copied().fold(vmax, f64::min).min(vmax / 10.0);
+            let (la, lb) = (vmin.log10() - 0.2, vmax.log10() + 0.1);
+            let lgrid: Vec<f64> = (0..=200)
+                .map(|i| la + (lb - la) * i as f64 / 200.0)
                 .collect();
-            let truth = v
-                .iter()
-                .map(|&x| id.truth.map_or(f64::NAN, |t| t.steady_state(x)))
-                .collect();
-            Curves {
-                pv: id.points.iter().map(|p| p.v).collect(),
-                pt: id.points.iter().map(|p| p.tau).collect(),
-                v,
-                fit,
-                truth,
+            let fits = [&id.positive, &id.negative];
+            let mut c = Curves {
+                lv: [vec![], vec![]],
+                pt: [vec![], vec![]],
+                res: [vec![], vec![]],
+                fit: [vec![], vec![]],
+                truth: [vec![], vec![]],
+                zero_x: vec![la, lb],
+                zero_y: vec![0.0, 0.0],
+                lgrid,
+            };
+            for p in &id.points {
+                if p.v == 0.0 {
+                    continue;
+                }
+                let k = usize::from(p.v < 0.0);
+                let (v, tau) = (p.v.abs(), p.tau * p.v.signum());
+                c.lv[k].push(v.log10());
+                c.pt[k].push(tau);
+                c.res[k].push(fits[k].as_ref().map_or(f64::NAN, |f| tau - f.eval(v)));
             }
+            for k in 0..2 {
+                let sign = if k == 0 { 1.0 } else { -1.0 };
+                for &l in &c.lgrid {
+                    let v = 10f64.powf(l);
+                    c.fit[k].push(fits[k].as_ref().map_or(f64::NAN, |f| f.eval(v)));
+                    c.truth[k].push(
+                        id.truth
+                            .map_or(f64::NAN, |t| sign * t.steady_state(sign * v)),
+                    );
+                }
+            }
+            c
         })
         .collect();
-    let panels: Vec<Panel> = ids
-        .iter()
-        .zip(&curves)
-        .map(|(id, c)| Panel {
-            title: format!("joint {}: steady-state friction", id.joint),
-            x_label: "motor velocity [rad/s]".into(),
-            y_label: "friction torque [N·m]".into(),
+    let mut panels: Vec<Panel> = Vec::new();
+    for (id, c) in ids.iter().zip(&curves) {
+        let name = if id.joint.to_lowercase().starts_with("joint") {
+            id.joint.clone()
+        } else {
+            format!("joint {}", id.joint)
+        };
+        let mut series = vec![];
+        for (k, dir) in ["v > 0", "v < 0"].iter().enumerate() {
+            series.push(Series {
+                label: format!("measured, {dir}"),
+                x: &c.lv[k],
+                y: &c.pt[k],
+                style: LineStyle::Markers,
+            });
+        }
+        for (k, dir) in ["v > 0", "v < 0"].iter().enumerate() {
+            series.push(Series {
+                label: format!("fit, {dir}"),
+                x: &c.lgrid,
+                y: &c.fit[k],
+                style: LineStyle::Solid,
+            });
+        }
+        if id.truth.is_some() {
+            for (k, dir) in ["v > 0", "v < 0"].iter().enumerate() {
+                series.push(Series {
+                    label: format!("true, {dir}"),
+                    x: &c.lgrid,
+                    y: &c.truth[k],
+                    style: LineStyle::Dashed,
+                });
+            }
+        }
+        panels.push(Panel {
+            title: format!("{name}: steady-state friction"),
+            x_label: "log₁₀ |θ̇| [rad/s]  (−2 = 0.01 rad/s)".into(),
+            y_label: "|friction torque| [N·m]".into(),
+            series,
+            equal_aspect: false,
+        });
+        panels.push(Panel {
+            title: format!("{name}: residuals of the fit"),
+            x_label: "log₁₀ |θ̇| [rad/s]".into(),
+            y_label: "measured − fitted [N·m]".into(),
             series: vec![
                 Series {
-                    label: "measured points".into(),
-                    x: &c.pv,
-                    y: &c.pt,
+                    label: "v > 0".into(),
+                    x: &c.lv[0],
+                    y: &c.res[0],
                     style: LineStyle::Markers,
                 },
                 Series {
-                    label: "fitted map".into(),
-                    x: &c.v,
-                    y: &c.fit,
-                    style: LineStyle::Solid,
+                    label: "v < 0".into(),
+                    x: &c.lv[1],
+                    y: &c.res[1],
+                    style: LineStyle::Markers,
                 },
                 Series {
-                    label: "true map".into(),
-                    x: &c.v,
-                    y: &c.truth,
+                    label: String::new(),
+                    x: &c.zero_x,
+                    y: &c.zero_y,
                     style: LineStyle::Dashed,
                 },
             ],
             equal_aspect: false,
-        })
-        .collect();
+        });
+    }
     if !panels.is_empty() {
         let p = dir.join("friction_fit.png");
-        let n = panels.len();
         write_png(
             &p,
             &Figure {
                 title: "friction identification (triangle-wave experiments, LM fit per sign)"
                     .into(),
                 panels,
-                columns: n.min(2),
+                columns: 2,
                 panel_size: (640, 460),
             },
         )?;

@@ -107,7 +107,10 @@ pub enum ModelError {
 pub fn load_file(path: &Path) -> Result<Model, ModelError> {
     let file = path.display().to_string();
     let text = input::read_text(path, input::MAX_URDF_BYTES).map_err(|e| match e {
-        input::ReadError::Io(source) => ModelError::Io { file: file.clone(), source },
+        input::ReadError::Io(source) => ModelError::Io {
+            file: file.clone(),
+            source,
+        },
         input::ReadError::TooLarge(_) => ModelError::Io {
             file: file.clone(),
             source: std::io::Error::other(e.to_string()),
@@ -334,7 +337,12 @@ impl<'a> Loader<'a> {
                 ("mimic", &["multiplier", "offset"][..]),
                 (
                     "safety_controller",
-                    &["soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"][..],
+                    &[
+                        "soft_lower_limit",
+                        "soft_upper_limit",
+                        "k_position",
+                        "k_velocity",
+                    ][..],
                 ),
             ] {
                 if let Some(e) = joint.children().find(|n| n.has_tag_name(tag)) {
@@ -394,11 +402,7 @@ impl<'a> Loader<'a> {
             .parse()
             .map_err(|_| self.invalid(n, attr, format!("'{}' is not a number", shorten(s))))?;
         if !v.is_finite() && attr != "lower" && attr != "upper" {
-            return Err(self.invalid(
-                n,
-                attr,
-                format!("'{}' is not a finite number", shorten(s)),
-            ));
+            return Err(self.invalid(n, attr, format!("'{}' is not a finite number", shorten(s))));
         }
         if v.is_nan() {
             return Err(self.invalid(n, attr, format!("'{}' is not a number", shorten(s))));
@@ -433,7 +437,13 @@ impl<'a> Loader<'a> {
         let Some(s) = n.attribute(attr) else {
             return Ok(None);
         };
-        let words = ["", "one number", "two numbers", "three numbers", "four numbers"];
+        let words = [
+            "",
+            "one number",
+            "two numbers",
+            "three numbers",
+            "four numbers",
+        ];
         let what = words.get(count).copied().unwrap_or("numbers");
         let parts: Vec<&str> = s.split_whitespace().collect();
         if parts.len() != count {
@@ -665,10 +675,7 @@ impl<'a> Loader<'a> {
                             return Err(self.invalid(
                                 e,
                                 "gear_ratio",
-                                format!(
-                                    "{} must be > 0 and ≤ {MAX_GEAR_RATIO:e}",
-                                    input::num(n)
-                                ),
+                                format!("{} must be > 0 and ≤ {MAX_GEAR_RATIO:e}", input::num(n)),
                             ));
                         }
                         Some(n)

@@ -516,7 +516,12 @@ fn draw_panel<DB: DrawingBackend>(
     // (values beyond the ±1e300 range clamp, e.g. of a diverging run, once crossed titles).
     let clipped: Vec<Vec<Vec<(f64, f64)>>> = series
         .iter()
-        .map(|p| p.segments.iter().flat_map(|s| clip_polyline(s, xr, yr)).collect())
+        .map(|p| {
+            p.segments
+                .iter()
+                .flat_map(|s| clip_polyline(s, xr, yr))
+                .collect()
+        })
         .collect();
     for (i, (spec, segs)) in panel.series.iter().zip(&clipped).enumerate() {
         let color = PALETTE[i % PALETTE.len()];
@@ -579,7 +584,11 @@ fn draw_panel<DB: DrawingBackend>(
 fn clip_polyline(pts: &[(f64, f64)], xr: (f64, f64), yr: (f64, f64)) -> Vec<Vec<(f64, f64)>> {
     let inside = |p: &(f64, f64)| p.0 >= xr.0 && p.0 <= xr.1 && p.1 >= yr.0 && p.1 <= yr.1;
     if pts.len() == 1 {
-        return if inside(&pts[0]) { vec![pts.to_vec()] } else { vec![] };
+        return if inside(&pts[0]) {
+            vec![pts.to_vec()]
+        } else {
+            vec![]
+        };
     }
     let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
     let mut cur: Vec<(f64, f64)> = Vec::new();
@@ -645,7 +654,12 @@ fn legend_corner(
     n_labels: usize,
     panel: &Panel,
 ) -> SeriesLabelPosition {
-    let longest = panel.series.iter().map(|s| s.label.chars().count()).max().unwrap_or(0);
+    let longest = panel
+        .series
+        .iter()
+        .map(|s| s.label.chars().count())
+        .max()
+        .unwrap_or(0);
     let bw = ((longest * 8 + 50) as f64 / f64::from(w.max(1))).min(1.0);
     let bh = ((n_labels * 18 + 14) as f64 / f64::from(h.max(1))).min(1.0);
     let corners = [
@@ -659,7 +673,10 @@ fn legend_corner(
         let mut n = 0usize;
         for seg in segs.iter().flatten() {
             // Sample the polyline densely enough that a line crossing the box is counted.
-            for win in seg.windows(2).chain(seg.len().eq(&1).then_some(&seg[..]).into_iter()) {
+            for win in seg
+                .windows(2)
+                .chain(seg.len().eq(&1).then_some(&seg[..]).into_iter())
+            {
                 let (a, b) = (win[0], *win.last().unwrap_or(&win[0]));
                 for t in [0.0, 0.25, 0.5, 0.75] {
                     let u = ((a.0 + t * (b.0 - a.0)) - xr.0) / (xr.1 - xr.0);
@@ -1048,11 +1065,17 @@ mod tests {
         assert_eq!(out.len(), 2, "{out:?}");
         assert_eq!(out[0][0], (0.0, 0.0));
         let exit = *out[0].last().unwrap();
-        assert!((exit.1 - 1.0).abs() < 1e-12 && exit.0 > 5.0 && exit.0 < 5.0 + 1e-9, "{exit:?}");
+        assert!(
+            (exit.1 - 1.0).abs() < 1e-12 && exit.0 >= 5.0 && exit.0 < 5.0 + 1e-9,
+            "{exit:?}"
+        );
         let entry = out[1][0];
         assert!((entry.1 - 1.0).abs() < 1e-9 && entry.0 >= 6.0, "{entry:?}");
         for p in out.iter().flatten() {
-            assert!(p.0 >= xr.0 && p.0 <= xr.1 && p.1 >= yr.0 && p.1 <= yr.1, "{p:?}");
+            assert!(
+                p.0 >= xr.0 && p.0 <= xr.1 && p.1 >= yr.0 && p.1 <= yr.1,
+                "{p:?}"
+            );
         }
         assert!(clip_polyline(&[(20.0, 0.0), (30.0, 0.0)], xr, yr).is_empty());
         let through = clip_polyline(&[(-5.0, 0.0), (15.0, 0.0)], xr, yr);

@@ -150,7 +150,10 @@ mod tests {
         std::fs::create_dir_all(&d).unwrap();
         std::fs::write(d.join("thesis.tex"), "mine").unwrap();
         let e = OutputDir::prepare(&d, false).unwrap_err().to_string();
-        assert!(e.contains("not written by flexarm") && e.contains("--force"), "{e}");
+        assert!(
+            e.contains("not written by flexarm") && e.contains("--force"),
+            "{e}"
+        );
         let o = OutputDir::prepare(&d, true).unwrap();
         std::fs::write(d.join("summary.json"), "{}").unwrap();
         o.finish().unwrap();
@@ -182,11 +185,16 @@ mod tests {
     fn a_marker_cannot_delete_outside_its_directory() {
         let d = tmp("escape");
         std::fs::create_dir_all(&d).unwrap();
-        let outside = std::env::temp_dir().join(format!("flexarm_policy_victim_{}", std::process::id()));
+        let outside =
+            std::env::temp_dir().join(format!("flexarm_policy_victim_{}", std::process::id()));
         std::fs::write(&outside, "keep").unwrap();
         std::fs::write(
             d.join(MARKER),
-            format!("../{}\n{}\n", outside.file_name().unwrap().to_string_lossy(), outside.display()),
+            format!(
+                "../{}\n{}\n",
+                outside.file_name().unwrap().to_string_lossy(),
+                outside.display()
+            ),
         )
         .unwrap();
         OutputDir::prepare(&d, false).unwrap();

@@ -279,7 +279,12 @@ mod tests {
                 let (w, h) = (1.0, wh);
                 let c = 2.0 * zeta * w;
                 // [v, x]' = [[1 − hc, −hω²], [h(1 − hc), 1 − h²ω²]] [v, x]
-                let (a, bb, cc, d) = (1.0 - h * c, -h * w * w, h * (1.0 - h * c), 1.0 - h * h * w * w);
+                let (a, bb, cc, d) = (
+                    1.0 - h * c,
+                    -h * w * w,
+                    h * (1.0 - h * c),
+                    1.0 - h * h * w * w,
+                );
                 let tr = a + d;
                 let det = a * d - bb * cc;
                 let disc = Complex::new(tr * tr - 4.0 * det, 0.0).sqrt();

@@ -134,7 +134,13 @@ impl LimitMonitor {
 
     /// Checks one control instant (`q`, `v`: true link positions and velocities, `tau`: the
     /// demanded motor torques); returns `(joint, what)` when the run must stop as diverged.
-    pub fn observe(&mut self, t: f64, q: &[f64], v: &[f64], tau: &[f64]) -> Option<(usize, String)> {
+    pub fn observe(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        v: &[f64],
+        tau: &[f64],
+    ) -> Option<(usize, String)> {
         let mut stop = None;
         for (j, l) in self.limits.iter().enumerate() {
             let slot = &mut self.first[j];
@@ -487,5 +493,70 @@ impl Recorder {
             tip,
             limit_violations: info.limit_violations,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Limits;
+
+    fn monitor() -> LimitMonitor {
+        LimitMonitor {
+            limits: vec![Limits {
+                lower: -1.0,
+                upper: 2.0,
+                effort: 5.0,
+                velocity: 3.0,
+            }],
+            saturating: true,
+            first: vec![[None; 3]],
+        }
+    }
+
+    /// First crossing and extreme of each kind; the run stops beyond the span (3 rad past a
+    /// bound) or at 10 × the velocity limit, not before.
+    #[test]
+    fn limits_are_recorded_and_divergence_stops() {
+        let mut m = monitor();
+        assert!(m.observe(0.0, &[0.0], &[0.0], &[1.0]).is_none());
+        assert!(m.observe(0.1, &[2.5], &[-3.5], &[-6.0]).is_none());
+        assert!(m.observe(0.2, &[4.9], &[29.0], &[7.0]).is_none());
+        let v = m.violations(&["j".into()]);
+        assert_eq!(v.len(), 3);
+        assert_eq!(
+            (
+                v[0].kind.as_str(),
+                v[0].t_s,
+                v[0].value,
+                v[0].limit,
+                v[0].peak
+            ),
+            ("position", 0.1, 2.5, 2.0, 4.9)
+        );
+        assert_eq!(
+            (v[1].kind.as_str(), v[1].value, v[1].limit, v[1].peak),
+            ("velocity", -3.5, 3.0, 29.0)
+        );
+        assert_eq!(
+            (v[2].kind.as_str(), v[2].value, v[2].peak, v[2].saturated),
+            ("effort", -6.0, 7.0, true)
+        );
+        // 5.1 > 2 + span 3: stop.
+        let stop = m.observe(0.3, &[5.1], &[0.0], &[0.0]).expect("stops");
+        assert_eq!(stop.0, 0);
+        assert!(
+            stop.1.contains("first outside at t = 0.1000 s"),
+            "{}",
+            stop.1
+        );
+        let mut m = monitor();
+        assert!(m.observe(0.0, &[0.0], &[30.0], &[0.0]).is_none());
+        assert!(
+            m.observe(0.1, &[0.0], &[-30.1], &[0.0])
+                .expect("stops")
+                .1
+                .contains("10 ×")
+        );
     }
 }

@@ -437,8 +437,8 @@ impl Scenario {
                 continue;
             };
             let base = model.joints[j].friction;
-            let spec_j = o
-                .apply(base)
+            let spec_j = override_magnitudes(o)
+                .and_then(|_| o.apply(base))
                 .map_err(|e| inv(&format!("plant.true_friction.{name}"), e))?;
             model = model.with_joints_edited(|i, jt| {
                 if i == j {
@@ -448,7 +448,8 @@ impl Scenario {
         }
         for (j, jt) in model.joints.iter().enumerate() {
             if let Some(o) = p.model_friction.get(&jt.name) {
-                o.apply(model.joints[j].friction)
+                override_magnitudes(o)
+                    .and_then(|_| o.apply(model.joints[j].friction))
                     .map_err(|e| inv(&format!("plant.model_friction.{}", jt.name), e))?;
             }
         }
@@ -520,6 +521,38 @@ impl Scenario {
             tip_frame,
         })
     }
+}
+
+/// Every number of a friction override at most [`urdf::MAX_MAGNITUDE`] (as in the URDF),
+/// checked before the override is applied so that the message names the value.
+fn override_magnitudes(o: &FrictionOverride) -> Result<(), String> {
+    let vals = [
+        ("scale", o.scale),
+        ("stiction", o.stiction),
+        ("coulomb", o.coulomb),
+        ("stribeck_velocity", o.stribeck_velocity),
+        ("viscous", o.viscous),
+        ("stiction_neg", o.stiction_neg),
+        ("coulomb_neg", o.coulomb_neg),
+        ("stribeck_velocity_neg", o.stribeck_velocity_neg),
+        ("viscous_neg", o.viscous_neg),
+        ("sigma0", o.sigma0),
+        ("sigma1", o.sigma1),
+        ("stiction_end", o.stiction_end),
+        ("stiction_end_neg", o.stiction_end_neg),
+    ];
+    for (k, v) in vals {
+        if let Some(v) = v
+            && v.abs() > urdf::MAX_MAGNITUDE
+        {
+            return Err(format!(
+                "{k}: {} is beyond {:e} in magnitude: not a physical value",
+                num(v),
+                urdf::MAX_MAGNITUDE
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The true arm: `model` with the `[plant.robot]` changes; the error is (key, message).

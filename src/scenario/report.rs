@@ -251,8 +251,14 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             .iter()
             .flat_map(|v| v.iter())
             .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
-        if lo <= hi { vec![lo, hi] } else { vec![0.0, 0.0] }
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        if lo <= hi {
+            vec![lo, hi]
+        } else {
+            vec![0.0, 0.0]
+        }
     };
     let div_label = t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)"));
 
@@ -321,7 +327,10 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
                 )
             } else {
                 panel(
-                    format!("{}: spring deflection (no desired motion)", joint_title(&s.joints[j])),
+                    format!(
+                        "{}: spring deflection (no desired motion)",
+                        joint_title(&s.joints[j])
+                    ),
                     "t [s]",
                     "θ − q [rad]",
                     vec![line("", &s.t, &defl[j], LineStyle::Solid)],
@@ -388,7 +397,12 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             _ => vec![],
         }
     };
-    let (sx, sy, ex, ey) = (ends(&px, false), ends(&py, false), ends(&px, true), ends(&py, true));
+    let (sx, sy, ex, ey) = (
+        ends(&px, false),
+        ends(&py, false),
+        ends(&px, true),
+        ends(&py, true),
+    );
     let mut path_series = vec![line("tip", &px, &py, LineStyle::Solid)];
     let has_tip_des = s.tip_des[0].iter().any(|v| v.is_finite());
     if has_tip_des {
@@ -396,7 +410,11 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
     }
     path_series.push(line("start", &sx, &sy, LineStyle::Markers));
     path_series.push(line(
-        if t_div.is_some() { "end (diverged)" } else { "end" },
+        if t_div.is_some() {
+            "end (diverged)"
+        } else {
+            "end"
+        },
         &ex,
         &ey,
         LineStyle::Markers,

@@ -266,10 +266,12 @@ impl<'a, P: Plant> Rollout<'a, P> {
             .update(&mut self.cst, &self.meas, &self.des, &mut self.tau);
         self.plant.apply(&self.tau);
         self.plant.truth_into(&mut self.truth);
-        if let Some((j, what)) =
-            self.limits
-                .observe(self.truth.t, &self.truth.q_link, &self.truth.v_link, &self.tau)
-        {
+        if let Some((j, what)) = self.limits.observe(
+            self.truth.t,
+            &self.truth.q_link,
+            &self.truth.v_link,
+            &self.tau,
+        ) {
             self.unstable = Some(Unstable {
                 t: self.truth.t,
                 joint: self.sc.model.joints[j].name.clone(),

@@ -591,10 +591,20 @@ impl IdentificationSpec {
                 ),
             ));
         }
-        if self.n_speeds > MAX_ID_SPEEDS || self.speeds.as_ref().is_some_and(|s| s.len() > MAX_ID_SPEEDS) {
+        if self.n_speeds > MAX_ID_SPEEDS
+            || self
+                .speeds
+                .as_ref()
+                .is_some_and(|s| s.len() > MAX_ID_SPEEDS)
+        {
             let n = self.speeds.as_ref().map_or(self.n_speeds, |s| s.len());
             return Err((
-                if self.speeds.is_some() { "identification.speeds" } else { "identification.n_speeds" }.into(),
+                if self.speeds.is_some() {
+                    "identification.speeds"
+                } else {
+                    "identification.n_speeds"
+                }
+                .into(),
                 format!(
                     "{n} speeds is more than {MAX_ID_SPEEDS} (each is a triangle-wave run; the \
                      thesis used 22–57)"
