@@ -283,12 +283,10 @@ elbow = { kind = "polynomial", order = 9, target = 1.0, duration = 2.0 }
         "shoulder = [300.0, 40.0, 1.0]",
         "shoulder = [3.0e7, 0.0, 1.0e7]",
     );
-    let sc = Scenario::assemble(
-        parse_spec(&huge, "h.toml").unwrap(),
-        "h.toml".into(),
-        trlfj(),
-    )
-    .unwrap();
+    let mut spec = parse_spec(&huge, "h.toml").unwrap();
+    // Unsaturated: the URDF effort limits (20 / 5 N·m) would keep this loop bounded.
+    spec.plant.urdf_effort_limits = false;
+    let sc = Scenario::assemble(spec, "h.toml".into(), trlfj()).unwrap();
     let r = runner::run(&sc, runner::RunOptions::default()).unwrap();
     assert!(
         !r.summary.stable,

@@ -108,7 +108,8 @@ fn run_writes_the_three_outputs_with_the_documented_columns() {
         "timeseries.csv",
         "summary.json",
         "angles.png",
-        "error.png",
+        // open loop without desired motion: the spring deflection, named for what it is
+        "deflection.png",
         "torque.png",
         "tip.png",
     ] {

@@ -322,7 +322,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 );
             }
             for r in &res {
-                println!("joint {}:", r.joint);
+                println!("{}:", report::joint_title(&r.joint));
                 println!("  breakaway torque a      = {:.4} N·m", r.a);
                 println!("  W_τc  (applied torque)  = {:.4} J", r.w_tau_c);
                 println!("  W_viscous (c_m = {:.3})  = {:.4} J", r.c_m, r.w_viscous);

@@ -171,8 +171,29 @@ pub fn fit_branch(points: &[(f64, f64)]) -> Option<FitResult> {
         ci95: ci,
         rms_residual: (ssr / n as f64).sqrt(),
         points: n,
-        termination: format!("{:?}", report.termination),
+        termination: termination_text(&report.termination),
     })
+}
+
+/// The optimizer's stop reason in words (not Rust debug text).
+pub fn termination_text(t: &levenberg_marquardt::TerminationReason) -> String {
+    use levenberg_marquardt::TerminationReason as T;
+    match t {
+        T::Converged { ftol, xtol } => match (ftol, xtol) {
+            (true, true) => "converged (cost and parameter tolerances)".into(),
+            (true, false) => "converged (cost tolerance)".into(),
+            _ => "converged (parameter tolerance)".into(),
+        },
+        T::ResidualsZero => "converged (zero residuals)".into(),
+        T::Orthogonal => "converged (gradient orthogonal to the residuals)".into(),
+        T::LostPatience => "stopped: iteration limit".into(),
+        T::NoImprovementPossible(w) => format!("stopped: no improvement possible ({w})"),
+        T::Numerical(w) => format!("failed: numerical problem ({w})"),
+        T::User(w) => format!("stopped: {w}"),
+        T::NoParameters => "failed: no parameters".into(),
+        T::NoResiduals => "failed: no data points".into(),
+        T::WrongDimensions(w) => format!("failed: wrong dimensions ({w})"),
+    }
 }
 
 /// RMS difference between a fitted branch and a reference branch's map over

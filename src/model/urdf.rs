@@ -831,6 +831,28 @@ impl<'a> Loader<'a> {
         if self.robot.links.is_empty() {
             return Err(self.structure("<robot>".into(), "the robot has no links"));
         }
+        // The URDF parser and the XML reader must see the same links and joints (they can
+        // differ on odd markup, e.g. entities or whitespace in names, or elements nested where
+        // URDF does not put them); everything below relies on it.
+        for l in &self.robot.links {
+            if !link_nodes.contains_key(l.name.as_str()) {
+                return Err(self.structure(
+                    format!("<link name=\"{}\">", shorten(&l.name)),
+                    "this link is not a direct <link name=…> child of <robot> as written (check \
+                     its name for entities or surrounding spaces, and its place in the file)",
+                ));
+            }
+        }
+        for j in &self.robot.joints {
+            if !jnodes.contains_key(&j.name) {
+                return Err(self.structure(
+                    format!("<joint name=\"{}\">", shorten(&j.name)),
+                    "this joint is not a direct <joint name=…> child of <robot> as written \
+                     (check its name for entities or surrounding spaces, and its place in the \
+                     file)",
+                ));
+            }
+        }
         let jdesc = |name: &str| {
             jnodes
                 .get(name)
