@@ -280,14 +280,14 @@ pub fn write(dir: &Path, ids: &[JointIdentification]) -> Result<Vec<PathBuf>, Re
         }
         panels.push(Panel {
             title: format!("{name}: steady-state friction"),
-            x_label: "log₁₀ |θ̇| [rad/s]  (−2 = 0.01 rad/s)".into(),
+            x_label: "log₁₀ |motor speed| [rad/s]  (−2 = 0.01 rad/s)".into(),
             y_label: "|friction torque| [N·m]".into(),
             series,
             equal_aspect: false,
         });
         panels.push(Panel {
             title: format!("{name}: residuals of the fit"),
-            x_label: "log₁₀ |θ̇| [rad/s]".into(),
+            x_label: "log₁₀ |motor speed| [rad/s]".into(),
             y_label: "measured − fitted [N·m]".into(),
             series: vec![
                 Series {

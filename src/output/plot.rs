@@ -514,12 +514,14 @@ fn draw_panel<DB: DrawingBackend>(
     let mut any_label = false;
     // Everything drawn stays inside the frame: segments are clipped to the axis ranges
     // (values beyond the ±1e300 range clamp, e.g. of a diverging run, once crossed titles).
+    let (pw, ph) = chart.plotting_area().dim_in_pixel();
     let clipped: Vec<Vec<Vec<(f64, f64)>>> = series
         .iter()
         .map(|p| {
             p.segments
                 .iter()
                 .flat_map(|s| clip_polyline(s, xr, yr))
+                .flat_map(|s| split_sharp_turns(&s, xr, yr, (pw, ph)))
                 .collect()
         })
         .collect();
@@ -578,6 +580,50 @@ fn draw_panel<DB: DrawingBackend>(
             .map_err(draw_err)?;
     }
     Ok(())
+}
+
+/// Splits a polyline at its sharp turns, judged on the pixel grid the backend rounds to: a
+/// 2-px polyline is polygonized with mitred joins, and the miter of a near-reversal (noisy
+/// torques, chattering signals) shoots far outside the frame. Pieces share the turning vertex;
+/// points on the same pixel as their predecessor are dropped.
+fn split_sharp_turns(
+    pts: &[(f64, f64)],
+    xr: (f64, f64),
+    yr: (f64, f64),
+    (w, h): (u32, u32),
+) -> Vec<Vec<(f64, f64)>> {
+    let px = |p: &(f64, f64)| {
+        (
+            ((p.0 - xr.0) / (xr.1 - xr.0) * f64::from(w)).round(),
+            ((yr.1 - p.1) / (yr.1 - yr.0) * f64::from(h)).round(),
+        )
+    };
+    let mut out = Vec::new();
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    let mut cur_px: Vec<(f64, f64)> = Vec::new();
+    for p in pts {
+        let q = px(p);
+        if cur_px.last() == Some(&q) {
+            continue;
+        }
+        if cur.len() >= 2 {
+            let (a, b) = (cur_px[cur_px.len() - 2], cur_px[cur_px.len() - 1]);
+            let (u, v) = ((b.0 - a.0, b.1 - a.1), (q.0 - b.0, q.1 - b.1));
+            // A turn of more than 90°: start a new piece at the turning vertex.
+            if u.0 * v.0 + u.1 * v.1 < 0.0 {
+                let last = cur[cur.len() - 1];
+                out.push(std::mem::take(&mut cur));
+                cur = vec![last];
+                cur_px = vec![b];
+            }
+        }
+        cur.push(*p);
+        cur_px.push(q);
+    }
+    if !cur.is_empty() {
+        out.push(cur);
+    }
+    out
 }
 
 /// Liang–Barsky clipping of a polyline to the rectangle `xr` × `yr`: the visible pieces.
@@ -1081,5 +1127,30 @@ mod tests {
         assert!(clip_polyline(&[(20.0, 0.0), (30.0, 0.0)], xr, yr).is_empty());
         let through = clip_polyline(&[(-5.0, 0.0), (15.0, 0.0)], xr, yr);
         assert_eq!(through, vec![vec![(0.0, 0.0), (10.0, 0.0)]]);
+    }
+
+    /// A chattering signal (sign reversal at every sample, as a saturated torque) drawn 2 px
+    /// wide leaves no ink above the frame: the mitred joins of reversals once shot spikes
+    /// through the titles. Without a figure or panel title the top 6 rows are margin.
+    #[test]
+    fn chattering_lines_stay_inside_the_frame() {
+        let x: Vec<f64> = (0..3000).map(|i| i as f64 * 1e-3).collect();
+        let y: Vec<f64> = (0..3000)
+            .map(|i| {
+                if i % 2 == 0 {
+                    20.0
+                } else {
+                    -20.0 + (i % 7) as f64
+                }
+            })
+            .collect();
+        let fig = Figure {
+            title: String::new(),
+            panels: vec![panel("", vec![series("", &x, &y, LineStyle::Solid)], false)],
+            columns: 1,
+            panel_size: (640, 420),
+        };
+        let (buf, w, _h) = render_rgb(&fig).unwrap();
+        assert_eq!(count_ink(&buf, w, 0..w, 0..5), 0);
     }
 }
