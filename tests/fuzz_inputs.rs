@@ -333,7 +333,7 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
                     built += 1;
                     let _ = checks::stability_limit(&sc);
                     let _ = checks::step_problem(&sc);
-                    if built % 25 == 0 {
+                    if built.is_multiple_of(25) {
                         let _ = checks::limit_warnings(&sc);
                     }
                 }

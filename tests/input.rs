@@ -330,6 +330,10 @@ fn peak(dir: &Path, col: &str) -> f64 {
 /// rad): the applied torque is saturated at 20 N·m by default (30 with the option off), every
 /// violation is in summary.json, and the run stops once the link is beyond its limits by more
 /// than their span instead of running on.
+/// The URDF's limit as written in trlfj.urdf (not π).
+#[allow(clippy::approx_constant)]
+const URDF_LIMIT: f64 = 3.1416;
+
 #[test]
 fn urdf_limits_are_enforced_and_reported() {
     let d = tmp("limits");
@@ -402,14 +406,14 @@ fn urdf_limits_are_enforced_and_reported() {
         "{u}"
     );
     assert!(u["t"].as_f64().unwrap() < 3.0);
-    assert!(peak(&out3, "q_link.shoulder") < 3.0 * 3.1416 + 1.0);
+    assert!(peak(&out3, "q_link.shoulder") < 3.0 * URDF_LIMIT + 1.0);
     let v = s["limit_violations"].as_array().unwrap();
     let pos = v
         .iter()
         .find(|x| x["kind"] == "position")
         .expect("position violation");
-    assert_eq!(pos["limit"].as_f64(), Some(3.1416));
-    assert!(pos["value"].as_f64().unwrap() > 3.1416);
+    assert_eq!(pos["limit"].as_f64(), Some(URDF_LIMIT));
+    assert!(pos["value"].as_f64().unwrap() > URDF_LIMIT);
     assert!(pos["t_s"].as_f64().unwrap() < u["t"].as_f64().unwrap());
     assert!(
         text(&o).contains("limit: joint 'shoulder' position 3.1418 rad"),

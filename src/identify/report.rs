@@ -230,11 +230,11 @@ pub fn write(dir: &Path, ids: &[JointIdentification]) -> Result<Vec<PathBuf>, Re
                 c.pt[k].push(tau);
                 c.res[k].push(fits[k].as_ref().map_or(f64::NAN, |f| tau - f.eval(v)));
             }
-            for k in 0..2 {
+            for (k, fit) in fits.iter().enumerate() {
                 let sign = if k == 0 { 1.0 } else { -1.0 };
                 for &l in &c.lgrid {
                     let v = 10f64.powf(l);
-                    c.fit[k].push(fits[k].as_ref().map_or(f64::NAN, |f| f.eval(v)));
+                    c.fit[k].push(fit.as_ref().map_or(f64::NAN, |f| f.eval(v)));
                     c.truth[k].push(
                         id.truth
                             .map_or(f64::NAN, |t| sign * t.steady_state(sign * v)),

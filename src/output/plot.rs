@@ -719,10 +719,7 @@ fn legend_corner(
         let mut n = 0usize;
         for seg in segs.iter().flatten() {
             // Sample the polyline densely enough that a line crossing the box is counted.
-            for win in seg
-                .windows(2)
-                .chain(seg.len().eq(&1).then_some(&seg[..]).into_iter())
-            {
+            for win in seg.windows(2).chain(seg.len().eq(&1).then_some(&seg[..])) {
                 let (a, b) = (win[0], *win.last().unwrap_or(&win[0]));
                 for t in [0.0, 0.25, 0.5, 0.75] {
                     let u = ((a.0 + t * (b.0 - a.0)) - xr.0) / (xr.1 - xr.0);

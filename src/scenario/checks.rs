@@ -224,10 +224,9 @@ pub fn limit_warnings(sc: &Scenario) -> Vec<String> {
                     des[j] = d.as_ref().map_or(Sample::default(), |d| d.sample(t));
                 }
                 let p = slow.evaluate(&des);
-                for j in 0..n {
-                    let v = p.tau_rigid[j];
-                    if v.abs() > peak[j].1.abs() {
-                        peak[j] = (t, v);
+                for (pk, &v) in peak.iter_mut().zip(&p.tau_rigid) {
+                    if v.abs() > pk.1.abs() {
+                        *pk = (t, v);
                     }
                 }
             }

@@ -88,6 +88,9 @@ pub struct LimitViolation {
     pub saturated: bool,
 }
 
+/// First crossing of a limit: (first t, value at first, limit, extreme value so far).
+type Crossing = (f64, f64, f64, f64);
+
 /// Watches the URDF limits at every control instant without allocating: link positions
 /// against `[lower, upper]`, link speeds against `velocity`, demanded motor torques against
 /// `effort`. It also stops a diverging run: a link beyond its position limits by more than
@@ -98,8 +101,8 @@ pub struct LimitViolation {
 pub struct LimitMonitor {
     limits: Vec<crate::model::Limits>,
     saturating: bool,
-    /// Per joint and kind (position, velocity, effort): (first t, value at first, limit, peak).
-    first: Vec<[Option<(f64, f64, f64, f64)>; 3]>,
+    /// Per joint and kind (position, velocity, effort).
+    first: Vec<[Option<Crossing>; 3]>,
 }
 
 impl LimitMonitor {
@@ -124,7 +127,7 @@ impl LimitMonitor {
         }
     }
 
-    fn note(slot: &mut Option<(f64, f64, f64, f64)>, t: f64, v: f64, limit: f64) {
+    fn note(slot: &mut Option<Crossing>, t: f64, v: f64, limit: f64) {
         match slot {
             None => *slot = Some((t, v, limit, v)),
             Some(s) if v.abs() > s.3.abs() => s.3 = v,

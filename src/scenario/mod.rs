@@ -213,7 +213,7 @@ impl Scenario {
             return Err(inv("simulation.record_every", "must be ≥ 1".into()));
         }
         let g_norm = spec.gravity.iter().map(|g| g * g).sum::<f64>().sqrt();
-        if spec.gravity.iter().any(|g| !g.is_finite()) || !(g_norm <= MAX_GRAVITY) {
+        if spec.gravity.iter().any(|g| !g.is_finite()) || g_norm.is_nan() || g_norm > MAX_GRAVITY {
             return Err(inv(
                 "gravity",
                 format!(
