@@ -274,6 +274,14 @@ fn a_urdf_given_to_run_gets_a_hint() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("not a scenario"), "{}", text(&o));
     assert!(text(&o).contains("flexarm check"), "{}", text(&o));
+    // The same robot under a .toml name.
+    let d = tmp("xml");
+    let p = d.join("robot.toml");
+    std::fs::copy(root().join("urdf/trlfj.urdf"), &p).unwrap();
+    let o = bin().arg("run").arg(&p).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("looks like XML (a URDF?)"), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&d);
 }
 
 /// `robot = "/dev/urandom"` and a 2 MB one-line scenario: short errors, bounded memory.

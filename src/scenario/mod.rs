@@ -227,6 +227,7 @@ impl Scenario {
          -> Result<(), ScenarioError> {
             for n in names {
                 if model.joint_index(n).is_none() {
+                    let n = crate::model::input::shorten(n);
                     return Err(inv(
                         &format!("{section}.{n}"),
                         format!(
@@ -686,13 +687,25 @@ pub fn read_toml_file(path: &Path) -> Result<String, ScenarioError> {
                 .into(),
         });
     }
-    input::read_text(path, input::MAX_TOML_BYTES).map_err(|e| match e {
-        input::ReadError::Io(source) => ScenarioError::Io { file, source },
+    let text = input::read_text(path, input::MAX_TOML_BYTES).map_err(|e| match e {
+        input::ReadError::Io(source) => ScenarioError::Io {
+            file: file.clone(),
+            source,
+        },
         other => ScenarioError::Parse {
-            file,
+            file: file.clone(),
             message: other.to_string(),
         },
-    })
+    })?;
+    if text.trim_start().starts_with('<') {
+        return Err(ScenarioError::Parse {
+            file,
+            message: "this looks like XML (a URDF?), not a scenario: a scenario is a TOML file \
+                      naming the robot (`robot = \"path/to/robot.urdf\"`), see scenarios/*.toml"
+                .into(),
+        });
+    }
+    Ok(text)
 }
 
 /// A scenario's `name` is used as a directory name under the output folder: it must be one
