@@ -266,23 +266,16 @@ impl<'a, P: Plant> Rollout<'a, P> {
             .update(&mut self.cst, &self.meas, &self.des, &mut self.tau);
         self.plant.apply(&self.tau);
         self.plant.truth_into(&mut self.truth);
-        if let Some((j, what)) = self.limits.observe(
+        let stop = self.limits.observe(
             self.truth.t,
             &self.truth.q_link,
             &self.truth.v_link,
             &self.tau,
-        ) {
-            self.unstable = Some(Unstable {
-                t: self.truth.t,
-                joint: self.sc.model.joints[j].name.clone(),
-                what,
-            });
-            self.done = true;
-            return false;
-        }
+        );
         self.rec.accumulate(&self.truth, &self.des, self.hc, last);
+        // The instant a diverging run stops at is recorded: the plots show where it went.
         if let Some(every) = self.record_every
-            && (k.is_multiple_of(every) || last)
+            && (k.is_multiple_of(every) || last || stop.is_some())
         {
             self.plant.applied_into(&mut self.applied);
             self.plant.friction_torques_into(&mut self.fric);
@@ -291,6 +284,15 @@ impl<'a, P: Plant> Rollout<'a, P> {
             for (j, v) in self.meas.v_motor.iter().enumerate() {
                 self.rec.series.v_motor_measured[j].push(*v);
             }
+        }
+        if let Some((j, what)) = stop {
+            self.unstable = Some(Unstable {
+                t: self.truth.t,
+                joint: self.sc.model.joints[j].name.clone(),
+                what,
+            });
+            self.done = true;
+            return false;
         }
         if last {
             self.done = true;
