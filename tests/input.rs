@@ -280,7 +280,11 @@ fn a_urdf_given_to_run_gets_a_hint() {
     std::fs::copy(root().join("urdf/trlfj.urdf"), &p).unwrap();
     let o = bin().arg("run").arg(&p).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o).contains("looks like XML (a URDF?)"), "{}", text(&o));
+    assert!(
+        text(&o).contains("looks like XML (a URDF?)"),
+        "{}",
+        text(&o)
+    );
     let _ = std::fs::remove_dir_all(&d);
 }
 
