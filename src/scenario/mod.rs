@@ -24,6 +24,7 @@
 //! Unknown keys are errors.
 
 pub mod build;
+pub mod checks;
 pub mod metrics;
 pub mod report;
 pub mod runner;
@@ -70,6 +71,11 @@ pub enum ScenarioError {
     Model(#[from] urdf::ModelError),
 }
 
+/// Largest gravity magnitude accepted, m/s² (100 g: beyond it the arm is not an arm).
+pub const MAX_GRAVITY: f64 = 1e3;
+
+use crate::model::input::num;
+
 /// A loaded, validated scenario with its robot model.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -108,10 +114,7 @@ impl Scenario {
     /// Loads a scenario file and its robot.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
-            file: file.clone(),
-            source: e,
-        })?;
+        let text = read_toml_file(path)?;
         let spec = parse_spec(&text, &file)?;
         let urdf_path: PathBuf = urdf::resolve_relative(path, &spec.robot);
         let model = urdf::load_file(&urdf_path)?;
@@ -168,6 +171,7 @@ impl Scenario {
             key: key.to_string(),
             message,
         };
+        check_name(&spec.name).map_err(|m| inv("name", m))?;
         let sim = &spec.simulation;
         if !(sim.dt.is_finite() && sim.dt > 0.0) {
             return Err(inv(
@@ -184,17 +188,46 @@ impl Scenario {
         if sim.duration / sim.dt > 1e9 {
             return Err(inv("simulation.dt", "more than 1e9 steps requested".into()));
         }
+        if sim.dt > sim.duration {
+            return Err(inv(
+                "simulation.dt",
+                format!(
+                    "Δt = {} s is longer than the duration {} s: the run would take no step",
+                    num(sim.dt),
+                    num(sim.duration)
+                ),
+            ));
+        }
+        if sim.backend == Backend::Rapier
+            && sim.rotor_coupling != crate::dynamics::RotorCoupling::Full
+        {
+            return Err(inv(
+                "simulation.rotor_coupling",
+                format!(
+                    "the rapier backend realizes the `full` rotor coupling, not `{}`",
+                    sim.rotor_coupling.name()
+                ),
+            ));
+        }
         if sim.record_every == Some(0) {
             return Err(inv("simulation.record_every", "must be ≥ 1".into()));
         }
-        if spec.gravity.iter().any(|g| !g.is_finite()) {
-            return Err(inv("gravity", format!("{:?} must be finite", spec.gravity)));
+        let g_norm = spec.gravity.iter().map(|g| g * g).sum::<f64>().sqrt();
+        if spec.gravity.iter().any(|g| !g.is_finite()) || g_norm.is_nan() || g_norm > MAX_GRAVITY {
+            return Err(inv(
+                "gravity",
+                format!(
+                    "[{}] m/s² must be finite and at most {MAX_GRAVITY} m/s² in magnitude",
+                    spec.gravity.map(num).join(", ")
+                ),
+            ));
         }
         let known = |section: &str,
                      names: &mut dyn Iterator<Item = &String>|
          -> Result<(), ScenarioError> {
             for n in names {
                 if model.joint_index(n).is_none() {
+                    let n = crate::model::input::shorten(n);
                     return Err(inv(
                         &format!("{section}.{n}"),
                         format!(
@@ -405,8 +438,8 @@ impl Scenario {
                 continue;
             };
             let base = model.joints[j].friction;
-            let spec_j = o
-                .apply(base)
+            let spec_j = override_magnitudes(o)
+                .and_then(|_| o.apply(base))
                 .map_err(|e| inv(&format!("plant.true_friction.{name}"), e))?;
             model = model.with_joints_edited(|i, jt| {
                 if i == j {
@@ -416,7 +449,8 @@ impl Scenario {
         }
         for (j, jt) in model.joints.iter().enumerate() {
             if let Some(o) = p.model_friction.get(&jt.name) {
-                o.apply(model.joints[j].friction)
+                override_magnitudes(o)
+                    .and_then(|_| o.apply(model.joints[j].friction))
                     .map_err(|e| inv(&format!("plant.model_friction.{}", jt.name), e))?;
             }
         }
@@ -490,6 +524,38 @@ impl Scenario {
     }
 }
 
+/// Every number of a friction override at most [`urdf::MAX_MAGNITUDE`] (as in the URDF),
+/// checked before the override is applied so that the message names the value.
+fn override_magnitudes(o: &FrictionOverride) -> Result<(), String> {
+    let vals = [
+        ("scale", o.scale),
+        ("stiction", o.stiction),
+        ("coulomb", o.coulomb),
+        ("stribeck_velocity", o.stribeck_velocity),
+        ("viscous", o.viscous),
+        ("stiction_neg", o.stiction_neg),
+        ("coulomb_neg", o.coulomb_neg),
+        ("stribeck_velocity_neg", o.stribeck_velocity_neg),
+        ("viscous_neg", o.viscous_neg),
+        ("sigma0", o.sigma0),
+        ("sigma1", o.sigma1),
+        ("stiction_end", o.stiction_end),
+        ("stiction_end_neg", o.stiction_end_neg),
+    ];
+    for (k, v) in vals {
+        if let Some(v) = v
+            && v.abs() > urdf::MAX_MAGNITUDE
+        {
+            return Err(format!(
+                "{k}: {} is beyond {:e} in magnitude: not a physical value",
+                num(v),
+                urdf::MAX_MAGNITUDE
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The true arm: `model` with the `[plant.robot]` changes; the error is (key, message).
 fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (String, String)> {
     let mut out = model.clone();
@@ -512,9 +578,17 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
         };
         let jt = &mut out.joints[j];
         let check = |f: &str, v: f64, strictly: bool| -> Result<f64, (String, String)> {
-            if !v.is_finite() || v < 0.0 || (strictly && v <= 0.0) {
+            let cap = if f == "gear_ratio" {
+                urdf::MAX_GEAR_RATIO
+            } else {
+                urdf::MAX_MAGNITUDE
+            };
+            if !v.is_finite() || v < 0.0 || (strictly && v <= 0.0) || v > cap {
                 let bound = if strictly { "> 0" } else { "≥ 0" };
-                return Err((key(f), format!("{v} must be finite and {bound}")));
+                return Err((
+                    key(f),
+                    format!("{} must be finite, {bound} and ≤ {cap:e}", num(v)),
+                ));
             }
             Ok(v)
         };
@@ -598,10 +672,76 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
     Ok(out.with_joints_edited(|_, _| {}))
 }
 
-/// Parses scenario TOML text (`file` names it in errors).
+/// Reads a scenario (or sweep, tune) TOML file: at most
+/// [`crate::model::input::MAX_TOML_BYTES`] bytes of UTF-8 text; the error names the file.
+/// A URDF given by mistake gets a hint.
+pub fn read_toml_file(path: &Path) -> Result<String, ScenarioError> {
+    use crate::model::input;
+    let file = path.display().to_string();
+    if path.extension().is_some_and(|e| e == "urdf" || e == "xml") {
+        return Err(ScenarioError::Parse {
+            file,
+            message: "this is a robot description, not a scenario: a scenario is a TOML file \
+                      naming the robot (`robot = \"path/to/robot.urdf\"`), see \
+                      scenarios/*.toml; `flexarm check FILE.urdf` validates a URDF"
+                .into(),
+        });
+    }
+    let text = input::read_text(path, input::MAX_TOML_BYTES).map_err(|e| match e {
+        input::ReadError::Io(source) => ScenarioError::Io {
+            file: file.clone(),
+            source,
+        },
+        other => ScenarioError::Parse {
+            file: file.clone(),
+            message: other.to_string(),
+        },
+    })?;
+    if text.trim_start().starts_with('<') {
+        return Err(ScenarioError::Parse {
+            file,
+            message: "this looks like XML (a URDF?), not a scenario: a scenario is a TOML file \
+                      naming the robot (`robot = \"path/to/robot.urdf\"`), see scenarios/*.toml"
+                .into(),
+        });
+    }
+    Ok(text)
+}
+
+/// A scenario's `name` is used as a directory name under the output folder: it must be one
+/// plain path component (no `/`, `\\`, `..`, `.`, leading dot, control characters; 1–100
+/// characters). The error says why.
+pub fn check_name(name: &str) -> Result<(), String> {
+    use crate::model::input::shorten;
+    if name.trim().is_empty() {
+        return Err("the name is empty (it names the output directory)".into());
+    }
+    if name.chars().count() > 100 {
+        return Err(format!("'{}' is longer than 100 characters", shorten(name)));
+    }
+    if name == "." || name == ".." || name.starts_with('.') {
+        return Err(format!(
+            "'{name}' must not start with '.' (it names a directory under --out)"
+        ));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| matches!(c, '/' | '\\' | ':') || c.is_control())
+    {
+        return Err(format!(
+            "'{}' contains {c:?}: the name must be a single directory name (letters, \
+             digits, '_', '-', '.', spaces)",
+            shorten(name)
+        ));
+    }
+    Ok(())
+}
+
+/// Parses scenario TOML text (`file` names it in errors; the parser's quote of the offending
+/// line is shortened).
 pub fn parse_spec(text: &str, file: &str) -> Result<ScenarioSpec, ScenarioError> {
     toml::from_str(text).map_err(|e| ScenarioError::Parse {
         file: file.to_string(),
-        message: e.to_string().trim_end().to_string(),
+        message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
     })
 }

@@ -208,6 +208,7 @@ pub struct Rollout<'a, P: Plant> {
     tau: Vec<f64>,
     applied: Vec<f64>,
     fric: Vec<f64>,
+    limits: LimitMonitor,
 }
 
 impl<'a, P: Plant> Rollout<'a, P> {
@@ -250,6 +251,7 @@ impl<'a, P: Plant> Rollout<'a, P> {
             tau: vec![0.0; n],
             applied: vec![0.0; n],
             fric: vec![0.0; n],
+            limits: LimitMonitor::new(sc),
         }
     }
 
@@ -276,9 +278,16 @@ impl<'a, P: Plant> Rollout<'a, P> {
             .update(&mut self.cst, &self.meas, &self.des, &mut self.tau);
         self.plant.apply(&self.tau);
         self.plant.truth_into(&mut self.truth);
+        let stop = self.limits.observe(
+            self.truth.t,
+            &self.truth.q_link,
+            &self.truth.v_link,
+            &self.tau,
+        );
         self.rec.accumulate(&self.truth, &self.des, self.hc, last);
+        // The instant a diverging run stops at is recorded: the plots show where it went.
         if let Some(every) = self.record_every
-            && (k.is_multiple_of(every) || last)
+            && (k.is_multiple_of(every) || last || stop.is_some())
         {
             self.plant.applied_into(&mut self.applied);
             self.plant.friction_torques_into(&mut self.fric);
@@ -287,6 +296,15 @@ impl<'a, P: Plant> Rollout<'a, P> {
             for (j, v) in self.meas.v_motor.iter().enumerate() {
                 self.rec.series.v_motor_measured[j].push(*v);
             }
+        }
+        if let Some((j, what)) = stop {
+            self.unstable = Some(Unstable {
+                t: self.truth.t,
+                joint: self.sc.model.joints[j].name.clone(),
+                what,
+            });
+            self.done = true;
+            return false;
         }
         if last {
             self.done = true;
@@ -316,6 +334,7 @@ impl<'a, P: Plant> Rollout<'a, P> {
                 simulated: self.plant.time(),
                 wall,
                 unstable: self.unstable,
+                limit_violations: self.limits.violations(&self.rec.series.joints),
             },
         );
         RunResult {
