@@ -6,6 +6,7 @@
 //! simulation; the mutable part lives in [`crate::dynamics::State`] and the scratch space in
 //! [`crate::dynamics::Data`], as MuJoCo separates `mjModel` from `mjData`.
 
+pub mod flexible;
 pub mod urdf;
 
 use crate::friction::FrictionSpec;
@@ -249,6 +250,9 @@ pub struct Model {
     motor_index: Vec<Option<usize>>,
     /// For each motor coordinate, its joint.
     motor_joint: Vec<usize>,
+    /// For each body, its flexible-link description (`<flexarm:flexible_link>`); empty when
+    /// every link is rigid.
+    flexible: Vec<Option<flexible::FlexibleLink>>,
 }
 
 impl Model {
@@ -279,7 +283,57 @@ impl Model {
             gravity: Vector3::zeros(),
             motor_index,
             motor_joint,
+            flexible: Vec::new(),
         }
+    }
+
+    /// Returns a copy whose bodies carry the flexible-link descriptions `flex` (one entry per
+    /// body; the body inertias are expected to include the beams as rigid rods, as the URDF
+    /// loader builds them).
+    pub fn with_flexible_links(mut self, flex: Vec<Option<flexible::FlexibleLink>>) -> Model {
+        self.flexible = if flex.iter().any(Option::is_some) {
+            flex
+        } else {
+            Vec::new()
+        };
+        self
+    }
+
+    /// The flexible-link description of body `i`, if it is flexible.
+    pub fn flexible_link(&self, i: usize) -> Option<&flexible::FlexibleLink> {
+        self.flexible.get(i).and_then(Option::as_ref)
+    }
+
+    /// True when some link is flexible.
+    pub fn has_flexible_links(&self) -> bool {
+        !self.flexible.is_empty()
+    }
+
+    /// Total number of assumed modes over the flexible links.
+    pub fn n_modes(&self) -> usize {
+        self.flexible.iter().flatten().map(|f| f.modes).sum()
+    }
+
+    /// The rigid "shadow" arm: the same model with every link rigid (the beams stay in the
+    /// body inertias as rigid rods).
+    pub fn rigid_shadow(&self) -> Model {
+        let mut m = self.clone();
+        m.flexible = Vec::new();
+        m
+    }
+
+    /// A copy with every flexible link passed through `edit` (e.g. to scale EI).
+    pub fn with_flexible_edited(
+        &self,
+        mut edit: impl FnMut(usize, &mut flexible::FlexibleLink),
+    ) -> Model {
+        let mut m = self.clone();
+        for (i, f) in m.flexible.iter_mut().enumerate() {
+            if let Some(f) = f {
+                edit(i, f);
+            }
+        }
+        m
     }
 
     /// A copy with every joint passed through `edit` (e.g. to make joints rigid or change a
@@ -297,6 +351,7 @@ impl Model {
             self.frames.clone(),
         )
         .with_gravity(self.gravity)
+        .with_flexible_links(self.flexible.clone())
     }
 
     /// Number of link coordinates q (= movable joints).

@@ -207,7 +207,11 @@ impl<'a> Loader<'a> {
                 let parent_is_joint = n
                     .parent_element()
                     .is_some_and(|p| p.tag_name().name() == "joint" && p.parent() == Some(root));
-                if !parent_is_joint {
+                // <flexarm:flexible_link> belongs to a <link> (super::flexible).
+                let flexible_in_link = n.tag_name().name() == "flexible_link"
+                    && n.parent_element()
+                        .is_some_and(|p| p.tag_name().name() == "link" && p.parent() == Some(root));
+                if !parent_is_joint && !flexible_in_link {
                     return Err(self.invalid(
                         n,
                         "(element)",
@@ -974,6 +978,13 @@ impl<'a> Loader<'a> {
         if joints.is_empty() {
             return Err(self.structure("<robot>".into(), "the robot has no movable joint"));
         }
+        let flexible = super::flexible::collect(
+            &self.robot,
+            &link_nodes,
+            &joints,
+            &mut bodies,
+            &|n, a, m| self.invalid(n, a, m),
+        )?;
         // A body whose whole inertia is zero makes the mass matrix singular.
         for (i, b) in bodies.iter().enumerate() {
             let inr = &b.inertia;
@@ -1008,7 +1019,8 @@ impl<'a> Loader<'a> {
             joints,
             bodies,
             frames,
-        ))
+        )
+        .with_flexible_links(flexible))
     }
 }
 
