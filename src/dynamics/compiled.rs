@@ -36,6 +36,7 @@
 
 use super::integrate::{DIVERGENCE_LIMIT, Integrator, State, StepReport};
 use super::tree::{Tree, TreeData};
+use super::flexible::{FlexChain, FlexWork, flex_mass_and_bias};
 use super::{DynamicsError, RotorCoupling};
 use crate::friction::law::{FrictionLaw, StepCoupling};
 use crate::model::{JointKind, Model};
@@ -50,6 +51,10 @@ pub enum BlockKind {
     LinkAngles,
     /// Link-side motor coordinates θ, one per compliant joint (rad or m).
     MotorAngles,
+    /// Modal amplitudes δ of the flexible links' assumed modes, per flexible link in joint
+    /// order (deflection w = Σ φ_j δ_j, m; the shapes φ_j are dimensionless, normalized as in
+    /// [`super::flexible::mode_shapes`], so δ is in m).
+    ModalAmplitudes,
 }
 
 /// A contiguous range of the generalized coordinate vector.
@@ -88,6 +93,11 @@ pub struct Layout {
     pub joints: Vec<JointAddr>,
     /// Address blocks in order.
     pub blocks: Vec<Block>,
+    /// Number of modal amplitudes (flexible links).
+    pub n_modes: usize,
+    /// Per link (joint order): (first index, count) of its modal amplitudes; count 0 for a
+    /// rigid link.
+    pub modal: Vec<(usize, usize)>,
 }
 
 impl Layout {
@@ -117,12 +127,30 @@ impl Layout {
                 len: m,
             });
         }
+        // Modal amplitudes last: [q; θ; δ].
+        let mut modal = Vec::with_capacity(n);
+        let mut next = n + m;
+        for i in 0..n {
+            let c = model.flexible_link(i).map_or(0, |f| f.modes);
+            modal.push((next, c));
+            next += c;
+        }
+        let n_modes = next - n - m;
+        if n_modes > 0 {
+            blocks.push(Block {
+                kind: BlockKind::ModalAmplitudes,
+                start: n + m,
+                len: n_modes,
+            });
+        }
         Layout {
             n_links: n,
             n_motors: m,
-            n_x: n + m,
+            n_x: n + m + n_modes,
             joints,
             blocks,
+            n_modes,
+            modal,
         }
     }
 }
@@ -175,6 +203,8 @@ pub(crate) struct PlanarFast {
 enum Kinematics {
     Planar(PlanarFast),
     Tree(Tree),
+    /// Planar serial chain with flexible links (assumed modes, [`super::flexible`]).
+    Flexible(Box<FlexChain>),
 }
 
 /// The compiled model: immutable, shared by every rollout and thread (module docs).
@@ -209,6 +239,9 @@ impl CompiledModel {
         let layout = Layout::of(&model);
         let nx = layout.n_x;
         let planar = planar_params(&model);
+        if model.has_flexible_links() {
+            return Self::new_flexible(model, variant, integrator, dt, layout, planar);
+        }
         let kin = match (variant, planar) {
             (_, Ok(p)) => Kinematics::Planar(p),
             (RotorCoupling::Thesis, Err(reason)) => {
@@ -325,6 +358,92 @@ impl CompiledModel {
         })
     }
 
+    /// [`Self::new`] for a model with flexible links: the assumed-modes path (planar serial
+    /// chains of revolute joints only).
+    fn new_flexible(
+        model: Arc<Model>,
+        variant: RotorCoupling,
+        integrator: Integrator,
+        dt: f64,
+        layout: Layout,
+        planar: Result<PlanarFast, String>,
+    ) -> Result<CompiledModel, DynamicsError> {
+        let err = |reason: String| DynamicsError::Variant {
+            variant: variant.name(),
+            robot: model.name.clone(),
+            reason,
+        };
+        let p = planar.map_err(|r| {
+            err(format!(
+                "flexible links need a planar serial chain of revolute joints ({r})"
+            ))
+        })?;
+        let chain = FlexChain::new(&model, &p, &layout).map_err(err)?;
+        let mass_const = chain.constant_mass(&model, &p, variant, &layout);
+        let rigid = CompiledModel::new(
+            Arc::new(model.rigid_shadow()),
+            variant,
+            integrator,
+            dt,
+        )?;
+        Ok(CompiledModel {
+            gravity: model.gravity,
+            model,
+            variant,
+            layout,
+            kin: Kinematics::Flexible(Box::new(chain)),
+            mass_const,
+            schur_const: None,
+            forces: rigid.forces,
+            friction: rigid.friction,
+            integrator,
+            dt,
+        })
+    }
+
+    /// The assumed-modes chain when the model has flexible links.
+    pub fn flexible(&self) -> Option<&FlexChain> {
+        match &self.kin {
+            Kinematics::Flexible(c) => Some(c),
+            _ => None,
+        }
+    }
+
+    /// Total mechanical energy T + V at (x, ẋ), J: ½ ẋᵀ M ẋ, the joint springs, the beams'
+    /// strain energy and gravity (the flexible path's own expressions; for rigid models the
+    /// same as [`super::Dynamics`]'s).
+    pub fn energy(&self, s: &mut Scratch, x: &[f64], v: &[f64]) -> f64 {
+        let nx = self.layout.n_x;
+        self.mass_and_bias(s, x, v);
+        let mut t = 0.0;
+        for a in 0..nx {
+            for b in 0..nx {
+                t += 0.5 * v[a] * s.mass[a * nx + b] * v[b];
+            }
+        }
+        let mut pe = 0.0;
+        for j in &self.forces {
+            if let Some((th, k, _)) = j.spring {
+                let d = x[th] - x[j.q];
+                pe += 0.5 * k * d * d;
+            }
+        }
+        match &self.kin {
+            Kinematics::Flexible(c) => {
+                pe += c.beam_energy(x) + c.gravity_energy(x, &self.gravity);
+            }
+            _ => {
+                let q = &x[..self.layout.n_links];
+                let poses = self.model.body_poses(q);
+                for (i, b) in self.model.bodies.iter().enumerate() {
+                    let c = poses[i].transform_point(&nalgebra::Point3::from(b.inertia.com));
+                    pe -= b.inertia.mass * self.gravity.dot(&c.coords);
+                }
+            }
+        }
+        t + pe
+    }
+
     /// The source model.
     pub fn model(&self) -> &Arc<Model> {
         &self.model
@@ -370,7 +489,12 @@ impl CompiledModel {
         let m = self.layout.n_motors;
         let nx = self.layout.n_x;
         let nf = self.friction.len();
+        let (schur_len, flex) = match &self.kin {
+            Kinematics::Flexible(c) => (nx * nx, c.work()),
+            _ => (n * n, FlexWork::default()),
+        };
         Scratch {
+            flex,
             cphi: vec![0.0; n],
             sphi: vec![0.0; n],
             phid: vec![0.0; n],
@@ -380,7 +504,7 @@ impl CompiledModel {
             mass: vec![0.0; nx * nx],
             bias: vec![0.0; nx],
             force: vec![0.0; nx],
-            schur: vec![0.0; n * n],
+            schur: vec![0.0; schur_len],
             jinv: vec![0.0; m],
             tq: vec![0.0; n],
             x0: vec![0.0; nx],
@@ -424,6 +548,17 @@ impl CompiledModel {
                     *m += c;
                 }
             }
+            Kinematics::Flexible(c) => flex_mass_and_bias(
+                c,
+                &mut s.flex,
+                x,
+                v,
+                &self.gravity,
+                nx,
+                &self.mass_const,
+                &mut s.mass,
+                &mut s.bias,
+            ),
         }
     }
 
@@ -440,6 +575,9 @@ impl CompiledModel {
                 f[t] -= sp;
             }
         }
+        if let Kinematics::Flexible(c) = &self.kin {
+            c.elastic_forces(x, v, f);
+        }
     }
 
     /// Factorizes `s.mass` through the Schur complement of its diagonal motor block (module
@@ -449,6 +587,12 @@ impl CompiledModel {
         let (n, m) = (self.layout.n_links, self.layout.n_motors);
         if let Some((c, jinv)) = &self.schur_const {
             return factor_const(s, n, c, jinv);
+        }
+        if let Kinematics::Flexible(_) = &self.kin {
+            // Dense Cholesky of the whole M: the modal block couples to everything.
+            let nx = self.layout.n_x;
+            s.schur.copy_from_slice(&s.mass);
+            return cholesky_in_place(&mut s.schur, nx);
         }
         macro_rules! sizes {
             ($(($a:literal, $b:literal)),*) => {
@@ -473,6 +617,10 @@ impl CompiledModel {
     /// Solves M a = rhs with the factorization of [`Self::factor`], in place on `rhs`.
     pub fn solve_in_place(&self, s: &mut Scratch, rhs: &mut [f64]) {
         let (n, m) = (self.layout.n_links, self.layout.n_motors);
+        if let Kinematics::Flexible(_) = &self.kin {
+            cholesky_solve(&s.schur, self.layout.n_x, rhs);
+            return;
+        }
         macro_rules! sizes {
             ($(($a:literal, $b:literal)),*) => {
                 match (n, m) {
@@ -713,8 +861,16 @@ impl CompiledModel {
         let n = m.n_links();
         let (joint, kind) = if coord < n {
             (m.joints[coord].name.clone(), "link")
-        } else {
+        } else if coord < n + self.layout.n_motors {
             (m.joints[m.joint_of_motor(coord - n)].name.clone(), "motor")
+        } else {
+            let link = (0..n)
+                .find(|&i| {
+                    let (a, c) = self.layout.modal[i];
+                    (a..a + c).contains(&coord)
+                })
+                .unwrap_or(0);
+            (m.joints[link].name.clone(), "modal amplitude")
         };
         StepReport::Unstable {
             t,
@@ -728,6 +884,7 @@ impl CompiledModel {
 /// [`CompiledModel::scratch`]; nothing in it outlives a call.
 #[derive(Debug, Clone)]
 pub struct Scratch {
+    flex: FlexWork,
     cphi: Vec<f64>,
     sphi: Vec<f64>,
     phid: Vec<f64>,

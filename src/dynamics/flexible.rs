@@ -452,7 +452,7 @@ impl FlexChain {
             let nc = m + 3;
             let yc = nc - 1;
             let mut s = vec![0.0; nc * nc];
-            let mut add_point = |sv: &[f64], mass: f64, s: &mut Vec<f64>| {
+            let add_point = |sv: &[f64], mass: f64, s: &mut Vec<f64>| {
                 for a in 0..nc {
                     for b in 0..nc {
                         s[a * nc + b] += mass * sv[a] * sv[b];
@@ -635,7 +635,7 @@ impl FlexChain {
     ) -> Vec<f64> {
         let nx = layout.n_x;
         let mut mc = vec![0.0; nx * nx];
-        let mut add = |j: f64, bv: &[f64], mc: &mut Vec<f64>| {
+        let add = |j: f64, bv: &[f64], mc: &mut Vec<f64>| {
             for a in 0..nx {
                 if bv[a] == 0.0 {
                     continue;
@@ -696,7 +696,7 @@ impl FlexChain {
     }
 
     /// Modal elastic and damping forces: f_δ −= K_δ δ + D_δ δ̇ (N·m per unit amplitude).
-    pub(crate) fn elastic_forces(&self, x: &[f64], v: &[f64], f: &mut [f64]) {
+    pub fn elastic_forces(&self, x: &[f64], v: &[f64], f: &mut [f64]) {
         for l in &self.links {
             for a in 0..l.m {
                 let ia = self.xi_x[l.d0 + a];
@@ -954,4 +954,84 @@ pub(crate) fn flex_mass_and_bias(
             }
         }
     }
+}
+
+/// The finite-element reference arm ([`super::beam::ffr`]) of the same physical arm as
+/// `model`, with `elements` Hermite elements per link: every link flexible, every joint
+/// compliant with a direct-drive rotor (the FFR model's `thesis`-form rotors), the joints at
+/// the beam tips with aligned frames, rigid parts at the link roots (hubs) or on the beam axis
+/// (point masses). Errors say what the FE model cannot represent.
+pub fn ffr_spec(
+    model: &Model,
+    elements: usize,
+) -> Result<super::beam::ffr::FfrArmSpec, String> {
+    use super::beam::fe::{BeamSegment, PointMass};
+    use super::beam::ffr::{FfrArmSpec, FfrJoint, FfrLink};
+    let planar = super::compiled::planar_params(model)?;
+    let n = model.n_links();
+    let q0 = vec![0.0; n];
+    let poses = model.body_poses(&q0);
+    let mut links = Vec::with_capacity(n);
+    let mut joints = Vec::with_capacity(n);
+    for i in 0..n {
+        let name = &model.bodies[i].link;
+        let f = model
+            .flexible_link(i)
+            .ok_or_else(|| format!("link '{name}' is rigid: the FE reference needs every link flexible"))?;
+        let jt = &model.joints[i];
+        if planar.sign[i] < 0.0 || (poses[i].rotation.angle() > 1e-12 && i == 0) {
+            return Err(format!("joint '{}': the FE reference needs +z joint axes and frames aligned with the base", jt.name));
+        }
+        if i > 0 {
+            let o = jt.origin.translation.vector;
+            let prev = model.flexible_link(i - 1).map_or(0.0, |p| p.length);
+            if (o.x - prev).abs() > 1e-9 * (1.0 + prev) || jt.origin.rotation.angle() > 1e-12 {
+                return Err(format!(
+                    "joint '{}' is not at the previous beam's tip with an aligned frame",
+                    jt.name
+                ));
+            }
+        }
+        let (Some(c), Some(r)) = (jt.compliance, jt.rotor) else {
+            return Err(format!("joint '{}': the FE reference needs a compliant joint with a rotor", jt.name));
+        };
+        let nz = jt.axis.into_inner();
+        let planar_j = |inr: &crate::model::Inertia| nz.dot(&(inr.inertia_com * nz));
+        if f.root.com.norm() > 1e-12 && f.root.mass > 0.0 {
+            return Err(format!("link '{name}': the FE reference needs the root <inertial> at the link origin (a hub)"));
+        }
+        links.push(FfrLink {
+            segments: vec![BeamSegment {
+                length_m: f.length,
+                ei_n_m2: f.ei,
+                rho_a_kg_per_m: f.rho_a,
+            }],
+            elements_per_segment: elements,
+            hub_mass_kg: f.root.mass,
+            hub_inertia_kg_m2: planar_j(&f.root),
+            point_masses: f
+                .attachments
+                .iter()
+                .map(|a| PointMass {
+                    x_m: a.com.x.clamp(0.0, f.length),
+                    mass_kg: a.mass,
+                    inertia_kg_m2: planar_j(a),
+                })
+                .collect(),
+            structural_damping_s: f.stiffness_damping,
+        });
+        joints.push(FfrJoint {
+            stiffness_n_m_per_rad: c.stiffness,
+            damping_n_m_s_per_rad: c.damping,
+            rotor_inertia_kg_m2: r.rotor_side_inertia(),
+        });
+    }
+    let g = model.gravity;
+    Ok(FfrArmSpec {
+        links,
+        joints,
+        payload_mass_kg: 0.0,
+        payload_inertia_kg_m2: 0.0,
+        gravity_m_s2: [g.dot(&planar.e1), g.dot(&planar.e2)],
+    })
 }

@@ -17,6 +17,7 @@
 
 pub mod beam;
 pub mod compiled;
+pub mod flexible;
 pub mod integrate;
 pub mod planar;
 pub mod spatial;
