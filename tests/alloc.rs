@@ -103,7 +103,20 @@ fn open_loop_steps_allocate_nothing_for_every_variant() {
     let puma = urdf::load_file(&root().join("urdf/puma560_flex.urdf"))
         .unwrap()
         .with_gravity(nalgebra::Vector3::new(0.0, 0.0, -9.81));
+    let tflfj = urdf::load_file(&root().join("urdf/tflfj.urdf")).unwrap();
     let cases = [
+        (
+            "TFLFJ thesis (assumed modes)",
+            tflfj.clone(),
+            RotorCoupling::Thesis,
+            Integrator::Rk4,
+        ),
+        (
+            "TFLFJ reduced (assumed modes)",
+            tflfj,
+            RotorCoupling::Reduced,
+            Integrator::Rk4,
+        ),
         (
             "app.II reduced",
             appii.clone(),

@@ -43,7 +43,11 @@ fn tflfj_loads_with_the_listed_end_loads() {
     assert_eq!(m.n_links(), 2);
     assert_eq!(m.n_modes(), 4);
     let cm = compiled(m.clone(), 1e-4);
-    assert_eq!(cm.layout().n_x, 8, "2 link rotations, 2 rotors, 4 modal amplitudes");
+    assert_eq!(
+        cm.layout().n_x,
+        8,
+        "2 link rotations, 2 rotors, 4 modal amplitudes"
+    );
     // SPEC §1: link 1 carries 0.8 kg and 0.0522 kg·m² about the elbow (rotor 2 + link 2 +
     // payload), link 2 the payload 0.1 kg with 5e-4 kg·m².
     let (m1, j1) = end_load(&m, 0);
@@ -51,7 +55,10 @@ fn tflfj_loads_with_the_listed_end_loads() {
     let j1_expected = 0.01 + 0.4 * 0.5f64.powi(3) / 3.0 + 0.1 * 0.25 + 5e-4;
     assert!((m1 - 0.8).abs() < 1e-12, "{m1}");
     assert!((j1 - j1_expected).abs() < 1e-12, "{j1} vs {j1_expected}");
-    assert!((m2 - 0.1).abs() < 1e-12 && (j2 - 5e-4).abs() < 1e-15, "{m2} {j2}");
+    assert!(
+        (m2 - 0.1).abs() < 1e-12 && (j2 - 5e-4).abs() < 1e-15,
+        "{m2} {j2}"
+    );
     // The rigid shadow carries the beams as rods: 0.2 kg each.
     assert!((m.bodies[0].inertia.mass - 0.2).abs() < 1e-12);
     assert!((m.bodies[1].inertia.mass - 0.8).abs() < 1e-12);
@@ -60,7 +67,10 @@ fn tflfj_loads_with_the_listed_end_loads() {
 #[test]
 fn clamped_free_roots_are_the_euler_bernoulli_values() {
     let r = flexible::clamped_mass_roots(0.0, 0.0, 4);
-    for (got, want) in r.iter().zip([1.875_104_07, 4.694_091_13, 7.854_757_44, 10.995_540_7]) {
+    for (got, want) in r
+        .iter()
+        .zip([1.875_104_07, 4.694_091_13, 7.854_757_44, 10.995_540_7])
+    {
         assert!((got - want).abs() < 1e-7, "{got} vs {want}");
     }
 }
@@ -81,7 +91,10 @@ fn tflfj_link_frequencies_match_the_thesis_listing() {
             // out 0.28 % below the listed 24.8624 Hz (README: the listing's end inertia or
             // digits for that mode; no single E fits all four better).
             let tol = if (i, k) == (1, 1) { 3e-3 } else { 4e-4 };
-            assert!((g / w - 1.0).abs() < tol, "link {i}: {g} Hz vs listed {w} Hz");
+            assert!(
+                (g / w - 1.0).abs() < tol,
+                "link {i}: {g} Hz vs listed {w} Hz"
+            );
         }
     }
 }
@@ -145,7 +158,11 @@ fn gaps(am: &[[f64; 4]], fe: &[[f64; 4]]) -> [f64; 4] {
         let (lo, hi) = fe
             .iter()
             .fold((f64::MAX, f64::MIN), |(l, h), r| (l.min(r[c]), h.max(r[c])));
-        let scale = if c < 2 { hi - lo } else { lo.abs().max(hi.abs()) };
+        let scale = if c < 2 {
+            hi - lo
+        } else {
+            lo.abs().max(hi.abs())
+        };
         let d = am
             .iter()
             .zip(fe)
@@ -164,14 +181,20 @@ fn assumed_modes_match_the_fe_reference() {
     for modes in [1, 2, 3] {
         let am = run_am(with_modes(&m, modes), dt, t_end);
         let g = gaps(&am, &fe);
-        eprintln!("modes {modes}: gaps q1 {:.4} q2 {:.4} w1 {:.4} w2 {:.4}", g[0], g[1], g[2], g[3]);
+        eprintln!(
+            "modes {modes}: gaps q1 {:.4} q2 {:.4} w1 {:.4} w2 {:.4}",
+            g[0], g[1], g[2], g[3]
+        );
         if modes >= 2 {
             assert!(g[0] < 0.02 && g[1] < 0.02, "link rotations: {g:?}");
             assert!(g[2] < 0.05 && g[3] < 0.05, "tip deflections: {g:?}");
         }
         let worst = g.iter().cloned().fold(0.0, f64::max);
         let prev_worst = prev.iter().cloned().fold(0.0, f64::max);
-        assert!(worst < prev_worst, "the gap falls with more modes: {worst} after {prev_worst}");
+        assert!(
+            worst < prev_worst,
+            "the gap falls with more modes: {worst} after {prev_worst}"
+        );
         prev = g;
     }
 }
@@ -189,7 +212,10 @@ fn energy_drift(dt: f64) -> f64 {
     let e0 = cm.energy(&mut s, st.x.as_slice(), st.v.as_slice());
     let mut worst: f64 = 0.0;
     for _ in 0..(2.0 / dt).round() as usize {
-        assert!(matches!(cm.step(&mut s, &mut st, &[0.0, 0.0]), StepReport::Ok));
+        assert!(matches!(
+            cm.step(&mut s, &mut st, &[0.0, 0.0]),
+            StepReport::Ok
+        ));
         let e = cm.energy(&mut s, st.x.as_slice(), st.v.as_slice());
         worst = worst.max(((e - e0) / e0).abs());
     }
@@ -205,7 +231,9 @@ fn energy_is_conserved_without_damping_and_torque() {
     let d1 = energy_drift(1e-4);
     let d2 = energy_drift(5e-5);
     let d4 = energy_drift(2.5e-5);
-    eprintln!("relative energy drift over 2 s: {d1:e} (1e-4 s), {d2:e} (5e-5 s), {d4:e} (2.5e-5 s)");
+    eprintln!(
+        "relative energy drift over 2 s: {d1:e} (1e-4 s), {d2:e} (5e-5 s), {d4:e} (2.5e-5 s)"
+    );
     assert!(d1 / d2 > 16.0 && d2 / d4 > 16.0, "{d1:e} {d2:e} {d4:e}");
     assert!(d4 < 1e-7, "{d4:e}");
 }
@@ -256,24 +284,41 @@ fn bias_is_lagranges_velocity_term_of_the_mass_matrix() {
     // dM/dt = Σ_k ∂M/∂x_k v_k ; ∂T/∂x_r = ½ vᵀ ∂M/∂x_r v
     let mut dm = vec![vec![0.0; nx * nx]; nx];
     for k in 0..nx {
-        let mut xp = x; xp[k] += h;
-        let mut xm = x; xm[k] -= h;
+        let mut xp = x;
+        xp[k] += h;
+        let mut xm = x;
+        xm[k] -= h;
         let mp = mass_at(&mut s, &xp);
         let mm = mass_at(&mut s, &xm);
-        for a in 0..nx * nx { dm[k][a] = (mp[a] - mm[a]) / (2.0 * h); }
+        for a in 0..nx * nx {
+            dm[k][a] = (mp[a] - mm[a]) / (2.0 * h);
+        }
     }
     let mut bnum = vec![0.0; nx];
     for r in 0..nx {
         let mut t = 0.0;
-        for k in 0..nx { for c in 0..nx { t += dm[k][r * nx + c] * v[k] * v[c]; } }
+        for k in 0..nx {
+            for c in 0..nx {
+                t += dm[k][r * nx + c] * v[k] * v[c];
+            }
+        }
         let mut u = 0.0;
-        for a in 0..nx { for c in 0..nx { u += 0.5 * v[a] * dm[r][a * nx + c] * v[c]; } }
+        for a in 0..nx {
+            for c in 0..nx {
+                u += 0.5 * v[a] * dm[r][a * nx + c] * v[c];
+            }
+        }
         bnum[r] = t - u;
     }
     flex.mass_and_bias(&mut s, &x, &v);
     let scale = bnum.iter().fold(0.0f64, |m, b| m.max(b.abs()));
     for r in 0..nx {
         // Central differences with h = 1e-6: truncation ~1e-12, round-off ~1e-10 relative.
-        assert!((s.bias[r] - bnum[r]).abs() < 1e-7 * scale, "{r}: {} vs {}", s.bias[r], bnum[r]);
+        assert!(
+            (s.bias[r] - bnum[r]).abs() < 1e-7 * scale,
+            "{r}: {} vs {}",
+            s.bias[r],
+            bnum[r]
+        );
     }
 }

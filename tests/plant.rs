@@ -29,6 +29,7 @@ impl Plant for Ramp {
             q_motor: vec![0.1234 + 2.0 * self.t],
             v_link: vec![1.0],
             v_motor: vec![2.0],
+            ..Default::default()
         }
     }
     fn apply(&mut self, tau: &[f64]) {

@@ -6,6 +6,7 @@
 
 pub mod compensate;
 pub mod feedforward;
+pub mod ffr_plant;
 pub mod model_based;
 pub mod open_loop;
 pub mod pid;
@@ -30,6 +31,16 @@ pub struct Measurement {
     pub v_link: Vec<f64>,
     /// Link-side motor velocities, rad/s.
     pub v_motor: Vec<f64>,
+    /// Flexible arms: the true (deflected) tip position in the base frame, m; `None` for a
+    /// rigid arm (controllers then use the rigid kinematics of `q_link`).
+    pub tip: Option<[f64; 3]>,
+    /// Flexible arms: tip deflection w_i(L_i) of each link from its rigid shadow (the root
+    /// tangent), m; empty for a rigid arm, 0 for a rigid link.
+    pub tip_deflection: Vec<f64>,
+    /// Flexible arms: tip slope w_i′(L_i) of each link (its slope at the next joint), rad.
+    pub tip_slope: Vec<f64>,
+    /// Flexible arms: modal amplitudes δ in layout order (assumed-modes plants only), m.
+    pub modal: Vec<f64>,
 }
 
 impl Measurement {
@@ -41,6 +52,10 @@ impl Measurement {
             q_motor: vec![0.0; n],
             v_link: vec![0.0; n],
             v_motor: vec![0.0; n],
+            tip: None,
+            tip_deflection: Vec::new(),
+            tip_slope: Vec::new(),
+            modal: Vec::new(),
         }
     }
 
@@ -52,10 +67,14 @@ impl Measurement {
             (&mut self.q_motor, &o.q_motor),
             (&mut self.v_link, &o.v_link),
             (&mut self.v_motor, &o.v_motor),
+            (&mut self.tip_deflection, &o.tip_deflection),
+            (&mut self.tip_slope, &o.tip_slope),
+            (&mut self.modal, &o.modal),
         ] {
             d.clear();
             d.extend_from_slice(s);
         }
+        self.tip = o.tip;
     }
 }
 

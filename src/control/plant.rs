@@ -14,17 +14,33 @@ pub struct NativePlant {
     sim: Simulator,
     state: State,
     tau: Vec<f64>,
+    /// The tip point of a flexible arm ([`Measurement::tip`]).
+    tip: Option<crate::dynamics::flexible::FlexPoint>,
 }
 
 impl NativePlant {
     /// Wraps a simulator and its initial state.
     pub fn new(sim: Simulator, state: State) -> NativePlant {
         let n = sim.dynamics().model().n_links();
+        let tip = sim
+            .compiled()
+            .flexible()
+            .map(|c| c.arm_tip(sim.dynamics().model()));
         NativePlant {
             sim,
             state,
             tau: vec![0.0; n],
+            tip,
         }
+    }
+
+    /// Measures the true tip of a flexible arm at URDF frame `frame` (default: the last
+    /// link's beam tip); no effect on a rigid arm.
+    pub fn with_tip_frame(mut self, frame: usize) -> NativePlant {
+        if let Some(c) = self.sim.compiled().flexible() {
+            self.tip = c.frame_point(self.sim.dynamics().model(), frame);
+        }
+        self
     }
     /// The simulator.
     pub fn simulator(&self) -> &Simulator {
@@ -41,8 +57,38 @@ impl NativePlant {
         out
     }
 
-    /// [`Self::ideal_measurement`] into a buffer of the right size (no allocation).
+    /// [`Self::ideal_measurement`] into a buffer of the right size (no allocation); a
+    /// flexible arm's tip is its last beam's tip.
     pub fn ideal_measurement_into(sim: &Simulator, s: &State, out: &mut Measurement) {
+        Self::measurement_into(sim, s, None, out);
+    }
+
+    fn measurement_into(
+        sim: &Simulator,
+        s: &State,
+        tip: Option<&crate::dynamics::flexible::FlexPoint>,
+        out: &mut Measurement,
+    ) {
+        if let Some(c) = sim.compiled().flexible() {
+            let lay = sim.compiled().layout();
+            let x = s.x.as_slice();
+            let n = lay.n_links;
+            out.tip_deflection.resize(n, 0.0);
+            out.tip_slope.resize(n, 0.0);
+            for i in 0..n {
+                let (w, sl) = c.tip_deflection(i, x);
+                out.tip_deflection[i] = w;
+                out.tip_slope[i] = sl;
+            }
+            let m0 = lay.n_links + lay.n_motors;
+            out.modal.resize(lay.n_modes, 0.0);
+            out.modal.copy_from_slice(&x[m0..m0 + lay.n_modes]);
+            let p = match tip {
+                Some(p) => c.point(x, p, false),
+                None => c.point(x, &c.arm_tip(sim.dynamics().model()), false),
+            };
+            out.tip = Some([p.x, p.y, p.z]);
+        }
         let lay = sim.compiled().layout();
         let n = lay.joints.len();
         for v in [
@@ -77,16 +123,20 @@ impl Plant for NativePlant {
         self.state.t
     }
     fn measure(&mut self) -> Measurement {
-        Self::ideal_measurement(&self.sim, &self.state)
+        let mut out = Measurement::zeros(self.tau.len());
+        self.measure_into(&mut out);
+        out
     }
     fn measure_into(&mut self, out: &mut Measurement) {
-        Self::ideal_measurement_into(&self.sim, &self.state, out);
+        Self::measurement_into(&self.sim, &self.state, self.tip.as_ref(), out);
     }
     fn truth(&self) -> Measurement {
-        Self::ideal_measurement(&self.sim, &self.state)
+        let mut out = Measurement::zeros(self.tau.len());
+        self.truth_into(&mut out);
+        out
     }
     fn truth_into(&self, out: &mut Measurement) {
-        Self::ideal_measurement_into(&self.sim, &self.state, out);
+        Self::measurement_into(&self.sim, &self.state, self.tip.as_ref(), out);
     }
     fn applied_into(&self, out: &mut [f64]) {
         out.copy_from_slice(&self.tau);

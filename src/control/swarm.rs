@@ -162,7 +162,12 @@ impl SwarmController {
             m.t,
             des,
         );
-        let tip = model.frame_position_with(&m.q_link, self.tip_frame, &mut st.poses);
+        // A flexible arm's plant measures the true, deflected tip; a rigid one's comes from
+        // the link angles.
+        let tip = match m.tip {
+            Some(p) => nalgebra::Vector3::from(p),
+            None => model.frame_position_with(&m.q_link, self.tip_frame, &mut st.poses),
+        };
         let tip_err = (tip - nalgebra::Vector3::from(row.tip_des)).norm();
         if m.t < self.freeze_at && m.t - st.last_update >= self.update_period - 1e-12 {
             let step = if st.last_update.is_finite() {

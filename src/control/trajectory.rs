@@ -789,6 +789,83 @@ fn default_cycles() -> u32 {
     1
 }
 
+/// Shape of a [`Pulse`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PulseShape {
+    /// A sin² lobe up over the first half, its mirror image down over the second: C¹.
+    Sine,
+    /// +amplitude over the first half, −amplitude over the second (bang-bang).
+    Square,
+}
+
+/// A bipolar rest-to-rest pulse (open-loop torques, e.g. for flexible links): with
+/// s = (t − start_time)/duration ∈ [0, 1], value = amplitude · sin²(2π s) · sgn(½ − s)
+/// ([`PulseShape::Sine`]) or amplitude · sgn(½ − s) ([`PulseShape::Square`]); 0 outside.
+/// The two halves carry opposite impulses, so a rigid body driven by it ends at rest.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pulse {
+    amplitude: f64,
+    start_time: f64,
+    duration: f64,
+    shape: PulseShape,
+}
+
+impl Pulse {
+    /// Builds the pulse (amplitude in the signal's unit, times in s, `duration` > 0).
+    pub fn new(
+        amplitude: f64,
+        start_time: f64,
+        duration: f64,
+        shape: PulseShape,
+    ) -> Result<Self, TrajectoryError> {
+        let duration = finite("duration", duration)?;
+        if duration <= 0.0 {
+            return Err(TrajectoryError::NotPositive {
+                name: "duration",
+                value: duration,
+            });
+        }
+        Ok(Self {
+            amplitude: finite("amplitude", amplitude)?,
+            start_time: finite("start_time", start_time)?,
+            duration,
+            shape,
+        })
+    }
+}
+
+impl Reference for Pulse {
+    fn sample(&self, t: f64) -> Sample {
+        let s = (t - self.start_time) / self.duration;
+        if !(0.0..1.0).contains(&s) {
+            return Sample::rest(0.0);
+        }
+        let sign = if s < 0.5 { 1.0 } else { -1.0 };
+        match self.shape {
+            PulseShape::Square => Sample::rest(sign * self.amplitude),
+            PulseShape::Sine => {
+                // sin²(2πs) = (1 − cos 4πs)/2; derivatives in t.
+                let w = 4.0 * std::f64::consts::PI / self.duration;
+                let (sn, cs) = (w * (t - self.start_time)).sin_cos();
+                let a = 0.5 * sign * self.amplitude;
+                Sample {
+                    pos: a * (1.0 - cs),
+                    vel: a * w * sn,
+                    acc: a * w * w * cs,
+                    jerk: -a * w * w * w * sn,
+                    snap: -a * w * w * w * w * cs,
+                }
+            }
+        }
+    }
+
+    /// End of the pulse, s.
+    fn final_time(&self) -> f64 {
+        self.start_time + self.duration
+    }
+}
+
 /// Serde configuration of a reference, tagged by `kind`
 /// (`polynomial`, `constant`, `ramp`, `triangle`, `table`). Unknown fields are
 /// rejected. Build the reference with [`ReferenceSpec::build`].
@@ -849,6 +926,19 @@ pub enum ReferenceSpec {
         #[serde(default = "default_cycles")]
         cycles: u32,
     },
+    /// Bipolar rest-to-rest pulse, see [`Pulse`].
+    Pulse {
+        /// Peak value (the signal's unit, e.g. N·m).
+        amplitude: f64,
+        /// Start time (s); default 0.
+        #[serde(default)]
+        start_time: f64,
+        /// Duration of both halves together (s), > 0.
+        duration: f64,
+        /// `sine` (default) or `square` (bang-bang).
+        #[serde(default = "default_pulse_shape")]
+        shape: PulseShape,
+    },
     /// Piecewise-linear table, see [`Table`].
     Table {
         /// Knot times (s), strictly increasing, ≥ 2 points.
@@ -873,6 +963,12 @@ pub enum Trajectory {
     Triangle(TriangleWave),
     /// See [`Table`].
     Table(Table),
+    /// See [`Pulse`].
+    Pulse(Pulse),
+}
+
+fn default_pulse_shape() -> PulseShape {
+    PulseShape::Sine
 }
 
 impl Trajectory {
@@ -894,6 +990,7 @@ impl Reference for Trajectory {
             Trajectory::Ramp(r) => r.sample(t),
             Trajectory::Triangle(r) => r.sample(t),
             Trajectory::Table(r) => r.sample(t),
+            Trajectory::Pulse(r) => r.sample(t),
         }
     }
     fn final_time(&self) -> f64 {
@@ -903,6 +1000,7 @@ impl Reference for Trajectory {
             Trajectory::Ramp(r) => r.final_time(),
             Trajectory::Triangle(r) => r.final_time(),
             Trajectory::Table(r) => r.final_time(),
+            Trajectory::Pulse(r) => r.final_time(),
         }
     }
 }
@@ -947,6 +1045,12 @@ impl ReferenceSpec {
             Self::Table { times, values } => {
                 Trajectory::Table(Table::new(times.clone(), values.clone())?)
             }
+            Self::Pulse {
+                amplitude,
+                start_time,
+                duration,
+                shape,
+            } => Trajectory::Pulse(Pulse::new(*amplitude, *start_time, *duration, *shape)?),
         })
     }
 }

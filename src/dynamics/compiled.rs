@@ -34,9 +34,9 @@
 
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)] // index loops mirror the WGSL twins; `!(d > 0.0)` also rejects NaN
 
+use super::flexible::{FlexChain, FlexWork, flex_mass_and_bias};
 use super::integrate::{DIVERGENCE_LIMIT, Integrator, State, StepReport};
 use super::tree::{Tree, TreeData};
-use super::flexible::{FlexChain, FlexWork, flex_mass_and_bias};
 use super::{DynamicsError, RotorCoupling};
 use crate::friction::law::{FrictionLaw, StepCoupling};
 use crate::model::{JointKind, Model};
@@ -380,12 +380,7 @@ impl CompiledModel {
         })?;
         let chain = FlexChain::new(&model, &p, &layout).map_err(err)?;
         let mass_const = chain.constant_mass(&model, &p, variant, &layout);
-        let rigid = CompiledModel::new(
-            Arc::new(model.rigid_shadow()),
-            variant,
-            integrator,
-            dt,
-        )?;
+        let rigid = CompiledModel::new(Arc::new(model.rigid_shadow()), variant, integrator, dt)?;
         Ok(CompiledModel {
             gravity: model.gravity,
             model,

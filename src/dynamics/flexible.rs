@@ -400,6 +400,25 @@ pub struct FlexChain {
     pub origin: Vector3<f64>,
     /// Rotary inertias with constant angle coefficients: (J kg·m², ξ coefficients).
     rotary: Vec<(f64, Vec<f64>)>,
+    /// Body rotations at q = 0 and the in-plane axes (u along the beam, v = normal × u).
+    rot0: Vec<nalgebra::UnitQuaternion<f64>>,
+    axes: Vec<(Vector3<f64>, Vector3<f64>)>,
+}
+
+/// A point fixed to a link of the chain (riding the beam at abscissa x when the link is
+/// flexible), for positions of the deflected arm: [`FlexChain::point`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlexPoint {
+    /// Link (body) index.
+    pub link: usize,
+    /// Abscissa along the link's beam axis, m.
+    pub x: f64,
+    /// Lateral offset in the plane, m.
+    pub y: f64,
+    /// Out-of-plane coordinate along the joint axis (constant), m.
+    pub z: f64,
+    /// φ_j(x) of the link's modes.
+    phi: Vec<f64>,
 }
 
 impl FlexChain {
@@ -606,6 +625,7 @@ impl FlexChain {
             .collect();
         let ncmax = links.iter().map(|l| l.nc).max().unwrap_or(3);
         let origin = poses[0].translation.vector;
+        let rot0 = poses.iter().map(|p| p.rotation).collect();
         Ok(FlexChain {
             n,
             nxi,
@@ -620,7 +640,86 @@ impl FlexChain {
             normal: nrm,
             origin,
             rotary,
+            rot0,
+            axes: frames,
         })
+    }
+
+    /// The chain of `model` when it has flexible links (`Ok(None)` for a rigid model).
+    pub fn of_model(model: &Model) -> Result<Option<FlexChain>, String> {
+        if !model.has_flexible_links() {
+            return Ok(None);
+        }
+        let planar = super::compiled::planar_params(model)?;
+        FlexChain::new(model, &planar, &Layout::of(model)).map(Some)
+    }
+
+    /// The point of link `link` at body-frame position `p` (m).
+    pub fn body_point(&self, model: &Model, link: usize, p: &Vector3<f64>) -> FlexPoint {
+        let q0 = vec![0.0; self.n];
+        let poses = model.body_poses(&q0);
+        let w = self.rot0[link] * p;
+        let (u, v) = self.axes[link];
+        let world0 = poses[link].translation.vector + w;
+        let l = &self.links[link];
+        let x = w.dot(&u);
+        FlexPoint {
+            link,
+            x,
+            y: w.dot(&v),
+            z: self.normal.dot(&world0),
+            phi: l.shapes.iter().map(|sh| sh.eval(x).0).collect(),
+        }
+    }
+
+    /// The point of URDF frame `frame` (`None` for a frame on the base).
+    pub fn frame_point(&self, model: &Model, frame: usize) -> Option<FlexPoint> {
+        let f = &model.frames[frame];
+        let b = f.body?;
+        Some(self.body_point(model, b, &f.offset.translation.vector))
+    }
+
+    /// The beam tip of the last link (its frame origin when it is rigid): the arm's tip.
+    pub fn arm_tip(&self, model: &Model) -> FlexPoint {
+        let last = self.n - 1;
+        let l = &self.links[last];
+        self.body_point(model, last, &Vector3::new(l.length, 0.0, 0.0))
+    }
+
+    /// World position (m) of point `p` at coordinates `x` (layout order); with `shadow`, of
+    /// the rigid shadow arm (every modal amplitude taken as 0, same q). Allocates nothing.
+    pub fn point(&self, x: &[f64], p: &FlexPoint, shadow: bool) -> Vector3<f64> {
+        let mut o = Vector2::zeros();
+        let amp = |r: usize| if shadow { 0.0 } else { x[self.xi_x[r]] };
+        let mut pos = o;
+        for i in 0..=p.link.min(self.n - 1) {
+            let l = &self.links[i];
+            let mut phi = self.phi0[i];
+            for r in 0..self.nxi {
+                let c = self.a[i * self.nxi + r];
+                if c != 0.0 {
+                    phi += c * if r < self.n { x[self.xi_x[r]] } else { amp(r) };
+                }
+            }
+            let (sn, cs) = phi.sin_cos();
+            let e = Vector2::new(cs, sn);
+            let nv = Vector2::new(-sn, cs);
+            if i == p.link {
+                let mut w = p.y;
+                for j in 0..l.m {
+                    w += p.phi[j] * amp(l.d0 + j);
+                }
+                pos = o + e * p.x + nv * w;
+            } else {
+                let mut w = l.sj[l.nc - 1];
+                for j in 0..l.m {
+                    w += l.sj[2 + j] * amp(l.d0 + j);
+                }
+                o += e * l.sj[1] + nv * w;
+            }
+        }
+        let base = self.origin - self.normal * self.normal.dot(&self.origin);
+        base + self.e1 * pos.x + self.e2 * pos.y + self.normal * p.z
     }
 
     /// The constant part of M (row-major n_x × n_x): rotors (by variant, as in the rigid
@@ -716,10 +815,7 @@ impl FlexChain {
         for l in &self.links {
             for a in 0..l.m {
                 for b in 0..l.m {
-                    e += 0.5
-                        * l.k[a * l.m + b]
-                        * x[self.xi_x[l.d0 + a]]
-                        * x[self.xi_x[l.d0 + b]];
+                    e += 0.5 * l.k[a * l.m + b] * x[self.xi_x[l.d0 + a]] * x[self.xi_x[l.d0 + b]];
                 }
             }
         }
@@ -961,10 +1057,7 @@ pub(crate) fn flex_mass_and_bias(
 /// compliant with a direct-drive rotor (the FFR model's `thesis`-form rotors), the joints at
 /// the beam tips with aligned frames, rigid parts at the link roots (hubs) or on the beam axis
 /// (point masses). Errors say what the FE model cannot represent.
-pub fn ffr_spec(
-    model: &Model,
-    elements: usize,
-) -> Result<super::beam::ffr::FfrArmSpec, String> {
+pub fn ffr_spec(model: &Model, elements: usize) -> Result<super::beam::ffr::FfrArmSpec, String> {
     use super::beam::fe::{BeamSegment, PointMass};
     use super::beam::ffr::{FfrArmSpec, FfrJoint, FfrLink};
     let planar = super::compiled::planar_params(model)?;
@@ -975,12 +1068,15 @@ pub fn ffr_spec(
     let mut joints = Vec::with_capacity(n);
     for i in 0..n {
         let name = &model.bodies[i].link;
-        let f = model
-            .flexible_link(i)
-            .ok_or_else(|| format!("link '{name}' is rigid: the FE reference needs every link flexible"))?;
+        let f = model.flexible_link(i).ok_or_else(|| {
+            format!("link '{name}' is rigid: the FE reference needs every link flexible")
+        })?;
         let jt = &model.joints[i];
         if planar.sign[i] < 0.0 || (poses[i].rotation.angle() > 1e-12 && i == 0) {
-            return Err(format!("joint '{}': the FE reference needs +z joint axes and frames aligned with the base", jt.name));
+            return Err(format!(
+                "joint '{}': the FE reference needs +z joint axes and frames aligned with the base",
+                jt.name
+            ));
         }
         if i > 0 {
             let o = jt.origin.translation.vector;
@@ -993,12 +1089,17 @@ pub fn ffr_spec(
             }
         }
         let (Some(c), Some(r)) = (jt.compliance, jt.rotor) else {
-            return Err(format!("joint '{}': the FE reference needs a compliant joint with a rotor", jt.name));
+            return Err(format!(
+                "joint '{}': the FE reference needs a compliant joint with a rotor",
+                jt.name
+            ));
         };
         let nz = jt.axis.into_inner();
         let planar_j = |inr: &crate::model::Inertia| nz.dot(&(inr.inertia_com * nz));
         if f.root.com.norm() > 1e-12 && f.root.mass > 0.0 {
-            return Err(format!("link '{name}': the FE reference needs the root <inertial> at the link origin (a hub)"));
+            return Err(format!(
+                "link '{name}': the FE reference needs the root <inertial> at the link origin (a hub)"
+            ));
         }
         links.push(FfrLink {
             segments: vec![BeamSegment {

@@ -160,7 +160,9 @@ impl Simulator {
     /// Total mechanical energy T + V at state `s`, J.
     pub fn energy(&mut self, s: &State) -> f64 {
         if self.compiled.flexible().is_some() {
-            return self.compiled.energy(&mut self.scratch, s.x.as_slice(), s.v.as_slice());
+            return self
+                .compiled
+                .energy(&mut self.scratch, s.x.as_slice(), s.v.as_slice());
         }
         let mut data = self.dynamics.data();
         let t = self.dynamics.kinetic_energy(&mut data, &s.x, &s.v);

@@ -261,7 +261,9 @@ pub fn parse_attrs<E>(
         Some(other) => {
             return Err(invalid(
                 "shapes",
-                format!("unknown shape family '{other}' (expected clamped_free, clamped_mass or fe)"),
+                format!(
+                    "unknown shape family '{other}' (expected clamped_free, clamped_mass or fe)"
+                ),
             ));
         }
     };

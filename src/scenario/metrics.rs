@@ -35,6 +35,17 @@ pub struct TimeSeries {
     pub tip: [Vec<f64>; 3],
     /// Desired tip position, m (NaN when not every joint has a desired motion).
     pub tip_des: [Vec<f64>; 3],
+    /// Flexible arms (empty otherwise): per link, tip deflection from the rigid shadow link
+    /// w_i(L_i), m (0 for rigid links).
+    pub tip_deflection: Vec<Vec<f64>>,
+    /// Flexible arms: per link, slope at the next joint w_i′(L_i), rad.
+    pub tip_slope: Vec<Vec<f64>>,
+    /// Flexible arms: per modal amplitude (layout order), m; `modal_names` names them.
+    pub modal: Vec<Vec<f64>>,
+    /// Names of the modal amplitudes, `<joint>.<k>` (k from 1).
+    pub modal_names: Vec<String>,
+    /// Flexible arms: distance of the true tip from the rigid shadow arm's tip (same q), m.
+    pub tip_shadow_offset: Vec<f64>,
 }
 
 /// Per-joint error measures (SPEC §4); `None` when the joint has no desired motion.
@@ -113,6 +124,25 @@ pub struct Summary {
     pub joints: Vec<JointMetrics>,
     /// Tip metrics (null when unstable or without a full desired motion).
     pub tip: Option<TipMetrics>,
+    /// Flexible-link measures (absent for rigid arms).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flexible: Option<FlexMetrics>,
+}
+
+/// Deflection measures of a flexible arm's run (the tip of every link from its rigid shadow).
+#[derive(Debug, Clone, Serialize)]
+pub struct FlexMetrics {
+    /// Per link (joint order, rigid links included with zeros): max |w_i(L_i)|, m.
+    pub max_abs_tip_deflection_m: Vec<f64>,
+    /// Per link: max |w_i(L_i)| after the desired motion ends (t ≥ t_f; the whole run
+    /// without a desired motion): the residual vibration, m.
+    pub residual_tip_deflection_m: Vec<f64>,
+    /// Per link: w_i(L_i) at the end, m.
+    pub final_tip_deflection_m: Vec<f64>,
+    /// Per link: max |w_i′(L_i)|, rad.
+    pub max_abs_tip_slope_rad: Vec<f64>,
+    /// max distance of the true tip from the rigid shadow arm's tip, m.
+    pub max_tip_shadow_offset_m: f64,
 }
 
 /// Facts about a finished run that the recorder does not know.
@@ -153,6 +183,17 @@ pub struct Recorder {
     tip_last: f64,
     poses: Vec<nalgebra::Isometry3<f64>>,
     qd: Vec<f64>,
+    /// Flexible arms: max |w|, residual max |w|, last w, max |slope| per link, max offset.
+    flex: Option<FlexAcc>,
+}
+
+#[derive(Debug, Clone)]
+struct FlexAcc {
+    max_w: Vec<f64>,
+    resid_w: Vec<f64>,
+    last_w: Vec<f64>,
+    max_slope: Vec<f64>,
+    max_offset: f64,
 }
 
 impl Recorder {
@@ -182,9 +223,31 @@ impl Recorder {
             tau_friction: cols(),
             tip: [col(), col(), col()],
             tip_des: [col(), col(), col()],
+            ..Default::default()
         };
+        let mut series = series;
+        let flexible = sc.model.has_flexible_links();
+        if flexible {
+            series.tip_deflection = cols();
+            series.tip_slope = cols();
+            series.tip_shadow_offset = col();
+            for (i, j) in sc.model.joints.iter().enumerate() {
+                for k in 0..sc.model.flexible_link(i).map_or(0, |f| f.modes) {
+                    series.modal_names.push(format!("{}.{}", j.name, k + 1));
+                    series.modal.push(col());
+                }
+            }
+        }
+        let flex = flexible.then(|| FlexAcc {
+            max_w: vec![0.0; n],
+            resid_w: vec![0.0; n],
+            last_w: vec![0.0; n],
+            max_slope: vec![0.0; n],
+            max_offset: 0.0,
+        });
         Recorder {
             series,
+            flex,
             tip_frame: sc.tip_frame,
             model: sc.model.clone(),
             window,
@@ -201,13 +264,22 @@ impl Recorder {
     }
 
     /// Tip positions of the measured q and of the desired samples (allocation-free).
-    fn tips(&mut self, q: &[f64], des: &[Sample]) -> (Vector3<f64>, Vector3<f64>) {
+    fn tips(
+        &mut self,
+        q: &[f64],
+        true_tip: Option<[f64; 3]>,
+        des: &[Sample],
+    ) -> (Vector3<f64>, Vector3<f64>) {
         for (d, s) in self.qd.iter_mut().zip(des) {
             *d = s.pos;
         }
-        let tip = self
-            .model
-            .frame_position_with(q, self.tip_frame, &mut self.poses);
+        // A flexible arm's true (deflected) tip when the plant measures it.
+        let tip = match true_tip {
+            Some(p) => Vector3::from(p),
+            None => self
+                .model
+                .frame_position_with(q, self.tip_frame, &mut self.poses),
+        };
         let tip_d = self
             .model
             .frame_position_with(&self.qd, self.tip_frame, &mut self.poses);
@@ -236,8 +308,28 @@ impl Recorder {
                 self.last_err[j] = e;
             }
         }
+        if let Some(f) = &mut self.flex
+            && m.tip_deflection.len() == f.max_w.len()
+        {
+            let after = m.t >= self.window - 1e-12;
+            for i in 0..f.max_w.len() {
+                let w = m.tip_deflection[i];
+                f.max_w[i] = f.max_w[i].max(w.abs());
+                f.max_slope[i] = f.max_slope[i].max(m.tip_slope[i].abs());
+                if after || self.has_des.iter().all(|&h| !h) {
+                    f.resid_w[i] = f.resid_w[i].max(w.abs());
+                }
+                f.last_w[i] = w;
+            }
+            if let Some(p) = m.tip {
+                let rigid =
+                    self.model
+                        .frame_position_with(&m.q_link, self.tip_frame, &mut self.poses);
+                f.max_offset = f.max_offset.max((Vector3::from(p) - rigid).norm());
+            }
+        }
         if self.has_des.iter().all(|&h| h) {
-            let (tip, tip_d) = self.tips(&m.q_link, des);
+            let (tip, tip_d) = self.tips(&m.q_link, m.tip, des);
             let e = (tip - tip_d).norm();
             if in_window {
                 self.tip_sq += e * e * dt;
@@ -272,7 +364,27 @@ impl Recorder {
             s.tau_motor[j].push(tau[j]);
             s.tau_friction[j].push(fric[j]);
         }
-        let (tip, tip_d) = self.tips(&m.q_link, des);
+        if !self.series.tip_deflection.is_empty() && m.tip_deflection.len() == m.q_link.len() {
+            let s = &mut self.series;
+            for j in 0..m.q_link.len() {
+                s.tip_deflection[j].push(m.tip_deflection[j]);
+                s.tip_slope[j].push(m.tip_slope[j]);
+            }
+            for (k, col) in s.modal.iter_mut().enumerate() {
+                col.push(m.modal.get(k).copied().unwrap_or(f64::NAN));
+            }
+            let off = match m.tip {
+                Some(p) => {
+                    let rigid =
+                        self.model
+                            .frame_position_with(&m.q_link, self.tip_frame, &mut self.poses);
+                    (Vector3::from(p) - rigid).norm()
+                }
+                None => f64::NAN,
+            };
+            self.series.tip_shadow_offset.push(off);
+        }
+        let (tip, tip_d) = self.tips(&m.q_link, m.tip, des);
         let all = self.has_des.iter().all(|&h| h);
         let tip_d = if all {
             tip_d
@@ -346,6 +458,13 @@ impl Recorder {
             }),
             joints,
             tip,
+            flexible: self.flex.as_ref().map(|f| FlexMetrics {
+                max_abs_tip_deflection_m: f.max_w.clone(),
+                residual_tip_deflection_m: f.resid_w.clone(),
+                final_tip_deflection_m: f.last_w.clone(),
+                max_abs_tip_slope_rad: f.max_slope.clone(),
+                max_tip_shadow_offset_m: f.max_offset,
+            }),
         }
     }
 }

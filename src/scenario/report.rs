@@ -56,6 +56,18 @@ pub fn write_timeseries(path: &Path, s: &TimeSeries) -> Result<(), ReportError> 
     ] {
         header.push(c.to_string());
     }
+    // Flexible arms: tip deflection and slope per link, modal amplitudes, shadow offset.
+    let flex = !s.tip_deflection.is_empty();
+    if flex {
+        for j in &s.joints {
+            header.push(format!("tip_deflection.{j}"));
+            header.push(format!("tip_slope.{j}"));
+        }
+        for m in &s.modal_names {
+            header.push(format!("modal.{m}"));
+        }
+        header.push("tip_shadow_offset".into());
+    }
     w.write_record(&header).map_err(|e| io_err(path, e))?;
     let fmt = |v: f64| {
         if v.is_finite() {
@@ -86,6 +98,16 @@ pub fn write_timeseries(path: &Path, s: &TimeSeries) -> Result<(), ReportError> 
         }
         for a in 0..3 {
             row.push(fmt(s.tip_des[a][r]));
+        }
+        if flex {
+            for j in 0..s.joints.len() {
+                row.push(fmt(s.tip_deflection[j][r]));
+                row.push(fmt(s.tip_slope[j][r]));
+            }
+            for m in &s.modal {
+                row.push(fmt(m[r]));
+            }
+            row.push(fmt(s.tip_shadow_offset[r]));
         }
         w.write_record(&row).map_err(|e| io_err(path, e))?;
     }
@@ -130,6 +152,92 @@ pub fn write_all(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportErro
     files.extend(write_plots(dir, res)?);
     if let Some(h) = res.controller.as_ref().filter(|h| !h.t.is_empty()) {
         files.extend(write_histories(dir, h, &res.summary.controller)?);
+    }
+    if !res.series.tip_deflection.is_empty() {
+        files.extend(write_flexible(dir, res)?);
+    }
+    Ok(files)
+}
+
+/// Flexible arms: `deflection.png` (per link the tip deflection from the rigid shadow link,
+/// with the FE reference's curve beside the assumed-modes one when it was run, and the link
+/// angles of both), `modes.png` (modal amplitudes and tip slopes), and with a reference
+/// `reference_timeseries.csv` / `reference_summary.json`.
+pub fn write_flexible(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportError> {
+    let s = &res.series;
+    let r = res.reference.as_deref();
+    let mut files = vec![];
+    let title = format!("{} — flexible links", res.summary.scenario);
+    let mm = |v: &[f64]| v.iter().map(|x| x * 1000.0).collect::<Vec<f64>>();
+    let am_w: Vec<Vec<f64>> = s.tip_deflection.iter().map(|v| mm(v)).collect();
+    let fe_w: Vec<Vec<f64>> = r
+        .map(|r| r.series.tip_deflection.iter().map(|v| mm(v)).collect())
+        .unwrap_or_default();
+    let mut panels = Vec::new();
+    for (j, name) in s.joints.iter().enumerate() {
+        let mut ser = vec![line("assumed modes", &s.t, &am_w[j], LineStyle::Solid)];
+        if let Some(r) = r
+            && j < fe_w.len()
+        {
+            ser.push(line(
+                "FE reference",
+                &r.series.t,
+                &fe_w[j],
+                LineStyle::Dashed,
+            ));
+        }
+        panels.push(panel(
+            format!("link of {name}: tip deflection from its rigid shadow"),
+            "t [s]",
+            "w(L) [mm]",
+            ser,
+        ));
+        let mut ser = vec![line("assumed modes", &s.t, &s.q_link[j], LineStyle::Solid)];
+        if let Some(r) = r {
+            ser.push(line(
+                "FE reference",
+                &r.series.t,
+                &r.series.q_link[j],
+                LineStyle::Dashed,
+            ));
+        }
+        panels.push(panel(
+            format!("joint {name}: link angle"),
+            "t [s]",
+            "q [rad]",
+            ser,
+        ));
+    }
+    files.push(fig(dir, "deflection.png", &title, panels, 2)?);
+    let mut panels = Vec::new();
+    panels.push(panel(
+        "modal amplitudes".into(),
+        "t [s]",
+        "δ [m]",
+        s.modal
+            .iter()
+            .zip(&s.modal_names)
+            .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
+            .collect(),
+    ));
+    panels.push(panel(
+        "link slopes at the next joint".into(),
+        "t [s]",
+        "w′(L) [rad]",
+        s.tip_slope
+            .iter()
+            .zip(&s.joints)
+            .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
+            .collect(),
+    ));
+    files.push(fig(dir, "modes.png", &title, panels, 2)?);
+    if let Some(r) = r {
+        let p = dir.join("reference_timeseries.csv");
+        write_timeseries(&p, &r.series)?;
+        files.push(p);
+        let p = dir.join("reference_summary.json");
+        write_json(&p, &r.summary)?;
+        files.push(p);
     }
     Ok(files)
 }

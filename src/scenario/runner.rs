@@ -21,6 +21,9 @@ pub struct RunResult {
     pub series: TimeSeries,
     /// The controller's internal signals (e.g. swarm gain histories).
     pub controller: Option<crate::control::Histories>,
+    /// The run of the finite-element reference arm under the same controller
+    /// (`[reference] fe = true`).
+    pub reference: Option<Box<RunResult>>,
 }
 
 /// What a run records in its time series (the metrics are accumulated at every control
@@ -56,6 +59,9 @@ pub enum RunError {
     /// The rapier backend cannot realize this scenario.
     #[error("{0}")]
     Backend(String),
+    /// The reference model cannot be built for this robot.
+    #[error("{0}")]
+    Reference(String),
 }
 
 /// Runs a scenario on its backend (`simulation.backend`, native by default).
@@ -70,6 +76,13 @@ pub fn run_with(
     cache: Option<&FeedForwardCache>,
 ) -> Result<RunResult, RunError> {
     let controller = build_controller_with(sc, cache)?;
+    if sc.spec.simulation.backend == Backend::Rapier && sc.model.has_flexible_links() {
+        return Err(RunError::Backend(format!(
+            "{}: simulation.backend = \"rapier\": rapier has no flexible links (use the native \
+             backend, whose assumed-modes model simulates them)",
+            sc.source
+        )));
+    }
     match sc.spec.simulation.backend {
         Backend::Native => {
             let sim = build_simulator(sc);
@@ -79,11 +92,47 @@ pub fn run_with(
                 rotor_coupling: sim.dynamics().variant().name().to_string(),
                 integrator: sim.integrator().name().to_string(),
             };
-            let mut plant = SensedPlant::new(NativePlant::new(sim, st), sensor_options(sc));
-            Ok(run_loop(sc, &mut plant, &controller, info, opts))
+            let native = NativePlant::new(sim, st).with_tip_frame(sc.tip_frame);
+            let mut plant = SensedPlant::new(native, sensor_options(sc));
+            let mut res = run_loop(sc, &mut plant, &controller, info, opts);
+            if sc.spec.reference.fe {
+                res.reference = Some(Box::new(run_fe_reference(sc, &controller, opts)?));
+            }
+            Ok(res)
         }
         Backend::Rapier => run_rapier(sc, &controller, opts),
     }
+}
+
+/// Runs the scenario's controller on the floating-frame FE arm of its (flexible-link) robot
+/// ([`crate::control::ffr_plant::FfrPlant`], ideal sensors).
+pub fn run_fe_reference(
+    sc: &Scenario,
+    controller: &Controller,
+    opts: RunOptions,
+) -> Result<RunResult, RunError> {
+    let elements = sc.spec.reference.fe_elements.unwrap_or(10);
+    let bad = |m: String| RunError::Reference(format!("{}: [reference] fe: {m}", sc.source));
+    let spec = crate::dynamics::flexible::ffr_spec(&sc.model, elements).map_err(bad)?;
+    let arm = crate::dynamics::beam::ffr::FfrArm::new(spec).map_err(|e| bad(e.to_string()))?;
+    let names = sc.model.joints.iter().map(|j| j.name.clone()).collect();
+    let mut plant =
+        crate::control::ffr_plant::FfrPlant::new(arm, names, sc.spec.simulation.dt).map_err(bad)?;
+    let info = BackendInfo {
+        backend: format!("fe_ffr ({elements} elements per link)"),
+        rotor_coupling: "thesis".into(),
+        integrator: format!("rk4 ({} sub-steps)", plant.substeps()),
+    };
+    Ok(run_loop(
+        sc,
+        &mut plant,
+        controller,
+        info,
+        RunOptions {
+            progress: false,
+            ..opts
+        },
+    ))
 }
 
 #[cfg(any(feature = "f32", feature = "f64"))]
@@ -310,6 +359,7 @@ impl<'a, P: Plant> Rollout<'a, P> {
             summary,
             series: self.rec.series,
             controller: self.cst.history,
+            reference: None,
         }
     }
 }

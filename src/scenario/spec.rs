@@ -409,6 +409,22 @@ pub struct ScenarioSpec {
     pub trajectory: BTreeMap<String, ReferenceSpec>,
     /// Settings of `flexarm identify friction` (defaults when omitted).
     pub identification: Option<IdentificationSpec>,
+    /// Reference models run alongside (flexible arms: the finite-element arm).
+    #[serde(default)]
+    pub reference: ReferenceModelsSpec,
+}
+
+/// `[reference]` section: independent models run under the same controller beside the
+/// plant, their curves drawn next to the plant's.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceModelsSpec {
+    /// Run the nonlinear floating-frame finite-element arm
+    /// ([`crate::dynamics::beam::ffr`]) of a flexible-link robot.
+    #[serde(default)]
+    pub fe: bool,
+    /// Hermite elements per link of that FE arm (default 10, the thesis' mesh).
+    pub fe_elements: Option<usize>,
 }
 
 /// `[identification]` section of a scenario.
