@@ -322,3 +322,71 @@ fn bias_is_lagranges_velocity_term_of_the_mass_matrix() {
         );
     }
 }
+
+/// Max tip error (m) of a scenario run, or None when it diverged.
+fn tip_error(sc: &flexarm::scenario::Scenario) -> Option<f64> {
+    use flexarm::scenario::runner::{self, Recording, RunOptions};
+    let res = runner::run(
+        sc,
+        RunOptions {
+            progress: false,
+            record: Recording::Off,
+            no_histories: true,
+        },
+    )
+    .unwrap();
+    res.summary.tip.map(|t| t.max_err_m)
+}
+
+/// The controllers designed on the rigid-link model, unchanged, on the TFLFJ: on the rigid
+/// shadow arm, on the arm with 100× and 10× stiffer links, and on the true arm. What the
+/// flexibility costs each (printed; README "Flexible links").
+#[test]
+fn controllers_run_on_flexible_arms() {
+    use flexarm::scenario::{LinkEdit, Scenario};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for name in ["tflfj_rigid", "tflfj_composite", "tflfj_swarm"] {
+        let base = Scenario::load(&root.join(format!("scenarios/{name}.toml"))).unwrap();
+        let variant = |edit: LinkEdit| {
+            let mut spec = base.spec.clone();
+            for l in ["link1", "link2"] {
+                spec.plant.robot.links.insert(l.to_string(), edit.clone());
+            }
+            base.with_spec(spec).unwrap()
+        };
+        let shadow = tip_error(&variant(LinkEdit {
+            rigid: Some(true),
+            ..Default::default()
+        }));
+        let stiff: Vec<Option<f64>> = [100.0, 10.0]
+            .iter()
+            .map(|&k| {
+                tip_error(&variant(LinkEdit {
+                    ei_scale: Some(k),
+                    ..Default::default()
+                }))
+            })
+            .collect();
+        let flexible = tip_error(&base);
+        let mm =
+            |e: Option<f64>| e.map_or("unstable".to_string(), |v| format!("{:.3} mm", v * 1e3));
+        eprintln!(
+            "{name}: max tip error — rigid shadow {}, EI×100 {}, EI×10 {}, true TFLFJ {}",
+            mm(shadow),
+            mm(stiff[0]),
+            mm(stiff[1]),
+            mm(flexible)
+        );
+        // Every controller, tuned on the rigid model, tracks the rigid shadow; at the TFLFJ's
+        // own stiffness each diverges or loses its tip accuracy by more than 10× (the stiffer
+        // variants are printed: README "Flexible links").
+        let Some(s) = shadow else {
+            panic!("{name}: diverged on the rigid shadow");
+        };
+        assert!(s < 5e-3, "{name}: rigid shadow tip error {s}");
+        assert!(
+            flexible.is_none_or(|v| v > 10.0 * s),
+            "{name}: {flexible:?} vs {s}"
+        );
+    }
+}

@@ -848,6 +848,24 @@ impl CompiledModel {
                 return self.unstable_at(st.t - self.dt, i, st.x[i], st.v[i]);
             }
         }
+        if let Kinematics::Flexible(c) = &self.kin {
+            // The assumed modes are a small-deflection model: a tip deflection beyond the beam
+            // length is a diverged run, not a motion.
+            for (i, l) in c.links.iter().enumerate() {
+                let (w, _) = c.tip_deflection(i, st.x.as_slice());
+                if l.m > 0 && !(w.abs() <= l.length) {
+                    return StepReport::Unstable {
+                        t: st.t - self.dt,
+                        joint: self.model.joints[i].name.clone(),
+                        what: format!(
+                            "tip deflection {w:.3e} m of the link exceeds its length {} m \
+                             (outside the small-deflection assumed-modes model)",
+                            l.length
+                        ),
+                    };
+                }
+            }
+        }
         StepReport::Ok
     }
 

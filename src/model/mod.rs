@@ -322,6 +322,24 @@ impl Model {
         m
     }
 
+    /// The flexible-link description of body `i`, mutable (the body inertia is not updated:
+    /// change only the elastic properties, or fix the body inertia too).
+    pub fn flexible_link_mut(&mut self, i: usize) -> Option<&mut flexible::FlexibleLink> {
+        self.flexible.get_mut(i).and_then(Option::as_mut)
+    }
+
+    /// A copy where body `i` is rigid (its rigid shadow) and the others are unchanged.
+    pub fn with_rigid_link(&self, i: usize) -> Model {
+        let mut m = self.clone();
+        if let Some(f) = m.flexible.get_mut(i) {
+            *f = None;
+        }
+        if m.flexible.iter().all(Option::is_none) {
+            m.flexible = Vec::new();
+        }
+        m
+    }
+
     /// A copy with every flexible link passed through `edit` (e.g. to scale EI).
     pub fn with_flexible_edited(
         &self,

@@ -226,13 +226,13 @@ impl Recorder {
             ..Default::default()
         };
         let mut series = series;
-        let flexible = sc.model.has_flexible_links();
+        let flexible = sc.plant_model.has_flexible_links();
         if flexible {
             series.tip_deflection = cols();
             series.tip_slope = cols();
             series.tip_shadow_offset = col();
             for (i, j) in sc.model.joints.iter().enumerate() {
-                for k in 0..sc.model.flexible_link(i).map_or(0, |f| f.modes) {
+                for k in 0..sc.plant_model.flexible_link(i).map_or(0, |f| f.modes) {
                     series.modal_names.push(format!("{}.{}", j.name, k + 1));
                     series.modal.push(col());
                 }

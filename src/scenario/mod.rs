@@ -593,6 +593,45 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
                 inertia_com: nalgebra::Matrix3::zeros(),
             };
             out.bodies[b].inertia = out.bodies[b].inertia.combined(&point);
+            if let Some(fl) = out.flexible_link_mut(b) {
+                // On a flexible link the mass rides the beam at its abscissa.
+                let on_axis = crate::model::flexible::check_on_axis(
+                    &point.com,
+                    &model.joints[b].axis.into_inner(),
+                    fl.length,
+                );
+                if let Some(msg) = on_axis {
+                    return Err((
+                        format!("plant.robot.links.{name}.added_mass"),
+                        format!("link '{name}' is on a flexible link and its origin {msg}"),
+                    ));
+                }
+                fl.attachments.push(point);
+            }
+        }
+        let flex_body = model.frames[f]
+            .body
+            .filter(|&b| model.flexible_link(b).is_some());
+        if let Some(k) = e.ei_scale {
+            let key = format!("plant.robot.links.{name}.ei_scale");
+            let Some(b) = flex_body else {
+                return Err((key, format!("link '{name}' is not a flexible link")));
+            };
+            if !(k.is_finite() && k > 0.0) {
+                return Err((key, format!("{k} must be finite and > 0")));
+            }
+            if let Some(fl) = out.flexible_link_mut(b) {
+                fl.ei *= k;
+            }
+        }
+        if e.rigid == Some(true) {
+            let Some(b) = flex_body else {
+                return Err((
+                    format!("plant.robot.links.{name}.rigid"),
+                    format!("link '{name}' is not a flexible link"),
+                ));
+            };
+            out = out.with_rigid_link(b);
         }
     }
     Ok(out.with_joints_edited(|_, _| {}))

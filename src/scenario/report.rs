@@ -57,7 +57,10 @@ pub fn write_timeseries(path: &Path, s: &TimeSeries) -> Result<(), ReportError> 
         header.push(c.to_string());
     }
     // Flexible arms: tip deflection and slope per link, modal amplitudes, shadow offset.
-    let flex = !s.tip_deflection.is_empty();
+    let flex = s
+        .tip_deflection
+        .first()
+        .is_some_and(|c| c.len() == s.t.len());
     if flex {
         for j in &s.joints {
             header.push(format!("tip_deflection.{j}"));
@@ -153,7 +156,12 @@ pub fn write_all(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportErro
     if let Some(h) = res.controller.as_ref().filter(|h| !h.t.is_empty()) {
         files.extend(write_histories(dir, h, &res.summary.controller)?);
     }
-    if !res.series.tip_deflection.is_empty() {
+    if res
+        .series
+        .tip_deflection
+        .first()
+        .is_some_and(|c| c.len() == res.series.t.len())
+    {
         files.extend(write_flexible(dir, res)?);
     }
     Ok(files)

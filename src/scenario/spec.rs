@@ -278,6 +278,11 @@ pub struct LinkEdit {
     /// A point mass at the link frame's origin (e.g. a payload at the tip frame), kg, added to
     /// the body the link belongs to.
     pub added_mass: Option<f64>,
+    /// Flexible links: the plant's bending stiffness EI times this factor (> 0).
+    pub ei_scale: Option<f64>,
+    /// Flexible links: `true` makes the plant's link rigid (its rigid shadow: the beam as a
+    /// rigid rod), e.g. to measure what the flexibility costs a controller.
+    pub rigid: Option<bool>,
 }
 
 /// Changes to a joint's friction parameters (same names as the URDF `<flexarm:friction>`
