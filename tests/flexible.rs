@@ -390,3 +390,118 @@ fn controllers_run_on_flexible_arms() {
         );
     }
 }
+
+/// Bad `<flexarm:flexible_link>` input: an error naming the file, the element (with the
+/// link) and the attribute, never a panic.
+#[test]
+fn bad_flexible_links_are_rejected_with_pointed_errors() {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf/tflfj.urdf"))
+            .unwrap();
+    let first = r#"<flexarm:flexible_link length="0.5" youngs_modulus="202.6e9" density="8000"
+                           width="0.025" thickness="0.002" modes="2" shapes="clamped_mass"/>"#;
+    assert!(text.contains(first));
+    let cases = [
+        (
+            r#"<flexarm:flexible_link youngs_modulus="2e11" rho_a="0.4" width="0.025" thickness="0.002"/>"#,
+            "'length'",
+            "missing",
+        ),
+        (
+            r#"<flexarm:flexible_link length="-0.5" ei="3" rho_a="0.4"/>"#,
+            "'length'",
+            "must be > 0",
+        ),
+        (
+            r#"<flexarm:flexible_link length="0.5" youngs_modulus="2e11" rho_a="0.4"/>"#,
+            "'youngs_modulus'",
+            "needs both 'width' and 'thickness'",
+        ),
+        (
+            r#"<flexarm:flexible_link length="0.5" ei="3" youngs_modulus="2e11" rho_a="0.4" width="0.025" thickness="0.002"/>"#,
+            "'youngs_modulus'",
+            "not both",
+        ),
+        (
+            r#"<flexarm:flexible_link length="0.5" ei="3"/>"#,
+            "'rho_a'",
+            "missing mass per length",
+        ),
+        (
+            r#"<flexarm:flexible_link length="0.5" ei="3" rho_a="0.4" modes="0"/>"#,
+            "'modes'",
+            "from 1 to 8",
+        ),
+        (
+            r#"<flexarm:flexible_link length="0.5" ei="3" rho_a="0.4" shapes="pinned"/>"#,
+            "'shapes'",
+            "unknown shape family 'pinned'",
+        ),
+        (
+            r#"<flexarm:flexible_link length="0.5" ei="abc" rho_a="0.4"/>"#,
+            "'ei'",
+            "not a finite number",
+        ),
+        (
+            r#"<flexarm:flexible_link length="0.5" ei="3" rho_a="0.4" colour="red"/>"#,
+            "'colour'",
+            "unknown attribute",
+        ),
+        // The elbow sits at x = 0.5 m: a 0.4 m beam does not reach it.
+        (
+            r#"<flexarm:flexible_link length="0.4" ei="3" rho_a="0.4"/>"#,
+            "elbow",
+            "outside the beam",
+        ),
+    ];
+    for (elem, attr, msg) in cases {
+        let bad = text.replacen(first, elem, 1);
+        let err = urdf::load_str(&bad, "tflfj_bad.urdf")
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("tflfj_bad.urdf: line"), "{err}");
+        assert!(err.contains("link1"), "names the link: {err}");
+        assert!(err.contains(attr) && err.contains(msg), "{elem}: {err}");
+    }
+    // The element belongs to a <link>, not a <joint>.
+    let bad = text.replacen(
+        "<flexarm:compliance stiffness=\"20\" damping=\"0\"/>",
+        "<flexarm:compliance stiffness=\"20\" damping=\"0\"/><flexarm:flexible_link length=\"0.5\"/>",
+        1,
+    );
+    let err = urdf::load_str(&bad, "x.urdf").unwrap_err().to_string();
+    assert!(err.contains("flexible_link"), "{err}");
+}
+
+#[test]
+fn pulse_signals_are_rest_to_rest() {
+    use flexarm::control::trajectory::{Pulse, PulseShape, Reference};
+    for shape in [PulseShape::Sine, PulseShape::Square] {
+        let p = Pulse::new(0.4, 0.2, 1.0, shape).unwrap();
+        // Zero net impulse over the pulse (trapezoid rule, 1e-5 s).
+        let h = 1e-5;
+        let impulse: f64 = (0..120_000).map(|k| p.sample(k as f64 * h).pos * h).sum();
+        assert!(impulse.abs() < 1e-6, "{shape:?}: {impulse}");
+        assert_eq!(p.sample(0.1).pos, 0.0);
+        assert_eq!(p.sample(1.3).pos, 0.0);
+    }
+    let p = Pulse::new(0.4, 0.0, 1.0, PulseShape::Sine).unwrap();
+    // Derivatives agree with finite differences away from the C¹ joint at s = ½, where value
+    // and slope are continuous (0).
+    for t in [0.1, 0.37, 0.62, 0.8] {
+        let d = 1e-6;
+        let fd = (p.sample(t + d).pos - p.sample(t - d).pos) / (2.0 * d);
+        assert!(
+            (fd - p.sample(t).vel).abs() < 1e-6,
+            "{t}: {fd} vs {}",
+            p.sample(t).vel
+        );
+    }
+    assert!((p.sample(0.25).pos - 0.4).abs() < 1e-12 && (p.sample(0.75).pos + 0.4).abs() < 1e-12);
+    for t in [0.5 - 1e-9, 0.5 + 1e-9] {
+        assert!(
+            p.sample(t).pos.abs() < 1e-15 && p.sample(t).vel.abs() < 1e-6,
+            "{t}"
+        );
+    }
+}
