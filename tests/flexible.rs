@@ -505,3 +505,32 @@ fn pulse_signals_are_rest_to_rest() {
         );
     }
 }
+
+/// The whole linearized arm: assumed modes vs the FE arm (SPEC §1: two clamped-with-end-load
+/// modes per link are within 1 % for the lowest modes and miss the 6th by ≈ 16 %; three per
+/// link are within 0.3 % up to ≈ 50 Hz).
+#[test]
+fn linearized_arm_frequencies_match_the_fe_arm() {
+    let m = tflfj();
+    for (modes, upto_hz, tol) in [(2, 22.0, 0.01), (3, 55.0, 0.003)] {
+        let r = flexible::modes_report(&with_modes(&m, modes), RotorCoupling::Thesis, 3).unwrap();
+        let fe = r.arm_fe_hz.clone().unwrap();
+        eprintln!(
+            "{modes} modes/link: AM {:?}\n                FE {:?}",
+            r.arm_hz, fe
+        );
+        assert!(
+            r.arm_hz[0] < 1e-3 && r.arm_hz[1] < 1e-3,
+            "two free joint rotations"
+        );
+        for (a, f) in r.arm_hz.iter().zip(&fe).skip(2) {
+            if *f < upto_hz {
+                assert!((a / f - 1.0).abs() < tol, "{modes} modes: {a} vs FE {f}");
+            }
+        }
+        if modes == 2 {
+            let gap = r.arm_hz[5] / fe[5] - 1.0;
+            assert!(gap > 0.1, "the 6th mode is missed: {gap}");
+        }
+    }
+}

@@ -4,10 +4,12 @@
 //!   app.II open-loop TRLFJ) and writes `timeseries.csv`, `summary.json` and PNG plots.
 //! * `flexarm sweep FILE` — grid / Monte Carlo sweep (see [`sweep`]).
 //! * `flexarm check FILE` — validates a URDF or a scenario and prints the model facts.
+//! * `flexarm modes URDF` — natural frequencies and mode shapes of flexible links.
 //! * `flexarm tune FILE.toml [--out DIR] [--threads N]` — robust tuning by CMA-ES over
 //!   Monte-Carlo plants (see [`tune`]).
 
 pub mod bench;
+pub mod modes;
 pub mod sweep;
 pub mod tune;
 
@@ -95,6 +97,18 @@ pub enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Natural frequencies of a flexible-link arm (links clamped, with their end loads, on a
+    /// free hub; the whole linearized arm) and a PNG of its mode shapes.
+    Modes {
+        /// URDF with `<flexarm:flexible_link>` links.
+        urdf: PathBuf,
+        /// Output directory (default: `out/modes`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Frequencies per link.
+        #[arg(long, default_value_t = 4)]
+        count: usize,
     },
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
@@ -338,6 +352,11 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 rep.verdicts.len(),
                 dir.join("reproduce.md").display()
             );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Modes { urdf, out, count } => {
+            let out = out.unwrap_or_else(|| Path::new("out").join("modes"));
+            modes::run(&urdf, &out, count)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench {

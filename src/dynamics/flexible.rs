@@ -1136,3 +1136,119 @@ pub fn ffr_spec(model: &Model, elements: usize) -> Result<super::beam::ffr::FfrA
         gravity_m_s2: [g.dot(&planar.e1), g.dot(&planar.e2)],
     })
 }
+
+/// Natural frequencies of a flexible-link arm (`flexarm modes`), Hz.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ModesReport {
+    /// Per flexible link.
+    pub links: Vec<LinkModes>,
+    /// The whole arm linearized about q = 0 (rest, straight): eigenvalues of
+    /// K φ = ω² M(0) φ over every coordinate (joint springs, beams, rotors), Hz; the free
+    /// rotation of the whole arm gives ≈ 0.
+    pub arm_hz: Vec<f64>,
+    /// The same arm's floating-frame FE model linearized at rest (when it maps onto one), Hz.
+    pub arm_fe_hz: Option<Vec<f64>>,
+}
+
+/// Frequencies of one flexible link on its own, Hz.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LinkModes {
+    /// URDF link name.
+    pub link: String,
+    /// Shape family of its assumed modes.
+    pub shapes: &'static str,
+    /// Clamped at the root, nothing at the tip (β_n L = 1.8751, 4.6941, …).
+    pub clamped_free_hz: Vec<f64>,
+    /// Clamped at the root with the outboard end load ([`end_load`]): the thesis' listed
+    /// frequencies' boundary conditions.
+    pub clamped_end_load_hz: Vec<f64>,
+    /// End load: mass kg, rotary inertia about the tip kg·m².
+    pub end_load: (f64, f64),
+    /// Root on a free hub (the link's root rigid parts, turning freely about the joint) with
+    /// the same end load, FE with 40 elements: the first is the rigid rotation (≈ 0).
+    pub free_hub_hz: Vec<f64>,
+}
+
+/// The natural frequencies of `model`'s flexible links and of the whole linearized arm
+/// (`count` per link and for the FE checks).
+pub fn modes_report(
+    model: &Model,
+    variant: RotorCoupling,
+    count: usize,
+) -> Result<ModesReport, String> {
+    use super::beam::fe::{BeamFe, LeftEnd, PointMass};
+    let mut links = Vec::new();
+    for i in 0..model.n_links() {
+        let Some(f) = model.flexible_link(i) else {
+            continue;
+        };
+        let (m, j) = end_load(model, i);
+        let nz = model.joints[i].axis.into_inner();
+        let r = &f.root;
+        let hub =
+            nz.dot(&(r.inertia_com * nz)) + r.mass * (r.com - nz * nz.dot(&r.com)).norm_squared();
+        let masses = [PointMass {
+            x_m: f.length,
+            mass_kg: m,
+            inertia_kg_m2: j,
+        }];
+        let fe = BeamFe::uniform(
+            f.length,
+            f.ei,
+            f.rho_a,
+            40,
+            LeftEnd::Hub { inertia_kg_m2: hub },
+            &masses,
+        )
+        .and_then(|b| b.modes(count + 1))
+        .map_err(|e| format!("link '{}': {e}", model.bodies[i].link))?;
+        links.push(LinkModes {
+            link: model.bodies[i].link.clone(),
+            shapes: f.shapes.name(),
+            clamped_free_hz: clamped_frequencies_hz(f, 0.0, 0.0, count),
+            clamped_end_load_hz: clamped_frequencies_hz(f, m, j, count),
+            end_load: (m, j),
+            free_hub_hz: fe.freq_hz,
+        });
+    }
+    let cm = super::compiled::CompiledModel::new(
+        std::sync::Arc::new(model.clone()),
+        variant,
+        super::Integrator::Rk4,
+        1e-4,
+    )
+    .map_err(|e| e.to_string())?;
+    let nx = cm.layout().n_x;
+    let mut s = cm.scratch();
+    let zero = vec![0.0; nx];
+    cm.mass_and_bias(&mut s, &zero, &zero);
+    let mass = nalgebra::DMatrix::from_row_slice(nx, nx, &s.mass);
+    // K = −∂Q/∂x at rest (the generalized forces are linear in x: springs and beams).
+    let tau = vec![0.0; model.n_links()];
+    let mut k = nalgebra::DMatrix::zeros(nx, nx);
+    for c in 0..nx {
+        let mut e = zero.clone();
+        e[c] = 1.0;
+        cm.applied_forces(&mut s, &e, &zero, &tau);
+        for r in 0..nx {
+            k[(r, c)] = -s.force[r];
+        }
+    }
+    let k = (&k + k.transpose()) * 0.5;
+    let (lambda, _) =
+        super::beam::fe::generalized_symmetric_eigen(&mass, &k).map_err(|e| e.to_string())?;
+    let arm_hz = lambda
+        .iter()
+        .map(|l| l.max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
+        .collect();
+    let arm_fe_hz = ffr_spec(model, 10)
+        .ok()
+        .and_then(|spec| super::beam::ffr::FfrArm::new(spec).ok())
+        .and_then(|a| a.linearized_frequencies_hz().ok())
+        .map(|f| f.into_iter().take(nx).collect());
+    Ok(ModesReport {
+        links,
+        arm_hz,
+        arm_fe_hz,
+    })
+}
