@@ -172,15 +172,79 @@ fn gaps(am: &[[f64; 4]], fe: &[[f64; 4]]) -> [f64; 4] {
     out
 }
 
+/// The curves of [`assumed_modes_match_the_fe_reference`] in one figure:
+/// `target/flexible/tflfj_am_vs_fe.png` (tip deflections and link rotations, 1–3 modes per
+/// link against the FE arm; decimated to every 10th step).
+fn plot_curves(am: &[Vec<[f64; 4]>], fe: &[[f64; 4]], dt: f64) {
+    use flexarm::output::plot::{Figure, LineStyle, Panel, Series, write_png};
+    let t: Vec<f64> = (0..fe.len()).step_by(10).map(|k| k as f64 * dt).collect();
+    let col = |rows: &[[f64; 4]], c: usize, scale: f64| -> Vec<f64> {
+        rows.iter().step_by(10).map(|r| r[c] * scale).collect()
+    };
+    let what = [
+        ("shoulder link angle q1", "q [rad]", 1.0),
+        ("elbow link angle q2", "q [rad]", 1.0),
+        ("link 1 tip deflection", "w(L) [mm]", 1e3),
+        ("link 2 tip deflection", "w(L) [mm]", 1e3),
+    ];
+    let data: Vec<(Vec<Vec<f64>>, Vec<f64>)> = (0..4)
+        .map(|c| {
+            (
+                am.iter().map(|a| col(a, c, what[c].2)).collect(),
+                col(fe, c, what[c].2),
+            )
+        })
+        .collect();
+    let panels = (0..4)
+        .map(|c| {
+            let mut series: Vec<Series> = data[c]
+                .0
+                .iter()
+                .enumerate()
+                .map(|(k, y)| Series {
+                    label: format!("assumed modes, {} per link", k + 1),
+                    x: &t,
+                    y,
+                    style: LineStyle::Solid,
+                })
+                .collect();
+            series.push(Series {
+                label: "FE (FFR, 10 elements per link)".into(),
+                x: &t,
+                y: &data[c].1,
+                style: LineStyle::Dashed,
+            });
+            Panel {
+                title: what[c].0.into(),
+                x_label: "t [s]".into(),
+                y_label: what[c].1.into(),
+                series,
+                equal_aspect: false,
+            }
+        })
+        .collect();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/flexible");
+    std::fs::create_dir_all(&dir).unwrap();
+    let fig = Figure {
+        title: "TFLFJ, sin² torque pulses: assumed modes vs FE".into(),
+        panels,
+        columns: 2,
+        panel_size: (640, 420),
+    };
+    write_png(&dir.join("tflfj_am_vs_fe.png"), &fig).unwrap();
+}
+
 #[test]
 fn assumed_modes_match_the_fe_reference() {
     let m = tflfj();
     let (dt, t_end) = (1e-4, 2.0);
     let fe = run_fe(&m, 10, dt, t_end);
     let mut prev = [f64::MAX; 4];
+    let mut curves = Vec::new();
     for modes in [1, 2, 3] {
         let am = run_am(with_modes(&m, modes), dt, t_end);
         let g = gaps(&am, &fe);
+        curves.push(am);
         eprintln!(
             "modes {modes}: gaps q1 {:.4} q2 {:.4} w1 {:.4} w2 {:.4}",
             g[0], g[1], g[2], g[3]
@@ -188,6 +252,13 @@ fn assumed_modes_match_the_fe_reference() {
         if modes >= 2 {
             assert!(g[0] < 0.02 && g[1] < 0.02, "link rotations: {g:?}");
             assert!(g[2] < 0.05 && g[3] < 0.05, "tip deflections: {g:?}");
+        }
+        if modes == 2 {
+            // Measured 8e-4 / 4e-4 and 2.6e-3 / 4.7e-3: the README's numbers, with 2.5× slack.
+            assert!(
+                g[0] < 2e-3 && g[1] < 1e-3 && g[2] < 7e-3 && g[3] < 1.2e-2,
+                "{g:?}"
+            );
         }
         let worst = g.iter().cloned().fold(0.0, f64::max);
         let prev_worst = prev.iter().cloned().fold(0.0, f64::max);
@@ -197,6 +268,21 @@ fn assumed_modes_match_the_fe_reference() {
         );
         prev = g;
     }
+    plot_curves(&curves, &fe, dt);
+    // The `fe` shape family (clamped FE modes with the same end loads) is as close.
+    let fe_shapes = m.with_flexible_edited(|_, f| {
+        f.shapes = flexarm::model::flexible::ShapeFamily::Fe;
+        f.fe_elements = 20;
+    });
+    let g = gaps(&run_am(fe_shapes, dt, t_end), &fe);
+    eprintln!(
+        "fe shapes, 2 modes: gaps q1 {:.4} q2 {:.4} w1 {:.4} w2 {:.4}",
+        g[0], g[1], g[2], g[3]
+    );
+    assert!(
+        g[0] < 2e-3 && g[1] < 1e-3 && g[2] < 7e-3 && g[3] < 1.2e-2,
+        "{g:?}"
+    );
 }
 
 /// Energy drift over 2 s of free motion at step `dt` (moving and deflected start).
