@@ -398,14 +398,9 @@ fn bias_is_lagranges_velocity_term_of_the_mass_matrix() {
     }
     flex.mass_and_bias(&mut s, &x, &v);
     let scale = bnum.iter().fold(0.0f64, |m, b| m.max(b.abs()));
-    for r in 0..nx {
+    for (r, (code, num)) in s.bias.iter().zip(&bnum).enumerate() {
         // Central differences with h = 1e-6: truncation ~1e-12, round-off ~1e-10 relative.
-        assert!(
-            (s.bias[r] - bnum[r]).abs() < 1e-7 * scale,
-            "{r}: {} vs {}",
-            s.bias[r],
-            bnum[r]
-        );
+        assert!((code - num).abs() < 1e-7 * scale, "{r}: {code} vs {num}");
     }
 }
 

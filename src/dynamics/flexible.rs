@@ -447,7 +447,9 @@ impl FlexChain {
         let mut phi0 = Vec::with_capacity(n);
         let mut frames: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::with_capacity(n);
         let mut d0 = n;
-        let mut rotary_local: Vec<(usize, f64, Vec<(usize, f64)>)> = Vec::new();
+        // (link, J kg·m², slope coefficients (ξ index, φ′)) of the bodies fixed to beams.
+        type Rotary = (usize, f64, Vec<(usize, f64)>);
+        let mut rotary_local: Vec<Rotary> = Vec::new();
         for i in 0..n {
             let rot = poses[i].rotation;
             let bx = rot * Vector3::x();

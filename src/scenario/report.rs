@@ -217,27 +217,28 @@ pub fn write_flexible(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, Repor
         ));
     }
     files.push(fig(dir, "deflection.png", &title, panels, 2)?);
-    let mut panels = Vec::new();
-    panels.push(panel(
-        "modal amplitudes".into(),
-        "t [s]",
-        "δ [m]",
-        s.modal
-            .iter()
-            .zip(&s.modal_names)
-            .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
-            .collect(),
-    ));
-    panels.push(panel(
-        "link slopes at the next joint".into(),
-        "t [s]",
-        "w′(L) [rad]",
-        s.tip_slope
-            .iter()
-            .zip(&s.joints)
-            .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
-            .collect(),
-    ));
+    let panels = vec![
+        panel(
+            "modal amplitudes".into(),
+            "t [s]",
+            "δ [m]",
+            s.modal
+                .iter()
+                .zip(&s.modal_names)
+                .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
+                .collect(),
+        ),
+        panel(
+            "link slopes at the next joint".into(),
+            "t [s]",
+            "w′(L) [rad]",
+            s.tip_slope
+                .iter()
+                .zip(&s.joints)
+                .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
+                .collect(),
+        ),
+    ];
     files.push(fig(dir, "modes.png", &title, panels, 2)?);
     if let Some(r) = r {
         let p = dir.join("reference_timeseries.csv");
