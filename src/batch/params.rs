@@ -240,8 +240,11 @@ impl BaseScenario {
             }
         }
         for f in &m.frames {
-            if f.body.is_some() {
+            if let Some(b) = f.body {
                 out.push(format!("plant.robot.links.{}.added_mass", f.name));
+                if m.flexible_link(b).is_some() && m.bodies[b].link == f.name {
+                    out.push(format!("plant.robot.links.{}.ei_scale", f.name));
+                }
             }
         }
         for k in [
@@ -355,6 +358,7 @@ impl BaseScenario {
             ["gravity"] => Some(0.0),
             ["initial", _, _] => Some(0.0),
             ["plant", "robot", "links", _, "added_mass"] => Some(0.0),
+            ["plant", "robot", "links", _, "ei_scale"] => Some(1.0),
             ["plant", "robot", "joints", j, field] => {
                 let jt = &m.joints[m.joint_index(j)?];
                 match *field {
