@@ -2,7 +2,9 @@
 //!
 //! Generalized coordinates x = [q; θ]: the link coordinates q of every movable joint, then
 //! the link-side motor coordinates θ of the compliant joints (measured relative to the same
-//! parent body as q). The equations of motion are
+//! parent body as q), and for flexible links the modal amplitudes δ last ([`flexible`]:
+//! assumed modes, x = [q; θ; δ], with the beams' elastic forces in Q). The equations of motion
+//! are
 //!
 //! ```text
 //! M(x) ẍ + b(x, ẋ) = Q(x, ẋ, τ) − Eᵀ τ_f
