@@ -615,3 +615,27 @@ fn linearized_arm_frequencies_match_the_fe_arm() {
         }
     }
 }
+
+#[test]
+fn flexarm_modes_writes_frequencies_and_shapes() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = root.join("target/flexible/modes");
+    let _ = std::fs::remove_dir_all(&out);
+    flexarm::cli::modes::run(&root.join("urdf/tflfj.urdf"), &out, 3).unwrap();
+    assert!(
+        std::fs::metadata(out.join("mode_shapes.png"))
+            .unwrap()
+            .len()
+            > 1000
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("modes.json")).unwrap()).unwrap();
+    assert_eq!(json["arm_hz"].as_array().unwrap().len(), 8);
+    let l1 = &json["links"][0];
+    // The clamped-with-end-load values are the listing's boundary conditions (tested above);
+    // the free-hub first mode is the rigid rotation.
+    assert!((l1["clamped_end_load_hz"][0].as_f64().unwrap() - 1.2222).abs() < 1e-3);
+    assert!(l1["free_hub_hz"][0].as_f64().unwrap() < 1e-3);
+    // A rigid robot has no modes to report.
+    assert!(flexarm::cli::modes::run(&root.join("urdf/trlfj.urdf"), &out, 3).is_err());
+}

@@ -456,6 +456,14 @@ pub fn print_model(m: &Model) {
         m.n_links(),
         m.n_motors()
     );
+    if m.has_flexible_links() {
+        println!(
+            "  + {} modal amplitudes of flexible links → {} coordinates (the masses below are \
+             the rigid shadow: beams as rods)",
+            m.n_modes(),
+            m.n_dof() + m.n_modes()
+        );
+    }
     println!("moving mass {:.4} kg", m.moving_mass());
     for (i, j) in m.joints.iter().enumerate() {
         let b = &m.bodies[i];
@@ -470,6 +478,16 @@ pub fn print_model(m: &Model) {
             b.inertia.com.y,
             b.inertia.com.z
         );
+        if let Some(f) = m.flexible_link(i) {
+            println!(
+                "      flexible: L = {} m, EI = {:.4} N·m², ρA = {:.4} kg/m, {} {} modes",
+                f.length,
+                f.ei,
+                f.rho_a,
+                f.modes,
+                f.shapes.name()
+            );
+        }
         if let Some(r) = j.rotor {
             println!(
                 "      rotor: J = {:.5} kg·m² (link side), N = {}",
