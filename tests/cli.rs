@@ -24,7 +24,7 @@ fn run_default_scenario_writes_outputs() {
         "summary.json",
         "angles.png",
         // open loop, no desired motion: the spring deflection, named for what it is
-        "deflection.png",
+        "spring_deflection.png",
         "torque.png",
         "tip.png",
     ] {

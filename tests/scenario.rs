@@ -109,7 +109,7 @@ fn run_writes_the_three_outputs_with_the_documented_columns() {
         "summary.json",
         "angles.png",
         // open loop without desired motion: the spring deflection, named for what it is
-        "deflection.png",
+        "spring_deflection.png",
         "torque.png",
         "tip.png",
     ] {

@@ -4,10 +4,12 @@
 //!   app.II open-loop TRLFJ) and writes `timeseries.csv`, `summary.json` and PNG plots.
 //! * `flexarm sweep FILE` — grid / Monte Carlo sweep (see [`sweep`]).
 //! * `flexarm check FILE` — validates a URDF or a scenario and prints the model facts.
+//! * `flexarm modes URDF` — natural frequencies and mode shapes of flexible links.
 //! * `flexarm tune FILE.toml [--out DIR] [--threads N]` — robust tuning by CMA-ES over
 //!   Monte-Carlo plants (see [`tune`]).
 
 pub mod bench;
+pub mod modes;
 pub mod sweep;
 pub mod tune;
 
@@ -122,6 +124,18 @@ pub enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+    },
+    /// Natural frequencies of a flexible-link arm (links clamped, with their end loads, on a
+    /// free hub; the whole linearized arm) and a PNG of its mode shapes.
+    Modes {
+        /// URDF with `<flexarm:flexible_link>` links.
+        urdf: PathBuf,
+        /// Output directory (default: `out/modes`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Frequencies per link.
+        #[arg(long, default_value_t = 4)]
+        count: usize,
     },
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
@@ -421,6 +435,11 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Command::Modes { urdf, out, count } => {
+            let out = out.unwrap_or_else(|| Path::new("out").join("modes"));
+            modes::run(&urdf, &out, count)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench {
             steps,
             reps,
@@ -623,6 +642,14 @@ pub fn print_model(m: &Model) {
         m.n_links(),
         m.n_motors()
     );
+    if m.has_flexible_links() {
+        println!(
+            "  + {} modal amplitudes of flexible links → {} coordinates (the masses below are \
+             the rigid shadow: beams as rods)",
+            m.n_modes(),
+            m.n_dof() + m.n_modes()
+        );
+    }
     println!("moving mass {:.4} kg", m.moving_mass());
     for (i, j) in m.joints.iter().enumerate() {
         let b = &m.bodies[i];
@@ -640,6 +667,16 @@ pub fn print_model(m: &Model) {
             b.inertia.com.y,
             b.inertia.com.z
         );
+        if let Some(f) = m.flexible_link(i) {
+            println!(
+                "      flexible: L = {} m, EI = {:.4} N·m², ρA = {:.4} kg/m, {} {} modes",
+                f.length,
+                f.ei,
+                f.rho_a,
+                f.modes,
+                f.shapes.name()
+            );
+        }
         if let Some(r) = j.rotor {
             println!(
                 "      rotor: J = {} kg·m² (link side), N = {}",

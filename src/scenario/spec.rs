@@ -306,6 +306,11 @@ pub struct LinkEdit {
     /// A point mass at the link frame's origin (e.g. a payload at the tip frame), kg, added to
     /// the body the link belongs to.
     pub added_mass: Option<f64>,
+    /// Flexible links: the plant's bending stiffness EI times this factor (> 0).
+    pub ei_scale: Option<f64>,
+    /// Flexible links: `true` makes the plant's link rigid (its rigid shadow: the beam as a
+    /// rigid rod), e.g. to measure what the flexibility costs a controller.
+    pub rigid: Option<bool>,
 }
 
 /// Changes to a joint's friction parameters (same names as the URDF `<flexarm:friction>`
@@ -437,6 +442,22 @@ pub struct ScenarioSpec {
     pub trajectory: BTreeMap<String, ReferenceSpec>,
     /// Settings of `flexarm identify friction` (defaults when omitted).
     pub identification: Option<IdentificationSpec>,
+    /// Reference models run alongside (flexible arms: the finite-element arm).
+    #[serde(default)]
+    pub reference: ReferenceModelsSpec,
+}
+
+/// `[reference]` section: independent models run under the same controller beside the
+/// plant, their curves drawn next to the plant's.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceModelsSpec {
+    /// Run the nonlinear floating-frame finite-element arm
+    /// ([`crate::dynamics::beam::ffr`]) of a flexible-link robot.
+    #[serde(default)]
+    pub fe: bool,
+    /// Hermite elements per link of that FE arm (default 10, the thesis' mesh).
+    pub fe_elements: Option<usize>,
 }
 
 /// Most test speeds an identification may ask for.
