@@ -9,6 +9,7 @@
 use flexarm::control::Controller;
 use flexarm::control::compensate::{Compensator, LugrePd, MapVelocity};
 use flexarm::control::model_based::{CompositeController, LinkPid, SlowModel};
+use flexarm::control::pid::GainUnits;
 use flexarm::control::trajectory::{PolyOrder, Polynomial, Reference, Sample};
 use flexarm::dynamics::RotorCoupling;
 use flexarm::output::plot::{Figure, LineStyle, Panel, Series, write_png};
@@ -84,7 +85,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|i| (0.3 * i as f64, at(0.3 * i as f64)))
         .collect();
     let ctl = Controller::Composite(
-        CompositeController::new(slow, pid, true, fast, &checks)?.with_compensator(
+        CompositeController::new(slow, pid, GainUnits::UnitInertia, fast, &checks)?.with_compensator(
             Compensator::LugrePd(LugrePd {
                 map: model.joints.iter().map(|j| j.friction).collect(),
                 gains: vec![[500.0, 40.0], [15.0, 8.0]],

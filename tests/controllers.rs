@@ -1,6 +1,7 @@
 //! Model-based controllers: composite vs rigid, the slow-manifold derivatives, fast-subsystem
 //! stability.
 
+use flexarm::control::pid::GainUnits;
 use flexarm::control::Sample;
 use flexarm::control::model_based::{
     CompositeController, ControllerError, FastGains, LinkPid, SlowModel,
@@ -197,7 +198,7 @@ fn fast_subsystem_is_hurwitz_for_the_thesis_arms_and_bad_gains_are_refused() {
             })
             .collect();
         let c =
-            CompositeController::new(sm.clone(), pid.clone(), true, fast.clone(), &checks).unwrap();
+            CompositeController::new(sm.clone(), pid.clone(), GainUnits::UnitInertia, fast.clone(), &checks).unwrap();
         let ev = c.fast_matrix(&q0).complex_eigenvalues();
         println!(
             "{file}: fast eigenvalues {:?}",
@@ -214,7 +215,7 @@ fn fast_subsystem_is_hurwitz_for_the_thesis_arms_and_bad_gains_are_refused() {
                 })
             })
             .collect();
-        match CompositeController::new(sm, pid, true, bad, &checks) {
+        match CompositeController::new(sm, pid, GainUnits::UnitInertia, bad, &checks) {
             Err(e @ ControllerError::NotHurwitz { .. }) => {
                 let s = e.to_string();
                 assert!(s.contains("not Hurwitz") && s.contains("eigenvalue"), "{s}");

@@ -20,6 +20,7 @@
 //! whose eigenvalues are checked at construction along the desired motion.
 
 use super::compensate::Compensator;
+use super::pid::GainUnits;
 use super::feedforward::{FeedForward, FfBuf, FfRow};
 use super::{ControllerState, Measurement, Sample};
 use crate::dynamics::{Dynamics, RotorCoupling};
@@ -30,10 +31,9 @@ use std::sync::Arc;
 
 type D2 = Dual2<f64, f64>;
 
-/// PID gains on the link error e = q_d − q. With inertia normalization (the thesis' form,
-/// ch.4 eq.4–8) the feedback is M_rigid(q_d) (K_P e + K_D ė + K_I ∫e) so that the rigid error
-/// equation is e⃛ + K_D ë + K_P ė + K_I e = 0 (K_P in 1/s², K_D in 1/s, K_I in 1/s³);
-/// without it the gains are torques: N·m/rad, N·m·s/rad, N·m/(rad·s).
+/// PID gains on the link error e = q_d − q, in the units [`GainUnits`] says: torques
+/// (N·m/rad, N·m·s/rad, N·m/(rad·s); the thesis' ch.4 eq.6) or unit-inertia gains scaled by
+/// M_rigid(q_d) (1/s², 1/s, 1/s³).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LinkPid {
     /// Proportional gain.
@@ -219,10 +219,10 @@ pub(crate) fn ff_row<'a>(
 
 #[allow(clippy::too_many_arguments)] // the flat inputs of the WGSL twin
 /// Link PID u_j = K_P e + K_D ė + K_I ∫e (e = q_d − q) into `u`, integral in `integral`;
-/// then, when `normalized`, u ← M_rigid(q_d) u (the thesis' unit-inertia form, [`LinkPid`]).
+/// then out = u ([`GainUnits::Torque`]) or out = M_rigid(q_d) u ([`GainUnits::UnitInertia`]).
 fn link_pid(
     gains: &[LinkPid],
-    normalized: bool,
+    units: GainUnits,
     m_rigid: &[f64],
     m: &Measurement,
     des: &[Sample],
@@ -239,10 +239,14 @@ fn link_pid(
         integral[j] += e * dt;
         u[j] = g.kp * e + g.kd * ed + g.ki * integral[j];
     }
-    if normalized {
-        mat_vec(m_rigid, u, out);
-    } else {
-        out[..n].copy_from_slice(u);
+    scale_feedback(units, m_rigid, u, out);
+}
+
+/// out = u ([`GainUnits::Torque`]) or M_rigid u ([`GainUnits::UnitInertia`]).
+pub(crate) fn scale_feedback(units: GainUnits, m_rigid: &[f64], u: &[f64], out: &mut [f64]) {
+    match units {
+        GainUnits::UnitInertia => mat_vec(m_rigid, u, out),
+        GainUnits::Torque => out[..u.len()].copy_from_slice(u),
     }
 }
 
@@ -253,7 +257,7 @@ fn feedforward_and_pid<'a>(
     table: &'a Option<Arc<FeedForward>>,
     model: &SlowModel,
     gains: &[LinkPid],
-    normalized: bool,
+    units: GainUnits,
     st: &'a mut ControllerState,
     m: &Measurement,
     des: &[Sample],
@@ -264,7 +268,7 @@ fn feedforward_and_pid<'a>(
     let row = ff_row(table, &mut st.ff, model, None, st.tick, m.t, des);
     link_pid(
         gains,
-        normalized,
+        units,
         row.m_rigid,
         m,
         des,
@@ -295,8 +299,8 @@ pub struct RigidController {
     pub model: SlowModel,
     /// Link PID gains per joint.
     pub gains: Vec<LinkPid>,
-    /// Inertia-normalized PID ([`LinkPid`]).
-    pub normalized: bool,
+    /// Units of the link-PID gains.
+    pub gain_units: GainUnits,
     /// Friction compensator (motor desired motion θ_d = q_d).
     pub comp: Option<Compensator>,
     /// Feed-forward table along the desired motion, if tabulated.
@@ -304,13 +308,12 @@ pub struct RigidController {
 }
 
 impl RigidController {
-    /// With the controller's model and link PID gains per joint (`normalized`: see
-    /// [`LinkPid`]).
-    pub fn new(model: SlowModel, gains: Vec<LinkPid>, normalized: bool) -> RigidController {
+    /// With the controller's model and link PID gains per joint in `gain_units`.
+    pub fn new(model: SlowModel, gains: Vec<LinkPid>, gain_units: GainUnits) -> RigidController {
         RigidController {
             model,
             gains,
-            normalized,
+            gain_units,
             comp: None,
             ff: None,
         }
@@ -333,7 +336,7 @@ impl RigidController {
             &self.ff,
             &self.model,
             &self.gains,
-            self.normalized,
+            self.gain_units,
             st,
             m,
             des,
@@ -388,8 +391,8 @@ pub struct CompositeController {
     pub model: SlowModel,
     /// Link PID gains per joint.
     pub gains: Vec<LinkPid>,
-    /// Inertia-normalized PID ([`LinkPid`]).
-    pub normalized: bool,
+    /// Units of the link-PID gains.
+    pub gain_units: GainUnits,
     /// Fast gains per joint (compliant joints).
     pub fast: Vec<Option<FastGains>>,
     /// Friction compensator (motor desired motion on the slow manifold).
@@ -404,14 +407,14 @@ impl CompositeController {
     pub fn new(
         model: SlowModel,
         gains: Vec<LinkPid>,
-        normalized: bool,
+        gain_units: GainUnits,
         fast: Vec<Option<FastGains>>,
         check_along: &[(f64, Vec<Sample>)],
     ) -> Result<CompositeController, ControllerError> {
         let c = CompositeController {
             model,
             gains,
-            normalized,
+            gain_units,
             fast,
             comp: None,
             ff: None,
@@ -506,7 +509,7 @@ impl CompositeController {
             &self.ff,
             &self.model,
             &self.gains,
-            self.normalized,
+            self.gain_units,
             st,
             m,
             des,

@@ -75,3 +75,34 @@ impl MotorPid {
         }
     }
 }
+
+/// Units of the link-PID gains [K_P, K_D, K_I] of the rigid, composite and swarm controllers
+/// (thesis ch.4 eq.5–8). The thesis adds the PID torque unscaled, τ = τ_c0 + K_P e + K_D ė +
+/// K_I ∫e, so that on the rigid model the link error obeys its eq.7,
+/// (D + J) ë + K_D ė + K_P e + K_I ∫e = 0; its eq.8 (the derivative, "since the inertia
+/// matrix cannot be zero") is read by some as the unit-inertia equation
+/// e⃛ + K_D ë + K_P ė + K_I e = 0, which needs the PID scaled by the rigid mass matrix.
+/// [`crate::control::stability`] gives the linearized closed-loop poles of both readings on
+/// the flexible plant; the scenario default is [`GainUnits::Torque`] (see there and README).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainUnits {
+    /// Torque gains (the thesis' eq.6–7): the PID torque is added as it is; K_P in N·m/rad,
+    /// K_D in N·m·s/rad, K_I in N·m/(rad·s).
+    #[default]
+    Torque,
+    /// Unit-inertia gains: the PID output is multiplied by M_rigid(q_d), the rigid model's
+    /// mass matrix at the desired configuration, so the rigid error equation is
+    /// e⃛ + K_D ë + K_P ė + K_I e = 0 (K_P in 1/s², K_D in 1/s, K_I in 1/s³).
+    UnitInertia,
+}
+
+impl GainUnits {
+    /// The scenario-file spelling ("torque" | "unit_inertia").
+    pub fn as_str(self) -> &'static str {
+        match self {
+            GainUnits::Torque => "torque",
+            GainUnits::UnitInertia => "unit_inertia",
+        }
+    }
+}

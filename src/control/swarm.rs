@@ -14,14 +14,14 @@
 //!
 //! i.e. each gain grows, relative to its initial value, at a rate proportional to the local
 //! and global errors (α in 1/(rad·s), β in 1/(m·s)). Gains never decrease and never become
-//! negative. Like the rigid controller, the PID is normalized by the rigid mass matrix so the
-//! initial gains (shoulder [300, 40, 1], elbow [60, 5, 1] as [K_P, K_D, K_I]) make the rigid
-//! error equation e⃛ + K_D ë + K_P ė + K_I e = 0 stable. Other laws are further variants of
-//! [`GainLaw`].
+//! negative. Like the rigid controller, the PID gains are in the units
+//! [`GainUnits`] says (torques by default, the thesis' ch.4 eq.6; or unit-inertia gains scaled
+//! by the rigid mass matrix). Other laws are further variants of [`GainLaw`].
 
 use super::compensate::Compensator;
 use super::feedforward::FeedForward;
-use super::model_based::{LinkPid, SlowModel, ff_row, mat_vec, rigid_torque};
+use super::model_based::{LinkPid, SlowModel, ff_row, rigid_torque, scale_feedback};
+use super::pid::GainUnits;
 use super::{ControllerState, Histories, Measurement, Sample};
 use std::sync::Arc;
 
@@ -82,6 +82,8 @@ pub struct SwarmController {
     pub tip_frame: usize,
     /// Initial gains [K_P, K_D, K_I] per joint.
     pub k0: Vec<[f64; 3]>,
+    /// Units of the PID gains (default [`GainUnits::Torque`]).
+    pub gain_units: GainUnits,
     /// The gain law.
     pub law: GainLaw,
     /// Gain update period Δ, s.
@@ -96,7 +98,8 @@ pub struct SwarmController {
 
 impl SwarmController {
     /// Builds the controller: initial gains per joint, the law, Δ (s), the freeze time t_f (s)
-    /// and the tip frame used for E.
+    /// and the tip frame used for E; the gains are in the default [`GainUnits`] (set
+    /// `gain_units` for the other reading).
     pub fn new(
         model: SlowModel,
         initial: Vec<LinkPid>,
@@ -109,6 +112,7 @@ impl SwarmController {
             model,
             tip_frame,
             k0: initial.iter().map(|g| [g.kp, g.kd, g.ki]).collect(),
+            gain_units: GainUnits::default(),
             law,
             update_period,
             freeze_at,
@@ -129,7 +133,11 @@ impl SwarmController {
         let cap = (updates.min(1e7) as usize) + 2;
         let mut columns = vec![];
         for j in &self.model.model().joints {
-            for (x, unit) in [("kp", "1/s²"), ("kd", "1/s"), ("ki", "1/s³")] {
+            let units = match self.gain_units {
+                GainUnits::UnitInertia => ["1/s²", "1/s", "1/s³"],
+                GainUnits::Torque => ["N·m/rad", "N·m·s/rad", "N·m/(rad·s)"],
+            };
+            for (x, unit) in ["kp", "kd", "ki"].into_iter().zip(units) {
                 columns.push((format!("{x}.{} [{unit}]", j.name), Vec::with_capacity(cap)));
             }
         }
@@ -195,7 +203,7 @@ impl SwarmController {
             let [kp, kd, ki] = st.gains[j];
             st.u[j] = kp * e + kd * (des[j].vel - m.v_link[j]) + ki * st.integral[j];
         }
-        mat_vec(row.m_rigid, &st.u, out);
+        scale_feedback(self.gain_units, row.m_rigid, &st.u, out);
         rigid_torque(&row, self.comp.as_ref(), m, des, out);
     }
 }

@@ -151,11 +151,11 @@ pub fn build_controller_with(
         ControllerSpec::Rigid {
             model,
             gains,
-            normalize_gains,
+            gain_units,
             compensator,
         } => {
             let m = SlowModel::new(&sc.model, *model)?;
-            let mut c = RigidController::new(m, link_gains(gains), *normalize_gains);
+            let mut c = RigidController::new(m, link_gains(gains), *gain_units);
             c.comp = build_compensator(sc, compensator);
             c.ff = feedforward(sc, &c.model, None, cache);
             Controller::Rigid(c)
@@ -163,7 +163,7 @@ pub fn build_controller_with(
         ControllerSpec::Composite {
             model,
             gains,
-            normalize_gains,
+            gain_units,
             fast,
             fast_kp,
             fast_zeta,
@@ -196,7 +196,7 @@ pub fn build_controller_with(
                 .map(|t| (t, sample_at(t)))
                 .collect();
             let mut c =
-                CompositeController::new(m, link_gains(gains), *normalize_gains, fg, &checks)?;
+                CompositeController::new(m, link_gains(gains), *gain_units, fg, &checks)?;
             c.comp = build_compensator(sc, compensator);
             c.ff = feedforward(sc, &c.model, None, cache);
             Controller::Composite(c)
@@ -204,6 +204,7 @@ pub fn build_controller_with(
         ControllerSpec::Swarm {
             model,
             initial_gains,
+            gain_units,
             alpha,
             beta,
             update_period,
@@ -229,6 +230,7 @@ pub fn build_controller_with(
                 freeze_at.unwrap_or(tf),
                 sc.tip_frame,
             );
+            c.gain_units = *gain_units;
             c.comp = build_compensator(sc, compensator);
             c.ff = feedforward(sc, &c.model, Some(sc.tip_frame), cache);
             Controller::Swarm(c)

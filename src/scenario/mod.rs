@@ -96,6 +96,19 @@ pub struct Scenario {
     pub signals: Vec<Trajectory>,
     /// Tip frame index in `model.frames`.
     pub tip_frame: usize,
+    /// Per joint: the friction the compensators assume ([`Scenario::model_friction`]).
+    assumed_friction: Vec<Option<FrictionSpec>>,
+}
+
+/// The true friction of a joint under the plant's friction selection (None: frictionless).
+fn joint_true_friction(jt: &crate::model::Joint, sel: PlantFriction) -> Option<FrictionSpec> {
+    match sel {
+        PlantFriction::None => None,
+        PlantFriction::Urdf => jt.friction.or_else(|| {
+            (jt.coulomb_friction > 0.0)
+                .then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
+        }),
+    }
 }
 
 /// The built-in default scenario (app.II open-loop TRLFJ) and its URDF, embedded so that
@@ -129,25 +142,14 @@ impl Scenario {
 
     /// The plant's true friction of joint `j` (None: frictionless).
     pub fn true_friction(&self, j: usize) -> Option<FrictionSpec> {
-        match self.spec.plant.friction {
-            PlantFriction::None => None,
-            PlantFriction::Urdf => {
-                let jt = &self.model.joints[j];
-                jt.friction.or_else(|| {
-                    (jt.coulomb_friction > 0.0)
-                        .then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
-                })
-            }
-        }
+        joint_true_friction(&self.model.joints[j], self.spec.plant.friction)
     }
 
-    /// The friction the controller's compensator assumes for joint `j`.
+    /// The friction the controller's compensator assumes for joint `j`: the plant's true
+    /// friction with the `[plant.model_friction]` changes, computed and validated once when
+    /// the scenario was assembled (the same base in both places).
     pub fn model_friction(&self, j: usize) -> Option<FrictionSpec> {
-        let name = &self.model.joints[j].name;
-        match self.spec.plant.model_friction.get(name) {
-            Some(o) => o.apply(self.true_friction(j)).ok(),
-            None => self.true_friction(j),
-        }
+        self.assumed_friction[j]
     }
 
     /// Validates a parsed spec against its model.
@@ -414,11 +416,25 @@ impl Scenario {
                 }
             });
         }
-        for (j, jt) in model.joints.iter().enumerate() {
-            if let Some(o) = p.model_friction.get(&jt.name) {
-                o.apply(model.joints[j].friction)
-                    .map_err(|e| inv(&format!("plant.model_friction.{}", jt.name), e))?;
-            }
+        // The compensators' friction: changes on top of the plant's true friction (none when
+        // `plant.friction = "none"`), validated here on the same base the run uses.
+        let mut assumed_friction = Vec::with_capacity(model.n_links());
+        for jt in &model.joints {
+            let truth = joint_true_friction(jt, p.friction);
+            assumed_friction.push(match p.model_friction.get(&jt.name) {
+                None => truth,
+                Some(o) => Some(o.apply(truth).map_err(|e| {
+                    let why = if truth.is_none() && p.friction == PlantFriction::None {
+                        format!(
+                            "{e} (plant.friction = \"none\": the plant has no friction to change; \
+                             give the assumed friction explicitly, e.g. preset = \"…\")"
+                        )
+                    } else {
+                        e
+                    };
+                    inv(&format!("plant.model_friction.{}", jt.name), why)
+                })?),
+            });
         }
         let tip_frame = match &spec.tip_link {
             Some(l) => model.frame_index(l).ok_or_else(|| {
@@ -486,6 +502,7 @@ impl Scenario {
             desired,
             signals,
             tip_frame,
+            assumed_friction,
         })
     }
 }

@@ -92,10 +92,11 @@ pub enum ControllerSpec {
         model: RotorCoupling,
         /// Link PID [K_P, K_D, K_I] per joint.
         gains: BTreeMap<String, [f64; 3]>,
-        /// Gains of the unit-inertia error equation e⃛ + K_D ë + K_P ė + K_I e = 0, scaled
-        /// by the rigid mass matrix (default, the thesis' form); false: plain N·m/rad gains.
-        #[serde(default = "default_true")]
-        normalize_gains: bool,
+        /// Units of the gains: "torque" (default: N·m/rad, N·m·s/rad, N·m/(rad·s), the
+        /// thesis' ch.4 eq.6) or "unit_inertia" (scaled by the rigid mass matrix M_rigid(q_d):
+        /// 1/s², 1/s, 1/s³), see [`crate::control::pid::GainUnits`].
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// Friction compensator.
         #[serde(default)]
         compensator: CompensatorSpec,
@@ -108,8 +109,8 @@ pub enum ControllerSpec {
         /// Link PID [K_P, K_D, K_I] per joint.
         gains: BTreeMap<String, [f64; 3]>,
         /// As for `rigid`.
-        #[serde(default = "default_true")]
-        normalize_gains: bool,
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// Fast gains [K_P,f (–), K_D,f (s)] per compliant joint; default by the damping rule
         /// with `fast_kp` and `fast_zeta`.
         #[serde(default)]
@@ -129,9 +130,12 @@ pub enum ControllerSpec {
         /// Internal model variant (default full).
         #[serde(default = "default_coupling")]
         model: RotorCoupling,
-        /// Initial [K_P, K_D, K_I] per joint of the unit-inertia error equation (thesis:
-        /// shoulder [300, 40, 1], elbow [60, 5, 1]).
+        /// Initial [K_P, K_D, K_I] per joint (thesis: shoulder [300, 40, 1], elbow
+        /// [60, 5, 1]), in `gain_units`.
         initial_gains: BTreeMap<String, [f64; 3]>,
+        /// As for `rigid`.
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// α for [P, D, I], 1/(rad·s) (default 20 each).
         #[serde(default = "default_swarm_coef")]
         alpha: [f64; 3],
