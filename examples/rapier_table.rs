@@ -85,13 +85,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|i| (0.3 * i as f64, at(0.3 * i as f64)))
         .collect();
     let ctl = Controller::Composite(
-        CompositeController::new(slow, pid, GainUnits::UnitInertia, fast, &checks)?.with_compensator(
-            Compensator::LugrePd(LugrePd {
+        CompositeController::new(slow, pid, GainUnits::UnitInertia, fast, &checks)?
+            .with_compensator(Compensator::LugrePd(LugrePd {
                 map: model.joints.iter().map(|j| j.friction).collect(),
                 gains: vec![[500.0, 40.0], [15.0, 8.0]],
                 velocity: MapVelocity::Desired,
-            }),
-        ),
+            })),
     );
     let mut cst = ctl.initial_state(false, 4.0); // the controller's per-run state
     let mut tau = vec![0.0; model.n_links()];

@@ -1,11 +1,11 @@
 //! Model-based controllers: composite vs rigid, the slow-manifold derivatives, fast-subsystem
 //! stability.
 
-use flexarm::control::pid::GainUnits;
 use flexarm::control::Sample;
 use flexarm::control::model_based::{
     CompositeController, ControllerError, FastGains, LinkPid, SlowModel,
 };
+use flexarm::control::pid::GainUnits;
 use flexarm::control::trajectory::{PolyOrder, Polynomial, Reference};
 use flexarm::dynamics::RotorCoupling;
 use flexarm::model::{Model, urdf};
@@ -197,8 +197,14 @@ fn fast_subsystem_is_hurwitz_for_the_thesis_arms_and_bad_gains_are_refused() {
                 )
             })
             .collect();
-        let c =
-            CompositeController::new(sm.clone(), pid.clone(), GainUnits::UnitInertia, fast.clone(), &checks).unwrap();
+        let c = CompositeController::new(
+            sm.clone(),
+            pid.clone(),
+            GainUnits::UnitInertia,
+            fast.clone(),
+            &checks,
+        )
+        .unwrap();
         let ev = c.fast_matrix(&q0).complex_eigenvalues();
         println!(
             "{file}: fast eigenvalues {:?}",

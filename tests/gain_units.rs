@@ -1,8 +1,9 @@
 //! Gain units of the link PIDs (thesis ch.4 eq.5–8) and the compensators' assumed friction.
 //!
-//! The linearized closed loop of the rigid controller on a rigid-joint arm must have the poles
-//! of the thesis' error equation (D + J) ë + K_D ė + K_P e + K_I ∫e = 0 under the scenario
-//! default (torque gains); the unit-inertia reading gives those of e⃛ + K_D ë + K_P ė + K_I e.
+//! The linearized closed loop of the rigid controller on a rigid-joint arm has the poles of the
+//! thesis' error equation (D + J) ë + K_D ė + K_P e + K_I ∫e = 0 with torque gains, and those
+//! of e⃛ + K_D ë + K_P ė + K_I e = 0 with unit-inertia gains. On the flexible TRLFJ the
+//! thesis' gains are unstable as torques and stable as unit-inertia gains: the default.
 
 use flexarm::control::stability::{error_equation_poles, linearize};
 use flexarm::model::{Model, urdf};
@@ -12,7 +13,12 @@ use nalgebra::{Complex, DMatrix};
 use std::path::Path;
 
 fn load(name: &str) -> Model {
-    urdf::load_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("urdf").join(name)).unwrap()
+    urdf::load_file(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("urdf")
+            .join(name),
+    )
+    .unwrap()
 }
 
 fn scenario(model: Model, robot: &str, body: &str) -> Result<Scenario, ScenarioError> {
@@ -57,7 +63,7 @@ fn rigid_loop(units: Option<&str>) -> (Vec<Complex<f64>>, DMatrix<f64>) {
     .unwrap();
     let c = build_controller(&sc).unwrap();
     let q = [0.3, 0.8];
-    let lin = linearize(&c, &sc.plant_dynamics, &q).unwrap();
+    let lin = linearize(&c, &sc.plant_dynamics, &q, &[]).unwrap();
     // The plant's own mass matrix at q (rigid joints: D + J on the diagonal).
     let mut data = sc.plant_dynamics.data();
     let x = nalgebra::DVector::from_column_slice(&q);
@@ -68,14 +74,13 @@ fn rigid_loop(units: Option<&str>) -> (Vec<Complex<f64>>, DMatrix<f64>) {
 const GAINS: [[f64; 3]; 2] = [[300.0, 40.0, 1.0], [60.0, 5.0, 1.0]];
 
 #[test]
-fn default_gain_units_give_the_thesis_error_equation() {
-    let (poles, mass) = rigid_loop(None);
+fn torque_gains_give_the_thesis_error_equation() {
+    let (poles, mass) = rigid_loop(Some("torque"));
     let thesis = error_equation_poles(&mass, &GAINS).unwrap();
     // Central differences of a loop that is linear at rest: agreement to ~1e-7 relative
     // (measured ≲ 1e-8); 1e-6 leaves room for the eigen-solver on a stiff (10⁻²…10³ 1/s) set.
     same_poles(&poles, &thesis, 1e-6).unwrap();
-    // The unit-inertia reading is a different loop: its poles are not the thesis' (the old
-    // default failed this test).
+    // The unit-inertia reading is a different loop.
     let unit = error_equation_poles(&DMatrix::identity(2, 2), &GAINS).unwrap();
     assert!(same_poles(&poles, &unit, 1e-3).is_err());
 }
@@ -85,9 +90,62 @@ fn unit_inertia_gains_give_the_unit_inertia_equation() {
     let (poles, _) = rigid_loop(Some("unit_inertia"));
     let unit = error_equation_poles(&DMatrix::identity(2, 2), &GAINS).unwrap();
     same_poles(&poles, &unit, 1e-6).unwrap();
-    let (torque, _) = rigid_loop(Some("torque"));
     let (default, _) = rigid_loop(None);
-    same_poles(&torque, &default, 1e-9).unwrap();
+    same_poles(&poles, &default, 1e-9).unwrap();
+}
+
+/// Largest real part of the linearized loop of `kind` on the flexible TRLFJ at q = (0.5, 0.5)
+/// with the thesis' gains in `units`, the LuGre-PD motor PD (shoulder [500, 40], elbow
+/// [15, 8]) and the friction's viscous part (mean of the two directions) as motor dampers.
+fn flexible_trlfj_max_real(kind: &str, units: &str) -> f64 {
+    let model = load("trlfj.urdf");
+    let viscous: Vec<f64> = model
+        .joints
+        .iter()
+        .map(|j| {
+            j.friction
+                .map_or(0.0, |f| 0.5 * (f.positive.viscous + f.negative.viscous))
+        })
+        .collect();
+    let key = if kind == "swarm" {
+        "initial_gains"
+    } else {
+        "gains"
+    };
+    let sc = scenario(
+        model,
+        "trlfj.urdf",
+        &format!(
+            "[plant]\nfriction = \"none\"\n[controller]\nkind = \"{kind}\"\ngain_units = \"{units}\"\n\
+             {key} = {{ shoulder = [300.0, 40.0, 1.0], elbow = [60.0, 5.0, 1.0] }}\n\
+             compensator = {{ kind = \"lugre_pd\", gains = {{ shoulder = [500.0, 40.0], elbow = [15.0, 8.0] }} }}\n"
+        ),
+    )
+    .unwrap();
+    let c = build_controller(&sc).unwrap();
+    linearize(&c, &sc.plant_dynamics, &[0.5, 0.5], &viscous)
+        .unwrap()
+        .max_real()
+}
+
+#[test]
+fn thesis_gains_are_unstable_as_torques_and_stable_as_unit_inertia_gains() {
+    for kind in ["rigid", "composite", "swarm"] {
+        // Measured: torque +1.69 (rigid, swarm) / +1.50 (composite) 1/s at ≈ 4.6 Hz;
+        // unit-inertia −3.1e-4 1/s (the slow integral pole).
+        let torque = flexible_trlfj_max_real(kind, "torque");
+        let unit = flexible_trlfj_max_real(kind, "unit_inertia");
+        assert!(torque > 1.0, "{kind}: torque gains max Re {torque}");
+        assert!(
+            unit < 0.0 && unit > -1e-3,
+            "{kind}: unit-inertia max Re {unit}"
+        );
+    }
+    // Hence the default (the thesis ran these gains stably).
+    assert_eq!(
+        flexarm::control::pid::GainUnits::default(),
+        flexarm::control::pid::GainUnits::UnitInertia
+    );
 }
 
 #[test]
@@ -142,5 +200,8 @@ fn model_friction_errors_are_reported_and_use_the_true_friction() {
     )
     .unwrap_err()
     .to_string();
-    assert!(err.contains("plant.model_friction.joint") && err.contains("scale"), "{err}");
+    assert!(
+        err.contains("plant.model_friction.joint") && err.contains("scale"),
+        "{err}"
+    );
 }

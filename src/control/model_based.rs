@@ -20,8 +20,8 @@
 //! whose eigenvalues are checked at construction along the desired motion.
 
 use super::compensate::Compensator;
-use super::pid::GainUnits;
 use super::feedforward::{FeedForward, FfBuf, FfRow};
+use super::pid::GainUnits;
 use super::{ControllerState, Measurement, Sample};
 use crate::dynamics::{Dynamics, RotorCoupling};
 use crate::model::Model;

@@ -89,11 +89,11 @@ impl MotorPid {
 pub enum GainUnits {
     /// Torque gains (the thesis' eq.6–7): the PID torque is added as it is; K_P in N·m/rad,
     /// K_D in N·m·s/rad, K_I in N·m/(rad·s).
-    #[default]
     Torque,
     /// Unit-inertia gains: the PID output is multiplied by M_rigid(q_d), the rigid model's
     /// mass matrix at the desired configuration, so the rigid error equation is
-    /// e⃛ + K_D ë + K_P ė + K_I e = 0 (K_P in 1/s², K_D in 1/s, K_I in 1/s³).
+    /// e⃛ + K_D ë + K_P ė + K_I e = 0 (K_P in 1/s², K_D in 1/s, K_I in 1/s³). The default.
+    #[default]
     UnitInertia,
 }
 

@@ -2,7 +2,10 @@
 //! [`GainUnits`](super::pid::GainUnits) (thesis ch.4 eq.5–8).
 //!
 //! Around an equilibrium — links and motors at rest at q_eq, the desired motion held there,
-//! no friction (the compensators' cancellation assumed exact, as the thesis' eq.7 assumes) —
+//! no Coulomb friction or stiction (the compensators' cancellation assumed exact, as the
+//! thesis' eq.7 assumes), optionally the friction's viscous part c_v (a damper on each
+//! actuated coordinate: what a map evaluated at the desired velocity cannot cancel of a
+//! deviation from the desired motion while sliding) —
 //! the closed loop ż = f(z) with z = [x, ẋ, ∫e] (x: link then motor coordinates of the
 //! plant, ∫e: the controller's integral of the link error e = q_d − q) is linearized by
 //! central differences of the *actual* controller update and the plant's forward dynamics,
@@ -40,6 +43,7 @@ fn closed_loop_rate(
     c: &Controller,
     plant: &Dynamics,
     q_eq: &[f64],
+    viscous: &[f64],
     z: &DVector<f64>,
 ) -> Option<DVector<f64>> {
     let m = plant.model();
@@ -69,7 +73,12 @@ fn closed_loop_rate(
     // First update of a fresh state: dt = 0, so the integral stays as set.
     let tau = c.update_vec(&mut st, &meas, &des);
     let mut data = plant.data();
-    let acc = plant.forward_dynamics(&mut data, &x, &v, &tau, None)?;
+    let mut damp = DVector::zeros(nx);
+    for (j, cv) in viscous.iter().enumerate() {
+        let dof = m.actuated_dof(j);
+        damp[dof] -= cv * v[dof];
+    }
+    let acc = plant.forward_dynamics(&mut data, &x, &v, &tau, Some(&damp))?;
     let mut out = DVector::zeros(2 * nx + n);
     out.rows_mut(0, nx).copy_from(&v);
     out.rows_mut(nx, nx).copy_from(&acc);
@@ -79,10 +88,16 @@ fn closed_loop_rate(
     Some(out)
 }
 
-/// Linearizes controller `c` on the frictionless `plant` at rest at `q_eq` (rad, one per
-/// joint; motors at q_eq too, the spring relaxed): module docs. None if the plant's mass
-/// matrix is singular there.
-pub fn linearize(c: &Controller, plant: &Dynamics, q_eq: &[f64]) -> Option<LinearLoop> {
+/// Linearizes controller `c` on `plant` at rest at `q_eq` (rad, one per joint; motors at q_eq
+/// too, the spring relaxed) with viscous dampers `viscous` (N·m·s/rad per joint on its
+/// actuated coordinate; empty: none): module docs. None if the plant's mass matrix is
+/// singular there.
+pub fn linearize(
+    c: &Controller,
+    plant: &Dynamics,
+    q_eq: &[f64],
+    viscous: &[f64],
+) -> Option<LinearLoop> {
     let m = plant.model();
     let n = m.n_links();
     let nx = m.n_dof();
@@ -103,8 +118,8 @@ pub fn linearize(c: &Controller, plant: &Dynamics, q_eq: &[f64]) -> Option<Linea
         let mut zm = z0.clone();
         zp[k] += h;
         zm[k] -= h;
-        let fp = closed_loop_rate(c, plant, q_eq, &zp)?;
-        let fm = closed_loop_rate(c, plant, q_eq, &zm)?;
+        let fp = closed_loop_rate(c, plant, q_eq, viscous, &zp)?;
+        let fm = closed_loop_rate(c, plant, q_eq, viscous, &zm)?;
         a.set_column(k, &((fp - fm) / (2.0 * h)));
     }
     let poles = a.complex_eigenvalues().iter().copied().collect();

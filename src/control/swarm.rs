@@ -15,8 +15,8 @@
 //! i.e. each gain grows, relative to its initial value, at a rate proportional to the local
 //! and global errors (α in 1/(rad·s), β in 1/(m·s)). Gains never decrease and never become
 //! negative. Like the rigid controller, the PID gains are in the units
-//! [`GainUnits`] says (torques by default, the thesis' ch.4 eq.6; or unit-inertia gains scaled
-//! by the rigid mass matrix). Other laws are further variants of [`GainLaw`].
+//! [`GainUnits`] says (by default unit-inertia gains scaled by the rigid mass matrix; or
+//! torques, the thesis' ch.4 eq.6 as written). Other laws are further variants of [`GainLaw`].
 
 use super::compensate::Compensator;
 use super::feedforward::FeedForward;
@@ -82,7 +82,7 @@ pub struct SwarmController {
     pub tip_frame: usize,
     /// Initial gains [K_P, K_D, K_I] per joint.
     pub k0: Vec<[f64; 3]>,
-    /// Units of the PID gains (default [`GainUnits::Torque`]).
+    /// Units of the PID gains (default [`GainUnits::UnitInertia`]).
     pub gain_units: GainUnits,
     /// The gain law.
     pub law: GainLaw,

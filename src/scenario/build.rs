@@ -195,8 +195,7 @@ pub fn build_controller_with(
                 .map(|i| dur * i as f64 / 20.0)
                 .map(|t| (t, sample_at(t)))
                 .collect();
-            let mut c =
-                CompositeController::new(m, link_gains(gains), *gain_units, fg, &checks)?;
+            let mut c = CompositeController::new(m, link_gains(gains), *gain_units, fg, &checks)?;
             c.comp = build_compensator(sc, compensator);
             c.ff = feedforward(sc, &c.model, None, cache);
             Controller::Composite(c)

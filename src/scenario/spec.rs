@@ -92,9 +92,9 @@ pub enum ControllerSpec {
         model: RotorCoupling,
         /// Link PID [K_P, K_D, K_I] per joint.
         gains: BTreeMap<String, [f64; 3]>,
-        /// Units of the gains: "torque" (default: N·m/rad, N·m·s/rad, N·m/(rad·s), the
-        /// thesis' ch.4 eq.6) or "unit_inertia" (scaled by the rigid mass matrix M_rigid(q_d):
-        /// 1/s², 1/s, 1/s³), see [`crate::control::pid::GainUnits`].
+        /// Units of the gains: "unit_inertia" (default: scaled by the rigid mass matrix
+        /// M_rigid(q_d), 1/s², 1/s, 1/s³) or "torque" (N·m/rad, N·m·s/rad, N·m/(rad·s), the
+        /// thesis' ch.4 eq.6 as written); why the default: [`crate::control::pid::GainUnits`].
         #[serde(default)]
         gain_units: crate::control::pid::GainUnits,
         /// Friction compensator.
