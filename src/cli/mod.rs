@@ -323,11 +323,11 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             let dir = out.unwrap_or_else(|| Path::new("out").join("reproduce"));
             eprintln!("reproducing the thesis experiments into {}", dir.display());
             let rep = crate::reproduce::reproduce(&dir, quick, true)?;
-            let held = rep.verdicts.iter().filter(|v| v.holds).count();
+            let held = rep.verdicts.iter().filter(|v| v.holds()).count();
             for v in &rep.verdicts {
                 println!(
                     "[{}] {} — {} ({})",
-                    if v.holds { "holds" } else { "FAILS" },
+                    v.status.text(),
                     v.table,
                     v.conclusion,
                     v.evidence

@@ -40,17 +40,90 @@ pub struct Row {
     pub ours: String,
 }
 
-/// A thesis conclusion and whether it holds in our simulation.
+/// What our simulation says of a thesis conclusion.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "kind", content = "reason", rename_all = "snake_case")]
+pub enum Status {
+    /// The conclusion holds.
+    Holds,
+    /// The conclusion does not hold.
+    DoesNotHold,
+    /// The conclusion cannot follow from the design the thesis documents (the reason says
+    /// why): no documented gain, limit or model choice produces it, so neither a "holds" nor
+    /// a "does not hold" would be a statement about the thesis.
+    NotReproducible(String),
+}
+
+impl Status {
+    /// `Holds` or `DoesNotHold`.
+    pub fn from_bool(holds: bool) -> Status {
+        if holds {
+            Status::Holds
+        } else {
+            Status::DoesNotHold
+        }
+    }
+    /// Short label: "holds", "does not hold", "not reproducible".
+    pub fn label(&self) -> &'static str {
+        match self {
+            Status::Holds => "holds",
+            Status::DoesNotHold => "does not hold",
+            Status::NotReproducible(_) => "not reproducible",
+        }
+    }
+    /// The verdict as the report writes it ("not reproducible from the documented design
+    /// (reason)" for the third kind).
+    pub fn text(&self) -> String {
+        match self {
+            Status::NotReproducible(r) => {
+                format!("not reproducible from the documented design ({r})")
+            }
+            s => s.label().to_string(),
+        }
+    }
+}
+
+/// A thesis conclusion and what our simulation says of it.
 #[derive(Debug, Clone, Serialize)]
 pub struct Verdict {
     /// Thesis table.
     pub table: String,
     /// The conclusion.
     pub conclusion: String,
-    /// Holds?
-    pub holds: bool,
+    /// The verdict.
+    pub status: Status,
     /// Our numbers behind the verdict.
     pub evidence: String,
+}
+
+impl Verdict {
+    /// A holds / does-not-hold verdict.
+    fn from_bool(table: &str, conclusion: String, holds: bool, evidence: String) -> Verdict {
+        Verdict {
+            table: table.into(),
+            conclusion,
+            status: Status::from_bool(holds),
+            evidence,
+        }
+    }
+    /// A not-reproducible verdict with its reason.
+    fn not_reproducible(
+        table: &str,
+        conclusion: String,
+        reason: String,
+        evidence: String,
+    ) -> Verdict {
+        Verdict {
+            table: table.into(),
+            conclusion,
+            status: Status::NotReproducible(reason),
+            evidence,
+        }
+    }
+    /// Whether the conclusion holds.
+    pub fn holds(&self) -> bool {
+        self.status == Status::Holds
+    }
 }
 
 /// Everything `reproduce` produced.
@@ -126,24 +199,15 @@ impl Ctx {
             path: dir.display().to_string(),
             message: e.to_string(),
         })?;
-        // The copy next to the results names the repository's URDF by absolute path so that
-        // `flexarm run <dir>/scenario.toml` works from anywhere on this machine.
-        let urdf_abs = format!(
-            "{}/{}",
-            env!("CARGO_MANIFEST_DIR"),
-            urdf_name.trim_start_matches("builtin:")
-        );
-        let rerun = toml.replace(
-            &format!(
-                "robot = \"../{}\"",
-                urdf_name.trim_start_matches("builtin:")
-            ),
-            &format!("robot = \"{urdf_abs}\""),
-        );
-        std::fs::write(dir.join("scenario.toml"), rerun).map_err(|e| ReportError::Io {
+        // The run folder holds the scenario as run and the URDF it names (the repository's
+        // file, unchanged; variants are `[robot_edits]` in the scenario), so that
+        // `flexarm run <dir>/scenario.toml` repeats the run anywhere.
+        let io = |e: std::io::Error| ReportError::Io {
             path: dir.display().to_string(),
             message: e.to_string(),
-        })?;
+        };
+        std::fs::write(dir.join(urdf_name), urdf_text).map_err(io)?;
+        std::fs::write(dir.join("scenario.toml"), toml).map_err(io)?;
         if self.progress {
             eprintln!("  {name}");
         }
@@ -187,8 +251,21 @@ fn trlfj_toml(name: &str, qs: f64, qe: f64, tf: f64, controller: &str) -> String
 
 /// TRLFJ scenario text with a given `[plant]` block.
 fn trlfj_toml_on(name: &str, qs: f64, qe: f64, tf: f64, controller: &str, plant: &str) -> String {
+    trlfj_toml_edited(name, qs, qe, tf, controller, plant, "")
+}
+
+/// TRLFJ scenario text with a given `[plant]` block and `[robot_edits]` tables (`edits`).
+fn trlfj_toml_edited(
+    name: &str,
+    qs: f64,
+    qe: f64,
+    tf: f64,
+    controller: &str,
+    plant: &str,
+    edits: &str,
+) -> String {
     format!(
-        "name = \"{name}\"\nrobot = \"../urdf/trlfj.urdf\"\ntip_link = \"tip\"\n\n[simulation]\ndt = 1e-4\n\
+        "name = \"{name}\"\nrobot = \"trlfj.urdf\"\ntip_link = \"tip\"\n\n{edits}\n[simulation]\ndt = 1e-4\n\
          duration = {dur}\nrotor_coupling = \"full\"\nrecord_every = 5\n\n{plant}\n{controller}\n\
          [trajectory]\nshoulder = {{ kind = \"polynomial\", order = 9, target = {qs}, duration = {tf} }}\n\
          elbow = {{ kind = \"polynomial\", order = 9, target = {qe}, duration = {tf} }}\n",
@@ -222,6 +299,7 @@ pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction
     };
     let mut rows = vec![];
     let mut verdicts = vec![];
+    gain_units_analysis(&mut rows, &mut verdicts)?;
     trlfj_composite_vs_rigid(&ctx, quick, &mut rows, &mut verdicts)?;
     rotor_coupling_claim(&ctx, &mut rows, &mut verdicts)?;
     trlfj_swarm(&ctx, quick, &mut rows, &mut verdicts)?;
@@ -233,6 +311,92 @@ pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction
 
 fn max_norm(r: &RunResult, j: usize) -> Option<f64> {
     r.summary.joints[j].max_norm_err_pct
+}
+
+/// ch.4 eq.5–8: the thesis' gains in both readings of their units
+/// ([`crate::control::pid::GainUnits`]), by the linearized closed loop of each controller on
+/// the flexible TRLFJ at q = (0.5, 0.5) rad with the LuGre-PD motor PD and the friction's
+/// viscous part as motor dampers ([`crate::control::stability`]).
+fn gain_units_analysis(
+    rows: &mut Vec<Row>,
+    verdicts: &mut Vec<Verdict>,
+) -> Result<(), ReproduceError> {
+    let table = "ch.4 eq.5–8 (TRLFJ gains [300, 40, 1] / [60, 5, 1], linearized loop)";
+    let model = urdf::load_str(TRLFJ, "trlfj.urdf").map_err(ScenarioError::from)?;
+    let viscous: Vec<f64> = model
+        .joints
+        .iter()
+        .map(|j| {
+            j.friction
+                .map_or(0.0, |f| 0.5 * (f.positive.viscous + f.negative.viscous))
+        })
+        .collect();
+    let mut worst = std::collections::BTreeMap::new();
+    for units in ["unit_inertia", "torque"] {
+        for kind in ["rigid", "composite", "swarm"] {
+            let controller = trlfj_controller(kind, THESIS_GAINS).replacen(
+                "\n",
+                &format!("\ngain_units = \"{units}\"\n"),
+                1,
+            );
+            let toml = format!(
+                "name = \"gain_units\"\nrobot = \"trlfj.urdf\"\n[simulation]\ndt = 1e-4\nduration = 2.0\n\
+                 [plant]\nfriction = \"none\"\n{controller}"
+            );
+            let sc = assemble("gain_units", &toml, TRLFJ, "trlfj.urdf")?;
+            let c = crate::scenario::build::build_controller(&sc).map_err(|e| {
+                ScenarioError::Invalid {
+                    file: sc.source.clone(),
+                    key: "controller".into(),
+                    message: e.to_string(),
+                }
+            })?;
+            let lin =
+                crate::control::stability::linearize(&c, &sc.plant_dynamics, &[0.5, 0.5], &viscous);
+            let re = lin.as_ref().map_or(f64::NAN, |l| l.max_real());
+            let hz = lin.as_ref().map_or(f64::NAN, |l| {
+                l.poles
+                    .iter()
+                    .copied()
+                    .fold(None::<nalgebra::Complex<f64>>, |acc, p| match acc {
+                        Some(a) if a.re >= p.re => Some(a),
+                        _ => Some(p),
+                    })
+                    .map_or(0.0, |p| p.im.abs() / std::f64::consts::TAU)
+            });
+            worst.insert((units, kind), re);
+            rows.push(Row {
+                table: table.into(),
+                case: format!("{kind}, gain_units = {units}"),
+                quantity: "max Re of the closed-loop poles [1/s] (at Hz)".into(),
+                thesis: "stable (eq.8 roots negative)".into(),
+                ours: format!("{re:+.3e} ({hz:.2} Hz)"),
+            });
+        }
+    }
+    let default = crate::control::pid::GainUnits::default().as_str();
+    let stable = ["rigid", "composite", "swarm"]
+        .iter()
+        .all(|k| worst[&(default, *k)] < 0.0);
+    verdicts.push(Verdict::from_bool(
+        table,
+        format!(
+            "the gains chosen from the rigid error equation (8) are a stable start on the \
+             flexible-joint arm (gain_units = {default}, the default)"
+        ),
+        stable,
+        format!(
+            "max Re of the poles, rigid / composite / swarm: unit-inertia {:+.2e} / {:+.2e} / {:+.2e} 1/s, \
+             torque {:+.2} / {:+.2} / {:+.2} 1/s",
+            worst[&("unit_inertia", "rigid")],
+            worst[&("unit_inertia", "composite")],
+            worst[&("unit_inertia", "swarm")],
+            worst[&("torque", "rigid")],
+            worst[&("torque", "composite")],
+            worst[&("torque", "swarm")],
+        ),
+    ));
+    Ok(())
 }
 
 /// ch.2 Table 3: TRLFJ composite vs rigid, 9th order, t_f = 2 s.
@@ -253,6 +417,7 @@ fn trlfj_composite_vs_rigid(
     let mut rigid_base: Option<[Option<f64>; 2]> = None;
     for (qf, thesis) in &cases[..n] {
         let mut res = vec![];
+        let mut rigid_sc = None; // the last one run: the rigid controller's scenario
         for kind in ["composite", "rigid"] {
             let name = format!("trlfj_{kind}_{}_{}", qf[0], qf[1]);
             let toml = trlfj_toml(
@@ -262,7 +427,9 @@ fn trlfj_composite_vs_rigid(
                 2.0,
                 &trlfj_controller(kind, THESIS_GAINS),
             );
-            res.push(ctx.run(&name, &toml, TRLFJ, "builtin:urdf/trlfj.urdf")?.1);
+            let (sc, r) = ctx.run(&name, &toml, TRLFJ, "trlfj.urdf")?;
+            res.push(r);
+            rigid_sc = Some(sc);
         }
         let (c, r) = (&res[0], &res[1]);
         let case = format!("[{}, {}]", qf[0], qf[1]);
@@ -297,7 +464,7 @@ fn trlfj_composite_vs_rigid(
         verdicts.push(Verdict {
             table: table.into(),
             conclusion: format!("composite beats rigid at {case} (both joints)"),
-            holds: beats,
+            status: Status::from_bool(beats),
             evidence: format!(
                 "max norm. error composite {} / {} %, rigid {} / {} %",
                 fmt_e(ours[0], 1.0, 3),
@@ -310,22 +477,21 @@ fn trlfj_composite_vs_rigid(
             rigid_base = Some([ours[1], ours[3]]);
         }
         if thesis[1].ends_with('*') {
-            // The thesis' rigid response was unstable here while it tracked at [1.0, 1.0]:
-            // the verdict asks for divergence, or an error at least 3× the [1.0, 1.0] one.
+            // The thesis' rigid response was unstable here while it tracked at [1.0, 1.0].
+            // Our rigid loop (τ_c0 feed-forward + link PID + the motor PD pulling θ to q_d) is
+            // linear in the amplitude — its normalized error is the same at every [q_f] and
+            // its linearized loop is stable at every configuration — so nothing documented
+            // produces an amplitude threshold (the evidence keeps our numbers).
             let base = rigid_base.expect("set by the first case");
-            let worse = |now: Option<f64>, b: Option<f64>| match (now, b) {
-                (None, _) => true,
-                (Some(x), Some(y)) => x >= 3.0 * y,
-                (Some(_), None) => false,
-            };
-            let bad = !r.summary.stable || worse(ours[1], base[0]) || worse(ours[3], base[1]);
-            verdicts.push(Verdict {
-                table: table.into(),
-                conclusion: format!(
-                    "rigid controller unstable at {case} (while it tracks at [1.0, 1.0])"
-                ),
-                holds: bad,
-                evidence: format!(
+            verdicts.push(Verdict::not_reproducible(
+                table,
+                format!("rigid controller unstable at {case} (while it tracks at [1.0, 1.0])"),
+                "the rigid loop of the documented structure is linear in the amplitude, so its \
+                 normalized error cannot grow with it; no documented gain, current limit or \
+                 friction gives a threshold, and the thesis' starred elbow errors are all ≈ 1 rad \
+                 (0.996, 0.987, 1.008), as from a hardware stop or safety cut-off"
+                    .into(),
+                format!(
                     "rigid: stable = {}, max norm. error {} / {} % vs {} / {} % at [1.0, 1.0]",
                     r.summary.stable,
                     fmt_e(ours[1], 1.0, 3),
@@ -333,10 +499,85 @@ fn trlfj_composite_vs_rigid(
                     fmt_e(base[0], 1.0, 3),
                     fmt_e(base[1], 1.0, 3)
                 ),
-            });
+            ));
         }
+        // What the structure does imply: the motor PD holds θ near q_d while the spring needs
+        // the deflection σ0/k, so the rigid link lags by about (σ0/k) K_p / (K_p + K_L)
+        // (quasi-static balance of the motor PD K_p and the link PID's K_L = K_P M_jj(q_d) in
+        // unit-inertia gains); the composite moves the motor onto q_d + σ0/k.
+        let Some(rigid_sc) = rigid_sc else {
+            continue;
+        };
+        let bound = deflection_lag_pct(&rigid_sc, qf)?;
+        // Stated for the shoulder, which carries the large spring torque (σ0/k ≈ 5–6 % of
+        // q_f against 1.6–2.8 % on the elbow) and where the thesis' own rigid error (1.09 %
+        // at [1.0, 1.0]) lies below the lag; on the elbow the quasi-static balance is only an
+        // estimate (its spring mode is 4× faster and the shoulder's motion drives it), and
+        // the evidence gives its numbers too.
+        let follows =
+            matches!((ours[1], ours[0]), (Some(rg), Some(cs)) if rg >= bound[0] && cs < bound[0]);
+        verdicts.push(Verdict::from_bool(
+            table,
+            format!(
+                "(follows from the thesis' design) at {case} the rigid shoulder error is at least \
+                 the spring-deflection lag, which the composite removes"
+            ),
+            follows,
+            format!(
+                "deflection lag max (σ0/k)·K_p/(K_p + K_L) {:.3} / {:.3} %; rigid {} / {} %, composite {} / {} % (shoulder / elbow)",
+                bound[0],
+                bound[1],
+                fmt_e(ours[1], 1.0, 3),
+                fmt_e(ours[3], 1.0, 3),
+                fmt_e(ours[0], 1.0, 3),
+                fmt_e(ours[2], 1.0, 3)
+            ),
+        ));
     }
     Ok(())
+}
+
+/// The quasi-static spring-deflection lag of the rigid controller (see its verdict), per
+/// joint, as a max normalized error (% of q_f) along the desired motion of scenario `sc`.
+fn deflection_lag_pct(sc: &Scenario, qf: &[f64; 2]) -> Result<[f64; 2], ReproduceError> {
+    use crate::control::model_based::SlowModel;
+    let model = SlowModel::new(&sc.model, crate::dynamics::RotorCoupling::Full).map_err(|e| {
+        ScenarioError::Invalid {
+            file: sc.source.clone(),
+            key: "controller.model".into(),
+            message: e.to_string(),
+        }
+    })?;
+    let (link_kp, motor_kp) = match &sc.spec.controller {
+        crate::scenario::ControllerSpec::Rigid {
+            gains, compensator, ..
+        } => {
+            let motor = match compensator {
+                crate::scenario::CompensatorSpec::LugrePd { gains: g, .. } => g.clone(),
+                _ => Default::default(),
+            };
+            (gains.clone(), motor)
+        }
+        _ => Default::default(),
+    };
+    let desired: Vec<_> = sc.desired.iter().flatten().collect();
+    let tf = desired.iter().map(|r| r.final_time()).fold(0.0, f64::max);
+    let mut out = [0.0f64; 2];
+    for i in 0..=400 {
+        let t = tf * i as f64 / 400.0;
+        let des: Vec<_> = desired.iter().map(|r| r.sample(t)).collect();
+        let q: Vec<f64> = des.iter().map(|s| s.pos).collect();
+        let p = model.evaluate(&des);
+        let m = model.rigid_inertia(&q);
+        for (j, jt) in sc.model.joints.iter().enumerate().take(2) {
+            let Some(c) = jt.compliance else { continue };
+            let kl = link_kp.get(&jt.name).map_or(0.0, |g| g[0]) * m[(j, j)];
+            let kp = motor_kp.get(&jt.name).map_or(0.0, |g| g[0]);
+            let lag = (p.sigma[j] / c.stiffness).abs() * kp / (kp + kl);
+            out[j] = out[j].max(lag / qf[j].abs() * 100.0);
+        }
+    }
+    Ok(out)
 }
 
 /// ch.3 claim: modelling the rotor–carrier coupling (`full` internal model) makes the composite
@@ -350,19 +591,20 @@ fn rotor_coupling_claim(
     // Runs the composite controller on its `full` and on its `reduced` internal model and
     // records one row each; returns the max link errors of both.
     let mut pair =
-        |prefix: &str, case: &str, plant: &str, urdf: &str, digits: usize, thesis: &str| {
+        |prefix: &str, case: &str, plant: &str, edits: &str, digits: usize, thesis: &str| {
             let mut errs = vec![];
             for (kind, label) in [("composite", "full"), ("composite_reduced", "reduced")] {
                 let name = format!("{prefix}_{label}");
-                let toml = trlfj_toml_on(
+                let toml = trlfj_toml_edited(
                     &name,
                     1.0,
                     1.0,
                     2.0,
                     &trlfj_controller(kind, THESIS_GAINS),
                     plant,
+                    edits,
                 );
-                let r = ctx.run(&name, &toml, urdf, "builtin:urdf/trlfj.urdf")?.1;
+                let r = ctx.run(&name, &toml, TRLFJ, "trlfj.urdf")?.1;
                 let e = [
                     r.summary.joints[0].max_abs_err_rad,
                     r.summary.joints[1].max_abs_err_rad,
@@ -387,28 +629,18 @@ fn rotor_coupling_claim(
         "trlfj_composite_model",
         "",
         &realistic,
-        TRLFJ,
+        "",
         5,
         "full more accurate",
     )?;
-    // The same with direct-drive rotors (N = 1), ideal sensors and no friction: where the
-    // rotor–carrier coupling is largest and nothing else masks it.
-    let dd_urdf = TRLFJ
-        .replace("gear_ratio=\"80\"", "gear_ratio=\"1\"")
-        .replace("gear_ratio=\"100\"", "gear_ratio=\"1\"")
-        .replace(
-            "<mechanicalReduction>80</mechanicalReduction>",
-            "<mechanicalReduction>1</mechanicalReduction>",
-        )
-        .replace(
-            "<mechanicalReduction>100</mechanicalReduction>",
-            "<mechanicalReduction>1</mechanicalReduction>",
-        );
+    // The same with direct-drive rotors (N = 1, for the controllers' models and the plant
+    // alike), ideal sensors and no friction: where the rotor–carrier coupling is largest and
+    // nothing else masks it.
     let errs_dd = pair(
         "trlfj_direct_drive_composite_model",
         "direct drive (N = 1), ideal plant, ",
         "[plant]\nfriction = \"none\"\n",
-        &dd_urdf,
+        "[robot_edits.joints.shoulder]\ngear_ratio = 1.0\n[robot_edits.joints.elbow]\ngear_ratio = 1.0\n",
         6,
         "—",
     )?;
@@ -416,7 +648,7 @@ fn rotor_coupling_claim(
     verdicts.push(Verdict {
         table: table.into(),
         conclusion: "with direct-drive rotors, the full-coupling composite controller is more accurate than the reduced one".into(),
-        holds: sum(&errs_dd[0]) < sum(&errs_dd[1]),
+        status: Status::from_bool(sum(&errs_dd[0]) < sum(&errs_dd[1])),
         evidence: format!(
             "sum of max link errors: full {:.2e} rad, reduced {:.2e} rad",
             sum(&errs_dd[0]),
@@ -426,7 +658,7 @@ fn rotor_coupling_claim(
     verdicts.push(Verdict {
         table: table.into(),
         conclusion: "a composite controller built on the full rotor-coupling model is more accurate than one on the reduced model".into(),
-        holds: sum(&errs[0]) < sum(&errs[1]),
+        status: Status::from_bool(sum(&errs[0]) < sum(&errs[1])),
         evidence: format!(
             "sum of max link errors: full {:.5} rad, reduced {:.5} rad (gear ratios 80 / 100: the J/N coupling is small)",
             sum(&errs[0]),
@@ -450,7 +682,7 @@ fn trlfj_swarm(
     let swarm =
         |name: &str, q: f64, tf: f64, gains: [[f64; 3]; 2]| -> Result<RunResult, ReproduceError> {
             let toml = trlfj_toml(name, q, q, tf, &trlfj_controller("swarm", gains));
-            Ok(ctx.run(name, &toml, TRLFJ, "builtin:urdf/trlfj.urdf")?.1)
+            Ok(ctx.run(name, &toml, TRLFJ, "trlfj.urdf")?.1)
         };
     // Table 2: amplitudes.
     let t2 = "ch.4 Table 2 (TRLFJ swarm, t_f = 4 s)";
@@ -501,7 +733,7 @@ fn trlfj_swarm(
     verdicts.push(Verdict {
         table: t2.into(),
         conclusion: "swarm tracks every amplitude stably within 1.5 % normalized error".into(),
-        holds: all_stable && worst_norm < 1.5,
+        status: Status::from_bool(all_stable && worst_norm < 1.5),
         evidence: format!("worst max normalized error {worst_norm:.3} %"),
     });
     // Table 3: swarm vs rigid at 1.0 rad.
@@ -515,12 +747,7 @@ fn trlfj_swarm(
         &trlfj_controller("rigid", THESIS_GAINS),
     );
     let r1 = ctx
-        .run(
-            "trlfj_rigid_tf4_1.0",
-            &toml,
-            TRLFJ,
-            "builtin:urdf/trlfj.urdf",
-        )?
+        .run("trlfj_rigid_tf4_1.0", &toml, TRLFJ, "trlfj.urdf")?
         .1;
     for (label, th, r) in [
         ("swarm", "0.0065 / 0.0063 rad, 3.6 mm", &s1),
@@ -543,11 +770,11 @@ fn trlfj_swarm(
     verdicts.push(Verdict {
         table: t3.into(),
         conclusion: "swarm max tip error ≥ 3× smaller than rigid".into(),
-        holds: match (ts, tr) {
+        status: Status::from_bool(match (ts, tr) {
             (Some(a), Some(b)) => b >= 3.0 * a,
             (Some(_), None) => true,
             _ => false,
-        },
+        }),
         evidence: format!(
             "swarm {} mm, rigid {} mm",
             fmt_e(ts, 1.0, 2),
@@ -587,7 +814,7 @@ fn trlfj_swarm(
     verdicts.push(Verdict {
         table: t4.into(),
         conclusion: "the shoulder error grows with speed (t_f = 4 → 3 → 2.5 s)".into(),
-        holds: grows,
+        status: Status::from_bool(grows),
         evidence: format!(
             "shoulder max error {} rad",
             sh.iter()
@@ -622,7 +849,7 @@ fn trlfj_swarm(
     verdicts.push(Verdict {
         table: t5.into(),
         conclusion: "±20 % initial gains change the max tip error by less than ±25 %".into(),
-        holds: spread < 0.5,
+        status: Status::from_bool(spread < 0.5),
         evidence: format!(
             "max tip errors {} mm for ×0.8 / ×1 / ×1.2 (spread {:.0} % of nominal)",
             tips.iter()
@@ -635,25 +862,83 @@ fn trlfj_swarm(
     Ok(())
 }
 
-/// SRLFJ scenario text.
-fn srlfj_toml(name: &str, order: u32, kind: &str, compensator: &str) -> String {
+/// Link feedback of the ch.3 SRLFJ experiments: a PD in torque units, no integral, with
+/// K_P over this band (N·m/rad; K_D = K_P / 10 N·m·s/rad). The thesis gives no link gains
+/// for ch.3; its Work–Energy protocol implies the structure but not the gain. (i) The
+/// compensator is feed-forward ("did not need any feedback") and the final error depends on b
+/// (Table 1: SSE 0.43 % with b, 14.6 % / 8.4 % with ±20 %): no integral, which would remove
+/// any final error whatever b is. (ii) The calibration run fell short of the energy friction
+/// takes (W_τf = 0.157 J > 0): a position loop weak enough that Coulomb friction stops the
+/// link early. A PD stopped by Coulomb friction leaves about τ_c² / K_P undelivered, which
+/// with the thesis' W_τf puts K_P between τ_c² / W_τf = 6 (its W_coulomb / θ_f = 0.995 N·m) and
+/// 16 N·m/rad (the fitted τ_c = 1.57 N·m): the band spans that range. A conclusion holds when
+/// it holds over the whole band, does not hold when it fails over the whole band, and is
+/// "not reproducible" when it depends on the undocumented gain.
+pub const SRLFJ_KP_BAND: [f64; 5] = [6.0, 8.0, 10.0, 12.0, 16.0];
+
+/// SRLFJ scenario text (link PD with K_P = `kp` N·m/rad, K_D = `kp` / 10, torque units).
+fn srlfj_toml(name: &str, kp: f64, order: u32, kind: &str, compensator: &str) -> String {
+    let kd = kp / 10.0;
     format!(
-        "name = \"{name}\"\nrobot = \"../urdf/srlfj.urdf\"\n\n[simulation]\ndt = 1e-4\nduration = 3.0\n\
+        "name = \"{name}\"\nrobot = \"srlfj.urdf\"\n\n[simulation]\ndt = 1e-4\nduration = 3.0\n\
          rotor_coupling = \"full\"\nrecord_every = 5\n\n{plant}\n[controller]\nkind = \"{kind}\"\nmodel = \"full\"\n\
-         gains = {{ joint = [300.0, 40.0, 1.0] }}\n{compensator}\n\n[trajectory]\n\
+         gain_units = \"torque\"\ngains = {{ joint = [{kp:?}, {kd:?}, 0.0] }}\n{compensator}\n\n[trajectory]\n\
          joint = {{ kind = \"polynomial\", order = {order}, target = 0.5, duration = 2.0 }}\n\n\
          [identification]\nbreakaway_rate = 0.05\nbreakaway_threshold_rad = 3e-3\n",
         plant = plant_block(&[("joint", "srlfj")]),
     )
 }
 
-/// The thesis' Work–Energy compensator on the SRLFJ (ch.3 eq.21): a = 1.2 N·m, b = −0.9941 N·m/s.
-const THESIS_WE_A: f64 = 1.2;
-/// See [`THESIS_WE_A`].
-const THESIS_WE_B: f64 = -0.9941;
+/// Outcome of one conclusion over [`SRLFJ_KP_BAND`]: per gain, holds? (None: could not be
+/// evaluated, e.g. no ramp) and the numbers.
+type BandOutcome = Vec<(f64, Option<bool>, String)>;
+
+/// The verdict of a conclusion evaluated over the gain band.
+fn band_verdict(table: &str, conclusion: String, out: &BandOutcome) -> Verdict {
+    let evidence = out
+        .iter()
+        .map(|(k, _, e)| format!("K_P = {k}: {e}"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    let held: Vec<f64> = out
+        .iter()
+        .filter(|(_, h, _)| *h == Some(true))
+        .map(|(k, _, _)| *k)
+        .collect();
+    let failed: Vec<f64> = out
+        .iter()
+        .filter(|(_, h, _)| *h != Some(true))
+        .map(|(k, _, _)| *k)
+        .collect();
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|k| format!("{k}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if failed.is_empty() {
+        Verdict::from_bool(table, conclusion, true, evidence)
+    } else if held.is_empty() {
+        Verdict::from_bool(table, conclusion, false, evidence)
+    } else {
+        Verdict::not_reproducible(
+            table,
+            conclusion,
+            format!(
+                "the thesis documents no link feedback for ch.3; with the PD its protocol implies \
+                 it holds at K_P = {} and not at K_P = {} N·m/rad",
+                list(&held),
+                list(&failed)
+            ),
+            evidence,
+        )
+    }
+}
 
 /// ch.3 Table 1: SRLFJ compensators (WE with computed b, mis-tuned ±20 %, steady-state LuGre)
-/// and rigid vs composite.
+/// and rigid vs composite, over the link-gain band [`SRLFJ_KP_BAND`]. As in the thesis, the
+/// Work–Energy procedure runs once, on the 9th-order trajectory, and that one compensator
+/// serves the 7th, 5th and 3rd-order ones.
 fn srlfj_compensators(
     ctx: &Ctx,
     quick: bool,
@@ -662,183 +947,170 @@ fn srlfj_compensators(
 ) -> Result<(), ReproduceError> {
     let table = "ch.3 Table 1 (SRLFJ composite, θ_f = 0.5, t_f = 2 s)";
     let orders: &[u32] = if quick { &[9] } else { &[9, 7, 5, 3] };
-    for &order in orders {
-        // The Work–Energy procedure on this trajectory.
-        let base = srlfj_toml(
-            &format!("srlfj_we_calibration_{order}"),
-            order,
-            "composite",
-            "",
-        );
-        let sc = assemble(
-            "srlfj_we_calibration",
-            &base,
-            SRLFJ,
-            "builtin:urdf/srlfj.urdf",
-        )?;
+    let mut we_vs_lugre: Vec<BandOutcome> = vec![vec![]; orders.len()];
+    let mut b_vs_mistuned: Vec<BandOutcome> = vec![vec![]; orders.len()];
+    let mut comp_vs_rigid: BandOutcome = vec![];
+    let we_comp = |a: f64, b: f64| {
+        format!(
+            "compensator = {{ kind = \"work_energy\", a = {{ joint = {a:?} }}, b = {{ joint = {b:?} }} }}"
+        )
+    };
+    let abs = |v: Option<f64>| v.map(f64::abs);
+    for kp in SRLFJ_KP_BAND {
+        // The Work–Energy procedure on the 9th-order trajectory.
+        let cal = format!("srlfj_kp{kp}_we_calibration");
+        let base = srlfj_toml(&cal, kp, 9, "composite", "");
+        let sc = assemble(&cal, &base, SRLFJ, "srlfj.urdf")?;
         let spec = sc
             .spec
             .identification
             .clone()
             .unwrap_or_else(IdentificationSpec::default);
         let we = work_energy(&sc, &spec)?;
-        let (a, b, w_tau_f) = we
-            .first()
-            .map_or((0.0, f64::NEG_INFINITY, 0.0), |w| (w.a, w.b, w.w_tau_f));
-        // W_τf ≤ 0: the calibration run already delivered what the model dissipates, so the
-        // procedure asks for no ramp (a pulse shorter than a control period stands for it) and
-        // there is no slope of ours to mis-tune; the sensitivity study then uses the thesis'
-        // own compensator τ = 1.2 − 0.9941 t (+ c_m θ̇) and its ±20 % slopes on our plant.
-        let ramp = b.is_finite();
-        let b = if ramp { b } else { -a / 1e-6 };
-        let (sa, sb, whose) = if ramp {
-            (a, b, "computed")
-        } else {
-            (THESIS_WE_A, THESIS_WE_B, "thesis'")
-        };
-        let we = |a: f64, b: f64| {
-            format!(
-                "compensator = {{ kind = \"work_energy\", a = {{ joint = {a} }}, b = {{ joint = {b} }} }}"
-            )
-        };
-        // (label, run-name suffix, compensator, thesis RMSE, thesis SSE, case text)
-        let mut comps: Vec<(&str, &str, String, &str, &str, String)> = vec![];
-        comps.push((
-            "WE",
-            "WE",
-            we(a, b),
-            if ramp { "2.55" } else { "—" },
-            if ramp { "0.428" } else { "—" },
+        let w = we.first();
+        let (a, b, w_tau_f) = w.map_or((0.0, f64::NEG_INFINITY, 0.0), |w| (w.a, w.b, w.w_tau_f));
+        let ramp = b.is_finite() && b < 0.0 && !w.is_some_and(|w| w.saturated);
+        rows.push(Row {
+            table: table.into(),
+            case: format!("K_P = {kp} N·m/rad: Work–Energy procedure, order 9"),
+            quantity: "a [N·m], W_τc / W_viscous / W_coulomb / W_τf [J], b [N·m/s]".into(),
+            thesis: "1.2, 1.0377 / 0.6995 / 0.4975 / 0.1574, −0.9941".into(),
+            ours: w.map_or("—".into(), |w| {
+                format!(
+                    "{:.3}, {:.4} / {:.4} / {:.4} / {:.4}, {}",
+                    w.a,
+                    w.w_tau_c,
+                    w.w_viscous,
+                    w.w_coulomb,
+                    w.w_tau_f,
+                    if ramp {
+                        format!("{:.4}", w.b)
+                    } else {
+                        "no ramp".into()
+                    }
+                )
+            }),
+        });
+        let no_ramp = format!("no ramp (W_τf = {w_tau_f:.4} J)");
+        let mut rmse_we9 = None;
+        let mut rigid_comp = we_comp(a, -a / 1e-6);
+        for (oi, &order) in orders.iter().enumerate() {
+            // (label, run-name suffix, compensator, thesis RMSE / SSE)
+            let mut comps: Vec<(&str, &str, String, &str)> = vec![];
             if ramp {
-                format!("order {order}, WE (a = {a:.3} N·m, b = {b:.3} N·m/s)")
+                for (f, label, suffix, th) in [
+                    (1.0, "WE", "WE", "2.55 / 0.428"),
+                    (1.2, "WE ×1.2 b", "WE_b1_2", "4.16 / 14.6"),
+                    (0.8, "WE ×0.8 b", "WE_b0_8", "4.25 / 8.43"),
+                ] {
+                    comps.push((label, suffix, we_comp(a, f * b), th));
+                }
+                rigid_comp = we_comp(a, b);
             } else {
-                format!("order {order}, WE without ramp (W_τf = {w_tau_f:.4} J ≤ 0: c_m θ̇ only)")
-            },
-        ));
-        for (f, label, suffix, th_rmse, th_sse) in [
-            (1.0, "WE ×1.0 b", "WE_b1_0", "2.55", "0.428"),
-            (1.2, "WE ×1.2 b", "WE_b1_2", "4.16", "14.6"),
-            (0.8, "WE ×0.8 b", "WE_b0_8", "4.25", "8.43"),
-        ] {
-            if ramp && f == 1.0 {
-                continue; // the computed b is the "WE" row itself
+                comps.push(("WE", "WE", we_comp(a, -a / 1e-6), "2.55 / 0.428"));
             }
             comps.push((
-                label,
-                suffix,
-                we(sa, f * sb),
-                th_rmse,
-                th_sse,
+                "LuGre",
+                "LuGre",
+                "compensator = { kind = \"lugre_pd\", gains = { joint = [0.0, 0.0] } }".into(),
+                "3.44 / 9.72",
+            ));
+            let mut sse = std::collections::BTreeMap::new();
+            for (label, suffix, comp, th) in &comps {
+                let name = format!("srlfj_kp{kp}_o{order}_{suffix}");
+                let toml = srlfj_toml(&name, kp, order, "composite", comp);
+                let (_, r) = ctx.run(&name, &toml, SRLFJ, "srlfj.urdf")?;
+                let j = &r.summary.joints[0];
+                sse.insert(*label, j.sse_pct);
+                if order == 9 && *label == "WE" {
+                    rmse_we9 = j.rmse_rad;
+                }
+                rows.push(Row {
+                    table: table.into(),
+                    case: format!("K_P = {kp}: order {order}, {label}"),
+                    quantity: "RMSE ×1e-2 rad / SSE %".into(),
+                    thesis: if order == 9 {
+                        th.to_string()
+                    } else {
+                        "—".into()
+                    },
+                    ours: format!(
+                        "{} / {}",
+                        fmt_e(j.rmse_rad, 100.0, 2),
+                        fmt_e(j.sse_pct, 1.0, 3)
+                    ),
+                });
+            }
+            we_vs_lugre[oi].push((
+                kp,
+                Some(matches!((abs(sse["WE"]), abs(sse["LuGre"])), (Some(a), Some(b)) if a < b)),
                 format!(
-                    "order {order}, {label}, {whose} (a = {sa:.3} N·m, b = {:.3} N·m/s)",
-                    f * sb
+                    "SSE WE {} %, LuGre {} %",
+                    fmt_e(sse["WE"], 1.0, 2),
+                    fmt_e(sse["LuGre"], 1.0, 2)
                 ),
             ));
-        }
-        comps.push((
-            "LuGre",
-            "LuGre",
-            "compensator = { kind = \"lugre_pd\", gains = { joint = [0.0, 0.0] } }".to_string(),
-            "3.44",
-            "9.72",
-            format!("order {order}, steady-state LuGre map"),
-        ));
-        let mut sse = std::collections::BTreeMap::new();
-        let mut rmse = std::collections::BTreeMap::new();
-        for (label, suffix, comp, th_rmse, th_sse, case) in &comps {
-            let name = format!("srlfj_o{order}_{suffix}");
-            let (_, r) = ctx.run(
-                &name,
-                &srlfj_toml(&name, order, "composite", comp),
-                SRLFJ,
-                "builtin:urdf/srlfj.urdf",
-            )?;
-            let j = &r.summary.joints[0];
-            sse.insert(*label, j.sse_pct.map(f64::abs));
-            rmse.insert(*label, j.rmse_rad);
-            rows.push(Row {
-                table: table.into(),
-                case: case.clone(),
-                quantity: "RMSE ×1e-2 rad / |SSE| %".into(),
-                thesis: if order == 9 {
-                    format!("{th_rmse} / {th_sse}")
-                } else {
-                    "—".into()
-                },
-                ours: format!(
-                    "{} / {}",
-                    fmt_e(j.rmse_rad, 100.0, 2),
-                    fmt_e(j.sse_pct.map(f64::abs), 1.0, 3)
-                ),
-            });
-        }
-        verdicts.push(Verdict {
-            table: table.into(),
-            conclusion: format!("order {order}: WE SSE below LuGre SSE"),
-            holds: matches!((sse["WE"], sse["LuGre"]), (Some(a), Some(b)) if a < b),
-            evidence: format!(
-                "|SSE| WE {} %, LuGre {} %",
-                fmt_e(sse["WE"], 1.0, 3),
-                fmt_e(sse["LuGre"], 1.0, 3)
-            ),
-        });
-        let nominal = if ramp { "WE" } else { "WE ×1.0 b" };
-        let (s0, s1, s2) = (sse[nominal], sse["WE ×1.2 b"], sse["WE ×0.8 b"]);
-        verdicts.push(Verdict {
-            table: table.into(),
-            conclusion: format!(
-                "order {order}: the energy-balance b beats the ±20 % mis-tuned slopes (SSE)"
-            ),
-            holds: matches!((s0, s1, s2), (Some(a), Some(b), Some(c)) if a < b && a < c),
-            evidence: format!(
-                "{}|SSE| b {} %, ×1.2 {} %, ×0.8 {} %",
-                if ramp {
-                    String::new()
-                } else {
+            b_vs_mistuned[oi].push(if ramp {
+                let (s0, s1, s2) = (abs(sse["WE"]), abs(sse["WE ×1.2 b"]), abs(sse["WE ×0.8 b"]));
+                (
+                    kp,
+                    Some(matches!((s0, s1, s2), (Some(a), Some(b), Some(c)) if a < b && a < c)),
                     format!(
-                        "our one-shot procedure gives W_τf = {w_tau_f:.4} J ≤ 0 (no ramp), so the \
-                         thesis' a = {THESIS_WE_A}, b = {THESIS_WE_B} are used: "
-                    )
-                },
-                fmt_e(s0, 1.0, 3),
-                fmt_e(s1, 1.0, 3),
-                fmt_e(s2, 1.0, 3)
-            ),
-        });
-        if order == 9 {
-            let comp = &comps[0].2;
-            let name = format!("srlfj_o{order}_rigid_WE");
-            let (_, r) = ctx.run(
-                &name,
-                &srlfj_toml(&name, order, "rigid", comp),
-                SRLFJ,
-                "builtin:urdf/srlfj.urdf",
-            )?;
-            let j = &r.summary.joints[0];
-            rows.push(Row {
-                table: table.into(),
-                case: "order 9, rigid + WE".into(),
-                quantity: "RMSE ×1e-2 rad / |SSE| %".into(),
-                thesis: "4.10 / 5.2".into(),
-                ours: format!(
-                    "{} / {}",
-                    fmt_e(j.rmse_rad, 100.0, 2),
-                    fmt_e(j.sse_pct.map(f64::abs), 1.0, 3)
-                ),
-            });
-            verdicts.push(Verdict {
-                table: table.into(),
-                conclusion: "composite + WE beats rigid + WE (RMSE)".into(),
-                holds: matches!((rmse["WE"], j.rmse_rad), (Some(a), Some(b)) if a < b)
-                    || (rmse["WE"].is_some() && !r.summary.stable),
-                evidence: format!(
-                    "RMSE composite {} , rigid {} ×1e-2 rad",
-                    fmt_e(rmse["WE"], 100.0, 2),
-                    fmt_e(j.rmse_rad, 100.0, 2)
-                ),
+                        "SSE b {} %, ×1.2 {} %, ×0.8 {} % (b = {b:.3})",
+                        fmt_e(sse["WE"], 1.0, 2),
+                        fmt_e(sse["WE ×1.2 b"], 1.0, 2),
+                        fmt_e(sse["WE ×0.8 b"], 1.0, 2)
+                    ),
+                )
+            } else {
+                (kp, None, no_ramp.clone())
             });
         }
+        let name = format!("srlfj_kp{kp}_o9_rigid_WE");
+        let toml = srlfj_toml(&name, kp, 9, "rigid", &rigid_comp);
+        let (_, r) = ctx.run(&name, &toml, SRLFJ, "srlfj.urdf")?;
+        let j = &r.summary.joints[0];
+        rows.push(Row {
+            table: table.into(),
+            case: format!("K_P = {kp}: order 9, rigid + WE"),
+            quantity: "RMSE ×1e-2 rad / SSE %".into(),
+            thesis: "4.10 / 5.2".into(),
+            ours: format!(
+                "{} / {}",
+                fmt_e(j.rmse_rad, 100.0, 2),
+                fmt_e(j.sse_pct, 1.0, 3)
+            ),
+        });
+        comp_vs_rigid.push((
+            kp,
+            Some(
+                matches!((rmse_we9, j.rmse_rad), (Some(a), Some(b)) if a < b)
+                    || (rmse_we9.is_some() && !r.summary.stable),
+            ),
+            format!(
+                "RMSE composite {}, rigid {} ×1e-2 rad",
+                fmt_e(rmse_we9, 100.0, 2),
+                fmt_e(j.rmse_rad, 100.0, 2)
+            ),
+        ));
     }
+    for (oi, &order) in orders.iter().enumerate() {
+        verdicts.push(band_verdict(
+            table,
+            format!("order {order}: WE SSE below LuGre SSE"),
+            &we_vs_lugre[oi],
+        ));
+        verdicts.push(band_verdict(
+            table,
+            format!("order {order}: the energy-balance b beats the ±20 % mis-tuned slopes (SSE)"),
+            &b_vs_mistuned[oi],
+        ));
+    }
+    verdicts.push(band_verdict(
+        table,
+        "composite + WE beats rigid + WE (RMSE)".into(),
+        &comp_vs_rigid,
+    ));
     Ok(())
 }
 
@@ -854,7 +1126,7 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
          0.0015 rad encoders, 50 Hz velocity filter, dynamic LuGre friction whose start stiction is 1.54 × \
          the fitted level (end: fitted); compensators see the steady-state fit. \"unstable\" = the \
          simulation diverged.\n\n## Conclusions\n\n\
-         | table | thesis conclusion | holds here | our numbers |\n|---|---|---|---|\n",
+         | table | thesis conclusion | verdict here | our numbers |\n|---|---|---|---|\n",
     );
     let c = |t: &str| t.replace('|', "\\|");
     for v in &rep.verdicts {
@@ -863,7 +1135,11 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
             "| {} | {} | {} | {} |",
             c(&v.table),
             c(&v.conclusion),
-            if v.holds { "yes" } else { "**no**" },
+            match &v.status {
+                Status::Holds => "holds".to_string(),
+                Status::DoesNotHold => "**does not hold**".to_string(),
+                st => format!("*{}*", st.text()),
+            },
             c(&v.evidence)
         );
     }
@@ -894,10 +1170,10 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
     w.flush().map_err(|e| io(&p_csv, &e))?;
     let p_v = out.join("verdicts.csv");
     let mut w = csv::Writer::from_path(&p_v).map_err(|e| io(&p_v, &e))?;
-    w.write_record(["table", "conclusion", "holds", "evidence"])
+    w.write_record(["table", "conclusion", "verdict", "evidence"])
         .map_err(|e| io(&p_v, &e))?;
     for v in &rep.verdicts {
-        w.write_record([&v.table, &v.conclusion, &v.holds.to_string(), &v.evidence])
+        w.write_record([&v.table, &v.conclusion, &v.status.text(), &v.evidence])
             .map_err(|e| io(&p_v, &e))?;
     }
     w.flush().map_err(|e| io(&p_v, &e))?;

@@ -170,6 +170,8 @@ impl Scenario {
             key: key.to_string(),
             message,
         };
+        let model = apply_robot_edits(&model, &spec.robot_edits, "robot_edits")
+            .map_err(|(k, m)| inv(&k, m))?;
         let sim = &spec.simulation;
         if !(sim.dt.is_finite() && sim.dt > 0.0) {
             return Err(inv(
@@ -509,12 +511,21 @@ impl Scenario {
 
 /// The true arm: `model` with the `[plant.robot]` changes; the error is (key, message).
 fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (String, String)> {
+    apply_robot_edits(model, edits, "plant.robot")
+}
+
+/// `model` with the joint and link changes of `edits`; error keys start with `section`.
+fn apply_robot_edits(
+    model: &Model,
+    edits: &PlantRobotSpec,
+    section: &str,
+) -> Result<Model, (String, String)> {
     let mut out = model.clone();
     for (name, e) in &edits.joints {
-        let key = |f: &str| format!("plant.robot.joints.{name}.{f}");
+        let key = |f: &str| format!("{section}.joints.{name}.{f}");
         let Some(j) = model.joint_index(name) else {
             return Err((
-                format!("plant.robot.joints.{name}"),
+                format!("{section}.joints.{name}"),
                 format!(
                     "no movable joint '{name}' in robot '{}' (joints: {})",
                     model.name,
@@ -577,7 +588,7 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
     for (name, e) in &edits.links {
         let Some(f) = model.frame_index(name) else {
             return Err((
-                format!("plant.robot.links.{name}"),
+                format!("{section}.links.{name}"),
                 format!(
                     "no link '{name}' in robot '{}' (links: {})",
                     model.name,
@@ -593,14 +604,14 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
         if let Some(m) = e.added_mass {
             if !(m.is_finite() && m >= 0.0) {
                 return Err((
-                    format!("plant.robot.links.{name}.added_mass"),
+                    format!("{section}.links.{name}.added_mass"),
                     format!("{m} must be finite and ≥ 0"),
                 ));
             }
             let fr = &model.frames[f];
             let Some(b) = fr.body else {
                 return Err((
-                    format!("plant.robot.links.{name}.added_mass"),
+                    format!("{section}.links.{name}.added_mass"),
                     format!("link '{name}' is fixed to the base: a mass there does not move"),
                 ));
             };

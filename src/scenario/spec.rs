@@ -398,6 +398,11 @@ pub struct ScenarioSpec {
     pub gravity: [f64; 3],
     /// Link whose origin is the tip (default: the last link of the chain).
     pub tip_link: Option<String>,
+    /// Changes to the robot of the URDF that everything sees — the controllers' internal
+    /// models and the plant (`[robot_edits.joints.<joint>]`, `[robot_edits.links.<link>]`,
+    /// the keys of `[plant.robot]`): a variant of a robot without a second URDF file.
+    #[serde(default)]
+    pub robot_edits: PlantRobotSpec,
     /// Simulation settings.
     pub simulation: SimulationSpec,
     /// Initial state.
