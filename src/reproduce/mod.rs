@@ -5,12 +5,15 @@
 //! 0.0015 rad/count encoders on motors and links, velocities from a 50 Hz low-pass filtered
 //! difference, and true friction = dynamic LuGre (the thesis' fitted maps, σ0 = 1e5 N·m/rad)
 //! whose stiction at the start of a motion is higher than the fitted level (scaled by the
-//! SRLFJ's measured breakaway over its fitted stiction) while the fitted level holds when
-//! coming to rest — the start/end difference the thesis blames for its experimental errors.
+//! SRLFJ's measured breakaway over its fitted stiction, on the SRLFJ and on the TRLFJ
+//! shoulder, which shares its fitted map; the TRLFJ elbow keeps its fitted map) while the
+//! fitted level holds when coming to rest — the start/end difference the thesis blames for its experimental errors.
 //! The compensators see the steady-state fit only.
 //!
 //! Every generated scenario is written next to its results so that any run can be repeated
 //! with `flexarm run`.
+
+pub mod figures;
 
 use crate::identify::IdentificationSpec;
 use crate::identify::work_energy::work_energy;
@@ -133,6 +136,9 @@ pub struct Reproduction {
     pub rows: Vec<Row>,
     /// Verdicts.
     pub verdicts: Vec<Verdict>,
+    /// Overlaid time histories of the headline cases written under `figures/`: (title,
+    /// file name).
+    pub histories: Vec<(String, String)>,
 }
 
 /// Error of a reproduction run.
@@ -157,9 +163,21 @@ pub enum ReproduceError {
 /// τ_s = 1.57 − 0.792 = 0.778 N·m (ch.3 eq.10).
 pub const START_STICTION_RATIO: f64 = 1.2 / 0.778;
 
+/// Ratio of the true start stiction to the fitted one for a joint with friction preset
+/// `preset`: [`START_STICTION_RATIO`] where the breakaway was measured — the SRLFJ, and the
+/// TRLFJ shoulder, whose fitted map is the SRLFJ's (the same drive: ch.2 eq.7 and ch.3 eq.10
+/// agree to 0.2 %) — and 1 (the fitted map at start and end) for the TRLFJ elbow, a different
+/// drive whose breakaway the thesis never measured.
+pub fn start_stiction_ratio(preset: &str) -> f64 {
+    match preset {
+        "srlfj" | "trlfj_shoulder" => START_STICTION_RATIO,
+        _ => 1.0,
+    }
+}
+
 /// The realistic plant block shared by every experiment (module docs), for the given joints
 /// and their preset names: the true friction is the preset's LuGre whose stiction at the start
-/// of a motion is [`START_STICTION_RATIO`] × the fitted one, while the fitted level applies
+/// of a motion is [`start_stiction_ratio`] × the fitted one, while the fitted level applies
 /// when coming to rest (the thesis: "the stiction at the beginning of the manoeuvre is usually
 /// greater than that at the end").
 fn plant_block(joints: &[(&str, &str)]) -> String {
@@ -168,11 +186,15 @@ fn plant_block(joints: &[(&str, &str)]) -> String {
     );
     for (j, preset) in joints {
         let f = crate::friction::preset(preset).expect("known preset");
+        let ratio = start_stiction_ratio(preset);
+        if ratio == 1.0 {
+            continue; // the URDF's fitted map as it is
+        }
         let _ = writeln!(
             s,
             "[plant.true_friction.{j}]\nstiction = {:.4}\nstiction_neg = {:.4}\nstiction_end = {:.4}\nstiction_end_neg = {:.4}",
-            f.positive.stiction * START_STICTION_RATIO,
-            f.negative.stiction * START_STICTION_RATIO,
+            f.positive.stiction * ratio,
+            f.negative.stiction * ratio,
             f.positive.stiction,
             f.negative.stiction
         );
@@ -183,6 +205,8 @@ fn plant_block(joints: &[(&str, &str)]) -> String {
 struct Ctx {
     out: PathBuf,
     progress: bool,
+    /// Overlaid histories written so far (title, file under `figures/`).
+    histories: std::cell::RefCell<Vec<(String, String)>>,
 }
 
 impl Ctx {
@@ -215,6 +239,75 @@ impl Ctx {
         report::write_all(&dir, &r)?;
         Ok((sc, r))
     }
+}
+
+impl Ctx {
+    /// Writes `figures/<file>.png`: one panel per (panel title, y label, curves), each curve
+    /// (legend, t s, y) drawn over the others.
+    fn overlay(
+        &self,
+        file: &str,
+        title: &str,
+        panels: &[(&str, &str, Vec<(String, &[f64], Vec<f64>)>)],
+    ) -> Result<(), ReproduceError> {
+        use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
+        let dir = self.out.join("figures");
+        std::fs::create_dir_all(&dir).map_err(|e| ReportError::Io {
+            path: dir.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let fig = Figure {
+            title: title.into(),
+            panels: panels
+                .iter()
+                .map(|(pt, yl, curves)| Panel {
+                    title: pt.to_string(),
+                    x_label: "t [s]".into(),
+                    y_label: yl.to_string(),
+                    series: curves
+                        .iter()
+                        .map(|(l, t, y)| Series {
+                            label: l.clone(),
+                            x: t,
+                            y,
+                            style: LineStyle::Solid,
+                        })
+                        .collect(),
+                    equal_aspect: false,
+                })
+                .collect(),
+            columns: panels.len().min(2),
+            panel_size: (700, 420),
+        };
+        let name = format!("{file}.png");
+        write_png(&dir.join(&name), &fig).map_err(ReportError::from)?;
+        self.histories.borrow_mut().push((title.into(), name));
+        Ok(())
+    }
+}
+
+/// Normalized link error (q − q_d)/q_f of joint `j` of a run, %.
+fn norm_err(r: &RunResult, j: usize, qf: f64) -> Vec<f64> {
+    let s = &r.series;
+    s.q_link[j]
+        .iter()
+        .zip(&s.q_des[j])
+        .map(|(q, d)| (q - d) / qf * 100.0)
+        .collect()
+}
+
+/// Tip error ‖p − p_d‖ of a run, mm.
+fn tip_err_mm(r: &RunResult) -> Vec<f64> {
+    let s = &r.series;
+    (0..s.t.len())
+        .map(|i| {
+            (0..3)
+                .map(|k| (s.tip[k][i] - s.tip_des[k][i]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                * 1e3
+        })
+        .collect()
 }
 
 fn assemble(
@@ -296,6 +389,7 @@ pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction
     let ctx = Ctx {
         out: out.to_path_buf(),
         progress,
+        histories: Default::default(),
     };
     let mut rows = vec![];
     let mut verdicts = vec![];
@@ -304,7 +398,11 @@ pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction
     rotor_coupling_claim(&ctx, &mut rows, &mut verdicts)?;
     trlfj_swarm(&ctx, quick, &mut rows, &mut verdicts)?;
     srlfj_compensators(&ctx, quick, &mut rows, &mut verdicts)?;
-    let rep = Reproduction { rows, verdicts };
+    let rep = Reproduction {
+        rows,
+        verdicts,
+        histories: ctx.histories.take(),
+    };
     write_tables(out, &rep)?;
     Ok(rep)
 }
@@ -433,6 +531,26 @@ fn trlfj_composite_vs_rigid(
         }
         let (c, r) = (&res[0], &res[1]);
         let case = format!("[{}, {}]", qf[0], qf[1]);
+        if rigid_base.is_none() {
+            let curves = |j: usize| {
+                vec![
+                    (
+                        "composite".to_string(),
+                        &c.series.t[..],
+                        norm_err(c, j, qf[j]),
+                    ),
+                    ("rigid".to_string(), &r.series.t[..], norm_err(r, j, qf[j])),
+                ]
+            };
+            ctx.overlay(
+                "trlfj_composite_vs_rigid_1_1",
+                &format!("ch.2 Table 3, TRLFJ {case}: composite vs rigid (thesis max: shoulder 0.868 / 1.09 %, elbow 1.58 / 1.94 %)"),
+                &[
+                    ("shoulder", "(q − q_d)/q_f [%]", curves(0)),
+                    ("elbow", "(q − q_d)/q_f [%]", curves(1)),
+                ],
+            )?;
+        }
         let ours = [
             max_norm(c, 0),
             max_norm(r, 0),
@@ -766,6 +884,18 @@ fn trlfj_swarm(
             ),
         });
     }
+    ctx.overlay(
+        "trlfj_swarm_vs_rigid_1_0",
+        "ch.4 Table 3, TRLFJ q_f = 1.0, t_f = 4 s: swarm vs rigid (thesis max tip error 3.6 vs 17 mm)",
+        &[(
+            "tip error",
+            "‖p − p_d‖ [mm]",
+            vec![
+                ("swarm".to_string(), &s1.series.t[..], tip_err_mm(&s1)),
+                ("rigid".to_string(), &r1.series.t[..], tip_err_mm(&r1)),
+            ],
+        )],
+    )?;
     let (ts, tr) = (tip_mm(&s1), tip_mm(&r1));
     verdicts.push(Verdict {
         table: t3.into(),
@@ -1124,7 +1254,7 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
     let mut md = String::from(
         "# flexarm reproduce: thesis figures beside ours\n\nSimulated realistic plant: 1 kHz sampled control, \
          0.0015 rad encoders, 50 Hz velocity filter, dynamic LuGre friction whose start stiction is 1.54 × \
-         the fitted level (end: fitted); compensators see the steady-state fit. \"unstable\" = the \
+         the fitted level on the SRLFJ and the TRLFJ shoulder (end: fitted; TRLFJ elbow: fitted map); compensators see the steady-state fit. \"unstable\" = the \
          simulation diverged.\n\n## Conclusions\n\n\
          | table | thesis conclusion | verdict here | our numbers |\n|---|---|---|---|\n",
     );
@@ -1157,6 +1287,45 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
             c(&r.ours)
         );
     }
+    // Thesis-vs-ours bars: one chart per (table, quantity), from the rows whose thesis and
+    // our cells both start with a number (absolute values; "unstable" leaves a gap).
+    let mut charts: Vec<figures::BarChart> = vec![];
+    for r in &rep.rows {
+        let th = figures::leading_number(&r.thesis).map(f64::abs);
+        if th.is_none() {
+            continue;
+        }
+        let ours = figures::leading_number(&r.ours).map(f64::abs);
+        let title = format!("{}: {}", r.table, r.quantity);
+        let idx = match charts.iter().position(|c| c.title == title) {
+            Some(i) => i,
+            None => {
+                charts.push(figures::BarChart {
+                    file: format!("bars_{}", charts.len() + 1),
+                    title: title.clone(),
+                    quantity: format!("{} (first figure, |·|)", r.quantity),
+                    series: vec!["thesis".into(), "ours".into()],
+                    groups: vec![],
+                });
+                charts.len() - 1
+            }
+        };
+        charts[idx].groups.push((r.case.clone(), vec![th, ours]));
+    }
+    let fig_dir = out.join("figures");
+    std::fs::create_dir_all(&fig_dir).map_err(|e| io(&fig_dir, &e))?;
+    md.push_str("\n## Figures: thesis beside ours\n\n");
+    for c in &charts {
+        let name = format!("{}.png", c.file);
+        figures::write_bars(&fig_dir.join(&name), c).map_err(|m| ReportError::Io {
+            path: fig_dir.join(&name).display().to_string(),
+            message: m,
+        })?;
+        let _ = writeln!(md, "{}\n\n![{}](figures/{name})\n", c.title, c.title);
+    }
+    for (title, file) in &rep.histories {
+        let _ = writeln!(md, "{title}\n\n![{title}](figures/{file})\n");
+    }
     let p_md = out.join("reproduce.md");
     std::fs::write(&p_md, md).map_err(|e| io(&p_md, &e))?;
     let p_csv = out.join("reproduce.csv");
@@ -1180,4 +1349,30 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
     let p_json = out.join("reproduce.json");
     report::write_json(&p_json, rep)?;
     Ok(vec![p_md, p_csv, p_v, p_json])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The start-stiction ratio measured on the SRLFJ carries over only to a drive with the
+    /// same fitted map: the TRLFJ shoulder's fit equals the SRLFJ's, the elbow's does not.
+    #[test]
+    fn start_stiction_ratio_follows_the_measured_drive() {
+        let f = |p| crate::friction::preset(p).expect("preset");
+        let (s, sh, el) = (f("srlfj"), f("trlfj_shoulder"), f("trlfj_elbow"));
+        let close = |a: f64, b: f64, tol: f64| (a - b).abs() <= tol * b.abs();
+        // Printed fits: 1.57 / 1.5729 etc. (3 digits vs 4): agreement to 0.3 %.
+        assert!(close(sh.positive.coulomb, s.positive.coulomb, 3e-3));
+        assert!(close(sh.positive.stiction, s.positive.stiction, 3e-3));
+        assert!(close(sh.negative.coulomb, s.negative.coulomb, 3e-3));
+        assert!(!close(el.positive.coulomb, s.positive.coulomb, 0.3));
+        assert_eq!(start_stiction_ratio("srlfj"), START_STICTION_RATIO);
+        assert_eq!(start_stiction_ratio("trlfj_shoulder"), START_STICTION_RATIO);
+        // The old choice gave the elbow the SRLFJ's ratio too.
+        assert_eq!(start_stiction_ratio("trlfj_elbow"), 1.0);
+        let block = plant_block(&[("shoulder", "trlfj_shoulder"), ("elbow", "trlfj_elbow")]);
+        assert!(block.contains("[plant.true_friction.shoulder]"));
+        assert!(!block.contains("[plant.true_friction.elbow]"));
+    }
 }
