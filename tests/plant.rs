@@ -58,6 +58,7 @@ fn encoders_quantize_from_the_start_position_and_velocities_are_filtered_differe
             encoder_resolution: Some(res),
             velocity_filter_hz: Some(50.0),
             torque_limit: vec![2.0],
+            velocity_observer_hz: None,
         },
     );
     let dt = 1e-3;
@@ -238,4 +239,43 @@ fn true_and_model_friction_overrides_apply_on_top_of_the_urdf() {
     let sim = runner::build_simulator(&sc);
     assert!(sim.friction_joints().is_empty());
     let _ = NativePlant::new(sim.clone(), sim.rest_state());
+}
+
+/// The tracking observer follows a constant velocity without steady-state error (a type-2
+/// loop), and on a quantized slow ramp its velocity noise is below the filtered difference's
+/// at the same bandwidth (second- vs first-order roll-off of the quantization steps).
+#[test]
+fn tracking_observer_tracks_a_ramp_and_attenuates_quantization() {
+    use flexarm::control::plant::{TrackingObserver, low_pass};
+    let (h, v, fo) = (1e-3, 0.7, 50.0);
+    let mut o = TrackingObserver::default();
+    for k in 1..=2000 {
+        o.update(v * k as f64 * h, h, fo);
+    }
+    // Exact samples of a ramp: the error decays as (1 − ω_o h)^k ≈ e^{−628 t}: gone by 2 s.
+    assert!((o.omega - v).abs() < 1e-9, "ω̂ = {}", o.omega);
+    assert!((o.theta - v * 2.0).abs() < 1e-9);
+    // Quantized slow ramp (0.3 rad/s: one 0.0015 rad count every 5 ms).
+    let (res, v) = (0.0015, 0.3);
+    let q = |t: f64| (v * t / res).round() * res;
+    let mut o = TrackingObserver {
+        theta: 0.0,
+        omega: v,
+    };
+    let (mut vf, mut prev) = (v, 0.0);
+    let (mut e_obs, mut e_flt) = (0.0, 0.0);
+    let n = 4000;
+    for k in 1..=n {
+        let y = q(k as f64 * h);
+        o.update(y, h, fo);
+        vf = low_pass(vf, (y - prev) / h, fo, h);
+        prev = y;
+        if k > 1000 {
+            e_obs += (o.omega - v).powi(2);
+            e_flt += (vf - v).powi(2);
+        }
+    }
+    let (e_obs, e_flt) = ((e_obs / 3000.0).sqrt(), (e_flt / 3000.0).sqrt());
+    println!("RMS velocity error: observer {e_obs:.4}, filtered difference {e_flt:.4} rad/s");
+    assert!(e_obs < 0.8 * e_flt, "observer {e_obs}, filter {e_flt}");
 }

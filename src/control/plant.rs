@@ -127,6 +127,36 @@ pub struct SensorOptions {
     pub velocity_filter_hz: Option<f64>,
     /// Motor torque limit per joint, N·m (current limit × K_t); `f64::INFINITY` = none.
     pub torque_limit: Vec<f64>,
+    /// Velocities from a tracking observer of the (quantized) positions with this bandwidth,
+    /// Hz, instead of the filtered difference ([`TrackingObserver`]); takes precedence over
+    /// `velocity_filter_hz`.
+    pub velocity_observer_hz: Option<f64>,
+}
+
+/// A second-order tracking observer of an angle from its samples (a "PLL" velocity
+/// estimator): predict θ̂ ← θ̂ + h ω̂, then correct with the innovation ε = y − θ̂,
+/// θ̂ ← θ̂ + l₁ ε, ω̂ ← ω̂ + (l₂ / h) ε. Its error dynamics are those of a double integrator
+/// with the gains l₁ = 2 ζ ω_o h, l₂ = ω_o² h² (ζ = 1: critically damped, both poles at
+/// ≈ −ω_o for ω_o h ≪ 1), so ω̂ follows the true velocity with bandwidth ω_o = 2π f_o and
+/// the encoder's quantization enters ω̂ filtered by a second-order (not first-order) roll-off.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrackingObserver {
+    /// Estimated angle, rad.
+    pub theta: f64,
+    /// Estimated velocity, rad/s.
+    pub omega: f64,
+}
+
+impl TrackingObserver {
+    /// One sample y (rad) after h seconds, observer bandwidth `f_o` Hz (ζ = 1).
+    pub fn update(&mut self, y: f64, h: f64, f_o: f64) {
+        let w = 2.0 * std::f64::consts::PI * f_o;
+        let (l1, l2) = (2.0 * w * h, w * w * h * h);
+        self.theta += h * self.omega;
+        let e = y - self.theta;
+        self.theta += l1 * e;
+        self.omega += l2 / h * e;
+    }
 }
 
 impl SensorOptions {
@@ -136,6 +166,7 @@ impl SensorOptions {
             encoder_resolution: None,
             velocity_filter_hz: None,
             torque_limit: vec![f64::INFINITY; n],
+            velocity_observer_hz: None,
         }
     }
 }
@@ -150,6 +181,8 @@ pub struct SensedPlant<P: Plant> {
     truth: Measurement,
     v_link: Vec<f64>,
     v_motor: Vec<f64>,
+    obs_link: Vec<TrackingObserver>,
+    obs_motor: Vec<TrackingObserver>,
     sat: Vec<f64>,
 }
 
@@ -164,6 +197,8 @@ impl<P: Plant> SensedPlant<P> {
             truth: Measurement::default(),
             v_link: vec![],
             v_motor: vec![],
+            obs_link: vec![],
+            obs_motor: vec![],
             sat: vec![],
         }
     }
@@ -211,7 +246,37 @@ impl<P: Plant> Plant for SensedPlant<P> {
                 m.q_motor[j] = self.quantize(truth.q_motor[j], zero.q_motor[j]);
             }
         }
-        if let Some(fc) = self.opts.velocity_filter_hz {
+        if let Some(fo) = self.opts.velocity_observer_hz {
+            match &mut self.prev {
+                Some(p) if m.t > p.t => {
+                    let h = m.t - p.t;
+                    for j in 0..m.q_link.len() {
+                        self.obs_link[j].update(m.q_link[j], h, fo);
+                        self.obs_motor[j].update(m.q_motor[j], h, fo);
+                    }
+                }
+                Some(_) => {}
+                None => {
+                    // Start on the true state (the observer has been running before t0).
+                    let init = |q: &[f64], v: &[f64]| {
+                        q.iter()
+                            .zip(v)
+                            .map(|(&theta, &omega)| TrackingObserver { theta, omega })
+                            .collect::<Vec<_>>()
+                    };
+                    self.obs_link = init(&m.q_link, &truth.v_link);
+                    self.obs_motor = init(&m.q_motor, &truth.v_motor);
+                }
+            }
+            for j in 0..m.q_link.len() {
+                m.v_link[j] = self.obs_link[j].omega;
+                m.v_motor[j] = self.obs_motor[j].omega;
+            }
+            match &mut self.prev {
+                Some(p) => p.copy_from(m),
+                None => self.prev = Some(m.clone()),
+            }
+        } else if let Some(fc) = self.opts.velocity_filter_hz {
             match &mut self.prev {
                 Some(p) if m.t > p.t => {
                     let dt = m.t - p.t;

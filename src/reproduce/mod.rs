@@ -181,8 +181,47 @@ pub fn start_stiction_ratio(preset: &str) -> f64 {
 /// when coming to rest (the thesis: "the stiction at the beginning of the manoeuvre is usually
 /// greater than that at the end").
 fn plant_block(joints: &[(&str, &str)]) -> String {
-    let mut s = String::from(
-        "[plant]\ncontrol_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n",
+    plant_block_with(joints, VELOCITY_ESTIMATE)
+}
+
+/// The velocity estimate of the reproduce plant (the `[plant]` key and value): a
+/// second-order tracking observer of the encoder positions at 50 Hz, chosen over the thesis'
+/// first-order filtered difference at the same cut-off by the motor-loop evidence
+/// `flexarm reproduce` prints (table "plant: shoulder motor loop") — the observer's
+/// second-order roll-off of the 0.0015 rad quantization steps lowers the torque noise that the
+/// thesis' K_d = 40 N·m·s/rad on the shoulder motor turns them into.
+pub const VELOCITY_ESTIMATE: (&str, f64) = ("velocity_observer_hz", 50.0);
+
+/// Amplifier limits of the reproduce plant per joint preset: (current limit A, K_t N·m/A,
+/// link side). K_t is the thesis' (8.92 shoulder, 1.31 elbow); the thesis gives no current
+/// limit, so the limit is the URDF's `<limit effort>` (20 N·m shoulder and SRLFJ, 5 N·m elbow)
+/// over K_t — a torque the drive can produce, well above what the thesis' motions need.
+fn amplifier(preset: &str) -> (f64, f64) {
+    match preset {
+        "trlfj_elbow" => (5.0 / 1.31, 1.31),
+        _ => (20.0 / 8.92, 8.92),
+    }
+}
+
+/// [`plant_block`] with a given velocity estimate (`[plant]` key, Hz).
+fn plant_block_with(joints: &[(&str, &str)], velocity: (&str, f64)) -> String {
+    let mut s = format!(
+        "[plant]\ncontrol_rate_hz = 1000\nencoder_resolution_rad = 0.0015\n{} = {:?}\n",
+        velocity.0, velocity.1
+    );
+    let (mut cur, mut kt) = (String::new(), String::new());
+    for (j, preset) in joints {
+        let (i, k) = amplifier(preset);
+        let _ = write!(
+            cur,
+            "{}{j} = {i:.4}",
+            if cur.is_empty() { "" } else { ", " }
+        );
+        let _ = write!(kt, "{}{j} = {k:?}", if kt.is_empty() { "" } else { ", " });
+    }
+    let _ = writeln!(
+        s,
+        "current_limit_a = {{ {cur} }}\ntorque_constant_nm_per_a = {{ {kt} }}"
     );
     for (j, preset) in joints {
         let f = crate::friction::preset(preset).expect("known preset");
@@ -374,7 +413,12 @@ fn trlfj_controller(kind: &str, gains: [[f64; 3]; 2]) -> String {
         gains[0][0], gains[0][1], gains[0][2], gains[1][0], gains[1][1], gains[1][2]
     );
     match kind {
-        "swarm" => format!("[controller]\nkind = \"swarm\"\ninitial_gains = {g}\n{LUGRE_PD}\n"),
+        "swarm" => format!(
+            "[controller]\nkind = \"swarm\"\nalpha = [{a:?}, {a:?}, {a:?}]\nbeta = [{b:?}, {b:?}, {b:?}]\n\
+             initial_gains = {g}\n{LUGRE_PD}\n",
+            a = SWARM_ALPHA,
+            b = SWARM_BETA
+        ),
         "composite_reduced" => format!(
             "[controller]\nkind = \"composite\"\nmodel = \"reduced\"\ngains = {g}\n{LUGRE_PD}\n"
         ),
@@ -383,6 +427,16 @@ fn trlfj_controller(kind: &str, gains: [[f64; 3]; 2]) -> String {
 }
 
 const THESIS_GAINS: [[f64; 3]; 2] = [[300.0, 40.0, 1.0], [60.0, 5.0, 1.0]];
+
+/// Swarm update coefficient α (1/(rad·s), every gain) of the reproduce runs, unreadable in
+/// the thesis: chosen by `flexarm tune scenarios/tune_swarm_alpha_beta.toml` (CMA-ES,
+/// 49 evaluations, worst max tip error over 8 perturbed plants at q_f = 1.5 rad, t_f = 4 s —
+/// the base case of the Table 4 and 5 trend studies; the Table 2 and 3 cases at 0.5, 1.0 and
+/// 2.5 rad were not tuned on): α = 579, β = 103 cut it from 12.2 mm (α = β = 20) to 7.96 mm;
+/// rounded.
+pub const SWARM_ALPHA: f64 = 580.0;
+/// Swarm update coefficient β (1/(m·s)), see [`SWARM_ALPHA`].
+pub const SWARM_BETA: f64 = 100.0;
 
 /// Runs the experiments (`quick`: one case per table, for CI) into `out`.
 pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction, ReproduceError> {
@@ -394,6 +448,7 @@ pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction
     let mut rows = vec![];
     let mut verdicts = vec![];
     gain_units_analysis(&mut rows, &mut verdicts)?;
+    motor_loop_evidence(&ctx, &mut rows)?;
     trlfj_composite_vs_rigid(&ctx, quick, &mut rows, &mut verdicts)?;
     rotor_coupling_claim(&ctx, &mut rows, &mut verdicts)?;
     trlfj_swarm(&ctx, quick, &mut rows, &mut verdicts)?;
@@ -494,6 +549,84 @@ fn gain_units_analysis(
             worst[&("torque", "swarm")],
         ),
     ));
+    Ok(())
+}
+
+/// Shoulder motor torque of a run: (peak |τ|, 95th percentile of |τ|, RMS of τ minus its
+/// zero-phase 10 Hz low-pass: the chatter), N·m.
+fn torque_stats(r: &RunResult, j: usize) -> (f64, f64, f64) {
+    let tau = &r.series.tau_motor[j];
+    let t = &r.series.t;
+    if tau.len() < 2 {
+        return (0.0, 0.0, 0.0);
+    }
+    let h = (t[t.len() - 1] - t[0]) / (t.len() - 1) as f64;
+    let mut smooth = tau.clone();
+    let mut y = smooth[0];
+    for v in smooth.iter_mut() {
+        y = crate::control::plant::low_pass(y, *v, 10.0, h);
+        *v = y;
+    }
+    let mut y = smooth[smooth.len() - 1];
+    for v in smooth.iter_mut().rev() {
+        y = crate::control::plant::low_pass(y, *v, 10.0, h);
+        *v = y;
+    }
+    let mut abs: Vec<f64> = tau.iter().map(|v| v.abs()).collect();
+    abs.sort_by(f64::total_cmp);
+    let peak = abs[abs.len() - 1];
+    let p95 = abs[(0.95 * (abs.len() - 1) as f64).round() as usize];
+    let chatter = (tau
+        .iter()
+        .zip(&smooth)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        / tau.len() as f64)
+        .sqrt();
+    (peak, p95, chatter)
+}
+
+/// The evidence behind [`VELOCITY_ESTIMATE`]: the TRLFJ composite controller at [1.0, 1.0]
+/// with the thesis' shoulder motor PD (K_p = 500, K_d = 40 on J = 0.011 kg·m², sampled at
+/// 1 kHz) under both velocity estimates at 50 Hz, amplifier limits on.
+fn motor_loop_evidence(ctx: &Ctx, rows: &mut Vec<Row>) -> Result<(), ReproduceError> {
+    let table =
+        "plant: shoulder motor loop (TRLFJ composite [1.0, 1.0], 1 kHz, 0.0015 rad encoders)";
+    let joints = [("shoulder", "trlfj_shoulder"), ("elbow", "trlfj_elbow")];
+    for (what, key, stem) in [
+        (
+            "filtered difference",
+            "velocity_filter_hz",
+            "filtered_difference",
+        ),
+        (
+            "tracking observer",
+            "velocity_observer_hz",
+            "tracking_observer",
+        ),
+    ] {
+        for hz in [25.0, 50.0, 100.0] {
+            let name = format!("plant_velocity_{stem}_{hz}");
+            let plant = plant_block_with(&joints, (key, hz));
+            let controller = trlfj_controller("composite", THESIS_GAINS);
+            let toml = trlfj_toml_on(&name, 1.0, 1.0, 2.0, &controller, &plant);
+            let (_, r) = ctx.run(&name, &toml, TRLFJ, "trlfj.urdf")?;
+            let (peak, p95, chatter) = torque_stats(&r, 0);
+            rows.push(Row {
+                table: table.into(),
+                case: format!("{what} {hz} Hz"),
+                quantity:
+                    "shoulder τ: peak / 95th pct |τ| / chatter RMS [N·m]; max norm. err s/e [%]"
+                        .into(),
+                thesis: "— (amplifier limit here 20 N·m)".into(),
+                ours: format!(
+                    "{peak:.2} / {p95:.2} / {chatter:.2}; {} / {}",
+                    fmt_e(max_norm(&r, 0), 1.0, 3),
+                    fmt_e(max_norm(&r, 1), 1.0, 3)
+                ),
+            });
+        }
+    }
     Ok(())
 }
 

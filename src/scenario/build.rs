@@ -317,6 +317,7 @@ pub fn sensor_options(sc: &Scenario) -> SensorOptions {
     SensorOptions {
         encoder_resolution: p.encoder_resolution_rad,
         velocity_filter_hz: p.velocity_filter_hz,
+        velocity_observer_hz: p.velocity_observer_hz,
         torque_limit: sc
             .model
             .joints

@@ -379,6 +379,15 @@ impl Scenario {
         positive("plant.control_rate_hz", p.control_rate_hz)?;
         positive("plant.encoder_resolution_rad", p.encoder_resolution_rad)?;
         positive("plant.velocity_filter_hz", p.velocity_filter_hz)?;
+        positive("plant.velocity_observer_hz", p.velocity_observer_hz)?;
+        if p.velocity_observer_hz.is_some() && p.velocity_filter_hz.is_some() {
+            return Err(inv(
+                "plant.velocity_observer_hz",
+                "give either velocity_filter_hz (filtered difference) or velocity_observer_hz \
+                 (tracking observer), not both"
+                    .into(),
+            ));
+        }
         for (k, v) in p.current_limit_a.iter().chain(&p.torque_constant_nm_per_a) {
             positive(&format!("plant.{k}"), Some(*v))?;
         }

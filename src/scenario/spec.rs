@@ -234,6 +234,10 @@ pub struct PlantSpec {
     /// Velocities from a first-order low-pass filtered difference of the encoder positions,
     /// with this cut-off, Hz; omitted: exact velocities.
     pub velocity_filter_hz: Option<f64>,
+    /// Velocities from a second-order tracking observer of the encoder positions with this
+    /// bandwidth, Hz, instead of the filtered difference (exclusive with
+    /// `velocity_filter_hz`): [`crate::control::plant::TrackingObserver`].
+    pub velocity_observer_hz: Option<f64>,
     /// Amplifier current limit per joint, A (with `torque_constant_nm_per_a` gives the
     /// motor torque limit, link side).
     #[serde(default)]
