@@ -24,13 +24,13 @@ const EXPECTED: &[(&str, &str)] = &[
         "a composite controller built on the full rotor-coupling model",
         "holds",
     ),
-    ("swarm tracks every amplitude stably", "does not hold"),
+    ("swarm tracks every amplitude stably", "holds"),
     (
         "swarm max tip error ≥ 3× smaller than rigid",
         "does not hold",
     ),
     ("order 9: WE SSE below LuGre SSE", "not reproducible"),
-    ("order 9: the energy-balance b beats", "not reproducible"),
+    ("order 9: the energy-balance b beats", "does not hold"),
     ("composite + WE beats rigid + WE", "does not hold"),
 ];
 
@@ -81,6 +81,44 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
     }
     let rows = std::fs::read_to_string(dir.join("reproduce.csv")).unwrap();
     assert!(!rows.contains("NaN"));
+    // The motor-loop evidence behind the velocity estimate: the chosen 25 Hz filtered
+    // difference keeps the shoulder torque below the 20 N·m amplifier limit (peak 16.1 N·m)
+    // with less chatter than the old 50 Hz filter, which saturates it (peak = limit).
+    let mut rd = csv::Reader::from_path(dir.join("reproduce.csv")).unwrap();
+    let motor: Vec<(String, Vec<f64>)> = rd
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| r[0].starts_with("plant: shoulder motor loop"))
+        .map(|r| {
+            let nums = r[4]
+                .split(['/', ';'])
+                .filter_map(|x| x.trim().parse::<f64>().ok())
+                .collect();
+            (r[1].to_string(), nums)
+        })
+        .collect();
+    let get = |case: &str| {
+        motor
+            .iter()
+            .find(|(c, _)| c == case)
+            .map(|(_, v)| v.clone())
+            .unwrap_or_else(|| panic!("no motor-loop row '{case}' in {motor:?}"))
+    };
+    let (new, old) = (
+        get("filtered difference 25 Hz"),
+        get("filtered difference 50 Hz"),
+    );
+    assert!(
+        new[0] < 20.0 - 1.0 && (old[0] - 20.0).abs() < 1e-9,
+        "{new:?} vs {old:?}"
+    );
+    assert!(new[2] < 0.6 * old[2], "chatter {} vs {}", new[2], old[2]);
+    // … without losing tracking (max normalized errors within 10 % of the old ones).
+    assert!(
+        new[3] < 1.1 * old[3] && new[4] < 1.1 * old[4],
+        "{new:?} vs {old:?}"
+    );
+    assert!(md.contains("![") && dir.join("figures").join("bars_1.png").exists());
     // Every run folder holds its scenario, the URDF it names (no absolute path) and plots.
     let case = dir.join("trlfj_composite_1_1");
     let toml = std::fs::read_to_string(case.join("scenario.toml")).unwrap();

@@ -2,12 +2,14 @@
 //! thesis' reported figure beside ours and a verdict on each of its conclusions (SPEC §5).
 //!
 //! The plant is "realistic" (SPEC §6): control sampled at 1 kHz with zero-order hold,
-//! 0.0015 rad/count encoders on motors and links, velocities from a 50 Hz low-pass filtered
-//! difference, and true friction = dynamic LuGre (the thesis' fitted maps, σ0 = 1e5 N·m/rad)
+//! 0.0015 rad/count encoders on motors and links, velocities from a 25 Hz low-pass filtered
+//! difference ([`VELOCITY_ESTIMATE`]), amplifier limits of 20 / 5 N·m ([`amplifier`]), and
+//! true friction = dynamic LuGre (the thesis' fitted maps, σ0 = 1e5 N·m/rad)
 //! whose stiction at the start of a motion is higher than the fitted level (scaled by the
 //! SRLFJ's measured breakaway over its fitted stiction, on the SRLFJ and on the TRLFJ
 //! shoulder, which shares its fitted map; the TRLFJ elbow keeps its fitted map) while the
-//! fitted level holds when coming to rest — the start/end difference the thesis blames for its experimental errors.
+//! fitted level holds when coming to rest — the start/end difference the thesis blames for
+//! its experimental errors.
 //! The compensators see the steady-state fit only.
 //!
 //! Every generated scenario is written next to its results so that any run can be repeated
@@ -184,13 +186,17 @@ fn plant_block(joints: &[(&str, &str)]) -> String {
     plant_block_with(joints, VELOCITY_ESTIMATE)
 }
 
-/// The velocity estimate of the reproduce plant (the `[plant]` key and value): a
-/// second-order tracking observer of the encoder positions at 50 Hz, chosen over the thesis'
-/// first-order filtered difference at the same cut-off by the motor-loop evidence
-/// `flexarm reproduce` prints (table "plant: shoulder motor loop") — the observer's
-/// second-order roll-off of the 0.0015 rad quantization steps lowers the torque noise that the
-/// thesis' K_d = 40 N·m·s/rad on the shoulder motor turns them into.
-pub const VELOCITY_ESTIMATE: (&str, f64) = ("velocity_observer_hz", 50.0);
+/// The velocity estimate of the reproduce plant (the `[plant]` key and value): the thesis'
+/// first-order low-pass filtered difference of the encoder positions, at 25 Hz (the thesis
+/// gives no cut-off). Chosen by the motor-loop evidence `flexarm reproduce` prints (table
+/// "plant: shoulder motor loop"): with the thesis' K_d = 40 N·m·s/rad on the shoulder motor
+/// (J = 0.011 kg·m², sampled at 1 kHz) every estimate at 50 Hz or more drives the amplifier
+/// into its 20 N·m limit (the old 50 Hz filter: 95 % of |τ| up to 19.3 N·m, chatter 6.8 N·m
+/// RMS), while at 25 Hz the filtered difference stays below the limit (peak 16.1 N·m, chatter
+/// 3.2 N·m RMS) with the same tracking (0.40 / 0.55 % max normalized error); the tracking
+/// observer at 25 Hz chatters a little less (2.7 N·m) but doubles the elbow's error (1.9 %),
+/// and 15 Hz lags more (see the table).
+pub const VELOCITY_ESTIMATE: (&str, f64) = ("velocity_filter_hz", 25.0);
 
 /// Amplifier limits of the reproduce plant per joint preset: (current limit A, K_t N·m/A,
 /// link side). K_t is the thesis' (8.92 shoulder, 1.31 elbow); the thesis gives no current
@@ -436,7 +442,7 @@ const THESIS_GAINS: [[f64; 3]; 2] = [[300.0, 40.0, 1.0], [60.0, 5.0, 1.0]];
 /// rounded.
 pub const SWARM_ALPHA: f64 = 580.0;
 /// Swarm update coefficient β (1/(m·s)), see [`SWARM_ALPHA`].
-pub const SWARM_BETA: f64 = 100.0;
+pub const SWARM_BETA: f64 = 230.0;
 
 /// Runs the experiments (`quick`: one case per table, for CI) into `out`.
 pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction, ReproduceError> {
@@ -605,7 +611,7 @@ fn motor_loop_evidence(ctx: &Ctx, rows: &mut Vec<Row>) -> Result<(), ReproduceEr
             "tracking_observer",
         ),
     ] {
-        for hz in [25.0, 50.0, 100.0] {
+        for hz in [15.0, 25.0, 50.0, 100.0] {
             let name = format!("plant_velocity_{stem}_{hz}");
             let plant = plant_block_with(&joints, (key, hz));
             let controller = trlfj_controller("composite", THESIS_GAINS);
@@ -1386,7 +1392,7 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
     std::fs::create_dir_all(out).map_err(|e| io(out, &e))?;
     let mut md = String::from(
         "# flexarm reproduce: thesis figures beside ours\n\nSimulated realistic plant: 1 kHz sampled control, \
-         0.0015 rad encoders, 50 Hz velocity filter, dynamic LuGre friction whose start stiction is 1.54 × \
+         0.0015 rad encoders, 25 Hz velocity filter, amplifier limits 20 / 5 N·m, dynamic LuGre friction whose start stiction is 1.54 × \
          the fitted level on the SRLFJ and the TRLFJ shoulder (end: fitted; TRLFJ elbow: fitted map); compensators see the steady-state fit. \"unstable\" = the \
          simulation diverged.\n\n## Conclusions\n\n\
          | table | thesis conclusion | verdict here | our numbers |\n|---|---|---|---|\n",
