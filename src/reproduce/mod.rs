@@ -442,7 +442,7 @@ const THESIS_GAINS: [[f64; 3]; 2] = [[300.0, 40.0, 1.0], [60.0, 5.0, 1.0]];
 /// rounded.
 pub const SWARM_ALPHA: f64 = 580.0;
 /// Swarm update coefficient β (1/(m·s)), see [`SWARM_ALPHA`].
-pub const SWARM_BETA: f64 = 230.0;
+pub const SWARM_BETA: f64 = 500.0;
 
 /// Runs the experiments (`quick`: one case per table, for CI) into `out`.
 pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction, ReproduceError> {
