@@ -286,6 +286,9 @@ impl Ctx {
     }
 }
 
+/// One curve of an overlay: (legend, t s, y).
+type Curve<'a> = (String, &'a [f64], Vec<f64>);
+
 impl Ctx {
     /// Writes `figures/<file>.png`: one panel per (panel title, y label, curves), each curve
     /// (legend, t s, y) drawn over the others.
@@ -293,7 +296,7 @@ impl Ctx {
         &self,
         file: &str,
         title: &str,
-        panels: &[(&str, &str, Vec<(String, &[f64], Vec<f64>)>)],
+        panels: &[(&str, &str, Vec<Curve<'_>>)],
     ) -> Result<(), ReproduceError> {
         use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
         let dir = self.out.join("figures");
