@@ -132,7 +132,7 @@ fn flexible_trlfj_max_real(kind: &str, units: &str) -> f64 {
 fn thesis_gains_are_unstable_as_torques_and_stable_as_unit_inertia_gains() {
     for kind in ["rigid", "composite", "swarm"] {
         // Measured: torque +1.69 (rigid, swarm) / +1.50 (composite) 1/s at ≈ 4.6 Hz;
-        // unit-inertia −3.1e-4 1/s (the slow integral pole).
+        // unit-inertia −3.5e-4 1/s (the slow integral pole).
         let torque = flexible_trlfj_max_real(kind, "torque");
         let unit = flexible_trlfj_max_real(kind, "unit_inertia");
         assert!(torque > 1.0, "{kind}: torque gains max Re {torque}");

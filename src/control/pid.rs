@@ -77,13 +77,20 @@ impl MotorPid {
 }
 
 /// Units of the link-PID gains [K_P, K_D, K_I] of the rigid, composite and swarm controllers
-/// (thesis ch.4 eq.5–8). The thesis adds the PID torque unscaled, τ = τ_c0 + K_P e + K_D ė +
+/// (thesis ch.4 eq.5–8). The thesis writes the PID torque unscaled, τ = τ_c0 + K_P e + K_D ė +
 /// K_I ∫e, so that on the rigid model the link error obeys its eq.7,
-/// (D + J) ë + K_D ė + K_P e + K_I ∫e = 0; its eq.8 (the derivative, "since the inertia
-/// matrix cannot be zero") is read by some as the unit-inertia equation
-/// e⃛ + K_D ë + K_P ė + K_I e = 0, which needs the PID scaled by the rigid mass matrix.
-/// [`crate::control::stability`] gives the linearized closed-loop poles of both readings on
-/// the flexible plant; the scenario default is [`GainUnits::Torque`] (see there and README).
+/// (D + J) ë + K_D ė + K_P e + K_I ∫e = 0, and picks the gains from its eq.8 (the derivative,
+/// divided through "since the inertia matrix cannot be zero") read for unit inertia,
+/// e⃛ + K_D ë + K_P ė + K_I e = 0 — which holds as written only for the PID scaled by the rigid
+/// mass matrix.
+///
+/// Which reading the experiments used decides stability: the linearized closed loop
+/// ([`crate::control::stability`]) of the TRLFJ with the thesis' gains (shoulder
+/// [300, 40, 1], elbow [60, 5, 1]), its LuGre-PD motor PD and the friction's viscous part is
+/// *unstable* with the gains as torques (a ≈ 4.6 Hz mode growing at +1.69 1/s for the rigid
+/// and swarm laws, +1.50 1/s for the composite) and stable with unit-inertia gains (slowest
+/// pole −3.5·10⁻⁴ 1/s, the integral). The thesis ran these gains stably, so the default is
+/// [`GainUnits::UnitInertia`] (tests/gain_units.rs; README, Controllers).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GainUnits {

@@ -38,7 +38,7 @@ impl LinearLoop {
     }
 }
 
-/// ż = f(z) of the closed loop (module docs), into `out`.
+/// ż = f(z) of the closed loop (module docs); None if the mass matrix is singular.
 fn closed_loop_rate(
     c: &Controller,
     plant: &Dynamics,

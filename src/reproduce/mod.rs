@@ -1504,9 +1504,11 @@ mod tests {
         let f = |p| crate::friction::preset(p).expect("preset");
         let (s, sh, el) = (f("srlfj"), f("trlfj_shoulder"), f("trlfj_elbow"));
         let close = |a: f64, b: f64, tol: f64| (a - b).abs() <= tol * b.abs();
-        // Printed fits: 1.57 / 1.5729 etc. (3 digits vs 4): agreement to 0.3 %.
+        // Printed fits: 1.57 / 1.5729 etc. (3 digits vs 4): the levels agree to 0.3 %; the
+        // stiction is a difference of two printed numbers (1.57 − 0.792 vs 1.5729 − 0.7919,
+        // ±0.0075 of rounding on 0.78): 0.4 % measured, 1 % allowed.
         assert!(close(sh.positive.coulomb, s.positive.coulomb, 3e-3));
-        assert!(close(sh.positive.stiction, s.positive.stiction, 3e-3));
+        assert!(close(sh.positive.stiction, s.positive.stiction, 1e-2));
         assert!(close(sh.negative.coulomb, s.negative.coulomb, 3e-3));
         assert!(!close(el.positive.coulomb, s.positive.coulomb, 0.3));
         assert_eq!(start_stiction_ratio("srlfj"), START_STICTION_RATIO);
