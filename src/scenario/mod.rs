@@ -102,6 +102,19 @@ pub struct Scenario {
     pub signals: Vec<Trajectory>,
     /// Tip frame index in `model.frames`.
     pub tip_frame: usize,
+    /// Per joint: the friction the compensators assume ([`Scenario::model_friction`]).
+    assumed_friction: Vec<Option<FrictionSpec>>,
+}
+
+/// The true friction of a joint under the plant's friction selection (None: frictionless).
+fn joint_true_friction(jt: &crate::model::Joint, sel: PlantFriction) -> Option<FrictionSpec> {
+    match sel {
+        PlantFriction::None => None,
+        PlantFriction::Urdf => jt.friction.or_else(|| {
+            (jt.coulomb_friction > 0.0)
+                .then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
+        }),
+    }
 }
 
 /// The built-in default scenario (app.II open-loop TRLFJ) and its URDF, embedded so that
@@ -132,25 +145,14 @@ impl Scenario {
 
     /// The plant's true friction of joint `j` (None: frictionless).
     pub fn true_friction(&self, j: usize) -> Option<FrictionSpec> {
-        match self.spec.plant.friction {
-            PlantFriction::None => None,
-            PlantFriction::Urdf => {
-                let jt = &self.model.joints[j];
-                jt.friction.or_else(|| {
-                    (jt.coulomb_friction > 0.0)
-                        .then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
-                })
-            }
-        }
+        joint_true_friction(&self.model.joints[j], self.spec.plant.friction)
     }
 
-    /// The friction the controller's compensator assumes for joint `j`.
+    /// The friction the controller's compensator assumes for joint `j`: the plant's true
+    /// friction with the `[plant.model_friction]` changes, computed and validated once when
+    /// the scenario was assembled (the same base in both places).
     pub fn model_friction(&self, j: usize) -> Option<FrictionSpec> {
-        let name = &self.model.joints[j].name;
-        match self.spec.plant.model_friction.get(name) {
-            Some(o) => o.apply(self.true_friction(j)).ok(),
-            None => self.true_friction(j),
-        }
+        self.assumed_friction[j]
     }
 
     /// Validates a parsed spec against its model.
@@ -172,6 +174,8 @@ impl Scenario {
             message,
         };
         check_name(&spec.name).map_err(|m| inv("name", m))?;
+        let model = apply_robot_edits(&model, &spec.robot_edits, "robot_edits")
+            .map_err(|(k, m)| inv(&k, m))?;
         let sim = &spec.simulation;
         if !(sim.dt.is_finite() && sim.dt > 0.0) {
             return Err(inv(
@@ -408,6 +412,15 @@ impl Scenario {
         positive("plant.control_rate_hz", p.control_rate_hz)?;
         positive("plant.encoder_resolution_rad", p.encoder_resolution_rad)?;
         positive("plant.velocity_filter_hz", p.velocity_filter_hz)?;
+        positive("plant.velocity_observer_hz", p.velocity_observer_hz)?;
+        if p.velocity_observer_hz.is_some() && p.velocity_filter_hz.is_some() {
+            return Err(inv(
+                "plant.velocity_observer_hz",
+                "give either velocity_filter_hz (filtered difference) or velocity_observer_hz \
+                 (tracking observer), not both"
+                    .into(),
+            ));
+        }
         for (k, v) in p.current_limit_a.iter().chain(&p.torque_constant_nm_per_a) {
             positive(&format!("plant.{k}"), Some(*v))?;
         }
@@ -447,12 +460,25 @@ impl Scenario {
                 }
             });
         }
-        for (j, jt) in model.joints.iter().enumerate() {
-            if let Some(o) = p.model_friction.get(&jt.name) {
-                override_magnitudes(o)
-                    .and_then(|_| o.apply(model.joints[j].friction))
-                    .map_err(|e| inv(&format!("plant.model_friction.{}", jt.name), e))?;
-            }
+        // The compensators' friction: changes on top of the plant's true friction (none when
+        // `plant.friction = "none"`), validated here on the same base the run uses.
+        let mut assumed_friction = Vec::with_capacity(model.n_links());
+        for jt in &model.joints {
+            let truth = joint_true_friction(jt, p.friction);
+            assumed_friction.push(match p.model_friction.get(&jt.name) {
+                None => truth,
+                Some(o) => Some(override_magnitudes(o).and_then(|_| o.apply(truth)).map_err(|e| {
+                    let why = if truth.is_none() && p.friction == PlantFriction::None {
+                        format!(
+                            "{e} (plant.friction = \"none\": the plant has no friction to change; \
+                             give the assumed friction explicitly, e.g. preset = \"…\")"
+                        )
+                    } else {
+                        e
+                    };
+                    inv(&format!("plant.model_friction.{}", jt.name), why)
+                })?),
+            });
         }
         let tip_frame = match &spec.tip_link {
             Some(l) => model.frame_index(l).ok_or_else(|| {
@@ -520,6 +546,7 @@ impl Scenario {
             desired,
             signals,
             tip_frame,
+            assumed_friction,
         })
     }
 }
@@ -558,12 +585,21 @@ fn override_magnitudes(o: &FrictionOverride) -> Result<(), String> {
 
 /// The true arm: `model` with the `[plant.robot]` changes; the error is (key, message).
 fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (String, String)> {
+    apply_robot_edits(model, edits, "plant.robot")
+}
+
+/// `model` with the joint and link changes of `edits`; error keys start with `section`.
+fn apply_robot_edits(
+    model: &Model,
+    edits: &PlantRobotSpec,
+    section: &str,
+) -> Result<Model, (String, String)> {
     let mut out = model.clone();
     for (name, e) in &edits.joints {
-        let key = |f: &str| format!("plant.robot.joints.{name}.{f}");
+        let key = |f: &str| format!("{section}.joints.{name}.{f}");
         let Some(j) = model.joint_index(name) else {
             return Err((
-                format!("plant.robot.joints.{name}"),
+                format!("{section}.joints.{name}"),
                 format!(
                     "no movable joint '{name}' in robot '{}' (joints: {})",
                     model.name,
@@ -634,7 +670,7 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
     for (name, e) in &edits.links {
         let Some(f) = model.frame_index(name) else {
             return Err((
-                format!("plant.robot.links.{name}"),
+                format!("{section}.links.{name}"),
                 format!(
                     "no link '{name}' in robot '{}' (links: {})",
                     model.name,
@@ -650,14 +686,14 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
         if let Some(m) = e.added_mass {
             if !(m.is_finite() && m >= 0.0) {
                 return Err((
-                    format!("plant.robot.links.{name}.added_mass"),
+                    format!("{section}.links.{name}.added_mass"),
                     format!("{m} must be finite and ≥ 0"),
                 ));
             }
             let fr = &model.frames[f];
             let Some(b) = fr.body else {
                 return Err((
-                    format!("plant.robot.links.{name}.added_mass"),
+                    format!("{section}.links.{name}.added_mass"),
                     format!("link '{name}' is fixed to the base: a mass there does not move"),
                 ));
             };

@@ -98,10 +98,11 @@ pub enum ControllerSpec {
         model: RotorCoupling,
         /// Link PID [K_P, K_D, K_I] per joint.
         gains: BTreeMap<String, [f64; 3]>,
-        /// Gains of the unit-inertia error equation e⃛ + K_D ë + K_P ė + K_I e = 0, scaled
-        /// by the rigid mass matrix (default, the thesis' form); false: plain N·m/rad gains.
-        #[serde(default = "default_true")]
-        normalize_gains: bool,
+        /// Units of the gains: "unit_inertia" (default: scaled by the rigid mass matrix
+        /// M_rigid(q_d), 1/s², 1/s, 1/s³) or "torque" (N·m/rad, N·m·s/rad, N·m/(rad·s), the
+        /// thesis' ch.4 eq.6 as written); why the default: [`crate::control::pid::GainUnits`].
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// Friction compensator.
         #[serde(default)]
         compensator: CompensatorSpec,
@@ -114,8 +115,8 @@ pub enum ControllerSpec {
         /// Link PID [K_P, K_D, K_I] per joint.
         gains: BTreeMap<String, [f64; 3]>,
         /// As for `rigid`.
-        #[serde(default = "default_true")]
-        normalize_gains: bool,
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// Fast gains [K_P,f (–), K_D,f (s)] per compliant joint; default by the damping rule
         /// with `fast_kp` and `fast_zeta`.
         #[serde(default)]
@@ -135,9 +136,12 @@ pub enum ControllerSpec {
         /// Internal model variant (default full).
         #[serde(default = "default_coupling")]
         model: RotorCoupling,
-        /// Initial [K_P, K_D, K_I] per joint of the unit-inertia error equation (thesis:
-        /// shoulder [300, 40, 1], elbow [60, 5, 1]).
+        /// Initial [K_P, K_D, K_I] per joint (thesis: shoulder [300, 40, 1], elbow
+        /// [60, 5, 1]), in `gain_units`.
         initial_gains: BTreeMap<String, [f64; 3]>,
+        /// As for `rigid`.
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// α for [P, D, I], 1/(rad·s) (default 20 each).
         #[serde(default = "default_swarm_coef")]
         alpha: [f64; 3],
@@ -236,6 +240,10 @@ pub struct PlantSpec {
     /// Velocities from a first-order low-pass filtered difference of the encoder positions,
     /// with this cut-off, Hz; omitted: exact velocities.
     pub velocity_filter_hz: Option<f64>,
+    /// Velocities from a second-order tracking observer of the encoder positions with this
+    /// bandwidth, Hz, instead of the filtered difference (exclusive with
+    /// `velocity_filter_hz`): [`crate::control::plant::TrackingObserver`].
+    pub velocity_observer_hz: Option<f64>,
     /// Amplifier current limit per joint, A (with `torque_constant_nm_per_a` gives the
     /// motor torque limit, link side).
     #[serde(default)]
@@ -265,6 +273,7 @@ impl Default for PlantSpec {
             control_rate_hz: None,
             encoder_resolution_rad: None,
             velocity_filter_hz: None,
+            velocity_observer_hz: None,
             current_limit_a: BTreeMap::new(),
             torque_constant_nm_per_a: BTreeMap::new(),
             urdf_effort_limits: true,
@@ -427,6 +436,11 @@ pub struct ScenarioSpec {
     pub gravity: [f64; 3],
     /// Link whose origin is the tip (default: the last link of the chain).
     pub tip_link: Option<String>,
+    /// Changes to the robot of the URDF that everything sees — the controllers' internal
+    /// models and the plant (`[robot_edits.joints.<joint>]`, `[robot_edits.links.<link>]`,
+    /// the keys of `[plant.robot]`): a variant of a robot without a second URDF file.
+    #[serde(default)]
+    pub robot_edits: PlantRobotSpec,
     /// Simulation settings.
     pub simulation: SimulationSpec,
     /// Initial state.
