@@ -19,6 +19,9 @@ pub struct ExecOptions {
     pub label: String,
     /// Keep each rollout's trajectory every this many control instants.
     pub trajectory_every: Option<usize>,
+    /// Run the rollouts on this GPU context instead of the CPU threads (see
+    /// [`super::gpu::select`]).
+    pub gpu: Option<Arc<super::gpu::GpuContext>>,
 }
 
 /// Runs one job: the base scenario with `values` set, then the rollout; errors (invalid
@@ -59,6 +62,9 @@ pub fn run_jobs(
 ) -> usize {
     if jobs.is_empty() {
         return 0;
+    }
+    if let Some(ctx) = &opts.gpu {
+        return super::gpu::run_jobs_gpu(ctx, base, jobs, opts, on_done);
     }
     let threads = opts
         .threads
@@ -122,7 +128,7 @@ pub fn run_jobs(
 }
 
 /// A progress bar with rollouts/s and ETA (hidden when not wanted or not on a terminal).
-fn progress_bar(show: bool, len: u64, label: &str) -> indicatif::ProgressBar {
+pub(crate) fn progress_bar(show: bool, len: u64, label: &str) -> indicatif::ProgressBar {
     if !show {
         return indicatif::ProgressBar::hidden();
     }

@@ -6,6 +6,7 @@
 //! * [`aggregate`]: robust aggregates over MC samples and Pareto fronts.
 //! * [`rollout`]: one rollout and its flattened metrics (the one call into the simulation).
 //! * [`exec`]: parallel execution with in-order delivery, cancellation and progress.
+//! * [`gpu`]: the same rollouts on wgpu compute kernels (`--backend gpu|auto`).
 //! * [`sweep`]: sweep files, `results.csv`, `summary.json`, shards, resume and merge.
 //! * [`charts`]: the sweep's heat maps, histograms and Pareto plot.
 //! * [`tune`]: robust tuning of design variables by CMA-ES (`flexarm tune`).
@@ -13,6 +14,7 @@
 pub mod aggregate;
 pub mod charts;
 pub mod exec;
+pub mod gpu;
 pub mod montecarlo;
 pub mod params;
 pub mod rollout;

@@ -1015,6 +1015,7 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
         .clone()
         .unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
     let exec = ExecOptions {
+        gpu: None,
         threads: Some(threads),
         progress: opts.progress,
         cancel: Some(cancel.clone()),

@@ -1028,6 +1028,7 @@ impl Evaluator<'_> {
         let mut vals = vec![vec![f64::INFINITY; s]; xs.len()];
         let mut bad = vec![0usize; xs.len()];
         let exec = ExecOptions {
+            gpu: None,
             threads: self.opts.threads,
             progress: self.opts.progress,
             cancel: self.opts.cancel.clone(),
@@ -1230,6 +1231,7 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
         let jobs = vec![(0, spec.expand(&base.x)), (1, spec.expand(&best.x))];
         let mut recs = vec![];
         let exec = ExecOptions {
+            gpu: None,
             threads: opts.threads,
             progress: false,
             cancel: opts.cancel.clone(),

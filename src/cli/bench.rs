@@ -237,6 +237,7 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
         }
         for threads in threads_list {
             let opts = ExecOptions {
+                gpu: None,
                 threads: Some(threads),
                 progress: false,
                 cancel: None,

@@ -1078,3 +1078,37 @@ fn planar_kernel<const N: usize>(
         *b = 0.0;
     }
 }
+
+/// Read access for the GPU kernels' parameter packing (`batch::gpu`): the planar parameters,
+/// the constant mass and Schur parts, the joint forces and the gravity of the compiled model.
+impl CompiledModel {
+    /// The planar fast path's parameters (None on the tree path).
+    pub(crate) fn planar_fast(&self) -> Option<&PlanarFast> {
+        match &self.kin {
+            Kinematics::Planar(p) => Some(p),
+            Kinematics::Tree(_) => None,
+        }
+    }
+    /// Constant part of M, row-major n_x × n_x, kg·m².
+    pub(crate) fn mass_const(&self) -> &[f64] {
+        &self.mass_const
+    }
+    /// B J⁻¹ Bᵀ (n_links × n_links) and J⁻¹ of the planar path.
+    pub(crate) fn schur_const(&self) -> Option<(&[f64], &[f64])> {
+        self.schur_const
+            .as_ref()
+            .map(|(c, j)| (c.as_slice(), j.as_slice()))
+    }
+    /// Per joint: (actuated coordinate, spring (θ index, k N·m/rad, d N·m·s/rad), URDF
+    /// damping N·m·s/rad).
+    pub(crate) fn joint_forces(&self) -> Vec<(usize, Option<(usize, f64, f64)>, f64)> {
+        self.forces
+            .iter()
+            .map(|f| (f.actuated, f.spring, f.damping))
+            .collect()
+    }
+    /// Gravity, m/s².
+    pub(crate) fn gravity(&self) -> Vector3<f64> {
+        self.gravity
+    }
+}

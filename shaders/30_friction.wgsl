@@ -1,0 +1,315 @@
+// ---- 30_friction.wgsl: twin of src/friction/law.rs (implicit friction step) ---------------
+//
+// One friction coordinate's law parameters live in FR[a] (loaded per rollout). Branch layout
+// as `friction::Branch`: (stiction, coulomb, stribeck_velocity, viscous).
+
+struct Branch {
+    stiction: f32,
+    coulomb: f32,
+    stribeck_velocity: f32,
+    viscous: f32,
+}
+
+struct Law {
+    kind: u32,          // 0 LuGre, 1 Coulomb–viscous (Stribeck is refused by gpu_supported)
+    positive: Branch,
+    negative: Branch,
+    sigma0: f32,
+    sigma1: f32,
+    has_end: u32,
+    end_pos: f32,
+    end_neg: f32,
+}
+
+struct FState {
+    z: f32,
+    peak_speed: f32,
+    decelerating: bool,
+}
+
+struct Coupling {
+    v_free: f32,
+    v_mean_free: f32,
+    w: f32,
+    c: f32,
+    h: f32,
+}
+
+struct StepResult {
+    tau: f32,
+    state: FState,
+}
+
+// f32 tolerances of the root solvers (the CPU's 1e-13 is below f32 resolution).
+const LUGRE_TOL: f32 = 2e-6;
+
+// FrictionLaw::branch
+fn branch(law: Law, v: f32, decel: bool) -> Branch {
+    var b = law.negative;
+    if v >= 0.0 {
+        b = law.positive;
+    }
+    if decel && law.has_end == 1u {
+        if v >= 0.0 {
+            b.stiction = law.end_pos;
+        } else {
+            b.stiction = law.end_neg;
+        }
+    }
+    return b;
+}
+
+// FrictionLaw::motion_phase → (decelerating, peak speed)
+fn motion_phase(law: Law, st: FState, speed: f32) -> FState {
+    let gross = 0.05 * min(law.positive.stribeck_velocity, law.negative.stribeck_velocity);
+    var out = st;
+    if speed < 1e-9 {
+        out.decelerating = false;
+        out.peak_speed = 0.0;
+    } else if speed >= st.peak_speed {
+        out.decelerating = false;
+        out.peak_speed = speed;
+    } else if speed < st.peak_speed * (1.0 - 1e-3) && st.peak_speed > gross {
+        out.decelerating = true;
+    }
+    return out;
+}
+
+// FrictionLaw::bristle_and_slope, in deviation form: returns (dz, dz1/dv) with
+// z1 = z0 + dz, dz = (z0 − z_ss)(e^{−x} − 1), so that σ1 (z1 − z0)/h needs no difference of
+// nearly equal bristle states (the CPU's z1 = z0 e^{−x} − z_ss expm1(−x) is the same value).
+fn bristle_and_slope(law: Law, z0: f32, v: f32, h: f32, decel: bool) -> vec2<f32> {
+    let s0 = law.sigma0;
+    if v == 0.0 {
+        return vec2<f32>(0.0, h);
+    }
+    let br = branch(law, v, decel);
+    let r = v / br.stribeck_velocity;
+    let ex = exp(-r * r);
+    let graw = br.coulomb + (br.stiction - br.coulomb) * ex;
+    var g = 1e-12;
+    var dg = 0.0;
+    if graw > 1e-12 {
+        g = graw;
+        dg = (br.stiction - br.coulomb) * ex * (-2.0 * v / (br.stribeck_velocity * br.stribeck_velocity));
+    }
+    let sgn = sign(v);
+    let av = abs(v);
+    let x = s0 * av * h / g;
+    let em = expm1(-x);
+    let e = 1.0 + em;
+    let zss = sgn * g / s0;
+    let dz = (z0 - zss) * em;
+    let dzss = sgn * dg / s0;
+    let dx = s0 * h * (sgn * g - av * dg) / (g * g);
+    return vec2<f32>(dz, -dzss * em - (z0 - zss) * dx * e);
+}
+
+// FrictionLaw::lugre_residual → (r, r', z1)
+fn lugre_residual(law: Law, st: FState, k: Coupling, tau: f32) -> vec3<f32> {
+    let damp = law.sigma0 + law.sigma1 / k.h;
+    let v_end = k.v_free - k.w * tau;
+    let v_mean = k.v_mean_free - k.c * k.w * tau;
+    let b = bristle_and_slope(law, st.z, v_mean, k.h, st.decelerating);
+    let z1 = st.z + b.x;
+    let visc = branch(law, v_end, false).viscous;
+    let f = law.sigma0 * z1 + law.sigma1 * b.x / k.h + visc * v_end;
+    return vec3<f32>(tau - f, 1.0 + damp * k.c * k.w * b.y + visc * k.w, z1);
+}
+
+// FrictionLaw::lugre_result
+fn lugre_result(law: Law, st: FState, k: Coupling, tau: f32, z: f32) -> StepResult {
+    let v_end = k.v_free - k.w * tau;
+    var ns = motion_phase(law, st, abs(v_end));
+    ns.z = z;
+    return StepResult(tau, ns);
+}
+
+// FrictionLaw::lugre_newton: Newton from the warm start inside [0, F(0)], else the reference
+// bracket widened outward, refined by Newton with Illinois regula-falsi safeguards.
+fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
+    let e0 = lugre_residual(law, st, k, 0.0);
+    let r0 = e0.x;
+    let f0 = -r0;
+    let tol = LUGRE_TOL * (1.0 + abs(f0));
+    var tau = 0.0;
+    var z1 = e0.z;
+    if abs(r0) > tol && !non_finite(guess) {
+        let lo = min(f0, 0.0);
+        let hi = max(f0, 0.0);
+        var t = clamp(guess, lo, hi);
+        for (var it = 0; it < 8; it++) {
+            let e = lugre_residual(law, st, k, t);
+            if abs(e.x) <= tol {
+                return lugre_result(law, st, k, t, e.z);
+            }
+            if !(e.y > 0.0 && !non_finite(e.y)) {
+                break;
+            }
+            t -= e.x / e.y;
+            if !(t >= lo && t <= hi) {
+                break;
+            }
+        }
+    }
+    if abs(r0) > tol {
+        var a = f0;
+        var b = 0.0;
+        if f0 >= 0.0 {
+            a = 0.0;
+            b = f0;
+        }
+        var eb: vec3<f32>;
+        if f0 >= 0.0 {
+            eb = lugre_residual(law, st, k, b);
+        } else {
+            eb = lugre_residual(law, st, k, a);
+        }
+        var ea = e0;
+        var ebb = eb;
+        if f0 < 0.0 {
+            ea = eb;
+            ebb = e0;
+        }
+        var ra = ea.x;
+        var rb = ebb.x;
+        var da = ea.y;
+        var db = ebb.y;
+        var za = ea.z;
+        var zb = ebb.z;
+        var grow = max(b - a, 1e-12 * (1.0 + abs(f0)));
+        for (var it = 0; it < 64; it++) {
+            if ra > 0.0 && rb > 0.0 {
+                b = a; rb = ra; db = da; zb = za;
+                a -= grow;
+                let e = lugre_residual(law, st, k, a);
+                ra = e.x; da = e.y; za = e.z;
+            } else if ra < 0.0 && rb < 0.0 {
+                a = b; ra = rb; da = db; za = zb;
+                b += grow;
+                let e = lugre_residual(law, st, k, b);
+                rb = e.x; db = e.y; zb = e.z;
+            } else {
+                break;
+            }
+            grow *= 2.0;
+        }
+        var r: f32;
+        var dr: f32;
+        if abs(ra) < abs(rb) {
+            tau = a; r = ra; dr = da; z1 = za;
+        } else {
+            tau = b; r = rb; dr = db; z1 = zb;
+        }
+        var side = 0;
+        for (var it = 0; it < 100; it++) {
+            if abs(r) <= tol || abs(b - a) <= tol || ra == 0.0 || rb == 0.0 {
+                break;
+            }
+            var next: f32;
+            var newton_ok = dr > 0.0 && !non_finite(dr);
+            var newton = tau;
+            if newton_ok {
+                newton = tau - r / dr;
+            }
+            if newton_ok && newton > min(a, b) && newton < max(a, b) {
+                next = newton;
+            } else {
+                let t = (a * rb - b * ra) / (rb - ra);
+                if t > min(a, b) && t < max(a, b) {
+                    next = t;
+                } else {
+                    next = 0.5 * (a + b);
+                }
+            }
+            tau = next;
+            let e = lugre_residual(law, st, k, tau);
+            r = e.x; dr = e.y; z1 = e.z;
+            if (r < 0.0) == (ra < 0.0) {
+                a = tau;
+                ra = r;
+                if side == -1 {
+                    rb *= 0.5;
+                }
+                side = -1;
+            } else {
+                b = tau;
+                rb = r;
+                if side == 1 {
+                    ra *= 0.5;
+                }
+                side = 1;
+            }
+        }
+    }
+    return lugre_result(law, st, k, tau, z1);
+}
+
+// FrictionLaw::implicit_step for the Coulomb–viscous law (closed form; no state).
+fn coulomb_viscous_step(law: Law, k: Coupling) -> StepResult {
+    let bp = law.positive;
+    let bn = law.negative;
+    let vf = k.v_free;
+    var tau: f32;
+    if vf <= k.w * bp.coulomb && vf >= -k.w * bn.coulomb {
+        tau = vf / k.w;
+    } else if vf > 0.0 {
+        let v = (vf - k.w * bp.coulomb) / (1.0 + k.w * bp.viscous);
+        tau = bp.coulomb + bp.viscous * v;
+    } else {
+        let v = (vf + k.w * bn.coulomb) / (1.0 + k.w * bn.viscous);
+        tau = -bn.coulomb + bn.viscous * v;
+    }
+    return StepResult(tau, FState(0.0, 0.0, false));
+}
+
+// FrictionLaw::implicit_step_from
+fn implicit_step_from(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
+    if law.kind == 0u {
+        return lugre_newton(law, st, k, guess);
+    }
+    return coulomb_viscous_step(law, k);
+}
+
+// FrictionLaw::implicit_step_refine
+fn implicit_step_refine(law: Law, st: FState, k: Coupling, tau_prev: f32) -> StepResult {
+    if law.kind != 0u || non_finite(tau_prev) {
+        return implicit_step_from(law, st, k, tau_prev);
+    }
+    var t = tau_prev;
+    for (var it = 0; it < 4; it++) {
+        let e = lugre_residual(law, st, k, t);
+        let tol = LUGRE_TOL * (1.0 + abs(t));
+        if abs(e.x) <= tol {
+            if abs(t - tau_prev) > 1e-4 * (1.0 + abs(tau_prev)) {
+                break;
+            }
+            return lugre_result(law, st, k, t, e.z);
+        }
+        if !(e.y > 0.0 && !non_finite(e.y)) {
+            break;
+        }
+        t -= e.x / e.y;
+    }
+    return implicit_step_from(law, st, k, tau_prev);
+}
+
+// FrictionSpec::steady_state (the compensator's map): sgn(v) g(v) + c_m v, 0 at v = 0.
+fn steady_state(law: Law, v: f32) -> f32 {
+    if v > 0.0 {
+        let b = law.positive;
+        if law.kind == 1u {
+            return b.coulomb + b.viscous * v;
+        }
+        let r = v / b.stribeck_velocity;
+        return b.coulomb + (b.stiction - b.coulomb) * exp(-r * r) + b.viscous * v;
+    } else if v < 0.0 {
+        let b = law.negative;
+        if law.kind == 1u {
+            return -b.coulomb + b.viscous * v;
+        }
+        let r = v / b.stribeck_velocity;
+        return -(b.coulomb + (b.stiction - b.coulomb) * exp(-r * r)) + b.viscous * v;
+    }
+    return 0.0;
+}

@@ -1,0 +1,306 @@
+// ---- 40_control.wgsl: twins of src/control/plant.rs (SensedPlant), src/control/{pid, swarm,
+// model_based, compensate, open_loop}.rs, and Recorder::accumulate of src/scenario/metrics.rs.
+//
+// Measured positions are pairs too (quantized: zero + count · resolution), so that errors
+// q_d − q and difference quotients are formed without cancellation.
+
+// Sensor / controller parameters of this rollout.
+var<private> ENC_RES: f32;
+var<private> ALPHA: f32;
+var<private> TLIM: array<f32, N>;
+var<private> GAINS: array<vec3<f32>, N>;   // [K_P, K_D, K_I] (link PID, swarm K(0), motor PID)
+var<private> FAST: array<vec2<f32>, N>;    // [K_P,f, K_D,f]
+var<private> FAST_ON: array<f32, N>;
+var<private> K_NOM: array<f32, N>;         // nominal joint stiffness (0: rigid joint)
+var<private> JM_NOM: array<f32, N>;        // nominal rotor inertia
+var<private> RAMP: array<vec2<f32>, N>;    // (on, rate N·m/s) of the motor PID
+var<private> SW_ALPHA: vec3<f32>;
+var<private> SW_BETA: vec3<f32>;
+var<private> CMAP: array<Law, N>;
+var<private> CMAP_ON: array<f32, N>;
+var<private> CGAIN: array<vec2<f32>, N>;
+var<private> WE: array<vec4<f32>, N>;      // (a, b, c_m, s)
+var<private> WE_KEND: array<f32, N>;
+var<private> FK_SIGN: array<f32, N>;
+var<private> FK_O0: vec2<f32>;
+var<private> FK_R: array<vec2<f32>, N>;
+var<private> FK_C: vec2<f32>;
+
+// Sensed-plant state, controller state and metric accumulators (saved between dispatches).
+var<private> ZQL: array<vec2<f32>, N>;
+var<private> ZQM: array<vec2<f32>, N>;
+var<private> PQL: array<vec2<f32>, N>;
+var<private> PQM: array<vec2<f32>, N>;
+var<private> VFL: array<f32, N>;
+var<private> VFM: array<f32, N>;
+var<private> INTEG: array<f32, N>;
+var<private> KST: array<vec3<f32>, N>;
+var<private> SQ: array<vec2<f32>, N>;
+var<private> MAXE: array<f32, N>;
+var<private> LASTE: array<f32, N>;
+var<private> TIP_SQ: vec2<f32>;
+var<private> TIP_MAX: f32;
+var<private> TIP_LAST: f32;
+
+// The measurement and the desired samples of this control instant.
+var<private> MQL: array<vec2<f32>, N>;
+var<private> MQM: array<vec2<f32>, N>;
+var<private> MVL: array<f32, N>;
+var<private> MVM: array<f32, N>;
+var<private> DPOS: array<vec2<f32>, N>;
+var<private> DVEL: array<f32, N>;
+var<private> U: array<f32, N>;
+var<private> TQ: array<f32, N>;
+
+// One control instant's table row.
+fn row(k: u32, off: u32) -> f32 {
+    return table[k * ROW + off];
+}
+
+// SensedPlant::quantize
+fn quantize(q: vec2<f32>, q0: vec2<f32>) -> vec2<f32> {
+    if QUANT {
+        return two_add(q0, round_away(pair_diff(q, q0) / ENC_RES) * ENC_RES);
+    }
+    return q;
+}
+
+// SensedPlant::measure_into over NativePlant::ideal_measurement_into.
+fn measure(k: u32) {
+    for (var j = 0u; j < N; j++) {
+        MQL[j] = quantize(X[j], ZQL[j]);
+        MQM[j] = quantize(X[JF_ACT[j]], ZQM[j]);
+    }
+    if VFILT {
+        if k == 0u {
+            for (var j = 0u; j < N; j++) {
+                VFL[j] = val(V[j]);
+                VFM[j] = val(V[JF_ACT[j]]);
+            }
+        } else {
+            let dt = row(k, R_DT);
+            for (var j = 0u; j < N; j++) {
+                let dl = pair_diff(MQL[j], PQL[j]) / dt;
+                let dm = pair_diff(MQM[j], PQM[j]) / dt;
+                VFL[j] = VFL[j] + ALPHA * (dl - VFL[j]);
+                VFM[j] = VFM[j] + ALPHA * (dm - VFM[j]);
+            }
+        }
+        for (var j = 0u; j < N; j++) {
+            MVL[j] = VFL[j];
+            MVM[j] = VFM[j];
+            PQL[j] = MQL[j];
+            PQM[j] = MQM[j];
+        }
+    } else {
+        for (var j = 0u; j < N; j++) {
+            MVL[j] = val(V[j]);
+            MVM[j] = val(V[JF_ACT[j]]);
+        }
+    }
+}
+
+// Rollout::period: the desired samples (joints without a motion hold the measured position).
+fn desired(k: u32) {
+    for (var j = 0u; j < N; j++) {
+        if HAS_DES[j] != 0u {
+            DPOS[j] = vec2<f32>(row(k, R_POS + 2u * j), row(k, R_POS + 2u * j + 1u));
+            DVEL[j] = row(k, R_VEL + j);
+        } else {
+            DPOS[j] = MQL[j];
+            DVEL[j] = 0.0;
+        }
+    }
+}
+
+// Model::frame_position of the tip on the planar chain: the in-plane coordinates of the tip
+// for link angles q (relative), rotation by φ_i = Σ s_k q_k about the common normal.
+fn tip_plane(q: array<f32, N>) -> vec2<f32> {
+    if TIP_BODY == NONE {
+        return FK_C;
+    }
+    var p = FK_O0;
+    var phi = 0.0;
+    for (var i = 0u; i <= TIP_BODY; i++) {
+        phi += FK_SIGN[i] * q[i];
+        let sc = sin_cos(phi);
+        var v = FK_R[i];
+        if i == TIP_BODY {
+            v = FK_C;
+        }
+        p += vec2<f32>(sc.y * v.x - sc.x * v.y, sc.x * v.x + sc.y * v.y);
+    }
+    return p;
+}
+
+// Compensator::torque of joint j; `off` = θ_d − q_d (σ0/k on the composite's slow manifold).
+fn compensator(k: u32, j: u32, off: f32, theta_d_dot: f32) -> f32 {
+    if COMP == 1u {
+        var v = theta_d_dot;
+        if MAP_MEASURED {
+            v = MVM[j];
+        }
+        var map = 0.0;
+        if CMAP_ON[j] != 0.0 {
+            map = steady_state(CMAP[j], v);
+        }
+        let g = CGAIN[j];
+        return map + g.x * (pair_diff(DPOS[j], MQM[j]) + off) + g.y * (theta_d_dot - MVM[j]);
+    } else if COMP == 2u {
+        let we = WE[j];
+        var ff = 0.0;
+        if f32(k) < WE_KEND[j] {
+            ff = we.w * (we.x + we.y * row(k, R_T));
+        }
+        return ff + we.z * MVM[j];
+    }
+    return 0.0;
+}
+
+// link_pid (+ mat_vec when normalized) into TQ.
+fn link_pid(k: u32, normalized: bool) {
+    let dt = row(k, R_DT);
+    for (var j = 0u; j < N; j++) {
+        let g = GAINS[j];
+        let e = pair_diff(DPOS[j], MQL[j]);
+        let ed = DVEL[j] - MVL[j];
+        INTEG[j] += e * dt;
+        U[j] = g.x * e + g.y * ed + g.z * INTEG[j];
+    }
+    mat_vec_or_copy(k, normalized);
+}
+
+// mat_vec(M_rigid, U) into TQ (or the copy).
+fn mat_vec_or_copy(k: u32, normalized: bool) {
+    for (var i = 0u; i < N; i++) {
+        if normalized {
+            var v = 0.0;
+            for (var j = 0u; j < N; j++) {
+                v += row(k, R_MRIGID + i * N + j) * U[j];
+            }
+            TQ[i] = v;
+        } else {
+            TQ[i] = U[i];
+        }
+    }
+}
+
+// rigid_torque
+fn rigid_torque(k: u32) {
+    for (var j = 0u; j < N; j++) {
+        let c = compensator(k, j, 0.0, DVEL[j]);
+        TQ[j] = row(k, R_TAU + j) + TQ[j] + c;
+    }
+}
+
+// Controller::update for the kernel's controller kind, then SensedPlant::apply (saturation).
+fn control(k: u32) {
+    if CTRL == 0u {
+        // OpenLoop::update (signals tabulated at the control instants)
+        for (var j = 0u; j < N; j++) {
+            TQ[j] = row(k, R_OPEN + j);
+        }
+    } else if CTRL == 1u {
+        // MotorPid::update
+        let dt = row(k, R_DT);
+        for (var j = 0u; j < N; j++) {
+            if RAMP[j].x != 0.0 {
+                TQ[j] = RAMP[j].y * row(k, R_T);
+                continue;
+            }
+            let g = GAINS[j];
+            let e = pair_diff(DPOS[j], MQM[j]);
+            let ed = DVEL[j] - MVM[j];
+            INTEG[j] += e * dt;
+            TQ[j] = g.x * e + g.z * INTEG[j] + g.y * ed;
+        }
+    } else if CTRL == 2u {
+        // RigidController::update
+        link_pid(k, NORMALIZED);
+        rigid_torque(k);
+    } else if CTRL == 3u {
+        // CompositeController::update
+        link_pid(k, NORMALIZED);
+        for (var j = 0u; j < N; j++) {
+            var tau = row(k, R_TAU + j) + TQ[j];
+            var off = 0.0;
+            var thd = DVEL[j];
+            let kk = K_NOM[j];
+            if kk > 0.0 {
+                off = row(k, R_SIGMA + j) / kk;
+                thd += row(k, R_SIGMA_DOT + j) / kk;
+            }
+            tau += compensator(k, j, off, thd);
+            if kk > 0.0 && FAST_ON[j] != 0.0 {
+                let g = FAST[j];
+                tau += JM_NOM[j] / kk * row(k, R_SIGMA_DDOT + j);
+                let eta = kk * pair_diff(MQM[j], MQL[j]) - row(k, R_SIGMA + j);
+                let eta_d = kk * (MVM[j] - MVL[j]) - row(k, R_SIGMA_DOT + j);
+                tau -= g.x * eta + g.y * eta_d;
+            }
+            TQ[j] = tau;
+        }
+    } else {
+        // SwarmController::update (gain-update instants and steps tabulated on the CPU)
+        let dt = row(k, R_DT);
+        var q: array<f32, N>;
+        for (var j = 0u; j < N; j++) {
+            q[j] = val(MQL[j]);
+        }
+        let tip = tip_plane(q);
+        let tip_err = length(tip - vec2<f32>(row(k, R_TIP), row(k, R_TIP + 1u)));
+        let ustep = row(k, R_SWARM);
+        if ustep >= 0.0 {
+            for (var j = 0u; j < N; j++) {
+                let e = abs(pair_diff(DPOS[j], MQL[j]));
+                let k0 = GAINS[j];
+                // ProportionalGrowth::update
+                let inc = k0 * (SW_ALPHA * e + SW_BETA * tip_err) * ustep;
+                KST[j] = max(KST[j] + max(inc, vec3<f32>(0.0)), vec3<f32>(0.0));
+            }
+        }
+        for (var j = 0u; j < N; j++) {
+            let e = pair_diff(DPOS[j], MQL[j]);
+            INTEG[j] += e * dt;
+            let g = KST[j];
+            U[j] = g.x * e + g.y * (DVEL[j] - MVL[j]) + g.z * INTEG[j];
+        }
+        mat_vec_or_copy(k, true);
+        rigid_torque(k);
+    }
+    for (var j = 0u; j < N; j++) {
+        TAU[j] = clamp(TQ[j], -TLIM[j], TLIM[j]);
+    }
+}
+
+// Recorder::accumulate with the true state (rectangle rule on [t, t + h_c)).
+fn accumulate(k: u32, last: bool) {
+    let in_window = row(k, R_WINDOW) != 0.0;
+    for (var j = 0u; j < N; j++) {
+        if HAS_DES[j] == 0u {
+            continue;
+        }
+        let e = pair_diff(X[j], DPOS[j]);
+        if in_window {
+            SQ[j] = two_add(SQ[j], e * e * HC);
+        }
+        MAXE[j] = max(MAXE[j], abs(e));
+        if last {
+            LASTE[j] = e;
+        }
+    }
+    if ALL_DES {
+        var q: array<f32, N>;
+        for (var j = 0u; j < N; j++) {
+            q[j] = val(X[j]);
+        }
+        let e = length(tip_plane(q) - vec2<f32>(row(k, R_TIP), row(k, R_TIP + 1u)));
+        if in_window {
+            TIP_SQ = two_add(TIP_SQ, e * e * HC);
+        }
+        TIP_MAX = max(TIP_MAX, e);
+        if last {
+            TIP_LAST = e;
+        }
+    }
+}

@@ -1,0 +1,219 @@
+// ---- 60_main.wgsl: the entry point, twin of scenario::runner::Rollout::period ---------------
+//
+// One invocation runs one rollout over the next control instants of this
+// dispatch; its whole state is loaded from and saved to the `state` buffer, so a long rollout
+// is several dispatches. status[r] = (phase, failing coordinate or kind, steps taken, next
+// control instant): phase 0 running, 1 finished, 2 diverged, 3 cut by the driver.
+
+struct Dispatch {
+    count: u32,
+    k_begin: u32,
+    k_end: u32,
+    row_x: u32,
+}
+
+@group(0) @binding(0) var<storage, read> params: array<f32>;
+@group(0) @binding(1) var<storage, read> table: array<f32>;
+@group(0) @binding(2) var<storage, read_write> state: array<f32>;
+@group(0) @binding(3) var<storage, read_write> status: array<u32>;
+@group(0) @binding(4) var<uniform> disp: Dispatch;
+
+fn law_at(o: u32) -> Law {
+    return Law(
+        u32(params[o]),
+        Branch(params[o + 1u], params[o + 2u], params[o + 3u], params[o + 4u]),
+        Branch(params[o + 5u], params[o + 6u], params[o + 7u], params[o + 8u]),
+        params[o + 9u],
+        params[o + 10u],
+        u32(params[o + 11u]),
+        params[o + 12u],
+        params[o + 13u],
+    );
+}
+
+fn p2(o: u32) -> vec2<f32> {
+    return vec2<f32>(params[o], params[o + 1u]);
+}
+
+fn load_params(b: u32) {
+    for (var i = 0u; i < N; i++) {
+        P_SIGN[i] = params[b + O_SIGN + i];
+        P_INERTIA[i] = params[b + O_INERTIA + i];
+        P_GRAV[i] = p2(b + O_GRAV + 2u * i);
+        SPR_K[i] = params[b + O_SPR_K + i];
+        SPR_D[i] = params[b + O_SPR_D + i];
+        DAMP[i] = params[b + O_DAMP + i];
+        TLIM[i] = params[b + O_TLIM + i];
+        GAINS[i] = vec3<f32>(params[b + O_GAINS + 3u * i], params[b + O_GAINS + 3u * i + 1u], params[b + O_GAINS + 3u * i + 2u]);
+        FAST[i] = p2(b + O_FAST + 2u * i);
+        FAST_ON[i] = params[b + O_FAST_ON + i];
+        K_NOM[i] = params[b + O_K_NOM + i];
+        JM_NOM[i] = params[b + O_JM_NOM + i];
+        RAMP[i] = p2(b + O_RAMP + 2u * i);
+        CMAP[i] = law_at(b + O_CMAP + 14u * i);
+        CMAP_ON[i] = params[b + O_CMAP_ON + i];
+        CGAIN[i] = p2(b + O_CGAIN + 2u * i);
+        WE[i] = vec4<f32>(params[b + O_WE + 4u * i], params[b + O_WE + 4u * i + 1u], params[b + O_WE + 4u * i + 2u], params[b + O_WE + 4u * i + 3u]);
+        WE_KEND[i] = params[b + O_WE_KEND + i];
+        FK_SIGN[i] = params[b + O_FK_SIGN + i];
+        FK_R[i] = p2(b + O_FK_R + 2u * i);
+    }
+    for (var i = 0u; i < NN; i++) {
+        P_A[i] = params[b + O_PA + i];
+        P_B[i] = params[b + O_PB + i];
+        SCHUR_C[i] = params[b + O_SCHUR_C + i];
+    }
+    for (var i = 0u; i < NXNX; i++) {
+        MASS_CONST[i] = params[b + O_MASS_CONST + i];
+    }
+    for (var i = 0u; i < M; i++) {
+        JINV_C[i] = params[b + O_JINV_C + i];
+    }
+    for (var a = 0u; a < NF; a++) {
+        FR[a] = law_at(b + O_FR + 14u * a);
+    }
+    P_G = p2(b + O_G);
+    ENC_RES = params[b + O_ENC];
+    ALPHA = params[b + O_ALPHA];
+    SW_ALPHA = vec3<f32>(params[b + O_SW_ALPHA], params[b + O_SW_ALPHA + 1u], params[b + O_SW_ALPHA + 2u]);
+    SW_BETA = vec3<f32>(params[b + O_SW_BETA], params[b + O_SW_BETA + 1u], params[b + O_SW_BETA + 2u]);
+    FK_O0 = p2(b + O_FK_O0);
+    FK_C = p2(b + O_FK_C);
+}
+
+fn s2(o: u32) -> vec2<f32> {
+    return vec2<f32>(state[o], state[o + 1u]);
+}
+
+fn w2(o: u32, v: vec2<f32>) {
+    state[o] = v.x;
+    state[o + 1u] = v.y;
+}
+
+fn load_state(b: u32) {
+    for (var i = 0u; i < NX; i++) {
+        X[i] = s2(b + SO_X + 2u * i);
+        V[i] = s2(b + SO_V + 2u * i);
+    }
+    for (var a = 0u; a < NF; a++) {
+        FST[a] = FState(state[b + SO_FST + 3u * a], state[b + SO_FST + 3u * a + 1u], state[b + SO_FST + 3u * a + 2u] != 0.0);
+        FTAU[a] = state[b + SO_FTAU + a];
+    }
+    for (var j = 0u; j < N; j++) {
+        ZQL[j] = s2(b + SO_ZQL + 2u * j);
+        ZQM[j] = s2(b + SO_ZQM + 2u * j);
+        PQL[j] = s2(b + SO_PQL + 2u * j);
+        PQM[j] = s2(b + SO_PQM + 2u * j);
+        VFL[j] = state[b + SO_VFL + j];
+        VFM[j] = state[b + SO_VFM + j];
+        INTEG[j] = state[b + SO_INTEG + j];
+        KST[j] = vec3<f32>(state[b + SO_KST + 3u * j], state[b + SO_KST + 3u * j + 1u], state[b + SO_KST + 3u * j + 2u]);
+        SQ[j] = s2(b + SO_SQ + 2u * j);
+        MAXE[j] = state[b + SO_MAXE + j];
+        LASTE[j] = state[b + SO_LASTE + j];
+    }
+    TIP_SQ = s2(b + SO_TIP);
+    TIP_MAX = state[b + SO_TIP + 2u];
+    TIP_LAST = state[b + SO_TIP + 3u];
+}
+
+fn save_state(b: u32) {
+    for (var i = 0u; i < NX; i++) {
+        w2(b + SO_X + 2u * i, X[i]);
+        w2(b + SO_V + 2u * i, V[i]);
+    }
+    for (var a = 0u; a < NF; a++) {
+        state[b + SO_FST + 3u * a] = FST[a].z;
+        state[b + SO_FST + 3u * a + 1u] = FST[a].peak_speed;
+        state[b + SO_FST + 3u * a + 2u] = select(0.0, 1.0, FST[a].decelerating);
+        state[b + SO_FTAU + a] = FTAU[a];
+    }
+    for (var j = 0u; j < N; j++) {
+        w2(b + SO_PQL + 2u * j, PQL[j]);
+        w2(b + SO_PQM + 2u * j, PQM[j]);
+        state[b + SO_VFL + j] = VFL[j];
+        state[b + SO_VFM + j] = VFM[j];
+        state[b + SO_INTEG + j] = INTEG[j];
+        state[b + SO_KST + 3u * j] = KST[j].x;
+        state[b + SO_KST + 3u * j + 1u] = KST[j].y;
+        state[b + SO_KST + 3u * j + 2u] = KST[j].z;
+        w2(b + SO_SQ + 2u * j, SQ[j]);
+        state[b + SO_MAXE + j] = MAXE[j];
+        state[b + SO_LASTE + j] = LASTE[j];
+    }
+    w2(b + SO_TIP, TIP_SQ);
+    state[b + SO_TIP + 2u] = TIP_MAX;
+    state[b + SO_TIP + 3u] = TIP_LAST;
+}
+
+// One control period of the rollout (Rollout::period): measure, control, accumulate, then
+// advance the plant by STEPS integration steps with the torques held.
+//
+// Each dispatch runs a fixed number of periods written out straight (PERIOD_CALLS below, no
+// loop around them): software rasterizers cap the iterations of a loop nest (llvmpipe:
+// 65535 back-edges per outermost loop, after which every loop exits early), so the outermost
+// loops here stay short, and a step loop that ended early is caught (phase 3, rerun on the
+// CPU by the host) instead of returning silently truncated results.
+var<private> K: u32;
+var<private> PHASE: u32;
+var<private> CODE: u32;
+var<private> STEPS_DONE: u32;
+
+fn period() {
+    if PHASE != 0u {
+        return;
+    }
+    let k = K;
+    let last = k == PERIODS;
+    measure(k);
+    desired(k);
+    control(k);
+    accumulate(k, last);
+    if last {
+        PHASE = 1u;
+        return;
+    }
+    var s = 0u;
+    for (; s < STEPS; s++) {
+        let c = step();
+        if c == 1u {
+            PHASE = 2u;
+            CODE = 0u;
+            return;
+        }
+        STEPS_DONE += 1u;
+        if c >= 2u {
+            PHASE = 2u;
+            CODE = c - 1u;
+            return;
+        }
+    }
+    if s != STEPS {
+        PHASE = 3u;
+        return;
+    }
+    K = k + 1u;
+}
+
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let r = gid.x + gid.y * disp.row_x;
+    if r >= disp.count {
+        return;
+    }
+    if status[4u * r] != 0u {
+        return;
+    }
+    load_params(r * P_STRIDE);
+    load_state(r * S_STRIDE);
+    PHASE = 0u;
+    CODE = 0u;
+    STEPS_DONE = status[4u * r + 2u];
+    K = status[4u * r + 3u];
+    // PERIOD_CALLS
+    save_state(r * S_STRIDE);
+    status[4u * r] = PHASE;
+    status[4u * r + 1u] = CODE;
+    status[4u * r + 2u] = STEPS_DONE;
+    status[4u * r + 3u] = K;
+}

@@ -1,0 +1,729 @@
+//! Plain-old-data packing of rollouts for the kernels: the WGSL header of constants (sizes,
+//! structural choices, buffer offsets) shared by a group of rollouts, the per-rollout parameter
+//! and state blocks (f32), and the group's table of control instants (desired samples,
+//! feed-forward rows, open-loop torques, the swarm's gain-update schedule).
+
+use crate::control::Controller;
+use crate::control::compensate::{Compensator, MapVelocity};
+use crate::dynamics::Integrator;
+use crate::friction::{FrictionKind, FrictionSpec};
+use crate::scenario::Scenario;
+use crate::scenario::build::{control_period, control_times, initial_state, sensor_options};
+use nalgebra::{Vector2, Vector3};
+use std::fmt::Write;
+
+/// Largest number of joints the kernels take (fixed-size private arrays).
+pub const MAX_JOINTS: usize = 8;
+
+/// Workgroup size of the kernels.
+pub const WORKGROUP: u32 = 64;
+
+/// Named offsets into a flat f32 block, allocated in order.
+#[derive(Debug, Default, Clone)]
+struct Offsets {
+    names: Vec<(&'static str, usize)>,
+    len: usize,
+}
+
+impl Offsets {
+    fn add(&mut self, name: &'static str, len: usize) -> usize {
+        let o = self.len;
+        self.names.push((name, o));
+        self.len += len;
+        o
+    }
+    fn get(&self, name: &str) -> usize {
+        self.names
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, o)| *o)
+            .expect("offset allocated")
+    }
+}
+
+/// Control periods one dispatch advances a rollout by, written out straight in the kernel
+/// (see `shaders/60_main.wgsl`). One: each copy inlines the whole period, and more copies
+/// made llvmpipe's shader compilation take minutes for little gain.
+pub fn periods_per_dispatch(_steps: usize) -> usize {
+    1
+}
+
+/// Floats per packed friction law (kind, two branches, σ0, σ1, end stiction).
+const LAW: usize = 14;
+
+/// The sizes and structural choices of a group of rollouts (one compiled kernel).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shape {
+    n: usize,
+    m: usize,
+    nf: usize,
+    params: Offsets,
+    state: Offsets,
+    row: Offsets,
+    /// The WGSL constants (everything the kernel is specialized on).
+    pub header: String,
+    /// Control periods of the run (control instants 0..=periods).
+    pub periods: usize,
+    /// f32 per rollout in the parameter buffer.
+    pub p_stride: usize,
+    /// f32 per rollout in the state buffer.
+    pub s_stride: usize,
+    /// f32 per control instant in the table.
+    pub row_stride: usize,
+    /// Control periods per dispatch ([`periods_per_dispatch`]).
+    pub unroll: usize,
+}
+
+impl PartialEq for Offsets {
+    fn eq(&self, o: &Offsets) -> bool {
+        self.names == o.names && self.len == o.len
+    }
+}
+
+/// One rollout, packed.
+#[derive(Debug, Clone)]
+pub struct Packed {
+    /// The kernel shape.
+    pub shape: Shape,
+    /// Parameter block.
+    pub params: Vec<f32>,
+    /// Initial state block.
+    pub state: Vec<f32>,
+    /// What the table depends on (rollouts with equal keys and shapes share one table).
+    pub table_key: String,
+}
+
+/// Why a rollout cannot run on the kernels, or None when it can: the check behind
+/// `--backend gpu` (refused) and `--backend auto` (falls back to the CPU).
+pub fn gpu_supported(sc: &Scenario, c: &Controller) -> Result<(), String> {
+    let plant = &sc.plant;
+    let n = plant.layout().n_links;
+    if n > MAX_JOINTS {
+        return Err(format!(
+            "the GPU kernels take chains of at most {MAX_JOINTS} joints; '{}' has {n}",
+            sc.model.name
+        ));
+    }
+    if plant.planar_fast().is_none() {
+        return Err(format!(
+            "the GPU kernels implement the planar fast path only (serial chain, revolute \
+             joints with parallel axes); '{}' is not planar (general 3-D chains are not \
+             implemented on the GPU yet)",
+            sc.model.name
+        ));
+    }
+    if crate::dynamics::compiled::planar_params(&sc.model).is_err() {
+        return Err(format!(
+            "the controller model of '{}' is not a planar chain",
+            sc.model.name
+        ));
+    }
+    for f in plant.friction() {
+        if f.law.spec().kind == FrictionKind::Stribeck {
+            return Err(format!(
+                "joint '{}': the static Stribeck friction law is not implemented in the GPU \
+                 kernels (LuGre and Coulomb–viscous are)",
+                sc.model.joints[f.joint].name
+            ));
+        }
+    }
+    let needs_ff = matches!(
+        c,
+        Controller::Rigid(_) | Controller::Composite(_) | Controller::Swarm(_)
+    );
+    if needs_ff {
+        let ff = match c {
+            Controller::Rigid(c) => c.ff.as_ref(),
+            Controller::Composite(c) => c.ff.as_ref(),
+            Controller::Swarm(c) => c.ff.as_ref(),
+            _ => None,
+        };
+        if ff.is_none() {
+            return Err(
+                "model-based controllers run on the GPU only with a desired motion for every \
+                 joint (their feed-forward is tabulated on the CPU)"
+                    .into(),
+            );
+        }
+    }
+    if let Controller::Swarm(s) = c
+        && s.tip_frame != sc.tip_frame
+    {
+        return Err("the swarm controller's tip frame differs from the scenario's".into());
+    }
+    Ok(())
+}
+
+fn f(x: f64) -> String {
+    let v = x as f32;
+    let s = format!("{v:?}");
+    if s.contains('.') || s.contains('e') {
+        s
+    } else {
+        format!("{s}.0")
+    }
+}
+
+fn arr_u32(name: &str, len: usize, vals: &[u32]) -> String {
+    let mut v: Vec<String> = vals.iter().map(|x| format!("{x}u")).collect();
+    while v.len() < len {
+        v.push("0u".into());
+    }
+    format!(
+        "var<private> {name}: array<u32, {len}> = array<u32, {len}>({});\n",
+        v.join(", ")
+    )
+}
+
+/// Encodes a friction spec as the kernel's `Law` (kind: 0 LuGre, 1 Coulomb–viscous,
+/// 2 Stribeck, which only the compensator's map uses).
+fn push_law(out: &mut [f32], s: &FrictionSpec) {
+    let kind = match s.kind {
+        FrictionKind::Lugre => 0.0,
+        FrictionKind::CoulombViscous => 1.0,
+        FrictionKind::Stribeck => 2.0,
+    };
+    let (ep, en) = s.stiction_end.unwrap_or((0.0, 0.0));
+    let v = [
+        kind,
+        s.positive.stiction,
+        s.positive.coulomb,
+        s.positive.stribeck_velocity,
+        s.positive.viscous,
+        s.negative.stiction,
+        s.negative.coulomb,
+        s.negative.stribeck_velocity,
+        s.negative.viscous,
+        s.sigma0,
+        s.sigma1,
+        if s.stiction_end.is_some() { 1.0 } else { 0.0 },
+        ep,
+        en,
+    ];
+    for (o, x) in out.iter_mut().zip(v) {
+        *o = x as f32;
+    }
+}
+
+/// An f64 as an (hi, lo) f32 pair with hi + lo ≈ x to ~1e-14 relative.
+pub fn pair(x: f64) -> [f32; 2] {
+    let hi = x as f32;
+    [hi, (x - hi as f64) as f32]
+}
+
+/// The metrics window of the recorder, s ([`crate::scenario::runner::Recorder`]).
+pub fn metrics_window(sc: &Scenario) -> f64 {
+    let tf = sc
+        .desired
+        .iter()
+        .flatten()
+        .map(|r| r.final_time())
+        .fold(0.0, f64::max);
+    let dur = sc.spec.simulation.duration;
+    if tf > 0.0 { tf.min(dur) } else { dur }
+}
+
+/// Packs one rollout (call [`gpu_supported`] first).
+pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
+    let plant = &sc.plant;
+    let lay = plant.layout();
+    let (n, m, nx) = (lay.n_links, lay.n_motors, lay.n_x);
+    let fr = plant.friction();
+    let nf = fr.len();
+    let p = plant.planar_fast().expect("checked by gpu_supported");
+    let fk = crate::dynamics::compiled::planar_params(&sc.model).expect("checked");
+    let hc = control_period(sc);
+    let dt = plant.dt();
+    let periods = (sc.spec.simulation.duration / hc).round() as usize;
+    let steps = (hc / dt).round().max(1.0) as usize;
+
+    // Parameter layout.
+    let mut po = Offsets::default();
+    for (name, len) in [
+        ("O_SIGN", n),
+        ("O_PA", n * n),
+        ("O_PB", n * n),
+        ("O_INERTIA", n),
+        ("O_GRAV", 2 * n),
+        ("O_G", 2),
+        ("O_MASS_CONST", nx * nx),
+        ("O_SCHUR_C", n * n),
+        ("O_JINV_C", m.max(1)),
+        ("O_SPR_K", n),
+        ("O_SPR_D", n),
+        ("O_DAMP", n),
+        ("O_FR", LAW * nf.max(1)),
+        ("O_ENC", 1),
+        ("O_ALPHA", 1),
+        ("O_TLIM", n),
+        ("O_GAINS", 3 * n),
+        ("O_FAST", 2 * n),
+        ("O_FAST_ON", n),
+        ("O_K_NOM", n),
+        ("O_JM_NOM", n),
+        ("O_RAMP", 2 * n),
+        ("O_SW_ALPHA", 3),
+        ("O_SW_BETA", 3),
+        ("O_CMAP", LAW * n),
+        ("O_CMAP_ON", n),
+        ("O_CGAIN", 2 * n),
+        ("O_WE", 4 * n),
+        ("O_WE_KEND", n),
+        ("O_FK_SIGN", n),
+        ("O_FK_O0", 2),
+        ("O_FK_R", 2 * n),
+        ("O_FK_C", 2),
+    ] {
+        po.add(name, len);
+    }
+    let mut so = Offsets::default();
+    for (name, len) in [
+        ("SO_X", 2 * nx),
+        ("SO_V", 2 * nx),
+        ("SO_FST", 3 * nf.max(1)),
+        ("SO_FTAU", nf.max(1)),
+        ("SO_ZQL", 2 * n),
+        ("SO_ZQM", 2 * n),
+        ("SO_PQL", 2 * n),
+        ("SO_PQM", 2 * n),
+        ("SO_VFL", n),
+        ("SO_VFM", n),
+        ("SO_INTEG", n),
+        ("SO_KST", 3 * n),
+        ("SO_SQ", 2 * n),
+        ("SO_MAXE", n),
+        ("SO_LASTE", n),
+        ("SO_TIP", 4),
+    ] {
+        so.add(name, len);
+    }
+    let mut ro = Offsets::default();
+    for (name, len) in [
+        ("R_T", 1),
+        ("R_DT", 1),
+        ("R_WINDOW", 1),
+        ("R_SWARM", 1),
+        ("R_POS", 2 * n),
+        ("R_VEL", n),
+        ("R_TAU", n),
+        ("R_SIGMA", n),
+        ("R_SIGMA_DOT", n),
+        ("R_SIGMA_DDOT", n),
+        ("R_MRIGID", n * n),
+        ("R_TIP", 2),
+        ("R_OPEN", n),
+    ] {
+        ro.add(name, len);
+    }
+
+    // Structural choices.
+    let sens = sensor_options(sc);
+    let (ctrl, comp, normalized, map_measured) = match c {
+        Controller::OpenLoop(_) => (0, None, false, false),
+        Controller::MotorPid(_) => (1, None, false, false),
+        Controller::Rigid(r) => (2, r.comp.as_ref(), r.normalized, false),
+        Controller::Composite(r) => (3, r.comp.as_ref(), r.normalized, false),
+        Controller::Swarm(s) => (4, s.comp.as_ref(), true, false),
+    };
+    let (comp_kind, map_measured) = match comp {
+        None => (0, map_measured),
+        Some(Compensator::LugrePd(l)) => (1, l.velocity == MapVelocity::Measured),
+        Some(Compensator::WorkEnergy(_)) => (2, false),
+    };
+    let forces = plant.joint_forces();
+    let act: Vec<u32> = forces.iter().map(|f| f.0 as u32).collect();
+    let theta: Vec<u32> = forces
+        .iter()
+        .map(|f| f.1.map_or(u32::MAX, |s| s.0 as u32))
+        .collect();
+    let fr_dof: Vec<u32> = fr.iter().map(|f| f.dof as u32).collect();
+    let has_des: Vec<u32> = sc.desired.iter().map(|d| d.is_some() as u32).collect();
+    let all_des = sc.desired.iter().all(|d| d.is_some());
+    let tip_body = sc.model.frames[sc.tip_frame]
+        .body
+        .map_or(u32::MAX, |b| b as u32);
+
+    let mut h = String::new();
+    let cu = |h: &mut String, name: &str, v: usize| {
+        let _ = writeln!(h, "const {name}: u32 = {v}u;");
+    };
+    cu(&mut h, "N", n);
+    cu(&mut h, "M", m);
+    cu(&mut h, "MS", m.max(1));
+    cu(&mut h, "NX", nx);
+    cu(&mut h, "NN", n * n);
+    cu(&mut h, "NXNX", nx * nx);
+    cu(&mut h, "NF", nf);
+    cu(&mut h, "NFS", nf.max(1));
+    cu(&mut h, "NXNF", (nx * nf).max(1));
+    cu(&mut h, "NFNF", (nf * nf).max(1));
+    cu(&mut h, "STEPS", steps);
+    let unroll = periods_per_dispatch(steps);
+    cu(&mut h, "UNROLL", unroll);
+    cu(&mut h, "PERIODS", periods);
+    cu(&mut h, "ROW", ro.len);
+    cu(&mut h, "CTRL", ctrl);
+    cu(&mut h, "COMP", comp_kind);
+    cu(&mut h, "P_STRIDE", po.len);
+    cu(&mut h, "S_STRIDE", so.len);
+    let _ = writeln!(h, "const NONE: u32 = 0xffffffffu;");
+    let _ = writeln!(h, "const TIP_BODY: u32 = {tip_body}u;");
+    let _ = writeln!(h, "const WG: u32 = {WORKGROUP}u;");
+    let rk4 = plant.integrator() == Integrator::Rk4;
+    let _ = writeln!(h, "const RK4: bool = {rk4};");
+    let _ = writeln!(
+        h,
+        "const C_MEAN: f32 = {};",
+        if rk4 { "0.5" } else { "1.0" }
+    );
+    let _ = writeln!(h, "const H: f32 = {};", f(dt));
+    let _ = writeln!(h, "const HC: f32 = {};", f(hc));
+    let _ = writeln!(h, "const GS_TOL: f32 = 1e-6;");
+    let _ = writeln!(h, "const NORMALIZED: bool = {normalized};");
+    let _ = writeln!(h, "const MAP_MEASURED: bool = {map_measured};");
+    let _ = writeln!(
+        h,
+        "const QUANT: bool = {};",
+        sens.encoder_resolution.is_some()
+    );
+    let _ = writeln!(
+        h,
+        "const VFILT: bool = {};",
+        sens.velocity_filter_hz.is_some()
+    );
+    let _ = writeln!(h, "const ALL_DES: bool = {all_des};");
+    for o in [&po, &so, &ro] {
+        for (name, off) in &o.names {
+            cu(&mut h, name, *off);
+        }
+    }
+    h += &arr_u32("JF_ACT", n, &act);
+    h += &arr_u32("JF_THETA", n, &theta);
+    h += &arr_u32("FR_DOF", nf.max(1), &fr_dof);
+    h += &arr_u32("HAS_DES", n, &has_des);
+
+    // Parameters.
+    let mut pv = vec![0.0f32; po.len];
+    let put = |pv: &mut Vec<f32>, name: &str, vals: &[f64]| {
+        let o = po.get(name);
+        for (i, v) in vals.iter().enumerate() {
+            pv[o + i] = *v as f32;
+        }
+    };
+    let v2 = |v: &[Vector2<f64>]| v.iter().flat_map(|g| [g.x, g.y]).collect::<Vec<f64>>();
+    put(&mut pv, "O_SIGN", &p.sign);
+    put(&mut pv, "O_PA", &p.a);
+    put(&mut pv, "O_PB", &p.b);
+    put(&mut pv, "O_INERTIA", &p.inertia);
+    put(&mut pv, "O_GRAV", &v2(&p.grav));
+    let g: Vector3<f64> = plant.gravity();
+    put(&mut pv, "O_G", &[g.dot(&p.e1), g.dot(&p.e2)]);
+    put(&mut pv, "O_MASS_CONST", plant.mass_const());
+    let (sc_c, sc_j) = plant.schur_const().expect("planar path");
+    put(&mut pv, "O_SCHUR_C", sc_c);
+    put(&mut pv, "O_JINV_C", sc_j);
+    put(
+        &mut pv,
+        "O_SPR_K",
+        &forces
+            .iter()
+            .map(|f| f.1.map_or(0.0, |s| s.1))
+            .collect::<Vec<_>>(),
+    );
+    put(
+        &mut pv,
+        "O_SPR_D",
+        &forces
+            .iter()
+            .map(|f| f.1.map_or(0.0, |s| s.2))
+            .collect::<Vec<_>>(),
+    );
+    put(
+        &mut pv,
+        "O_DAMP",
+        &forces.iter().map(|f| f.2).collect::<Vec<_>>(),
+    );
+    for (a, fc) in fr.iter().enumerate() {
+        let o = po.get("O_FR") + LAW * a;
+        push_law(&mut pv[o..o + LAW], fc.law.spec());
+    }
+    put(&mut pv, "O_ENC", &[sens.encoder_resolution.unwrap_or(1.0)]);
+    let alpha = sens.velocity_filter_hz.map_or(0.0, |fc| {
+        1.0 - (-2.0 * std::f64::consts::PI * fc * hc).exp()
+    });
+    put(&mut pv, "O_ALPHA", &[alpha]);
+    put(
+        &mut pv,
+        "O_TLIM",
+        &sens
+            .torque_limit
+            .iter()
+            .map(|l| l.min(f32::MAX as f64))
+            .collect::<Vec<_>>(),
+    );
+    let mut gains = vec![0.0; 3 * n];
+    let mut k0 = vec![0.0; 3 * n];
+    match c {
+        Controller::MotorPid(pid) => {
+            for (j, g) in pid.gains.iter().enumerate() {
+                gains[3 * j..3 * j + 3].copy_from_slice(&[g.kp, g.kd, g.ki]);
+            }
+            let ramp: Vec<f64> = pid
+                .ramp
+                .iter()
+                .flat_map(|r| match r {
+                    Some(rate) => [1.0, *rate],
+                    None => [0.0, 0.0],
+                })
+                .collect();
+            put(&mut pv, "O_RAMP", &ramp);
+        }
+        Controller::Rigid(r) => {
+            for (j, g) in r.gains.iter().enumerate() {
+                gains[3 * j..3 * j + 3].copy_from_slice(&[g.kp, g.kd, g.ki]);
+            }
+        }
+        Controller::Composite(r) => {
+            for (j, g) in r.gains.iter().enumerate() {
+                gains[3 * j..3 * j + 3].copy_from_slice(&[g.kp, g.kd, g.ki]);
+            }
+            let fast: Vec<f64> = r
+                .fast
+                .iter()
+                .flat_map(|f| f.map_or([0.0, 0.0], |g| [g.kp, g.kd]))
+                .collect();
+            put(&mut pv, "O_FAST", &fast);
+            let on: Vec<f64> = r.fast.iter().map(|f| f.is_some() as u8 as f64).collect();
+            put(&mut pv, "O_FAST_ON", &on);
+        }
+        Controller::Swarm(s) => {
+            for (j, g) in s.k0.iter().enumerate() {
+                gains[3 * j..3 * j + 3].copy_from_slice(g);
+                k0[3 * j..3 * j + 3].copy_from_slice(g);
+            }
+            let crate::control::swarm::GainLaw::Proportional(law) = s.law;
+            put(&mut pv, "O_SW_ALPHA", &law.alpha);
+            put(&mut pv, "O_SW_BETA", &law.beta);
+        }
+        Controller::OpenLoop(_) => {}
+    }
+    put(&mut pv, "O_GAINS", &gains);
+    let knom: Vec<f64> = sc
+        .model
+        .joints
+        .iter()
+        .map(|j| j.compliance.map_or(0.0, |c| c.stiffness))
+        .collect();
+    put(&mut pv, "O_K_NOM", &knom);
+    let jm: Vec<f64> = sc.model.joints.iter().map(|j| j.rotor_inertia()).collect();
+    put(&mut pv, "O_JM_NOM", &jm);
+    let times = control_times(sc);
+    match comp {
+        Some(Compensator::LugrePd(l)) => {
+            for j in 0..n {
+                if let Some(s) = &l.map[j] {
+                    let o = po.get("O_CMAP") + LAW * j;
+                    push_law(&mut pv[o..o + LAW], s);
+                    pv[po.get("O_CMAP_ON") + j] = 1.0;
+                }
+                pv[po.get("O_CGAIN") + 2 * j] = l.gains[j][0] as f32;
+                pv[po.get("O_CGAIN") + 2 * j + 1] = l.gains[j][1] as f32;
+            }
+        }
+        Some(Compensator::WorkEnergy(w)) => {
+            for (j, &(a, b, cm, s)) in w.joints.iter().enumerate() {
+                let o = po.get("O_WE") + 4 * j;
+                for (i, v) in [a, b, cm, s].into_iter().enumerate() {
+                    pv[o + i] = v as f32;
+                }
+                // WorkEnergy::feedforward is active on a leading run of control instants.
+                let kend = times
+                    .iter()
+                    .position(|&t| !(t >= 0.0 && (b >= 0.0 || t < -a / b)))
+                    .unwrap_or(times.len());
+                pv[po.get("O_WE_KEND") + j] = kend as f32;
+            }
+        }
+        None => {}
+    }
+    // Planar forward kinematics of the tip on the nominal model (metrics and the swarm's E).
+    let proj = |v: Vector3<f64>| [v.dot(&fk.e1), v.dot(&fk.e2)];
+    let q0 = vec![0.0; n];
+    let poses = sc.model.body_poses(&q0);
+    let origin = |i: usize| poses[i].translation.vector;
+    put(&mut pv, "O_FK_SIGN", &fk.sign);
+    put(&mut pv, "O_FK_O0", &proj(origin(0)));
+    let mut r = vec![0.0; 2 * n];
+    for i in 0..n.saturating_sub(1) {
+        let d = proj(origin(i + 1) - origin(i));
+        r[2 * i] = d[0];
+        r[2 * i + 1] = d[1];
+    }
+    put(&mut pv, "O_FK_R", &r);
+    let tip0 = sc.model.frame_position(&q0, sc.tip_frame);
+    let c_tip = match sc.model.frames[sc.tip_frame].body {
+        Some(b) => proj(tip0 - origin(b)),
+        None => proj(tip0),
+    };
+    put(&mut pv, "O_FK_C", &c_tip);
+
+    // Initial state.
+    let sim = crate::scenario::build::build_simulator(sc);
+    let st = initial_state(sc, &sim);
+    let mut sv = vec![0.0f32; so.len];
+    let put2 = |sv: &mut Vec<f32>, o: usize, x: f64| {
+        let pr = pair(x);
+        sv[o] = pr[0];
+        sv[o + 1] = pr[1];
+    };
+    for i in 0..nx {
+        put2(&mut sv, so.get("SO_X") + 2 * i, st.x[i]);
+        put2(&mut sv, so.get("SO_V") + 2 * i, st.v[i]);
+    }
+    for (j, a) in lay.joints.iter().enumerate() {
+        put2(&mut sv, so.get("SO_ZQL") + 2 * j, st.x[a.q]);
+        put2(&mut sv, so.get("SO_ZQM") + 2 * j, st.x[a.actuated]);
+    }
+    for (j, v) in k0.iter().enumerate() {
+        sv[so.get("SO_KST") + j] = *v as f32;
+    }
+
+    // What the table depends on.
+    let ff_ptr = match c {
+        Controller::Rigid(c) => c.ff.as_ref().map(|f| std::sync::Arc::as_ptr(f) as usize),
+        Controller::Composite(c) => c.ff.as_ref().map(|f| std::sync::Arc::as_ptr(f) as usize),
+        Controller::Swarm(c) => c.ff.as_ref().map(|f| std::sync::Arc::as_ptr(f) as usize),
+        _ => None,
+    };
+    let swarm = match c {
+        Controller::Swarm(s) => Some((s.update_period, s.freeze_at)),
+        _ => None,
+    };
+    let signals = match c {
+        Controller::OpenLoop(o) => format!("{:?}", o.signals),
+        _ => String::new(),
+    };
+    let table_key = format!(
+        "{ff_ptr:?}|{:?}|{signals}|{swarm:?}|{}|{}|{}|{}|{:?}",
+        sc.desired,
+        sc.spec.simulation.dt,
+        sc.spec.simulation.duration,
+        hc,
+        sc.tip_frame,
+        sc.model.name
+    );
+    Packed {
+        shape: Shape {
+            n,
+            m,
+            nf,
+            p_stride: po.len,
+            s_stride: so.len,
+            row_stride: ro.len,
+            params: po,
+            state: so,
+            row: ro,
+            header: h,
+            periods,
+            unroll,
+        },
+        params: pv,
+        state: sv,
+        table_key,
+    }
+}
+
+/// The table of control instants of a group (built from any one of its rollouts).
+pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f32> {
+    let n = shape.n;
+    let ro = &shape.row;
+    let times = control_times(sc);
+    let stride = shape.row_stride;
+    let mut out = vec![0.0f32; stride * (shape.periods + 1)];
+    let window = metrics_window(sc);
+    let fk = crate::dynamics::compiled::planar_params(&sc.model).expect("checked");
+    let ff = match c {
+        Controller::Rigid(c) => c.ff.clone(),
+        Controller::Composite(c) => c.ff.clone(),
+        Controller::Swarm(c) => c.ff.clone(),
+        _ => None,
+    };
+    let mut last_update = f64::NEG_INFINITY;
+    let mut qd = vec![0.0; n];
+    for k in 0..=shape.periods {
+        let t = times[k];
+        let r = &mut out[k * stride..(k + 1) * stride];
+        r[ro.get("R_T")] = t as f32;
+        r[ro.get("R_DT")] = if k == 0 {
+            0.0
+        } else {
+            (t - times[k - 1]) as f32
+        };
+        r[ro.get("R_WINDOW")] = if t < window - 1e-12 { 1.0 } else { 0.0 };
+        // SwarmController::update's gain-update test on the runner's clock.
+        r[ro.get("R_SWARM")] = -1.0;
+        if let Controller::Swarm(s) = c
+            && t < s.freeze_at
+            && t - last_update >= s.update_period - 1e-12
+        {
+            let step = if last_update.is_finite() {
+                t - last_update
+            } else {
+                0.0
+            };
+            last_update = t;
+            r[ro.get("R_SWARM")] = step as f32;
+        }
+        for (j, d) in sc.desired.iter().enumerate() {
+            if let Some(traj) = d {
+                let s = traj.sample(t);
+                let pr = pair(s.pos);
+                r[ro.get("R_POS") + 2 * j] = pr[0];
+                r[ro.get("R_POS") + 2 * j + 1] = pr[1];
+                r[ro.get("R_VEL") + j] = s.vel as f32;
+                qd[j] = s.pos;
+            }
+        }
+        if sc.desired.iter().all(|d| d.is_some()) {
+            let p = sc.model.frame_position(&qd, sc.tip_frame);
+            r[ro.get("R_TIP")] = p.dot(&fk.e1) as f32;
+            r[ro.get("R_TIP") + 1] = p.dot(&fk.e2) as f32;
+        }
+        if let Some(row) = ff.as_ref().and_then(|f| f.row_at(k, t)) {
+            for j in 0..n {
+                r[ro.get("R_TAU") + j] = row.tau_rigid[j] as f32;
+                r[ro.get("R_SIGMA") + j] = row.sigma[j] as f32;
+                r[ro.get("R_SIGMA_DOT") + j] = row.sigma_dot[j] as f32;
+                r[ro.get("R_SIGMA_DDOT") + j] = row.sigma_ddot[j] as f32;
+            }
+            for i in 0..n * n {
+                r[ro.get("R_MRIGID") + i] = row.m_rigid[i] as f32;
+            }
+        }
+        if let Controller::OpenLoop(o) = c {
+            for (j, s) in o.signals.iter().enumerate() {
+                r[ro.get("R_OPEN") + j] = s.sample(t).pos as f32;
+            }
+        }
+    }
+    out
+}
+
+impl Shape {
+    /// Number of joints.
+    pub fn n_joints(&self) -> usize {
+        self.n
+    }
+    /// Number of motor coordinates.
+    pub fn n_motors(&self) -> usize {
+        self.m
+    }
+    /// Number of friction coordinates.
+    pub fn n_friction(&self) -> usize {
+        self.nf
+    }
+    /// Offset of a named state entry.
+    pub fn state_offset(&self, name: &str) -> usize {
+        self.state.get(name)
+    }
+}

@@ -1,0 +1,355 @@
+//! GPU kernels against the CPU batch runner (f32 on the device, f64 on the CPU).
+//!
+//! Tests that need an adapter skip, saying why, when there is none — unless
+//! `FLEXARM_REQUIRE_GPU=1` (CI, with the software Vulkan device), where they fail.
+
+use flexarm::batch::gpu::{GpuContext, GpuJob, SplitLimits, gpu_supported, run_batch};
+use flexarm::batch::rollout::{RolloutRecord, run_rollout};
+use flexarm::control::Controller;
+use flexarm::model::urdf;
+use flexarm::scenario::build::build_controller;
+use flexarm::scenario::{Scenario, parse_spec};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn context() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(c) => Some(c),
+        Err(e) => {
+            if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
+                panic!("FLEXARM_REQUIRE_GPU=1 but {e}");
+            }
+            eprintln!("skipping: {e}");
+            None
+        }
+    }
+}
+
+const TRLFJ: &str = include_str!("../urdf/trlfj.urdf");
+const SRLFJ: &str = include_str!("../urdf/srlfj.urdf");
+
+fn assemble(text: &str, urdf_text: &str) -> Scenario {
+    let model = urdf::load_str(urdf_text, "test.urdf").expect("URDF");
+    let spec = parse_spec(text, "test.toml").unwrap_or_else(|e| panic!("{e}\n{text}"));
+    Scenario::assemble(spec, "test.toml".into(), model).unwrap_or_else(|e| panic!("{e}\n{text}"))
+}
+
+/// Controller kinds of the comparison.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    OpenLoop,
+    Rigid,
+    Composite,
+    Swarm,
+}
+
+/// Friction of the plant in a random rollout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Fric {
+    Lugre,
+    CoulombViscous,
+    None,
+}
+
+/// A random TRLFJ scenario (seeded): gains, friction levels, targets, coupling, integrator,
+/// realistic loop (1 kHz ZOH, 0.0015 rad encoders, 50 Hz filter, torque limits) or ideal.
+fn random_scenario(kind: Kind, fric: Fric, realistic: bool, rng: &mut ChaCha8Rng) -> String {
+    let u = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
+    let coupling = ["full", "reduced", "thesis"][rng.random_range(0..3)];
+    let integrator = if rng.random_bool(0.7) {
+        "rk4"
+    } else {
+        "semi_implicit_euler"
+    };
+    let mut t = format!(
+        "name = \"r\"\nrobot = \"x.urdf\"\ntip_link = \"tip\"\n[simulation]\ndt = 1e-4\n\
+         duration = 0.6\nrotor_coupling = \"{coupling}\"\nintegrator = \"{integrator}\"\n[plant]\n"
+    );
+    if realistic {
+        t += "control_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n";
+        t += &format!(
+            "current_limit_a = {{ shoulder = {}, elbow = {} }}\n\
+             torque_constant_nm_per_a = {{ shoulder = 1.0, elbow = 1.0 }}\n",
+            u(rng, 3.0, 20.0),
+            u(rng, 2.0, 10.0)
+        );
+    } else if rng.random_bool(0.5) {
+        t += "control_rate_hz = 2000\n";
+    }
+    match fric {
+        Fric::None => t += "friction = \"none\"\n",
+        Fric::Lugre => {
+            for j in ["shoulder", "elbow"] {
+                t += &format!("[plant.true_friction.{j}]\nscale = {}\n", u(rng, 0.3, 1.5));
+                if rng.random_bool(0.5) {
+                    t += &format!("stiction_end = {}\n", u(rng, 0.2, 0.8));
+                }
+            }
+        }
+        Fric::CoulombViscous => {
+            for j in ["shoulder", "elbow"] {
+                t += &format!(
+                    "[plant.true_friction.{j}]\nmodel = \"coulomb_viscous\"\ncoulomb = {}\n\
+                     viscous = {}\n",
+                    u(rng, 0.1, 1.5),
+                    u(rng, 0.0, 3.0)
+                );
+            }
+        }
+    }
+    let comp = match rng.random_range(0..3) {
+        0 => "{ kind = \"none\" }".to_string(),
+        1 => format!(
+            "{{ kind = \"lugre_pd\", velocity = \"{}\", gains = {{ shoulder = [{}, {}], elbow = [{}, {}] }} }}",
+            if rng.random_bool(0.5) {
+                "desired"
+            } else {
+                "measured"
+            },
+            u(rng, 100.0, 600.0),
+            u(rng, 10.0, 50.0),
+            u(rng, 5.0, 30.0),
+            u(rng, 2.0, 10.0)
+        ),
+        _ => format!(
+            "{{ kind = \"work_energy\", a = {{ shoulder = {}, elbow = {} }}, b = {{ shoulder = {}, elbow = {} }} }}",
+            u(rng, 0.0, 1.0),
+            u(rng, 0.0, 0.5),
+            -u(rng, 0.5, 4.0),
+            -u(rng, 0.5, 4.0)
+        ),
+    };
+    let g = |rng: &mut ChaCha8Rng, kp: f64, kd: f64| {
+        format!(
+            "[{}, {}, {}]",
+            kp * u(rng, 0.7, 1.3),
+            kd * u(rng, 0.7, 1.3),
+            u(rng, 0.0, 2.0)
+        )
+    };
+    let model = ["full", "reduced"][rng.random_range(0..2)];
+    t += "[controller]\n";
+    match kind {
+        Kind::OpenLoop => {
+            t += &format!(
+                "kind = \"open_loop\"\ntorque = {{ shoulder = {}, elbow = {} }}\n",
+                u(rng, -3.0, 3.0),
+                u(rng, -1.0, 1.0)
+            )
+        }
+        Kind::Rigid => {
+            t += &format!(
+                "kind = \"rigid\"\nmodel = \"{model}\"\ngains = {{ shoulder = {}, elbow = {} }}\ncompensator = {comp}\n",
+                g(rng, 300.0, 40.0),
+                g(rng, 60.0, 5.0)
+            )
+        }
+        Kind::Composite => {
+            t += &format!(
+                "kind = \"composite\"\nmodel = \"{model}\"\ngains = {{ shoulder = {}, elbow = {} }}\n\
+                 fast_kp = {}\ncompensator = {comp}\n",
+                g(rng, 300.0, 40.0),
+                g(rng, 60.0, 5.0),
+                u(rng, 0.5, 2.0)
+            )
+        }
+        Kind::Swarm => {
+            t += &format!(
+                "kind = \"swarm\"\nmodel = \"{model}\"\ninitial_gains = {{ shoulder = {}, elbow = {} }}\n\
+                 alpha = [{a}, {a}, {a}]\nbeta = [{b}, {b}, {b}]\nupdate_period = {}\ncompensator = {comp}\n",
+                g(rng, 300.0, 40.0),
+                g(rng, 60.0, 5.0),
+                [0.001, 0.002, 0.005][rng.random_range(0..3)],
+                a = u(rng, 0.0, 100.0),
+                b = u(rng, 0.0, 100.0),
+            )
+        }
+    }
+    t += &format!(
+        "[trajectory]\nshoulder = {{ kind = \"polynomial\", order = 9, target = {}, duration = 0.5 }}\n\
+         elbow = {{ kind = \"polynomial\", order = 9, target = {}, duration = 0.5 }}\n",
+        u(rng, -1.0, 1.0),
+        u(rng, -1.0, 1.0)
+    );
+    if kind == Kind::OpenLoop {
+        // The open-loop rollouts keep the desired motion for their metrics only.
+        t = t.replace("duration = 0.5", "duration = 0.4");
+    }
+    t
+}
+
+/// Largest deviation of a GPU metric from its CPU value beyond 1e-5 absolute, relative.
+#[derive(Debug, Default)]
+struct Gap {
+    compared: usize,
+    max_rel: f64,
+    worst: String,
+    failures: Vec<String>,
+    stability_mismatch: Vec<String>,
+}
+
+fn compare_records(i: usize, cpu: &RolloutRecord, gpu: &RolloutRecord, gap: &mut Gap, label: &str) {
+    if cpu.stable != gpu.stable {
+        gap.stability_mismatch.push(format!(
+            "{label} #{i}: cpu stable {} (t {:?}), gpu stable {} (t {:?})",
+            cpu.stable, cpu.unstable_t_s, gpu.stable, gpu.unstable_t_s
+        ));
+        return;
+    }
+    if !cpu.stable {
+        assert_eq!(cpu.unstable_joint, gpu.unstable_joint, "{label} #{i}");
+        return;
+    }
+    assert_eq!(cpu.steps, gpu.steps, "{label} #{i}: steps");
+    assert_eq!(
+        cpu.metrics.keys().collect::<Vec<_>>(),
+        gpu.metrics.keys().collect::<Vec<_>>(),
+        "{label} #{i}: metric names"
+    );
+    for (k, c) in &cpu.metrics {
+        let g = gpu.metrics[k];
+        let d = (g - c).abs();
+        gap.compared += 1;
+        if d > 1e-5 {
+            let rel = d / c.abs();
+            if rel > gap.max_rel {
+                gap.max_rel = rel;
+                gap.worst = format!("{label} #{i} {k}: cpu {c:e} gpu {g:e}");
+            }
+            if rel > 0.01 {
+                gap.failures.push(format!(
+                    "{label} #{i} {k}: cpu {c:e} gpu {g:e} ({:.2} %)",
+                    rel * 100.0
+                ));
+            }
+        }
+    }
+}
+
+fn run_both(ctx: &GpuContext, scs: &[Scenario]) -> (Vec<RolloutRecord>, Vec<RolloutRecord>) {
+    let cs: Vec<Controller> = scs
+        .iter()
+        .map(|s| build_controller(s).expect("controller"))
+        .collect();
+    let jobs: Vec<GpuJob> = scs
+        .iter()
+        .zip(&cs)
+        .map(|(s, c)| {
+            gpu_supported(s, c).expect("supported");
+            GpuJob {
+                scenario: s,
+                controller: c,
+            }
+        })
+        .collect();
+    let gpu: Vec<RolloutRecord> = run_batch(ctx, &jobs)
+        .expect("device")
+        .into_iter()
+        .map(|r| r.expect("rollout"))
+        .collect();
+    let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+    (cpu, gpu)
+}
+
+fn random_batch(kind: Kind, count: usize, seed: u64) -> Vec<Scenario> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..count)
+        .map(|i| {
+            let fric = [Fric::Lugre, Fric::None, Fric::CoulombViscous][i % 3];
+            let realistic = (i / 3) % 2 == 0;
+            assemble(&random_scenario(kind, fric, realistic, &mut rng), TRLFJ)
+        })
+        .collect()
+}
+
+fn check_kind(kind: Kind, seed: u64) {
+    let Some(ctx) = context() else { return };
+    let scs = random_batch(kind, 256, seed);
+    let (cpu, gpu) = run_both(&ctx, &scs);
+    let mut gap = Gap::default();
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
+        compare_records(i, c, g, &mut gap, &format!("{kind:?}"));
+    }
+    let unstable = cpu.iter().filter(|r| !r.stable).count();
+    eprintln!(
+        "{kind:?}: {} metrics compared, {unstable} unstable on the CPU, max relative gap beyond 1e-5 \
+         absolute {:.3e} ({}), stability mismatches {}",
+        gap.compared,
+        gap.max_rel,
+        gap.worst,
+        gap.stability_mismatch.len()
+    );
+    assert!(gap.failures.is_empty(), "{:#?}", gap.failures);
+    assert!(
+        gap.stability_mismatch.is_empty(),
+        "{:#?}",
+        gap.stability_mismatch
+    );
+}
+
+#[test]
+fn swarm_matches_cpu() {
+    check_kind(Kind::Swarm, 1);
+}
+
+#[test]
+fn rigid_matches_cpu() {
+    check_kind(Kind::Rigid, 2);
+}
+
+#[test]
+fn composite_matches_cpu() {
+    check_kind(Kind::Composite, 3);
+}
+
+#[test]
+fn open_loop_matches_cpu() {
+    check_kind(Kind::OpenLoop, 4);
+}
+
+#[test]
+fn srlfj_work_energy_matches_cpu() {
+    let Some(ctx) = context() else { return };
+    let text = include_str!("../scenarios/srlfj_work_energy.toml")
+        .replace("robot = \"../urdf/srlfj.urdf\"", "robot = \"x.urdf\"");
+    let sc = assemble(&text, SRLFJ);
+    let (cpu, gpu) = run_both(&ctx, std::slice::from_ref(&sc));
+    let mut gap = Gap::default();
+    compare_records(0, &cpu[0], &gpu[0], &mut gap, "srlfj");
+    assert!(gap.failures.is_empty(), "{:#?}", gap.failures);
+    assert!(gap.stability_mismatch.is_empty());
+}
+
+#[test]
+fn splitting_gives_identical_results() {
+    let Some(mut ctx) = context() else { return };
+    let scs = random_batch(Kind::Swarm, 40, 9);
+    let cs: Vec<Controller> = scs.iter().map(|s| build_controller(s).unwrap()).collect();
+    let jobs: Vec<GpuJob> = scs
+        .iter()
+        .zip(&cs)
+        .map(|(s, c)| GpuJob {
+            scenario: s,
+            controller: c,
+        })
+        .collect();
+    let one = run_batch(&ctx, &jobs).unwrap();
+    ctx.set_limits(SplitLimits {
+        max_buffer_bytes: 4096,
+        max_workgroups: 1,
+        max_rollouts: 7,
+        dispatches_per_submit: 3,
+    });
+    let split = run_batch(&ctx, &jobs).unwrap();
+    assert_eq!(one, split);
+}
+
+#[test]
+#[ignore]
+fn debug_one() {
+    let Some(ctx) = context() else { return };
+    let text = std::fs::read_to_string(std::env::var("DEBUG_SC").unwrap()).unwrap();
+    let sc = assemble(&text, TRLFJ);
+    let (cpu, gpu) = run_both(&ctx, std::slice::from_ref(&sc));
+    eprintln!("cpu {:?}\ngpu {:?}", cpu[0], gpu[0]);
+}
