@@ -54,7 +54,7 @@ var<private> TQ: array<f32, N>;
 
 // One control instant's table row.
 fn row(k: u32, off: u32) -> f32 {
-    return table[k * ROW + off];
+    return table[TB + k * ROW + off];
 }
 
 // SensedPlant::quantize

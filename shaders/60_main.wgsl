@@ -2,8 +2,9 @@
 //
 // One invocation runs one rollout over the next control instants of this
 // dispatch; its whole state is loaded from and saved to the `state` buffer, so a long rollout
-// is several dispatches. status[r] = (phase, failing coordinate or kind, steps taken, next
-// control instant): phase 0 running, 1 finished, 2 diverged, 3 cut by the driver.
+// is several dispatches. status[8 r ..] = (phase, failing coordinate or kind, steps taken,
+// next control instant, table offset, 0, 0, 0): phase 0 running, 1 finished, 2 diverged,
+// 3 cut by the driver.
 
 struct Dispatch {
     count: u32,
@@ -158,6 +159,11 @@ var<private> K: u32;
 var<private> PHASE: u32;
 var<private> CODE: u32;
 var<private> STEPS_DONE: u32;
+// First float of this rollout's table of control instants (rollouts of a dispatch may follow
+// different desired motions; equal tables are shared).
+var<private> TB: u32;
+// u32 per rollout in `status`.
+const ST: u32 = 8u;
 
 fn period() {
     if PHASE != 0u {
@@ -201,19 +207,20 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if r >= disp.count {
         return;
     }
-    if status[4u * r] != 0u {
+    if status[ST * r] != 0u {
         return;
     }
     load_params(r * P_STRIDE);
     load_state(r * S_STRIDE);
     PHASE = 0u;
     CODE = 0u;
-    STEPS_DONE = status[4u * r + 2u];
-    K = status[4u * r + 3u];
+    STEPS_DONE = status[ST * r + 2u];
+    K = status[ST * r + 3u];
+    TB = status[ST * r + 4u];
     // PERIOD_CALLS
     save_state(r * S_STRIDE);
-    status[4u * r] = PHASE;
-    status[4u * r + 1u] = CODE;
-    status[4u * r + 2u] = STEPS_DONE;
-    status[4u * r + 3u] = K;
+    status[ST * r] = PHASE;
+    status[ST * r + 1u] = CODE;
+    status[ST * r + 2u] = STEPS_DONE;
+    status[ST * r + 3u] = K;
 }

@@ -353,3 +353,86 @@ fn debug_one() {
     let (cpu, gpu) = run_both(&ctx, std::slice::from_ref(&sc));
     eprintln!("cpu {:?}\ngpu {:?}", cpu[0], gpu[0]);
 }
+
+/// The shipped grid sweep: the same best grid point per objective and the same Pareto front on
+/// the GPU and on the CPU (the objective values within the 1 % of the metric comparison).
+#[test]
+fn shipped_sweep_same_best_and_pareto() {
+    use flexarm::batch::sweep::{SweepOptions, SweepSpec, run_sweep};
+    let Some(ctx) = context() else { return };
+    let spec = SweepSpec::load(std::path::Path::new("scenarios/sweep_swarm_gains.toml")).unwrap();
+    let root = std::env::temp_dir().join(format!("flexarm-gpu-sweep-{}", std::process::id()));
+    let run = |name: &str, gpu: Option<std::sync::Arc<GpuContext>>| {
+        let o = run_sweep(
+            &spec,
+            &SweepOptions {
+                out: root.join(name),
+                gpu,
+                force: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        o.summary
+    };
+    let cpu = run("cpu", None);
+    let gpu = run("gpu", Some(std::sync::Arc::new(ctx)));
+    let _ = std::fs::remove_dir_all(&root);
+    assert_eq!(gpu["backend"]["kind"], "gpu");
+    for (k, b) in cpu["best"].as_object().unwrap() {
+        assert_eq!(b["grid_point"], gpu["best"][k]["grid_point"], "best {k}");
+        let (c, g) = (b["value"].as_f64().unwrap(), gpu["best"][k]["value"].as_f64().unwrap());
+        assert!((c - g).abs() <= 0.01 * c.abs(), "best {k}: cpu {c} gpu {g}");
+    }
+    let front = |s: &serde_json::Value| -> Vec<u64> {
+        s["pareto"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["grid_point"].as_u64().unwrap())
+            .collect()
+    };
+    assert_eq!(front(&cpu), front(&gpu));
+    eprintln!("best {} / Pareto front {:?} on both", cpu["best"], front(&cpu));
+}
+
+/// A chain beyond the kernels' maximum is refused with a clear message on `gpu` and falls
+/// back to the CPU on `auto`; so is a rollout the kernels do not implement (trajectories).
+#[test]
+fn unsupported_refused_on_gpu_and_cpu_on_auto() {
+    use flexarm::batch::gpu::{Backend, MAX_JOINTS, select};
+    let mut urdf_text = String::from(
+        "<robot name=\"chain\" xmlns:flexarm=\"urn:flexarm\">\n<link name=\"l0\"/>\n",
+    );
+    let n = MAX_JOINTS + 1;
+    for i in 1..=n {
+        urdf_text += &format!(
+            "<link name=\"l{i}\"><inertial><origin xyz=\"0.15 0 0\"/><mass value=\"1\"/>\
+             <inertia ixx=\"1e-4\" ixy=\"0\" ixz=\"0\" iyy=\"0.0075\" iyz=\"0\" izz=\"0.0075\"/>\
+             </inertial></link>\n<joint name=\"j{i}\" type=\"continuous\"><parent link=\"l{}\"/>\
+             <child link=\"l{i}\"/><origin xyz=\"{}\"/><axis xyz=\"0 0 1\"/></joint>\n",
+            i - 1,
+            if i == 1 { "0 0 0" } else { "0.3 0 0" }
+        );
+    }
+    urdf_text += "</robot>\n";
+    let text = "name = \"c\"\nrobot = \"x.urdf\"\n[simulation]\ndt = 1e-3\nduration = 0.01\n\
+                [controller]\nkind = \"open_loop\"\n";
+    let sc = assemble(text, &urdf_text);
+    let c = build_controller(&sc).unwrap();
+    let e = gpu_supported(&sc, &c).unwrap_err();
+    assert!(e.contains(&format!("at most {MAX_JOINTS} joints")) && e.contains("has 9"), "{e}");
+    let e = select(Backend::Gpu, &sc, &c, false).unwrap_err();
+    assert!(e.starts_with("--backend gpu: "), "{e}");
+    assert!(select(Backend::Auto, &sc, &c, false).unwrap().is_none());
+    assert!(select(Backend::Cpu, &sc, &c, false).unwrap().is_none());
+    // A supported scenario asking for trajectories is refused too.
+    let sw = assemble(
+        &include_str!("../scenarios/trlfj_swarm.toml").replace("../urdf/trlfj.urdf", "x.urdf"),
+        TRLFJ,
+    );
+    let cs = build_controller(&sw).unwrap();
+    assert!(gpu_supported(&sw, &cs).is_ok());
+    let e = select(Backend::Gpu, &sw, &cs, true).unwrap_err();
+    assert!(e.contains("trajectories"), "{e}");
+}

@@ -763,6 +763,9 @@ pub struct SweepOptions {
     pub progress: bool,
     /// Cancellation flag (Ctrl-C): no new rollouts start once it is set.
     pub cancel: Option<Arc<AtomicBool>>,
+    /// Run the rollouts on this GPU context (`--backend`, [`super::gpu::select`]); None: the
+    /// CPU threads.
+    pub gpu: Option<Arc<super::gpu::GpuContext>>,
 }
 
 /// What a sweep run or merge did.
@@ -908,6 +911,7 @@ fn previous_facts(path: &Path) -> Option<RunFacts> {
         wall_time_s: v["wall_time_s"].as_f64()?,
         rollouts_run: v["rollouts_run"].as_u64()? as usize,
         steps_run: v["steps_run"].as_u64()? as usize,
+        backend: None,
     })
 }
 
@@ -922,6 +926,8 @@ pub struct RunFacts {
     pub rollouts_run: usize,
     /// Integration steps of those rollouts.
     pub steps_run: usize,
+    /// The GPU adapter that ran them (None: the CPU).
+    pub backend: Option<super::gpu::AdapterInfo>,
 }
 
 /// Runs a sweep (or its shard) into `opts.out`: results.csv (streamed in index order),
@@ -1015,7 +1021,7 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
         .clone()
         .unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
     let exec = ExecOptions {
-        gpu: None,
+        gpu: opts.gpu.clone(),
         threads: Some(threads),
         progress: opts.progress,
         cancel: Some(cancel.clone()),
@@ -1071,6 +1077,7 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
         wall_time_s: start.elapsed().as_secs_f64(),
         rollouts_run: ran,
         steps_run: steps,
+        backend: opts.gpu.as_ref().map(|g| g.info().clone()),
     };
     if let Some(p) = &previous {
         // A resumed sweep reports the invocations together.
@@ -1205,7 +1212,10 @@ fn finish(
     let summary = json!({
         "sweep_file": spec.file_abs.display().to_string(),
         "base": spec.base_key,
-        "backend": "cpu",
+        "backend": facts.backend.as_ref().map_or(json!("cpu"), |a| json!({
+            "kind": "gpu", "adapter": a.name, "driver": a.driver, "api": a.api,
+            "device_type": a.device_type,
+        })),
         "threads": facts.threads,
         "wall_time_s": facts.wall_time_s,
         "rollouts_run": facts.rollouts_run,

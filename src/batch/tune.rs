@@ -927,6 +927,8 @@ pub struct TuneOptions {
     /// Set to true to stop after the running rollouts (the result holds the finished
     /// generations).
     pub cancel: Option<Arc<AtomicBool>>,
+    /// Run the rollouts on this GPU context (`--backend`); None: the CPU threads.
+    pub gpu: Option<Arc<super::gpu::GpuContext>>,
 }
 
 /// One evaluated candidate design.
@@ -1028,7 +1030,7 @@ impl Evaluator<'_> {
         let mut vals = vec![vec![f64::INFINITY; s]; xs.len()];
         let mut bad = vec![0usize; xs.len()];
         let exec = ExecOptions {
-            gpu: None,
+            gpu: self.opts.gpu.clone(),
             threads: self.opts.threads,
             progress: self.opts.progress,
             cancel: self.opts.cancel.clone(),
@@ -1231,7 +1233,7 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
         let jobs = vec![(0, spec.expand(&base.x)), (1, spec.expand(&best.x))];
         let mut recs = vec![];
         let exec = ExecOptions {
-            gpu: None,
+            gpu: opts.gpu.clone(),
             threads: opts.threads,
             progress: false,
             cancel: opts.cancel.clone(),

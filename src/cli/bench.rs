@@ -81,6 +81,9 @@ pub struct BenchOptions {
     pub max_batch: usize,
     /// Threads of the "all threads" batch rows (default: all CPUs).
     pub threads: Option<usize>,
+    /// Which engines the batch rows measure (auto: the CPU and, when there is an adapter,
+    /// the GPU).
+    pub backend: crate::batch::gpu::Backend,
 }
 
 fn time_steps(model: Model, variant: RotorCoupling, tau: &[f64], steps: usize, reps: usize) -> f64 {
@@ -226,8 +229,69 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
     let alpha = ParamPath::parse("controller.alpha").expect("valid path");
     let all = o.threads.unwrap_or_else(rayon::current_num_threads).max(1);
     let mut out = vec![];
+    let gpu = if o.backend == crate::batch::gpu::Backend::Cpu {
+        None
+    } else {
+        match crate::batch::gpu::GpuContext::new() {
+            Ok(c) => Some(c),
+            Err(e) => {
+                eprintln!("bench: no GPU rows ({e})");
+                None
+            }
+        }
+    };
+    // The GPU rows: the same 50 distinct rollouts (α = 10 … 59) repeated to the batch size,
+    // built once (building a scenario per rollout would time the TOML parser, not the
+    // device); packing and read-back are timed.
+    let distinct: Vec<(Scenario, crate::control::Controller)> = if gpu.is_some() {
+        (0..50)
+            .filter_map(|i| {
+                let sc = base
+                    .scenario_with(&[(alpha.clone(), 10.0 + i as f64)])
+                    .ok()?;
+                let c = crate::scenario::build::build_controller_with(&sc, Some(&base.ff_cache))
+                    .ok()?;
+                Some((sc, c))
+            })
+            .collect()
+    } else {
+        vec![]
+    };
     let mut batch = 100;
     while batch <= o.max_batch.max(100) {
+        if let Some(ctx) = &gpu
+            && !distinct.is_empty()
+        {
+            let jobs: Vec<crate::batch::gpu::GpuJob> = (0..batch)
+                .map(|i| {
+                    let (s, c) = &distinct[i % distinct.len()];
+                    crate::batch::gpu::GpuJob {
+                        scenario: s,
+                        controller: c,
+                    }
+                })
+                .collect();
+            let t = Instant::now();
+            if let Ok(recs) = crate::batch::gpu::run_batch(ctx, &jobs) {
+                let wall = t.elapsed().as_secs_f64();
+                let steps: usize = recs.iter().flatten().map(|r| r.steps).sum();
+                let done = recs.iter().filter(|r| r.is_ok()).count();
+                let mut row = BenchRow::new(
+                    format!("batch: TRLFJ swarm + LuGre, {batch} rollouts × 0.05 s"),
+                    1,
+                    batch,
+                    steps as f64 / wall,
+                )
+                .target(1e7);
+                row.backend = format!("gpu: {}", ctx.info().name);
+                row.rollouts_per_s = Some(done as f64 / wall);
+                out.push(row);
+            }
+        }
+        if o.backend == crate::batch::gpu::Backend::Gpu {
+            batch *= 10;
+            continue;
+        }
         let jobs: Vec<(usize, Vec<(ParamPath, f64)>)> = (0..batch)
             .map(|i| (i, vec![(alpha.clone(), 10.0 + (i % 50) as f64)]))
             .collect();

@@ -74,6 +74,10 @@ pub enum Command {
         /// Also write the rows as JSON to this file.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Batch rows on: auto (CPU and, when there is an adapter, GPU side by side) | gpu |
+        /// cpu.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: crate::batch::gpu::Backend,
     },
     /// Grid / Monte Carlo parameter sweep of a base scenario (results.csv, summary.json,
     /// plots); `flexarm sweep merge DIR…` joins `--shard` outputs.
@@ -95,6 +99,9 @@ pub enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Where the rollouts run: auto | gpu | cpu (as for `flexarm sweep`).
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: crate::batch::gpu::Backend,
     },
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
@@ -346,6 +353,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             max_batch,
             threads,
             json,
+            backend,
         } => {
             if let Some(p) = &json {
                 // Fail now, not after minutes of measuring.
@@ -357,6 +365,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 reps,
                 max_batch,
                 threads,
+                backend,
             });
             println!(
                 "{:<62} {:>7} {:>7} {:>13} {:>10} {:>12} {:>8}",
@@ -401,7 +410,8 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             threads,
             force,
             quiet,
-        } => tune::run(&file, out, threads, force, quiet),
+            backend,
+        } => tune::run(&file, out, threads, force, quiet, backend),
         Command::Check { file } => {
             let is_toml = file.extension().is_some_and(|e| e == "toml");
             let model = if is_toml {

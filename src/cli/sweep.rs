@@ -40,6 +40,10 @@ pub struct SweepArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Where the rollouts run: `auto` (a GPU adapter when there is one and the rollouts are
+    /// supported, else the CPU; says which), `gpu` (an error otherwise) or `cpu`.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: crate::batch::gpu::Backend,
 }
 
 /// Subcommands of `flexarm sweep`.
@@ -152,6 +156,7 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         }),
         out.display()
     );
+    let gpu = select_backend(a.backend, &spec.base, spec.trajectory_every.is_some())?;
     let opts = SweepOptions {
         out,
         threads: a.threads,
@@ -161,6 +166,7 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         stop_after: a.stop_after,
         progress: !a.quiet,
         cancel: Some(cancel),
+        gpu,
     };
     let o = sweep::run_sweep(&spec, &opts)?;
     report(&o);
@@ -169,4 +175,22 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// The engine of `--backend` for the rollouts of `base` (see [`crate::batch::gpu::select`]).
+pub fn select_backend(
+    backend: crate::batch::gpu::Backend,
+    base: &crate::batch::params::BaseScenario,
+    trajectories: bool,
+) -> Result<Option<Arc<crate::batch::gpu::GpuContext>>, Box<dyn std::error::Error>> {
+    if backend == crate::batch::gpu::Backend::Cpu {
+        return Ok(None);
+    }
+    let c = crate::scenario::build::build_controller_with(&base.scenario, Some(&base.ff_cache))?;
+    Ok(crate::batch::gpu::select(
+        backend,
+        &base.scenario,
+        &c,
+        trajectories,
+    )?)
 }

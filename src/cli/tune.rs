@@ -72,8 +72,10 @@ pub fn run(
     threads: Option<usize>,
     force: bool,
     quiet: bool,
+    backend: crate::batch::gpu::Backend,
 ) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let spec = TuneSpec::load(file)?;
+    let gpu = super::sweep::select_backend(backend, &spec.base, false)?;
     if threads == Some(0) {
         return Err("--threads must be ≥ 1".into());
     }
@@ -112,6 +114,7 @@ pub fn run(
             threads,
             progress: !quiet,
             cancel: Some(cancel),
+            gpu,
         },
     )?;
     let fmt = |v: f64| {

@@ -1101,6 +1101,7 @@ impl CompiledModel {
     }
     /// Per joint: (actuated coordinate, spring (θ index, k N·m/rad, d N·m·s/rad), URDF
     /// damping N·m·s/rad).
+    #[allow(clippy::type_complexity)] // the plain tuple of the private JointForce
     pub(crate) fn joint_forces(&self) -> Vec<(usize, Option<(usize, f64, f64)>, f64)> {
         self.forces
             .iter()

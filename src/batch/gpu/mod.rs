@@ -104,6 +104,8 @@ pub struct GpuContext {
     queue: wgpu::Queue,
     info: AdapterInfo,
     limits: SplitLimits,
+    /// The device's own storage-binding limit, bytes (the tables always use it).
+    device_buffer_bytes: u64,
     pipelines: Mutex<HashMap<String, wgpu::ComputePipeline>>,
 }
 
@@ -162,6 +164,7 @@ impl GpuContext {
             device,
             queue,
             info,
+            device_buffer_bytes: limits.max_buffer_bytes,
             limits,
             pipelines: Mutex::new(HashMap::new()),
         })
@@ -279,40 +282,59 @@ pub fn run_batch(
     jobs: &[GpuJob],
 ) -> Result<Vec<Result<RolloutRecord, String>>, String> {
     let mut out: Vec<Option<Result<RolloutRecord, String>>> = vec![None; jobs.len()];
-    // Group by kernel shape and table.
-    let mut groups: BTreeMap<(String, String), Vec<(usize, pack::Packed)>> = BTreeMap::new();
+    // Group by kernel shape; within a group, equal tables are uploaded once.
+    let mut groups: BTreeMap<String, Vec<(usize, pack::Packed)>> = BTreeMap::new();
     for (i, j) in jobs.iter().enumerate() {
         if let Err(e) = gpu_supported(j.scenario, j.controller) {
             out[i] = Some(Err(e));
             continue;
         }
         let p = pack::pack(j.scenario, j.controller);
-        groups
-            .entry((p.shape.header.clone(), p.table_key.clone()))
-            .or_default()
-            .push((i, p));
+        groups.entry(p.shape.header.clone()).or_default().push((i, p));
     }
     for members in groups.values() {
-        let first = &members[0];
-        let shape = &first.1.shape;
-        let job0 = jobs[first.0];
-        let table = pack::table(shape, job0.scenario, job0.controller);
+        let shape = &members[0].1.shape;
         let pipeline = ctx.pipeline(&shape.header)?;
         let l = ctx.limits;
-        let per_rollout = 4 * shape.p_stride.max(shape.s_stride).max(4) as u64;
+        let per_rollout = 4 * shape.p_stride.max(shape.s_stride).max(STATUS) as u64;
         let by_buffer = (l.max_buffer_bytes / per_rollout).max(1) as usize;
         let by_dispatch = l.max_workgroups as usize
             * l.max_workgroups.min(65535) as usize
             * pack::WORKGROUP as usize;
         let chunk = by_buffer.min(by_dispatch).min(l.max_rollouts).max(1);
-        let table_buf = storage(
-            &ctx.device,
-            "table",
-            bytemuck::cast_slice(&table),
-            wgpu::BufferUsages::empty(),
-        );
         for part in members.chunks(chunk) {
-            let recs = run_chunk(ctx, &pipeline, shape, &table_buf, part)?;
+            // The distinct tables of this chunk, concatenated.
+            let mut table: Vec<f32> = Vec::new();
+            let mut base_of: HashMap<&str, u32> = HashMap::new();
+            let mut bases = Vec::with_capacity(part.len());
+            for (i, p) in part {
+                let b = match base_of.get(p.table_key.as_str()) {
+                    Some(b) => *b,
+                    None => {
+                        let b = table.len() as u32;
+                        let j = jobs[*i];
+                        table.extend(pack::table(shape, j.scenario, j.controller));
+                        base_of.insert(&p.table_key, b);
+                        b
+                    }
+                };
+                bases.push(b);
+            }
+            if 4 * table.len() as u64 > ctx.device_buffer_bytes {
+                return Err(format!(
+                    "the tables of {} distinct desired motions exceed the device's storage \
+                     buffer limit ({} bytes)",
+                    base_of.len(),
+                    ctx.device_buffer_bytes
+                ));
+            }
+            let table_buf = storage(
+                &ctx.device,
+                "table",
+                bytemuck::cast_slice(&table),
+                wgpu::BufferUsages::empty(),
+            );
+            let recs = run_chunk(ctx, &pipeline, shape, &table_buf, part, &bases)?;
             for ((i, _), r) in part.iter().zip(recs) {
                 out[*i] = Some(r.map(|f| f(jobs[*i].scenario)));
             }
@@ -324,6 +346,9 @@ pub fn run_batch(
         .collect())
 }
 
+/// u32 per rollout in the status buffer (`shaders/60_main.wgsl`).
+const STATUS: usize = 8;
+
 type Finisher = Box<dyn Fn(&Scenario) -> RolloutRecord>;
 
 fn run_chunk(
@@ -332,6 +357,7 @@ fn run_chunk(
     shape: &pack::Shape,
     table: &wgpu::Buffer,
     part: &[(usize, pack::Packed)],
+    table_bases: &[u32],
 ) -> Result<Vec<Result<Finisher, String>>, String> {
     let dev = &ctx.device;
     let count = part.len();
@@ -341,7 +367,10 @@ fn run_chunk(
         params.extend_from_slice(&p.params);
         state.extend_from_slice(&p.state);
     }
-    let status = vec![0u32; 4 * count];
+    let mut status = vec![0u32; STATUS * count];
+    for (r, b) in table_bases.iter().enumerate() {
+        status[STATUS * r + 4] = *b;
+    }
     let pbuf = storage(
         dev,
         "params",
@@ -422,11 +451,15 @@ fn run_chunk(
         done += n;
     }
     let st = read_back::<f32>(ctx, &sbuf, state.len())?;
-    let status = read_back::<u32>(ctx, &stbuf, 4 * count)?;
+    let status = read_back::<u32>(ctx, &stbuf, STATUS * count)?;
     let mut out: Vec<Result<Finisher, String>> = Vec::with_capacity(count);
     for r in 0..count {
         let block = st[r * shape.s_stride..(r + 1) * shape.s_stride].to_vec();
-        let stat = [status[4 * r], status[4 * r + 1], status[4 * r + 2]];
+        let stat = [
+            status[STATUS * r],
+            status[STATUS * r + 1],
+            status[STATUS * r + 2],
+        ];
         if stat[0] == 3 || stat[0] == 0 {
             out.push(Err(
                 "the GPU driver cut the rollout's step loop short (a software rasterizer's loop \
