@@ -25,6 +25,16 @@ var<private> FK_SIGN: array<f32, N>;
 var<private> FK_O0: vec2<f32>;
 var<private> FK_R: array<vec2<f32>, N>;
 var<private> FK_C: vec2<f32>;
+// Per-rollout choices: compensator (0 none, 1 LuGre-PD, 2 Work–Energy), LuGre-PD map at the
+// measured velocity, encoder quantization, velocity filter, RK4 (else semi-implicit Euler)
+// and its mean-velocity factor, inertia-normalized PID.
+var<private> COMP: u32;
+var<private> MAP_MEASURED: bool;
+var<private> QUANT: bool;
+var<private> VFILT: bool;
+var<private> RK4: bool;
+var<private> C_MEAN: f32;
+var<private> NORMALIZED: bool;
 
 // Sensed-plant state, controller state and metric accumulators (saved between dispatches).
 var<private> ZQL: array<vec2<f32>, N>;

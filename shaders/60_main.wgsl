@@ -80,6 +80,13 @@ fn load_params(b: u32) {
     SW_BETA = vec3<f32>(params[b + O_SW_BETA], params[b + O_SW_BETA + 1u], params[b + O_SW_BETA + 2u]);
     FK_O0 = p2(b + O_FK_O0);
     FK_C = p2(b + O_FK_C);
+    COMP = u32(params[b + O_FLAGS]);
+    MAP_MEASURED = params[b + O_FLAGS + 1u] != 0.0;
+    QUANT = params[b + O_FLAGS + 2u] != 0.0;
+    VFILT = params[b + O_FLAGS + 3u] != 0.0;
+    RK4 = params[b + O_FLAGS + 4u] != 0.0;
+    C_MEAN = select(1.0, 0.5, RK4);
+    NORMALIZED = params[b + O_FLAGS + 5u] != 0.0;
 }
 
 fn s2(o: u32) -> vec2<f32> {

@@ -290,7 +290,10 @@ pub fn run_batch(
             continue;
         }
         let p = pack::pack(j.scenario, j.controller);
-        groups.entry(p.shape.header.clone()).or_default().push((i, p));
+        groups
+            .entry(p.shape.header.clone())
+            .or_default()
+            .push((i, p));
     }
     for members in groups.values() {
         let shape = &members[0].1.shape;
@@ -705,6 +708,16 @@ pub fn select(
     match GpuContext::new() {
         Ok(ctx) => {
             if backend == Backend::Auto {
+                if ctx.info().device_type == "Cpu" {
+                    // Measured (`flexarm bench`, README "GPU backend"): the software device
+                    // runs the closed-loop rollouts slower than the CPU batch runner.
+                    eprintln!(
+                        "backend auto: CPU (the only adapter, {}, is a software device, \
+                         measured slower than the CPU batch runner; --backend gpu uses it)",
+                        ctx.info()
+                    );
+                    return Ok(None);
+                }
                 eprintln!("backend auto: GPU adapter {}", ctx.info());
             }
             Ok(Some(std::sync::Arc::new(ctx)))

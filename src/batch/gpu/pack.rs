@@ -273,6 +273,7 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         ("O_FK_O0", 2),
         ("O_FK_R", 2 * n),
         ("O_FK_C", 2),
+        ("O_FLAGS", 6),
     ] {
         po.add(name, len);
     }
@@ -363,34 +364,15 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
     cu(&mut h, "PERIODS", periods);
     cu(&mut h, "ROW", ro.len);
     cu(&mut h, "CTRL", ctrl);
-    cu(&mut h, "COMP", comp_kind);
     cu(&mut h, "P_STRIDE", po.len);
     cu(&mut h, "S_STRIDE", so.len);
     let _ = writeln!(h, "const NONE: u32 = 0xffffffffu;");
     let _ = writeln!(h, "const TIP_BODY: u32 = {tip_body}u;");
     let _ = writeln!(h, "const WG: u32 = {WORKGROUP}u;");
     let rk4 = plant.integrator() == Integrator::Rk4;
-    let _ = writeln!(h, "const RK4: bool = {rk4};");
-    let _ = writeln!(
-        h,
-        "const C_MEAN: f32 = {};",
-        if rk4 { "0.5" } else { "1.0" }
-    );
     let _ = writeln!(h, "const H: f32 = {};", f(dt));
     let _ = writeln!(h, "const HC: f32 = {};", f(hc));
     let _ = writeln!(h, "const GS_TOL: f32 = 1e-6;");
-    let _ = writeln!(h, "const NORMALIZED: bool = {normalized};");
-    let _ = writeln!(h, "const MAP_MEASURED: bool = {map_measured};");
-    let _ = writeln!(
-        h,
-        "const QUANT: bool = {};",
-        sens.encoder_resolution.is_some()
-    );
-    let _ = writeln!(
-        h,
-        "const VFILT: bool = {};",
-        sens.velocity_filter_hz.is_some()
-    );
     let _ = writeln!(h, "const ALL_DES: bool = {all_des};");
     for o in [&po, &so, &ro] {
         for (name, off) in &o.names {
@@ -566,6 +548,21 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         None => proj(tip0),
     };
     put(&mut pv, "O_FK_C", &c_tip);
+    // Choices that vary between rollouts of one kernel (runtime branches, so that one
+    // compiled kernel and one dispatch serve a mixed batch).
+    let flag = |b: bool| if b { 1.0 } else { 0.0 };
+    put(
+        &mut pv,
+        "O_FLAGS",
+        &[
+            comp_kind as f64,
+            flag(map_measured),
+            flag(sens.encoder_resolution.is_some()),
+            flag(sens.velocity_filter_hz.is_some()),
+            flag(rk4),
+            flag(normalized),
+        ],
+    );
 
     // Initial state.
     let sim = crate::scenario::build::build_simulator(sc);
