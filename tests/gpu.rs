@@ -350,7 +350,7 @@ fn check_kind(kind: Kind, seed: u64, max_beyond: usize) {
     );
     // Rollouts with a discrete decision that an f32 rounding can tip: an encoder count (the
     // realistic loop) or the stick/slip switch of the set-valued Coulomb law.
-    let discrete = |i: usize| (i / 3) % 2 == 0 || i % 3 == 2;
+    let discrete = |i: usize| (i / 3).is_multiple_of(2) || i % 3 == 2;
     let (d, smooth): (Vec<usize>, Vec<usize>) =
         gap.rollouts_beyond.iter().partition(|&&i| discrete(i));
     let n_discrete = (0..scs.len()).filter(|&i| discrete(i)).count();
@@ -438,16 +438,6 @@ fn splitting_gives_identical_results() {
     });
     let split = run_batch(&ctx, &jobs).unwrap();
     assert_eq!(one, split);
-}
-
-#[test]
-#[ignore]
-fn debug_one() {
-    let Some(ctx) = context() else { return };
-    let text = std::fs::read_to_string(std::env::var("DEBUG_SC").unwrap()).unwrap();
-    let sc = assemble(&text, TRLFJ);
-    let (cpu, gpu) = run_both(&ctx, std::slice::from_ref(&sc));
-    eprintln!("cpu {:?}\ngpu {:?}", cpu[0], gpu[0]);
 }
 
 /// The shipped grid sweep on the GPU and on the CPU: what agrees (see the comments; the

@@ -257,6 +257,16 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
     } else {
         vec![]
     };
+    if let (Some(ctx), Some((s, c))) = (&gpu, distinct.first()) {
+        // Warm-up: the kernel compiles once per shape, outside the timed rows.
+        let _ = crate::batch::gpu::run_batch(
+            ctx,
+            &[crate::batch::gpu::GpuJob {
+                scenario: s,
+                controller: c,
+            }],
+        );
+    }
     let mut batch = 100;
     while batch <= o.max_batch.max(100) {
         if let Some(ctx) = &gpu
