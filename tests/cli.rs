@@ -140,5 +140,13 @@ fn bench_json_has_every_case_and_the_targets() {
     // The targeted rows say how far they are from the target.
     let targeted = rows.iter().filter(|r| !r["target_ratio"].is_null()).count();
     assert!(targeted >= 3, "{targeted} targeted rows");
+    // With an adapter (CI: the software Vulkan device) the batch rows have a GPU twin.
+    if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
+        assert!(
+            rows.iter()
+                .any(|r| r["backend"].as_str().unwrap().starts_with("gpu: ") && r["batch"] == 100),
+            "no GPU row in {cases:?}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
