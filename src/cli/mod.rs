@@ -103,6 +103,10 @@ pub enum Command {
         /// Also write the rows as JSON to this file.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Batch rows on: auto (CPU and, when there is an adapter, GPU side by side) | gpu |
+        /// cpu.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: crate::batch::gpu::Backend,
     },
     /// Grid / Monte Carlo parameter sweep of a base scenario (results.csv, summary.json,
     /// plots); `flexarm sweep merge DIR…` joins `--shard` outputs.
@@ -124,6 +128,9 @@ pub enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Where the rollouts run: auto | gpu | cpu (as for `flexarm sweep`).
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: crate::batch::gpu::Backend,
     },
     /// Natural frequencies of a flexible-link arm (links clamped, with their end loads, on a
     /// free hub; the whole linearized arm) and a PNG of its mode shapes.
@@ -446,6 +453,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             max_batch,
             threads,
             json,
+            backend,
         } => {
             for (flag, v) in [
                 ("--steps", steps),
@@ -469,6 +477,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 reps,
                 max_batch,
                 threads,
+                backend,
             });
             println!(
                 "{:<62} {:>7} {:>7} {:>13} {:>10} {:>12} {:>8}",
@@ -513,7 +522,8 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             threads,
             force,
             quiet,
-        } => tune::run(&file, out, threads, force, quiet),
+            backend,
+        } => tune::run(&file, out, threads, force, quiet, backend),
         Command::Check { file } => {
             let is_toml = file.extension().is_some_and(|e| e == "toml");
             if !is_toml {
