@@ -1256,7 +1256,7 @@ impl CompiledModel {
     pub(crate) fn planar_fast(&self) -> Option<&PlanarFast> {
         match &self.kin {
             Kinematics::Planar(p) => Some(p),
-            Kinematics::Tree(_) => None,
+            Kinematics::Tree(_) | Kinematics::Flexible(_) => None,
         }
     }
     /// Constant part of M, row-major n_x × n_x, kg·m².

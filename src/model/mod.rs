@@ -6,8 +6,8 @@
 //! simulation; the mutable part lives in [`crate::dynamics::State`] and the scratch space in
 //! [`crate::dynamics::Data`], as MuJoCo separates `mjModel` from `mjData`.
 
-pub mod input;
 pub mod flexible;
+pub mod input;
 pub mod urdf;
 
 use crate::friction::FrictionSpec;

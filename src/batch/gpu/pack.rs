@@ -5,6 +5,7 @@
 
 use crate::control::Controller;
 use crate::control::compensate::{Compensator, MapVelocity};
+use crate::control::pid::GainUnits;
 use crate::dynamics::Integrator;
 use crate::friction::{FrictionKind, FrictionSpec};
 use crate::scenario::Scenario;
@@ -103,6 +104,20 @@ pub fn gpu_supported(sc: &Scenario, c: &Controller) -> Result<(), String> {
             "the GPU kernels take chains of at most {MAX_JOINTS} joints; '{}' has {n}",
             sc.model.name
         ));
+    }
+    if plant.flexible().is_some() {
+        return Err(format!(
+            "'{}' has flexible links: the GPU kernels implement rigid links on compliant joints \
+             only (the assumed-modes path runs on the CPU)",
+            sc.model.name
+        ));
+    }
+    if sensor_options(sc).velocity_observer_hz.is_some() {
+        return Err(
+            "plant.velocity_observer_hz: the tracking-observer velocity estimate is not \
+             implemented in the GPU kernels (the filtered difference, velocity_filter_hz, is)"
+                .into(),
+        );
     }
     if plant.planar_fast().is_none() {
         return Err(format!(
@@ -322,9 +337,24 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
     let (ctrl, comp, normalized, map_measured) = match c {
         Controller::OpenLoop(_) => (0, None, false, false),
         Controller::MotorPid(_) => (1, None, false, false),
-        Controller::Rigid(r) => (2, r.comp.as_ref(), r.normalized, false),
-        Controller::Composite(r) => (3, r.comp.as_ref(), r.normalized, false),
-        Controller::Swarm(s) => (4, s.comp.as_ref(), true, false),
+        Controller::Rigid(r) => (
+            2,
+            r.comp.as_ref(),
+            r.gain_units == GainUnits::UnitInertia,
+            false,
+        ),
+        Controller::Composite(r) => (
+            3,
+            r.comp.as_ref(),
+            r.gain_units == GainUnits::UnitInertia,
+            false,
+        ),
+        Controller::Swarm(s) => (
+            4,
+            s.comp.as_ref(),
+            s.gain_units == GainUnits::UnitInertia,
+            false,
+        ),
     };
     let (comp_kind, map_measured) = match comp {
         None => (0, map_measured),
