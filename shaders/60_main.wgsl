@@ -45,6 +45,7 @@ fn load_params(b: u32) {
         SPR_D[i] = params[b + O_SPR_D + i];
         DAMP[i] = params[b + O_DAMP + i];
         TLIM[i] = params[b + O_TLIM + i];
+        LIM[i] = vec3<f32>(params[b + O_LIM + 3u * i], params[b + O_LIM + 3u * i + 1u], params[b + O_LIM + 3u * i + 2u]);
         GAINS[i] = vec3<f32>(params[b + O_GAINS + 3u * i], params[b + O_GAINS + 3u * i + 1u], params[b + O_GAINS + 3u * i + 2u]);
         FAST[i] = p2(b + O_FAST + 2u * i);
         FAST_ON[i] = params[b + O_FAST_ON + i];
@@ -163,6 +164,24 @@ fn save_state(b: u32) {
 // loops here stay short, and a step loop that ended early is caught (phase 3, rerun on the
 // CPU by the host) instead of returning silently truncated results.
 var<private> K: u32;
+// Per joint (lowest q, highest q, largest |q̇|) before a run counts as diverged.
+var<private> LIM: array<vec3<f32>, N>;
+// CODE of a limit stop: this bit set, the joint in the low bits.
+const LIMIT_STOP: u32 = 0x80000000u;
+
+// LimitMonitor::observe's divergence stop (scenario::metrics): a link beyond its URDF position
+// limits by more than their span, or faster than 10 × its velocity limit; returns the joint + 1,
+// or 0.
+fn limit_stop() -> u32 {
+    for (var j = 0u; j < N; j++) {
+        let q = val(X[j]);
+        let v = val(V[j]);
+        if q < LIM[j].x || q > LIM[j].y || abs(v) > LIM[j].z {
+            return j + 1u;
+        }
+    }
+    return 0u;
+}
 var<private> PHASE: u32;
 var<private> CODE: u32;
 var<private> STEPS_DONE: u32;
@@ -181,6 +200,12 @@ fn period() {
     measure(k);
     desired(k);
     control(k);
+    let lj = limit_stop();
+    if lj != 0u {
+        PHASE = 2u;
+        CODE = LIMIT_STOP | (lj - 1u);
+        return;
+    }
     accumulate(k, last);
     if last {
         PHASE = 1u;

@@ -514,6 +514,9 @@ fn read_back<T: bytemuck::Pod>(
     Ok(v)
 }
 
+/// `status` code of a run stopped by the URDF-limit divergence check (`shaders/60_main.wgsl`).
+const LIMIT_STOP: usize = 0x8000_0000;
+
 /// The rollout's record from its read-back state, as [`super::rollout::record_of`] flattens
 /// the CPU run's summary (metric names, stability, divergence time and joint, steps).
 fn record(shape: &pack::Shape, sc: &Scenario, st: &[f32], status: [u32; 3]) -> RolloutRecord {
@@ -530,7 +533,11 @@ fn record(shape: &pack::Shape, sc: &Scenario, st: &[f32], status: [u32; 3]) -> R
         }
         let code = status[1] as usize;
         let m = &sc.plant_model;
-        if code == 0 {
+        if code & LIMIT_STOP != 0 {
+            // LimitMonitor's stop at a control instant, before the period's steps.
+            unstable_t_s = Some(t);
+            unstable_joint = Some(sc.model.joints[code & !LIMIT_STOP].name.clone());
+        } else if code == 0 {
             unstable_t_s = Some(t);
             unstable_joint = Some(String::new());
         } else {

@@ -271,6 +271,7 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         ("O_ENC", 1),
         ("O_ALPHA", 1),
         ("O_TLIM", n),
+        ("O_LIM", 3 * n),
         ("O_GAINS", 3 * n),
         ("O_FAST", 2 * n),
         ("O_FAST_ON", n),
@@ -473,6 +474,26 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
             .map(|l| l.min(f32::MAX as f64))
             .collect::<Vec<_>>(),
     );
+    // LimitMonitor's divergence stop: per joint (lower − span, upper + span, 10 × velocity
+    // limit) of the URDF limits (unbounded without limits).
+    let big = f32::MAX as f64;
+    let lim: Vec<f64> = sc
+        .model
+        .joints
+        .iter()
+        .flat_map(|j| match j.limits {
+            Some(l) => {
+                let span = l.upper - l.lower;
+                [
+                    (l.lower - span).max(-big),
+                    (l.upper + span).min(big),
+                    (10.0 * l.velocity).min(big),
+                ]
+            }
+            None => [-big, big, big],
+        })
+        .collect();
+    put(&mut pv, "O_LIM", &lim);
     let mut gains = vec![0.0; 3 * n];
     let mut k0 = vec![0.0; 3 * n];
     match c {
