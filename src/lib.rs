@@ -15,6 +15,7 @@
 //! * [`scenario`]: TOML scenarios, the runner and its outputs (CSV, JSON, PNG).
 //! * [`reproduce`]: the thesis experiments side by side with the thesis' figures.
 //! * [`batch`]: the CPU batch engine: grid / Monte Carlo sweeps and robust tuning.
+//! * [`piezo`]: beam with a bonded piezo patch, Gramian placement, strain feedback (FLP, ch.5).
 //! * [`cli`]: the `flexarm` command line.
 #![warn(missing_docs)]
 
@@ -30,6 +31,7 @@ pub mod friction;
 pub mod identify;
 pub mod model;
 pub mod output;
+pub mod piezo;
 #[cfg(any(feature = "f32", feature = "f64"))]
 pub mod rapier;
 pub mod reproduce;

@@ -8,6 +8,7 @@
 //!   Monte-Carlo plants (see [`tune`]).
 
 pub mod bench;
+pub mod piezo;
 pub mod sweep;
 pub mod tune;
 
@@ -96,6 +97,8 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Piezo-patch vibration suppression studies (placement).
+    Piezo(piezo::PiezoArgs),
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
         /// The file.
@@ -395,6 +398,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Sweep(args) => sweep::execute(args),
+        Command::Piezo(args) => piezo::execute(args),
         Command::Tune {
             file,
             out,

@@ -1,0 +1,380 @@
+use super::lyap::*;
+use super::place::{PlaceOptions, energy_scaled, optimum, study};
+use super::sim::{Feedback, TransientSpec, transient};
+use super::*;
+use crate::dynamics::beam::fe::{BeamFe, LeftEnd, PointMass};
+
+fn file() -> FlpFile {
+    FlpFile::builtin()
+}
+
+fn massless(p: &PatchSpec) -> PatchSpec {
+    PatchSpec {
+        structural: false,
+        ..*p
+    }
+}
+
+/// Patch with zero mass and stiffness (both through `structural = false` and through E_p = 0,
+/// ρ_p = 0 in the composite section) and zero voltage reduces to the bare beam's frequencies,
+/// clamped and on the hub; the structural patch raises the mass and changes them.
+#[test]
+fn null_patch_reduces_to_the_bare_beam() {
+    let f = file();
+    let n = 40;
+    let zero = PatchSpec {
+        youngs_pa: 0.0,
+        density_kg_m3: 0.0,
+        ..f.patch
+    };
+    for mount in [Mount::Clamped, f.hub_mount()] {
+        let (left, masses) = match mount {
+            Mount::Clamped => (LeftEnd::Clamped, vec![]),
+            Mount::Hub { .. } => (
+                LeftEnd::Hub {
+                    inertia_kg_m2: f.hub.hub_inertia_kg_m2,
+                },
+                vec![PointMass {
+                    x_m: f.beam.length_m,
+                    mass_kg: f.hub.tip_mass_kg,
+                    inertia_kg_m2: 0.0,
+                }],
+            ),
+        };
+        let bare_fe = BeamFe::uniform(
+            f.beam.length_m,
+            f.beam.ei(),
+            f.beam.rho_a(),
+            n,
+            left,
+            &masses,
+        )
+        .unwrap();
+        let bare = bare_fe.modes(5).unwrap();
+        for p in [massless(&f.patch), zero] {
+            let pb = PiezoBeam::new(f.beam, p, mount, n, 0.3 * f.beam.length_m, Sensor::MidPatch)
+                .unwrap();
+            // The matrices are the bare beam's to round-off (element lengths L/40 summed
+            // differently), and so are the frequencies: the Cholesky-reduced eigen-solution of
+            // an 80-dof beam (cond ≈ 1e10) reproduces ω₁ only to ≈ 1e-8 relative between two
+            // round-off-different inputs (measured 5e-9), hence 1e-7.
+            for (a, b) in [
+                (pb.fe.mass_matrix(), bare_fe.mass_matrix()),
+                (pb.fe.stiffness_matrix(), bare_fe.stiffness_matrix()),
+            ] {
+                assert!((a - b).abs().max() <= 1e-13 * b.abs().max());
+            }
+            let m = pb.fe.modes(5).unwrap();
+            for j in 0..5 {
+                let (a, b) = (m.omega_rad_s[j], bare.omega_rad_s[j]);
+                assert!(
+                    (a - b).abs() <= 1e-7 * b.max(1.0),
+                    "{mount:?} mode {j}: {a} vs {b}"
+                );
+            }
+            // Zero voltage: the transient is the bare beam's free vibration; energy conserved
+            // by the undamped, uncontrolled average-acceleration rule.
+            if p.youngs_pa == 0.0 {
+                let tr = transient(
+                    &pb,
+                    &Feedback::off(),
+                    &TransientSpec {
+                        dt_s: 2e-4,
+                        duration_s: 0.1,
+                        tip_deflection_m: 0.01,
+                        zeta: 0.0,
+                    },
+                )
+                .unwrap();
+                let e0 = tr.energy[0];
+                assert!(tr.energy.iter().all(|e| (e - e0).abs() < 1e-9 * e0));
+                assert!(tr.volt.iter().all(|&v| v == 0.0));
+            }
+        }
+        let real = PiezoBeam::new(
+            f.beam,
+            f.patch,
+            mount,
+            n,
+            0.3 * f.beam.length_m,
+            Sensor::MidPatch,
+        )
+        .unwrap();
+        let m = real.fe.modes(3).unwrap();
+        let j = usize::from(matches!(mount, Mount::Hub { .. }));
+        assert!((m.omega_rad_s[j] - bare.omega_rad_s[j]).abs() > 1e-3 * bare.omega_rad_s[j]);
+    }
+}
+
+/// Clamped bare-beam FE frequencies against Euler–Bernoulli (β_n l)² √(EI/ρA)/l².
+#[test]
+fn clamped_frequencies_match_euler_bernoulli() {
+    let f = file();
+    let pb = PiezoBeam::new(
+        f.beam,
+        massless(&f.patch),
+        Mount::Clamped,
+        40,
+        0.0,
+        Sensor::MidPatch,
+    )
+    .unwrap();
+    let m = pb.fe.modes(3).unwrap();
+    for (j, bl) in eb_roots(3).iter().enumerate() {
+        let w = bl * bl / f.beam.length_m.powi(2) * (f.beam.ei() / f.beam.rho_a()).sqrt();
+        // FE discretization error O((βh)⁴): measured 1.0e-6 relative for mode 3 on 40 elements.
+        assert!(
+            (m.omega_rad_s[j] - w).abs() < 2e-6 * w,
+            "mode {j}: {} vs {w}",
+            m.omega_rad_s[j]
+        );
+    }
+    // The chosen beam: first clamped mode near the thesis' 16.91 Hz.
+    assert!((m.freq_hz[0] - 16.9).abs() < 0.1, "{}", m.freq_hz[0]);
+}
+
+fn test_system() -> (DMatrix<f64>, DMatrix<f64>) {
+    let model = ModalModel {
+        omega: vec![1.0, 2.7, 5.1, 8.3],
+        zeta: 0.08,
+        b: vec![0.9, -0.4, 1.3, 0.7],
+        c: vec![0.0; 4],
+        t: vec![0.0; 4],
+    };
+    model.state_space()
+}
+
+/// Bartels–Stewart: residual ≤ 1e-10 relative, and W∞ equals the brute-force integral of
+/// e^{At} B Bᵀ e^{Aᵀt} (4 modes); also for a dense non-normal A (random, shifted stable).
+#[test]
+fn lyapunov_residual_and_brute_force_integral() {
+    let (a, b) = test_system();
+    let w = gramian_infinite(&a, &b).unwrap();
+    let q = &b * b.transpose();
+    let r = lyapunov_residual(&a, &w, &q);
+    assert!(r < 1e-10, "residual {r}");
+    // Slowest decay ζ ω_1 = 0.08 s⁻¹: e^{-2·0.08·250} ≈ 4e-18 of the integrand left at 250 s.
+    let wq = gramian_quadrature(&a, &b, 250.0, 100_000);
+    let err = (&w - &wq).norm() / w.norm();
+    assert!(err < 1e-9, "quadrature mismatch {err}");
+    // Finite horizon of the stable system against quadrature over [0, 3].
+    let wf = gramian_finite_stable(&a, &b, 3.0).unwrap();
+    let wq3 = gramian_quadrature(&a, &b, 3.0, 20_000);
+    assert!((&wf - &wq3).norm() / wf.norm() < 1e-10);
+    // A dense, non-normal stable matrix (seeded) with real and complex eigenvalues.
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let n = 7;
+    let mut a2 = DMatrix::from_fn(n, n, |_, _| rng.random_range(-1.0..1.0));
+    let shift = a2
+        .complex_eigenvalues()
+        .iter()
+        .map(|l| l.re)
+        .fold(f64::MIN, f64::max)
+        + 0.3;
+    for i in 0..n {
+        a2[(i, i)] -= shift;
+    }
+    let q2 = DMatrix::from_fn(n, 2, |_, _| rng.random_range(-1.0..1.0));
+    let q2 = &q2 * q2.transpose();
+    let x2 = lyapunov(&a2, &q2).unwrap();
+    assert!(lyapunov_residual(&a2, &x2, &q2) < 1e-12);
+    // Undamped: the operator is singular and says so.
+    let mut a3 = a.clone();
+    for i in 4..8 {
+        a3[(i, i)] = 0.0;
+    }
+    assert_eq!(gramian_infinite(&a3, &b).unwrap_err(), LyapError::Singular);
+}
+
+/// Closed-form undamped finite-horizon Gramian against quadrature, with close frequencies.
+#[test]
+fn undamped_finite_gramian_matches_quadrature() {
+    let model = ModalModel {
+        omega: vec![3.0, 3.0 + 1e-7, 11.0, 40.0],
+        zeta: 0.0,
+        b: vec![0.9, -0.4, 1.3, 0.7],
+        c: vec![0.0; 4],
+        t: vec![0.0; 4],
+    };
+    let (a, b) = model.state_space();
+    let w = gramian_finite_undamped(&model, 2.0);
+    let wq = gramian_quadrature(&a, &b, 2.0, 40_000);
+    let err = (&w - &wq).norm() / w.norm();
+    assert!(err < 1e-11, "{err}");
+}
+
+/// Roots of cos(βl) cosh(βl) = −1 by Newton (clamped-free Euler–Bernoulli).
+fn eb_roots(n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|k| {
+            let mut x = if k == 0 {
+                1.875
+            } else {
+                (k as f64 + 0.5) * std::f64::consts::PI
+            };
+            for _ in 0..50 {
+                let g = x.cos() * x.cosh() + 1.0;
+                let dg = -x.sin() * x.cosh() + x.cos() * x.sinh();
+                x -= g / dg;
+            }
+            x
+        })
+        .collect()
+}
+
+/// Slope of the mass-normalized clamped-free mode with root βl, at x.
+fn eb_slope(bl: f64, beam: &BeamSpec, x: f64) -> f64 {
+    let l = beam.length_m;
+    let be = bl / l;
+    let sig = (bl.cosh() + bl.cos()) / (bl.sinh() + bl.sin());
+    // ∫₀ˡ φ² dx = l for this shape, so φ/√(ρA l) is mass-normalized.
+    let norm = 1.0 / (beam.rho_a() * l).sqrt();
+    norm * be * ((be * x).sinh() + (be * x).sin() - sig * ((be * x).cosh() - (be * x).cos()))
+}
+
+/// ρ(x_p) of the uniform cantilever (massless patch) from the FE modes equals the value from
+/// the closed-form Euler–Bernoulli modes, B from φ′(x_p + l_p) − φ′(x_p), within 1e-4 relative
+/// on an 80-node grid, for both Gramians and both state scalings. One mode: optimum at the root.
+#[test]
+fn placement_matches_closed_form_euler_bernoulli() {
+    let mut f = file();
+    f.patch.structural = false;
+    f.study.elements = 80;
+    let n = f.study.elements;
+    let opt = PlaceOptions {
+        modes: 2,
+        feedback: None,
+        sensor: Sensor::MidPatch,
+    };
+    let rows = study(&f, Mount::Clamped, 0.1, &opt).unwrap();
+    assert_eq!(rows.len(), n - 8 + 1);
+    let roots = eb_roots(2);
+    let ka = f.patch.ka(&f.beam);
+    let lp = 8.0 * f.beam.length_m / n as f64;
+    let mut worst = 0.0f64;
+    for r in &rows {
+        let xp = r.x_frac * f.beam.length_m;
+        let model = ModalModel {
+            omega: roots
+                .iter()
+                .map(|bl| bl * bl / f.beam.length_m.powi(2) * (f.beam.ei() / f.beam.rho_a()).sqrt())
+                .collect(),
+            zeta: f.study.zeta,
+            b: roots
+                .iter()
+                .map(|&bl| ka * (eb_slope(bl, &f.beam, xp + lp) - eb_slope(bl, &f.beam, xp)))
+                .collect(),
+            c: vec![0.0; 2],
+            t: vec![0.0; 2],
+        };
+        let (a, b) = model.state_space();
+        let wi = gramian_infinite(&a, &b).unwrap();
+        let wf = gramian_finite_undamped(&model, f.study.horizon_s);
+        let want = [
+            lambda_min(&wi),
+            lambda_min(&wf),
+            lambda_min(&energy_scaled(&wi, &model.omega)),
+            lambda_min(&energy_scaled(&wf, &model.omega)),
+        ];
+        let got = [r.rho_inf, r.rho_fin, r.rho_inf_e, r.rho_fin_e];
+        for k in 0..4 {
+            worst = worst.max((got[k] - want[k]).abs() / want[k]);
+        }
+    }
+    // Measured ≈ 2e-6 (FE slopes of the first two modes on 80 elements).
+    assert!(worst < 1e-4, "worst relative difference {worst}");
+    // One mode: the patch is best at the root (largest curvature of mode 1), every criterion.
+    let one = PlaceOptions { modes: 1, ..opt };
+    let rows1 = study(&f, Mount::Clamped, 0.1, &one).unwrap();
+    for k in 0..4 {
+        assert_eq!(optimum(&rows1, k), Some(0.0), "criterion {k}");
+    }
+}
+
+/// τ_d = 0, no damping: collocated strain P feedback only shifts the frequencies. Exactly
+/// collocated (patch-average) sensor: the closed-loop energy with the loop's stiffness is
+/// conserved to round-off and the frequencies rise (K_c > 0) or fall (K_c < 0); mid-patch
+/// sensor: the closed-loop eigenvalues of the FE model stay on the imaginary axis.
+#[test]
+fn undelayed_p_feedback_removes_no_energy() {
+    let f = file();
+    let spec = TransientSpec {
+        dt_s: 2e-4,
+        duration_s: 0.5,
+        tip_deflection_m: 0.01,
+        zeta: 0.0,
+    };
+    for mount in [Mount::Clamped, f.hub_mount()] {
+        let pb = PiezoBeam::new(f.beam, f.patch, mount, 40, 0.0, Sensor::PatchAverage).unwrap();
+        for gain in [2e5, -2e5, 1e6] {
+            let fb = Feedback {
+                gain_p: gain,
+                ..Feedback::off()
+            };
+            let tr = transient(&pb, &fb, &spec).unwrap();
+            let e0 = tr.energy_cl[0];
+            let drift = tr
+                .energy_cl
+                .iter()
+                .map(|e| (e - e0).abs())
+                .fold(0.0, f64::max)
+                / e0;
+            assert!(drift < 1e-9, "{mount:?} K_c {gain}: energy drift {drift}");
+            assert!(tr.volt.iter().any(|v| v.abs() > 1.0), "the loop acts");
+            // Late-window amplitude is not smaller than an undamped free vibration's would be.
+            let late = tr.rms_normalized(0.25, 0.5);
+            assert!(late > 0.3, "{late}");
+        }
+        // Frequency shift of the first elastic mode from the modal closed loop.
+        let mm = pb.modal(2, 0.0).unwrap();
+        let w_cl = (mm.omega[0].powi(2) + 2e5 * mm.b[0] * mm.c[0]).sqrt();
+        assert!(
+            w_cl > mm.omega[0] * 1.001,
+            "stiffening: {w_cl} vs {}",
+            mm.omega[0]
+        );
+        // Mid-patch sensor: eigenvalues of M⁻¹(K + K_a K_c f sᵀ) real and positive.
+        let pm = PiezoBeam::new(
+            f.beam,
+            f.patch,
+            mount,
+            40,
+            0.1 * f.beam.length_m,
+            Sensor::MidPatch,
+        )
+        .unwrap();
+        let kcl = pm.fe.stiffness_matrix() + &pm.f * pm.s.transpose() * (pm.ka * 2e5);
+        let minv = pm.fe.mass_matrix().clone().try_inverse().unwrap();
+        let ev = (minv * kcl).complex_eigenvalues();
+        let scale = ev.iter().map(|l| l.norm()).fold(0.0, f64::max);
+        for l in ev.iter() {
+            assert!(l.im.abs() < 1e-9 * scale && l.re > -1e-9 * scale, "{l}");
+        }
+    }
+}
+
+/// Bad numbers in the FLP file and a patch off the node grid are reported, naming them.
+#[test]
+fn bad_input_is_reported() {
+    let mut f = file();
+    f.beam.thickness_m = -1.0;
+    let e = f.validate().unwrap_err().to_string();
+    assert!(e.contains("beam.thickness_m") && e.contains("-1"), "{e}");
+    let f = file();
+    let e = PiezoBeam::new(
+        f.beam,
+        f.patch,
+        Mount::Clamped,
+        40,
+        0.0123,
+        Sensor::MidPatch,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("x_p_m") && e.contains("nodes"), "{e}");
+    let dir = std::env::temp_dir().join("flexarm_piezo_bad.toml");
+    std::fs::write(&dir, "[beam]\nlength_m = 1.0\n").unwrap();
+    let e = FlpFile::load(&dir).unwrap_err().to_string();
+    assert!(e.contains("flexarm_piezo_bad.toml"), "{e}");
+}
