@@ -73,6 +73,8 @@ pub struct Transient {
     /// Closed-loop energy with the P loop's stiffness, ½ q̇ᵀMq̇ + ½ qᵀ(K + K_a K_c f sᵀ)q, J
     /// (conserved by the exact collocated loop without delay or damping).
     pub energy_cl: Vec<f64>,
+    /// pᵀ q(t) of the probe row, if one was given.
+    pub probe: Vec<f64>,
     /// Time at which the response exceeded 1e4 × its initial deflection (unstable), if so.
     pub diverged_at_s: Option<f64>,
 }
@@ -119,6 +121,17 @@ pub fn transient(
     fb: &Feedback,
     spec: &TransientSpec,
 ) -> Result<Transient, PiezoError> {
+    transient_with_probe(pb, fb, spec, None)
+}
+
+/// [`transient`], also recording pᵀ q(t) for a probe row p (e.g. M φ₁, giving the first
+/// modal coordinate) into [`Transient::probe`].
+pub fn transient_with_probe(
+    pb: &PiezoBeam,
+    fb: &Feedback,
+    spec: &TransientSpec,
+    probe: Option<&DVector<f64>>,
+) -> Result<Transient, PiezoError> {
     let bad = |w: &str, v: f64| PiezoError::Invalid {
         what: w.into(),
         value: v,
@@ -164,6 +177,7 @@ pub fn transient(
         volt: Vec::with_capacity(steps + 1),
         energy: Vec::with_capacity(steps + 1),
         energy_cl: Vec::with_capacity(steps + 1),
+        probe: Vec::with_capacity(if probe.is_some() { steps + 1 } else { 0 }),
         diverged_at_s: None,
     };
     let mut q = q0;
@@ -203,6 +217,9 @@ pub fn transient(
         out.volt.push(volt);
         out.energy.push(e);
         out.energy_cl.push(ecl);
+        if let Some(p) = probe {
+            out.probe.push(p.dot(&q));
+        }
         if !tipw.is_finite() || tipw.abs() > 1e4 * w0 {
             out.diverged_at_s = Some(t);
             break;

@@ -3,6 +3,7 @@ use super::place::{PlaceOptions, energy_scaled, optimum, study};
 use super::sim::{Feedback, TransientSpec, transient};
 use super::*;
 use crate::dynamics::beam::fe::{BeamFe, LeftEnd, PointMass};
+use nalgebra::DVector;
 
 fn file() -> FlpFile {
     FlpFile::builtin()
@@ -377,4 +378,122 @@ fn bad_input_is_reported() {
     std::fs::write(&dir, "[beam]\nlength_m = 1.0\n").unwrap();
     let e = FlpFile::load(&dir).unwrap_err().to_string();
     assert!(e.contains("flexarm_piezo_bad.toml"), "{e}");
+}
+
+/// Decay (σ < 0) or growth rate and damped frequency of a recorded modal coordinate: linear
+/// regression of ln|peak| over the local extrema, and the mean period between successive
+/// upward zero crossings.
+fn rate_and_freq(t: &[f64], y: &[f64], t_from: f64) -> (f64, f64) {
+    let (mut pt, mut pl) = (vec![], vec![]);
+    let mut ups = vec![];
+    for i in 1..y.len() - 1 {
+        if t[i] < t_from {
+            continue;
+        }
+        if y[i].abs() >= y[i - 1].abs() && y[i].abs() > y[i + 1].abs() && y[i].abs() > 0.0 {
+            pt.push(t[i]);
+            pl.push(y[i].abs().ln());
+        }
+        if y[i - 1] < 0.0 && y[i] >= 0.0 {
+            ups.push(t[i - 1] + (t[i] - t[i - 1]) * (-y[i - 1]) / (y[i] - y[i - 1]));
+        }
+    }
+    let n = pt.len() as f64;
+    let (mt, ml) = (pt.iter().sum::<f64>() / n, pl.iter().sum::<f64>() / n);
+    let num: f64 = pt.iter().zip(&pl).map(|(a, b)| (a - mt) * (b - ml)).sum();
+    let den: f64 = pt.iter().map(|a| (a - mt).powi(2)).sum();
+    let period = (ups[ups.len() - 1] - ups[0]) / (ups.len() - 1) as f64;
+    (num / den, 2.0 * std::f64::consts::PI / period)
+}
+
+/// Delayed P (and strain-rate) feedback: the decay or growth rate and the frequency of the
+/// first mode in the FE transient equal the real part and imaginary part of the modal
+/// closed-loop quasi-polynomial root within 5 % (several K_c, τ_d, both signs of the gain).
+#[test]
+fn delayed_feedback_rates_match_quasi_polynomial_roots() {
+    use super::delay::closed_loop_roots;
+    use super::sim::transient_with_probe;
+    let f = file();
+    let pb = PiezoBeam::new(
+        f.beam,
+        f.patch,
+        Mount::Clamped,
+        40,
+        0.0,
+        Sensor::PatchAverage,
+    )
+    .unwrap();
+    let modal = pb.modal(6, 0.0).unwrap();
+    let modes = pb.fe.modes(6).unwrap();
+    // Fine enough for mode 4 (ω₄Δt ≈ 0.09) whose growth the softening loop also shows.
+    let dt = 2.5e-5;
+    for (gain_p, gain_rate, delay) in [
+        (-2e5, 0.0, 1e-3),
+        (2e5, 0.0, 1e-3),
+        (-2e5, 0.0, 4e-3),
+        (0.0, 300.0, 0.0),
+    ] {
+        let roots = closed_loop_roots(&modal, gain_p, gain_rate, delay).unwrap();
+        // Watch mode 1 and the mode that grows fastest, if any.
+        let k = (0..roots.len())
+            .filter(|&k| roots[k].re > 0.0)
+            .max_by(|&a, &b| roots[a].re.total_cmp(&roots[b].re))
+            .unwrap_or(0);
+        let fb = Feedback {
+            gain_p,
+            gain_rate,
+            delay_s: delay,
+            v_max: f64::INFINITY,
+        };
+        let spec = TransientSpec {
+            dt_s: dt,
+            duration_s: 0.6,
+            tip_deflection_m: 0.01,
+            zeta: 0.0,
+        };
+        let mut diverged = None;
+        for j in [0, k] {
+            let probe = pb.fe.mass_matrix() * DVector::from_column_slice(&modes.shapes[j].dofs);
+            let tr = transient_with_probe(&pb, &fb, &spec, Some(&probe)).unwrap();
+            diverged = tr.diverged_at_s;
+            let (sigma, omega) = rate_and_freq(&tr.t, &tr.probe, 0.05);
+            let r = roots[j];
+            eprintln!(
+                "K_c {gain_p:e} K_r {gain_rate} τ {delay}: mode {} FE σ {sigma:.4} ω {omega:.3}; root {:.4} {:.3}; diverged {:?}",
+                j + 1,
+                r.re,
+                r.im,
+                tr.diverged_at_s
+            );
+            // Measured within 2 % (σ) and 0.1 % (ω); the FE model has all 80 dofs, the
+            // quasi-polynomial 6 modes, Newmark adds a (ωΔt)²/12 period error (0.1 % at mode 4).
+            assert!(
+                (sigma - r.re).abs() < 0.05 * r.re.abs(),
+                "σ {sigma} vs {}",
+                r.re
+            );
+            assert!((omega - r.im).abs() < 0.005 * r.im, "ω {omega} vs {}", r.im);
+        }
+        let r = roots[k];
+        assert_eq!(diverged.is_some(), r.re * 0.6 > 1e4f64.ln());
+    }
+    // Delayed strain-rate feedback (gain ∝ ω) anti-damps the modes with cos ωτ < 0: with
+    // τ = 2 ms the modal loop has a root in Re s > 0 and the FE transient diverges (through
+    // modes up to the mesh's highest, 6.8 kHz, measured), though mode 1 is damped.
+    let roots = closed_loop_roots(&modal, 0.0, 300.0, 2e-3).unwrap();
+    assert!(roots[0].re < 0.0 && roots.iter().any(|r| r.re > 0.0));
+    let fb = Feedback {
+        gain_p: 0.0,
+        gain_rate: 300.0,
+        delay_s: 2e-3,
+        v_max: f64::INFINITY,
+    };
+    let spec = TransientSpec {
+        dt_s: dt,
+        duration_s: 0.6,
+        tip_deflection_m: 0.01,
+        zeta: 0.0,
+    };
+    let tr = transient(&pb, &fb, &spec).unwrap();
+    assert!(tr.diverged_at_s.is_some());
 }
