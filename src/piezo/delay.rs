@@ -20,37 +20,27 @@ use nalgebra::{Complex, DMatrix};
 
 type C = Complex<f64>;
 
-/// F(s) of the module docs.
+/// F(s)/Π p_i(s) = 1 + (K_c + K_r s) e^{−sτ} Σ_j b_j c_j / p_j(s): the same roots as the
+/// quasi-polynomial of the module docs away from the open-loop poles, without the products
+/// of ω² that overflow for many modes.
 pub fn characteristic(model: &ModalModel, gain_p: f64, gain_rate: f64, delay_s: f64, s: C) -> C {
-    let m = model.omega.len();
-    let p: Vec<C> = (0..m)
-        .map(|i| s * s + s * (2.0 * model.zeta * model.omega[i]) + model.omega[i] * model.omega[i])
-        .collect();
-    let mut prod = C::new(1.0, 0.0);
-    for pi in &p {
-        prod *= pi;
+    let mut g = C::new(0.0, 0.0);
+    for j in 0..model.omega.len() {
+        let w = model.omega[j];
+        g += C::new(model.b[j] * model.c[j], 0.0) / (s * s + s * (2.0 * model.zeta * w) + w * w);
     }
-    let mut sum = C::new(0.0, 0.0);
-    for j in 0..m {
-        let mut t = C::new(model.b[j] * model.c[j], 0.0);
-        for (i, pi) in p.iter().enumerate() {
-            if i != j {
-                t *= pi;
-            }
-        }
-        sum += t;
-    }
-    prod + (s * gain_rate + gain_p) * (-s * delay_s).exp() * sum
+    C::new(1.0, 0.0) + (s * gain_rate + gain_p) * (-s * delay_s).exp() * g
 }
 
-/// Roots of F near each structural mode (one per mode, upper half plane), in mode order.
-/// None if Newton's continuation fails to converge.
+/// Roots of F near each structural mode (one per mode, upper half plane), in mode order;
+/// None for a root whose Newton continuation did not converge, and None overall if the
+/// undelayed closed loop has not one complex pair per mode (e.g. a statically diverged mode).
 pub fn closed_loop_roots(
     model: &ModalModel,
     gain_p: f64,
     gain_rate: f64,
     delay_s: f64,
-) -> Option<Vec<C>> {
+) -> Option<Vec<Option<C>>> {
     let m = model.omega.len();
     // Undelayed closed loop: A − B (K_c c, K_r c).
     let (mut a, b) = model.state_space();
@@ -70,10 +60,11 @@ pub fn closed_loop_roots(
         return None;
     }
     let steps = 40;
-    let mut roots = start;
+    let mut roots: Vec<Option<C>> = start.into_iter().map(Some).collect();
     for k in 1..=steps {
         let tau = delay_s * k as f64 / steps as f64;
-        for r in roots.iter_mut() {
+        for slot in roots.iter_mut() {
+            let Some(r) = slot else { continue };
             let mut s = *r;
             let mut last = f64::INFINITY;
             for _ in 0..60 {
@@ -85,19 +76,91 @@ pub fn closed_loop_roots(
                 let ds = f / df;
                 s -= ds;
                 if !s.re.is_finite() {
-                    return None;
+                    break;
                 }
                 last = ds.norm() / s.norm().max(1.0);
                 if last < 1e-13 {
                     break;
                 }
             }
-            // F has terms of size ω^{2m}: accept round-off-level steps.
-            if last > 1e-9 {
-                return None;
-            }
-            *r = s;
+            // Accept round-off-level steps (F is evaluated to ≈ 1e-12 near the poles).
+            *slot = (last <= 1e-9 && s.re.is_finite()).then_some(s);
         }
     }
     Some(roots)
+}
+
+/// The loop transfer G(iω) = Σ_j b_j c_j / (ω_j² − ω² + 2iζω_jω) (strain per volt).
+pub fn loop_transfer(model: &ModalModel, omega: f64) -> C {
+    let mut g = C::new(0.0, 0.0);
+    for j in 0..model.omega.len() {
+        let wj = model.omega[j];
+        g += C::new(model.b[j] * model.c[j], 0.0)
+            / C::new(wj * wj - omega * omega, 2.0 * model.zeta * wj * omega);
+    }
+    g
+}
+
+/// Critical proportional gains of the delayed loop by crossing analysis: on s = iω,
+/// 1 + K_c e^{−iωτ} G(iω) = 0 needs K_c = −e^{iωτ}/G(iω) real. Sweeping ω over
+/// (0, `omega_max`] in `points` log-spaced steps (bisection on the sign changes of the
+/// imaginary part), the crossing gains are collected; the loop, stable at K_c = 0 (ζ > 0),
+/// stays stable for K_c in (k_neg, k_pos) with k_pos the smallest positive and k_neg the
+/// largest negative crossing gain. Returns (k_neg, ω at k_neg, k_pos, ω at k_pos); a side
+/// without crossing is ±∞. The static crossing ω = 0 (K_c = −1/G(0), a softening loop
+/// cancelling the beam's stiffness: divergence, not flutter) is included, with ω = 0.
+pub fn critical_gains(
+    model: &ModalModel,
+    delay_s: f64,
+    omega_max: f64,
+    points: usize,
+) -> (f64, f64, f64, f64) {
+    let k_of = |w: f64| -C::new(0.0, w * delay_s).exp() / loop_transfer(model, w);
+    let w_min = model.omega[0] * 1e-3;
+    let ratio = (omega_max / w_min).powf(1.0 / points as f64);
+    let (mut kn, mut wn, mut kp, mut wp) = (f64::NEG_INFINITY, f64::NAN, f64::INFINITY, f64::NAN);
+    let mut w0 = w_min;
+    let mut k0 = k_of(w0);
+    for _ in 0..points {
+        let w1 = w0 * ratio;
+        let k1 = k_of(w1);
+        if k0.im.signum() != k1.im.signum() {
+            let (mut a, mut b, mut ka) = (w0, w1, k0);
+            for _ in 0..100 {
+                let m = 0.5 * (a + b);
+                let km = k_of(m);
+                if km.im.signum() == ka.im.signum() {
+                    a = m;
+                    ka = km;
+                } else {
+                    b = m;
+                }
+            }
+            let w = 0.5 * (a + b);
+            let k = k_of(w);
+            // A sign change through a pole of K (|K| → ∞) is not a crossing.
+            if k.im.abs() < 1e-6 * k.norm() {
+                if k.re > 0.0 && k.re < kp {
+                    kp = k.re;
+                    wp = w;
+                }
+                if k.re < 0.0 && k.re > kn {
+                    kn = k.re;
+                    wn = w;
+                }
+            }
+        }
+        w0 = w1;
+        k0 = k1;
+    }
+    let k_static = -1.0 / loop_transfer(model, 0.0).re;
+    if k_static < 0.0 && k_static > kn {
+        kn = k_static;
+        wn = 0.0;
+    }
+    if k_static > 0.0 && k_static < kp {
+        kp = k_static;
+        wp = 0.0;
+    }
+    (kn, wn, kp, wp)
 }

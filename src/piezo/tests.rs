@@ -433,7 +433,11 @@ fn delayed_feedback_rates_match_quasi_polynomial_roots() {
         (-2e5, 0.0, 4e-3),
         (0.0, 300.0, 0.0),
     ] {
-        let roots = closed_loop_roots(&modal, gain_p, gain_rate, delay).unwrap();
+        let roots: Vec<_> = closed_loop_roots(&modal, gain_p, gain_rate, delay)
+            .unwrap()
+            .into_iter()
+            .map(|r| r.unwrap())
+            .collect();
         // Watch mode 1 and the mode that grows fastest, if any.
         let k = (0..roots.len())
             .filter(|&k| roots[k].re > 0.0)
@@ -480,7 +484,11 @@ fn delayed_feedback_rates_match_quasi_polynomial_roots() {
     // Delayed strain-rate feedback (gain ∝ ω) anti-damps the modes with cos ωτ < 0: with
     // τ = 2 ms the modal loop has a root in Re s > 0 and the FE transient diverges (through
     // modes up to the mesh's highest, 6.8 kHz, measured), though mode 1 is damped.
-    let roots = closed_loop_roots(&modal, 0.0, 300.0, 2e-3).unwrap();
+    let roots: Vec<_> = closed_loop_roots(&modal, 0.0, 300.0, 2e-3)
+        .unwrap()
+        .into_iter()
+        .map(|r| r.unwrap())
+        .collect();
     assert!(roots[0].re < 0.0 && roots.iter().any(|r| r.re > 0.0));
     let fb = Feedback {
         gain_p: 0.0,
@@ -496,4 +504,82 @@ fn delayed_feedback_rates_match_quasi_polynomial_roots() {
     };
     let tr = transient(&pb, &fb, &spec).unwrap();
     assert!(tr.diverged_at_s.is_some());
+}
+
+/// Critical (stiffening) gain of the delayed P loop with modal damping, for three delays: the crossing
+/// analysis over all FE modes agrees with the quasi-polynomial roots (the critical mode's root
+/// crosses Re s = 0 between 0.95 and 1.05 K_crit), and the FE transient with the same modal
+/// damping decays at 0.9 K_crit and grows at 1.1 K_crit in that mode.
+#[test]
+fn critical_gain_separates_decay_from_growth() {
+    use super::delay::{closed_loop_roots, critical_gains};
+    use super::sim::transient_with_probe;
+    let f = file();
+    let zeta = 0.02;
+    let pb = PiezoBeam::new(
+        f.beam,
+        f.patch,
+        Mount::Clamped,
+        20,
+        0.0,
+        Sensor::PatchAverage,
+    )
+    .unwrap();
+    let all = pb.fe.dofs();
+    let modal = pb.modal(all, zeta).unwrap();
+    let modes = pb.fe.modes(all).unwrap();
+    let dt = 2.5e-5;
+    for delay in [5e-4, 1e-3, 2e-3] {
+        let (kn, wn, kp, wp) = critical_gains(&modal, delay, 4.0 * modal.omega[all - 1], 20_000);
+        eprintln!("τ {delay}: K_crit− {kn:.4e} at ω {wn:.1}, K_crit+ {kp:.4e} at ω {wp:.1}");
+        // Softening side: flutter of a higher mode or, at the latest, static divergence at
+        // K_c = −1/G(0).
+        let k_static = -1.0 / super::delay::loop_transfer(&modal, 0.0).re;
+        assert!(kn.is_finite() && kn >= k_static);
+        for (kc, wc) in [(kp, wp)] {
+            assert!(kc.is_finite() && wc > 0.0);
+            // Mode nearest the crossing frequency.
+            let j = (0..all)
+                .min_by(|&a, &b| {
+                    (modal.omega[a] - wc)
+                        .abs()
+                        .total_cmp(&(modal.omega[b] - wc).abs())
+                })
+                .unwrap();
+            {
+                let below = closed_loop_roots(&modal, 0.95 * kc, 0.0, delay).unwrap()[j].unwrap();
+                let above = closed_loop_roots(&modal, 1.05 * kc, 0.0, delay).unwrap()[j].unwrap();
+                assert!(
+                    below.re < 0.0 && above.re > 0.0,
+                    "mode {j}: {below} {above}"
+                );
+            }
+            let probe = pb.fe.mass_matrix() * DVector::from_column_slice(&modes.shapes[j].dofs);
+            let mut sig = vec![];
+            for factor in [0.9, 1.1] {
+                let fb = Feedback {
+                    gain_p: factor * kc,
+                    gain_rate: 0.0,
+                    delay_s: delay,
+                    v_max: f64::INFINITY,
+                };
+                let spec = TransientSpec {
+                    dt_s: dt,
+                    duration_s: 0.5,
+                    tip_deflection_m: 0.01,
+                    zeta,
+                };
+                let tr = transient_with_probe(&pb, &fb, &spec, Some(&probe)).unwrap();
+                let (s, _) = rate_and_freq(&tr.t, &tr.probe, 0.02);
+                sig.push(s);
+            }
+            eprintln!(
+                "  K {kc:.3e} mode {}: FE σ at 0.9 {:.3}, at 1.1 {:.3}",
+                j + 1,
+                sig[0],
+                sig[1]
+            );
+            assert!(sig[0] < 0.0 && sig[1] > 0.0, "{sig:?}");
+        }
+    }
 }
