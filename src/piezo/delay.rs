@@ -164,3 +164,94 @@ pub fn critical_gains(
     }
     (kn, wn, kp, wp)
 }
+
+/// One row of the stability map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapRow {
+    /// Loop delay, s.
+    pub delay_s: f64,
+    /// Largest negative critical gain (softening side), V per unit strain.
+    pub k_neg: f64,
+    /// Crossing frequency there, rad/s (0: static divergence).
+    pub w_neg: f64,
+    /// Smallest positive critical gain (stiffening side).
+    pub k_pos: f64,
+    /// Crossing frequency there, rad/s.
+    pub w_pos: f64,
+}
+
+/// Stability map of the P loop in the (τ_d, K_c) plane for one beam (its first `modes`
+/// elastic FE modes, modal damping ζ): writes `delay_map.csv` and `delay_map.png` into `out`.
+/// Keep `modes` to the mesh-converged ones: the highest FE modes of a coarse mesh are
+/// artefacts, and with a mid-patch sensor they are not collocated.
+pub fn stability_map(
+    pb: &super::PiezoBeam,
+    modes: usize,
+    zeta: f64,
+    delays: &[f64],
+    out: &std::path::Path,
+) -> Result<Vec<MapRow>, super::PiezoError> {
+    use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
+    use std::fmt::Write as _;
+    let err = |e: String| super::PiezoError::Output(e);
+    let n = modes.min(pb.fe.dofs() - usize::from(matches!(pb.mount, super::Mount::Hub { .. })));
+    let modal = pb.modal(n, zeta)?;
+    let wmax = 4.0 * modal.omega[n - 1];
+    let rows: Vec<MapRow> = delays
+        .iter()
+        .map(|&d| {
+            let (k_neg, w_neg, k_pos, w_pos) = critical_gains(&modal, d, wmax, 20_000);
+            MapRow {
+                delay_s: d,
+                k_neg,
+                w_neg,
+                k_pos,
+                w_pos,
+            }
+        })
+        .collect();
+    std::fs::create_dir_all(out).map_err(|e| err(format!("{}: {e}", out.display())))?;
+    let mut csv = String::from("delay_s,k_crit_neg,omega_neg_rad_s,k_crit_pos,omega_pos_rad_s\n");
+    for r in &rows {
+        let _ = writeln!(
+            csv,
+            "{:.6e},{:.6e},{:.3},{:.6e},{:.3}",
+            r.delay_s, r.k_neg, r.w_neg, r.k_pos, r.w_pos
+        );
+    }
+    let p = out.join("delay_map.csv");
+    std::fs::write(&p, csv).map_err(|e| err(format!("{}: {e}", p.display())))?;
+    let x: Vec<f64> = rows.iter().map(|r| r.delay_s * 1e3).collect();
+    let yp: Vec<f64> = rows.iter().map(|r| r.k_pos).collect();
+    let yn: Vec<f64> = rows.iter().map(|r| r.k_neg).collect();
+    let fig = Figure {
+        title: format!(
+            "P loop stability map ({} beam, {n} modes, ζ = {zeta}): stable between the curves",
+            pb.mount.name()
+        ),
+        panels: vec![Panel {
+            title: String::new(),
+            x_label: "loop delay τ_d [ms]".into(),
+            y_label: "critical K_c [V / strain]".into(),
+            series: vec![
+                Series {
+                    label: "K_crit+ (stiffening)".into(),
+                    x: &x,
+                    y: &yp,
+                    style: LineStyle::Solid,
+                },
+                Series {
+                    label: "K_crit− (softening)".into(),
+                    x: &x,
+                    y: &yn,
+                    style: LineStyle::Solid,
+                },
+            ],
+            equal_aspect: false,
+        }],
+        columns: 1,
+        panel_size: (800, 500),
+    };
+    write_png(&out.join("delay_map.png"), &fig).map_err(|e| err(e.to_string()))?;
+    Ok(rows)
+}

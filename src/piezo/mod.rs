@@ -316,7 +316,13 @@ impl FlpFile {
         pos("study.dt_s", s.dt_s)?;
         pos("study.duration_s", s.duration_s)?;
         pos("study.tip_deflection_m", s.tip_deflection_m)?;
-        pos("study.v_max", s.v_max)?;
+        if !(s.v_max > 0.0) {
+            return Err(invalid(
+                "study.v_max",
+                s.v_max,
+                "must be > 0 (inf: no limit)",
+            ));
+        }
         if !(s.gain_v_per_strain.is_finite()) {
             return Err(invalid(
                 "study.gain_v_per_strain",
