@@ -99,7 +99,7 @@ pub fn lyapunov(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>, Lyap
             let lu = k.clone().full_piv_lu();
             // Singular when |λ_i + λ_j| is at round-off level relative to ‖T‖.
             let det = lu.determinant().abs();
-            if !(det > (1e-13 * scale).powi(m as i32)) {
+            if det.is_nan() || det <= (1e-13 * scale).powi(m as i32) {
                 return Err(LyapError::Singular);
             }
             let sol = lu.solve(&rhs).ok_or(LyapError::Singular)?;

@@ -316,7 +316,7 @@ impl FlpFile {
         pos("study.dt_s", s.dt_s)?;
         pos("study.duration_s", s.duration_s)?;
         pos("study.tip_deflection_m", s.tip_deflection_m)?;
-        if !(s.v_max > 0.0) {
+        if s.v_max.is_nan() || s.v_max <= 0.0 {
             return Err(invalid(
                 "study.v_max",
                 s.v_max,

@@ -95,13 +95,13 @@ impl Transient {
     }
 }
 
+/// (q0, eigenvalues ω², mass-normalized eigenvectors Φ) of [`initial_shape`].
+pub type InitialShape = (DVector<f64>, Vec<f64>, DMatrix<f64>);
+
 /// Static elastic deflection shape under a tip load, scaled to tip deflection `w0`
 /// (pseudo-inverse over the elastic modes, so it also serves the free hub), and the modal
 /// decomposition (ω², Φ) it used.
-pub fn initial_shape(
-    pb: &PiezoBeam,
-    w0: f64,
-) -> Result<(DVector<f64>, Vec<f64>, DMatrix<f64>), PiezoError> {
+pub fn initial_shape(pb: &PiezoBeam, w0: f64) -> Result<InitialShape, PiezoError> {
     let (lam, phi) = generalized_symmetric_eigen(pb.fe.mass_matrix(), pb.fe.stiffness_matrix())?;
     let lmax = lam.iter().copied().fold(0.0, f64::max);
     let mut q = DVector::zeros(pb.fe.dofs());

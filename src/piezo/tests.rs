@@ -153,10 +153,12 @@ fn lyapunov_residual_and_brute_force_integral() {
     let w = gramian_infinite(&a, &b).unwrap();
     let q = &b * b.transpose();
     let r = lyapunov_residual(&a, &w, &q);
+    eprintln!("Lyapunov residual {r:.2e}");
     assert!(r < 1e-10, "residual {r}");
     // Slowest decay ζ ω_1 = 0.08 s⁻¹: e^{-2·0.08·250} ≈ 4e-18 of the integrand left at 250 s.
     let wq = gramian_quadrature(&a, &b, 250.0, 100_000);
     let err = (&w - &wq).norm() / w.norm();
+    eprintln!("W∞ vs quadrature {err:.2e}");
     assert!(err < 1e-9, "quadrature mismatch {err}");
     // Finite horizon of the stable system against quadrature over [0, 3].
     let wf = gramian_finite_stable(&a, &b, 3.0).unwrap();
@@ -202,6 +204,7 @@ fn undamped_finite_gramian_matches_quadrature() {
     let w = gramian_finite_undamped(&model, 2.0);
     let wq = gramian_quadrature(&a, &b, 2.0, 40_000);
     let err = (&w - &wq).norm() / w.norm();
+    eprintln!("undamped W(T) vs quadrature {err:.2e}");
     assert!(err < 1e-11, "{err}");
 }
 
@@ -283,7 +286,8 @@ fn placement_matches_closed_form_euler_bernoulli() {
             worst = worst.max((got[k] - want[k]).abs() / want[k]);
         }
     }
-    // Measured ≈ 2e-6 (FE slopes of the first two modes on 80 elements).
+    // Measured 3.7e-7 (FE slopes of the first two modes on 80 elements); 1e-4 is the bound.
+    eprintln!("FE vs closed-form ρ: worst relative difference {worst:.3e}");
     assert!(worst < 1e-4, "worst relative difference {worst}");
     // One mode: the patch is best at the root (largest curvature of mode 1), every criterion.
     let one = PlaceOptions { modes: 1, ..opt };
@@ -321,6 +325,10 @@ fn undelayed_p_feedback_removes_no_energy() {
                 .map(|e| (e - e0).abs())
                 .fold(0.0, f64::max)
                 / e0;
+            eprintln!(
+                "{} K_c {gain:e}: closed-loop energy drift {drift:.2e}",
+                mount.name()
+            );
             assert!(drift < 1e-9, "{mount:?} K_c {gain}: energy drift {drift}");
             assert!(tr.volt.iter().any(|v| v.abs() > 1.0), "the loop acts");
             // Late-window amplitude is not smaller than an undamped free vibration's would be.
@@ -582,4 +590,84 @@ fn critical_gain_separates_decay_from_growth() {
             assert!(sig[0] < 0.0 && sig[1] > 0.0, "{sig:?}");
         }
     }
+}
+
+/// The two-mode optima reported in README (built-in beam, structural PZT-5H patch, ζ = 0.01,
+/// T = 1 s, 40-element node grid): every Gramian criterion picks the root, except λ_min(W∞)
+/// of modal states with the long patch (l_p = 0.2 l_b), which picks x_p/l_b = 0.40 because a
+/// root patch then straddles the zero of mode 2's curvature (x/l_b ≈ 0.22) and cancels b_2.
+#[test]
+fn two_mode_optima_per_mount_and_patch_length() {
+    let f = file();
+    let opt = PlaceOptions {
+        modes: 2,
+        feedback: None,
+        sensor: Sensor::MidPatch,
+    };
+    for mount in [Mount::Clamped, f.hub_mount()] {
+        for lp in [0.05, 0.1, 0.2] {
+            let rows = study(&f, mount, lp, &opt).unwrap();
+            for k in 0..4 {
+                let want = if mount == Mount::Clamped && lp == 0.2 && k == 0 {
+                    0.4
+                } else {
+                    0.0
+                };
+                let got = optimum(&rows, k).unwrap();
+                assert!(
+                    (got - want).abs() < 1e-9,
+                    "{mount:?} l_p {lp} criterion {k}: {got}"
+                );
+            }
+            // Best position away from the root (x_p > 0.2 l_b, e.g. a clamp fixture there):
+            // README's secondary peaks, clamped l_p = 0.1 l_b: ρ∞ at 0.475, ρ_T at 0.300.
+            if mount == Mount::Clamped && lp == 0.1 {
+                let away: Vec<_> = rows.iter().copied().filter(|r| r.x_frac > 0.2).collect();
+                assert!((optimum(&away, 0).unwrap() - 0.475).abs() < 1e-9);
+                assert!((optimum(&away, 1).unwrap() - 0.300).abs() < 1e-9);
+            }
+        }
+    }
+}
+
+/// High-gain strain-rate feedback without delay: exactly collocated (patch-average) sensing
+/// damps (J2 < J1 < 0.5), the mid-patch point sensor, not collocated with the end moments for
+/// short-wavelength FE modes, drives them unstable (README).
+#[test]
+fn rate_feedback_needs_the_collocated_sensor() {
+    let f = file();
+    let spec = TransientSpec {
+        dt_s: 2e-4,
+        duration_s: 1.0,
+        tip_deflection_m: 0.01,
+        zeta: 0.0,
+    };
+    let fb = Feedback {
+        gain_p: 0.0,
+        gain_rate: 5000.0,
+        delay_s: 0.0,
+        v_max: f64::INFINITY,
+    };
+    let avg = PiezoBeam::new(
+        f.beam,
+        f.patch,
+        Mount::Clamped,
+        40,
+        0.0,
+        Sensor::PatchAverage,
+    )
+    .unwrap();
+    let tr = transient(&avg, &fb, &spec).unwrap();
+    let (j1, j2) = (tr.rms_normalized(0.0, 1.0), tr.rms_normalized(0.5, 1.0));
+    assert!(
+        tr.diverged_at_s.is_none() && j2 < j1 && j1 < 0.5,
+        "{j1} {j2}"
+    );
+    let mid = PiezoBeam::new(f.beam, f.patch, Mount::Clamped, 40, 0.0, Sensor::MidPatch).unwrap();
+    assert!(transient(&mid, &fb, &spec).unwrap().diverged_at_s.is_some());
+    // Hub mount, patch at the root: first elastic mode (README).
+    let hub = PiezoBeam::new(f.beam, f.patch, f.hub_mount(), 40, 0.0, Sensor::MidPatch).unwrap();
+    let m = hub.modal(1, 0.0).unwrap();
+    let f1 = m.omega[0] / (2.0 * std::f64::consts::PI);
+    assert!((f1 - 33.85).abs() < 0.05, "{f1}");
 }
