@@ -25,6 +25,11 @@ fn shipped_scenarios_load() {
             if table.contains_key("base") {
                 continue;
             }
+            // FLP piezo-beam files (`[beam]` + `[patch]`) are `flexarm::piezo::FlpFile`s,
+            // checked in src/piezo/tests.rs.
+            if table.contains_key("beam") && table.contains_key("patch") {
+                continue;
+            }
             Scenario::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         }
     }

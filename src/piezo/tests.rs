@@ -363,9 +363,12 @@ fn undelayed_p_feedback_removes_no_energy() {
     }
 }
 
-/// Bad numbers in the FLP file and a patch off the node grid are reported, naming them.
+/// Bad numbers in the FLP file and a patch off the node grid are reported, naming them; the
+/// shipped file loads and validates.
 #[test]
 fn bad_input_is_reported() {
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/flp_beam.toml");
+    assert_eq!(FlpFile::load(&shipped).unwrap(), FlpFile::builtin());
     let mut f = file();
     f.beam.thickness_m = -1.0;
     let e = f.validate().unwrap_err().to_string();
@@ -477,7 +480,7 @@ fn delayed_feedback_rates_match_quasi_polynomial_roots() {
                 r.im,
                 tr.diverged_at_s
             );
-            // Measured within 2 % (σ) and 0.1 % (ω); the FE model has all 80 dofs, the
+            // Measured ≤ 4.3 % (σ, mode 6; mode 1 ≤ 1.5 %) and ≤ 0.5 % (ω); FE has all 80 dofs, the
             // quasi-polynomial 6 modes, Newmark adds a (ωΔt)²/12 period error (0.1 % at mode 4).
             assert!(
                 (sigma - r.re).abs() < 0.05 * r.re.abs(),
