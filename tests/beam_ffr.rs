@@ -53,8 +53,8 @@ fn step_and_accessors_allocate_nothing() {
     let after = ALLOCS.with(|c| c.get());
     assert!(acc.is_finite());
     // The counter counts (sanity), then the loop above did not allocate.
-    let v = vec![1u8; 3];
-    assert!(ALLOCS.with(|c| c.get()) > after && v.len() == 3);
+    let v: Vec<u8> = Vec::with_capacity(3);
+    assert!(ALLOCS.with(|c| c.get()) > after && v.capacity() >= 3);
     assert_eq!(after - before, 0, "allocations in 500 steps");
 }
 
@@ -380,4 +380,131 @@ fn substeps_keep_the_thesis_mesh_stable_at_the_thesis_step() {
         }
     }
     assert!(arm.tip_deflection(0).abs() > 1e-4 && arm.tip_deflection(0).abs() < 0.1);
+}
+
+#[test]
+fn tflfj_pulse_response_converges_under_mesh_refinement() {
+    // A smooth rest-to-rest shoulder pulse (one period of 1 − cos over 0.5 s, 0.3 N·m peak)
+    // and an elbow pulse of the opposite sign, 1.5 s: the tip deflections of link 1 and link 2
+    // and the joint angles with 2, 4 and 8 elements per link (RK4 substeps at half the stable
+    // limit). The gap to the next finer mesh must fall with refinement and be small on the
+    // 4 → 8 step: the FE reference is converged for the assumed-modes comparison.
+    use std::f64::consts::PI;
+    let tau = |t: f64| {
+        let p = if t < 0.5 {
+            1.0 - (2.0 * PI * t / 0.5).cos()
+        } else {
+            0.0
+        };
+        [0.15 * p, -0.05 * p]
+    };
+    let run = |ne: usize| -> Vec<[f64; 4]> {
+        let mut arm = FfrArm::new(FfrArmSpec::tflfj(ne)).unwrap();
+        let dt = 1e-4;
+        let sub = arm.substeps_for(dt).unwrap();
+        let mut out = Vec::new();
+        for k in 0..15000 {
+            let u = tau(k as f64 * dt);
+            for _ in 0..sub {
+                assert_eq!(arm.step(dt / sub as f64, &u), StepReport::Ok);
+            }
+            if k % 10 == 0 {
+                let q = arm.link_angles();
+                out.push([q[0], q[1], arm.tip_deflection(0), arm.tip_deflection(1)]);
+            }
+        }
+        out
+    };
+    let (r2, r4, r8) = (run(2), run(4), run(8));
+    let gap = |a: &[[f64; 4]], b: &[[f64; 4]], c: usize| {
+        let peak = b.iter().map(|r| r[c].abs()).fold(0.0, f64::max);
+        let d = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x[c] - y[c]).abs())
+            .fold(0.0, f64::max);
+        (d / peak, peak)
+    };
+    for (c, name) in ["q1", "q2", "link 1 tip deflection", "link 2 tip deflection"]
+        .iter()
+        .enumerate()
+    {
+        let (g24, peak) = gap(&r2, &r4, c);
+        let (g48, _) = gap(&r4, &r8, c);
+        println!("{name}: peak {peak:.4e}, gap 2→4 {g24:.2e}, 4→8 {g48:.2e} (of the peak)");
+        assert!(peak > 1e-3, "{name} must move");
+        // Measured: the gap falls 12–13× per halving (≈ h^3.6) and is ≤ 8e-5 of the peak on
+        // 4 → 8 elements.
+        assert!(
+            g48 * 6.0 < g24,
+            "{name}: refinement must close the gap ({g24:e} → {g48:e})"
+        );
+        assert!(
+            g48 < 5e-4,
+            "{name}: 4 → 8 elements differ by {g48:e} of the peak"
+        );
+    }
+}
+
+#[test]
+fn spinning_link_softens_as_linear_ffr_predicts() {
+    // One link on a hub of huge inertia spinning at Ω (so Ω stays constant), released with a
+    // 1 mm tip deflection in its first clamped mode. Linear FFR without geometric stiffening
+    // gives M_ee ë + (K − Ω² M_ee) e = 0 in the rotating frame: the mode vibrates at
+    // √(ω₀² − Ω²), ω₀ from `fe.rs` (the documented spin-softening of the model; it checks the
+    // centrifugal velocity terms). Frequency from zero crossings of the tip deflection.
+    let ne = 6;
+    let omega_spin = 20.0;
+    let mut spec = FfrArmSpec::tflfj(ne);
+    spec.links.truncate(1);
+    spec.joints.truncate(1);
+    spec.joints[0].stiffness_n_m_per_rad = 0.0;
+    spec.links[0].hub_inertia_kg_m2 = 1e5;
+    spec.payload_mass_kg = 0.0;
+    spec.payload_inertia_kg_m2 = 0.0;
+    let mut arm = FfrArm::new(spec).unwrap();
+    let beam = arm.link_beam(0, LeftEnd::Clamped).unwrap();
+    let modes = beam.modes(1).unwrap();
+    let w0 = modes.omega_rad_s[0];
+    let shape = &modes.shapes[0];
+    let scale = 1e-3 / shape.w(0.5);
+    let mut x = vec![0.0; arm.dofs()];
+    let mut v = vec![0.0; arm.dofs()];
+    let er = arm.elastic_range(0);
+    for (k, i) in er.clone().enumerate() {
+        x[i] = scale * shape.dofs[k];
+    }
+    v[0] = omega_spin;
+    arm.set_state(&x, &v);
+    let dt = 1e-4;
+    let (mut prev, mut first, mut last, mut count) = (arm.tip_deflection(0), None, 0.0, 0);
+    for _ in 0..20000 {
+        assert_eq!(arm.step(dt, &[0.0]), StepReport::Ok);
+        let d = arm.tip_deflection(0);
+        if prev.signum() != d.signum() {
+            // Linear interpolation of the crossing time.
+            let t = arm.time() - dt * d / (d - prev);
+            if first.is_none() {
+                first = Some(t);
+            } else {
+                count += 1;
+            }
+            last = t;
+        }
+        prev = d;
+    }
+    let measured = std::f64::consts::PI * count as f64 / (last - first.unwrap());
+    let predicted = (w0 * w0 - omega_spin * omega_spin).sqrt();
+    let spin_end = arm.velocities()[0];
+    println!(
+        "ω₀ {w0:.4} rad/s, Ω {omega_spin}: predicted {predicted:.4}, measured {measured:.4} \
+         ({count} half periods, Ω at the end {spin_end:.6})"
+    );
+    assert!((spin_end - omega_spin).abs() < 1e-3 * omega_spin);
+    // Measured equal to 6 digits (35.6338); bound 5e-4 for the zero-crossing estimate.
+    assert!(
+        (measured / predicted - 1.0).abs() < 5e-4,
+        "{measured} vs {predicted}"
+    );
+    assert!(measured < 0.9 * w0, "the softening is large here");
 }
