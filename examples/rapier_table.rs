@@ -9,6 +9,7 @@
 use flexarm::control::Controller;
 use flexarm::control::compensate::{Compensator, LugrePd, MapVelocity};
 use flexarm::control::model_based::{CompositeController, LinkPid, SlowModel};
+use flexarm::control::pid::GainUnits;
 use flexarm::control::trajectory::{PolyOrder, Polynomial, Reference, Sample};
 use flexarm::dynamics::RotorCoupling;
 use flexarm::output::plot::{Figure, LineStyle, Panel, Series, write_png};
@@ -84,13 +85,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|i| (0.3 * i as f64, at(0.3 * i as f64)))
         .collect();
     let ctl = Controller::Composite(
-        CompositeController::new(slow, pid, true, fast, &checks)?.with_compensator(
-            Compensator::LugrePd(LugrePd {
+        CompositeController::new(slow, pid, GainUnits::UnitInertia, fast, &checks)?
+            .with_compensator(Compensator::LugrePd(LugrePd {
                 map: model.joints.iter().map(|j| j.friction).collect(),
                 gains: vec![[500.0, 40.0], [15.0, 8.0]],
                 velocity: MapVelocity::Desired,
-            }),
-        ),
+            })),
     );
     let mut cst = ctl.initial_state(false, 4.0); // the controller's per-run state
     let mut tau = vec![0.0; model.n_links()];
@@ -105,9 +105,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let des = at(t);
         ctl.update(&mut cst, &m, &des, &mut tau);
         arm.set_torques(&tau);
-        arm.pre_step(&mut world.bodies, &mut world.multibody_joints, dt);
+        arm.pre_step(
+            &mut world.bodies,
+            &mut world.multibody_joints,
+            &world.integration_parameters,
+        );
         world.step();
-        arm.post_step(&world.multibody_joints, dt);
+        arm.post_step(
+            &mut world.bodies,
+            &mut world.multibody_joints,
+            &world.integration_parameters,
+        );
         t += dt;
         let qd: Vec<f64> = des.iter().map(|s| s.pos).collect();
         let e = (model.frame_position(&m.q_link, tip) - model.frame_position(&qd, tip)).norm();

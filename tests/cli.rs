@@ -23,7 +23,8 @@ fn run_default_scenario_writes_outputs() {
         "timeseries.csv",
         "summary.json",
         "angles.png",
-        "error.png",
+        // open loop, no desired motion: the spring deflection, named for what it is
+        "spring_deflection.png",
         "torque.png",
         "tip.png",
     ] {
@@ -69,10 +70,13 @@ fn identify_work_energy_prints_the_works_and_the_refined_slope() {
         env!("CARGO_MANIFEST_DIR"),
         "/scenarios/srlfj_work_energy.toml"
     );
+    let dir = std::env::temp_dir().join(format!("flexarm-cli-we-{}", std::process::id()));
     let out = bin()
-        .args(["identify", "work-energy", sc, "--refine", "8"])
+        .args(["identify", "work-energy", sc, "--refine", "8", "--out"])
+        .arg(&dir)
         .output()
         .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
     let s = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -140,5 +144,13 @@ fn bench_json_has_every_case_and_the_targets() {
     // The targeted rows say how far they are from the target.
     let targeted = rows.iter().filter(|r| !r["target_ratio"].is_null()).count();
     assert!(targeted >= 3, "{targeted} targeted rows");
+    // With an adapter (CI: the software Vulkan device) the batch rows have a GPU twin.
+    if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
+        assert!(
+            rows.iter()
+                .any(|r| r["backend"].as_str().unwrap().starts_with("gpu: ") && r["batch"] == 100),
+            "no GPU row in {cases:?}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

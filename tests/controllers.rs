@@ -5,6 +5,7 @@ use flexarm::control::Sample;
 use flexarm::control::model_based::{
     CompositeController, ControllerError, FastGains, LinkPid, SlowModel,
 };
+use flexarm::control::pid::GainUnits;
 use flexarm::control::trajectory::{PolyOrder, Polynomial, Reference};
 use flexarm::dynamics::RotorCoupling;
 use flexarm::model::{Model, urdf};
@@ -196,8 +197,14 @@ fn fast_subsystem_is_hurwitz_for_the_thesis_arms_and_bad_gains_are_refused() {
                 )
             })
             .collect();
-        let c =
-            CompositeController::new(sm.clone(), pid.clone(), true, fast.clone(), &checks).unwrap();
+        let c = CompositeController::new(
+            sm.clone(),
+            pid.clone(),
+            GainUnits::UnitInertia,
+            fast.clone(),
+            &checks,
+        )
+        .unwrap();
         let ev = c.fast_matrix(&q0).complex_eigenvalues();
         println!(
             "{file}: fast eigenvalues {:?}",
@@ -214,7 +221,7 @@ fn fast_subsystem_is_hurwitz_for_the_thesis_arms_and_bad_gains_are_refused() {
                 })
             })
             .collect();
-        match CompositeController::new(sm, pid, true, bad, &checks) {
+        match CompositeController::new(sm, pid, GainUnits::UnitInertia, bad, &checks) {
             Err(e @ ControllerError::NotHurwitz { .. }) => {
                 let s = e.to_string();
                 assert!(s.contains("not Hurwitz") && s.contains("eigenvalue"), "{s}");
@@ -283,12 +290,10 @@ elbow = { kind = "polynomial", order = 9, target = 1.0, duration = 2.0 }
         "shoulder = [300.0, 40.0, 1.0]",
         "shoulder = [3.0e7, 0.0, 1.0e7]",
     );
-    let sc = Scenario::assemble(
-        parse_spec(&huge, "h.toml").unwrap(),
-        "h.toml".into(),
-        trlfj(),
-    )
-    .unwrap();
+    let mut spec = parse_spec(&huge, "h.toml").unwrap();
+    // Unsaturated: the URDF effort limits (20 / 5 N·m) would keep this loop bounded.
+    spec.plant.urdf_effort_limits = false;
+    let sc = Scenario::assemble(spec, "h.toml".into(), trlfj()).unwrap();
     let r = runner::run(&sc, runner::RunOptions::default()).unwrap();
     assert!(
         !r.summary.stable,

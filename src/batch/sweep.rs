@@ -331,14 +331,19 @@ impl SweepSpec {
             key: key.into(),
             message: m,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| SweepError::Output {
+        // Bounded read (size cap, UTF-8 with position) shared with scenario files.
+        let text = crate::scenario::read_toml_file(path).map_err(|e| SweepError::Output {
             file: file.clone(),
-            message: format!("cannot read: {e}"),
+            // The error names the file already; keep it once.
+            message: e
+                .to_string()
+                .trim_start_matches(&format!("{file}: "))
+                .to_string(),
         })?;
         let top: toml::Table = toml::from_str(&text).map_err(|e| SweepError::Spec {
             file: file.clone(),
             key: "(syntax)".into(),
-            message: e.to_string().trim_end().to_string(),
+            message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
         })?;
         for k in top.keys() {
             if ![
@@ -763,6 +768,9 @@ pub struct SweepOptions {
     pub progress: bool,
     /// Cancellation flag (Ctrl-C): no new rollouts start once it is set.
     pub cancel: Option<Arc<AtomicBool>>,
+    /// Run the rollouts on this GPU context (`--backend`, [`super::gpu::select`]); None: the
+    /// CPU threads.
+    pub gpu: Option<Arc<super::gpu::GpuContext>>,
 }
 
 /// What a sweep run or merge did.
@@ -908,6 +916,7 @@ fn previous_facts(path: &Path) -> Option<RunFacts> {
         wall_time_s: v["wall_time_s"].as_f64()?,
         rollouts_run: v["rollouts_run"].as_u64()? as usize,
         steps_run: v["steps_run"].as_u64()? as usize,
+        backend: None,
     })
 }
 
@@ -922,6 +931,8 @@ pub struct RunFacts {
     pub rollouts_run: usize,
     /// Integration steps of those rollouts.
     pub steps_run: usize,
+    /// The GPU adapter that ran them (None: the CPU).
+    pub backend: Option<super::gpu::AdapterInfo>,
 }
 
 /// Runs a sweep (or its shard) into `opts.out`: results.csv (streamed in index order),
@@ -1015,6 +1026,7 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
         .clone()
         .unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
     let exec = ExecOptions {
+        gpu: opts.gpu.clone(),
         threads: Some(threads),
         progress: opts.progress,
         cancel: Some(cancel.clone()),
@@ -1070,6 +1082,7 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
         wall_time_s: start.elapsed().as_secs_f64(),
         rollouts_run: ran,
         steps_run: steps,
+        backend: opts.gpu.as_ref().map(|g| g.info().clone()),
     };
     if let Some(p) = &previous {
         // A resumed sweep reports the invocations together.
@@ -1204,7 +1217,10 @@ fn finish(
     let summary = json!({
         "sweep_file": spec.file_abs.display().to_string(),
         "base": spec.base_key,
-        "backend": "cpu",
+        "backend": facts.backend.as_ref().map_or(json!("cpu"), |a| json!({
+            "kind": "gpu", "adapter": a.name, "driver": a.driver, "api": a.api,
+            "device_type": a.device_type,
+        })),
         "threads": facts.threads,
         "wall_time_s": facts.wall_time_s,
         "rollouts_run": facts.rollouts_run,

@@ -503,13 +503,18 @@ impl TuneSpec {
     /// file (or the scenario file) and the key, and nothing is run or written.
     pub fn load(path: &Path) -> Result<TuneSpec, TuneError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| TuneError::Parse {
+        // Bounded read (size cap, UTF-8 with position) shared with scenario files.
+        let text = crate::scenario::read_toml_file(path).map_err(|e| TuneError::Parse {
             file: file.clone(),
-            message: format!("cannot read: {e}"),
+            // The error names the file already; keep it once.
+            message: e
+                .to_string()
+                .trim_start_matches(&format!("{file}: "))
+                .to_string(),
         })?;
         let table: toml::Table = toml::from_str(&text).map_err(|e| TuneError::Parse {
             file: file.clone(),
-            message: e.to_string().trim_end().to_string(),
+            message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
         })?;
         let inv = |key: &str, message: String| TuneError::Invalid {
             file: file.clone(),
@@ -927,6 +932,8 @@ pub struct TuneOptions {
     /// Set to true to stop after the running rollouts (the result holds the finished
     /// generations).
     pub cancel: Option<Arc<AtomicBool>>,
+    /// Run the rollouts on this GPU context (`--backend`); None: the CPU threads.
+    pub gpu: Option<Arc<super::gpu::GpuContext>>,
 }
 
 /// One evaluated candidate design.
@@ -1028,6 +1035,7 @@ impl Evaluator<'_> {
         let mut vals = vec![vec![f64::INFINITY; s]; xs.len()];
         let mut bad = vec![0usize; xs.len()];
         let exec = ExecOptions {
+            gpu: self.opts.gpu.clone(),
             threads: self.opts.threads,
             progress: self.opts.progress,
             cancel: self.opts.cancel.clone(),
@@ -1230,6 +1238,7 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
         let jobs = vec![(0, spec.expand(&base.x)), (1, spec.expand(&best.x))];
         let mut recs = vec![];
         let exec = ExecOptions {
+            gpu: opts.gpu.clone(),
             threads: opts.threads,
             progress: false,
             cancel: opts.cancel.clone(),

@@ -75,3 +75,41 @@ impl MotorPid {
         }
     }
 }
+
+/// Units of the link-PID gains [K_P, K_D, K_I] of the rigid, composite and swarm controllers
+/// (thesis ch.4 eq.5–8). The thesis writes the PID torque unscaled, τ = τ_c0 + K_P e + K_D ė +
+/// K_I ∫e, so that on the rigid model the link error obeys its eq.7,
+/// (D + J) ë + K_D ė + K_P e + K_I ∫e = 0, and picks the gains from its eq.8 (the derivative,
+/// divided through "since the inertia matrix cannot be zero") read for unit inertia,
+/// e⃛ + K_D ë + K_P ė + K_I e = 0 — which holds as written only for the PID scaled by the rigid
+/// mass matrix.
+///
+/// Which reading the experiments used decides stability: the linearized closed loop
+/// ([`crate::control::stability`]) of the TRLFJ with the thesis' gains (shoulder
+/// [300, 40, 1], elbow [60, 5, 1]), its LuGre-PD motor PD and the friction's viscous part is
+/// *unstable* with the gains as torques (a ≈ 4.6 Hz mode growing at +1.69 1/s for the rigid
+/// and swarm laws, +1.50 1/s for the composite) and stable with unit-inertia gains (slowest
+/// pole −3.5·10⁻⁴ 1/s, the integral). The thesis ran these gains stably, so the default is
+/// [`GainUnits::UnitInertia`] (tests/gain_units.rs; README, Controllers).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainUnits {
+    /// Torque gains (the thesis' eq.6–7): the PID torque is added as it is; K_P in N·m/rad,
+    /// K_D in N·m·s/rad, K_I in N·m/(rad·s).
+    Torque,
+    /// Unit-inertia gains: the PID output is multiplied by M_rigid(q_d), the rigid model's
+    /// mass matrix at the desired configuration, so the rigid error equation is
+    /// e⃛ + K_D ë + K_P ė + K_I e = 0 (K_P in 1/s², K_D in 1/s, K_I in 1/s³). The default.
+    #[default]
+    UnitInertia,
+}
+
+impl GainUnits {
+    /// The scenario-file spelling ("torque" | "unit_inertia").
+    pub fn as_str(self) -> &'static str {
+        match self {
+            GainUnits::Torque => "torque",
+            GainUnits::UnitInertia => "unit_inertia",
+        }
+    }
+}

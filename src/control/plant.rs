@@ -14,17 +14,33 @@ pub struct NativePlant {
     sim: Simulator,
     state: State,
     tau: Vec<f64>,
+    /// The tip point of a flexible arm ([`Measurement::tip`]).
+    tip: Option<crate::dynamics::flexible::FlexPoint>,
 }
 
 impl NativePlant {
     /// Wraps a simulator and its initial state.
     pub fn new(sim: Simulator, state: State) -> NativePlant {
         let n = sim.dynamics().model().n_links();
+        let tip = sim
+            .compiled()
+            .flexible()
+            .map(|c| c.arm_tip(sim.dynamics().model()));
         NativePlant {
             sim,
             state,
             tau: vec![0.0; n],
+            tip,
         }
+    }
+
+    /// Measures the true tip of a flexible arm at URDF frame `frame` (default: the last
+    /// link's beam tip); no effect on a rigid arm.
+    pub fn with_tip_frame(mut self, frame: usize) -> NativePlant {
+        if let Some(c) = self.sim.compiled().flexible() {
+            self.tip = c.frame_point(self.sim.dynamics().model(), frame);
+        }
+        self
     }
     /// The simulator.
     pub fn simulator(&self) -> &Simulator {
@@ -41,8 +57,38 @@ impl NativePlant {
         out
     }
 
-    /// [`Self::ideal_measurement`] into a buffer of the right size (no allocation).
+    /// [`Self::ideal_measurement`] into a buffer of the right size (no allocation); a
+    /// flexible arm's tip is its last beam's tip.
     pub fn ideal_measurement_into(sim: &Simulator, s: &State, out: &mut Measurement) {
+        Self::measurement_into(sim, s, None, out);
+    }
+
+    fn measurement_into(
+        sim: &Simulator,
+        s: &State,
+        tip: Option<&crate::dynamics::flexible::FlexPoint>,
+        out: &mut Measurement,
+    ) {
+        if let Some(c) = sim.compiled().flexible() {
+            let lay = sim.compiled().layout();
+            let x = s.x.as_slice();
+            let n = lay.n_links;
+            out.tip_deflection.resize(n, 0.0);
+            out.tip_slope.resize(n, 0.0);
+            for i in 0..n {
+                let (w, sl) = c.tip_deflection(i, x);
+                out.tip_deflection[i] = w;
+                out.tip_slope[i] = sl;
+            }
+            let m0 = lay.n_links + lay.n_motors;
+            out.modal.resize(lay.n_modes, 0.0);
+            out.modal.copy_from_slice(&x[m0..m0 + lay.n_modes]);
+            let p = match tip {
+                Some(p) => c.point(x, p, false),
+                None => c.point(x, &c.arm_tip(sim.dynamics().model()), false),
+            };
+            out.tip = Some([p.x, p.y, p.z]);
+        }
         let lay = sim.compiled().layout();
         let n = lay.joints.len();
         for v in [
@@ -77,16 +123,20 @@ impl Plant for NativePlant {
         self.state.t
     }
     fn measure(&mut self) -> Measurement {
-        Self::ideal_measurement(&self.sim, &self.state)
+        let mut out = Measurement::zeros(self.tau.len());
+        self.measure_into(&mut out);
+        out
     }
     fn measure_into(&mut self, out: &mut Measurement) {
-        Self::ideal_measurement_into(&self.sim, &self.state, out);
+        Self::measurement_into(&self.sim, &self.state, self.tip.as_ref(), out);
     }
     fn truth(&self) -> Measurement {
-        Self::ideal_measurement(&self.sim, &self.state)
+        let mut out = Measurement::zeros(self.tau.len());
+        self.truth_into(&mut out);
+        out
     }
     fn truth_into(&self, out: &mut Measurement) {
-        Self::ideal_measurement_into(&self.sim, &self.state, out);
+        Self::measurement_into(&self.sim, &self.state, self.tip.as_ref(), out);
     }
     fn applied_into(&self, out: &mut [f64]) {
         out.copy_from_slice(&self.tau);
@@ -127,6 +177,36 @@ pub struct SensorOptions {
     pub velocity_filter_hz: Option<f64>,
     /// Motor torque limit per joint, N·m (current limit × K_t); `f64::INFINITY` = none.
     pub torque_limit: Vec<f64>,
+    /// Velocities from a tracking observer of the (quantized) positions with this bandwidth,
+    /// Hz, instead of the filtered difference ([`TrackingObserver`]); takes precedence over
+    /// `velocity_filter_hz`.
+    pub velocity_observer_hz: Option<f64>,
+}
+
+/// A second-order tracking observer of an angle from its samples (a "PLL" velocity
+/// estimator): predict θ̂ ← θ̂ + h ω̂, then correct with the innovation ε = y − θ̂,
+/// θ̂ ← θ̂ + l₁ ε, ω̂ ← ω̂ + (l₂ / h) ε. Its error dynamics are those of a double integrator
+/// with the gains l₁ = 2 ζ ω_o h, l₂ = ω_o² h² (ζ = 1: critically damped, both poles at
+/// ≈ −ω_o for ω_o h ≪ 1), so ω̂ follows the true velocity with bandwidth ω_o = 2π f_o and
+/// the encoder's quantization enters ω̂ filtered by a second-order (not first-order) roll-off.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrackingObserver {
+    /// Estimated angle, rad.
+    pub theta: f64,
+    /// Estimated velocity, rad/s.
+    pub omega: f64,
+}
+
+impl TrackingObserver {
+    /// One sample y (rad) after h seconds, observer bandwidth `f_o` Hz (ζ = 1).
+    pub fn update(&mut self, y: f64, h: f64, f_o: f64) {
+        let w = 2.0 * std::f64::consts::PI * f_o;
+        let (l1, l2) = (2.0 * w * h, w * w * h * h);
+        self.theta += h * self.omega;
+        let e = y - self.theta;
+        self.theta += l1 * e;
+        self.omega += l2 / h * e;
+    }
 }
 
 impl SensorOptions {
@@ -136,6 +216,7 @@ impl SensorOptions {
             encoder_resolution: None,
             velocity_filter_hz: None,
             torque_limit: vec![f64::INFINITY; n],
+            velocity_observer_hz: None,
         }
     }
 }
@@ -150,6 +231,8 @@ pub struct SensedPlant<P: Plant> {
     truth: Measurement,
     v_link: Vec<f64>,
     v_motor: Vec<f64>,
+    obs_link: Vec<TrackingObserver>,
+    obs_motor: Vec<TrackingObserver>,
     sat: Vec<f64>,
 }
 
@@ -164,6 +247,8 @@ impl<P: Plant> SensedPlant<P> {
             truth: Measurement::default(),
             v_link: vec![],
             v_motor: vec![],
+            obs_link: vec![],
+            obs_motor: vec![],
             sat: vec![],
         }
     }
@@ -211,7 +296,37 @@ impl<P: Plant> Plant for SensedPlant<P> {
                 m.q_motor[j] = self.quantize(truth.q_motor[j], zero.q_motor[j]);
             }
         }
-        if let Some(fc) = self.opts.velocity_filter_hz {
+        if let Some(fo) = self.opts.velocity_observer_hz {
+            match &mut self.prev {
+                Some(p) if m.t > p.t => {
+                    let h = m.t - p.t;
+                    for j in 0..m.q_link.len() {
+                        self.obs_link[j].update(m.q_link[j], h, fo);
+                        self.obs_motor[j].update(m.q_motor[j], h, fo);
+                    }
+                }
+                Some(_) => {}
+                None => {
+                    // Start on the true state (the observer has been running before t0).
+                    let init = |q: &[f64], v: &[f64]| {
+                        q.iter()
+                            .zip(v)
+                            .map(|(&theta, &omega)| TrackingObserver { theta, omega })
+                            .collect::<Vec<_>>()
+                    };
+                    self.obs_link = init(&m.q_link, &truth.v_link);
+                    self.obs_motor = init(&m.q_motor, &truth.v_motor);
+                }
+            }
+            for j in 0..m.q_link.len() {
+                m.v_link[j] = self.obs_link[j].omega;
+                m.v_motor[j] = self.obs_motor[j].omega;
+            }
+            match &mut self.prev {
+                Some(p) => p.copy_from(m),
+                None => self.prev = Some(m.clone()),
+            }
+        } else if let Some(fc) = self.opts.velocity_filter_hz {
             match &mut self.prev {
                 Some(p) if m.t > p.t => {
                     let dt = m.t - p.t;

@@ -26,15 +26,26 @@
 //!   smallest principal moment) is given to the rotor and taken off the carrier — exact, since
 //!   an axisymmetric transverse inertia turns with the carrier — because a near-zero one makes
 //!   rapier's multibody diverge in 3-D.
-//! * **LuGre friction** on θ as a per-step velocity constraint: a force-based **joint motor**
-//!   with damping c = σ0 Δt + σ1 + σ2 and target velocity −σ0 z / c (so the motor force is
-//!   σ0 z⁺ + (σ1 + σ2) v⁺ with z⁺ = z + Δt v⁺, the bristle law in stick), limited to the sliding
-//!   level g(v) + σ2 |v|; after the step the bristle state advances by its exact exponential
-//!   update. Coulomb + viscous friction uses rapier's per-DoF **dry friction** and damping.
+//! * **LuGre friction** on θ with the native model's discrete law (SPEC §2.2; `friction::law`):
+//!   per step the friction F(v) = σ0 z1 + σ1 (z1 − z0)/Δt + σ2 v, z1 the exact bristle update
+//!   for frozen v, held over the step and consistent with the end velocity v (rapier's
+//!   semi-implicit Euler: mean velocity = end velocity). Before the step F is linearized about
+//!   the predicted end velocity v* (from the last step's friction-free velocity increment and
+//!   compliance w = Δt (A⁻¹)_θθ, read from rapier's augmented mass A): the slope b = F'(v*) ≥ 0
+//!   goes into rapier's implicit per-DoF **damping** and the rest a = F(v*) − b v* is a torque.
+//!   After the step the native implicit step is solved exactly against that step's coupling
+//!   (v_free = v⁺ + w (a + b v⁺)); if its end velocity differs from rapier's by more than
+//!   1e-7 rad/s the multibody is moved onto it through the response column A⁻¹ e_θ
+//!   (velocities, and coordinates by Δt Δv). The bristle state and the start/end stiction
+//!   phase (`stiction_end`) advance exactly as in the native model. Coulomb + viscous
+//!   friction uses rapier's per-DoF **dry friction** row and damping; its torque is reported
+//!   from the row's impulse.
+//! * **Host forces**: `ArmDriver::pre_step` adds the arm's forces on top of whatever the host
+//!   put on the arm's bodies and `post_step` restores the host's exactly.
 //! * **Rigid joints with a rotor**: armature J on q (Spong's `reduced` coupling for that
 //!   joint).
 //! * **Motor torques**: equal and opposite moments on the two bodies of the DoF (rapier has no
-//!   public per-DoF force), re-applied every step.
+//!   public per-DoF force), added every step and taken off again after it.
 
 mod plant;
 
@@ -46,6 +57,7 @@ pub use rapier3d_f64 as engine;
 #[cfg(all(feature = "f32", not(feature = "f64")))]
 pub use rapier3d as engine;
 
+use crate::friction::law::StepCoupling;
 use crate::friction::{FrictionKind, FrictionLaw, FrictionState};
 use crate::model::{JointKind, Model};
 use ::nalgebra::{Isometry3, Matrix3, Vector3};
@@ -55,11 +67,12 @@ use engine::prelude::*;
 pub type Real = engine::math::Real;
 
 /// Share α of the joint spring realized by rapier's implicit per-DoF spring; the rest is the
-/// explicit torque −(1 − α) k δ + α k Δt δ̇. α = ¼ is the area-preserving split (no numerical
-/// damping of a linear spring); 0.3 adds a little for the unresolved fast mode at large Δt,
-/// which stops a stuck motor under a ringing link from creeping (measured at 1/60 s on the
-/// stiff-spring TRLFJ: 5e-4 rad over 50 s with ¼, 5e-7 (f32) / 2e-5 rad (f64) with 0.3) and
-/// leaves the open-loop accuracy unchanged.
+/// explicit torque −(1 − α) k δ + α k h δ̇ (h the substep): the net spring force is
+/// −k δ − α k h (δ̇⁺ − δ̇). For a single linear oscillator that step map has determinant 1 for
+/// every α (no numerical damping) and is stable at any step for α ≥ ¼. 0.3 was chosen with the
+/// earlier LuGre row, where it reduced a held load's creep at 1/60 s (5e-4 rad over 50 s with
+/// ¼); with the exact native LuGre step that load creeps 1.5e-8 rad with 0.3 (tests/rapier.rs;
+/// ¼ not re-measured). The open-loop accuracy is the same for both.
 pub const SPRING_SPLIT: f64 = 0.3;
 
 fn r(x: f64) -> Real {
@@ -515,39 +528,109 @@ impl RapierArm {
     }
 }
 
-/// Per-joint LuGre state of the rapier backend.
+/// Per-joint LuGre state of the rapier backend and the linearized row of the coming step.
 #[derive(Debug, Clone)]
 pub(crate) struct LugreJoint {
+    /// Joint index (model order).
     pub(crate) joint: usize,
     pub(crate) law: FrictionLaw,
     pub(crate) state: FrictionState,
+    /// The θ DoF's own damping (the joint's), N·m·s/rad; the row's slope is added to it.
+    pub(crate) base_damping: f64,
+    /// Row of the coming step: friction a + b v⁺ (N·m; b ≥ 0, N·m·s/rad, implicit).
+    pub(crate) a: f64,
+    pub(crate) b: f64,
+    /// θ̇ at the start of the step, rad/s.
+    pub(crate) v0: f64,
+    /// Motor torque on θ during the step, N·m.
+    pub(crate) tau_motor: f64,
+    /// Friction-free velocity increment of the last step, rad/s (v_free − v0).
+    pub(crate) incr: f64,
+    /// Velocity change per unit constant torque on θ over the last step, rad/s per N·m
+    /// (w = h (M⁻¹)_θθ of rapier's augmented mass without the row; NaN before the first step).
+    pub(crate) w: f64,
+    /// Friction torque applied in the last step, N·m.
     pub(crate) last_torque: f64,
 }
 
-/// Sets the LuGre joint motor of the θ DoF for the coming step (module docs).
-pub(crate) fn set_lugre_motor(
-    mj: &mut MultibodyJointSet,
-    jh: &JointHandles,
-    lg: &LugreJoint,
-    v_prev: f64,
-    dt: f64,
-) {
-    let s = lg.law.spec();
-    let branch = if v_prev >= 0.0 {
-        s.positive
-    } else {
-        s.negative
-    };
-    let c = s.sigma0 * dt + s.sigma1 + branch.viscous;
-    let target = -s.sigma0 * lg.state.z / c;
-    let bound = branch.g(v_prev) + branch.viscous * v_prev.abs();
-    let (mb, id) = mj.get_mut(jh.motor_joint).expect("inserted");
-    let data = &mut mb.link_mut(id).expect("link").joint.data;
-    let axis = match jh.kind {
-        JointKind::Revolute => JointAxis::AngX,
-        JointKind::Prismatic => JointAxis::LinX,
-    };
-    data.set_motor_model(axis, MotorModel::ForceBased);
-    data.set_motor(axis, 0.0, r(target), 0.0, r(c));
-    data.set_motor_max_force(axis, r(bound));
+impl LugreJoint {
+    pub(crate) fn new(joint: usize, law: FrictionLaw, base_damping: f64) -> LugreJoint {
+        LugreJoint {
+            joint,
+            law,
+            state: FrictionState::default(),
+            base_damping,
+            a: 0.0,
+            b: 0.0,
+            v0: 0.0,
+            tau_motor: 0.0,
+            incr: 0.0,
+            w: f64::NAN,
+            last_torque: 0.0,
+        }
+    }
+
+    /// Sets the row (a, b) of the coming step from θ̇ = `v0` and the motor torque `tau_motor`
+    /// (module docs): F linearized about the predicted end velocity
+    /// v* = v_free − w τ_prev, with the friction-free end velocity predicted from the last step,
+    /// v_free = v0 + incr + w (τ_m − τ_m,prev), and the last step's friction τ_prev:
+    /// b = max(F'(v*), 0), a = F(v*) − b v*. (A cheap prediction: [`Self::finish`] solves the
+    /// step exactly afterwards and corrects the rare step where it was off.)
+    pub(crate) fn plan(&mut self, v0: f64, tau_motor: f64, dt: f64) {
+        let v_star = if self.w.is_finite() && self.w > 0.0 {
+            let v_free = v0 + self.incr + self.w * (tau_motor - self.tau_motor);
+            v_free - self.w * self.last_torque
+        } else {
+            v0
+        };
+        let (f, df, _) = self.law.lugre_force(&self.state, v_star, dt);
+        self.b = if df.is_finite() { df.max(0.0) } else { 0.0 };
+        self.a = f - self.b * v_star;
+        self.v0 = v0;
+        self.tau_motor = tau_motor;
+    }
+
+    /// After the step: θ̇ = `v1` reached, `m` = (A⁻¹)_θθ of rapier's augmented mass A for the
+    /// step (which holds the row's h b on its diagonal; `None` if unavailable). Solves the
+    /// native implicit LuGre step exactly against the step's friction-free end velocity
+    /// v_free = v1 + w (a + b v1) and compliance w = h (A₀⁻¹)_θθ (Sherman–Morrison:
+    /// (A₀⁻¹)_θθ = m / (1 − h b m), h the substep), advances the bristle state and the start/end stiction phase
+    /// as the native law does, and returns the end velocity of that solution, v_end (the
+    /// caller moves the multibody onto it; equal to `v1` up to the prediction error).
+    /// With substeps of length `h_sub` < `h` the damping enters A per substep and the
+    /// compliance of the whole step is w ≈ h (A₀⁻¹)_θθ.
+    pub(crate) fn finish(&mut self, v1: f64, m: Option<f64>, h: f64, h_sub: f64) -> f64 {
+        let applied = self.a + self.b * v1;
+        let w = m
+            .filter(|m| m.is_finite() && *m > 0.0)
+            .map(|m| h * m / (1.0 - h_sub * self.b * m))
+            .filter(|w| w.is_finite() && *w > 0.0);
+        let st = self.state;
+        match w {
+            Some(w) => {
+                let v_free = v1 + w * applied;
+                let k = StepCoupling {
+                    v_free,
+                    v_mean_free: v_free,
+                    w,
+                    c: 1.0,
+                    h,
+                };
+                let res = self.law.implicit_step_refine(&st, &k, applied);
+                self.w = w;
+                self.incr = v_free - self.v0;
+                self.last_torque = res.tau;
+                self.state = res.state;
+                v_free - w * res.tau
+            }
+            None => {
+                self.last_torque = applied;
+                self.state.z = self.law.bristle_update(st.z, v1, h, st.decelerating);
+                let (decel, peak) = self.law.motion_phase(&st, v1.abs());
+                self.state.decelerating = decel;
+                self.state.peak_speed = peak;
+                v1
+            }
+        }
+    }
 }

@@ -151,11 +151,11 @@ pub fn build_controller_with(
         ControllerSpec::Rigid {
             model,
             gains,
-            normalize_gains,
+            gain_units,
             compensator,
         } => {
             let m = SlowModel::new(&sc.model, *model)?;
-            let mut c = RigidController::new(m, link_gains(gains), *normalize_gains);
+            let mut c = RigidController::new(m, link_gains(gains), *gain_units);
             c.comp = build_compensator(sc, compensator);
             c.ff = feedforward(sc, &c.model, None, cache);
             Controller::Rigid(c)
@@ -163,7 +163,7 @@ pub fn build_controller_with(
         ControllerSpec::Composite {
             model,
             gains,
-            normalize_gains,
+            gain_units,
             fast,
             fast_kp,
             fast_zeta,
@@ -195,8 +195,7 @@ pub fn build_controller_with(
                 .map(|i| dur * i as f64 / 20.0)
                 .map(|t| (t, sample_at(t)))
                 .collect();
-            let mut c =
-                CompositeController::new(m, link_gains(gains), *normalize_gains, fg, &checks)?;
+            let mut c = CompositeController::new(m, link_gains(gains), *gain_units, fg, &checks)?;
             c.comp = build_compensator(sc, compensator);
             c.ff = feedforward(sc, &c.model, None, cache);
             Controller::Composite(c)
@@ -204,6 +203,7 @@ pub fn build_controller_with(
         ControllerSpec::Swarm {
             model,
             initial_gains,
+            gain_units,
             alpha,
             beta,
             update_period,
@@ -229,6 +229,7 @@ pub fn build_controller_with(
                 freeze_at.unwrap_or(tf),
                 sc.tip_frame,
             );
+            c.gain_units = *gain_units;
             c.comp = build_compensator(sc, compensator);
             c.ff = feedforward(sc, &c.model, Some(sc.tip_frame), cache);
             Controller::Swarm(c)
@@ -316,18 +317,24 @@ pub fn sensor_options(sc: &Scenario) -> SensorOptions {
     SensorOptions {
         encoder_resolution: p.encoder_resolution_rad,
         velocity_filter_hz: p.velocity_filter_hz,
+        velocity_observer_hz: p.velocity_observer_hz,
         torque_limit: sc
             .model
             .joints
             .iter()
             .map(|j| {
-                match (
+                let current = match (
                     p.current_limit_a.get(&j.name),
                     p.torque_constant_nm_per_a.get(&j.name),
                 ) {
                     (Some(i), Some(k)) => i * k,
                     _ => f64::INFINITY,
-                }
+                };
+                let effort = match j.limits {
+                    Some(l) if p.urdf_effort_limits => l.effort,
+                    _ => f64::INFINITY,
+                };
+                current.min(effort)
             })
             .collect(),
     }

@@ -24,6 +24,7 @@
 //! Unknown keys are errors.
 
 pub mod build;
+pub mod checks;
 pub mod metrics;
 pub mod report;
 pub mod runner;
@@ -70,6 +71,11 @@ pub enum ScenarioError {
     Model(#[from] urdf::ModelError),
 }
 
+/// Largest gravity magnitude accepted, m/s² (100 g: beyond it the arm is not an arm).
+pub const MAX_GRAVITY: f64 = 1e3;
+
+use crate::model::input::num;
+
 /// A loaded, validated scenario with its robot model.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -96,6 +102,19 @@ pub struct Scenario {
     pub signals: Vec<Trajectory>,
     /// Tip frame index in `model.frames`.
     pub tip_frame: usize,
+    /// Per joint: the friction the compensators assume ([`Scenario::model_friction`]).
+    assumed_friction: Vec<Option<FrictionSpec>>,
+}
+
+/// The true friction of a joint under the plant's friction selection (None: frictionless).
+fn joint_true_friction(jt: &crate::model::Joint, sel: PlantFriction) -> Option<FrictionSpec> {
+    match sel {
+        PlantFriction::None => None,
+        PlantFriction::Urdf => jt.friction.or_else(|| {
+            (jt.coulomb_friction > 0.0)
+                .then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
+        }),
+    }
 }
 
 /// The built-in default scenario (app.II open-loop TRLFJ) and its URDF, embedded so that
@@ -108,10 +127,7 @@ impl Scenario {
     /// Loads a scenario file and its robot.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
-            file: file.clone(),
-            source: e,
-        })?;
+        let text = read_toml_file(path)?;
         let spec = parse_spec(&text, &file)?;
         let urdf_path: PathBuf = urdf::resolve_relative(path, &spec.robot);
         let model = urdf::load_file(&urdf_path)?;
@@ -129,25 +145,14 @@ impl Scenario {
 
     /// The plant's true friction of joint `j` (None: frictionless).
     pub fn true_friction(&self, j: usize) -> Option<FrictionSpec> {
-        match self.spec.plant.friction {
-            PlantFriction::None => None,
-            PlantFriction::Urdf => {
-                let jt = &self.model.joints[j];
-                jt.friction.or_else(|| {
-                    (jt.coulomb_friction > 0.0)
-                        .then(|| FrictionSpec::coulomb_viscous(jt.coulomb_friction, 0.0))
-                })
-            }
-        }
+        joint_true_friction(&self.model.joints[j], self.spec.plant.friction)
     }
 
-    /// The friction the controller's compensator assumes for joint `j`.
+    /// The friction the controller's compensator assumes for joint `j`: the plant's true
+    /// friction with the `[plant.model_friction]` changes, computed and validated once when
+    /// the scenario was assembled (the same base in both places).
     pub fn model_friction(&self, j: usize) -> Option<FrictionSpec> {
-        let name = &self.model.joints[j].name;
-        match self.spec.plant.model_friction.get(name) {
-            Some(o) => o.apply(self.true_friction(j)).ok(),
-            None => self.true_friction(j),
-        }
+        self.assumed_friction[j]
     }
 
     /// Validates a parsed spec against its model.
@@ -168,6 +173,9 @@ impl Scenario {
             key: key.to_string(),
             message,
         };
+        check_name(&spec.name).map_err(|m| inv("name", m))?;
+        let model = apply_robot_edits(&model, &spec.robot_edits, "robot_edits")
+            .map_err(|(k, m)| inv(&k, m))?;
         let sim = &spec.simulation;
         if !(sim.dt.is_finite() && sim.dt > 0.0) {
             return Err(inv(
@@ -184,17 +192,46 @@ impl Scenario {
         if sim.duration / sim.dt > 1e9 {
             return Err(inv("simulation.dt", "more than 1e9 steps requested".into()));
         }
+        if sim.dt > sim.duration {
+            return Err(inv(
+                "simulation.dt",
+                format!(
+                    "Δt = {} s is longer than the duration {} s: the run would take no step",
+                    num(sim.dt),
+                    num(sim.duration)
+                ),
+            ));
+        }
+        if sim.backend == Backend::Rapier
+            && sim.rotor_coupling != crate::dynamics::RotorCoupling::Full
+        {
+            return Err(inv(
+                "simulation.rotor_coupling",
+                format!(
+                    "the rapier backend realizes the `full` rotor coupling, not `{}`",
+                    sim.rotor_coupling.name()
+                ),
+            ));
+        }
         if sim.record_every == Some(0) {
             return Err(inv("simulation.record_every", "must be ≥ 1".into()));
         }
-        if spec.gravity.iter().any(|g| !g.is_finite()) {
-            return Err(inv("gravity", format!("{:?} must be finite", spec.gravity)));
+        let g_norm = spec.gravity.iter().map(|g| g * g).sum::<f64>().sqrt();
+        if spec.gravity.iter().any(|g| !g.is_finite()) || g_norm.is_nan() || g_norm > MAX_GRAVITY {
+            return Err(inv(
+                "gravity",
+                format!(
+                    "[{}] m/s² must be finite and at most {MAX_GRAVITY} m/s² in magnitude",
+                    spec.gravity.map(num).join(", ")
+                ),
+            ));
         }
         let known = |section: &str,
                      names: &mut dyn Iterator<Item = &String>|
          -> Result<(), ScenarioError> {
             for n in names {
                 if model.joint_index(n).is_none() {
+                    let n = crate::model::input::shorten(n);
                     return Err(inv(
                         &format!("{section}.{n}"),
                         format!(
@@ -375,6 +412,15 @@ impl Scenario {
         positive("plant.control_rate_hz", p.control_rate_hz)?;
         positive("plant.encoder_resolution_rad", p.encoder_resolution_rad)?;
         positive("plant.velocity_filter_hz", p.velocity_filter_hz)?;
+        positive("plant.velocity_observer_hz", p.velocity_observer_hz)?;
+        if p.velocity_observer_hz.is_some() && p.velocity_filter_hz.is_some() {
+            return Err(inv(
+                "plant.velocity_observer_hz",
+                "give either velocity_filter_hz (filtered difference) or velocity_observer_hz \
+                 (tracking observer), not both"
+                    .into(),
+            ));
+        }
         for (k, v) in p.current_limit_a.iter().chain(&p.torque_constant_nm_per_a) {
             positive(&format!("plant.{k}"), Some(*v))?;
         }
@@ -405,8 +451,8 @@ impl Scenario {
                 continue;
             };
             let base = model.joints[j].friction;
-            let spec_j = o
-                .apply(base)
+            let spec_j = override_magnitudes(o)
+                .and_then(|_| o.apply(base))
                 .map_err(|e| inv(&format!("plant.true_friction.{name}"), e))?;
             model = model.with_joints_edited(|i, jt| {
                 if i == j {
@@ -414,11 +460,25 @@ impl Scenario {
                 }
             });
         }
-        for (j, jt) in model.joints.iter().enumerate() {
-            if let Some(o) = p.model_friction.get(&jt.name) {
-                o.apply(model.joints[j].friction)
-                    .map_err(|e| inv(&format!("plant.model_friction.{}", jt.name), e))?;
-            }
+        // The compensators' friction: changes on top of the plant's true friction (none when
+        // `plant.friction = "none"`), validated here on the same base the run uses.
+        let mut assumed_friction = Vec::with_capacity(model.n_links());
+        for jt in &model.joints {
+            let truth = joint_true_friction(jt, p.friction);
+            assumed_friction.push(match p.model_friction.get(&jt.name) {
+                None => truth,
+                Some(o) => Some(override_magnitudes(o).and_then(|_| o.apply(truth)).map_err(|e| {
+                    let why = if truth.is_none() && p.friction == PlantFriction::None {
+                        format!(
+                            "{e} (plant.friction = \"none\": the plant has no friction to change; \
+                             give the assumed friction explicitly, e.g. preset = \"…\")"
+                        )
+                    } else {
+                        e
+                    };
+                    inv(&format!("plant.model_friction.{}", jt.name), why)
+                })?),
+            });
         }
         let tip_frame = match &spec.tip_link {
             Some(l) => model.frame_index(l).ok_or_else(|| {
@@ -444,7 +504,7 @@ impl Scenario {
         let plant = crate::dynamics::compiled::CompiledModel::new(
             arc,
             sim.rotor_coupling,
-            sim.integrator,
+            sim.integrator(),
             sim.dt,
         )
         .map_err(|e| inv("simulation.rotor_coupling", e.to_string()))?;
@@ -486,18 +546,60 @@ impl Scenario {
             desired,
             signals,
             tip_frame,
+            assumed_friction,
         })
     }
 }
 
+/// Every number of a friction override at most [`urdf::MAX_MAGNITUDE`] (as in the URDF),
+/// checked before the override is applied so that the message names the value.
+fn override_magnitudes(o: &FrictionOverride) -> Result<(), String> {
+    let vals = [
+        ("scale", o.scale),
+        ("stiction", o.stiction),
+        ("coulomb", o.coulomb),
+        ("stribeck_velocity", o.stribeck_velocity),
+        ("viscous", o.viscous),
+        ("stiction_neg", o.stiction_neg),
+        ("coulomb_neg", o.coulomb_neg),
+        ("stribeck_velocity_neg", o.stribeck_velocity_neg),
+        ("viscous_neg", o.viscous_neg),
+        ("sigma0", o.sigma0),
+        ("sigma1", o.sigma1),
+        ("stiction_end", o.stiction_end),
+        ("stiction_end_neg", o.stiction_end_neg),
+    ];
+    for (k, v) in vals {
+        if let Some(v) = v
+            && v.abs() > urdf::MAX_MAGNITUDE
+        {
+            return Err(format!(
+                "{k}: {} is beyond {:e} in magnitude: not a physical value",
+                num(v),
+                urdf::MAX_MAGNITUDE
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The true arm: `model` with the `[plant.robot]` changes; the error is (key, message).
 fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (String, String)> {
+    apply_robot_edits(model, edits, "plant.robot")
+}
+
+/// `model` with the joint and link changes of `edits`; error keys start with `section`.
+fn apply_robot_edits(
+    model: &Model,
+    edits: &PlantRobotSpec,
+    section: &str,
+) -> Result<Model, (String, String)> {
     let mut out = model.clone();
     for (name, e) in &edits.joints {
-        let key = |f: &str| format!("plant.robot.joints.{name}.{f}");
+        let key = |f: &str| format!("{section}.joints.{name}.{f}");
         let Some(j) = model.joint_index(name) else {
             return Err((
-                format!("plant.robot.joints.{name}"),
+                format!("{section}.joints.{name}"),
                 format!(
                     "no movable joint '{name}' in robot '{}' (joints: {})",
                     model.name,
@@ -512,9 +614,17 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
         };
         let jt = &mut out.joints[j];
         let check = |f: &str, v: f64, strictly: bool| -> Result<f64, (String, String)> {
-            if !v.is_finite() || v < 0.0 || (strictly && v <= 0.0) {
+            let cap = if f == "gear_ratio" {
+                urdf::MAX_GEAR_RATIO
+            } else {
+                urdf::MAX_MAGNITUDE
+            };
+            if !v.is_finite() || v < 0.0 || (strictly && v <= 0.0) || v > cap {
                 let bound = if strictly { "> 0" } else { "≥ 0" };
-                return Err((key(f), format!("{v} must be finite and {bound}")));
+                return Err((
+                    key(f),
+                    format!("{} must be finite, {bound} and ≤ {cap:e}", num(v)),
+                ));
             }
             Ok(v)
         };
@@ -560,7 +670,7 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
     for (name, e) in &edits.links {
         let Some(f) = model.frame_index(name) else {
             return Err((
-                format!("plant.robot.links.{name}"),
+                format!("{section}.links.{name}"),
                 format!(
                     "no link '{name}' in robot '{}' (links: {})",
                     model.name,
@@ -576,14 +686,14 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
         if let Some(m) = e.added_mass {
             if !(m.is_finite() && m >= 0.0) {
                 return Err((
-                    format!("plant.robot.links.{name}.added_mass"),
+                    format!("{section}.links.{name}.added_mass"),
                     format!("{m} must be finite and ≥ 0"),
                 ));
             }
             let fr = &model.frames[f];
             let Some(b) = fr.body else {
                 return Err((
-                    format!("plant.robot.links.{name}.added_mass"),
+                    format!("{section}.links.{name}.added_mass"),
                     format!("link '{name}' is fixed to the base: a mass there does not move"),
                 ));
             };
@@ -593,15 +703,120 @@ fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (St
                 inertia_com: nalgebra::Matrix3::zeros(),
             };
             out.bodies[b].inertia = out.bodies[b].inertia.combined(&point);
+            if let Some(fl) = out.flexible_link_mut(b) {
+                // On a flexible link the mass rides the beam at its abscissa.
+                let on_axis = crate::model::flexible::check_on_axis(
+                    &point.com,
+                    &model.joints[b].axis.into_inner(),
+                    fl.length,
+                );
+                if let Some(msg) = on_axis {
+                    return Err((
+                        format!("plant.robot.links.{name}.added_mass"),
+                        format!("link '{name}' is on a flexible link and its origin {msg}"),
+                    ));
+                }
+                fl.attachments.push(point);
+            }
+        }
+        let flex_body = model.frames[f]
+            .body
+            .filter(|&b| model.flexible_link(b).is_some());
+        if let Some(k) = e.ei_scale {
+            let key = format!("plant.robot.links.{name}.ei_scale");
+            let Some(b) = flex_body else {
+                return Err((key, format!("link '{name}' is not a flexible link")));
+            };
+            if !(k.is_finite() && k > 0.0) {
+                return Err((key, format!("{k} must be finite and > 0")));
+            }
+            if let Some(fl) = out.flexible_link_mut(b) {
+                fl.ei *= k;
+            }
+        }
+        if e.rigid == Some(true) {
+            let Some(b) = flex_body else {
+                return Err((
+                    format!("plant.robot.links.{name}.rigid"),
+                    format!("link '{name}' is not a flexible link"),
+                ));
+            };
+            out = out.with_rigid_link(b);
         }
     }
     Ok(out.with_joints_edited(|_, _| {}))
 }
 
-/// Parses scenario TOML text (`file` names it in errors).
+/// Reads a scenario (or sweep, tune) TOML file: at most
+/// [`crate::model::input::MAX_TOML_BYTES`] bytes of UTF-8 text; the error names the file.
+/// A URDF given by mistake gets a hint.
+pub fn read_toml_file(path: &Path) -> Result<String, ScenarioError> {
+    use crate::model::input;
+    let file = path.display().to_string();
+    if path.extension().is_some_and(|e| e == "urdf" || e == "xml") {
+        return Err(ScenarioError::Parse {
+            file,
+            message: "this is a robot description, not a scenario: a scenario is a TOML file \
+                      naming the robot (`robot = \"path/to/robot.urdf\"`), see \
+                      scenarios/*.toml; `flexarm check FILE.urdf` validates a URDF"
+                .into(),
+        });
+    }
+    let text = input::read_text(path, input::MAX_TOML_BYTES).map_err(|e| match e {
+        input::ReadError::Io(source) => ScenarioError::Io {
+            file: file.clone(),
+            source,
+        },
+        other => ScenarioError::Parse {
+            file: file.clone(),
+            message: other.to_string(),
+        },
+    })?;
+    if text.trim_start().starts_with('<') {
+        return Err(ScenarioError::Parse {
+            file,
+            message: "this looks like XML (a URDF?), not a scenario: a scenario is a TOML file \
+                      naming the robot (`robot = \"path/to/robot.urdf\"`), see scenarios/*.toml"
+                .into(),
+        });
+    }
+    Ok(text)
+}
+
+/// A scenario's `name` is used as a directory name under the output folder: it must be one
+/// plain path component (no `/`, `\\`, `..`, `.`, leading dot, control characters; 1–100
+/// characters). The error says why.
+pub fn check_name(name: &str) -> Result<(), String> {
+    use crate::model::input::shorten;
+    if name.trim().is_empty() {
+        return Err("the name is empty (it names the output directory)".into());
+    }
+    if name.chars().count() > 100 {
+        return Err(format!("'{}' is longer than 100 characters", shorten(name)));
+    }
+    if name == "." || name == ".." || name.starts_with('.') {
+        return Err(format!(
+            "'{name}' must not start with '.' (it names a directory under --out)"
+        ));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| matches!(c, '/' | '\\' | ':') || c.is_control())
+    {
+        return Err(format!(
+            "'{}' contains {c:?}: the name must be a single directory name (letters, \
+             digits, '_', '-', '.', spaces)",
+            shorten(name)
+        ));
+    }
+    Ok(())
+}
+
+/// Parses scenario TOML text (`file` names it in errors; the parser's quote of the offending
+/// line is shortened).
 pub fn parse_spec(text: &str, file: &str) -> Result<ScenarioSpec, ScenarioError> {
     toml::from_str(text).map_err(|e| ScenarioError::Parse {
         file: file.to_string(),
-        message: e.to_string().trim_end().to_string(),
+        message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
     })
 }

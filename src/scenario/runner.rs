@@ -21,6 +21,9 @@ pub struct RunResult {
     pub series: TimeSeries,
     /// The controller's internal signals (e.g. swarm gain histories).
     pub controller: Option<crate::control::Histories>,
+    /// The run of the finite-element reference arm under the same controller
+    /// (`[reference] fe = true`).
+    pub reference: Option<Box<RunResult>>,
 }
 
 /// What a run records in its time series (the metrics are accumulated at every control
@@ -56,6 +59,9 @@ pub enum RunError {
     /// The rapier backend cannot realize this scenario.
     #[error("{0}")]
     Backend(String),
+    /// The reference model cannot be built for this robot.
+    #[error("{0}")]
+    Reference(String),
 }
 
 /// Runs a scenario on its backend (`simulation.backend`, native by default).
@@ -70,6 +76,13 @@ pub fn run_with(
     cache: Option<&FeedForwardCache>,
 ) -> Result<RunResult, RunError> {
     let controller = build_controller_with(sc, cache)?;
+    if sc.spec.simulation.backend == Backend::Rapier && sc.model.has_flexible_links() {
+        return Err(RunError::Backend(format!(
+            "{}: simulation.backend = \"rapier\": rapier has no flexible links (use the native \
+             backend, whose assumed-modes model simulates them)",
+            sc.source
+        )));
+    }
     match sc.spec.simulation.backend {
         Backend::Native => {
             let sim = build_simulator(sc);
@@ -79,11 +92,47 @@ pub fn run_with(
                 rotor_coupling: sim.dynamics().variant().name().to_string(),
                 integrator: sim.integrator().name().to_string(),
             };
-            let mut plant = SensedPlant::new(NativePlant::new(sim, st), sensor_options(sc));
-            Ok(run_loop(sc, &mut plant, &controller, info, opts))
+            let native = NativePlant::new(sim, st).with_tip_frame(sc.tip_frame);
+            let mut plant = SensedPlant::new(native, sensor_options(sc));
+            let mut res = run_loop(sc, &mut plant, &controller, info, opts);
+            if sc.spec.reference.fe {
+                res.reference = Some(Box::new(run_fe_reference(sc, &controller, opts)?));
+            }
+            Ok(res)
         }
         Backend::Rapier => run_rapier(sc, &controller, opts),
     }
+}
+
+/// Runs the scenario's controller on the floating-frame FE arm of its (flexible-link) robot
+/// ([`crate::control::ffr_plant::FfrPlant`], ideal sensors).
+pub fn run_fe_reference(
+    sc: &Scenario,
+    controller: &Controller,
+    opts: RunOptions,
+) -> Result<RunResult, RunError> {
+    let elements = sc.spec.reference.fe_elements.unwrap_or(10);
+    let bad = |m: String| RunError::Reference(format!("{}: [reference] fe: {m}", sc.source));
+    let spec = crate::dynamics::flexible::ffr_spec(&sc.model, elements).map_err(bad)?;
+    let arm = crate::dynamics::beam::ffr::FfrArm::new(spec).map_err(|e| bad(e.to_string()))?;
+    let names = sc.model.joints.iter().map(|j| j.name.clone()).collect();
+    let mut plant =
+        crate::control::ffr_plant::FfrPlant::new(arm, names, sc.spec.simulation.dt).map_err(bad)?;
+    let info = BackendInfo {
+        backend: format!("fe_ffr ({elements} elements per link)"),
+        rotor_coupling: "thesis".into(),
+        integrator: format!("rk4 ({} sub-steps)", plant.substeps()),
+    };
+    Ok(run_loop(
+        sc,
+        &mut plant,
+        controller,
+        info,
+        RunOptions {
+            progress: false,
+            ..opts
+        },
+    ))
 }
 
 #[cfg(any(feature = "f32", feature = "f64"))]
@@ -105,27 +154,39 @@ fn run_rapier(
             spec.simulation.rotor_coupling.name()
         )));
     }
-    let init = &spec.initial;
-    if !(init.q_link.is_empty()
-        && init.q_motor.is_empty()
-        && init.v_link.is_empty()
-        && init.v_motor.is_empty())
-    {
+    if spec.simulation.integrator == Some(crate::dynamics::Integrator::Rk4) {
         return Err(bad(
-            "a non-zero [initial] state is not supported on the rapier backend yet".into(),
+            "simulation.integrator = \"rk4\" is not available: rapier integrates with its own \
+             semi-implicit Euler (set integrator = \"semi_implicit_euler\" or leave it out)"
+                .into(),
         ));
     }
     let sim = build_simulator(sc);
     let model = sim.dynamics().model().as_ref().clone();
-    let plant = crate::rapier::RapierPlant::new(&model, spec.simulation.dt)
+    let mut plant = crate::rapier::RapierPlant::new(&model, spec.simulation.dt)
         .map_err(|e| bad(e.to_string()))?;
+    // The [initial] state, as the native backend reads it (bristles relaxed).
+    let st = initial_state(sc, &sim);
+    let n = model.n_links();
+    let mut m0 = crate::control::Measurement::default();
+    for j in 0..n {
+        let (th, thd) = match model.motor_of_joint(j) {
+            Some(mi) => (st.x[n + mi], st.v[n + mi]),
+            None => (st.x[j], st.v[j]),
+        };
+        m0.q_link.push(st.x[j]);
+        m0.v_link.push(st.v[j]);
+        m0.q_motor.push(th);
+        m0.v_motor.push(thd);
+    }
+    plant.set_state(&m0);
     let info = BackendInfo {
         backend: format!(
             "rapier ({} bytes per real)",
             std::mem::size_of::<crate::rapier::Real>()
         ),
         rotor_coupling: "full".into(),
-        integrator: "rapier".into(),
+        integrator: "semi_implicit_euler (rapier)".into(),
     };
     let mut plant = SensedPlant::new(plant, sensor_options(sc));
     Ok(run_loop(sc, &mut plant, controller, info, opts))
@@ -196,6 +257,7 @@ pub struct Rollout<'a, P: Plant> {
     tau: Vec<f64>,
     applied: Vec<f64>,
     fric: Vec<f64>,
+    limits: LimitMonitor,
 }
 
 impl<'a, P: Plant> Rollout<'a, P> {
@@ -238,6 +300,7 @@ impl<'a, P: Plant> Rollout<'a, P> {
             tau: vec![0.0; n],
             applied: vec![0.0; n],
             fric: vec![0.0; n],
+            limits: LimitMonitor::new(sc),
         }
     }
 
@@ -264,9 +327,16 @@ impl<'a, P: Plant> Rollout<'a, P> {
             .update(&mut self.cst, &self.meas, &self.des, &mut self.tau);
         self.plant.apply(&self.tau);
         self.plant.truth_into(&mut self.truth);
+        let stop = self.limits.observe(
+            self.truth.t,
+            &self.truth.q_link,
+            &self.truth.v_link,
+            &self.tau,
+        );
         self.rec.accumulate(&self.truth, &self.des, self.hc, last);
+        // The instant a diverging run stops at is recorded: the plots show where it went.
         if let Some(every) = self.record_every
-            && (k.is_multiple_of(every) || last)
+            && (k.is_multiple_of(every) || last || stop.is_some())
         {
             self.plant.applied_into(&mut self.applied);
             self.plant.friction_torques_into(&mut self.fric);
@@ -275,6 +345,15 @@ impl<'a, P: Plant> Rollout<'a, P> {
             for (j, v) in self.meas.v_motor.iter().enumerate() {
                 self.rec.series.v_motor_measured[j].push(*v);
             }
+        }
+        if let Some((j, what)) = stop {
+            self.unstable = Some(Unstable {
+                t: self.truth.t,
+                joint: self.sc.model.joints[j].name.clone(),
+                what,
+            });
+            self.done = true;
+            return false;
         }
         if last {
             self.done = true;
@@ -304,12 +383,14 @@ impl<'a, P: Plant> Rollout<'a, P> {
                 simulated: self.plant.time(),
                 wall,
                 unstable: self.unstable,
+                limit_violations: self.limits.violations(&self.rec.series.joints),
             },
         );
         RunResult {
             summary,
             series: self.rec.series,
             controller: self.cst.history,
+            reference: None,
         }
     }
 }

@@ -16,9 +16,11 @@ pub struct SimulationSpec {
     pub dt: f64,
     /// Simulated duration, s.
     pub duration: f64,
-    /// Integrator (default RK4).
-    #[serde(default = "default_integrator")]
-    pub integrator: Integrator,
+    /// Integrator of the native backend (default RK4, see [`SimulationSpec::integrator`]);
+    /// `None` when the file does not set it. The rapier backend integrates with rapier's own
+    /// semi-implicit Euler and refuses `rk4` set explicitly.
+    #[serde(default)]
+    pub integrator: Option<Integrator>,
     /// Rotor coupling variant (default full).
     #[serde(default = "default_coupling")]
     pub rotor_coupling: RotorCoupling,
@@ -40,9 +42,13 @@ pub enum Backend {
     Rapier,
 }
 
-fn default_integrator() -> Integrator {
-    Integrator::Rk4
+impl SimulationSpec {
+    /// The native backend's integrator: the file's, else RK4.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator.unwrap_or(Integrator::Rk4)
+    }
 }
+
 fn default_coupling() -> RotorCoupling {
     RotorCoupling::Full
 }
@@ -92,10 +98,11 @@ pub enum ControllerSpec {
         model: RotorCoupling,
         /// Link PID [K_P, K_D, K_I] per joint.
         gains: BTreeMap<String, [f64; 3]>,
-        /// Gains of the unit-inertia error equation e⃛ + K_D ë + K_P ė + K_I e = 0, scaled
-        /// by the rigid mass matrix (default, the thesis' form); false: plain N·m/rad gains.
-        #[serde(default = "default_true")]
-        normalize_gains: bool,
+        /// Units of the gains: "unit_inertia" (default: scaled by the rigid mass matrix
+        /// M_rigid(q_d), 1/s², 1/s, 1/s³) or "torque" (N·m/rad, N·m·s/rad, N·m/(rad·s), the
+        /// thesis' ch.4 eq.6 as written); why the default: [`crate::control::pid::GainUnits`].
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// Friction compensator.
         #[serde(default)]
         compensator: CompensatorSpec,
@@ -108,8 +115,8 @@ pub enum ControllerSpec {
         /// Link PID [K_P, K_D, K_I] per joint.
         gains: BTreeMap<String, [f64; 3]>,
         /// As for `rigid`.
-        #[serde(default = "default_true")]
-        normalize_gains: bool,
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// Fast gains [K_P,f (–), K_D,f (s)] per compliant joint; default by the damping rule
         /// with `fast_kp` and `fast_zeta`.
         #[serde(default)]
@@ -129,9 +136,12 @@ pub enum ControllerSpec {
         /// Internal model variant (default full).
         #[serde(default = "default_coupling")]
         model: RotorCoupling,
-        /// Initial [K_P, K_D, K_I] per joint of the unit-inertia error equation (thesis:
-        /// shoulder [300, 40, 1], elbow [60, 5, 1]).
+        /// Initial [K_P, K_D, K_I] per joint (thesis: shoulder [300, 40, 1], elbow
+        /// [60, 5, 1]), in `gain_units`.
         initial_gains: BTreeMap<String, [f64; 3]>,
+        /// As for `rigid`.
+        #[serde(default)]
+        gain_units: crate::control::pid::GainUnits,
         /// α for [P, D, I], 1/(rad·s) (default 20 each).
         #[serde(default = "default_swarm_coef")]
         alpha: [f64; 3],
@@ -208,7 +218,7 @@ fn default_fast_zeta() -> f64 {
 
 /// Plant options (SPEC §6: what made the experiments differ from simulation). Every option is
 /// off unless the scenario sets it.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSpec {
     /// Joint friction of the plant: "urdf" (as the URDF says, the default) or "none".
@@ -230,6 +240,10 @@ pub struct PlantSpec {
     /// Velocities from a first-order low-pass filtered difference of the encoder positions,
     /// with this cut-off, Hz; omitted: exact velocities.
     pub velocity_filter_hz: Option<f64>,
+    /// Velocities from a second-order tracking observer of the encoder positions with this
+    /// bandwidth, Hz, instead of the filtered difference (exclusive with
+    /// `velocity_filter_hz`): [`crate::control::plant::TrackingObserver`].
+    pub velocity_observer_hz: Option<f64>,
     /// Amplifier current limit per joint, A (with `torque_constant_nm_per_a` gives the
     /// motor torque limit, link side).
     #[serde(default)]
@@ -237,12 +251,35 @@ pub struct PlantSpec {
     /// Torque constant per joint, N·m/A, link side (thesis: 8.92 shoulder, 1.31 elbow).
     #[serde(default)]
     pub torque_constant_nm_per_a: BTreeMap<String, f64>,
+    /// Saturate each motor torque at its joint's URDF `<limit effort>` (default true; the
+    /// tighter of this and the current limit applies). `false` lets the controller apply any
+    /// torque (`flexarm run --ignore-effort-limits`).
+    #[serde(default = "d_true")]
+    pub urdf_effort_limits: bool,
     /// The true arm where it differs from the URDF (`[plant.robot.joints.<joint>]`,
     /// `[plant.robot.links.<link>]`): the plant simulates these values while the controllers'
     /// internal models keep the URDF's (an uncertain or mis-identified plant). Sweep paths
     /// `robot.…` are short for `plant.robot.…`.
     #[serde(default)]
     pub robot: PlantRobotSpec,
+}
+
+impl Default for PlantSpec {
+    fn default() -> Self {
+        PlantSpec {
+            friction: PlantFriction::default(),
+            true_friction: BTreeMap::new(),
+            model_friction: BTreeMap::new(),
+            control_rate_hz: None,
+            encoder_resolution_rad: None,
+            velocity_filter_hz: None,
+            velocity_observer_hz: None,
+            current_limit_a: BTreeMap::new(),
+            torque_constant_nm_per_a: BTreeMap::new(),
+            urdf_effort_limits: true,
+            robot: PlantRobotSpec::default(),
+        }
+    }
 }
 
 /// Differences of the true arm from its URDF (see [`PlantSpec::robot`]).
@@ -278,6 +315,11 @@ pub struct LinkEdit {
     /// A point mass at the link frame's origin (e.g. a payload at the tip frame), kg, added to
     /// the body the link belongs to.
     pub added_mass: Option<f64>,
+    /// Flexible links: the plant's bending stiffness EI times this factor (> 0).
+    pub ei_scale: Option<f64>,
+    /// Flexible links: `true` makes the plant's link rigid (its rigid shadow: the beam as a
+    /// rigid rod), e.g. to measure what the flexibility costs a controller.
+    pub rigid: Option<bool>,
 }
 
 /// Changes to a joint's friction parameters (same names as the URDF `<flexarm:friction>`
@@ -394,6 +436,11 @@ pub struct ScenarioSpec {
     pub gravity: [f64; 3],
     /// Link whose origin is the tip (default: the last link of the chain).
     pub tip_link: Option<String>,
+    /// Changes to the robot of the URDF that everything sees — the controllers' internal
+    /// models and the plant (`[robot_edits.joints.<joint>]`, `[robot_edits.links.<link>]`,
+    /// the keys of `[plant.robot]`): a variant of a robot without a second URDF file.
+    #[serde(default)]
+    pub robot_edits: PlantRobotSpec,
     /// Simulation settings.
     pub simulation: SimulationSpec,
     /// Initial state.
@@ -409,7 +456,26 @@ pub struct ScenarioSpec {
     pub trajectory: BTreeMap<String, ReferenceSpec>,
     /// Settings of `flexarm identify friction` (defaults when omitted).
     pub identification: Option<IdentificationSpec>,
+    /// Reference models run alongside (flexible arms: the finite-element arm).
+    #[serde(default)]
+    pub reference: ReferenceModelsSpec,
 }
+
+/// `[reference]` section: independent models run under the same controller beside the
+/// plant, their curves drawn next to the plant's.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceModelsSpec {
+    /// Run the nonlinear floating-frame finite-element arm
+    /// ([`crate::dynamics::beam::ffr`]) of a flexible-link robot.
+    #[serde(default)]
+    pub fe: bool,
+    /// Hermite elements per link of that FE arm (default 10, the thesis' mesh).
+    pub fe_elements: Option<usize>,
+}
+
+/// Most test speeds an identification may ask for.
+pub const MAX_ID_SPEEDS: usize = 200;
 
 /// `[identification]` section of a scenario.
 #[derive(Debug, Clone, Deserialize)]
@@ -563,6 +629,37 @@ impl IdentificationSpec {
                 format!(
                     "{} is too few for a 4-parameter fit per sign (≥ 5)",
                     self.n_speeds
+                ),
+            ));
+        }
+        if self.n_speeds > MAX_ID_SPEEDS
+            || self
+                .speeds
+                .as_ref()
+                .is_some_and(|s| s.len() > MAX_ID_SPEEDS)
+        {
+            let n = self.speeds.as_ref().map_or(self.n_speeds, |s| s.len());
+            return Err((
+                if self.speeds.is_some() {
+                    "identification.speeds"
+                } else {
+                    "identification.n_speeds"
+                }
+                .into(),
+                format!(
+                    "{n} speeds is more than {MAX_ID_SPEEDS} (each is a triangle-wave run; the \
+                     thesis used 22–57)"
+                ),
+            ));
+        }
+        if self.breakaway_threshold_rad >= self.max_amplitude_rad {
+            return Err((
+                "identification.breakaway_threshold_rad".into(),
+                format!(
+                    "{} rad must be below max_amplitude_rad = {} rad (the motion that counts \
+                     as breakaway must be small; default 1e-3 rad)",
+                    crate::model::input::num(self.breakaway_threshold_rad),
+                    crate::model::input::num(self.max_amplitude_rad)
                 ),
             ));
         }
