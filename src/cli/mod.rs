@@ -10,6 +10,7 @@
 
 pub mod bench;
 pub mod modes;
+pub mod piezo;
 pub mod sweep;
 pub mod tune;
 
@@ -144,6 +145,8 @@ pub enum Command {
         #[arg(long, default_value_t = 4)]
         count: usize,
     },
+    /// Piezo-patch vibration suppression studies (placement).
+    Piezo(piezo::PiezoArgs),
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
         /// The file.
@@ -516,6 +519,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Sweep(args) => sweep::execute(args),
+        Command::Piezo(args) => piezo::execute(args),
         Command::Tune {
             file,
             out,
