@@ -426,7 +426,23 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             let dir = out.unwrap_or_else(|| Path::new("out").join("reproduce"));
             let od = OutputDir::prepare(&dir, force)?;
             eprintln!("reproducing the thesis experiments into {}", dir.display());
-            let rep = crate::reproduce::reproduce(&dir, quick, true)?;
+            let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = cancel.clone();
+            // A second handler cannot be installed in the same process; then run without one.
+            let _ = ctrlc::set_handler(move || {
+                flag.store(true, std::sync::atomic::Ordering::SeqCst);
+                eprintln!("\ninterrupted: stopping after the running experiment");
+            });
+            let rep = match crate::reproduce::reproduce_with(&dir, quick, true, Some(cancel)) {
+                Ok(rep) => rep,
+                Err(e) => {
+                    if matches!(e, crate::reproduce::ReproduceError::Interrupted { .. }) {
+                        // The partial output is flexarm's: mark it as such.
+                        od.finish()?;
+                    }
+                    return Err(e.into());
+                }
+            };
             od.finish()?;
             let held = rep.verdicts.iter().filter(|v| v.holds()).count();
             for v in &rep.verdicts {

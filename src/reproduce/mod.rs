@@ -26,6 +26,8 @@ use crate::scenario::{Scenario, ScenarioError, parse_spec};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 const TRLFJ: &str = include_str!("../../urdf/trlfj.urdf");
 const SRLFJ: &str = include_str!("../../urdf/srlfj.urdf");
@@ -158,6 +160,20 @@ pub enum ReproduceError {
     /// Identification failed.
     #[error(transparent)]
     Identify(#[from] crate::identify::IdentifyError),
+    /// Stopped by the user (Ctrl-C) before the run named; the tables of the experiments that
+    /// finished were written.
+    #[error(
+        "interrupted before run '{before}': the {done} runs that finished are in their folders and \
+         the {verdicts} verdicts reached so far in the tables (verdicts.csv, reproduce.md)"
+    )]
+    Interrupted {
+        /// The run that was about to start.
+        before: String,
+        /// Runs finished.
+        done: u64,
+        /// Verdicts reached.
+        verdicts: usize,
+    },
 }
 
 /// Ratio of the true start (breakaway) stiction to the fitted map's stiction: the SRLFJ
@@ -249,7 +265,10 @@ fn plant_block_with(joints: &[(&str, &str)], velocity: (&str, f64)) -> String {
 
 struct Ctx {
     out: PathBuf,
-    progress: bool,
+    /// One tick per finished run (hidden without progress output).
+    bar: indicatif::ProgressBar,
+    /// Set by the caller (Ctrl-C) to stop before the next run.
+    cancel: Option<Arc<AtomicBool>>,
     /// Overlaid histories written so far (title, file under `figures/`).
     histories: std::cell::RefCell<Vec<(String, String)>>,
 }
@@ -262,6 +281,17 @@ impl Ctx {
         urdf_text: &str,
         urdf_name: &str,
     ) -> Result<(Scenario, RunResult), ReproduceError> {
+        if self
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::SeqCst))
+        {
+            return Err(ReproduceError::Interrupted {
+                before: name.to_string(),
+                done: self.bar.position(),
+                verdicts: 0,
+            });
+        }
         let sc = assemble(name, toml, urdf_text, urdf_name)?;
         let dir = self.out.join(name);
         std::fs::create_dir_all(&dir).map_err(|e| ReportError::Io {
@@ -277,11 +307,10 @@ impl Ctx {
         };
         std::fs::write(dir.join(urdf_name), urdf_text).map_err(io)?;
         std::fs::write(dir.join("scenario.toml"), toml).map_err(io)?;
-        if self.progress {
-            eprintln!("  {name}");
-        }
+        self.bar.set_message(name.to_string());
         let r = runner::run(&sc, RunOptions::default())?;
         report::write_all(&dir, &r)?;
+        self.bar.inc(1);
         Ok((sc, r))
     }
 }
@@ -449,26 +478,68 @@ pub const SWARM_BETA: f64 = 500.0;
 
 /// Runs the experiments (`quick`: one case per table, for CI) into `out`.
 pub fn reproduce(out: &Path, quick: bool, progress: bool) -> Result<Reproduction, ReproduceError> {
+    reproduce_with(out, quick, progress, None)
+}
+
+/// [`reproduce`], stopping before the next run once `cancel` is set (Ctrl-C): the tables of
+/// what finished are written and [`ReproduceError::Interrupted`] is returned.
+pub fn reproduce_with(
+    out: &Path,
+    quick: bool,
+    progress: bool,
+    cancel: Option<Arc<AtomicBool>>,
+) -> Result<Reproduction, ReproduceError> {
+    let bar = if progress {
+        let b = indicatif::ProgressBar::new_spinner();
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} reproduce: {pos} runs done, running {msg} ({elapsed})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+        );
+        b.enable_steady_tick(std::time::Duration::from_millis(200));
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
     let ctx = Ctx {
         out: out.to_path_buf(),
-        progress,
+        bar,
+        cancel,
         histories: Default::default(),
     };
     let mut rows = vec![];
     let mut verdicts = vec![];
-    gain_units_analysis(&mut rows, &mut verdicts)?;
-    motor_loop_evidence(&ctx, &mut rows)?;
-    trlfj_composite_vs_rigid(&ctx, quick, &mut rows, &mut verdicts)?;
-    rotor_coupling_claim(&ctx, &mut rows, &mut verdicts)?;
-    trlfj_swarm(&ctx, quick, &mut rows, &mut verdicts)?;
-    srlfj_compensators(&ctx, quick, &mut rows, &mut verdicts)?;
+    let res = (|| {
+        gain_units_analysis(&mut rows, &mut verdicts)?;
+        motor_loop_evidence(&ctx, &mut rows)?;
+        trlfj_composite_vs_rigid(&ctx, quick, &mut rows, &mut verdicts)?;
+        rotor_coupling_claim(&ctx, &mut rows, &mut verdicts)?;
+        trlfj_swarm(&ctx, quick, &mut rows, &mut verdicts)?;
+        srlfj_compensators(&ctx, quick, &mut rows, &mut verdicts)
+    })();
+    ctx.bar.finish_and_clear();
     let rep = Reproduction {
         rows,
         verdicts,
         histories: ctx.histories.take(),
     };
-    write_tables(out, &rep)?;
-    Ok(rep)
+    match res {
+        Ok(()) => {
+            write_tables(out, &rep)?;
+            Ok(rep)
+        }
+        Err(ReproduceError::Interrupted { before, done, .. }) => {
+            // Partial output: the finished experiments' rows and verdicts.
+            write_tables(out, &rep)?;
+            Err(ReproduceError::Interrupted {
+                before,
+                done,
+                verdicts: rep.verdicts.len(),
+            })
+        }
+        Err(e) => Err(e),
+    }
 }
 
 fn max_norm(r: &RunResult, j: usize) -> Option<f64> {
