@@ -6,39 +6,17 @@
 use flexarm::dynamics::beam::{BeamFe, FfrArm, FfrArmSpec, LeftEnd, PointMass};
 use flexarm::dynamics::{Dynamics, Integrator, RotorCoupling, Simulator, StepReport};
 use flexarm::model::urdf;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::Arc;
 
-/// Counting allocator (per thread, so parallel tests do not disturb each other).
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocs;
 
 #[test]
 fn step_and_accessors_allocate_nothing() {
     let mut arm = FfrArm::new(FfrArmSpec::tflfj(4)).unwrap();
     arm.step(1e-4, &[0.1, 0.0]);
-    let before = ALLOCS.with(|c| c.get());
+    let before = allocs();
     let mut acc = 0.0;
     for k in 0..500 {
         assert_eq!(
@@ -50,11 +28,11 @@ fn step_and_accessors_allocate_nothing() {
         acc += tip[0] + shadow[1] + arm.tip_deflection(1) + arm.tip_slope(0);
         acc += arm.link_angles()[1] + arm.rotor_angles()[0] + arm.deflection(0, 0.3).0;
     }
-    let after = ALLOCS.with(|c| c.get());
+    let after = allocs();
     assert!(acc.is_finite());
     // The counter counts (sanity), then the loop above did not allocate.
     let v: Vec<u8> = Vec::with_capacity(3);
-    assert!(ALLOCS.with(|c| c.get()) > after && v.capacity() >= 3);
+    assert!(allocs() > after && v.capacity() >= 3);
     assert_eq!(after - before, 0, "allocations in 500 steps");
 }
 
