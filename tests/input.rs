@@ -55,12 +55,14 @@ fn check(p: &Path) -> Output {
 #[test]
 fn scenario_names_are_single_path_components() {
     let d = tmp("names");
+    // A name of this run's own, so that a leftover `../x` of something else cannot fail it.
+    let tag = format!("flexarm-name-test-{}", std::process::id());
     for (name, why) in [
-        ("../../x", "must not start with '.'"),
-        ("a/../../x", "contains '/'"),
-        ("/abs", "contains '/'"),
-        ("", "the name is empty"),
-        ("..", "must not start with '.'"),
+        (format!("../../{tag}"), "must not start with '.'"),
+        (format!("a/../../{tag}"), "contains '/'"),
+        ("/abs".to_string(), "contains '/'"),
+        (String::new(), "the name is empty"),
+        ("..".to_string(), "must not start with '.'"),
     ] {
         let p = scenario(&d, "s.toml", "", SIM, OPEN);
         let t = std::fs::read_to_string(&p)
@@ -76,7 +78,8 @@ fn scenario_names_are_single_path_components() {
         );
     }
     // Nothing was written outside.
-    assert!(!root().join("../x").exists());
+    assert!(!root().join(format!("../{tag}")).exists());
+    assert!(!root().join(&tag).exists());
     let _ = std::fs::remove_dir_all(&d);
 }
 
