@@ -27,6 +27,7 @@
 //! Submodules: [`lyap`] (Lyapunov solver and Gramians), [`sim`] (FE transient under
 //! feedback), [`place`] (the placement study of `flexarm piezo place`).
 
+pub mod batch;
 pub mod delay;
 pub mod lyap;
 pub mod place;

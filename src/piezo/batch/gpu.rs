@@ -1,0 +1,1 @@
+//! GPU runner (WGSL twin `shaders/70_piezo.wgsl`).
