@@ -732,3 +732,39 @@ pub fn select(
         Err(e) => refuse(e),
     }
 }
+
+// ---- Hooks for other kernels on the same context (the piezo batch,
+// `crate::piezo::batch::gpu`): the device and queue, buffers and read-back.
+impl GpuContext {
+    /// The wgpu device.
+    pub(crate) fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+    /// The queue.
+    pub(crate) fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+    /// The device's own storage-binding limit, bytes.
+    pub(crate) fn device_buffer_bytes(&self) -> u64 {
+        self.device_buffer_bytes
+    }
+}
+
+/// A storage buffer initialized with `data` (hook of [`GpuContext`]'s users).
+pub(crate) fn storage_buffer(
+    ctx: &GpuContext,
+    label: &str,
+    data: &[u8],
+    extra: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    storage(&ctx.device, label, data, extra)
+}
+
+/// Copies `len` values of `buf` back to the host (hook of [`GpuContext`]'s users).
+pub(crate) fn read_back_buffer<T: bytemuck::Pod>(
+    ctx: &GpuContext,
+    buf: &wgpu::Buffer,
+    len: usize,
+) -> Result<Vec<T>, String> {
+    read_back(ctx, buf, len)
+}

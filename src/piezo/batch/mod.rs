@@ -512,7 +512,7 @@ pub fn rollout_observed(
     if k_half == 0 {
         s2 += (tip / w0).powi(2);
     }
-    let mut diverged = None;
+    let mut diverged = false;
     let mut taken = 0;
     for k in 0..steps {
         s.ring[k % ring_len] = y;
@@ -572,7 +572,7 @@ pub fn rollout_observed(
         taken = k + 1;
         observe(taken, &s.q[..m], &s.v[..m], volt);
         if !tip.is_finite() || tip.abs() > DIVERGED_FACTOR * w0.abs() {
-            diverged = Some(taken as f64 * dt);
+            diverged = true;
             break;
         }
         sat_count += usize::from(sat);
@@ -588,37 +588,82 @@ pub fn rollout_observed(
             }
         }
     }
-    let samples = (taken + 1) as f64;
+    finish(
+        &Sums {
+            s1,
+            s2,
+            ea,
+            eb,
+            energy,
+            e0,
+            peak,
+            sat_count,
+            taken,
+            diverged,
+        },
+        steps,
+        dt,
+    )
+}
+
+/// What a rollout accumulates (the CPU's locals; the device's read-back state).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sums {
+    /// Σ (w/w0)² over the samples of [0, T].
+    pub s1: f64,
+    /// Σ (w/w0)² over [T/2, T].
+    pub s2: f64,
+    /// Σ E over [T/2, 3T/4).
+    pub ea: f64,
+    /// Σ E over [3T/4, T].
+    pub eb: f64,
+    /// E at the last sample.
+    pub energy: f64,
+    /// E(0).
+    pub e0: f64,
+    /// max |V|.
+    pub peak: f64,
+    /// Saturated samples.
+    pub sat_count: usize,
+    /// Steps taken.
+    pub taken: usize,
+    /// Whether the run stopped at a divergence (after `taken` steps).
+    pub diverged: bool,
+}
+
+/// The metrics from the sums of a run of `steps` steps of Δt (shared by the CPU kernel and
+/// the device read-back).
+pub fn finish(s: &Sums, steps: usize, dt: f64) -> Metrics {
+    let (k_half, k_q3) = windows(steps);
+    let samples = (s.taken + 1) as f64;
     let inf = f64::INFINITY;
-    match diverged {
-        Some(t) => Metrics {
+    if s.diverged {
+        return Metrics {
             j1: inf,
             j2: inf,
             energy_ratio: inf,
-            peak_v: peak,
-            sat_frac: sat_count as f64 / samples,
+            peak_v: s.peak,
+            sat_frac: s.sat_count as f64 / samples,
             growth: inf,
             stable: false,
-            diverged_at_s: Some(t),
-            steps: taken,
-        },
-        None => {
-            let na = (k_q3 - k_half) as f64;
-            let nb = (steps + 1 - k_q3) as f64;
-            let growth = (eb / nb) / (ea / na).max(f64::MIN_POSITIVE);
-            let rate = 2.0 * growth.ln() / (steps as f64 * dt);
-            Metrics {
-                j1: (s1 / samples).sqrt(),
-                j2: (s2 / (steps + 1 - k_half) as f64).sqrt(),
-                energy_ratio: energy / e0,
-                peak_v: peak,
-                sat_frac: sat_count as f64 / samples,
-                growth,
-                stable: rate <= GROWTH_RATE_TOL,
-                diverged_at_s: None,
-                steps: taken,
-            }
-        }
+            diverged_at_s: Some(s.taken as f64 * dt),
+            steps: s.taken,
+        };
+    }
+    let na = (k_q3 - k_half) as f64;
+    let nb = (steps + 1 - k_q3) as f64;
+    let growth = (s.eb / nb) / (s.ea / na).max(f64::MIN_POSITIVE);
+    let rate = 2.0 * growth.ln() / (steps as f64 * dt);
+    Metrics {
+        j1: (s.s1 / samples).sqrt(),
+        j2: (s.s2 / (steps + 1 - k_half) as f64).sqrt(),
+        energy_ratio: s.energy / s.e0,
+        peak_v: s.peak,
+        sat_frac: s.sat_count as f64 / samples,
+        growth,
+        stable: rate <= GROWTH_RATE_TOL,
+        diverged_at_s: None,
+        steps: s.taken,
     }
 }
 
