@@ -30,6 +30,10 @@ fn shipped_scenarios_load() {
             if table.contains_key("beam") && table.contains_key("patch") {
                 continue;
             }
+            // Piezo sweeps (`kind = "piezo"`) are checked in src/piezo/batch/sweep.rs' tests.
+            if table.contains_key("piezo") {
+                continue;
+            }
             Scenario::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         }
     }

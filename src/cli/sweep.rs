@@ -125,6 +125,17 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         return Ok(ExitCode::SUCCESS);
     }
     let file = a.file.ok_or("a sweep file is required")?;
+    if crate::piezo::batch::sweep::is_piezo_sweep(&file) {
+        let unsupported = [
+            ("--resume", a.resume),
+            ("--shard", a.shard.is_some()),
+            ("--stop-after", a.stop_after.is_some()),
+        ];
+        crate::piezo::batch::sweep::execute_cli(
+            &file, a.out, a.threads, a.backend, a.quiet, a.force, &unsupported,
+        )?;
+        return Ok(ExitCode::SUCCESS);
+    }
     let shard = a.shard.as_deref().map(Shard::parse).transpose()?;
     if a.threads == Some(0) {
         return Err("--threads: must be ≥ 1".into());

@@ -30,7 +30,7 @@ pub(crate) fn font(size: f64) -> TextStyle<'static> {
 }
 
 /// Viridis-like colour of t ∈ [0, 1].
-fn ramp(t: f64) -> RGBColor {
+pub(crate) fn ramp(t: f64) -> RGBColor {
     const STOPS: [(u8, u8, u8); 5] = [
         (68, 1, 84),
         (59, 82, 139),

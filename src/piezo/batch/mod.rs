@@ -55,7 +55,7 @@
 pub mod gpu;
 pub mod sweep;
 
-use super::sim::initial_shape;
+use crate::dynamics::beam::fe::generalized_symmetric_eigen;
 use super::{FlpFile, Mount, PiezoBeam, PiezoError, Sensor};
 use nalgebra::{DVector, Matrix4};
 use rayon::prelude::*;
@@ -294,10 +294,38 @@ impl ConfigTable {
 }
 
 /// The retained modes of one FE model, their sampled steps and the projected initial shape.
+///
+/// The static tip-load shape is formed here in modal form, q_static = P Σ_j φ_j t_j/λ_j over
+/// every elastic mode (scaled so that w_tip = `tip_deflection_m`), i.e. q_i(0) = P t_i/λ_i.
+/// The rigid-body mode is the first one of the hub mount, none for the clamped beam (checked:
+/// |λ| below 1e-6 of the first elastic one) — not a threshold relative to the largest
+/// eigenvalue, which on a fine mesh (λ_max ∝ elements⁴) would drop the first elastic modes.
 fn node_modes(pb: &PiezoBeam, spec: &ConfigSpec, x_frac: f64) -> Result<NodeModes, PiezoError> {
-    let (q_static, lam, phi) = initial_shape(pb, spec.tip_deflection_m)?;
-    let lmax = lam.iter().copied().fold(0.0, f64::max);
-    let mq = pb.fe.mass_matrix() * &q_static;
+    let (lam, phi) = generalized_symmetric_eigen(pb.fe.mass_matrix(), pb.fe.stiffness_matrix())?;
+    let rigid = usize::from(matches!(pb.mount, Mount::Hub { .. }));
+    let bad = |why: String| PiezoError::Invalid {
+        what: "modes".into(),
+        value: spec.modes as f64,
+        why,
+    };
+    if lam.len() < rigid + spec.modes {
+        return Err(bad(format!(
+            "the FE model has only {} elastic modes",
+            lam.len() - rigid
+        )));
+    }
+    if rigid == 1 && lam[0].abs() > 1e-6 * lam[1] {
+        return Err(bad(format!(
+            "the hub beam's first eigenvalue {} is not a rigid-body mode",
+            lam[0]
+        )));
+    }
+    if lam[rigid] <= 0.0 {
+        return Err(bad(format!("eigenvalue {} of an elastic mode is ≤ 0", lam[rigid])));
+    }
+    let tips: Vec<f64> = (0..lam.len()).map(|j| pb.tip.dot(&phi.column(j))).collect();
+    let flex: f64 = (rigid..lam.len()).map(|j| tips[j] * tips[j] / lam[j]).sum();
+    let load = spec.tip_deflection_m / flex;
     let mut nm = NodeModes {
         x_frac,
         omega: vec![],
@@ -307,30 +335,16 @@ fn node_modes(pb: &PiezoBeam, spec: &ConfigSpec, x_frac: f64) -> Result<NodeMode
         q0: vec![],
         step: vec![],
     };
-    for (j, &l) in lam.iter().enumerate() {
-        if nm.omega.len() == spec.modes {
-            break;
-        }
-        // Rigid-body modes (the free hub's rotation) carry no patch input or strain.
-        if l <= 1e-9 * lmax {
-            continue;
-        }
+    for j in rigid..rigid + spec.modes {
         let col: DVector<f64> = phi.column(j).into_owned();
-        let w = l.sqrt();
+        let w = lam[j].sqrt();
         let b = pb.ka * pb.f.dot(&col);
         nm.omega.push(w);
         nm.b.push(b);
         nm.c.push(pb.s.dot(&col));
-        nm.t.push(pb.tip.dot(&col));
-        nm.q0.push(col.dot(&mq));
+        nm.t.push(tips[j]);
+        nm.q0.push(load * tips[j] / lam[j]);
         nm.step.push(Oscillator::new(w, spec.zeta, b, spec.dt_s));
-    }
-    if nm.omega.len() < spec.modes {
-        return Err(PiezoError::Invalid {
-            what: "modes".into(),
-            value: spec.modes as f64,
-            why: format!("the FE model has only {} elastic modes", nm.omega.len()),
-        });
     }
     Ok(nm)
 }
