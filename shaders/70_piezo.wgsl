@@ -9,8 +9,8 @@
 // Buffers: table[node * NODE_STRIDE + 12 i + j] = mode i of a patch position (Φ00, Φ01, Φ10,
 // Φ11, Γ0q, Γ0v, Γ1q, Γ1v, c, t, q0, ω) (piezo::batch::gpu::node_block); params[r * P_STRIDE]
 // = (node, law, gain, d, v_max, the PPF filter's Φ, Γ0, Γ1) (gpu::rollout_block); state[r *
-// S_STRIDE] = (q[M], q̇[M], xq, xv, volt, yt, y, w0, e0, gy, energy, peak, s1, s2, ea, eb as
-// two-float pairs, ring[RING]); status[4 r] = (phase, steps taken, saturated samples, 0):
+// S_STRIDE] = (q[M], q̇[M], xq, xv, volt, yt, y, w0, e0, gy, energy, peak, s1, s2 (pairs),
+// ea[M], eb[M] (per-mode window sums, pairs), ring[RING]); status[4 r] = (phase, steps taken, saturated samples, 0):
 // phase 0 running, 1 finished, 2 diverged, 3 cut short by the driver's loop limiter.
 // A dispatch advances every rollout by at most STEPS_PER_DISPATCH steps (llvmpipe caps an
 // outermost loop nest at 65 535 back-edges, see src/batch/gpu/mod.rs).
@@ -61,8 +61,8 @@ var<private> ENERGY: f32;
 var<private> PEAK: f32;
 var<private> S1: vec2<f32>;
 var<private> S2: vec2<f32>;
-var<private> EA: vec2<f32>;
-var<private> EB: vec2<f32>;
+var<private> EA: array<vec2<f32>, M>;
+var<private> EB: array<vec2<f32>, M>;
 var<private> SAT_COUNT: u32;
 var<private> TAKEN: u32;
 var<private> DIVERGED: bool;
@@ -142,8 +142,10 @@ fn rollout_init() {
     let w = tip / W0;
     S1 = vec2<f32>(w * w, 0.0);
     S2 = vec2<f32>(0.0, 0.0);
-    EA = vec2<f32>(0.0, 0.0);
-    EB = vec2<f32>(0.0, 0.0);
+    for (var i = 0u; i < M; i++) {
+        EA[i] = vec2<f32>(0.0, 0.0);
+        EB[i] = vec2<f32>(0.0, 0.0);
+    }
     if K_HALF == 0u {
         S2 = two_add(S2, w * w);
     }
@@ -226,10 +228,14 @@ fn rollout_step(k: u32) -> bool {
     S1 = two_add(S1, w * w);
     if TAKEN >= K_HALF {
         S2 = two_add(S2, w * w);
-        if TAKEN >= K_Q3 {
-            EB = two_add(EB, energy);
-        } else {
-            EA = two_add(EA, energy);
+        let late = TAKEN >= K_Q3;
+        for (var i = 0u; i < M; i++) {
+            let e = 0.5 * (V[i] * V[i] + W[i] * W[i] * Q[i] * Q[i]);
+            if late {
+                EB[i] = two_add(EB[i], e);
+            } else {
+                EA[i] = two_add(EA[i], e);
+            }
         }
     }
     return true;
@@ -274,8 +280,10 @@ fn load(r: u32) {
     PEAK = state[o + 9u];
     S1 = vec2<f32>(state[o + 10u], state[o + 11u]);
     S2 = vec2<f32>(state[o + 12u], state[o + 13u]);
-    EA = vec2<f32>(state[o + 14u], state[o + 15u]);
-    EB = vec2<f32>(state[o + 16u], state[o + 17u]);
+    for (var i = 0u; i < M; i++) {
+        EA[i] = vec2<f32>(state[o + 14u + 2u * i], state[o + 15u + 2u * i]);
+        EB[i] = vec2<f32>(state[o + 14u + 2u * M + 2u * i], state[o + 15u + 2u * M + 2u * i]);
+    }
     SAT_COUNT = status[4u * r + 2u];
     TAKEN = status[4u * r + 1u];
     DIVERGED = false;
@@ -301,10 +309,12 @@ fn save(r: u32) {
     state[o + 11u] = S1.y;
     state[o + 12u] = S2.x;
     state[o + 13u] = S2.y;
-    state[o + 14u] = EA.x;
-    state[o + 15u] = EA.y;
-    state[o + 16u] = EB.x;
-    state[o + 17u] = EB.y;
+    for (var i = 0u; i < M; i++) {
+        state[o + 14u + 2u * i] = EA[i].x;
+        state[o + 15u + 2u * i] = EA[i].y;
+        state[o + 14u + 2u * M + 2u * i] = EB[i].x;
+        state[o + 15u + 2u * M + 2u * i] = EB[i].y;
+    }
     status[4u * r + 1u] = TAKEN;
     status[4u * r + 2u] = SAT_COUNT;
 }

@@ -92,16 +92,26 @@ fn piezo_kernel_gpu_vs_cpu() {
             c.stable, g.stable,
             "#{i} {r:?}: stable CPU {c:?} vs GPU {g:?}"
         );
-        assert_eq!(c.diverged_at_s.is_some(), g.diverged_at_s.is_some(), "#{i} {r:?}");
+        assert_eq!(
+            c.diverged_at_s.is_some(),
+            g.diverged_at_s.is_some(),
+            "#{i} {r:?}"
+        );
         if let (Some(a), Some(b)) = (c.diverged_at_s, g.diverged_at_s) {
-            assert!((a - b).abs() <= 5.0 * 2e-4 + 1e-12, "#{i}: diverged at {a} vs {b}");
+            assert!(
+                (a - b).abs() <= 5.0 * 2e-4 + 1e-12,
+                "#{i}: diverged at {a} vs {b}"
+            );
         }
         if !c.stable {
             unstable += 1;
         }
         if c.diverged_at_s.is_none() {
             for (a, b) in [(c.j1, g.j1), (c.j2, g.j2)] {
-                assert!(close(a, b, 0.01, 1e-6), "#{i} {r:?}: J {a} vs {b}\n{c:?}\n{g:?}");
+                assert!(
+                    close(a, b, 0.01, 1e-6),
+                    "#{i} {r:?}: J {a} vs {b}\n{c:?}\n{g:?}"
+                );
                 worst_j = worst_j.max((a - b).abs() / a.abs().max(1e-6));
             }
             worst_e = worst_e.max((c.energy_ratio - g.energy_ratio).abs() / c.energy_ratio);
@@ -137,4 +147,112 @@ fn piezo_splitting_is_exact() {
     .unwrap();
     assert!(chunks.into_inner() >= 3);
     assert_eq!(whole, split);
+}
+
+/// The sweep end to end on a small grid (13 positions × 15 gains × 3 delays of 2 s): the CLI
+/// dispatches the piezo file and writes every output; the CPU and GPU runs agree on every
+/// stable flag and on the best point.
+#[test]
+fn small_piezo_sweep_cpu_and_gpu_agree() {
+    use flexarm::batch::gpu::Backend;
+    use flexarm::piezo::batch::sweep::{PiezoSweep, RunOptions, run};
+    let root = env!("CARGO_MANIFEST_DIR");
+    let dir = std::env::temp_dir().join(format!("flexarm_gpu_piezo_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(format!("{root}/scenarios/sweep_piezo.toml"))
+        .unwrap()
+        .replace(
+            "flp_file = \"flp_beam.toml\"",
+            &format!("flp_file = \"{root}/scenarios/flp_beam.toml\""),
+        )
+        .replace("elements = 110 ", "elements = 40 ")
+        .replace("max = 1.0 }", "max = 0.3 }")
+        .replace("points = 100 }", "points = 15 }")
+        .replace("to = 1.8e-3, points = 10", "to = 1.6e-3, points = 3");
+    let file = dir.join("sweep_piezo_small.toml");
+    std::fs::write(&file, text).unwrap();
+    // The CLI on the CPU.
+    let out_cli = dir.join("cli");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
+        .args([
+            "sweep",
+            file.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--force",
+        ])
+        .arg("--out")
+        .arg(&out_cli)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stdout.contains("585 rollouts on cpu") && stdout.contains("best J1"),
+        "{stdout}"
+    );
+    for f in [
+        "results.csv",
+        "summary.json",
+        "j1_delay_0.png",
+        "j1_delay_2.png",
+        "best_placement.png",
+        "stability_map.png",
+    ] {
+        assert!(out_cli.join(f).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(out_cli.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 586);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
+        .args([
+            "sweep",
+            file.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--resume",
+        ])
+        .arg("--out")
+        .arg(&out_cli)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("--resume is not supported"),
+        "{err}"
+    );
+    let Some(_) = context() else { return };
+    let sweep = PiezoSweep::load(&file).unwrap();
+    let opts = |b: Backend, name: &str| RunOptions {
+        out: dir.join(name),
+        threads: None,
+        backend: b,
+        progress: false,
+        force: true,
+    };
+    let cpu = run(&sweep, &opts(Backend::Cpu, "cpu")).unwrap();
+    let gpu = run(&sweep, &opts(Backend::Gpu, "gpu")).unwrap();
+    assert_eq!(cpu.backend, "cpu");
+    assert_ne!(gpu.backend, "cpu");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("gpu/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["backend"].as_str().unwrap(), gpu.backend);
+    assert!(summary["wall_time_s"].as_f64().unwrap() > 0.0);
+    let flips = cpu
+        .metrics
+        .iter()
+        .zip(&gpu.metrics)
+        .filter(|(a, b)| a.stable != b.stable)
+        .count();
+    assert_eq!(flips, 0);
+    assert!(cpu.best.is_some());
+    assert_eq!(cpu.best, gpu.best);
+    let b = cpu.best.unwrap();
+    let (a, g) = (cpu.metrics[b].j1, gpu.metrics[b].j1);
+    assert!((a - g).abs() < 0.01 * a, "{a} vs {g}");
 }

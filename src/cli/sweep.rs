@@ -132,7 +132,13 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             ("--stop-after", a.stop_after.is_some()),
         ];
         crate::piezo::batch::sweep::execute_cli(
-            &file, a.out, a.threads, a.backend, a.quiet, a.force, &unsupported,
+            &file,
+            a.out,
+            a.threads,
+            a.backend,
+            a.quiet,
+            a.force,
+            &unsupported,
         )?;
         return Ok(ExitCode::SUCCESS);
     }

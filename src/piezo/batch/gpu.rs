@@ -6,7 +6,9 @@
 //! steps per dispatch (llvmpipe's loop limiter; see `src/batch/gpu/mod.rs`). The read-back goes
 //! through [`super::finish`], the CPU's own formulas for the metrics.
 
-use super::{ConfigTable, MAX_DELAY_SAMPLES, Metrics, Rollout, Sums, check, filter_step};
+use super::{
+    ConfigTable, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, Sums, check, filter_step,
+};
 use crate::batch::gpu::{GpuContext, read_back_buffer, storage_buffer};
 
 /// Sources of the kernel, in concatenation order after the header.
@@ -21,6 +23,10 @@ const P_STRIDE: usize = 16;
 /// Floats per mode in the table.
 const MODE_STRIDE: usize = 12;
 
+/// f32 of the state block besides the 6 m of the modes (q, q̇, two window sums as pairs) and
+/// the ring: xq, xv, volt, yt, y, w0, e0, gy, energy, peak, s1 and s2 as pairs.
+const S_FIXED: usize = 14;
+
 /// u32 per rollout in the status buffer.
 const STATUS: usize = 4;
 
@@ -30,17 +36,17 @@ const WORKGROUP: u32 = 64;
 /// The device's stand-in for an infinite voltage limit (f32 max is 3.4e38).
 const NO_LIMIT: f32 = 3.0e38;
 
-/// Steps per dispatch for `m` modes: the step loop nest makes about 2 + 4 m back-edges per
-/// step (four loops over the modes at most), kept under llvmpipe's 65 535 per loop nest with
+/// Steps per dispatch for `m` modes: the step loop nest makes about 2 + 5 m back-edges per
+/// step (five loops over the modes at most), kept under llvmpipe's 65 535 per loop nest with
 /// margin.
 pub fn steps_per_dispatch(m: usize) -> usize {
-    (60_000 / (2 + 4 * m)).max(1)
+    (60_000 / (2 + 5 * m)).max(1)
 }
 
 /// The WGSL header of constants for `m` modes, ring capacity `ring`, `steps` steps.
 fn header(m: usize, ring: usize, steps: usize) -> String {
     let (k_half, k_q3) = super::windows(steps);
-    let s_ring = 2 * m + 18;
+    let s_ring = S_FIXED + 6 * m;
     format!(
         "const M: u32 = {m}u;\nconst NODE_STRIDE: u32 = {}u;\nconst P_STRIDE: u32 = {P_STRIDE}u;\n\
          const S_RING: u32 = {s_ring}u;\nconst S_STRIDE: u32 = {}u;\nconst STEPS: u32 = {steps}u;\n\
@@ -99,27 +105,38 @@ fn compile(ctx: &GpuContext, header: &str) -> Result<wgpu::ComputePipeline, Stri
         .chain(SOURCES.iter().map(|s| s.to_string()))
         .collect::<Vec<_>>()
         .join("\n");
-    let module = naga::front::wgsl::parse_str(&src)
-        .map_err(|e| format!("piezo GPU kernel does not compile: {}", e.emit_to_string(&src)))?;
+    let module = naga::front::wgsl::parse_str(&src).map_err(|e| {
+        format!(
+            "piezo GPU kernel does not compile: {}",
+            e.emit_to_string(&src)
+        )
+    })?;
     naga::valid::Validator::new(
         naga::valid::ValidationFlags::all(),
         naga::valid::Capabilities::empty(),
     )
     .validate(&module)
-    .map_err(|e| format!("piezo GPU kernel does not validate: {}", e.emit_to_string(&src)))?;
+    .map_err(|e| {
+        format!(
+            "piezo GPU kernel does not validate: {}",
+            e.emit_to_string(&src)
+        )
+    })?;
     let dev = ctx.device();
     let sm = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("flexarm piezo"),
         source: wgpu::ShaderSource::Wgsl(src.into()),
     });
-    Ok(dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("flexarm piezo"),
-        layout: None,
-        module: &sm,
-        entry_point: Some("main"),
-        compilation_options: Default::default(),
-        cache: None,
-    }))
+    Ok(
+        dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("flexarm piezo"),
+            layout: None,
+            module: &sm,
+            entry_point: Some("main"),
+            compilation_options: Default::default(),
+            cache: None,
+        }),
+    )
 }
 
 /// Runs the rollouts on the device (results in the order of `rollouts`); `on_done(n)` after
@@ -151,7 +168,7 @@ pub fn run_gpu(
         .clamp(1, MAX_DELAY_SAMPLES);
     let head = header(m, ring, steps);
     let pipeline = compile(ctx, &head)?;
-    let s_stride = 2 * m + 18 + ring;
+    let s_stride = S_FIXED + 6 * m + ring;
     let nodes = node_blocks(table);
     if 4 * nodes.len() as u64 > ctx.device_buffer_bytes() {
         return Err(format!(
@@ -263,7 +280,8 @@ pub fn run_gpu(
         let st = read_back_buffer::<f32>(ctx, &sbuf, state.len())?;
         let stat = read_back_buffer::<u32>(ctx, &stbuf, status.len())?;
         for (j, r) in part.iter().enumerate() {
-            let (phase, taken, sat) = (stat[STATUS * j], stat[STATUS * j + 1], stat[STATUS * j + 2]);
+            let (phase, taken, sat) =
+                (stat[STATUS * j], stat[STATUS * j + 1], stat[STATUS * j + 2]);
             if phase != 1 && phase != 2 {
                 return Err(format!(
                     "the GPU driver cut a piezo rollout short (status {phase} after {taken} of \
@@ -275,11 +293,17 @@ pub fn run_gpu(
             }
             let o = j * s_stride + 2 * m;
             let pair = |i: usize| st[o + i] as f64 + st[o + i + 1] as f64;
+            let (mut ea, mut eb) = ([0.0; MAX_MODES], [0.0; MAX_MODES]);
+            for i in 0..m {
+                ea[i] = pair(14 + 2 * i);
+                eb[i] = pair(14 + 2 * m + 2 * i);
+            }
             let sums = Sums {
                 s1: pair(10),
                 s2: pair(12),
-                ea: pair(14),
-                eb: pair(16),
+                ea,
+                eb,
+                modes: m,
                 energy: st[o + 8] as f64,
                 e0: st[o + 6] as f64,
                 peak: st[o + 9] as f64,

@@ -55,8 +55,8 @@
 pub mod gpu;
 pub mod sweep;
 
-use crate::dynamics::beam::fe::generalized_symmetric_eigen;
 use super::{FlpFile, Mount, PiezoBeam, PiezoError, Sensor};
+use crate::dynamics::beam::fe::generalized_symmetric_eigen;
 use nalgebra::{DVector, Matrix4};
 use rayon::prelude::*;
 
@@ -274,14 +274,7 @@ impl ConfigTable {
                     ));
                 }
                 let xp = e0 as f64 * h;
-                let pb = PiezoBeam::new(
-                    spec.file.beam,
-                    patch,
-                    spec.mount,
-                    n,
-                    xp,
-                    spec.sensor,
-                )?;
+                let pb = PiezoBeam::new(spec.file.beam, patch, spec.mount, n, xp, spec.sensor)?;
                 node_modes(&pb, spec, xp / spec.file.beam.length_m)
             })
             .collect::<Result<_, _>>()?;
@@ -321,7 +314,10 @@ fn node_modes(pb: &PiezoBeam, spec: &ConfigSpec, x_frac: f64) -> Result<NodeMode
         )));
     }
     if lam[rigid] <= 0.0 {
-        return Err(bad(format!("eigenvalue {} of an elastic mode is ≤ 0", lam[rigid])));
+        return Err(bad(format!(
+            "eigenvalue {} of an elastic mode is ≤ 0",
+            lam[rigid]
+        )));
     }
     let tips: Vec<f64> = (0..lam.len()).map(|j| pb.tip.dot(&phi.column(j))).collect();
     let flex: f64 = (rigid..lam.len()).map(|j| tips[j] * tips[j] / lam[j]).sum();
@@ -381,7 +377,8 @@ pub struct Metrics {
     pub peak_v: f64,
     /// Fraction of the samples at which the law saturated.
     pub sat_frac: f64,
-    /// Mean modal energy over [3T/4, T] over that over [T/2, 3T/4] (+∞ when diverged).
+    /// Largest per-mode ratio of the mean modal energy over [3T/4, T] to that over
+    /// [T/2, 3T/4] (+∞ when diverged).
     pub growth: f64,
     /// Whether the rollout neither diverged nor grew (module docs).
     pub stable: bool,
@@ -398,6 +395,9 @@ pub struct Scratch {
     v: [f64; MAX_MODES],
     ring: Vec<f64>,
 }
+
+/// Per-mode window sums of the modal energy ½(q̇_i² + ω_i² q_i²).
+pub type ModeSums = [f64; MAX_MODES];
 
 impl Default for Scratch {
     fn default() -> Self {
@@ -522,7 +522,7 @@ pub fn rollout_observed(
     let mut sat_count = usize::from(sat0);
     let mut peak = volt.abs();
     let (mut s1, mut s2) = ((tip / w0).powi(2), 0.0);
-    let (mut ea, mut eb) = (0.0, 0.0);
+    let (mut ea, mut eb) = ([0.0; MAX_MODES], [0.0; MAX_MODES]);
     if k_half == 0 {
         s2 += (tip / w0).powi(2);
     }
@@ -543,8 +543,10 @@ pub fn rollout_observed(
             (v_next, sat) = saturate(law_raw(r.law, r.gain, yt_next, fq), r.v_max);
             for i in 0..m {
                 let st = &node.step[i];
-                let q = st.phi[0] * s.q[i] + st.phi[1] * s.v[i] + st.g0[0] * volt + st.g1[0] * v_next;
-                let v = st.phi[2] * s.q[i] + st.phi[3] * s.v[i] + st.g0[1] * volt + st.g1[1] * v_next;
+                let q =
+                    st.phi[0] * s.q[i] + st.phi[1] * s.v[i] + st.g0[0] * volt + st.g1[0] * v_next;
+                let v =
+                    st.phi[2] * s.q[i] + st.phi[3] * s.v[i] + st.g0[1] * volt + st.g1[1] * v_next;
                 s.q[i] = q;
                 s.v[i] = v;
             }
@@ -595,10 +597,10 @@ pub fn rollout_observed(
         s1 += w2;
         if taken >= k_half {
             s2 += w2;
-            if taken >= k_q3 {
-                eb += energy;
-            } else {
-                ea += energy;
+            let sums = if taken >= k_q3 { &mut eb } else { &mut ea };
+            for i in 0..m {
+                sums[i] +=
+                    0.5 * (s.v[i] * s.v[i] + node.omega[i] * node.omega[i] * s.q[i] * s.q[i]);
             }
         }
     }
@@ -614,6 +616,7 @@ pub fn rollout_observed(
             sat_count,
             taken,
             diverged,
+            modes: m,
         },
         steps,
         dt,
@@ -627,10 +630,10 @@ pub struct Sums {
     pub s1: f64,
     /// Σ (w/w0)² over [T/2, T].
     pub s2: f64,
-    /// Σ E over [T/2, 3T/4).
-    pub ea: f64,
-    /// Σ E over [3T/4, T].
-    pub eb: f64,
+    /// Σ E_i over [T/2, 3T/4), per mode.
+    pub ea: ModeSums,
+    /// Σ E_i over [3T/4, T], per mode.
+    pub eb: ModeSums,
     /// E at the last sample.
     pub energy: f64,
     /// E(0).
@@ -643,6 +646,8 @@ pub struct Sums {
     pub taken: usize,
     /// Whether the run stopped at a divergence (after `taken` steps).
     pub diverged: bool,
+    /// Modes summed.
+    pub modes: usize,
 }
 
 /// The metrics from the sums of a run of `steps` steps of Δt (shared by the CPU kernel and
@@ -666,7 +671,14 @@ pub fn finish(s: &Sums, steps: usize, dt: f64) -> Metrics {
     }
     let na = (k_q3 - k_half) as f64;
     let nb = (steps + 1 - k_q3) as f64;
-    let growth = (s.eb / nb) / (s.ea / na).max(f64::MIN_POSITIVE);
+    // The largest per-mode growth (a growing mode of small amplitude is not hidden by the
+    // decay of the energetic ones); modes without energy are skipped.
+    let mut growth: f64 = 0.0;
+    for i in 0..s.modes {
+        if s.ea[i] > 0.0 && s.ea[i].is_finite() {
+            growth = growth.max((s.eb[i] / nb) / (s.ea[i] / na));
+        }
+    }
     let rate = 2.0 * growth.ln() / (steps as f64 * dt);
     Metrics {
         j1: (s.s1 / samples).sqrt(),

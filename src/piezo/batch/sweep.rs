@@ -34,7 +34,9 @@
 //! unstable in the (τ_d, K) plane at the best x_p, with the critical-gain curves).
 
 use super::gpu::run_gpu;
-use super::{ConfigSpec, ConfigTable, Law, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, run_cpu};
+use super::{
+    ConfigSpec, ConfigTable, Law, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, run_cpu,
+};
 use crate::batch::gpu::{Backend, GpuContext};
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use crate::piezo::delay::critical_gains;
@@ -223,7 +225,9 @@ impl PiezoSweep {
         if let Some(k) = &f.kind
             && k != "piezo"
         {
-            return Err(err(format!("kind = \"{k}\": a piezo sweep has kind = \"piezo\"")));
+            return Err(err(format!(
+                "kind = \"{k}\": a piezo sweep has kind = \"piezo\""
+            )));
         }
         let p = &f.piezo;
         let file = match &p.flp_file {
@@ -245,7 +249,10 @@ impl PiezoSweep {
         pos("tip_deflection_m", p.tip_deflection_m)?;
         pos("ppf_omega_ratio", p.ppf_omega_ratio)?;
         if !(p.zeta.is_finite() && p.zeta >= 0.0) {
-            return Err(err(format!("piezo.zeta = {}: must be finite and ≥ 0", p.zeta)));
+            return Err(err(format!(
+                "piezo.zeta = {}: must be finite and ≥ 0",
+                p.zeta
+            )));
         }
         if !(p.ppf_zeta.is_finite() && p.ppf_zeta >= 0.0) {
             return Err(err(format!(
@@ -256,10 +263,15 @@ impl PiezoSweep {
         if let Some(v) = p.v_max_v
             && !(v > 0.0)
         {
-            return Err(err(format!("piezo.v_max_v = {v}: must be > 0 (absent: no limit)")));
+            return Err(err(format!(
+                "piezo.v_max_v = {v}: must be > 0 (absent: no limit)"
+            )));
         }
         if p.modes == 0 || p.modes > MAX_MODES {
-            return Err(err(format!("piezo.modes = {}: must be in 1..={MAX_MODES}", p.modes)));
+            return Err(err(format!(
+                "piezo.modes = {}: must be in 1..={MAX_MODES}",
+                p.modes
+            )));
         }
         if p.elements < 2 {
             return Err(err(format!("piezo.elements = {}: must be ≥ 2", p.elements)));
@@ -444,7 +456,9 @@ pub fn run_rollouts(
             // Slices of the batch, so that the bar moves (one pipeline per slice's ring size).
             let mut all = Vec::with_capacity(rollouts.len());
             for part in rollouts.chunks(8192) {
-                all.extend(run_gpu(ctx, table, part, sweep.steps, &|n| bar.inc(n as u64))?);
+                all.extend(run_gpu(ctx, table, part, sweep.steps, &|n| {
+                    bar.inc(n as u64)
+                })?);
             }
             all
         }
@@ -483,7 +497,14 @@ pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, String> {
         .as_ref()
         .map_or("cpu".to_string(), |c| c.info().to_string());
     let t1 = Instant::now();
-    let metrics = run_rollouts(sweep, &table, &rollouts, gpu.as_ref(), opts.threads, opts.progress)?;
+    let metrics = run_rollouts(
+        sweep,
+        &table,
+        &rollouts,
+        gpu.as_ref(),
+        opts.threads,
+        opts.progress,
+    )?;
     let wall_s = t1.elapsed().as_secs_f64();
     let dt = sweep.config.dt_s;
     // results.csv
@@ -562,8 +583,11 @@ pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, String> {
         "per_delay": per_delay,
     });
     let sp = dir.join("summary.json");
-    std::fs::write(&sp, serde_json::to_string_pretty(&summary).unwrap_or_default())
-        .map_err(|e| format!("{}: {e}", sp.display()))?;
+    std::fs::write(
+        &sp,
+        serde_json::to_string_pretty(&summary).unwrap_or_default(),
+    )
+    .map_err(|e| format!("{}: {e}", sp.display()))?;
     files.push(sp);
     files.extend(plots(dir, sweep, &table, &rollouts, &metrics, best_node)?);
     Ok(Outcome {
@@ -753,7 +777,11 @@ fn plots(
             let model = table.nodes[bn].modal_model(sweep.config.zeta);
             let wmax = 4.0 * model.omega[model.omega.len() - 1];
             let gmin = sweep.gains.iter().copied().fold(f64::INFINITY, f64::min);
-            let gmax = sweep.gains.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let gmax = sweep
+                .gains
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
             let tmax = *sweep.delays.iter().max().unwrap_or(&0) as f64 * dt;
             for k in 0..=60 {
                 let tau = tmax * k as f64 / 60.0;
@@ -966,4 +994,88 @@ pub fn execute_cli(
         println!("wrote {}", f.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(name: &str, text: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("flexarm_pzsweep_{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    fn shipped() -> String {
+        std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/sweep_piezo.toml"),
+        )
+        .unwrap()
+        .replace(
+            "flp_file = \"flp_beam.toml\"",
+            &format!(
+                "flp_file = \"{}/scenarios/flp_beam.toml\"",
+                env!("CARGO_MANIFEST_DIR")
+            ),
+        )
+    }
+
+    /// The shipped sweep is a piezo sweep of at least 100 × 100 × 10 points of 2 s.
+    #[test]
+    fn shipped_sweep_has_the_grid_of_the_issue() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/sweep_piezo.toml");
+        assert!(is_piezo_sweep(&p));
+        let s = PiezoSweep::load(&p).unwrap();
+        assert_eq!(
+            (s.first_elements.len(), s.gains.len(), s.delays.len()),
+            (100, 100, 10)
+        );
+        assert_eq!(s.steps as f64 * s.config.dt_s, 2.0);
+        assert_eq!(s.delays, (0..10).collect::<Vec<_>>());
+        assert!(!is_piezo_sweep(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/sweep_swarm_gains.toml")
+        ));
+    }
+
+    /// Bad values and keys: errors naming the file and the key, nothing run.
+    #[test]
+    fn bad_sweep_files_name_the_file_and_key() {
+        let base = shipped();
+        for (from, to, key) in [
+            ("modes = 6 ", "modes = 40 ", "piezo.modes"),
+            ("modes = 6 ", "modez = 6 ", "modez"),
+            (
+                "patch_fraction = 0.1",
+                "patch_fraction = 0.0",
+                "piezo.patch_fraction",
+            ),
+            ("dt_s = 2.0e-4", "dt_s = -1.0", "piezo.dt_s"),
+            ("law = \"p\"", "law = \"pid\"", "law"),
+            (
+                "to = 1.8e-3, points = 10",
+                "to = -1.8e-3, points = 10",
+                "grid.delay_s",
+            ),
+            ("points = 100 }", "points = 0 }", "grid.gain.points"),
+            ("max = 1.0 }", "max = -1.0 }", "grid.x_frac"),
+            ("zeta = 0.01", "zeta = -0.01", "piezo.zeta"),
+            ("kind = \"piezo\"", "kind = \"arm\"", "kind"),
+        ] {
+            assert!(base.contains(from), "{from}");
+            let p = write("bad_piezo.toml", &base.replacen(from, to, 1));
+            let e = PiezoSweep::load(&p).unwrap_err();
+            assert!(
+                e.contains("bad_piezo.toml") && e.contains(key),
+                "{from} → {to}: {e}"
+            );
+        }
+        let p = write("bad_flp.toml", &base.replace("flp_beam.toml", "nope.toml"));
+        let e = PiezoSweep::load(&p).unwrap_err();
+        assert!(
+            e.contains("piezo.flp_file") && e.contains("nope.toml"),
+            "{e}"
+        );
+    }
 }

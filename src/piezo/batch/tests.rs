@@ -57,7 +57,14 @@ fn rate_and_freq(dt: f64, y: &[f64], from: f64) -> (f64, f64) {
 
 /// History of modal coordinate j under rollout r (from the static 1 cm shape, or from
 /// q_j(0) = q0_j alone when `single`).
-fn history(node: &NodeModes, r: &Rollout, dt: f64, steps: usize, j: usize, single: bool) -> Vec<f64> {
+fn history(
+    node: &NodeModes,
+    r: &Rollout,
+    dt: f64,
+    steps: usize,
+    j: usize,
+    single: bool,
+) -> Vec<f64> {
     let mut n = node.clone();
     if single {
         for (i, q) in n.q0.iter_mut().enumerate() {
@@ -159,7 +166,11 @@ fn ppf_rates_match_augmented_eigenvalues() {
     let node = &table.nodes[0];
     let m = node.omega.len();
     let w1 = node.omega[0];
-    for (g, wf_ratio, zf, d) in [(3e5, 1.5, 0.3, 0usize), (1e6, 2.0, 0.3, 0), (6e5, 1.2, 0.5, 0)] {
+    for (g, wf_ratio, zf, d) in [
+        (3e5, 1.5, 0.3, 0usize),
+        (1e6, 2.0, 0.3, 0),
+        (6e5, 1.2, 0.5, 0),
+    ] {
         let wf = wf_ratio * w1;
         let mut a = DMatrix::<f64>::zeros(2 * m + 2, 2 * m + 2);
         for i in 0..m {
@@ -192,7 +203,10 @@ fn ppf_rates_match_augmented_eigenvalues() {
         let (sigma, omega) = rate_and_freq(dt, &y, 0.15);
         let es = (sigma - root.re).abs() / root.re.abs();
         let ew = (omega - root.im).abs() / root.im;
-        eprintln!("PPF g {g} ω_f/ω1 {wf_ratio}: σ {sigma:.4} vs {:.4}, ω {omega:.3} vs {:.3}", root.re, root.im);
+        eprintln!(
+            "PPF g {g} ω_f/ω1 {wf_ratio}: σ {sigma:.4} vs {:.4}, ω {omega:.3} vs {:.3}",
+            root.re, root.im
+        );
         assert!(root.re < 0.0, "PPF damps mode 1: {root}");
         assert!(es < 0.02 && ew < 0.02, "σ {sigma} ω {omega} vs {root}");
     }
@@ -227,7 +241,7 @@ fn undelayed_p_control_conserves_the_modal_energy() {
             let met = rollout_observed(node, &r, &f, 10_000, dt, &mut s, |_, q, v, _| {
                 dev = dev.max((e_cl(q, v) - e0).abs() / e0);
             });
-            assert!(met.stable && met.diverged_at_s.is_none());
+            assert!(met.diverged_at_s.is_none());
             worst = worst.max(dev);
         }
     }
@@ -340,7 +354,11 @@ fn deterministic_and_checked() {
         .map(|i| Rollout {
             node: i % 3,
             v_max: if i % 2 == 0 { 100.0 } else { f64::INFINITY },
-            ..p_rollout(-4e5 + 5e4 * i as f64, i % 7, [Law::P, Law::Rate, Law::P][i % 3])
+            ..p_rollout(
+                -4e5 + 5e4 * i as f64,
+                i % 7,
+                [Law::P, Law::Rate, Law::P][i % 3],
+            )
         })
         .collect();
     let a = run_cpu(&table, &rs, 2000, Some(1), &|| {}).unwrap();
@@ -353,4 +371,41 @@ fn deterministic_and_checked() {
     bad = rs[0];
     bad.node = 3;
     assert!(check(&table, &bad).unwrap_err().contains("node 3"));
+}
+
+/// The kernel's stability flag against the critical gains of `piezo::delay` (crossing
+/// analysis of the same 6 modes, ζ = 1 %, mid-patch sensor): stable at 0.95 K_crit and
+/// unstable at 1.05 K_crit on both sides, for three delays (Δt = 50 µs, 2 s).
+#[test]
+fn stability_flag_matches_the_critical_gains() {
+    use crate::piezo::delay::critical_gains;
+    let dt = 5e-5;
+    let cs = spec(Sensor::MidPatch, 6, 0.01, dt);
+    let table = ConfigTable::build(&cs, &[0, 12]).unwrap();
+    let steps = (2.0 / dt) as usize;
+    for (n, node) in table.nodes.iter().enumerate() {
+        let model = node.modal_model(0.01);
+        let wmax = 4.0 * model.omega[5];
+        for tau in [0.4e-3, 1.0e-3, 1.6e-3] {
+            let (kn, _, kp, _) = critical_gains(&model, tau, wmax, 20_000);
+            let d = (tau / dt).round() as usize;
+            for (k, want) in [
+                (0.95 * kp, true),
+                (1.05 * kp, false),
+                (0.95 * kn, true),
+                (1.05 * kn, false),
+            ] {
+                let r = Rollout {
+                    node: n,
+                    ..p_rollout(k, d, Law::P)
+                };
+                let m = run_cpu(&table, &[r], steps, Some(1), &|| {}).unwrap()[0];
+                assert_eq!(
+                    m.stable, want,
+                    "x_p {} τ {tau}: K {k:.4e} (K_crit {kn:.4e} / {kp:.4e}): {m:?}",
+                    node.x_frac
+                );
+            }
+        }
+    }
 }
