@@ -598,9 +598,8 @@ pub fn rollout_observed(
         if taken >= k_half {
             s2 += w2;
             let sums = if taken >= k_q3 { &mut eb } else { &mut ea };
-            for i in 0..m {
-                sums[i] +=
-                    0.5 * (s.v[i] * s.v[i] + node.omega[i] * node.omega[i] * s.q[i] * s.q[i]);
+            for (i, e) in sums.iter_mut().enumerate().take(m) {
+                *e += 0.5 * (s.v[i] * s.v[i] + node.omega[i] * node.omega[i] * s.q[i] * s.q[i]);
             }
         }
     }

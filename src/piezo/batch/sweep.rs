@@ -261,7 +261,7 @@ impl PiezoSweep {
             )));
         }
         if let Some(v) = p.v_max_v
-            && !(v > 0.0)
+            && (v.is_nan() || v <= 0.0)
         {
             return Err(err(format!(
                 "piezo.v_max_v = {v}: must be > 0 (absent: no limit)"
@@ -318,7 +318,7 @@ impl PiezoSweep {
         let mut delays = Vec::new();
         for &d in &delays_s {
             let k = (d / p.dt_s).round();
-            if !(d >= 0.0) || k > MAX_DELAY_SAMPLES as f64 {
+            if d.is_nan() || d < 0.0 || k > MAX_DELAY_SAMPLES as f64 {
                 return Err(err(format!(
                     "grid.delay_s: {d} s must be in [0, {MAX_DELAY_SAMPLES} dt_s]"
                 )));
@@ -411,9 +411,9 @@ pub struct Outcome {
     pub files: Vec<PathBuf>,
 }
 
-/// The engine for `backend`: Some(context) for the GPU. `auto` keeps the CPU when the only
-/// adapter is a software device (measured slower for this kernel, README "Batched piezo
-/// sweep").
+/// The engine for `backend`: Some(context) for the GPU. Unlike the arm sweeps, `auto` takes
+/// a software adapter too: the piezo kernel was measured faster on llvmpipe than on the CPU
+/// batch kernel (`cargo bench --bench piezo_sweep`, README "Batched piezo sweep").
 pub fn select(backend: Backend) -> Result<Option<GpuContext>, String> {
     match backend {
         Backend::Cpu => Ok(None),
@@ -421,17 +421,9 @@ pub fn select(backend: Backend) -> Result<Option<GpuContext>, String> {
             .map(Some)
             .map_err(|e| format!("--backend gpu: {e}")),
         Backend::Auto => match GpuContext::new() {
-            Ok(c) if c.info().device_type != "Cpu" => {
+            Ok(c) => {
                 eprintln!("backend auto: GPU adapter {}", c.info());
                 Ok(Some(c))
-            }
-            Ok(c) => {
-                eprintln!(
-                    "backend auto: CPU (the only adapter, {}, is a software device; --backend \
-                     gpu uses it)",
-                    c.info()
-                );
-                Ok(None)
             }
             Err(e) => {
                 eprintln!("backend auto: CPU ({e})");
