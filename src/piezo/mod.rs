@@ -25,7 +25,8 @@
 //! K_c > 0 (a stiffening loop). K_c is in V per unit strain.
 //!
 //! Submodules: [`lyap`] (Lyapunov solver and Gramians), [`sim`] (FE transient under
-//! feedback), [`place`] (the placement study of `flexarm piezo place`).
+//! feedback), [`place`] (the placement study of `flexarm piezo place`), [`batch`] (the
+//! batched modal closed loop on the CPU and the GPU, and the piezo sweep).
 
 pub mod batch;
 pub mod delay;
