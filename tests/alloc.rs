@@ -149,3 +149,61 @@ fn open_loop_steps_allocate_nothing_for_every_variant() {
         assert_eq!(a, 0, "{name}: {a} allocations in 2000 steps");
     }
 }
+
+/// The piezo FE transient (`piezo::control::simulate`): the allocations of a run do not grow
+/// with its number of steps (all buffers, records included, are sized before the time loop), for
+/// every law, delayed and saturated, through the hub manoeuvre and its lock.
+#[test]
+fn piezo_simulate_allocations_do_not_grow_with_steps() {
+    use flexarm::piezo::control::{
+        ControlLaw, Initial, Manoeuvre, PiezoControl, RunSpec, simulate,
+    };
+    use flexarm::piezo::{FlpFile, PiezoBeam, Sensor};
+    let f = FlpFile::builtin();
+    let pb = PiezoBeam::new(
+        f.beam,
+        f.patch,
+        f.hub_mount(),
+        20,
+        0.0,
+        Sensor::PatchAverage,
+    )
+    .unwrap();
+    let mv = Manoeuvre::bang_bang(&pb, 0.8, 0.2).unwrap();
+    for law in [
+        ControlLaw::Proportional { k_c: 4e5 },
+        ControlLaw::StrainRate { k_r: 100.0 },
+        ControlLaw::Ppf {
+            g: 1e6,
+            omega_f: 80.0,
+            zeta_f: 0.3,
+        },
+    ] {
+        for delay_s in [0.0, 1e-3] {
+            let ctl = PiezoControl {
+                law,
+                delay_s,
+                v_max: 100.0,
+            };
+            let count = |duration_s: f64| {
+                let spec = RunSpec {
+                    dt_s: 1e-4,
+                    duration_s,
+                    zeta: 0.01,
+                    initial: Initial::Rest,
+                    manoeuvre: Some(mv),
+                };
+                let before = allocs();
+                let r = simulate(&pb, &ctl, &spec, None).unwrap();
+                let a = allocs() - before;
+                assert!(r.diverged_at_s.is_none() && r.lock_index.is_some());
+                a
+            };
+            let (short, long) = (count(0.3), count(0.6));
+            assert_eq!(
+                short, long,
+                "{law:?} τ {delay_s}: {short} vs {long} allocations"
+            );
+        }
+    }
+}

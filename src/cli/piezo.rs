@@ -1,6 +1,7 @@
 //! `flexarm piezo …`: piezo-patch vibration suppression studies (see [`crate::piezo`]).
 
 use crate::piezo::delay::stability_map;
+use crate::piezo::gains::{GainsOptions, run as run_gains};
 use crate::piezo::place::{PlaceOptions, run};
 use crate::piezo::sim::Feedback;
 use crate::piezo::{FlpFile, Mount, PiezoBeam, Sensor};
@@ -56,6 +57,55 @@ pub enum PiezoWhat {
         /// Skip the FE transients (Gramian criteria only).
         #[arg(long)]
         no_transient: bool,
+    },
+    /// Gain study of the hub manoeuvre (bang-bang hub torque, θ_f in T_m, then locked): P,
+    /// PPF and strain-rate control at lists of gains; deflection norms during / after / whole,
+    /// PSD peaks at the manoeuvre, first clamped and first free-hub frequencies, and the 1 cm
+    /// free-release comparison; writes gains.csv, psd.csv, release.csv, summary.json,
+    /// deflection.png, spectra.png, norms.png.
+    Gains {
+        /// FLP configuration (default: the built-in copy of scenarios/flp_beam.toml).
+        #[arg(long)]
+        file: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "out/piezo_gains")]
+        out: PathBuf,
+        /// Patch position x_p / l_b (snapped to the node grid).
+        #[arg(long, default_value_t = 0.0)]
+        x_frac: f64,
+        /// Sensor (average: the patch-averaged strain, collocated with the actuator).
+        #[arg(long, value_enum, default_value = "average")]
+        sensor: SensorArg,
+        /// Manoeuvre angle, rad.
+        #[arg(long, default_value_t = 0.8, allow_hyphen_values = true)]
+        angle: f64,
+        /// Manoeuvre duration (the hub is locked then), s.
+        #[arg(long, default_value_t = 1.0)]
+        manoeuvre_time: f64,
+        /// Record length, s.
+        #[arg(long, default_value_t = 3.0)]
+        duration: f64,
+        /// Loop delay, s.
+        #[arg(long, default_value_t = 0.0)]
+        delay: f64,
+        /// P gains K_c, V per unit strain, comma-separated (default: 0.05 … 1 × the static loop gain 1/G(0)).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        p_gains: Option<Vec<f64>>,
+        /// PPF gains g, V per unit strain (default: 0.1 … 0.9 of the static limit).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        ppf_gains: Option<Vec<f64>>,
+        /// Strain-rate gains K_r, V·s per unit strain (default: ζ₁ = 0.01 … 0.2).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        rate_gains: Option<Vec<f64>>,
+        /// PPF filter frequency, rad/s (default: the locked beam's first mode).
+        #[arg(long)]
+        ppf_omega: Option<f64>,
+        /// PPF filter damping ratio.
+        #[arg(long, default_value_t = crate::piezo::control::PPF_ZETA_DEFAULT)]
+        ppf_zeta: f64,
+        /// No progress bar.
+        #[arg(long)]
+        no_progress: bool,
     },
     /// Stability map of the delayed P loop: critical gains against the loop delay by crossing
     /// analysis of the modal closed loop (first --modes FE modes, modal damping ζ); writes
@@ -130,6 +180,89 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             print!("{table}");
             println!(
                 "wrote {}/placement.csv, optimum.csv, placement_*.png",
+                out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        PiezoWhat::Gains {
+            file,
+            out,
+            x_frac,
+            sensor,
+            angle,
+            manoeuvre_time,
+            duration,
+            delay,
+            p_gains,
+            ppf_gains,
+            rate_gains,
+            ppf_omega,
+            ppf_zeta,
+            no_progress,
+        } => {
+            let f = match &file {
+                Some(p) => FlpFile::load(p)?,
+                None => FlpFile::builtin(),
+            };
+            if !(delay.is_finite() && delay >= 0.0) {
+                return Err(format!("--delay {delay} must be finite and ≥ 0").into());
+            }
+            let opt = GainsOptions {
+                x_frac,
+                sensor: match sensor {
+                    SensorArg::Mid => Sensor::MidPatch,
+                    SensorArg::Average => Sensor::PatchAverage,
+                },
+                angle_rad: angle,
+                manoeuvre_s: manoeuvre_time,
+                duration_s: duration,
+                delay_s: delay,
+                p_gains,
+                ppf_gains,
+                rate_gains,
+                ppf_omega,
+                ppf_zeta,
+                progress: !no_progress,
+            };
+            let r = run_gains(&f, &opt, Some(&out))?;
+            let fr = r.frequencies;
+            println!(
+                "bands: manoeuvre {:.2} Hz, first clamped (locked) mode {:.2} Hz, first free-hub mode {:.2} Hz; τ₀ = {:.4} N·m, rigid angle at lock {:.6} rad",
+                fr.manoeuvre_hz,
+                fr.clamped_hz,
+                fr.free_hub_hz,
+                r.torque_n_m,
+                r.rigid_angle_at_lock_rad
+            );
+            println!(
+                "PPF: ω_f = {:.2} rad/s, ζ_f = {}, static limit g_crit = {:.4e} (free hub) / {:.4e} (locked) V/strain",
+                r.ppf_omega_rad_s, r.ppf_zeta, r.ppf_g_crit[0], r.ppf_g_crit[1]
+            );
+            println!("law,gain,during,after,whole,psd_man,psd_clamped,psd_hub,v_peak,stable");
+            for row in &r.rows {
+                println!(
+                    "{},{:.4e},{:.4},{:.4},{:.4},{:.3e},{:.3e},{:.3e},{:.1},{}",
+                    row.law,
+                    row.gain,
+                    row.during,
+                    row.after,
+                    row.whole,
+                    row.psd_peak[0],
+                    row.psd_peak[1],
+                    row.psd_peak[2],
+                    row.v_peak,
+                    row.diverged_at_s.is_none()
+                );
+            }
+            println!("free release (clamped, 1 cm): law,gain,J1,J2,final amplitude m");
+            for row in &r.release {
+                println!(
+                    "{},{:.4e},{:.4},{:.4},{:.3e}",
+                    row.law, row.gain, row.j1, row.j2, row.final_amplitude_m
+                );
+            }
+            println!(
+                "wrote {}/gains.csv, psd.csv, release.csv, summary.json, deflection.png, spectra.png, norms.png",
                 out.display()
             );
             Ok(ExitCode::SUCCESS)

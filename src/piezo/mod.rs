@@ -27,7 +27,9 @@
 //! Submodules: [`lyap`] (Lyapunov solver and Gramians), [`sim`] (FE transient under
 //! feedback), [`place`] (the placement study of `flexarm piezo place`).
 
+pub mod control;
 pub mod delay;
+pub mod gains;
 pub mod lyap;
 pub mod place;
 pub mod sim;
