@@ -312,6 +312,14 @@ fn manoeuvre_rigid_angle_work_and_lock() {
     let pb = beam(hub(), Sensor::PatchAverage);
     let mv = Manoeuvre::bang_bang(&pb, 0.8, 1.0).unwrap();
     let jt = pb.fe.mass_matrix()[(0, 0)];
+    // J_tot in closed form: J_h + ρA l³/3 + ρ_p A_p l_p³/3 (root patch) + m_t l² = 8.3347e-3.
+    let (b, p) = (f.beam, f.patch);
+    let closed = f.hub.hub_inertia_kg_m2
+        + b.rho_a() * b.length_m.powi(3) / 3.0
+        + p.density_kg_m3 * p.width_m * p.thickness_m * p.length_m.powi(3) / 3.0
+        + f.hub.tip_mass_kg * b.length_m.powi(2);
+    assert!((jt - closed).abs() < 1e-12 * closed, "{jt} vs {closed}");
+    assert!((jt - 8.3347e-3).abs() < 1e-7);
     assert!((mv.torque_n_m - 3.2 * jt).abs() < 1e-15);
     let spec = RunSpec {
         dt_s: f.study.dt_s,
