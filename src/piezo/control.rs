@@ -829,3 +829,60 @@ pub fn ppf_static_limit(model: &ModalModel) -> f64 {
 #[cfg(test)]
 #[path = "control_tests.rs"]
 mod tests;
+
+/// Roots of the delayed PPF loop's characteristic function
+/// F(s) = 1 − g e^{−sτ} H(s) Σ_j b_j c_j/p_j(s), H(s) = ω_f²/(s² + 2ζ_f ω_f s + ω_f²),
+/// p_j(s) = s² + 2ζω_j s + ω_j², continued by Newton's method in τ (40 steps) from the
+/// undelayed closed-loop eigenvalues of [`ppf_state_matrix`] (upper half plane, sorted by
+/// frequency); None for a root whose continuation did not converge.
+pub fn ppf_delayed_roots(
+    model: &ModalModel,
+    g: f64,
+    omega_f: f64,
+    zeta_f: f64,
+    delay_s: f64,
+) -> Vec<Option<nalgebra::Complex<f64>>> {
+    type C = nalgebra::Complex<f64>;
+    let f = |s: C, tau: f64| -> C {
+        let h = C::new(omega_f * omega_f, 0.0)
+            / (s * s + s * (2.0 * zeta_f * omega_f) + omega_f * omega_f);
+        let mut gs = C::new(0.0, 0.0);
+        for j in 0..model.omega.len() {
+            let w = model.omega[j];
+            gs +=
+                C::new(model.b[j] * model.c[j], 0.0) / (s * s + s * (2.0 * model.zeta * w) + w * w);
+        }
+        C::new(1.0, 0.0) - (-s * tau).exp() * h * gs * g
+    };
+    let mut start: Vec<C> = ppf_state_matrix(model, g, omega_f, zeta_f)
+        .complex_eigenvalues()
+        .iter()
+        .copied()
+        .filter(|l| l.im > 0.0)
+        .collect();
+    start.sort_by(|x, y| x.im.total_cmp(&y.im));
+    let mut roots: Vec<Option<C>> = start.into_iter().map(Some).collect();
+    let steps = 40;
+    for k in 1..=steps {
+        let tau = delay_s * k as f64 / steps as f64;
+        for slot in roots.iter_mut() {
+            let Some(mut s) = *slot else { continue };
+            let mut last = f64::INFINITY;
+            for _ in 0..60 {
+                let h = 1e-7 * s.norm().max(1.0);
+                let df = (f(s + h, tau) - f(s - h, tau)) / (2.0 * h);
+                let ds = f(s, tau) / df;
+                s -= ds;
+                if !s.re.is_finite() {
+                    break;
+                }
+                last = ds.norm() / s.norm().max(1.0);
+                if last < 1e-13 {
+                    break;
+                }
+            }
+            *slot = (last <= 1e-9 && s.re.is_finite()).then_some(s);
+        }
+    }
+    roots
+}

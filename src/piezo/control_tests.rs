@@ -617,3 +617,86 @@ fn gain_study_comparison() {
         assert!(close(x.final_amplitude_m, fin, 0.05 * fin), "{x:?}");
     }
 }
+
+/// Delayed PPF: the decay rate and frequency of the slow closed-loop root near ω₁ seen in the
+/// FE transient (first modal coordinate, started in the undelayed eigenvector, read after the
+/// fast root has died out) equal the root of the delayed characteristic function within 5 %.
+#[test]
+fn delayed_ppf_matches_quasi_polynomial_root() {
+    let pb = beam(Mount::Clamped, Sensor::PatchAverage);
+    let n = pb.fe.dofs();
+    let modal = pb.modal(n, 0.0).unwrap();
+    let modes = pb.fe.modes(n).unwrap();
+    let gcrit = ppf_static_limit(&modal);
+    let (g, omega_f, zeta_f) = (0.5 * gcrit, modal.omega[0], PPF_ZETA_DEFAULT);
+    let a = ppf_state_matrix(&modal, g, omega_f, zeta_f);
+    for delay_s in [1e-3, 3e-3] {
+        let roots = ppf_delayed_roots(&modal, g, omega_f, zeta_f, delay_s);
+        // The slow one of the two roots near ω₁ (the second in frequency order).
+        let r = roots[1].unwrap();
+        let r0 = roots[0].unwrap();
+        // Start in the undelayed slow eigenvector.
+        let lam0 = {
+            let mut e: Vec<Complex<f64>> = a
+                .clone()
+                .complex_eigenvalues()
+                .iter()
+                .copied()
+                .filter(|l| l.im > 0.0)
+                .collect();
+            e.sort_by(|x, y| x.im.total_cmp(&y.im));
+            e[1]
+        };
+        let ac = a.map(|x| Complex::new(x, 0.0));
+        let lu = (ac - DMatrix::identity(2 * n + 2, 2 * n + 2) * (lam0 * (1.0 + 1e-12))).lu();
+        let mut v = DVector::from_element(2 * n + 2, Complex::new(1.0, 0.0));
+        for _ in 0..3 {
+            v = lu.solve(&v).unwrap();
+            let nrm = v.norm();
+            v /= Complex::new(nrm, 0.0);
+        }
+        let mut q = DVector::zeros(n);
+        let mut qd = DVector::zeros(n);
+        for j in 0..n {
+            let phi = DVector::from_column_slice(&modes.shapes[j].dofs);
+            q.axpy(v[j].re, &phi, 1.0);
+            qd.axpy(v[n + j].re, &phi, 1.0);
+        }
+        let scale = 0.01 / pb.tip.dot(&q).abs();
+        let probe = pb.fe.mass_matrix() * DVector::from_column_slice(&modes.shapes[0].dofs);
+        let rec = simulate(
+            &pb,
+            &PiezoControl {
+                law: ControlLaw::Ppf { g, omega_f, zeta_f },
+                delay_s,
+                v_max: f64::INFINITY,
+            },
+            &RunSpec {
+                dt_s: 5e-5,
+                duration_s: 0.8,
+                zeta: 0.0,
+                initial: Initial::State {
+                    q: q * scale,
+                    v: qd * scale,
+                    xi: v[2 * n].re * scale,
+                    xi_dot: v[2 * n + 1].re * scale,
+                },
+                manoeuvre: None,
+            },
+            Some(&probe),
+        )
+        .unwrap();
+        let (sigma, omega) = rate_and_freq(&rec.t, &rec.probe, 0.3);
+        eprintln!(
+            "τ {delay_s}: roots {:.4}{:+.4}i (fast), {:.4}{:+.4}i (slow); FE σ {sigma:.4} ω {omega:.4}",
+            r0.re, r0.im, r.re, r.im
+        );
+        assert!(rec.diverged_at_s.is_none());
+        assert!(
+            (sigma - r.re).abs() < 0.05 * r.re.abs(),
+            "σ {sigma} vs {}",
+            r.re
+        );
+        assert!((omega - r.im).abs() < 0.005 * r.im, "ω {omega} vs {}", r.im);
+    }
+}
