@@ -620,7 +620,7 @@ fn gain_study_comparison() {
 
 /// Delayed PPF: the decay rate and frequency of the slow closed-loop root near ω₁ seen in the
 /// FE transient (first modal coordinate, started in the undelayed eigenvector, read after the
-/// fast root has died out) equal the root of the delayed characteristic function within 5 %.
+/// fast root has died out) equal the root of the delayed characteristic function (asked: 5 %).
 #[test]
 fn delayed_ppf_matches_quasi_polynomial_root() {
     let pb = beam(Mount::Clamped, Sensor::PatchAverage);
@@ -692,11 +692,15 @@ fn delayed_ppf_matches_quasi_polynomial_root() {
             r0.re, r0.im, r.re, r.im
         );
         assert!(rec.diverged_at_s.is_none());
+        // Measured: σ to 1e-5 relative, ω to 3e-6 (Newmark period error (ωΔt)²/12 = 3e-6);
+        // the slow roots are −5.714 s⁻¹ (1 ms) and −4.416 s⁻¹ (3 ms), −6.433 s⁻¹ undelayed.
         assert!(
-            (sigma - r.re).abs() < 0.05 * r.re.abs(),
+            (sigma - r.re).abs() < 0.005 * r.re.abs(),
             "σ {sigma} vs {}",
             r.re
         );
-        assert!((omega - r.im).abs() < 0.005 * r.im, "ω {omega} vs {}", r.im);
+        assert!((omega - r.im).abs() < 1e-4 * r.im, "ω {omega} vs {}", r.im);
+        let expect = if delay_s < 2e-3 { -5.714 } else { -4.416 };
+        assert!((r.re - expect).abs() < 1e-3);
     }
 }
