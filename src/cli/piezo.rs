@@ -227,12 +227,12 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             let r = run_gains(&f, &opt, Some(&out))?;
             let fr = r.frequencies;
             println!(
-                "bands: manoeuvre {:.2} Hz, first clamped (locked) mode {:.2} Hz, first free-hub mode {:.2} Hz; τ₀ = {:.4} N·m, rigid angle at lock {:.6} rad",
+                "bands: manoeuvre {:.2} Hz, first clamped (locked) mode {:.2} Hz, first free-hub mode {:.2} Hz; τ₀ = {:.4} N·m, rigid angle one step before the lock {:.8} rad",
                 fr.manoeuvre_hz,
                 fr.clamped_hz,
                 fr.free_hub_hz,
                 r.torque_n_m,
-                r.rigid_angle_at_lock_rad
+                r.rigid_angle_before_lock_rad
             );
             println!(
                 "PPF: ω_f = {:.2} rad/s, ζ_f = {}, static limit g_crit = {:.4e} (free hub) / {:.4e} (locked) V/strain",

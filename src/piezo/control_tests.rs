@@ -194,10 +194,10 @@ fn ppf_transient_matches_modal_closed_loop_eigenvalues() {
                 lam.re,
                 lam.im
             );
-            // Measured: σ within 0.3 %, ω within 0.01 % (Newmark period error (ωΔt)²/12 ≈ 1e-5;
+            // Measured: σ within 0.12 %, ω within 0.04 % (Newmark period error (ωΔt)²/12 ≈ 1e-5;
             // σ from the peaks of a sampled sinusoid).
             assert!(
-                (sigma - lam.re).abs() < 0.01 * lam.re.abs(),
+                (sigma - lam.re).abs() < 0.003 * lam.re.abs(),
                 "σ {sigma} vs {}",
                 lam.re
             );
@@ -236,7 +236,7 @@ fn ppf_static_limit_separates_decay_from_divergence() {
         // A truncated modal sum misses the patch's local static compliance: 10 modes give a
         // g_crit 17 % too high (measured), so the limit needs all modes (or a static residual).
         let g10 = ppf_static_limit(&pb.modal(10, 0.0).unwrap());
-        assert!(g10 > 1.1 * gcrit, "{g10} vs {gcrit}");
+        assert!(g10 > 1.16 * gcrit && g10 < 1.18 * gcrit, "{g10} vs {gcrit}");
         for (frac, stable) in [(0.9, true), (1.1, false)] {
             let g = frac * gcrit;
             // Static loop stiffness K − g K_a f sᵀ: definite below g_crit, not above.
@@ -554,7 +554,7 @@ fn gain_study_comparison() {
         r.frequencies,
         r.torque_n_m,
         r.inertia_kg_m2,
-        r.rigid_angle_at_lock_rad,
+        r.rigid_angle_before_lock_rad,
         r.ppf_g_crit,
         r.ppf_omega_rad_s
     );
@@ -567,7 +567,7 @@ fn gain_study_comparison() {
     // elastic static deflection is that of the clamped beam in both.
     assert!((r.ppf_g_crit[0] - r.ppf_g_crit[1]).abs() < 1e-6 * r.ppf_g_crit[1]);
     assert!(close(r.ppf_g_crit[1], 5.428e6, 1e3));
-    assert!((r.rigid_angle_at_lock_rad - 0.8).abs() < 1e-6); // one step before the lock
+    assert!((r.rigid_angle_before_lock_rad - 0.8).abs() < 1e-6); // one step before the lock
     let row = |law: &str, frac: f64| {
         r.rows
             .iter()
@@ -589,16 +589,22 @@ fn gain_study_comparison() {
     // 0.25 g_crit); best whole 0.981 at 0.1 g_crit.
     assert!(close(row("ppf", 0.25 * g0).after, 0.137, 0.005));
     assert!(close(row("ppf", 0.9 * g0).during, 1.516, 0.005));
-    assert!(row("ppf", 0.25 * g0).during > 1.0);
+    for frac in [0.25, 0.5, 0.75, 0.9] {
+        assert!(row("ppf", frac * g0).during > 1.0);
+    }
     let ppf = best("ppf");
     assert!(close(ppf.gain, 0.1 * g0, 1.0) && close(ppf.whole, 0.981, 0.005));
+    assert!(close(ppf.during, 0.994, 0.005) && close(ppf.after, 0.212, 0.005));
     // Strain rate: the best whole-run norm of the three, 0.834 at ζ₁ = 0.1; it damps the
     // free-hub ringing during the manoeuvre (during 0.831, PSD peak at the free-hub mode 12×
     // lower), but the quasi-static deflection it leaves at the lock then rings (after 0.93).
     let rate = best("rate");
     assert!(close(rate.whole, 0.834, 0.005) && close(rate.during, 0.831, 0.005));
     assert!(close(rate.after, 0.932, 0.005));
-    assert!(r.rows[0].psd_peak[2] / rate.psd_peak[2] > 10.0);
+    let ratio = r.rows[0].psd_peak[2] / rate.psd_peak[2];
+    assert!(ratio > 11.8 && ratio < 12.8, "{ratio}"); // measured 12.3
+    // Uncontrolled RMS during and after: 0.247 mm and 29 µm.
+    assert!(close(r.rows[0].rms_m[0], 2.471e-4, 1e-6) && close(r.rows[0].rms_m[1], 2.905e-5, 2e-7));
     assert!(rate.whole < p.whole && p.whole < ppf.whole && ppf.whole < 1.0);
     // Free release of the clamped beam from 1 cm (1 s, 100 V): no control J1 = 0.687, J2 = 0.688;
     // P (2e5, τ = 0) the same (no energy removed), still 9.95 mm after 1 s; PPF (½ g_crit,
@@ -695,7 +701,7 @@ fn delayed_ppf_matches_quasi_polynomial_root() {
         // Measured: σ to 1e-5 relative, ω to 3e-6 (Newmark period error (ωΔt)²/12 = 3e-6);
         // the slow roots are −5.714 s⁻¹ (1 ms) and −4.416 s⁻¹ (3 ms), −6.433 s⁻¹ undelayed.
         assert!(
-            (sigma - r.re).abs() < 0.005 * r.re.abs(),
+            (sigma - r.re).abs() < 1e-3 * r.re.abs(),
             "σ {sigma} vs {}",
             r.re
         );

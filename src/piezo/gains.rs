@@ -134,8 +134,9 @@ pub struct GainsResult {
     pub torque_n_m: f64,
     /// J_tot = M_θθ.
     pub inertia_kg_m2: f64,
-    /// Rigid-body angle reached at the lock, rad.
-    pub rigid_angle_at_lock_rad: f64,
+    /// Rigid-body angle one step before the lock, rad (θ_f − ½ α Δt² for the designed
+    /// torque, α = τ₀/J_tot).
+    pub rigid_angle_before_lock_rad: f64,
     /// PPF static limits g_crit on the free hub and locked, V/strain.
     pub ppf_g_crit: [f64; 2],
     /// PPF filter frequency used, rad/s, and damping ratio.
@@ -545,7 +546,7 @@ pub fn run(
         frequencies: fr,
         torque_n_m: mv.torque_n_m,
         inertia_kg_m2: pb.fe.mass_matrix()[(0, 0)],
-        rigid_angle_at_lock_rad: recs[0].rigid_angle[lock.saturating_sub(1)],
+        rigid_angle_before_lock_rad: recs[0].rigid_angle[lock.saturating_sub(1)],
         ppf_g_crit: gcrit,
         ppf_omega_rad_s: omega_f,
         ppf_zeta: opt.ppf_zeta,
