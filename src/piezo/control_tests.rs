@@ -710,3 +710,51 @@ fn delayed_ppf_matches_quasi_polynomial_root() {
         assert!((r.re - expect).abs() < 1e-3);
     }
 }
+
+/// Bad input: errors name the parameter and the value, never a panic.
+#[test]
+fn bad_input_is_reported() {
+    let f = file();
+    let clamped = beam(Mount::Clamped, Sensor::PatchAverage);
+    let e = Manoeuvre::bang_bang(&clamped, 0.8, 1.0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("mount") && e.contains("hub"), "{e}");
+    let pb = beam(hub(), Sensor::PatchAverage);
+    let mut mv = Manoeuvre::bang_bang(&pb, 0.8, 1.0).unwrap();
+    mv.switch_s = 0.50003;
+    let spec = RunSpec {
+        dt_s: 2e-4,
+        duration_s: 1.5,
+        zeta: 0.0,
+        initial: Initial::Rest,
+        manoeuvre: Some(mv),
+    };
+    let e = simulate(&pb, &PiezoControl::off(), &spec, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("switch_s") && e.contains("0.50003"), "{e}");
+    let bad = PiezoControl {
+        law: ControlLaw::Ppf {
+            g: 1e6,
+            omega_f: -3.0,
+            zeta_f: 0.3,
+        },
+        delay_s: 0.0,
+        v_max: 100.0,
+    };
+    let e = simulate(&pb, &bad, &spec, None).unwrap_err().to_string();
+    assert!(e.contains("omega_f") && e.contains("-3"), "{e}");
+    let opt = GainsOptions {
+        duration_s: 0.5,
+        ..GainsOptions::default()
+    };
+    let e = gains::run(&f, &opt, None).unwrap_err().to_string();
+    assert!(e.contains("duration_s") && e.contains("0.5"), "{e}");
+    let opt = GainsOptions {
+        x_frac: 1.2,
+        ..GainsOptions::default()
+    };
+    let e = gains::run(&f, &opt, None).unwrap_err().to_string();
+    assert!(e.contains("x_frac") && e.contains("1.2"), "{e}");
+}
