@@ -25,11 +25,15 @@
 //! K_c > 0 (a stiffening loop). K_c is in V per unit strain.
 //!
 //! Submodules: [`lyap`] (Lyapunov solver and Gramians), [`sim`] (FE transient under
-//! feedback), [`place`] (the placement study of `flexarm piezo place`), [`batch`] (the
-//! batched modal closed loop on the CPU and the GPU, and the piezo sweep).
+//! feedback), [`control`] (P / PPF / strain-rate controllers and the hub manoeuvre),
+//! [`gains`] (the gain study of `flexarm piezo gains`), [`place`] (the placement study of
+//! `flexarm piezo place`), [`batch`] (the batched modal closed loop on the CPU and the GPU,
+//! and the piezo sweep).
 
 pub mod batch;
+pub mod control;
 pub mod delay;
+pub mod gains;
 pub mod lyap;
 pub mod place;
 pub mod sim;

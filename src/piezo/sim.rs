@@ -16,7 +16,7 @@
 //! a sampled loop), kept in a ring buffer allocated once; V = 0 before the loop has a sample
 //! (t < τ_d: the beam is held until release at t = 0).
 
-use super::{PiezoBeam, PiezoError};
+use super::{Mount, PiezoBeam, PiezoError};
 use crate::dynamics::beam::fe::generalized_symmetric_eigen;
 use nalgebra::{DMatrix, DVector};
 
@@ -103,13 +103,17 @@ pub type InitialShape = (DVector<f64>, Vec<f64>, DMatrix<f64>);
 /// decomposition (ω², Φ) it used.
 pub fn initial_shape(pb: &PiezoBeam, w0: f64) -> Result<InitialShape, PiezoError> {
     let (lam, phi) = generalized_symmetric_eigen(pb.fe.mass_matrix(), pb.fe.stiffness_matrix())?;
-    let lmax = lam.iter().copied().fold(0.0, f64::max);
+    // The free hub has exactly one rigid-body mode (the hub rotation, ω² = 0 up to round-off,
+    // first in the ascending order); the clamped beam none. Skip it by count, not by a
+    // threshold on ω²/ω²_max: on a fine mesh the first elastic ω² is itself below 1e-9 ω²_max.
+    let rigid = match pb.mount {
+        Mount::Clamped => 0,
+        Mount::Hub { .. } => 1,
+    };
     let mut q = DVector::zeros(pb.fe.dofs());
-    for (j, &l) in lam.iter().enumerate() {
-        if l > 1e-9 * lmax {
-            let col = phi.column(j);
-            q.axpy(col.dot(&pb.tip) / l, &col, 1.0);
-        }
+    for (j, &l) in lam.iter().enumerate().skip(rigid) {
+        let col = phi.column(j);
+        q.axpy(col.dot(&pb.tip) / l, &col, 1.0);
     }
     let scale = w0 / pb.tip.dot(&q);
     Ok((q * scale, lam, phi))
