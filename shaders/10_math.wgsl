@@ -15,6 +15,13 @@ fn two_add(x: vec2<f32>, d: f32) -> vec2<f32> {
     return vec2<f32>(s, err);
 }
 
+// a + b as an exact pair (Knuth's two-sum).
+fn two_sum(a: f32, b: f32) -> vec2<f32> {
+    let s = a + b;
+    let bb = s - a;
+    return vec2<f32>(s, (a - (s - bb)) + (b - bb));
+}
+
 // Value of a pair rounded to f32.
 fn val(x: vec2<f32>) -> f32 {
     return x.x + x.y;

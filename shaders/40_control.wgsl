@@ -6,6 +6,7 @@
 
 // Sensor / controller parameters of this rollout.
 var<private> ENC_RES: f32;
+var<private> ENC_SPLIT: vec2<f32>;
 var<private> ALPHA: f32;
 var<private> TLIM: array<f32, N>;
 var<private> GAINS: array<vec3<f32>, N>;   // [K_P, K_D, K_I] (link PID, swarm K(0), motor PID)
@@ -67,10 +68,23 @@ fn row(k: u32, off: u32) -> f32 {
     return table[TB + k * ROW + off];
 }
 
-// SensedPlant::quantize
+// SensedPlant::quantize: q0 + round((q − q0) / r) r with the count exact. The encoder
+// resolution is split r = ENC_SPLIT.x + ENC_SPLIT.y with ENC_SPLIT.x of 11 significant bits, so
+// n · ENC_SPLIT.x is exact in f32 for |n| < 2^13 counts; the count is decided on the
+// compensated difference q − q0 (a pair) and its residual, not on q − q0 rounded to f32
+// (whose error, up to 6e-8 rad at 1 rad, moved count boundaries like a 1e-8 rad perturbation
+// of the state).
 fn quantize(q: vec2<f32>, q0: vec2<f32>) -> vec2<f32> {
     if QUANT {
-        return two_add(q0, round_away(pair_diff(q, q0) / ENC_RES) * ENC_RES);
+        let d = two_add(two_sum(q.x, -q0.x), q.y - q0.y);
+        var n = round_away(d.x / ENC_RES);
+        let f = ((d.x - n * ENC_SPLIT.x) + (d.y - n * ENC_SPLIT.y)) / ENC_RES;
+        if f >= 0.5 && (f > 0.5 || n >= 0.0) {
+            n += 1.0;
+        } else if f <= -0.5 && (f < -0.5 || n <= 0.0) {
+            n -= 1.0;
+        }
+        return two_add(two_add(q0, n * ENC_SPLIT.x), n * ENC_SPLIT.y);
     }
     return q;
 }

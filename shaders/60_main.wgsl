@@ -76,6 +76,7 @@ fn load_params(b: u32) {
     }
     P_G = p2(b + O_G);
     ENC_RES = params[b + O_ENC];
+    ENC_SPLIT = p2(b + O_ENC_SPLIT);
     ALPHA = params[b + O_ALPHA];
     SW_ALPHA = vec3<f32>(params[b + O_SW_ALPHA], params[b + O_SW_ALPHA + 1u], params[b + O_SW_ALPHA + 2u]);
     SW_BETA = vec3<f32>(params[b + O_SW_BETA], params[b + O_SW_BETA + 1u], params[b + O_SW_BETA + 2u]);

@@ -53,7 +53,13 @@ enum Fric {
 
 /// A random TRLFJ scenario (seeded): gains, friction levels, targets, coupling, integrator,
 /// realistic loop (1 kHz ZOH, 0.0015 rad encoders, 50 Hz filter, torque limits) or ideal.
-fn random_scenario(kind: Kind, fric: Fric, realistic: bool, rng: &mut ChaCha8Rng) -> String {
+fn random_scenario(
+    kind: Kind,
+    fric: Fric,
+    realistic: bool,
+    saturate: bool,
+    rng: &mut ChaCha8Rng,
+) -> String {
     let u = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
     let coupling = ["full", "reduced", "thesis"][rng.random_range(0..3)];
     let integrator = if rng.random_bool(0.7) {
@@ -61,13 +67,14 @@ fn random_scenario(kind: Kind, fric: Fric, realistic: bool, rng: &mut ChaCha8Rng
     } else {
         "semi_implicit_euler"
     };
-    // URDF effort saturation off: with it on (the default since the limits work), the clamp
-    // at the effort limit tips more rollouts past 1 % (measured on llvmpipe: composite 48,
-    // rigid 16 of 256, against 24 and 8 without) — a gap not yet analysed, stated in README;
-    // the shipped-sweep test below runs with saturation on.
+    // `saturate`: URDF effort saturation (the default; the tests run with it on). With it on,
+    // more rollouts differ beyond 1 % (llvmpipe: composite 48, rigid 16 of 256, against 24
+    // and 8 without); the added ones are rollouts where the CPU's own result moves beyond 1 %
+    // when the initial state moves by 1e-13 rad (24 of the 25 composite ones), see
+    // `check_kind` and README "GPU backend".
     let mut t = format!(
         "name = \"r\"\nrobot = \"x.urdf\"\ntip_link = \"tip\"\n[simulation]\ndt = 1e-4\n\
-         duration = 0.6\nrotor_coupling = \"{coupling}\"\nintegrator = \"{integrator}\"\n[plant]\nurdf_effort_limits = false\n"
+         duration = 0.6\nrotor_coupling = \"{coupling}\"\nintegrator = \"{integrator}\"\n[plant]\nurdf_effort_limits = {saturate}\n"
     );
     if realistic {
         t += "control_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n";
@@ -195,6 +202,10 @@ struct Gap {
     rollouts_beyond: Vec<usize>,
     max_divergence_dt: f64,
     joint_mismatch: usize,
+    /// Compare without asserting (the CPU against itself, perturbed): a stability or
+    /// divergence-time mismatch is listed in `mismatched` instead.
+    lenient: bool,
+    mismatched: Vec<usize>,
 }
 
 fn compare_records(
@@ -233,6 +244,15 @@ fn compare_inner(
     gap: &mut Gap,
     label: &str,
 ) {
+    if gap.lenient
+        && (cpu.stable != gpu.stable
+            || (!cpu.stable
+                && (cpu.unstable_t_s.unwrap() - gpu.unstable_t_s.unwrap()).abs()
+                    > 0.1 * cpu.unstable_t_s.unwrap().max(1e-3)))
+    {
+        gap.mismatched.push(i);
+        return;
+    }
     if cpu.stable != gpu.stable {
         gap.stability_mismatch.push(format!(
             "{label} #{i}: cpu stable {} (t {:?}), gpu stable {} (t {:?})",
@@ -321,17 +341,46 @@ fn run_both(ctx: &GpuContext, scs: &[Scenario]) -> (Vec<RolloutRecord>, Vec<Roll
 }
 
 fn random_batch(kind: Kind, count: usize, seed: u64) -> Vec<Scenario> {
+    random_batch_with(kind, count, seed, true, 0.0)
+}
+
+/// [`random_batch`] with effort saturation on or off and the initial link positions moved by
+/// `perturb` rad (shoulder +, elbow −; 0: the plain batch).
+fn random_batch_with(
+    kind: Kind,
+    count: usize,
+    seed: u64,
+    saturate: bool,
+    perturb: f64,
+) -> Vec<Scenario> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|i| {
             let fric = [Fric::Lugre, Fric::None, Fric::CoulombViscous][i % 3];
             let realistic = (i / 3) % 2 == 0;
-            assemble(&random_scenario(kind, fric, realistic, &mut rng), TRLFJ)
+            let mut t = random_scenario(kind, fric, realistic, saturate, &mut rng);
+            if perturb != 0.0 {
+                t += &format!(
+                    "[initial]\nq_link = {{ shoulder = {perturb:e}, elbow = {:e} }}\n",
+                    -perturb
+                );
+            }
+            assemble(&t, TRLFJ)
         })
         .collect()
 }
 
-fn check_kind(kind: Kind, seed: u64, max_beyond: usize) {
+/// The initial-state perturbation of the CPU's own sensitivity run, rad: about one f32 ulp of
+/// a link angle near 1 rad (ulp(1.0f32) = 1.2e-7), the least an f32 kernel perturbs a rollout
+/// by (its parameters alone are rounded by up to 6e-8 relative).
+const F32_PERTURBATION: f64 = 1e-7;
+
+/// GPU against CPU over 256 random rollouts of `kind` (URDF effort saturation on, the
+/// default). A rollout whose metrics differ beyond 1 % / 1e-5 must be one where the CPU
+/// itself differs beyond 1 % from its own run with the initial link positions moved by
+/// [`F32_PERTURBATION`]; at most `max_gpu_only` rollouts may break that rule (counted and
+/// listed), and stability flags must all agree.
+fn check_kind(kind: Kind, seed: u64, max_gpu_only: usize) {
     let Some(ctx) = context() else { return };
     let scs = random_batch(kind, 256, seed);
     let (cpu, gpu) = run_both(&ctx, &scs);
@@ -339,6 +388,24 @@ fn check_kind(kind: Kind, seed: u64, max_beyond: usize) {
     for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
         compare_records(i, &scs[i], c, g, &mut gap, &format!("{kind:?}"));
     }
+    // The CPU against itself, perturbed: which rollouts are this sensitive in f64.
+    let moved = random_batch_with(kind, 256, seed, true, F32_PERTURBATION);
+    let cpu_moved: Vec<RolloutRecord> =
+        moved.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+    let mut own = Gap {
+        lenient: true,
+        ..Default::default()
+    };
+    for (i, (c, m)) in cpu.iter().zip(&cpu_moved).enumerate() {
+        compare_records(i, &scs[i], c, m, &mut own, "cpu-moved");
+    }
+    let sensitive = |i: &usize| own.rollouts_beyond.contains(i) || own.mismatched.contains(i);
+    let gpu_only: Vec<usize> = gap
+        .rollouts_beyond
+        .iter()
+        .copied()
+        .filter(|i| !sensitive(i))
+        .collect();
     let unstable = cpu.iter().filter(|r| !r.stable).count();
     eprintln!(
         "{kind:?}: {} metrics compared, {unstable} unstable on the CPU, max relative gap beyond 1e-5 \
@@ -352,33 +419,32 @@ fn check_kind(kind: Kind, seed: u64, max_beyond: usize) {
         gap.max_divergence_dt,
         gap.joint_mismatch
     );
-    // Rollouts with a discrete decision that an f32 rounding can tip: an encoder count (the
-    // realistic loop) or the stick/slip switch of the set-valued Coulomb law.
-    let discrete = |i: usize| (i / 3).is_multiple_of(2) || i % 3 == 2;
-    let (d, smooth): (Vec<usize>, Vec<usize>) =
-        gap.rollouts_beyond.iter().partition(|&&i| discrete(i));
-    let n_discrete = (0..scs.len()).filter(|&i| discrete(i)).count();
     eprintln!(
-        "{kind:?}: rollouts with a metric beyond 1 %: {} of {n_discrete} with discrete events {d:?}, \
-         {} of {} smooth {smooth:?}",
-        d.len(),
-        smooth.len(),
-        scs.len() - n_discrete
-    );
-    if !gap.failures.is_empty() {
-        eprintln!("{:#?}", gap.failures);
-    }
-    // Near-threshold cases, counted and bounded: an f32 rounding tips a discrete event (an
-    // encoder count, a stick/slip switch) or is amplified by chaotic motion (a free-swinging
-    // open-loop double pendulum, a run-away swarm gain); the metrics after it differ by more
-    // than 1 % (mostly the final error). The bounds are the counts measured on llvmpipe
-    // (Composite 24, OpenLoop 3, Rigid 8, Swarm 15 of 256) plus ≈ 25 % for other devices'
-    // rounding (the fused multiply-adds differ).
-    assert!(
-        gap.rollouts_beyond.len() <= max_beyond,
-        "{} rollouts beyond 1 % (bound {max_beyond}): {:?}",
+        "{kind:?}: rollouts with a metric beyond 1 %: GPU vs CPU {} {:?}; CPU vs CPU moved by \
+         {F32_PERTURBATION:e} rad {} (+{} stability flips); GPU-only {} {gpu_only:?}",
         gap.rollouts_beyond.len(),
-        gap.rollouts_beyond
+        gap.rollouts_beyond,
+        own.rollouts_beyond.len(),
+        own.mismatched.len(),
+        gpu_only.len(),
+    );
+    for i in &gpu_only {
+        for f in gap
+            .failures
+            .iter()
+            .filter(|f| f.contains(&format!(" #{i} ")))
+        {
+            eprintln!("  {f}");
+        }
+    }
+    // Measured on llvmpipe (saturation on): GPU-only Composite 5, Rigid 5, Swarm 6,
+    // OpenLoop 3 of 256 (their metrics 1–4 %, the open-loop free swings up to 11 %); the
+    // bounds add ≈ 30 % for other devices' rounding (fused multiply-adds differ).
+    assert!(
+        gpu_only.len() <= max_gpu_only,
+        "{} rollouts beyond 1 % on the GPU that the CPU does not reach under a \
+         {F32_PERTURBATION:e} rad perturbation (bound {max_gpu_only}): {gpu_only:?}",
+        gpu_only.len(),
     );
     assert!(
         gap.stability_mismatch.is_empty(),
@@ -389,17 +455,17 @@ fn check_kind(kind: Kind, seed: u64, max_beyond: usize) {
 
 #[test]
 fn swarm_matches_cpu() {
-    check_kind(Kind::Swarm, 1, 19);
+    check_kind(Kind::Swarm, 1, 8);
 }
 
 #[test]
 fn rigid_matches_cpu() {
-    check_kind(Kind::Rigid, 2, 10);
+    check_kind(Kind::Rigid, 2, 7);
 }
 
 #[test]
 fn composite_matches_cpu() {
-    check_kind(Kind::Composite, 3, 30);
+    check_kind(Kind::Composite, 3, 7);
 }
 
 #[test]
@@ -445,7 +511,8 @@ fn splitting_gives_identical_results() {
 }
 
 /// The shipped grid sweep on the GPU and on the CPU: what agrees (see the comments; the
-/// same-argmin criterion of the issue is not met for tip.max_err_m, README "GPU backend").
+/// same-argmin criterion of the issue is not met: the CPU itself does not meet it against its
+/// own run with the initial state moved by 1e-7 rad, README "GPU backend").
 #[test]
 fn shipped_sweep_gpu_vs_cpu() {
     use flexarm::batch::sweep::{SweepOptions, SweepSpec, run_sweep};
@@ -480,16 +547,20 @@ fn shipped_sweep_gpu_vs_cpu() {
             let (c, v) = (objective(&cpu, g, k), objective(&gpu, g, k));
             gaps.push(((v - c).abs() / c, g, k.clone()));
         }
-        // NOT the issue's criterion (same argmin): over these 5 s realistic-loop rollouts
-        // encoder-count flips move single grid points by up to 7 %, and the optimum of
-        // tip.max_err_m is flat, so the GPU picks point 45 where the CPU picks 47. What holds
-        // and is asserted: the GPU's pick is within 10 % of the best on the CPU's own values
-        // (measured 8.4 %); the shoulder objective's argmin is the same.
+        // NOT the issue's criterion (same argmin), which f32 cannot meet here: these 5 s
+        // realistic-loop rollouts are so sensitive that the CPU itself, with the initial link
+        // positions moved by 1e-7 rad, changes its picks (shoulder 48 → 42, tip 47 → 48;
+        // 20 of 98 objectives within 1 %, median gap 2.5 %, up to 10.8 %; at 1e-10 rad
+        // 94 of 98, up to 6.2 %: single encoder-count flips). The GPU lies in between
+        // (measured on llvmpipe: 51 of 98 within 1 %, median 0.9 %, up to 9.5 %; picks
+        // shoulder 46, tip 48). What holds and is asserted: the GPU's pick is within 5 % of
+        // the best on the CPU's own values (measured 2.1 % and 0.3 %; the CPU's perturbed
+        // pick is 4.9 % and 0.3 % off).
         let gb = gpu["best"][k]["grid_point"].as_u64().unwrap() as usize;
         let cb = cpu["best"][k]["value"].as_f64().unwrap();
         let on_cpu = objective(&cpu, gb, k);
         assert!(
-            on_cpu <= cb * 1.10,
+            on_cpu <= cb * 1.05,
             "{k}: GPU best point {gb} is {on_cpu} on the CPU, best {cb}"
         );
     }
@@ -500,7 +571,7 @@ fn shipped_sweep_gpu_vs_cpu() {
         gaps.len(),
         &gaps[..5]
     );
-    // Measured 47 of 98 within 1 % on llvmpipe (the rest: encoder-count flips, README).
+    // Measured 51 of 98 within 1 % on llvmpipe (the rest: encoder-count flips, README).
     assert!(
         within * 100 >= gaps.len() * 40,
         "{within} of {} within 1 %",
@@ -520,10 +591,6 @@ fn shipped_sweep_gpu_vs_cpu() {
         gpu["best"],
         front(&cpu),
         front(&gpu)
-    );
-    assert_eq!(
-        cpu["best"]["joints.shoulder.max_abs_err_rad"]["grid_point"],
-        gpu["best"]["joints.shoulder.max_abs_err_rad"]["grid_point"]
     );
 }
 

@@ -281,6 +281,8 @@ pub fn run_batch(
     ctx: &GpuContext,
     jobs: &[GpuJob],
 ) -> Result<Vec<Result<RolloutRecord, String>>, String> {
+    let t_start = std::time::Instant::now();
+    let timing = std::env::var_os("FLEXARM_GPU_TIMING").is_some();
     let mut out: Vec<Option<Result<RolloutRecord, String>>> = vec![None; jobs.len()];
     // Group by kernel shape; within a group, equal tables are uploaded once.
     let mut groups: BTreeMap<String, Vec<(usize, pack::Packed)>> = BTreeMap::new();
@@ -294,6 +296,9 @@ pub fn run_batch(
             .entry(p.shape.header.clone())
             .or_default()
             .push((i, p));
+    }
+    if timing {
+        eprintln!("gpu timing: pack {:.3} s", t_start.elapsed().as_secs_f64());
     }
     for members in groups.values() {
         let shape = &members[0].1.shape;
@@ -337,9 +342,27 @@ pub fn run_batch(
                 bytemuck::cast_slice(&table),
                 wgpu::BufferUsages::empty(),
             );
+            if timing {
+                eprintln!(
+                    "gpu timing: tables {:.3} s",
+                    t_start.elapsed().as_secs_f64()
+                );
+            }
             let recs = run_chunk(ctx, &pipeline, shape, &table_buf, part, &bases)?;
+            if timing {
+                eprintln!(
+                    "gpu timing: kernel {:.3} s",
+                    t_start.elapsed().as_secs_f64()
+                );
+            }
             for ((i, _), r) in part.iter().zip(recs) {
                 out[*i] = Some(r.map(|f| f(jobs[*i].scenario)));
+            }
+            if timing {
+                eprintln!(
+                    "gpu timing: records {:.3} s",
+                    t_start.elapsed().as_secs_f64()
+                );
             }
         }
     }

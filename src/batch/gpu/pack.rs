@@ -226,6 +226,19 @@ pub fn pair(x: f64) -> [f32; 2] {
     [hi, (x - hi as f64) as f32]
 }
 
+/// `x` as hi + lo with hi of 11 significant bits (so n · hi is exact in f32 for integers
+/// |n| < 2^13) and lo the f32 of the rest (the encoder resolution of the kernels' exact-count
+/// quantization, `shaders/40_control.wgsl`).
+pub fn split_11(x: f64) -> [f64; 2] {
+    if x == 0.0 || !x.is_finite() {
+        return [x, 0.0];
+    }
+    let e = x.abs().log2().floor();
+    let scale = (2f64).powf(10.0 - e);
+    let hi = (x * scale).round() / scale;
+    [hi, (x - hi) as f32 as f64]
+}
+
 /// The metrics window of the recorder, s ([`crate::scenario::runner::Recorder`]).
 pub fn metrics_window(sc: &Scenario) -> f64 {
     let tf = sc
@@ -290,6 +303,7 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         ("O_FK_R", 2 * n),
         ("O_FK_C", 2),
         ("O_FLAGS", 6),
+        ("O_ENC_SPLIT", 2),
     ] {
         po.add(name, len);
     }
@@ -460,7 +474,9 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         let o = po.get("O_FR") + LAW * a;
         push_law(&mut pv[o..o + LAW], fc.law.spec());
     }
-    put(&mut pv, "O_ENC", &[sens.encoder_resolution.unwrap_or(1.0)]);
+    let res = sens.encoder_resolution.unwrap_or(1.0);
+    put(&mut pv, "O_ENC", &[res]);
+    put(&mut pv, "O_ENC_SPLIT", &split_11(res));
     let alpha = sens.velocity_filter_hz.map_or(0.0, |fc| {
         1.0 - (-2.0 * std::f64::consts::PI * fc * hc).exp()
     });
@@ -773,5 +789,24 @@ impl Shape {
     /// Offset of a named state entry.
     pub fn state_offset(&self, name: &str) -> usize {
         self.state.get(name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::split_11;
+
+    #[test]
+    fn split_11_products_exact_in_f32() {
+        for &r in &[0.0015, 1e-4, 2.0 * std::f64::consts::PI / 4096.0, 0.37] {
+            let [hi, lo] = split_11(r);
+            assert!(((hi + lo) - r).abs() <= 1e-7 * r * 1e-6, "{r}: {hi} + {lo}");
+            let h = hi as f32;
+            assert_eq!(h as f64, hi);
+            for n in [1.0f32, 3.0, 777.0, 4095.0, 8191.0, -8191.0] {
+                // exact: the f32 product equals the f64 product
+                assert_eq!((n * h) as f64, n as f64 * hi, "{r} × {n}");
+            }
+        }
     }
 }
