@@ -319,6 +319,30 @@ fn semi_implicit() -> bool {
     return true;
 }
 
+// Largest torque change of the current Gauss–Seidel sweep (friction_stage).
+var<private> GS_CHANGE: f32;
+
+// One Gauss–Seidel update of friction coordinate `a` (the body of friction_stage's loop over
+// the coordinates): its coupling with the others' current torques, then its implicit step.
+fn gs_coordinate(a: u32) {
+    let h = H;
+    let c = C_MEAN;
+    let dof = FR_DOF[a];
+    var others = 0.0;
+    for (var b = 0u; b < NF; b++) {
+        if b != a {
+            others += S_W[a * NF + b] * S_FTAU[b];
+        }
+    }
+    let k = Coupling(val(V[dof]) - others, S_DXSTEP[dof] / h - c * others, S_W[a * NF + a], c, h);
+    // implicit_step_from on the first sweep, implicit_step_refine after: one solve from the
+    // current torque on the kernels (30_friction.wgsl).
+    let r = implicit_step_from(FR[a], FST[a], k, S_FTAU[a]);
+    GS_CHANGE = max(GS_CHANGE, abs(r.tau - S_FTAU[a]));
+    S_FTAU[a] = r.tau;
+    S_FSTATES[a] = r.state;
+}
+
 // CompiledModel::friction_stage
 fn friction_stage() {
     let h = H;
@@ -337,26 +361,13 @@ fn friction_stage() {
         max_iter = 1u;
     }
     for (var sweep = 0u; sweep < max_iter; sweep++) {
-        var change = 0.0;
-        for (var a = 0u; a < NF; a++) {
-            let dof = FR_DOF[a];
-            var others = 0.0;
-            for (var b = 0u; b < NF; b++) {
-                if b != a {
-                    others += S_W[a * NF + b] * S_FTAU[b];
-                }
-            }
-            let k = Coupling(val(V[dof]) - others, S_DXSTEP[dof] / h - c * others, S_W[a * NF + a], c, h);
-            var r: StepResult;
-            if sweep == 0u {
-                r = implicit_step_from(FR[a], FST[a], k, S_FTAU[a]);
-            } else {
-                r = implicit_step_refine(FR[a], FST[a], k, S_FTAU[a]);
-            }
-            change = max(change, abs(r.tau - S_FTAU[a]));
-            S_FTAU[a] = r.tau;
-            S_FSTATES[a] = r.state;
-        }
+        GS_CHANGE = 0.0;
+        // One gs_coordinate(a) call per friction coordinate, written out by the host
+        // (GpuContext::pipeline): with a constant `a` every array index in it is constant, so
+        // the driver can keep the arrays in registers; a loop over `a` around the solve (with
+        // its own loop inside) is too large for drivers to unroll.
+        // FRICTION_SWEEP
+        let change = GS_CHANGE;
         var scale = 0.0;
         for (var a = 0u; a < NF; a++) {
             scale = max(scale, abs(S_FTAU[a]));

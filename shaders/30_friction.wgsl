@@ -125,122 +125,74 @@ fn lugre_result(law: Law, st: FState, k: Coupling, tau: f32, z: f32) -> StepResu
     return StepResult(tau, ns);
 }
 
-// FrictionLaw::lugre_newton: Newton from the warm start inside [0, F(0)], else the reference
-// bracket widened outward, refined by Newton with Illinois regula-falsi safeguards.
+// FrictionLaw::lugre_newton: the root of the residual, τ = F(τ), from the warm start `guess`.
+// Same root and tolerance test as the CPU (|r| ≤ tol, tol = LUGRE_TOL (1 + |F(0)|)), found by
+// ONE safeguarded Newton loop with one residual per iteration instead of the CPU's Newton /
+// bracket / Illinois phases: software Vulkan (llvmpipe, Mesa 22) runs a kernel as SIMD lanes
+// and executes both sides of every branch and at least one pass of every loop, so the CPU's
+// rarely taken fallbacks would cost their full price on every call. The bracket starts at
+// the CPU's [min(F(0), 0), max(F(0), 0)] (the root lies there whenever friction does not fall
+// with speed) and widens outward by doubling when a residual at an end says otherwise, as the
+// reference bracket does; inside a bracket a Newton step that leaves it becomes a bisection.
 fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
     let e0 = lugre_residual(law, st, k, 0.0);
     let r0 = e0.x;
     let f0 = -r0;
     let tol = LUGRE_TOL * (1.0 + abs(f0));
+    // [lo, hi] with r(lo) < 0 < r(hi) once both ends are seen (lo_seen, hi_seen); r(0) = −F(0)
+    // is seen: 0 is the low end for F(0) > 0, the high end otherwise.
+    var lo = min(f0, 0.0);
+    var hi = max(f0, 0.0);
+    var lo_seen = f0 > 0.0;
+    var hi_seen = f0 <= 0.0;
+    var grow = max(hi - lo, 1e-12 * (1.0 + abs(f0)));
     var tau = 0.0;
     var z1 = e0.z;
-    if abs(r0) > tol && !non_finite(guess) {
-        let lo = min(f0, 0.0);
-        let hi = max(f0, 0.0);
-        var t = clamp(guess, lo, hi);
-        for (var it = 0; it < 8; it++) {
-            let e = lugre_residual(law, st, k, t);
-            if abs(e.x) <= tol {
-                return lugre_result(law, st, k, t, e.z);
-            }
-            if !(e.y > 0.0 && !non_finite(e.y)) {
-                break;
-            }
-            t -= e.x / e.y;
-            if !(t >= lo && t <= hi) {
-                break;
-            }
+    var done = abs(r0) <= tol;
+    var t = select(0.5 * (lo + hi), clamp(guess, lo, hi), !non_finite(guess));
+    for (var it = 0; it < 48; it++) {
+        if done {
+            break;
         }
-    }
-    if abs(r0) > tol {
-        var a = f0;
-        var b = 0.0;
-        if f0 >= 0.0 {
-            a = 0.0;
-            b = f0;
+        let e = lugre_residual(law, st, k, t);
+        tau = t;
+        z1 = e.z;
+        if abs(e.x) <= tol {
+            done = true;
+            break;
         }
-        var eb: vec3<f32>;
-        if f0 >= 0.0 {
-            eb = lugre_residual(law, st, k, b);
+        if e.x < 0.0 {
+            lo = t;
+            lo_seen = true;
         } else {
-            eb = lugre_residual(law, st, k, a);
+            hi = t;
+            hi_seen = true;
         }
-        var ea = e0;
-        var ebb = eb;
-        if f0 < 0.0 {
-            ea = eb;
-            ebb = e0;
+        if lo_seen && hi_seen && abs(hi - lo) <= tol {
+            done = true;
+            break;
         }
-        var ra = ea.x;
-        var rb = ebb.x;
-        var da = ea.y;
-        var db = ebb.y;
-        var za = ea.z;
-        var zb = ebb.z;
-        var grow = max(b - a, 1e-12 * (1.0 + abs(f0)));
-        for (var it = 0; it < 64; it++) {
-            if ra > 0.0 && rb > 0.0 {
-                b = a; rb = ra; db = da; zb = za;
-                a -= grow;
-                let e = lugre_residual(law, st, k, a);
-                ra = e.x; da = e.y; za = e.z;
-            } else if ra < 0.0 && rb < 0.0 {
-                a = b; ra = rb; da = db; za = zb;
-                b += grow;
-                let e = lugre_residual(law, st, k, b);
-                rb = e.x; db = e.y; zb = e.z;
-            } else {
-                break;
+        let newton = t - e.x / e.y;
+        let newton_ok = e.y > 0.0 && !non_finite(newton);
+        // One end not seen yet: Newton inside the presumed interval, else try that end; an
+        // end that turned out on the wrong side moves outward (doubling).
+        var next = 0.5 * (lo + hi);
+        if newton_ok && newton > lo && newton < hi {
+            next = newton;
+        } else if !hi_seen {
+            if t >= hi {
+                hi = t + grow;
+                grow *= 2.0;
             }
-            grow *= 2.0;
+            next = hi;
+        } else if !lo_seen {
+            if t <= lo {
+                lo = t - grow;
+                grow *= 2.0;
+            }
+            next = lo;
         }
-        var r: f32;
-        var dr: f32;
-        if abs(ra) < abs(rb) {
-            tau = a; r = ra; dr = da; z1 = za;
-        } else {
-            tau = b; r = rb; dr = db; z1 = zb;
-        }
-        var side = 0;
-        for (var it = 0; it < 100; it++) {
-            if abs(r) <= tol || abs(b - a) <= tol || ra == 0.0 || rb == 0.0 {
-                break;
-            }
-            var next: f32;
-            var newton_ok = dr > 0.0 && !non_finite(dr);
-            var newton = tau;
-            if newton_ok {
-                newton = tau - r / dr;
-            }
-            if newton_ok && newton > min(a, b) && newton < max(a, b) {
-                next = newton;
-            } else {
-                let t = (a * rb - b * ra) / (rb - ra);
-                if t > min(a, b) && t < max(a, b) {
-                    next = t;
-                } else {
-                    next = 0.5 * (a + b);
-                }
-            }
-            tau = next;
-            let e = lugre_residual(law, st, k, tau);
-            r = e.x; dr = e.y; z1 = e.z;
-            if (r < 0.0) == (ra < 0.0) {
-                a = tau;
-                ra = r;
-                if side == -1 {
-                    rb *= 0.5;
-                }
-                side = -1;
-            } else {
-                b = tau;
-                rb = r;
-                if side == 1 {
-                    ra *= 0.5;
-                }
-                side = 1;
-            }
-        }
+        t = next;
     }
     return lugre_result(law, st, k, tau, z1);
 }
@@ -271,26 +223,10 @@ fn implicit_step_from(law: Law, st: FState, k: Coupling, guess: f32) -> StepResu
     return coulomb_viscous_step(law, k);
 }
 
-// FrictionLaw::implicit_step_refine
+// FrictionLaw::implicit_step_refine: on the kernels the same solve from the previous sweep's
+// torque (`lugre_newton` starts from its guess anyway; the CPU's separate refine path with its
+// fallback would be paid in full on every call on SIMD lanes, see `lugre_newton`).
 fn implicit_step_refine(law: Law, st: FState, k: Coupling, tau_prev: f32) -> StepResult {
-    if law.kind != 0u || non_finite(tau_prev) {
-        return implicit_step_from(law, st, k, tau_prev);
-    }
-    var t = tau_prev;
-    for (var it = 0; it < 4; it++) {
-        let e = lugre_residual(law, st, k, t);
-        let tol = LUGRE_TOL * (1.0 + abs(t));
-        if abs(e.x) <= tol {
-            if abs(t - tau_prev) > 1e-4 * (1.0 + abs(tau_prev)) {
-                break;
-            }
-            return lugre_result(law, st, k, t, e.z);
-        }
-        if !(e.y > 0.0 && !non_finite(e.y)) {
-            break;
-        }
-        t -= e.x / e.y;
-    }
     return implicit_step_from(law, st, k, tau_prev);
 }
 

@@ -214,11 +214,22 @@ impl GpuContext {
             .and_then(|s| s.trim_end_matches("u;").parse::<usize>().ok())
             .unwrap_or(1);
         let calls = "period();\n    ".repeat(per);
+        // friction_stage's Gauss–Seidel sweep, one call per friction coordinate (constant
+        // indices keep the arrays in registers, `shaders/20_compiled.wgsl`).
+        let nf = header
+            .lines()
+            .find_map(|s| s.strip_prefix("const NF: u32 = "))
+            .and_then(|s| s.trim_end_matches("u;").parse::<usize>().ok())
+            .unwrap_or(0);
+        let sweep: String = (0..nf)
+            .map(|a| format!("gs_coordinate({a}u);\n        "))
+            .collect();
         let src = std::iter::once(header.to_string())
             .chain(sources)
             .collect::<Vec<_>>()
             .join("\n")
-            .replace("// PERIOD_CALLS", &calls);
+            .replace("// PERIOD_CALLS", &calls)
+            .replace("// FRICTION_SWEEP", &sweep);
         // Validate with naga first, for a readable error instead of a device-lost panic.
         let module = naga::front::wgsl::parse_str(&src)
             .map_err(|e| format!("GPU kernel does not compile: {}", e.emit_to_string(&src)))?;
