@@ -437,9 +437,9 @@ fn check_kind(kind: Kind, seed: u64, max_gpu_only: usize) {
             eprintln!("  {f}");
         }
     }
-    // Measured on llvmpipe (saturation on): GPU-only Composite 5, Rigid 5, Swarm 6,
-    // OpenLoop 3 of 256 (their metrics 1–4 %, the open-loop free swings up to 11 %); the
-    // bounds add ≈ 30 % for other devices' rounding (fused multiply-adds differ).
+    // Measured on llvmpipe (saturation on): GPU-only Swarm 5, Rigid 4, Composite 6,
+    // OpenLoop 2 of 256 (their metrics 1–4 % apart, the open-loop free swings up to 11 %);
+    // the bounds add ≈ 30 % for other devices' rounding (fused multiply-adds differ).
     assert!(
         gpu_only.len() <= max_gpu_only,
         "{} rollouts beyond 1 % on the GPU that the CPU does not reach under a \
@@ -455,22 +455,22 @@ fn check_kind(kind: Kind, seed: u64, max_gpu_only: usize) {
 
 #[test]
 fn swarm_matches_cpu() {
-    check_kind(Kind::Swarm, 1, 8);
+    check_kind(Kind::Swarm, 1, 7);
 }
 
 #[test]
 fn rigid_matches_cpu() {
-    check_kind(Kind::Rigid, 2, 7);
+    check_kind(Kind::Rigid, 2, 6);
 }
 
 #[test]
 fn composite_matches_cpu() {
-    check_kind(Kind::Composite, 3, 7);
+    check_kind(Kind::Composite, 3, 8);
 }
 
 #[test]
 fn open_loop_matches_cpu() {
-    check_kind(Kind::OpenLoop, 4, 4);
+    check_kind(Kind::OpenLoop, 4, 3);
 }
 
 #[test]
@@ -552,7 +552,7 @@ fn shipped_sweep_gpu_vs_cpu() {
         // positions moved by 1e-7 rad, changes its picks (shoulder 48 → 42, tip 47 → 48;
         // 20 of 98 objectives within 1 %, median gap 2.5 %, up to 10.8 %; at 1e-10 rad
         // 94 of 98, up to 6.2 %: single encoder-count flips). The GPU lies in between
-        // (measured on llvmpipe: 51 of 98 within 1 %, median 0.9 %, up to 9.5 %; picks
+        // (measured on llvmpipe: 54 of 98 within 1 %, median ≈ 0.9 %, up to 9.5 %; picks
         // shoulder 46, tip 48). What holds and is asserted: the GPU's pick is within 5 % of
         // the best on the CPU's own values (measured 2.1 % and 0.3 %; the CPU's perturbed
         // pick is 4.9 % and 0.3 % off).
@@ -571,7 +571,7 @@ fn shipped_sweep_gpu_vs_cpu() {
         gaps.len(),
         &gaps[..5]
     );
-    // Measured 51 of 98 within 1 % on llvmpipe (the rest: encoder-count flips, README).
+    // Measured 54 of 98 within 1 % on llvmpipe (the rest: encoder-count flips, README).
     assert!(
         within * 100 >= gaps.len() * 40,
         "{within} of {} within 1 %",

@@ -750,11 +750,17 @@ pub fn select(
         Ok(ctx) => {
             if backend == Backend::Auto {
                 if ctx.info().device_type == "Cpu" {
-                    // Measured (`flexarm bench`, README "GPU backend"): the software device
-                    // runs the closed-loop rollouts slower than the CPU batch runner.
+                    // Measured criterion (`flexarm bench`, README "GPU backend"): on the
+                    // 2-core software device the kernels run 1.1–1.3× the steps/s of the CPU
+                    // batch runner on all threads (1e3–1e5 rollouts), but compiling a kernel
+                    // shape costs 10–20 s there, which that margin repays only beyond ≈ 1e8
+                    // steps per shape — far more than the shipped sweeps and tuning runs
+                    // (the swarm sweep: 2.5e6). So `auto` keeps the CPU; `--backend gpu`
+                    // takes the software device for batches that large.
                     eprintln!(
-                        "backend auto: CPU (the only adapter, {}, is a software device, \
-                         measured slower than the CPU batch runner; --backend gpu uses it)",
+                        "backend auto: CPU (the only adapter, {}, is a software device: its \
+                         kernel compilation outweighs its measured speed-up below ~1e8 steps; \
+                         --backend gpu uses it)",
                         ctx.info()
                     );
                     return Ok(None);
