@@ -800,7 +800,8 @@ mod tests {
     fn split_11_products_exact_in_f32() {
         for &r in &[0.0015, 1e-4, 2.0 * std::f64::consts::PI / 4096.0, 0.37] {
             let [hi, lo] = split_11(r);
-            assert!(((hi + lo) - r).abs() <= 1e-7 * r * 1e-6, "{r}: {hi} + {lo}");
+            // |lo| ≤ 2^-11 |r|, rounded to f32 (2^-24 relative): |hi + lo − r| ≤ 2^-35 |r|.
+            assert!(((hi + lo) - r).abs() <= 2.92e-11 * r, "{r}: {hi} + {lo}");
             let h = hi as f32;
             assert_eq!(h as f64, hi);
             for n in [1.0f32, 3.0, 777.0, 4095.0, 8191.0, -8191.0] {
