@@ -214,11 +214,22 @@ impl GpuContext {
             .and_then(|s| s.trim_end_matches("u;").parse::<usize>().ok())
             .unwrap_or(1);
         let calls = "period();\n    ".repeat(per);
+        // friction_stage's Gauss–Seidel sweep, one call per friction coordinate (constant
+        // indices keep the arrays in registers, `shaders/20_compiled.wgsl`).
+        let nf = header
+            .lines()
+            .find_map(|s| s.strip_prefix("const NF: u32 = "))
+            .and_then(|s| s.trim_end_matches("u;").parse::<usize>().ok())
+            .unwrap_or(0);
+        let sweep: String = (0..nf)
+            .map(|a| format!("gs_coordinate({a}u);\n        "))
+            .collect();
         let src = std::iter::once(header.to_string())
             .chain(sources)
             .collect::<Vec<_>>()
             .join("\n")
-            .replace("// PERIOD_CALLS", &calls);
+            .replace("// PERIOD_CALLS", &calls)
+            .replace("// FRICTION_SWEEP", &sweep);
         // Validate with naga first, for a readable error instead of a device-lost panic.
         let module = naga::front::wgsl::parse_str(&src)
             .map_err(|e| format!("GPU kernel does not compile: {}", e.emit_to_string(&src)))?;
@@ -281,6 +292,8 @@ pub fn run_batch(
     ctx: &GpuContext,
     jobs: &[GpuJob],
 ) -> Result<Vec<Result<RolloutRecord, String>>, String> {
+    let t_start = std::time::Instant::now();
+    let timing = std::env::var_os("FLEXARM_GPU_TIMING").is_some();
     let mut out: Vec<Option<Result<RolloutRecord, String>>> = vec![None; jobs.len()];
     // Group by kernel shape; within a group, equal tables are uploaded once.
     let mut groups: BTreeMap<String, Vec<(usize, pack::Packed)>> = BTreeMap::new();
@@ -294,6 +307,9 @@ pub fn run_batch(
             .entry(p.shape.header.clone())
             .or_default()
             .push((i, p));
+    }
+    if timing {
+        eprintln!("gpu timing: pack {:.3} s", t_start.elapsed().as_secs_f64());
     }
     for members in groups.values() {
         let shape = &members[0].1.shape;
@@ -337,9 +353,27 @@ pub fn run_batch(
                 bytemuck::cast_slice(&table),
                 wgpu::BufferUsages::empty(),
             );
+            if timing {
+                eprintln!(
+                    "gpu timing: tables {:.3} s",
+                    t_start.elapsed().as_secs_f64()
+                );
+            }
             let recs = run_chunk(ctx, &pipeline, shape, &table_buf, part, &bases)?;
+            if timing {
+                eprintln!(
+                    "gpu timing: kernel {:.3} s",
+                    t_start.elapsed().as_secs_f64()
+                );
+            }
             for ((i, _), r) in part.iter().zip(recs) {
                 out[*i] = Some(r.map(|f| f(jobs[*i].scenario)));
+            }
+            if timing {
+                eprintln!(
+                    "gpu timing: records {:.3} s",
+                    t_start.elapsed().as_secs_f64()
+                );
             }
         }
     }
@@ -716,11 +750,17 @@ pub fn select(
         Ok(ctx) => {
             if backend == Backend::Auto {
                 if ctx.info().device_type == "Cpu" {
-                    // Measured (`flexarm bench`, README "GPU backend"): the software device
-                    // runs the closed-loop rollouts slower than the CPU batch runner.
+                    // Measured criterion (`flexarm bench`, README "GPU backend"): on the
+                    // 2-core software device the kernels run 1.1–1.3× the steps/s of the CPU
+                    // batch runner on all threads (1e3–1e5 rollouts), but compiling a kernel
+                    // shape costs 10–20 s there, which that margin repays only beyond ≈ 1e8
+                    // steps per shape — far more than the shipped sweeps and tuning runs
+                    // (the swarm sweep: 2.5e6). So `auto` keeps the CPU; `--backend gpu`
+                    // takes the software device for batches that large.
                     eprintln!(
-                        "backend auto: CPU (the only adapter, {}, is a software device, \
-                         measured slower than the CPU batch runner; --backend gpu uses it)",
+                        "backend auto: CPU (the only adapter, {}, is a software device: its \
+                         kernel compilation outweighs its measured speed-up below ~1e8 steps; \
+                         --backend gpu uses it)",
                         ctx.info()
                     );
                     return Ok(None);
