@@ -199,6 +199,23 @@ fn note_identification_backend(sc: &Scenario) {
     }
 }
 
+/// Exit status of a command stopped by Ctrl-C after writing its partial output (128 + SIGINT,
+/// as shells report an interrupted command).
+pub const INTERRUPTED: u8 = 130;
+
+/// The cancel flag a Ctrl-C sets, printing `what` ("interrupted: …") on stderr. The handler is
+/// installed once per process; where one is already installed (a second command in the same
+/// process, e.g. a test) the flag is never set by Ctrl-C.
+fn interrupt_flag(what: &'static str) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = cancel.clone();
+    let _ = ctrlc::set_handler(move || {
+        flag.store(true, std::sync::atomic::Ordering::SeqCst);
+        eprintln!("\ninterrupted: {what}");
+    });
+    cancel
+}
+
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -303,17 +320,56 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             );
             let per = crate::identify::experiments_per_joint(&spec);
             let bar = runner::progress_bar(true, (n_joints * per) as u64, "identify friction");
-            let ids = crate::identify::identify_friction_with(&sc, &spec, &mut |joint, done| {
-                bar.set_message(format!("identify friction: joint '{joint}'"));
-                bar.set_position(done as u64);
-            })?;
+            let cancel = interrupt_flag("stopping; writing what has finished");
+            let result = crate::identify::identify_friction_cancellable(
+                &sc,
+                &spec,
+                &mut |joint, done| {
+                    bar.set_message(format!("identify friction: joint '{joint}'"));
+                    bar.set_position(done as u64);
+                },
+                Some(&cancel),
+            );
             bar.finish_and_clear();
+            let (ids, stopped) = match result {
+                Ok(ids) => (ids, None),
+                Err(crate::identify::IdentifyError::Interrupted {
+                    partial,
+                    joint,
+                    done,
+                    total,
+                }) => (partial, Some((joint, done, total))),
+                Err(e) => return Err(e.into()),
+            };
             let reps = crate::identify::report::reports(&ids);
             print!("{}", crate::identify::report::table(&reps));
-            let written = crate::identify::report::write(&dir, &ids)?;
+            let total = stopped.as_ref().map_or(n_joints * per, |s| s.2);
+            let (written, summary) = crate::identify::report::write_run(
+                &dir,
+                &sc.spec.name,
+                &ids,
+                total,
+                stopped.as_ref().map(|s| (s.0.as_str(), s.1)),
+            )?;
             od.finish()?;
             for f in written {
                 println!("wrote {}", f.display());
+            }
+            if let Some((joint, done, total)) = stopped {
+                eprintln!(
+                    "interrupted during joint '{joint}' after {done} of {total} experiments: the \
+                     finished experiments' points, the fits with enough points and \
+                     summary.json (\"interrupted\": true) are in {}",
+                    dir.display()
+                );
+                for j in &summary.joints {
+                    for (dir_name, f) in [("v > 0", &j.fit_positive), ("v < 0", &j.fit_negative)] {
+                        if f != "fitted" {
+                            eprintln!("  joint '{}' {dir_name}: not fitted ({f})", j.joint);
+                        }
+                    }
+                }
+                return Ok(ExitCode::from(INTERRUPTED));
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -426,19 +482,15 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             let dir = out.unwrap_or_else(|| Path::new("out").join("reproduce"));
             let od = OutputDir::prepare(&dir, force)?;
             eprintln!("reproducing the thesis experiments into {}", dir.display());
-            let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            let flag = cancel.clone();
-            // A second handler cannot be installed in the same process; then run without one.
-            let _ = ctrlc::set_handler(move || {
-                flag.store(true, std::sync::atomic::Ordering::SeqCst);
-                eprintln!("\ninterrupted: stopping after the running experiment");
-            });
+            let cancel = interrupt_flag("stopping after the running experiment");
             let rep = match crate::reproduce::reproduce_with(&dir, quick, true, Some(cancel)) {
                 Ok(rep) => rep,
                 Err(e) => {
                     if matches!(e, crate::reproduce::ReproduceError::Interrupted { .. }) {
                         // The partial output is flexarm's: mark it as such.
                         od.finish()?;
+                        eprintln!("{e}");
+                        return Ok(ExitCode::from(INTERRUPTED));
                     }
                     return Err(e.into());
                 }

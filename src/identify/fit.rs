@@ -110,10 +110,14 @@ pub fn t975(nu: f64) -> f64 {
         + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * nu.powi(3))
 }
 
+/// Fewest points [`fit_branch`] fits: the four parameters and one degree of freedom for the
+/// confidence intervals.
+pub const MIN_POINTS: usize = 5;
+
 /// Fits one branch to points (v > 0, τ) (use magnitudes for the negative branch). `None`
-/// with fewer than five points.
+/// with fewer than [`MIN_POINTS`] points.
 pub fn fit_branch(points: &[(f64, f64)]) -> Option<FitResult> {
-    if points.len() < 5 {
+    if points.len() < MIN_POINTS {
         return None;
     }
     let mut pts = points.to_vec();

@@ -24,6 +24,7 @@ use crate::friction::FrictionSpec;
 use crate::scenario::{Scenario, runner};
 use fit::{FitResult, fit_branch};
 use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 pub use crate::scenario::spec::{IdentificationSpec, PerJoint};
 
@@ -75,6 +76,32 @@ pub enum IdentifyError {
     /// The plant diverged.
     #[error(transparent)]
     Unstable(#[from] crate::control::Unstable),
+    /// Stopped by the caller's cancel flag (Ctrl-C) during joint `joint`: `partial` holds the
+    /// joints finished and the stopped joint with the experiments it finished (its points, the
+    /// fits where a branch has enough of them, the breakaway ramps that ended); the experiment
+    /// that was running is dropped.
+    #[error(
+        "interrupted during joint '{joint}' after {done} of {total} experiments (the finished \
+         experiments' points are kept)"
+    )]
+    Interrupted {
+        /// What finished.
+        partial: Vec<JointIdentification>,
+        /// The joint whose experiment was running.
+        joint: String,
+        /// Experiments finished (as counted by the progress callback).
+        done: usize,
+        /// Experiments the whole identification has.
+        total: usize,
+    },
+}
+
+/// How often (control periods) a running experiment looks at the cancel flag: a relaxed
+/// atomic load per 64 periods costs nothing and answers Ctrl-C within a few milliseconds.
+const CANCEL_POLL: usize = 64;
+
+fn cancelled(cancel: Option<&AtomicBool>) -> bool {
+    cancel.is_some_and(|c| c.load(Ordering::Relaxed))
 }
 
 fn make_plant(sc: &Scenario) -> SensedPlant<NativePlant> {
@@ -122,12 +149,69 @@ pub fn identify_friction_with(
     spec: &IdentificationSpec,
     progress: &mut dyn FnMut(&str, usize),
 ) -> Result<Vec<JointIdentification>, IdentifyError> {
+    identify_friction_cancellable(sc, spec, progress, None)
+}
+
+/// [`identify_friction_with`] that stops once `cancel` is set (the CLI sets it on Ctrl-C; it is
+/// polled before each experiment and every [`CANCEL_POLL`] control periods inside one), with
+/// [`IdentifyError::Interrupted`] carrying what finished.
+pub fn identify_friction_cancellable(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+    progress: &mut dyn FnMut(&str, usize),
+    cancel: Option<&AtomicBool>,
+) -> Result<Vec<JointIdentification>, IdentifyError> {
     spec.validate()
         .map_err(|(key, message)| IdentifyError::Invalid {
             file: sc.source.clone(),
             key,
             message,
         })?;
+    let joints = selected_joints(sc, spec)?;
+    let total = joints.len() * experiments_per_joint(spec);
+    let mut out = vec![];
+    let mut done = 0usize;
+    for j in joints {
+        let name = sc.model.joints[j].name.clone();
+        let (points, complete) = friction_points_until(
+            sc,
+            spec,
+            j,
+            &mut |_| {
+                done += 1;
+                progress(&name, done);
+            },
+            cancel,
+        )?;
+        let (ramps, ramps_done) = if complete {
+            breakaway_until(sc, spec, j, cancel)?
+        } else {
+            ([None, None], 0)
+        };
+        let complete = complete && ramps_done == 2;
+        done += ramps_done;
+        if complete {
+            progress(&name, done);
+        }
+        out.push(joint_identification(sc, j, points, ramps));
+        if !complete {
+            return Err(IdentifyError::Interrupted {
+                partial: out,
+                joint: name,
+                done,
+                total,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The joints the identification runs on: `identification.joints`, or every joint with a
+/// true friction.
+pub fn selected_joints(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+) -> Result<Vec<usize>, IdentifyError> {
     let joints: Vec<usize> = match &spec.joints {
         Some(names) => names
             .iter()
@@ -156,38 +240,35 @@ pub fn identify_friction_with(
             ),
         });
     }
-    let mut out = vec![];
-    let mut done = 0usize;
-    for j in joints {
-        let name = sc.model.joints[j].name.clone();
-        let points = friction_points_with(sc, spec, j, &mut |_| {
-            done += 1;
-            progress(&name, done);
-        })?;
-        let pos: Vec<(f64, f64)> = points
-            .iter()
-            .filter(|p| p.v > 0.0)
-            .map(|p| (p.v, p.tau))
-            .collect();
-        let neg: Vec<(f64, f64)> = points
-            .iter()
-            .filter(|p| p.v < 0.0)
-            .map(|p| (-p.v, -p.tau))
-            .collect();
-        let (bp, bn) = breakaway(sc, spec, j)?;
-        done += 2;
-        progress(&name, done);
-        out.push(JointIdentification {
-            joint: sc.model.joints[j].name.clone(),
-            truth: sc.true_friction(j),
-            positive: fit_branch(&pos),
-            negative: fit_branch(&neg),
-            points,
-            breakaway_pos: bp,
-            breakaway_neg: bn,
-        });
+    Ok(joints)
+}
+
+/// Fits both branches of joint `j`'s points (a branch with fewer than five points has no fit).
+fn joint_identification(
+    sc: &Scenario,
+    j: usize,
+    points: Vec<FrictionPoint>,
+    ramps: [Option<f64>; 2],
+) -> JointIdentification {
+    let pos: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| p.v > 0.0)
+        .map(|p| (p.v, p.tau))
+        .collect();
+    let neg: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| p.v < 0.0)
+        .map(|p| (-p.v, -p.tau))
+        .collect();
+    JointIdentification {
+        joint: sc.model.joints[j].name.clone(),
+        truth: sc.true_friction(j),
+        positive: fit_branch(&pos),
+        negative: fit_branch(&neg),
+        points,
+        breakaway_pos: ramps[0],
+        breakaway_neg: ramps[1],
     }
-    Ok(out)
 }
 
 /// Simulates the triangle-wave experiments of joint `j` and extracts the (v, τ) points.
@@ -206,6 +287,18 @@ pub fn friction_points_with(
     j: usize,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Vec<FrictionPoint>, IdentifyError> {
+    Ok(friction_points_until(sc, spec, j, progress, None)?.0)
+}
+
+/// [`friction_points_with`] that stops when `cancel` is set: the points of the experiments
+/// that finished and whether all did (the running experiment is dropped).
+fn friction_points_until(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+    j: usize,
+    progress: &mut dyn FnMut(usize),
+    cancel: Option<&AtomicBool>,
+) -> Result<(Vec<FrictionPoint>, bool), IdentifyError> {
     let hc = runner::control_period(sc);
     let gains = pid_for(sc, spec);
     let n = sc.model.n_links();
@@ -233,7 +326,10 @@ pub fn friction_points_with(
         let mut log_q = Vec::with_capacity(periods + 1);
         let mut log_tau = Vec::with_capacity(periods + 1);
         let mut des = vec![Sample::default(); n];
-        for _ in 0..=periods {
+        for period in 0..=periods {
+            if period % CANCEL_POLL == 0 && cancelled(cancel) {
+                return Ok((points, false));
+            }
             let m = plant.measure();
             for (i, d) in des.iter_mut().enumerate() {
                 *d = if i == j {
@@ -282,7 +378,7 @@ pub fn friction_points_with(
         }
         progress(speed_index);
     }
-    Ok(points)
+    Ok((points, true))
 }
 
 /// Breakaway torques of joint `j` for a positive and a negative ramp (others held by the PID).
@@ -291,6 +387,18 @@ pub fn breakaway(
     spec: &IdentificationSpec,
     j: usize,
 ) -> Result<(Option<f64>, Option<f64>), IdentifyError> {
+    let ([p, n], _) = breakaway_until(sc, spec, j, None)?;
+    Ok((p, n))
+}
+
+/// [`breakaway`] that stops when `cancel` is set: the ramps' results ([positive, negative];
+/// a ramp that did not run or was stopped is `None`) and how many ramps ran to their end.
+fn breakaway_until(
+    sc: &Scenario,
+    spec: &IdentificationSpec,
+    j: usize,
+    cancel: Option<&AtomicBool>,
+) -> Result<([Option<f64>; 2], usize), IdentifyError> {
     let hc = runner::control_period(sc);
     let gains = pid_for(sc, spec);
     let n = sc.model.n_links();
@@ -321,7 +429,12 @@ pub fn breakaway(
             .collect();
         let t_max = limit / rate;
         let mut t = 0.0;
+        let mut period = 0usize;
         while t < t_max {
+            if period % CANCEL_POLL == 0 && cancelled(cancel) {
+                return Ok((res, k));
+            }
+            period += 1;
             let m = plant.measure();
             if (m.q_motor[j] - hold[j]).abs() > thr {
                 res[k] = Some(plant.applied()[j].abs());
@@ -333,5 +446,5 @@ pub fn breakaway(
             t = m.t + hc;
         }
     }
-    Ok((res[0], res[1]))
+    Ok((res, 2))
 }

@@ -328,3 +328,97 @@ pub fn write(dir: &Path, ids: &[JointIdentification]) -> Result<Vec<PathBuf>, Re
     }
     Ok(files)
 }
+
+/// What one joint's identification reached (`summary.json → joints`).
+#[derive(Debug, Clone, Serialize)]
+pub struct JointStatus {
+    /// Joint.
+    pub joint: String,
+    /// Measured (v, τ) points.
+    pub points: usize,
+    /// "fitted", or why not (e.g. "too few points: 3 of 5").
+    pub fit_positive: String,
+    /// The same for v < 0.
+    pub fit_negative: String,
+    /// Breakaway ramps that found a breakaway torque (of 2).
+    pub breakaway_ramps: usize,
+}
+
+/// `summary.json` of `flexarm identify friction`.
+#[derive(Debug, Clone, Serialize)]
+pub struct IdentifySummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// True when stopped (Ctrl-C) before every experiment finished: the files hold what had
+    /// finished.
+    pub interrupted: bool,
+    /// The joint whose experiment was running when stopped.
+    pub stopped_in_joint: Option<String>,
+    /// Experiments finished.
+    pub experiments_done: usize,
+    /// Experiments of the whole identification.
+    pub experiments_total: usize,
+    /// Per joint reached (joints not started are absent).
+    pub joints: Vec<JointStatus>,
+}
+
+impl IdentifySummary {
+    /// The summary of `ids`; `stopped = Some((joint, done))` when interrupted.
+    pub fn new(
+        scenario: &str,
+        ids: &[JointIdentification],
+        total: usize,
+        stopped: Option<(&str, usize)>,
+    ) -> Self {
+        let fit_text = |fit: &Option<FitResult>, id: &JointIdentification, sign: f64| {
+            if fit.is_some() {
+                "fitted".to_string()
+            } else {
+                let n = id.points.iter().filter(|p| p.v * sign > 0.0).count();
+                format!("too few points: {n} of {}", super::fit::MIN_POINTS)
+            }
+        };
+        Self {
+            scenario: scenario.into(),
+            interrupted: stopped.is_some(),
+            stopped_in_joint: stopped.map(|s| s.0.to_string()),
+            experiments_done: stopped.map_or(total, |s| s.1),
+            experiments_total: total,
+            joints: ids
+                .iter()
+                .map(|id| JointStatus {
+                    joint: id.joint.clone(),
+                    points: id.points.len(),
+                    fit_positive: fit_text(&id.positive, id, 1.0),
+                    fit_negative: fit_text(&id.negative, id, -1.0),
+                    breakaway_ramps: usize::from(id.breakaway_pos.is_some())
+                        + usize::from(id.breakaway_neg.is_some()),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Writes `summary.json` into `dir`.
+pub fn write_summary(dir: &Path, s: &IdentifySummary) -> Result<PathBuf, ReportError> {
+    let p = dir.join("summary.json");
+    write_json(&p, s)?;
+    Ok(p)
+}
+
+/// Writes everything `flexarm identify friction` writes — `points.csv`, `fit.json`,
+/// `friction_fit.png` (see [`write`]) and `summary.json` — for a finished run
+/// (`stopped = None`) or for the part of an interrupted one that finished
+/// (`stopped = Some((joint, experiments done))`, marked `"interrupted": true`).
+pub fn write_run(
+    dir: &Path,
+    scenario: &str,
+    ids: &[JointIdentification],
+    total: usize,
+    stopped: Option<(&str, usize)>,
+) -> Result<(Vec<PathBuf>, IdentifySummary), ReportError> {
+    let summary = IdentifySummary::new(scenario, ids, total, stopped);
+    let mut files = write(dir, ids)?;
+    files.push(write_summary(dir, &summary)?);
+    Ok((files, summary))
+}
