@@ -27,7 +27,12 @@ fn scenario(speeds: &[f64], joints: &[&str]) -> Scenario {
 fn cancelled_after(
     sc: &Scenario,
     after: usize,
-) -> (Vec<flexarm::identify::JointIdentification>, String, usize, usize) {
+) -> (
+    Vec<flexarm::identify::JointIdentification>,
+    String,
+    usize,
+    usize,
+) {
     let spec = sc.spec.identification.clone().unwrap();
     let cancel = AtomicBool::new(false);
     let err = identify_friction_cancellable(
@@ -51,7 +56,10 @@ fn cancelled_after(
     else {
         panic!("expected Interrupted, got {msg}");
     };
-    assert!(msg.contains(&joint) && msg.contains(&format!("{done} of {total}")), "{msg}");
+    assert!(
+        msg.contains(&joint) && msg.contains(&format!("{done} of {total}")),
+        "{msg}"
+    );
     (partial, joint, done, total)
 }
 
@@ -74,7 +82,10 @@ fn interrupted_during_the_speeds_keeps_the_finished_experiments() {
     assert!(!id.points.is_empty());
     assert_eq!(id.points.len(), full.len());
     for (a, b) in id.points.iter().zip(&full) {
-        assert_eq!((a.v, a.tau, a.v_ref, a.samples), (b.v, b.tau, b.v_ref, b.samples));
+        assert_eq!(
+            (a.v, a.tau, a.v_ref, a.samples),
+            (b.v, b.tau, b.v_ref, b.samples)
+        );
     }
     // Two speeds give 2 points per direction: fewer than the fit needs, and no breakaway ran.
     assert!(id.positive.is_none() && id.negative.is_none());
@@ -113,7 +124,10 @@ fn interrupted_in_the_second_joint_keeps_the_first_joints_fit() {
     assert_eq!(total, 2 * per);
     assert_eq!(partial.len(), 2);
     let first = &partial[0];
-    assert!(first.positive.is_some() && first.negative.is_some(), "shoulder fitted");
+    assert!(
+        first.positive.is_some() && first.negative.is_some(),
+        "shoulder fitted"
+    );
     assert!(first.breakaway_pos.is_some() && first.breakaway_neg.is_some());
     // The uninterrupted single-joint run gives the same shoulder result.
     let one = scenario(&speeds, &["shoulder"]);

@@ -456,9 +456,13 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 for (k, it) in rf.iterates.iter().enumerate() {
                     for (name, w) in &it.works {
                         println!(
-                            "  run {k} joint {name}: b = {:+.5} N·m/s, missing energy {:+.3e} J, \
+                            "  run {k} {}: b = {:+.5} N·m/s, missing energy {:+.3e} J, \
                              final error link {:+.3e} / motor {:+.3e} rad",
-                            it.b[name], w.missing, w.final_err_rad, w.final_motor_err_rad
+                            report::joint_title(name),
+                            it.b[name],
+                            w.missing,
+                            w.final_err_rad,
+                            w.final_motor_err_rad
                         );
                     }
                 }
@@ -624,13 +628,24 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             print_model(&sc.model);
             if let Some(l) = crate::scenario::checks::stability_limit(&sc) {
                 println!(
-                    "largest stable Δt of {} ≈ {:.3e} s (fastest spring mode: joint '{}', {:.4} Hz, \
-                     ζ = {:.3}; friction is implicit and adds no bound)",
+                    "largest stable Δt of {} ≈ {:.3e} s (linearized plant at the initial state, \
+                     {} mode{}; the limiting one at {:.4} Hz, ζ = {:.3}, is mostly the {}, \
+                     {:.0} % of its kinetic energy)",
                     crate::scenario::checks::integrator_of(&sc).name(),
                     l.dt_max,
-                    l.joint,
+                    l.modes,
+                    if l.modes == 1 { "" } else { "s" },
                     l.freq_hz,
-                    l.zeta
+                    l.zeta,
+                    l.coordinate,
+                    100.0 * l.energy_share
+                );
+            }
+            for b in crate::scenario::checks::bristle_modes(&sc) {
+                println!(
+                    "LuGre bristles of joint '{}': {:.4} Hz, ζ = {:.3}; an explicit friction step \
+                     would need Δt ≤ {:.3e} s, flexarm's is implicit and adds no bound",
+                    b.joint, b.freq_hz, b.zeta, b.explicit_dt_max
                 );
             }
             let warnings = crate::scenario::checks::limit_warnings(&sc);

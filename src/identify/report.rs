@@ -107,8 +107,8 @@ pub fn table(reps: &[JointReport]) -> String {
         for b in &r.branches {
             let _ = writeln!(
                 s,
-                "joint {} (v {}):",
-                r.joint,
+                "{} (v {}):",
+                crate::scenario::report::joint_title(&r.joint),
                 if b.sign == "positive" { "> 0" } else { "< 0" }
             );
             let _ = writeln!(
@@ -246,11 +246,7 @@ pub fn write(dir: &Path, ids: &[JointIdentification]) -> Result<Vec<PathBuf>, Re
         .collect();
     let mut panels: Vec<Panel> = Vec::new();
     for (id, c) in ids.iter().zip(&curves) {
-        let name = if id.joint.to_lowercase().starts_with("joint") {
-            id.joint.clone()
-        } else {
-            format!("joint {}", id.joint)
-        };
+        let name = crate::scenario::report::joint_title(&id.joint);
         let mut series = vec![];
         for (k, dir) in ["v > 0", "v < 0"].iter().enumerate() {
             series.push(Series {

@@ -671,7 +671,10 @@ pub fn write(
             continue;
         };
         panels.push(Panel {
-            title: format!("joint {}: link error q_L − q_d", r.joint),
+            title: format!(
+                "{}: link error q_L − q_d",
+                crate::scenario::report::joint_title(&r.joint)
+            ),
             x_label: "time [s]".into(),
             y_label: "error [mrad]".into(),
             series: runs
@@ -687,7 +690,10 @@ pub fn write(
             equal_aspect: false,
         });
         panels.push(Panel {
-            title: format!("joint {}: motor torque", r.joint),
+            title: format!(
+                "{}: motor torque",
+                crate::scenario::report::joint_title(&r.joint)
+            ),
             x_label: "time [s]".into(),
             y_label: "torque [N·m]".into(),
             series: runs
