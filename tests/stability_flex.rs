@@ -74,6 +74,9 @@ fn the_bending_mode_sets_the_limit_and_the_simulator_agrees() {
             l.freq_hz
         );
         assert!(l.coordinate.contains("bending mode"), "{}", l.coordinate);
+        // README's numbers: 105.17 Hz, and 7.92 Hz for the fastest joint-spring mode.
+        assert!((l.freq_hz - 105.17).abs() < 0.005, "{}", l.freq_hz);
+        assert!((f_spring - 7.92).abs() < 0.005, "{f_spring}");
         assert!(
             l.freq_hz > 3.0 * f_spring,
             "flexible modes are faster than the springs"

@@ -439,28 +439,39 @@ fn equalize(x: (f64, f64), y: (f64, f64), w: u32, h: u32) -> ((f64, f64), (f64, 
 /// Maximum number of tick labels per axis.
 const MAX_TICKS: usize = 7;
 
-/// The (1, 2, 5)·10^k tick step plotters will use at most for `span`,
-/// erring towards the smaller step (so labels never get too few decimals).
-fn tick_step(span: f64) -> f64 {
-    let span = span.max(1e-300);
-    let base = 10f64.powf(span.log10().floor() - 1.0);
-    [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0]
-        .iter()
-        .map(|m| m * base)
-        .find(|step| span / step <= MAX_TICKS as f64)
-        .unwrap_or(10.0 * base)
+/// The tick step plotters uses on `range` with [`MAX_TICKS`] labels: the spacing of its own
+/// key points (steps of 10^k × {1, 0.5, 0.2}, chosen from the snapped end points), so the labels
+/// get exactly the decimals that step needs (an estimate from the span alone once printed a
+/// 0.005 step with 2 decimals: "0.01, 0.01, 0.01").
+fn tick_step(range: (f64, f64)) -> f64 {
+    use plotters::coord::ranged1d::Ranged;
+    let (lo, hi) = (range.0.min(range.1), range.0.max(range.1));
+    let span = (hi - lo).max(1e-300);
+    let kp = plotters::coord::types::RangedCoordf64::from(lo..hi).key_points(MAX_TICKS);
+    let step = kp
+        .windows(2)
+        .map(|w| (w[1] - w[0]).abs())
+        .filter(|d| *d > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    if step.is_finite() {
+        step
+    } else {
+        10f64.powf(span.log10().floor())
+    }
 }
 
 /// Formats a tick value with a precision suited to the axis span.
 fn fmt_tick(v: f64, range: (f64, f64)) -> String {
-    let step = tick_step((range.1 - range.0).abs());
+    let step = tick_step(range);
     let v = if v.abs() < step * 1e-6 { 0.0 } else { v };
     let mag = range.0.abs().max(range.1.abs());
     if !(1e-3..1e5).contains(&mag) {
-        let digits = (mag.log10().floor() - step.log10().floor()).clamp(0.0, 6.0) as usize;
+        let digits =
+            (mag.log10().floor() - (step.log10() + 1e-9).floor()).clamp(0.0, 6.0) as usize;
         format!("{v:.digits$e}")
     } else {
-        let decimals = (-step.log10().floor()).clamp(0.0, 10.0) as usize;
+        // 1e-9: a step of 0.1 computed as 0.09999… still needs one decimal, not two.
+        let decimals = (-step.log10() - 1e-9).ceil().clamp(0.0, 10.0) as usize;
         format!("{v:.decimals$}")
     }
 }
@@ -735,6 +746,40 @@ fn legend_corner(
         }
     }
     corners[best.1].0.clone()
+}
+
+#[cfg(test)]
+mod tick_tests {
+    use super::*;
+    use plotters::coord::ranged1d::Ranged;
+
+    /// Over many ranges (spans 1e-4 … 1e4, offsets), the labels plotters draws are distinct
+    /// and each reads back within a tenth of the step of its value.
+    #[test]
+    fn tick_labels_are_distinct_and_faithful() {
+        let mut n = 0;
+        for e in -4..=4 {
+            for m in [1.0, 1.3, 2.1, 3.3, 4.7, 6.9, 9.4] {
+                for off in [-0.37, 0.0, 0.51, 3.0] {
+                    let span = m * 10f64.powi(e);
+                    let r = (off * span - 0.13 * span, off * span + 0.87 * span);
+                    let kp = plotters::coord::types::RangedCoordf64::from(r.0..r.1)
+                        .key_points(MAX_TICKS);
+                    let labels: Vec<String> = kp.iter().map(|v| fmt_tick(*v, r)).collect();
+                    let step = tick_step(r);
+                    for (v, l) in kp.iter().zip(&labels) {
+                        let back: f64 = l.parse().unwrap();
+                        assert!((back - v).abs() <= 0.1 * step, "{r:?}: {v} → {l}");
+                    }
+                    let mut d = labels.clone();
+                    d.dedup();
+                    assert_eq!(d.len(), labels.len(), "{r:?}: {labels:?}");
+                    n += 1;
+                }
+            }
+        }
+        assert_eq!(n, 9 * 7 * 4);
+    }
 }
 
 #[cfg(test)]
@@ -1029,6 +1074,8 @@ mod tests {
     #[test]
     fn tick_format_is_compact() {
         assert_eq!(fmt_tick(0.5, (0.0, 2.0)), "0.5");
+        // The puma560 j5 error panel: plotters steps 0.005 there, so three decimals.
+        assert_eq!(fmt_tick(0.025, (-0.0157, 0.0317)), "0.025");
         assert_eq!(fmt_tick(2.7, (2.25, 2.75)), "2.7");
         assert_eq!(fmt_tick(35.0, (-5.0, 105.0)), "35");
         assert_eq!(fmt_tick(4.0, (0.0, 10.0)), "4");

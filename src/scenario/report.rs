@@ -1,6 +1,7 @@
 //! Writes a run's results: `timeseries.csv`, `summary.json` and PNG plots.
 
 use super::runner::{RunResult, TimeSeries};
+use crate::model::input::num;
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use std::path::{Path, PathBuf};
 
@@ -378,6 +379,50 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
         }
     };
     let div_label = t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)"));
+    // URDF limits the run crossed (summary.limit_violations), drawn as horizontal dashed
+    // lines over the run: the effort limit ± in torque.png, the crossed position bound in
+    // angles.png. Only crossed limits are drawn, so they never set the range of a plot whose
+    // data stay well inside them.
+    let t_ends: Vec<f64> = match (s.t.first(), s.t.last()) {
+        (Some(&a), Some(&b)) => vec![a, b],
+        _ => vec![],
+    };
+    let crossed = |j: usize, kind: &str| {
+        sm.limit_violations
+            .iter()
+            .find(|v| v.kind == kind && v.joint == s.joints[j])
+    };
+    let limit_lines: Vec<Vec<(String, Vec<f64>, Vec<f64>)>> = (0..nj)
+        .map(|j| {
+            let mut out = vec![];
+            if t_ends.is_empty() {
+                return out;
+            }
+            if let Some(v) = crossed(j, "effort") {
+                let l = v.limit.abs();
+                let what = if v.saturated {
+                    "saturated"
+                } else {
+                    "not enforced"
+                };
+                // ±l as one series (one colour, one legend entry), broken by a NaN.
+                let (a, b) = (t_ends[0], t_ends[1]);
+                out.push((
+                    format!("effort limit ±{} N·m ({what})", num(l)),
+                    vec![a, b, f64::NAN, a, b],
+                    vec![l, l, f64::NAN, -l, -l],
+                ));
+            }
+            if let Some(v) = crossed(j, "position") {
+                out.push((
+                    format!("position limit {} rad", num(v.limit)),
+                    t_ends.clone(),
+                    vec![v.limit, v.limit],
+                ));
+            }
+            out
+        })
+        .collect();
 
     // Link vs desired angle.
     let angle_spans: Vec<Vec<f64>> = (0..nj)
@@ -395,7 +440,15 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             if t_div.is_some() {
                 ser.push(line(&div_label, &div_x, &angle_spans[j], LineStyle::Dashed));
             }
-            panel(joint_title(&s.joints[j]), "t [s]", "angle [rad]", ser)
+            for (label, x, y) in limit_lines[j].iter().filter(|l| l.0.starts_with("position")) {
+                ser.push(line(label, x, y, LineStyle::Dashed));
+            }
+            panel(
+                format!("{}: angles", joint_title(&s.joints[j])),
+                "t [s]",
+                "angle [rad]",
+                ser,
+            )
         })
         .collect();
     files.push(fig(dir, "angles.png", &title, panels, cols)?);
@@ -479,6 +532,9 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             ];
             if t_div.is_some() {
                 ser.push(line(&div_label, &div_x, &tau_spans[j], LineStyle::Dashed));
+            }
+            for (label, x, y) in limit_lines[j].iter().filter(|l| l.0.starts_with("effort")) {
+                ser.push(line(label, x, y, LineStyle::Dashed));
             }
             panel(
                 format!("{}: torques", joint_title(&s.joints[j])),
