@@ -161,6 +161,113 @@ pub enum PlotError {
     },
 }
 
+/// What a figure shows, for `plots.json` beside the PNGs (and tests): per panel its title,
+/// axis labels, the plotted axis ranges (as drawn: data range plus margin) and per series its
+/// label, style and finite / non-finite point counts with the finite y range.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FigureMeta {
+    /// PNG file name.
+    pub file: String,
+    /// Figure title.
+    pub title: String,
+    /// Panels in drawing order.
+    pub panels: Vec<PanelMeta>,
+}
+
+/// One panel of a [`FigureMeta`].
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PanelMeta {
+    /// Caption.
+    pub title: String,
+    /// Horizontal axis label.
+    pub x_label: String,
+    /// Vertical axis label.
+    pub y_label: String,
+    /// Plotted x range (before an equal-aspect widening).
+    pub x_range: [f64; 2],
+    /// Plotted y range (before an equal-aspect widening).
+    pub y_range: [f64; 2],
+    /// Series.
+    pub series: Vec<SeriesMeta>,
+}
+
+/// One series of a [`PanelMeta`].
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SeriesMeta {
+    /// Legend text ("" for none).
+    pub label: String,
+    /// "solid", "dashed" or "markers".
+    pub style: String,
+    /// Points with finite x and y.
+    pub points: usize,
+    /// Points skipped as non-finite.
+    pub non_finite: usize,
+    /// Finite y range, None without finite points.
+    pub y_range: Option<[f64; 2]>,
+}
+
+impl FigureMeta {
+    /// The description of `fig` written as `file`.
+    pub fn of(file: &str, fig: &Figure) -> FigureMeta {
+        let panels = fig
+            .panels
+            .iter()
+            .map(|p| {
+                let finite = || {
+                    p.series.iter().flat_map(|s| {
+                        s.x.iter()
+                            .zip(s.y)
+                            .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    })
+                };
+                let xr = axis_range(finite().map(|(x, _)| *x));
+                let yr = axis_range(finite().map(|(_, y)| *y));
+                PanelMeta {
+                    title: p.title.clone(),
+                    x_label: p.x_label.clone(),
+                    y_label: p.y_label.clone(),
+                    x_range: [xr.0, xr.1],
+                    y_range: [yr.0, yr.1],
+                    series: p
+                        .series
+                        .iter()
+                        .map(|s| {
+                            let ys: Vec<f64> =
+                                s.x.iter()
+                                    .zip(s.y)
+                                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                                    .map(|(_, y)| *y)
+                                    .collect();
+                            SeriesMeta {
+                                label: s.label.clone(),
+                                style: match s.style {
+                                    LineStyle::Solid => "solid",
+                                    LineStyle::Dashed => "dashed",
+                                    LineStyle::Markers => "markers",
+                                }
+                                .into(),
+                                points: ys.len(),
+                                non_finite: s.x.len().min(s.y.len()) - ys.len(),
+                                y_range: (!ys.is_empty()).then(|| {
+                                    [
+                                        ys.iter().copied().fold(f64::INFINITY, f64::min),
+                                        ys.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                                    ]
+                                }),
+                            }
+                        })
+                        .collect(),
+                }
+            })
+            .collect();
+        FigureMeta {
+            file: file.to_string(),
+            title: fig.title.clone(),
+            panels,
+        }
+    }
+}
+
 /// Registers the embedded font with plotters exactly once.
 fn ensure_font() -> Result<(), PlotError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
@@ -466,8 +573,7 @@ fn fmt_tick(v: f64, range: (f64, f64)) -> String {
     let v = if v.abs() < step * 1e-6 { 0.0 } else { v };
     let mag = range.0.abs().max(range.1.abs());
     if !(1e-3..1e5).contains(&mag) {
-        let digits =
-            (mag.log10().floor() - (step.log10() + 1e-9).floor()).clamp(0.0, 6.0) as usize;
+        let digits = (mag.log10().floor() - (step.log10() + 1e-9).floor()).clamp(0.0, 6.0) as usize;
         format!("{v:.digits$e}")
     } else {
         // 1e-9: a step of 0.1 computed as 0.09999… still needs one decimal, not two.

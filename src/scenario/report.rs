@@ -153,9 +153,12 @@ pub fn write_all(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportErro
     let p = dir.join("summary.json");
     write_json(&p, &res.summary)?;
     files.push(p);
+    let index = dir.join(PLOTS_INDEX);
+    let _ = std::fs::remove_file(&index);
     files.extend(write_plots(dir, res)?);
     if let Some(h) = res.controller.as_ref().filter(|h| !h.t.is_empty()) {
-        files.extend(write_histories(dir, h, &res.summary.controller)?);
+        let t_div = res.summary.unstable.as_ref().map(|u| u.t);
+        files.extend(write_histories(dir, h, &res.summary.controller, t_div)?);
     }
     if res
         .series
@@ -164,6 +167,9 @@ pub fn write_all(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportErro
         .is_some_and(|c| c.len() == res.series.t.len())
     {
         files.extend(write_flexible(dir, res)?);
+    }
+    if index.exists() {
+        files.push(index);
     }
     Ok(files)
 }
@@ -182,6 +188,35 @@ pub fn write_flexible(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, Repor
     let fe_w: Vec<Vec<f64>> = r
         .map(|r| r.series.tip_deflection.iter().map(|v| mm(v)).collect())
         .unwrap_or_default();
+    // The divergence marker of the other time plots (write_plots), here too.
+    let t_div = res.summary.unstable.as_ref().map(|u| u.t);
+    let div_x: Vec<f64> = t_div.map_or(vec![], |t| vec![t, t]);
+    let div_label = t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)"));
+    let span_of = |ys: &[&[f64]]| -> Vec<f64> {
+        let (lo, hi) = ys
+            .iter()
+            .flat_map(|v| v.iter())
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        if lo <= hi {
+            vec![lo, hi]
+        } else {
+            vec![0.0, 0.0]
+        }
+    };
+    let w_spans: Vec<Vec<f64>> = (0..s.joints.len()).map(|j| span_of(&[&am_w[j]])).collect();
+    let q_spans: Vec<Vec<f64>> = (0..s.joints.len())
+        .map(|j| span_of(&[&s.q_link[j]]))
+        .collect();
+    // Modal amplitudes in mm, as the tip deflections (the shapes are normalized to a unit
+    // tip value, so δ is a length).
+    let modal_mm: Vec<Vec<f64>> = s.modal.iter().map(|v| mm(v)).collect();
+    let modal_refs: Vec<&[f64]> = modal_mm.iter().map(|v| v.as_slice()).collect();
+    let modal_span = span_of(&modal_refs);
+    let slope_refs: Vec<&[f64]> = s.tip_slope.iter().map(|v| v.as_slice()).collect();
+    let slope_span = span_of(&slope_refs);
     let mut panels = Vec::new();
     for (j, name) in s.joints.iter().enumerate() {
         let mut ser = vec![line("assumed modes", &s.t, &am_w[j], LineStyle::Solid)];
@@ -195,8 +230,14 @@ pub fn write_flexible(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, Repor
                 LineStyle::Dashed,
             ));
         }
+        if t_div.is_some() {
+            ser.push(line(&div_label, &div_x, &w_spans[j], LineStyle::Dashed));
+        }
         panels.push(panel(
-            format!("link of {name}: tip deflection from its rigid shadow"),
+            format!(
+                "link of {}: tip deflection from its rigid shadow",
+                joint_title(name)
+            ),
             "t [s]",
             "w(L) [mm]",
             ser,
@@ -210,34 +251,49 @@ pub fn write_flexible(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, Repor
                 LineStyle::Dashed,
             ));
         }
+        if t_div.is_some() {
+            ser.push(line(&div_label, &div_x, &q_spans[j], LineStyle::Dashed));
+        }
         panels.push(panel(
-            format!("joint {name}: link angle"),
+            format!("{}: link angle", joint_title(name)),
             "t [s]",
             "q [rad]",
             ser,
         ));
     }
     files.push(fig(dir, "deflection.png", &title, panels, 2)?);
+    // Legends "shoulder, mode 1" (the CSV column is modal.shoulder.1).
+    let modal_labels: Vec<String> = s
+        .modal_names
+        .iter()
+        .map(|n| match n.rsplit_once('.') {
+            Some((j, k)) => format!("{j}, mode {k}"),
+            None => n.clone(),
+        })
+        .collect();
+    let mut modal_series: Vec<Series> = modal_mm
+        .iter()
+        .zip(&modal_labels)
+        .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
+        .collect();
+    let mut slope_series: Vec<Series> = s
+        .tip_slope
+        .iter()
+        .zip(&s.joints)
+        .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
+        .collect();
+    if t_div.is_some() {
+        modal_series.push(line(&div_label, &div_x, &modal_span, LineStyle::Dashed));
+        slope_series.push(line(&div_label, &div_x, &slope_span, LineStyle::Dashed));
+    }
     let panels = vec![
-        panel(
-            "modal amplitudes".into(),
-            "t [s]",
-            "δ [m]",
-            s.modal
-                .iter()
-                .zip(&s.modal_names)
-                .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
-                .collect(),
-        ),
+        panel("modal amplitudes".into(), "t [s]", "δ [mm]", modal_series),
+        // An ASCII prime: the embedded font's renderer drops U+2032 ("w′(L)" drew as "w(L)").
         panel(
             "link slopes at the next joint".into(),
             "t [s]",
-            "w′(L) [rad]",
-            s.tip_slope
-                .iter()
-                .zip(&s.joints)
-                .map(|(m, n)| line(n, &s.t, m, LineStyle::Solid))
-                .collect(),
+            "slope w'(L) [rad]",
+            slope_series,
         ),
     ];
     files.push(fig(dir, "modes.png", &title, panels, 2)?);
@@ -252,11 +308,13 @@ pub fn write_flexible(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, Repor
     Ok(files)
 }
 
-/// Writes a controller's internal signals as `controller.csv` and `controller.png`.
+/// Writes a controller's internal signals as `controller.csv` and `controller.png` (with the
+/// divergence marked at `t_div`, s, as in the other time plots).
 pub fn write_histories(
     dir: &Path,
     h: &crate::control::Histories,
     name: &str,
+    t_div: Option<f64>,
 ) -> Result<Vec<PathBuf>, ReportError> {
     let p = dir.join("controller.csv");
     let mut w = csv::Writer::from_path(&p).map_err(|e| io_err(&p, e))?;
@@ -304,27 +362,49 @@ pub fn write_histories(
             None => groups.push((key, quantity, vec![i])),
         }
     }
+    let column = |i: usize| -> &[f64] {
+        if mm[i].is_empty() {
+            &h.columns[i].1
+        } else {
+            &mm[i]
+        }
+    };
+    let div_x: Vec<f64> = t_div.map_or(vec![], |t| vec![t, t]);
+    let div_label = t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)"));
+    let div_spans: Vec<Vec<f64>> = groups
+        .iter()
+        .map(|(_, _, idx)| {
+            let (lo, hi) = idx
+                .iter()
+                .flat_map(|&i| column(i).iter())
+                .filter(|v| v.is_finite())
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                    (a.min(x), b.max(x))
+                });
+            if lo <= hi {
+                vec![lo, hi]
+            } else {
+                vec![0.0, 0.0]
+            }
+        })
+        .collect();
     let panels = groups
         .iter()
-        .map(|(axis, quantity, idx)| {
-            panel(
-                quantity.clone(),
-                "t [s]",
-                axis,
-                idx.iter()
-                    .map(|&i| {
-                        let (name, _) = split(&h.columns[i].0);
-                        // The legend names the joint (the panel names the quantity).
-                        let label = name.split_once('.').map_or("", |(_, j)| j);
-                        let y: &[f64] = if mm[i].is_empty() {
-                            &h.columns[i].1
-                        } else {
-                            &mm[i]
-                        };
-                        line(label, &h.t, y, LineStyle::Solid)
-                    })
-                    .collect(),
-            )
+        .zip(&div_spans)
+        .map(|((axis, quantity, idx), span)| {
+            let mut ser: Vec<Series> = idx
+                .iter()
+                .map(|&i| {
+                    let (name, _) = split(&h.columns[i].0);
+                    // The legend names the joint (the panel names the quantity).
+                    let label = name.split_once('.').map_or("", |(_, j)| j);
+                    line(label, &h.t, column(i), LineStyle::Solid)
+                })
+                .collect();
+            if t_div.is_some() {
+                ser.push(line(&div_label, &div_x, span, LineStyle::Dashed));
+            }
+            panel(quantity.clone(), "t [s]", axis, ser)
         })
         .collect();
     let png = fig(
@@ -440,7 +520,10 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             if t_div.is_some() {
                 ser.push(line(&div_label, &div_x, &angle_spans[j], LineStyle::Dashed));
             }
-            for (label, x, y) in limit_lines[j].iter().filter(|l| l.0.starts_with("position")) {
+            for (label, x, y) in limit_lines[j]
+                .iter()
+                .filter(|l| l.0.starts_with("position"))
+            {
                 ser.push(line(label, x, y, LineStyle::Dashed));
             }
             panel(
@@ -636,5 +719,25 @@ fn fig(
         panel_size: (640, 420),
     };
     write_png(&p, &f)?;
+    // Append this figure's description to plots.json (write_all removes the file of an
+    // earlier run first and lists it with the files written).
+    let index = dir.join(PLOTS_INDEX);
+    let mut all: Vec<serde_json::Value> = std::fs::read_to_string(&index)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    all.push(
+        serde_json::to_value(crate::output::plot::FigureMeta::of(name, &f)).map_err(|e| {
+            ReportError::Io {
+                path: index.display().to_string(),
+                message: e.to_string(),
+            }
+        })?,
+    );
+    write_json(&index, &all)?;
     Ok(p)
 }
+
+/// The file beside a run's PNGs describing them ([`crate::output::plot::FigureMeta`]: titles,
+/// axis labels, plotted ranges, series labels and point counts).
+pub const PLOTS_INDEX: &str = "plots.json";
