@@ -151,7 +151,7 @@ fn sigint_to_the_binary_writes_partial_output_and_exits_130() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = std::env::temp_dir().join(format!("flexarm-identify-sigint-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
         .args(["identify", "friction"])
         .arg(root.join("scenarios/trlfj_identify.toml"))
         .arg("--out")

@@ -327,7 +327,7 @@ fn friction_points_until(
         let mut log_tau = Vec::with_capacity(periods + 1);
         let mut des = vec![Sample::default(); n];
         for period in 0..=periods {
-            if period % CANCEL_POLL == 0 && cancelled(cancel) {
+            if period.is_multiple_of(CANCEL_POLL) && cancelled(cancel) {
                 return Ok((points, false));
             }
             let m = plant.measure();
@@ -431,7 +431,7 @@ fn breakaway_until(
         let mut t = 0.0;
         let mut period = 0usize;
         while t < t_max {
-            if period % CANCEL_POLL == 0 && cancelled(cancel) {
+            if period.is_multiple_of(CANCEL_POLL) && cancelled(cancel) {
                 return Ok((res, k));
             }
             period += 1;

@@ -472,7 +472,7 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
             .iter()
             .find(|v| v.kind == kind && v.joint == s.joints[j])
     };
-    let limit_lines: Vec<Vec<(String, Vec<f64>, Vec<f64>)>> = (0..nj)
+    let limit_lines: Vec<Vec<LimitLine>> = (0..nj)
         .map(|j| {
             let mut out = vec![];
             if t_ends.is_empty() {
@@ -737,6 +737,9 @@ fn fig(
     write_json(&index, &all)?;
     Ok(p)
 }
+
+/// A crossed URDF limit drawn in a plot: legend, x and y of its dashed line(s).
+type LimitLine = (String, Vec<f64>, Vec<f64>);
 
 /// The file beside a run's PNGs describing them ([`crate::output::plot::FigureMeta`]: titles,
 /// axis labels, plotted ranges, series labels and point counts).
