@@ -1180,8 +1180,9 @@ mod tests {
     #[test]
     fn tick_format_is_compact() {
         assert_eq!(fmt_tick(0.5, (0.0, 2.0)), "0.5");
-        // The puma560 j5 error panel: plotters steps 0.005 there, so three decimals.
-        assert_eq!(fmt_tick(0.025, (-0.0157, 0.0317)), "0.025");
+        // A range like the puma560 j5 error panel's: plotters steps 0.005 there (7 points), so
+        // three decimals (the span-based estimate gave 0.01 and printed "0.03").
+        assert_eq!(fmt_tick(0.025, (-0.0095, 0.0262)), "0.025");
         assert_eq!(fmt_tick(2.7, (2.25, 2.75)), "2.7");
         assert_eq!(fmt_tick(35.0, (-5.0, 105.0)), "35");
         assert_eq!(fmt_tick(4.0, (0.0, 10.0)), "4");

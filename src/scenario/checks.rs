@@ -203,6 +203,17 @@ pub fn linearized_plant(sc: &Scenario) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
     Some((a, m))
 }
 
+/// Eigenvalues of `m` by nalgebra's real Schur form with an iteration cap (its
+/// `complex_eigenvalues` iterates without one, so a non-finite or pathological matrix from a
+/// fuzzed input could hang it); None when `m` is not finite or the iteration fails.
+fn eigenvalues(m: DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
+    if !m.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let schur = nalgebra::linalg::Schur::try_new(m, f64::EPSILON, 10_000)?;
+    Some(schur.complex_eigenvalues().iter().copied().collect())
+}
+
 /// Spectral radius of the semi-implicit Euler step matrix of the linear system `a` at `h`.
 fn semi_implicit_radius(a: &DMatrix<f64>, nx: usize, h: f64) -> f64 {
     let ax = a.view((nx, 0), (nx, nx));
@@ -218,8 +229,10 @@ fn semi_implicit_radius(a: &DMatrix<f64>, nx: usize, h: f64) -> f64 {
         .copy_from(&(&id + ax * (h * h)));
     // Rigid-body modes (λ = 0, a Jordan block) map to μ = 1, which rounding splits into
     // 1 ± O(√ε): polynomial drift, not growth, so they are left out.
-    sm.complex_eigenvalues()
-        .iter()
+    let Some(eig) = eigenvalues(sm) else {
+        return f64::INFINITY; // no convergence: treated as unstable
+    };
+    eig.iter()
         .filter(|m| (*m - Complex::new(1.0, 0.0)).norm() > 1e-6)
         .map(|l| l.norm())
         .fold(0.0, f64::max)
@@ -234,7 +247,7 @@ pub fn stability_limit(sc: &Scenario) -> Option<StepLimit> {
     }
     let (a, mass) = linearized_plant(sc)?;
     let nx = mass.nrows();
-    let eig = a.complex_eigenvalues();
+    let eig = eigenvalues(a.clone())?;
     let wmax = eig.iter().map(|l| l.norm()).fold(0.0, f64::max);
     if !(wmax.is_finite() && wmax > 0.0) {
         return None;
