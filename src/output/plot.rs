@@ -161,6 +161,113 @@ pub enum PlotError {
     },
 }
 
+/// What a figure shows, for `plots.json` beside the PNGs (and tests): per panel its title,
+/// axis labels, the plotted axis ranges (as drawn: data range plus margin) and per series its
+/// label, style and finite / non-finite point counts with the finite y range.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FigureMeta {
+    /// PNG file name.
+    pub file: String,
+    /// Figure title.
+    pub title: String,
+    /// Panels in drawing order.
+    pub panels: Vec<PanelMeta>,
+}
+
+/// One panel of a [`FigureMeta`].
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PanelMeta {
+    /// Caption.
+    pub title: String,
+    /// Horizontal axis label.
+    pub x_label: String,
+    /// Vertical axis label.
+    pub y_label: String,
+    /// Plotted x range (before an equal-aspect widening).
+    pub x_range: [f64; 2],
+    /// Plotted y range (before an equal-aspect widening).
+    pub y_range: [f64; 2],
+    /// Series.
+    pub series: Vec<SeriesMeta>,
+}
+
+/// One series of a [`PanelMeta`].
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SeriesMeta {
+    /// Legend text ("" for none).
+    pub label: String,
+    /// "solid", "dashed" or "markers".
+    pub style: String,
+    /// Points with finite x and y.
+    pub points: usize,
+    /// Points skipped as non-finite.
+    pub non_finite: usize,
+    /// Finite y range, None without finite points.
+    pub y_range: Option<[f64; 2]>,
+}
+
+impl FigureMeta {
+    /// The description of `fig` written as `file`.
+    pub fn of(file: &str, fig: &Figure) -> FigureMeta {
+        let panels = fig
+            .panels
+            .iter()
+            .map(|p| {
+                let finite = || {
+                    p.series.iter().flat_map(|s| {
+                        s.x.iter()
+                            .zip(s.y)
+                            .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    })
+                };
+                let xr = axis_range(finite().map(|(x, _)| *x));
+                let yr = axis_range(finite().map(|(_, y)| *y));
+                PanelMeta {
+                    title: p.title.clone(),
+                    x_label: p.x_label.clone(),
+                    y_label: p.y_label.clone(),
+                    x_range: [xr.0, xr.1],
+                    y_range: [yr.0, yr.1],
+                    series: p
+                        .series
+                        .iter()
+                        .map(|s| {
+                            let ys: Vec<f64> =
+                                s.x.iter()
+                                    .zip(s.y)
+                                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                                    .map(|(_, y)| *y)
+                                    .collect();
+                            SeriesMeta {
+                                label: s.label.clone(),
+                                style: match s.style {
+                                    LineStyle::Solid => "solid",
+                                    LineStyle::Dashed => "dashed",
+                                    LineStyle::Markers => "markers",
+                                }
+                                .into(),
+                                points: ys.len(),
+                                non_finite: s.x.len().min(s.y.len()) - ys.len(),
+                                y_range: (!ys.is_empty()).then(|| {
+                                    [
+                                        ys.iter().copied().fold(f64::INFINITY, f64::min),
+                                        ys.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                                    ]
+                                }),
+                            }
+                        })
+                        .collect(),
+                }
+            })
+            .collect();
+        FigureMeta {
+            file: file.to_string(),
+            title: fig.title.clone(),
+            panels,
+        }
+    }
+}
+
 /// Registers the embedded font with plotters exactly once.
 fn ensure_font() -> Result<(), PlotError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
@@ -439,28 +546,38 @@ fn equalize(x: (f64, f64), y: (f64, f64), w: u32, h: u32) -> ((f64, f64), (f64, 
 /// Maximum number of tick labels per axis.
 const MAX_TICKS: usize = 7;
 
-/// The (1, 2, 5)·10^k tick step plotters will use at most for `span`,
-/// erring towards the smaller step (so labels never get too few decimals).
-fn tick_step(span: f64) -> f64 {
-    let span = span.max(1e-300);
-    let base = 10f64.powf(span.log10().floor() - 1.0);
-    [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0]
-        .iter()
-        .map(|m| m * base)
-        .find(|step| span / step <= MAX_TICKS as f64)
-        .unwrap_or(10.0 * base)
+/// The tick step plotters uses on `range` with [`MAX_TICKS`] labels: the spacing of its own
+/// key points (steps of 10^k × {1, 0.5, 0.2}, chosen from the snapped end points), so the labels
+/// get exactly the decimals that step needs (an estimate from the span alone once printed a
+/// 0.005 step with 2 decimals: "0.01, 0.01, 0.01").
+fn tick_step(range: (f64, f64)) -> f64 {
+    use plotters::coord::ranged1d::Ranged;
+    let (lo, hi) = (range.0.min(range.1), range.0.max(range.1));
+    let span = (hi - lo).max(1e-300);
+    let kp = plotters::coord::types::RangedCoordf64::from(lo..hi).key_points(MAX_TICKS);
+    let step = kp
+        .windows(2)
+        .map(|w| (w[1] - w[0]).abs())
+        .filter(|d| *d > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    if step.is_finite() {
+        step
+    } else {
+        10f64.powf(span.log10().floor())
+    }
 }
 
 /// Formats a tick value with a precision suited to the axis span.
 fn fmt_tick(v: f64, range: (f64, f64)) -> String {
-    let step = tick_step((range.1 - range.0).abs());
+    let step = tick_step(range);
     let v = if v.abs() < step * 1e-6 { 0.0 } else { v };
     let mag = range.0.abs().max(range.1.abs());
     if !(1e-3..1e5).contains(&mag) {
-        let digits = (mag.log10().floor() - step.log10().floor()).clamp(0.0, 6.0) as usize;
+        let digits = (mag.log10().floor() - (step.log10() + 1e-9).floor()).clamp(0.0, 6.0) as usize;
         format!("{v:.digits$e}")
     } else {
-        let decimals = (-step.log10().floor()).clamp(0.0, 10.0) as usize;
+        // 1e-9: a step of 0.1 computed as 0.09999… still needs one decimal, not two.
+        let decimals = (-step.log10() - 1e-9).ceil().clamp(0.0, 10.0) as usize;
         format!("{v:.decimals$}")
     }
 }
@@ -735,6 +852,40 @@ fn legend_corner(
         }
     }
     corners[best.1].0.clone()
+}
+
+#[cfg(test)]
+mod tick_tests {
+    use super::*;
+    use plotters::coord::ranged1d::Ranged;
+
+    /// Over many ranges (spans 1e-4 … 1e4, offsets), the labels plotters draws are distinct
+    /// and each reads back within a tenth of the step of its value.
+    #[test]
+    fn tick_labels_are_distinct_and_faithful() {
+        let mut n = 0;
+        for e in -4..=4 {
+            for m in [1.0, 1.3, 2.1, 3.3, 4.7, 6.9, 9.4] {
+                for off in [-0.37, 0.0, 0.51, 3.0] {
+                    let span = m * 10f64.powi(e);
+                    let r = (off * span - 0.13 * span, off * span + 0.87 * span);
+                    let kp = plotters::coord::types::RangedCoordf64::from(r.0..r.1)
+                        .key_points(MAX_TICKS);
+                    let labels: Vec<String> = kp.iter().map(|v| fmt_tick(*v, r)).collect();
+                    let step = tick_step(r);
+                    for (v, l) in kp.iter().zip(&labels) {
+                        let back: f64 = l.parse().unwrap();
+                        assert!((back - v).abs() <= 0.1 * step, "{r:?}: {v} → {l}");
+                    }
+                    let mut d = labels.clone();
+                    d.dedup();
+                    assert_eq!(d.len(), labels.len(), "{r:?}: {labels:?}");
+                    n += 1;
+                }
+            }
+        }
+        assert_eq!(n, 9 * 7 * 4);
+    }
 }
 
 #[cfg(test)]
@@ -1029,6 +1180,9 @@ mod tests {
     #[test]
     fn tick_format_is_compact() {
         assert_eq!(fmt_tick(0.5, (0.0, 2.0)), "0.5");
+        // A range like the puma560 j5 error panel's: plotters steps 0.005 there (7 points), so
+        // three decimals (the span-based estimate gave 0.01 and printed "0.03").
+        assert_eq!(fmt_tick(0.025, (-0.0095, 0.0262)), "0.025");
         assert_eq!(fmt_tick(2.7, (2.25, 2.75)), "2.7");
         assert_eq!(fmt_tick(35.0, (-5.0, 105.0)), "35");
         assert_eq!(fmt_tick(4.0, (0.0, 10.0)), "4");
