@@ -186,6 +186,9 @@ fn cholesky_solve() {
 
 // factor_const: S = A − B J⁻¹ Bᵀ (constant part precomputed), then Cholesky.
 fn factor() -> bool {
+    if TREE {
+        return factor_kernel(); // 25_chain3d.wgsl
+    }
     for (var i = 0u; i < M; i++) {
         S_JINV[i] = JINV_C[i];
     }
@@ -221,7 +224,11 @@ fn solve_in_place() {
 
 // CompiledModel::accel at the stage point into S_A.
 fn accel() -> bool {
-    planar_kernel();
+    if TREE {
+        tree_mass_and_bias(); // 25_chain3d.wgsl
+    } else {
+        planar_kernel();
+    }
     applied_forces();
     for (var i = 0u; i < NX; i++) {
         S_RHS[i] = S_FORCE[i] - S_BIAS[i];

@@ -257,8 +257,7 @@ fn control(k: u32) {
         for (var j = 0u; j < N; j++) {
             q[j] = val(MQL[j]);
         }
-        let tip = tip_plane(q);
-        let tip_err = length(tip - vec2<f32>(row(k, R_TIP), row(k, R_TIP + 1u)));
+        let tip_err = tip_error(q, k);
         let ustep = row(k, R_SWARM);
         if ustep >= 0.0 {
             for (var j = 0u; j < N; j++) {
@@ -304,7 +303,7 @@ fn accumulate(k: u32, last: bool) {
         for (var j = 0u; j < N; j++) {
             q[j] = val(X[j]);
         }
-        let e = length(tip_plane(q) - vec2<f32>(row(k, R_TIP), row(k, R_TIP + 1u)));
+        let e = tip_error(q, k);
         if in_window {
             TIP_SQ = two_add(TIP_SQ, e * e * HC);
         }

@@ -1259,6 +1259,13 @@ impl CompiledModel {
             Kinematics::Tree(_) | Kinematics::Flexible(_) => None,
         }
     }
+    /// The extended tree of the general path (None on the planar and flexible paths).
+    pub(crate) fn tree(&self) -> Option<&Tree> {
+        match &self.kin {
+            Kinematics::Tree(t) => Some(t),
+            Kinematics::Planar(_) | Kinematics::Flexible(_) => None,
+        }
+    }
     /// Constant part of M, row-major n_x × n_x, kg·m².
     pub(crate) fn mass_const(&self) -> &[f64] {
         &self.mass_const

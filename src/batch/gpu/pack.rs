@@ -58,6 +58,8 @@ pub struct Shape {
     n: usize,
     m: usize,
     nf: usize,
+    /// The general path (`shaders/25_chain3d.wgsl`), else the planar one.
+    tree: bool,
     params: Offsets,
     state: Offsets,
     row: Offsets,
@@ -119,20 +121,6 @@ pub fn gpu_supported(sc: &Scenario, c: &Controller) -> Result<(), String> {
                 .into(),
         );
     }
-    if plant.planar_fast().is_none() {
-        return Err(format!(
-            "the GPU kernels implement the planar fast path only (serial chain, revolute \
-             joints with parallel axes); '{}' is not planar (general 3-D chains are not \
-             implemented on the GPU yet)",
-            sc.model.name
-        ));
-    }
-    if crate::dynamics::compiled::planar_params(&sc.model).is_err() {
-        return Err(format!(
-            "the controller model of '{}' is not a planar chain",
-            sc.model.name
-        ));
-    }
     for f in plant.friction() {
         if f.law.spec().kind == FrictionKind::Stribeck {
             return Err(format!(
@@ -179,7 +167,7 @@ fn f(x: f64) -> String {
     }
 }
 
-fn arr_u32(name: &str, len: usize, vals: &[u32]) -> String {
+pub(super) fn arr_u32(name: &str, len: usize, vals: &[u32]) -> String {
     let mut v: Vec<String> = vals.iter().map(|x| format!("{x}u")).collect();
     while v.len() < len {
         v.push("0u".into());
@@ -240,13 +228,27 @@ pub fn metrics_window(sc: &Scenario) -> f64 {
 
 /// Packs one rollout (call [`gpu_supported`] first).
 pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
+    pack_with(sc, c, false)
+}
+
+/// [`pack`]; `general`: a planar chain through the general path too (the cross-check of the
+/// two on the device; the `thesis` coupling, which has no tree form, keeps the planar path).
+pub fn pack_with(sc: &Scenario, c: &Controller, general: bool) -> Packed {
     let plant = &sc.plant;
     let lay = plant.layout();
     let (n, m, nx) = (lay.n_links, lay.n_motors, lay.n_x);
     let fr = plant.friction();
     let nf = fr.len();
-    let p = plant.planar_fast().expect("checked by gpu_supported");
-    let fk = crate::dynamics::compiled::planar_params(&sc.model).expect("checked");
+    // The general path (shaders/25_chain3d.wgsl) or the planar fast path.
+    let tree = super::chain3d::tree_of(sc, general);
+    let nb = super::chain3d::n_bodies(tree.as_ref());
+    let planar = match tree {
+        Some(_) => None,
+        None => Some((
+            plant.planar_fast().expect("planar when there is no tree"),
+            crate::dynamics::compiled::planar_params(&sc.model).expect("planar"),
+        )),
+    };
     let hc = control_period(sc);
     let dt = plant.dt();
     let periods = (sc.spec.simulation.duration / hc).round() as usize;
@@ -290,7 +292,10 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         ("O_FK_R", 2 * n),
         ("O_FK_C", 2),
         ("O_FLAGS", 6),
-    ] {
+    ]
+    .into_iter()
+    .chain(super::chain3d::offsets(nb, n))
+    {
         po.add(name, len);
     }
     let mut so = Offsets::default();
@@ -327,7 +332,7 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         ("R_SIGMA_DOT", n),
         ("R_SIGMA_DDOT", n),
         ("R_MRIGID", n * n),
-        ("R_TIP", 2),
+        ("R_TIP", 3),
         ("R_OPEN", n),
     ] {
         ro.add(name, len);
@@ -414,6 +419,7 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
     h += &arr_u32("JF_THETA", n, &theta);
     h += &arr_u32("FR_DOF", nf.max(1), &fr_dof);
     h += &arr_u32("HAS_DES", n, &has_des);
+    h += &super::chain3d::header(sc, tree.as_ref());
 
     // Parameters.
     let mut pv = vec![0.0f32; po.len];
@@ -424,17 +430,26 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         }
     };
     let v2 = |v: &[Vector2<f64>]| v.iter().flat_map(|g| [g.x, g.y]).collect::<Vec<f64>>();
-    put(&mut pv, "O_SIGN", &p.sign);
-    put(&mut pv, "O_PA", &p.a);
-    put(&mut pv, "O_PB", &p.b);
-    put(&mut pv, "O_INERTIA", &p.inertia);
-    put(&mut pv, "O_GRAV", &v2(&p.grav));
-    let g: Vector3<f64> = plant.gravity();
-    put(&mut pv, "O_G", &[g.dot(&p.e1), g.dot(&p.e2)]);
-    put(&mut pv, "O_MASS_CONST", plant.mass_const());
-    let (sc_c, sc_j) = plant.schur_const().expect("planar path");
-    put(&mut pv, "O_SCHUR_C", sc_c);
-    put(&mut pv, "O_JINV_C", sc_j);
+    match (&planar, &tree) {
+        (Some((p, _)), _) => {
+            put(&mut pv, "O_SIGN", &p.sign);
+            put(&mut pv, "O_PA", &p.a);
+            put(&mut pv, "O_PB", &p.b);
+            put(&mut pv, "O_INERTIA", &p.inertia);
+            put(&mut pv, "O_GRAV", &v2(&p.grav));
+            let g: Vector3<f64> = plant.gravity();
+            put(&mut pv, "O_G", &[g.dot(&p.e1), g.dot(&p.e2)]);
+            put(&mut pv, "O_MASS_CONST", plant.mass_const());
+            let (sc_c, sc_j) = plant.schur_const().expect("planar path");
+            put(&mut pv, "O_SCHUR_C", sc_c);
+            put(&mut pv, "O_JINV_C", sc_j);
+        }
+        (None, Some(t)) => {
+            put(&mut pv, "O_MASS_CONST", &t.mass_const);
+            super::chain3d::put_params(sc, t, |name, vals| put(&mut pv, name, vals));
+        }
+        (None, None) => unreachable!("one of the two paths"),
+    }
     put(
         &mut pv,
         "O_SPR_K",
@@ -579,26 +594,29 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
         }
         None => {}
     }
-    // Planar forward kinematics of the tip on the nominal model (metrics and the swarm's E).
-    let proj = |v: Vector3<f64>| [v.dot(&fk.e1), v.dot(&fk.e2)];
-    let q0 = vec![0.0; n];
-    let poses = sc.model.body_poses(&q0);
-    let origin = |i: usize| poses[i].translation.vector;
-    put(&mut pv, "O_FK_SIGN", &fk.sign);
-    put(&mut pv, "O_FK_O0", &proj(origin(0)));
-    let mut r = vec![0.0; 2 * n];
-    for i in 0..n.saturating_sub(1) {
-        let d = proj(origin(i + 1) - origin(i));
-        r[2 * i] = d[0];
-        r[2 * i + 1] = d[1];
+    // Planar forward kinematics of the tip on the nominal model (metrics and the swarm's E;
+    // the general path's 3-D kinematics are in its own block).
+    if let Some((_, fk)) = &planar {
+        let proj = |v: Vector3<f64>| [v.dot(&fk.e1), v.dot(&fk.e2)];
+        let q0 = vec![0.0; n];
+        let poses = sc.model.body_poses(&q0);
+        let origin = |i: usize| poses[i].translation.vector;
+        put(&mut pv, "O_FK_SIGN", &fk.sign);
+        put(&mut pv, "O_FK_O0", &proj(origin(0)));
+        let mut r = vec![0.0; 2 * n];
+        for i in 0..n.saturating_sub(1) {
+            let d = proj(origin(i + 1) - origin(i));
+            r[2 * i] = d[0];
+            r[2 * i + 1] = d[1];
+        }
+        put(&mut pv, "O_FK_R", &r);
+        let tip0 = sc.model.frame_position(&q0, sc.tip_frame);
+        let c_tip = match sc.model.frames[sc.tip_frame].body {
+            Some(b) => proj(tip0 - origin(b)),
+            None => proj(tip0),
+        };
+        put(&mut pv, "O_FK_C", &c_tip);
     }
-    put(&mut pv, "O_FK_R", &r);
-    let tip0 = sc.model.frame_position(&q0, sc.tip_frame);
-    let c_tip = match sc.model.frames[sc.tip_frame].body {
-        Some(b) => proj(tip0 - origin(b)),
-        None => proj(tip0),
-    };
-    put(&mut pv, "O_FK_C", &c_tip);
     // Choices that vary between rollouts of one kernel (runtime branches, so that one
     // compiled kernel and one dispatch serve a mixed batch).
     let flag = |b: bool| if b { 1.0 } else { 0.0 };
@@ -665,6 +683,7 @@ pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
             n,
             m,
             nf,
+            tree: tree.is_some(),
             p_stride: po.len,
             s_stride: so.len,
             row_stride: ro.len,
@@ -689,7 +708,9 @@ pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f32> {
     let stride = shape.row_stride;
     let mut out = vec![0.0f32; stride * (shape.periods + 1)];
     let window = metrics_window(sc);
-    let fk = crate::dynamics::compiled::planar_params(&sc.model).expect("checked");
+    // The desired tip: in-plane coordinates on the planar path, base-frame xyz on the general.
+    let fk = (!shape.tree)
+        .then(|| crate::dynamics::compiled::planar_params(&sc.model).expect("planar path"));
     let ff = match c {
         Controller::Rigid(c) => c.ff.clone(),
         Controller::Composite(c) => c.ff.clone(),
@@ -734,8 +755,18 @@ pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f32> {
         }
         if sc.desired.iter().all(|d| d.is_some()) {
             let p = sc.model.frame_position(&qd, sc.tip_frame);
-            r[ro.get("R_TIP")] = p.dot(&fk.e1) as f32;
-            r[ro.get("R_TIP") + 1] = p.dot(&fk.e2) as f32;
+            let o = ro.get("R_TIP");
+            match &fk {
+                Some(fk) => {
+                    r[o] = p.dot(&fk.e1) as f32;
+                    r[o + 1] = p.dot(&fk.e2) as f32;
+                }
+                None => {
+                    for a in 0..3 {
+                        r[o + a] = p[a] as f32;
+                    }
+                }
+            }
         }
         if let Some(row) = ff.as_ref().and_then(|f| f.row_at(k, t)) {
             for j in 0..n {

@@ -1,0 +1,509 @@
+//! The GPU kernels' general chain path (`shaders/25_chain3d.wgsl`: extended tree, Newton–Euler
+//! and composite-rigid-body passes, general Schur factorization, 3-D tip kinematics) against
+//! the CPU batch runner (f64): the 6-joint PUMA 560 of `urdf/puma560_flex.urdf` (three
+//! compliant joints, rotors on all six, LuGre), an 8-joint spatial chain, and planar models
+//! through the general path against the planar path on the device.
+//!
+//! Tests that need an adapter skip, saying why, when there is none — unless
+//! `FLEXARM_REQUIRE_GPU=1` (CI, with the software Vulkan device), where they fail.
+
+use flexarm::batch::gpu::{GpuContext, GpuJob, gpu_supported, run_batch};
+use flexarm::batch::rollout::{RolloutRecord, run_rollout};
+use flexarm::control::Controller;
+use flexarm::model::urdf;
+use flexarm::scenario::build::build_controller;
+use flexarm::scenario::{Scenario, parse_spec};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn context() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(c) => Some(c),
+        Err(e) => {
+            if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
+                panic!("FLEXARM_REQUIRE_GPU=1 but {e}");
+            }
+            eprintln!("skipping: {e}");
+            None
+        }
+    }
+}
+
+const PUMA: &str = include_str!("../urdf/puma560_flex.urdf");
+const TRLFJ: &str = include_str!("../urdf/trlfj.urdf");
+
+fn assemble(text: &str, urdf_text: &str) -> Scenario {
+    let model = urdf::load_str(urdf_text, "test.urdf").expect("URDF");
+    let spec = parse_spec(text, "test.toml").unwrap_or_else(|e| panic!("{e}\n{text}"));
+    Scenario::assemble(spec, "test.toml".into(), model).unwrap_or_else(|e| panic!("{e}\n{text}"))
+}
+
+/// An 8-joint spatial chain: alternating z / y / x axes, 0.12–0.25 m links of 0.5–3 kg
+/// (aluminium-tube-like inertias), harmonic-drive-like compliance (k = 1500–6000 N·m/rad)
+/// with rotors on the first five joints, rigid wrist joints with light rotors, and LuGre
+/// friction scaled from the thesis shoulder fit on the compliant joints.
+fn chain8_urdf() -> String {
+    let mut u = String::from(
+        "<robot name=\"chain8\" xmlns:flexarm=\"urn:flexarm\">\n<link name=\"base\"/>\n",
+    );
+    let axes = [
+        "0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "0 0 1", "0 1 0", "1 0 0",
+    ];
+    let len = [0.0, 0.25, 0.22, 0.2, 0.18, 0.15, 0.13, 0.12];
+    let mass = [3.0, 2.5, 2.0, 1.5, 1.2, 0.9, 0.7, 0.5];
+    for i in 0..8 {
+        let m = mass[i];
+        let l = if i + 1 < 8 { len[i + 1] } else { 0.08 };
+        // Thin tube of length l along x: I_xx small, I_yy = I_zz = m l² / 12 + a bit.
+        let it = m * l * l / 12.0 + 1e-3 * m;
+        u += &format!(
+            "<link name=\"l{i}\"><inertial><origin xyz=\"{} 0.01 0.005\"/><mass value=\"{m}\"/>\
+             <inertia ixx=\"{}\" ixy=\"0\" ixz=\"0\" iyy=\"{it}\" iyz=\"0\" izz=\"{it}\"/>\
+             </inertial></link>\n",
+            l / 2.0,
+            2e-3 * m
+        );
+        let parent = if i == 0 {
+            "base".to_string()
+        } else {
+            format!("l{}", i - 1)
+        };
+        let mut j = format!(
+            "<joint name=\"j{i}\" type=\"revolute\"><parent link=\"{parent}\"/><child link=\"l{i}\"/>\
+             <origin xyz=\"{} 0 0\" rpy=\"0 0 0\"/><axis xyz=\"{}\"/>\
+             <limit lower=\"-3\" upper=\"3\" effort=\"150\" velocity=\"6\"/>",
+            len[i], axes[i]
+        );
+        if i < 5 {
+            let k = [6000.0, 6000.0, 4000.0, 2500.0, 1500.0][i];
+            let jr = [0.5, 0.45, 0.3, 0.12, 0.08][i];
+            let gear = [100.0, 100.0, 80.0, 60.0, 50.0][i];
+            j += &format!(
+                "<flexarm:compliance stiffness=\"{k}\" damping=\"{}\"/>\
+                 <flexarm:rotor inertia=\"{jr}\" gear_ratio=\"{gear}\"/>\
+                 <flexarm:friction model=\"lugre\" preset=\"trlfj_shoulder\"/>",
+                k * 2e-3
+            );
+        } else {
+            j += "<flexarm:rotor inertia=\"0.02\" gear_ratio=\"50\"/>";
+        }
+        u += &j;
+        u += "</joint>\n";
+    }
+    u += "<link name=\"tool\"/><joint name=\"tool_mount\" type=\"fixed\"><parent link=\"l7\"/>\
+          <child link=\"tool\"/><origin xyz=\"0.08 0 0\"/></joint>\n</robot>\n";
+    u
+}
+
+/// Controller kinds of the comparison.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    OpenLoop,
+    Rigid,
+    Composite,
+    Swarm,
+}
+
+/// Friction of the plant in a random rollout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Fric {
+    Lugre,
+    CoulombViscous,
+    None,
+}
+
+/// The arm of a random scenario: its URDF, joints, compliant joints and tip link.
+struct Arm {
+    urdf: String,
+    joints: Vec<String>,
+    tip: &'static str,
+    /// Joints with LuGre friction in the URDF.
+    lugre: Vec<String>,
+    /// Link PID scale (unit-inertia gains: 1/s², 1/s, 1/s³).
+    kp: f64,
+    kd: f64,
+    /// Open-loop torque amplitude per joint, N·m.
+    torque: Vec<f64>,
+    /// Desired-motion amplitude, rad.
+    target: f64,
+}
+
+fn puma() -> Arm {
+    Arm {
+        urdf: PUMA.to_string(),
+        joints: (1..=6).map(|i| format!("j{i}")).collect(),
+        tip: "tool",
+        lugre: (1..=6).map(|i| format!("j{i}")).collect(),
+        kp: 100.0,
+        kd: 20.0,
+        // Roughly the static gravity load and a swing (j2 holds ≈ 40 N·m at q = 0).
+        torque: vec![20.0, 40.0, 15.0, 2.0, 2.0, 1.0],
+        target: 0.5,
+    }
+}
+
+fn chain8() -> Arm {
+    Arm {
+        urdf: chain8_urdf(),
+        joints: (0..8).map(|i| format!("j{i}")).collect(),
+        tip: "tool",
+        lugre: (0..5).map(|i| format!("j{i}")).collect(),
+        kp: 100.0,
+        kd: 20.0,
+        torque: vec![10.0, 30.0, 15.0, 5.0, 3.0, 1.0, 1.0, 0.5],
+        target: 0.4,
+    }
+}
+
+/// A random scenario on `arm` (seeded): gains, friction levels, targets, coupling (full or
+/// reduced: the thesis variant needs a planar chain), integrator, realistic loop (1 kHz ZOH,
+/// 0.0015 rad encoders, 50 Hz filter, torque limits) or ideal.
+fn random_scenario(
+    arm: &Arm,
+    kind: Kind,
+    fric: Fric,
+    realistic: bool,
+    rng: &mut ChaCha8Rng,
+) -> String {
+    let u = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
+    let coupling = ["full", "reduced"][rng.random_range(0..2)];
+    let integrator = if rng.random_bool(0.7) {
+        "rk4"
+    } else {
+        "semi_implicit_euler"
+    };
+    let per_joint = |rng: &mut ChaCha8Rng, f: &mut dyn FnMut(&mut ChaCha8Rng, usize) -> String| {
+        let items: Vec<String> = (0..arm.joints.len())
+            .map(|i| format!("{} = {}", arm.joints[i], f(rng, i)))
+            .collect();
+        format!("{{ {} }}", items.join(", "))
+    };
+    let mut t = format!(
+        "name = \"r\"\nrobot = \"x.urdf\"\ntip_link = \"{}\"\ngravity = [0.0, 0.0, -9.81]\n\
+         [simulation]\ndt = 1e-4\nduration = 0.3\nrotor_coupling = \"{coupling}\"\n\
+         integrator = \"{integrator}\"\n[plant]\nurdf_effort_limits = false\n",
+        arm.tip
+    );
+    if realistic {
+        t += "control_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n";
+        let lim = per_joint(rng, &mut |rng, i| {
+            format!("{}", arm.torque[i] * u(rng, 2.0, 6.0))
+        });
+        let kt = per_joint(rng, &mut |_, _| "1.0".to_string());
+        t += &format!("current_limit_a = {lim}\ntorque_constant_nm_per_a = {kt}\n");
+    } else if kind != Kind::OpenLoop {
+        t += "control_rate_hz = 1000\n";
+    }
+    match fric {
+        Fric::None => t += "friction = \"none\"\n",
+        Fric::Lugre => {
+            // The URDF's LuGre joints, scaled.
+            for j in &arm.lugre {
+                t += &format!("[plant.true_friction.{j}]\nscale = {}\n", u(rng, 0.3, 1.5));
+                if rng.random_bool(0.5) {
+                    t += &format!("stiction_end = {}\n", u(rng, 0.2, 0.8));
+                }
+            }
+        }
+        Fric::CoulombViscous => {
+            for j in &arm.joints {
+                t += &format!(
+                    "[plant.true_friction.{j}]\nmodel = \"coulomb_viscous\"\ncoulomb = {}\n\
+                     viscous = {}\n",
+                    u(rng, 0.1, 1.5),
+                    u(rng, 0.0, 3.0)
+                );
+            }
+        }
+    }
+    let comp = match rng.random_range(0..3) {
+        0 => "{ kind = \"none\" }".to_string(),
+        1 => {
+            let v = if rng.random_bool(0.5) {
+                "desired"
+            } else {
+                "measured"
+            };
+            let g = per_joint(rng, &mut |rng, _| {
+                format!("[{}, {}]", u(rng, 100.0, 600.0), u(rng, 10.0, 50.0))
+            });
+            format!("{{ kind = \"lugre_pd\", velocity = \"{v}\", gains = {g} }}")
+        }
+        _ => {
+            let a = per_joint(rng, &mut |rng, _| format!("{}", u(rng, 0.0, 1.0)));
+            let b = per_joint(rng, &mut |rng, _| format!("{}", -u(rng, 0.5, 4.0)));
+            format!("{{ kind = \"work_energy\", a = {a}, b = {b} }}")
+        }
+    };
+    let (kp, kd) = (arm.kp, arm.kd);
+    let gains = per_joint(rng, &mut |rng, _| {
+        format!(
+            "[{}, {}, {}]",
+            kp * u(rng, 0.7, 1.3),
+            kd * u(rng, 0.7, 1.3),
+            u(rng, 0.0, 2.0)
+        )
+    });
+    let model = ["full", "reduced"][rng.random_range(0..2)];
+    t += "[controller]\n";
+    match kind {
+        Kind::OpenLoop => {
+            let tq = per_joint(rng, &mut |rng, i| {
+                format!("{}", arm.torque[i] * u(rng, -1.0, 1.0))
+            });
+            t += &format!("kind = \"open_loop\"\ntorque = {tq}\n");
+        }
+        Kind::Rigid => {
+            t += &format!(
+                "kind = \"rigid\"\nmodel = \"{model}\"\ngains = {gains}\ncompensator = {comp}\n"
+            )
+        }
+        Kind::Composite => {
+            t += &format!(
+                "kind = \"composite\"\nmodel = \"{model}\"\ngains = {gains}\n\
+                 fast_kp = {}\ncompensator = {comp}\n",
+                u(rng, 0.5, 2.0)
+            )
+        }
+        Kind::Swarm => {
+            t += &format!(
+                "kind = \"swarm\"\nmodel = \"{model}\"\ninitial_gains = {gains}\n\
+                 alpha = [{a}, {a}, {a}]\nbeta = [{b}, {b}, {b}]\nupdate_period = {}\ncompensator = {comp}\n",
+                [0.001, 0.002, 0.005][rng.random_range(0..3)],
+                a = u(rng, 0.0, 100.0),
+                b = u(rng, 0.0, 100.0),
+            )
+        }
+    }
+    let dur = if kind == Kind::OpenLoop { 0.2 } else { 0.25 };
+    let target = arm.target;
+    let traj = per_joint(rng, &mut |rng, _| {
+        format!(
+            "{{ kind = \"polynomial\", order = 9, target = {}, duration = {dur} }}",
+            u(rng, -target, target)
+        )
+    });
+    // [trajectory] is a table of joint = spec lines.
+    t += "[trajectory]\n";
+    let inner = traj.trim_start_matches("{ ").trim_end_matches(" }");
+    for item in split_top(inner) {
+        t += item.trim();
+        t += "\n";
+    }
+    t
+}
+
+/// Splits "a = {..}, b = {..}" at the top-level commas.
+fn split_top(s: &str) -> Vec<&str> {
+    let mut out = vec![];
+    let (mut depth, mut start) = (0, 0);
+    for (i, ch) in s.char_indices() {
+        match ch {
+            '{' | '[' => depth += 1,
+            '}' | ']' => depth -= 1,
+            ',' if depth == 0 => {
+                out.push(&s[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    out.push(&s[start..]);
+    out
+}
+
+/// Largest deviation of a GPU metric from its CPU value beyond 1e-5 absolute, relative.
+#[derive(Debug, Default)]
+struct Gap {
+    compared: usize,
+    max_rel: f64,
+    worst: String,
+    failures: Vec<String>,
+    stability_mismatch: Vec<String>,
+    unstable_both: usize,
+    rollouts_beyond: Vec<usize>,
+    max_divergence_dt: f64,
+}
+
+/// Compares two records of one rollout (the metrics within 1 % relative or 1e-5 absolute in
+/// the metric's base unit; both stable or both diverged, within 10 % of the time).
+fn compare(
+    i: usize,
+    sc: &Scenario,
+    a: &RolloutRecord,
+    b: &RolloutRecord,
+    gap: &mut Gap,
+    label: &str,
+) {
+    let spans: std::collections::BTreeMap<String, f64> = sc
+        .model
+        .joints
+        .iter()
+        .zip(&sc.desired)
+        .filter_map(|(j, d)| {
+            let r = d.as_ref()?;
+            Some((
+                j.name.clone(),
+                r.sample(r.final_time()).pos - r.sample(0.0).pos,
+            ))
+        })
+        .collect();
+    if a.stable != b.stable {
+        gap.stability_mismatch.push(format!(
+            "{label} #{i}: stable {} (t {:?}) vs {} (t {:?})",
+            a.stable, a.unstable_t_s, b.stable, b.unstable_t_s
+        ));
+        gap.rollouts_beyond.push(i);
+        return;
+    }
+    if !a.stable {
+        let (tc, tg) = (a.unstable_t_s.unwrap(), b.unstable_t_s.unwrap());
+        assert!(
+            (tc - tg).abs() <= 0.1 * tc.max(1e-3),
+            "{label} #{i}: divergence at {tc} s vs {tg} s"
+        );
+        gap.unstable_both += 1;
+        gap.max_divergence_dt = gap.max_divergence_dt.max((tc - tg).abs());
+        return;
+    }
+    assert_eq!(a.steps, b.steps, "{label} #{i}: steps");
+    assert_eq!(
+        a.metrics.keys().collect::<Vec<_>>(),
+        b.metrics.keys().collect::<Vec<_>>(),
+        "{label} #{i}: metric names"
+    );
+    let before = gap.failures.len();
+    for (k, c) in &a.metrics {
+        let g = b.metrics[k];
+        let d = (g - c).abs();
+        gap.compared += 1;
+        // The percentages are errors over the joint's span × 100: their floor is
+        // 1e-5 rad · 100 / |span|.
+        let floor = match k
+            .strip_suffix("_pct")
+            .and_then(|s| s.strip_prefix("joints."))
+        {
+            Some(rest) => {
+                let joint = rest.split('.').next().unwrap_or("");
+                1e-5 * 100.0 / spans.get(joint).copied().unwrap_or(1.0).abs()
+            }
+            None => 1e-5,
+        };
+        if d > floor {
+            let rel = d / c.abs();
+            if rel > gap.max_rel {
+                gap.max_rel = rel;
+                gap.worst = format!("{label} #{i} {k}: {c:e} vs {g:e}");
+            }
+            if rel > 0.01 {
+                gap.failures.push(format!(
+                    "{label} #{i} {k}: {c:e} vs {g:e} ({:.2} %)",
+                    rel * 100.0
+                ));
+            }
+        }
+    }
+    if gap.failures.len() > before {
+        gap.rollouts_beyond.push(i);
+    }
+}
+
+fn jobs<'a>(scs: &'a [Scenario], cs: &'a [Controller]) -> Vec<GpuJob<'a>> {
+    scs.iter()
+        .zip(cs)
+        .map(|(s, c)| {
+            gpu_supported(s, c).expect("supported");
+            GpuJob {
+                scenario: s,
+                controller: c,
+            }
+        })
+        .collect()
+}
+
+fn gpu_records(ctx: &GpuContext, scs: &[Scenario]) -> Vec<RolloutRecord> {
+    let cs: Vec<Controller> = scs
+        .iter()
+        .map(|s| build_controller(s).expect("controller"))
+        .collect();
+    run_batch(ctx, &jobs(scs, &cs))
+        .expect("device")
+        .into_iter()
+        .map(|r| r.expect("rollout"))
+        .collect()
+}
+
+fn random_batch(arm: &Arm, kind: Kind, count: usize, seed: u64) -> Vec<Scenario> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..count)
+        .map(|i| {
+            let fric = [Fric::Lugre, Fric::None, Fric::CoulombViscous][i % 3];
+            let realistic = (i / 3) % 2 == 0;
+            assemble(
+                &random_scenario(arm, kind, fric, realistic, &mut rng),
+                &arm.urdf,
+            )
+        })
+        .collect()
+}
+
+/// GPU vs CPU over `count` random rollouts of `kind` on `arm`; at most `max_beyond` rollouts
+/// with a metric beyond 1 % or a stability flip.
+fn check(arm: &Arm, label: &str, kind: Kind, count: usize, seed: u64, max_beyond: usize) {
+    let Some(ctx) = context() else { return };
+    let scs = random_batch(arm, kind, count, seed);
+    let gpu = gpu_records(&ctx, &scs);
+    let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+    let mut gap = Gap::default();
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
+        compare(i, &scs[i], c, g, &mut gap, &format!("{label} {kind:?}"));
+    }
+    let unstable = cpu.iter().filter(|r| !r.stable).count();
+    let discrete = |i: usize| (i / 3).is_multiple_of(2) || i % 3 == 2;
+    let (d, smooth): (Vec<usize>, Vec<usize>) =
+        gap.rollouts_beyond.iter().partition(|&&i| discrete(i));
+    eprintln!(
+        "{label} {kind:?}: {} metrics compared, {unstable} of {count} unstable on the CPU, max \
+         relative gap beyond 1e-5 absolute {:.3e} ({}); stability flips {}; diverged on both \
+         {} (times up to {:.2e} s apart); rollouts beyond 1 %: {} with discrete events {d:?}, \
+         {} smooth {smooth:?}",
+        gap.compared,
+        gap.max_rel,
+        gap.worst,
+        gap.stability_mismatch.len(),
+        gap.unstable_both,
+        gap.max_divergence_dt,
+        d.len(),
+        smooth.len(),
+    );
+    if !gap.failures.is_empty() || !gap.stability_mismatch.is_empty() {
+        eprintln!("{:#?}\n{:#?}", gap.failures, gap.stability_mismatch);
+    }
+    assert!(
+        gap.rollouts_beyond.len() <= max_beyond,
+        "{label} {kind:?}: {} rollouts beyond 1 % or flipped (bound {max_beyond}): {:?}",
+        gap.rollouts_beyond.len(),
+        gap.rollouts_beyond
+    );
+}
+
+#[test]
+fn puma_smoke_composite() {
+    let Some(ctx) = context() else { return };
+    let text = include_str!("../scenarios/puma560_composite.toml")
+        .replace(
+            "robot = \"../urdf/puma560_flex.urdf\"",
+            "robot = \"x.urdf\"",
+        )
+        .replace("duration = 3.0", "duration = 0.3");
+    let sc = assemble(&text, PUMA);
+    let gpu = gpu_records(&ctx, std::slice::from_ref(&sc));
+    let cpu = run_rollout(&sc).unwrap();
+    eprintln!("cpu {:?}\ngpu {:?}", cpu.metrics, gpu[0].metrics);
+    let mut gap = Gap::default();
+    compare(0, &sc, &cpu, &gpu[0], &mut gap, "puma");
+    assert!(
+        gap.failures.is_empty() && gap.stability_mismatch.is_empty(),
+        "{gap:#?}"
+    );
+}
