@@ -204,6 +204,7 @@ fn period() {
     desired(k);
     control(k);
     let lj = limit_stop();
+    record_row(k, last, lj != 0u); // 65_trajectory.wgsl
     if lj != 0u {
         PHASE = 2u;
         CODE = LIMIT_STOP | (lj - 1u);
@@ -252,8 +253,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     STEPS_DONE = status[ST * r + 2u];
     K = status[ST * r + 3u];
     TB = status[ST * r + 4u];
+    traj_load(r);
     // PERIOD_CALLS
     save_state(r * S_STRIDE);
+    traj_save(r);
     status[ST * r] = PHASE;
     status[ST * r + 1u] = CODE;
     status[ST * r + 2u] = STEPS_DONE;

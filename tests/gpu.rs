@@ -528,7 +528,7 @@ fn shipped_sweep_gpu_vs_cpu() {
 }
 
 /// A chain beyond the kernels' maximum is refused with a clear message on `gpu` and falls
-/// back to the CPU on `auto`; so is a rollout the kernels do not implement (trajectories).
+/// back to the CPU on `auto`.
 #[test]
 fn unsupported_refused_on_gpu_and_cpu_on_auto() {
     use flexarm::batch::gpu::{Backend, MAX_JOINTS, select};
@@ -559,13 +559,15 @@ fn unsupported_refused_on_gpu_and_cpu_on_auto() {
     assert!(e.starts_with("--backend gpu: "), "{e}");
     assert!(select(Backend::Auto, &sc, &c, false).unwrap().is_none());
     assert!(select(Backend::Cpu, &sc, &c, false).unwrap().is_none());
-    // A supported scenario asking for trajectories is refused too.
+    // A supported scenario asking for trajectories runs on the device (they are recorded
+    // there: tests/gpu_chain3d.rs, trajectory_matches_cpu).
     let sw = assemble(
         &include_str!("../scenarios/trlfj_swarm.toml").replace("../urdf/trlfj.urdf", "x.urdf"),
         TRLFJ,
     );
     let cs = build_controller(&sw).unwrap();
     assert!(gpu_supported(&sw, &cs).is_ok());
-    let e = select(Backend::Gpu, &sw, &cs, true).unwrap_err();
-    assert!(e.contains("trajectories"), "{e}");
+    if context().is_some() {
+        assert!(select(Backend::Gpu, &sw, &cs, true).unwrap().is_some());
+    }
 }

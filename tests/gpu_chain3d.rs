@@ -277,39 +277,14 @@ fn random_scenario(
     }
     let dur = if kind == Kind::OpenLoop { 0.2 } else { 0.25 };
     let target = arm.target;
-    let traj = per_joint(rng, &mut |rng, _| {
-        format!(
-            "{{ kind = \"polynomial\", order = 9, target = {}, duration = {dur} }}",
-            u(rng, -target, target)
-        )
-    });
-    // [trajectory] is a table of joint = spec lines.
     t += "[trajectory]\n";
-    let inner = traj.trim_start_matches("{ ").trim_end_matches(" }");
-    for item in split_top(inner) {
-        t += item.trim();
-        t += "\n";
+    for j in &arm.joints {
+        t += &format!(
+            "{j} = {{ kind = \"polynomial\", order = 9, target = {}, duration = {dur} }}\n",
+            u(rng, -target, target)
+        );
     }
     t
-}
-
-/// Splits "a = {..}, b = {..}" at the top-level commas.
-fn split_top(s: &str) -> Vec<&str> {
-    let mut out = vec![];
-    let (mut depth, mut start) = (0, 0);
-    for (i, ch) in s.char_indices() {
-        match ch {
-            '{' | '[' => depth += 1,
-            '}' | ']' => depth -= 1,
-            ',' if depth == 0 => {
-                out.push(&s[start..i]);
-                start = i + 1;
-            }
-            _ => {}
-        }
-    }
-    out.push(&s[start..]);
-    out
 }
 
 /// Largest deviation of a GPU metric from its CPU value beyond 1e-5 absolute, relative.
@@ -452,8 +427,15 @@ fn random_batch(arm: &Arm, kind: Kind, count: usize, seed: u64) -> Vec<Scenario>
 fn check(arm: &Arm, label: &str, kind: Kind, count: usize, seed: u64, max_beyond: usize) {
     let Some(ctx) = context() else { return };
     let scs = random_batch(arm, kind, count, seed);
+    let t0 = std::time::Instant::now();
     let gpu = gpu_records(&ctx, &scs);
+    let t1 = std::time::Instant::now();
     let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+    eprintln!(
+        "{label} {kind:?}: device {:.1} s, cpu {:.1} s",
+        (t1 - t0).as_secs_f64(),
+        t1.elapsed().as_secs_f64()
+    );
     let mut gap = Gap::default();
     for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
         compare(i, &scs[i], c, g, &mut gap, &format!("{label} {kind:?}"));
@@ -507,3 +489,207 @@ fn puma_smoke_composite() {
         "{gap:#?}"
     );
 }
+
+/// Rollouts per controller kind in the random comparisons.
+const COUNT: usize = 12;
+
+#[test]
+fn puma_open_loop_matches_cpu() {
+    check(&puma(), "puma", Kind::OpenLoop, COUNT, 11, 256);
+}
+
+#[test]
+fn puma_rigid_matches_cpu() {
+    check(&puma(), "puma", Kind::Rigid, COUNT, 12, 256);
+}
+
+#[test]
+fn puma_composite_matches_cpu() {
+    check(&puma(), "puma", Kind::Composite, COUNT, 13, 256);
+}
+
+#[test]
+fn puma_swarm_matches_cpu() {
+    check(&puma(), "puma", Kind::Swarm, COUNT, 14, 256);
+}
+
+/// Largest deviation of a GPU trajectory from the CPU's: (signal, row, cpu, gpu) beyond
+/// 1 % relative and 1e-5 absolute, and the count of such samples.
+fn trajectory_gap(
+    c: &flexarm::scenario::runner::TimeSeries,
+    g: &flexarm::scenario::runner::TimeSeries,
+) -> (usize, usize, String) {
+    assert_eq!(c.t.len(), g.t.len(), "rows");
+    assert_eq!(c.t, g.t, "times");
+    let mut beyond = 0;
+    let mut compared = 0;
+    let mut worst = (0.0, String::new());
+    let mut cmp = |name: &str, a: &[f64], b: &[f64]| {
+        assert_eq!(a.len(), b.len(), "{name}");
+        for (r, (x, y)) in a.iter().zip(b).enumerate() {
+            if x.is_nan() || y.is_nan() {
+                assert!(x.is_nan() && y.is_nan(), "{name} row {r}: {x} vs {y}");
+                continue;
+            }
+            compared += 1;
+            let d = (x - y).abs();
+            if d > 1e-5 {
+                let rel = d / x.abs();
+                if rel > worst.0 {
+                    worst = (rel, format!("{name} row {r}: cpu {x:e} gpu {y:e}"));
+                }
+                if rel > 0.01 {
+                    beyond += 1;
+                }
+            }
+        }
+    };
+    for j in 0..c.joints.len() {
+        let n = &c.joints[j];
+        cmp(&format!("q_link {n}"), &c.q_link[j], &g.q_link[j]);
+        cmp(&format!("q_motor {n}"), &c.q_motor[j], &g.q_motor[j]);
+        cmp(&format!("v_link {n}"), &c.v_link[j], &g.v_link[j]);
+        cmp(&format!("v_motor {n}"), &c.v_motor[j], &g.v_motor[j]);
+        cmp(
+            &format!("v_motor_measured {n}"),
+            &c.v_motor_measured[j],
+            &g.v_motor_measured[j],
+        );
+        cmp(&format!("q_des {n}"), &c.q_des[j], &g.q_des[j]);
+        cmp(&format!("tau_motor {n}"), &c.tau_motor[j], &g.tau_motor[j]);
+        cmp(
+            &format!("tau_friction {n}"),
+            &c.tau_friction[j],
+            &g.tau_friction[j],
+        );
+    }
+    for a in 0..3 {
+        cmp(&format!("tip {a}"), &c.tip[a], &g.tip[a]);
+        cmp(&format!("tip_des {a}"), &c.tip_des[a], &g.tip_des[a]);
+    }
+    (
+        compared,
+        beyond,
+        format!("max relative {:.3e} at {}", worst.0, worst.1),
+    )
+}
+
+/// The decimated trajectory on the device equals the CPU runner's (`Recording::Every`), on the
+/// planar path (TRLFJ swarm + LuGre) and the general one (PUMA 560 composite + LuGre-PD).
+#[test]
+fn trajectory_matches_cpu() {
+    use flexarm::batch::gpu::run_batch_with;
+    use flexarm::batch::rollout::run_rollout_cached;
+    let Some(ctx) = context() else { return };
+    let trlfj = assemble(
+        &include_str!("../scenarios/trlfj_swarm.toml")
+            .replace("../urdf/trlfj.urdf", "x.urdf")
+            .replace("duration = 5\n", "duration = 0.5\n")
+            // Ideal sensors: no encoder count to flip between f32 and f64.
+            .replace("encoder_resolution_rad = 0.0015\n", "")
+            .replace("velocity_filter_hz = 50\n", ""),
+        TRLFJ,
+    );
+    let puma = assemble(
+        &include_str!("../scenarios/puma560_composite.toml")
+            .replace(
+                "robot = \"../urdf/puma560_flex.urdf\"",
+                "robot = \"x.urdf\"",
+            )
+            .replace("duration = 3.0", "duration = 0.3"),
+        PUMA,
+    );
+    let every = 7;
+    for (label, sc) in [("trlfj swarm", &trlfj), ("puma composite", &puma)] {
+        let c = build_controller(sc).unwrap();
+        let g = run_batch_with(
+            &ctx,
+            &jobs(std::slice::from_ref(sc), std::slice::from_ref(&c)),
+            Some(every),
+        )
+        .unwrap()
+        .remove(0)
+        .unwrap();
+        let cpu = run_rollout_cached(sc, None, Some(every)).unwrap();
+        let (gt, ct) = (
+            g.trajectory.expect("gpu trajectory"),
+            cpu.trajectory.expect("cpu"),
+        );
+        let rows = ct.t.len();
+        let (compared, beyond, worst) = trajectory_gap(&ct, &gt);
+        eprintln!(
+            "{label}: {rows} rows, {compared} samples compared, {beyond} beyond 1 % and 1e-5; {worst}"
+        );
+        assert!(rows >= 20, "{label}: {rows} rows");
+        assert_eq!(beyond, 0, "{label}: {worst}");
+    }
+}
+
+fn trlfj() -> Arm {
+    Arm {
+        urdf: TRLFJ.to_string(),
+        joints: vec!["shoulder".into(), "elbow".into()],
+        tip: "tip",
+        lugre: vec!["shoulder".into(), "elbow".into()],
+        kp: 200.0,
+        kd: 25.0,
+        torque: vec![3.0, 1.0],
+        target: 1.0,
+    }
+}
+
+/// Planar chains through the general path on the device against the planar path on the
+/// device (two f32 implementations of the same dynamics), and the general path against the
+/// CPU: random TRLFJ rollouts of every controller kind.
+#[test]
+fn planar_through_general_path_matches_planar_path() {
+    let Some(mut ctx) = context() else { return };
+    for (kind, seed) in [
+        (Kind::OpenLoop, 21),
+        (Kind::Rigid, 22),
+        (Kind::Composite, 23),
+        (Kind::Swarm, 24),
+    ] {
+        let scs = random_batch(&trlfj(), kind, COUNT_PLANAR, seed);
+        ctx.set_general_path(false);
+        let planar = gpu_records(&ctx, &scs);
+        ctx.set_general_path(true);
+        let general = gpu_records(&ctx, &scs);
+        let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+        for (what, a, bound) in [
+            ("planar vs general", &planar, 64),
+            ("cpu vs general", &cpu, 64),
+        ] {
+            let mut gap = Gap::default();
+            for i in 0..scs.len() {
+                compare(
+                    i,
+                    &scs[i],
+                    &a[i],
+                    &general[i],
+                    &mut gap,
+                    &format!("{what} {kind:?}"),
+                );
+            }
+            eprintln!(
+                "trlfj {what} {kind:?}: {} metrics compared, max relative gap {:.3e} ({}), \
+                 stability flips {}, diverged on both {}, rollouts beyond 1 %: {:?}",
+                gap.compared,
+                gap.max_rel,
+                gap.worst,
+                gap.stability_mismatch.len(),
+                gap.unstable_both,
+                gap.rollouts_beyond
+            );
+            assert!(
+                gap.rollouts_beyond.len() <= bound,
+                "{what} {kind:?}: {} beyond (bound {bound}): {:#?}",
+                gap.rollouts_beyond.len(),
+                gap.failures
+            );
+        }
+    }
+}
+
+/// Rollouts per controller kind of the planar cross-check.
+const COUNT_PLANAR: usize = 64;

@@ -60,6 +60,12 @@ pub struct Shape {
     nf: usize,
     /// The general path (`shaders/25_chain3d.wgsl`), else the planar one.
     tree: bool,
+    /// Trajectory rows per rollout (0: no trajectory), f32 per row.
+    pub traj_rows: usize,
+    /// f32 per trajectory row.
+    pub traj_row: usize,
+    /// Integration steps per control period.
+    pub steps: usize,
     params: Offsets,
     state: Offsets,
     row: Offsets,
@@ -228,12 +234,19 @@ pub fn metrics_window(sc: &Scenario) -> f64 {
 
 /// Packs one rollout (call [`gpu_supported`] first).
 pub fn pack(sc: &Scenario, c: &Controller) -> Packed {
-    pack_with(sc, c, false)
+    pack_with(sc, c, false, None)
 }
 
 /// [`pack`]; `general`: a planar chain through the general path too (the cross-check of the
-/// two on the device; the `thesis` coupling, which has no tree form, keeps the planar path).
-pub fn pack_with(sc: &Scenario, c: &Controller, general: bool) -> Packed {
+/// two on the device; the `thesis` coupling, which has no tree form, keeps the planar path);
+/// `trajectory_every`: record the decimated trajectory every that many control instants
+/// (`shaders/65_trajectory.wgsl`).
+pub fn pack_with(
+    sc: &Scenario,
+    c: &Controller,
+    general: bool,
+    trajectory_every: Option<usize>,
+) -> Packed {
     let plant = &sc.plant;
     let lay = plant.layout();
     let (n, m, nx) = (lay.n_links, lay.n_motors, lay.n_x);
@@ -420,6 +433,9 @@ pub fn pack_with(sc: &Scenario, c: &Controller, general: bool) -> Packed {
     h += &arr_u32("FR_DOF", nf.max(1), &fr_dof);
     h += &arr_u32("HAS_DES", n, &has_des);
     h += &super::chain3d::header(sc, tree.as_ref());
+    let fr_joint: Vec<u32> = fr.iter().map(|f| f.joint as u32).collect();
+    let (th, traj_rows) = super::traj::header(trajectory_every, periods, n, &fr_joint);
+    h += &th;
 
     // Parameters.
     let mut pv = vec![0.0f32; po.len];
@@ -684,6 +700,9 @@ pub fn pack_with(sc: &Scenario, c: &Controller, general: bool) -> Packed {
             m,
             nf,
             tree: tree.is_some(),
+            traj_rows,
+            traj_row: super::traj::row_len(n),
+            steps,
             p_stride: po.len,
             s_stride: so.len,
             row_stride: ro.len,
