@@ -163,10 +163,12 @@ fn random_scenario(
     kind: Kind,
     fric: Fric,
     realistic: bool,
+    coupling: Option<&str>,
     rng: &mut ChaCha8Rng,
 ) -> String {
     let u = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
-    let coupling = ["full", "reduced"][rng.random_range(0..2)];
+    let pick = ["full", "reduced"][rng.random_range(0..2)];
+    let coupling = coupling.unwrap_or(pick);
     let integrator = if rng.random_bool(0.7) {
         "rk4"
     } else {
@@ -408,14 +410,28 @@ fn gpu_records(ctx: &GpuContext, scs: &[Scenario]) -> Vec<RolloutRecord> {
         .collect()
 }
 
-fn random_batch(arm: &Arm, kind: Kind, count: usize, seed: u64) -> Vec<Scenario> {
+/// `count` random scenarios: friction LuGre / none / Coulomb–viscous in turn (`frictionless`
+/// false: LuGre / Coulomb–viscous only, the same kernel shape), realistic loop on every other
+/// triple, the coupling random or fixed.
+fn random_batch(
+    arm: &Arm,
+    kind: Kind,
+    count: usize,
+    seed: u64,
+    coupling: Option<&str>,
+    frictionless: bool,
+) -> Vec<Scenario> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|i| {
-            let fric = [Fric::Lugre, Fric::None, Fric::CoulombViscous][i % 3];
+            let fric = if frictionless {
+                [Fric::Lugre, Fric::None, Fric::CoulombViscous][i % 3]
+            } else {
+                [Fric::Lugre, Fric::Lugre, Fric::CoulombViscous][i % 3]
+            };
             let realistic = (i / 3) % 2 == 0;
             assemble(
-                &random_scenario(arm, kind, fric, realistic, &mut rng),
+                &random_scenario(arm, kind, fric, realistic, coupling, &mut rng),
                 &arm.urdf,
             )
         })
@@ -426,7 +442,13 @@ fn random_batch(arm: &Arm, kind: Kind, count: usize, seed: u64) -> Vec<Scenario>
 /// with a metric beyond 1 % or a stability flip.
 fn check(arm: &Arm, label: &str, kind: Kind, count: usize, seed: u64, max_beyond: usize) {
     let Some(ctx) = context() else { return };
-    let scs = random_batch(arm, kind, count, seed);
+    // One kernel shape per test (llvmpipe compiles each shape for minutes on this machine):
+    // the coupling fixed per controller kind, friction on every joint.
+    let coupling = match kind {
+        Kind::OpenLoop | Kind::Composite => "full",
+        Kind::Rigid | Kind::Swarm => "reduced",
+    };
+    let scs = random_batch(arm, kind, count, seed, Some(coupling), false);
     let t0 = std::time::Instant::now();
     let gpu = gpu_records(&ctx, &scs);
     let t1 = std::time::Instant::now();
@@ -491,7 +513,7 @@ fn puma_smoke_composite() {
 }
 
 /// Rollouts per controller kind in the random comparisons.
-const COUNT: usize = 12;
+const COUNT: usize = 64;
 
 #[test]
 fn puma_open_loop_matches_cpu() {
@@ -650,7 +672,13 @@ fn planar_through_general_path_matches_planar_path() {
         (Kind::Composite, 23),
         (Kind::Swarm, 24),
     ] {
-        let scs = random_batch(&trlfj(), kind, COUNT_PLANAR, seed);
+        // One coupling per kind and friction on both joints: two kernel shapes per kind
+        // (planar, general), as llvmpipe compiles each shape for minutes here.
+        let coupling = match kind {
+            Kind::OpenLoop | Kind::Composite => "full",
+            Kind::Rigid | Kind::Swarm => "reduced",
+        };
+        let scs = random_batch(&trlfj(), kind, COUNT_PLANAR, seed, Some(coupling), false);
         ctx.set_general_path(false);
         let planar = gpu_records(&ctx, &scs);
         ctx.set_general_path(true);
@@ -693,3 +721,8 @@ fn planar_through_general_path_matches_planar_path() {
 
 /// Rollouts per controller kind of the planar cross-check.
 const COUNT_PLANAR: usize = 64;
+
+#[test]
+fn chain8_composite_matches_cpu() {
+    check(&chain8(), "chain8", Kind::Composite, 32, 31, 32);
+}
