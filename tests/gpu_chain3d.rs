@@ -684,9 +684,13 @@ fn planar_through_general_path_matches_planar_path() {
         ctx.set_general_path(true);
         let general = gpu_records(&ctx, &scs);
         let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+        // Bounds: measured on llvmpipe (64 rollouts per kind) 0 rollouts beyond 1 % between
+        // the two device paths in every kind (largest gap 0.22 %), and 2 (rigid: near-
+        // threshold tip final errors) between the CPU and the general path; plus slack for
+        // other devices' f32 rounding (fused multiply-adds differ).
         for (what, a, bound) in [
-            ("planar vs general", &planar, 64),
-            ("cpu vs general", &cpu, 64),
+            ("planar vs general", &planar, 2),
+            ("cpu vs general", &cpu, 4),
         ] {
             let mut gap = Gap::default();
             for i in 0..scs.len() {
