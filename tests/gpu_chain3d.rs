@@ -512,27 +512,34 @@ fn puma_smoke_composite() {
     );
 }
 
-/// Rollouts per controller kind in the random comparisons.
+/// Rollouts per controller kind in the random comparisons: 64, not the 256 —
+/// llvmpipe ran 64 PUMA rollouts of one kind in 45–420 s on this shared 2-core machine.
 const COUNT: usize = 64;
 
 #[test]
 fn puma_open_loop_matches_cpu() {
-    check(&puma(), "puma", Kind::OpenLoop, COUNT, 11, 256);
+    // Measured on llvmpipe: 0 of 64 beyond 1 % (largest gap 1.3e-5 relative), no flip.
+    check(&puma(), "puma", Kind::OpenLoop, COUNT, 11, 2);
 }
 
 #[test]
 fn puma_rigid_matches_cpu() {
-    check(&puma(), "puma", Kind::Rigid, COUNT, 12, 256);
+    // Measured on llvmpipe: 10 of 64 beyond 1 % (9 with a discrete event, 1 smooth: a
+    // near-zero wrist final error), no stability flip.
+    check(&puma(), "puma", Kind::Rigid, COUNT, 12, 13);
 }
 
 #[test]
 fn puma_composite_matches_cpu() {
-    check(&puma(), "puma", Kind::Composite, COUNT, 13, 256);
+    // Measured on llvmpipe: 11 of 64 beyond 1 % (10 with a discrete event, 1 smooth), no
+    // stability flip.
+    check(&puma(), "puma", Kind::Composite, COUNT, 13, 14);
 }
 
 #[test]
 fn puma_swarm_matches_cpu() {
-    check(&puma(), "puma", Kind::Swarm, COUNT, 14, 256);
+    // Measured on llvmpipe: 10 of 64 beyond 1 %, all with a discrete event, no flip.
+    check(&puma(), "puma", Kind::Swarm, COUNT, 14, 13);
 }
 
 /// Largest deviation of a GPU trajectory from the CPU's: (signal, row, cpu, gpu) beyond
@@ -726,7 +733,14 @@ fn planar_through_general_path_matches_planar_path() {
 /// Rollouts per controller kind of the planar cross-check.
 const COUNT_PLANAR: usize = 64;
 
+/// The 8-joint spatial chain, composite controller (`full` coupling: 16 tree bodies).
+/// Measured on llvmpipe: 6 of 32 rollouts beyond 1 %, all with a discrete event (encoder
+/// count or Coulomb stick/slip), none of the smooth ones; no stability flip (1 diverged on
+/// both); bound 8 (+ slack for other devices' rounding). Ignored by default: llvmpipe took
+/// 24 min on the shared 2-core machine, almost all of it compiling the 16-body kernel; run
+/// with `cargo test --release --test gpu_chain3d -- --ignored`.
 #[test]
+#[ignore]
 fn chain8_composite_matches_cpu() {
-    check(&chain8(), "chain8", Kind::Composite, 32, 31, 32);
+    check(&chain8(), "chain8", Kind::Composite, 32, 31, 8);
 }
