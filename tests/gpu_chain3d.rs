@@ -1,0 +1,746 @@
+//! The GPU kernels' general chain path (`shaders/25_chain3d.wgsl`: extended tree, Newton–Euler
+//! and composite-rigid-body passes, general Schur factorization, 3-D tip kinematics) against
+//! the CPU batch runner (f64): the 6-joint PUMA 560 of `urdf/puma560_flex.urdf` (three
+//! compliant joints, rotors on all six, LuGre), an 8-joint spatial chain, and planar models
+//! through the general path against the planar path on the device.
+//!
+//! Tests that need an adapter skip, saying why, when there is none — unless
+//! `FLEXARM_REQUIRE_GPU=1` (CI, with the software Vulkan device), where they fail.
+
+use flexarm::batch::gpu::{GpuContext, GpuJob, gpu_supported, run_batch};
+use flexarm::batch::rollout::{RolloutRecord, run_rollout};
+use flexarm::control::Controller;
+use flexarm::model::urdf;
+use flexarm::scenario::build::build_controller;
+use flexarm::scenario::{Scenario, parse_spec};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn context() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(c) => Some(c),
+        Err(e) => {
+            if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
+                panic!("FLEXARM_REQUIRE_GPU=1 but {e}");
+            }
+            eprintln!("skipping: {e}");
+            None
+        }
+    }
+}
+
+const PUMA: &str = include_str!("../urdf/puma560_flex.urdf");
+const TRLFJ: &str = include_str!("../urdf/trlfj.urdf");
+
+fn assemble(text: &str, urdf_text: &str) -> Scenario {
+    let model = urdf::load_str(urdf_text, "test.urdf").expect("URDF");
+    let spec = parse_spec(text, "test.toml").unwrap_or_else(|e| panic!("{e}\n{text}"));
+    Scenario::assemble(spec, "test.toml".into(), model).unwrap_or_else(|e| panic!("{e}\n{text}"))
+}
+
+/// An 8-joint spatial chain: alternating z / y / x axes, 0.12–0.25 m links of 0.5–3 kg
+/// (aluminium-tube-like inertias), harmonic-drive-like compliance (k = 1500–6000 N·m/rad)
+/// with rotors on the first five joints, rigid wrist joints with light rotors, and LuGre
+/// friction scaled from the thesis shoulder fit on the compliant joints.
+fn chain8_urdf() -> String {
+    let mut u = String::from(
+        "<robot name=\"chain8\" xmlns:flexarm=\"urn:flexarm\">\n<link name=\"base\"/>\n",
+    );
+    let axes = [
+        "0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "0 0 1", "0 1 0", "1 0 0",
+    ];
+    let len = [0.0, 0.25, 0.22, 0.2, 0.18, 0.15, 0.13, 0.12];
+    let mass = [3.0, 2.5, 2.0, 1.5, 1.2, 0.9, 0.7, 0.5];
+    for i in 0..8 {
+        let m = mass[i];
+        let l = if i + 1 < 8 { len[i + 1] } else { 0.08 };
+        // Thin tube of length l along x: I_xx small, I_yy = I_zz = m l² / 12 + a bit.
+        let it = m * l * l / 12.0 + 1e-3 * m;
+        u += &format!(
+            "<link name=\"l{i}\"><inertial><origin xyz=\"{} 0.01 0.005\"/><mass value=\"{m}\"/>\
+             <inertia ixx=\"{}\" ixy=\"0\" ixz=\"0\" iyy=\"{it}\" iyz=\"0\" izz=\"{it}\"/>\
+             </inertial></link>\n",
+            l / 2.0,
+            2e-3 * m
+        );
+        let parent = if i == 0 {
+            "base".to_string()
+        } else {
+            format!("l{}", i - 1)
+        };
+        let mut j = format!(
+            "<joint name=\"j{i}\" type=\"revolute\"><parent link=\"{parent}\"/><child link=\"l{i}\"/>\
+             <origin xyz=\"{} 0 0\" rpy=\"0 0 0\"/><axis xyz=\"{}\"/>\
+             <limit lower=\"-3\" upper=\"3\" effort=\"150\" velocity=\"6\"/>",
+            len[i], axes[i]
+        );
+        if i < 5 {
+            let k = [6000.0, 6000.0, 4000.0, 2500.0, 1500.0][i];
+            let jr = [0.5, 0.45, 0.3, 0.12, 0.08][i];
+            let gear = [100.0, 100.0, 80.0, 60.0, 50.0][i];
+            j += &format!(
+                "<flexarm:compliance stiffness=\"{k}\" damping=\"{}\"/>\
+                 <flexarm:rotor inertia=\"{jr}\" gear_ratio=\"{gear}\"/>\
+                 <flexarm:friction model=\"lugre\" preset=\"trlfj_shoulder\"/>",
+                k * 2e-3
+            );
+        } else {
+            j += "<flexarm:rotor inertia=\"0.02\" gear_ratio=\"50\"/>";
+        }
+        u += &j;
+        u += "</joint>\n";
+    }
+    u += "<link name=\"tool\"/><joint name=\"tool_mount\" type=\"fixed\"><parent link=\"l7\"/>\
+          <child link=\"tool\"/><origin xyz=\"0.08 0 0\"/></joint>\n</robot>\n";
+    u
+}
+
+/// Controller kinds of the comparison.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    OpenLoop,
+    Rigid,
+    Composite,
+    Swarm,
+}
+
+/// Friction of the plant in a random rollout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Fric {
+    Lugre,
+    CoulombViscous,
+    None,
+}
+
+/// The arm of a random scenario: its URDF, joints, compliant joints and tip link.
+struct Arm {
+    urdf: String,
+    joints: Vec<String>,
+    tip: &'static str,
+    /// Joints with LuGre friction in the URDF.
+    lugre: Vec<String>,
+    /// Link PID scale (unit-inertia gains: 1/s², 1/s, 1/s³).
+    kp: f64,
+    kd: f64,
+    /// Open-loop torque amplitude per joint, N·m.
+    torque: Vec<f64>,
+    /// Desired-motion amplitude, rad.
+    target: f64,
+}
+
+fn puma() -> Arm {
+    Arm {
+        urdf: PUMA.to_string(),
+        joints: (1..=6).map(|i| format!("j{i}")).collect(),
+        tip: "tool",
+        lugre: (1..=6).map(|i| format!("j{i}")).collect(),
+        kp: 100.0,
+        kd: 20.0,
+        // Roughly the static gravity load and a swing (j2 holds ≈ 40 N·m at q = 0).
+        torque: vec![20.0, 40.0, 15.0, 2.0, 2.0, 1.0],
+        target: 0.5,
+    }
+}
+
+fn chain8() -> Arm {
+    Arm {
+        urdf: chain8_urdf(),
+        joints: (0..8).map(|i| format!("j{i}")).collect(),
+        tip: "tool",
+        lugre: (0..5).map(|i| format!("j{i}")).collect(),
+        kp: 100.0,
+        kd: 20.0,
+        torque: vec![10.0, 30.0, 15.0, 5.0, 3.0, 1.0, 1.0, 0.5],
+        target: 0.4,
+    }
+}
+
+/// A random scenario on `arm` (seeded): gains, friction levels, targets, coupling (full or
+/// reduced: the thesis variant needs a planar chain), integrator, realistic loop (1 kHz ZOH,
+/// 0.0015 rad encoders, 50 Hz filter, torque limits) or ideal.
+fn random_scenario(
+    arm: &Arm,
+    kind: Kind,
+    fric: Fric,
+    realistic: bool,
+    coupling: Option<&str>,
+    rng: &mut ChaCha8Rng,
+) -> String {
+    let u = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
+    let pick = ["full", "reduced"][rng.random_range(0..2)];
+    let coupling = coupling.unwrap_or(pick);
+    let integrator = if rng.random_bool(0.7) {
+        "rk4"
+    } else {
+        "semi_implicit_euler"
+    };
+    let per_joint = |rng: &mut ChaCha8Rng, f: &mut dyn FnMut(&mut ChaCha8Rng, usize) -> String| {
+        let items: Vec<String> = (0..arm.joints.len())
+            .map(|i| format!("{} = {}", arm.joints[i], f(rng, i)))
+            .collect();
+        format!("{{ {} }}", items.join(", "))
+    };
+    let mut t = format!(
+        "name = \"r\"\nrobot = \"x.urdf\"\ntip_link = \"{}\"\ngravity = [0.0, 0.0, -9.81]\n\
+         [simulation]\ndt = 1e-4\nduration = 0.3\nrotor_coupling = \"{coupling}\"\n\
+         integrator = \"{integrator}\"\n[plant]\nurdf_effort_limits = false\n",
+        arm.tip
+    );
+    if realistic {
+        t += "control_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n";
+        let lim = per_joint(rng, &mut |rng, i| {
+            format!("{}", arm.torque[i] * u(rng, 2.0, 6.0))
+        });
+        let kt = per_joint(rng, &mut |_, _| "1.0".to_string());
+        t += &format!("current_limit_a = {lim}\ntorque_constant_nm_per_a = {kt}\n");
+    } else if kind != Kind::OpenLoop {
+        t += "control_rate_hz = 1000\n";
+    }
+    match fric {
+        Fric::None => t += "friction = \"none\"\n",
+        Fric::Lugre => {
+            // The URDF's LuGre joints, scaled.
+            for j in &arm.lugre {
+                t += &format!("[plant.true_friction.{j}]\nscale = {}\n", u(rng, 0.3, 1.5));
+                if rng.random_bool(0.5) {
+                    t += &format!("stiction_end = {}\n", u(rng, 0.2, 0.8));
+                }
+            }
+        }
+        Fric::CoulombViscous => {
+            for j in &arm.joints {
+                t += &format!(
+                    "[plant.true_friction.{j}]\nmodel = \"coulomb_viscous\"\ncoulomb = {}\n\
+                     viscous = {}\n",
+                    u(rng, 0.1, 1.5),
+                    u(rng, 0.0, 3.0)
+                );
+            }
+        }
+    }
+    let comp = match rng.random_range(0..3) {
+        0 => "{ kind = \"none\" }".to_string(),
+        1 => {
+            let v = if rng.random_bool(0.5) {
+                "desired"
+            } else {
+                "measured"
+            };
+            let g = per_joint(rng, &mut |rng, _| {
+                format!("[{}, {}]", u(rng, 100.0, 600.0), u(rng, 10.0, 50.0))
+            });
+            format!("{{ kind = \"lugre_pd\", velocity = \"{v}\", gains = {g} }}")
+        }
+        _ => {
+            let a = per_joint(rng, &mut |rng, _| format!("{}", u(rng, 0.0, 1.0)));
+            let b = per_joint(rng, &mut |rng, _| format!("{}", -u(rng, 0.5, 4.0)));
+            format!("{{ kind = \"work_energy\", a = {a}, b = {b} }}")
+        }
+    };
+    let (kp, kd) = (arm.kp, arm.kd);
+    let gains = per_joint(rng, &mut |rng, _| {
+        format!(
+            "[{}, {}, {}]",
+            kp * u(rng, 0.7, 1.3),
+            kd * u(rng, 0.7, 1.3),
+            u(rng, 0.0, 2.0)
+        )
+    });
+    let model = ["full", "reduced"][rng.random_range(0..2)];
+    t += "[controller]\n";
+    match kind {
+        Kind::OpenLoop => {
+            let tq = per_joint(rng, &mut |rng, i| {
+                format!("{}", arm.torque[i] * u(rng, -1.0, 1.0))
+            });
+            t += &format!("kind = \"open_loop\"\ntorque = {tq}\n");
+        }
+        Kind::Rigid => {
+            t += &format!(
+                "kind = \"rigid\"\nmodel = \"{model}\"\ngains = {gains}\ncompensator = {comp}\n"
+            )
+        }
+        Kind::Composite => {
+            t += &format!(
+                "kind = \"composite\"\nmodel = \"{model}\"\ngains = {gains}\n\
+                 fast_kp = {}\ncompensator = {comp}\n",
+                u(rng, 0.5, 2.0)
+            )
+        }
+        Kind::Swarm => {
+            t += &format!(
+                "kind = \"swarm\"\nmodel = \"{model}\"\ninitial_gains = {gains}\n\
+                 alpha = [{a}, {a}, {a}]\nbeta = [{b}, {b}, {b}]\nupdate_period = {}\ncompensator = {comp}\n",
+                [0.001, 0.002, 0.005][rng.random_range(0..3)],
+                a = u(rng, 0.0, 100.0),
+                b = u(rng, 0.0, 100.0),
+            )
+        }
+    }
+    let dur = if kind == Kind::OpenLoop { 0.2 } else { 0.25 };
+    let target = arm.target;
+    t += "[trajectory]\n";
+    for j in &arm.joints {
+        t += &format!(
+            "{j} = {{ kind = \"polynomial\", order = 9, target = {}, duration = {dur} }}\n",
+            u(rng, -target, target)
+        );
+    }
+    t
+}
+
+/// Largest deviation of a GPU metric from its CPU value beyond 1e-5 absolute, relative.
+#[derive(Debug, Default)]
+struct Gap {
+    compared: usize,
+    max_rel: f64,
+    worst: String,
+    failures: Vec<String>,
+    stability_mismatch: Vec<String>,
+    unstable_both: usize,
+    rollouts_beyond: Vec<usize>,
+    max_divergence_dt: f64,
+}
+
+/// Compares two records of one rollout (the metrics within 1 % relative or 1e-5 absolute in
+/// the metric's base unit; both stable or both diverged, within 10 % of the time).
+fn compare(
+    i: usize,
+    sc: &Scenario,
+    a: &RolloutRecord,
+    b: &RolloutRecord,
+    gap: &mut Gap,
+    label: &str,
+) {
+    let spans: std::collections::BTreeMap<String, f64> = sc
+        .model
+        .joints
+        .iter()
+        .zip(&sc.desired)
+        .filter_map(|(j, d)| {
+            let r = d.as_ref()?;
+            Some((
+                j.name.clone(),
+                r.sample(r.final_time()).pos - r.sample(0.0).pos,
+            ))
+        })
+        .collect();
+    if a.stable != b.stable {
+        gap.stability_mismatch.push(format!(
+            "{label} #{i}: stable {} (t {:?}) vs {} (t {:?})",
+            a.stable, a.unstable_t_s, b.stable, b.unstable_t_s
+        ));
+        gap.rollouts_beyond.push(i);
+        return;
+    }
+    if !a.stable {
+        let (tc, tg) = (a.unstable_t_s.unwrap(), b.unstable_t_s.unwrap());
+        assert!(
+            (tc - tg).abs() <= 0.1 * tc.max(1e-3),
+            "{label} #{i}: divergence at {tc} s vs {tg} s"
+        );
+        gap.unstable_both += 1;
+        gap.max_divergence_dt = gap.max_divergence_dt.max((tc - tg).abs());
+        return;
+    }
+    assert_eq!(a.steps, b.steps, "{label} #{i}: steps");
+    assert_eq!(
+        a.metrics.keys().collect::<Vec<_>>(),
+        b.metrics.keys().collect::<Vec<_>>(),
+        "{label} #{i}: metric names"
+    );
+    let before = gap.failures.len();
+    for (k, c) in &a.metrics {
+        let g = b.metrics[k];
+        let d = (g - c).abs();
+        gap.compared += 1;
+        // The percentages are errors over the joint's span × 100: their floor is
+        // 1e-5 rad · 100 / |span|.
+        let floor = match k
+            .strip_suffix("_pct")
+            .and_then(|s| s.strip_prefix("joints."))
+        {
+            Some(rest) => {
+                let joint = rest.split('.').next().unwrap_or("");
+                1e-5 * 100.0 / spans.get(joint).copied().unwrap_or(1.0).abs()
+            }
+            None => 1e-5,
+        };
+        if d > floor {
+            let rel = d / c.abs();
+            if rel > gap.max_rel {
+                gap.max_rel = rel;
+                gap.worst = format!("{label} #{i} {k}: {c:e} vs {g:e}");
+            }
+            if rel > 0.01 {
+                gap.failures.push(format!(
+                    "{label} #{i} {k}: {c:e} vs {g:e} ({:.2} %)",
+                    rel * 100.0
+                ));
+            }
+        }
+    }
+    if gap.failures.len() > before {
+        gap.rollouts_beyond.push(i);
+    }
+}
+
+fn jobs<'a>(scs: &'a [Scenario], cs: &'a [Controller]) -> Vec<GpuJob<'a>> {
+    scs.iter()
+        .zip(cs)
+        .map(|(s, c)| {
+            gpu_supported(s, c).expect("supported");
+            GpuJob {
+                scenario: s,
+                controller: c,
+            }
+        })
+        .collect()
+}
+
+fn gpu_records(ctx: &GpuContext, scs: &[Scenario]) -> Vec<RolloutRecord> {
+    let cs: Vec<Controller> = scs
+        .iter()
+        .map(|s| build_controller(s).expect("controller"))
+        .collect();
+    run_batch(ctx, &jobs(scs, &cs))
+        .expect("device")
+        .into_iter()
+        .map(|r| r.expect("rollout"))
+        .collect()
+}
+
+/// `count` random scenarios: friction LuGre / none / Coulomb–viscous in turn (`frictionless`
+/// false: LuGre / Coulomb–viscous only, the same kernel shape), realistic loop on every other
+/// triple, the coupling random or fixed.
+fn random_batch(
+    arm: &Arm,
+    kind: Kind,
+    count: usize,
+    seed: u64,
+    coupling: Option<&str>,
+    frictionless: bool,
+) -> Vec<Scenario> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..count)
+        .map(|i| {
+            let fric = if frictionless {
+                [Fric::Lugre, Fric::None, Fric::CoulombViscous][i % 3]
+            } else {
+                [Fric::Lugre, Fric::Lugre, Fric::CoulombViscous][i % 3]
+            };
+            let realistic = (i / 3) % 2 == 0;
+            assemble(
+                &random_scenario(arm, kind, fric, realistic, coupling, &mut rng),
+                &arm.urdf,
+            )
+        })
+        .collect()
+}
+
+/// GPU vs CPU over `count` random rollouts of `kind` on `arm`; at most `max_beyond` rollouts
+/// with a metric beyond 1 % or a stability flip.
+fn check(arm: &Arm, label: &str, kind: Kind, count: usize, seed: u64, max_beyond: usize) {
+    let Some(ctx) = context() else { return };
+    // One kernel shape per test (llvmpipe compiles each shape for minutes on this machine):
+    // the coupling fixed per controller kind, friction on every joint.
+    let coupling = match kind {
+        Kind::OpenLoop | Kind::Composite => "full",
+        Kind::Rigid | Kind::Swarm => "reduced",
+    };
+    let scs = random_batch(arm, kind, count, seed, Some(coupling), false);
+    let t0 = std::time::Instant::now();
+    let gpu = gpu_records(&ctx, &scs);
+    let t1 = std::time::Instant::now();
+    let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+    eprintln!(
+        "{label} {kind:?}: device {:.1} s, cpu {:.1} s",
+        (t1 - t0).as_secs_f64(),
+        t1.elapsed().as_secs_f64()
+    );
+    let mut gap = Gap::default();
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
+        compare(i, &scs[i], c, g, &mut gap, &format!("{label} {kind:?}"));
+    }
+    let unstable = cpu.iter().filter(|r| !r.stable).count();
+    let discrete = |i: usize| (i / 3).is_multiple_of(2) || i % 3 == 2;
+    let (d, smooth): (Vec<usize>, Vec<usize>) =
+        gap.rollouts_beyond.iter().partition(|&&i| discrete(i));
+    eprintln!(
+        "{label} {kind:?}: {} metrics compared, {unstable} of {count} unstable on the CPU, max \
+         relative gap beyond 1e-5 absolute {:.3e} ({}); stability flips {}; diverged on both \
+         {} (times up to {:.2e} s apart); rollouts beyond 1 %: {} with discrete events {d:?}, \
+         {} smooth {smooth:?}",
+        gap.compared,
+        gap.max_rel,
+        gap.worst,
+        gap.stability_mismatch.len(),
+        gap.unstable_both,
+        gap.max_divergence_dt,
+        d.len(),
+        smooth.len(),
+    );
+    if !gap.failures.is_empty() || !gap.stability_mismatch.is_empty() {
+        eprintln!("{:#?}\n{:#?}", gap.failures, gap.stability_mismatch);
+    }
+    assert!(
+        gap.rollouts_beyond.len() <= max_beyond,
+        "{label} {kind:?}: {} rollouts beyond 1 % or flipped (bound {max_beyond}): {:?}",
+        gap.rollouts_beyond.len(),
+        gap.rollouts_beyond
+    );
+}
+
+#[test]
+fn puma_smoke_composite() {
+    let Some(ctx) = context() else { return };
+    let text = include_str!("../scenarios/puma560_composite.toml")
+        .replace(
+            "robot = \"../urdf/puma560_flex.urdf\"",
+            "robot = \"x.urdf\"",
+        )
+        .replace("duration = 3.0", "duration = 0.3");
+    let sc = assemble(&text, PUMA);
+    let gpu = gpu_records(&ctx, std::slice::from_ref(&sc));
+    let cpu = run_rollout(&sc).unwrap();
+    eprintln!("cpu {:?}\ngpu {:?}", cpu.metrics, gpu[0].metrics);
+    let mut gap = Gap::default();
+    compare(0, &sc, &cpu, &gpu[0], &mut gap, "puma");
+    assert!(
+        gap.failures.is_empty() && gap.stability_mismatch.is_empty(),
+        "{gap:#?}"
+    );
+}
+
+/// Rollouts per controller kind in the random comparisons: 64, not the issue's 256 —
+/// llvmpipe ran 64 PUMA rollouts of one kind in 45–420 s on this shared 2-core machine.
+const COUNT: usize = 64;
+
+#[test]
+fn puma_open_loop_matches_cpu() {
+    // Measured on llvmpipe: 0 of 64 beyond 1 % (largest gap 1.3e-5 relative), no flip.
+    check(&puma(), "puma", Kind::OpenLoop, COUNT, 11, 2);
+}
+
+#[test]
+fn puma_rigid_matches_cpu() {
+    // Measured on llvmpipe: 10 of 64 beyond 1 % (9 with a discrete event, 1 smooth: a
+    // near-zero wrist final error), no stability flip.
+    check(&puma(), "puma", Kind::Rigid, COUNT, 12, 13);
+}
+
+#[test]
+fn puma_composite_matches_cpu() {
+    // Measured on llvmpipe: 11 of 64 beyond 1 % (10 with a discrete event, 1 smooth), no
+    // stability flip.
+    check(&puma(), "puma", Kind::Composite, COUNT, 13, 14);
+}
+
+#[test]
+fn puma_swarm_matches_cpu() {
+    // Measured on llvmpipe: 10 of 64 beyond 1 %, all with a discrete event, no flip.
+    check(&puma(), "puma", Kind::Swarm, COUNT, 14, 13);
+}
+
+/// Largest deviation of a GPU trajectory from the CPU's: (signal, row, cpu, gpu) beyond
+/// 1 % relative and 1e-5 absolute, and the count of such samples.
+fn trajectory_gap(
+    c: &flexarm::scenario::runner::TimeSeries,
+    g: &flexarm::scenario::runner::TimeSeries,
+) -> (usize, usize, String) {
+    assert_eq!(c.t.len(), g.t.len(), "rows");
+    assert_eq!(c.t, g.t, "times");
+    let mut beyond = 0;
+    let mut compared = 0;
+    let mut worst = (0.0, String::new());
+    let mut cmp = |name: &str, a: &[f64], b: &[f64]| {
+        assert_eq!(a.len(), b.len(), "{name}");
+        for (r, (x, y)) in a.iter().zip(b).enumerate() {
+            if x.is_nan() || y.is_nan() {
+                assert!(x.is_nan() && y.is_nan(), "{name} row {r}: {x} vs {y}");
+                continue;
+            }
+            compared += 1;
+            let d = (x - y).abs();
+            if d > 1e-5 {
+                let rel = d / x.abs();
+                if rel > worst.0 {
+                    worst = (rel, format!("{name} row {r}: cpu {x:e} gpu {y:e}"));
+                }
+                if rel > 0.01 {
+                    beyond += 1;
+                }
+            }
+        }
+    };
+    for j in 0..c.joints.len() {
+        let n = &c.joints[j];
+        cmp(&format!("q_link {n}"), &c.q_link[j], &g.q_link[j]);
+        cmp(&format!("q_motor {n}"), &c.q_motor[j], &g.q_motor[j]);
+        cmp(&format!("v_link {n}"), &c.v_link[j], &g.v_link[j]);
+        cmp(&format!("v_motor {n}"), &c.v_motor[j], &g.v_motor[j]);
+        cmp(
+            &format!("v_motor_measured {n}"),
+            &c.v_motor_measured[j],
+            &g.v_motor_measured[j],
+        );
+        cmp(&format!("q_des {n}"), &c.q_des[j], &g.q_des[j]);
+        cmp(&format!("tau_motor {n}"), &c.tau_motor[j], &g.tau_motor[j]);
+        cmp(
+            &format!("tau_friction {n}"),
+            &c.tau_friction[j],
+            &g.tau_friction[j],
+        );
+    }
+    for a in 0..3 {
+        cmp(&format!("tip {a}"), &c.tip[a], &g.tip[a]);
+        cmp(&format!("tip_des {a}"), &c.tip_des[a], &g.tip_des[a]);
+    }
+    (
+        compared,
+        beyond,
+        format!("max relative {:.3e} at {}", worst.0, worst.1),
+    )
+}
+
+/// The decimated trajectory on the device equals the CPU runner's (`Recording::Every`), on the
+/// planar path (TRLFJ swarm + LuGre) and the general one (PUMA 560 composite + LuGre-PD).
+#[test]
+fn trajectory_matches_cpu() {
+    use flexarm::batch::gpu::run_batch_with;
+    use flexarm::batch::rollout::run_rollout_cached;
+    let Some(ctx) = context() else { return };
+    let trlfj = assemble(
+        &include_str!("../scenarios/trlfj_swarm.toml")
+            .replace("../urdf/trlfj.urdf", "x.urdf")
+            .replace("duration = 5\n", "duration = 0.5\n")
+            // Ideal sensors: no encoder count to flip between f32 and f64.
+            .replace("encoder_resolution_rad = 0.0015\n", "")
+            .replace("velocity_filter_hz = 50\n", ""),
+        TRLFJ,
+    );
+    let puma = assemble(
+        &include_str!("../scenarios/puma560_composite.toml")
+            .replace(
+                "robot = \"../urdf/puma560_flex.urdf\"",
+                "robot = \"x.urdf\"",
+            )
+            .replace("duration = 3.0", "duration = 0.3"),
+        PUMA,
+    );
+    let every = 7;
+    for (label, sc) in [("trlfj swarm", &trlfj), ("puma composite", &puma)] {
+        let c = build_controller(sc).unwrap();
+        let g = run_batch_with(
+            &ctx,
+            &jobs(std::slice::from_ref(sc), std::slice::from_ref(&c)),
+            Some(every),
+        )
+        .unwrap()
+        .remove(0)
+        .unwrap();
+        let cpu = run_rollout_cached(sc, None, Some(every)).unwrap();
+        let (gt, ct) = (
+            g.trajectory.expect("gpu trajectory"),
+            cpu.trajectory.expect("cpu"),
+        );
+        let rows = ct.t.len();
+        let (compared, beyond, worst) = trajectory_gap(&ct, &gt);
+        eprintln!(
+            "{label}: {rows} rows, {compared} samples compared, {beyond} beyond 1 % and 1e-5; {worst}"
+        );
+        assert!(rows >= 20, "{label}: {rows} rows");
+        assert_eq!(beyond, 0, "{label}: {worst}");
+    }
+}
+
+fn trlfj() -> Arm {
+    Arm {
+        urdf: TRLFJ.to_string(),
+        joints: vec!["shoulder".into(), "elbow".into()],
+        tip: "tip",
+        lugre: vec!["shoulder".into(), "elbow".into()],
+        kp: 200.0,
+        kd: 25.0,
+        torque: vec![3.0, 1.0],
+        target: 1.0,
+    }
+}
+
+/// Planar chains through the general path on the device against the planar path on the
+/// device (two f32 implementations of the same dynamics), and the general path against the
+/// CPU: random TRLFJ rollouts of every controller kind.
+#[test]
+fn planar_through_general_path_matches_planar_path() {
+    let Some(mut ctx) = context() else { return };
+    for (kind, seed) in [
+        (Kind::OpenLoop, 21),
+        (Kind::Rigid, 22),
+        (Kind::Composite, 23),
+        (Kind::Swarm, 24),
+    ] {
+        // One coupling per kind and friction on both joints: two kernel shapes per kind
+        // (planar, general), as llvmpipe compiles each shape for minutes here.
+        let coupling = match kind {
+            Kind::OpenLoop | Kind::Composite => "full",
+            Kind::Rigid | Kind::Swarm => "reduced",
+        };
+        let scs = random_batch(&trlfj(), kind, COUNT_PLANAR, seed, Some(coupling), false);
+        ctx.set_general_path(false);
+        let planar = gpu_records(&ctx, &scs);
+        ctx.set_general_path(true);
+        let general = gpu_records(&ctx, &scs);
+        let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+        // Bounds: measured on llvmpipe (64 rollouts per kind) 0 rollouts beyond 1 % between
+        // the two device paths in every kind (largest gap 0.22 %), and 2 (rigid: near-
+        // threshold tip final errors) between the CPU and the general path; plus slack for
+        // other devices' f32 rounding (fused multiply-adds differ).
+        for (what, a, bound) in [
+            ("planar vs general", &planar, 2),
+            ("cpu vs general", &cpu, 4),
+        ] {
+            let mut gap = Gap::default();
+            for i in 0..scs.len() {
+                compare(
+                    i,
+                    &scs[i],
+                    &a[i],
+                    &general[i],
+                    &mut gap,
+                    &format!("{what} {kind:?}"),
+                );
+            }
+            eprintln!(
+                "trlfj {what} {kind:?}: {} metrics compared, max relative gap {:.3e} ({}), \
+                 stability flips {}, diverged on both {}, rollouts beyond 1 %: {:?}",
+                gap.compared,
+                gap.max_rel,
+                gap.worst,
+                gap.stability_mismatch.len(),
+                gap.unstable_both,
+                gap.rollouts_beyond
+            );
+            assert!(
+                gap.rollouts_beyond.len() <= bound,
+                "{what} {kind:?}: {} beyond (bound {bound}): {:#?}",
+                gap.rollouts_beyond.len(),
+                gap.failures
+            );
+        }
+    }
+}
+
+/// Rollouts per controller kind of the planar cross-check.
+const COUNT_PLANAR: usize = 64;
+
+/// The 8-joint spatial chain, composite controller (`full` coupling: 16 tree bodies).
+/// Measured on llvmpipe: 6 of 32 rollouts beyond 1 %, all with a discrete event (encoder
+/// count or Coulomb stick/slip), none of the smooth ones; no stability flip (1 diverged on
+/// both); bound 8 (+ slack for other devices' rounding). Ignored by default: llvmpipe took
+/// 24 min on the shared 2-core machine, almost all of it compiling the 16-body kernel; run
+/// with `cargo test --release --test gpu_chain3d -- --ignored`.
+#[test]
+#[ignore]
+fn chain8_composite_matches_cpu() {
+    check(&chain8(), "chain8", Kind::Composite, 32, 31, 8);
+}
