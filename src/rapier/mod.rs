@@ -108,14 +108,6 @@ fn to_mat3(m: &Matrix3<f64>) -> Matrix {
     )
 }
 
-/// Transverse inertia given to a rotor proxy of axial inertia `jn` on a moving carrier (a disk:
-/// half the axial one) and taken off the carrier again, kg·m²: an axisymmetric transverse
-/// inertia turns with the carrier, so the total is unchanged, while a near-zero transverse
-/// inertia makes rapier's multibody ill-conditioned in 3-D.
-fn rotor_transverse(jn: f64) -> f64 {
-    0.5 * jn
-}
-
 /// Rotation taking the joint frame's X axis (rapier's free axis) onto the joint axis `a`.
 fn align_x(a: &Vector3<f64>) -> Rotation {
     Rotation::from_rotation_arc(Vector::X, vec3(a).normalize())
@@ -148,16 +140,15 @@ pub struct JointHandles {
     pub link_body: RigidBodyHandle,
     /// Body carrying the stator (the parent link or the base).
     pub carrier_body: RigidBodyHandle,
-    /// The rotor body of a compliant joint.
-    pub rotor_body: Option<RigidBodyHandle>,
-    /// Multibody joint of the motor coordinate θ (compliant joints) — else of q.
-    pub motor_joint: MultibodyJointHandle,
-    /// Multibody joint of δ = q − θ (compliant joints only).
-    pub spring_joint: Option<MultibodyJointHandle>,
+    /// Multibody joint of the link coordinate q.
+    pub joint: MultibodyJointHandle,
     /// Joint axis in the joint frame.
     pub axis: Vector3<f64>,
     /// Revolute or prismatic.
     pub kind: JointKind,
+    /// A compliant joint whose rotor (θ) is integrated by [`ArmDriver`] outside the
+    /// multibody.
+    pub outside_rotor: bool,
 }
 
 /// A flexarm model inserted into rapier sets: the handle map from URDF joint names to rapier
@@ -208,7 +199,10 @@ pub fn check_model(model: &Model) -> Result<(), RapierError> {
 }
 
 /// Inserts `model` at `base_pose` into the caller's sets; the base link becomes a fixed body.
-/// The model is validated first: on error nothing has been inserted.
+/// One multibody DoF per joint (the link coordinate q): the rotors of compliant joints are
+/// not in the multibody (their coordinates θ are integrated by [`ArmDriver`]); each such
+/// rotor's carrier-fixed axial inertia J_r = J/N² is added to its carrier link. The model is
+/// validated first: on error nothing has been inserted.
 pub fn insert(
     model: &Model,
     base_pose: &Isometry3<f64>,
@@ -218,53 +212,13 @@ pub fn insert(
     check_model(model)?;
     let n = model.n_links();
     let poses = model.body_poses(&vec![0.0; n]);
-    // Carrier inertia corrections −(J/N − J/N²) a aᵀ about the joint origin, per body.
+    // Carrier inertia of the outside rotors: + J_r a aᵀ (a massless axial inertia is the same
+    // tensor about any point, so it is added about the carrier's centre of mass).
     let mut correction = vec![Matrix3::<f64>::zeros(); n];
-    // Transverse inertia of each rotor proxy (see `rotor_transverse`), at most a quarter of the
-    // carrier's smallest principal moment so that the carrier stays physical.
-    let mut transverse = vec![0.0; n];
-    for (i, j) in model.joints.iter().enumerate() {
-        if let (Some(rt), true) = (j.rotor, j.is_compliant()) {
-            let jn = rt.inertia / rt.gear_ratio;
-            transverse[i] = match j.parent {
-                Some(p) => {
-                    let lam = model.bodies[p]
-                        .inertia
-                        .inertia_com
-                        .symmetric_eigen()
-                        .eigenvalues
-                        .min();
-                    rotor_transverse(jn).min(0.25 * lam.max(0.0)).max(1e-12)
-                }
-                None => 1e-12_f64.max(jn * 1e-9),
-            };
-        }
-    }
-    for (i, j) in model.joints.iter().enumerate() {
+    for j in &model.joints {
         if let (Some(rt), true, Some(p)) = (j.rotor, j.is_compliant(), j.parent) {
-            let nn = rt.gear_ratio;
-            let c = rt.inertia / nn - rt.inertia / (nn * nn);
             let a = j.origin.rotation * j.axis.into_inner();
-            // A massless axial inertia is the same tensor about any point: subtract it from
-            // the parent's inertia about its centre of mass, in the parent frame. The rotor's
-            // transverse inertia turns with the carrier, so it is taken off too.
-            correction[p] +=
-                a * a.transpose() * c + (Matrix3::identity() - a * a.transpose()) * transverse[i];
-        }
-    }
-    for (i, b) in model.bodies.iter().enumerate() {
-        let corrected = b.inertia.inertia_com - correction[i];
-        let min_eig = corrected.symmetric_eigen().eigenvalues.min();
-        if correction[i].norm() > 0.0 && min_eig <= 0.0 {
-            return Err(RapierError::Unsupported {
-                robot: model.name.clone(),
-                joint: model.joints[i].name.clone(),
-                message: format!(
-                    "link '{}' is too light to carry its children's rotors in rapier: its inertia \
-                     minus the rotors' carrier correction has eigenvalue {min_eig:.3e} kg·m²",
-                    b.link
-                ),
-            });
+            correction[p] += a * a.transpose() * rt.rotor_side_inertia();
         }
     }
     let base = bodies.insert(RigidBodyBuilder::fixed().pose(to_pose(base_pose)).build());
@@ -272,7 +226,7 @@ pub fn insert(
     let mut all = vec![];
     for (i, b) in model.bodies.iter().enumerate() {
         let inr = &b.inertia;
-        let tensor = inr.inertia_com - correction[i];
+        let tensor = inr.inertia_com + correction[i];
         let mp = MassProperties::with_inertia_matrix(vec3(&inr.com), r(inr.mass), to_mat3(&tensor));
         let h = bodies.insert(
             RigidBodyBuilder::dynamic()
@@ -285,7 +239,8 @@ pub fn insert(
         all.push(h);
     }
     let mut joints = vec![];
-    for (i, j) in model.joints.iter().enumerate() {
+    for j in &model.joints {
+        let i = joints.len();
         let carrier = j.parent.map_or(base, |p| link_bodies[p]);
         let a = j.axis.into_inner();
         let rot = align_x(&a);
@@ -295,68 +250,27 @@ pub fn insert(
         };
         let frame1 = to_pose(&j.origin) * Pose::from_rotation(rot);
         let frame_child = Pose::from_rotation(rot);
-        let joint = |f1: Pose, f2: Pose| -> GenericJoint {
-            GenericJointBuilder::new(locked)
-                .local_frame1(f1)
-                .local_frame2(f2)
-                .contacts_enabled(false)
-                .build()
-        };
-        let insert_err = |what: &str| RapierError::Unsupported {
-            robot: model.name.clone(),
-            joint: j.name.clone(),
-            message: format!("rapier refused the {what} multibody joint"),
-        };
-        match (j.compliance, j.rotor) {
-            (Some(_), Some(rt)) => {
-                // Rotor body at the joint frame, massless, axial inertia J/N.
-                let parent_pose = j.parent.map_or(Isometry3::identity(), |p| poses[p]);
-                let rotor_pose = base_pose * parent_pose * j.origin;
-                let jn = rt.inertia / rt.gear_ratio;
-                let tr = transverse[i];
-                let axial = a * a.transpose() * jn + (Matrix3::identity() - a * a.transpose()) * tr;
-                let mp = MassProperties::with_inertia_matrix(Vector::ZERO, 0.0, to_mat3(&axial));
-                let rotor = bodies.insert(
-                    RigidBodyBuilder::dynamic()
-                        .pose(to_pose(&rotor_pose))
-                        .additional_mass_properties(mp)
-                        .can_sleep(false)
-                        .build(),
-                );
-                all.push(rotor);
-                let mj = multibody_joints
-                    .insert(carrier, rotor, joint(frame1, frame_child), true)
-                    .ok_or_else(|| insert_err("motor"))?;
-                let sj = multibody_joints
-                    .insert(rotor, link_bodies[i], joint(frame_child, frame_child), true)
-                    .ok_or_else(|| insert_err("spring"))?;
-                joints.push(JointHandles {
-                    name: j.name.clone(),
-                    link_body: link_bodies[i],
-                    carrier_body: carrier,
-                    rotor_body: Some(rotor),
-                    motor_joint: mj,
-                    spring_joint: Some(sj),
-                    axis: a,
-                    kind: j.kind,
-                });
-            }
-            _ => {
-                let mj = multibody_joints
-                    .insert(carrier, link_bodies[i], joint(frame1, frame_child), true)
-                    .ok_or_else(|| insert_err("joint"))?;
-                joints.push(JointHandles {
-                    name: j.name.clone(),
-                    link_body: link_bodies[i],
-                    carrier_body: carrier,
-                    rotor_body: None,
-                    motor_joint: mj,
-                    spring_joint: None,
-                    axis: a,
-                    kind: j.kind,
-                });
-            }
-        }
+        let data = GenericJointBuilder::new(locked)
+            .local_frame1(frame1)
+            .local_frame2(frame_child)
+            .contacts_enabled(false)
+            .build();
+        let mj = multibody_joints
+            .insert(carrier, link_bodies[i], data, true)
+            .ok_or_else(|| RapierError::Unsupported {
+                robot: model.name.clone(),
+                joint: j.name.clone(),
+                message: "rapier refused the multibody joint".into(),
+            })?;
+        joints.push(JointHandles {
+            name: j.name.clone(),
+            link_body: link_bodies[i],
+            carrier_body: carrier,
+            joint: mj,
+            axis: a,
+            kind: j.kind,
+            outside_rotor: j.rotor.is_some() && j.is_compliant(),
+        });
     }
     let arm = RapierArm {
         robot: model.name.clone(),
@@ -428,21 +342,21 @@ impl RapierArm {
         out
     }
 
-    /// Per-DoF settings: zero rapier's default damping, then armature, springs, damping and
-    /// Coulomb friction from the model.
+    /// Per-DoF settings: zero rapier's default damping, then the rigid joints' rotor armature
+    /// (J on q: Spong's `reduced` coupling for that joint), damping and Coulomb friction from
+    /// the model. Compliant joints' link DoFs get nothing: their motor damping, friction and
+    /// spring act on the outside rotor ([`ArmDriver`]).
     fn configure(&self, model: &Model, mj: &mut MultibodyJointSet) {
-        if let Some((mb, _)) = self.joints.first().and_then(|f| mj.get_mut(f.motor_joint)) {
+        if let Some((mb, _)) = self.joints.first().and_then(|f| mj.get_mut(f.joint)) {
             mb.damping_mut().fill(0.0);
         }
         for (jh, j) in self.joints.iter().zip(&model.joints) {
-            let (mb, id) = mj.get_mut(jh.motor_joint).expect("inserted");
+            if jh.outside_rotor {
+                continue;
+            }
+            let (mb, id) = mj.get_mut(jh.joint).expect("inserted");
             let dof = mb.link(id).expect("link").assembly_id();
-            let rotor = j.rotor.map_or(0.0, |r| r.inertia);
-            let armature = match (j.compliance, j.rotor) {
-                (Some(_), Some(rt)) => rt.inertia - rt.inertia / rt.gear_ratio,
-                _ => rotor,
-            };
-            mb.armature_mut()[dof] = r(armature);
+            mb.armature_mut()[dof] = r(j.rotor_inertia());
             let mut damping = j.damping;
             if let Some(f) = &j.friction {
                 if f.kind == FrictionKind::CoulombViscous {
@@ -453,16 +367,6 @@ impl RapierArm {
                 mb.frictions_mut()[dof] = r(j.coulomb_friction);
             }
             mb.damping_mut()[dof] = r(damping);
-            if let (Some(sj), Some(c)) = (jh.spring_joint, j.compliance) {
-                let (mb, id) = mj.get_mut(sj).expect("inserted");
-                let dof = mb.link(id).expect("link").assembly_id();
-                mb.damping_mut()[dof] = r(c.damping);
-                mb.link_mut(id).expect("link").joint.set_spring(
-                    3,
-                    r(SPRING_SPLIT * c.stiffness),
-                    0.0,
-                );
-            }
         }
     }
 
@@ -478,17 +382,11 @@ impl RapierArm {
         (f(q), f(mb.joint_velocity(link)[0]))
     }
 
-    /// (q, θ, q̇, θ̇) of joint `j` (θ = q for a rigid joint), rad and rad/s.
-    pub fn joint_state(&self, mj: &MultibodyJointSet, j: usize) -> (f64, f64, f64, f64) {
+    /// Link coordinate and velocity (q, q̇) of joint `j`, rad and rad/s (m, m/s if
+    /// prismatic).
+    pub fn link_state(&self, mj: &MultibodyJointSet, j: usize) -> (f64, f64) {
         let jh = &self.joints[j];
-        let (th, thd) = Self::dof(mj, jh.motor_joint, jh.kind);
-        match jh.spring_joint {
-            Some(sj) => {
-                let (d, dd) = Self::dof(mj, sj, jh.kind);
-                (th + d, th, thd + dd, thd)
-            }
-            None => (th, th, thd, thd),
-        }
+        Self::dof(mj, jh.joint, jh.kind)
     }
 
     /// Applies a generalized force `f` (N·m or N) on the DoF between `parent` and `child` about

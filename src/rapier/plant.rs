@@ -6,17 +6,19 @@ use super::{
     LugreJoint, RapierArm, RapierError, Real, SPRING_SPLIT, engine, engine::prelude::*, r, to_f64,
 };
 use crate::control::{Measurement, Plant, Unstable};
-use crate::friction::{FrictionKind, FrictionLaw};
+use crate::friction::law::StepCoupling;
+use crate::friction::{FrictionKind, FrictionLaw, FrictionState};
 use crate::model::Model;
-use ::nalgebra::Isometry3;
+use ::nalgebra::{Isometry3, Vector3};
 
 /// Velocity defect (relative to 1 + |θ̇|, rad/s) between rapier's end velocity and the exact
-/// implicit LuGre step above which [`ArmDriver::post_step`] moves the multibody onto the exact
-/// solution; below it the defect is left (a position error < 1e-7 Δt per step).
+/// implicit LuGre step of a rigid joint above which [`ArmDriver::post_step`] moves the
+/// multibody onto the exact solution; below it the defect is left (a position error
+/// < 1e-7 Δt per step).
 const CORRECTION_TOLERANCE: f64 = 1e-7;
 
-/// Coulomb + viscous joint realized by rapier's dry-friction row and damping, for reporting its
-/// torque.
+/// Coulomb + viscous rigid joint realized by rapier's dry-friction row and damping, for
+/// reporting its torque.
 #[derive(Debug, Clone, Copy)]
 struct CoulombJoint {
     joint: usize,
@@ -25,10 +27,105 @@ struct CoulombJoint {
     v0: f64,
 }
 
-/// The per-step work of a flexarm arm in rapier: motor torques (held), the explicit part of
-/// the split spring, the LuGre rows and their bristle states. Forces the host app put on the
-/// arm's bodies are kept: [`ArmDriver::pre_step`] adds the arm's forces on top of them and
-/// [`ArmDriver::post_step`] puts back exactly what the host had.
+/// The rotor of a compliant joint, integrated by the driver outside rapier's multibody
+/// (SPEC §2.1, `full` coupling): motor coordinate θ (link side, relative to the carrier),
+/// kinetic energy ½ J_r (a·ω_c + N θ̇)² with J_r = J/N² — the carrier-fixed part ½ J_r (a·ω_c)²
+/// is an inertia added to the carrier body, the rest gives the rotor momentum
+/// p_θ = J θ̇ + (J/N) a·ω_c — the spring k (q − θ) with damper d between rotor and link, the
+/// motor damping and the gear friction on θ̇.
+#[derive(Debug, Clone)]
+struct OutsideRotor {
+    joint: usize,
+    /// Multibody DoF of the joint's link coordinate q.
+    dof: usize,
+    /// Reflected inertia J, kg·m².
+    inertia: f64,
+    /// Rotor–carrier coupling J/N, kg·m².
+    coupling: f64,
+    /// Spring k (N·m/rad) and its damper d (N·m·s/rad).
+    stiffness: f64,
+    spring_damping: f64,
+    /// Motor-side viscous damping (the joint's `damping`), N·m·s/rad.
+    damping: f64,
+    /// Gear friction on θ̇ (LuGre or Coulomb + viscous), with its state.
+    friction: Option<(FrictionLaw, FrictionState)>,
+    /// The carrier's multibody DoFs that turn it (revolute joints from the base to the
+    /// carrier) with their joint indices; empty on the base.
+    carrier_chain: Vec<(usize, usize)>,
+    /// θ (rad) and θ̇ (rad/s).
+    theta: f64,
+    theta_dot: f64,
+    // The step being taken (set by `pre_step`):
+    /// Joint axis in the world a, and the carrier's angular velocity ω_c (rad/s), at the start.
+    axis_w: Vector3<f64>,
+    carrier_w: Vector3<f64>,
+    /// Spring torque of the step σ (on θ; −σ on q), N·m.
+    sigma: f64,
+    /// Predicted friction of the step, N·m (the start of the exact solve after the step).
+    fric: f64,
+    /// Motor torque of the step, N·m.
+    tau: f64,
+}
+
+/// Dense LU with partial pivoting of the m × m row-major `a` in place (`piv` the row swaps);
+/// false if singular. (Written out because nalgebra's LU allocates its permutation for
+/// dynamic sizes, and this runs every step on a ≤ 2n × 2n system.)
+fn lu_in_place(a: &mut [f64], m: usize, piv: &mut [usize]) -> bool {
+    for k in 0..m {
+        let mut p = k;
+        for i in k + 1..m {
+            if a[i * m + k].abs() > a[p * m + k].abs() {
+                p = i;
+            }
+        }
+        piv[k] = p;
+        if a[p * m + k] == 0.0 || !a[p * m + k].is_finite() {
+            return false;
+        }
+        if p != k {
+            for c in 0..m {
+                a.swap(k * m + c, p * m + c);
+            }
+        }
+        let d = a[k * m + k];
+        for i in k + 1..m {
+            let l = a[i * m + k] / d;
+            a[i * m + k] = l;
+            for c in k + 1..m {
+                a[i * m + c] -= l * a[k * m + c];
+            }
+        }
+    }
+    true
+}
+
+/// Solves with the factors of [`lu_in_place`], `b` overwritten by the solution.
+fn lu_solve(a: &[f64], m: usize, piv: &[usize], b: &mut [f64]) {
+    for k in 0..m {
+        b.swap(k, piv[k]);
+    }
+    for i in 0..m {
+        for c in 0..i {
+            b[i] -= a[i * m + c] * b[c];
+        }
+    }
+    for i in (0..m).rev() {
+        for c in i + 1..m {
+            b[i] -= a[i * m + c] * b[c];
+        }
+        b[i] /= a[i * m + i];
+    }
+}
+
+fn nv(v: Vector) -> Vector3<f64> {
+    Vector3::new(to_f64(v.x), to_f64(v.y), to_f64(v.z))
+}
+
+/// The per-step work of a flexarm arm in rapier: motor torques (held), the outside rotors of
+/// the compliant joints (their spring, coupling and friction solved implicitly against the
+/// multibody's response), the LuGre rows of rigid joints and their bristle states. Forces
+/// the host app put on the arm's bodies are kept: [`ArmDriver::pre_step`] adds the arm's
+/// forces on top of them and [`ArmDriver::post_step`] puts back exactly what the host had.
 #[derive(Debug, Clone)]
 pub struct ArmDriver {
     /// The arm's handles.
@@ -39,8 +136,11 @@ pub struct ArmDriver {
     coulomb: Vec<CoulombJoint>,
     /// Per joint: index into `lugre`, if it has a LuGre row.
     lugre_of: Vec<Option<usize>>,
-    /// Per joint: the spring stiffness k of a compliant joint, N·m/rad.
-    stiffness: Vec<Option<f64>>,
+    rotors: Vec<OutsideRotor>,
+    /// Per joint: index into `rotors`.
+    rotor_of: Vec<Option<usize>>,
+    /// Multibody DoF of each joint.
+    dof_of: Vec<usize>,
     /// Host force and torque of each arm body when `pre_step` ran.
     host: Vec<(Vector, AngVector)>,
     /// Friction torque of each joint in the last step, N·m.
@@ -49,6 +149,38 @@ pub struct ArmDriver {
     scratch: engine::math::DVector,
     /// Dimension of rapier's augmented-mass factorization when `scratch` was sized.
     lu_dim: Option<usize>,
+    /// The outside rotors' coupling (all sized at insert; n = multibody DoFs, m = rotors):
+    coupled: Coupled,
+}
+
+/// Work arrays of the rotor–multibody coupling (see [`ArmDriver::pre_step`]).
+#[derive(Debug, Clone, Default)]
+struct Coupled {
+    n: usize,
+    /// A⁻¹ of rapier's last augmented mass (row-major n × n): the multibody's velocity change
+    /// per unit generalized impulse, s·rad/(kg·m²)·… (per DoF).
+    minv: Vec<f64>,
+    /// Whether `minv` holds a factorization.
+    valid: bool,
+    /// Multibody velocities at the start of the step.
+    v0: Vec<f64>,
+    /// Friction-free, coupling-free velocity increment of the last step (gravity, Coriolis,
+    /// host forces, contacts), predicted to repeat.
+    incr: Vec<f64>,
+    /// Generalized forces the driver applied in the step.
+    q_ours: Vec<f64>,
+    /// Predicted end velocity without the rotors' spring and coupling, v*.
+    v_star: Vec<f64>,
+    /// Per rotor: g_i = J_cᵀ a (the carrier's axial rate per DoF), m × n.
+    g: Vec<f64>,
+    /// A⁻¹ g_i, m × n.
+    mg: Vec<f64>,
+    /// The 2m × 2m step system, its pivots, right-hand side, solution, friction compliance.
+    z: Vec<f64>,
+    piv: Vec<usize>,
+    rhs: Vec<f64>,
+    sol: Vec<f64>,
+    w: Vec<f64>,
 }
 
 impl ArmDriver {
@@ -61,10 +193,64 @@ impl ArmDriver {
         multibody_joints: &mut MultibodyJointSet,
     ) -> Result<ArmDriver, RapierError> {
         let arm = super::insert(model, base_pose, bodies, multibody_joints)?;
+        let n_links = model.n_links();
+        let mut dof_of = vec![0; n_links];
+        let mut ndofs = 0;
+        if let Some(first) = arm.joints.first() {
+            let (mb, _) = multibody_joints.get_mut(first.joint).expect("inserted");
+            // Collapses the fixed root so that the DoF indices are final, and leaves the
+            // mass matrix M's factorization for the first step's coupling.
+            mb.dof_inverse_inertia(bodies);
+            ndofs = mb.ndofs();
+            for (j, jh) in arm.joints.iter().enumerate() {
+                let (mb, id) = multibody_joints.get(jh.joint).expect("inserted");
+                dof_of[j] = mb.link(id).expect("link").assembly_id();
+            }
+        }
         let mut lugre = vec![];
         let mut coulomb = vec![];
-        let mut lugre_of = vec![None; model.n_links()];
+        let mut rotors = vec![];
+        let mut lugre_of = vec![None; n_links];
+        let mut rotor_of = vec![None; n_links];
         for (i, j) in model.joints.iter().enumerate() {
+            if arm.joints[i].outside_rotor {
+                let (rt, c) = (j.rotor.expect("rotor"), j.compliance.expect("compliant"));
+                let spec = match j.friction {
+                    Some(f) => Some(f),
+                    None if j.coulomb_friction > 0.0 => Some(
+                        crate::friction::FrictionSpec::coulomb_viscous(j.coulomb_friction, 0.0),
+                    ),
+                    None => None,
+                };
+                let mut chain = vec![];
+                let mut b = j.parent;
+                while let Some(p) = b {
+                    if model.joints[p].kind == crate::model::JointKind::Revolute {
+                        chain.push((p, dof_of[p]));
+                    }
+                    b = model.joints[p].parent;
+                }
+                rotor_of[i] = Some(rotors.len());
+                rotors.push(OutsideRotor {
+                    joint: i,
+                    dof: dof_of[i],
+                    inertia: rt.inertia,
+                    coupling: rt.inertia / rt.gear_ratio,
+                    stiffness: c.stiffness,
+                    spring_damping: c.damping,
+                    damping: j.damping,
+                    friction: spec.map(|s| (FrictionLaw::new(s), FrictionState::default())),
+                    carrier_chain: chain,
+                    theta: 0.0,
+                    theta_dot: 0.0,
+                    axis_w: Vector3::zeros(),
+                    carrier_w: Vector3::zeros(),
+                    sigma: 0.0,
+                    fric: 0.0,
+                    tau: 0.0,
+                });
+                continue;
+            }
             match j.friction {
                 Some(f) if f.kind == FrictionKind::Lugre => {
                     lugre_of[i] = Some(lugre.len());
@@ -85,29 +271,42 @@ impl ArmDriver {
                 _ => {}
             }
         }
-        let stiffness = model
-            .joints
-            .iter()
-            .map(|j| {
-                j.compliance
-                    .filter(|_| j.rotor.is_some())
-                    .map(|c| c.stiffness)
-            })
-            .collect();
+        let (n, m) = (ndofs, rotors.len());
+        let coupled = Coupled {
+            n,
+            minv: vec![0.0; n * n],
+            valid: false,
+            v0: vec![0.0; n],
+            incr: vec![0.0; n],
+            q_ours: vec![0.0; n],
+            v_star: vec![0.0; n],
+            g: vec![0.0; m * n],
+            mg: vec![0.0; m * n],
+            z: vec![0.0; 4 * m * m],
+            piv: vec![0; 2 * m],
+            rhs: vec![0.0; 2 * m],
+            sol: vec![0.0; 2 * m],
+            w: vec![0.0; m * m],
+        };
         let nb = arm.bodies.len();
-        Ok(ArmDriver {
+        let mut d = ArmDriver {
             arm,
             model: model.clone(),
-            tau: vec![0.0; model.n_links()],
+            tau: vec![0.0; n_links],
             lugre,
             coulomb,
             lugre_of,
-            stiffness,
+            rotors,
+            rotor_of,
+            dof_of,
             host: vec![(Vector::ZERO, AngVector::ZERO); nb],
-            friction: vec![0.0; model.n_links()],
+            friction: vec![0.0; n_links],
             scratch: engine::math::DVector::zeros(0),
             lu_dim: None,
-        })
+            coupled,
+        };
+        d.refresh_minv(multibody_joints);
+        Ok(d)
     }
 
     /// Sets the motor torques (N·m, link side), held until changed.
@@ -118,6 +317,15 @@ impl ArmDriver {
     /// Motor torques being applied.
     pub fn torques(&self) -> &[f64] {
         &self.tau
+    }
+
+    /// (q, θ, q̇, θ̇) of joint `j` (θ = q for a rigid joint), rad and rad/s.
+    pub fn joint_state(&self, mj: &MultibodyJointSet, j: usize) -> (f64, f64, f64, f64) {
+        let (q, qd) = self.arm.link_state(mj, j);
+        match self.rotor_of[j] {
+            Some(r) => (q, self.rotors[r].theta, qd, self.rotors[r].theta_dot),
+            None => (q, q, qd, qd),
+        }
     }
 
     /// Puts the arm in the state `m` (per joint: link and motor positions, rad, and
@@ -132,52 +340,86 @@ impl ArmDriver {
         let Some(first) = self.arm.joints.first() else {
             return;
         };
-        {
-            let (mb, _) = mj.get_mut(first.motor_joint).expect("inserted");
-            // Collapses the fixed root so that the DoF indices are final.
-            mb.forward_kinematics(bodies, false);
-        }
-        let ndofs = mj.get(first.motor_joint).expect("inserted").0.ndofs();
+        let ndofs = mj.get(first.joint).expect("inserted").0.ndofs();
         let mut disp = vec![0.0 as Real; ndofs];
         let mut vel = vec![0.0 as Real; ndofs];
-        for (j, jh) in self.arm.joints.iter().enumerate() {
-            let (th0, _) = RapierArm::dof(mj, jh.motor_joint, jh.kind);
-            let (th, thd) = match jh.spring_joint {
-                Some(_) => (m.q_motor[j], m.v_motor[j]),
-                None => (m.q_link[j], m.v_link[j]),
-            };
-            let id = Self::dof_index(mj, jh.motor_joint);
-            disp[id] = r(th - th0);
-            vel[id] = r(thd);
-            if let Some(sj) = jh.spring_joint {
-                let (d0, _) = RapierArm::dof(mj, sj, jh.kind);
-                let id = Self::dof_index(mj, sj);
-                disp[id] = r(m.q_link[j] - th - d0);
-                vel[id] = r(m.v_link[j] - thd);
-            }
+        for j in 0..self.arm.joints.len() {
+            let (q0, _) = self.arm.link_state(mj, j);
+            disp[self.dof_of[j]] = r(m.q_link[j] - q0);
+            vel[self.dof_of[j]] = r(m.v_link[j]);
         }
-        let (mb, _) = mj.get_mut(first.motor_joint).expect("inserted");
+        let (mb, _) = mj.get_mut(first.joint).expect("inserted");
         mb.apply_displacements(&disp);
-        let n = mb.ndofs();
-        mb.generalized_velocity_mut().copy_from_slice(&vel[..n]);
+        mb.generalized_velocity_mut().copy_from_slice(&vel);
         mb.forward_kinematics(bodies, false);
         mb.update_rigid_bodies(bodies, true);
+        mb.dof_inverse_inertia(bodies);
+        for rt in &mut self.rotors {
+            rt.theta = m.q_motor[rt.joint];
+            rt.theta_dot = m.v_motor[rt.joint];
+            if let Some((_, st)) = rt.friction.as_mut() {
+                *st = FrictionState::default();
+            }
+        }
         for lg in &mut self.lugre {
             let d = lg.base_damping;
             *lg = LugreJoint::new(lg.joint, lg.law.clone(), d);
         }
+        self.coupled.incr.fill(0.0);
+        self.refresh_minv(mj);
     }
 
-    /// Index of a multibody joint's single DoF in its multibody's generalized vectors.
-    fn dof_index(mj: &MultibodyJointSet, h: MultibodyJointHandle) -> usize {
-        let (mb, id) = mj.get(h).expect("inserted");
-        mb.link(id).expect("link").assembly_id()
+    /// Fills `coupled.minv` from rapier's current augmented-mass factorization (the last
+    /// step's, or M's after `dof_inverse_inertia`). The factorization is in rapier's
+    /// kinematic-reduced DoF order, which is the plain order when no DoF is kinematic (always
+    /// so for a flexarm arm): only then is it used. (Checked when the DoF count changes: `l()`
+    /// unpacks, i.e. allocates.)
+    fn refresh_minv(&mut self, mj: &MultibodyJointSet) {
+        let Some(first) = self.arm.joints.first() else {
+            return;
+        };
+        let (mb, _) = mj.get(first.joint).expect("inserted");
+        if self.scratch.len() != mb.ndofs() || self.lu_dim.is_none() {
+            self.scratch = engine::math::DVector::zeros(mb.ndofs());
+            self.lu_dim = Some(mb.inv_augmented_mass().l().nrows());
+        }
+        let c = &mut self.coupled;
+        c.valid = false;
+        if self.rotors.is_empty() || self.lu_dim != Some(c.n) || mb.ndofs() != c.n {
+            return;
+        }
+        let lu = mb.inv_augmented_mass();
+        let n = c.n;
+        for col in 0..n {
+            self.scratch.fill(0.0);
+            self.scratch[col] = 1.0;
+            if !lu.solve_mut(&mut self.scratch) {
+                return;
+            }
+            for row in 0..n {
+                c.minv[row * n + col] = to_f64(self.scratch[row]);
+            }
+        }
+        c.valid = c.minv.iter().all(|x| x.is_finite());
     }
 
     /// Call before each rapier step with the pipeline's integration parameters (step Δt and
-    /// substeps `num_solver_iterations`): adds the motor torques, the explicit spring part and
-    /// the LuGre rows' constant parts to the bodies' forces (on top of the host's) and sets the
-    /// rows' slopes as implicit per-DoF damping.
+    /// substeps `num_solver_iterations`): adds the motor torques of rigid joints, the outside
+    /// rotors' spring and coupling torques and the LuGre rows' constant parts to the bodies'
+    /// forces (on top of the host's) and sets the rows' slopes as implicit per-DoF damping.
+    ///
+    /// The outside rotors' step is solved implicitly with the multibody (all rotors at once):
+    /// with x_i = θ̇_i⁺ − θ̇_i, the multibody's end velocity
+    /// v⁺ = v* − h A⁻¹ Σ_i σ_i e_i − A⁻¹ Σ_i (J_i/N_i) x_i g_i (e_i the joint's DoF,
+    /// g_i = J_cᵀ a_i the carrier's rate about the axis, A⁻¹ rapier's last augmented-mass
+    /// factorization, v* the end velocity without the rotors: last step's free increment
+    /// repeated plus the driver's known forces), the rotor momentum balance
+    /// (J_i + h d_m) x_i + (J_i/N_i) g_iᵀ(v⁺ − v) − h σ_i = h (τ_i − F_i − d_m θ̇_i) and the split
+    /// spring σ_i = k δ_i − α k h δ̇_i + (α k h + d) (δ̇_i⁺), δ = q − θ, form one 2m × 2m linear
+    /// system; the gear friction F_i (the native implicit law) is solved on it by Gauss–Seidel
+    /// over the rotors. σ_i is then applied to the link DoF and −(J_i/N_i)(x_i/h a + θ̇_i ω_c × a)
+    /// to the carrier body; [`Self::post_step`] integrates the rotors exactly with the σ_i
+    /// applied and the carrier rate rapier produced.
     pub fn pre_step(
         &mut self,
         bodies: &mut RigidBodySet,
@@ -185,61 +427,226 @@ impl ArmDriver {
         params: &IntegrationParameters,
     ) {
         let dt = to_f64(params.dt);
-        let h_sub = dt / params.num_solver_iterations.max(1) as f64;
         for (h, b) in self.host.iter_mut().zip(&self.arm.bodies) {
             let rb = &bodies[*b];
             *h = (rb.user_force(), rb.user_torque());
         }
         for cj in &mut self.coulomb {
-            cj.v0 = self.arm.joint_state(mj, cj.joint).3;
+            cj.v0 = self.arm.link_state(mj, cj.joint).1;
         }
+        self.coupled.q_ours.fill(0.0);
         for (i, jh) in self.arm.joints.iter().enumerate() {
-            let motor_child = jh.rotor_body.unwrap_or(jh.link_body);
+            if jh.outside_rotor {
+                continue;
+            }
             let mut generalized = self.tau[i];
             if let Some(l) = self.lugre_of[i] {
                 let lg = &mut self.lugre[l];
-                let (v0, dof) = {
-                    let (mb, id) = mj.get(jh.motor_joint).expect("inserted");
-                    let link = mb.link(id).expect("link");
-                    (to_f64(mb.joint_velocity(link)[0]), link.assembly_id())
-                };
+                let (mb, id) = mj.get_mut(jh.joint).expect("inserted");
+                let v0 = to_f64(mb.joint_velocity(mb.link(id).expect("link"))[0]);
                 lg.plan(v0, self.tau[i], dt);
                 generalized -= lg.a;
-                let (mb, _) = mj.get_mut(jh.motor_joint).expect("inserted");
-                mb.damping_mut()[dof] = r(lg.base_damping + lg.b);
+                mb.damping_mut()[self.dof_of[i]] = r(lg.base_damping + lg.b);
             }
+            self.coupled.q_ours[self.dof_of[i]] += generalized;
             RapierArm::add_dof_force(
                 bodies,
                 self.arm.base,
                 jh.carrier_body,
-                motor_child,
+                jh.link_body,
                 &jh.axis,
                 jh.kind,
                 generalized,
             );
-            if let (Some(sj), Some(k), Some(rot)) =
-                (jh.spring_joint, self.stiffness[i], jh.rotor_body)
-            {
-                let (d, dd) = RapierArm::dof(mj, sj, jh.kind);
-                // (Balances the implicit part's −α k h v⁺ of each substep h.)
-                let f = -(1.0 - SPRING_SPLIT) * k * d + SPRING_SPLIT * k * h_sub * dd;
-                RapierArm::add_dof_force(
-                    bodies,
-                    self.arm.base,
-                    rot,
-                    jh.link_body,
-                    &jh.axis,
-                    jh.kind,
-                    f,
-                );
+        }
+        if !self.rotors.is_empty() {
+            self.plan_rotors(bodies, mj, dt);
+        }
+    }
+
+    /// The outside rotors' implicit step (see [`Self::pre_step`]); applies σ and the carrier
+    /// torques.
+    fn plan_rotors(&mut self, bodies: &mut RigidBodySet, mj: &MultibodyJointSet, h: f64) {
+        let c = &mut self.coupled;
+        let (n, m) = (c.n, self.rotors.len());
+        {
+            let (mb, _) = mj.get(self.arm.joints[0].joint).expect("inserted");
+            let v = mb.generalized_velocity();
+            for (k, x) in c.v0.iter_mut().enumerate() {
+                *x = to_f64(v[k]);
+            }
+        }
+        // Axes, carrier rates, g_i, and the explicit gyroscopic carrier torque into q_ours.
+        for (ri, rt) in self.rotors.iter_mut().enumerate() {
+            let jh = &self.arm.joints[rt.joint];
+            let rb = &bodies[jh.link_body];
+            rt.axis_w = nv(*rb.rotation() * super::vec3(&jh.axis).normalize());
+            rt.carrier_w = if jh.carrier_body == self.arm.base {
+                Vector3::zeros()
+            } else {
+                nv(bodies[jh.carrier_body].angvel())
+            };
+            rt.tau = self.tau[rt.joint];
+            let g = &mut c.g[ri * n..(ri + 1) * n];
+            g.fill(0.0);
+            let gyro = rt.carrier_w.cross(&rt.axis_w) * (-rt.coupling * rt.theta_dot);
+            for &(j, dof) in &rt.carrier_chain {
+                let pj = &self.arm.joints[j];
+                let u = nv(*bodies[pj.link_body].rotation() * super::vec3(&pj.axis).normalize());
+                g[dof] = rt.axis_w.dot(&u);
+                c.q_ours[dof] += u.dot(&gyro);
+            }
+        }
+        // v* = v0 + incr + h A⁻¹ q_known, and A⁻¹ g_i.
+        let valid = c.valid;
+        for row in 0..n {
+            let mut acc = 0.0;
+            if valid {
+                for col in 0..n {
+                    acc += c.minv[row * n + col] * c.q_ours[col];
+                }
+            }
+            c.v_star[row] = c.v0[row] + c.incr[row] + h * acc;
+        }
+        for ri in 0..m {
+            for row in 0..n {
+                let mut acc = 0.0;
+                if valid {
+                    for col in 0..n {
+                        acc += c.minv[row * n + col] * c.g[ri * n + col];
+                    }
+                }
+                c.mg[ri * n + row] = acc;
+            }
+        }
+        // The 2m × 2m system in (x, σ); rows 0..m: rotors, m..2m: springs.
+        let mm = 2 * m;
+        c.z.fill(0.0);
+        let minv_at = |c: &Coupled, row: usize, col: usize| {
+            if c.valid { c.minv[row * n + col] } else { 0.0 }
+        };
+        for (i, ri) in self.rotors.iter().enumerate() {
+            let gi = &c.g[i * n..(i + 1) * n];
+            let gv: f64 = gi
+                .iter()
+                .zip(c.v_star.iter().zip(&c.v0))
+                .map(|(g, (vs, v0))| g * (vs - v0))
+                .sum();
+            for (j, rj) in self.rotors.iter().enumerate() {
+                let gmg: f64 = gi.iter().zip(&c.mg[j * n..(j + 1) * n]).map(|(a, b)| a * b).sum();
+                // g_i · A⁻¹ e_j
+                let gme: f64 = (0..n).map(|k| gi[k] * minv_at(c, k, rj.dof)).sum();
+                c.z[i * mm + j] = -ri.coupling * rj.coupling * gmg;
+                c.z[i * mm + m + j] = -h * ri.coupling * gme;
+                // spring row i
+                let beta = SPRING_SPLIT * ri.stiffness * h + ri.spring_damping;
+                let mee = minv_at(c, ri.dof, rj.dof);
+                c.z[(m + i) * mm + j] = beta * rj.coupling * c.mg[j * n + ri.dof];
+                c.z[(m + i) * mm + m + j] = h * beta * mee;
+            }
+            c.z[i * mm + i] += ri.inertia + h * ri.damping;
+            c.z[i * mm + m + i] -= h;
+            let beta = SPRING_SPLIT * ri.stiffness * h + ri.spring_damping;
+            c.z[(m + i) * mm + i] += beta;
+            c.z[(m + i) * mm + m + i] += 1.0;
+            c.rhs[i] = h * (ri.tau - ri.damping * ri.theta_dot) - ri.coupling * gv;
+            let q = self.arm.link_state(mj, ri.joint).0;
+            let (d, dd) = (q - ri.theta, c.v0[ri.dof] - ri.theta_dot);
+            let s0 = ri.stiffness * d - SPRING_SPLIT * ri.stiffness * h * dd;
+            c.rhs[m + i] = s0 + beta * (c.v_star[ri.dof] - ri.theta_dot);
+        }
+        let ok = lu_in_place(&mut c.z, mm, &mut c.piv);
+        if ok {
+            // Friction compliance W = h (Z⁻¹)[rotor rows, rotor columns].
+            for j in 0..m {
+                c.sol.fill(0.0);
+                c.sol[j] = h;
+                lu_solve(&c.z, mm, &c.piv, &mut c.sol);
+                for i in 0..m {
+                    c.w[i * m + j] = c.sol[i];
+                }
+            }
+            c.sol.copy_from_slice(&c.rhs);
+            lu_solve(&c.z, mm, &c.piv, &mut c.sol);
+            // Gauss–Seidel over the rotors with friction, the native implicit step each.
+            let mut any = false;
+            for _sweep in 0..2 {
+                for i in 0..m {
+                    let Some((law, st)) = self.rotors[i].friction.as_ref() else {
+                        continue;
+                    };
+                    any = true;
+                    let mut v_free = self.rotors[i].theta_dot + c.sol[i];
+                    for j in 0..m {
+                        if j != i {
+                            v_free -= c.w[i * m + j] * self.rotors[j].fric;
+                        }
+                    }
+                    let w = c.w[i * m + i];
+                    if !(w.is_finite() && w > 0.0) {
+                        continue;
+                    }
+                    let k = StepCoupling {
+                        v_free,
+                        v_mean_free: v_free,
+                        w,
+                        c: 1.0,
+                        h,
+                    };
+                    let f0 = self.rotors[i].fric;
+                    let res = law.implicit_step_refine(st, &k, f0);
+                    self.rotors[i].fric = res.tau;
+                }
+                if m < 2 || !any {
+                    break;
+                }
+            }
+            // The solution with the friction: rhs − h F on the rotor rows.
+            for (i, rt) in self.rotors.iter().enumerate() {
+                c.rhs[i] -= h * rt.fric;
+            }
+            c.sol.copy_from_slice(&c.rhs);
+            lu_solve(&c.z, mm, &c.piv, &mut c.sol);
+        } else {
+            // No usable factorization: the explicit spring (a first step without one only).
+            for i in 0..m {
+                c.sol[i] = 0.0;
+                c.sol[m + i] = c.rhs[m + i];
+            }
+        }
+        for (i, rt) in self.rotors.iter_mut().enumerate() {
+            rt.sigma = c.sol[m + i];
+            let x = c.sol[i];
+            let jh = &self.arm.joints[rt.joint];
+            // −σ on q (equal and opposite on link and carrier).
+            RapierArm::add_dof_force(
+                bodies,
+                self.arm.base,
+                jh.carrier_body,
+                jh.link_body,
+                &jh.axis,
+                jh.kind,
+                -rt.sigma,
+            );
+            c.q_ours[rt.dof] -= rt.sigma;
+            if jh.carrier_body != self.arm.base {
+                let t = (rt.axis_w * (x / h) + rt.carrier_w.cross(&rt.axis_w) * rt.theta_dot)
+                    * (-rt.coupling);
+                bodies[jh.carrier_body].add_torque(super::vec3(&t), true);
+                // The gyroscopic part is already in q_ours.
+                let gi = &c.g[i * n..(i + 1) * n];
+                for (k, g) in gi.iter().enumerate() {
+                    c.q_ours[k] -= rt.coupling * x / h * g;
+                }
             }
         }
     }
 
     /// Call after each rapier step (same integration parameters): puts the host's forces back
-    /// on the arm's bodies, solves the LuGre steps exactly (moving the multibody onto that
-    /// solution where the row's prediction was off), advances the bristle states and records
-    /// the friction torques.
+    /// on the arm's bodies, integrates the outside rotors (the exact native friction step with
+    /// the step's spring torque and the carrier rate rapier produced), solves the rigid joints'
+    /// LuGre steps exactly (moving the multibody onto that solution where the row's
+    /// prediction was off), advances the bristle states and records the friction torques.
     pub fn post_step(
         &mut self,
         bodies: &mut RigidBodySet,
@@ -255,28 +662,42 @@ impl ArmDriver {
             rb.add_force(h.0, false);
             rb.add_torque(h.1, false);
         }
-        let Some(first) = self.arm.joints.first() else {
+        let Some(first) = self.arm.joints.first().map(|f| f.joint) else {
             return;
         };
-        let (mb, _) = mj.get(first.motor_joint).expect("inserted");
-        // The factorization is in rapier's kinematic-reduced DoF order, which is the plain
-        // order when no DoF is kinematic (always so for a flexarm arm): only then is it used.
-        // (Checked when the DoF count changes: `l()` unpacks, i.e. allocates.)
+        if !self.rotors.is_empty() {
+            // The free increment of this step: v⁺ − v0 − h A⁻¹ q_ours with this step's A.
+            self.refresh_minv(mj);
+            let c = &mut self.coupled;
+            let n = c.n;
+            let (mb, _) = mj.get(first).expect("inserted");
+            let v = mb.generalized_velocity();
+            for row in 0..n {
+                let mut acc = 0.0;
+                if c.valid {
+                    for col in 0..n {
+                        acc += c.minv[row * n + col] * c.q_ours[col];
+                    }
+                }
+                c.incr[row] = to_f64(v[row]) - c.v0[row] - dt * acc;
+            }
+        }
+        let (mb, _) = mj.get(first).expect("inserted");
         if self.scratch.len() != mb.ndofs() || self.lu_dim.is_none() {
             self.scratch = engine::math::DVector::zeros(mb.ndofs());
             self.lu_dim = Some(mb.inv_augmented_mass().l().nrows());
         }
         let usable = self.lu_dim == Some(mb.ndofs());
-        // Each LuGre joint in turn (Gauss–Seidel over joints): the exact native step against
-        // this step's coupling; where the end velocity differs from rapier's (the row was
-        // linearized about a predicted velocity), the difference is applied as the impulse on θ
-        // that makes it, through the multibody's response column A⁻¹ e_θ (velocities, and
-        // coordinates by h Δv as rapier's semi-implicit Euler would have moved them).
+        // Each rigid LuGre joint in turn (Gauss–Seidel over joints): the exact native step
+        // against this step's coupling; where the end velocity differs from rapier's (the row
+        // was linearized about a predicted velocity), the difference is applied as the
+        // impulse on q that makes it, through the multibody's response column A⁻¹ e_q
+        // (velocities, and coordinates by h Δv as rapier's semi-implicit Euler would have
+        // moved them).
         let mut moved = false;
         for lg in &mut self.lugre {
-            let jh = &self.arm.joints[lg.joint];
-            let (mb, id) = mj.get_mut(jh.motor_joint).expect("inserted");
-            let dof = mb.link(id).expect("link").assembly_id();
+            let dof = self.dof_of[lg.joint];
+            let (mb, _) = mj.get_mut(self.arm.joints[lg.joint].joint).expect("inserted");
             let v1 = to_f64(mb.generalized_velocity()[dof]);
             let m = if usable {
                 self.scratch.fill(0.0);
@@ -302,18 +723,15 @@ impl ArmDriver {
             }
         }
         if moved {
-            let (mb, _) = mj.get_mut(first.motor_joint).expect("inserted");
+            let (mb, _) = mj.get_mut(first).expect("inserted");
             mb.forward_kinematics(bodies, false);
             mb.update_rigid_bodies(bodies, true);
         }
-        let (mb, _) = mj.get(first.motor_joint).expect("inserted");
+        let (mb, _) = mj.get(first).expect("inserted");
         let lu = mb.inv_augmented_mass();
         for cj in &self.coulomb {
-            let jh = &self.arm.joints[cj.joint];
-            let (mb, id) = mj.get(jh.motor_joint).expect("inserted");
-            let link = mb.link(id).expect("link");
-            let dof = link.assembly_id();
-            let v1 = to_f64(mb.joint_velocity(link)[0]);
+            let dof = self.dof_of[cj.joint];
+            let v1 = to_f64(mb.generalized_velocity()[dof]);
             // The dry-friction row's impulse, from the velocity it took away from the
             // row-free end velocity v0 + h a (a: rapier's generalized acceleration of the
             // step, damping implicit): λ = (v0 + h a − v1) / (A⁻¹)_jj, clamped to the row's
@@ -336,10 +754,47 @@ impl ArmDriver {
             };
             self.friction[cj.joint] = dry + cj.viscous * v1;
         }
+        // The outside rotors: p_θ⁺ = p_θ + h (τ − F + σ), p_θ = J θ̇ + (J/N) a·ω_c, with the
+        // carrier rate rapier produced and the native implicit friction step.
+        for rt in &mut self.rotors {
+            let jh = &self.arm.joints[rt.joint];
+            let c1 = if jh.carrier_body == self.arm.base {
+                0.0
+            } else {
+                let a1 = nv(*bodies[jh.link_body].rotation() * super::vec3(&jh.axis).normalize());
+                a1.dot(&nv(bodies[jh.carrier_body].angvel()))
+            };
+            let c0 = rt.axis_w.dot(&rt.carrier_w);
+            let denom = rt.inertia + dt * rt.damping;
+            let v_free = (rt.inertia * rt.theta_dot + rt.coupling * (c0 - c1)
+                + dt * (rt.tau + rt.sigma))
+                / denom;
+            let w = dt / denom;
+            let fr = match rt.friction.as_mut() {
+                Some((law, st)) => {
+                    let k = StepCoupling {
+                        v_free,
+                        v_mean_free: v_free,
+                        w,
+                        c: 1.0,
+                        h: dt,
+                    };
+                    let res = law.implicit_step_refine(st, &k, rt.fric);
+                    *st = res.state;
+                    res.tau
+                }
+                None => 0.0,
+            };
+            rt.fric = fr;
+            rt.theta_dot = v_free - w * fr;
+            rt.theta += dt * rt.theta_dot;
+            self.friction[rt.joint] = fr;
+        }
     }
 
-    /// Joint friction torques (N·m) of the last step: the LuGre rows' a + b θ̇⁺ and, for
-    /// Coulomb + viscous joints, the dry-friction row's impulse / Δt + c_m θ̇⁺.
+    /// Joint friction torques (N·m) of the last step: the native friction step of the
+    /// outside rotors, the LuGre rows' a + b q̇⁺ of rigid joints and, for Coulomb + viscous
+    /// rigid joints, the dry-friction row's impulse / Δt + c_m q̇⁺.
     pub fn friction_torques(&self) -> &[f64] {
         &self.friction
     }
@@ -351,7 +806,7 @@ impl ArmDriver {
             ..Default::default()
         };
         for j in 0..self.model.n_links() {
-            let (q, th, qd, thd) = self.arm.joint_state(mj, j);
+            let (q, th, qd, thd) = self.joint_state(mj, j);
             m.q_link.push(q);
             m.q_motor.push(th);
             m.v_link.push(qd);
@@ -365,7 +820,7 @@ impl ArmDriver {
     pub fn diverged(&self, mj: &MultibodyJointSet) -> Option<usize> {
         let bad = |x: f64| !x.is_finite() || x.abs() > crate::dynamics::integrate::DIVERGENCE_LIMIT;
         (0..self.arm.joints.len()).find(|&j| {
-            let (q, th, qd, thd) = self.arm.joint_state(mj, j);
+            let (q, th, qd, thd) = self.joint_state(mj, j);
             bad(q) || bad(th) || bad(qd) || bad(thd)
         })
     }
