@@ -473,3 +473,141 @@ fn urdf_collisions_become_massless_colliders_on_the_links() {
         assert_eq!(flexarm::rapier::to_f64(c.mass()), 0.0);
     }
 }
+
+/// Upward zero crossings of `x` sampled every `dt` (linear interpolation), s.
+fn upward_crossings(x: &[f64], dt: f64) -> Vec<f64> {
+    let mut out = vec![];
+    for k in 1..x.len() {
+        if x[k - 1] < 0.0 && x[k] >= 0.0 {
+            out.push((k as f64 - 1.0 + x[k - 1] / (x[k - 1] - x[k])) * dt);
+        }
+    }
+    out
+}
+
+#[test]
+fn outside_rotor_free_oscillation_has_the_closed_form_frequency_and_keeps_its_energy() {
+    // SRLFJ without friction or damping and a 100× stiffer spring (k = 1030 N·m/rad), released
+    // from q = 0.01 rad, θ = 0 at rest: the rotor (J, on the fixed base, so no carrier
+    // coupling) and the link (D) swing against each other on the spring at
+    // ω = √(k (1/J + 1/D)) ≈ 3.1e2 rad/s (ω Δt ≈ 0.03 at Δt = 1e-4 s). D is the native model's
+    // link inertia (independent of rapier). The rotor is integrated outside rapier's multibody
+    // and the spring coupled implicitly through rapier's factorization: the period must be the
+    // closed form's, the link–rotor momentum D q̇ + J θ̇ stay 0, and the energy neither grow
+    // nor decay.
+    let m = load("urdf/srlfj.urdf").with_joints_edited(|_, j| {
+        j.friction = None;
+        j.damping = 0.0;
+        let c = j.compliance.as_mut().unwrap();
+        c.stiffness *= 100.0;
+        c.damping = 0.0;
+    });
+    let d = Dynamics::new(Arc::new(m.clone()), RotorCoupling::Full).unwrap();
+    let mut data = d.data();
+    let x0 = nalgebra::DVector::zeros(2);
+    let link_inertia =
+        2.0 * d.kinetic_energy(&mut data, &x0, &nalgebra::DVector::from_vec(vec![1.0, 0.0]));
+    let rotor_inertia =
+        2.0 * d.kinetic_energy(&mut data, &x0, &nalgebra::DVector::from_vec(vec![0.0, 1.0]));
+    let k = m.joints[0].compliance.unwrap().stiffness;
+    let omega = (k * (1.0 / rotor_inertia + 1.0 / link_inertia)).sqrt();
+    let dt = 1e-4;
+    let mut p = RapierPlant::new(&m, dt).unwrap();
+    let mut s0 = p.truth();
+    s0.q_link[0] = 0.01;
+    p.set_state(&s0);
+    p.apply(&[0.0]);
+    let e0 = native_energy(&m, &p.truth());
+    let (mut delta, mut energy) = (vec![], vec![]);
+    let mut momentum: f64 = 0.0;
+    for _ in 0..50_000 {
+        p.advance(dt).unwrap();
+        let s = p.truth();
+        delta.push(s.q_link[0] - s.q_motor[0]);
+        energy.push(native_energy(&m, &s));
+        momentum = momentum.max((link_inertia * s.v_link[0] + rotor_inertia * s.v_motor[0]).abs());
+    }
+    let up = upward_crossings(&delta, dt);
+    let period = (up[up.len() - 1] - up[0]) / (up.len() - 1) as f64;
+    let rel = (period * omega / std::f64::consts::TAU - 1.0).abs();
+    // The step map of the split spring for δ = q − θ (reduced inertia μ, ω² = k/μ; rapier's
+    // D Δq̇ = −h σ, the driver's J Δθ̇ = h σ): u⁺ = u − β δ, δ⁺ = δ + u⁺ (u = h δ̇,
+    // β = Ω²/(1 + α Ω²), Ω = ω h), whose rotation angle per step is acos(1 − β/2).
+    let big = omega * dt;
+    let beta = big * big / (1.0 + flexarm::rapier::SPRING_SPLIT * big * big);
+    let omega_map = (1.0 - beta / 2.0).acos() / dt;
+    let rel_map = (period * omega_map / std::f64::consts::TAU - 1.0).abs();
+    let spread = energy.iter().fold(0.0f64, |a, e| a.max((e - e0).abs())) / e0;
+    let mean = |w: &[f64]| w.iter().sum::<f64>() / w.len() as f64;
+    let drift = (mean(&energy[45_000..]) - mean(&energy[..5_000])).abs() / e0;
+    println!(
+        "outside rotor, ω = {omega:.3} rad/s (J = {rotor_inertia:.4e}, D = {link_inertia:.4e}): \
+         period {period:.6e} s vs 2π/ω {:.6e} s (rel {rel:.2e}; vs the step map's {rel_map:.2e}) over {} periods; energy {e0:.4e} J, \
+         max |ΔE|/E {spread:.2e}, drift of the 0.5 s mean over 5 s {drift:.2e}; max |D q̇ + J θ̇| {momentum:.2e}",
+        std::f64::consts::TAU / omega,
+        up.len() - 1
+    );
+    // The split-spring step is a symplectic-type map: its frequency error is
+    // (α/2 − 1/24) (ω Δt)² ≈ 1.1e-4 here (bound 1e-3); the measured period is the map's own to
+    // the resolution of the crossing interpolation (bound 1e-5); the energy oscillates by
+    // O(ω Δt) ≈ 2 % about a conserved modified energy without drift (bounds 5 % and 1e-4,
+    // f32 rounding included).
+    assert!(up.len() > 200, "{} crossings", up.len());
+    assert!(rel < 1e-3, "period off by {rel}");
+    assert!(rel_map < 1e-5, "period off the step map's by {rel_map}");
+    assert!(spread < 0.05 && drift < 1e-4, "{spread} {drift}");
+    // The spring impulse h σ is the same on both (D Δq̇ = −h σ in rapier's step, J Δθ̇ = h σ in
+    // the driver's): the momentum stays 0 to rounding (f32: ~1e-7 of the peak D ω δ0 per step).
+    assert!(momentum < 1e-4 * link_inertia * omega * 0.01, "{momentum}");
+}
+
+#[test]
+fn outside_rotors_with_direct_drive_coupling_match_the_native_model_and_conserve_energy() {
+    // app.II (N = 1: the rotor–carrier coupling J/N = J at full strength, the elbow rotor's
+    // reaction −J θ̈ on link 1) released from a twisted elbow spring (0.05 rad) and a spinning
+    // shoulder rotor (3 rad/s), no torque, no friction, no damping: rotors, springs and links
+    // exchange energy through the coupling. rapier (rotors outside the multibody, coupled
+    // implicitly) must follow the native `full` model and conserve the native model's energy.
+    let m = load("urdf/trlfj_appII.urdf");
+    let dt = 1e-4;
+    let d = Dynamics::new(Arc::new(m.clone()), RotorCoupling::Full).unwrap();
+    let sim = Simulator::new(d, Integrator::Rk4, dt);
+    let mut st = sim.rest_state();
+    // x = [q1, q2, θ1, θ2].
+    st.x[1] = 0.05;
+    st.v[2] = 3.0;
+    let mut native = NativePlant::new(sim, st);
+    let mut rap = RapierPlant::new(&m, dt).unwrap();
+    let s0 = native.truth();
+    rap.set_state(&s0);
+    native.apply(&[0.0, 0.0]);
+    rap.apply(&[0.0, 0.0]);
+    let e0 = native_energy(&m, &rap.truth());
+    let mut dq: f64 = 0.0;
+    let mut energy = vec![];
+    for _ in 0..20_000 {
+        native.advance(dt).unwrap();
+        rap.advance(dt).unwrap();
+        let (a, b) = (native.truth(), rap.truth());
+        for j in 0..2 {
+            dq = dq
+                .max((a.q_link[j] - b.q_link[j]).abs())
+                .max((a.q_motor[j] - b.q_motor[j]).abs());
+        }
+        energy.push(native_energy(&m, &b));
+    }
+    let spread = energy.iter().fold(0.0f64, |a, e| a.max((e - e0).abs())) / e0;
+    let mean = |w: &[f64]| w.iter().sum::<f64>() / w.len() as f64;
+    let drift = (mean(&energy[18_000..]) - mean(&energy[..2_000])).abs() / e0;
+    println!(
+        "app.II direct drive, free 2 s: max |Δq|, |Δθ| vs native {dq:.2e} rad; energy {e0:.4e} J, \
+         max |ΔE|/E {spread:.2e}, drift of the 0.2 s mean {drift:.2e}"
+    );
+    // 1e-3 rad: the open-loop bound of this file (measured 4.2e-4, the split-spring map's
+    // phase error at ω Δt ≈ 0.02, the same with the coupling switched off: N = 1e9). Energy:
+    // the sampled energy of the semi-implicit map oscillates by O(ω Δt) (measured 0.9 %) about
+    // a conserved value (drift measured ≤ 2e-4). Sampling the carrier rate from rapier's
+    // bodies instead of the multibody (one step late) made this drift −7 %.
+    assert!(dq < 1e-3, "{dq}");
+    assert!(spread < 0.03 && drift < 1e-3, "{spread} {drift}");
+}

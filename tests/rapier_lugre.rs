@@ -333,7 +333,8 @@ fn rapier_backend_starts_from_the_initial_state_and_refuses_rk4() {
 /// Not a check: a fixed workload for `valgrind --tool=callgrind` (where the plugin's time
 /// goes): 20 000 steps of the TRLFJ on rapier at Δt = 1e-4 s — rigid joints without and with
 /// LuGre, compliant without friction, compliant + LuGre (`FLEXARM_PROFILE=rigid | rigid_lugre
-/// | compliant | full` picks one). Run with `--ignored profile_workload`.
+/// | compliant | full`, or `native` for the native model (RK4) on the same workload, picks
+/// one). Run with `--ignored profile_workload`.
 #[test]
 #[ignore]
 fn profile_workload() {
@@ -363,6 +364,15 @@ fn profile_workload() {
         p.apply(&[1.5, 0.5]);
         p.advance(2.0).unwrap();
         println!("{name}: q = {:?}", p.truth().q_link);
+    }
+    if which.is_empty() || which == "native" {
+        let d = Dynamics::new(Arc::new(full.clone()), RotorCoupling::Full).unwrap();
+        let mut sim = Simulator::new(d, Integrator::Rk4, 1e-4);
+        let mut s = sim.rest_state();
+        for _ in 0..20_000 {
+            sim.step(&mut s, &[1.5, 0.5]);
+        }
+        println!("native: x = {:?}", s.x.as_slice());
     }
 }
 

@@ -175,7 +175,8 @@ struct Coupled {
     g: Vec<f64>,
     /// A⁻¹ g_i, m × n.
     mg: Vec<f64>,
-    /// The 2m × 2m step system, its pivots, right-hand side, solution, friction compliance.
+    /// The 2m × 2m step system, its pivots, right-hand side, solution, and the solution's
+    /// response to the rotors' friction torques (2m × m).
     z: Vec<f64>,
     piv: Vec<usize>,
     rhs: Vec<f64>,
@@ -197,9 +198,17 @@ impl ArmDriver {
         let mut dof_of = vec![0; n_links];
         let mut ndofs = 0;
         if let Some(first) = arm.joints.first() {
+            // The bodies' mass properties are folded in by the pipeline's first step; the
+            // first step's coupling needs them now (no colliders are attached yet).
+            let none = ColliderSet::new();
+            for b in &arm.bodies {
+                bodies[*b].recompute_mass_properties_from_colliders(&none);
+            }
             let (mb, _) = multibody_joints.get_mut(first.joint).expect("inserted");
             // Collapses the fixed root so that the DoF indices are final, and leaves the
             // mass matrix M's factorization for the first step's coupling.
+            mb.forward_kinematics(bodies, false);
+            mb.update_rigid_bodies(bodies, true);
             mb.dof_inverse_inertia(bodies);
             ndofs = mb.ndofs();
             for (j, jh) in arm.joints.iter().enumerate() {
@@ -286,7 +295,7 @@ impl ArmDriver {
             piv: vec![0; 2 * m],
             rhs: vec![0.0; 2 * m],
             sol: vec![0.0; 2 * m],
-            w: vec![0.0; m * m],
+            w: vec![0.0; 2 * m * m],
         };
         let nb = arm.bodies.len();
         let mut d = ArmDriver {
@@ -481,19 +490,23 @@ impl ArmDriver {
             let jh = &self.arm.joints[rt.joint];
             let rb = &bodies[jh.link_body];
             rt.axis_w = nv(*rb.rotation() * super::vec3(&jh.axis).normalize());
-            rt.carrier_w = if jh.carrier_body == self.arm.base {
-                Vector3::zeros()
-            } else {
-                nv(bodies[jh.carrier_body].angvel())
-            };
             rt.tau = self.tau[rt.joint];
+            // ω_c = Σ u_j q̇_j over the carrier's revolute chain, from the multibody's
+            // velocities (the bodies' velocities are those of the step before: rapier writes
+            // them at the start of its step).
             let g = &mut c.g[ri * n..(ri + 1) * n];
             g.fill(0.0);
-            let gyro = rt.carrier_w.cross(&rt.axis_w) * (-rt.coupling * rt.theta_dot);
+            rt.carrier_w = Vector3::zeros();
             for &(j, dof) in &rt.carrier_chain {
                 let pj = &self.arm.joints[j];
                 let u = nv(*bodies[pj.link_body].rotation() * super::vec3(&pj.axis).normalize());
                 g[dof] = rt.axis_w.dot(&u);
+                rt.carrier_w += u * c.v0[dof];
+            }
+            let gyro = rt.carrier_w.cross(&rt.axis_w) * (-rt.coupling * rt.theta_dot);
+            for &(j, dof) in &rt.carrier_chain {
+                let pj = &self.arm.joints[j];
+                let u = nv(*bodies[pj.link_body].rotation() * super::vec3(&pj.axis).normalize());
                 c.q_ours[dof] += u.dot(&gyro);
             }
         }
@@ -533,7 +546,11 @@ impl ArmDriver {
                 .map(|(g, (vs, v0))| g * (vs - v0))
                 .sum();
             for (j, rj) in self.rotors.iter().enumerate() {
-                let gmg: f64 = gi.iter().zip(&c.mg[j * n..(j + 1) * n]).map(|(a, b)| a * b).sum();
+                let gmg: f64 = gi
+                    .iter()
+                    .zip(&c.mg[j * n..(j + 1) * n])
+                    .map(|(a, b)| a * b)
+                    .sum();
                 // g_i · A⁻¹ e_j
                 let gme: f64 = (0..n).map(|k| gi[k] * minv_at(c, k, rj.dof)).sum();
                 c.z[i * mm + j] = -ri.coupling * rj.coupling * gmg;
@@ -557,28 +574,37 @@ impl ArmDriver {
         }
         let ok = lu_in_place(&mut c.z, mm, &mut c.piv);
         if ok {
-            // Friction compliance W = h (Z⁻¹)[rotor rows, rotor columns].
-            for j in 0..m {
-                c.sol.fill(0.0);
-                c.sol[j] = h;
-                lu_solve(&c.z, mm, &c.piv, &mut c.sol);
-                for i in 0..m {
-                    c.w[i * m + j] = c.sol[i];
-                }
-            }
+            // The solution without friction, and its response to the friction torques:
+            // column j of `w` (2m × m, row-major) = Z⁻¹ h e_j, so X = X₀ − w F.
             c.sol.copy_from_slice(&c.rhs);
             lu_solve(&c.z, mm, &c.piv, &mut c.sol);
-            // Gauss–Seidel over the rotors with friction, the native implicit step each.
-            let mut any = false;
-            for _sweep in 0..2 {
+            for j in 0..m {
+                if self.rotors[j].friction.is_none() {
+                    continue;
+                }
+                c.rhs.fill(0.0);
+                c.rhs[j] = h;
+                lu_solve(&c.z, mm, &c.piv, &mut c.rhs);
+                for i in 0..mm {
+                    c.w[i * m + j] = c.rhs[i];
+                }
+            }
+            // Gauss–Seidel over the rotors with friction, the native implicit step each
+            // against its compliance W_ii, until the other rotors' friction changes move no
+            // rotor's free velocity by more than 1e-9 (1 + |v|) rad/s (at most 8 sweeps). The
+            // rotors couple only through the links' response to the springs: at Δt = 1e-4 s
+            // one sweep suffices; at 1/60 s with stiff bristles the converged solution is what
+            // keeps the split spring's implicit part consistent with the friction post_step
+            // solves (a single sweep there let a held arm's link mode grow).
+            for _sweep in 0..8 {
+                let mut worst: f64 = 0.0;
                 for i in 0..m {
                     let Some((law, st)) = self.rotors[i].friction.as_ref() else {
                         continue;
                     };
-                    any = true;
                     let mut v_free = self.rotors[i].theta_dot + c.sol[i];
                     for j in 0..m {
-                        if j != i {
+                        if j != i && self.rotors[j].friction.is_some() {
                             v_free -= c.w[i * m + j] * self.rotors[j].fric;
                         }
                     }
@@ -596,17 +622,26 @@ impl ArmDriver {
                     let f0 = self.rotors[i].fric;
                     let res = law.implicit_step_refine(st, &k, f0);
                     self.rotors[i].fric = res.tau;
+                    // The largest move of another rotor's free velocity by this change.
+                    for j in 0..m {
+                        if j != i {
+                            let dv = (c.w[j * m + i] * (res.tau - f0)).abs();
+                            worst = worst.max(dv / (1.0 + self.rotors[j].theta_dot.abs()));
+                        }
+                    }
                 }
-                if m < 2 || !any {
+                if worst <= 1e-9 {
                     break;
                 }
             }
-            // The solution with the friction: rhs − h F on the rotor rows.
-            for (i, rt) in self.rotors.iter().enumerate() {
-                c.rhs[i] -= h * rt.fric;
+            for j in 0..m {
+                if self.rotors[j].friction.is_some() {
+                    let fj = self.rotors[j].fric;
+                    for i in 0..mm {
+                        c.sol[i] -= c.w[i * m + j] * fj;
+                    }
+                }
             }
-            c.sol.copy_from_slice(&c.rhs);
-            lu_solve(&c.z, mm, &c.piv, &mut c.sol);
         } else {
             // No usable factorization: the explicit spring (a first step without one only).
             for i in 0..m {
@@ -697,7 +732,9 @@ impl ArmDriver {
         let mut moved = false;
         for lg in &mut self.lugre {
             let dof = self.dof_of[lg.joint];
-            let (mb, _) = mj.get_mut(self.arm.joints[lg.joint].joint).expect("inserted");
+            let (mb, _) = mj
+                .get_mut(self.arm.joints[lg.joint].joint)
+                .expect("inserted");
             let v1 = to_f64(mb.generalized_velocity()[dof]);
             let m = if usable {
                 self.scratch.fill(0.0);
@@ -758,17 +795,24 @@ impl ArmDriver {
         // carrier rate rapier produced and the native implicit friction step.
         for rt in &mut self.rotors {
             let jh = &self.arm.joints[rt.joint];
-            let c1 = if jh.carrier_body == self.arm.base {
-                0.0
-            } else {
+            // a·ω_c at the end of the step, from the multibody's end velocities and poses.
+            let c1 = {
+                let (mb, _) = mj.get(first).expect("inserted");
+                let v = mb.generalized_velocity();
                 let a1 = nv(*bodies[jh.link_body].rotation() * super::vec3(&jh.axis).normalize());
-                a1.dot(&nv(bodies[jh.carrier_body].angvel()))
+                let mut wc = Vector3::zeros();
+                for &(j, dof) in &rt.carrier_chain {
+                    let pj = &self.arm.joints[j];
+                    wc += nv(*bodies[pj.link_body].rotation() * super::vec3(&pj.axis).normalize())
+                        * to_f64(v[dof]);
+                }
+                a1.dot(&wc)
             };
             let c0 = rt.axis_w.dot(&rt.carrier_w);
             let denom = rt.inertia + dt * rt.damping;
-            let v_free = (rt.inertia * rt.theta_dot + rt.coupling * (c0 - c1)
-                + dt * (rt.tau + rt.sigma))
-                / denom;
+            let v_free =
+                (rt.inertia * rt.theta_dot + rt.coupling * (c0 - c1) + dt * (rt.tau + rt.sigma))
+                    / denom;
             let w = dt / denom;
             let fr = match rt.friction.as_mut() {
                 Some((law, st)) => {
