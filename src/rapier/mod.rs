@@ -10,42 +10,47 @@
 //!
 //! * **Links**: dynamic rigid bodies with the URDF inertia (mass, centre of mass, full tensor),
 //!   joined by revolute/prismatic multibody joints (reduced coordinates).
-//! * **Compliant joint** (rotor + spring + link, `full` coupling): a *rotor chain*
-//!   carrier →(revolute, θ)→ rotor →(revolute, δ = q − θ)→ link on the same axis and origin, so
-//!   q = θ + δ; the motor torque and the gear friction act on θ, the spring on δ. The rotor
-//!   body is massless with axial inertia J/N (the rotor–carrier coupling), rapier's per-DoF
-//!   **armature** adds J − J/N on θ (reflected inertia J), and J/N − J/N² is taken off the
-//!   carrier's inertia about the joint axis: exactly the `full` model's rotor energy
-//!   ½ J_r (a·ω_c + N θ̇)².
-//! * **Spring**: split between rapier's **implicit per-DoF spring** (α k) and an explicit
-//!   per-step torque −(1 − α) k δ + α k Δt δ̇, α = 0.3 ([`SPRING_SPLIT`]): almost no numerical
-//!   damping of the fast rotor–link mode and stable at any step (an implicit spring alone
-//!   damps it; an explicit one alone is unstable at 1/60 s). The spring damper d uses
-//!   rapier's per-DoF **damping**.
-//! * **Rotor proxy transverse inertia**: a disk's J/2N (capped at a quarter of the carrier's
-//!   smallest principal moment) is given to the rotor and taken off the carrier — exact, since
-//!   an axisymmetric transverse inertia turns with the carrier — because a near-zero one makes
-//!   rapier's multibody diverge in 3-D.
-//! * **LuGre friction** on θ with the native model's discrete law (SPEC §2.2; `friction::law`):
-//!   per step the friction F(v) = σ0 z1 + σ1 (z1 − z0)/Δt + σ2 v, z1 the exact bristle update
-//!   for frozen v, held over the step and consistent with the end velocity v (rapier's
+//! * **Compliant joint** (rotor + spring + link, `full` coupling): the multibody has the link
+//!   coordinate q only (one DoF per joint, as a rigid arm); the rotor's motor coordinate θ is
+//!   integrated by [`ArmDriver`] outside the multibody. Its kinetic energy
+//!   ½ J_r (a·ω_c + N θ̇)², J_r = J/N², splits into the carrier-fixed ½ J_r (a·ω_c)² (an axial
+//!   inertia J_r a aᵀ added to the carrier link) and the rotor momentum
+//!   p_θ = J θ̇ + (J/N) a·ω_c with the reaction −d/dt((J/N) θ̇ a) on the carrier, i.e. the
+//!   torque −(J/N)(θ̈ a + θ̇ ω_c × a) (gyroscopic terms included, exact in 3-D).
+//! * **Spring and rotor step**: per step the driver solves one linear system for all rotors
+//!   together: the rotors' momentum balance, the split spring σ = k δ − α k h δ̇ +
+//!   (α k h + d) δ̇⁺ (δ = q − θ, α = [`SPRING_SPLIT`]: no numerical damping, stable at any
+//!   step) and the multibody's response to σ and to the carrier torques through rapier's
+//!   augmented-mass factorization (A⁻¹ of the last step, with the last step's free velocity
+//!   increment repeated) — an implicit coupling, not an explicit force from the last state —
+//!   with the gear friction solved on it by the native implicit law. σ and the carrier
+//!   torques are applied as body torques; after rapier's step the rotors are integrated
+//!   exactly with the σ applied and the carrier rate the multibody reached (momentum form),
+//!   friction re-solved by the native law.
+//! * **Gear friction** of a compliant joint (LuGre, Coulomb + viscous) acts on the outside
+//!   rotor's θ̇ with the native model's implicit step (`friction::law`), start/end stiction
+//!   included.
+//! * **LuGre friction of a rigid joint** on q with the native model's discrete law (SPEC
+//!   §2.2): per step the friction F(v) = σ0 z1 + σ1 (z1 − z0)/Δt + σ2 v, z1 the exact bristle
+//!   update for frozen v, held over the step and consistent with the end velocity v (rapier's
 //!   semi-implicit Euler: mean velocity = end velocity). Before the step F is linearized about
 //!   the predicted end velocity v* (from the last step's friction-free velocity increment and
-//!   compliance w = Δt (A⁻¹)_θθ, read from rapier's augmented mass A): the slope b = F'(v*) ≥ 0
+//!   compliance w = Δt (A⁻¹)_qq, read from rapier's augmented mass A): the slope b = F'(v*) ≥ 0
 //!   goes into rapier's implicit per-DoF **damping** and the rest a = F(v*) − b v* is a torque.
 //!   After the step the native implicit step is solved exactly against that step's coupling
 //!   (v_free = v⁺ + w (a + b v⁺)); if its end velocity differs from rapier's by more than
-//!   1e-7 rad/s the multibody is moved onto it through the response column A⁻¹ e_θ
+//!   1e-7 rad/s the multibody is moved onto it through the response column A⁻¹ e_q
 //!   (velocities, and coordinates by Δt Δv). The bristle state and the start/end stiction
 //!   phase (`stiction_end`) advance exactly as in the native model. Coulomb + viscous
-//!   friction uses rapier's per-DoF **dry friction** row and damping; its torque is reported
-//!   from the row's impulse.
+//!   friction of a rigid joint uses rapier's per-DoF **dry friction** row and damping; its
+//!   torque is reported from the row's impulse.
 //! * **Host forces**: `ArmDriver::pre_step` adds the arm's forces on top of whatever the host
 //!   put on the arm's bodies and `post_step` restores the host's exactly.
 //! * **Rigid joints with a rotor**: armature J on q (Spong's `reduced` coupling for that
 //!   joint).
-//! * **Motor torques**: equal and opposite moments on the two bodies of the DoF (rapier has no
-//!   public per-DoF force), added every step and taken off again after it.
+//! * **Motor torques**: on the outside rotor of a compliant joint; on a rigid joint equal and
+//!   opposite moments on the two bodies of the DoF (rapier has no public per-DoF force), added
+//!   every step and taken off again after it (so are σ and the carrier torques).
 
 mod plant;
 
@@ -66,13 +71,12 @@ use engine::prelude::*;
 /// The engine's scalar (f32 with the default feature, f64 with `f64`).
 pub type Real = engine::math::Real;
 
-/// Share α of the joint spring realized by rapier's implicit per-DoF spring; the rest is the
-/// explicit torque −(1 − α) k δ + α k h δ̇ (h the substep): the net spring force is
-/// −k δ − α k h (δ̇⁺ − δ̇). For a single linear oscillator that step map has determinant 1 for
-/// every α (no numerical damping) and is stable at any step for α ≥ ¼. 0.3 was chosen with the
-/// earlier LuGre row, where it reduced a held load's creep at 1/60 s (5e-4 rad over 50 s with
-/// ¼); with the exact native LuGre step that load creeps 1.5e-8 rad with 0.3 (tests/rapier.rs;
-/// ¼ not re-measured). The open-loop accuracy is the same for both.
+/// Share α of the joint spring taken implicitly in the outside rotor's step: the spring torque
+/// of a step is −k δ − α k h (δ̇⁺ − δ̇) (h the step). For a single linear oscillator that step
+/// map has determinant 1 for every α (no numerical damping), is stable at any step for
+/// α ≥ ¼, and its frequency is the exact one to (α/2 − 1/24)(ω h)² (tests/rapier.rs measures
+/// the map's period). 0.3 was chosen with the earlier rotor-chain construction, where it
+/// reduced a held load's creep at 1/60 s; kept for the same step map.
 pub const SPRING_SPLIT: f64 = 0.3;
 
 fn r(x: f64) -> Real {

@@ -101,8 +101,8 @@ fn lu_in_place(a: &mut [f64], m: usize, piv: &mut [usize]) -> bool {
 
 /// Solves with the factors of [`lu_in_place`], `b` overwritten by the solution.
 fn lu_solve(a: &[f64], m: usize, piv: &[usize], b: &mut [f64]) {
-    for k in 0..m {
-        b.swap(k, piv[k]);
+    for (k, &p) in piv.iter().enumerate().take(m) {
+        b.swap(k, p);
     }
     for i in 0..m {
         for c in 0..i {
