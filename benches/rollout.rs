@@ -94,10 +94,12 @@ fn closed_loop(c: &mut Criterion) {
     g.finish();
 }
 
-/// rapier backend: per-step cost of the plugin (compliant joints + LuGre) vs the same rapier
-/// multibody with plain rigid joints, split into the rotor chains alone (compliant, no
-/// friction) and the LuGre rows, and rapier steps/s vs the native model, TRLFJ, Δt = 1e-4 s,
-/// all in one run. The world is built outside the timed part.
+/// rapier backend: per-step cost of the plugin (compliant joints with their rotors outside the
+/// multibody + LuGre gear friction) vs the same rapier multibody with plain rigid joints, split
+/// into the outside rotors and springs alone (compliant, no friction) and the friction, with
+/// rigid joints + LuGre rows for reference, and rapier steps/s vs the native model (RK4,
+/// `full`, LuGre), TRLFJ, Δt = 1e-4 s, all in one run. The world is built outside the timed
+/// part.
 #[cfg(any(feature = "f32", feature = "f64"))]
 fn rapier_cost(c: &mut Criterion) {
     use criterion::BatchSize;
