@@ -12,18 +12,9 @@ use flexarm::scenario::{Scenario, parse_spec};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn context() -> Option<GpuContext> {
-    match GpuContext::new() {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
-                panic!("FLEXARM_REQUIRE_GPU=1 but {e}");
-            }
-            eprintln!("skipping: {e}");
-            None
-        }
-    }
-}
+#[path = "common/gpu_context.rs"]
+mod gpu_context;
+use gpu_context::context;
 
 const TRLFJ: &str = include_str!("../urdf/trlfj.urdf");
 const SRLFJ: &str = include_str!("../urdf/srlfj.urdf");

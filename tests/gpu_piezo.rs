@@ -4,25 +4,16 @@
 //! Tests that need an adapter skip, saying why, when there is none — unless
 //! `FLEXARM_REQUIRE_GPU=1` (CI, with the software Vulkan device), where they fail.
 
-use flexarm::batch::gpu::{GpuContext, SplitLimits};
+use flexarm::batch::gpu::SplitLimits;
 use flexarm::piezo::batch::gpu::run_gpu;
 use flexarm::piezo::batch::{ConfigSpec, ConfigTable, Law, Metrics, Rollout, run_cpu};
 use flexarm::piezo::{FlpFile, Mount, Sensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn context() -> Option<GpuContext> {
-    match GpuContext::new() {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
-                panic!("FLEXARM_REQUIRE_GPU=1 but {e}");
-            }
-            eprintln!("skipping: {e}");
-            None
-        }
-    }
-}
+#[path = "common/gpu_context.rs"]
+mod gpu_context;
+use gpu_context::context;
 
 /// The sweep's configuration (scenarios/sweep_piezo.toml): clamped, mid-patch sensor,
 /// l_p = 0.1 l_b on 40 elements, 6 modes, ζ = 1 %, Δt = 0.2 ms.
