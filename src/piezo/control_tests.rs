@@ -23,30 +23,8 @@ fn hub() -> Mount {
     file().hub_mount()
 }
 
-/// Decay (σ) or growth rate and damped frequency of a signal: regression of ln|peak| over the
-/// local extrema after `t_from`, mean period of the upward zero crossings.
-fn rate_and_freq(t: &[f64], y: &[f64], t_from: f64) -> (f64, f64) {
-    let (mut pt, mut pl) = (vec![], vec![]);
-    let mut ups = vec![];
-    for i in 1..y.len() - 1 {
-        if t[i] < t_from {
-            continue;
-        }
-        if y[i].abs() >= y[i - 1].abs() && y[i].abs() > y[i + 1].abs() && y[i].abs() > 0.0 {
-            pt.push(t[i]);
-            pl.push(y[i].abs().ln());
-        }
-        if y[i - 1] < 0.0 && y[i] >= 0.0 {
-            ups.push(t[i - 1] + (t[i] - t[i - 1]) * (-y[i - 1]) / (y[i] - y[i - 1]));
-        }
-    }
-    let n = pt.len() as f64;
-    let (mt, ml) = (pt.iter().sum::<f64>() / n, pl.iter().sum::<f64>() / n);
-    let num: f64 = pt.iter().zip(&pl).map(|(a, b)| (a - mt) * (b - ml)).sum();
-    let den: f64 = pt.iter().map(|a| (a - mt).powi(2)).sum();
-    let period = (ups[ups.len() - 1] - ups[0]) / (ups.len() - 1) as f64;
-    (num / den, 2.0 * std::f64::consts::PI / period)
-}
+// Decay (σ) or growth rate and damped frequency of a signal (shared with the piezo tests).
+use crate::piezo::tests::rate_and_freq;
 
 /// The general engine reproduces the existing transient of `sim` (P, delayed P, strain rate,
 /// delayed P + rate; clamped and hub): the same Newmark scheme, the feedback solved as a

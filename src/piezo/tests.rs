@@ -394,7 +394,7 @@ fn bad_input_is_reported() {
 /// Decay (σ < 0) or growth rate and damped frequency of a recorded modal coordinate: linear
 /// regression of ln|peak| over the local extrema, and the mean period between successive
 /// upward zero crossings.
-fn rate_and_freq(t: &[f64], y: &[f64], t_from: f64) -> (f64, f64) {
+pub(crate) fn rate_and_freq(t: &[f64], y: &[f64], t_from: f64) -> (f64, f64) {
     let (mut pt, mut pl) = (vec![], vec![]);
     let mut ups = vec![];
     for i in 1..y.len() - 1 {

@@ -83,29 +83,7 @@ pub fn stable_omega_h(integrator: Integrator, zeta: f64) -> f64 {
         Integrator::SemiImplicitEuler => 2.0 * ((1.0 + zeta * zeta).sqrt() - zeta),
         Integrator::Rk4 => {
             let z = zeta.min(1.0);
-            let dir = Complex::new(-z, (1.0 - z * z).sqrt());
-            let amp = |s: f64| {
-                let x = dir * s;
-                (Complex::new(1.0, 0.0) + x + x * x / 2.0 + x * x * x / 6.0 + x * x * x * x / 24.0)
-                    .norm()
-            };
-            // |amp| ≤ 1 from s = 0 to the first crossing; the region's extent is < 3.
-            let (mut lo, mut hi) = (1e-9, 3.0);
-            while amp(hi) <= 1.0 + 1e-12 {
-                hi *= 2.0;
-                if hi > 100.0 {
-                    return hi;
-                }
-            }
-            for _ in 0..60 {
-                let mid = 0.5 * (lo + hi);
-                if amp(mid) <= 1.0 + 1e-12 {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            lo
+            rk4_extent(Complex::new(-z, (1.0 - z * z).sqrt()))
         }
     }
 }
