@@ -11,7 +11,7 @@ struct Branch {
 }
 
 struct Law {
-    kind: u32,          // 0 LuGre, 1 Coulomb–viscous (Stribeck is refused by gpu_supported)
+    kind: u32,          // 0 LuGre, 1 Coulomb–viscous, 2 Stribeck (kernels with STRIBECK)
     positive: Branch,
     negative: Branch,
     sigma0: f32,
@@ -220,6 +220,13 @@ fn implicit_step_from(law: Law, st: FState, k: Coupling, guess: f32) -> StepResu
     if law.kind == 0u {
         return lugre_newton(law, st, k, guess);
     }
+    // STRIBECK (header constant, pack.rs): only kernels of a group with a Stribeck joint
+    // compile the set-valued solve; elsewhere the branch is constant-false and removed.
+    if STRIBECK {
+        if law.kind == 2u {
+            return stribeck_step(law, k);
+        }
+    }
     return coulomb_viscous_step(law, k);
 }
 
@@ -248,4 +255,57 @@ fn steady_state(law: Law, v: f32) -> f32 {
         return -(b.coulomb + (b.stiction - b.coulomb) * exp(-r * r)) + b.viscous * v;
     }
     return 0.0;
+}
+
+// FrictionLaw::implicit_step for the static Stribeck law: set_valued (friction/law.rs) with the
+// map sgn(v) g(v) + c_m v. Sticks (τ = v_free / w, v_end = 0) inside [−w τ_s⁻, w τ_s⁺];
+// otherwise bisects for the sliding velocity v = v_free − w τ(v) on the side of v_free. The
+// CPU bisects on v ∈ (0, v_free] (or [v_free, 0)) and returns τ = (v_free − v)/w; here the
+// same bisection runs on τ = (v_free − v)/w ∈ [0, v_free/w] (the linear map sends midpoints to
+// midpoints, so the iterates are the same), because in f32 the difference v_free − v of two
+// nearly equal velocities would lose the torque to cancellation (w τ is often 1e-4 of v_free).
+// r(τ) = τ − map(v_free − w τ) has the sign of −f(v), f(v) = v + w map(v) − v_free of the CPU;
+// the map's branch is v_free's (the CPU evaluates v = 0 as a tiny velocity of v_free's sign).
+// The CPU's stop (|hi − lo| ≤ 1e-15 (1 + |v_free|)) is below f32 resolution: here the interval
+// stops at STRIBECK_TOL relative to the torque, or when the midpoint no longer moves.
+const STRIBECK_TOL: f32 = 2.4e-7;
+
+fn stribeck_map(law: Law, v: f32, up: bool) -> f32 {
+    if up {
+        let b = law.positive;
+        let r = v / b.stribeck_velocity;
+        return b.coulomb + (b.stiction - b.coulomb) * exp(-r * r) + b.viscous * v;
+    }
+    let b = law.negative;
+    let r = v / b.stribeck_velocity;
+    return -(b.coulomb + (b.stiction - b.coulomb) * exp(-r * r)) + b.viscous * v;
+}
+
+fn stribeck_step(law: Law, k: Coupling) -> StepResult {
+    let vf = k.v_free;
+    let no_state = FState(0.0, 0.0, false); // the static laws carry no state
+    if vf <= k.w * law.positive.stiction && vf >= -k.w * law.negative.stiction {
+        return StepResult(vf / k.w, no_state);
+    }
+    let up = vf > 0.0;
+    // [lo, hi] in τ with r(lo) < 0 ≤ r(hi): v = v_free at τ = 0, v = 0 at τ = v_free / w.
+    var lo = min(0.0, vf / k.w);
+    var hi = max(0.0, vf / k.w);
+    for (var it = 0; it < 200; it++) {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        let r = mid - stribeck_map(law, vf - k.w * mid, up);
+        // The CPU's f(v_mid) > 0 (its hi = v_mid) is r < 0 here (lo = τ_mid), f ≤ 0 is r ≥ 0.
+        if r >= 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+        if hi - lo <= STRIBECK_TOL * (1.0 + max(abs(lo), abs(hi))) {
+            break;
+        }
+    }
+    return StepResult(0.5 * (lo + hi), no_state);
 }

@@ -95,7 +95,9 @@ fn measure(k: u32) {
         MQL[j] = quantize(X[j], ZQL[j]);
         MQM[j] = quantize(X[JF_ACT[j]], ZQM[j]);
     }
-    if VFILT {
+    if OBSERVER {
+        tracking_observer(k);
+    } else if VFILT {
         if k == 0u {
             for (var j = 0u; j < N; j++) {
                 VFL[j] = val(V[j]);
@@ -325,5 +327,60 @@ fn accumulate(k: u32, last: bool) {
         if last {
             TIP_LAST = e;
         }
+    }
+}
+
+// The tracking-observer velocity estimate of SensedPlant::measure_into (plant.velocity_observer_hz),
+// which takes precedence over the filtered difference (the scenario allows only one of the two).
+// OBS_W = 2π f_o, rad/s. The observer's angle θ̂ is a pair kept in PQL/PQM and its velocity ω̂
+// in VFL/VFM: the filtered difference's state, unused when the observer is on, and saved
+// between dispatches with it.
+var<private> OBSERVER: bool;
+var<private> OBS_W: f32;
+
+struct TrackingObserver {
+    theta: vec2<f32>,
+    omega: f32,
+}
+
+// TrackingObserver::update (src/control/plant.rs): one sample y after h seconds (ζ = 1);
+// θ̂ is a pair so that the innovation y − θ̂ is formed without cancellation.
+fn tracking_observer_update(o: TrackingObserver, y: vec2<f32>, h: f32) -> TrackingObserver {
+    let w = OBS_W;
+    let l1 = 2.0 * w * h;
+    let l2 = w * w * h * h;
+    var out = o;
+    out.theta = two_add(out.theta, h * out.omega);
+    let e = pair_diff(y, out.theta);
+    out.theta = two_add(out.theta, l1 * e);
+    out.omega = out.omega + l2 / h * e;
+    return out;
+}
+
+// SensedPlant::measure_into's observer branch: started on the quantized position and the true
+// velocity at the first instant (the observer has been running before t0), updated with the
+// quantized positions after; the measured velocities are the estimates ω̂.
+fn tracking_observer(k: u32) {
+    if k == 0u {
+        for (var j = 0u; j < N; j++) {
+            PQL[j] = MQL[j];
+            PQM[j] = MQM[j];
+            VFL[j] = val(V[j]);
+            VFM[j] = val(V[JF_ACT[j]]);
+        }
+    } else {
+        let h = row(k, R_DT);
+        for (var j = 0u; j < N; j++) {
+            let ol = tracking_observer_update(TrackingObserver(PQL[j], VFL[j]), MQL[j], h);
+            let om = tracking_observer_update(TrackingObserver(PQM[j], VFM[j]), MQM[j], h);
+            PQL[j] = ol.theta;
+            VFL[j] = ol.omega;
+            PQM[j] = om.theta;
+            VFM[j] = om.omega;
+        }
+    }
+    for (var j = 0u; j < N; j++) {
+        MVL[j] = VFL[j];
+        MVM[j] = VFM[j];
     }
 }

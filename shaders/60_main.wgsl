@@ -89,6 +89,8 @@ fn load_params(b: u32) {
     RK4 = params[b + O_FLAGS + 4u] != 0.0;
     C_MEAN = select(1.0, 0.5, RK4);
     NORMALIZED = params[b + O_FLAGS + 5u] != 0.0;
+    OBSERVER = params[b + O_OBS] != 0.0;
+    OBS_W = params[b + O_OBS + 1u];
     if TREE {
         load_tree(b); // 25_chain3d.wgsl
     }

@@ -40,15 +40,41 @@ enum Fric {
     Lugre,
     CoulombViscous,
     None,
+    /// The static Stribeck law on the shoulder; Stribeck or LuGre on the elbow.
+    Stribeck,
+}
+
+/// What a random batch varies beyond the controller kind (the plain batch: `default()`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BatchOptions {
+    /// URDF effort saturation (the default, on).
+    saturate: bool,
+    /// Every rollout realistic, with the tracking observer (`velocity_observer_hz`) in place
+    /// of the filtered difference.
+    observer: bool,
+    /// Every rollout with Stribeck friction ([`Fric::Stribeck`]).
+    stribeck: bool,
+}
+
+impl Default for BatchOptions {
+    fn default() -> Self {
+        BatchOptions {
+            saturate: true,
+            observer: false,
+            stribeck: false,
+        }
+    }
 }
 
 /// A random TRLFJ scenario (seeded): gains, friction levels, targets, coupling, integrator,
-/// realistic loop (1 kHz ZOH, 0.0015 rad encoders, 50 Hz filter, torque limits) or ideal.
+/// realistic loop (1 kHz ZOH, 0.0015 rad encoders, 50 Hz filter or, with `observer`, a
+/// 20–100 Hz tracking observer, torque limits) or ideal.
 fn random_scenario(
     kind: Kind,
     fric: Fric,
     realistic: bool,
     saturate: bool,
+    observer: bool,
     rng: &mut ChaCha8Rng,
 ) -> String {
     let u = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
@@ -68,7 +94,14 @@ fn random_scenario(
          duration = 0.6\nrotor_coupling = \"{coupling}\"\nintegrator = \"{integrator}\"\n[plant]\nurdf_effort_limits = {saturate}\n"
     );
     if realistic {
-        t += "control_rate_hz = 1000\nencoder_resolution_rad = 0.0015\nvelocity_filter_hz = 50\n";
+        t += "control_rate_hz = 1000\nencoder_resolution_rad = 0.0015\n";
+        if observer {
+            // Below 132 Hz: at 1 kHz sampling the observer's error dynamics are stable only
+            // for ω_o h < 0.83 (Jury: 4 − 4 ω_o h − (ω_o h)² > 0).
+            t += &format!("velocity_observer_hz = {}\n", u(rng, 20.0, 100.0));
+        } else {
+            t += "velocity_filter_hz = 50\n";
+        }
         t += &format!(
             "current_limit_a = {{ shoulder = {}, elbow = {} }}\n\
              torque_constant_nm_per_a = {{ shoulder = 1.0, elbow = 1.0 }}\n",
@@ -87,6 +120,20 @@ fn random_scenario(
                 if rng.random_bool(0.5) {
                     t += &format!("stiction_end = {}\n", u(rng, 0.2, 0.8));
                 }
+            }
+        }
+        Fric::Stribeck => {
+            // The presets' levels and Stribeck velocities, scaled, as a static map.
+            for j in ["shoulder", "elbow"] {
+                let model = if j == "shoulder" || rng.random_bool(0.5) {
+                    "stribeck"
+                } else {
+                    "lugre"
+                };
+                t += &format!(
+                    "[plant.true_friction.{j}]\nmodel = \"{model}\"\nscale = {}\n",
+                    u(rng, 0.3, 1.5)
+                );
             }
         }
         Fric::CoulombViscous => {
@@ -332,24 +379,35 @@ fn run_both(ctx: &GpuContext, scs: &[Scenario]) -> (Vec<RolloutRecord>, Vec<Roll
 }
 
 fn random_batch(kind: Kind, count: usize, seed: u64) -> Vec<Scenario> {
-    random_batch_with(kind, count, seed, true, 0.0)
+    random_batch_with(kind, count, seed, BatchOptions::default(), 0.0)
 }
 
-/// [`random_batch`] with effort saturation on or off and the initial link positions moved by
-/// `perturb` rad (shoulder +, elbow −; 0: the plain batch).
+/// [`random_batch`] with the options and the initial link positions moved by `perturb` rad
+/// (shoulder +, elbow −; 0: the plain batch).
 fn random_batch_with(
     kind: Kind,
     count: usize,
     seed: u64,
-    saturate: bool,
+    opts: BatchOptions,
     perturb: f64,
 ) -> Vec<Scenario> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|i| {
-            let fric = [Fric::Lugre, Fric::None, Fric::CoulombViscous][i % 3];
-            let realistic = (i / 3) % 2 == 0;
-            let mut t = random_scenario(kind, fric, realistic, saturate, &mut rng);
+            let fric = if opts.stribeck {
+                Fric::Stribeck
+            } else {
+                [Fric::Lugre, Fric::None, Fric::CoulombViscous][i % 3]
+            };
+            let realistic = opts.observer || (i / 3) % 2 == 0;
+            let mut t = random_scenario(
+                kind,
+                fric,
+                realistic,
+                opts.saturate,
+                opts.observer,
+                &mut rng,
+            );
             if perturb != 0.0 {
                 t += &format!(
                     "[initial]\nq_link = {{ shoulder = {perturb:e}, elbow = {:e} }}\n",
@@ -372,15 +430,25 @@ const F32_PERTURBATION: f64 = 1e-7;
 /// [`F32_PERTURBATION`]; at most `max_gpu_only` rollouts may break that rule (counted and
 /// listed), and stability flags must all agree.
 fn check_kind(kind: Kind, seed: u64, max_gpu_only: usize) {
+    check_kind_with(kind, seed, max_gpu_only, 256, BatchOptions::default());
+}
+
+/// [`check_kind`] over `count` rollouts of a batch with the options.
+fn check_kind_with(kind: Kind, seed: u64, max_gpu_only: usize, count: usize, opts: BatchOptions) {
     let Some(ctx) = context() else { return };
-    let scs = random_batch(kind, 256, seed);
+    let scs = random_batch_with(kind, count, seed, opts, 0.0);
+    let label = if opts == BatchOptions::default() {
+        format!("{kind:?}")
+    } else {
+        format!("{kind:?} {opts:?}")
+    };
     let (cpu, gpu) = run_both(&ctx, &scs);
     let mut gap = Gap::default();
     for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
-        compare_records(i, &scs[i], c, g, &mut gap, &format!("{kind:?}"));
+        compare_records(i, &scs[i], c, g, &mut gap, &label);
     }
     // The CPU against itself, perturbed: which rollouts are this sensitive in f64.
-    let moved = random_batch_with(kind, 256, seed, true, F32_PERTURBATION);
+    let moved = random_batch_with(kind, count, seed, opts, F32_PERTURBATION);
     let cpu_moved: Vec<RolloutRecord> =
         moved.iter().map(|s| run_rollout(s).expect("cpu")).collect();
     let mut own = Gap {
@@ -399,7 +467,7 @@ fn check_kind(kind: Kind, seed: u64, max_gpu_only: usize) {
         .collect();
     let unstable = cpu.iter().filter(|r| !r.stable).count();
     eprintln!(
-        "{kind:?}: {} metrics compared, {unstable} unstable on the CPU, max relative gap beyond 1e-5 \
+        "{label}: {} metrics compared, {unstable} unstable on the CPU, max relative gap beyond 1e-5 \
          absolute {:.3e} ({}), stability mismatches {}; diverged on both: {} (divergence \
          times up to {:.2e} s apart, first diverging joint differs in {})",
         gap.compared,
@@ -411,7 +479,7 @@ fn check_kind(kind: Kind, seed: u64, max_gpu_only: usize) {
         gap.joint_mismatch
     );
     eprintln!(
-        "{kind:?}: rollouts with a metric beyond 1 %: GPU vs CPU {} {:?}; CPU vs CPU moved by \
+        "{label}: rollouts with a metric beyond 1 %: GPU vs CPU {} {:?}; CPU vs CPU moved by \
          {F32_PERTURBATION:e} rad {} (+{} stability flips); GPU-only {} {gpu_only:?}",
         gap.rollouts_beyond.len(),
         gap.rollouts_beyond,
@@ -462,6 +530,32 @@ fn composite_matches_cpu() {
 #[test]
 fn open_loop_matches_cpu() {
     check_kind(Kind::OpenLoop, 4, 3);
+}
+
+// The tracking observer and the static Stribeck law, 64 rollouts each (not 256): the Stribeck
+// batch needs its own kernel (STRIBECK, a compile of 10–60 s on llvmpipe) and each batch runs
+// its CPU reference twice (plain and perturbed); 64 keeps the two tests near a minute of CI on
+// llvmpipe while the features still meet hundreds of metric comparisons.
+// Measured on llvmpipe: observer (composite, all realistic) 9 of 64 rollouts beyond 1 %, the
+// CPU's own perturbed run 21, GPU-only 1 (#50, 1.16 % on a final error); Stribeck (rigid)
+// 4 beyond 1 %, CPU perturbed 5, GPU-only 0. The bounds add two for other devices' rounding.
+
+#[test]
+fn observer_matches_cpu() {
+    let opts = BatchOptions {
+        observer: true,
+        ..Default::default()
+    };
+    check_kind_with(Kind::Composite, 11, 3, 64, opts);
+}
+
+#[test]
+fn stribeck_matches_cpu() {
+    let opts = BatchOptions {
+        stribeck: true,
+        ..Default::default()
+    };
+    check_kind_with(Kind::Rigid, 12, 2, 64, opts);
 }
 
 #[test]

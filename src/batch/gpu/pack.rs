@@ -120,22 +120,6 @@ pub fn gpu_supported(sc: &Scenario, c: &Controller) -> Result<(), String> {
             sc.model.name
         ));
     }
-    if sensor_options(sc).velocity_observer_hz.is_some() {
-        return Err(
-            "plant.velocity_observer_hz: the tracking-observer velocity estimate is not \
-             implemented in the GPU kernels (the filtered difference, velocity_filter_hz, is)"
-                .into(),
-        );
-    }
-    for f in plant.friction() {
-        if f.law.spec().kind == FrictionKind::Stribeck {
-            return Err(format!(
-                "joint '{}': the static Stribeck friction law is not implemented in the GPU \
-                 kernels (LuGre and Coulomb–viscous are)",
-                sc.model.joints[f.joint].name
-            ));
-        }
-    }
     let needs_ff = matches!(
         c,
         Controller::Rigid(_) | Controller::Composite(_) | Controller::Swarm(_)
@@ -319,6 +303,7 @@ pub fn pack_with(
         ("O_FK_C", 2),
         ("O_FLAGS", 6),
         ("O_ENC_SPLIT", 2),
+        ("O_OBS", 2),
     ]
     .into_iter()
     .chain(super::chain3d::offsets(nb, n))
@@ -437,6 +422,13 @@ pub fn pack_with(
     let _ = writeln!(h, "const HC: f32 = {};", f(hc));
     let _ = writeln!(h, "const GS_TOL: f32 = 1e-6;");
     let _ = writeln!(h, "const ALL_DES: bool = {all_des};");
+    // The static Stribeck law's set-valued solve (shaders/30_friction.wgsl) is compiled only
+    // into kernels of rollouts that have a Stribeck joint (llvmpipe would run its bisection
+    // under a mask on every friction call otherwise).
+    let stribeck = fr
+        .iter()
+        .any(|f| f.law.spec().kind == FrictionKind::Stribeck);
+    let _ = writeln!(h, "const STRIBECK: bool = {stribeck};");
     for o in [&po, &so, &ro] {
         for (name, off) in &o.names {
             cu(&mut h, name, *off);
@@ -512,6 +504,11 @@ pub fn pack_with(
         1.0 - (-2.0 * std::f64::consts::PI * fc * hc).exp()
     });
     put(&mut pv, "O_ALPHA", &[alpha]);
+    // The tracking observer (on, ω_o = 2π f_o rad/s), TrackingObserver::update.
+    let obs = sens
+        .velocity_observer_hz
+        .map_or([0.0, 0.0], |fo| [1.0, 2.0 * std::f64::consts::PI * fo]);
+    put(&mut pv, "O_OBS", &obs);
     put(
         &mut pv,
         "O_TLIM",
