@@ -149,6 +149,9 @@ fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
     var tau = 0.0;
     var z1 = e0.z;
     var done = abs(r0) <= tol;
+    // The residual and slope at `tau`, and whether `tau` was accepted on its residual.
+    var last = e0.xy;
+    var polish = done;
     var t = select(0.5 * (lo + hi), clamp(guess, lo, hi), !non_finite(guess));
     for (var it = 0; it < 48; it++) {
         if done {
@@ -157,8 +160,10 @@ fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
         let e = lugre_residual(law, st, k, t);
         tau = t;
         z1 = e.z;
+        last = e.xy;
         if abs(e.x) <= tol {
             done = true;
+            polish = true;
             break;
         }
         if e.x < 0.0 {
@@ -193,6 +198,23 @@ fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
             next = lo;
         }
         t = next;
+    }
+    // f32 only (the CPU's tolerance, 1e-13, needs none): the accepted torque is off by up to
+    // tol / r' (tol ≈ 2e-6 N·m), so a stuck joint's end velocity v_free − w τ is off by about
+    // w tol (≈ 4e-9 rad/s), above motion_phase's rest test (1e-9 rad/s): the start/end
+    // stiction switch then differed from the CPU's (open-loop free swings with
+    // `stiction_end`, 2–8 % apart, tests/gpu.rs). One more Newton update from the accepted
+    // residual, with the bristle state moved along (dz1/dτ = −c w dz1/dv =
+    // −(r' − 1 − c_m w) / (σ0 + σ1/h)), brings τ to the f32 evaluation noise without another
+    // residual; it never moves τ by more than the tolerance already accepted.
+    if polish && last.y > 0.0 {
+        let d = -last.x / last.y;
+        if abs(d) <= tol {
+            let damp = law.sigma0 + law.sigma1 / k.h;
+            let visc = branch(law, k.v_free - k.w * tau, false).viscous;
+            z1 = z1 - (last.y - 1.0 - visc * k.w) / damp * d;
+            tau = tau + d;
+        }
     }
     return lugre_result(law, st, k, tau, z1);
 }

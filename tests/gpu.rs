@@ -496,9 +496,14 @@ fn check_kind_with(kind: Kind, seed: u64, max_gpu_only: usize, count: usize, opt
             eprintln!("  {f}");
         }
     }
-    // Measured on llvmpipe (saturation on): GPU-only Swarm 5, Rigid 4, Composite 6,
-    // OpenLoop 2 of 256 (their metrics 1–4 % apart, the open-loop free swings up to 11 %);
-    // the bounds add ≈ 30 % for other devices' rounding (fused multiply-adds differ).
+    // Measured on llvmpipe (saturation on): GPU-only Swarm 4, Rigid 4, Composite 6,
+    // OpenLoop 1 of 256 (their metrics 1–5 % apart, but composite #148: 15 % of an 8e-5 rad
+    // error, 1.1e-5 rad, just above the floor; the open-loop free swing #213 3.6 %). Before
+    // the LuGre solve's final Newton update (`lugre_newton`, 30_friction.wgsl) two open-loop
+    // free swings with end stiction were 2–8 % apart (#138, #204) and swarm had 5. Most of the
+    // closed-loop ones are CPU-sensitive too, only under other directions of the same 1e-7 rad
+    // perturbation (e.g. elbow + instead of −: swarm 4 of the 5, composite 3 of the 6).
+    // The bounds add ≈ 30 % for other devices' rounding (fused multiply-adds differ).
     assert!(
         gpu_only.len() <= max_gpu_only,
         "{} rollouts beyond 1 % on the GPU that the CPU does not reach under a \
