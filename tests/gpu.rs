@@ -500,9 +500,10 @@ fn check_kind_with(kind: Kind, seed: u64, max_gpu_only: usize, count: usize, opt
     // OpenLoop 1 of 256 (their metrics 1–5 % apart, but composite #148: 15 % of an 8e-5 rad
     // error, 1.1e-5 rad, just above the floor; the open-loop free swing #213 3.6 %). Before
     // the LuGre solve's final Newton update (`lugre_newton`, 30_friction.wgsl) two open-loop
-    // free swings with end stiction were 2–8 % apart (#138, #204) and swarm had 5. Most of the
-    // closed-loop ones are CPU-sensitive too, only under other directions of the same 1e-7 rad
-    // perturbation (e.g. elbow + instead of −: swarm 4 of the 5, composite 3 of the 6).
+    // free swings with end stiction were 2–8 % apart (#138, #204) and swarm had 5. About half
+    // of the closed-loop ones are CPU-sensitive too, only under other initial perturbations
+    // (signs (−, +) or (+, +), sizes 3e-8–3e-7 rad, or 1e-8 on the shoulder alone: swarm 4 of
+    // those 5, composite 3 of 6, rigid 1 of 4); the open-loop ones under none of them.
     // The bounds add ≈ 30 % for other devices' rounding (fused multiply-adds differ).
     assert!(
         gpu_only.len() <= max_gpu_only,
