@@ -729,3 +729,27 @@ fn unsupported_refused_on_gpu_and_cpu_on_auto() {
         assert!(select(Backend::Gpu, &sw, &cs, true).unwrap().is_some());
     }
 }
+
+/// The observer and Stribeck scenarios are accepted, and only kernels of rollouts with a
+/// Stribeck joint compile the set-valued solve (`STRIBECK` in the generated header; no adapter
+/// needed).
+#[test]
+fn stribeck_solve_only_in_stribeck_kernels() {
+    use flexarm::batch::gpu::pack::pack;
+    let header_of = |opts: BatchOptions| {
+        let sc = random_batch_with(Kind::Rigid, 1, 5, opts, 0.0).remove(0);
+        let c = build_controller(&sc).unwrap();
+        gpu_supported(&sc, &c).unwrap();
+        pack(&sc, &c).shape.header
+    };
+    let stribeck = header_of(BatchOptions {
+        stribeck: true,
+        ..Default::default()
+    });
+    assert!(stribeck.contains("const STRIBECK: bool = true;"));
+    let observer = header_of(BatchOptions {
+        observer: true,
+        ..Default::default()
+    });
+    assert!(observer.contains("const STRIBECK: bool = false;"));
+}
