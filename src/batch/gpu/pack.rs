@@ -169,7 +169,7 @@ pub(super) fn arr_u32(name: &str, len: usize, vals: &[u32]) -> String {
 }
 
 /// Encodes a friction spec as the kernel's `Law` (kind: 0 LuGre, 1 Coulomb–viscous,
-/// 2 Stribeck, which only the compensator's map uses).
+/// 2 Stribeck: the plant's static law and the compensator's map).
 fn push_law(out: &mut [f32], s: &FrictionSpec) {
     let kind = match s.kind {
         FrictionKind::Lugre => 0.0,
