@@ -199,7 +199,9 @@ fn random_scenario(
             }
         }
         Fric::CoulombViscous => {
-            for j in &arm.joints {
+            // On the friction joints of the URDF (all joints of PUMA and TRLFJ), so that a
+            // batch has one kernel shape (friction coordinates) per arm.
+            for j in &arm.lugre {
                 t += &format!(
                     "[plant.true_friction.{j}]\nmodel = \"coulomb_viscous\"\ncoulomb = {}\n\
                      viscous = {}\n",
@@ -331,7 +333,8 @@ fn compare(
             // Both diverged, but more than 10 % apart in time: counted against the kind's
             // bound, not asserted. Seen once after the reworked LuGre solve was merged (TRLFJ
             // swarm #45 of seed 24: CPU 0.0627 s, general device path 0.0727 s, the planar
-            // device path within 10 % of the general one); its cause is not analysed.
+            // device path within 10 % of the general one): an ill-conditioned divergence
+            // time, not a kernel difference (`trlfj_swarm_45_divergence_time_is_ill_conditioned`).
             gap.failures
                 .push(format!("{label} #{i}: divergence at {tc} s vs {tg} s"));
             gap.rollouts_beyond.push(i);
@@ -417,6 +420,21 @@ fn random_batch(
     coupling: Option<&str>,
     frictionless: bool,
 ) -> Vec<Scenario> {
+    random_texts(arm, kind, count, seed, coupling, frictionless)
+        .iter()
+        .map(|t| assemble(t, &arm.urdf))
+        .collect()
+}
+
+/// The scenario texts of [`random_batch`].
+fn random_texts(
+    arm: &Arm,
+    kind: Kind,
+    count: usize,
+    seed: u64,
+    coupling: Option<&str>,
+    frictionless: bool,
+) -> Vec<String> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|i| {
@@ -426,10 +444,7 @@ fn random_batch(
                 [Fric::Lugre, Fric::Lugre, Fric::CoulombViscous][i % 3]
             };
             let realistic = (i / 3) % 2 == 0;
-            assemble(
-                &random_scenario(arm, kind, fric, realistic, coupling, &mut rng),
-                &arm.urdf,
-            )
+            random_scenario(arm, kind, fric, realistic, coupling, &mut rng)
         })
         .collect()
 }
@@ -736,7 +751,54 @@ const COUNT_PLANAR: usize = 64;
 /// 24 min on the shared 2-core machine, almost all of it compiling the 16-body kernel; run
 /// with `cargo test --release --test gpu_chain3d -- --ignored`.
 #[test]
-#[ignore]
 fn chain8_composite_matches_cpu() {
     check(&chain8(), "chain8", Kind::Composite, 32, 31, 8);
+}
+
+/// The divergence-time gap of TRLFJ swarm #45 of seed 24 (planar cross-check, `reduced`,
+/// RK4, LuGre, ideal sensors, α = β ≈ 81: a gain run-away): CPU 0.0627 s, general device path
+/// 0.0727 s. Not a kernel difference: the divergence time itself is ill-conditioned. Moving
+/// the CPU's start by ±1e-7 rad (one joint, link and motor together) moved it over
+/// 0.0566 … 0.0868 s (measured: shoulder +1e-7 0.0566, −1e-7 0.0868; elbow +1e-7 0.0578,
+/// −1e-7 0.0848), far more than the 10 % of `compare`; the device's time lies inside that
+/// spread. f32 rounding is a perturbation of that order (1e-7 relative), so no f32 kernel
+/// can be expected to meet the 10 % here.
+#[test]
+fn trlfj_swarm_45_divergence_time_is_ill_conditioned() {
+    let text = &random_texts(
+        &trlfj(),
+        Kind::Swarm,
+        COUNT_PLANAR,
+        24,
+        Some("reduced"),
+        false,
+    )[45];
+    let base = run_rollout(&assemble(text, TRLFJ)).expect("cpu");
+    let t0 = base.unstable_t_s.expect("#45 diverges on the CPU");
+    let mut times = vec![t0];
+    for joint in ["shoulder", "elbow"] {
+        for d in [1e-7, -1e-7] {
+            let moved = format!("{text}[initial]\nq_link = {{ {joint} = {d:e} }}\n");
+            let r = run_rollout(&assemble(&moved, TRLFJ)).expect("cpu");
+            times.push(r.unstable_t_s.expect("diverges from the moved start too"));
+        }
+    }
+    let (lo, hi) = times
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &t| (a.min(t), b.max(t)));
+    eprintln!("trlfj swarm #45: CPU divergence times {times:?}");
+    // Measured spread 0.0302 s (48 % of t0); the compare criterion is 10 %.
+    assert!(
+        hi - lo > 0.3 * t0,
+        "spread {lo} … {hi} s: the divergence time is well-conditioned after all"
+    );
+    let Some(mut ctx) = context() else { return };
+    ctx.set_general_path(true);
+    let g = gpu_records(&ctx, &[assemble(text, TRLFJ)]).remove(0);
+    let tg = g.unstable_t_s.expect("#45 diverges on the device");
+    eprintln!("trlfj swarm #45: device (general path) {tg} s");
+    assert!(
+        (lo..=hi).contains(&tg),
+        "device {tg} s outside the CPU's spread {lo} … {hi} s"
+    );
 }

@@ -11,6 +11,8 @@
 //! * batches of 1e2 … 1e5 short closed-loop swarm rollouts (each its own α) through the sweep
 //!   engine, on one thread and on all threads: steps/s and rollouts/s including every
 //!   per-rollout cost (scenario assembly, plant compilation, controller build);
+//! * batches of 1e2 … 1e4 short PUMA 560 composite rollouts (the general 3-D path of the
+//!   kernels; each its own fast-loop gain), GPU and CPU side by side;
 //! * per-step cost of planar compliant chains of 2 … 12 links (open loop, `full`), and the
 //!   fitted growth exponent.
 //!
@@ -204,6 +206,7 @@ pub fn run(o: BenchOptions) -> Vec<BenchRow> {
         sps,
     ));
     out.extend(batch_rows(&o));
+    out.extend(chain3d_rows(&o));
     out.extend(scaling_rows(steps.min(5000), reps));
     out
 }
@@ -387,3 +390,110 @@ fn scaling_rows(steps: usize, reps: usize) -> Vec<BenchRow> {
 const TRLFJ: &str = include_str!("../../urdf/trlfj.urdf");
 const SWARM: &str = include_str!("../../scenarios/trlfj_swarm.toml");
 const COMPOSITE: &str = include_str!("../../scenarios/trlfj_composite.toml");
+
+/// Batches of short PUMA 560 rollouts (6 joints, 3 compliant, rotors on all, LuGre; composite
+/// controller with LuGre-PD, `full` coupling: the general 3-D path of the kernels,
+/// `shaders/25_chain3d.wgsl`): 50 distinct rollouts (fast-loop gain 0.5 … 1.48) repeated to
+/// the batch size, 1e2 … min(max_batch, 1e4) rollouts, on the GPU (kernel compiled outside
+/// the timing, packing and read-back timed) and the CPU batch runner on all threads, in the
+/// same process.
+fn chain3d_rows(o: &BenchOptions) -> Vec<BenchRow> {
+    let dir = std::env::temp_dir().join(format!("flexarm-bench3d-{}", std::process::id()));
+    let file = dir.join("puma560_composite_short.toml");
+    let text = PUMA_COMPOSITE
+        .replace("../urdf/puma560_flex.urdf", "puma560_flex.urdf")
+        .replace("duration = 3.0", "duration = 0.05")
+        .replace("duration = 2.0 }", "duration = 0.04 }");
+    if std::fs::create_dir_all(&dir).is_err()
+        || std::fs::write(dir.join("puma560_flex.urdf"), PUMA).is_err()
+        || std::fs::write(&file, text).is_err()
+    {
+        return vec![];
+    }
+    let base = BaseScenario::load(&file);
+    let _ = std::fs::remove_dir_all(&dir);
+    let Ok(base) = base else { return vec![] };
+    let fast = ParamPath::parse("controller.fast_kp").expect("valid path");
+    let value = |i: usize| 0.5 + 0.02 * (i % 50) as f64;
+    let all = o.threads.unwrap_or_else(rayon::current_num_threads).max(1);
+    let gpu = if o.backend == crate::batch::gpu::Backend::Cpu {
+        None
+    } else {
+        crate::batch::gpu::GpuContext::new().ok()
+    };
+    let distinct: Vec<(Scenario, crate::control::Controller)> = if gpu.is_some() {
+        (0..50)
+            .filter_map(|i| {
+                let sc = base.scenario_with(&[(fast.clone(), value(i))]).ok()?;
+                let c = crate::scenario::build::build_controller_with(&sc, Some(&base.ff_cache))
+                    .ok()?;
+                Some((sc, c))
+            })
+            .collect()
+    } else {
+        vec![]
+    };
+    fn job((s, c): &(Scenario, crate::control::Controller)) -> crate::batch::gpu::GpuJob<'_> {
+        crate::batch::gpu::GpuJob {
+            scenario: s,
+            controller: c,
+        }
+    }
+    if let (Some(ctx), Some(first)) = (&gpu, distinct.first()) {
+        // Warm-up: the kernel compiles once per shape, outside the timed rows.
+        let _ = crate::batch::gpu::run_batch(ctx, &[job(first)]);
+    }
+    let case = |batch: usize| {
+        format!("batch: PUMA 560 composite + LuGre (3-D), {batch} rollouts × 0.05 s")
+    };
+    let mut out = vec![];
+    let mut batch = 100;
+    while batch <= o.max_batch.clamp(100, 10_000) {
+        if let Some(ctx) = &gpu
+            && !distinct.is_empty()
+        {
+            let jobs: Vec<crate::batch::gpu::GpuJob> = (0..batch)
+                .map(|i| job(&distinct[i % distinct.len()]))
+                .collect();
+            let t = Instant::now();
+            if let Ok(recs) = crate::batch::gpu::run_batch(ctx, &jobs) {
+                let wall = t.elapsed().as_secs_f64();
+                let steps: usize = recs.iter().flatten().map(|r| r.steps).sum();
+                let done = recs.iter().filter(|r| r.is_ok()).count();
+                let mut row = BenchRow::new(case(batch), 1, batch, steps as f64 / wall);
+                row.backend = format!("gpu: {}", ctx.info().name);
+                row.rollouts_per_s = Some(done as f64 / wall);
+                out.push(row);
+            }
+        }
+        if o.backend != crate::batch::gpu::Backend::Gpu {
+            let jobs: Vec<(usize, Vec<(ParamPath, f64)>)> = (0..batch)
+                .map(|i| (i, vec![(fast.clone(), value(i))]))
+                .collect();
+            let opts = ExecOptions {
+                gpu: None,
+                threads: Some(all),
+                progress: false,
+                cancel: None,
+                label: String::new(),
+                trajectory_every: None,
+            };
+            let mut steps = 0usize;
+            let t = Instant::now();
+            let done = run_jobs(&base, &jobs, &opts, |_, r| {
+                if let Ok(r) = r {
+                    steps += r.steps;
+                }
+            });
+            let wall = t.elapsed().as_secs_f64();
+            let mut row = BenchRow::new(case(batch), all, batch, steps as f64 / wall);
+            row.rollouts_per_s = Some(done as f64 / wall);
+            out.push(row);
+        }
+        batch *= 10;
+    }
+    out
+}
+
+const PUMA: &str = include_str!("../../urdf/puma560_flex.urdf");
+const PUMA_COMPOSITE: &str = include_str!("../../scenarios/puma560_composite.toml");
