@@ -744,15 +744,18 @@ fn planar_through_general_path_matches_planar_path() {
 /// Rollouts per controller kind of the planar cross-check.
 const COUNT_PLANAR: usize = 64;
 
-/// The 8-joint spatial chain, composite controller (`full` coupling: 16 tree bodies).
-/// Measured on llvmpipe: 6 of 32 rollouts beyond 1 %, all with a discrete event (encoder
-/// count or Coulomb stick/slip), none of the smooth ones; no stability flip (1 diverged on
-/// both); bound 8 (+ slack for other devices' rounding). Ignored by default: llvmpipe took
-/// 24 min on the shared 2-core machine, almost all of it compiling the 16-body kernel; run
-/// with `cargo test --release --test gpu_chain3d -- --ignored`.
+/// The 8-joint spatial chain, composite controller (`full` coupling: 16 tree bodies; one
+/// kernel shape: LuGre or Coulomb–viscous on the five friction joints). Measured on llvmpipe:
+/// 7 of 32 rollouts beyond 1 %, 6 with a discrete event (encoder count or Coulomb stick/slip),
+/// one smooth (#22: a 1.7e-4 rad final error of a LuGre joint come to rest, 6.8 % apart); no
+/// stability flip (1 diverged on both, at the same instant); bound 9 (one of slack for other
+/// devices' rounding). The whole test took 97 s of CPU time there, most of it compiling the
+/// 16-body kernel (one compile of this shape ≈ 100 s of CPU against ≈ 20 s for a 2-joint
+/// chain: LLVM's register allocation of the fully inlined kernel, about 40 % of it in the tree
+/// passes, measured by probing the kernel's parts).
 #[test]
 fn chain8_composite_matches_cpu() {
-    check(&chain8(), "chain8", Kind::Composite, 32, 31, 8);
+    check(&chain8(), "chain8", Kind::Composite, 32, 31, 9);
 }
 
 /// The divergence-time gap of TRLFJ swarm #45 of seed 24 (planar cross-check, `reduced`,
