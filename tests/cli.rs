@@ -128,6 +128,7 @@ fn bench_json_has_every_case_and_the_targets() {
         "TRLFJ closed loop, swarm",
         "TRLFJ closed loop, composite",
         "batch: TRLFJ swarm + LuGre, 100 rollouts",
+        "batch: PUMA 560 composite + LuGre (3-D), 100 rollouts",
         "planar chain, 12 compliant links",
         "growth exponent",
     ] {
