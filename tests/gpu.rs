@@ -629,3 +629,202 @@ fn unsupported_refused_on_gpu_and_cpu_on_auto() {
         assert!(select(Backend::Gpu, &sw, &cs, true).unwrap().is_some());
     }
 }
+
+// ---- f64 kernels (`--gpu-precision f64`) ----------------------------------------------------
+
+/// Largest relative gap between a rollout's GPU and CPU metrics, with an absolute floor of
+/// `floor` (metric units), and the metric's name.
+fn max_rel_gap(cpu: &RolloutRecord, gpu: &RolloutRecord, floor: f64) -> (f64, String) {
+    let mut worst = (0.0, String::new());
+    for (k, c) in &cpu.metrics {
+        let g = gpu.metrics[k];
+        let d = (g - c).abs();
+        if d > floor && d / c.abs() > worst.0 {
+            worst = (d / c.abs(), format!("{k}: cpu {c:e} gpu {g:e}"));
+        }
+    }
+    worst
+}
+
+/// f64 kernels against the CPU over `count` random rollouts of `kind` (the batches of
+/// [`check_kind`]): stability flags, steps and divergence times equal, and every metric
+/// within `tol` relative (1e-12 absolute floor) except rollouts that the CPU itself moves by
+/// more than `tol` when its initial link positions move by 1e-13 rad (hypersensitive: the
+/// f64 kernels differ from the CPU by rounding, i.e. ~1e-16 relative per operation).
+fn check_kind_f64(kind: Kind, seed: u64, count: usize, tol: f64) {
+    let Some(ctx) = gpu_context::context_f64() else {
+        return;
+    };
+    let scs = random_batch(kind, count, seed);
+    let (cpu, gpu) = run_both(&ctx, &scs);
+    let mut gaps = vec![];
+    for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
+        assert_eq!(
+            c.stable, g.stable,
+            "{kind:?} #{i}: stable cpu {c:?} gpu {g:?}"
+        );
+        assert_eq!(c.steps, g.steps, "{kind:?} #{i}: steps");
+        if !c.stable {
+            let (tc, tg) = (c.unstable_t_s.unwrap(), g.unstable_t_s.unwrap());
+            assert!(
+                (tc - tg).abs() <= 1e-9,
+                "{kind:?} #{i}: divergence at {tc} s (cpu) vs {tg} s (gpu)"
+            );
+            continue;
+        }
+        assert_eq!(
+            c.metrics.keys().collect::<Vec<_>>(),
+            g.metrics.keys().collect::<Vec<_>>()
+        );
+        let (rel, what) = max_rel_gap(c, g, 1e-12);
+        gaps.push((rel, i, what));
+    }
+    gaps.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let beyond: Vec<usize> = gaps.iter().filter(|g| g.0 > tol).map(|g| g.1).collect();
+    // The CPU against itself with the start moved by 1e-13 rad, for the rollouts beyond.
+    let moved = random_batch_with(kind, count, seed, true, 1e-13);
+    let mut cpu_only = vec![];
+    for &i in &beyond {
+        let m = run_rollout(&moved[i]).expect("cpu");
+        let own = if m.stable == cpu[i].stable {
+            max_rel_gap(&cpu[i], &m, 1e-12).0
+        } else {
+            f64::INFINITY
+        };
+        eprintln!(
+            "{kind:?} f64 #{i}: gap {:.2e} ({}); CPU vs CPU moved 1e-13 rad: {own:.2e}",
+            gaps.iter().find(|g| g.1 == i).unwrap().0,
+            gaps.iter().find(|g| g.1 == i).unwrap().2
+        );
+        if own <= tol {
+            cpu_only.push(i);
+        }
+    }
+    let med = gaps.get(gaps.len() / 2).map_or(0.0, |g| g.0);
+    eprintln!(
+        "{kind:?} f64: {} rollouts ({} stable), median of the per-rollout largest relative gap \
+         {med:.2e}, largest {:?}; beyond {tol:e}: {beyond:?}, of which not hypersensitive on \
+         the CPU: {cpu_only:?}",
+        count,
+        gaps.len(),
+        gaps.first(),
+    );
+    assert!(
+        cpu_only.is_empty(),
+        "{kind:?}: rollouts beyond {tol:e} on the f64 kernels that the CPU does not reach \
+         under a 1e-13 rad perturbation: {cpu_only:?}"
+    );
+}
+
+#[test]
+fn f64_kernels_match_cpu_per_kind() {
+    for (kind, seed) in [
+        (Kind::Swarm, 1),
+        (Kind::Rigid, 2),
+        (Kind::Composite, 3),
+        (Kind::OpenLoop, 4),
+    ] {
+        check_kind_f64(kind, seed, F64_BATCH, F64_TOL);
+    }
+}
+
+/// Rollouts per kind of the f64 comparison.
+const F64_BATCH: usize = 64;
+/// Relative tolerance of the f64 comparison.
+const F64_TOL: f64 = 1e-6;
+
+/// The shipped grid sweep on the f64 kernels: the issue's criterion, the same best grid
+/// point for every objective and the same Pareto front as the CPU, and every objective close.
+#[test]
+fn shipped_sweep_f64_same_argmin_and_front() {
+    use flexarm::batch::sweep::{SweepOptions, SweepSpec, run_sweep};
+    let Some(ctx) = gpu_context::context_f64() else {
+        return;
+    };
+    let spec = SweepSpec::load(std::path::Path::new("scenarios/sweep_swarm_gains.toml")).unwrap();
+    let root = std::env::temp_dir().join(format!("flexarm-gpu64-sweep-{}", std::process::id()));
+    let run = |name: &str, gpu: Option<std::sync::Arc<GpuContext>>| {
+        run_sweep(
+            &spec,
+            &SweepOptions {
+                out: root.join(name),
+                gpu,
+                force: true,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .summary
+    };
+    let cpu = run("cpu", None);
+    let gpu = run("gpu", Some(std::sync::Arc::new(ctx)));
+    let _ = std::fs::remove_dir_all(&root);
+    assert_eq!(gpu["backend"]["kind"], "gpu");
+    assert_eq!(gpu["backend"]["precision"], "f64");
+    let objective = |s: &serde_json::Value, g: usize, k: &str| {
+        s["points"][g]["objectives"][k]["worst"].as_f64().unwrap()
+    };
+    let n = cpu["points"].as_array().unwrap().len();
+    let mut worst: (f64, usize, String) = (0.0, 0, String::new());
+    for k in cpu["best"].as_object().unwrap().keys() {
+        assert_eq!(
+            gpu["best"][k]["grid_point"], cpu["best"][k]["grid_point"],
+            "{k}: best grid point"
+        );
+        for g in 0..n {
+            let (c, v) = (objective(&cpu, g, k), objective(&gpu, g, k));
+            let rel = (v - c).abs() / c.abs();
+            if rel > worst.0 {
+                worst = (rel, g, k.clone());
+            }
+        }
+    }
+    let front = |s: &serde_json::Value| -> Vec<u64> {
+        s["pareto"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["grid_point"].as_u64().unwrap())
+            .collect()
+    };
+    eprintln!(
+        "sweep f64: best cpu {} gpu {}; Pareto cpu {:?} gpu {:?}; largest objective gap {:?}",
+        cpu["best"],
+        gpu["best"],
+        front(&cpu),
+        front(&gpu),
+        worst
+    );
+    assert_eq!(front(&gpu), front(&cpu), "Pareto front");
+    assert!(worst.0 <= SWEEP_F64_TOL, "largest objective gap {worst:?}");
+}
+
+/// Relative tolerance of the shipped sweep's objectives on the f64 kernels.
+const SWEEP_F64_TOL: f64 = 1e-6;
+
+/// Splitting in f64: with the device limits forced small, results identical to one dispatch.
+#[test]
+fn f64_splitting_gives_identical_results() {
+    let Some(mut ctx) = gpu_context::context_f64() else {
+        return;
+    };
+    let scs = random_batch(Kind::Swarm, 24, 9);
+    let cs: Vec<Controller> = scs.iter().map(|s| build_controller(s).unwrap()).collect();
+    let jobs: Vec<GpuJob> = scs
+        .iter()
+        .zip(&cs)
+        .map(|(s, c)| GpuJob {
+            scenario: s,
+            controller: c,
+        })
+        .collect();
+    let one = run_batch(&ctx, &jobs).unwrap();
+    ctx.set_limits(SplitLimits {
+        max_buffer_bytes: 8192,
+        max_workgroups: 1,
+        max_rollouts: 5,
+        dispatches_per_submit: 3,
+    });
+    let split = run_batch(&ctx, &jobs).unwrap();
+    assert_eq!(one, split);
+}

@@ -740,3 +740,51 @@ const COUNT_PLANAR: usize = 64;
 fn chain8_composite_matches_cpu() {
     check(&chain8(), "chain8", Kind::Composite, 32, 31, 8);
 }
+
+/// The general path in f64 (`--gpu-precision f64`): 16 random PUMA composite rollouts (one
+/// kernel shape) against the CPU, stability equal and every metric within
+/// [`PUMA_F64_TOL`] relative (1e-12 absolute floor); then the same batch with the device
+/// limits forced small gives identical records.
+#[test]
+fn puma_f64_matches_cpu_and_splits() {
+    use flexarm::batch::gpu::SplitLimits;
+    let Some(mut ctx) = gpu_context::context_f64() else {
+        return;
+    };
+    let scs = random_batch(&puma(), Kind::Composite, 16, 21, Some("full"), false);
+    let cs: Vec<Controller> = scs
+        .iter()
+        .map(|s| build_controller(s).expect("controller"))
+        .collect();
+    let one = run_batch(&ctx, &jobs(&scs, &cs)).expect("device");
+    let mut worst = (0.0, 0, String::new());
+    for (i, (s, g)) in scs.iter().zip(&one).enumerate() {
+        let g = g.as_ref().expect("rollout");
+        let c = run_rollout(s).expect("cpu");
+        assert_eq!(c.stable, g.stable, "#{i}: stable");
+        assert_eq!(c.steps, g.steps, "#{i}: steps");
+        for (k, cv) in &c.metrics {
+            let d = (g.metrics[k] - cv).abs();
+            if d > 1e-12 && d / cv.abs() > worst.0 {
+                worst = (
+                    d / cv.abs(),
+                    i,
+                    format!("{k}: cpu {cv:e} gpu {:e}", g.metrics[k]),
+                );
+            }
+        }
+    }
+    eprintln!("puma f64: largest relative gap {worst:?}");
+    assert!(worst.0 <= PUMA_F64_TOL, "{worst:?}");
+    ctx.set_limits(SplitLimits {
+        max_buffer_bytes: 1 << 16,
+        max_workgroups: 1,
+        max_rollouts: 3,
+        dispatches_per_submit: 2,
+    });
+    let split = run_batch(&ctx, &jobs(&scs, &cs)).expect("device");
+    assert_eq!(one, split);
+}
+
+/// Relative tolerance of the PUMA f64 comparison.
+const PUMA_F64_TOL: f64 = 1e-6;

@@ -1219,7 +1219,7 @@ fn finish(
         "base": spec.base_key,
         "backend": facts.backend.as_ref().map_or(json!("cpu"), |a| json!({
             "kind": "gpu", "adapter": a.name, "driver": a.driver, "api": a.api,
-            "device_type": a.device_type,
+            "device_type": a.device_type, "precision": a.precision,
         })),
         "threads": facts.threads,
         "wall_time_s": facts.wall_time_s,

@@ -30,8 +30,13 @@ use std::time::Instant;
 pub struct BenchRow {
     /// What was run.
     pub case: String,
-    /// "cpu".
+    /// "cpu", or "gpu: " and the adapter's name.
     pub backend: String,
+    /// Float precision of the rows' arithmetic: "f64" on the CPU, the kernels' on the GPU.
+    pub precision: String,
+    /// GPU rows: the kernel's warm-up before the timed rows (pipeline compilation and one
+    /// rollout), s.
+    pub compile_s: Option<f64>,
     /// Worker threads.
     pub threads: usize,
     /// Rollouts in the batch (1 for single-rollout cases).
@@ -54,6 +59,8 @@ impl BenchRow {
         BenchRow {
             case,
             backend: "cpu".into(),
+            precision: "f64".into(),
+            compile_s: None,
             threads,
             batch,
             steps_per_s,
@@ -71,7 +78,7 @@ impl BenchRow {
 }
 
 /// Options of [`run`].
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct BenchOptions {
     /// Steps per repetition of the open-loop cases.
     pub steps: usize,
@@ -84,6 +91,8 @@ pub struct BenchOptions {
     /// Which engines the batch rows measure (auto: the CPU and, when there is an adapter,
     /// the GPU).
     pub backend: crate::batch::gpu::Backend,
+    /// Precisions of the GPU rows (one context, warm-up and set of rows each).
+    pub gpu_precision: Vec<crate::batch::gpu::Precision>,
 }
 
 fn time_steps(model: Model, variant: RotorCoupling, tau: &[f64], steps: usize, reps: usize) -> f64 {
@@ -229,21 +238,19 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
     let alpha = ParamPath::parse("controller.alpha").expect("valid path");
     let all = o.threads.unwrap_or_else(rayon::current_num_threads).max(1);
     let mut out = vec![];
-    let gpu = if o.backend == crate::batch::gpu::Backend::Cpu {
-        None
-    } else {
-        match crate::batch::gpu::GpuContext::new() {
-            Ok(c) => Some(c),
-            Err(e) => {
-                eprintln!("bench: no GPU rows ({e})");
-                None
+    let mut gpus: Vec<(crate::batch::gpu::GpuContext, f64)> = vec![];
+    if o.backend != crate::batch::gpu::Backend::Cpu {
+        for &p in &o.gpu_precision {
+            match crate::batch::gpu::GpuContext::with_precision(p) {
+                Ok(c) => gpus.push((c, f64::NAN)),
+                Err(e) => eprintln!("bench: no GPU {} rows ({e})", p.name()),
             }
         }
-    };
+    }
     // The GPU rows: the same 50 distinct rollouts (α = 10 … 59) repeated to the batch size,
     // built once (building a scenario per rollout would time the TOML parser, not the
     // device); packing and read-back are timed.
-    let distinct: Vec<(Scenario, crate::control::Controller)> = if gpu.is_some() {
+    let distinct: Vec<(Scenario, crate::control::Controller)> = if !gpus.is_empty() {
         (0..50)
             .filter_map(|i| {
                 let sc = base
@@ -257,8 +264,12 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
     } else {
         vec![]
     };
-    if let (Some(ctx), Some((s, c))) = (&gpu, distinct.first()) {
+    for (ctx, compile_s) in &mut gpus {
+        let Some((s, c)) = distinct.first() else {
+            break;
+        };
         // Warm-up: the kernel compiles once per shape, outside the timed rows.
+        let t = Instant::now();
         let _ = crate::batch::gpu::run_batch(
             ctx,
             &[crate::batch::gpu::GpuJob {
@@ -266,12 +277,16 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
                 controller: c,
             }],
         );
+        *compile_s = t.elapsed().as_secs_f64();
+        eprintln!(
+            "bench: GPU {} kernel warm-up (compilation + 1 rollout) {:.1} s",
+            ctx.precision().name(),
+            compile_s
+        );
     }
     let mut batch = 100;
     while batch <= o.max_batch.max(100) {
-        if let Some(ctx) = &gpu
-            && !distinct.is_empty()
-        {
+        for (ctx, compile_s) in gpus.iter().filter(|_| !distinct.is_empty()) {
             let jobs: Vec<crate::batch::gpu::GpuJob> = (0..batch)
                 .map(|i| {
                     let (s, c) = &distinct[i % distinct.len()];
@@ -294,6 +309,8 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
                 )
                 .target(1e7);
                 row.backend = format!("gpu: {}", ctx.info().name);
+                row.precision = ctx.precision().name().into();
+                row.compile_s = Some(*compile_s);
                 row.rollouts_per_s = Some(done as f64 / wall);
                 out.push(row);
             }

@@ -108,6 +108,10 @@ pub enum Command {
         /// cpu.
         #[arg(long, value_enum, default_value = "auto")]
         backend: crate::batch::gpu::Backend,
+        /// Precisions of the GPU rows, e.g. `f32,f64` for both side by side (one row per
+        /// adapter × precision × batch size).
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "f32")]
+        gpu_precision: Vec<crate::batch::gpu::Precision>,
     },
     /// Grid / Monte Carlo parameter sweep of a base scenario (results.csv, summary.json,
     /// plots); `flexarm sweep merge DIR…` joins `--shard` outputs.
@@ -132,6 +136,9 @@ pub enum Command {
         /// Where the rollouts run: auto | gpu | cpu (as for `flexarm sweep`).
         #[arg(long, value_enum, default_value = "auto")]
         backend: crate::batch::gpu::Backend,
+        /// Float precision of the GPU kernels: f32 | f64 (as for `flexarm sweep`).
+        #[arg(long, value_enum, default_value = "f32")]
+        gpu_precision: crate::batch::gpu::Precision,
     },
     /// Natural frequencies of a flexible-link arm (links clamped, with their end loads, on a
     /// free hub; the whole linearized arm) and a PNG of its mode shapes.
@@ -529,6 +536,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             threads,
             json,
             backend,
+            gpu_precision,
         } => {
             for (flag, v) in [
                 ("--steps", steps),
@@ -553,6 +561,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 max_batch,
                 threads,
                 backend,
+                gpu_precision,
             });
             println!(
                 "{:<62} {:>7} {:>7} {:>13} {:>10} {:>12} {:>8}",
@@ -599,7 +608,8 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             force,
             quiet,
             backend,
-        } => tune::run(&file, out, threads, force, quiet, backend),
+            gpu_precision,
+        } => tune::run(&file, out, threads, force, quiet, backend, gpu_precision),
         Command::Check { file } => {
             let is_toml = file.extension().is_some_and(|e| e == "toml");
             if !is_toml {

@@ -44,6 +44,10 @@ pub struct SweepArgs {
     /// supported, else the CPU; says which), `gpu` (an error otherwise) or `cpu`.
     #[arg(long, value_enum, default_value = "auto")]
     pub backend: crate::batch::gpu::Backend,
+    /// Float precision of the GPU kernels: f32 (fast) or f64 (tracks the CPU's f64
+    /// trajectories; needs an adapter with 64-bit shader floats).
+    #[arg(long, value_enum, default_value = "f32")]
+    pub gpu_precision: crate::batch::gpu::Precision,
 }
 
 /// Subcommands of `flexarm sweep`.
@@ -173,7 +177,12 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         }),
         out.display()
     );
-    let gpu = select_backend(a.backend, &spec.base, spec.trajectory_every.is_some())?;
+    let gpu = select_backend(
+        a.backend,
+        a.gpu_precision,
+        &spec.base,
+        spec.trajectory_every.is_some(),
+    )?;
     let opts = SweepOptions {
         out,
         threads: a.threads,
@@ -197,6 +206,7 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
 /// The engine of `--backend` for the rollouts of `base` (see [`crate::batch::gpu::select`]).
 pub fn select_backend(
     backend: crate::batch::gpu::Backend,
+    precision: crate::batch::gpu::Precision,
     base: &crate::batch::params::BaseScenario,
     trajectories: bool,
 ) -> Result<Option<Arc<crate::batch::gpu::GpuContext>>, Box<dyn std::error::Error>> {
@@ -204,8 +214,9 @@ pub fn select_backend(
         return Ok(None);
     }
     let c = crate::scenario::build::build_controller_with(&base.scenario, Some(&base.ff_cache))?;
-    Ok(crate::batch::gpu::select(
+    Ok(crate::batch::gpu::select_precision(
         backend,
+        precision,
         &base.scenario,
         &c,
         trajectories,

@@ -73,9 +73,10 @@ pub fn run(
     force: bool,
     quiet: bool,
     backend: crate::batch::gpu::Backend,
+    precision: crate::batch::gpu::Precision,
 ) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let spec = TuneSpec::load(file)?;
-    let gpu = super::sweep::select_backend(backend, &spec.base, false)?;
+    let gpu = super::sweep::select_backend(backend, precision, &spec.base, false)?;
     if threads == Some(0) {
         return Err("--threads must be ≥ 1".into());
     }

@@ -17,3 +17,21 @@ pub fn context() -> Option<GpuContext> {
         }
     }
 }
+
+/// [`context`] with the batch kernels in f64 (`--gpu-precision f64`). An adapter without
+/// 64-bit shader support fails the test under `FLEXARM_REQUIRE_GPU=1` too (the software
+/// Vulkan device of CI has it).
+#[allow(dead_code)]
+pub fn context_f64() -> Option<GpuContext> {
+    use flexarm::batch::gpu::Precision;
+    match GpuContext::with_precision(Precision::F64) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
+                panic!("FLEXARM_REQUIRE_GPU=1 but {e}");
+            }
+            eprintln!("skipping: {e}");
+            None
+        }
+    }
+}

@@ -53,6 +53,9 @@ const SHADER_FILES: [&str; 7] = [
     "65_trajectory.wgsl",
 ];
 
+/// The f64 versions of 10_math's f32-only functions (`--gpu-precision f64`, [`f64_source`]).
+const MATH_F64: &str = include_str!("../../../shaders/11_math_f64.wgsl");
+
 /// Which engine runs a batch (`--backend`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -66,6 +69,37 @@ pub enum Backend {
     Cpu,
 }
 
+/// Floating-point precision of the batch kernels on the device (`--gpu-precision`). The
+/// kernels are written in f32; the f64 variant is derived from them when the pipeline is built
+/// ([`f64_source`]) and needs an adapter with `SHADER_F64`. The piezo kernel stays f32.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// 32-bit floats with compensated (two-float) state sums: fast on any device.
+    #[default]
+    F32,
+    /// 64-bit floats, as the CPU (the state pairs become double-double): tracks the CPU's
+    /// trajectories to ~1e-12 (README "GPU backend").
+    F64,
+}
+
+impl Precision {
+    /// "f32" or "f64".
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    }
+    /// Bytes per float on the device.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F32 => 4,
+            Precision::F64 => 8,
+        }
+    }
+}
+
 /// The adapter a context runs on.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct AdapterInfo {
@@ -77,14 +111,16 @@ pub struct AdapterInfo {
     pub api: String,
     /// Device type ("Cpu" for a software rasterizer, "DiscreteGpu", …).
     pub device_type: String,
+    /// Precision of the batch kernels on this context ("f32" or "f64", [`Precision`]).
+    pub precision: String,
 }
 
 impl std::fmt::Display for AdapterInfo {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} ({}, {}, {})",
-            self.name, self.driver, self.api, self.device_type
+            "{} ({}, {}, {}), {} kernels",
+            self.name, self.driver, self.api, self.device_type, self.precision
         )
     }
 }
@@ -115,6 +151,8 @@ pub struct GpuContext {
     pipelines: Mutex<HashMap<String, wgpu::ComputePipeline>>,
     /// Planar chains through the general path too ([`Self::set_general_path`]).
     general_path: bool,
+    /// Precision of the batch kernels.
+    precision: Precision,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -129,6 +167,12 @@ impl GpuContext {
     /// Opens the highest-performance adapter wgpu finds (any vendor; the software Vulkan
     /// device llvmpipe on a machine without a GPU), or says why there is none.
     pub fn new() -> Result<GpuContext, String> {
+        Self::with_precision(Precision::F32)
+    }
+
+    /// [`Self::new`] with the batch kernels in `precision`; f64 requests the adapter's
+    /// `SHADER_F64` feature and is an error naming the adapter when it lacks it.
+    pub fn with_precision(precision: Precision) -> Result<GpuContext, String> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
             backends: wgpu::Backends::VULKAN,
             ..wgpu::InstanceDescriptor::new_without_display_handle()
@@ -153,11 +197,28 @@ impl GpuContext {
                 .to_string(),
             api: format!("{:?}", ai.backend).to_lowercase(),
             device_type: format!("{:?}", ai.device_type),
+            precision: precision.name().into(),
         };
         let al = adapter.limits();
+        let required_features = match precision {
+            Precision::F32 => wgpu::Features::empty(),
+            Precision::F64 => {
+                // f64 arithmetic, and 64-bit integers for the bit test of non_finite.
+                let need = wgpu::Features::SHADER_F64 | wgpu::Features::SHADER_INT64;
+                let missing = need - adapter.features();
+                if !missing.is_empty() {
+                    return Err(format!(
+                        "--gpu-precision f64: GPU adapter '{}' ({}) lacks the shader feature(s) \
+                         {missing:?} (64-bit floats and integers); use --gpu-precision f32",
+                        info.name, info.driver
+                    ));
+                }
+                need
+            }
+        };
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("flexarm batch"),
-            required_features: wgpu::Features::empty(),
+            required_features,
             required_limits: al.clone(),
             ..Default::default()
         }))
@@ -176,7 +237,13 @@ impl GpuContext {
             limits,
             pipelines: Mutex::new(HashMap::new()),
             general_path: false,
+            precision,
         })
+    }
+
+    /// Precision of the batch kernels.
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     /// The adapter.
@@ -245,15 +312,28 @@ impl GpuContext {
             .join("\n")
             .replace("// PERIOD_CALLS", &calls)
             .replace("// FRICTION_SWEEP", &sweep);
+        let (src, caps) = match self.precision {
+            Precision::F32 => (src, naga::valid::Capabilities::empty()),
+            Precision::F64 => {
+                let math = match std::env::var_os("FLEXARM_SHADER_DIR") {
+                    Some(dir) => {
+                        std::fs::read_to_string(std::path::Path::new(&dir).join("11_math_f64.wgsl"))
+                            .map_err(|e| format!("FLEXARM_SHADER_DIR: {e}"))?
+                    }
+                    None => MATH_F64.to_string(),
+                };
+                (
+                    f64_source(&src, &math)?,
+                    naga::valid::Capabilities::FLOAT64 | naga::valid::Capabilities::SHADER_INT64,
+                )
+            }
+        };
         // Validate with naga first, for a readable error instead of a device-lost panic.
         let module = naga::front::wgsl::parse_str(&src)
             .map_err(|e| format!("GPU kernel does not compile: {}", e.emit_to_string(&src)))?;
-        naga::valid::Validator::new(
-            naga::valid::ValidationFlags::all(),
-            naga::valid::Capabilities::empty(),
-        )
-        .validate(&module)
-        .map_err(|e| format!("GPU kernel does not validate: {}", e.emit_to_string(&src)))?;
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps)
+            .validate(&module)
+            .map_err(|e| format!("GPU kernel does not validate: {}", e.emit_to_string(&src)))?;
         let sm = self
             .device
             .create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -329,7 +409,8 @@ pub fn run_batch_with(
             continue;
         }
         let p = pack::pack_with(j.scenario, j.controller, ctx.general_path, trajectory_every);
-        let traj_bytes = 4 * (p.shape.traj_rows * p.shape.traj_row) as u64;
+        let traj_bytes =
+            ctx.precision.bytes() as u64 * (p.shape.traj_rows * p.shape.traj_row) as u64;
         if traj_bytes > ctx.limits.max_buffer_bytes {
             out[i] = Some(Err(format!(
                 "the rollout's trajectory ({} rows of {} floats) exceeds the device's buffer \
@@ -350,11 +431,12 @@ pub fn run_batch_with(
         let shape = &members[0].1.shape;
         let pipeline = ctx.pipeline(&shape.header)?;
         let l = ctx.limits;
-        let per_rollout = 4 * shape
-            .p_stride
-            .max(shape.s_stride)
-            .max(STATUS)
-            .max(shape.traj_rows * shape.traj_row) as u64;
+        let per_rollout = ctx.precision.bytes() as u64
+            * shape
+                .p_stride
+                .max(shape.s_stride)
+                .max(STATUS)
+                .max(shape.traj_rows * shape.traj_row) as u64;
         let by_buffer = (l.max_buffer_bytes / per_rollout).max(1) as usize;
         let by_dispatch = l.max_workgroups as usize
             * l.max_workgroups.min(65535) as usize
@@ -362,7 +444,7 @@ pub fn run_batch_with(
         let chunk = by_buffer.min(by_dispatch).min(l.max_rollouts).max(1);
         for part in members.chunks(chunk) {
             // The distinct tables of this chunk, concatenated.
-            let mut table: Vec<f32> = Vec::new();
+            let mut table: Vec<f64> = Vec::new();
             let mut base_of: HashMap<&str, u32> = HashMap::new();
             let mut bases = Vec::with_capacity(part.len());
             for (i, p) in part {
@@ -378,7 +460,7 @@ pub fn run_batch_with(
                 };
                 bases.push(b);
             }
-            if 4 * table.len() as u64 > ctx.device_buffer_bytes {
+            if (ctx.precision.bytes() * table.len()) as u64 > ctx.device_buffer_bytes {
                 return Err(format!(
                     "the tables of {} distinct desired motions exceed the device's storage \
                      buffer limit ({} bytes)",
@@ -389,7 +471,7 @@ pub fn run_batch_with(
             let table_buf = storage(
                 &ctx.device,
                 "table",
-                bytemuck::cast_slice(&table),
+                &to_device(ctx.precision, &table),
                 wgpu::BufferUsages::empty(),
             );
             if timing {
@@ -452,19 +534,19 @@ fn run_chunk(
     let tbuf = storage(
         dev,
         "trajectory",
-        bytemuck::cast_slice(&vec![0.0f32; traj_len]),
+        &to_device(ctx.precision, &vec![0.0; traj_len]),
         wgpu::BufferUsages::COPY_SRC,
     );
     let pbuf = storage(
         dev,
         "params",
-        bytemuck::cast_slice(&params),
+        &to_device(ctx.precision, &params),
         wgpu::BufferUsages::empty(),
     );
     let sbuf = storage(
         dev,
         "state",
-        bytemuck::cast_slice(&state),
+        &to_device(ctx.precision, &state),
         wgpu::BufferUsages::COPY_SRC,
     );
     let stbuf = storage(
@@ -538,9 +620,9 @@ fn run_chunk(
             .map_err(|e| format!("GPU device: {e}"))?;
         done += n;
     }
-    let st = read_back::<f32>(ctx, &sbuf, state.len())?;
+    let st = read_floats(ctx, &sbuf, state.len())?;
     let traj_data = if shape.traj_rows > 0 {
-        read_back::<f32>(ctx, &tbuf, traj_len)?
+        read_floats(ctx, &tbuf, traj_len)?
     } else {
         vec![]
     };
@@ -574,6 +656,29 @@ fn run_chunk(
         })));
     }
     Ok(out)
+}
+
+/// The bytes of `v` as the kernels' floats: rounded to f32, or f64 as they are (the one place
+/// where host values, kept in f64, become device floats).
+fn to_device(p: Precision, v: &[f64]) -> Vec<u8> {
+    match p {
+        Precision::F32 => {
+            let v: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+            bytemuck::cast_slice(&v).to_vec()
+        }
+        Precision::F64 => bytemuck::cast_slice(v).to_vec(),
+    }
+}
+
+/// `len` device floats of `buf`, as f64.
+fn read_floats(ctx: &GpuContext, buf: &wgpu::Buffer, len: usize) -> Result<Vec<f64>, String> {
+    Ok(match ctx.precision {
+        Precision::F32 => read_back::<f32>(ctx, buf, len)?
+            .into_iter()
+            .map(f64::from)
+            .collect(),
+        Precision::F64 => read_back::<f64>(ctx, buf, len)?,
+    })
 }
 
 fn read_back<T: bytemuck::Pod>(
@@ -616,7 +721,7 @@ const LIMIT_STOP: usize = 0x8000_0000;
 
 /// The rollout's record from its read-back state, as [`super::rollout::record_of`] flattens
 /// the CPU run's summary (metric names, stability, divergence time and joint, steps).
-fn record(shape: &pack::Shape, sc: &Scenario, st: &[f32], status: [u32; 3]) -> RolloutRecord {
+fn record(shape: &pack::Shape, sc: &Scenario, st: &[f64], status: [u32; 3]) -> RolloutRecord {
     let n = shape.n_joints();
     let dt = sc.spec.simulation.dt;
     let steps = status[2] as usize;
@@ -650,7 +755,7 @@ fn record(shape: &pack::Shape, sc: &Scenario, st: &[f32], status: [u32; 3]) -> R
     }
     let mut metrics = BTreeMap::new();
     let window = pack::metrics_window(sc);
-    let get = |name: &str, i: usize| st[shape.state_offset(name) + i] as f64;
+    let get = |name: &str, i: usize| st[shape.state_offset(name) + i];
     if stable {
         for (j, joint) in sc.model.joints.iter().enumerate() {
             let Some(r) = &sc.desired[j] else { continue };
@@ -782,9 +887,21 @@ pub fn run_jobs_gpu(
 /// `Ok(Some(context))` for the GPU, `Ok(None)` for the CPU, or the reason `--backend gpu`
 /// cannot be honoured. `auto` says on stderr which it picked and why. `trajectories`: whether
 /// the batch records decimated trajectories (the device records them too, so it no longer
-/// changes the choice; kept for the callers).
+/// changes the choice; kept for the callers). The kernels run in f32 ([`select_precision`]).
 pub fn select(
     backend: Backend,
+    sc: &Scenario,
+    c: &Controller,
+    trajectories: bool,
+) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+    select_precision(backend, Precision::F32, sc, c, trajectories)
+}
+
+/// [`select`] with the kernels in `precision` (`--gpu-precision`): f64 on an adapter without
+/// 64-bit shader support is an error on `gpu` and the CPU on `auto`.
+pub fn select_precision(
+    backend: Backend,
+    precision: Precision,
     sc: &Scenario,
     c: &Controller,
     trajectories: bool,
@@ -805,7 +922,7 @@ pub fn select(
     if let Err(e) = why_not {
         return refuse(e);
     }
-    match GpuContext::new() {
+    match GpuContext::with_precision(precision) {
         Ok(ctx) => {
             if backend == Backend::Auto {
                 if ctx.info().device_type == "Cpu" {
@@ -825,6 +942,8 @@ pub fn select(
                     return Ok(None);
                 }
                 eprintln!("backend auto: GPU adapter {}", ctx.info());
+            } else {
+                eprintln!("backend gpu: adapter {}", ctx.info());
             }
             Ok(Some(std::sync::Arc::new(ctx)))
         }
@@ -866,4 +985,229 @@ pub(crate) fn read_back_buffer<T: bytemuck::Pod>(
     len: usize,
 ) -> Result<Vec<T>, String> {
     read_back(ctx, buf, len)
+}
+
+// ---- The f64 kernels (`--gpu-precision f64`), derived from the f32 sources ----------------
+
+/// The CPU's tolerances, which the f64 kernels use in place of the f32 ones: the LuGre root
+/// (`FrictionLaw::lugre_newton`, |r| ≤ 1e-13 (1 + |F(0)|)) and the Gauss–Seidel friction
+/// sweep (`CompiledModel::friction_stage`, change ≤ 1e-12 (1 + max |τ|)).
+const F64_TOLERANCES: [(&str, &str); 2] = [("LUGRE_TOL", "1e-13"), ("GS_TOL", "1e-12")];
+
+/// Built-ins that SPIR-V (GLSL.std.450) takes in 32 bits only: refused in the f64 kernels
+/// (`exp` itself is mapped to `exp_f64` of 11_math_f64.wgsl).
+const F32_ONLY_BUILTINS: [&str; 18] = [
+    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh", "acosh",
+    "atanh", "exp2", "log", "log2", "pow", "degrees",
+];
+
+/// Calls `f(identifier, next non-blank character)` on every identifier of a WGSL source
+/// outside `//` comments and replaces it by what `f` returns (numbers such as `1e-6` or
+/// `0x7fu` are single tokens and never seen as identifiers).
+fn map_identifiers(src: &str, mut f: impl FnMut(&str, Option<char>) -> Option<String>) -> String {
+    let b = src.as_bytes();
+    let mut out = String::with_capacity(src.len() + src.len() / 16);
+    let mut i = 0;
+    let word = |c: u8| c.is_ascii_alphanumeric() || c == b'_';
+    while i < b.len() {
+        if b[i] == b'/' && b.get(i + 1) == Some(&b'/') {
+            let end = src[i..].find('\n').map_or(b.len(), |e| i + e);
+            out.push_str(&src[i..end]);
+            i = end;
+        } else if word(b[i]) {
+            let start = i;
+            while i < b.len() && word(b[i]) {
+                i += 1;
+            }
+            let tok = &src[start..i];
+            let next = src[i..].chars().find(|c| !c.is_whitespace());
+            match (b[start].is_ascii_digit(), f(tok, next)) {
+                (false, Some(r)) => out.push_str(&r),
+                _ => out.push_str(tok),
+            }
+        } else {
+            let c = src[i..].chars().next().expect("in bounds");
+            out.push(c);
+            i += c.len_utf8();
+        }
+    }
+    out
+}
+
+/// `src` without the module-scope functions named in `names` (from `fn name(` at the start
+/// of a line to its matching closing brace).
+fn drop_functions(src: &str, names: &[String]) -> String {
+    let mut out = src.to_string();
+    for name in names {
+        let key = format!("\nfn {name}(");
+        let Some(start) = out.find(&key) else {
+            continue;
+        };
+        let Some(open) = out[start..].find('{') else {
+            continue;
+        };
+        let mut depth = 0;
+        let mut end = None;
+        for (k, c) in out[start + open..].char_indices() {
+            match c {
+                '{' => depth += 1,
+                '}' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        end = Some(start + open + k + 1);
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        if let Some(end) = end {
+            out.replace_range(start + 1..end, "");
+        }
+    }
+    out
+}
+
+/// The f64 kernel source from the f32 one (`--gpu-precision f64`): the functions of 10_math
+/// that `math` (11_math_f64.wgsl) defines again are dropped and `math` appended; `f32`
+/// becomes `f64` as a whole word (types, conversions, storage arrays); calls of the built-in
+/// `exp` become `exp_f64`; a `let`/`var` initialized by a bare float literal gets the type
+/// `f64` (WGSL concretizes an abstract float to f32 there); the f32 solver tolerances become
+/// the CPU's ([`F64_TOLERANCES`]). A call of a 32-bit-only built-in is an error naming it.
+/// The header's constants are written at full f64 precision by [`pack`] (the f32 kernels
+/// round them when the abstract literals concretize).
+pub fn f64_source(src: &str, math: &str) -> Result<String, String> {
+    let names: Vec<String> = math
+        .lines()
+        .filter_map(|l| l.strip_prefix("fn "))
+        .filter_map(|l| l.split('(').next())
+        .map(|s| s.trim().to_string())
+        .collect();
+    let body = drop_functions(src, &names);
+    let mut refused = vec![];
+    let body = map_identifiers(&body, |tok, next| match (tok, next) {
+        ("f32", _) => Some("f64".into()),
+        ("exp", Some('(')) => Some("exp_f64".into()),
+        (t, Some('(')) if F32_ONLY_BUILTINS.contains(&t) => {
+            refused.push(t.to_string());
+            None
+        }
+        _ => None,
+    });
+    if !refused.is_empty() {
+        refused.sort();
+        refused.dedup();
+        return Err(format!(
+            "GPU kernel: the f64 variant calls {} (32-bit-only built-ins in SPIR-V); add an \
+             f64 version to shaders/11_math_f64.wgsl",
+            refused.join(", ")
+        ));
+    }
+    let mut out = String::with_capacity(body.len() + math.len());
+    for line in body.lines() {
+        out.push_str(&typed_select_literals(&typed_float_let(line)));
+        out.push('\n');
+    }
+    for (name, value) in F64_TOLERANCES {
+        let key = format!("const {name}: f64 = ");
+        let start = out
+            .find(&key)
+            .ok_or_else(|| format!("GPU kernel: `{key}…;` not found (f64 tolerances)"))?;
+        let end = start + out[start..].find(';').expect("a const ends with ;");
+        out.replace_range(start + key.len()..end, value);
+    }
+    out.push('\n');
+    out.push_str(math);
+    Ok(out)
+}
+
+/// Whether `s` is a bare float literal (`0.5`, `-1e-12`; not an integer or hex literal).
+fn float_literal(s: &str) -> bool {
+    let s = s.trim();
+    s.trim_start_matches('-').parse::<f64>().is_ok()
+        && s.contains(['.', 'e', 'E'])
+        && !s.contains(['x', 'X'])
+}
+
+/// `select(1.0, 0.5, c)` (both values bare float literals) → `select(f64(1.0), f64(0.5), c)`:
+/// WGSL concretizes the abstract pair to f32.
+fn typed_select_literals(line: &str) -> String {
+    let mut out = String::new();
+    let mut rest = line;
+    while let Some(k) = rest.find("select(") {
+        let (head, tail) = rest.split_at(k + "select(".len());
+        out.push_str(head);
+        let mut parts = tail.splitn(3, ',');
+        match (parts.next(), parts.next(), parts.next()) {
+            (Some(a), Some(b), Some(c)) if float_literal(a) && float_literal(b) => {
+                out.push_str(&format!("f64({}), f64({}),{c}", a.trim(), b.trim()));
+                return out;
+            }
+            _ => rest = tail,
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// `let x = 0.5;` / `var x = -1e-12;` (a bare float literal) → `… x: f64 = …`.
+fn typed_float_let(line: &str) -> std::borrow::Cow<'_, str> {
+    let t = line.trim_start();
+    let Some(rest) = t.strip_prefix("let ").or_else(|| t.strip_prefix("var ")) else {
+        return line.into();
+    };
+    let Some((name, init)) = rest.split_once(" = ") else {
+        return line.into();
+    };
+    let Some(lit) = init.trim_end().strip_suffix(';') else {
+        return line.into();
+    };
+    let ident = !name.is_empty() && name.bytes().all(|c| c.is_ascii_alphanumeric() || c == b'_');
+    if !(ident && float_literal(lit)) {
+        return line.into();
+    }
+    let indent = &line[..line.len() - t.len()];
+    format!("{indent}{} {name}: f64 = {lit};", &t[..3]).into()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn f64_source_substitutes_types_calls_and_literals() {
+        let src = "const H: f32 = 0.1;\nconst GS_TOL: f32 = 1e-6;\nconst LUGRE_TOL: f32 = 2e-6;\n\
+                   // f32 in a comment, exp(x) too\n\
+                   fn non_finite(x: f32) -> bool {\n    return (bitcast<u32>(x) & 1u) == 1u;\n}\n\
+                   fn g(v: vec2<f32>) -> f32 {\n    var a = 0.0;\n    let b = -1e-12;\n    \
+                   let c = 2u;\n    var my_f32 = f32(c) + exp (a) + expm1(b) + 1e6;\n    \
+                   a = select(1.0, 0.5, c > 1u) + select(a, 0.5, true);\n    return a;\n}\n";
+        let math = "fn non_finite(x: f64) -> bool {\n    return false;\n}\n";
+        let out = f64_source(src, math).unwrap();
+        assert!(out.contains("const H: f64 = 0.1;"), "{out}");
+        assert!(out.contains("const GS_TOL: f64 = 1e-12;"), "{out}");
+        assert!(out.contains("const LUGRE_TOL: f64 = 1e-13;"), "{out}");
+        assert!(out.contains("// f32 in a comment, exp(x) too"), "{out}");
+        assert!(
+            !out.contains("bitcast<u32>"),
+            "the f32 non_finite is dropped: {out}"
+        );
+        assert!(out.contains("fn g(v: vec2<f64>) -> f64 {"), "{out}");
+        assert!(out.contains("    var a: f64 = 0.0;"), "{out}");
+        assert!(out.contains("    let b: f64 = -1e-12;"), "{out}");
+        assert!(out.contains("    let c = 2u;"), "{out}");
+        assert!(
+            out.contains("var my_f32 = f64(c) + exp_f64 (a) + expm1(b) + 1e6;"),
+            "{out}"
+        );
+        assert!(
+            out.contains("a = select(f64(1.0), f64(0.5), c > 1u) + select(a, 0.5, true);"),
+            "{out}"
+        );
+        assert!(out.ends_with(math), "{out}");
+        let e = f64_source("const GS_TOL: f32 = 1e-6;\nconst LUGRE_TOL: f32 = 1.0;\nfn h(x: f32) -> f32 { return sin(x) + tanh(x); }", "").unwrap_err();
+        assert!(e.contains("sin, tanh"), "{e}");
+        let e = f64_source("fn h() {}", "").unwrap_err();
+        assert!(e.contains("LUGRE_TOL"), "{e}");
+    }
 }

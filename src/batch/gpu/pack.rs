@@ -1,6 +1,6 @@
 //! Plain-old-data packing of rollouts for the kernels: the WGSL header of constants (sizes,
 //! structural choices, buffer offsets) shared by a group of rollouts, the per-rollout parameter
-//! and state blocks (f32), and the group's table of control instants (desired samples,
+//! and state blocks (kept in f64 here, uploaded in the kernels' precision), and the group's table of control instants (desired samples,
 //! feed-forward rows, open-loop torques, the swarm's gain-update schedule).
 
 use crate::control::Controller;
@@ -19,7 +19,7 @@ pub const MAX_JOINTS: usize = 8;
 /// Workgroup size of the kernels.
 pub const WORKGROUP: u32 = 64;
 
-/// Named offsets into a flat f32 block, allocated in order.
+/// Named offsets into a flat block of floats, allocated in order.
 #[derive(Debug, Default, Clone)]
 struct Offsets {
     names: Vec<(&'static str, usize)>,
@@ -60,9 +60,9 @@ pub struct Shape {
     nf: usize,
     /// The general path (`shaders/25_chain3d.wgsl`), else the planar one.
     tree: bool,
-    /// Trajectory rows per rollout (0: no trajectory), f32 per row.
+    /// Trajectory rows per rollout (0: no trajectory), floats per row.
     pub traj_rows: usize,
-    /// f32 per trajectory row.
+    /// Floats per trajectory row.
     pub traj_row: usize,
     /// Integration steps per control period.
     pub steps: usize,
@@ -73,11 +73,11 @@ pub struct Shape {
     pub header: String,
     /// Control periods of the run (control instants 0..=periods).
     pub periods: usize,
-    /// f32 per rollout in the parameter buffer.
+    /// Floats per rollout in the parameter buffer.
     pub p_stride: usize,
-    /// f32 per rollout in the state buffer.
+    /// Floats per rollout in the state buffer.
     pub s_stride: usize,
-    /// f32 per control instant in the table.
+    /// Floats per control instant in the table.
     pub row_stride: usize,
     /// Control periods per dispatch ([`periods_per_dispatch`]).
     pub unroll: usize,
@@ -94,10 +94,10 @@ impl PartialEq for Offsets {
 pub struct Packed {
     /// The kernel shape.
     pub shape: Shape,
-    /// Parameter block.
-    pub params: Vec<f32>,
-    /// Initial state block.
-    pub state: Vec<f32>,
+    /// Parameter block (f64; rounded to f32 at upload for the f32 kernels).
+    pub params: Vec<f64>,
+    /// Initial state block (pairs as in [`pair`]; f64, rounded at upload for f32).
+    pub state: Vec<f64>,
     /// What the table depends on (rollouts with equal keys and shapes share one table).
     pub table_key: String,
 }
@@ -163,9 +163,10 @@ pub fn gpu_supported(sc: &Scenario, c: &Controller) -> Result<(), String> {
     Ok(())
 }
 
+/// `x` as a WGSL abstract float literal at full f64 precision (the f32 kernels round it to the
+/// nearest f32 when it concretizes, as `x as f32`).
 fn f(x: f64) -> String {
-    let v = x as f32;
-    let s = format!("{v:?}");
+    let s = format!("{x:?}");
     if s.contains('.') || s.contains('e') {
         s
     } else {
@@ -186,7 +187,7 @@ pub(super) fn arr_u32(name: &str, len: usize, vals: &[u32]) -> String {
 
 /// Encodes a friction spec as the kernel's `Law` (kind: 0 LuGre, 1 Coulomb–viscous,
 /// 2 Stribeck, which only the compensator's map uses).
-fn push_law(out: &mut [f32], s: &FrictionSpec) {
+fn push_law(out: &mut [f64], s: &FrictionSpec) {
     let kind = match s.kind {
         FrictionKind::Lugre => 0.0,
         FrictionKind::CoulombViscous => 1.0,
@@ -210,19 +211,21 @@ fn push_law(out: &mut [f32], s: &FrictionSpec) {
         en,
     ];
     for (o, x) in out.iter_mut().zip(v) {
-        *o = x as f32;
+        *o = x;
     }
 }
 
-/// An f64 as an (hi, lo) f32 pair with hi + lo ≈ x to ~1e-14 relative.
-pub fn pair(x: f64) -> [f32; 2] {
-    let hi = x as f32;
-    [hi, (x - hi as f64) as f32]
+/// An f64 as an (hi, lo) pair with hi = x rounded to f32 and lo = x − hi exactly: uploaded
+/// to the f32 kernels (lo rounded) hi + lo ≈ x to ~1e-14 relative; to the f64 kernels
+/// hi + lo = x (a double-double pair).
+pub fn pair(x: f64) -> [f64; 2] {
+    let hi = x as f32 as f64;
+    [hi, x - hi]
 }
 
 /// `x` as hi + lo with hi of 11 significant bits (so n · hi is exact in f32 for integers
-/// |n| < 2^13) and lo the f32 of the rest (the encoder resolution of the kernels' exact-count
-/// quantization, `shaders/40_control.wgsl`).
+/// |n| < 2^13) and lo the exact rest, rounded to f32 at upload for the f32 kernels (the
+/// encoder resolution of the kernels' exact-count quantization, `shaders/40_control.wgsl`).
 pub fn split_11(x: f64) -> [f64; 2] {
     if x == 0.0 || !x.is_finite() {
         return [x, 0.0];
@@ -230,7 +233,7 @@ pub fn split_11(x: f64) -> [f64; 2] {
     let e = x.abs().log2().floor();
     let scale = (2f64).powf(10.0 - e);
     let hi = (x * scale).round() / scale;
-    [hi, (x - hi) as f32 as f64]
+    [hi, x - hi]
 }
 
 /// The metrics window of the recorder, s ([`crate::scenario::runner::Recorder`]).
@@ -452,11 +455,11 @@ pub fn pack_with(
     h += &th;
 
     // Parameters.
-    let mut pv = vec![0.0f32; po.len];
-    let put = |pv: &mut Vec<f32>, name: &str, vals: &[f64]| {
+    let mut pv = vec![0.0f64; po.len];
+    let put = |pv: &mut Vec<f64>, name: &str, vals: &[f64]| {
         let o = po.get(name);
         for (i, v) in vals.iter().enumerate() {
-            pv[o + i] = *v as f32;
+            pv[o + i] = *v;
         }
     };
     let v2 = |v: &[Vector2<f64>]| v.iter().flat_map(|g| [g.x, g.y]).collect::<Vec<f64>>();
@@ -606,22 +609,22 @@ pub fn pack_with(
                     push_law(&mut pv[o..o + LAW], s);
                     pv[po.get("O_CMAP_ON") + j] = 1.0;
                 }
-                pv[po.get("O_CGAIN") + 2 * j] = l.gains[j][0] as f32;
-                pv[po.get("O_CGAIN") + 2 * j + 1] = l.gains[j][1] as f32;
+                pv[po.get("O_CGAIN") + 2 * j] = l.gains[j][0];
+                pv[po.get("O_CGAIN") + 2 * j + 1] = l.gains[j][1];
             }
         }
         Some(Compensator::WorkEnergy(w)) => {
             for (j, &(a, b, cm, s)) in w.joints.iter().enumerate() {
                 let o = po.get("O_WE") + 4 * j;
                 for (i, v) in [a, b, cm, s].into_iter().enumerate() {
-                    pv[o + i] = v as f32;
+                    pv[o + i] = v;
                 }
                 // WorkEnergy::feedforward is active on a leading run of control instants.
                 let kend = times
                     .iter()
                     .position(|&t| !(t >= 0.0 && (b >= 0.0 || t < -a / b)))
                     .unwrap_or(times.len());
-                pv[po.get("O_WE_KEND") + j] = kend as f32;
+                pv[po.get("O_WE_KEND") + j] = kend as f64;
             }
         }
         None => {}
@@ -668,8 +671,8 @@ pub fn pack_with(
     // Initial state.
     let sim = crate::scenario::build::build_simulator(sc);
     let st = initial_state(sc, &sim);
-    let mut sv = vec![0.0f32; so.len];
-    let put2 = |sv: &mut Vec<f32>, o: usize, x: f64| {
+    let mut sv = vec![0.0f64; so.len];
+    let put2 = |sv: &mut Vec<f64>, o: usize, x: f64| {
         let pr = pair(x);
         sv[o] = pr[0];
         sv[o + 1] = pr[1];
@@ -683,7 +686,7 @@ pub fn pack_with(
         put2(&mut sv, so.get("SO_ZQM") + 2 * j, st.x[a.actuated]);
     }
     for (j, v) in k0.iter().enumerate() {
-        sv[so.get("SO_KST") + j] = *v as f32;
+        sv[so.get("SO_KST") + j] = *v;
     }
 
     // What the table depends on.
@@ -736,12 +739,12 @@ pub fn pack_with(
 }
 
 /// The table of control instants of a group (built from any one of its rollouts).
-pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f32> {
+pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f64> {
     let n = shape.n;
     let ro = &shape.row;
     let times = control_times(sc);
     let stride = shape.row_stride;
-    let mut out = vec![0.0f32; stride * (shape.periods + 1)];
+    let mut out = vec![0.0f64; stride * (shape.periods + 1)];
     let window = metrics_window(sc);
     // The desired tip: in-plane coordinates on the planar path, base-frame xyz on the general.
     let fk = (!shape.tree)
@@ -757,12 +760,8 @@ pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f32> {
     for k in 0..=shape.periods {
         let t = times[k];
         let r = &mut out[k * stride..(k + 1) * stride];
-        r[ro.get("R_T")] = t as f32;
-        r[ro.get("R_DT")] = if k == 0 {
-            0.0
-        } else {
-            (t - times[k - 1]) as f32
-        };
+        r[ro.get("R_T")] = t;
+        r[ro.get("R_DT")] = if k == 0 { 0.0 } else { t - times[k - 1] };
         r[ro.get("R_WINDOW")] = if t < window - 1e-12 { 1.0 } else { 0.0 };
         // SwarmController::update's gain-update test on the runner's clock.
         r[ro.get("R_SWARM")] = -1.0;
@@ -776,7 +775,7 @@ pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f32> {
                 0.0
             };
             last_update = t;
-            r[ro.get("R_SWARM")] = step as f32;
+            r[ro.get("R_SWARM")] = step;
         }
         for (j, d) in sc.desired.iter().enumerate() {
             if let Some(traj) = d {
@@ -784,7 +783,7 @@ pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f32> {
                 let pr = pair(s.pos);
                 r[ro.get("R_POS") + 2 * j] = pr[0];
                 r[ro.get("R_POS") + 2 * j + 1] = pr[1];
-                r[ro.get("R_VEL") + j] = s.vel as f32;
+                r[ro.get("R_VEL") + j] = s.vel;
                 qd[j] = s.pos;
             }
         }
@@ -793,30 +792,30 @@ pub fn table(shape: &Shape, sc: &Scenario, c: &Controller) -> Vec<f32> {
             let o = ro.get("R_TIP");
             match &fk {
                 Some(fk) => {
-                    r[o] = p.dot(&fk.e1) as f32;
-                    r[o + 1] = p.dot(&fk.e2) as f32;
+                    r[o] = p.dot(&fk.e1);
+                    r[o + 1] = p.dot(&fk.e2);
                 }
                 None => {
                     for a in 0..3 {
-                        r[o + a] = p[a] as f32;
+                        r[o + a] = p[a];
                     }
                 }
             }
         }
         if let Some(row) = ff.as_ref().and_then(|f| f.row_at(k, t)) {
             for j in 0..n {
-                r[ro.get("R_TAU") + j] = row.tau_rigid[j] as f32;
-                r[ro.get("R_SIGMA") + j] = row.sigma[j] as f32;
-                r[ro.get("R_SIGMA_DOT") + j] = row.sigma_dot[j] as f32;
-                r[ro.get("R_SIGMA_DDOT") + j] = row.sigma_ddot[j] as f32;
+                r[ro.get("R_TAU") + j] = row.tau_rigid[j];
+                r[ro.get("R_SIGMA") + j] = row.sigma[j];
+                r[ro.get("R_SIGMA_DOT") + j] = row.sigma_dot[j];
+                r[ro.get("R_SIGMA_DDOT") + j] = row.sigma_ddot[j];
             }
             for i in 0..n * n {
-                r[ro.get("R_MRIGID") + i] = row.m_rigid[i] as f32;
+                r[ro.get("R_MRIGID") + i] = row.m_rigid[i];
             }
         }
         if let Controller::OpenLoop(o) = c {
             for (j, s) in o.signals.iter().enumerate() {
-                r[ro.get("R_OPEN") + j] = s.sample(t).pos as f32;
+                r[ro.get("R_OPEN") + j] = s.sample(t).pos;
             }
         }
     }
@@ -850,8 +849,14 @@ mod tests {
     fn split_11_products_exact_in_f32() {
         for &r in &[0.0015, 1e-4, 2.0 * std::f64::consts::PI / 4096.0, 0.37] {
             let [hi, lo] = split_11(r);
-            // |lo| ≤ 2^-11 |r|, rounded to f32 (2^-24 relative): |hi + lo − r| ≤ 2^-35 |r|.
-            assert!(((hi + lo) - r).abs() <= 2.92e-11 * r, "{r}: {hi} + {lo}");
+            // Exact in f64 (the f64 kernels); with lo rounded to f32 (the f32 kernels):
+            // |lo| ≤ 2^-11 |r|, 2^-24 relative: |hi + lo − r| ≤ 2^-35 |r|.
+            assert_eq!(hi + lo, r);
+            let lo32 = lo as f32 as f64;
+            assert!(
+                ((hi + lo32) - r).abs() <= 2.92e-11 * r,
+                "{r}: {hi} + {lo32}"
+            );
             let h = hi as f32;
             assert_eq!(h as f64, hi);
             for n in [1.0f32, 3.0, 777.0, 4095.0, 8191.0, -8191.0] {

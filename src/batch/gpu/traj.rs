@@ -48,7 +48,7 @@ pub(super) fn header(
 /// with `steps` integration steps per control period: time on the runner's clock (Δt added
 /// once per step, as the CPU plant's clock), the desired q NaN for joints without a desired
 /// motion, tip and desired tip from the nominal model's kinematics (f64) at the recorded q.
-pub(super) fn series(sc: &Scenario, data: &[f32], rows: usize, steps: usize) -> TimeSeries {
+pub(super) fn series(sc: &Scenario, data: &[f64], rows: usize, steps: usize) -> TimeSeries {
     let n = sc.model.n_links();
     let w = row_len(n);
     let col = || Vec::with_capacity(rows);
@@ -81,7 +81,7 @@ pub(super) fn series(sc: &Scenario, data: &[f32], rows: usize, steps: usize) -> 
         }
         s.t.push(t);
         for j in 0..n {
-            let v = |i: usize| r[1 + 8 * j + i] as f64;
+            let v = |i: usize| r[1 + 8 * j + i];
             q[j] = v(0);
             qd[j] = v(5);
             s.q_link[j].push(v(0));
