@@ -701,6 +701,17 @@ fn check_kind_f64(kind: Kind, seed: u64, count: usize, tol: f64) {
         }
     }
     let med = gaps.get(gaps.len() / 2).map_or(0.0, |g| g.0);
+    let within = |t: f64| gaps.iter().filter(|g| g.0 <= t).count();
+    eprintln!(
+        "{kind:?} f64: per-rollout largest gap = 0 (bit-identical metrics) in {}, ≤ 1e-14 in \
+         {}, ≤ 1e-12 in {}, ≤ 1e-9 in {} of {} stable; the largest ten {:?}",
+        within(0.0),
+        within(1e-14),
+        within(1e-12),
+        within(1e-9),
+        gaps.len(),
+        gaps.iter().take(10).map(|g| (g.1, g.0)).collect::<Vec<_>>()
+    );
     eprintln!(
         "{kind:?} f64: {} rollouts ({} stable), median of the per-rollout largest relative gap \
          {med:.2e}, largest {:?}; beyond {tol:e}: {beyond:?}, of which not hypersensitive on \
@@ -728,10 +739,15 @@ fn f64_kernels_match_cpu_per_kind() {
     }
 }
 
-/// Rollouts per kind of the f64 comparison.
+/// Rollouts per kind of the f64 comparison: 64, not 256 (CI time on llvmpipe: the four
+/// kinds took ≈ 120 s here, kernel compilation included).
 const F64_BATCH: usize = 64;
-/// Relative tolerance of the f64 comparison.
-const F64_TOL: f64 = 1e-6;
+/// Relative tolerance of the f64 comparison (beyond it a rollout must be one the CPU itself
+/// moves by more under a 1e-13 rad perturbation). Measured on llvmpipe with 1e-6: the
+/// median per-rollout gap is 0 to 1e-15 in every kind; beyond 1e-6 were 9 swarm, 6 rigid,
+/// 7 composite and 0 open-loop rollouts, all hypersensitive (the CPU moved by 1e-13 rad
+/// differs from itself by 1e-4 … 36 relative); the largest open-loop gap 1.1e-13.
+const F64_TOL: f64 = 1e-9;
 
 /// The shipped grid sweep on the f64 kernels: the issue's criterion, the same best grid
 /// point for every objective and the same Pareto front as the CPU, and every objective close.
@@ -799,8 +815,12 @@ fn shipped_sweep_f64_same_argmin_and_front() {
     assert!(worst.0 <= SWEEP_F64_TOL, "largest objective gap {worst:?}");
 }
 
-/// Relative tolerance of the shipped sweep's objectives on the f64 kernels.
-const SWEEP_F64_TOL: f64 = 1e-6;
+/// Relative tolerance of the shipped sweep's objectives on the f64 kernels. Measured on
+/// llvmpipe: best points 48 / 47 and front [47, 48] as on the CPU, largest objective gap
+/// 1.6e-11. The CPU against itself with the start moved by 1e-13 rad moves them by up to
+/// 2.6e-9 (these 5 s realistic-loop rollouts amplify rounding), so another device's rounding
+/// (contracted multiply-adds) may move them further than llvmpipe's: 1e-9.
+const SWEEP_F64_TOL: f64 = 1e-9;
 
 /// Splitting in f64: with the device limits forced small, results identical to one dispatch.
 #[test]

@@ -741,17 +741,17 @@ fn chain8_composite_matches_cpu() {
     check(&chain8(), "chain8", Kind::Composite, 32, 31, 8);
 }
 
-/// The general path in f64 (`--gpu-precision f64`): 16 random PUMA composite rollouts (one
-/// kernel shape) against the CPU, stability equal and every metric within
-/// [`PUMA_F64_TOL`] relative (1e-12 absolute floor); then the same batch with the device
-/// limits forced small gives identical records.
-#[test]
-fn puma_f64_matches_cpu_and_splits() {
+/// The general path in f64 (`--gpu-precision f64`): `count` random composite rollouts of
+/// `arm` through the general path (one kernel shape) against the CPU, stability equal and
+/// every metric within `tol` relative (1e-12 absolute floor); then the same batch with the
+/// device limits forced small gives identical records.
+fn general_f64_check(arm: &Arm, label: &str, count: usize, tol: f64) {
     use flexarm::batch::gpu::SplitLimits;
     let Some(mut ctx) = gpu_context::context_f64() else {
         return;
     };
-    let scs = random_batch(&puma(), Kind::Composite, 16, 21, Some("full"), false);
+    ctx.set_general_path(true);
+    let scs = random_batch(arm, Kind::Composite, count, 21, Some("full"), false);
     let cs: Vec<Controller> = scs
         .iter()
         .map(|s| build_controller(s).expect("controller"))
@@ -761,8 +761,8 @@ fn puma_f64_matches_cpu_and_splits() {
     for (i, (s, g)) in scs.iter().zip(&one).enumerate() {
         let g = g.as_ref().expect("rollout");
         let c = run_rollout(s).expect("cpu");
-        assert_eq!(c.stable, g.stable, "#{i}: stable");
-        assert_eq!(c.steps, g.steps, "#{i}: steps");
+        assert_eq!(c.stable, g.stable, "{label} #{i}: stable");
+        assert_eq!(c.steps, g.steps, "{label} #{i}: steps");
         for (k, cv) in &c.metrics {
             let d = (g.metrics[k] - cv).abs();
             if d > 1e-12 && d / cv.abs() > worst.0 {
@@ -774,8 +774,8 @@ fn puma_f64_matches_cpu_and_splits() {
             }
         }
     }
-    eprintln!("puma f64: largest relative gap {worst:?}");
-    assert!(worst.0 <= PUMA_F64_TOL, "{worst:?}");
+    eprintln!("{label} f64 general path: largest relative gap {worst:?}");
+    assert!(worst.0 <= tol, "{label}: {worst:?}");
     ctx.set_limits(SplitLimits {
         max_buffer_bytes: 1 << 16,
         max_workgroups: 1,
@@ -786,5 +786,18 @@ fn puma_f64_matches_cpu_and_splits() {
     assert_eq!(one, split);
 }
 
-/// Relative tolerance of the PUMA f64 comparison.
-const PUMA_F64_TOL: f64 = 1e-6;
+/// TRLFJ through the general path in f64 (a 2-joint tree with the `full` coupling's rotor
+/// bodies: compiles in CI time on llvmpipe).
+#[test]
+fn trlfj_general_path_f64_matches_cpu_and_splits() {
+    general_f64_check(&trlfj(), "trlfj", 16, 1e-9);
+}
+
+/// The PUMA 560 in f64: measured on llvmpipe, 16 composite rollouts, largest relative gap
+/// 1.3e-11 (`joints.j1.sse_pct`), split identical. `#[ignore]`d: 516 s on this shared 2-core
+/// machine, almost all of it compiling the 6-joint f64 tree kernel.
+#[test]
+#[ignore]
+fn puma_f64_matches_cpu_and_splits() {
+    general_f64_check(&puma(), "puma", 16, 1e-9);
+}

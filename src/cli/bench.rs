@@ -302,7 +302,10 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
                 let steps: usize = recs.iter().flatten().map(|r| r.steps).sum();
                 let done = recs.iter().filter(|r| r.is_ok()).count();
                 let mut row = BenchRow::new(
-                    format!("batch: TRLFJ swarm + LuGre, {batch} rollouts × 0.05 s"),
+                    format!(
+                        "batch: TRLFJ swarm + LuGre, {batch} rollouts × 0.05 s (GPU {})",
+                        ctx.precision().name()
+                    ),
                     1,
                     batch,
                     steps as f64 / wall,
