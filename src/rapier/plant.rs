@@ -63,6 +63,17 @@ struct OutsideRotor {
     sigma: f64,
     /// Predicted friction of the step, N·m (the start of the exact solve after the step).
     fric: f64,
+    /// Whether the gear friction is LuGre (solved by [`lugre_native`] / [`lugre_refine`]).
+    lugre: bool,
+    /// The last LuGre evaluation of this step's solve (valid for the step's start state
+    /// only: `post_step` starts its solve from it).
+    eval: Option<LugreEval>,
+    /// Friction-free end velocity θ̇ of the last solve in `pre_step`'s sweeps, rad/s.
+    v_free_solved: f64,
+    /// Friction of the last step and of the one before, N·m (their linear extrapolation
+    /// starts the next step's solve).
+    fric_last: f64,
+    fric_before: f64,
     /// Motor torque of the step, N·m.
     tau: f64,
 }
@@ -115,6 +126,118 @@ fn lu_solve(a: &[f64], m: usize, piv: &[usize], b: &mut [f64]) {
         }
         b[i] /= a[i * m + i];
     }
+}
+
+/// One evaluation of a rotor's implicit LuGre step at friction τ (c = 1, rapier's
+/// semi-implicit Euler: the mean velocity of the step is its end velocity): the end velocity
+/// v = v_free − w τ, the friction F(v) it implies, dF/dv (N·m·s/rad) and the end bristle
+/// state z1 ([`FrictionLaw::lugre_force`]).
+#[derive(Debug, Clone, Copy)]
+struct LugreEval {
+    v: f64,
+    f: f64,
+    df: f64,
+    z: f64,
+}
+
+fn lugre_eval(law: &FrictionLaw, st: &FrictionState, v: f64, h: f64) -> LugreEval {
+    let (f, df, z) = law.lugre_force(st, v, h);
+    LugreEval { v, f, df, z }
+}
+
+/// The native implicit LuGre step for c = 1 (the same root as
+/// [`FrictionLaw::implicit_step_from`] with the warm start `guess`, N·m): r(τ) = τ − F(v_free − w τ),
+/// F(v_free) first (the bracket [0, F(v_free)] of the native solver), then Newton's method from
+/// `guess` clamped into it, accepted when |r| ≤ 1e-13 (1 + |F(v_free)|) inside the bracket —
+/// exactly the native fast path; otherwise the native solver itself. Written out here (with
+/// the public [`FrictionLaw::lugre_force`]) so that the caller keeps the last evaluation
+/// (F, F', z1 at the root) to start the next solve of the same step from: the rotor's
+/// `post_step` solve and the Gauss–Seidel sweeps then need one evaluation each instead of
+/// two (each evaluation is an `exp` and an `expm1`, the plugin's most expensive operations).
+fn lugre_native(
+    law: &FrictionLaw,
+    st: &FrictionState,
+    v_free: f64,
+    w: f64,
+    h: f64,
+    guess: f64,
+) -> (f64, LugreEval) {
+    let e0 = lugre_eval(law, st, v_free, h);
+    let tol = 1e-13 * (1.0 + e0.f.abs());
+    if e0.f.abs() <= tol {
+        return (0.0, e0);
+    }
+    if guess.is_finite() {
+        let (lo, hi) = (e0.f.min(0.0), e0.f.max(0.0));
+        let mut t = guess.clamp(lo, hi);
+        for _ in 0..8 {
+            let e = lugre_eval(law, st, v_free - w * t, h);
+            let r = t - e.f;
+            if r.abs() <= tol {
+                return (t, e);
+            }
+            let dr = 1.0 + w * e.df;
+            if !(dr > 0.0 && dr.is_finite()) {
+                break;
+            }
+            t -= r / dr;
+            if !(t >= lo && t <= hi) {
+                break;
+            }
+        }
+    }
+    let k = StepCoupling {
+        v_free,
+        v_mean_free: v_free,
+        w,
+        c: 1.0,
+        h,
+    };
+    let tau = law.implicit_step_from(st, &k, guess).tau;
+    (tau, lugre_eval(law, st, v_free - w * tau, h))
+}
+
+/// Re-solves the implicit LuGre step (c = 1) after a small change of its coupling (another
+/// rotor's friction in a Gauss–Seidel sweep, or the coupling the multibody really produced in
+/// `post_step`), from the root `tau0` (N·m) and its evaluation `e0` for the same start state:
+/// the root of the linearization about `e0` first, then Newton's method with evaluations until
+/// |r| ≤ 1e-13 (1 + |τ|) — as [`FrictionLaw::implicit_step_refine`], accepted only within a
+/// relative change of 1e-6 of `tau0` (the same branch of roots), otherwise [`lugre_native`].
+/// Typically one evaluation.
+#[allow(clippy::too_many_arguments)]
+fn lugre_refine(
+    law: &FrictionLaw,
+    st: &FrictionState,
+    v_free: f64,
+    w: f64,
+    h: f64,
+    tau0: f64,
+    e0: LugreEval,
+) -> (f64, LugreEval) {
+    let d = 1.0 + w * e0.df;
+    let mut t = if d > 0.0 && d.is_finite() {
+        (e0.f + e0.df * (v_free - e0.v)) / d
+    } else {
+        tau0
+    };
+    if t.is_finite() && tau0.is_finite() {
+        for _ in 0..4 {
+            let e = lugre_eval(law, st, v_free - w * t, h);
+            let r = t - e.f;
+            if r.abs() <= 1e-13 * (1.0 + t.abs()) {
+                if (t - tau0).abs() > 1e-6 * (1.0 + tau0.abs()) {
+                    break;
+                }
+                return (t, e);
+            }
+            let dr = 1.0 + w * e.df;
+            if !(dr > 0.0 && dr.is_finite()) {
+                break;
+            }
+            t -= r / dr;
+        }
+    }
+    lugre_native(law, st, v_free, w, h, tau0)
 }
 
 fn nv(v: Vector) -> Vector3<f64> {
@@ -248,6 +371,11 @@ impl ArmDriver {
                     stiffness: c.stiffness,
                     spring_damping: c.damping,
                     damping: j.damping,
+                    lugre: spec.is_some_and(|s| s.kind == FrictionKind::Lugre),
+                    eval: None,
+                    v_free_solved: 0.0,
+                    fric_last: 0.0,
+                    fric_before: 0.0,
                     friction: spec.map(|s| (FrictionLaw::new(s), FrictionState::default())),
                     carrier_chain: chain,
                     theta: 0.0,
@@ -478,6 +606,9 @@ impl ArmDriver {
     fn plan_rotors(&mut self, bodies: &mut RigidBodySet, mj: &MultibodyJointSet, h: f64) {
         let c = &mut self.coupled;
         let (n, m) = (c.n, self.rotors.len());
+        for rt in &mut self.rotors {
+            rt.eval = None;
+        }
         {
             let (mb, _) = mj.get(self.arm.joints[0].joint).expect("inserted");
             let v = mb.generalized_velocity();
@@ -590,47 +721,66 @@ impl ArmDriver {
                 }
             }
             // Gauss–Seidel over the rotors with friction, the native implicit step each
-            // against its compliance W_ii, until the other rotors' friction changes move no
-            // rotor's free velocity by more than 1e-9 (1 + |v|) rad/s (at most 8 sweeps). The
-            // rotors couple only through the links' response to the springs: at Δt = 1e-4 s
-            // one sweep suffices; at 1/60 s with stiff bristles the converged solution is what
-            // keeps the split spring's implicit part consistent with the friction post_step
-            // solves (a single sweep there let a held arm's link mode grow).
-            for _sweep in 0..8 {
-                let mut worst: f64 = 0.0;
+            // against its compliance W_ii, until no rotor's free velocity has moved by more
+            // than 1e-9 (1 + |θ̇|) rad/s since its last solve (at most 8 sweeps). The rotors
+            // couple only through the links' response to the springs: at Δt = 1e-4 s one
+            // sweep and one refinement of the first rotors suffice; at 1/60 s with stiff
+            // bristles the converged solution is what keeps the split spring's implicit part
+            // consistent with the friction post_step solves (a single sweep there let a held
+            // arm's link mode grow). The first sweep is the native solve (its root); later
+            // sweeps refine from the last evaluation (one evaluation each).
+            for sweep in 0..8 {
+                let mut moved = false;
                 for i in 0..m {
-                    let Some((law, st)) = self.rotors[i].friction.as_ref() else {
+                    let rt = &self.rotors[i];
+                    let Some((law, st)) = rt.friction.as_ref() else {
                         continue;
                     };
-                    let mut v_free = self.rotors[i].theta_dot + c.sol[i];
+                    let mut v_free = rt.theta_dot + c.sol[i];
                     for j in 0..m {
                         if j != i && self.rotors[j].friction.is_some() {
                             v_free -= c.w[i * m + j] * self.rotors[j].fric;
                         }
                     }
+                    if sweep > 0
+                        && (v_free - rt.v_free_solved).abs() <= 1e-9 * (1.0 + rt.theta_dot.abs())
+                    {
+                        continue;
+                    }
                     let w = c.w[i * m + i];
                     if !(w.is_finite() && w > 0.0) {
                         continue;
                     }
-                    let k = StepCoupling {
-                        v_free,
-                        v_mean_free: v_free,
-                        w,
-                        c: 1.0,
-                        h,
-                    };
-                    let f0 = self.rotors[i].fric;
-                    let res = law.implicit_step_refine(st, &k, f0);
-                    self.rotors[i].fric = res.tau;
-                    // The largest move of another rotor's free velocity by this change.
-                    for j in 0..m {
-                        if j != i {
-                            let dv = (c.w[j * m + i] * (res.tau - f0)).abs();
-                            worst = worst.max(dv / (1.0 + self.rotors[j].theta_dot.abs()));
+                    moved = true;
+                    let (tau, eval) = match (rt.lugre, rt.eval) {
+                        (true, Some(e0)) if sweep > 0 => {
+                            let (t, e) = lugre_refine(law, st, v_free, w, h, rt.fric, e0);
+                            (t, Some(e))
                         }
-                    }
+                        (true, _) => {
+                            // Warm start: the last two steps' friction extrapolated (any
+                            // start gives the native root; a closer one saves evaluations).
+                            let guess = 2.0 * rt.fric_last - rt.fric_before;
+                            let (t, e) = lugre_native(law, st, v_free, w, h, guess);
+                            (t, Some(e))
+                        }
+                        (false, _) => {
+                            let k = StepCoupling {
+                                v_free,
+                                v_mean_free: v_free,
+                                w,
+                                c: 1.0,
+                                h,
+                            };
+                            (law.implicit_step(st, &k).tau, None)
+                        }
+                    };
+                    let rt = &mut self.rotors[i];
+                    rt.fric = tau;
+                    rt.eval = eval;
+                    rt.v_free_solved = v_free;
                 }
-                if worst <= 1e-9 {
+                if !moved || m == 1 {
                     break;
                 }
             }
@@ -814,8 +964,19 @@ impl ArmDriver {
                 (rt.inertia * rt.theta_dot + rt.coupling * (c0 - c1) + dt * (rt.tau + rt.sigma))
                     / denom;
             let w = dt / denom;
-            let fr = match rt.friction.as_mut() {
-                Some((law, st)) => {
+            let fr = match (rt.friction.as_mut(), rt.eval.take()) {
+                // LuGre from this step's last evaluation in `pre_step` (same start state).
+                (Some((law, st)), Some(e0)) => {
+                    let (tau, e) = lugre_refine(law, st, v_free, w, dt, rt.fric, e0);
+                    let (decelerating, peak_speed) = law.motion_phase(st, e.v.abs());
+                    *st = FrictionState {
+                        z: e.z,
+                        peak_speed,
+                        decelerating,
+                    };
+                    tau
+                }
+                (Some((law, st)), None) => {
                     let k = StepCoupling {
                         v_free,
                         v_mean_free: v_free,
@@ -827,9 +988,11 @@ impl ArmDriver {
                     *st = res.state;
                     res.tau
                 }
-                None => 0.0,
+                (None, _) => 0.0,
             };
+            rt.fric_before = rt.fric_last;
             rt.fric = fr;
+            rt.fric_last = fr;
             rt.theta_dot = v_free - w * fr;
             rt.theta += dt * rt.theta_dot;
             self.friction[rt.joint] = fr;
