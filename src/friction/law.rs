@@ -230,7 +230,7 @@ impl FrictionLaw {
         let sgn = v.signum();
         let av = v.abs();
         let x = s0 * av * h / g;
-        let em = (-x).exp_m1();
+        let em = neg_expm1(x);
         let e = 1.0 + em;
         let zss = sgn * g / s0;
         let z1 = z0 * e - zss * em;
@@ -501,6 +501,21 @@ impl FrictionLaw {
     }
 }
 
+/// e^{−x} − 1 for x ≥ 0 (the bristle update's decay), to within a few ulp as `expm1`, but
+/// cheaper where it can be (it is evaluated several times per friction step and `expm1` costs
+/// about three `exp`): for x ≥ ln 2 (sliding) e^{−x} ≤ ½, so `exp(−x) − 1` loses no digits;
+/// for x < 1e-3 (sticking) the Taylor series to x⁵ (truncation < x⁵/720 relative);
+/// `expm1` in between.
+fn neg_expm1(x: f64) -> f64 {
+    if x >= std::f64::consts::LN_2 {
+        (-x).exp() - 1.0
+    } else if x < 1e-3 {
+        -x * (1.0 - x * (0.5 - x * (1.0 / 6.0 - x * (1.0 / 24.0 - x * (1.0 / 120.0)))))
+    } else {
+        (-x).exp_m1()
+    }
+}
+
 /// Implicit step of a set-valued law: sticks (v_end = 0) when the impulse needed stays inside
 /// [−w τ_lim⁻, w τ_lim⁺]; otherwise finds the sliding velocity v with
 /// v = v_free − w τ(v) by bisection on the side of v_free.
@@ -531,4 +546,25 @@ fn set_valued(k: &StepCoupling, lim_pos: f64, lim_neg: f64, map: impl Fn(f64) ->
     }
     let v = 0.5 * (lo + hi);
     (vf - v) / k.w
+}
+
+#[cfg(test)]
+mod tests {
+    use super::neg_expm1;
+
+    #[test]
+    fn neg_expm1_matches_expm1_to_a_few_ulp() {
+        // Log grid over the three branches (series < 1e-3 ≤ expm1 < ln 2 ≤ exp − 1) and the
+        // switch points themselves; bound 4 ulp relative (measured ≤ 2.2e-16).
+        let mut worst: f64 = 0.0;
+        let mut xs: Vec<f64> = (0..=1400).map(|k| 10f64.powf(-12.0 + k as f64 * 0.01)).collect();
+        xs.extend([1e-3, 1e-3 * (1.0 - 1e-16), std::f64::consts::LN_2, 0.6931, 0.0]);
+        for x in xs {
+            let (a, b) = (neg_expm1(x), (-x).exp_m1());
+            let rel = if b == 0.0 { a.abs() } else { ((a - b) / b).abs() };
+            worst = worst.max(rel);
+        }
+        println!("worst relative difference {worst:e}");
+        assert!(worst <= 4.0 * f64::EPSILON, "{worst:e}");
+    }
 }
