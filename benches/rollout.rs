@@ -98,8 +98,8 @@ fn closed_loop(c: &mut Criterion) {
 /// multibody + LuGre gear friction) vs the same rapier multibody with plain rigid joints, split
 /// into the outside rotors and springs alone (compliant, no friction) and the friction, with
 /// rigid joints + LuGre rows for reference, and rapier steps/s vs the native model (RK4,
-/// `full`, LuGre), TRLFJ, Δt = 1e-4 s, all in one run. The world is built outside the timed
-/// part.
+/// `full`, LuGre), TRLFJ, Δt = 1e-4 s, all in one run; plugin and rigid multibody also at
+/// rapier's default of 4 substeps per step. The world is built outside the timed part.
 #[cfg(any(feature = "f32", feature = "f64"))]
 fn rapier_cost(c: &mut Criterion) {
     use criterion::BatchSize;
@@ -118,16 +118,19 @@ fn rapier_cost(c: &mut Criterion) {
     let compliant = full.with_joints_edited(|_, j| j.friction = None);
     let mut g = c.benchmark_group("trlfj_rapier_vs_native_1e-4");
     g.throughput(Throughput::Elements(STEPS as u64));
-    for (name, m) in [
-        ("rapier_rigid_multibody", &rigid),
-        ("rapier_rigid_lugre", &rigid_lugre),
-        ("rapier_compliant_no_friction", &compliant),
-        ("rapier_compliant_lugre", &full),
+    for (name, m, substeps) in [
+        ("rapier_rigid_multibody", &rigid, 1),
+        ("rapier_rigid_lugre", &rigid_lugre, 1),
+        ("rapier_compliant_no_friction", &compliant, 1),
+        ("rapier_compliant_lugre", &full, 1),
+        ("rapier_rigid_multibody_4_substeps", &rigid, 4),
+        ("rapier_compliant_lugre_4_substeps", &full, 4),
     ] {
         g.bench_function(name, |b| {
             b.iter_batched(
                 || {
                     let mut p = flexarm::rapier::RapierPlant::new(m, 1e-4).unwrap();
+                    p.world.integration_parameters.num_solver_iterations = substeps;
                     p.apply(&[1.5, 0.5]);
                     p
                 },

@@ -15,11 +15,23 @@ fn load(rel: &str) -> Model {
 
 /// Max |Δq| (link) and |Δθ| (motor) between rapier and the native `full` model over `t_end`.
 fn compare(model: &Model, tau: &[f64], dt: f64, t_end: f64) -> (f64, f64) {
+    compare_substeps(model, tau, dt, t_end, 1)
+}
+
+/// [`compare`] with rapier stepping `substeps` substeps per step (`num_solver_iterations`).
+fn compare_substeps(
+    model: &Model,
+    tau: &[f64],
+    dt: f64,
+    t_end: f64,
+    substeps: usize,
+) -> (f64, f64) {
     let d = Dynamics::new(Arc::new(model.clone()), RotorCoupling::Full).unwrap();
     let sim = Simulator::new(d, Integrator::Rk4, dt);
     let st = sim.rest_state();
     let mut native = NativePlant::new(sim, st);
     let mut rap = RapierPlant::new(model, dt).unwrap();
+    rap.world.integration_parameters.num_solver_iterations = substeps;
     native.apply(tau);
     rap.apply(tau);
     let (mut el, mut em) = (0.0f64, 0.0f64);
@@ -610,4 +622,52 @@ fn outside_rotors_with_direct_drive_coupling_match_the_native_model_and_conserve
     // bodies instead of the multibody (one step late) made this drift −7 %.
     assert!(dq < 1e-3, "{dq}");
     assert!(spread < 0.03 && drift < 1e-3, "{spread} {drift}");
+}
+
+#[test]
+fn compliant_joints_under_four_substeps_match_the_native_model() {
+    // rapier's default of 4 substeps per step (num_solver_iterations = 4), what an embedding
+    // app usually runs: the outside rotors take the whole step, the multibody's response over
+    // the substeps is taken as Δt A⁻¹ of the last substep. Open loop 2 s vs the native `full`
+    // model, next to the same run with one substep: the single rotor with its LuGre gear
+    // friction (SRLFJ, through breakaway into sliding), the geared TRLFJ without friction and
+    // with its LuGre maps.
+    let cases = [
+        ("SRLFJ + LuGre", load("urdf/srlfj.urdf"), vec![1.0]),
+        (
+            "TRLFJ geared",
+            load("urdf/trlfj.urdf").with_joints_edited(|_, j| j.friction = None),
+            vec![0.4, 0.1],
+        ),
+        ("TRLFJ + LuGre", load("urdf/trlfj.urdf"), vec![1.5, 0.5]),
+    ];
+    for (name, m, tau) in cases {
+        let gap = |dt: f64, substeps: usize| {
+            let (l, m) = compare_substeps(&m, &tau, dt, 2.0, substeps);
+            l.max(m)
+        };
+        let (g1, g4, g4_half) = (gap(1e-4, 1), gap(1e-4, 4), gap(5e-5, 4));
+        println!(
+            "{name}: max |Δq|, |Δθ| vs native at Δt = 1e-4 s: 1 substep {g1:.3e}, 4 substeps {g4:.3e} rad; \
+             4 substeps at Δt = 5e-5 s {g4_half:.3e} rad"
+        );
+        // The open-loop bound of this file at both step sizes, and 1e-4 rad for the
+        // friction-dominated runs, whose gap is far below it (measured ≤ 2.3e-5 at Δt = 1e-4 s
+        // in f32 and f64; the geared run's 6.6e-4 is the integrator's, as with one substep).
+        assert!(
+            g4 < tolerance() && g4_half < tolerance(),
+            "{name}: {g4} {g4_half}"
+        );
+        if name.contains("LuGre") {
+            assert!(g4 < 1e-4 && g4_half < 1e-4, "{name}: {g4} {g4_half}");
+        }
+        // In f64, where the substeps add to the gap (the friction-dominated runs, whose
+        // one-substep gap is tiny: the rotor's whole-step split against the links'
+        // substeps), what they add is a first-order splitting error, not a defect: it falls
+        // with Δt. (In f32 these micro-radian gaps are at the rounding level of 2·10⁴–4·10⁴
+        // steps, so they are not resolved.)
+        if std::mem::size_of::<Real>() == 8 && g4 > 2.0 * g1 {
+            assert!(g4_half < g4 / 1.5, "{name}: {g4_half} vs {g4}");
+        }
+    }
 }

@@ -557,11 +557,23 @@ mod tests {
         // Log grid over the three branches (series < 1e-3 ≤ expm1 < ln 2 ≤ exp − 1) and the
         // switch points themselves; bound 4 ulp relative (measured ≤ 2.2e-16).
         let mut worst: f64 = 0.0;
-        let mut xs: Vec<f64> = (0..=1400).map(|k| 10f64.powf(-12.0 + k as f64 * 0.01)).collect();
-        xs.extend([1e-3, 1e-3 * (1.0 - 1e-16), std::f64::consts::LN_2, 0.6931, 0.0]);
+        let mut xs: Vec<f64> = (0..=1400)
+            .map(|k| 10f64.powf(-12.0 + k as f64 * 0.01))
+            .collect();
+        xs.extend([
+            1e-3,
+            1e-3 * (1.0 - 1e-16),
+            std::f64::consts::LN_2,
+            0.6931,
+            0.0,
+        ]);
         for x in xs {
             let (a, b) = (neg_expm1(x), (-x).exp_m1());
-            let rel = if b == 0.0 { a.abs() } else { ((a - b) / b).abs() };
+            let rel = if b == 0.0 {
+                a.abs()
+            } else {
+                ((a - b) / b).abs()
+            };
             worst = worst.max(rel);
         }
         println!("worst relative difference {worst:e}");

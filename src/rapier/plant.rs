@@ -494,6 +494,7 @@ impl ArmDriver {
         for rt in &mut self.rotors {
             rt.theta = m.q_motor[rt.joint];
             rt.theta_dot = m.v_motor[rt.joint];
+            (rt.fric, rt.fric_last, rt.fric_before, rt.eval) = (0.0, 0.0, 0.0, None);
             if let Some((_, st)) = rt.friction.as_mut() {
                 *st = FrictionState::default();
             }
