@@ -564,7 +564,7 @@ mod tests {
             1e-3,
             1e-3 * (1.0 - 1e-16),
             std::f64::consts::LN_2,
-            0.6931,
+            std::f64::consts::LN_2 * (1.0 - 1e-15),
             0.0,
         ]);
         for x in xs {
