@@ -1,16 +1,25 @@
 // ---- 60_main.wgsl: the entry point, twin of scenario::runner::Rollout::period ---------------
 //
 // One invocation runs one rollout over the next control instants of this
-// dispatch; its whole state is loaded from and saved to the `state` buffer, so a long rollout
-// is several dispatches. status[8 r ..] = (phase, failing coordinate or kind, steps taken,
-// next control instant, table offset, 0, 0, 0): phase 0 running, 1 finished, 2 diverged,
-// 3 cut by the driver.
+// dispatch; its whole state is loaded from and saved to the `state` buffer (two slots per
+// rollout, see `main`), so a long rollout is several dispatches. status[8 r ..] = (phase,
+// failing coordinate or kind, steps taken, next control instant, table offset, trajectory
+// rows, committed state slot, back-edges burnt by the test hook): phase 0 running,
+// 1 finished, 2 diverged, 3 cut by the driver.
 
 struct Dispatch {
     count: u32,
-    k_begin: u32,
-    k_end: u32,
+    // Control periods one dispatch runs at most (pack::periods_per_dispatch).
+    periods: u32,
+    // Trip count of the loop-limiter probe (limiter_left), PROBE_TRIPS: read from this
+    // uniform so that no compiler can unroll the probe away.
+    probe: u32,
     row_x: u32,
+    // Back-edges burnt after each dispatch's first period (0; tests of the roll-back only).
+    burn: u32,
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 @group(0) @binding(0) var<storage, read> params: array<f32>;
@@ -162,11 +171,8 @@ fn save_state(b: u32) {
 // One control period of the rollout (Rollout::period): measure, control, accumulate, then
 // advance the plant by STEPS integration steps with the torques held.
 //
-// Each dispatch runs a fixed number of periods written out straight (PERIOD_CALLS below, no
-// loop around them): software rasterizers cap the iterations of a loop nest (llvmpipe:
-// 65535 back-edges per outermost loop, after which every loop exits early), so the outermost
-// loops here stay short, and a step loop that ended early is caught (phase 3, rerun on the
-// CPU by the host) instead of returning silently truncated results.
+// A dispatch runs up to `disp.periods` of them, each committed only when llvmpipe's loop
+// limiter did not cut it (see `main` below); a step loop that ended early also sets phase 3.
 var<private> K: u32;
 // Per joint (lowest q, highest q, largest |q̇|) before a run counts as diverged.
 var<private> LIM: array<vec3<f32>, N>;
@@ -238,6 +244,47 @@ fn period() {
     K = k + 1u;
 }
 
+// ---- Several periods per dispatch, safe against llvmpipe's loop limiter ---------------------
+//
+// Mesa's gallivm (llvmpipe, lavapipe) gives each 8-lane chunk of a dispatch ONE counter of
+// 65535 loop back-edges, shared by every loop of the kernel (a loop instance costs the chunk
+// the largest trip count among its lanes); once it is spent, every loop, the step and Newton
+// loops included, exits after its current pass, without any sign. The worst case of one
+// period from the loop trip counts (pack::backedge_bound_per_period: up to 50 Gauss–Seidel
+// sweeps of up to 49 Newton passes per friction coordinate per step) is close to the whole
+// budget, so a static budget would allow one period per dispatch. Instead each period is a
+// transaction: its end state goes to the rollout's other state slot, then a probe loop with
+// a trip count the compiler cannot know (limiter_left) tells whether the counter ran out
+// anywhere in the period or its save. Only then is the slot made current and the status
+// (phase, steps, next instant, trajectory rows) updated, in straight-line code that no
+// limiter can cut. A period that ran out is discarded and redone by the next dispatch, from
+// the same committed state with a fresh counter, so the results are those of one period per
+// dispatch bit for bit. A period that does not fit in a fresh dispatch's whole budget ends
+// the run (phase 3, rerun on the CPU by the host).
+
+// Back-edges the probe takes (the uniform `disp.probe` holds the same value).
+const PROBE_TRIPS: u32 = 2u;
+
+// True when the loop limiter still had PROBE_TRIPS back-edges left: the probe loop then ran
+// all its trips; a spent limiter stops it after the first.
+fn limiter_left() -> bool {
+    var n = 0u;
+    for (var i = 0u; i < disp.probe; i++) {
+        n += 1u;
+    }
+    return n == disp.probe;
+}
+
+// The roll-back test's hook: spends `disp.burn` back-edges (the count goes to status[ST r + 7]
+// so that no compiler removes the loop as dead code).
+fn burn(r: u32) {
+    var n = 0u;
+    for (var i = 0u; i < disp.burn; i++) {
+        n += 1u;
+    }
+    status[ST * r + 7u] = n;
+}
+
 @compute @workgroup_size(WG)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let r = gid.x + gid.y * disp.row_x;
@@ -248,18 +295,37 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     load_params(r * P_STRIDE);
-    load_state(r * S_STRIDE);
+    // The committed one of the rollout's two state slots (status[ST r + 6]).
+    var slot = status[ST * r + 6u];
+    load_state((2u * r + slot) * S_STRIDE);
     PHASE = 0u;
     CODE = 0u;
     STEPS_DONE = status[ST * r + 2u];
     K = status[ST * r + 3u];
     TB = status[ST * r + 4u];
     traj_load(r);
-    // PERIOD_CALLS
-    save_state(r * S_STRIDE);
-    traj_save(r);
-    status[ST * r] = PHASE;
-    status[ST * r + 1u] = CODE;
-    status[ST * r + 2u] = STEPS_DONE;
-    status[ST * r + 3u] = K;
+    for (var p = 0u; p < disp.periods; p++) {
+        period();
+        let next = 1u - slot;
+        save_state((2u * r + next) * S_STRIDE);
+        if !limiter_left() {
+            if p == 0u {
+                status[ST * r] = 3u;
+            }
+            break;
+        }
+        slot = next;
+        status[ST * r + 6u] = slot;
+        status[ST * r] = PHASE;
+        status[ST * r + 1u] = CODE;
+        status[ST * r + 2u] = STEPS_DONE;
+        status[ST * r + 3u] = K;
+        traj_save(r);
+        if PHASE != 0u {
+            break;
+        }
+        if p == 0u && disp.burn != 0u {
+            burn(r);
+        }
+    }
 }

@@ -501,6 +501,61 @@ fn splitting_gives_identical_results() {
     assert_eq!(one, split);
 }
 
+/// Several control periods per dispatch (the default, `pack::periods_per_dispatch`) give the
+/// results of one period per dispatch bit for bit, also when llvmpipe's loop limiter runs out
+/// in the middle of a dispatch and the kernel redoes the cut period in the next one (forced
+/// here by burning most of the limiter after each dispatch's first period).
+#[test]
+fn periods_per_dispatch_and_limiter_rollback_identical() {
+    let Some(mut ctx) = context() else { return };
+    let scs = random_batch(Kind::Swarm, 40, 11);
+    let cs: Vec<Controller> = scs.iter().map(|s| build_controller(s).unwrap()).collect();
+    let jobs: Vec<GpuJob> = scs
+        .iter()
+        .zip(&cs)
+        .map(|(s, c)| GpuJob {
+            scenario: s,
+            controller: c,
+        })
+        .collect();
+    let many = run_batch(&ctx, &jobs).unwrap();
+    let d_many = ctx.dispatch_stats();
+    ctx.set_periods_per_dispatch(Some(1));
+    let one = run_batch(&ctx, &jobs).unwrap();
+    let d_one = ctx.dispatch_stats();
+    assert_eq!(one, many);
+    assert!(one.iter().all(|r| r.is_ok()));
+    // One period per dispatch: each chunk needs periods + 1 dispatches, far more than with
+    // the default (600-odd periods of 10 steps, 204 per dispatch).
+    let one_dispatches = d_one.dispatches - d_many.dispatches;
+    assert!(
+        one_dispatches > 10 * d_many.dispatches,
+        "{d_many:?} {d_one:?}"
+    );
+    // 65000 of the 65535 back-edges burnt after the first period: the second period of every
+    // dispatch runs out and is redone by the next dispatch, so every dispatch commits one period
+    // (as many dispatches as with one period per dispatch), and the results are the same.
+    ctx.set_periods_per_dispatch(None);
+    ctx.set_limiter_burn(65000);
+    let cut = run_batch(&ctx, &jobs).unwrap();
+    let d_cut = ctx.dispatch_stats();
+    assert_eq!(cut, many);
+    assert!(
+        d_cut.dispatches - d_one.dispatches >= one_dispatches,
+        "{d_one:?} {d_cut:?}"
+    );
+    // A smaller burn: several periods fit after the first, then the limiter runs out.
+    ctx.set_limiter_burn(50000);
+    let part = run_batch(&ctx, &jobs).unwrap();
+    let d_part = ctx.dispatch_stats();
+    assert_eq!(part, many);
+    let part_dispatches = d_part.dispatches - d_cut.dispatches;
+    assert!(
+        part_dispatches > d_many.dispatches && part_dispatches < one_dispatches,
+        "{d_many:?} {d_cut:?} {d_part:?}"
+    );
+}
+
 /// The shipped grid sweep on the GPU and on the CPU: what agrees (see the comments; the
 /// same-argmin criterion of the issue is not met: the CPU itself does not meet it against its
 /// own run with the initial state moved by 1e-7 rad, README "GPU backend").

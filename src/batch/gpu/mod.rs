@@ -99,8 +99,9 @@ pub struct SplitLimits {
     /// Rollouts per chunk at most (besides the buffer limit).
     pub max_rollouts: usize,
     /// Dispatches per queue submission at most (0: automatic). Each dispatch advances every
-    /// rollout by a few control periods ([`pack::periods_per_dispatch`]), so one dispatch
-    /// stays far below display-driver watchdogs.
+    /// rollout by at most [`pack::MAX_STEPS_PER_DISPATCH`] integration steps
+    /// ([`pack::periods_per_dispatch`]), so one dispatch stays far below display-driver
+    /// watchdogs.
     pub dispatches_per_submit: usize,
 }
 
@@ -115,6 +116,24 @@ pub struct GpuContext {
     pipelines: Mutex<HashMap<String, wgpu::ComputePipeline>>,
     /// Planar chains through the general path too ([`Self::set_general_path`]).
     general_path: bool,
+    /// Periods per dispatch forced by [`Self::set_periods_per_dispatch`].
+    periods_override: Option<usize>,
+    /// Back-edges each dispatch burns after its first period ([`Self::set_limiter_burn`]).
+    burn: u32,
+    /// Dispatch counts of the runs so far ([`Self::dispatch_stats`]).
+    stats: Mutex<DispatchStats>,
+}
+
+/// What the dispatch loop did over a context's runs so far (`FLEXARM_GPU_TIMING=1` prints
+/// it per chunk): dispatches issued and the control periods run in them.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DispatchStats {
+    /// Dispatches issued.
+    pub dispatches: usize,
+    /// Rounds of dispatches followed by a status read-back.
+    pub rounds: usize,
+    /// Control periods committed, summed over the rollouts.
+    pub periods: usize,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -176,6 +195,9 @@ impl GpuContext {
             limits,
             pipelines: Mutex::new(HashMap::new()),
             general_path: false,
+            periods_override: None,
+            burn: 0,
+            stats: Mutex::new(DispatchStats::default()),
         })
     }
 
@@ -204,6 +226,24 @@ impl GpuContext {
         self.general_path = on;
     }
 
+    /// Runs at most `periods` control periods per dispatch instead of
+    /// [`pack::periods_per_dispatch`] (None: that); tests compare 1 with many.
+    pub fn set_periods_per_dispatch(&mut self, periods: Option<usize>) {
+        self.periods_override = periods.map(|p| p.max(1));
+    }
+
+    /// Spends `back_edges` of llvmpipe's loop limiter after the first period of every dispatch
+    /// (0: none), so that later periods run out of it and are redone: the test of the
+    /// kernel's roll-back (`shaders/60_main.wgsl`). No effect on the results, only on speed.
+    pub fn set_limiter_burn(&mut self, back_edges: u32) {
+        self.burn = back_edges;
+    }
+
+    /// Dispatches, rounds and committed periods of this context's runs so far.
+    pub fn dispatch_stats(&self) -> DispatchStats {
+        self.stats.lock().map(|s| *s).unwrap_or_default()
+    }
+
     fn pipeline(&self, header: &str) -> Result<wgpu::ComputePipeline, String> {
         if let Some(p) = self
             .pipelines
@@ -223,12 +263,6 @@ impl GpuContext {
                 .map_err(|e| format!("FLEXARM_SHADER_DIR: {e}"))?,
             None => SHADERS.iter().map(|s| s.to_string()).collect(),
         };
-        let per = header
-            .lines()
-            .find_map(|s| s.strip_prefix("const UNROLL: u32 = "))
-            .and_then(|s| s.trim_end_matches("u;").parse::<usize>().ok())
-            .unwrap_or(1);
-        let calls = "period();\n    ".repeat(per);
         // friction_stage's Gauss–Seidel sweep, one call per friction coordinate (constant
         // indices keep the arrays in registers, `shaders/20_compiled.wgsl`).
         let nf = header
@@ -243,7 +277,6 @@ impl GpuContext {
             .chain(sources)
             .collect::<Vec<_>>()
             .join("\n")
-            .replace("// PERIOD_CALLS", &calls)
             .replace("// FRICTION_SWEEP", &sweep);
         // Validate with naga first, for a readable error instead of a device-lost panic.
         let module = naga::front::wgsl::parse_str(&src)
@@ -352,7 +385,7 @@ pub fn run_batch_with(
         let l = ctx.limits;
         let per_rollout = 4 * shape
             .p_stride
-            .max(shape.s_stride)
+            .max(2 * shape.s_stride)
             .max(STATUS)
             .max(shape.traj_rows * shape.traj_row) as u64;
         let by_buffer = (l.max_buffer_bytes / per_rollout).max(1) as usize;
@@ -425,6 +458,9 @@ pub fn run_batch_with(
 /// u32 per rollout in the status buffer (`shaders/60_main.wgsl`).
 const STATUS: usize = 8;
 
+/// Trip count of the kernel's loop-limiter probe (`PROBE_TRIPS` in `shaders/60_main.wgsl`).
+const PROBE_TRIPS: u32 = 2;
+
 type Finisher = Box<dyn Fn(&Scenario) -> RolloutRecord>;
 
 fn run_chunk(
@@ -438,9 +474,11 @@ fn run_chunk(
     let dev = &ctx.device;
     let count = part.len();
     let mut params = Vec::with_capacity(count * shape.p_stride);
-    let mut state = Vec::with_capacity(count * shape.s_stride);
+    // Two state slots per rollout (the kernel commits each period to the other one).
+    let mut state = Vec::with_capacity(2 * count * shape.s_stride);
     for (_, p) in part {
         params.extend_from_slice(&p.params);
+        state.extend_from_slice(&p.state);
         state.extend_from_slice(&p.state);
     }
     let mut status = vec![0u32; STATUS * count];
@@ -475,7 +513,7 @@ fn run_chunk(
     );
     let ubuf = dev.create_buffer(&wgpu::BufferDescriptor {
         label: Some("dispatch"),
-        size: 16,
+        size: 32,
         usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });
@@ -513,30 +551,88 @@ fn run_chunk(
     let groups = count.div_ceil(pack::WORKGROUP as usize) as u32;
     let gx = groups.min(l.max_workgroups).max(1);
     let gy = groups.div_ceil(gx);
-    let u: [u32; 4] = [count as u32, 0, 0, gx * pack::WORKGROUP];
+    let per = ctx.periods_override.unwrap_or(shape.unroll).max(1);
+    // `shaders/60_main.wgsl`'s Dispatch: count, periods, probe trips, row length, burn.
+    let u: [u32; 8] = [
+        count as u32,
+        per as u32,
+        PROBE_TRIPS,
+        gx * pack::WORKGROUP,
+        ctx.burn,
+        0,
+        0,
+        0,
+    ];
     ctx.queue.write_buffer(&ubuf, 0, bytemuck::cast_slice(&u));
-    let dispatches = (shape.periods + 1).div_ceil(shape.unroll);
     let per_submit = if l.dispatches_per_submit > 0 {
         l.dispatches_per_submit
     } else {
         64
     };
-    let mut done = 0;
-    while done < dispatches {
-        let n = per_submit.min(dispatches - done);
-        let mut enc = dev.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &bind, &[]);
-            for _ in 0..n {
-                pass.dispatch_workgroups(gx, gy, 1);
+    // Rounds of dispatches, each followed by a look at the status: a dispatch commits up to
+    // `per` periods of every running rollout, fewer where a software device's loop limiter
+    // ran out (the kernel then redoes the period in the next dispatch), and at least one or
+    // the rollout stops (phase 3). The next round is sized by the slowest rollout's progress.
+    let left = |status: &[u32]| -> (usize, usize) {
+        let mut most = 0;
+        let mut running = 0;
+        for r in 0..count {
+            if status[STATUS * r] == 0 {
+                running += 1;
+                most = most.max(shape.periods + 1 - status[STATUS * r + 3] as usize);
             }
         }
-        ctx.queue.submit([enc.finish()]);
-        dev.poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| format!("GPU device: {e}"))?;
-        done += n;
+        (most, running)
+    };
+    let mut remaining = shape.periods + 1;
+    let mut rate = per;
+    let mut stats = DispatchStats::default();
+    let status = loop {
+        let dispatches = remaining.div_ceil(rate).max(1);
+        let mut done = 0;
+        while done < dispatches {
+            let n = per_submit.min(dispatches - done);
+            let mut enc = dev.create_command_encoder(&Default::default());
+            {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                for _ in 0..n {
+                    pass.dispatch_workgroups(gx, gy, 1);
+                }
+            }
+            ctx.queue.submit([enc.finish()]);
+            dev.poll(wgpu::PollType::wait_indefinitely())
+                .map_err(|e| format!("GPU device: {e}"))?;
+            done += n;
+        }
+        stats.dispatches += dispatches;
+        stats.rounds += 1;
+        let st = read_back::<u32>(ctx, &stbuf, STATUS * count)?;
+        let (most, running) = left(&st);
+        if running == 0 {
+            break st;
+        }
+        // Periods per dispatch of the slowest rollout in this round (at least one).
+        rate = ((remaining - most) / dispatches).max(1);
+        remaining = most;
+    };
+    stats.periods = (0..count).map(|r| status[STATUS * r + 3] as usize).sum();
+    if std::env::var_os("FLEXARM_GPU_TIMING").is_some() {
+        eprintln!(
+            "gpu timing: {count} rollouts, {} periods of {} steps, up to {per} per dispatch \
+             (static loop-limiter bound: {} back-edges per period): {} dispatches in {} rounds",
+            shape.periods + 1,
+            shape.steps,
+            pack::backedge_bound_per_period(shape),
+            stats.dispatches,
+            stats.rounds
+        );
+    }
+    if let Ok(mut s) = ctx.stats.lock() {
+        s.dispatches += stats.dispatches;
+        s.rounds += stats.rounds;
+        s.periods += stats.periods;
     }
     let st = read_back::<f32>(ctx, &sbuf, state.len())?;
     let traj_data = if shape.traj_rows > 0 {
@@ -544,10 +640,11 @@ fn run_chunk(
     } else {
         vec![]
     };
-    let status = read_back::<u32>(ctx, &stbuf, STATUS * count)?;
     let mut out: Vec<Result<Finisher, String>> = Vec::with_capacity(count);
     for r in 0..count {
-        let block = st[r * shape.s_stride..(r + 1) * shape.s_stride].to_vec();
+        // The committed slot (status[STATUS r + 6]).
+        let slot = 2 * r + status[STATUS * r + 6] as usize;
+        let block = st[slot * shape.s_stride..(slot + 1) * shape.s_stride].to_vec();
         let stat = [
             status[STATUS * r],
             status[STATUS * r + 1],

@@ -42,11 +42,77 @@ impl Offsets {
     }
 }
 
-/// Control periods one dispatch advances a rollout by, written out straight in the kernel
-/// (see `shaders/60_main.wgsl`). One: each copy inlines the whole period, and more copies
-/// made llvmpipe's shader compilation take minutes for little gain.
-pub fn periods_per_dispatch(_steps: usize) -> usize {
-    1
+/// Integration steps one dispatch runs per rollout at most: keeps a dispatch far below
+/// display-driver watchdogs on hardware GPUs (about 2 s; a step is a few µs per thread there).
+pub const MAX_STEPS_PER_DISPATCH: usize = 2048;
+
+/// Control periods one dispatch advances a rollout by at most: [`MAX_STEPS_PER_DISPATCH`]
+/// worth of periods of `steps` integration steps (at least one). The kernel's loop over them
+/// (`shaders/60_main.wgsl`, `main`) commits a period only when llvmpipe's loop limiter did not
+/// cut it, so a software device may end a dispatch after fewer periods (the host dispatches
+/// until every rollout is done); see [`backedge_bound_per_period`] for why this is not
+/// decided statically.
+pub fn periods_per_dispatch(steps: usize) -> usize {
+    (MAX_STEPS_PER_DISPATCH / steps.max(1)).max(1)
+}
+
+/// Back-edges of llvmpipe's loop limiter (Mesa gallivm: 65535 per 8-lane chunk per
+/// dispatch, shared by all loops, `LP_MAX_TGSI_LOOP_ITERATIONS`).
+pub const LOOP_LIMITER: usize = 65535;
+
+/// Upper bound on the back-edges one control period of `shape` costs llvmpipe's loop limiter,
+/// from the trip counts of the kernel's loops (every loop counted as if the compiler unrolled
+/// none; a loop instance costs max(trips, 1)): RK4's four `accel` calls (planar kernel,
+/// applied forces, Schur factor and solve), the friction responses, and the friction stage
+/// with its worst case of 50 Gauss–Seidel sweeps (the CPU's limit) of one Newton solve of
+/// at most 48 passes per friction coordinate; plus the control update's loops over the
+/// joints. The general (3-D tree) path adds its own per-body loops, counted as n² per
+/// `accel`. With two LuGre joints the friction stage alone is 50 · (2 · (48 + 2) + 2) = 5100
+/// per step, so a period of 10 steps is close to the whole [`LOOP_LIMITER`]: a static budget
+/// would allow one period per dispatch, which is why the kernel checks the limiter at run
+/// time instead.
+pub fn backedge_bound_per_period(shape: &Shape) -> usize {
+    let l = |t: usize| t.max(1);
+    let (n, m, nf) = (shape.n, shape.m, shape.nf);
+    let nx = n + m;
+    // cholesky_in_place: per column j, the d loop (j), the rows below (n − j − 1), each with
+    // its own loop over k < j.
+    let chol: usize = (0..n)
+        .map(|j| l(j) + l(n - j - 1) + (n - j - 1) * l(j))
+        .sum::<usize>();
+    let chol = l(n) + chol;
+    let chol_solve =
+        l(n) + (0..n).map(l).sum::<usize>() + l(n) + (0..n).map(|i| l(n - 1 - i)).sum::<usize>();
+    let factor = l(m) + l(n) + (0..n).map(|i| l(i + 1)).sum::<usize>() + chol;
+    let solve = l(n) + n * l(m) + chol_solve + l(n) + l(m) + m * l(n);
+    let kernel = if shape.tree {
+        l(n * n) * 4
+    } else {
+        l(n) + (l(n) + n * l(n))
+            + (l(n) + n * l(n - 1))
+            + (l(n - 1) + (n - 1) * l(n))
+            + l(nx * nx)
+            + (l(n) + n * l(n))
+            + l(nx - n)
+    };
+    let accel = kernel + (l(nx) + l(n)) + l(nx) + factor + solve + l(nx);
+    let response = if nf > 0 {
+        l(nf) + nf * (l(nx) + solve + l(nx))
+    } else {
+        0
+    };
+    let rk4 = l(nx) + accel + response + l(nx) + l(3) + 3 * (accel + l(nx)) + l(nx);
+    let stage = if nf > 0 {
+        let sweep = nf * (l(nf) + 48) + l(nf);
+        (l(nf) + nf * l(nf)) + l(nf) + 50 * sweep + (l(nx) + nx * l(nf)) + l(nf)
+    } else {
+        0
+    };
+    let step = l(nx) + l(n) + rk4 + stage + l(nx);
+    // measure, desired, control (up to a matrix–vector product), limits, the trajectory row,
+    // accumulate, the tip's kinematics: a generous 16 loops over the joints and n² more.
+    let control = 16 * l(n) + 2 * n * l(n);
+    control + l(shape.steps) + shape.steps * step
 }
 
 /// Floats per packed friction law (kind, two branches, σ0, σ1, end stiction).
