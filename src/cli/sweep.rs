@@ -173,7 +173,14 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         }),
         out.display()
     );
-    let gpu = select_backend(a.backend, &spec.base, spec.trajectory_every.is_some())?;
+    let batch_steps =
+        spec.rollouts() as f64 * crate::batch::gpu::rollout_steps(&spec.base.scenario);
+    let gpu = select_backend(
+        a.backend,
+        &spec.base,
+        spec.trajectory_every.is_some(),
+        Some(batch_steps),
+    )?;
     let opts = SweepOptions {
         out,
         threads: a.threads,
@@ -194,20 +201,23 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     })
 }
 
-/// The engine of `--backend` for the rollouts of `base` (see [`crate::batch::gpu::select`]).
+/// The engine of `--backend` for the rollouts of `base`, `batch_steps` integration steps in
+/// all (see [`crate::batch::gpu::select_sized`]).
 pub fn select_backend(
     backend: crate::batch::gpu::Backend,
     base: &crate::batch::params::BaseScenario,
     trajectories: bool,
+    batch_steps: Option<f64>,
 ) -> Result<Option<Arc<crate::batch::gpu::GpuContext>>, Box<dyn std::error::Error>> {
     if backend == crate::batch::gpu::Backend::Cpu {
         return Ok(None);
     }
     let c = crate::scenario::build::build_controller_with(&base.scenario, Some(&base.ff_cache))?;
-    Ok(crate::batch::gpu::select(
+    Ok(crate::batch::gpu::select_sized(
         backend,
         &base.scenario,
         &c,
         trajectories,
+        batch_steps,
     )?)
 }

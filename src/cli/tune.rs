@@ -75,7 +75,14 @@ pub fn run(
     backend: crate::batch::gpu::Backend,
 ) -> Result<ExitCode, Box<dyn std::error::Error>> {
     let spec = TuneSpec::load(file)?;
-    let gpu = super::sweep::select_backend(backend, &spec.base, false)?;
+    // All generations' rollouts (CMA-ES's default population 4 + ⌊3 ln n⌋ when not set).
+    let population = spec
+        .cmaes
+        .population
+        .unwrap_or_else(|| 4 + (3.0 * (spec.design.len().max(1) as f64).ln()).floor() as usize);
+    let batch_steps = (spec.cmaes.max_generations * population * spec.samples.max(1)) as f64
+        * crate::batch::gpu::rollout_steps(&spec.base.scenario);
+    let gpu = super::sweep::select_backend(backend, &spec.base, false, Some(batch_steps))?;
     if threads == Some(0) {
         return Err("--threads must be ≥ 1".into());
     }

@@ -287,12 +287,23 @@ impl GpuContext {
         )
         .validate(&module)
         .map_err(|e| format!("GPU kernel does not validate: {}", e.emit_to_string(&src)))?;
-        let sm = self
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("flexarm rollout"),
-                source: wgpu::ShaderSource::Wgsl(src.into()),
-            });
+        // wgpu's checks minus its loop bounding: naga would give every loop an extra 64-bit
+        // iteration counter (decremented with carry on every pass) and exit, pure overhead
+        // for kernels whose loops are all bounded. Bounds checks stay on.
+        // FLEXARM_GPU_LOOP_BOUNDING=1 puts it back (benchmarks).
+        let checks = wgpu::ShaderRuntimeChecks {
+            force_loop_bounding: std::env::var_os("FLEXARM_GPU_LOOP_BOUNDING").is_some(),
+            ..wgpu::ShaderRuntimeChecks::checked()
+        };
+        let desc = wgpu::ShaderModuleDescriptor {
+            label: Some("flexarm rollout"),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        };
+        // SAFETY: the one check left out is loop bounding, whose only purpose is to stop
+        // infinite loops; every loop of the kernels has a bounded trip count (constants of
+        // the header: joints, coordinates, stages, STEPS; at most 48 Newton passes and 50
+        // Gauss–Seidel sweeps; the uniform's period count and probe trips).
+        let sm = unsafe { self.device.create_shader_module_trusted(desc, checks) };
         let p = self
             .device
             .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -551,7 +562,16 @@ fn run_chunk(
     let groups = count.div_ceil(pack::WORKGROUP as usize) as u32;
     let gx = groups.min(l.max_workgroups).max(1);
     let gy = groups.div_ceil(gx);
-    let per = ctx.periods_override.unwrap_or(shape.unroll).max(1);
+    // FLEXARM_GPU_PERIODS=n: at most n periods per dispatch (benchmarks of the dispatch loop).
+    let per = ctx
+        .periods_override
+        .or_else(|| {
+            std::env::var("FLEXARM_GPU_PERIODS")
+                .ok()
+                .and_then(|v| v.parse().ok())
+        })
+        .unwrap_or(shape.unroll)
+        .max(1);
     // `shaders/60_main.wgsl`'s Dispatch: count, periods, probe trips, row length, burn.
     let u: [u32; 8] = [
         count as u32,
@@ -875,16 +895,54 @@ pub fn run_jobs_gpu(
     delivered
 }
 
-/// The engine chosen for a batch of rollouts like `sc` (a rollout of it, built) by `backend`:
-/// `Ok(Some(context))` for the GPU, `Ok(None)` for the CPU, or the reason `--backend gpu`
-/// cannot be honoured. `auto` says on stderr which it picked and why. `trajectories`: whether
-/// the batch records decimated trajectories (the device records them too, so it no longer
-/// changes the choice; kept for the callers).
+/// Integration steps of one rollout of `sc` (duration / Δt): with the rollout count, the
+/// batch size [`select`] weighs against a software device's compile time.
+pub fn rollout_steps(sc: &Scenario) -> f64 {
+    (sc.spec.simulation.duration / sc.plant.dt()).round()
+}
+
+/// Integration steps (rollouts × steps per rollout) from which `auto` takes a software
+/// device (llvmpipe): where its measured speed-up over the CPU batch runner repays its
+/// kernel compile time. From `flexarm bench` on the 2-core machine (README "GPU backend"):
+/// the software device runs the closed loop at about 1.3× the CPU runner's steps/s on all
+/// threads (≈ 5e5 against ≈ 4e5 steps/s at 1e3–1e5 rollouts), so it saves
+/// 1/4e5 − 1/5e5 = 5e-7 s per step, while compiling a kernel shape takes 10–25 s there:
+/// break-even at 2e7–5e7 steps per shape. With a factor 2 of margin for the noise of those
+/// numbers: 1e8.
+pub const SOFTWARE_DEVICE_MIN_STEPS: f64 = 1e8;
+
+/// `auto`'s choice between an adapter of `device_type` (wgpu's device type, "Cpu" for a
+/// software rasterizer) and the CPU batch runner for a batch of `batch_steps` integration
+/// steps (all rollouts together; None: not known): a hardware GPU always; a software device
+/// only from [`SOFTWARE_DEVICE_MIN_STEPS`] on.
+pub fn auto_prefers_device(device_type: &str, batch_steps: Option<f64>) -> bool {
+    device_type != "Cpu" || batch_steps.is_some_and(|s| s >= SOFTWARE_DEVICE_MIN_STEPS)
+}
+
+/// [`select_sized`] for a batch of unknown size (`auto` then keeps the CPU on a software
+/// device).
 pub fn select(
     backend: Backend,
     sc: &Scenario,
     c: &Controller,
     trajectories: bool,
+) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+    select_sized(backend, sc, c, trajectories, None)
+}
+
+/// The engine chosen for a batch of rollouts like `sc` (a rollout of it, built) by `backend`:
+/// `Ok(Some(context))` for the GPU, `Ok(None)` for the CPU, or the reason `--backend gpu`
+/// cannot be honoured. `auto` says on stderr which it picked and why: a hardware adapter, or
+/// a software one for a batch of at least [`SOFTWARE_DEVICE_MIN_STEPS`] steps
+/// (`batch_steps`: all rollouts × [`rollout_steps`]; [`auto_prefers_device`]).
+/// `trajectories`: whether the batch records decimated trajectories (the device records them
+/// too, so it no longer changes the choice; kept for the callers).
+pub fn select_sized(
+    backend: Backend,
+    sc: &Scenario,
+    c: &Controller,
+    trajectories: bool,
+    batch_steps: Option<f64>,
 ) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
     if backend == Backend::Cpu {
         return Ok(None);
@@ -905,19 +963,14 @@ pub fn select(
     match GpuContext::new() {
         Ok(ctx) => {
             if backend == Backend::Auto {
-                if ctx.info().device_type == "Cpu" {
-                    // Measured criterion (`flexarm bench`, README "GPU backend"): on the
-                    // 2-core software device the kernels run 1.1–1.3× the steps/s of the CPU
-                    // batch runner on all threads (1e3–1e5 rollouts), but compiling a kernel
-                    // shape costs 10–20 s there, which that margin repays only beyond ≈ 1e8
-                    // steps per shape — far more than the shipped sweeps and tuning runs
-                    // (the swarm sweep: 2.5e6). So `auto` keeps the CPU; `--backend gpu`
-                    // takes the software device for batches that large.
+                if !auto_prefers_device(&ctx.info().device_type, batch_steps) {
                     eprintln!(
                         "backend auto: CPU (the only adapter, {}, is a software device: its \
-                         kernel compilation outweighs its measured speed-up below ~1e8 steps; \
-                         --backend gpu uses it)",
-                        ctx.info()
+                         kernel compilation outweighs its measured speed-up below {:.0e} steps, \
+                         this batch is {}; --backend gpu uses it)",
+                        ctx.info(),
+                        SOFTWARE_DEVICE_MIN_STEPS,
+                        batch_steps.map_or("of unknown size".into(), |s| format!("{s:.2e}"))
                     );
                     return Ok(None);
                 }
@@ -963,4 +1016,26 @@ pub(crate) fn read_back_buffer<T: bytemuck::Pod>(
     len: usize,
 ) -> Result<Vec<T>, String> {
     read_back(ctx, buf, len)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_takes_hardware_always_and_software_only_for_large_batches() {
+        for t in ["DiscreteGpu", "IntegratedGpu", "VirtualGpu", "Other"] {
+            assert!(auto_prefers_device(t, None));
+            assert!(auto_prefers_device(t, Some(1.0)));
+        }
+        assert!(!auto_prefers_device("Cpu", None));
+        // The shipped swarm sweep (49 × 5 s at 1e-4 s: 2.45e6 steps) stays on the CPU.
+        assert!(!auto_prefers_device("Cpu", Some(2.45e6)));
+        assert!(!auto_prefers_device(
+            "Cpu",
+            Some(0.99 * SOFTWARE_DEVICE_MIN_STEPS)
+        ));
+        assert!(auto_prefers_device("Cpu", Some(SOFTWARE_DEVICE_MIN_STEPS)));
+        assert!(auto_prefers_device("Cpu", Some(1e10)));
+    }
 }
