@@ -926,4 +926,26 @@ mod tests {
             }
         }
     }
+
+    /// The TRLFJ swarm + LuGre period (10 steps of 1e-4 s at 1 kHz): its friction stage alone
+    /// may take 50 sweeps × (2 coordinates × (2 + 48 Newton passes) + 2) = 5100 back-edges
+    /// per step, so a static budget allows one period per dispatch, and the step cap 204.
+    #[test]
+    fn static_backedge_budget_allows_one_trlfj_lugre_period() {
+        use super::*;
+        let model =
+            crate::model::urdf::load_str(include_str!("../../../urdf/trlfj.urdf"), "trlfj.urdf")
+                .expect("URDF");
+        let text = include_str!("../../../scenarios/trlfj_swarm.toml")
+            .replace("duration = 5", "duration = 0.05");
+        let spec = crate::scenario::parse_spec(&text, "trlfj_swarm.toml").expect("spec");
+        let sc = Scenario::assemble(spec, "trlfj_swarm.toml".into(), model).expect("scenario");
+        let c = crate::scenario::build::build_controller(&sc).expect("controller");
+        let p = pack(&sc, &c);
+        assert_eq!(p.shape.steps, 10);
+        let b = backedge_bound_per_period(&p.shape);
+        assert!(b >= 10 * 5100 && b < LOOP_LIMITER, "{b}");
+        assert_eq!(LOOP_LIMITER / b, 1);
+        assert_eq!(periods_per_dispatch(p.shape.steps), 204);
+    }
 }
