@@ -944,7 +944,7 @@ mod tests {
         let p = pack(&sc, &c);
         assert_eq!(p.shape.steps, 10);
         let b = backedge_bound_per_period(&p.shape);
-        assert!(b >= 10 * 5100 && b < LOOP_LIMITER, "{b}");
+        assert!((10 * 5100..LOOP_LIMITER).contains(&b), "{b}");
         assert_eq!(LOOP_LIMITER / b, 1);
         assert_eq!(periods_per_dispatch(p.shape.steps), 204);
     }
