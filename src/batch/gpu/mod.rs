@@ -135,8 +135,9 @@ pub struct SplitLimits {
     /// Rollouts per chunk at most (besides the buffer limit).
     pub max_rollouts: usize,
     /// Dispatches per queue submission at most (0: automatic). Each dispatch advances every
-    /// rollout by a few control periods ([`pack::periods_per_dispatch`]), so one dispatch
-    /// stays far below display-driver watchdogs.
+    /// rollout by at most [`pack::MAX_STEPS_PER_DISPATCH`] integration steps
+    /// ([`pack::periods_per_dispatch`]), so one dispatch stays far below display-driver
+    /// watchdogs.
     pub dispatches_per_submit: usize,
 }
 
@@ -153,6 +154,24 @@ pub struct GpuContext {
     general_path: bool,
     /// Precision of the batch kernels.
     precision: Precision,
+    /// Periods per dispatch forced by [`Self::set_periods_per_dispatch`].
+    periods_override: Option<usize>,
+    /// Back-edges each dispatch burns after its first period ([`Self::set_limiter_burn`]).
+    burn: u32,
+    /// Dispatch counts of the runs so far ([`Self::dispatch_stats`]).
+    stats: Mutex<DispatchStats>,
+}
+
+/// What the dispatch loop did over a context's runs so far (`FLEXARM_GPU_TIMING=1` prints
+/// it per chunk): dispatches issued and the control periods run in them.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DispatchStats {
+    /// Dispatches issued.
+    pub dispatches: usize,
+    /// Rounds of dispatches followed by a status read-back.
+    pub rounds: usize,
+    /// Control periods committed, summed over the rollouts.
+    pub periods: usize,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -238,6 +257,9 @@ impl GpuContext {
             pipelines: Mutex::new(HashMap::new()),
             general_path: false,
             precision,
+            periods_override: None,
+            burn: 0,
+            stats: Mutex::new(DispatchStats::default()),
         })
     }
 
@@ -271,6 +293,24 @@ impl GpuContext {
         self.general_path = on;
     }
 
+    /// Runs at most `periods` control periods per dispatch instead of
+    /// [`pack::periods_per_dispatch`] (None: that); tests compare 1 with many.
+    pub fn set_periods_per_dispatch(&mut self, periods: Option<usize>) {
+        self.periods_override = periods.map(|p| p.max(1));
+    }
+
+    /// Spends `back_edges` of llvmpipe's loop limiter after the first period of every dispatch
+    /// (0: none), so that later periods run out of it and are redone: the test of the
+    /// kernel's roll-back (`shaders/60_main.wgsl`). No effect on the results, only on speed.
+    pub fn set_limiter_burn(&mut self, back_edges: u32) {
+        self.burn = back_edges;
+    }
+
+    /// Dispatches, rounds and committed periods of this context's runs so far.
+    pub fn dispatch_stats(&self) -> DispatchStats {
+        self.stats.lock().map(|s| *s).unwrap_or_default()
+    }
+
     fn pipeline(&self, header: &str) -> Result<wgpu::ComputePipeline, String> {
         if let Some(p) = self
             .pipelines
@@ -290,12 +330,6 @@ impl GpuContext {
                 .map_err(|e| format!("FLEXARM_SHADER_DIR: {e}"))?,
             None => SHADERS.iter().map(|s| s.to_string()).collect(),
         };
-        let per = header
-            .lines()
-            .find_map(|s| s.strip_prefix("const UNROLL: u32 = "))
-            .and_then(|s| s.trim_end_matches("u;").parse::<usize>().ok())
-            .unwrap_or(1);
-        let calls = "period();\n    ".repeat(per);
         // friction_stage's Gauss–Seidel sweep, one call per friction coordinate (constant
         // indices keep the arrays in registers, `shaders/20_compiled.wgsl`).
         let nf = header
@@ -310,7 +344,6 @@ impl GpuContext {
             .chain(sources)
             .collect::<Vec<_>>()
             .join("\n")
-            .replace("// PERIOD_CALLS", &calls)
             .replace("// FRICTION_SWEEP", &sweep);
         let (src, caps) = match self.precision {
             Precision::F32 => (src, naga::valid::Capabilities::empty()),
@@ -334,12 +367,23 @@ impl GpuContext {
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps)
             .validate(&module)
             .map_err(|e| format!("GPU kernel does not validate: {}", e.emit_to_string(&src)))?;
-        let sm = self
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("flexarm rollout"),
-                source: wgpu::ShaderSource::Wgsl(src.into()),
-            });
+        // wgpu's checks minus its loop bounding: naga would give every loop an extra 64-bit
+        // iteration counter (decremented with carry on every pass) and exit, pure overhead
+        // for kernels whose loops are all bounded. Bounds checks stay on.
+        // FLEXARM_GPU_LOOP_BOUNDING=1 puts it back (benchmarks).
+        let checks = wgpu::ShaderRuntimeChecks {
+            force_loop_bounding: std::env::var_os("FLEXARM_GPU_LOOP_BOUNDING").is_some(),
+            ..wgpu::ShaderRuntimeChecks::checked()
+        };
+        let desc = wgpu::ShaderModuleDescriptor {
+            label: Some("flexarm rollout"),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        };
+        // SAFETY: the one check left out is loop bounding, whose only purpose is to stop
+        // infinite loops; every loop of the kernels has a bounded trip count (constants of
+        // the header: joints, coordinates, stages, STEPS; at most 48 Newton passes and 50
+        // Gauss–Seidel sweeps; the uniform's period count and probe trips).
+        let sm = unsafe { self.device.create_shader_module_trusted(desc, checks) };
         let p = self
             .device
             .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -434,7 +478,7 @@ pub fn run_batch_with(
         let per_rollout = ctx.precision.bytes() as u64
             * shape
                 .p_stride
-                .max(shape.s_stride)
+                .max(2 * shape.s_stride)
                 .max(STATUS)
                 .max(shape.traj_rows * shape.traj_row) as u64;
         let by_buffer = (l.max_buffer_bytes / per_rollout).max(1) as usize;
@@ -507,6 +551,9 @@ pub fn run_batch_with(
 /// u32 per rollout in the status buffer (`shaders/60_main.wgsl`).
 const STATUS: usize = 8;
 
+/// Trip count of the kernel's loop-limiter probe (`PROBE_TRIPS` in `shaders/60_main.wgsl`).
+const PROBE_TRIPS: u32 = 2;
+
 type Finisher = Box<dyn Fn(&Scenario) -> RolloutRecord>;
 
 fn run_chunk(
@@ -520,9 +567,11 @@ fn run_chunk(
     let dev = &ctx.device;
     let count = part.len();
     let mut params = Vec::with_capacity(count * shape.p_stride);
-    let mut state = Vec::with_capacity(count * shape.s_stride);
+    // Two state slots per rollout (the kernel commits each period to the other one).
+    let mut state = Vec::with_capacity(2 * count * shape.s_stride);
     for (_, p) in part {
         params.extend_from_slice(&p.params);
+        state.extend_from_slice(&p.state);
         state.extend_from_slice(&p.state);
     }
     let mut status = vec![0u32; STATUS * count];
@@ -557,7 +606,7 @@ fn run_chunk(
     );
     let ubuf = dev.create_buffer(&wgpu::BufferDescriptor {
         label: Some("dispatch"),
-        size: 16,
+        size: 32,
         usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });
@@ -595,30 +644,97 @@ fn run_chunk(
     let groups = count.div_ceil(pack::WORKGROUP as usize) as u32;
     let gx = groups.min(l.max_workgroups).max(1);
     let gy = groups.div_ceil(gx);
-    let u: [u32; 4] = [count as u32, 0, 0, gx * pack::WORKGROUP];
+    // FLEXARM_GPU_PERIODS=n: at most n periods per dispatch (benchmarks of the dispatch loop).
+    let per = ctx
+        .periods_override
+        .or_else(|| {
+            std::env::var("FLEXARM_GPU_PERIODS")
+                .ok()
+                .and_then(|v| v.parse().ok())
+        })
+        .unwrap_or(shape.unroll)
+        .max(1);
+    // `shaders/60_main.wgsl`'s Dispatch: count, periods, probe trips, row length, burn.
+    let u: [u32; 8] = [
+        count as u32,
+        per as u32,
+        PROBE_TRIPS,
+        gx * pack::WORKGROUP,
+        ctx.burn,
+        0,
+        0,
+        0,
+    ];
     ctx.queue.write_buffer(&ubuf, 0, bytemuck::cast_slice(&u));
-    let dispatches = (shape.periods + 1).div_ceil(shape.unroll);
     let per_submit = if l.dispatches_per_submit > 0 {
         l.dispatches_per_submit
     } else {
         64
     };
-    let mut done = 0;
-    while done < dispatches {
-        let n = per_submit.min(dispatches - done);
-        let mut enc = dev.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &bind, &[]);
-            for _ in 0..n {
-                pass.dispatch_workgroups(gx, gy, 1);
+    // Rounds of dispatches, each followed by a look at the status: a dispatch commits up to
+    // `per` periods of every running rollout, fewer where a software device's loop limiter
+    // ran out (the kernel then redoes the period in the next dispatch), and at least one or
+    // the rollout stops (phase 3). The next round is sized by the slowest rollout's progress.
+    let left = |status: &[u32]| -> (usize, usize) {
+        let mut most = 0;
+        let mut running = 0;
+        for r in 0..count {
+            if status[STATUS * r] == 0 {
+                running += 1;
+                most = most.max(shape.periods + 1 - status[STATUS * r + 3] as usize);
             }
         }
-        ctx.queue.submit([enc.finish()]);
-        dev.poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| format!("GPU device: {e}"))?;
-        done += n;
+        (most, running)
+    };
+    let mut remaining = shape.periods + 1;
+    let mut rate = per;
+    let mut stats = DispatchStats::default();
+    let status = loop {
+        let dispatches = remaining.div_ceil(rate).max(1);
+        let mut done = 0;
+        while done < dispatches {
+            let n = per_submit.min(dispatches - done);
+            let mut enc = dev.create_command_encoder(&Default::default());
+            {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                for _ in 0..n {
+                    pass.dispatch_workgroups(gx, gy, 1);
+                }
+            }
+            ctx.queue.submit([enc.finish()]);
+            dev.poll(wgpu::PollType::wait_indefinitely())
+                .map_err(|e| format!("GPU device: {e}"))?;
+            done += n;
+        }
+        stats.dispatches += dispatches;
+        stats.rounds += 1;
+        let st = read_back::<u32>(ctx, &stbuf, STATUS * count)?;
+        let (most, running) = left(&st);
+        if running == 0 {
+            break st;
+        }
+        // Periods per dispatch of the slowest rollout in this round (at least one).
+        rate = ((remaining - most) / dispatches).max(1);
+        remaining = most;
+    };
+    stats.periods = (0..count).map(|r| status[STATUS * r + 3] as usize).sum();
+    if std::env::var_os("FLEXARM_GPU_TIMING").is_some() {
+        eprintln!(
+            "gpu timing: {count} rollouts, {} periods of {} steps, up to {per} per dispatch \
+             (static loop-limiter bound: {} back-edges per period): {} dispatches in {} rounds",
+            shape.periods + 1,
+            shape.steps,
+            pack::backedge_bound_per_period(shape),
+            stats.dispatches,
+            stats.rounds
+        );
+    }
+    if let Ok(mut s) = ctx.stats.lock() {
+        s.dispatches += stats.dispatches;
+        s.rounds += stats.rounds;
+        s.periods += stats.periods;
     }
     let st = read_floats(ctx, &sbuf, state.len())?;
     let traj_data = if shape.traj_rows > 0 {
@@ -626,10 +742,11 @@ fn run_chunk(
     } else {
         vec![]
     };
-    let status = read_back::<u32>(ctx, &stbuf, STATUS * count)?;
     let mut out: Vec<Result<Finisher, String>> = Vec::with_capacity(count);
     for r in 0..count {
-        let block = st[r * shape.s_stride..(r + 1) * shape.s_stride].to_vec();
+        // The committed slot (status[STATUS r + 6]).
+        let slot = 2 * r + status[STATUS * r + 6] as usize;
+        let block = st[slot * shape.s_stride..(slot + 1) * shape.s_stride].to_vec();
         let stat = [
             status[STATUS * r],
             status[STATUS * r + 1],
@@ -883,28 +1000,57 @@ pub fn run_jobs_gpu(
     delivered
 }
 
-/// The engine chosen for a batch of rollouts like `sc` (a rollout of it, built) by `backend`:
-/// `Ok(Some(context))` for the GPU, `Ok(None)` for the CPU, or the reason `--backend gpu`
-/// cannot be honoured. `auto` says on stderr which it picked and why. `trajectories`: whether
-/// the batch records decimated trajectories (the device records them too, so it no longer
-/// changes the choice; kept for the callers). The kernels run in f32 ([`select_precision`]).
+/// Integration steps of one rollout of `sc` (duration / Δt): with the rollout count, the
+/// batch size [`select`] weighs against a software device's compile time.
+pub fn rollout_steps(sc: &Scenario) -> f64 {
+    (sc.spec.simulation.duration / sc.plant.dt()).round()
+}
+
+/// Integration steps (rollouts × steps per rollout) from which `auto` takes a software
+/// device (llvmpipe): where its measured speed-up over the CPU batch runner repays its
+/// kernel compile time. From `flexarm bench` on the 2-core machine (README "GPU backend"):
+/// the software device runs the closed loop at about 1.3× the CPU runner's steps/s on all
+/// threads (≈ 5e5 against ≈ 4e5 steps/s at 1e3–1e5 rollouts), so it saves
+/// 1/4e5 − 1/5e5 = 5e-7 s per step, while compiling a kernel shape takes 10–25 s there:
+/// break-even at 2e7–5e7 steps per shape. With a factor 2 of margin for the noise of those
+/// numbers: 1e8.
+pub const SOFTWARE_DEVICE_MIN_STEPS: f64 = 1e8;
+
+/// `auto`'s choice between an adapter of `device_type` (wgpu's device type, "Cpu" for a
+/// software rasterizer) and the CPU batch runner for a batch of `batch_steps` integration
+/// steps (all rollouts together; None: not known): a hardware GPU always; a software device
+/// only from [`SOFTWARE_DEVICE_MIN_STEPS`] on.
+pub fn auto_prefers_device(device_type: &str, batch_steps: Option<f64>) -> bool {
+    device_type != "Cpu" || batch_steps.is_some_and(|s| s >= SOFTWARE_DEVICE_MIN_STEPS)
+}
+
+/// [`select_sized`] in f32 for a batch of unknown size (`auto` then keeps the CPU on a
+/// software device).
 pub fn select(
     backend: Backend,
     sc: &Scenario,
     c: &Controller,
     trajectories: bool,
 ) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
-    select_precision(backend, Precision::F32, sc, c, trajectories)
+    select_sized(backend, Precision::F32, sc, c, trajectories, None)
 }
 
-/// [`select`] with the kernels in `precision` (`--gpu-precision`): f64 on an adapter without
-/// 64-bit shader support is an error on `gpu` and the CPU on `auto`.
-pub fn select_precision(
+/// The engine chosen for a batch of rollouts like `sc` (a rollout of it, built) by `backend`:
+/// `Ok(Some(context))` for the GPU, `Ok(None)` for the CPU, or the reason `--backend gpu`
+/// cannot be honoured. `auto` says on stderr which it picked and why: a hardware adapter, or
+/// a software one for a batch of at least [`SOFTWARE_DEVICE_MIN_STEPS`] steps
+/// (`batch_steps`: all rollouts × [`rollout_steps`]; [`auto_prefers_device`]).
+/// `trajectories`: whether the batch records decimated trajectories (the device records them
+/// too, so it no longer changes the choice; kept for the callers). `precision`: the kernels'
+/// (`--gpu-precision`); f64 on an adapter without 64-bit shader support is an error on `gpu`
+/// and the CPU on `auto`.
+pub fn select_sized(
     backend: Backend,
     precision: Precision,
     sc: &Scenario,
     c: &Controller,
     trajectories: bool,
+    batch_steps: Option<f64>,
 ) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
     if backend == Backend::Cpu {
         return Ok(None);
@@ -925,19 +1071,14 @@ pub fn select_precision(
     match GpuContext::with_precision(precision) {
         Ok(ctx) => {
             if backend == Backend::Auto {
-                if ctx.info().device_type == "Cpu" {
-                    // Measured criterion (`flexarm bench`, README "GPU backend"): on the
-                    // 2-core software device the kernels run 1.1–1.3× the steps/s of the CPU
-                    // batch runner on all threads (1e3–1e5 rollouts), but compiling a kernel
-                    // shape costs 10–20 s there, which that margin repays only beyond ≈ 1e8
-                    // steps per shape — far more than the shipped sweeps and tuning runs
-                    // (the swarm sweep: 2.5e6). So `auto` keeps the CPU; `--backend gpu`
-                    // takes the software device for batches that large.
+                if !auto_prefers_device(&ctx.info().device_type, batch_steps) {
                     eprintln!(
                         "backend auto: CPU (the only adapter, {}, is a software device: its \
-                         kernel compilation outweighs its measured speed-up below ~1e8 steps; \
-                         --backend gpu uses it)",
-                        ctx.info()
+                         kernel compilation outweighs its measured speed-up below {:.0e} steps, \
+                         this batch is {}; --backend gpu uses it)",
+                        ctx.info(),
+                        SOFTWARE_DEVICE_MIN_STEPS,
+                        batch_steps.map_or("of unknown size".into(), |s| format!("{s:.2e}"))
                     );
                     return Ok(None);
                 }
@@ -1209,5 +1350,22 @@ mod tests {
         assert!(e.contains("sin, tanh"), "{e}");
         let e = f64_source("fn h() {}", "").unwrap_err();
         assert!(e.contains("LUGRE_TOL"), "{e}");
+    }
+
+    #[test]
+    fn auto_takes_hardware_always_and_software_only_for_large_batches() {
+        for t in ["DiscreteGpu", "IntegratedGpu", "VirtualGpu", "Other"] {
+            assert!(auto_prefers_device(t, None));
+            assert!(auto_prefers_device(t, Some(1.0)));
+        }
+        assert!(!auto_prefers_device("Cpu", None));
+        // The shipped swarm sweep (49 × 5 s at 1e-4 s: 2.45e6 steps) stays on the CPU.
+        assert!(!auto_prefers_device("Cpu", Some(2.45e6)));
+        assert!(!auto_prefers_device(
+            "Cpu",
+            Some(0.99 * SOFTWARE_DEVICE_MIN_STEPS)
+        ));
+        assert!(auto_prefers_device("Cpu", Some(SOFTWARE_DEVICE_MIN_STEPS)));
+        assert!(auto_prefers_device("Cpu", Some(1e10)));
     }
 }
