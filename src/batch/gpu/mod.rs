@@ -1,5 +1,6 @@
 //! The GPU backend of the batch engine: wgpu compute kernels (WGSL, `shaders/`), one
-//! invocation per rollout, f32.
+//! invocation per rollout, f32 by default or f64 ([`Precision`]: derived from the f32 sources by
+//! [`f64_source`], on adapters with 64-bit shader support).
 //!
 //! * [`GpuContext`]: adapter and device selection ([`GpuContext::new`]) and its description
 //!   ([`AdapterInfo`]: name, driver, backend) for the console and `summary.json`.
@@ -16,7 +17,8 @@
 //! what they do not implement is refused by [`gpu_supported`] with the reason. Precision: the
 //! state is kept in two-float pairs and the spring deflections, bristle increments and error
 //! integrals are formed without cancellation, so f32 arithmetic stays within the tolerances of
-//! `tests/gpu.rs` (README, "GPU backend").
+//! `tests/gpu.rs` (README, "GPU backend"); the f64 kernels match the CPU to rounding except
+//! where the closed loop itself is hypersensitive.
 
 mod chain3d;
 pub mod pack;
