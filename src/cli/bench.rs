@@ -480,7 +480,8 @@ fn chain3d_rows(o: &BenchOptions) -> Vec<BenchRow> {
                 let wall = t.elapsed().as_secs_f64();
                 let steps: usize = recs.iter().flatten().map(|r| r.steps).sum();
                 let done = recs.iter().filter(|r| r.is_ok()).count();
-                let mut row = BenchRow::new(case(batch), 1, batch, steps as f64 / wall);
+                let label = format!("{} (GPU {})", case(batch), ctx.precision().name());
+                let mut row = BenchRow::new(label, 1, batch, steps as f64 / wall);
                 row.backend = format!("gpu: {}", ctx.info().name);
                 row.rollouts_per_s = Some(done as f64 / wall);
                 out.push(row);
