@@ -579,8 +579,23 @@ fn srlfj_work_energy_matches_cpu() {
 
 #[test]
 fn splitting_gives_identical_results() {
-    let Some(mut ctx) = context() else { return };
-    let scs = random_batch(Kind::Swarm, 40, 9);
+    let Some(ctx) = context() else { return };
+    assert_splitting_identical(
+        ctx,
+        40,
+        SplitLimits {
+            max_buffer_bytes: 4096,
+            max_workgroups: 1,
+            max_rollouts: 7,
+            dispatches_per_submit: 3,
+        },
+    );
+}
+
+/// `count` random swarm rollouts on `ctx` in one chunk and again with the device limits
+/// forced down to `small`: the records must be identical.
+fn assert_splitting_identical(mut ctx: GpuContext, count: usize, small: SplitLimits) {
+    let scs = random_batch(Kind::Swarm, count, 9);
     let cs: Vec<Controller> = scs.iter().map(|s| build_controller(s).unwrap()).collect();
     let jobs: Vec<GpuJob> = scs
         .iter()
@@ -591,12 +606,7 @@ fn splitting_gives_identical_results() {
         })
         .collect();
     let one = run_batch(&ctx, &jobs).unwrap();
-    ctx.set_limits(SplitLimits {
-        max_buffer_bytes: 4096,
-        max_workgroups: 1,
-        max_rollouts: 7,
-        dispatches_per_submit: 3,
-    });
+    ctx.set_limits(small);
     let split = run_batch(&ctx, &jobs).unwrap();
     assert_eq!(one, split);
 }
@@ -1004,26 +1014,17 @@ const SWEEP_F64_TOL: f64 = 1e-9;
 /// Splitting in f64: with the device limits forced small, results identical to one dispatch.
 #[test]
 fn f64_splitting_gives_identical_results() {
-    let Some(mut ctx) = gpu_context::context_f64() else {
+    let Some(ctx) = gpu_context::context_f64() else {
         return;
     };
-    let scs = random_batch(Kind::Swarm, 24, 9);
-    let cs: Vec<Controller> = scs.iter().map(|s| build_controller(s).unwrap()).collect();
-    let jobs: Vec<GpuJob> = scs
-        .iter()
-        .zip(&cs)
-        .map(|(s, c)| GpuJob {
-            scenario: s,
-            controller: c,
-        })
-        .collect();
-    let one = run_batch(&ctx, &jobs).unwrap();
-    ctx.set_limits(SplitLimits {
-        max_buffer_bytes: 8192,
-        max_workgroups: 1,
-        max_rollouts: 5,
-        dispatches_per_submit: 3,
-    });
-    let split = run_batch(&ctx, &jobs).unwrap();
-    assert_eq!(one, split);
+    assert_splitting_identical(
+        ctx,
+        24,
+        SplitLimits {
+            max_buffer_bytes: 8192,
+            max_workgroups: 1,
+            max_rollouts: 5,
+            dispatches_per_submit: 3,
+        },
+    );
 }

@@ -333,29 +333,12 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
             threads_list.push(all);
         }
         for threads in threads_list {
-            let opts = ExecOptions {
-                gpu: None,
-                threads: Some(threads),
-                progress: false,
-                cancel: None,
-                label: String::new(),
-                trajectory_every: None,
-            };
-            let mut steps = 0usize;
-            let t = Instant::now();
-            let done = run_jobs(&base, &jobs, &opts, |_, r| {
-                if let Ok(r) = r {
-                    steps += r.steps;
-                }
-            });
-            let wall = t.elapsed().as_secs_f64();
-            let mut row = BenchRow::new(
+            let mut row = cpu_batch_row(
                 format!("batch: TRLFJ swarm + LuGre, {batch} rollouts × 0.05 s"),
+                &base,
+                &jobs,
                 threads,
-                batch,
-                steps as f64 / wall,
             );
-            row.rollouts_per_s = Some(done as f64 / wall);
             if threads > 1 {
                 row = row.target(3e6);
             }
@@ -364,6 +347,35 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
         batch *= 10;
     }
     out
+}
+
+/// One CPU batch-runner row: `jobs` (index, parameter values) of `base` on `threads` threads,
+/// timed as a whole (steps/s and rollouts/s).
+fn cpu_batch_row(
+    case: String,
+    base: &BaseScenario,
+    jobs: &[(usize, Vec<(ParamPath, f64)>)],
+    threads: usize,
+) -> BenchRow {
+    let opts = ExecOptions {
+        gpu: None,
+        threads: Some(threads),
+        progress: false,
+        cancel: None,
+        label: String::new(),
+        trajectory_every: None,
+    };
+    let mut steps = 0usize;
+    let t = Instant::now();
+    let done = run_jobs(base, jobs, &opts, |_, r| {
+        if let Ok(r) = r {
+            steps += r.steps;
+        }
+    });
+    let wall = t.elapsed().as_secs_f64();
+    let mut row = BenchRow::new(case, threads, jobs.len(), steps as f64 / wall);
+    row.rollouts_per_s = Some(done as f64 / wall);
+    row
 }
 
 /// Per-step cost of planar compliant chains of n = 2 … 12 links and the fitted exponent of
@@ -491,25 +503,7 @@ fn chain3d_rows(o: &BenchOptions) -> Vec<BenchRow> {
             let jobs: Vec<(usize, Vec<(ParamPath, f64)>)> = (0..batch)
                 .map(|i| (i, vec![(fast.clone(), value(i))]))
                 .collect();
-            let opts = ExecOptions {
-                gpu: None,
-                threads: Some(all),
-                progress: false,
-                cancel: None,
-                label: String::new(),
-                trajectory_every: None,
-            };
-            let mut steps = 0usize;
-            let t = Instant::now();
-            let done = run_jobs(&base, &jobs, &opts, |_, r| {
-                if let Ok(r) = r {
-                    steps += r.steps;
-                }
-            });
-            let wall = t.elapsed().as_secs_f64();
-            let mut row = BenchRow::new(case(batch), all, batch, steps as f64 / wall);
-            row.rollouts_per_s = Some(done as f64 / wall);
-            out.push(row);
+            out.push(cpu_batch_row(case(batch), &base, &jobs, all));
         }
         batch *= 10;
     }

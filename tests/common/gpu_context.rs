@@ -6,16 +6,7 @@ use flexarm::batch::gpu::GpuContext;
 
 /// A device context, or `None` (skip) when there is no adapter and none is required.
 pub fn context() -> Option<GpuContext> {
-    match GpuContext::new() {
-        Ok(c) => Some(c),
-        Err(e) => {
-            if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
-                panic!("FLEXARM_REQUIRE_GPU=1 but {e}");
-            }
-            eprintln!("skipping: {e}");
-            None
-        }
-    }
+    context_with(flexarm::batch::gpu::Precision::F32)
 }
 
 /// [`context`] with the batch kernels in f64 (`--gpu-precision f64`). An adapter without
@@ -23,8 +14,11 @@ pub fn context() -> Option<GpuContext> {
 /// Vulkan device of CI has it).
 #[allow(dead_code)]
 pub fn context_f64() -> Option<GpuContext> {
-    use flexarm::batch::gpu::Precision;
-    match GpuContext::with_precision(Precision::F64) {
+    context_with(flexarm::batch::gpu::Precision::F64)
+}
+
+fn context_with(precision: flexarm::batch::gpu::Precision) -> Option<GpuContext> {
+    match GpuContext::with_precision(precision) {
         Ok(c) => Some(c),
         Err(e) => {
             if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
