@@ -88,8 +88,19 @@ fn bad_values_are_errors_naming_the_key() {
             "tip_link",
         ),
         (
-            base + "\n[trajectory]\nelbow = { kind = \"polynomial\", order = 4, target = 1.0, duration = 2.0 }\n",
+            base.clone()
+                + "\n[trajectory]\nelbow = { kind = \"polynomial\", order = 4, target = 1.0, duration = 2.0 }\n",
             "trajectory.elbow",
+        ),
+        (
+            // unstable above 131.8 Hz at 1 kHz sampling (TrackingObserver::max_stable_hz)
+            base.clone() + "\n[plant]\ncontrol_rate_hz = 1000.0\nvelocity_observer_hz = 140.0\n",
+            "plant.velocity_observer_hz",
+        ),
+        (
+            // without a control rate it samples every step (1e-4 s): below 1318 Hz
+            base.clone() + "\n[plant]\nvelocity_observer_hz = 1400.0\n",
+            "plant.velocity_observer_hz",
         ),
     ];
     for (text, key) in cases {

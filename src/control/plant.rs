@@ -198,6 +198,18 @@ pub struct TrackingObserver {
 }
 
 impl TrackingObserver {
+    /// The largest stable bandwidth, Hz, at sample period `h` s.
+    ///
+    /// With x = ω_o h (ω_o = 2π f_o), gains l1 = 2x and l2 = x², the error dynamics of
+    /// [`TrackingObserver::update`] are e⁺ = A e with
+    /// A = [[1 − l1, h (1 − l1)], [−l2/h, 1 − l2]], characteristic polynomial
+    /// z² − (2 − l1 − l2) z + (1 − l1). Jury's conditions: 1 − l1 ∈ (−1, 1) (x < 1), l2 > 0,
+    /// and 4 − 2 l1 − l2 > 0, i.e. x² + 4x − 4 < 0: x < 2√2 − 2 ≈ 0.828. The bound is
+    /// f_o < (2√2 − 2) / (2π h): 131.8 Hz at 1 kHz sampling.
+    pub fn max_stable_hz(h: f64) -> f64 {
+        (2.0 * std::f64::consts::SQRT_2 - 2.0) / (2.0 * std::f64::consts::PI * h)
+    }
+
     /// One sample y (rad) after h seconds, observer bandwidth `f_o` Hz (ζ = 1).
     pub fn update(&mut self, y: f64, h: f64, f_o: f64) {
         let w = 2.0 * std::f64::consts::PI * f_o;
@@ -382,5 +394,48 @@ impl<P: Plant> Plant for SensedPlant<P> {
     }
     fn advance(&mut self, duration: f64) -> Result<(), Unstable> {
         self.inner.advance(duration)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrackingObserver;
+
+    /// Largest |error| over the last 100 of 2000 samples of a constant signal, started 1 rad
+    /// off: the closed-form bound of `max_stable_hz` against the update itself.
+    fn late_error(f_o: f64, h: f64) -> f64 {
+        let mut o = TrackingObserver {
+            theta: 1.0,
+            omega: 0.0,
+        };
+        let mut worst = 0.0_f64;
+        for k in 0..2000 {
+            o.update(0.0, h, f_o);
+            if k >= 1900 {
+                worst = worst.max(o.theta.abs());
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn observer_stability_bound_is_the_closed_form_one() {
+        let h = 1e-3;
+        let max = TrackingObserver::max_stable_hz(h);
+        assert!((max - 131.848).abs() < 1e-3, "{max}");
+        // Just below: the error decays (the slowest pole is near |z| = 1, so only slowly).
+        assert!(
+            late_error(0.99 * max, h) < 1e-6,
+            "{}",
+            late_error(0.99 * max, h)
+        );
+        // Just above: it grows from 1 rad.
+        assert!(
+            late_error(1.01 * max, h) > 1e3,
+            "{}",
+            late_error(1.01 * max, h)
+        );
+        // Scales with the sample period.
+        assert!((TrackingObserver::max_stable_hz(1e-4) - 10.0 * max).abs() < 1e-9);
     }
 }

@@ -48,6 +48,31 @@ pub struct TimeSeries {
     pub tip_shadow_offset: Vec<f64>,
 }
 
+impl TimeSeries {
+    /// An empty series for these joints with room for `rows` rows in every rigid-arm column
+    /// (the flexible-arm columns stay empty), so that recording allocates nothing.
+    pub fn with_capacity(joints: Vec<String>, rows: usize) -> TimeSeries {
+        let n = joints.len();
+        let col = || Vec::with_capacity(rows);
+        let cols = || (0..n).map(|_| col()).collect::<Vec<_>>();
+        TimeSeries {
+            joints,
+            t: col(),
+            q_link: cols(),
+            q_motor: cols(),
+            v_link: cols(),
+            v_motor: cols(),
+            v_motor_measured: cols(),
+            q_des: cols(),
+            tau_motor: cols(),
+            tau_friction: cols(),
+            tip: [col(), col(), col()],
+            tip_des: [col(), col(), col()],
+            ..Default::default()
+        }
+    }
+}
+
 /// Per-joint error measures (SPEC §4); `None` when the joint has no desired motion.
 #[derive(Debug, Clone, Serialize)]
 pub struct JointMetrics {
@@ -357,22 +382,8 @@ impl Recorder {
         let window = if tf > 0.0 { tf.min(dur) } else { dur };
         let col = || Vec::with_capacity(rows);
         let cols = || (0..n).map(|_| col()).collect::<Vec<_>>();
-        let series = TimeSeries {
-            joints: sc.model.joints.iter().map(|j| j.name.clone()).collect(),
-            t: col(),
-            q_link: cols(),
-            q_motor: cols(),
-            v_link: cols(),
-            v_motor: cols(),
-            v_motor_measured: cols(),
-            q_des: cols(),
-            tau_motor: cols(),
-            tau_friction: cols(),
-            tip: [col(), col(), col()],
-            tip_des: [col(), col(), col()],
-            ..Default::default()
-        };
-        let mut series = series;
+        let joints = sc.model.joints.iter().map(|j| j.name.clone()).collect();
+        let mut series = TimeSeries::with_capacity(joints, rows);
         let flexible = sc.plant_model.has_flexible_links();
         if flexible {
             series.tip_deflection = cols();

@@ -444,6 +444,21 @@ impl Scenario {
                 ));
             }
         }
+        if let Some(fo) = p.velocity_observer_hz {
+            // The observer samples at the control rate (every step without one); above this
+            // bandwidth its error dynamics are unstable and every run diverges.
+            let h = p.control_rate_hz.map_or(sim.dt, |r| 1.0 / r);
+            let max = crate::control::plant::TrackingObserver::max_stable_hz(h);
+            if fo >= max {
+                return Err(inv(
+                    "plant.velocity_observer_hz",
+                    format!(
+                        "{fo} Hz is unstable at the observer's sample period {h} s: it must be \
+                         below (2√2 − 2)/(2π·{h} s) = {max:.1} Hz"
+                    ),
+                ));
+            }
+        }
         let mut model = model;
         let names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
         for (j, name) in names.into_iter().enumerate() {

@@ -51,23 +51,8 @@ pub(super) fn header(
 pub(super) fn series(sc: &Scenario, data: &[f64], rows: usize, steps: usize) -> TimeSeries {
     let n = sc.model.n_links();
     let w = row_len(n);
-    let col = || Vec::with_capacity(rows);
-    let cols = || (0..n).map(|_| col()).collect::<Vec<_>>();
-    let mut s = TimeSeries {
-        joints: sc.model.joints.iter().map(|j| j.name.clone()).collect(),
-        t: col(),
-        q_link: cols(),
-        q_motor: cols(),
-        v_link: cols(),
-        v_motor: cols(),
-        v_motor_measured: cols(),
-        q_des: cols(),
-        tau_motor: cols(),
-        tau_friction: cols(),
-        tip: [col(), col(), col()],
-        tip_des: [col(), col(), col()],
-        ..Default::default()
-    };
+    let joints = sc.model.joints.iter().map(|j| j.name.clone()).collect();
+    let mut s = TimeSeries::with_capacity(joints, rows);
     let dt = sc.spec.simulation.dt;
     let all_des = sc.desired.iter().all(|d| d.is_some());
     let (mut t, mut taken) = (0.0f64, 0usize);
