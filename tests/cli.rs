@@ -153,5 +153,15 @@ fn bench_json_has_every_case_and_the_targets() {
             "no GPU row in {cases:?}"
         );
     }
+    // An empty batch range is refused before anything is measured.
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
+        .args(["bench", "--min-batch", "1000", "--max-batch", "100"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && err.contains("--min-batch 1000"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -8,9 +8,11 @@
 //! * the TRLFJ open loop with and without its two LuGre joints (the cost of one LuGre joint);
 //! * closed-loop TRLFJ swarm and composite controllers with LuGre-PD on the realistic plant
 //!   (1 kHz sampled control, encoders, velocity filter), one rollout, one thread;
-//! * batches of 1e2 … 1e5 short closed-loop swarm rollouts (each its own α) through the sweep
-//!   engine, on one thread and on all threads: steps/s and rollouts/s including every
-//!   per-rollout cost (scenario assembly, plant compilation, controller build);
+//! * batches of 1e2 … `--max-batch` (up to 1e6) short closed-loop swarm rollouts (each its own
+//!   α) through the sweep engine, on one thread (up to 1e4 rollouts: a thread's rate does not
+//!   depend on the batch size) and on all threads, and on the GPU: steps/s and rollouts/s
+//!   including every per-rollout cost (scenario assembly, plant compilation, controller
+//!   build); `--min-batch` skips the smaller batches;
 //! * batches of 1e2 … 1e4 short PUMA 560 composite rollouts (the general 3-D path of the
 //!   kernels; each its own fast-loop gain), GPU and CPU side by side;
 //! * per-step cost of planar compliant chains of 2 … 12 links (open loop, `full`), and the
@@ -88,6 +90,8 @@ pub struct BenchOptions {
     pub reps: usize,
     /// Largest batch (rollouts) of the batch cases.
     pub max_batch: usize,
+    /// Smallest batch (rollouts) of the batch cases (rounded up to a power of ten ≥ 100).
+    pub min_batch: usize,
     /// Threads of the "all threads" batch rows (default: all CPUs).
     pub threads: Option<usize>,
     /// Which engines the batch rows measure (auto: the CPU and, when there is an adapter,
@@ -288,6 +292,9 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
         );
     }
     let mut batch = 100;
+    while batch < o.min_batch {
+        batch *= 10;
+    }
     while batch <= o.max_batch.max(100) {
         for (ctx, compile_s) in gpus.iter().filter(|_| !distinct.is_empty()) {
             let jobs: Vec<crate::batch::gpu::GpuJob> = (0..batch)
@@ -328,7 +335,12 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
         let jobs: Vec<(usize, Vec<(ParamPath, f64)>)> = (0..batch)
             .map(|i| (i, vec![(alpha.clone(), 10.0 + (i % 50) as f64)]))
             .collect();
-        let mut threads_list = vec![1];
+        // One thread's rate is that of its rollouts, whatever the batch size: measured up to
+        // 1e4 rollouts, not repeated for the long batches.
+        let mut threads_list = vec![];
+        if all == 1 || batch <= 10_000 {
+            threads_list.push(1);
+        }
         if all > 1 {
             threads_list.push(all);
         }
@@ -480,6 +492,9 @@ fn chain3d_rows(o: &BenchOptions) -> Vec<BenchRow> {
     };
     let mut out = vec![];
     let mut batch = 100;
+    while batch < o.min_batch {
+        batch *= 10;
+    }
     while batch <= o.max_batch.clamp(100, 10_000) {
         if let Some(ctx) = &gpu
             && !distinct.is_empty()

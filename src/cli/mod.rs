@@ -98,6 +98,9 @@ pub enum Command {
         /// Largest batch of the batch cases (1e2, 1e3, … up to this many rollouts).
         #[arg(long, default_value_t = 10_000)]
         max_batch: usize,
+        /// Smallest batch of the batch cases (the powers of ten from 1e2 below it are skipped).
+        #[arg(long, default_value_t = 100)]
+        min_batch: usize,
         /// Threads of the all-threads batch rows (default: all CPUs).
         #[arg(long)]
         threads: Option<usize>,
@@ -533,6 +536,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             steps,
             reps,
             max_batch,
+            min_batch,
             threads,
             json,
             backend,
@@ -550,6 +554,12 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             if threads == Some(0) {
                 return Err("bench --threads must be ≥ 1".into());
             }
+            if min_batch > max_batch {
+                return Err(format!(
+                    "bench --min-batch {min_batch} must not exceed --max-batch {max_batch}"
+                )
+                .into());
+            }
             if let Some(p) = &json {
                 // Fail now, not after minutes of measuring.
                 std::fs::write(p, "").map_err(|e| format!("{}: {e}", p.display()))?;
@@ -559,6 +569,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 steps,
                 reps,
                 max_batch,
+                min_batch,
                 threads,
                 backend,
                 gpu_precision,
