@@ -226,22 +226,13 @@ pub fn run(o: BenchOptions) -> Vec<BenchRow> {
 
 /// Batches of short swarm rollouts through the sweep engine (module docs).
 fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
-    let dir = std::env::temp_dir().join(format!("flexarm-bench-{}", std::process::id()));
-    let file = dir.join("trlfj_swarm_short.toml");
-    let urdf_path = dir.join("trlfj.urdf");
     let text = SWARM
         .replace("robot = \"../urdf/trlfj.urdf\"", "robot = \"trlfj.urdf\"")
         .replace("duration = 5", "duration = 0.05")
         .replace("duration = 4 }", "duration = 0.04 }");
-    if std::fs::create_dir_all(&dir).is_err()
-        || std::fs::write(&urdf_path, TRLFJ).is_err()
-        || std::fs::write(&file, text).is_err()
-    {
+    let Some(base) = short_base("trlfj_swarm_short.toml", &text, ("trlfj.urdf", TRLFJ)) else {
         return vec![];
-    }
-    let base = BaseScenario::load(&file);
-    let _ = std::fs::remove_dir_all(&dir);
-    let Ok(base) = base else { return vec![] };
+    };
     let alpha = ParamPath::parse("controller.alpha").expect("valid path");
     let all = o.threads.unwrap_or_else(rayon::current_num_threads).max(1);
     let mut out = vec![];
@@ -432,6 +423,19 @@ fn scaling_rows(steps: usize, reps: usize) -> Vec<BenchRow> {
 }
 
 const TRLFJ: &str = include_str!("../../urdf/trlfj.urdf");
+
+/// A sweep base loaded from a shortened built-in scenario `text` written, with its URDF
+/// `(file name, text)`, to a temporary folder (removed again); `None` when that fails (the
+/// rows are then left out).
+fn short_base(file: &str, text: &str, (urdf_name, urdf): (&str, &str)) -> Option<BaseScenario> {
+    let dir = std::env::temp_dir().join(format!("flexarm-bench-{}-{file}", std::process::id()));
+    let written = std::fs::create_dir_all(&dir).is_ok()
+        && std::fs::write(dir.join(urdf_name), urdf).is_ok()
+        && std::fs::write(dir.join(file), text).is_ok();
+    let base = written.then(|| BaseScenario::load(&dir.join(file)));
+    let _ = std::fs::remove_dir_all(&dir);
+    base?.ok()
+}
 const SWARM: &str = include_str!("../../scenarios/trlfj_swarm.toml");
 const COMPOSITE: &str = include_str!("../../scenarios/trlfj_composite.toml");
 
@@ -442,21 +446,17 @@ const COMPOSITE: &str = include_str!("../../scenarios/trlfj_composite.toml");
 /// the timing, packing and read-back timed) and the CPU batch runner on all threads, in the
 /// same process.
 fn chain3d_rows(o: &BenchOptions) -> Vec<BenchRow> {
-    let dir = std::env::temp_dir().join(format!("flexarm-bench3d-{}", std::process::id()));
-    let file = dir.join("puma560_composite_short.toml");
     let text = PUMA_COMPOSITE
         .replace("../urdf/puma560_flex.urdf", "puma560_flex.urdf")
         .replace("duration = 3.0", "duration = 0.05")
         .replace("duration = 2.0 }", "duration = 0.04 }");
-    if std::fs::create_dir_all(&dir).is_err()
-        || std::fs::write(dir.join("puma560_flex.urdf"), PUMA).is_err()
-        || std::fs::write(&file, text).is_err()
-    {
+    let Some(base) = short_base(
+        "puma560_composite_short.toml",
+        &text,
+        ("puma560_flex.urdf", PUMA),
+    ) else {
         return vec![];
-    }
-    let base = BaseScenario::load(&file);
-    let _ = std::fs::remove_dir_all(&dir);
-    let Ok(base) = base else { return vec![] };
+    };
     let fast = ParamPath::parse("controller.fast_kp").expect("valid path");
     let value = |i: usize| 0.5 + 0.02 * (i % 50) as f64;
     let all = o.threads.unwrap_or_else(rayon::current_num_threads).max(1);
