@@ -391,6 +391,20 @@ fn random_batch_with(
     opts: BatchOptions,
     perturb: f64,
 ) -> Vec<Scenario> {
+    random_texts(kind, count, seed, opts, perturb)
+        .iter()
+        .map(|t| assemble(t, TRLFJ))
+        .collect()
+}
+
+/// The scenario texts of [`random_batch_with`].
+fn random_texts(
+    kind: Kind,
+    count: usize,
+    seed: u64,
+    opts: BatchOptions,
+    perturb: f64,
+) -> Vec<String> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|i| {
@@ -414,7 +428,7 @@ fn random_batch_with(
                     -perturb
                 );
             }
-            assemble(&t, TRLFJ)
+            t
         })
         .collect()
 }
@@ -503,7 +517,9 @@ fn check_kind_with(kind: Kind, seed: u64, max_gpu_only: usize, count: usize, opt
     // free swings with end stiction were 2–8 % apart (#138, #204) and swarm had 5. About half
     // of the closed-loop ones are CPU-sensitive too, only under other initial perturbations
     // (signs (−, +) or (+, +), sizes 3e-8–3e-7 rad, or 1e-8 on the shoulder alone: swarm 4 of
-    // those 5, composite 3 of 6, rigid 1 of 4); the open-loop ones under none of them.
+    // those 5, composite 3 of 6, rigid 1 of 4); the open-loop ones under none of them
+    // (#213: a motion-phase rest test that the CPU misses by 4.5 % and f32 cannot resolve,
+    // `open_loop_213_is_a_rest_test_near_threshold`).
     // The bounds add ≈ 30 % for other devices' rounding (fused multiply-adds differ).
     assert!(
         gpu_only.len() <= max_gpu_only,
@@ -536,6 +552,77 @@ fn composite_matches_cpu() {
 #[test]
 fn open_loop_matches_cpu() {
     check_kind(Kind::OpenLoop, 4, 3);
+}
+
+/// Open-loop #213 of [`open_loop_matches_cpu`]'s batch (seed 4: `thesis` coupling, RK4, LuGre
+/// with `stiction_end` on both joints, ideal sensors), its one GPU-only rollout beyond 1 %:
+/// the f32 kernels' elbow final error is −0.14336 rad against the CPU's −0.13840 (3.6 %), and
+/// the CPU does not move under any initial-state perturbation tried. The cause is a discrete
+/// event on a threshold that f32 cannot resolve, not a state that f32 loses: the elbow motor
+/// sticks at 0.24 s (the link swings on the spring), its creep velocity crosses zero at
+/// 0.4365 s, and there the CPU's speed is 1.045e-9 rad/s, 4.5 % above the rest test of
+/// `FrictionLaw::motion_phase` (speed < 1e-9 rad/s ends the deceleration phase, and with it
+/// the `stiction_end` level). The CPU just misses the test and keeps the end stiction; the
+/// f32 kernel's speed there is 0 (its stuck-joint speed is v_free − w τ, a difference of
+/// nearly equal f32 values: over the stick, 0.25–0.436 s, it is 7e-10 rad/s RMS and 3.3e-9 at
+/// most from the CPU's, in steps of 2^-31 = 4.7e-10), so it passes the test, takes the start
+/// stiction, and the motor breaks away at 0.44 s. Measured on llvmpipe: the f64 kernels with
+/// the rest test moved from 1e-9 to 1.1e-9 rad/s (`FLEXARM_SHADER_DIR`) give the f32 result
+/// (−0.1433590), with 0.95e-9 the CPU's. The stuck joint's friction torque is 1.2e-6 N·m
+/// (2e-6 relative) apart between f32 and the CPU; the CPU with the elbow torque moved by
+/// 3e-6 relative keeps its result, by 5e-6 (2.9e-6 N·m) it flips to the f32 kernel's. No
+/// formulation change fits: resolving 4.5e-11 rad/s would need the whole smooth step
+/// (a friction-free velocity increment of ~1e-2 rad/s per step) to ~1e-9 relative, i.e.
+/// two-float arithmetic through the dynamics, not only in the state sums.
+#[test]
+fn open_loop_213_is_a_rest_test_near_threshold() {
+    use flexarm::batch::rollout::run_rollout_cached;
+    let text = random_texts(Kind::OpenLoop, 214, 4, BatchOptions::default(), 0.0).remove(213);
+    let sc = assemble(&text, TRLFJ);
+    let cpu = run_rollout_cached(&sc, None, Some(1)).expect("cpu");
+    let ts = cpu.trajectory.as_ref().expect("trajectory");
+    // The elbow motor's least speed around its zero crossing, 0.43–0.44 s.
+    let (t_min, v_min) =
+        ts.t.iter()
+            .zip(&ts.v_motor[1])
+            .filter(|(t, _)| (0.43..=0.44).contains(*t))
+            .map(|(t, v)| (*t, v.abs()))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+    eprintln!("#213: elbow motor speed {v_min:e} rad/s at {t_min} s");
+    // Measured 1.045e-9 at 0.4365 s: above the rest test, by less than 10 %.
+    assert!(
+        v_min >= 1e-9 && v_min < 1.1e-9,
+        "#213: elbow motor speed {v_min:e} rad/s at {t_min} s is not near the 1e-9 rest test"
+    );
+    let elbow = |r: &RolloutRecord| r.metrics["joints.elbow.final_err_rad"];
+    let torque_line = text.lines().find(|l| l.starts_with("torque = ")).unwrap();
+    let y = torque_line.rsplit("elbow = ").next().unwrap();
+    let y: f64 = y.trim_end_matches(" }").parse().unwrap();
+    let moved = |rel: f64| {
+        let line = torque_line.replace(
+            &format!("elbow = {y}"),
+            &format!("elbow = {}", y * (1.0 + rel)),
+        );
+        assert_ne!(line, torque_line);
+        run_rollout(&assemble(&text.replace(torque_line, &line), TRLFJ)).expect("cpu")
+    };
+    let (base, flipped) = (elbow(&cpu), elbow(&moved(5e-6)));
+    eprintln!("#213: CPU elbow final error {base}, with the elbow torque × (1 + 5e-6) {flipped}");
+    // Measured −0.138398 and −0.143361 (3.6 %); with 3e-6 −0.138399.
+    assert!(
+        (flipped - base).abs() > 0.02 * base.abs(),
+        "#213: the CPU does not flip under a 5e-6 torque change: {base} vs {flipped}"
+    );
+    let Some(ctx) = context() else { return };
+    let gpu = run_both(&ctx, std::slice::from_ref(&sc)).1.remove(0);
+    eprintln!("#213: f32 kernel elbow final error {}", elbow(&gpu));
+    // Measured −0.1433588: the flipped CPU run's branch, 1.5e-5 relative from it.
+    assert!(
+        (elbow(&gpu) - flipped).abs() <= 1e-3 * flipped.abs(),
+        "#213: the device ({}) is on neither branch: CPU {base}, flipped CPU {flipped}",
+        elbow(&gpu)
+    );
 }
 
 // The tracking observer and the static Stribeck law, 64 rollouts each (not 256): the Stribeck
@@ -928,14 +1015,17 @@ fn f64_kernels_match_cpu_per_kind() {
     }
 }
 
-/// Rollouts per kind of the f64 comparison: 64, not 256 (CI time on llvmpipe: the four
-/// kinds took ≈ 120 s here, kernel compilation included).
-const F64_BATCH: usize = 64;
+/// Rollouts per kind of the f64 comparison: the 256. On llvmpipe (Mesa's shader
+/// cache off, as in a clean CI run) the four kinds took 46 s of CPU time (85 s wall on this
+/// shared machine), against 34 s (55 s) at 64: the kernel compiles (two shapes per kind) do
+/// not grow with the count, the rollouts are cheap.
+const F64_BATCH: usize = 256;
 /// Relative tolerance of the f64 comparison (beyond it a rollout must be one the CPU itself
-/// moves by more under a 1e-13 rad perturbation). Measured on llvmpipe with 1e-6: the
-/// median per-rollout gap is 0 to 1e-15 in every kind; beyond 1e-6 were 9 swarm, 6 rigid,
-/// 7 composite and 0 open-loop rollouts, all hypersensitive (the CPU moved by 1e-13 rad
-/// differs from itself by 1e-4 … 36 relative); the largest open-loop gap 1.1e-13.
+/// moves by more under a 1e-13 rad perturbation). Measured on llvmpipe, 256 per kind: the
+/// median per-rollout gap is 0 to 3e-15 in every kind; beyond 1e-9 were 23 swarm, 25 rigid,
+/// 31 composite and 0 open-loop rollouts (their gaps 3.4e-9 … 26), all hypersensitive (the
+/// CPU moved by 1e-13 rad differs from itself by 2.5e-5 … 36 there); the largest open-loop
+/// gap 1.9e-12.
 const F64_TOL: f64 = 1e-9;
 
 /// The shipped grid sweep on the f64 kernels: the criterion, the same best grid
