@@ -32,6 +32,10 @@ enum Kind {
     Rigid,
     Composite,
     Swarm,
+    /// `Controller::MotorPid` (the identification experiments' motor PID, no scenario kind):
+    /// the scenario's controller is open loop, and [`controller_of`] builds the PID from its
+    /// `[identification] pid_bandwidth_hz` as `identify` does.
+    MotorPid,
 }
 
 /// Friction of the plant in a random rollout.
@@ -203,6 +207,14 @@ fn random_scenario(
                 u(rng, 0.5, 2.0)
             )
         }
+        Kind::MotorPid => {
+            t += &format!(
+                "kind = \"open_loop\"\n[identification]\n\
+                 pid_bandwidth_hz = {{ shoulder = {}, elbow = {} }}\n",
+                u(rng, 5.0, 30.0),
+                u(rng, 5.0, 30.0)
+            )
+        }
         Kind::Swarm => {
             t += &format!(
                 "kind = \"swarm\"\nmodel = \"{model}\"\ninitial_gains = {{ shoulder = {}, elbow = {} }}\n\
@@ -353,11 +365,54 @@ fn compare_inner(
     }
 }
 
+/// The controller of a random rollout: the scenario's, or for [`Kind::MotorPid`] batches (an
+/// `[identification]` section) the motor PID of `identify` (`PidGains::for_inertia` with the
+/// rotor inertia of the compliant joint and the section's bandwidth).
+fn controller_of(sc: &Scenario) -> Controller {
+    use flexarm::control::pid::{MotorPid, PidGains};
+    match &sc.spec.identification {
+        Some(id) => Controller::MotorPid(MotorPid::new(
+            sc.model
+                .joints
+                .iter()
+                .map(|j| {
+                    assert!(j.is_compliant());
+                    PidGains::for_inertia(j.rotor_inertia(), id.pid_bandwidth_hz.get(&j.name))
+                })
+                .collect(),
+        )),
+        None => build_controller(sc).expect("controller"),
+    }
+}
+
+/// The CPU run of one rollout under [`controller_of`] (`run_rollout` for the scenario kinds;
+/// the native runner's loop with the motor PID otherwise).
+fn cpu_record(sc: &Scenario) -> RolloutRecord {
+    use flexarm::batch::rollout::record_of;
+    use flexarm::control::plant::{NativePlant, SensedPlant};
+    use flexarm::scenario::runner;
+    if sc.spec.identification.is_none() {
+        return run_rollout(sc).expect("cpu");
+    }
+    let sim = runner::build_simulator(sc);
+    let st = runner::initial_state(sc, &sim);
+    let info = runner::BackendInfo {
+        backend: "native".into(),
+        rotor_coupling: sim.dynamics().variant().name().to_string(),
+        integrator: sim.integrator().name().to_string(),
+    };
+    let native = NativePlant::new(sim, st).with_tip_frame(sc.tip_frame);
+    let mut plant = SensedPlant::new(native, runner::sensor_options(sc));
+    let opts = runner::RunOptions {
+        progress: false,
+        record: runner::Recording::Off,
+        no_histories: true,
+    };
+    record_of(&runner::run_loop(sc, &mut plant, &controller_of(sc), info, opts).summary)
+}
+
 fn run_both(ctx: &GpuContext, scs: &[Scenario]) -> (Vec<RolloutRecord>, Vec<RolloutRecord>) {
-    let cs: Vec<Controller> = scs
-        .iter()
-        .map(|s| build_controller(s).expect("controller"))
-        .collect();
+    let cs: Vec<Controller> = scs.iter().map(controller_of).collect();
     let jobs: Vec<GpuJob> = scs
         .iter()
         .zip(&cs)
@@ -374,7 +429,7 @@ fn run_both(ctx: &GpuContext, scs: &[Scenario]) -> (Vec<RolloutRecord>, Vec<Roll
         .into_iter()
         .map(|r| r.expect("rollout"))
         .collect();
-    let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+    let cpu: Vec<RolloutRecord> = scs.iter().map(cpu_record).collect();
     (cpu, gpu)
 }
 
@@ -463,8 +518,7 @@ fn check_kind_with(kind: Kind, seed: u64, max_gpu_only: usize, count: usize, opt
     }
     // The CPU against itself, perturbed: which rollouts are this sensitive in f64.
     let moved = random_batch_with(kind, count, seed, opts, F32_PERTURBATION);
-    let cpu_moved: Vec<RolloutRecord> =
-        moved.iter().map(|s| run_rollout(s).expect("cpu")).collect();
+    let cpu_moved: Vec<RolloutRecord> = moved.iter().map(cpu_record).collect();
     let mut own = Gap {
         lenient: true,
         ..Default::default()
@@ -552,6 +606,18 @@ fn composite_matches_cpu() {
 #[test]
 fn open_loop_matches_cpu() {
     check_kind(Kind::OpenLoop, 4, 3);
+}
+
+/// The motor PID of the identification experiments (`Controller::MotorPid`; the issue's
+/// "PID"), 5–30 Hz bandwidths on the motor coordinates, 256 rollouts of the same random
+/// plants. Measured on llvmpipe: none diverged, 1 rollout beyond 1 % (#97, an elbow final
+/// error 1.4 % apart, which the CPU's own perturbed run also moves beyond 1 %; the CPU moves
+/// 14 beyond 1 % under the perturbation), GPU-only 0; bound 2 for other devices' rounding.
+/// 45 s wall on this loaded 2-core machine (one more kernel shape: the controller kind is a
+/// header constant).
+#[test]
+fn motor_pid_matches_cpu() {
+    check_kind(Kind::MotorPid, 5, 2);
 }
 
 /// Open-loop #213 of [`open_loop_matches_cpu`]'s batch (seed 4: `thesis` coupling, RK4, LuGre
