@@ -2,6 +2,12 @@
 //!
 //! Tests that need an adapter skip, saying why, when there is none — unless
 //! `FLEXARM_REQUIRE_GPU=1` (CI, with the software Vulkan device), where they fail.
+//!
+//! Built without the `f64` feature only: the feature switches rapier's precision, and neither
+//! the kernels nor the native CPU runner they are checked against use rapier, so CI's second
+//! pass (`--no-default-features --features f64`, `.ci/run`) would repeat these tests
+//! identically (minutes of kernel compilation on llvmpipe).
+#![cfg(not(feature = "f64"))]
 
 use flexarm::batch::gpu::{GpuContext, GpuJob, SplitLimits, gpu_supported, run_batch};
 use flexarm::batch::rollout::{RolloutRecord, run_rollout};

@@ -6,6 +6,12 @@
 //!
 //! Tests that need an adapter skip, saying why, when there is none — unless
 //! `FLEXARM_REQUIRE_GPU=1` (CI, with the software Vulkan device), where they fail.
+//!
+//! Built without the `f64` feature only: the feature switches rapier's precision, and neither
+//! the kernels nor the native CPU runner they are checked against use rapier, so CI's second
+//! pass (`--no-default-features --features f64`, `.ci/run`) would repeat these tests
+//! identically (minutes of kernel compilation on llvmpipe).
+#![cfg(not(feature = "f64"))]
 
 use flexarm::batch::gpu::{GpuContext, GpuJob, gpu_supported, run_batch};
 use flexarm::batch::rollout::{RolloutRecord, run_rollout};
@@ -449,9 +455,76 @@ fn random_texts(
         .collect()
 }
 
+/// The initial-state perturbation of the CPU's own sensitivity runs for the planar arm, rad:
+/// about one f32 ulp of a link angle near 1 rad (as `F32_PERTURBATION` of tests/gpu.rs).
+const F32_PERTURBATION: f64 = 1e-7;
+
+/// The same for the spatial arms (PUMA 560, 8-joint chain), rad. A start moved by 1e-7 rad
+/// decays in these closed loops before their discrete events (encoder counts, stick/slip),
+/// while the general path's f32 rounding keeps entering at every step through the tree
+/// passes and the 8 × 8 Schur factorization: measured on llvmpipe, of the rollouts beyond
+/// 1 % that the CPU does not reach under 1e-7 rad (PUMA composite 40, chain8 42 of 256), the
+/// CPU reaches 25 and 20 under 1e-6 rad and 31 and 34 under 1e-5 rad. So the 3-D tests ask
+/// "is this rollout ill-conditioned at the 1 % level?" with 1e-5 rad (80 ulps of 1 rad), and
+/// bound the rest.
+const PERTURBATION_3D: f64 = 1e-5;
+
+/// Of the rollouts `beyond` (CPU against the device beyond 1 % or flipped), those the CPU
+/// itself does not move beyond 1 % (nor flip) when the initial link positions of `texts`
+/// (the batch's scenario texts) move by `perturbation` rad, signs alternating over the
+/// joints: the device-only gaps.
+fn device_only(
+    arm: &Arm,
+    texts: &[String],
+    cpu: &[RolloutRecord],
+    beyond: &[usize],
+    label: &str,
+    perturbation: f64,
+) -> Vec<usize> {
+    let moved: Vec<String> = arm
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(k, j)| {
+            let d = if k % 2 == 0 { 1.0 } else { -1.0 } * perturbation;
+            format!("{j} = {d:e}")
+        })
+        .collect();
+    let initial = format!("[initial]\nq_link = {{ {} }}\n", moved.join(", "));
+    let mut own = Gap::default();
+    for &i in beyond {
+        let sc = assemble(&format!("{}{initial}", texts[i]), &arm.urdf);
+        let m = run_rollout(&sc).expect("cpu");
+        compare(i, &sc, &cpu[i], &m, &mut own, "cpu-moved");
+    }
+    let only: Vec<usize> = beyond
+        .iter()
+        .copied()
+        .filter(|i| !own.rollouts_beyond.contains(i))
+        .collect();
+    eprintln!(
+        "{label}: of {} rollouts beyond 1 % or flipped, the CPU moved by {perturbation:e} \
+         rad is itself beyond in {}; device-only {} {only:?}",
+        beyond.len(),
+        own.rollouts_beyond.len(),
+        only.len()
+    );
+    only
+}
+
 /// GPU vs CPU over `count` random rollouts of `kind` on `arm`; at most `max_beyond` rollouts
-/// with a metric beyond 1 % or a stability flip.
-fn check(arm: &Arm, label: &str, kind: Kind, count: usize, seed: u64, max_beyond: usize) {
+/// with a metric beyond 1 % or a stability flip, and of them at most `max_device_only` that
+/// the CPU does not reach itself under a start perturbation of [`PERTURBATION_3D`]
+/// ([`device_only`]).
+fn check(
+    arm: &Arm,
+    label: &str,
+    kind: Kind,
+    count: usize,
+    seed: u64,
+    max_beyond: usize,
+    max_device_only: usize,
+) {
     let Some(ctx) = context() else { return };
     // One kernel shape per test (llvmpipe compiles each shape for minutes on this machine):
     // the coupling fixed per controller kind, friction on every joint.
@@ -459,7 +532,8 @@ fn check(arm: &Arm, label: &str, kind: Kind, count: usize, seed: u64, max_beyond
         Kind::OpenLoop | Kind::Composite => "full",
         Kind::Rigid | Kind::Swarm => "reduced",
     };
-    let scs = random_batch(arm, kind, count, seed, Some(coupling), false);
+    let texts = random_texts(arm, kind, count, seed, Some(coupling), false);
+    let scs: Vec<Scenario> = texts.iter().map(|t| assemble(t, &arm.urdf)).collect();
     let t0 = std::time::Instant::now();
     let gpu = gpu_records(&ctx, &scs);
     let t1 = std::time::Instant::now();
@@ -494,9 +568,29 @@ fn check(arm: &Arm, label: &str, kind: Kind, count: usize, seed: u64, max_beyond
     if !gap.failures.is_empty() || !gap.stability_mismatch.is_empty() {
         eprintln!("{:#?}\n{:#?}", gap.failures, gap.stability_mismatch);
     }
+    let label = format!("{label} {kind:?}");
+    let only = device_only(
+        arm,
+        &texts,
+        &cpu,
+        &gap.rollouts_beyond,
+        &label,
+        PERTURBATION_3D,
+    );
+    for i in &only {
+        let tag = format!(" #{i} ");
+        if let Some(f) = gap.failures.iter().find(|f| f.contains(&tag)) {
+            eprintln!("  device-only: {f}");
+        }
+    }
+    assert!(
+        only.len() <= max_device_only,
+        "{label}: {} device-only rollouts beyond 1 % (bound {max_device_only}): {only:?}",
+        only.len()
+    );
     assert!(
         gap.rollouts_beyond.len() <= max_beyond,
-        "{label} {kind:?}: {} rollouts beyond 1 % or flipped (bound {max_beyond}): {:?}",
+        "{label}: {} rollouts beyond 1 % or flipped (bound {max_beyond}): {:?}",
         gap.rollouts_beyond.len(),
         gap.rollouts_beyond
     );
@@ -523,34 +617,45 @@ fn puma_smoke_composite() {
     );
 }
 
-/// Rollouts per controller kind in the random comparisons: 64, not the issue's 256 —
-/// llvmpipe ran 64 PUMA rollouts of one kind in 45–420 s on this shared 2-core machine.
-const COUNT: usize = 64;
+/// Rollouts per controller kind in the random comparisons: the issue's 256. Measured on
+/// llvmpipe (this shared 2-core machine at load 6–9, Mesa's shader cache off as in a clean CI
+/// run; one test at a time): the four PUMA tests took 3.6–4.4 min of wall time each at 256
+/// (device 91–112 s — one kernel compile plus 256 rollouts —, CPU 9–13 s) against 0.9–2.3 min
+/// at 64. The bounds below: the measured count (rollouts beyond 1 % or flipped, and of them
+/// the device-only ones of [`PERTURBATION_3D`]) plus about 30 % for other devices' rounding
+/// (fused multiply-adds differ). Most rollouts beyond 1 % have a discrete event (an encoder
+/// count of the realistic loop, a Coulomb stick/slip switch; `check` lists the smooth ones
+/// apart); none diverged.
+const COUNT: usize = 256;
 
 #[test]
 fn puma_open_loop_matches_cpu() {
-    // Measured on llvmpipe: 0 of 64 beyond 1 % (largest gap 1.3e-5 relative), no flip.
-    check(&puma(), "puma", Kind::OpenLoop, COUNT, 11, 2);
+    // Measured on llvmpipe: 0 of 256 beyond 1 % (largest gap 5.7e-5 relative), no flip. The
+    // ideal-sensor half of this batch (one control period per step) has more tables than one
+    // storage buffer holds (127 distinct desired motions, > 128 MiB): the batch runner cuts
+    // such a group into chunks whose tables fit (`run_batch_with`; here 122 + 5 rollouts).
+    check(&puma(), "puma", Kind::OpenLoop, COUNT, 11, 2, 2);
 }
 
 #[test]
 fn puma_rigid_matches_cpu() {
-    // Measured on llvmpipe: 10 of 64 beyond 1 % (9 with a discrete event, 1 smooth: a
-    // near-zero wrist final error), no stability flip.
-    check(&puma(), "puma", Kind::Rigid, COUNT, 12, 13);
+    // Measured on llvmpipe: 48 of 256 beyond 1 % (37 with a discrete event, 11 smooth),
+    // device-only 36 at 1e-7 rad, 23 at 1e-5 rad; no stability flip.
+    check(&puma(), "puma", Kind::Rigid, COUNT, 12, 62, 30);
 }
 
 #[test]
 fn puma_composite_matches_cpu() {
-    // Measured on llvmpipe: 11 of 64 beyond 1 % (10 with a discrete event, 1 smooth), no
-    // stability flip.
-    check(&puma(), "puma", Kind::Composite, COUNT, 13, 14);
+    // Measured on llvmpipe: 61 of 256 beyond 1 % (56 with a discrete event, 5 smooth),
+    // device-only 40 at 1e-7 rad, 9 at 1e-5 rad; no stability flip.
+    check(&puma(), "puma", Kind::Composite, COUNT, 13, 80, 12);
 }
 
 #[test]
 fn puma_swarm_matches_cpu() {
-    // Measured on llvmpipe: 10 of 64 beyond 1 %, all with a discrete event, no flip.
-    check(&puma(), "puma", Kind::Swarm, COUNT, 14, 13);
+    // Measured on llvmpipe: 35 of 256 beyond 1 % (29 with a discrete event, 6 smooth),
+    // device-only 22 at 1e-7 rad, 10 at 1e-5 rad; no stability flip.
+    check(&puma(), "puma", Kind::Swarm, COUNT, 14, 46, 13);
 }
 
 /// Largest deviation of a GPU trajectory from the CPU's: (signal, row, cpu, gpu) beyond
@@ -684,6 +789,7 @@ fn trlfj() -> Arm {
 #[test]
 fn planar_through_general_path_matches_planar_path() {
     let Some(mut ctx) = context() else { return };
+    let mut broken = vec![];
     for (kind, seed) in [
         (Kind::OpenLoop, 21),
         (Kind::Rigid, 22),
@@ -696,19 +802,21 @@ fn planar_through_general_path_matches_planar_path() {
             Kind::OpenLoop | Kind::Composite => "full",
             Kind::Rigid | Kind::Swarm => "reduced",
         };
-        let scs = random_batch(&trlfj(), kind, COUNT_PLANAR, seed, Some(coupling), false);
+        let texts = random_texts(&trlfj(), kind, COUNT_PLANAR, seed, Some(coupling), false);
+        let scs: Vec<Scenario> = texts.iter().map(|t| assemble(t, TRLFJ)).collect();
         ctx.set_general_path(false);
         let planar = gpu_records(&ctx, &scs);
         ctx.set_general_path(true);
         let general = gpu_records(&ctx, &scs);
         let cpu: Vec<RolloutRecord> = scs.iter().map(|s| run_rollout(s).expect("cpu")).collect();
-        // Bounds: measured on llvmpipe (64 rollouts per kind) 0 rollouts beyond 1 % between
-        // the two device paths in every kind (largest gap 0.22 %), and 2 (rigid: near-
-        // threshold tip final errors) between the CPU and the general path; plus slack for
-        // other devices' f32 rounding (fused multiply-adds differ).
-        for (what, a, bound) in [
-            ("planar vs general", &planar, 2),
-            ("cpu vs general", &cpu, 4),
+        // Bounds: PLANAR_BOUNDS (measured counts and their slack there).
+        for (what, a, (bound, only_bound)) in [
+            ("planar vs general", &planar, (PLANAR_BOUNDS.0, None)),
+            (
+                "cpu vs general",
+                &cpu,
+                (PLANAR_BOUNDS.1, Some(PLANAR_BOUNDS.2)),
+            ),
         ] {
             let mut gap = Gap::default();
             for i in 0..scs.len() {
@@ -731,32 +839,73 @@ fn planar_through_general_path_matches_planar_path() {
                 gap.unstable_both,
                 gap.rollouts_beyond
             );
-            assert!(
-                gap.rollouts_beyond.len() <= bound,
-                "{what} {kind:?}: {} beyond (bound {bound}): {:#?}",
-                gap.rollouts_beyond.len(),
-                gap.failures
-            );
+            if gap.rollouts_beyond.len() > bound {
+                broken.push(format!(
+                    "{what} {kind:?}: {} beyond (bound {bound}): {:#?}",
+                    gap.rollouts_beyond.len(),
+                    gap.failures
+                ));
+            }
+            if let Some(only_bound) = only_bound {
+                let label = format!("trlfj {what} {kind:?}");
+                let only = device_only(
+                    &trlfj(),
+                    &texts,
+                    &cpu,
+                    &gap.rollouts_beyond,
+                    &label,
+                    F32_PERTURBATION,
+                );
+                if only.len() > only_bound {
+                    broken.push(format!(
+                        "{label}: {} device-only (bound {only_bound}): {only:?}",
+                        only.len()
+                    ));
+                }
+            }
         }
     }
+    assert!(broken.is_empty(), "{broken:#?}");
 }
 
 /// Rollouts per controller kind of the planar cross-check.
-const COUNT_PLANAR: usize = 64;
+const COUNT_PLANAR: usize = 256;
+/// Bounds of the planar cross-check per kind: rollouts beyond 1 % between the two device
+/// paths; between the CPU and the general path; and of those, device-only ([`device_only`]
+/// at [`F32_PERTURBATION`], as tests/gpu.rs). Measured on llvmpipe, 256 per kind: between the
+/// device paths 0 in every kind (largest gap 0.41 %, swarm); CPU against the general path 0
+/// (open loop), 5 (rigid: near-threshold tip and elbow final errors), 2 (composite), 1
+/// (swarm), device-only 0, 3, 1, 0; plus slack for other devices' rounding. The test took
+/// 4.3 min (wall, one test at a time, load 6–9) against 2.3 min at 64 per kind.
+const PLANAR_BOUNDS: (usize, usize, usize) = (2, 7, 4);
 
 /// The 8-joint spatial chain, composite controller (`full` coupling: 16 tree bodies; one
-/// kernel shape: LuGre or Coulomb–viscous on the five friction joints). Measured on llvmpipe:
-/// 7 of 32 rollouts beyond 1 %, 6 with a discrete event (encoder count or Coulomb stick/slip),
-/// one smooth (#22: a 1.7e-4 rad final error of a LuGre joint come to rest, 6.8 % apart); no
-/// stability flip (1 diverged on both, at the same instant); bound 9 (one of slack for other
-/// devices' rounding). The whole test took 97 s of CPU time there, most of it compiling the
-/// 16-body kernel (one compile of this shape ≈ 100 s of CPU against ≈ 20 s for a 2-joint
-/// chain: LLVM's register allocation of the fully inlined kernel, about 40 % of it in the tree
-/// passes, measured by probing the kernel's parts).
+/// kernel shape: LuGre or Coulomb–viscous on the five friction joints). Measured on llvmpipe,
+/// 256 rollouts: 74 beyond 1 %, 62 with a discrete event (encoder count or Coulomb
+/// stick/slip), 12 smooth; no stability flip (7 diverged on both, at the same instants). The
+/// CPU itself moves 32 of the 74 beyond 1 % under a 1e-7 rad start perturbation and 66 under
+/// 1e-5 rad ([`PERTURBATION_3D`]); the other 8 are all small final errors of LuGre joints come
+/// to rest (3.5e-6 … 1.03e-3 rad, 1.1e-5 … 2.4e-5 rad apart: just above the 1e-5 floor).
+/// Bounds 96 and 11 (+30 % for other devices' rounding). Cost: one compile of this 16-body
+/// shape ≈ 100 s of CPU (against ≈ 20 s for a 2-joint chain: LLVM's register allocation of
+/// the fully inlined kernel, about 40 % of it in the tree passes, measured by probing the
+/// kernel's parts); the test took 4.1 min of wall time here at 256 (device 232 s, CPU
+/// 20 s) against 1.7 min at 32.
 #[test]
 fn chain8_composite_matches_cpu() {
-    check(&chain8(), "chain8", Kind::Composite, 32, 31, 9);
+    check(
+        &chain8(),
+        "chain8",
+        Kind::Composite,
+        CHAIN8_COUNT,
+        31,
+        96,
+        11,
+    );
 }
+
+/// Rollouts of the 8-joint chain test: the issue's 256.
+const CHAIN8_COUNT: usize = 256;
 
 /// The divergence-time gap of TRLFJ swarm #45 of seed 24 (planar cross-check, `reduced`,
 /// RK4, LuGre, ideal sensors, α = β ≈ 81: a gain run-away): CPU 0.0627 s, general device path

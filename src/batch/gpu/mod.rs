@@ -487,7 +487,15 @@ pub fn run_batch_with(
         let by_dispatch = l.max_workgroups as usize
             * l.max_workgroups.min(65535) as usize
             * pack::WORKGROUP as usize;
-        let chunk = by_buffer.min(by_dispatch).min(l.max_rollouts).max(1);
+        // Every rollout of a chunk may have its own desired motion: cut the chunk so that its
+        // tables (row_stride × (periods + 1) floats each) fit one storage buffer.
+        let table_bytes = (ctx.precision.bytes() * shape.row_stride * (shape.periods + 1)) as u64;
+        let by_table = (ctx.device_buffer_bytes / table_bytes.max(1)).max(1) as usize;
+        let chunk = by_buffer
+            .min(by_dispatch)
+            .min(l.max_rollouts)
+            .min(by_table)
+            .max(1);
         for part in members.chunks(chunk) {
             // The distinct tables of this chunk, concatenated.
             let mut table: Vec<f64> = Vec::new();
