@@ -664,7 +664,7 @@ fn open_loop_213_is_a_rest_test_near_threshold() {
     eprintln!("#213: elbow motor speed {v_min:e} rad/s at {t_min} s");
     // Measured 1.045e-9 at 0.4365 s: above the rest test, by less than 10 %.
     assert!(
-        v_min >= 1e-9 && v_min < 1.1e-9,
+        (1e-9..1.1e-9).contains(&v_min),
         "#213: elbow motor speed {v_min:e} rad/s at {t_min} s is not near the 1e-9 rest test"
     );
     let elbow = |r: &RolloutRecord| r.metrics["joints.elbow.final_err_rad"];
