@@ -1,9 +1,9 @@
 //! `flexarm piezo …`: piezo-patch vibration suppression studies (see [`crate::piezo`]).
 
+use crate::piezo::control::{ControlLaw, PiezoControl};
 use crate::piezo::delay::stability_map;
 use crate::piezo::gains::{GainsOptions, run as run_gains};
 use crate::piezo::place::{PlaceOptions, run};
-use crate::piezo::sim::Feedback;
 use crate::piezo::{FlpFile, Mount, PiezoBeam, Sensor};
 use clap::{Args, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -165,9 +165,11 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             }
             let opt = PlaceOptions {
                 modes,
-                feedback: (!no_transient).then_some(Feedback {
-                    gain_p: gain.unwrap_or(f.study.gain_v_per_strain),
-                    gain_rate: rate_gain,
+                feedback: (!no_transient).then_some(PiezoControl {
+                    law: ControlLaw::from_gains(
+                        gain.unwrap_or(f.study.gain_v_per_strain),
+                        rate_gain,
+                    ),
                     delay_s: delay,
                     v_max: f.study.v_max,
                 }),

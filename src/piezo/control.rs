@@ -41,7 +41,6 @@
 //! ẇ⁺ = ẇ⁻ + M_ww⁻¹ M_wθ θ̇⁻, and the beam continues as a cantilever clamped to the locked hub
 //! (M_ww, K_ww: clamped beam with its patch and tip mass).
 
-use super::sim::Feedback;
 use super::{ModalModel, Mount, PiezoBeam, PiezoError};
 use crate::dynamics::beam::fe::generalized_symmetric_eigen;
 use nalgebra::{DMatrix, DVector, LU};
@@ -65,7 +64,7 @@ pub enum ControlLaw {
         /// K_r, V·s per unit strain.
         k_r: f64,
     },
-    /// u = −K_c ε(t − τ_d) − K_r ε̇(t − τ_d) (the law of [`Feedback`]).
+    /// u = −K_c ε(t − τ_d) − K_r ε̇(t − τ_d).
     ProportionalRate {
         /// K_c, V per unit strain.
         k_c: f64,
@@ -169,24 +168,15 @@ impl PiezoControl {
     }
 }
 
-impl From<Feedback> for PiezoControl {
-    /// The law of [`Feedback`] (K_c and K_r both, or one of them, or none). Note one
-    /// difference of the engines: [`simulate`] treats an undelayed saturated loop implicitly,
-    /// [`super::sim::transient`] samples it with one step of delay.
-    fn from(f: Feedback) -> PiezoControl {
-        let law = match (f.gain_p != 0.0, f.gain_rate != 0.0) {
+impl ControlLaw {
+    /// The law u = −K_c ε − K_r ε̇ of the given gains (V per unit strain, V·s per unit
+    /// strain): [`ControlLaw::Off`], P, strain rate or both, by which gains are non-zero.
+    pub fn from_gains(k_c: f64, k_r: f64) -> ControlLaw {
+        match (k_c != 0.0, k_r != 0.0) {
             (false, false) => ControlLaw::Off,
-            (true, false) => ControlLaw::Proportional { k_c: f.gain_p },
-            (false, true) => ControlLaw::StrainRate { k_r: f.gain_rate },
-            (true, true) => ControlLaw::ProportionalRate {
-                k_c: f.gain_p,
-                k_r: f.gain_rate,
-            },
-        };
-        PiezoControl {
-            law,
-            delay_s: f.delay_s,
-            v_max: f.v_max,
+            (true, false) => ControlLaw::Proportional { k_c },
+            (false, true) => ControlLaw::StrainRate { k_r },
+            (true, true) => ControlLaw::ProportionalRate { k_c, k_r },
         }
     }
 }
@@ -239,8 +229,8 @@ impl Manoeuvre {
 pub enum Initial {
     /// At rest, undeformed.
     Rest,
-    /// At rest in the static shape of a tip load with this tip deflection, m (as
-    /// [`super::sim::initial_shape`]); filter at rest.
+    /// At rest in the static shape of a tip load with this tip deflection, m
+    /// ([`initial_shape`]); filter at rest.
     TipDeflection(f64),
     /// Given FE coordinates and velocities (dof order of the model) and PPF filter state.
     State {
@@ -311,6 +301,30 @@ pub fn rms_window(t: &[f64], y: &[f64], t0: f64, t1: f64) -> f64 {
         }
     }
     if n == 0 { 0.0 } else { (s / n as f64).sqrt() }
+}
+
+/// (q0, eigenvalues ω², mass-normalized eigenvectors Φ) of [`initial_shape`].
+pub type InitialShape = (DVector<f64>, Vec<f64>, DMatrix<f64>);
+
+/// Static elastic deflection shape under a tip load, scaled to tip deflection `w0` (m):
+/// q0 = Σ_j φ_j (φ_jᵀ t)/ω_j² over the elastic modes (a pseudo-inverse K⁺ t, so that it also
+/// serves the free hub, whose K is singular), and the modal decomposition (ω², Φ) it used.
+pub fn initial_shape(pb: &PiezoBeam, w0: f64) -> Result<InitialShape, PiezoError> {
+    let (lam, phi) = generalized_symmetric_eigen(pb.fe.mass_matrix(), pb.fe.stiffness_matrix())?;
+    // The free hub has exactly one rigid-body mode (the hub rotation, ω² = 0 up to round-off,
+    // first in the ascending order); the clamped beam none. Skip it by count, not by a
+    // threshold on ω²/ω²_max: on a fine mesh the first elastic ω² is itself below 1e-9 ω²_max.
+    let rigid = match pb.mount {
+        Mount::Clamped => 0,
+        Mount::Hub { .. } => 1,
+    };
+    let mut q = DVector::zeros(pb.fe.dofs());
+    for (j, &l) in lam.iter().enumerate().skip(rigid) {
+        let col = phi.column(j);
+        q.axpy(col.dot(&pb.tip) / l, &col, 1.0);
+    }
+    let scale = w0 / pb.tip.dot(&q);
+    Ok((q * scale, lam, phi))
 }
 
 /// Structure-and-filter matrices of one phase (free hub, or locked/clamped).
@@ -626,7 +640,7 @@ pub fn simulate(
     match &spec.initial {
         Initial::Rest => {}
         Initial::TipDeflection(w0) => {
-            let (q0, _, _) = super::sim::initial_shape(pb, *w0)?;
+            let (q0, _, _) = initial_shape(pb, *w0)?;
             st_free.q.rows_mut(0, n).copy_from(&q0);
         }
         Initial::State { q, v, xi, xi_dot } => {

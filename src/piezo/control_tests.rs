@@ -2,7 +2,6 @@
 
 use super::*;
 use crate::piezo::gains::{self, GainsOptions};
-use crate::piezo::sim::{Feedback, TransientSpec, transient};
 use crate::piezo::{FlpFile, Mount, PiezoBeam, Sensor};
 use nalgebra::{Complex, DMatrix, DVector};
 
@@ -26,69 +25,131 @@ fn hub() -> Mount {
 // Decay (σ) or growth rate and damped frequency of a signal (shared with the piezo tests).
 use crate::piezo::tests::rate_and_freq;
 
-/// The general engine reproduces the existing transient of `sim` (P, delayed P, strain rate,
-/// delayed P + rate; clamped and hub): the same Newmark scheme, the feedback solved as a
-/// scalar instead of folded into the matrices (Sherman–Morrison), so equal to round-off.
+/// The FE engine against an independent formulation of the same closed loop. Newmark's
+/// average-acceleration rule is the trapezoidal rule on the first-order form of
+/// M q̈ + K q = K_a f V with x = [q; q̇]: q_{n+1} − q_n = Δt/2 (q̇_n + q̇_{n+1}) and
+/// M(q̇_{n+1} − q̇_n) = Δt/2 (F_n + F_{n+1} − K(q_n + q_{n+1})) are both rules. The reference
+/// solves that 2n × 2n linear step each time with the law V_k = sat(ℓᵀ x_{k−d}),
+/// ℓ = [−K_c s; −K_r s] (V_k = 0 for k < d); without delay V_{n+1} is the fixed point of
+/// V = sat(ℓᵀx_{n+1}(V)), x_{n+1} affine in V. It shares with the engine neither the
+/// second-order Newmark update nor its scalar voltage solve nor its ring buffer. Cases: off
+/// (the round-off floor), P, delayed P, strain rate, delayed P + rate, saturated with and
+/// without delay; clamped and hub. Also the discrete work–energy balance, exact for the rule:
+/// E_{n+1} − E_n = K_a (fᵀq_{n+1} − fᵀq_n)(V_n + V_{n+1})/2 (C = 0).
 #[test]
-fn engine_reproduces_the_sim_transient() {
+fn engine_matches_the_trapezoidal_closed_loop_and_its_energy_balance() {
+    let (dt, duration): (f64, f64) = (2e-4, 0.3);
+    let steps = (duration / dt).round() as usize;
     for mount in [Mount::Clamped, hub()] {
         let pb = beam(mount, Sensor::PatchAverage);
-        for (gain_p, gain_rate, delay_s) in [
-            (2e5, 0.0, 0.0),
-            (-2e5, 0.0, 1e-3),
-            (0.0, 300.0, 0.0),
-            (1e5, 100.0, 4e-4),
+        let n = pb.fe.dofs();
+        // The rule in the scaled variables y = [q; Δt/2 q̇] (no M⁻¹; second block row × Δt/2):
+        // [[I, −I], [Δt²/4 K, M]] y_{n+1}
+        //     = [[I, I], [−Δt²/4 K, M]] y_n + [0; Δt²/4 K_a f] (V_n + V_{n+1}).
+        let h2 = dt * dt / 4.0;
+        let (m, kk) = (pb.fe.mass_matrix(), pb.fe.stiffness_matrix());
+        let eye = DMatrix::<f64>::identity(n, n);
+        let mut lhs = DMatrix::<f64>::zeros(2 * n, 2 * n);
+        let mut rhs_m = DMatrix::<f64>::zeros(2 * n, 2 * n);
+        lhs.view_mut((0, 0), (n, n)).copy_from(&eye);
+        lhs.view_mut((0, n), (n, n)).copy_from(&(-&eye));
+        lhs.view_mut((n, 0), (n, n)).copy_from(&(kk * h2));
+        lhs.view_mut((n, n), (n, n)).copy_from(m);
+        rhs_m.view_mut((0, 0), (n, n)).copy_from(&eye);
+        rhs_m.view_mut((0, n), (n, n)).copy_from(&eye);
+        rhs_m.view_mut((n, 0), (n, n)).copy_from(&(kk * -h2));
+        rhs_m.view_mut((n, n), (n, n)).copy_from(m);
+        let lhs = lhs.lu();
+        let mut b = DVector::<f64>::zeros(2 * n);
+        b.rows_mut(n, n).copy_from(&(&pb.f * (pb.ka * h2)));
+        let g = lhs.solve(&b).unwrap();
+        for (k_c, k_r, delay_s, v_max) in [
+            (0.0, 0.0, 0.0, f64::INFINITY),
+            (2e5, 0.0, 0.0, f64::INFINITY),
+            (-2e5, 0.0, 1e-3, f64::INFINITY),
+            (0.0, 300.0, 0.0, f64::INFINITY),
+            (1e5, 100.0, 4e-4, f64::INFINITY),
+            (2e5, 0.0, 0.0, 20.0),
+            (1e5, 100.0, 4e-4, 20.0),
         ] {
-            let fb = Feedback {
-                gain_p,
-                gain_rate,
+            let ctl = PiezoControl {
+                law: ControlLaw::from_gains(k_c, k_r),
                 delay_s,
-                v_max: f64::INFINITY,
+                v_max,
             };
-            let spec = TransientSpec {
-                dt_s: 2e-4,
-                duration_s: 0.3,
-                tip_deflection_m: 0.01,
+            let spec = RunSpec {
+                dt_s: dt,
+                duration_s: duration,
                 zeta: 0.0,
+                initial: Initial::TipDeflection(0.01),
+                manoeuvre: None,
             };
-            let old = transient(&pb, &fb, &spec).unwrap();
-            let new = simulate(
-                &pb,
-                &PiezoControl::from(fb),
-                &RunSpec {
-                    dt_s: 2e-4,
-                    duration_s: 0.3,
-                    zeta: 0.0,
-                    initial: Initial::TipDeflection(0.01),
-                    manoeuvre: None,
-                },
-                None,
-            )
-            .unwrap();
-            assert_eq!(old.tip.len(), new.tip.len());
-            let worst = old
-                .tip
-                .iter()
-                .zip(&new.tip)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            let vworst = old
-                .volt
-                .iter()
-                .zip(&new.volt)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            let vmax = old.volt.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            // Measured ≤ 1e-15 m (tip) and ≤ 1e-11 relative (voltage).
-            assert!(
-                worst < 1e-12,
-                "{} {fb:?}: tip differs by {worst}",
-                mount.name()
+            let rec = simulate(&pb, &ctl, &spec, Some(&pb.f)).unwrap();
+            assert_eq!(rec.tip.len(), steps + 1);
+            // The reference.
+            let mut ell = DVector::<f64>::zeros(2 * n);
+            ell.rows_mut(0, n).axpy(-k_c, &pb.s, 0.0);
+            ell.rows_mut(n, n).axpy(-k_r * 2.0 / dt, &pb.s, 0.0);
+            let d = (delay_s / dt).round() as usize;
+            let (q0, _, _) = initial_shape(&pb, 0.01).unwrap();
+            let mut xs = vec![DVector::<f64>::zeros(2 * n)];
+            xs[0].rows_mut(0, n).copy_from(&q0);
+            let sat = |u: f64| u.clamp(-v_max, v_max);
+            let mut vs = vec![if d == 0 { sat(ell.dot(&xs[0])) } else { 0.0 }];
+            for k in 0..steps {
+                let mut xp = lhs.solve(&(&rhs_m * &xs[k])).unwrap();
+                xp.axpy(vs[k], &g, 1.0);
+                let v1 = if d == 0 {
+                    // x_{k+1} = xp + g V: V = sat(ℓᵀxp + ℓᵀg V), unique since ℓᵀg < 1.
+                    let (u0, u1) = (ell.dot(&xp), ell.dot(&g));
+                    assert!(u1 < 1.0);
+                    sat(u0 / (1.0 - u1))
+                } else if k + 1 >= d {
+                    sat(ell.dot(&xs[k + 1 - d]))
+                } else {
+                    0.0
+                };
+                xp.axpy(v1, &g, 1.0);
+                xs.push(xp);
+                vs.push(v1);
+            }
+            let (mut dtip, mut dv) = (0.0f64, 0.0f64);
+            for k in 0..=steps {
+                let tip = pb.tip.dot(&xs[k].rows(0, n)); // y_q = q
+                dtip = dtip.max((rec.tip[k] - tip).abs());
+                dv = dv.max((rec.volt[k] - vs[k]).abs());
+            }
+            let vpeak = vs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            // Energy balance of the recorded run.
+            let e0 = rec.energy[0];
+            let mut de = 0.0f64;
+            for k in 0..steps {
+                let work =
+                    pb.ka * (rec.probe[k + 1] - rec.probe[k]) * (rec.volt[k] + rec.volt[k + 1])
+                        / 2.0;
+                de = de.max((rec.energy[k + 1] - rec.energy[k] - work).abs());
+            }
+            let saturated = rec.volt.iter().filter(|v| v.abs() >= v_max).count();
+            eprintln!(
+                "{} {:?} τ {delay_s} V_max {v_max}: tip gap {dtip:.2e} m, V gap {dv:.2e} V \
+                 (peak {vpeak:.1} V, {saturated} samples saturated), energy-balance gap \
+                 {:.2e} of E(0)",
+                mount.name(),
+                ctl.law,
+                de / e0
             );
-            assert!(
-                vworst <= 1e-9 * vmax.max(1.0),
-                "{fb:?}: V differs by {vworst}"
-            );
+            if k_c != 0.0 || k_r != 0.0 {
+                assert!(vpeak > 1.0, "the loop acts");
+            }
+            if v_max.is_finite() {
+                assert!(saturated > 100, "saturation is exercised");
+            }
+            // Measured (clamped | hub): tip ≤ 6.8e-12 | 1.24e-11 m of 1 cm, V ≤ 2.5e-9 of the
+            // peak, energy balance ≤ 1.5e-10 E(0) — the same with control off: the round-off
+            // floor of two solves with the stiff FE matrices (ω_max²Δt² ≈ 1e8), not a scheme gap.
+            assert!(dtip < 5e-11, "tip differs by {dtip} m");
+            assert!(dv <= 1e-8 * vpeak, "V differs by {dv}");
+            assert!(de < 5e-10 * e0, "energy balance off by {de}");
         }
     }
 }

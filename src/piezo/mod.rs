@@ -24,8 +24,8 @@
 //! −K_c K_a (t_b/2) (…) adds the stiffness −K_a K_c t_b/(2 l_p) f fᵀ, positive definite for
 //! K_c > 0 (a stiffening loop). K_c is in V per unit strain.
 //!
-//! Submodules: [`lyap`] (Lyapunov solver and Gramians), [`sim`] (FE transient under
-//! feedback), [`control`] (P / PPF / strain-rate controllers and the hub manoeuvre),
+//! Submodules: [`lyap`] (Lyapunov solver and Gramians), [`control`] (the FE transient under
+//! P / PPF / strain-rate control with delay and saturation, and the hub manoeuvre),
 //! [`gains`] (the gain study of `flexarm piezo gains`), [`place`] (the placement study of
 //! `flexarm piezo place`), [`batch`] (the batched modal closed loop on the CPU and the GPU,
 //! and the piezo sweep).
@@ -36,7 +36,6 @@ pub mod delay;
 pub mod gains;
 pub mod lyap;
 pub mod place;
-pub mod sim;
 
 use crate::dynamics::beam::fe::{
     BeamError, BeamFe, BeamSegment, LeftEnd, Modes, PointMass, hermite,

@@ -11,10 +11,11 @@
 //!   whose norm is √(2 E), so that every mode's unit ball is a unit of energy; with the raw
 //!   modal states [q, q̇] a higher mode's position has a unit ball ω² times more energetic;
 //! * J1, J2: RMS of the normalized tip deflection of the FE transient released from a static
-//!   tip deflection, over [0, T] and [T/2, T] ([`super::sim`]).
+//!   tip deflection, over [0, T] and [T/2, T] ([`super::control::simulate`]: Newmark average
+//!   acceleration, the undelayed loop implicit even when saturated).
 
+use super::control::{Initial, PiezoControl, RunSpec, simulate};
 use super::lyap::{gramian_finite_undamped, gramian_infinite, lambda_min};
-use super::sim::{Feedback, TransientSpec, transient};
 use super::{FlpFile, Mount, PiezoBeam, PiezoError, Sensor};
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use nalgebra::DMatrix;
@@ -54,8 +55,8 @@ pub struct PlaceRow {
 pub struct PlaceOptions {
     /// Elastic modes in the Gramian.
     pub modes: usize,
-    /// Feedback of the transient criteria (None: skip the transients).
-    pub feedback: Option<Feedback>,
+    /// Controller of the transient criteria (None: skip the transients).
+    pub feedback: Option<PiezoControl>,
     /// Sensor.
     pub sensor: Sensor,
 }
@@ -95,11 +96,12 @@ pub fn study(
     }
     let mut patch = file.patch;
     patch.length_m = np as f64 * h;
-    let spec = TransientSpec {
+    let spec = RunSpec {
         dt_s: s.dt_s,
         duration_s: s.duration_s,
-        tip_deflection_m: s.tip_deflection_m,
         zeta: 0.0,
+        initial: Initial::TipDeflection(s.tip_deflection_m),
+        manoeuvre: None,
     };
     (0..=(n - np))
         .into_par_iter()
@@ -116,17 +118,15 @@ pub fn study(
             let winf = gramian_infinite(&a, &b).map_err(|e| PiezoError::Output(e.to_string()))?;
             let wfin = gramian_finite_undamped(&used, s.horizon_s);
             let (j1, j2, unstable) = match &opt.feedback {
-                Some(fb) => {
-                    let tr = transient(&pb, fb, &spec)?;
+                Some(ctl) => {
+                    let rec = simulate(&pb, ctl, &spec, None)?;
                     let t = s.duration_s;
-                    if tr.diverged_at_s.is_some() {
+                    if rec.diverged_at_s.is_some() {
                         (f64::INFINITY, f64::INFINITY, true)
                     } else {
-                        (
-                            tr.rms_normalized(0.0, t),
-                            tr.rms_normalized(t / 2.0, t),
-                            false,
-                        )
+                        // Normalized by the released tip deflection w_tip(0).
+                        let w0 = rec.tip[0].abs();
+                        (rec.rms(0.0, t) / w0, rec.rms(t / 2.0, t) / w0, false)
                     }
                 }
                 None => (f64::NAN, f64::NAN, false),

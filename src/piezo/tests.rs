@@ -1,12 +1,45 @@
+use super::control::{ControlLaw, Initial, PiezoControl, Record, RunSpec, simulate};
 use super::lyap::*;
 use super::place::{PlaceOptions, energy_scaled, optimum, study};
-use super::sim::{Feedback, TransientSpec, transient};
 use super::*;
 use crate::dynamics::beam::fe::{BeamFe, LeftEnd, PointMass};
 use nalgebra::DVector;
 
 fn file() -> FlpFile {
     FlpFile::builtin()
+}
+
+/// The FE transient of `control::simulate` released from a static tip deflection of 1 cm
+/// under u = −K_c ε(t − τ_d) − K_r ε̇(t − τ_d), V = sat(u), recording pᵀq for a probe row p.
+#[allow(clippy::too_many_arguments)]
+fn release(
+    pb: &PiezoBeam,
+    (k_c, k_r): (f64, f64),
+    delay_s: f64,
+    v_max: f64,
+    dt_s: f64,
+    duration_s: f64,
+    zeta: f64,
+    probe: Option<&DVector<f64>>,
+) -> Record {
+    let ctl = PiezoControl {
+        law: ControlLaw::from_gains(k_c, k_r),
+        delay_s,
+        v_max,
+    };
+    let spec = RunSpec {
+        dt_s,
+        duration_s,
+        zeta,
+        initial: Initial::TipDeflection(0.01),
+        manoeuvre: None,
+    };
+    simulate(pb, &ctl, &spec, probe).unwrap()
+}
+
+/// RMS of w_tip(t)/w_tip(0) over [t0, t1] (the transient criteria J1, J2 of `piezo place`).
+fn rms_normalized(r: &Record, t0: f64, t1: f64) -> f64 {
+    r.rms(t0, t1) / r.tip[0].abs()
 }
 
 fn massless(p: &PatchSpec) -> PatchSpec {
@@ -76,17 +109,7 @@ fn null_patch_reduces_to_the_bare_beam() {
             // Zero voltage: the transient is the bare beam's free vibration; energy conserved
             // by the undamped, uncontrolled average-acceleration rule.
             if p.youngs_pa == 0.0 {
-                let tr = transient(
-                    &pb,
-                    &Feedback::off(),
-                    &TransientSpec {
-                        dt_s: 2e-4,
-                        duration_s: 0.1,
-                        tip_deflection_m: 0.01,
-                        zeta: 0.0,
-                    },
-                )
-                .unwrap();
+                let tr = release(&pb, (0.0, 0.0), 0.0, f64::INFINITY, 2e-4, 0.1, 0.0, None);
                 let e0 = tr.energy[0];
                 assert!(tr.energy.iter().all(|e| (e - e0).abs() < 1e-9 * e0));
                 assert!(tr.volt.iter().all(|&v| v == 0.0));
@@ -304,27 +327,26 @@ fn placement_matches_closed_form_euler_bernoulli() {
 #[test]
 fn undelayed_p_feedback_removes_no_energy() {
     let f = file();
-    let spec = TransientSpec {
-        dt_s: 2e-4,
-        duration_s: 0.5,
-        tip_deflection_m: 0.01,
-        zeta: 0.0,
-    };
     for mount in [Mount::Clamped, f.hub_mount()] {
         let pb = PiezoBeam::new(f.beam, f.patch, mount, 40, 0.0, Sensor::PatchAverage).unwrap();
         for gain in [2e5, -2e5, 1e6] {
-            let fb = Feedback {
-                gain_p: gain,
-                ..Feedback::off()
-            };
-            let tr = transient(&pb, &fb, &spec).unwrap();
-            let e0 = tr.energy_cl[0];
-            let drift = tr
-                .energy_cl
-                .iter()
-                .map(|e| (e - e0).abs())
-                .fold(0.0, f64::max)
-                / e0;
+            // Probe fᵀq: the loop's stiffness energy ½ qᵀ(K_a K_c f sᵀ)q = −½ K_a (fᵀq) V
+            // (V = −K_c sᵀq, undelayed and unsaturated).
+            let tr = release(
+                &pb,
+                (gain, 0.0),
+                0.0,
+                f64::INFINITY,
+                2e-4,
+                0.5,
+                0.0,
+                Some(&pb.f),
+            );
+            let energy_cl: Vec<f64> = (0..tr.t.len())
+                .map(|i| tr.energy[i] - 0.5 * pb.ka * tr.probe[i] * tr.volt[i])
+                .collect();
+            let e0 = energy_cl[0];
+            let drift = energy_cl.iter().map(|e| (e - e0).abs()).fold(0.0, f64::max) / e0;
             eprintln!(
                 "{} K_c {gain:e}: closed-loop energy drift {drift:.2e}",
                 mount.name()
@@ -332,7 +354,7 @@ fn undelayed_p_feedback_removes_no_energy() {
             assert!(drift < 1e-9, "{mount:?} K_c {gain}: energy drift {drift}");
             assert!(tr.volt.iter().any(|v| v.abs() > 1.0), "the loop acts");
             // Late-window amplitude is not smaller than an undamped free vibration's would be.
-            let late = tr.rms_normalized(0.25, 0.5);
+            let late = rms_normalized(&tr, 0.25, 0.5);
             assert!(late > 0.3, "{late}");
         }
         // Frequency shift of the first elastic mode from the modal closed loop.
@@ -423,7 +445,6 @@ pub(crate) fn rate_and_freq(t: &[f64], y: &[f64], t_from: f64) -> (f64, f64) {
 #[test]
 fn delayed_feedback_rates_match_quasi_polynomial_roots() {
     use super::delay::closed_loop_roots;
-    use super::sim::transient_with_probe;
     let f = file();
     let pb = PiezoBeam::new(
         f.beam,
@@ -454,22 +475,11 @@ fn delayed_feedback_rates_match_quasi_polynomial_roots() {
             .filter(|&k| roots[k].re > 0.0)
             .max_by(|&a, &b| roots[a].re.total_cmp(&roots[b].re))
             .unwrap_or(0);
-        let fb = Feedback {
-            gain_p,
-            gain_rate,
-            delay_s: delay,
-            v_max: f64::INFINITY,
-        };
-        let spec = TransientSpec {
-            dt_s: dt,
-            duration_s: 0.6,
-            tip_deflection_m: 0.01,
-            zeta: 0.0,
-        };
         let mut diverged = None;
         for j in [0, k] {
             let probe = pb.fe.mass_matrix() * DVector::from_column_slice(&modes.shapes[j].dofs);
-            let tr = transient_with_probe(&pb, &fb, &spec, Some(&probe)).unwrap();
+            let gains = (gain_p, gain_rate);
+            let tr = release(&pb, gains, delay, f64::INFINITY, dt, 0.6, 0.0, Some(&probe));
             diverged = tr.diverged_at_s;
             let (sigma, omega) = rate_and_freq(&tr.t, &tr.probe, 0.05);
             let r = roots[j];
@@ -501,19 +511,7 @@ fn delayed_feedback_rates_match_quasi_polynomial_roots() {
         .map(|r| r.unwrap())
         .collect();
     assert!(roots[0].re < 0.0 && roots.iter().any(|r| r.re > 0.0));
-    let fb = Feedback {
-        gain_p: 0.0,
-        gain_rate: 300.0,
-        delay_s: 2e-3,
-        v_max: f64::INFINITY,
-    };
-    let spec = TransientSpec {
-        dt_s: dt,
-        duration_s: 0.6,
-        tip_deflection_m: 0.01,
-        zeta: 0.0,
-    };
-    let tr = transient(&pb, &fb, &spec).unwrap();
+    let tr = release(&pb, (0.0, 300.0), 2e-3, f64::INFINITY, dt, 0.6, 0.0, None);
     assert!(tr.diverged_at_s.is_some());
 }
 
@@ -524,7 +522,6 @@ fn delayed_feedback_rates_match_quasi_polynomial_roots() {
 #[test]
 fn critical_gain_separates_decay_from_growth() {
     use super::delay::{closed_loop_roots, critical_gains};
-    use super::sim::transient_with_probe;
     let f = file();
     let zeta = 0.02;
     let pb = PiezoBeam::new(
@@ -568,19 +565,17 @@ fn critical_gain_separates_decay_from_growth() {
             let probe = pb.fe.mass_matrix() * DVector::from_column_slice(&modes.shapes[j].dofs);
             let mut sig = vec![];
             for factor in [0.9, 1.1] {
-                let fb = Feedback {
-                    gain_p: factor * kc,
-                    gain_rate: 0.0,
-                    delay_s: delay,
-                    v_max: f64::INFINITY,
-                };
-                let spec = TransientSpec {
-                    dt_s: dt,
-                    duration_s: 0.5,
-                    tip_deflection_m: 0.01,
+                let gains = (factor * kc, 0.0);
+                let tr = release(
+                    &pb,
+                    gains,
+                    delay,
+                    f64::INFINITY,
+                    dt,
+                    0.5,
                     zeta,
-                };
-                let tr = transient_with_probe(&pb, &fb, &spec, Some(&probe)).unwrap();
+                    Some(&probe),
+                );
                 let (s, _) = rate_and_freq(&tr.t, &tr.probe, 0.02);
                 sig.push(s);
             }
@@ -639,18 +634,7 @@ fn two_mode_optima_per_mount_and_patch_length() {
 #[test]
 fn rate_feedback_needs_the_collocated_sensor() {
     let f = file();
-    let spec = TransientSpec {
-        dt_s: 2e-4,
-        duration_s: 1.0,
-        tip_deflection_m: 0.01,
-        zeta: 0.0,
-    };
-    let fb = Feedback {
-        gain_p: 0.0,
-        gain_rate: 5000.0,
-        delay_s: 0.0,
-        v_max: f64::INFINITY,
-    };
+    let run = |pb: &PiezoBeam| release(pb, (0.0, 5000.0), 0.0, f64::INFINITY, 2e-4, 1.0, 0.0, None);
     let avg = PiezoBeam::new(
         f.beam,
         f.patch,
@@ -660,14 +644,14 @@ fn rate_feedback_needs_the_collocated_sensor() {
         Sensor::PatchAverage,
     )
     .unwrap();
-    let tr = transient(&avg, &fb, &spec).unwrap();
-    let (j1, j2) = (tr.rms_normalized(0.0, 1.0), tr.rms_normalized(0.5, 1.0));
+    let tr = run(&avg);
+    let (j1, j2) = (rms_normalized(&tr, 0.0, 1.0), rms_normalized(&tr, 0.5, 1.0));
     assert!(
         tr.diverged_at_s.is_none() && j2 < j1 && j1 < 0.5,
         "{j1} {j2}"
     );
     let mid = PiezoBeam::new(f.beam, f.patch, Mount::Clamped, 40, 0.0, Sensor::MidPatch).unwrap();
-    assert!(transient(&mid, &fb, &spec).unwrap().diverged_at_s.is_some());
+    assert!(run(&mid).diverged_at_s.is_some());
     // Hub mount, patch at the root: first elastic mode (README).
     let hub = PiezoBeam::new(f.beam, f.patch, f.hub_mount(), 40, 0.0, Sensor::MidPatch).unwrap();
     let m = hub.modal(1, 0.0).unwrap();

@@ -8,7 +8,7 @@
 //! grid, the FE model with the patch there ([`PiezoBeam`]) gives its first `m` elastic modes
 //! (mass-normalized): ω_i, b_i = K_a φ_iᵀ f, c_i = sᵀ φ_i (or the strain rate), t_i = φ_i(l_b),
 //! and the initial condition q_i(0) = φ_iᵀ M q_static (the static tip-load shape of 1 cm,
-//! [`super::sim::initial_shape`], projected on the retained modes; q̇(0) = 0). The modal loop
+//! [`super::control::initial_shape`], projected on the retained modes; q̇(0) = 0). The modal loop
 //!
 //! ```text
 //! q̈_i + 2ζ ω_i q̇_i + ω_i² q_i = b_i V(t),   y = Σ c_i q_i  (P, PPF)  or  Σ c_i q̇_i  (rate)
@@ -17,13 +17,13 @@
 //! PPF:  ξ̈ + 2ζ_f ω_f ξ̇ + ω_f² ξ = ω_f² ε(t − τ_d),   V = sat(+g ξ)
 //! ```
 //!
-//! is the modal form of [`super::sim`]'s FE transient (the same sign convention, K_c > 0
+//! is the modal form of the FE transient of [`super::control::simulate`] (the same sign convention, K_c > 0
 //! stiffens).
 //!
 //! # Integration: exact modal step with a first-order hold
 //! The loop is sampled every Δt: the sensor value y_k = y(kΔt) goes into a ring buffer, the
 //! delayed value ỹ_k = y_{k−d}, d = round(τ_d/Δt), drives the law at t_k (ỹ_k = 0 for k < d:
-//! the loop has no sample yet, as in [`super::sim`]), and the input (V, or the PPF filter's
+//! the loop has no sample yet, as in [`super::control::simulate`]), and the input (V, or the PPF filter's
 //! ω_f² ỹ) is taken linear between the samples (first-order hold). Each oscillator (mode, PPF
 //! filter) then advances exactly:
 //!
@@ -67,7 +67,8 @@ pub const MAX_DELAY_SAMPLES: usize = 4096;
 /// Largest number of retained modes (the kernels' fixed-size arrays).
 pub const MAX_MODES: usize = 32;
 
-/// Divergence threshold: |w_tip| above this multiple of |w_tip(0)| (as [`super::sim`]).
+/// Divergence threshold: |w_tip| above this multiple of |w_tip(0)| (as [`super::control::simulate`] for a
+/// 1 cm release).
 pub const DIVERGED_FACTOR: f64 = 1e4;
 
 /// Energy growth rate (1/s) above which a bounded rollout counts as unstable: the rate

@@ -1,6 +1,6 @@
 use super::*;
+use crate::piezo::control::{ControlLaw, Initial, PiezoControl, RunSpec, simulate};
 use crate::piezo::delay::closed_loop_roots;
-use crate::piezo::sim::{Feedback, TransientSpec, transient};
 use nalgebra::{Complex, DMatrix};
 
 fn spec(sensor: Sensor, modes: usize, zeta: f64, dt: f64) -> ConfigSpec {
@@ -251,7 +251,8 @@ fn undelayed_p_control_conserves_the_modal_energy() {
     assert!(worst < 1e-4, "{worst}");
 }
 
-/// The modal kernel with many modes against the FE Newmark transient of `piezo::sim`
+/// The modal kernel with many modes against the FE Newmark transient of
+/// `piezo::control::simulate`
 /// (40 elements, 30 of 80 modes, 2 % modal damping in both): J1, J2 within 3e-4 relative for
 /// delayed P loops of both signs and undelayed rate feedback, 3e-3 for a saturated delayed P
 /// loop (the Newmark period error and the truncated modes).
@@ -293,29 +294,25 @@ fn modal_kernel_matches_the_fe_transient() {
         };
         let mut s = Scratch::default();
         let met = rollout(node, &r, &filter_step(&r, dt), steps, dt, &mut s);
-        let fb = match law {
-            Law::Rate => Feedback {
-                gain_rate: gain,
-                delay_s: delay,
-                v_max,
-                ..Feedback::off()
+        let ctl = PiezoControl {
+            law: match law {
+                Law::Rate => ControlLaw::StrainRate { k_r: gain },
+                _ => ControlLaw::Proportional { k_c: gain },
             },
-            _ => Feedback {
-                gain_p: gain,
-                delay_s: delay,
-                v_max,
-                ..Feedback::off()
-            },
+            delay_s: delay,
+            v_max,
         };
-        let tr = transient(
+        let tr = simulate(
             &pb,
-            &fb,
-            &TransientSpec {
+            &ctl,
+            &RunSpec {
                 dt_s: dt,
                 duration_s: duration,
-                tip_deflection_m: 0.01,
                 zeta,
+                initial: Initial::TipDeflection(0.01),
+                manoeuvre: None,
             },
+            None,
         )
         .unwrap();
         eprintln!(
@@ -323,8 +320,8 @@ fn modal_kernel_matches_the_fe_transient() {
             tr.diverged_at_s, met.diverged_at_s, met.growth
         );
         let (j1, j2) = (
-            tr.rms_normalized(0.0, duration),
-            tr.rms_normalized(duration / 2.0, duration),
+            tr.rms(0.0, duration) / tr.tip[0],
+            tr.rms(duration / 2.0, duration) / tr.tip[0],
         );
         let e1 = (met.j1 - j1).abs() / j1;
         let e2 = (met.j2 - j2).abs() / j2;
