@@ -658,3 +658,53 @@ fn rate_feedback_needs_the_collocated_sensor() {
     let f1 = m.omega[0] / (2.0 * std::f64::consts::PI);
     assert!((f1 - 33.85).abs() < 0.05, "{f1}");
 }
+
+/// The transient criteria of `piezo place` with the file's settings (K_c = 2e5 V/strain, no
+/// delay, ±100 V, 1 cm release, 1 s): the undelayed collocated loop is implicit even while
+/// saturated, a position-only (conservative) force, so J1 and J2 stay those of an undamped
+/// free vibration, RMS(cos) = 1/√2, at every x_p of both mounts — they cannot rank
+/// placements (README). Measured 0.680–0.695 (clamped) and 0.701–0.707 (hub): the spread is
+/// the static shape's higher-mode content and the loop's frequency shift. A one-sample loop
+/// delay (0.2 ms, the sampled loop of the engine `piezo place` used before) instead turns
+/// part of the stiffness into anti-damping, measured up to J2 = 0.73 at l_p = 0.1 l_b.
+#[test]
+fn placement_transient_norms_of_the_undelayed_loop_are_those_of_a_free_vibration() {
+    let f = file();
+    let ctl = |delay_s: f64| PiezoControl {
+        law: ControlLaw::from_gains(f.study.gain_v_per_strain, 0.0),
+        delay_s,
+        v_max: f.study.v_max,
+    };
+    for mount in [Mount::Clamped, f.hub_mount()] {
+        let opt = PlaceOptions {
+            modes: 2,
+            feedback: Some(ctl(0.0)),
+            sensor: Sensor::MidPatch,
+        };
+        let rows = study(&f, mount, 0.1, &opt).unwrap();
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for r in &rows {
+            assert!(!r.unstable);
+            for j in [r.j1, r.j2] {
+                lo = lo.min(j);
+                hi = hi.max(j);
+            }
+        }
+        eprintln!("{}: J1, J2 in [{lo:.4}, {hi:.4}]", mount.name());
+        let half = std::f64::consts::FRAC_1_SQRT_2;
+        assert!(lo > half - 0.03 && hi < half + 0.005, "{lo} {hi}");
+        if mount == Mount::Clamped {
+            let opt = PlaceOptions {
+                feedback: Some(ctl(f.study.dt_s)),
+                ..opt
+            };
+            let worst = study(&f, mount, 0.1, &opt)
+                .unwrap()
+                .iter()
+                .map(|r| r.j2)
+                .fold(0.0, f64::max);
+            eprintln!("one-sample delay: largest J2 {worst:.4}");
+            assert!(worst > half + 0.02, "{worst}");
+        }
+    }
+}
