@@ -155,3 +155,69 @@ fn bench_json_has_every_case_and_the_targets() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `flexarm sweep` on a piezo sweep file with `--shard` and `sweep merge`, and with
+/// `--stop-after` then `--resume`: the merged and the resumed results.csv equal the one-go
+/// run's byte for byte (3 positions × 4 gains × 2 delays of 0.2 s, CPU).
+#[test]
+fn piezo_sweep_shards_merge_and_resume_through_the_cli() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let d = std::env::temp_dir().join(format!("flexarm_cli_pzsweep_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let text = std::fs::read_to_string(format!("{root}/scenarios/sweep_piezo.toml"))
+        .unwrap()
+        .replace(
+            "flp_file = \"flp_beam.toml\"",
+            &format!("flp_file = \"{root}/scenarios/flp_beam.toml\""),
+        )
+        .replace("elements = 110 ", "elements = 20 ")
+        .replace("duration_s = 2.0", "duration_s = 0.2")
+        .replace("max = 1.0 }", "max = 0.1 }")
+        .replace("points = 100 }", "points = 4 }")
+        .replace("to = 1.8e-3, points = 10", "to = 1.6e-3, points = 2");
+    let file = d.join("pz.toml");
+    std::fs::write(&file, text).unwrap();
+    let sweep = |args: &[&str], out: &str| {
+        let mut c = bin();
+        c.arg("sweep").args(args);
+        if args[0] != "merge" {
+            c.args(["--backend", "cpu", "--quiet"]);
+        }
+        let o = c.arg("--out").arg(d.join(out)).output().unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr),
+        )
+    };
+    let f = file.to_str().unwrap();
+    let read = |p: &str| std::fs::read_to_string(d.join(p)).unwrap();
+    let (rc, log) = sweep(&[f], "full");
+    assert_eq!(rc, Some(0), "{log}");
+    assert_eq!(read("full/results.csv").lines().count(), 25);
+    for i in 0..2 {
+        let (rc, log) = sweep(&[f, "--shard", &format!("{i}/2")], &format!("s{i}"));
+        assert_eq!(rc, Some(0), "{log}");
+    }
+    let s0 = d.join("s0");
+    let s1 = d.join("s1");
+    let (rc, log) = sweep(&["merge", s1.to_str().unwrap(), s0.to_str().unwrap()], "m");
+    assert_eq!(rc, Some(0), "{log}");
+    assert!(log.contains("complete"), "{log}");
+    assert_eq!(read("m/results.csv"), read("full/results.csv"));
+    assert!(d.join("m/stability_map.png").is_file());
+    let (rc, log) = sweep(&[f, "--stop-after", "5"], "r");
+    assert_eq!(rc, Some(0), "{log}");
+    assert!(log.contains("INCOMPLETE"), "{log}");
+    // Neither --resume nor --force: refused, exit status 2, naming both.
+    let (rc, log) = sweep(&[f], "r");
+    assert!(
+        rc == Some(2) && log.contains("--resume") && log.contains("--force"),
+        "{log}"
+    );
+    let (rc, log) = sweep(&[f, "--resume"], "r");
+    assert_eq!(rc, Some(0), "{log}");
+    assert_eq!(read("r/results.csv"), read("full/results.csv"));
+    let (rc, log) = sweep(&[f, "--shard", "2/2"], "bad");
+    assert!(rc == Some(2) && log.contains("--shard"), "{log}");
+}

@@ -199,31 +199,37 @@ fn small_piezo_sweep_cpu_and_gpu_agree() {
     }
     let csv = std::fs::read_to_string(out_cli.join("results.csv")).unwrap();
     assert_eq!(csv.lines().count(), 586);
+    // --resume on a complete run has nothing left to run and leaves results.csv as it was.
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
         .args([
             "sweep",
             file.to_str().unwrap(),
             "--backend",
             "cpu",
+            "--quiet",
             "--resume",
         ])
         .arg("--out")
         .arg(&out_cli)
         .output()
         .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
-        !o.status.success() && err.contains("--resume is not supported"),
-        "{err}"
+        o.status.success() && stdout.contains("ran 0"),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(
+        std::fs::read_to_string(out_cli.join("results.csv")).unwrap(),
+        csv
     );
     let Some(_) = context() else { return };
     let sweep = PiezoSweep::load(&file).unwrap();
     let opts = |b: Backend, name: &str| RunOptions {
         out: dir.join(name),
-        threads: None,
         backend: b,
-        progress: false,
         force: true,
+        ..Default::default()
     };
     let cpu = run(&sweep, &opts(Backend::Cpu, "cpu")).unwrap();
     let gpu = run(&sweep, &opts(Backend::Gpu, "gpu")).unwrap();

@@ -579,3 +579,131 @@ fn decimated_trajectories_are_written_and_leave_the_results_unchanged() {
     let e = SweepSpec::load(&g).unwrap_err().to_string();
     assert!(e.contains("trajectories.every"), "{e}");
 }
+
+/// A small piezo sweep (`kind = "piezo"`: 13 positions × 15 gains × 3 delays of 0.5 s).
+fn write_piezo_sweep(dir: &Path) -> PathBuf {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let text = read(&Path::new(root).join("scenarios/sweep_piezo.toml"))
+        .replace(
+            "flp_file = \"flp_beam.toml\"",
+            &format!("flp_file = \"{root}/scenarios/flp_beam.toml\""),
+        )
+        .replace("elements = 110 ", "elements = 40 ")
+        .replace("duration_s = 2.0", "duration_s = 0.5")
+        .replace("max = 1.0 }", "max = 0.3 }")
+        .replace("points = 100 }", "points = 15 }")
+        .replace("to = 1.8e-3, points = 10", "to = 1.6e-3, points = 3");
+    std::fs::create_dir_all(dir).unwrap();
+    let p = dir.join("sweep_piezo_small.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn piezo_opts(out: PathBuf) -> flexarm::piezo::batch::sweep::RunOptions {
+    flexarm::piezo::batch::sweep::RunOptions {
+        out,
+        threads: Some(2),
+        backend: flexarm::batch::gpu::Backend::Cpu,
+        ..Default::default()
+    }
+}
+
+/// summary.json of a piezo sweep without the fields that describe the invocation.
+fn piezo_summary_sans_timing(dir: &Path) -> serde_json::Value {
+    let mut v = summary_sans_timing(dir);
+    v.as_object_mut().unwrap().remove("table_time_s");
+    v
+}
+
+/// Piezo sweeps: three shards merged give the unsharded run's results.csv byte for byte, its
+/// summary.json (but the run fields) and its plots; a shard alone writes its rows and a
+/// partial summary, no plots.
+#[test]
+fn piezo_shards_merged_equal_the_unsharded_sweep() {
+    use flexarm::piezo::batch::sweep::{PiezoSweep, merge as piezo_merge, run};
+    let d = tmp("piezo_shards");
+    let sweep = PiezoSweep::load(&write_piezo_sweep(&d)).unwrap();
+    let full = run(&sweep, &piezo_opts(d.join("full"))).unwrap();
+    assert!(full.complete && full.metrics.len() == 585);
+    assert_eq!(full.summary["per_delay"].as_array().unwrap().len(), 3);
+    let mut dirs = Vec::new();
+    for i in 0..3 {
+        let mut o = piezo_opts(d.join(format!("s{i}")));
+        o.shard = Some(Shard { index: i, count: 3 });
+        let r = run(&sweep, &o).unwrap();
+        assert_eq!((r.range, r.metrics.len()), ((195 * i, 195 * (i + 1)), 195));
+        assert!(r.complete);
+        assert_eq!(r.summary["shard"], format!("{i}/3"));
+        assert!(r.summary["per_delay"].as_array().unwrap().is_empty());
+        assert!(!d.join(format!("s{i}/stability_map.png")).exists());
+        dirs.push(d.join(format!("s{i}")));
+    }
+    dirs.reverse(); // order of the arguments does not matter
+    let m = piezo_merge(&dirs, &d.join("merged")).unwrap();
+    assert!(m.complete);
+    assert_eq!(m.best, full.best);
+    assert_eq!(
+        read(&d.join("full/results.csv")),
+        read(&d.join("merged/results.csv"))
+    );
+    assert_eq!(
+        piezo_summary_sans_timing(&d.join("full")),
+        piezo_summary_sans_timing(&d.join("merged"))
+    );
+    assert_eq!(m.summary["rollouts_run"], 585);
+    for f in ["stability_map.png", "best_placement.png", "j1_delay_2.png"] {
+        assert!(d.join("merged").join(f).is_file(), "{f}");
+    }
+    // Two shards missing: merged but incomplete, no plots.
+    let part = piezo_merge(&dirs[..1], &d.join("part")).unwrap();
+    assert!(!part.complete && !d.join("part/stability_map.png").exists());
+}
+
+/// Piezo sweeps: stopped after 100 rollouts (with a torn last line, as a killed process
+/// leaves it), refused without `resume` or `force`, then resumed: results.csv and
+/// summary.json equal the uninterrupted run's.
+#[test]
+fn piezo_stopped_then_resumed_equals_uninterrupted() {
+    use flexarm::piezo::batch::sweep::{PiezoSweep, run};
+    let d = tmp("piezo_resume");
+    let sweep = PiezoSweep::load(&write_piezo_sweep(&d)).unwrap();
+    run(&sweep, &piezo_opts(d.join("full"))).unwrap();
+    let mut o = piezo_opts(d.join("part"));
+    o.stop_after = Some(100);
+    let r = run(&sweep, &o).unwrap();
+    assert_eq!((r.metrics.len(), r.complete), (100, false));
+    assert_eq!(r.summary["complete"], false);
+    let err = run(&sweep, &piezo_opts(d.join("part"))).unwrap_err();
+    assert!(
+        err.contains("results.csv") && err.contains("--resume"),
+        "{err}"
+    );
+    let rp = d.join("part/results.csv");
+    let mut text = read(&rp);
+    text.push_str("100,0.025000,-3000000,0,0,0.3");
+    std::fs::write(&rp, text).unwrap();
+    let mut o = piezo_opts(d.join("part"));
+    o.resume = true;
+    o.stop_after = Some(200);
+    assert_eq!(run(&sweep, &o).unwrap().ran, 200);
+    o.stop_after = None;
+    let r = run(&sweep, &o).unwrap();
+    assert!(r.complete);
+    assert_eq!(r.ran, 285);
+    assert_eq!(read(&d.join("full/results.csv")), read(&rp));
+    assert_eq!(
+        piezo_summary_sans_timing(&d.join("full")),
+        piezo_summary_sans_timing(&d.join("part"))
+    );
+    assert_eq!(r.summary["rollouts_run"], 585);
+    // A shard cannot resume another shard's rows.
+    let mut o = piezo_opts(d.join("part"));
+    o.resume = true;
+    o.shard = Some(Shard { index: 1, count: 2 });
+    assert!(run(&sweep, &o).unwrap_err().contains("another shard"));
+    // --force starts over.
+    let mut o = piezo_opts(d.join("part"));
+    o.force = true;
+    o.stop_after = Some(7);
+    assert_eq!(run(&sweep, &o).unwrap().metrics.len(), 7);
+}

@@ -124,27 +124,27 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 default_out(Path::new(v["sweep_file"].as_str().unwrap_or("sweep")))
             }
         };
+        if crate::piezo::batch::sweep::is_piezo_output(&dirs[0]) {
+            crate::piezo::batch::sweep::merge_cli(&dirs, &out)?;
+            return Ok(ExitCode::SUCCESS);
+        }
         let o = sweep::merge(&dirs, &out)?;
         report(&o);
         return Ok(ExitCode::SUCCESS);
     }
     let file = a.file.ok_or("a sweep file is required")?;
     if crate::piezo::batch::sweep::is_piezo_sweep(&file) {
-        let unsupported = [
-            ("--resume", a.resume),
-            ("--shard", a.shard.is_some()),
-            ("--stop-after", a.stop_after.is_some()),
-        ];
-        crate::piezo::batch::sweep::execute_cli(
+        return Ok(crate::piezo::batch::sweep::execute_cli(
             &file,
             a.out,
             a.threads,
             a.backend,
             a.quiet,
             a.force,
-            &unsupported,
-        )?;
-        return Ok(ExitCode::SUCCESS);
+            a.resume,
+            a.shard.as_deref().map(Shard::parse).transpose()?,
+            a.stop_after,
+        )?);
     }
     let shard = a.shard.as_deref().map(Shard::parse).transpose()?;
     if a.threads == Some(0) {

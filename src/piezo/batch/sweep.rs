@@ -38,12 +38,15 @@ use super::{
     ConfigSpec, ConfigTable, Law, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, run_cpu,
 };
 use crate::batch::gpu::{Backend, GpuContext};
+use crate::batch::sweep::Shard;
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use crate::piezo::delay::critical_gains;
 use crate::piezo::{FlpFile, Mount, Sensor};
 use serde::Deserialize;
-use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Mount name in a sweep file.
@@ -374,7 +377,7 @@ impl PiezoSweep {
 }
 
 /// Options of [`run`].
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct RunOptions {
     /// Output directory.
     pub out: PathBuf,
@@ -386,25 +389,41 @@ pub struct RunOptions {
     pub progress: bool,
     /// Replace the outputs of a previous run.
     pub force: bool,
+    /// Continue an interrupted run in `out` (keep its rows, run the rest; header must match).
+    pub resume: bool,
+    /// Run only this contiguous block of the rollout indices (`--shard i/N`, as the arm
+    /// sweeps: [⌊iR/N⌋, ⌊(i+1)R/N⌋)).
+    pub shard: Option<Shard>,
+    /// Stop after this many rollouts of this invocation (tests; `--stop-after`).
+    pub stop_after: Option<usize>,
+    /// Cancellation flag (Ctrl-C): no new chunk of rollouts starts once it is set.
+    pub cancel: Option<Arc<AtomicBool>>,
 }
 
 /// The result of a sweep.
 #[derive(Debug, Clone)]
 pub struct Outcome {
-    /// Metrics per rollout (order of [`PiezoSweep::rollouts`]).
+    /// Metrics of the rollouts in results.csv, in index order from `range.0` (all of
+    /// [`PiezoSweep::rollouts`] for a complete unsharded run).
     pub metrics: Vec<Metrics>,
-    /// Rollouts.
+    /// Rollouts (all of the sweep, order of [`PiezoSweep::rollouts`]).
     pub rollouts: Vec<Rollout>,
     /// Modal tables.
     pub table: ConfigTable,
     /// "cpu" or the adapter.
     pub backend: String,
-    /// Wall time of the rollouts, s.
+    /// Wall time of the rollouts, s (summed over the invocations of a resumed run).
     pub wall_s: f64,
     /// Wall time of the modal tables (FE eigenproblems), s.
     pub table_s: f64,
-    /// Index of the best (smallest J1, stable) rollout.
+    /// Index of the best (smallest J1, stable) rollout among those in results.csv.
     pub best: Option<usize>,
+    /// The index range [lo, hi) of this run (the shard's, or every rollout).
+    pub range: (usize, usize),
+    /// Every rollout of `range` is in results.csv.
+    pub complete: bool,
+    /// Rollouts this invocation ran.
+    pub ran: usize,
     /// summary.json.
     pub summary: serde_json::Value,
     /// Files written.
@@ -433,124 +452,313 @@ pub fn select(backend: Backend) -> Result<Option<GpuContext>, String> {
     }
 }
 
-/// Runs the rollouts of `sweep` on `gpu` (or the CPU), with a progress bar.
-pub fn run_rollouts(
-    sweep: &PiezoSweep,
-    table: &ConfigTable,
-    rollouts: &[Rollout],
-    gpu: Option<&GpuContext>,
-    threads: Option<usize>,
-    progress: bool,
-) -> Result<Vec<Metrics>, String> {
-    let bar = crate::batch::exec::progress_bar(progress, rollouts.len() as u64, "piezo sweep");
-    let out = match gpu {
-        Some(ctx) => {
-            // Slices of the batch, so that the bar moves (one pipeline per slice's ring size).
-            let mut all = Vec::with_capacity(rollouts.len());
-            for part in rollouts.chunks(8192) {
-                all.extend(run_gpu(ctx, table, part, sweep.steps, &|n| {
-                    bar.inc(n as u64)
-                })?);
-            }
-            all
-        }
-        None => run_cpu(table, rollouts, sweep.steps, threads, &|| bar.inc(1))?,
-    };
-    bar.finish_and_clear();
-    Ok(out)
+/// The header of a piezo sweep's results.csv.
+pub const RESULTS_HEADER: &str = "index,x_frac,gain,delay_s,delay_samples,j1,j2,energy_ratio,peak_v,sat_frac,growth,stable,diverged_at_s";
+
+/// One row of results.csv: numbers in Rust's shortest round-trip `{}` form (as the arm
+/// sweeps), so that the rows read back by `--resume` and `sweep merge` are the metrics
+/// themselves and every output is the same whether the sweep ran in one go or not.
+fn csv_row(i: usize, x_frac: f64, r: &Rollout, dt: f64, m: &Metrics) -> String {
+    format!(
+        "{i},{x_frac:.6},{},{},{},{},{},{},{},{},{},{},{}",
+        r.gain,
+        r.delay_samples as f64 * dt,
+        r.delay_samples,
+        m.j1,
+        m.j2,
+        m.energy_ratio,
+        m.peak_v,
+        m.sat_frac,
+        m.growth,
+        m.stable,
+        m.diverged_at_s.map_or(String::new(), |t| format!("{t}"))
+    )
 }
 
-fn fmt(v: f64) -> String {
-    if v.is_finite() {
-        format!("{v:.6e}")
-    } else {
-        format!("{v}")
+/// Reads a piezo results.csv: (index, raw line, metrics) per complete row (a torn last line,
+/// without its newline, is dropped). Errors name the file and line.
+pub fn read_results(path: &Path) -> Result<Vec<(usize, String, Metrics)>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = match text.rfind('\n') {
+        Some(i) => &text[..=i],
+        None => "",
+    };
+    let mut lines = text.lines();
+    match lines.next() {
+        None => return Ok(Vec::new()),
+        Some(h) if h == RESULTS_HEADER => {}
+        Some(_) => {
+            return Err(format!(
+                "{}: not the results.csv of a piezo sweep (header)",
+                path.display()
+            ));
+        }
+    }
+    let mut rows = Vec::new();
+    for (k, line) in lines.enumerate() {
+        let bad = |what: &str| format!("{}: line {}: {what}", path.display(), k + 2);
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 13 {
+            return Err(bad("wrong number of fields"));
+        }
+        let num = |i: usize| f[i].parse::<f64>().map_err(|_| bad("not a number"));
+        let m = Metrics {
+            j1: num(5)?,
+            j2: num(6)?,
+            energy_ratio: num(7)?,
+            peak_v: num(8)?,
+            sat_frac: num(9)?,
+            growth: num(10)?,
+            stable: match f[11] {
+                "true" => true,
+                "false" => false,
+                _ => return Err(bad("stable: not true/false")),
+            },
+            diverged_at_s: if f[12].is_empty() {
+                None
+            } else {
+                Some(num(12)?)
+            },
+            steps: 0,
+        };
+        let index = f[0].parse().map_err(|_| bad("index: not a whole number"))?;
+        rows.push((index, line.to_string(), m));
+    }
+    Ok(rows)
+}
+
+/// Is this a file a piezo sweep writes (removed by `--force`)?
+fn owned_output(name: &str) -> bool {
+    name == "results.csv"
+        || name == "summary.json"
+        || name == "best_placement.png"
+        || name == "stability_map.png"
+        || (name.starts_with("j1_delay_") && name.ends_with(".png"))
+}
+
+fn remove_owned(dir: &Path) -> Result<(), String> {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if owned_output(&name) && e.path().is_file() {
+            std::fs::remove_file(e.path()).map_err(|er| format!("{}: {er}", e.path().display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Run fields of summary.json: summed over the invocations of a resumed run and over merged
+/// shards.
+#[derive(Debug, Clone, Copy, Default)]
+struct RunFacts {
+    wall_s: f64,
+    table_s: f64,
+    rollouts_run: usize,
+    steps_run: usize,
+}
+
+fn previous_facts(path: &Path) -> RunFacts {
+    let Some(v) = std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    else {
+        return RunFacts::default();
+    };
+    RunFacts {
+        wall_s: v["wall_time_s"].as_f64().unwrap_or(0.0),
+        table_s: v["table_time_s"].as_f64().unwrap_or(0.0),
+        rollouts_run: v["rollouts_run"].as_u64().unwrap_or(0) as usize,
+        steps_run: v["steps_run"].as_u64().unwrap_or(0) as usize,
     }
 }
 
-/// Runs the sweep and writes its outputs (module docs).
+/// Rollouts per chunk: rows are appended to results.csv after each chunk, and Ctrl-C stops
+/// between chunks.
+const CHUNK: usize = 8192;
+
+/// Runs the sweep (or its shard) and writes its outputs (module docs). results.csv is
+/// appended chunk by chunk in index order; an interrupted run (Ctrl-C, `stop_after`, a killed
+/// process) keeps its finished rows and `resume` completes it. Per-delay analysis and plots
+/// need every rollout: they are written by a complete unsharded run and by `sweep merge`.
 pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, String> {
     let dir = &opts.out;
     let results = dir.join("results.csv");
-    if results.exists() && !opts.force {
-        return Err(format!(
-            "{}: exists: use --force to start over (piezo sweeps do not --resume)",
-            results.display()
-        ));
+    let nx = sweep.first_elements.len();
+    let total = sweep.delays.len() * nx * sweep.gains.len();
+    let (lo, hi) = opts.shard.map_or((0, total), |s| s.range(total));
+    let mut kept: Vec<(String, Metrics)> = Vec::new();
+    let mut previous = RunFacts::default();
+    if results.exists() {
+        if opts.force {
+            remove_owned(dir)?;
+        } else if opts.resume {
+            for (k, (index, raw, m)) in read_results(&results)?.into_iter().enumerate() {
+                if index != lo + k {
+                    return Err(format!(
+                        "{}: row {} has index {index}, expected {} (another shard?): cannot \
+                         --resume",
+                        results.display(),
+                        k + 1,
+                        lo + k
+                    ));
+                }
+                kept.push((raw, m));
+            }
+            if lo + kept.len() > hi {
+                return Err(format!(
+                    "{}: more rows than this shard has rollouts: cannot --resume",
+                    results.display()
+                ));
+            }
+            previous = previous_facts(&dir.join("summary.json"));
+        } else {
+            return Err(format!(
+                "{}: exists: use --resume to continue this sweep, or --force to start over",
+                results.display()
+            ));
+        }
     }
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    // Rewrite results.csv as its complete rows (drops a torn last line).
+    let mut text = format!("{RESULTS_HEADER}\n");
+    for (raw, _) in &kept {
+        text.push_str(raw);
+        text.push('\n');
+    }
+    std::fs::write(&results, text).map_err(|e| format!("{}: {e}", results.display()))?;
     let t0 = Instant::now();
     let table = ConfigTable::build(&sweep.config, &sweep.first_elements)
         .map_err(|e| format!("{}: {e}", sweep.path.display()))?;
     let table_s = t0.elapsed().as_secs_f64();
     let rollouts = sweep.rollouts(&table);
-    let gpu = select(opts.backend)?;
+    let mut pending = lo + kept.len()..hi;
+    if let Some(k) = opts.stop_after {
+        pending.end = pending.end.min(pending.start + k);
+    }
+    let gpu = if pending.is_empty() {
+        None
+    } else {
+        select(opts.backend)?
+    };
     let backend = gpu
         .as_ref()
         .map_or("cpu".to_string(), |c| c.info().to_string());
-    let t1 = Instant::now();
-    let metrics = run_rollouts(
-        sweep,
-        &table,
-        &rollouts,
-        gpu.as_ref(),
-        opts.threads,
-        opts.progress,
-    )?;
-    let wall_s = t1.elapsed().as_secs_f64();
     let dt = sweep.config.dt_s;
-    // results.csv
-    let mut csv = String::from(
-        "index,x_frac,gain,delay_s,delay_samples,j1,j2,energy_ratio,peak_v,sat_frac,growth,stable,diverged_at_s\n",
-    );
-    for (i, (r, m)) in rollouts.iter().zip(&metrics).enumerate() {
-        let _ = writeln!(
-            csv,
-            "{i},{:.6},{},{},{},{},{},{},{},{},{},{},{}",
-            table.nodes[r.node].x_frac,
-            fmt(r.gain),
-            fmt(r.delay_samples as f64 * dt),
-            r.delay_samples,
-            fmt(m.j1),
-            fmt(m.j2),
-            fmt(m.energy_ratio),
-            fmt(m.peak_v),
-            fmt(m.sat_frac),
-            fmt(m.growth),
-            m.stable,
-            m.diverged_at_s.map_or(String::new(), |t| format!("{t:.6}"))
-        );
+    let bar = crate::batch::exec::progress_bar(opts.progress, pending.len() as u64, "piezo sweep");
+    let mut file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&results)
+        .map_err(|e| format!("{}: {e}", results.display()))?;
+    let t1 = Instant::now();
+    let (mut ran, mut steps) = (0usize, 0usize);
+    let mut metrics: Vec<Metrics> = kept.into_iter().map(|(_, m)| m).collect();
+    let mut start = pending.start;
+    while start < pending.end {
+        if opts
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::SeqCst))
+        {
+            break;
+        }
+        let end = (start + CHUNK).min(pending.end);
+        let part = &rollouts[start..end];
+        let got = match gpu.as_ref() {
+            Some(ctx) => run_gpu(ctx, &table, part, sweep.steps, &|n| bar.inc(n as u64))?,
+            None => run_cpu(&table, part, sweep.steps, opts.threads, &|| bar.inc(1))?,
+        };
+        let mut text = String::new();
+        for (k, m) in got.iter().enumerate() {
+            let r = &rollouts[start + k];
+            text.push_str(&csv_row(start + k, table.nodes[r.node].x_frac, r, dt, m));
+            text.push('\n');
+        }
+        file.write_all(text.as_bytes())
+            .and_then(|_| file.flush())
+            .map_err(|e| format!("{}: {e}", results.display()))?;
+        ran += got.len();
+        steps += got.iter().map(|m| m.steps).sum::<usize>();
+        metrics.extend(got);
+        start = end;
     }
-    std::fs::write(&results, csv).map_err(|e| format!("{}: {e}", results.display()))?;
-    let mut files = vec![results];
-    let best = best_of(&metrics, 0..metrics.len());
+    bar.finish_and_clear();
+    drop(file);
+    let facts = RunFacts {
+        wall_s: previous.wall_s + t1.elapsed().as_secs_f64(),
+        table_s: previous.table_s + table_s,
+        rollouts_run: previous.rollouts_run + ran,
+        steps_run: previous.steps_run + steps,
+    };
+    let threads = if gpu.is_some() {
+        serde_json::Value::Null
+    } else {
+        serde_json::json!(opts.threads.unwrap_or_else(rayon::current_num_threads))
+    };
+    let shard = opts.shard.map(|s| format!("{}/{}", s.index, s.count));
+    let o = finish(
+        sweep,
+        dir,
+        table,
+        rollouts,
+        metrics,
+        (lo, hi),
+        shard,
+        backend,
+        threads,
+        facts,
+    )?;
+    Ok(Outcome { ran, ..o })
+}
+
+/// Writes summary.json (and, when `metrics` covers every rollout, the per-delay analysis and
+/// the plots) from the rows of `range`.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    sweep: &PiezoSweep,
+    dir: &Path,
+    table: ConfigTable,
+    rollouts: Vec<Rollout>,
+    metrics: Vec<Metrics>,
+    (lo, hi): (usize, usize),
+    shard: Option<String>,
+    backend: String,
+    threads: serde_json::Value,
+    facts: RunFacts,
+) -> Result<Outcome, String> {
+    let dt = sweep.config.dt_s;
     let (nx, ng) = (table.nodes.len(), sweep.gains.len());
-    // Per delay: the critical gains at the best x_p (quasi-polynomial crossing analysis of the
-    // same modes) and the sweep's own boundary there.
+    let complete = metrics.len() == hi - lo;
+    let all = complete && lo == 0 && hi == rollouts.len();
+    let best = best_of(&metrics, 0..metrics.len()).map(|b| lo + b);
+    // Per delay (complete runs only): the critical gains at the best x_p (quasi-polynomial
+    // crossing analysis of the same modes) and the sweep's own boundary there.
     let best_node = best.map(|b| rollouts[b].node);
     let mut per_delay = Vec::new();
-    for (id, &d) in sweep.delays.iter().enumerate() {
-        let range = id * nx * ng..(id + 1) * nx * ng;
-        let b = best_of(&metrics, range.clone());
-        let mut row = serde_json::json!({
-            "delay_s": d as f64 * dt,
-            "delay_samples": d,
-            "best": b.map(|b| point(&table, &rollouts[b], &metrics[b])),
-            "unstable_fraction": metrics[range].iter().filter(|m| !m.stable).count() as f64 / (nx * ng) as f64,
-        });
-        if let (Some(bn), Law::P) = (best_node, sweep.piezo.law) {
-            let model = table.nodes[bn].modal_model(sweep.config.zeta);
-            let wmax = 4.0 * model.omega[model.omega.len() - 1];
-            let (kn, _, kp, _) = critical_gains(&model, d as f64 * dt, wmax, 20_000);
-            let (on, op) = observed_boundary(sweep, &metrics, id, bn, nx);
-            row["critical_gain_neg"] = json_num(kn);
-            row["critical_gain_pos"] = json_num(kp);
-            row["sweep_boundary_neg"] = json_num(on);
-            row["sweep_boundary_pos"] = json_num(op);
+    if all {
+        for (id, &d) in sweep.delays.iter().enumerate() {
+            let range = id * nx * ng..(id + 1) * nx * ng;
+            let b = best_of(&metrics, range.clone());
+            let mut row = serde_json::json!({
+                "delay_s": d as f64 * dt,
+                "delay_samples": d,
+                "best": b.map(|b| point(&table, &rollouts[b], &metrics[b])),
+                "unstable_fraction": metrics[range].iter().filter(|m| !m.stable).count() as f64 / (nx * ng) as f64,
+            });
+            if let (Some(bn), Law::P) = (best_node, sweep.piezo.law) {
+                let model = table.nodes[bn].modal_model(sweep.config.zeta);
+                let wmax = 4.0 * model.omega[model.omega.len() - 1];
+                let (kn, _, kp, _) = critical_gains(&model, d as f64 * dt, wmax, 20_000);
+                let (on, op) = observed_boundary(sweep, &metrics, id, bn, nx);
+                row["critical_gain_neg"] = json_num(kn);
+                row["critical_gain_pos"] = json_num(kp);
+                row["sweep_boundary_neg"] = json_num(on);
+                row["sweep_boundary_pos"] = json_num(op);
+            }
+            per_delay.push(row);
         }
-        per_delay.push(row);
     }
-    let steps_total: usize = metrics.iter().map(|m| m.steps).sum();
     let summary = serde_json::json!({
         "kind": "piezo",
         "sweep_file": sweep.path.display().to_string(),
@@ -566,12 +774,18 @@ pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, String> {
         "gains": ng,
         "delays": sweep.delays.len(),
         "rollouts": rollouts.len(),
-        "wall_time_s": wall_s,
-        "table_time_s": table_s,
-        "rollouts_per_s": rollouts.len() as f64 / wall_s.max(1e-9),
-        "steps_per_s": steps_total as f64 / wall_s.max(1e-9),
-        "threads": if gpu.is_some() { serde_json::Value::Null } else { serde_json::json!(opts.threads.unwrap_or_else(rayon::current_num_threads)) },
-        "best": best.map(|b| point(&table, &rollouts[b], &metrics[b])),
+        "range": [lo, hi],
+        "shard": shard,
+        "rows": metrics.len(),
+        "complete": complete,
+        "wall_time_s": facts.wall_s,
+        "table_time_s": facts.table_s,
+        "rollouts_run": facts.rollouts_run,
+        "steps_run": facts.steps_run,
+        "rollouts_per_s": facts.rollouts_run as f64 / facts.wall_s.max(1e-9),
+        "steps_per_s": facts.steps_run as f64 / facts.wall_s.max(1e-9),
+        "threads": threads,
+        "best": best.map(|b| point(&table, &rollouts[b], &metrics[b - lo])),
         "per_delay": per_delay,
     });
     let sp = dir.join("summary.json");
@@ -580,19 +794,139 @@ pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, String> {
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
     )
     .map_err(|e| format!("{}: {e}", sp.display()))?;
-    files.push(sp);
-    files.extend(plots(dir, sweep, &table, &rollouts, &metrics, best_node)?);
+    let mut files = vec![dir.join("results.csv"), sp];
+    if all {
+        files.extend(plots(dir, sweep, &table, &rollouts, &metrics, best_node)?);
+    }
     Ok(Outcome {
         metrics,
         rollouts,
         table,
         backend,
-        wall_s,
-        table_s,
+        wall_s: facts.wall_s,
+        table_s: facts.table_s,
         best,
+        range: (lo, hi),
+        complete,
+        ran: facts.rollouts_run,
         summary,
         files,
     })
+}
+
+/// Is `dir` the output of a piezo sweep (its summary.json says `"kind": "piezo"`)?
+pub fn is_piezo_output(dir: &Path) -> bool {
+    std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|v| v["kind"] == "piezo")
+}
+
+/// `flexarm sweep merge DIR…` for piezo shards: joins their results.csv rows into `out` in
+/// index order (byte-identical to the unsharded run's), then writes summary.json and, when
+/// the rows cover the sweep, the per-delay analysis and the plots — as the arm sweeps' merge.
+/// The sweep file is the one the shards' summary.json names. Run fields: wall time, table
+/// time, rollouts and steps run are the shards' sums; threads the most of theirs.
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, String> {
+    if dirs.is_empty() {
+        return Err("sweep merge needs at least one shard directory".into());
+    }
+    let mut sweep_file: Option<String> = None;
+    let mut facts = RunFacts::default();
+    let mut threads = serde_json::Value::Null;
+    let mut backend: Option<String> = None;
+    let mut all: Vec<(usize, String, Metrics)> = Vec::new();
+    for d in dirs {
+        let sp = d.join("summary.json");
+        let v: serde_json::Value = std::fs::read_to_string(&sp)
+            .map_err(|e| e.to_string())
+            .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+            .map_err(|e| format!("{}: {e}", sp.display()))?;
+        let f = v["sweep_file"]
+            .as_str()
+            .ok_or_else(|| format!("{}: key 'sweep_file' missing", sp.display()))?
+            .to_string();
+        match &sweep_file {
+            None => sweep_file = Some(f),
+            Some(s) if *s != f => {
+                return Err(format!(
+                    "{}: key 'sweep_file': {f} differs from the other shards' {s}",
+                    sp.display()
+                ));
+            }
+            _ => {}
+        }
+        let p = previous_facts(&sp);
+        facts.wall_s += p.wall_s;
+        facts.table_s += p.table_s;
+        facts.rollouts_run += p.rollouts_run;
+        facts.steps_run += p.steps_run;
+        if v["threads"].as_u64() > threads.as_u64() {
+            threads = v["threads"].clone();
+        }
+        if let Some(b) = v["backend"].as_str()
+            && backend.is_none()
+        {
+            backend = Some(b.to_string());
+        }
+        all.extend(read_results(&d.join("results.csv"))?);
+    }
+    let sweep_file = sweep_file.unwrap_or_default();
+    let sweep = PiezoSweep::load(Path::new(&sweep_file))?;
+    all.sort_by_key(|r| r.0);
+    for w in all.windows(2) {
+        if w[0].0 == w[1].0 {
+            return Err(format!(
+                "{}: rollout {} appears in more than one shard",
+                out.display(),
+                w[0].0
+            ));
+        }
+    }
+    if out.join("results.csv").exists() && !dirs.iter().any(|d| d == out) {
+        remove_owned(out)?;
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let table = ConfigTable::build(&sweep.config, &sweep.first_elements)
+        .map_err(|e| format!("{}: {e}", sweep.path.display()))?;
+    let rollouts = sweep.rollouts(&table);
+    let total = rollouts.len();
+    if all.last().is_some_and(|r| r.0 >= total) {
+        return Err(format!(
+            "{sweep_file}: the shards have rollout indices beyond its {total} rollouts (changed \
+             since?)"
+        ));
+    }
+    let rp = out.join("results.csv");
+    let mut text = format!("{RESULTS_HEADER}\n");
+    for (_, raw, _) in &all {
+        text.push_str(raw);
+        text.push('\n');
+    }
+    std::fs::write(&rp, text).map_err(|e| format!("{}: {e}", rp.display()))?;
+    // The rows must be one contiguous block from 0 for the summary of a whole sweep; any
+    // other cover is summarized as incomplete over its first contiguous run of indices.
+    let cover = all
+        .iter()
+        .enumerate()
+        .take_while(|(k, r)| r.0 == *k)
+        .count();
+    let whole = cover == all.len();
+    let metrics: Vec<Metrics> = all.into_iter().take(cover).map(|r| r.2).collect();
+    let mut o = finish(
+        &sweep,
+        out,
+        table,
+        rollouts,
+        metrics,
+        (0, total),
+        None,
+        backend.unwrap_or_else(|| "cpu".into()),
+        threads,
+        facts,
+    )?;
+    o.complete = o.complete && whole;
+    Ok(o)
 }
 
 fn json_num(v: f64) -> serde_json::Value {
@@ -910,8 +1244,9 @@ fn heatmap(
     root.present().map_err(|x| e(&x))
 }
 
-/// `flexarm sweep FILE` for a piezo sweep file (the hook of `cli::sweep`): runs it, prints
-/// the summary, and refuses the arm sweep's options it does not implement.
+/// `flexarm sweep FILE` for a piezo sweep file (the hook of `cli::sweep`): runs it (or its
+/// shard, or resumes it) and prints the summary. Exit status 130 when Ctrl-C stopped it
+/// (`--resume` continues).
 #[allow(clippy::too_many_arguments)]
 pub fn execute_cli(
     file: &Path,
@@ -920,16 +1255,10 @@ pub fn execute_cli(
     backend: Backend,
     quiet: bool,
     force: bool,
-    unsupported: &[(&str, bool)],
-) -> Result<(), String> {
-    for (name, set) in unsupported {
-        if *set {
-            return Err(format!(
-                "{}: {name} is not supported for piezo sweeps",
-                file.display()
-            ));
-        }
-    }
+    resume: bool,
+    shard: Option<Shard>,
+    stop_after: Option<usize>,
+) -> Result<std::process::ExitCode, String> {
     if threads == Some(0) {
         return Err("--threads: must be ≥ 1".into());
     }
@@ -941,16 +1270,27 @@ pub fn execute_cli(
                 .unwrap_or_else(|| "sweep_piezo".into()),
         )
     });
+    let total = sweep.first_elements.len() * sweep.gains.len() * sweep.delays.len();
     eprintln!(
-        "piezo sweep {}: {} positions × {} gains × {} delays = {} rollouts of {} steps → {}",
+        "piezo sweep {}: {} positions × {} gains × {} delays = {total} rollouts of {} steps{} → {}",
         file.display(),
         sweep.first_elements.len(),
         sweep.gains.len(),
         sweep.delays.len(),
-        sweep.first_elements.len() * sweep.gains.len() * sweep.delays.len(),
         sweep.steps,
+        shard.map_or(String::new(), |s| {
+            let (lo, hi) = s.range(total);
+            format!(" (shard {}/{}: {lo}..{hi})", s.index, s.count)
+        }),
         out.display()
     );
+    let cancel = Arc::new(AtomicBool::new(false));
+    let flag = cancel.clone();
+    // A second handler cannot be installed in the same process; then run without one.
+    let _ = ctrlc::set_handler(move || {
+        flag.store(true, Ordering::SeqCst);
+        eprintln!("\ninterrupted: finishing the running chunk (run again with --resume)");
+    });
     let o = run(
         &sweep,
         &RunOptions {
@@ -959,25 +1299,50 @@ pub fn execute_cli(
             backend,
             progress: !quiet,
             force,
+            resume,
+            shard,
+            stop_after,
+            cancel: Some(cancel.clone()),
         },
     )?;
+    report(&o, sweep.config.dt_s);
+    Ok(if cancel.load(Ordering::SeqCst) && !o.complete {
+        std::process::ExitCode::from(130)
+    } else {
+        std::process::ExitCode::SUCCESS
+    })
+}
+
+/// `flexarm sweep merge DIR… --out DIR` for piezo shards ([`merge`]), printing the summary.
+pub fn merge_cli(dirs: &[PathBuf], out: &Path) -> Result<(), String> {
+    let o = merge(dirs, out)?;
+    report(&o, o.summary["dt_s"].as_f64().unwrap_or(0.0));
+    Ok(())
+}
+
+fn report(o: &Outcome, dt: f64) {
+    let (lo, hi) = o.range;
     println!(
-        "{} rollouts on {} in {:.2} s ({:.3e} steps/s; modal tables {:.2} s)",
-        o.rollouts.len(),
+        "{} of {} rollouts ({}) on {}; ran {} in {:.2} s ({:.3e} steps/s; modal tables {:.2} s)",
+        o.metrics.len(),
+        hi - lo,
+        if o.complete { "complete" } else { "INCOMPLETE" },
         o.backend,
+        o.ran,
         o.wall_s,
         o.summary["steps_per_s"].as_f64().unwrap_or(0.0),
         o.table_s
     );
     if let Some(b) = o.best {
         let r = &o.rollouts[b];
+        let m = &o.metrics[b - lo];
         println!(
             "  best J1 = {:.4} (J2 = {:.4}) at x_p/l_b = {:.4}, gain = {:.4e}, τ_d = {:.2} ms",
-            o.metrics[b].j1,
-            o.metrics[b].j2,
+            m.j1,
+            m.j2,
             o.table.nodes[r.node].x_frac,
             r.gain,
-            r.delay_samples as f64 * sweep.config.dt_s * 1e3
+            r.delay_samples as f64 * dt * 1e3
         );
     } else {
         println!("  best: none (no stable rollout)");
@@ -985,7 +1350,6 @@ pub fn execute_cli(
     for f in &o.files {
         println!("wrote {}", f.display());
     }
-    Ok(())
 }
 
 #[cfg(test)]
