@@ -2,6 +2,10 @@
 
 use std::process::Command;
 
+#[path = "common/piezo_sweep.rs"]
+mod piezo_sweep;
+use piezo_sweep::write_small_piezo_sweep;
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_flexarm"))
 }
@@ -161,23 +165,10 @@ fn bench_json_has_every_case_and_the_targets() {
 /// run's byte for byte (3 positions × 4 gains × 2 delays of 0.2 s, CPU).
 #[test]
 fn piezo_sweep_shards_merge_and_resume_through_the_cli() {
-    let root = env!("CARGO_MANIFEST_DIR");
     let d = std::env::temp_dir().join(format!("flexarm_cli_pzsweep_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    let text = std::fs::read_to_string(format!("{root}/scenarios/sweep_piezo.toml"))
-        .unwrap()
-        .replace(
-            "flp_file = \"flp_beam.toml\"",
-            &format!("flp_file = \"{root}/scenarios/flp_beam.toml\""),
-        )
-        .replace("elements = 110 ", "elements = 20 ")
-        .replace("duration_s = 2.0", "duration_s = 0.2")
-        .replace("max = 1.0 }", "max = 0.1 }")
-        .replace("points = 100 }", "points = 4 }")
-        .replace("to = 1.8e-3, points = 10", "to = 1.6e-3, points = 2");
-    let file = d.join("pz.toml");
-    std::fs::write(&file, text).unwrap();
+    let file = write_small_piezo_sweep(&d, "pz.toml", 20, 0.1, 4, 2, 0.2);
     let sweep = |args: &[&str], out: &str| {
         let mut c = bin();
         c.arg("sweep").args(args);

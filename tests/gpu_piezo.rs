@@ -11,6 +11,9 @@ use flexarm::piezo::{FlpFile, Mount, Sensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+#[path = "common/piezo_sweep.rs"]
+mod piezo_sweep;
+use piezo_sweep::write_small_piezo_sweep;
 #[path = "common/gpu_context.rs"]
 mod gpu_context;
 use gpu_context::context;
@@ -147,21 +150,8 @@ fn piezo_splitting_is_exact() {
 fn small_piezo_sweep_cpu_and_gpu_agree() {
     use flexarm::batch::gpu::Backend;
     use flexarm::piezo::batch::sweep::{PiezoSweep, RunOptions, run};
-    let root = env!("CARGO_MANIFEST_DIR");
     let dir = std::env::temp_dir().join(format!("flexarm_gpu_piezo_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(format!("{root}/scenarios/sweep_piezo.toml"))
-        .unwrap()
-        .replace(
-            "flp_file = \"flp_beam.toml\"",
-            &format!("flp_file = \"{root}/scenarios/flp_beam.toml\""),
-        )
-        .replace("elements = 110 ", "elements = 40 ")
-        .replace("max = 1.0 }", "max = 0.3 }")
-        .replace("points = 100 }", "points = 15 }")
-        .replace("to = 1.8e-3, points = 10", "to = 1.6e-3, points = 3");
-    let file = dir.join("sweep_piezo_small.toml");
-    std::fs::write(&file, text).unwrap();
+    let file = write_small_piezo_sweep(&dir, "sweep_piezo_small.toml", 40, 0.3, 15, 3, 2.0);
     // The CLI on the CPU.
     let out_cli = dir.join("cli");
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_flexarm"))
@@ -184,7 +174,7 @@ fn small_piezo_sweep_cpu_and_gpu_agree() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(
-        stdout.contains("585 rollouts on cpu") && stdout.contains("best J1"),
+        stdout.contains("585 of 585 rollouts (complete) on cpu") && stdout.contains("best J1"),
         "{stdout}"
     );
     for f in [
@@ -252,4 +242,20 @@ fn small_piezo_sweep_cpu_and_gpu_agree() {
     let b = cpu.best.unwrap();
     let (a, g) = (cpu.metrics[b].j1, gpu.metrics[b].j1);
     assert!((a - g).abs() < 0.01 * a, "{a} vs {g}");
+    // Two GPU shards merged: the one-go GPU run's results.csv byte for byte (the kernel's
+    // results do not depend on how the batch is split). Two more runs of the same kernel
+    // shape: compiled once per process by Mesa's cache, ≈ 1 s each here.
+    let mut dirs = Vec::new();
+    for i in 0..2 {
+        let mut o = opts(Backend::Gpu, &format!("gpu_s{i}"));
+        o.shard = Some(flexarm::batch::sweep::Shard { index: i, count: 2 });
+        assert!(run(&sweep, &o).unwrap().complete);
+        dirs.push(dir.join(format!("gpu_s{i}")));
+    }
+    let m = flexarm::piezo::batch::sweep::merge(&dirs, &dir.join("gpu_merged")).unwrap();
+    assert!(m.complete);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("gpu_merged/results.csv")).unwrap(),
+        std::fs::read_to_string(dir.join("gpu/results.csv")).unwrap()
+    );
 }

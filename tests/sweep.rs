@@ -9,6 +9,10 @@ use flexarm::batch::sweep::{Shard, SweepOptions, SweepSpec, merge, run_sweep};
 use flexarm::scenario::{Scenario, runner};
 use std::path::{Path, PathBuf};
 
+#[path = "common/piezo_sweep.rs"]
+mod piezo_sweep;
+use piezo_sweep::write_small_piezo_sweep;
+
 /// A fresh temporary directory for one test.
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("flexarm_sweep_{name}_{}", std::process::id()));
@@ -582,21 +586,7 @@ fn decimated_trajectories_are_written_and_leave_the_results_unchanged() {
 
 /// A small piezo sweep (`kind = "piezo"`: 13 positions × 15 gains × 3 delays of 0.5 s).
 fn write_piezo_sweep(dir: &Path) -> PathBuf {
-    let root = env!("CARGO_MANIFEST_DIR");
-    let text = read(&Path::new(root).join("scenarios/sweep_piezo.toml"))
-        .replace(
-            "flp_file = \"flp_beam.toml\"",
-            &format!("flp_file = \"{root}/scenarios/flp_beam.toml\""),
-        )
-        .replace("elements = 110 ", "elements = 40 ")
-        .replace("duration_s = 2.0", "duration_s = 0.5")
-        .replace("max = 1.0 }", "max = 0.3 }")
-        .replace("points = 100 }", "points = 15 }")
-        .replace("to = 1.8e-3, points = 10", "to = 1.6e-3, points = 3");
-    std::fs::create_dir_all(dir).unwrap();
-    let p = dir.join("sweep_piezo_small.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    write_small_piezo_sweep(dir, "sweep_piezo_small.toml", 40, 0.3, 15, 3, 0.5)
 }
 
 fn piezo_opts(out: PathBuf) -> flexarm::piezo::batch::sweep::RunOptions {
