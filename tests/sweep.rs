@@ -686,6 +686,17 @@ fn piezo_stopped_then_resumed_equals_uninterrupted() {
         piezo_summary_sans_timing(&d.join("part"))
     );
     assert_eq!(r.summary["rollouts_run"], 585);
+    // Nor can a changed sweep file (16 gains instead of 15) resume or merge these rows.
+    let changed = write_small_piezo_sweep(&d, "changed.toml", 40, 0.3, 16, 3, 0.5);
+    let changed = PiezoSweep::load(&changed).unwrap();
+    let mut o = piezo_opts(d.join("part"));
+    o.resume = true;
+    let e = run(&changed, &o).unwrap_err();
+    assert!(
+        e.contains("changed since") && e.contains("rollout 1 "),
+        "{e}"
+    );
+    assert_eq!(read(&d.join("full/results.csv")), read(&rp));
     // A shard cannot resume another shard's rows.
     let mut o = piezo_opts(d.join("part"));
     o.resume = true;

@@ -467,10 +467,8 @@ pub const RESULTS_HEADER: &str = "index,x_frac,gain,delay_s,delay_samples,j1,j2,
 /// themselves and every output is the same whether the sweep ran in one go or not.
 fn csv_row(i: usize, x_frac: f64, r: &Rollout, dt: f64, m: &Metrics) -> String {
     format!(
-        "{i},{x_frac:.6},{},{},{},{},{},{},{},{},{},{},{}",
-        r.gain,
-        r.delay_samples as f64 * dt,
-        r.delay_samples,
+        "{},{},{},{},{},{},{},{},{}",
+        row_key(i, x_frac, r, dt),
         m.j1,
         m.j2,
         m.energy_ratio,
@@ -480,6 +478,47 @@ fn csv_row(i: usize, x_frac: f64, r: &Rollout, dt: f64, m: &Metrics) -> String {
         m.stable,
         m.diverged_at_s.map_or(String::new(), |t| format!("{t}"))
     )
+}
+
+/// The rollout's own columns of its row: index, x_frac, gain, delay_s, delay_samples.
+fn row_key(i: usize, x_frac: f64, r: &Rollout, dt: f64) -> String {
+    format!(
+        "{i},{x_frac:.6},{},{},{}",
+        r.gain,
+        r.delay_samples as f64 * dt,
+        r.delay_samples
+    )
+}
+
+/// Checks that every row read back is the rollout of its index in this sweep (a changed
+/// sweep file cannot be resumed or merged into).
+fn check_rows<'a>(
+    sweep: &PiezoSweep,
+    table: &ConfigTable,
+    rollouts: &[Rollout],
+    rows: impl Iterator<Item = (usize, &'a str)>,
+    file: &Path,
+) -> Result<(), String> {
+    for (i, raw) in rows {
+        let Some(r) = rollouts.get(i) else {
+            return Err(format!(
+                "{}: rollout {i} is beyond the {} rollouts of {} (changed since?)",
+                file.display(),
+                rollouts.len(),
+                sweep.path.display()
+            ));
+        };
+        let key = row_key(i, table.nodes[r.node].x_frac, r, sweep.config.dt_s);
+        if !raw.starts_with(&format!("{key},")) {
+            return Err(format!(
+                "{}: row of rollout {i} is not that rollout of {} (position, gain or delay \
+                 differ: changed since?); use --force to start over",
+                file.display(),
+                sweep.path.display()
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Reads a piezo results.csv: (index, raw line, metrics) per complete row (a torn last line,
@@ -640,6 +679,11 @@ pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, String> {
         .map_err(|e| format!("{}: {e}", sweep.path.display()))?;
     let table_s = t0.elapsed().as_secs_f64();
     let rollouts = sweep.rollouts(&table);
+    let kept_rows = kept
+        .iter()
+        .enumerate()
+        .map(|(k, (raw, _))| (lo + k, raw.as_str()));
+    check_rows(sweep, &table, &rollouts, kept_rows, &results)?;
     let mut pending = lo + kept.len()..hi;
     if let Some(k) = opts.stop_after {
         pending.end = pending.end.min(pending.start + k);
@@ -890,20 +934,16 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, String> {
             ));
         }
     }
-    if out.join("results.csv").exists() && !dirs.iter().any(|d| d == out) {
-        remove_owned(out)?;
-    }
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let table = ConfigTable::build(&sweep.config, &sweep.first_elements)
         .map_err(|e| format!("{}: {e}", sweep.path.display()))?;
     let rollouts = sweep.rollouts(&table);
     let total = rollouts.len();
-    if all.last().is_some_and(|r| r.0 >= total) {
-        return Err(format!(
-            "{sweep_file}: the shards have rollout indices beyond its {total} rollouts (changed \
-             since?)"
-        ));
+    let rows = all.iter().map(|r| (r.0, r.1.as_str()));
+    check_rows(&sweep, &table, &rollouts, rows, out)?;
+    if out.join("results.csv").exists() && !dirs.iter().any(|d| d == out) {
+        remove_owned(out)?;
     }
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let rp = out.join("results.csv");
     let mut text = format!("{RESULTS_HEADER}\n");
     for (_, raw, _) in &all {
