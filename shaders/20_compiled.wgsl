@@ -67,7 +67,7 @@ var<private> TAU: array<f32, N>;
 fn planar_kernel() {
     var phi = 0.0;
     var phid = 0.0;
-    for (var i = 0u; i < N; i++) {
+    for (var i = 0u; i < N; i++) { // unroll
         phi += P_SIGN[i] * (S_XB[i] + S_DX[i]);
         phid += P_SIGN[i] * S_VS[i];
         let sc = sin_cos(phi);
@@ -77,9 +77,9 @@ fn planar_kernel() {
     }
     let gx = P_G.x;
     let gy = P_G.y;
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         var hj = 0.0;
-        for (var k = 0u; k < N; k++) {
+        for (var k = 0u; k < N; k++) { // unroll
             let cd = S_CPHI[k] * S_CPHI[j] + S_SPHI[k] * S_SPHI[j];
             let sd = S_SPHI[k] * S_CPHI[j] - S_CPHI[k] * S_SPHI[j];
             let a = P_A[j * N + k];
@@ -96,39 +96,39 @@ fn planar_kernel() {
         let ry = S_CPHI[j] * u.x - S_SPHI[j] * u.y;
         S_HG[j] = hj - (gx * rx + gy * ry);
     }
-    for (var j = 0u; j < N; j++) {
-        for (var kk = 0u; kk + 1u < N; kk++) {
+    for (var j = 0u; j < N; j++) { // unroll
+        for (var kk = 0u; kk + 1u < N; kk++) { // unroll
             let k = N - 2u - kk;
             S_DMAT[j * N + k] += S_DMAT[j * N + k + 1u];
         }
     }
-    for (var jj = 0u; jj + 1u < N; jj++) {
+    for (var jj = 0u; jj + 1u < N; jj++) { // unroll
         let j = N - 2u - jj;
-        for (var k = 0u; k < N; k++) {
+        for (var k = 0u; k < N; k++) { // unroll
             S_DMAT[j * N + k] += S_DMAT[(j + 1u) * N + k];
         }
         S_HG[j] += S_HG[j + 1u];
     }
-    for (var i = 0u; i < NXNX; i++) {
+    for (var i = 0u; i < NXNX; i++) { // unroll
         S_MASS[i] = MASS_CONST[i];
     }
-    for (var i = 0u; i < N; i++) {
-        for (var k = 0u; k < N; k++) {
+    for (var i = 0u; i < N; i++) { // unroll
+        for (var k = 0u; k < N; k++) { // unroll
             S_MASS[i * NX + k] += P_SIGN[i] * P_SIGN[k] * S_DMAT[i * N + k];
         }
         S_BIAS[i] = P_SIGN[i] * S_HG[i];
     }
-    for (var i = N; i < NX; i++) {
+    for (var i = N; i < NX; i++) { // unroll
         S_BIAS[i] = 0.0;
     }
 }
 
 // CompiledModel::applied_forces at the stage point (springs from the compensated deflection).
 fn applied_forces() {
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         S_FORCE[i] = 0.0;
     }
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         let act = JF_ACT[j];
         S_FORCE[act] += TAU[j] - DAMP[j] * S_VS[act];
         if JF_THETA[j] != NONE {
@@ -143,9 +143,9 @@ fn applied_forces() {
 
 // cholesky_in_place on S_SCHUR (n = N); false if not positive definite.
 fn cholesky_in_place() -> bool {
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         var d = S_SCHUR[j * N + j];
-        for (var k = 0u; k < j; k++) {
+        for (var k = 0u; k < j; k++) { // unroll
             d -= S_SCHUR[j * N + k] * S_SCHUR[j * N + k];
         }
         if !(d > 0.0) || non_finite(d) {
@@ -154,9 +154,9 @@ fn cholesky_in_place() -> bool {
         let dd = sqrt(d);
         S_SCHUR[j * N + j] = dd;
         let inv = 1.0 / dd;
-        for (var i = j + 1u; i < N; i++) {
+        for (var i = j + 1u; i < N; i++) { // unroll
             var v = S_SCHUR[i * N + j];
-            for (var k = 0u; k < j; k++) {
+            for (var k = 0u; k < j; k++) { // unroll
                 v -= S_SCHUR[i * N + k] * S_SCHUR[j * N + k];
             }
             S_SCHUR[i * N + j] = v * inv;
@@ -167,17 +167,17 @@ fn cholesky_in_place() -> bool {
 
 // cholesky_solve on S_TQ.
 fn cholesky_solve() {
-    for (var i = 0u; i < N; i++) {
+    for (var i = 0u; i < N; i++) { // unroll
         var v = S_TQ[i];
-        for (var k = 0u; k < i; k++) {
+        for (var k = 0u; k < i; k++) { // unroll
             v -= S_SCHUR[i * N + k] * S_TQ[k];
         }
         S_TQ[i] = v / S_SCHUR[i * N + i];
     }
-    for (var ii = 0u; ii < N; ii++) {
+    for (var ii = 0u; ii < N; ii++) { // unroll
         let i = N - 1u - ii;
         var v = S_TQ[i];
-        for (var k = i + 1u; k < N; k++) {
+        for (var k = i + 1u; k < N; k++) { // unroll
             v -= S_SCHUR[k * N + i] * S_TQ[k];
         }
         S_TQ[i] = v / S_SCHUR[i * N + i];
@@ -189,11 +189,11 @@ fn factor() -> bool {
     if TREE {
         return factor_kernel(); // 25_chain3d.wgsl
     }
-    for (var i = 0u; i < M; i++) {
+    for (var i = 0u; i < M; i++) { // unroll
         S_JINV[i] = JINV_C[i];
     }
-    for (var i = 0u; i < N; i++) {
-        for (var k = 0u; k <= i; k++) {
+    for (var i = 0u; i < N; i++) { // unroll
+        for (var k = 0u; k <= i; k++) { // unroll
             S_SCHUR[i * N + k] = S_MASS[i * NX + k] - SCHUR_C[i * N + k];
         }
     }
@@ -202,20 +202,20 @@ fn factor() -> bool {
 
 // solve_kernel: M a = S_RHS in place.
 fn solve_in_place() {
-    for (var i = 0u; i < N; i++) {
+    for (var i = 0u; i < N; i++) { // unroll
         var v = S_RHS[i];
-        for (var mi = 0u; mi < M; mi++) {
+        for (var mi = 0u; mi < M; mi++) { // unroll
             v -= S_MASS[i * NX + N + mi] * S_JINV[mi] * S_RHS[N + mi];
         }
         S_TQ[i] = v;
     }
     cholesky_solve();
-    for (var i = 0u; i < N; i++) {
+    for (var i = 0u; i < N; i++) { // unroll
         S_RHS[i] = S_TQ[i];
     }
-    for (var mi = 0u; mi < M; mi++) {
+    for (var mi = 0u; mi < M; mi++) { // unroll
         var v = S_RHS[N + mi];
-        for (var i = 0u; i < N; i++) {
+        for (var i = 0u; i < N; i++) { // unroll
             v -= S_MASS[i * NX + N + mi] * S_RHS[i];
         }
         S_RHS[N + mi] = v * S_JINV[mi];
@@ -230,14 +230,14 @@ fn accel() -> bool {
         planar_kernel();
     }
     applied_forces();
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         S_RHS[i] = S_FORCE[i] - S_BIAS[i];
     }
     if !factor() {
         return false;
     }
     solve_in_place();
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         S_A[i] = S_RHS[i];
     }
     return true;
@@ -245,13 +245,13 @@ fn accel() -> bool {
 
 // CompiledModel::friction_response: Y = M⁻¹ Eᵀ (column k at S_Y[k * NX ..]).
 fn friction_response() {
-    for (var k = 0u; k < NF; k++) {
-        for (var i = 0u; i < NX; i++) {
+    for (var k = 0u; k < NF; k++) { // unroll
+        for (var i = 0u; i < NX; i++) { // unroll
             S_RHS[i] = 0.0;
         }
         S_RHS[FR_DOF[k]] = 1.0;
         solve_in_place();
-        for (var i = 0u; i < NX; i++) {
+        for (var i = 0u; i < NX; i++) { // unroll
             S_Y[k * NX + i] = S_RHS[i];
         }
     }
@@ -260,7 +260,7 @@ fn friction_response() {
 // CompiledModel::rk4
 fn rk4() -> bool {
     let h = H;
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         S_DX[i] = 0.0;
         S_VS[i] = S_VB[i];
     }
@@ -270,13 +270,13 @@ fn rk4() -> bool {
     if NF > 0u {
         friction_response();
     }
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         S_ACC_X[i] = S_VB[i];
         S_ACC_V[i] = S_A[i];
         S_DX[i] = S_VB[i] * (0.5 * h);
         S_VS[i] = S_VB[i] + S_A[i] * (0.5 * h);
     }
-    for (var stage = 0u; stage < 3u; stage++) {
+    for (var stage = 0u; stage < 3u; stage++) { // unroll
         if !accel() {
             return false;
         }
@@ -288,7 +288,7 @@ fn rk4() -> bool {
         if stage == 0u {
             frac = 0.5 * h;
         }
-        for (var i = 0u; i < NX; i++) {
+        for (var i = 0u; i < NX; i++) { // unroll
             S_ACC_X[i] += S_VS[i] * weight;
             S_ACC_V[i] += S_A[i] * weight;
             if stage < 2u {
@@ -297,7 +297,7 @@ fn rk4() -> bool {
             }
         }
     }
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         S_DXSTEP[i] = S_ACC_X[i] * (h / 6.0);
         X[i] = two_add(S_X0[i], S_DXSTEP[i]);
         V[i] = two_add(S_V0[i], S_ACC_V[i] * (h / 6.0));
@@ -308,7 +308,7 @@ fn rk4() -> bool {
 // CompiledModel::semi_implicit
 fn semi_implicit() -> bool {
     let h = H;
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         S_DX[i] = 0.0;
         S_VS[i] = S_VB[i];
     }
@@ -318,7 +318,7 @@ fn semi_implicit() -> bool {
     if NF > 0u {
         friction_response();
     }
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         V[i] = two_add(S_V0[i], S_A[i] * h);
         S_DXSTEP[i] = val(V[i]) * h;
         X[i] = two_add(S_X0[i], S_DXSTEP[i]);
@@ -336,7 +336,7 @@ fn gs_coordinate(a: u32) {
     let c = C_MEAN;
     let dof = FR_DOF[a];
     var others = 0.0;
-    for (var b = 0u; b < NF; b++) {
+    for (var b = 0u; b < NF; b++) { // unroll
         if b != a {
             others += S_W[a * NF + b] * S_FTAU[b];
         }
@@ -354,12 +354,12 @@ fn gs_coordinate(a: u32) {
 fn friction_stage() {
     let h = H;
     let c = C_MEAN;
-    for (var a = 0u; a < NF; a++) {
-        for (var b = 0u; b < NF; b++) {
+    for (var a = 0u; a < NF; a++) { // unroll
+        for (var b = 0u; b < NF; b++) { // unroll
             S_W[a * NF + b] = h * S_Y[b * NX + FR_DOF[a]];
         }
     }
-    for (var a = 0u; a < NF; a++) {
+    for (var a = 0u; a < NF; a++) { // unroll
         S_FTAU[a] = FTAU[a];
         S_FSTATES[a] = FST[a];
     }
@@ -376,23 +376,23 @@ fn friction_stage() {
         // FRICTION_SWEEP
         let change = GS_CHANGE;
         var scale = 0.0;
-        for (var a = 0u; a < NF; a++) {
+        for (var a = 0u; a < NF; a++) { // unroll
             scale = max(scale, abs(S_FTAU[a]));
         }
         if change <= GS_TOL * (1.0 + scale) {
             break;
         }
     }
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         var dv = 0.0;
-        for (var k = 0u; k < NF; k++) {
+        for (var k = 0u; k < NF; k++) { // unroll
             dv += S_Y[k * NX + i] * S_FTAU[k];
         }
         dv = dv * h;
         V[i] = two_add(V[i], -dv);
         X[i] = two_add(X[i], -dv * (c * h));
     }
-    for (var a = 0u; a < NF; a++) {
+    for (var a = 0u; a < NF; a++) { // unroll
         FST[a] = S_FSTATES[a];
         FTAU[a] = S_FTAU[a];
     }
@@ -400,13 +400,13 @@ fn friction_stage() {
 
 // CompiledModel::step: 0 ok, 1 mass matrix not positive definite, 2 + coordinate: diverged.
 fn step() -> u32 {
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         S_X0[i] = X[i];
         S_V0[i] = V[i];
         S_XB[i] = val(X[i]);
         S_VB[i] = val(V[i]);
     }
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         if JF_THETA[j] != NONE {
             S_DEFL0[j] = pair_diff(X[JF_THETA[j]], X[j]);
         }
@@ -428,7 +428,7 @@ fn step() -> u32 {
 
 // CompiledModel::check (DIVERGENCE_LIMIT = 1e6).
 fn check() -> u32 {
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         let x = val(X[i]);
         let v = val(V[i]);
         if non_finite(x) || non_finite(v) || abs(x) > 1e6 || abs(v) > 1e6 {

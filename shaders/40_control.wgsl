@@ -91,7 +91,7 @@ fn quantize(q: vec2<f32>, q0: vec2<f32>) -> vec2<f32> {
 
 // SensedPlant::measure_into over NativePlant::ideal_measurement_into.
 fn measure(k: u32) {
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         MQL[j] = quantize(X[j], ZQL[j]);
         MQM[j] = quantize(X[JF_ACT[j]], ZQM[j]);
     }
@@ -99,27 +99,27 @@ fn measure(k: u32) {
         tracking_observer(k);
     } else if VFILT {
         if k == 0u {
-            for (var j = 0u; j < N; j++) {
+            for (var j = 0u; j < N; j++) { // unroll
                 VFL[j] = val(V[j]);
                 VFM[j] = val(V[JF_ACT[j]]);
             }
         } else {
             let dt = row(k, R_DT);
-            for (var j = 0u; j < N; j++) {
+            for (var j = 0u; j < N; j++) { // unroll
                 let dl = pair_diff(MQL[j], PQL[j]) / dt;
                 let dm = pair_diff(MQM[j], PQM[j]) / dt;
                 VFL[j] = VFL[j] + ALPHA * (dl - VFL[j]);
                 VFM[j] = VFM[j] + ALPHA * (dm - VFM[j]);
             }
         }
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             MVL[j] = VFL[j];
             MVM[j] = VFM[j];
             PQL[j] = MQL[j];
             PQM[j] = MQM[j];
         }
     } else {
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             MVL[j] = val(V[j]);
             MVM[j] = val(V[JF_ACT[j]]);
         }
@@ -128,7 +128,7 @@ fn measure(k: u32) {
 
 // Rollout::period: the desired samples (joints without a motion hold the measured position).
 fn desired(k: u32) {
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         if HAS_DES[j] != 0u {
             DPOS[j] = vec2<f32>(row(k, R_POS + 2u * j), row(k, R_POS + 2u * j + 1u));
             DVEL[j] = row(k, R_VEL + j);
@@ -147,7 +147,7 @@ fn tip_plane(q: array<f32, N>) -> vec2<f32> {
     }
     var p = FK_O0;
     var phi = 0.0;
-    for (var i = 0u; i <= TIP_BODY; i++) {
+    for (var i = 0u; i <= TIP_BODY; i++) { // unroll
         phi += FK_SIGN[i] * q[i];
         let sc = sin_cos(phi);
         var v = FK_R[i];
@@ -186,7 +186,7 @@ fn compensator(k: u32, j: u32, off: f32, theta_d_dot: f32) -> f32 {
 // link_pid (+ mat_vec when normalized) into TQ.
 fn link_pid(k: u32, normalized: bool) {
     let dt = row(k, R_DT);
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         let g = GAINS[j];
         let e = pair_diff(DPOS[j], MQL[j]);
         let ed = DVEL[j] - MVL[j];
@@ -198,10 +198,10 @@ fn link_pid(k: u32, normalized: bool) {
 
 // mat_vec(M_rigid, U) into TQ (or the copy).
 fn mat_vec_or_copy(k: u32, normalized: bool) {
-    for (var i = 0u; i < N; i++) {
+    for (var i = 0u; i < N; i++) { // unroll
         if normalized {
             var v = 0.0;
-            for (var j = 0u; j < N; j++) {
+            for (var j = 0u; j < N; j++) { // unroll
                 v += row(k, R_MRIGID + i * N + j) * U[j];
             }
             TQ[i] = v;
@@ -213,7 +213,7 @@ fn mat_vec_or_copy(k: u32, normalized: bool) {
 
 // rigid_torque
 fn rigid_torque(k: u32) {
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         let c = compensator(k, j, 0.0, DVEL[j]);
         TQ[j] = row(k, R_TAU + j) + TQ[j] + c;
     }
@@ -223,22 +223,23 @@ fn rigid_torque(k: u32) {
 fn control(k: u32) {
     if CTRL == 0u {
         // OpenLoop::update (signals tabulated at the control instants)
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             TQ[j] = row(k, R_OPEN + j);
         }
     } else if CTRL == 1u {
         // MotorPid::update
         let dt = row(k, R_DT);
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
+            // (the CPU's `continue` after the ramp, as an else: written-out loops have none)
             if RAMP[j].x != 0.0 {
                 TQ[j] = RAMP[j].y * row(k, R_T);
-                continue;
+            } else {
+                let g = GAINS[j];
+                let e = pair_diff(DPOS[j], MQM[j]);
+                let ed = DVEL[j] - MVM[j];
+                INTEG[j] += e * dt;
+                TQ[j] = g.x * e + g.z * INTEG[j] + g.y * ed;
             }
-            let g = GAINS[j];
-            let e = pair_diff(DPOS[j], MQM[j]);
-            let ed = DVEL[j] - MVM[j];
-            INTEG[j] += e * dt;
-            TQ[j] = g.x * e + g.z * INTEG[j] + g.y * ed;
         }
     } else if CTRL == 2u {
         // RigidController::update
@@ -247,7 +248,7 @@ fn control(k: u32) {
     } else if CTRL == 3u {
         // CompositeController::update
         link_pid(k, NORMALIZED);
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             var tau = row(k, R_TAU + j) + TQ[j];
             var off = 0.0;
             var thd = DVEL[j];
@@ -270,13 +271,13 @@ fn control(k: u32) {
         // SwarmController::update (gain-update instants and steps tabulated on the CPU)
         let dt = row(k, R_DT);
         var q: array<f32, N>;
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             q[j] = val(MQL[j]);
         }
         let tip_err = tip_error(q, k);
         let ustep = row(k, R_SWARM);
         if ustep >= 0.0 {
-            for (var j = 0u; j < N; j++) {
+            for (var j = 0u; j < N; j++) { // unroll
                 let e = abs(pair_diff(DPOS[j], MQL[j]));
                 let k0 = GAINS[j];
                 // ProportionalGrowth::update
@@ -284,7 +285,7 @@ fn control(k: u32) {
                 KST[j] = max(KST[j] + max(inc, vec3<f32>(0.0)), vec3<f32>(0.0));
             }
         }
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             let e = pair_diff(DPOS[j], MQL[j]);
             INTEG[j] += e * dt;
             let g = KST[j];
@@ -293,7 +294,7 @@ fn control(k: u32) {
         mat_vec_or_copy(k, true);
         rigid_torque(k);
     }
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         TAU[j] = clamp(TQ[j], -TLIM[j], TLIM[j]);
     }
 }
@@ -301,22 +302,22 @@ fn control(k: u32) {
 // Recorder::accumulate with the true state (rectangle rule on [t, t + h_c)).
 fn accumulate(k: u32, last: bool) {
     let in_window = row(k, R_WINDOW) != 0.0;
-    for (var j = 0u; j < N; j++) {
-        if HAS_DES[j] == 0u {
-            continue;
-        }
-        let e = pair_diff(X[j], DPOS[j]);
-        if in_window {
-            SQ[j] = two_add(SQ[j], e * e * HC);
-        }
-        MAXE[j] = max(MAXE[j], abs(e));
-        if last {
-            LASTE[j] = e;
+    for (var j = 0u; j < N; j++) { // unroll
+        // (joints without a desired motion are skipped: an if instead of the `continue`)
+        if HAS_DES[j] != 0u {
+            let e = pair_diff(X[j], DPOS[j]);
+            if in_window {
+                SQ[j] = two_add(SQ[j], e * e * HC);
+            }
+            MAXE[j] = max(MAXE[j], abs(e));
+            if last {
+                LASTE[j] = e;
+            }
         }
     }
     if ALL_DES {
         var q: array<f32, N>;
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             q[j] = val(X[j]);
         }
         let e = tip_error(q, k);
@@ -362,7 +363,7 @@ fn tracking_observer_update(o: TrackingObserver, y: vec2<f32>, h: f32) -> Tracki
 // quantized positions after; the measured velocities are the estimates ω̂.
 fn tracking_observer(k: u32) {
     if k == 0u {
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             PQL[j] = MQL[j];
             PQM[j] = MQM[j];
             VFL[j] = val(V[j]);
@@ -370,7 +371,7 @@ fn tracking_observer(k: u32) {
         }
     } else {
         let h = row(k, R_DT);
-        for (var j = 0u; j < N; j++) {
+        for (var j = 0u; j < N; j++) { // unroll
             let ol = tracking_observer_update(TrackingObserver(PQL[j], VFL[j]), MQL[j], h);
             let om = tracking_observer_update(TrackingObserver(PQM[j], VFM[j]), MQM[j], h);
             PQL[j] = ol.theta;
@@ -379,7 +380,7 @@ fn tracking_observer(k: u32) {
             VFM[j] = om.omega;
         }
     }
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         MVL[j] = VFL[j];
         MVM[j] = VFM[j];
     }

@@ -46,7 +46,7 @@ fn p2(o: u32) -> vec2<f32> {
 }
 
 fn load_params(b: u32) {
-    for (var i = 0u; i < N; i++) {
+    for (var i = 0u; i < N; i++) { // unroll
         P_SIGN[i] = params[b + O_SIGN + i];
         P_INERTIA[i] = params[b + O_INERTIA + i];
         P_GRAV[i] = p2(b + O_GRAV + 2u * i);
@@ -69,18 +69,18 @@ fn load_params(b: u32) {
         FK_SIGN[i] = params[b + O_FK_SIGN + i];
         FK_R[i] = p2(b + O_FK_R + 2u * i);
     }
-    for (var i = 0u; i < NN; i++) {
+    for (var i = 0u; i < NN; i++) { // unroll
         P_A[i] = params[b + O_PA + i];
         P_B[i] = params[b + O_PB + i];
         SCHUR_C[i] = params[b + O_SCHUR_C + i];
     }
-    for (var i = 0u; i < NXNX; i++) {
+    for (var i = 0u; i < NXNX; i++) { // unroll
         MASS_CONST[i] = params[b + O_MASS_CONST + i];
     }
-    for (var i = 0u; i < M; i++) {
+    for (var i = 0u; i < M; i++) { // unroll
         JINV_C[i] = params[b + O_JINV_C + i];
     }
-    for (var a = 0u; a < NF; a++) {
+    for (var a = 0u; a < NF; a++) { // unroll
         FR[a] = law_at(b + O_FR + 14u * a);
     }
     P_G = p2(b + O_G);
@@ -115,15 +115,15 @@ fn w2(o: u32, v: vec2<f32>) {
 }
 
 fn load_state(b: u32) {
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         X[i] = s2(b + SO_X + 2u * i);
         V[i] = s2(b + SO_V + 2u * i);
     }
-    for (var a = 0u; a < NF; a++) {
+    for (var a = 0u; a < NF; a++) { // unroll
         FST[a] = FState(state[b + SO_FST + 3u * a], state[b + SO_FST + 3u * a + 1u], state[b + SO_FST + 3u * a + 2u] != 0.0);
         FTAU[a] = state[b + SO_FTAU + a];
     }
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         ZQL[j] = s2(b + SO_ZQL + 2u * j);
         ZQM[j] = s2(b + SO_ZQM + 2u * j);
         PQL[j] = s2(b + SO_PQL + 2u * j);
@@ -142,17 +142,17 @@ fn load_state(b: u32) {
 }
 
 fn save_state(b: u32) {
-    for (var i = 0u; i < NX; i++) {
+    for (var i = 0u; i < NX; i++) { // unroll
         w2(b + SO_X + 2u * i, X[i]);
         w2(b + SO_V + 2u * i, V[i]);
     }
-    for (var a = 0u; a < NF; a++) {
+    for (var a = 0u; a < NF; a++) { // unroll
         state[b + SO_FST + 3u * a] = FST[a].z;
         state[b + SO_FST + 3u * a + 1u] = FST[a].peak_speed;
         state[b + SO_FST + 3u * a + 2u] = select(0.0, 1.0, FST[a].decelerating);
         state[b + SO_FTAU + a] = FTAU[a];
     }
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         w2(b + SO_PQL + 2u * j, PQL[j]);
         w2(b + SO_PQM + 2u * j, PQM[j]);
         state[b + SO_VFL + j] = VFL[j];
@@ -185,7 +185,7 @@ const LIMIT_STOP: u32 = 0x80000000u;
 // limits by more than their span, or faster than 10 × its velocity limit; returns the joint + 1,
 // or 0.
 fn limit_stop() -> u32 {
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         let q = val(X[j]);
         let v = val(V[j]);
         if q < LIM[j].x || q > LIM[j].y || abs(v) > LIM[j].z {

@@ -35,7 +35,7 @@ fn record_row(k: u32, last: bool, stop: bool) {
     }
     let o = (TRAJ_RID * TRAJ_ROWS + TRAJ_DONE) * TRAJ_ROW;
     traj[o] = f32(k);
-    for (var j = 0u; j < N; j++) {
+    for (var j = 0u; j < N; j++) { // unroll
         let b = o + 1u + 8u * j;
         let act = JF_ACT[j];
         traj[b] = val(X[j]);
@@ -47,7 +47,7 @@ fn record_row(k: u32, last: bool, stop: bool) {
         traj[b + 6u] = TAU[j];
         traj[b + 7u] = 0.0;
     }
-    for (var a = 0u; a < NF; a++) {
+    for (var a = 0u; a < NF; a++) { // unroll
         traj[o + 1u + 8u * FR_JOINT[a] + 7u] = FTAU[a];
     }
     TRAJ_DONE += 1u;

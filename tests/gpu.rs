@@ -642,11 +642,13 @@ fn periods_per_dispatch_and_limiter_rollback_identical() {
         one_dispatches > 10 * d_many.dispatches,
         "{d_many:?} {d_one:?}"
     );
-    // 65000 of the 65535 back-edges burnt after the first period: the second period of every
-    // dispatch runs out and is redone by the next dispatch, so every dispatch commits one period
-    // (as many dispatches as with one period per dispatch), and the results are the same.
+    // All 65535 back-edges burnt after the first period (the planar kernels' written-out loops
+    // leave about 120 back-edges per TRLFJ period, so 65000 would still let a few periods fit):
+    // the second period of every dispatch runs out and is redone by the next dispatch, so every
+    // dispatch commits one period (as many dispatches as with one period per dispatch), and the
+    // results are the same.
     ctx.set_periods_per_dispatch(None);
-    ctx.set_limiter_burn(65000);
+    ctx.set_limiter_burn(65535);
     let cut = run_batch(&ctx, &jobs).unwrap();
     let d_cut = ctx.dispatch_stats();
     assert_eq!(cut, many);
@@ -654,8 +656,9 @@ fn periods_per_dispatch_and_limiter_rollback_identical() {
         d_cut.dispatches - d_one.dispatches >= one_dispatches,
         "{d_one:?} {d_cut:?}"
     );
-    // A smaller burn: several periods fit after the first, then the limiter runs out.
-    ctx.set_limiter_burn(50000);
+    // A smaller burn: several periods fit after the first (about 1400 back-edges are left),
+    // then the limiter runs out.
+    ctx.set_limiter_burn(64000);
     let part = run_batch(&ctx, &jobs).unwrap();
     let d_part = ctx.dispatch_stats();
     assert_eq!(part, many);

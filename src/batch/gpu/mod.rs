@@ -23,6 +23,7 @@
 mod chain3d;
 pub mod pack;
 mod traj;
+mod unroll;
 
 pub use pack::{MAX_JOINTS, gpu_supported};
 
@@ -347,6 +348,14 @@ impl GpuContext {
             .collect::<Vec<_>>()
             .join("\n")
             .replace("// FRICTION_SWEEP", &sweep);
+        // The constant-trip loops marked `// unroll`, written out (planar kernels only;
+        // unroll.rs says why).
+        let src = if unroll::planar(header) {
+            unroll::unroll(&src, &unroll::header_consts(header))
+                .map_err(|e| format!("GPU kernel: {e}"))?
+        } else {
+            src
+        };
         let (src, caps) = match self.precision {
             Precision::F32 => (src, naga::valid::Capabilities::empty()),
             Precision::F64 => {
@@ -363,6 +372,14 @@ impl GpuContext {
                 )
             }
         };
+        // FLEXARM_GPU_DUMP=dir: the generated source of each kernel shape goes to that folder
+        // (kernel development).
+        if let Some(dir) = std::env::var_os("FLEXARM_GPU_DUMP") {
+            let mut hash = std::collections::hash_map::DefaultHasher::new();
+            std::hash::Hash::hash(&src, &mut hash);
+            let name = format!("kernel-{:016x}.wgsl", std::hash::Hasher::finish(&hash));
+            let _ = std::fs::write(std::path::Path::new(&dir).join(name), &src);
+        }
         // Validate with naga first, for a readable error instead of a device-lost panic.
         let module = naga::front::wgsl::parse_str(&src)
             .map_err(|e| format!("GPU kernel does not compile: {}", e.emit_to_string(&src)))?;
