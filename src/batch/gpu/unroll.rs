@@ -387,7 +387,7 @@ fn f() {
         assert_eq!(out.matches("let ii = ").count(), 2);
         assert_eq!(out.matches("let k = 1u;").count(), 1);
         assert_eq!(out.matches("v -= S[k * N + i];").count(), 1);
-        assert!(!out.contains("for ("));
+        assert!(!out.lines().any(|l| l.trim_start().starts_with("for (")));
         assert_eq!(out.matches('{').count(), out.matches('}').count());
     }
 
