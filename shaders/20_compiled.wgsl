@@ -6,6 +6,12 @@
 // arrays by `load_params`. Positions and velocities of the state are two-float pairs
 // (10_math.wgsl); the smooth integrator evaluates its stages at x0 + dx with the deviation dx
 // kept separately, so that spring deflections θ − q are never formed from rounded positions.
+//
+// A `for` line ending in `// unroll` is a constant-trip loop (over joints, coordinates, matrix
+// entries, RK4 stages) that the host writes out for planar kernels, one block per trip with the
+// loop variable bound as a constant (src/batch/gpu/unroll.rs; the same in 40_control.wgsl,
+// 60_main.wgsl, 65_trajectory.wgsl): llvmpipe leaves such loops as loops, with every private
+// array indexed in them in per-lane stack memory. Such a loop has no break or continue.
 
 // Model parameters (CompiledModel / PlanarFast of this rollout's plant).
 var<private> P_SIGN: array<f32, N>;

@@ -1027,13 +1027,16 @@ pub fn rollout_steps(sc: &Scenario) -> f64 {
 
 /// Integration steps (rollouts × steps per rollout) from which `auto` takes a software
 /// device (llvmpipe): where its measured speed-up over the CPU batch runner repays its
-/// kernel compile time. From `flexarm bench` on the 2-core machine (README "GPU backend"):
-/// the software device runs the closed loop at about 1.3× the CPU runner's steps/s on all
-/// threads (≈ 5e5 against ≈ 4e5 steps/s at 1e3–1e5 rollouts), so it saves
-/// 1/4e5 − 1/5e5 = 5e-7 s per step, while compiling a kernel shape takes 10–25 s there:
-/// break-even at 2e7–5e7 steps per shape. With a factor 2 of margin for the noise of those
-/// numbers: 1e8.
-pub const SOFTWARE_DEVICE_MIN_STEPS: f64 = 1e8;
+/// kernel compile time. From `flexarm bench` on the 2-core machine (README "GPU backend"),
+/// with the planar kernels' constant-trip loops written out (`unroll.rs`), old and new
+/// kernels side by side at load ≈ 8: the software device ran the closed loop at 1.9–7.1× the
+/// CPU runner on 2 threads (1.6–2.9 M against 0.4–0.84 M steps/s at 1e2–1e4 rollouts), and
+/// a cold kernel compile (Mesa's shader cache off, one rollout included) took 3.2 s in f32 and
+/// 4.0 s in f64 (7.7 s / 8.3 s before the write-out). Taking the GPU at only 2× the quiet
+/// CPU runner (1.5 M steps/s) saves 1/1.5e6 − 1/3e6 ≈ 3.3e-7 s per step, which repays 8 s of
+/// compile from 2.4e7 steps per shape; with a factor 2 of margin for the noise of those
+/// numbers: 5e7 (1e8 before the write-out, at a 1.1–1.8× speed-up).
+pub const SOFTWARE_DEVICE_MIN_STEPS: f64 = 5e7;
 
 /// `auto`'s choice between an adapter of `device_type` (wgpu's device type, "Cpu" for a
 /// software rasterizer) and the CPU batch runner for a batch of `batch_steps` integration

@@ -70,7 +70,9 @@ pub const LOOP_LIMITER: usize = 65535;
 /// `accel`. With two LuGre joints the friction stage alone is 50 · (2 · (48 + 2) + 2) = 5100
 /// per step, so a period of 10 steps is close to the whole [`LOOP_LIMITER`]: a static budget
 /// would allow one period per dispatch, which is why the kernel checks the limiter at run
-/// time instead.
+/// time instead. Planar kernels write their constant-trip loops out (`unroll.rs`), so for them
+/// this bound counts far more than they take (measured: about 120 back-edges per 10-step
+/// TRLFJ + LuGre period, against 2 400 before the write-out).
 pub fn backedge_bound_per_period(shape: &Shape) -> usize {
     let l = |t: usize| t.max(1);
     let (n, m, nf) = (shape.n, shape.m, shape.nf);
