@@ -90,10 +90,8 @@ fn expand(
         let Some(head) = t.strip_suffix(MARK).map(str::trim_end) else {
             // A `let` with a constant value (e.g. `let i = N - 1u - ii;`) may bound an inner
             // written-out loop.
-            if in_body {
-                if let Some((name, v)) = constant_let(t, &env) {
-                    env.insert(name, v);
-                }
+            if let Some((name, v)) = constant_let(t, &env).filter(|_| in_body) {
+                env.insert(name, v);
             }
             out.push_str(line);
             rest = tail;
