@@ -334,7 +334,8 @@ fn rapier_backend_starts_from_the_initial_state_and_refuses_rk4() {
 /// goes): 20 000 steps of the TRLFJ on rapier at Δt = 1e-4 s — rigid joints without and with
 /// LuGre, compliant without friction, compliant + LuGre (`FLEXARM_PROFILE=rigid | rigid_lugre
 /// | compliant | full`, or `native` for the native model (RK4) on the same workload, picks
-/// one). Run with `--ignored profile_workload`.
+/// one; `FLEXARM_PROFILE_CHUNK` splits it into fresh plants). Run with `--ignored
+/// profile_workload`.
 #[test]
 #[ignore]
 fn profile_workload() {
@@ -360,10 +361,18 @@ fn profile_workload() {
         if !which.is_empty() && which != name {
             continue;
         }
-        let mut p = RapierPlant::new(m, 1e-4).unwrap();
-        p.apply(&[1.5, 0.5]);
-        p.advance(2.0).unwrap();
-        println!("{name}: q = {:?}", p.truth().q_link);
+        // FLEXARM_PROFILE_CHUNK=k: 20 000 / k fresh plants of k steps each (k = 2000 is the
+        // criterion bench's workload: the first 0.2 s from rest).
+        let chunk: usize = std::env::var("FLEXARM_PROFILE_CHUNK")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(20_000);
+        for _ in 0..20_000 / chunk.clamp(1, 20_000) {
+            let mut p = RapierPlant::new(m, 1e-4).unwrap();
+            p.apply(&[1.5, 0.5]);
+            p.advance(chunk as f64 * 1e-4).unwrap();
+            println!("{name}: q = {:?}", p.truth().q_link);
+        }
     }
     if which.is_empty() || which == "native" {
         let d = Dynamics::new(Arc::new(full.clone()), RotorCoupling::Full).unwrap();

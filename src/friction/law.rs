@@ -501,6 +501,181 @@ impl FrictionLaw {
     }
 }
 
+/// A rigorous lower bound of the slope dF/dv of the implicit LuGre step's friction
+/// F(v) = σ0 z1 + σ1 (z1 − z0)/h + c_m v ([`FrictionLaw::lugre_force`], step h) over every
+/// velocity v, as a function of the start bristle state z0 (N·m·s/rad). With it a caller can
+/// tell that r(τ) = τ − F(v_free − w τ) is strictly increasing (r' = 1 + w F' > 0), so the
+/// implicit step has exactly one root: the one the bracketed native solver finds, and any
+/// Newton iteration that converges finds the same one without F(v_free) for the bracket.
+///
+/// For v > 0 (v < 0 mirrors it with the negative branch and −z0), with s = σ0 z0,
+/// x = σ0 v h / g and E = e^{−x}: dz1/dv = (g′/σ0)(1 − E) + (g − s) E h (g − v g′)/g², affine in
+/// s, so its infimum over v is concave in s and bounded below on s ∈ [−Z⁻, Z⁺] (the
+/// reachable bristle range: z1 is a convex combination of z0 and z_ss = ±g/σ0, so
+/// σ0 z ∈ [−max g⁻, max g⁺] from rest) by the chord through its lower bounds at the two ends.
+/// Those are found once per step size by interval arithmetic over cells covering
+/// v ∈ [0, ∞) (each factor's range over the cell from its monotone pieces), for both branches
+/// and both stiction phases.
+#[derive(Debug, Clone, Copy)]
+pub struct LugreSlopeBound {
+    /// Step the bound was computed for, s.
+    pub h: f64,
+    /// Ends of the reachable σ0 z range, N·m: −Z⁻ and Z⁺.
+    s_lo: f64,
+    s_hi: f64,
+    /// Lower bounds of inf_v dz1/dv at the two ends, s (rad per rad/s).
+    d_lo: f64,
+    d_hi: f64,
+    /// σ0 + σ1/h (N·m/rad) and the smaller viscous coefficient (N·m·s/rad).
+    scale: f64,
+    visc: f64,
+    sigma0: f64,
+}
+
+impl LugreSlopeBound {
+    /// Lower bound of dF/dv (N·m·s/rad) over all v for the start bristle state `z0` (rad), or
+    /// −∞ if z0 lies outside the reachable range.
+    pub fn at(&self, z0: f64) -> f64 {
+        let s = self.sigma0 * z0;
+        let span = self.s_hi - self.s_lo;
+        if !(s >= self.s_lo && s <= self.s_hi && span > 0.0) {
+            return f64::NEG_INFINITY;
+        }
+        let d = ((self.s_hi - s) * self.d_lo + (s - self.s_lo) * self.d_hi) / span;
+        self.scale * d + self.visc
+    }
+}
+
+/// Closed interval [lo, hi] for [`FrictionLaw::lugre_slope_bound`].
+#[derive(Debug, Clone, Copy)]
+struct Iv(f64, f64);
+
+impl Iv {
+    fn add(self, o: Iv) -> Iv {
+        Iv(self.0 + o.0, self.1 + o.1)
+    }
+    fn mul(self, o: Iv) -> Iv {
+        let p = [self.0 * o.0, self.0 * o.1, self.1 * o.0, self.1 * o.1];
+        Iv(
+            p.iter().copied().fold(f64::INFINITY, f64::min),
+            p.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        )
+    }
+    fn scale(self, a: f64) -> Iv {
+        if a >= 0.0 {
+            Iv(a * self.0, a * self.1)
+        } else {
+            Iv(a * self.1, a * self.0)
+        }
+    }
+}
+
+impl FrictionLaw {
+    /// The slope bound of [`LugreSlopeBound`] for step `h` (s); None for a law other than
+    /// LuGre or one whose g(v) can reach 0.
+    pub fn lugre_slope_bound(&self, h: f64) -> Option<LugreSlopeBound> {
+        let sp = &self.spec;
+        if sp.kind != FrictionKind::Lugre || !(h > 0.0 && sp.sigma0 > 0.0 && sp.sigma1 >= 0.0) {
+            return None;
+        }
+        let variants = [
+            self.branch(1.0, false),
+            self.branch(1.0, true),
+            self.branch(-1.0, false),
+            self.branch(-1.0, true),
+        ];
+        let gmax = |b: &Branch| b.stiction.max(b.coulomb);
+        let s_hi = gmax(&variants[0]).max(gmax(&variants[1]));
+        let s_lo = -gmax(&variants[2]).max(gmax(&variants[3]));
+        let mut d = [f64::INFINITY; 2];
+        for (k, b) in variants.iter().enumerate() {
+            if !(b.stiction.min(b.coulomb) > 1e-12 && b.stribeck_velocity > 0.0) {
+                return None;
+            }
+            if k % 2 == 1 && *b == variants[k - 1] {
+                continue; // no end-of-motion stiction on this side
+            }
+            // The state's deflection as this branch sees it (mirrored for v < 0).
+            let ends = if k < 2 { [s_lo, s_hi] } else { [-s_lo, -s_hi] };
+            let lo = slope_lower_bound(b, sp.sigma0, h, ends);
+            d = [d[0].min(lo[0]), d[1].min(lo[1])];
+        }
+        let visc = sp.positive.viscous.min(sp.negative.viscous);
+        (d[0].is_finite() && d[1].is_finite()).then_some(LugreSlopeBound {
+            h,
+            s_lo,
+            s_hi,
+            d_lo: d[0],
+            d_hi: d[1],
+            scale: sp.sigma0 + sp.sigma1 / h,
+            visc,
+            sigma0: sp.sigma0,
+        })
+    }
+}
+
+/// Lower bounds over v > 0 of dz1/dv = (g′/σ0)(1 − E) + (g − s) E h (g − v g′)/g² for branch
+/// `b` (g = τ_c + Δ e^{−(v/v_s)²}, Δ = τ_s − τ_c) at the two bristle deflections s = σ0 z0 of
+/// `ends`, by interval arithmetic over 512 cells of [0, V] (quadratic spacing, finer near rest
+/// where the bristle scale g/(σ0 h) lives; V ≥ 6 v_s and ≥ 60 g/(σ0 h)) and the tail [V, ∞):
+/// about 1.5 k `exp` per branch, once per step size.
+fn slope_lower_bound(b: &Branch, s0: f64, h: f64, ends: [f64; 2]) -> [f64; 2] {
+    let (fc, delta, vs) = (b.coulomb, b.stiction - b.coulomb, b.stribeck_velocity);
+    let gtop = b.stiction.max(b.coulomb);
+    let big_v = (6.0 * vs).max(60.0 * gtop / (s0 * h));
+    let cells = 512;
+    let mut worst = [f64::INFINITY; 2];
+    let mut prev = (0.0, 1.0); // (v, e^{−(v/v_s)²}) at the cell's lower end
+    for c in 0..=cells {
+        // ρ = e^{−(v/v_s)²}, v ρ / v_s², q = ρ (1 + 2 (v/v_s)²) over the cell [va, vb]
+        // (vb = ∞ for the tail).
+        let (va, ea) = prev;
+        let ra = va / vs;
+        let (vb, rho, vrho, q) = if c < cells {
+            let vb = big_v * ((c + 1) as f64 / cells as f64).powi(2);
+            let rb = vb / vs;
+            let eb = (-rb * rb).exp();
+            prev = (vb, eb);
+            (
+                vb,
+                Iv(eb, ea),
+                Iv(va * eb / (vs * vs), vb * ea / (vs * vs)),
+                Iv(eb * (1.0 + 2.0 * ra * ra), ea * (1.0 + 2.0 * rb * rb)),
+            )
+        } else {
+            // r ≥ R ≥ 6: r e^{−r²} and e^{−r²}(1 + 2 r²) decrease from their values at R.
+            (
+                f64::INFINITY,
+                Iv(0.0, ea),
+                Iv(0.0, ra * ea / vs),
+                Iv(0.0, ea * (1.0 + 2.0 * ra * ra)),
+            )
+        };
+        let g = Iv(fc, fc).add(rho.scale(delta));
+        if !(g.0 > 0.0) {
+            return [f64::NEG_INFINITY; 2];
+        }
+        let dg = vrho.scale(-2.0 * delta);
+        let gq = Iv(fc, fc).add(q.scale(delta)); // g − v g′
+        let x = Iv(s0 * va * h / g.1, s0 * vb * h / g.0);
+        let e = Iv((-x.1).exp(), (-x.0).exp());
+        let t1 = dg.scale(1.0 / s0).mul(Iv(1.0 - e.1, 1.0 - e.0));
+        let rest = e
+            .mul(gq)
+            .mul(Iv(1.0 / (g.1 * g.1), 1.0 / (g.0 * g.0)))
+            .scale(h);
+        for (w, s) in worst.iter_mut().zip(ends) {
+            let lo = t1.add(g.add(Iv(-s, -s)).mul(rest)).0;
+            *w = if lo.is_finite() {
+                w.min(lo)
+            } else {
+                f64::NEG_INFINITY
+            };
+        }
+    }
+    worst
+}
+
 /// e^{−x} − 1 for x ≥ 0 (the bristle update's decay), to within a few ulp as `expm1`, but
 /// cheaper where it can be (it is evaluated several times per friction step and `expm1` costs
 /// about three `exp`): for x ≥ ln 2 (sliding) e^{−x} ≤ ½, so `exp(−x) − 1` loses no digits;
@@ -551,6 +726,87 @@ fn set_valued(k: &StepCoupling, lim_pos: f64, lim_neg: f64, map: impl Fn(f64) ->
 #[cfg(test)]
 mod tests {
     use super::neg_expm1;
+    use super::{FrictionLaw, FrictionState};
+    use crate::friction::{Branch, FrictionKind, FrictionSpec, preset};
+
+    #[test]
+    fn lugre_slope_bound_holds_and_proves_the_trlfj_rotors_monotone() {
+        // dF/dv of `lugre_force` sampled on a dense grid of v (both signs, 1e-9 … 1e2 rad/s and
+        // 0) and of start states z0 over the reachable range, both stiction phases, never
+        // below the bound (slack: 1e-9 of the bound's size, rounding); rising friction (the
+        // TRLFJ fits), a Stribeck dip and start/end stiction, σ0 = 1e4 … 1e5, at 1e-4 s and
+        // 1/60 s.
+        let dip = |fs: f64, fc: f64, vs: f64, visc: f64| Branch {
+            stiction: fs,
+            coulomb: fc,
+            stribeck_velocity: vs,
+            viscous: visc,
+        };
+        let mut laws = vec![
+            preset("trlfj_shoulder").unwrap(),
+            preset("trlfj_elbow").unwrap(),
+        ];
+        laws.push(FrictionSpec {
+            kind: FrictionKind::Lugre,
+            positive: dip(1.2, 0.8, 0.05, 0.5),
+            negative: dip(1.0, 0.7, 0.08, 0.3),
+            sigma0: 1e4,
+            sigma1: 10.0,
+            stiction_end: Some((0.9, 0.75)),
+        });
+        laws.push(FrictionSpec {
+            kind: FrictionKind::Lugre,
+            positive: dip(2.0, 1.0, 0.5, 0.0),
+            negative: dip(2.0, 1.0, 0.5, 0.0),
+            sigma0: 1e5,
+            sigma1: 300.0,
+            stiction_end: None,
+        });
+        let mut vs: Vec<f64> = (0..=1100)
+            .map(|k| 10f64.powf(-9.0 + k as f64 * 0.01))
+            .collect();
+        vs.extend(vs.clone().iter().map(|v| -v));
+        vs.push(0.0);
+        for spec in &laws {
+            let law = FrictionLaw::new(*spec);
+            for h in [1e-4, 1.0 / 60.0] {
+                let b = law.lugre_slope_bound(h).expect("bound");
+                let (lo, hi) = (b.s_lo / spec.sigma0, b.s_hi / spec.sigma0);
+                let mut gap = f64::INFINITY;
+                for k in 0..=20 {
+                    let z0 = lo + (hi - lo) * k as f64 / 20.0;
+                    let bound = b.at(z0);
+                    for decelerating in [false, true] {
+                        let st = FrictionState {
+                            z: z0,
+                            peak_speed: 1.0,
+                            decelerating,
+                        };
+                        for &v in &vs {
+                            let df = law.lugre_force(&st, v, h).1;
+                            assert!(
+                                df >= bound - 1e-9 * bound.abs(),
+                                "{spec:?} h {h} z0 {z0} v {v}: dF/dv {df} < bound {bound}"
+                            );
+                            gap = gap.min((df - bound) / spec.sigma0 / h);
+                        }
+                    }
+                }
+                println!("h = {h}: tightest sampled (dF/dv − bound)/(σ0 h) = {gap:.3}");
+                assert!(b.at(hi * 1.001).is_infinite() && b.at(lo * 1.001).is_infinite());
+            }
+        }
+        // The TRLFJ's outside rotors (J = 0.011 and 0.0094 kg·m², w = h/J at 1e-4 s): provably
+        // one root over the whole reachable bristle range, with room to spare.
+        for (name, j) in [("trlfj_shoulder", 0.011), ("trlfj_elbow", 0.0094)] {
+            let law = FrictionLaw::new(preset(name).unwrap());
+            let b = law.lugre_slope_bound(1e-4).unwrap();
+            let worst = b.at(b.s_lo / b.sigma0).min(b.at(b.s_hi / b.sigma0));
+            let margin = 1.0 + 1e-4 / j * worst;
+            println!("{name}: dF/dv ≥ {worst:.1} N·m·s/rad, 1 + w F′ ≥ {margin:.3}");
+            assert!(margin > 0.2, "{name}: {margin}");
+        }
+    }
 
     #[test]
     fn neg_expm1_matches_expm1_to_a_few_ulp() {

@@ -394,21 +394,17 @@ impl RapierArm {
     }
 
     /// Applies a generalized force `f` (N·m or N) on the DoF between `parent` and `child` about
-    /// or along the world direction of `axis` (joint frame), as equal and opposite moments or
-    /// forces.
+    /// or along `world_axis` (the joint's unit axis in the world: the child's rotation times
+    /// the unit joint-frame axis), as equal and opposite moments or forces.
     fn add_dof_force(
         bodies: &mut RigidBodySet,
         base: RigidBodyHandle,
         parent: RigidBodyHandle,
         child: RigidBodyHandle,
-        axis: &Vector3<f64>,
+        world_axis: Vector,
         kind: JointKind,
         f: f64,
     ) {
-        let world_axis = {
-            let rot = *bodies[child].rotation();
-            rot * vec3(axis).normalize()
-        };
         let v = world_axis * r(f);
         match kind {
             JointKind::Revolute => {

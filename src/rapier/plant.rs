@@ -6,7 +6,7 @@ use super::{
     LugreJoint, RapierArm, RapierError, Real, SPRING_SPLIT, engine, engine::prelude::*, r, to_f64,
 };
 use crate::control::{Measurement, Plant, Unstable};
-use crate::friction::law::StepCoupling;
+use crate::friction::law::{LugreSlopeBound, StepCoupling};
 use crate::friction::{FrictionKind, FrictionLaw, FrictionState};
 use crate::model::Model;
 use ::nalgebra::{Isometry3, Vector3};
@@ -52,12 +52,16 @@ struct OutsideRotor {
     /// The carrier's multibody DoFs that turn it (revolute joints from the base to the
     /// carrier) with their joint indices; empty on the base.
     carrier_chain: Vec<(usize, usize)>,
+    /// World axes u_j of `carrier_chain` at the start of the step (set by `pre_step`).
+    chain_u: Vec<Vector3<f64>>,
     /// θ (rad) and θ̇ (rad/s).
     theta: f64,
     theta_dot: f64,
     // The step being taken (set by `pre_step`):
-    /// Joint axis in the world a, and the carrier's angular velocity ω_c (rad/s), at the start.
+    /// Joint axis in the world a (f64 and rapier's precision), and the carrier's angular
+    /// velocity ω_c (rad/s), at the start.
     axis_w: Vector3<f64>,
+    axis_wr: Vector,
     carrier_w: Vector3<f64>,
     /// Spring torque of the step σ (on θ; −σ on q), N·m.
     sigma: f64,
@@ -65,6 +69,9 @@ struct OutsideRotor {
     fric: f64,
     /// Whether the gear friction is LuGre (solved by [`lugre_native`] / [`lugre_refine`]).
     lugre: bool,
+    /// Lower bound of the LuGre slope dF/dv for the step size in use (computed on the first
+    /// step of a size).
+    slope: Option<LugreSlopeBound>,
     /// The last LuGre evaluation of this step's solve (valid for the step's start state
     /// only: `post_step` starts its solve from it).
     eval: Option<LugreEval>,
@@ -78,54 +85,132 @@ struct OutsideRotor {
     tau: f64,
 }
 
-/// Dense LU with partial pivoting of the m × m row-major `a` in place (`piv` the row swaps);
-/// false if singular. (Written out because nalgebra's LU allocates its permutation for
-/// dynamic sizes, and this runs every step on a ≤ 2n × 2n system.)
-fn lu_in_place(a: &mut [f64], m: usize, piv: &mut [usize]) -> bool {
-    for k in 0..m {
-        let mut p = k;
-        for i in k + 1..m {
-            if a[i * m + k].abs() > a[p * m + k].abs() {
-                p = i;
+/// Solves A X = B in place by Gaussian elimination with partial pivoting: `a` (m × m,
+/// row-major) is destroyed, `b` (m × k, row-major) overwritten by X; false if A is singular.
+/// The arithmetic is exactly that of an LU factorization with partial pivoting followed by a
+/// forward and a back substitution per column of B, done for all k columns at once (k
+/// independent dependency chains that overlap instead of k serial solves), on fixed-size
+/// arrays for the systems of up to 3 rotors (the loops unrolled, no index arithmetic).
+/// Written out because nalgebra's LU allocates its permutation for dynamic sizes, and this
+/// runs every step.
+fn solve_in_place(a: &mut [f64], m: usize, b: &mut [f64], k: usize) -> bool {
+    macro_rules! fixed {
+        ($(($mm:literal, $kk:literal)),*) => {
+            match (m, k) {
+                $(($mm, $kk) => return solve_fixed::<$mm, $kk>(a, b),)*
+                _ => {}
+            }
+        };
+    }
+    fixed!(
+        (2, 1),
+        (2, 2),
+        (4, 1),
+        (4, 2),
+        (4, 3),
+        (6, 1),
+        (6, 2),
+        (6, 3),
+        (6, 4)
+    );
+    solve_dyn(a, m, b, k)
+}
+
+/// [`solve_in_place`] for any size.
+fn solve_dyn(a: &mut [f64], m: usize, b: &mut [f64], k: usize) -> bool {
+    for p in 0..m {
+        let mut piv = p;
+        for i in p + 1..m {
+            if a[i * m + p].abs() > a[piv * m + p].abs() {
+                piv = i;
             }
         }
-        piv[k] = p;
-        if a[p * m + k] == 0.0 || !a[p * m + k].is_finite() {
+        let d = a[piv * m + p];
+        if d == 0.0 || !d.is_finite() {
             return false;
         }
-        if p != k {
-            for c in 0..m {
-                a.swap(k * m + c, p * m + c);
+        if piv != p {
+            for c in p..m {
+                a.swap(p * m + c, piv * m + c);
+            }
+            for c in 0..k {
+                b.swap(p * k + c, piv * k + c);
             }
         }
-        let d = a[k * m + k];
-        for i in k + 1..m {
-            let l = a[i * m + k] / d;
-            a[i * m + k] = l;
-            for c in k + 1..m {
-                a[i * m + c] -= l * a[k * m + c];
+        for i in p + 1..m {
+            let l = a[i * m + p] / d;
+            for c in p + 1..m {
+                a[i * m + c] -= l * a[p * m + c];
             }
+            for c in 0..k {
+                b[i * k + c] -= l * b[p * k + c];
+            }
+        }
+    }
+    for i in (0..m).rev() {
+        for c in i + 1..m {
+            let aic = a[i * m + c];
+            for col in 0..k {
+                b[i * k + col] -= aic * b[c * k + col];
+            }
+        }
+        let d = a[i * m + i];
+        for col in 0..k {
+            b[i * k + col] /= d;
         }
     }
     true
 }
 
-/// Solves with the factors of [`lu_in_place`], `b` overwritten by the solution.
-fn lu_solve(a: &[f64], m: usize, piv: &[usize], b: &mut [f64]) {
-    for (k, &p) in piv.iter().enumerate().take(m) {
-        b.swap(k, p);
+/// [`solve_in_place`] for M × M and M × K (the same operations in the same order).
+fn solve_fixed<const M: usize, const K: usize>(a: &mut [f64], b: &mut [f64]) -> bool {
+    let mut x = [[0.0; M]; M];
+    let mut y = [[0.0; K]; M];
+    for i in 0..M {
+        x[i].copy_from_slice(&a[i * M..(i + 1) * M]);
+        y[i].copy_from_slice(&b[i * K..(i + 1) * K]);
     }
-    for i in 0..m {
-        for c in 0..i {
-            b[i] -= a[i * m + c] * b[c];
+    for p in 0..M {
+        let mut piv = p;
+        for i in p + 1..M {
+            if x[i][p].abs() > x[piv][p].abs() {
+                piv = i;
+            }
+        }
+        let d = x[piv][p];
+        if d == 0.0 || !d.is_finite() {
+            return false;
+        }
+        if piv != p {
+            x.swap(p, piv);
+            y.swap(p, piv);
+        }
+        for i in p + 1..M {
+            let l = x[i][p] / d;
+            for c in p + 1..M {
+                x[i][c] -= l * x[p][c];
+            }
+            for c in 0..K {
+                y[i][c] -= l * y[p][c];
+            }
         }
     }
-    for i in (0..m).rev() {
-        for c in i + 1..m {
-            b[i] -= a[i * m + c] * b[c];
+    for i in (0..M).rev() {
+        for c in i + 1..M {
+            let aic = x[i][c];
+            for col in 0..K {
+                y[i][col] -= aic * y[c][col];
+            }
         }
-        b[i] /= a[i * m + i];
+        let d = x[i][i];
+        for col in 0..K {
+            y[i][col] /= d;
+        }
     }
+    for i in 0..M {
+        b[i * K..(i + 1) * K].copy_from_slice(&y[i]);
+    }
+    true
 }
 
 /// One evaluation of a rotor's implicit LuGre step at friction τ (c = 1, rapier's
@@ -161,7 +246,30 @@ fn lugre_native(
     w: f64,
     h: f64,
     guess: f64,
+    monotone: bool,
 ) -> (f64, LugreEval) {
+    if monotone && guess.is_finite() {
+        // r is strictly increasing (see `LugreSlopeBound`): its only root is the native one,
+        // so Newton's method from the warm start needs no bracket (and no F(v_free)); the
+        // tolerance 1e-13 (1 + |τ|) is at least as tight as the native 1e-13 (1 + |F(v_free)|),
+        // the root lying in [0, F(v_free)].
+        let mut t = guess;
+        for _ in 0..8 {
+            let e = lugre_eval(law, st, v_free - w * t, h);
+            let r = t - e.f;
+            if r.abs() <= 1e-13 * (1.0 + t.abs()) {
+                return (t, e);
+            }
+            let dr = 1.0 + w * e.df;
+            if !(dr > 0.0 && dr.is_finite()) {
+                break;
+            }
+            t -= r / dr;
+            if !t.is_finite() {
+                break;
+            }
+        }
+    }
     let e0 = lugre_eval(law, st, v_free, h);
     let tol = 1e-13 * (1.0 + e0.f.abs());
     if e0.f.abs() <= tol {
@@ -213,6 +321,7 @@ fn lugre_refine(
     h: f64,
     tau0: f64,
     e0: LugreEval,
+    monotone: bool,
 ) -> (f64, LugreEval) {
     let d = 1.0 + w * e0.df;
     let mut t = if d > 0.0 && d.is_finite() {
@@ -237,7 +346,14 @@ fn lugre_refine(
             t -= r / dr;
         }
     }
-    lugre_native(law, st, v_free, w, h, tau0)
+    lugre_native(law, st, v_free, w, h, tau0, monotone)
+}
+
+/// Whether r(τ) = τ − F(v_free − w τ) is provably strictly increasing for the start state
+/// `st` (1 + w F′ ≥ 1e-3 with F′ bounded below by `bound`, the margin absorbing the bound's
+/// own rounding).
+fn monotone(bound: &Option<LugreSlopeBound>, st: &FrictionState, w: f64) -> bool {
+    bound.is_some_and(|b| 1.0 + w * b.at(st.z) >= 1e-3)
 }
 
 fn nv(v: Vector) -> Vector3<f64> {
@@ -264,6 +380,8 @@ pub struct ArmDriver {
     rotor_of: Vec<Option<usize>>,
     /// Multibody DoF of each joint.
     dof_of: Vec<usize>,
+    /// Unit joint axis of each joint in its joint frame, in rapier's precision (normalized once).
+    unit_axis: Vec<Vector>,
     /// Host force and torque of each arm body when `pre_step` ran.
     host: Vec<(Vector, AngVector)>,
     /// Friction torque of each joint in the last step, N·m.
@@ -298,11 +416,14 @@ struct Coupled {
     g: Vec<f64>,
     /// A⁻¹ g_i, m × n.
     mg: Vec<f64>,
-    /// The 2m × 2m step system, its pivots, right-hand side, solution, and the solution's
+    /// The 2m × 2m step system, its right-hand side, solution, and the solution's
     /// response to the rotors' friction torques (2m × m).
     z: Vec<f64>,
-    piv: Vec<usize>,
     rhs: Vec<f64>,
+    /// The rotors with friction, and the right-hand sides solved at once (2m × (1 + their
+    /// count), row-major: the system's right-hand side, then h e_j for each of them).
+    fric_rotors: Vec<usize>,
+    b: Vec<f64>,
     sol: Vec<f64>,
     w: Vec<f64>,
 }
@@ -373,14 +494,17 @@ impl ArmDriver {
                     damping: j.damping,
                     lugre: spec.is_some_and(|s| s.kind == FrictionKind::Lugre),
                     eval: None,
+                    slope: None,
                     v_free_solved: 0.0,
                     fric_last: 0.0,
                     fric_before: 0.0,
                     friction: spec.map(|s| (FrictionLaw::new(s), FrictionState::default())),
+                    chain_u: vec![Vector3::zeros(); chain.len()],
                     carrier_chain: chain,
                     theta: 0.0,
                     theta_dot: 0.0,
                     axis_w: Vector3::zeros(),
+                    axis_wr: Vector::ZERO,
                     carrier_w: Vector3::zeros(),
                     sigma: 0.0,
                     fric: 0.0,
@@ -409,6 +533,12 @@ impl ArmDriver {
             }
         }
         let (n, m) = (ndofs, rotors.len());
+        let fric_rotors: Vec<usize> = (0..m).filter(|&i| rotors[i].friction.is_some()).collect();
+        let unit_axis = arm
+            .joints
+            .iter()
+            .map(|j| super::vec3(&j.axis).normalize())
+            .collect();
         let coupled = Coupled {
             n,
             minv: vec![0.0; n * n],
@@ -420,8 +550,9 @@ impl ArmDriver {
             g: vec![0.0; m * n],
             mg: vec![0.0; m * n],
             z: vec![0.0; 4 * m * m],
-            piv: vec![0; 2 * m],
             rhs: vec![0.0; 2 * m],
+            b: vec![0.0; 2 * m * (1 + fric_rotors.len())],
+            fric_rotors,
             sol: vec![0.0; 2 * m],
             w: vec![0.0; 2 * m * m],
         };
@@ -436,6 +567,7 @@ impl ArmDriver {
             rotors,
             rotor_of,
             dof_of,
+            unit_axis,
             host: vec![(Vector::ZERO, AngVector::ZERO); nb],
             friction: vec![0.0; n_links],
             scratch: engine::math::DVector::zeros(0),
@@ -587,12 +719,13 @@ impl ArmDriver {
                 mb.damping_mut()[self.dof_of[i]] = r(lg.base_damping + lg.b);
             }
             self.coupled.q_ours[self.dof_of[i]] += generalized;
+            let world_axis = *bodies[jh.link_body].rotation() * self.unit_axis[i];
             RapierArm::add_dof_force(
                 bodies,
                 self.arm.base,
                 jh.carrier_body,
                 jh.link_body,
-                &jh.axis,
+                world_axis,
                 jh.kind,
                 generalized,
             );
@@ -602,9 +735,23 @@ impl ArmDriver {
         }
     }
 
+    /// Per-step-size constants of the outside rotors (the LuGre slope bounds, a few thousand
+    /// `exp` each): computed on the first step of a size, or ahead by [`RapierPlant::new`].
+    fn prepare_step_size(&mut self, h: f64) {
+        for rt in &mut self.rotors {
+            if rt.lugre && rt.slope.is_none_or(|b| b.h != h) {
+                rt.slope = rt
+                    .friction
+                    .as_ref()
+                    .and_then(|(law, _)| law.lugre_slope_bound(h));
+            }
+        }
+    }
+
     /// The outside rotors' implicit step (see [`Self::pre_step`]); applies σ and the carrier
     /// torques.
     fn plan_rotors(&mut self, bodies: &mut RigidBodySet, mj: &MultibodyJointSet, h: f64) {
+        self.prepare_step_size(h);
         let c = &mut self.coupled;
         let (n, m) = (c.n, self.rotors.len());
         for rt in &mut self.rotors {
@@ -620,8 +767,8 @@ impl ArmDriver {
         // Axes, carrier rates, g_i, and the explicit gyroscopic carrier torque into q_ours.
         for (ri, rt) in self.rotors.iter_mut().enumerate() {
             let jh = &self.arm.joints[rt.joint];
-            let rb = &bodies[jh.link_body];
-            rt.axis_w = nv(*rb.rotation() * super::vec3(&jh.axis).normalize());
+            rt.axis_wr = *bodies[jh.link_body].rotation() * self.unit_axis[rt.joint];
+            rt.axis_w = nv(rt.axis_wr);
             rt.tau = self.tau[rt.joint];
             // ω_c = Σ u_j q̇_j over the carrier's revolute chain, from the multibody's
             // velocities (the bodies' velocities are those of the step before: rapier writes
@@ -629,16 +776,14 @@ impl ArmDriver {
             let g = &mut c.g[ri * n..(ri + 1) * n];
             g.fill(0.0);
             rt.carrier_w = Vector3::zeros();
-            for &(j, dof) in &rt.carrier_chain {
+            for (&(j, dof), u) in rt.carrier_chain.iter().zip(rt.chain_u.iter_mut()) {
                 let pj = &self.arm.joints[j];
-                let u = nv(*bodies[pj.link_body].rotation() * super::vec3(&pj.axis).normalize());
-                g[dof] = rt.axis_w.dot(&u);
-                rt.carrier_w += u * c.v0[dof];
+                *u = nv(*bodies[pj.link_body].rotation() * self.unit_axis[j]);
+                g[dof] = rt.axis_w.dot(u);
+                rt.carrier_w += *u * c.v0[dof];
             }
             let gyro = rt.carrier_w.cross(&rt.axis_w) * (-rt.coupling * rt.theta_dot);
-            for &(j, dof) in &rt.carrier_chain {
-                let pj = &self.arm.joints[j];
-                let u = nv(*bodies[pj.link_body].rotation() * super::vec3(&pj.axis).normalize());
+            for (&(_, dof), u) in rt.carrier_chain.iter().zip(&rt.chain_u) {
                 c.q_ours[dof] += u.dot(&gyro);
             }
         }
@@ -704,21 +849,23 @@ impl ArmDriver {
             let s0 = ri.stiffness * d - SPRING_SPLIT * ri.stiffness * h * dd;
             c.rhs[m + i] = s0 + beta * (c.v_star[ri.dof] - ri.theta_dot);
         }
-        let ok = lu_in_place(&mut c.z, mm, &mut c.piv);
+        // The solution without friction, and its response to the friction torques:
+        // column j of `w` (2m × m, row-major) = Z⁻¹ h e_j, so X = X₀ − w F; all in one
+        // elimination.
+        let k = 1 + c.fric_rotors.len();
+        c.b.fill(0.0);
+        for i in 0..mm {
+            c.b[i * k] = c.rhs[i];
+        }
+        for (q, &j) in c.fric_rotors.iter().enumerate() {
+            c.b[j * k + 1 + q] = h;
+        }
+        let ok = solve_in_place(&mut c.z, mm, &mut c.b, k);
         if ok {
-            // The solution without friction, and its response to the friction torques:
-            // column j of `w` (2m × m, row-major) = Z⁻¹ h e_j, so X = X₀ − w F.
-            c.sol.copy_from_slice(&c.rhs);
-            lu_solve(&c.z, mm, &c.piv, &mut c.sol);
-            for j in 0..m {
-                if self.rotors[j].friction.is_none() {
-                    continue;
-                }
-                c.rhs.fill(0.0);
-                c.rhs[j] = h;
-                lu_solve(&c.z, mm, &c.piv, &mut c.rhs);
-                for i in 0..mm {
-                    c.w[i * m + j] = c.rhs[i];
+            for i in 0..mm {
+                c.sol[i] = c.b[i * k];
+                for (q, &j) in c.fric_rotors.iter().enumerate() {
+                    c.w[i * m + j] = c.b[i * k + 1 + q];
                 }
             }
             // Gauss–Seidel over the rotors with friction, the native implicit step each
@@ -755,14 +902,16 @@ impl ArmDriver {
                     moved = true;
                     let (tau, eval) = match (rt.lugre, rt.eval) {
                         (true, Some(e0)) if sweep > 0 => {
-                            let (t, e) = lugre_refine(law, st, v_free, w, h, rt.fric, e0);
+                            let mono = monotone(&rt.slope, st, w);
+                            let (t, e) = lugre_refine(law, st, v_free, w, h, rt.fric, e0, mono);
                             (t, Some(e))
                         }
                         (true, _) => {
                             // Warm start: the last two steps' friction extrapolated (any
                             // start gives the native root; a closer one saves evaluations).
                             let guess = 2.0 * rt.fric_last - rt.fric_before;
-                            let (t, e) = lugre_native(law, st, v_free, w, h, guess);
+                            let mono = monotone(&rt.slope, st, w);
+                            let (t, e) = lugre_native(law, st, v_free, w, h, guess, mono);
                             (t, Some(e))
                         }
                         (false, _) => {
@@ -810,7 +959,7 @@ impl ArmDriver {
                 self.arm.base,
                 jh.carrier_body,
                 jh.link_body,
-                &jh.axis,
+                rt.axis_wr,
                 jh.kind,
                 -rt.sigma,
             );
@@ -950,12 +1099,11 @@ impl ArmDriver {
             let c1 = {
                 let (mb, _) = mj.get(first).expect("inserted");
                 let v = mb.generalized_velocity();
-                let a1 = nv(*bodies[jh.link_body].rotation() * super::vec3(&jh.axis).normalize());
+                let a1 = nv(*bodies[jh.link_body].rotation() * self.unit_axis[rt.joint]);
                 let mut wc = Vector3::zeros();
                 for &(j, dof) in &rt.carrier_chain {
                     let pj = &self.arm.joints[j];
-                    wc += nv(*bodies[pj.link_body].rotation() * super::vec3(&pj.axis).normalize())
-                        * to_f64(v[dof]);
+                    wc += nv(*bodies[pj.link_body].rotation() * self.unit_axis[j]) * to_f64(v[dof]);
                 }
                 a1.dot(&wc)
             };
@@ -968,7 +1116,8 @@ impl ArmDriver {
             let fr = match (rt.friction.as_mut(), rt.eval.take()) {
                 // LuGre from this step's last evaluation in `pre_step` (same start state).
                 (Some((law, st)), Some(e0)) => {
-                    let (tau, e) = lugre_refine(law, st, v_free, w, dt, rt.fric, e0);
+                    let mono = monotone(&rt.slope, st, w);
+                    let (tau, e) = lugre_refine(law, st, v_free, w, dt, rt.fric, e0, mono);
                     let (decelerating, peak_speed) = law.motion_phase(st, e.v.abs());
                     *st = FrictionState {
                         z: e.z,
@@ -1063,12 +1212,13 @@ impl RapierPlant {
         world.gravity = Vector::new(r(g.x), r(g.y), r(g.z));
         world.integration_parameters.dt = r(dt);
         world.integration_parameters.num_solver_iterations = 1;
-        let driver = ArmDriver::insert(
+        let mut driver = ArmDriver::insert(
             model,
             &Isometry3::identity(),
             &mut world.bodies,
             &mut world.multibody_joints,
         )?;
+        driver.prepare_step_size(to_f64(world.integration_parameters.dt));
         Ok(RapierPlant {
             world,
             driver,
@@ -1141,5 +1291,103 @@ impl Plant for RapierPlant {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fixed_size_elimination_is_the_dynamic_one_and_solves() {
+        // Every fixed size against the general loop (bit for bit: the same operations), and
+        // both against nalgebra's LU (residual-free to 1e-12 relative), on seeded random
+        // diagonally weak systems (pivoting exercised).
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for (m, k) in [
+            (2, 1),
+            (2, 2),
+            (4, 1),
+            (4, 2),
+            (4, 3),
+            (6, 1),
+            (6, 2),
+            (6, 3),
+            (6, 4),
+            (8, 3),
+        ] {
+            for _ in 0..50 {
+                let a: Vec<f64> = (0..m * m).map(|_| rng.random_range(-1.0..1.0)).collect();
+                let b: Vec<f64> = (0..m * k).map(|_| rng.random_range(-1.0..1.0)).collect();
+                let (mut a1, mut b1, mut a2, mut b2) = (a.clone(), b.clone(), a.clone(), b.clone());
+                assert!(solve_in_place(&mut a1, m, &mut b1, k));
+                assert!(solve_dyn(&mut a2, m, &mut b2, k));
+                assert_eq!(b1, b2, "{m} × {k}");
+                let lu = ::nalgebra::DMatrix::from_row_slice(m, m, &a).lu();
+                let x = lu
+                    .solve(&::nalgebra::DMatrix::from_row_slice(m, k, &b))
+                    .unwrap();
+                for i in 0..m {
+                    for c in 0..k {
+                        let e = (x[(i, c)] - b1[i * k + c]).abs() / (1.0 + x[(i, c)].abs());
+                        assert!(e <= 1e-10, "{m} × {k}: {e:e}");
+                    }
+                }
+            }
+        }
+        let mut singular = vec![1.0, 2.0, 2.0, 4.0];
+        assert!(!solve_in_place(&mut singular, 2, &mut [1.0, 1.0], 1));
+    }
+
+    #[test]
+    fn bracket_free_newton_finds_the_native_root() {
+        // The TRLFJ's gear laws at Δt = 1e-4 s with w = h/J: start states over the reachable
+        // bristle range in both stiction phases, friction-free velocities through rest and
+        // sliding both ways, warm starts from far off to near the root. Where the slope bound
+        // proves r monotone (everywhere here), `lugre_native`'s bracket-free Newton returns
+        // the native solver's root (`implicit_step_from`) to 1e-12 (1 + |τ|) (the two stop
+        // at different iterates within their 1e-13 tolerances).
+        let h = 1e-4;
+        let mut worst: f64 = 0.0;
+        for (name, j) in [("trlfj_shoulder", 0.011), ("trlfj_elbow", 0.0094)] {
+            let law = FrictionLaw::new(crate::friction::preset(name).unwrap());
+            let bound = law.lugre_slope_bound(h);
+            let w = h / j;
+            let sp = *law.spec();
+            let zmax = sp.positive.coulomb.max(sp.positive.stiction) / sp.sigma0;
+            let zmin = -sp.negative.coulomb.max(sp.negative.stiction) / sp.sigma0;
+            for kz in 0..=10 {
+                let z = zmin + (zmax - zmin) * kz as f64 / 10.0;
+                for decelerating in [false, true] {
+                    let st = FrictionState {
+                        z,
+                        peak_speed: 0.5,
+                        decelerating,
+                    };
+                    assert!(monotone(&bound, &st, w), "{name} z {z}");
+                    for v_free in [-3.0, -0.2, -0.01, -1e-5, 0.0, 1e-6, 0.003, 0.05, 0.3, 10.0] {
+                        let k = StepCoupling {
+                            v_free,
+                            v_mean_free: v_free,
+                            w,
+                            c: 1.0,
+                            h,
+                        };
+                        let native = law.implicit_step_from(&st, &k, 0.0).tau;
+                        for guess in [native, native + 1e-6, native - 0.3, 0.0, 5.0, -5.0] {
+                            let (tau, e) = lugre_native(&law, &st, v_free, w, h, guess, true);
+                            worst = worst.max((tau - native).abs() / (1.0 + native.abs()));
+                            // A root (1e-13 (1 + |τ|) on the bracket-free path; the
+                            // native fallback's tolerance is relative to |F(v_free)|).
+                            assert!((tau - e.f).abs() <= 1e-11 * (1.0 + tau.abs()));
+                            assert_eq!(e.v, v_free - w * tau);
+                        }
+                    }
+                }
+            }
+        }
+        println!("worst |τ − τ_native| / (1 + |τ|) = {worst:.1e}");
+        assert!(worst <= 1e-12, "{worst:e}");
     }
 }
