@@ -208,6 +208,7 @@ impl FrictionLaw {
     /// End-of-step bristle state z1 = z_ss + (z0 − z_ss) e^{−x} (x = σ0 |v| h / g(v),
     /// z_ss = sgn(v) g(v)/σ0: the exact solution for frozen v, as [`Self::bristle_update`]) and
     /// its derivative dz1/dv.
+    #[inline]
     fn bristle_and_slope(&self, z0: f64, v: f64, h: f64, decel: bool) -> (f64, f64) {
         let s0 = self.spec.sigma0;
         if v == 0.0 {
@@ -263,6 +264,7 @@ impl FrictionLaw {
     /// (semi-implicit Euler, c = 1 — rapier's): returns (F, dF/dv, z1) with
     /// z1 = z_ss + (z0 − z_ss) e^{−σ0 |v| h / g(v)} (the exact bristle update for frozen v) and
     /// F = σ0 z1 + σ1 (z1 − z0)/h + c_m v, N·m — the same law [`Self::implicit_step`] solves.
+    #[inline]
     pub fn lugre_force(&self, st: &FrictionState, v: f64, h: f64) -> (f64, f64, f64) {
         let sp = &self.spec;
         let (z1, dz) = self.bristle_and_slope(st.z, v, h, st.decelerating);

@@ -749,11 +749,33 @@ impl ArmDriver {
     }
 
     /// The outside rotors' implicit step (see [`Self::pre_step`]); applies σ and the carrier
-    /// torques.
+    /// torques. Dispatches the usual sizes (n multibody DoFs, m rotors) to copies of
+    /// [`Self::plan_rotors_sized`] with n and m constant, so that its small loops unroll.
     fn plan_rotors(&mut self, bodies: &mut RigidBodySet, mj: &MultibodyJointSet, h: f64) {
+        let (n, m) = (self.coupled.n, self.rotors.len());
+        macro_rules! sized {
+            ($(($nn:literal, $mm:literal)),*) => {
+                match (n, m) {
+                    $(($nn, $mm) => self.plan_rotors_sized(bodies, mj, h, $nn, $mm),)*
+                    _ => self.plan_rotors_sized(bodies, mj, h, n, m),
+                }
+            };
+        }
+        sized!((1, 1), (2, 1), (2, 2), (3, 2), (3, 3), (6, 3));
+    }
+
+    #[inline(always)]
+    fn plan_rotors_sized(
+        &mut self,
+        bodies: &mut RigidBodySet,
+        mj: &MultibodyJointSet,
+        h: f64,
+        n: usize,
+        m: usize,
+    ) {
         self.prepare_step_size(h);
         let c = &mut self.coupled;
-        let (n, m) = (c.n, self.rotors.len());
+        debug_assert!(n == c.n && m == self.rotors.len());
         for rt in &mut self.rotors {
             rt.eval = None;
         }
