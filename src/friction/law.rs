@@ -586,7 +586,8 @@ impl FrictionLaw {
             self.branch(-1.0, false),
             self.branch(-1.0, true),
         ];
-        let gmax = |b: &Branch| b.stiction.max(b.coulomb);
+        // Widened by 1e-9 for the bristle update's rounding (the bound holds for any s).
+        let gmax = |b: &Branch| b.stiction.max(b.coulomb) * (1.0 + 1e-9);
         let s_hi = gmax(&variants[0]).max(gmax(&variants[1]));
         let s_lo = -gmax(&variants[2]).max(gmax(&variants[3]));
         let mut d = [f64::INFINITY; 2];
