@@ -655,7 +655,7 @@ fn slope_lower_bound(b: &Branch, s0: f64, h: f64, ends: [f64; 2]) -> [f64; 2] {
             )
         };
         let g = Iv(fc, fc).add(rho.scale(delta));
-        if !(g.0 > 0.0) {
+        if g.0.is_nan() || g.0 <= 0.0 {
             return [f64::NEG_INFINITY; 2];
         }
         let dg = vrho.scale(-2.0 * delta);

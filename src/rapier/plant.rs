@@ -162,7 +162,9 @@ fn solve_dyn(a: &mut [f64], m: usize, b: &mut [f64], k: usize) -> bool {
     true
 }
 
-/// [`solve_in_place`] for M × M and M × K (the same operations in the same order).
+/// [`solve_in_place`] for M × M and M × K (the same operations in the same order; index
+/// loops kept to mirror [`solve_dyn`] line by line).
+#[allow(clippy::needless_range_loop)]
 fn solve_fixed<const M: usize, const K: usize>(a: &mut [f64], b: &mut [f64]) -> bool {
     let mut x = [[0.0; M]; M];
     let mut y = [[0.0; K]; M];
