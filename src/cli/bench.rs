@@ -248,17 +248,8 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
     // The GPU rows: the same 50 distinct rollouts (α = 10 … 59) repeated to the batch size,
     // built once (building a scenario per rollout would time the TOML parser, not the
     // device); packing and read-back are timed.
-    let distinct: Vec<(Scenario, crate::control::Controller)> = if !gpus.is_empty() {
-        (0..50)
-            .filter_map(|i| {
-                let sc = base
-                    .scenario_with(&[(alpha.clone(), 10.0 + i as f64)])
-                    .ok()?;
-                let c = crate::scenario::build::build_controller_with(&sc, Some(&base.ff_cache))
-                    .ok()?;
-                Some((sc, c))
-            })
-            .collect()
+    let distinct = if !gpus.is_empty() {
+        distinct_rollouts(&base, &alpha, |i| 10.0 + i as f64)
     } else {
         vec![]
     };
@@ -424,6 +415,23 @@ fn scaling_rows(steps: usize, reps: usize) -> Vec<BenchRow> {
 
 const TRLFJ: &str = include_str!("../../urdf/trlfj.urdf");
 
+/// The 50 distinct rollouts of the GPU batch rows: `base` with `path` set to `value(i)`,
+/// i = 0 … 49, each with its controller (built once, outside the timings).
+fn distinct_rollouts(
+    base: &BaseScenario,
+    path: &ParamPath,
+    value: impl Fn(usize) -> f64,
+) -> Vec<(Scenario, crate::control::Controller)> {
+    (0..50)
+        .filter_map(|i| {
+            let sc = base.scenario_with(&[(path.clone(), value(i))]).ok()?;
+            let c =
+                crate::scenario::build::build_controller_with(&sc, Some(&base.ff_cache)).ok()?;
+            Some((sc, c))
+        })
+        .collect()
+}
+
 /// A sweep base loaded from a shortened built-in scenario `text` written, with its URDF
 /// `(file name, text)`, to a temporary folder (removed again); `None` when that fails (the
 /// rows are then left out).
@@ -465,15 +473,8 @@ fn chain3d_rows(o: &BenchOptions) -> Vec<BenchRow> {
     } else {
         crate::batch::gpu::GpuContext::new().ok()
     };
-    let distinct: Vec<(Scenario, crate::control::Controller)> = if gpu.is_some() {
-        (0..50)
-            .filter_map(|i| {
-                let sc = base.scenario_with(&[(fast.clone(), value(i))]).ok()?;
-                let c = crate::scenario::build::build_controller_with(&sc, Some(&base.ff_cache))
-                    .ok()?;
-                Some((sc, c))
-            })
-            .collect()
+    let distinct = if gpu.is_some() {
+        distinct_rollouts(&base, &fast, value)
     } else {
         vec![]
     };
