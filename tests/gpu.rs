@@ -697,13 +697,14 @@ fn open_loop_213_is_a_rest_test_near_threshold() {
     );
 }
 
-// The tracking observer and the static Stribeck law, 64 rollouts each (not 256): the Stribeck
-// batch needs its own kernel (STRIBECK, a compile of 10–60 s on llvmpipe) and each batch runs
-// its CPU reference twice (plain and perturbed); 64 keeps the two tests near a minute of CI on
-// llvmpipe while the features still meet hundreds of metric comparisons.
-// Measured on llvmpipe: observer (composite, all realistic) 9 of 64 rollouts beyond 1 %, the
-// CPU's own perturbed run 21, GPU-only 1 (#50, 1.16 % on a final error); Stribeck (rigid)
-// 4 beyond 1 %, CPU perturbed 5, GPU-only 0. The bounds add two for other devices' rounding.
+// The tracking observer and the static Stribeck law, 256 rollouts each, like the controller
+// kinds (the Stribeck batch compiles its own kernel, STRIBECK; with the written-out loops a few
+// seconds on llvmpipe). Measured on llvmpipe: observer (composite, all realistic) 58 of 256
+// rollouts beyond 1 %, the CPU's own perturbed run 81, GPU-only 9 (final errors 1.0–13.7 %
+// apart, one of them also its equal maximum; a little above the 4–6 of 256 of the plain
+// kinds); Stribeck (rigid) 18 beyond 1 %, CPU perturbed 20, GPU-only 6 (final errors
+// 1.1–4.7 % apart). No stability flag differs. The bounds add ≈ 30 % for other devices'
+// rounding. (At 64 rollouts: 1 and 0 GPU-only.)
 
 #[test]
 fn observer_matches_cpu() {
@@ -711,7 +712,7 @@ fn observer_matches_cpu() {
         observer: true,
         ..Default::default()
     };
-    check_kind_with(Kind::Composite, 11, 3, 64, opts);
+    check_kind_with(Kind::Composite, 11, 12, 256, opts);
 }
 
 #[test]
@@ -720,7 +721,7 @@ fn stribeck_matches_cpu() {
         stribeck: true,
         ..Default::default()
     };
-    check_kind_with(Kind::Rigid, 12, 2, 64, opts);
+    check_kind_with(Kind::Rigid, 12, 8, 256, opts);
 }
 
 #[test]
