@@ -27,6 +27,8 @@ var<private> SPR_K: array<f32, N>;
 var<private> SPR_D: array<f32, N>;
 var<private> DAMP: array<f32, N>;
 var<private> FR: array<Law, NFS>;
+// The slope bounds of the friction coordinates' laws (lugre_monotone).
+var<private> FR_MONO: array<Mono, NFS>;
 
 // Scratch.
 var<private> S_CPHI: array<f32, N>;
@@ -47,6 +49,12 @@ var<private> S_ACC_V: array<f32, NX>;
 var<private> S_Y: array<f32, NXNF>;
 var<private> S_W: array<f32, NFNF>;
 var<private> S_FTAU: array<f32, NFS>;
+// The torques at the start of the current Gauss–Seidel sweep, and each coordinate's
+// sensitivity bound |dτ/dv_free| of its last solve (lugre_sensitivity; 3e38: none).
+var<private> S_FTAU0: array<f32, NFS>;
+var<private> S_SENS: array<f32, NFS>;
+// Each coordinate's end-of-step speed of its last solve, rad/s.
+var<private> S_SPEED: array<f32, NFS>;
 var<private> S_FSTATES: array<FState, NFS>;
 // Stage point: position deviation from the step start, velocity.
 var<private> S_DX: array<f32, NX>;
@@ -350,7 +358,11 @@ fn gs_coordinate(a: u32) {
     let k = Coupling(val(V[dof]) - others, S_DXSTEP[dof] / h - c * others, S_W[a * NF + a], c, h);
     // implicit_step_from on the first sweep, implicit_step_refine after: one solve from the
     // current torque on the kernels (30_friction.wgsl).
-    let r = implicit_step_from(FR[a], FST[a], k, S_FTAU[a]);
+    let floor = lugre_slope_floor(FR_MONO[a], FR[a], FST[a], k);
+    let monotone = FR[a].kind == 0u && lugre_monotone(floor, k);
+    S_SENS[a] = select(3.0e38, lugre_sensitivity(floor, k), monotone);
+    let r = implicit_step_from(FR[a], FST[a], k, S_FTAU[a], monotone);
+    S_SPEED[a] = abs(k.v_free - k.w * r.tau);
     GS_CHANGE = max(GS_CHANGE, abs(r.tau - S_FTAU[a]));
     S_FTAU[a] = r.tau;
     S_FSTATES[a] = r.state;
@@ -375,6 +387,9 @@ fn friction_stage() {
     }
     for (var sweep = 0u; sweep < max_iter; sweep++) {
         GS_CHANGE = 0.0;
+        for (var a = 0u; a < NF; a++) { // unroll
+            S_FTAU0[a] = S_FTAU[a];
+        }
         // One gs_coordinate(a) call per friction coordinate, written out by the host
         // (GpuContext::pipeline): with a constant `a` every array index in it is constant, so
         // the driver can keep the arrays in registers; a loop over `a` around the solve (with
@@ -386,6 +401,32 @@ fn friction_stage() {
             scale = max(scale, abs(S_FTAU[a]));
         }
         if change <= GS_TOL * (1.0 + scale) {
+            break;
+        }
+        // Kernels only (the CPU's stop, 1e-12, needs the sweeps anyway): the change the next
+        // sweep would make, bounded without it. Coordinate a was solved with the torques of
+        // the later coordinates b > a as they were at this sweep's start; they moved by
+        // τ_b − τ0_b since, which moves a's free velocity by Σ W_ab (τ_b − τ0_b) and its root
+        // by at most S_SENS[a] times that (first order; the earlier coordinates' torques are
+        // the ones a used).
+        // Not near rest: the motion phase's rest test (1e-9 rad/s, motion_phase) is a
+        // discontinuity the first-order bound does not cover, so every coordinate's speed must
+        // be far above it (the torque error left, ≤ GS_TOL (1 + scale), moves a speed by
+        // w GS_TOL (1 + scale), about 1e-8 rad/s at most here).
+        var predicted = 0.0;
+        for (var a = 0u; a < NF; a++) { // unroll
+            if S_SPEED[a] < 1e-6 {
+                predicted = 3.0e38;
+            }
+            var moved = 0.0;
+            for (var b = 0u; b < NF; b++) { // unroll
+                if b > a {
+                    moved += S_W[a * NF + b] * (S_FTAU[b] - S_FTAU0[b]);
+                }
+            }
+            predicted = max(predicted, S_SENS[a] * abs(moved));
+        }
+        if predicted <= GS_TOL * (1.0 + scale) {
             break;
         }
     }

@@ -21,6 +21,20 @@ struct Law {
     end_neg: f32,
 }
 
+// LugreSlopeBound (friction/law.rs) of a friction coordinate's law for the step H, as packed
+// by the host (pack.rs, `push_mono`): the affine lower bound ((s_hi − s) d_lo + (s − s_lo) d_hi)
+// / (s_hi − s_lo) of (σ0 + σ1/h) dz1/dv over every velocity, valid for σ0 z0 = s in
+// [s_lo, s_hi], and the smaller viscous coefficient. on = 0: no bound (not LuGre, or g can
+// vanish).
+struct Mono {
+    on: f32,
+    s_lo: f32,
+    s_hi: f32,
+    d_lo: f32,
+    d_hi: f32,
+    visc: f32,
+}
+
 struct FState {
     z: f32,
     peak_speed: f32,
@@ -125,6 +139,36 @@ fn lugre_result(law: Law, st: FState, k: Coupling, tau: f32, z: f32) -> StepResu
     return StepResult(tau, ns);
 }
 
+// LugreSlopeBound::at for this step's start state, in the kernels' use: a lower bound L of
+// dF/dτ-free slope c (σ0 + σ1/h) dz1/dv + c_m over every velocity, so that
+// r'(τ) = 1 + w (c (σ0 + σ1/h) dz1/dv + c_m) ≥ 1 + w L (as the rapier plant uses it,
+// rapier/plant.rs); −3e38 where there is no bound (not LuGre, g can vanish, or the start
+// state outside the reachable bristle range).
+fn lugre_slope_floor(mono: Mono, law: Law, st: FState, k: Coupling) -> f32 {
+    let s = law.sigma0 * st.z;
+    let span = mono.s_hi - mono.s_lo;
+    if mono.on == 0.0 || !(s >= mono.s_lo && s <= mono.s_hi && span > 0.0) {
+        return -3.0e38;
+    }
+    let d = ((mono.s_hi - s) * mono.d_lo + (s - mono.s_lo) * mono.d_hi) / span;
+    return k.c * d + mono.visc;
+}
+
+// Whether r(τ) = τ − F(τ) is proven strictly increasing for this step (1 + w L > 0, with a
+// margin far above the f32 rounding of this test): then the implicit step has exactly one
+// root.
+fn lugre_monotone(floor: f32, k: Coupling) -> bool {
+    return 1.0 + k.w * floor >= 1e-3;
+}
+
+// A bound of |dτ/dv_free| of the implicit step's root where it is monotone: τ solves
+// τ = F(v_free − w τ) with F' ≥ L, so dτ/dv_free = F'/(1 + w F') ∈ (L/(1 + w L), 1/w), an
+// increasing function of F'. Used by friction_stage to tell that another Gauss–Seidel sweep
+// would change a torque by less than its tolerance.
+fn lugre_sensitivity(floor: f32, k: Coupling) -> f32 {
+    return max(1.0 / k.w, abs(floor) / (1.0 + k.w * floor));
+}
+
 // FrictionLaw::lugre_newton: the root of the residual, τ = F(τ), from the warm start `guess`.
 // Same root and tolerance test as the CPU (|r| ≤ tol, tol = LUGRE_TOL (1 + |F(0)|)), found by
 // ONE safeguarded Newton loop with one residual per iteration instead of the CPU's Newton /
@@ -134,30 +178,63 @@ fn lugre_result(law: Law, st: FState, k: Coupling, tau: f32, z: f32) -> StepResu
 // the CPU's [min(F(0), 0), max(F(0), 0)] (the root lies there whenever friction does not fall
 // with speed) and widens outward by doubling when a residual at an end says otherwise, as the
 // reference bracket does; inside a bracket a Newton step that leaves it becomes a bisection.
-fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
-    let e0 = lugre_residual(law, st, k, 0.0);
-    let r0 = e0.x;
-    let f0 = -r0;
-    let tol = LUGRE_TOL * (1.0 + abs(f0));
-    // [lo, hi] with r(lo) < 0 < r(hi) once both ends are seen (lo_seen, hi_seen); r(0) = −F(0)
-    // is seen: 0 is the low end for F(0) > 0, the high end otherwise.
-    var lo = min(f0, 0.0);
-    var hi = max(f0, 0.0);
-    var lo_seen = f0 > 0.0;
-    var hi_seen = f0 <= 0.0;
-    var grow = max(hi - lo, 1e-12 * (1.0 + abs(f0)));
+//
+// Where `monotone` (lugre_monotone) proves the root unique, the bracket from F(0) is not needed
+// to select it: the first residual is taken at the warm start instead of τ = 0, the
+// tolerance scale is F there (near the root F(τ) = τ, as F(0) is near it whenever the
+// bracket is small), and an end of the bracket counts as infinitely far until a residual of
+// that sign is seen. That saves one residual per solve, the CPU's eval(0), on every
+// Gauss–Seidel sweep of the usual warm-started steps. Elsewhere the first residual is r(0),
+// the CPU's, as before.
+fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32, monotone: bool) -> StepResult {
+    let direct = monotone && !non_finite(guess);
+    // [lo, hi] with r(lo) < 0 < r(hi) once both ends are seen (lo_seen, hi_seen).
+    var lo = 0.0;
+    var hi = 0.0;
+    var lo_seen = false;
+    var hi_seen = false;
+    var grow = 0.0;
+    var tol = 0.0;
     var tau = 0.0;
-    var z1 = e0.z;
-    var done = abs(r0) <= tol;
+    var z1 = 0.0;
+    var done = false;
     // The residual and slope at `tau`, and whether `tau` was accepted on its residual.
-    var last = e0.xy;
-    var polish = done;
-    var t = select(0.5 * (lo + hi), clamp(guess, lo, hi), !non_finite(guess));
-    for (var it = 0; it < 48; it++) {
+    var last = vec2<f32>(0.0, 1.0);
+    var polish = false;
+    var t = select(0.0, guess, direct);
+    for (var it = 0; it < 49; it++) {
         if done {
             break;
         }
         let e = lugre_residual(law, st, k, t);
+        if it == 0 {
+            // The tolerance and the starting bracket. r(0) = −F(0) is seen: 0 is the low end
+            // for F(0) > 0, the high end otherwise; on the direct path the one end seen is
+            // the warm start's.
+            let f0 = t - e.x;
+            tol = LUGRE_TOL * (1.0 + abs(f0));
+            if direct {
+                lo = t;
+                hi = t;
+                grow = max(abs(f0), 1e-12 * (1.0 + abs(f0)));
+            } else {
+                lo = min(f0, 0.0);
+                hi = max(f0, 0.0);
+                lo_seen = f0 > 0.0;
+                hi_seen = f0 <= 0.0;
+                grow = max(hi - lo, 1e-12 * (1.0 + abs(f0)));
+                tau = 0.0;
+                z1 = e.z;
+                last = e.xy;
+                if abs(e.x) <= tol {
+                    done = true;
+                    polish = true;
+                    break;
+                }
+                t = select(0.5 * (lo + hi), clamp(guess, lo, hi), !non_finite(guess));
+                continue;
+            }
+        }
         tau = t;
         z1 = e.z;
         last = e.xy;
@@ -180,9 +257,12 @@ fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
         let newton = t - e.x / e.y;
         let newton_ok = e.y > 0.0 && !non_finite(newton);
         // One end not seen yet: Newton inside the presumed interval, else try that end; an
-        // end that turned out on the wrong side moves outward (doubling).
+        // end that turned out on the wrong side moves outward (doubling). On the direct path
+        // an end not seen yet does not bound Newton.
+        let lo_n = select(lo, -3.0e38, direct && !lo_seen);
+        let hi_n = select(hi, 3.0e38, direct && !hi_seen);
         var next = 0.5 * (lo + hi);
-        if newton_ok && newton > lo && newton < hi {
+        if newton_ok && newton > lo_n && newton < hi_n {
             next = newton;
         } else if !hi_seen {
             if t >= hi {
@@ -238,9 +318,10 @@ fn coulomb_viscous_step(law: Law, k: Coupling) -> StepResult {
 }
 
 // FrictionLaw::implicit_step_from
-fn implicit_step_from(law: Law, st: FState, k: Coupling, guess: f32) -> StepResult {
+// `monotone`: lugre_monotone of the LuGre law (false for the other laws).
+fn implicit_step_from(law: Law, st: FState, k: Coupling, guess: f32, monotone: bool) -> StepResult {
     if law.kind == 0u {
-        return lugre_newton(law, st, k, guess);
+        return lugre_newton(law, st, k, guess, monotone);
     }
     // STRIBECK (header constant, pack.rs): only kernels of a group with a Stribeck joint
     // compile the set-valued solve; elsewhere the branch is constant-false and removed.
@@ -255,8 +336,8 @@ fn implicit_step_from(law: Law, st: FState, k: Coupling, guess: f32) -> StepResu
 // FrictionLaw::implicit_step_refine: on the kernels the same solve from the previous sweep's
 // torque (`lugre_newton` starts from its guess anyway; the CPU's separate refine path with its
 // fallback would be paid in full on every call on SIMD lanes, see `lugre_newton`).
-fn implicit_step_refine(law: Law, st: FState, k: Coupling, tau_prev: f32) -> StepResult {
-    return implicit_step_from(law, st, k, tau_prev);
+fn implicit_step_refine(law: Law, st: FState, k: Coupling, tau_prev: f32, monotone: bool) -> StepResult {
+    return implicit_step_from(law, st, k, tau_prev, monotone);
 }
 
 // FrictionSpec::steady_state (the compensator's map): sgn(v) g(v) + c_m v, 0 at v = 0.

@@ -82,6 +82,8 @@ fn load_params(b: u32) {
     }
     for (var a = 0u; a < NF; a++) { // unroll
         FR[a] = law_at(b + O_FR + 14u * a);
+        let mo = b + O_FR_MONO + 6u * a;
+        FR_MONO[a] = Mono(params[mo], params[mo + 1u], params[mo + 2u], params[mo + 3u], params[mo + 4u], params[mo + 5u]);
     }
     P_G = p2(b + O_G);
     ENC_RES = params[b + O_ENC];

@@ -535,6 +535,20 @@ pub struct LugreSlopeBound {
 }
 
 impl LugreSlopeBound {
+    /// The bound's coefficients as the GPU kernels take them (`Mono`,
+    /// shaders/30_friction.wgsl): [−Z⁻, Z⁺, (σ0 + σ1/h) d_lo, (σ0 + σ1/h) d_hi, c_m,min], so that
+    /// (σ0 + σ1/h) dz1/dv ≥ ((Z⁺ − s) D_lo + (s + Z⁻) D_hi)/(Z⁺ + Z⁻) at s = σ0 z0 and
+    /// dF/dv ≥ that + c_m,min.
+    pub fn coefficients(&self) -> [f64; 5] {
+        [
+            self.s_lo,
+            self.s_hi,
+            self.scale * self.d_lo,
+            self.scale * self.d_hi,
+            self.visc,
+        ]
+    }
+
     /// Lower bound of dF/dv (N·m·s/rad) over all v for the start bristle state `z0` (rad), or
     /// −∞ if z0 lies outside the reachable range.
     pub fn at(&self, z0: f64) -> f64 {
@@ -576,6 +590,12 @@ impl FrictionLaw {
     /// The slope bound of [`LugreSlopeBound`] for step `h` (s); None for a law other than
     /// LuGre or one whose g(v) can reach 0.
     pub fn lugre_slope_bound(&self, h: f64) -> Option<LugreSlopeBound> {
+        self.lugre_slope_bound_cells(h, 512)
+    }
+
+    /// [`Self::lugre_slope_bound`] over `cells` cells of the velocity range (fewer: cheaper,
+    /// about 3 `exp` per cell and branch, and looser; still a lower bound).
+    pub fn lugre_slope_bound_cells(&self, h: f64, cells: usize) -> Option<LugreSlopeBound> {
         let sp = &self.spec;
         if sp.kind != FrictionKind::Lugre || !(h > 0.0 && sp.sigma0 > 0.0 && sp.sigma1 >= 0.0) {
             return None;
@@ -600,7 +620,7 @@ impl FrictionLaw {
             }
             // The state's deflection as this branch sees it (mirrored for v < 0).
             let ends = if k < 2 { [s_lo, s_hi] } else { [-s_lo, -s_hi] };
-            let lo = slope_lower_bound(b, sp.sigma0, h, ends);
+            let lo = slope_lower_bound(b, sp.sigma0, h, ends, cells.max(1));
             d = [d[0].min(lo[0]), d[1].min(lo[1])];
         }
         let visc = sp.positive.viscous.min(sp.negative.viscous);
@@ -622,11 +642,10 @@ impl FrictionLaw {
 /// `ends`, by interval arithmetic over 512 cells of [0, V] (quadratic spacing, finer near rest
 /// where the bristle scale g/(σ0 h) lives; V ≥ 6 v_s and ≥ 60 g/(σ0 h)) and the tail [V, ∞):
 /// about 1.5 k `exp` per branch, once per step size.
-fn slope_lower_bound(b: &Branch, s0: f64, h: f64, ends: [f64; 2]) -> [f64; 2] {
+fn slope_lower_bound(b: &Branch, s0: f64, h: f64, ends: [f64; 2], cells: usize) -> [f64; 2] {
     let (fc, delta, vs) = (b.coulomb, b.stiction - b.coulomb, b.stribeck_velocity);
     let gtop = b.stiction.max(b.coulomb);
     let big_v = (6.0 * vs).max(60.0 * gtop / (s0 * h));
-    let cells = 512;
     let mut worst = [f64::INFINITY; 2];
     let mut prev = (0.0, 1.0); // (v, e^{−(v/v_s)²}) at the cell's lower end
     for c in 0..=cells {
@@ -770,15 +789,24 @@ mod tests {
             .collect();
         vs.extend(vs.clone().iter().map(|v| -v));
         vs.push(0.0);
-        for spec in &laws {
+        // 512 cells: the rapier plant's bound; 64: the GPU kernels' (pack.rs, MONO_CELLS),
+        // there through `coefficients`, checked against `at` here.
+        for (spec, cells) in laws.iter().flat_map(|s| [(s, 512), (s, 64)]) {
             let law = FrictionLaw::new(*spec);
             for h in [1e-4, 1.0 / 60.0] {
-                let b = law.lugre_slope_bound(h).expect("bound");
+                let b = law.lugre_slope_bound_cells(h, cells).expect("bound");
                 let (lo, hi) = (b.s_lo / spec.sigma0, b.s_hi / spec.sigma0);
+                let [s_lo, s_hi, d_lo, d_hi, visc] = b.coefficients();
                 let mut gap = f64::INFINITY;
                 for k in 0..=20 {
                     let z0 = lo + (hi - lo) * k as f64 / 20.0;
                     let bound = b.at(z0);
+                    let s = spec.sigma0 * z0;
+                    let affine = ((s_hi - s) * d_lo + (s - s_lo) * d_hi) / (s_hi - s_lo) + visc;
+                    assert!(
+                        (affine - bound).abs() <= 1e-12 * (1.0 + bound.abs()),
+                        "{affine} {bound}"
+                    );
                     for decelerating in [false, true] {
                         let st = FrictionState {
                             z: z0,
@@ -795,7 +823,9 @@ mod tests {
                         }
                     }
                 }
-                println!("h = {h}: tightest sampled (dF/dv − bound)/(σ0 h) = {gap:.3}");
+                println!(
+                    "{cells} cells, h = {h}: tightest sampled (dF/dv − bound)/(σ0 h) = {gap:.3}"
+                );
                 assert!(b.at(hi * 1.001).is_infinite() && b.at(lo * 1.001).is_infinite());
             }
         }

@@ -90,12 +90,8 @@ fn kind_code(k: JointKind) -> u32 {
     }
 }
 
-/// The header lines of the general path: TREE, NB and the structure arrays.
-pub(super) fn header(sc: &Scenario, t: Option<&TreePack>) -> String {
-    let mut h = String::new();
-    let nb = n_bodies(t);
-    let _ = writeln!(h, "const TREE: bool = {};", t.is_some());
-    let _ = writeln!(h, "const NB: u32 = {nb}u;");
+/// The inputs of the general path's header lines (TREE, NB and the structure arrays).
+pub(super) fn header_key(sc: &Scenario, t: Option<&TreePack>) -> TreeKey {
     let (parent, coord, kind): (Vec<u32>, Vec<u32>, Vec<u32>) = match t {
         Some(t) => (
             t.bodies
@@ -107,19 +103,47 @@ pub(super) fn header(sc: &Scenario, t: Option<&TreePack>) -> String {
         ),
         None => (vec![u32::MAX], vec![0], vec![0]),
     };
-    h += &super::pack::arr_u32("TB_PARENT", nb, &parent);
-    h += &super::pack::arr_u32("TB_COORD", nb, &coord);
-    h += &super::pack::arr_u32("TB_KIND", nb, &kind);
-    let n = sc.model.n_links();
-    let fp: Vec<u32> = sc
-        .model
-        .joints
-        .iter()
-        .map(|j| j.parent.map_or(u32::MAX, |p| p as u32))
-        .collect();
-    let fkind: Vec<u32> = sc.model.joints.iter().map(|j| kind_code(j.kind)).collect();
-    h += &super::pack::arr_u32("FK_PARENT", n, &fp);
-    h += &super::pack::arr_u32("FK_KIND", n, &fkind);
+    TreeKey {
+        tree: t.is_some(),
+        nb: n_bodies(t),
+        parent,
+        coord,
+        kind,
+        fk_parent: sc
+            .model
+            .joints
+            .iter()
+            .map(|j| j.parent.map_or(u32::MAX, |p| p as u32))
+            .collect(),
+        fk_kind: sc.model.joints.iter().map(|j| kind_code(j.kind)).collect(),
+    }
+}
+
+/// What the general path's part of the kernel header is made of ([`header`] is a function of
+/// it alone): the body tree and the kinematic chain's parents and joint kinds.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub(super) struct TreeKey {
+    tree: bool,
+    nb: usize,
+    parent: Vec<u32>,
+    coord: Vec<u32>,
+    kind: Vec<u32>,
+    fk_parent: Vec<u32>,
+    fk_kind: Vec<u32>,
+}
+
+/// The general path's WGSL constants of `k` ([`header_key`]).
+pub(super) fn header(k: &TreeKey) -> String {
+    let mut h = String::new();
+    let nb = k.nb;
+    let _ = writeln!(h, "const TREE: bool = {};", k.tree);
+    let _ = writeln!(h, "const NB: u32 = {nb}u;");
+    h += &super::pack::arr_u32("TB_PARENT", nb, &k.parent);
+    h += &super::pack::arr_u32("TB_COORD", nb, &k.coord);
+    h += &super::pack::arr_u32("TB_KIND", nb, &k.kind);
+    let n = k.fk_parent.len();
+    h += &super::pack::arr_u32("FK_PARENT", n, &k.fk_parent);
+    h += &super::pack::arr_u32("FK_KIND", n, &k.fk_kind);
     h
 }
 

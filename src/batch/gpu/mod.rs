@@ -464,28 +464,37 @@ pub fn run_batch_with(
     let t_start = std::time::Instant::now();
     let timing = std::env::var_os("FLEXARM_GPU_TIMING").is_some();
     let mut out: Vec<Option<Result<RolloutRecord, String>>> = vec![None; jobs.len()];
-    // Group by kernel shape; within a group, equal tables are uploaded once.
-    let mut groups: BTreeMap<String, Vec<(usize, pack::Packed)>> = BTreeMap::new();
-    for (i, j) in jobs.iter().enumerate() {
-        if let Err(e) = gpu_supported(j.scenario, j.controller) {
-            out[i] = Some(Err(e));
-            continue;
-        }
+    // Packing is host work of about 10 µs per rollout, as much as a short rollout's share of
+    // the kernel on a software device: it runs on all CPU threads (each job on its own; the
+    // order of `jobs` is kept).
+    let pack_one = |j: &GpuJob| -> Result<pack::Packed, String> {
+        gpu_supported(j.scenario, j.controller)?;
         let p = pack::pack_with(j.scenario, j.controller, ctx.general_path, trajectory_every);
         let traj_bytes =
             ctx.precision.bytes() as u64 * (p.shape.traj_rows * p.shape.traj_row) as u64;
         if traj_bytes > ctx.limits.max_buffer_bytes {
-            out[i] = Some(Err(format!(
+            return Err(format!(
                 "the rollout's trajectory ({} rows of {} floats) exceeds the device's buffer \
                  limit ({} bytes); record it every more control instants",
                 p.shape.traj_rows, p.shape.traj_row, ctx.limits.max_buffer_bytes
-            )));
-            continue;
+            ));
         }
-        groups
-            .entry(p.shape.header.clone())
-            .or_default()
-            .push((i, p));
+        Ok(p)
+    };
+    let packed: Vec<Result<pack::Packed, String>> = {
+        use rayon::prelude::*;
+        jobs.par_iter().map(pack_one).collect()
+    };
+    // Group by kernel shape; within a group, equal tables are uploaded once.
+    let mut groups: BTreeMap<std::sync::Arc<str>, Vec<(usize, pack::Packed)>> = BTreeMap::new();
+    for (i, p) in packed.into_iter().enumerate() {
+        match p {
+            Ok(p) => groups
+                .entry(p.shape.header.clone())
+                .or_default()
+                .push((i, p)),
+            Err(e) => out[i] = Some(Err(e)),
+        }
     }
     if timing {
         eprintln!("gpu timing: pack {:.3} s", t_start.elapsed().as_secs_f64());

@@ -20,7 +20,7 @@ pub const MAX_JOINTS: usize = 8;
 pub const WORKGROUP: u32 = 64;
 
 /// Named offsets into a flat block of floats, allocated in order.
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Default)]
 struct Offsets {
     names: Vec<(&'static str, usize)>,
     len: usize,
@@ -65,9 +65,9 @@ pub const LOOP_LIMITER: usize = 65535;
 /// none; a loop instance costs max(trips, 1)): RK4's four `accel` calls (planar kernel,
 /// applied forces, Schur factor and solve), the friction responses, and the friction stage
 /// with its worst case of 50 Gauss–Seidel sweeps (the CPU's limit) of one Newton solve of
-/// at most 48 passes per friction coordinate; plus the control update's loops over the
+/// at most 49 passes per friction coordinate; plus the control update's loops over the
 /// joints. The general (3-D tree) path adds its own per-body loops, counted as n² per
-/// `accel`. With two LuGre joints the friction stage alone is 50 · (2 · (48 + 2) + 2) = 5100
+/// `accel`. With two LuGre joints the friction stage alone is 50 · (2 · (49 + 2) + 10) = 5600
 /// per step, so a period of 10 steps is close to the whole [`LOOP_LIMITER`]: a static budget
 /// would allow one period per dispatch, which is why the kernel checks the limiter at run
 /// time instead. Planar kernels write their constant-trip loops out (`unroll.rs`), so for them
@@ -105,7 +105,9 @@ pub fn backedge_bound_per_period(shape: &Shape) -> usize {
     };
     let rk4 = l(nx) + accel + response + l(nx) + l(3) + 3 * (accel + l(nx)) + l(nx);
     let stage = if nf > 0 {
-        let sweep = nf * (l(nf) + 48) + l(nf);
+        // per sweep: the torque copy, each coordinate's coupling loop and Newton solve (49
+        // passes at most), the scale and the predicted next change (a loop over b per a)
+        let sweep = l(nf) + nf * (l(nf) + 49) + l(nf) + (l(nf) + nf * l(nf));
         (l(nf) + nf * l(nf)) + l(nf) + 50 * sweep + (l(nx) + nx * l(nf)) + l(nf)
     } else {
         0
@@ -119,6 +121,45 @@ pub fn backedge_bound_per_period(shape: &Shape) -> usize {
 
 /// Floats per packed friction law (kind, two branches, σ0, σ1, end stiction).
 const LAW: usize = 14;
+
+/// Floats per packed LuGre slope bound (`Mono` in shaders/30_friction.wgsl: on, then
+/// [`crate::friction::LugreSlopeBound::coefficients`]).
+const MONO: usize = 6;
+
+/// Velocity cells of the slope bound the kernels use: 64 instead of the rapier plant's 512
+/// make it 8 times cheaper to compute (about 11 µs per law, once per distinct law and step) and
+/// looser by 0.03 % on the thesis' LuGre maps, far from what the kernels' test needs.
+const MONO_CELLS: usize = 64;
+
+/// The packed slope bound of `law` for the step `h` (s) (zeros: none), from a small memo per
+/// thread: the rollouts of a sweep mostly share their friction laws, and the bound costs
+/// about 3 `exp` per cell and branch.
+fn mono_of(law: &crate::friction::FrictionLaw, h: f64) -> [f64; MONO] {
+    use std::cell::RefCell;
+    type Memo = Vec<(FrictionSpec, u64, [f64; MONO])>;
+    thread_local! {
+        static MEMO: RefCell<Memo> = const { RefCell::new(Vec::new()) };
+    }
+    let spec = *law.spec();
+    MEMO.with(|m| {
+        let mut m = m.borrow_mut();
+        if let Some((_, _, v)) = m.iter().find(|(s, hb, _)| *s == spec && *hb == h.to_bits()) {
+            return *v;
+        }
+        let v = match law.lugre_slope_bound_cells(h, MONO_CELLS) {
+            Some(b) => {
+                let c = b.coefficients();
+                [1.0, c[0], c[1], c[2], c[3], c[4]]
+            }
+            None => [0.0; MONO],
+        };
+        if m.len() >= 16 {
+            m.remove(0);
+        }
+        m.push((spec, h.to_bits(), v));
+        v
+    })
+}
 
 /// The sizes and structural choices of a group of rollouts (one compiled kernel).
 #[derive(Debug, Clone, PartialEq)]
@@ -137,8 +178,9 @@ pub struct Shape {
     params: Offsets,
     state: Offsets,
     row: Offsets,
-    /// The WGSL constants (everything the kernel is specialized on).
-    pub header: String,
+    /// The WGSL constants (everything the kernel is specialized on; shared by the rollouts
+    /// of one shape).
+    pub header: std::sync::Arc<str>,
     /// Control periods of the run (control instants 0..=periods).
     pub periods: usize,
     /// Floats per rollout in the parameter buffer.
@@ -149,12 +191,6 @@ pub struct Shape {
     pub row_stride: usize,
     /// Control periods per dispatch ([`periods_per_dispatch`]).
     pub unroll: usize,
-}
-
-impl PartialEq for Offsets {
-    fn eq(&self, o: &Offsets) -> bool {
-        self.names == o.names && self.len == o.len
-    }
 }
 
 /// One rollout, packed.
@@ -224,6 +260,104 @@ fn f(x: f64) -> String {
     } else {
         format!("{s}.0")
     }
+}
+
+/// Everything the kernel header of a rollout is made of: [`header_text`] is a function of
+/// this alone, so rollouts with equal keys share one header (and one compiled kernel), and the
+/// text is written once per distinct key ([`header_of`]) instead of once per rollout (it is
+/// a few kB of formatted constants, the larger part of packing's host time).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+struct HeaderKey {
+    n: usize,
+    m: usize,
+    nx: usize,
+    nf: usize,
+    steps: usize,
+    periods: usize,
+    ctrl: usize,
+    tip_body: u32,
+    /// Δt and the control period, s (their f64 bits).
+    dt_bits: u64,
+    hc_bits: u64,
+    all_des: bool,
+    stribeck: bool,
+    /// Parameter, state and table-row layouts.
+    offsets: [Offsets; 3],
+    act: Vec<u32>,
+    theta: Vec<u32>,
+    fr_dof: Vec<u32>,
+    has_des: Vec<u32>,
+    tree: super::chain3d::TreeKey,
+    trajectory_every: Option<usize>,
+    fr_joint: Vec<u32>,
+}
+
+/// The header text of `k`, from a one-entry memo per thread (the rollouts of a batch
+/// mostly share their shape; a new key replaces the old one).
+fn header_of(k: &HeaderKey) -> std::sync::Arc<str> {
+    use std::cell::RefCell;
+    use std::sync::Arc;
+    thread_local! {
+        static LAST: RefCell<Option<(HeaderKey, Arc<str>)>> = const { RefCell::new(None) };
+    }
+    LAST.with(|last| {
+        let mut last = last.borrow_mut();
+        if let Some((key, text)) = last.as_ref()
+            && key == k
+        {
+            return text.clone();
+        }
+        let text: Arc<str> = header_text(k).into();
+        *last = Some((k.clone(), text.clone()));
+        text
+    })
+}
+
+/// The WGSL constants of a kernel shape (everything the kernel is specialized on).
+fn header_text(k: &HeaderKey) -> String {
+    let (n, m, nx, nf) = (k.n, k.m, k.nx, k.nf);
+    let [po, so, ro] = &k.offsets;
+    let mut h = String::new();
+    let cu = |h: &mut String, name: &str, v: usize| {
+        let _ = writeln!(h, "const {name}: u32 = {v}u;");
+    };
+    cu(&mut h, "N", n);
+    cu(&mut h, "M", m);
+    cu(&mut h, "MS", m.max(1));
+    cu(&mut h, "NX", nx);
+    cu(&mut h, "NN", n * n);
+    cu(&mut h, "NXNX", nx * nx);
+    cu(&mut h, "NF", nf);
+    cu(&mut h, "NFS", nf.max(1));
+    cu(&mut h, "NXNF", (nx * nf).max(1));
+    cu(&mut h, "NFNF", (nf * nf).max(1));
+    cu(&mut h, "STEPS", k.steps);
+    cu(&mut h, "UNROLL", periods_per_dispatch(k.steps));
+    cu(&mut h, "PERIODS", k.periods);
+    cu(&mut h, "ROW", ro.len);
+    cu(&mut h, "CTRL", k.ctrl);
+    cu(&mut h, "P_STRIDE", po.len);
+    cu(&mut h, "S_STRIDE", so.len);
+    let _ = writeln!(h, "const NONE: u32 = 0xffffffffu;");
+    let _ = writeln!(h, "const TIP_BODY: u32 = {}u;", k.tip_body);
+    let _ = writeln!(h, "const WG: u32 = {WORKGROUP}u;");
+    let _ = writeln!(h, "const H: f32 = {};", f(f64::from_bits(k.dt_bits)));
+    let _ = writeln!(h, "const HC: f32 = {};", f(f64::from_bits(k.hc_bits)));
+    let _ = writeln!(h, "const GS_TOL: f32 = 1e-6;");
+    let _ = writeln!(h, "const ALL_DES: bool = {};", k.all_des);
+    let _ = writeln!(h, "const STRIBECK: bool = {};", k.stribeck);
+    for o in [po, so, ro] {
+        for (name, off) in &o.names {
+            cu(&mut h, name, *off);
+        }
+    }
+    h += &arr_u32("JF_ACT", n, &k.act);
+    h += &arr_u32("JF_THETA", n, &k.theta);
+    h += &arr_u32("FR_DOF", nf.max(1), &k.fr_dof);
+    h += &arr_u32("HAS_DES", n, &k.has_des);
+    h += &super::chain3d::header(&k.tree);
+    h += &super::traj::header(k.trajectory_every, k.periods, n, &k.fr_joint);
+    h
 }
 
 pub(super) fn arr_u32(name: &str, len: usize, vals: &[u32]) -> String {
@@ -351,6 +485,7 @@ pub fn pack_with(
         ("O_SPR_D", n),
         ("O_DAMP", n),
         ("O_FR", LAW * nf.max(1)),
+        ("O_FR_MONO", MONO * nf.max(1)),
         ("O_ENC", 1),
         ("O_ALPHA", 1),
         ("O_TLIM", n),
@@ -463,56 +598,39 @@ pub fn pack_with(
         .body
         .map_or(u32::MAX, |b| b as u32);
 
-    let mut h = String::new();
-    let cu = |h: &mut String, name: &str, v: usize| {
-        let _ = writeln!(h, "const {name}: u32 = {v}u;");
-    };
-    cu(&mut h, "N", n);
-    cu(&mut h, "M", m);
-    cu(&mut h, "MS", m.max(1));
-    cu(&mut h, "NX", nx);
-    cu(&mut h, "NN", n * n);
-    cu(&mut h, "NXNX", nx * nx);
-    cu(&mut h, "NF", nf);
-    cu(&mut h, "NFS", nf.max(1));
-    cu(&mut h, "NXNF", (nx * nf).max(1));
-    cu(&mut h, "NFNF", (nf * nf).max(1));
-    cu(&mut h, "STEPS", steps);
     let unroll = periods_per_dispatch(steps);
-    cu(&mut h, "UNROLL", unroll);
-    cu(&mut h, "PERIODS", periods);
-    cu(&mut h, "ROW", ro.len);
-    cu(&mut h, "CTRL", ctrl);
-    cu(&mut h, "P_STRIDE", po.len);
-    cu(&mut h, "S_STRIDE", so.len);
-    let _ = writeln!(h, "const NONE: u32 = 0xffffffffu;");
-    let _ = writeln!(h, "const TIP_BODY: u32 = {tip_body}u;");
-    let _ = writeln!(h, "const WG: u32 = {WORKGROUP}u;");
     let rk4 = plant.integrator() == Integrator::Rk4;
-    let _ = writeln!(h, "const H: f32 = {};", f(dt));
-    let _ = writeln!(h, "const HC: f32 = {};", f(hc));
-    let _ = writeln!(h, "const GS_TOL: f32 = 1e-6;");
-    let _ = writeln!(h, "const ALL_DES: bool = {all_des};");
     // The static Stribeck law's set-valued solve (shaders/30_friction.wgsl) is compiled only
     // into kernels of rollouts that have a Stribeck joint (llvmpipe would run its bisection
     // under a mask on every friction call otherwise).
     let stribeck = fr
         .iter()
         .any(|f| f.law.spec().kind == FrictionKind::Stribeck);
-    let _ = writeln!(h, "const STRIBECK: bool = {stribeck};");
-    for o in [&po, &so, &ro] {
-        for (name, off) in &o.names {
-            cu(&mut h, name, *off);
-        }
-    }
-    h += &arr_u32("JF_ACT", n, &act);
-    h += &arr_u32("JF_THETA", n, &theta);
-    h += &arr_u32("FR_DOF", nf.max(1), &fr_dof);
-    h += &arr_u32("HAS_DES", n, &has_des);
-    h += &super::chain3d::header(sc, tree.as_ref());
     let fr_joint: Vec<u32> = fr.iter().map(|f| f.joint as u32).collect();
-    let (th, traj_rows) = super::traj::header(trajectory_every, periods, n, &fr_joint);
-    h += &th;
+    let traj_rows = super::traj::rows(trajectory_every, periods);
+    let key = HeaderKey {
+        n,
+        m,
+        nx,
+        nf,
+        steps,
+        periods,
+        ctrl,
+        tip_body,
+        dt_bits: dt.to_bits(),
+        hc_bits: hc.to_bits(),
+        all_des,
+        stribeck,
+        offsets: [po.clone(), so.clone(), ro.clone()],
+        act,
+        theta,
+        fr_dof,
+        has_des,
+        tree: super::chain3d::header_key(sc, tree.as_ref()),
+        trajectory_every,
+        fr_joint,
+    };
+    let h = header_of(&key);
 
     // Parameters.
     let mut pv = vec![0.0f64; po.len];
@@ -567,6 +685,8 @@ pub fn pack_with(
     for (a, fc) in fr.iter().enumerate() {
         let o = po.get("O_FR") + LAW * a;
         push_law(&mut pv[o..o + LAW], fc.law.spec());
+        let o = po.get("O_FR_MONO") + MONO * a;
+        pv[o..o + MONO].copy_from_slice(&mono_of(&fc.law, dt));
     }
     let res = sens.encoder_resolution.unwrap_or(1.0);
     put(&mut pv, "O_ENC", &[res]);
@@ -932,7 +1052,7 @@ mod tests {
     }
 
     /// The TRLFJ swarm + LuGre period (10 steps of 1e-4 s at 1 kHz): its friction stage alone
-    /// may take 50 sweeps × (2 coordinates × (2 + 48 Newton passes) + 2) = 5100 back-edges
+    /// may take 50 sweeps × (2 coordinates × (2 + 49 Newton passes) + 10) = 5600 back-edges
     /// per step, so a static budget allows one period per dispatch, and the step cap 204.
     #[test]
     fn static_backedge_budget_allows_one_trlfj_lugre_period() {
@@ -948,8 +1068,54 @@ mod tests {
         let p = pack(&sc, &c);
         assert_eq!(p.shape.steps, 10);
         let b = backedge_bound_per_period(&p.shape);
-        assert!((10 * 5100..LOOP_LIMITER).contains(&b), "{b}");
+        assert!((10 * 5600..LOOP_LIMITER).contains(&b), "{b}");
         assert_eq!(LOOP_LIMITER / b, 1);
         assert_eq!(periods_per_dispatch(p.shape.steps), 204);
+    }
+
+    /// The header is a function of its key: rollouts of one shape share the text (one
+    /// allocation), a changed step gives another header, and the text names the same
+    /// constants whether it came from the memo or not. The friction coordinates carry the
+    /// LuGre slope bound (on, and the kernels' coefficients).
+    #[test]
+    fn header_memo_and_slope_bound_block() {
+        use super::*;
+        let model =
+            crate::model::urdf::load_str(include_str!("../../../urdf/trlfj.urdf"), "trlfj.urdf")
+                .expect("URDF");
+        let build = |dt: &str| {
+            let text = include_str!("../../../scenarios/trlfj_swarm.toml")
+                .replace("duration = 5", "duration = 0.05")
+                .replace("dt = 1e-4", dt);
+            let spec = crate::scenario::parse_spec(&text, "trlfj_swarm.toml").expect("spec");
+            let sc =
+                Scenario::assemble(spec, "trlfj_swarm.toml".into(), model.clone()).expect("sc");
+            let c = crate::scenario::build::build_controller(&sc).expect("controller");
+            (sc, c)
+        };
+        let (a, ca) = build("dt = 1e-4");
+        let (b, cb) = build("dt = 5e-5");
+        let pa = pack(&a, &ca);
+        let pa2 = pack(&a, &ca);
+        let pb = pack(&b, &cb);
+        let pa3 = pack(&a, &ca);
+        assert!(std::sync::Arc::ptr_eq(&pa.shape.header, &pa2.shape.header));
+        assert_eq!(pa.shape.header, pa3.shape.header);
+        assert_ne!(pa.shape.header, pb.shape.header);
+        assert!(pa.shape.header.contains("const H: f32 = 0.0001;"));
+        assert!(pb.shape.header.contains("const H: f32 = 5e-5;"));
+        // the memo's text is header_text of the key, not a stale one
+        assert!(pb.shape.header.contains("const STEPS: u32 = 20u;"));
+        let o = pa.shape.params.get("O_FR_MONO");
+        for (i, f) in a.plant.friction().iter().enumerate() {
+            let m = &pa.params[o + MONO * i..o + MONO * (i + 1)];
+            let c = f
+                .law
+                .lugre_slope_bound_cells(1e-4, MONO_CELLS)
+                .expect("LuGre")
+                .coefficients();
+            assert_eq!(m[0], 1.0);
+            assert_eq!(&m[1..], &c[..]);
+        }
     }
 }

@@ -20,12 +20,7 @@ pub(super) fn max_rows(periods: usize, every: usize) -> usize {
 
 /// The header lines: TRAJ_EVERY (0: off), TRAJ_ROWS, TRAJ_ROW, FR_JOINT (the joint of each
 /// friction coordinate).
-pub(super) fn header(
-    every: Option<usize>,
-    periods: usize,
-    n: usize,
-    fr_joint: &[u32],
-) -> (String, usize) {
+pub(super) fn header(every: Option<usize>, periods: usize, n: usize, fr_joint: &[u32]) -> String {
     let mut h = String::new();
     let (e, rows) = match every {
         Some(e) => (e.max(1), max_rows(periods, e.max(1))),
@@ -41,7 +36,13 @@ pub(super) fn header(
         fr_joint.to_vec()
     };
     h += &super::pack::arr_u32("FR_JOINT", fj.len(), &fj);
-    (h, if every.is_some() { rows } else { 0 })
+    h
+}
+
+/// Trajectory rows per rollout of `periods` control periods recorded `every` control
+/// instants (0: no trajectory).
+pub(super) fn rows(every: Option<usize>, periods: usize) -> usize {
+    every.map_or(0, |e| max_rows(periods, e.max(1)))
 }
 
 /// The time series of `rows` read-back rows (each [`row_len`] floats) of a rollout of `sc`
