@@ -92,30 +92,35 @@ fn motion_phase(law: Law, st: FState, speed: f32) -> FState {
 // FrictionLaw::bristle_and_slope, in deviation form: returns (dz, dz1/dv) with
 // z1 = z0 + dz, dz = (z0 − z_ss)(e^{−x} − 1), so that σ1 (z1 − z0)/h needs no difference of
 // nearly equal bristle states (the CPU's z1 = z0 e^{−x} − z_ss expm1(−x) is the same value).
+// The quotients by v_s, g and σ0 are products with their reciprocals, each formed once (three
+// divisions per residual instead of six; the same value to f32 rounding).
 fn bristle_and_slope(law: Law, z0: f32, v: f32, h: f32, decel: bool) -> vec2<f32> {
     let s0 = law.sigma0;
     if v == 0.0 {
         return vec2<f32>(0.0, h);
     }
     let br = branch(law, v, decel);
-    let r = v / br.stribeck_velocity;
+    let ivs = 1.0 / br.stribeck_velocity;
+    let r = v * ivs;
     let ex = exp(-r * r);
     let graw = br.coulomb + (br.stiction - br.coulomb) * ex;
     var g = 1e-12;
     var dg = 0.0;
     if graw > 1e-12 {
         g = graw;
-        dg = (br.stiction - br.coulomb) * ex * (-2.0 * v / (br.stribeck_velocity * br.stribeck_velocity));
+        dg = (br.stiction - br.coulomb) * ex * (-2.0 * r * ivs);
     }
+    let ig = 1.0 / g;
+    let is0 = 1.0 / s0;
     let sgn = sign(v);
     let av = abs(v);
-    let x = s0 * av * h / g;
+    let x = s0 * av * h * ig;
     let em = expm1(-x);
     let e = 1.0 + em;
-    let zss = sgn * g / s0;
+    let zss = sgn * g * is0;
     let dz = (z0 - zss) * em;
-    let dzss = sgn * dg / s0;
-    let dx = s0 * h * (sgn * g - av * dg) / (g * g);
+    let dzss = sgn * dg * is0;
+    let dx = s0 * h * (sgn * g - av * dg) * (ig * ig);
     return vec2<f32>(dz, -dzss * em - (z0 - zss) * dx * e);
 }
 

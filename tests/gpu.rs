@@ -570,7 +570,8 @@ fn check_kind_with(kind: Kind, seed: u64, max_gpu_only: usize, count: usize, opt
             eprintln!("  {f}");
         }
     }
-    // Measured on llvmpipe (saturation on): GPU-only Swarm 4, Rigid 4, Composite 6,
+    // Measured on llvmpipe (saturation on): GPU-only Swarm 3 (4 with the friction solve
+    // before the slope-bound start and the early Gauss–Seidel stop), Rigid 4, Composite 6,
     // OpenLoop 1 of 256 (their metrics 1–5 % apart, but composite #148: 15 % of an 8e-5 rad
     // error, 1.1e-5 rad, just above the floor; the open-loop free swing #213 3.6 %). Before
     // the LuGre solve's final Newton update (`lugre_newton`, 30_friction.wgsl) two open-loop
@@ -871,10 +872,11 @@ fn shipped_sweep_gpu_vs_cpu() {
         // positions moved by 1e-7 rad, changes its picks (shoulder 48 → 42, tip 47 → 48;
         // 20 of 98 objectives within 1 %, median gap 2.5 %, up to 10.8 %; at 1e-10 rad
         // 94 of 98, up to 6.2 %: single encoder-count flips). The GPU lies in between
-        // (measured on llvmpipe: 54 of 98 within 1 %, median ≈ 0.9 %, up to 9.5 %; picks
-        // shoulder 46, tip 48). What holds and is asserted: the GPU's pick is within 5 % of
-        // the best on the CPU's own values (measured 2.1 % and 0.3 %; the CPU's perturbed
-        // pick is 4.9 % and 0.3 % off).
+        // (measured on llvmpipe: 54 of 98 within 1 %, up to 10.5 %; picks shoulder 48, tip
+        // 47 as the CPU, and before the friction-stage changes of 30_friction.wgsl /
+        // friction_stage 46 and 48). What holds and is asserted: the GPU's pick is within
+        // 5 % of the best on the CPU's own values (measured 0 %; before, 2.1 % and 0.3 %; the
+        // CPU's perturbed pick is 4.9 % and 0.3 % off).
         let gb = gpu["best"][k]["grid_point"].as_u64().unwrap() as usize;
         let cb = cpu["best"][k]["value"].as_f64().unwrap();
         let on_cpu = objective(&cpu, gb, k);

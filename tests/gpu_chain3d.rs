@@ -640,21 +640,24 @@ fn puma_open_loop_matches_cpu() {
 #[test]
 fn puma_rigid_matches_cpu() {
     // Measured on llvmpipe: 48 of 256 beyond 1 % (37 with a discrete event, 11 smooth),
-    // device-only 36 at 1e-7 rad, 23 at 1e-5 rad; no stability flip.
+    // device-only 24 at 1e-5 rad (36 at 1e-7 rad with the earlier friction solve); no
+    // stability flip.
     check(&puma(), "puma", Kind::Rigid, COUNT, 12, 62, 30);
 }
 
 #[test]
 fn puma_composite_matches_cpu() {
-    // Measured on llvmpipe: 61 of 256 beyond 1 % (56 with a discrete event, 5 smooth),
-    // device-only 40 at 1e-7 rad, 9 at 1e-5 rad; no stability flip.
+    // Measured on llvmpipe: 59 of 256 beyond 1 % (54 with a discrete event, 5 smooth),
+    // device-only 9 at 1e-5 rad (40 at 1e-7 rad with the earlier friction solve); no
+    // stability flip.
     check(&puma(), "puma", Kind::Composite, COUNT, 13, 80, 12);
 }
 
 #[test]
 fn puma_swarm_matches_cpu() {
-    // Measured on llvmpipe: 35 of 256 beyond 1 % (29 with a discrete event, 6 smooth),
-    // device-only 22 at 1e-7 rad, 10 at 1e-5 rad; no stability flip.
+    // Measured on llvmpipe: 36 of 256 beyond 1 % (30 with a discrete event, 6 smooth),
+    // device-only 11 at 1e-5 rad (22 at 1e-7 rad with the earlier friction solve); no
+    // stability flip.
     check(&puma(), "puma", Kind::Swarm, COUNT, 14, 46, 13);
 }
 
@@ -873,7 +876,8 @@ const COUNT_PLANAR: usize = 256;
 /// Bounds of the planar cross-check per kind: rollouts beyond 1 % between the two device
 /// paths; between the CPU and the general path; and of those, device-only ([`device_only`]
 /// at [`F32_PERTURBATION`], as tests/gpu.rs). Measured on llvmpipe, 256 per kind: between the
-/// device paths 0 in every kind (largest gap 0.41 %, swarm); CPU against the general path 0
+/// device paths 0 in every kind (largest gap 0.094 %, swarm; 0.41 % with the earlier
+/// friction solve); CPU against the general path 0
 /// (open loop), 5 (rigid: near-threshold tip and elbow final errors), 2 (composite), 1
 /// (swarm), device-only 0, 3, 1, 0; plus slack for other devices' rounding. The test took
 /// 4.3 min (wall, one test at a time, load 6–9) against 2.3 min at 64 per kind.
@@ -881,11 +885,12 @@ const PLANAR_BOUNDS: (usize, usize, usize) = (2, 7, 4);
 
 /// The 8-joint spatial chain, composite controller (`full` coupling: 16 tree bodies; one
 /// kernel shape: LuGre or Coulomb–viscous on the five friction joints). Measured on llvmpipe,
-/// 256 rollouts: 74 beyond 1 %, 62 with a discrete event (encoder count or Coulomb
+/// 256 rollouts: 75 beyond 1 %, 63 with a discrete event (encoder count or Coulomb
 /// stick/slip), 12 smooth; no stability flip (7 diverged on both, at the same instants). The
-/// CPU itself moves 32 of the 74 beyond 1 % under a 1e-7 rad start perturbation and 66 under
-/// 1e-5 rad ([`PERTURBATION_3D`]); the other 8 are all small final errors of LuGre joints come
-/// to rest (3.5e-6 … 1.03e-3 rad, 1.1e-5 … 2.4e-5 rad apart: just above the 1e-5 floor).
+/// CPU itself moves 67 of the 75 beyond 1 % under 1e-5 rad ([`PERTURBATION_3D`]; 32 of the 74
+/// of the earlier friction solve under 1e-7 rad); the other 8 are all small final errors of
+/// LuGre joints come to rest (3.5e-6 … 1.04e-3 rad, 1.0e-5 … 2.3e-5 rad apart: just above the
+/// 1e-5 floor).
 /// Bounds 96 and 11 (+30 % for other devices' rounding). Cost: one compile of this 16-body
 /// shape ≈ 100 s of CPU (against ≈ 20 s for a 2-joint chain: LLVM's register allocation of
 /// the fully inlined kernel, about 40 % of it in the tree passes, measured by probing the

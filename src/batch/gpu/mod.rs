@@ -463,6 +463,29 @@ pub fn run_batch_with(
 ) -> Result<Vec<Result<RolloutRecord, String>>, String> {
     let t_start = std::time::Instant::now();
     let timing = std::env::var_os("FLEXARM_GPU_TIMING").is_some();
+    let mut out: Vec<Option<Result<RolloutRecord, String>>> = Vec::with_capacity(jobs.len());
+    for block in jobs.chunks(PACK_BLOCK) {
+        out.extend(run_block(ctx, block, trajectory_every, t_start, timing)?);
+    }
+    Ok(out
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err("not run".into())))
+        .collect())
+}
+
+/// Rollouts packed and run at a time by [`run_batch_with`]: bounds the host memory of the
+/// packed blocks (a few kB per rollout) for batches of millions; each block is grouped by
+/// shape and split to the device limits on its own (the records do not depend on it).
+const PACK_BLOCK: usize = 1 << 16;
+
+/// One block of [`run_batch_with`]: the records of `jobs`, in their order.
+fn run_block(
+    ctx: &GpuContext,
+    jobs: &[GpuJob],
+    trajectory_every: Option<usize>,
+    t_start: std::time::Instant,
+    timing: bool,
+) -> Result<Vec<Option<Result<RolloutRecord, String>>>, String> {
     let mut out: Vec<Option<Result<RolloutRecord, String>>> = vec![None; jobs.len()];
     // Packing is host work of about 10 µs per rollout, as much as a short rollout's share of
     // the kernel on a software device: it runs on all CPU threads (each job on its own; the
@@ -578,10 +601,7 @@ pub fn run_batch_with(
             }
         }
     }
-    Ok(out
-        .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err("not run".into())))
-        .collect())
+    Ok(out)
 }
 
 /// u32 per rollout in the status buffer (`shaders/60_main.wgsl`).

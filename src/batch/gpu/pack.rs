@@ -12,6 +12,7 @@ use crate::scenario::Scenario;
 use crate::scenario::build::{control_period, control_times, initial_state, sensor_options};
 use nalgebra::{Vector2, Vector3};
 use std::fmt::Write;
+use std::sync::Arc;
 
 /// Largest number of joints the kernels take (fixed-size private arrays).
 pub const MAX_JOINTS: usize = 8;
@@ -175,12 +176,12 @@ pub struct Shape {
     pub traj_row: usize,
     /// Integration steps per control period.
     pub steps: usize,
-    params: Offsets,
-    state: Offsets,
-    row: Offsets,
+    params: Arc<Offsets>,
+    state: Arc<Offsets>,
+    row: Arc<Offsets>,
     /// The WGSL constants (everything the kernel is specialized on; shared by the rollouts
     /// of one shape).
-    pub header: std::sync::Arc<str>,
+    pub header: Arc<str>,
     /// Control periods of the run (control instants 0..=periods).
     pub periods: usize,
     /// Floats per rollout in the parameter buffer.
@@ -262,6 +263,113 @@ fn f(x: f64) -> String {
     }
 }
 
+/// The parameter, state and table-row layouts of a shape with `n` links, `m` motors, `nx`
+/// coordinates, `nf` friction coordinates and `nb` tree bodies: a function of those alone,
+/// shared by the rollouts of a shape (a one-entry memo per thread).
+fn layouts(n: usize, m: usize, nx: usize, nf: usize, nb: usize) -> [Arc<Offsets>; 3] {
+    use std::cell::RefCell;
+    type Memo = Option<([usize; 5], [Arc<Offsets>; 3])>;
+    thread_local! {
+        static LAST: RefCell<Memo> = const { RefCell::new(None) };
+    }
+    let key = [n, m, nx, nf, nb];
+    if let Some(v) = LAST.with(|l| {
+        l.borrow()
+            .as_ref()
+            .and_then(|(k, v)| (*k == key).then(|| v.clone()))
+    }) {
+        return v;
+    }
+    let mut po = Offsets::default();
+    for (name, len) in [
+        ("O_SIGN", n),
+        ("O_PA", n * n),
+        ("O_PB", n * n),
+        ("O_INERTIA", n),
+        ("O_GRAV", 2 * n),
+        ("O_G", 2),
+        ("O_MASS_CONST", nx * nx),
+        ("O_SCHUR_C", n * n),
+        ("O_JINV_C", m.max(1)),
+        ("O_SPR_K", n),
+        ("O_SPR_D", n),
+        ("O_DAMP", n),
+        ("O_FR", LAW * nf.max(1)),
+        ("O_FR_MONO", MONO * nf.max(1)),
+        ("O_ENC", 1),
+        ("O_ALPHA", 1),
+        ("O_TLIM", n),
+        ("O_LIM", 3 * n),
+        ("O_GAINS", 3 * n),
+        ("O_FAST", 2 * n),
+        ("O_FAST_ON", n),
+        ("O_K_NOM", n),
+        ("O_JM_NOM", n),
+        ("O_RAMP", 2 * n),
+        ("O_SW_ALPHA", 3),
+        ("O_SW_BETA", 3),
+        ("O_CMAP", LAW * n),
+        ("O_CMAP_ON", n),
+        ("O_CGAIN", 2 * n),
+        ("O_WE", 4 * n),
+        ("O_WE_KEND", n),
+        ("O_FK_SIGN", n),
+        ("O_FK_O0", 2),
+        ("O_FK_R", 2 * n),
+        ("O_FK_C", 2),
+        ("O_FLAGS", 6),
+        ("O_ENC_SPLIT", 2),
+        ("O_OBS", 2),
+    ]
+    .into_iter()
+    .chain(super::chain3d::offsets(nb, n))
+    {
+        po.add(name, len);
+    }
+    let mut so = Offsets::default();
+    for (name, len) in [
+        ("SO_X", 2 * nx),
+        ("SO_V", 2 * nx),
+        ("SO_FST", 3 * nf.max(1)),
+        ("SO_FTAU", nf.max(1)),
+        ("SO_ZQL", 2 * n),
+        ("SO_ZQM", 2 * n),
+        ("SO_PQL", 2 * n),
+        ("SO_PQM", 2 * n),
+        ("SO_VFL", n),
+        ("SO_VFM", n),
+        ("SO_INTEG", n),
+        ("SO_KST", 3 * n),
+        ("SO_SQ", 2 * n),
+        ("SO_MAXE", n),
+        ("SO_LASTE", n),
+        ("SO_TIP", 4),
+    ] {
+        so.add(name, len);
+    }
+    let mut ro = Offsets::default();
+    for (name, len) in [
+        ("R_T", 1),
+        ("R_DT", 1),
+        ("R_WINDOW", 1),
+        ("R_SWARM", 1),
+        ("R_POS", 2 * n),
+        ("R_VEL", n),
+        ("R_TAU", n),
+        ("R_SIGMA", n),
+        ("R_SIGMA_DOT", n),
+        ("R_SIGMA_DDOT", n),
+        ("R_MRIGID", n * n),
+        ("R_TIP", 3),
+        ("R_OPEN", n),
+    ] {
+        ro.add(name, len);
+    }
+    let v = [Arc::new(po), Arc::new(so), Arc::new(ro)];
+    LAST.with(|l| *l.borrow_mut() = Some((key, v.clone())));
+    v
+}
+
 /// Everything the kernel header of a rollout is made of: [`header_text`] is a function of
 /// this alone, so rollouts with equal keys share one header (and one compiled kernel), and the
 /// text is written once per distinct key ([`header_of`]) instead of once per rollout (it is
@@ -282,7 +390,7 @@ struct HeaderKey {
     all_des: bool,
     stribeck: bool,
     /// Parameter, state and table-row layouts.
-    offsets: [Offsets; 3],
+    offsets: [Arc<Offsets>; 3],
     act: Vec<u32>,
     theta: Vec<u32>,
     fr_dof: Vec<u32>,
@@ -294,9 +402,8 @@ struct HeaderKey {
 
 /// The header text of `k`, from a one-entry memo per thread (the rollouts of a batch
 /// mostly share their shape; a new key replaces the old one).
-fn header_of(k: &HeaderKey) -> std::sync::Arc<str> {
+fn header_of(k: &HeaderKey) -> Arc<str> {
     use std::cell::RefCell;
-    use std::sync::Arc;
     thread_local! {
         static LAST: RefCell<Option<(HeaderKey, Arc<str>)>> = const { RefCell::new(None) };
     }
@@ -469,92 +576,8 @@ pub fn pack_with(
     let periods = (sc.spec.simulation.duration / hc).round() as usize;
     let steps = (hc / dt).round().max(1.0) as usize;
 
-    // Parameter layout.
-    let mut po = Offsets::default();
-    for (name, len) in [
-        ("O_SIGN", n),
-        ("O_PA", n * n),
-        ("O_PB", n * n),
-        ("O_INERTIA", n),
-        ("O_GRAV", 2 * n),
-        ("O_G", 2),
-        ("O_MASS_CONST", nx * nx),
-        ("O_SCHUR_C", n * n),
-        ("O_JINV_C", m.max(1)),
-        ("O_SPR_K", n),
-        ("O_SPR_D", n),
-        ("O_DAMP", n),
-        ("O_FR", LAW * nf.max(1)),
-        ("O_FR_MONO", MONO * nf.max(1)),
-        ("O_ENC", 1),
-        ("O_ALPHA", 1),
-        ("O_TLIM", n),
-        ("O_LIM", 3 * n),
-        ("O_GAINS", 3 * n),
-        ("O_FAST", 2 * n),
-        ("O_FAST_ON", n),
-        ("O_K_NOM", n),
-        ("O_JM_NOM", n),
-        ("O_RAMP", 2 * n),
-        ("O_SW_ALPHA", 3),
-        ("O_SW_BETA", 3),
-        ("O_CMAP", LAW * n),
-        ("O_CMAP_ON", n),
-        ("O_CGAIN", 2 * n),
-        ("O_WE", 4 * n),
-        ("O_WE_KEND", n),
-        ("O_FK_SIGN", n),
-        ("O_FK_O0", 2),
-        ("O_FK_R", 2 * n),
-        ("O_FK_C", 2),
-        ("O_FLAGS", 6),
-        ("O_ENC_SPLIT", 2),
-        ("O_OBS", 2),
-    ]
-    .into_iter()
-    .chain(super::chain3d::offsets(nb, n))
-    {
-        po.add(name, len);
-    }
-    let mut so = Offsets::default();
-    for (name, len) in [
-        ("SO_X", 2 * nx),
-        ("SO_V", 2 * nx),
-        ("SO_FST", 3 * nf.max(1)),
-        ("SO_FTAU", nf.max(1)),
-        ("SO_ZQL", 2 * n),
-        ("SO_ZQM", 2 * n),
-        ("SO_PQL", 2 * n),
-        ("SO_PQM", 2 * n),
-        ("SO_VFL", n),
-        ("SO_VFM", n),
-        ("SO_INTEG", n),
-        ("SO_KST", 3 * n),
-        ("SO_SQ", 2 * n),
-        ("SO_MAXE", n),
-        ("SO_LASTE", n),
-        ("SO_TIP", 4),
-    ] {
-        so.add(name, len);
-    }
-    let mut ro = Offsets::default();
-    for (name, len) in [
-        ("R_T", 1),
-        ("R_DT", 1),
-        ("R_WINDOW", 1),
-        ("R_SWARM", 1),
-        ("R_POS", 2 * n),
-        ("R_VEL", n),
-        ("R_TAU", n),
-        ("R_SIGMA", n),
-        ("R_SIGMA_DOT", n),
-        ("R_SIGMA_DDOT", n),
-        ("R_MRIGID", n * n),
-        ("R_TIP", 3),
-        ("R_OPEN", n),
-    ] {
-        ro.add(name, len);
-    }
+    // Parameter, state and table-row layouts.
+    let [po, so, ro] = layouts(n, m, nx, nf, nb);
 
     // Structural choices.
     let sens = sensor_options(sc);
@@ -876,9 +899,9 @@ pub fn pack_with(
 
     // What the table depends on.
     let ff_ptr = match c {
-        Controller::Rigid(c) => c.ff.as_ref().map(|f| std::sync::Arc::as_ptr(f) as usize),
-        Controller::Composite(c) => c.ff.as_ref().map(|f| std::sync::Arc::as_ptr(f) as usize),
-        Controller::Swarm(c) => c.ff.as_ref().map(|f| std::sync::Arc::as_ptr(f) as usize),
+        Controller::Rigid(c) => c.ff.as_ref().map(|f| Arc::as_ptr(f) as usize),
+        Controller::Composite(c) => c.ff.as_ref().map(|f| Arc::as_ptr(f) as usize),
+        Controller::Swarm(c) => c.ff.as_ref().map(|f| Arc::as_ptr(f) as usize),
         _ => None,
     };
     let swarm = match c {
