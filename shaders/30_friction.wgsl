@@ -213,9 +213,9 @@ fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32, monotone: bool) -
         }
         let e = lugre_residual(law, st, k, t);
         if it == 0 {
-            // The tolerance and the starting bracket. r(0) = −F(0) is seen: 0 is the low end
-            // for F(0) > 0, the high end otherwise; on the direct path the one end seen is
-            // the warm start's.
+            // The tolerance and the starting bracket: r(0) = −F(0) is seen (below: 0 is the
+            // low end for F(0) > 0, the high end otherwise); on the direct path the one end
+            // seen is the warm start's.
             let f0 = t - e.x;
             tol = LUGRE_TOL * (1.0 + abs(f0));
             if direct {
@@ -225,19 +225,7 @@ fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32, monotone: bool) -
             } else {
                 lo = min(f0, 0.0);
                 hi = max(f0, 0.0);
-                lo_seen = f0 > 0.0;
-                hi_seen = f0 <= 0.0;
                 grow = max(hi - lo, 1e-12 * (1.0 + abs(f0)));
-                tau = 0.0;
-                z1 = e.z;
-                last = e.xy;
-                if abs(e.x) <= tol {
-                    done = true;
-                    polish = true;
-                    break;
-                }
-                t = select(0.5 * (lo + hi), clamp(guess, lo, hi), !non_finite(guess));
-                continue;
             }
         }
         tau = t;
@@ -254,6 +242,11 @@ fn lugre_newton(law: Law, st: FState, k: Coupling, guess: f32, monotone: bool) -
         } else {
             hi = t;
             hi_seen = true;
+        }
+        if it == 0 && !direct {
+            // The CPU's start after r(0): the warm start clamped into the bracket.
+            t = select(0.5 * (lo + hi), clamp(guess, lo, hi), !non_finite(guess));
+            continue;
         }
         if lo_seen && hi_seen && abs(hi - lo) <= tol {
             done = true;
