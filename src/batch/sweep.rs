@@ -936,7 +936,7 @@ pub struct RunFacts {
 }
 
 /// Runs a sweep (or its shard) into `opts.out`: results.csv (streamed in index order),
-/// summary.json, best_<objective>.toml and plots. Everything is validated before anything is
+/// summary.json, `best_<objective>.toml` and plots. Everything is validated before anything is
 /// written. When interrupted (cancel flag, `stop_after`) the finished rows are kept and
 /// summary.json says `"complete": false`; `resume` completes it.
 pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, SweepError> {

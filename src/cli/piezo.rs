@@ -31,7 +31,7 @@ pub enum SensorArg {
 pub enum PiezoWhat {
     /// Patch placement: Gramian λ_min (infinite / finite horizon) and FE-transient norms
     /// against x_p/l_b for the clamped and hub beams; writes placement.csv, optimum.csv and
-    /// placement_<mount>.png.
+    /// `placement_<mount>.png`.
     Place {
         /// FLP configuration (default: the built-in copy of scenarios/flp_beam.toml).
         #[arg(long)]

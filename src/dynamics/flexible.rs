@@ -371,7 +371,7 @@ pub struct FlexLinkData {
     pub shapes: Vec<ModeShape>,
 }
 
-/// The assumed-modes chain: everything [`flex_mass_and_bias`] needs, built once.
+/// The assumed-modes chain: everything `flex_mass_and_bias` needs, built once.
 #[derive(Debug, Clone)]
 pub struct FlexChain {
     /// Number of links.
@@ -382,7 +382,7 @@ pub struct FlexChain {
     pub ncmax: usize,
     /// Per link.
     pub links: Vec<FlexLinkData>,
-    /// Angle coefficients: Φ_i = Φ0_i + Σ_r a[i][r] ξ_r, n × nxi row-major.
+    /// Angle coefficients: Φ_i = Φ0_i + Σ_r a\[i\]\[r\] ξ_r, n × nxi row-major.
     pub a: Vec<f64>,
     /// Φ0_i, rad.
     pub phi0: Vec<f64>,
@@ -899,7 +899,7 @@ impl FlexChain {
     }
 }
 
-/// Scratch of [`flex_mass_and_bias`].
+/// Scratch of `flex_mass_and_bias`.
 #[derive(Debug, Clone, Default)]
 pub struct FlexWork {
     g: Vec<f64>,

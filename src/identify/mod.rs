@@ -153,7 +153,7 @@ pub fn identify_friction_with(
 }
 
 /// [`identify_friction_with`] that stops once `cancel` is set (the CLI sets it on Ctrl-C; it is
-/// polled before each experiment and every [`CANCEL_POLL`] control periods inside one), with
+/// polled before each experiment and every `CANCEL_POLL` control periods inside one), with
 /// [`IdentifyError::Interrupted`] carrying what finished.
 pub fn identify_friction_cancellable(
     sc: &Scenario,

@@ -403,7 +403,7 @@ pub fn write_summary(dir: &Path, s: &IdentifySummary) -> Result<PathBuf, ReportE
 }
 
 /// Writes everything `flexarm identify friction` writes — `points.csv`, `fit.json`,
-/// `friction_fit.png` (see [`write`]) and `summary.json` — for a finished run
+/// `friction_fit.png` (see [`write()`]) and `summary.json` — for a finished run
 /// (`stopped = None`) or for the part of an interrupted one that finished
 /// (`stopped = Some((joint, experiments done))`, marked `"interrupted": true`).
 pub fn write_run(

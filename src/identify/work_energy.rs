@@ -725,7 +725,7 @@ pub fn write(
     Ok(files)
 }
 
-/// Errors of [`write`].
+/// Errors of [`write()`].
 #[derive(Debug, thiserror::Error)]
 pub enum IdentifyOutputError {
     /// Writing a file.

@@ -211,7 +211,7 @@ pub fn locked_modal(pb: &PiezoBeam) -> Result<ModalModel, PiezoError> {
 /// One-sided power spectral density of `y` sampled at `fs_hz`, Hann window
 /// w_n = sin²(π n/(N − 1)), zero-padded to the next power of two N_f:
 /// P_k = c_k |Σ w_n y_n e^{−2πi kn/N_f}|² / (f_s Σ w_n²), c_k = 2 except 1 at k = 0 and at
-/// N_f/2; units [y]²/Hz, so Σ_k P_k Δf (Δf = f_s/N_f) = Σ (w y)² / Σ w² (Parseval: the
+/// N_f/2; units \[y\]²/Hz, so Σ_k P_k Δf (Δf = f_s/N_f) = Σ (w y)² / Σ w² (Parseval: the
 /// window-weighted mean square). Returns (f_k, P_k) for k = 0 … N_f/2.
 pub fn psd(y: &[f64], fs_hz: f64) -> (Vec<f64>, Vec<f64>) {
     let n = y.len();

@@ -3,7 +3,7 @@
 //!
 //! The plant is "realistic" (SPEC §6): control sampled at 1 kHz with zero-order hold,
 //! 0.0015 rad/count encoders on motors and links, velocities from a 25 Hz low-pass filtered
-//! difference ([`VELOCITY_ESTIMATE`]), amplifier limits of 20 / 5 N·m ([`amplifier`]), and
+//! difference ([`VELOCITY_ESTIMATE`]), amplifier limits of 20 / 5 N·m (`amplifier`), and
 //! true friction = dynamic LuGre (the thesis' fitted maps, σ0 = 1e5 N·m/rad)
 //! whose stiction at the start of a motion is higher than the fitted level (scaled by the
 //! SRLFJ's measured breakaway over its fitted stiction, on the SRLFJ and on the TRLFJ

@@ -1273,7 +1273,7 @@ fn drop_functions(src: &str, names: &[String]) -> String {
 /// becomes `f64` as a whole word (types, conversions, storage arrays); calls of the built-in
 /// `exp` become `exp_f64`; a `let`/`var` initialized by a bare float literal gets the type
 /// `f64` (WGSL concretizes an abstract float to f32 there); the f32 solver tolerances become
-/// the CPU's ([`F64_TOLERANCES`]). A call of a 32-bit-only built-in is an error naming it.
+/// the CPU's (`F64_TOLERANCES`). A call of a 32-bit-only built-in is an error naming it.
 /// The header's constants are written at full f64 precision by [`pack`] (the f32 kernels
 /// round them when the abstract literals concretize).
 pub fn f64_source(src: &str, math: &str) -> Result<String, String> {
