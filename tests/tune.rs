@@ -1,7 +1,7 @@
 //! `flexarm tune`: the bounded ask/tell CMA-ES wrapper, tune runs on a tiny scenario, and
 //! the validation of tune files.
 
-use flexarm::batch::tune::{AskTell, BoundedCmaes, BoundedVar};
+use flexarm::batch::tune::{BoundedCmaes, BoundedVar};
 
 /// Minimizes `f` with the bounded wrapper for `gens` generations; the best point and value.
 fn minimize(
@@ -15,7 +15,7 @@ fn minimize(
     let mut best = (vec![], f64::INFINITY);
     let mut evals = 0;
     for _ in 0..gens {
-        let Some(pts) = es.ask().unwrap() else { break };
+        let Some(pts) = es.ask() else { break };
         let vals: Vec<f64> = pts.iter().map(|x| f(x)).collect();
         evals += vals.len();
         for (x, v) in pts.iter().zip(&vals) {
@@ -68,44 +68,6 @@ fn bounded_cmaes_finds_interior_and_boundary_minima() {
     assert!((x[1] - 0.7).abs() < 0.01, "{x:?}");
     assert!(x[2] < 1e-3, "{x:?}");
     assert!(v < 1e-4, "{v} after {evals} evaluations");
-}
-
-#[test]
-fn ask_tell_is_deterministic_and_matches_the_crate() {
-    // The replaying adapter samples exactly what the crate's own `next()` loop samples.
-    let sphere = |x: &cmaes::DVector<f64>| x.iter().map(|v| (v - 1.0) * (v - 1.0)).sum::<f64>();
-    let mut crate_points = vec![];
-    {
-        let mut cm = cmaes::CMAESOptions::new(vec![0.0; 3], 0.5)
-            .population_size(6)
-            .seed(42)
-            .build(|x: &cmaes::DVector<f64>| {
-                crate_points.push(x.as_slice().to_vec());
-                sphere(x)
-            })
-            .unwrap();
-        for _ in 0..8 {
-            assert!(cm.next().is_none());
-        }
-    }
-    let mut at = AskTell::new(vec![0.0; 3], 0.5, Some(6), 42).unwrap();
-    let mut ours = vec![];
-    for _ in 0..8 {
-        let pts = at.ask().unwrap().unwrap();
-        assert_eq!(
-            at.ask().unwrap().unwrap(),
-            pts,
-            "asking twice gives the same points"
-        );
-        let vals: Vec<f64> = pts
-            .iter()
-            .map(|p| sphere(&cmaes::DVector::from(p.clone())))
-            .collect();
-        at.tell(&vals).unwrap();
-        ours.extend(pts);
-    }
-    assert_eq!(ours, crate_points);
-    assert!(at.tell(&[1.0]).is_err(), "tell without ask");
 }
 
 #[test]

@@ -9,10 +9,12 @@
 //! * [`gpu`]: the same rollouts on wgpu compute kernels (`--backend gpu|auto`).
 //! * [`sweep`]: sweep files, `results.csv`, `summary.json`, shards, resume and merge.
 //! * [`charts`]: the sweep's heat maps, histograms and Pareto plot.
+//! * [`cmaes`]: CMA-ES with an ask/tell interface (the optimizer of `tune`).
 //! * [`tune`]: robust tuning of design variables by CMA-ES (`flexarm tune`).
 
 pub mod aggregate;
 pub mod charts;
+pub mod cmaes;
 pub mod exec;
 pub mod gpu;
 pub mod montecarlo;

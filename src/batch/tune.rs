@@ -2,17 +2,9 @@
 //!
 //! # The optimizer
 //!
-//! CMA-ES comes from the `cmaes` crate (0.2). That crate has no ask/tell interface: its
-//! `next()` samples a generation and calls the objective once per point, and `next_parallel()`
-//! calls it once per point from rayon's pool, so neither can hand flexarm a whole generation
-//! at once. [`AskTell`] adapts it without touching its algorithm: the crate is deterministic
-//! for a given seed (and `parallel_update = false`), so to *ask* for generation g the adapter
-//! builds a fresh `CMAES` with the same options and replays generations 0 … g−1 with the
-//! objective values already told (checking bit for bit that the replay samples the same
-//! points), then lets it sample generation g with a recording objective. *Tell* stores the
-//! values. The replay costs O(g) CMA-ES updates per generation — microseconds for the few
-//! design variables here, negligible next to one generation of rollouts — and in exchange
-//! each generation is one batch of population × Monte-Carlo rollouts run in parallel.
+//! CMA-ES is flexarm's own ask/tell implementation ([`super::cmaes`]): each generation is
+//! asked as a whole and evaluated as one batch of population × Monte-Carlo rollouts run in
+//! parallel, then told back.
 //!
 //! [`BoundedCmaes`] maps CMA-ES's unbounded coordinates onto boxes by a reflection (a
 //! triangle wave): with y = (x − lo)/(hi − lo) the normalized design variable,
@@ -22,203 +14,7 @@
 //! its range (`sigma0`): CMA-ES runs on u = y/k with k_i = sigma0_i / max(sigma0), so one
 //! global σ0 = max(sigma0) gives every variable its own initial spread.
 
-use cmaes::{CMAESOptions, DVector, TerminationReason};
-
-/// Ask/tell driver of the `cmaes` crate (module docs: replay of the told generations).
-#[derive(Debug, Clone)]
-pub struct AskTell {
-    mean0: Vec<f64>,
-    sigma0: f64,
-    population: usize,
-    seed: u64,
-    /// Told generations: the asked points and their values.
-    told: Vec<(Vec<DVector<f64>>, Vec<f64>)>,
-    /// Asked, not yet told.
-    pending: Option<Vec<DVector<f64>>>,
-    sigma: f64,
-    mean: Vec<f64>,
-    stopped: Option<Vec<TerminationReason>>,
-}
-
-impl AskTell {
-    /// A driver starting at `mean0` with step size `sigma0`; `population` None: the crate's
-    /// default 4 + ⌊3 ln n⌋. Errors name the offending setting.
-    pub fn new(
-        mean0: Vec<f64>,
-        sigma0: f64,
-        population: Option<usize>,
-        seed: u64,
-    ) -> Result<AskTell, String> {
-        if mean0.is_empty() {
-            return Err("no design variables".into());
-        }
-        if mean0.iter().any(|v| !v.is_finite()) {
-            return Err(format!("initial mean {mean0:?} is not finite"));
-        }
-        if !(sigma0.is_normal() && sigma0 > 0.0) {
-            return Err(format!("sigma0 = {sigma0} must be a positive number"));
-        }
-        let default_pop = CMAESOptions::new(mean0.clone(), sigma0).population_size;
-        let population = population.unwrap_or(default_pop);
-        if population < 2 {
-            return Err(format!("population = {population} must be ≥ 2"));
-        }
-        let at = AskTell {
-            sigma: sigma0,
-            mean: mean0.clone(),
-            mean0,
-            sigma0,
-            population,
-            seed,
-            told: vec![],
-            pending: None,
-            stopped: None,
-        };
-        // The crate validates the rest; fail here rather than at the first ask.
-        at.options()
-            .build(|_: &DVector<f64>| 0.0)
-            .map_err(|e| format!("CMA-ES options: {e:?}"))?;
-        Ok(at)
-    }
-
-    fn options(&self) -> CMAESOptions {
-        CMAESOptions::new(self.mean0.clone(), self.sigma0)
-            .population_size(self.population)
-            .seed(self.seed)
-            .parallel_update(false)
-    }
-
-    /// Points per generation (λ).
-    pub fn population(&self) -> usize {
-        self.population
-    }
-
-    /// Generations told so far.
-    pub fn generations(&self) -> usize {
-        self.told.len()
-    }
-
-    /// Step size σ of the distribution the last asked generation was sampled from.
-    pub fn sigma(&self) -> f64 {
-        self.sigma
-    }
-
-    /// Mean of the distribution the last asked generation was sampled from.
-    pub fn mean(&self) -> &[f64] {
-        &self.mean
-    }
-
-    /// Why the crate stopped (its own termination criteria: TolFun, TolX, …), if it did.
-    pub fn stopped(&self) -> Option<&[TerminationReason]> {
-        self.stopped.as_deref()
-    }
-
-    /// The next generation's λ points, or None once the crate's termination criteria hold.
-    /// Asking twice without telling returns the same points.
-    pub fn ask(&mut self) -> Result<Option<Vec<Vec<f64>>>, String> {
-        if let Some(p) = &self.pending {
-            return Ok(Some(p.iter().map(|v| v.as_slice().to_vec()).collect()));
-        }
-        if self.stopped.is_some() {
-            return Ok(None);
-        }
-        let mismatch = std::cell::Cell::new(false);
-        // Replay: one closure answering from the told values in call order.
-        let told = &self.told;
-        let gen_ix = std::cell::Cell::new(0usize);
-        let call_ix = std::cell::Cell::new(0usize);
-        let recorded = std::cell::RefCell::new(Vec::<DVector<f64>>::new());
-        let objective = |x: &DVector<f64>| -> f64 {
-            let (g, i) = (gen_ix.get(), call_ix.get());
-            call_ix.set(i + 1);
-            match told.get(g) {
-                Some((pts, vals)) => {
-                    if pts.get(i) != Some(x) {
-                        mismatch.set(true);
-                    }
-                    vals.get(i).copied().unwrap_or(0.0)
-                }
-                None => {
-                    recorded.borrow_mut().push(x.clone());
-                    0.0
-                }
-            }
-        };
-        let mut cm = self
-            .options()
-            .build(objective)
-            .map_err(|e| format!("CMA-ES options: {e:?}"))?;
-        for g in 0..told.len() {
-            gen_ix.set(g);
-            call_ix.set(0);
-            if let Some(t) = cm.next() {
-                if mismatch.get() {
-                    return Err(replay_error(g));
-                }
-                if g + 1 == told.len() {
-                    self.stopped = Some(t.reasons);
-                    return Ok(None);
-                }
-                return Err(format!(
-                    "CMA-ES replay stopped early at generation {g} ({:?})",
-                    t.reasons
-                ));
-            }
-        }
-        if mismatch.get() {
-            return Err(replay_error(told.len()));
-        }
-        let sigma = cm.sigma();
-        let mean = cm.mean().as_slice().to_vec();
-        gen_ix.set(told.len());
-        call_ix.set(0);
-        let _ = cm.next(); // samples (and records) the new generation; its update is discarded
-        drop(cm);
-        let pts = recorded.into_inner();
-        if pts.len() != self.population {
-            return Err(format!(
-                "CMA-ES sampled {} points, expected {}",
-                pts.len(),
-                self.population
-            ));
-        }
-        self.sigma = sigma;
-        self.mean = mean;
-        let out = pts.iter().map(|v| v.as_slice().to_vec()).collect();
-        self.pending = Some(pts);
-        Ok(Some(out))
-    }
-
-    /// The values of the points of the last [`ask`](Self::ask), in the same order. NaN is an
-    /// error; +∞ is replaced by `f64::MAX` (ranked last, keeps the crate's statistics finite).
-    pub fn tell(&mut self, values: &[f64]) -> Result<(), String> {
-        let Some(pts) = self.pending.take() else {
-            return Err("tell without a pending ask".into());
-        };
-        if values.len() != pts.len() {
-            let n = pts.len();
-            self.pending = Some(pts);
-            return Err(format!("told {} values for {n} points", values.len()));
-        }
-        if values.iter().any(|v| v.is_nan()) {
-            self.pending = Some(pts);
-            return Err("an objective value is NaN".into());
-        }
-        let vals = values
-            .iter()
-            .map(|&v| if v.is_finite() { v } else { f64::MAX })
-            .collect();
-        self.told.push((pts, vals));
-        Ok(())
-    }
-}
-
-fn replay_error(g: usize) -> String {
-    format!(
-        "CMA-ES replay diverged at generation {g}: the crate sampled other points than before \
-         (it is not deterministic for this seed)"
-    )
-}
+use super::cmaes::{Cmaes, CmaesError};
 
 /// A bounded design variable of [`BoundedCmaes`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -277,11 +73,11 @@ impl BoundedVar {
 pub struct BoundedCmaes {
     vars: Vec<BoundedVar>,
     k: Vec<f64>,
-    inner: AskTell,
+    inner: Cmaes,
 }
 
 impl BoundedCmaes {
-    /// Starts at the variables' `x0`; `population` None: the crate's default.
+    /// Starts at the variables' `x0`; `population` None: the default 4 + ⌊3 ln n⌋.
     pub fn new(
         vars: &[BoundedVar],
         population: Option<usize>,
@@ -300,7 +96,7 @@ impl BoundedCmaes {
         Ok(BoundedCmaes {
             vars: vars.to_vec(),
             k,
-            inner: AskTell::new(u0, smax, population, seed)?,
+            inner: Cmaes::new(u0, smax, population, seed).map_err(|e| e.to_string())?,
         })
     }
 
@@ -319,11 +115,11 @@ impl BoundedCmaes {
         self.map(self.inner.mean())
     }
 
-    /// The crate's termination reasons once it stopped by itself.
+    /// The termination criteria that held once CMA-ES stopped by itself (TolFun, TolX, …).
     pub fn stopped(&self) -> Option<Vec<String>> {
         self.inner
             .stopped()
-            .map(|r| r.iter().map(|x| format!("{x:?}")).collect())
+            .map(|r| r.iter().map(|x| x.to_string()).collect())
     }
 
     fn map(&self, u: &[f64]) -> Vec<f64> {
@@ -335,15 +131,16 @@ impl BoundedCmaes {
     }
 
     /// The next generation's points inside the box; None once CMA-ES stopped by itself.
-    pub fn ask(&mut self) -> Result<Option<Vec<Vec<f64>>>, String> {
-        Ok(self
-            .inner
-            .ask()?
-            .map(|pts| pts.iter().map(|u| self.map(u)).collect()))
+    /// Asking twice without telling returns the same points.
+    pub fn ask(&mut self) -> Option<Vec<Vec<f64>>> {
+        self.inner
+            .ask()
+            .map(|pts| pts.iter().map(|u| self.map(u)).collect())
     }
 
-    /// The objective values of the last asked points, in order (minimized).
-    pub fn tell(&mut self, values: &[f64]) -> Result<(), String> {
+    /// The objective values of the last asked points, in order (minimized). NaN is an error;
+    /// +∞ ranks last.
+    pub fn tell(&mut self, values: &[f64]) -> Result<(), CmaesError> {
         self.inner.tell(values)
     }
 }
@@ -441,7 +238,7 @@ pub struct DesignVar {
 /// CMA-ES settings of a tune file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CmaesSettings {
-    /// λ (None: the crate's default 4 + ⌊3 ln n⌋).
+    /// λ (None: the default 4 + ⌊3 ln n⌋).
     pub population: Option<usize>,
     /// Generations after the base design's.
     pub max_generations: usize,
@@ -987,7 +784,7 @@ pub struct TuneResult {
     pub best: Candidate,
     /// The base design on the same MC samples.
     pub base: Candidate,
-    /// Why it stopped: "max_generations", "cmaes: …" (the crate's own criteria), "cancelled".
+    /// Why it stopped: "max_generations", "cmaes: …" (its termination criteria), "cancelled".
     pub termination: String,
     /// Candidates evaluated.
     pub evaluations: usize,
@@ -1115,7 +912,7 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
         let (xs, sigma, mean) = if g == 0 {
             (vec![spec.base_design()], 0.0, spec.base_design())
         } else {
-            match es.ask().map_err(TuneError::Run)? {
+            match es.ask() {
                 Some(xs) => (xs, es.sigma(), es.mean()),
                 None => {
                     termination = format!("cmaes: {}", es.stopped().unwrap_or_default().join(", "));
@@ -1147,7 +944,8 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
             .collect();
         if g > 0 {
             let ranked: Vec<f64> = cands.iter().map(Candidate::rank).collect();
-            es.tell(&ranked).map_err(TuneError::Run)?;
+            es.tell(&ranked)
+                .map_err(|e| TuneError::Run(format!("CMA-ES generation {g}: {e}")))?;
         }
         for c in &cands {
             if best.as_ref().is_none_or(|b| c.rank() < b.rank()) {
@@ -1597,7 +1395,7 @@ fn write_outputs(dir: &Path, spec: &TuneSpec, res: &mut TuneResult) -> Result<()
             "parameters": spec.monte_carlo.iter().map(|(p, d)| (p.as_str().to_string(), format!("{d:?}"))).collect::<BTreeMap<_, _>>(),
         },
         "cmaes": {
-            "crate": "cmaes 0.2 (ask/tell by replay, reflection at the bounds)",
+            "implementation": "flexarm::batch::cmaes (Hansen 2016 defaults, ask/tell, reflection at the bounds)",
             "population": res.generations.get(1).map_or(spec.cmaes.population.unwrap_or(0), |g| g.candidates.len()),
             "max_generations": spec.cmaes.max_generations,
             "sigma0": spec.cmaes.sigma0,
