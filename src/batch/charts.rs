@@ -1,21 +1,22 @@
 //! The charts of a sweep (heat maps, line plots, histograms, Pareto front) from its rows,
 //! drawn with the generic charts of [`crate::output`].
 
-use super::rollout::objective;
-use super::sweep::{Row, SweepSpec};
+use super::sweep::{PointStats, SweepSpec};
 use crate::output::charts::{heatmap, histogram, safe};
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use std::path::{Path, PathBuf};
 
 /// Every chart of a finished (or partial) sweep in `dir`; returns the files written.
 /// `robust[g][k]` is objective k's robust aggregate at grid point g (NaN: incomplete),
-/// `front` the Pareto grid points.
+/// `front` the Pareto grid points; `values_at(g, k)` gives objective k's values over the
+/// samples of grid point g (read back from results.csv, one grid point at a time).
 pub fn sweep_plots(
     dir: &Path,
     spec: &SweepSpec,
-    per_point: &[Vec<&Row>],
+    stats: &PointStats,
     robust: &[Vec<f64>],
     front: &[usize],
+    values_at: &mut dyn FnMut(usize, usize) -> Result<Vec<f64>, String>,
 ) -> Result<Vec<PathBuf>, String> {
     let mut files = Vec::new();
     let rname = spec.robust.name();
@@ -29,7 +30,7 @@ pub fn sweep_plots(
             .iter()
             .map(|r| if r[k].is_nan() { f64::INFINITY } else { r[k] })
             .collect();
-        let any_data = per_point.iter().any(|p| !p.is_empty());
+        let any_data = stats.done.iter().any(|&n| n > 0);
         if !any_data {
             break;
         }
@@ -82,14 +83,9 @@ pub fn sweep_plots(
         if spec.samples() > 1 {
             // The best grid point; when none has a finite aggregate (some sample unstable
             // everywhere), the one with the fewest unstable samples.
-            let unstable = |g: usize| {
-                per_point[g]
-                    .iter()
-                    .filter(|r| !objective(&r.record, o).is_finite())
-                    .count()
-            };
+            let unstable = |g: usize| stats.unstable[g][k];
             let best = (0..robust.len())
-                .filter(|&g| !per_point[g].is_empty())
+                .filter(|&g| stats.done[g] > 0)
                 .min_by(|&a, &b| {
                     let key = |g: usize| {
                         let v = robust[g][k];
@@ -101,10 +97,7 @@ pub fn sweep_plots(
                         .then(a.cmp(&b))
                 });
             if let Some(g) = best {
-                let vals: Vec<f64> = per_point[g]
-                    .iter()
-                    .map(|r| objective(&r.record, o))
-                    .collect();
+                let vals = values_at(g, k)?;
                 let p = dir.join(format!("hist_{}.png", safe(o)));
                 histogram(
                     &p,

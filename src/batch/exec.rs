@@ -127,18 +127,4 @@ pub fn run_jobs(
     delivered
 }
 
-/// A progress bar with rollouts/s and ETA (hidden when not wanted or not on a terminal).
-pub(crate) fn progress_bar(show: bool, len: u64, label: &str) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:40}] {pos}/{len} rollouts, {per_sec}, ETA {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar.set_message(label.to_string());
-    bar
-}
+pub(crate) use super::engine::progress_bar;

@@ -5,6 +5,8 @@
 //! * [`montecarlo`]: seeded distributions of uncertain parameters.
 //! * [`aggregate`]: robust aggregates over MC samples and Pareto fronts.
 //! * [`rollout`]: one rollout and its flattened metrics (the one call into the simulation).
+//! * [`engine`]: the one batch engine (shards, streamed results.csv, resume, merge) that
+//!   every family of rollouts (arm sweeps, piezo sweeps) runs on.
 //! * [`exec`]: parallel execution with in-order delivery, cancellation and progress.
 //! * [`gpu`]: the same rollouts on wgpu compute kernels (`--backend gpu|auto`).
 //! * [`sweep`]: sweep files, `results.csv`, `summary.json`, shards, resume and merge.
@@ -13,6 +15,7 @@
 
 pub mod aggregate;
 pub mod charts;
+pub mod engine;
 pub mod exec;
 pub mod gpu;
 pub mod montecarlo;

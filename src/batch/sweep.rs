@@ -45,13 +45,14 @@
 //!   on the sweep only.
 
 use super::aggregate::{Robust, aggregate, pareto_front};
+pub use super::engine::Shard;
+use super::engine::{self, EngineError, Exec, Family, RunFacts};
 use super::exec::{ExecOptions, run_jobs};
 use super::montecarlo::{Distribution, parse_distribution, sample_seed, sample_values};
 use super::params::{BaseScenario, ParamPath};
 use super::rollout::{RolloutRecord, metric_names};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -118,44 +119,6 @@ pub struct MonteCarlo {
     pub seed: u64,
     /// Uncertain parameters in file order.
     pub dists: Vec<(ParamPath, Distribution)>,
-}
-
-/// A `--shard i/N` selection: block `index` (0-based) of `count`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Shard {
-    /// Block, 0-based, < count.
-    pub index: usize,
-    /// Number of blocks, ≥ 1.
-    pub count: usize,
-}
-
-impl Shard {
-    /// Parses `i/N` with 0 ≤ i < N; the error names `--shard`.
-    pub fn parse(s: &str) -> Result<Shard, String> {
-        let bad = |why: &str| format!("--shard '{s}': {why} (expected i/N with 0 ≤ i < N)");
-        let (a, b) = s.split_once('/').ok_or_else(|| bad("no '/'"))?;
-        let index: usize = a
-            .trim()
-            .parse()
-            .map_err(|_| bad("i is not a whole number"))?;
-        let count: usize = b
-            .trim()
-            .parse()
-            .map_err(|_| bad("N is not a whole number"))?;
-        if count == 0 {
-            return Err(bad("N must be ≥ 1"));
-        }
-        if index >= count {
-            return Err(bad("i must be < N"));
-        }
-        Ok(Shard { index, count })
-    }
-
-    /// The index range [lo, hi) of this shard among `total` rollouts.
-    pub fn range(&self, total: usize) -> (usize, usize) {
-        let at = |i: usize| ((i as u128 * total as u128) / self.count as u128) as usize;
-        (at(self.index), at(self.index + 1))
-    }
 }
 
 /// A loaded, validated sweep file.
@@ -232,7 +195,9 @@ fn finite(v: &toml::Value, file: &str, key: &str) -> Result<f64, SweepError> {
     Ok(x)
 }
 
-fn grid_values(v: &toml::Value, file: &str, key: &str) -> Result<Vec<f64>, SweepError> {
+/// The values of a grid axis: `{ values = [...] }` (or a plain list), `{ linspace = [lo, hi,
+/// n] }`, `{ logspace = [lo, hi, n] }`; errors name `file` and `key`.
+pub fn grid_values(v: &toml::Value, file: &str, key: &str) -> Result<Vec<f64>, SweepError> {
     let err = |m: String| SweepError::Spec {
         file: file.into(),
         key: key.into(),
@@ -340,7 +305,14 @@ impl SweepSpec {
                 .trim_start_matches(&format!("{file}: "))
                 .to_string(),
         })?;
-        let top: toml::Table = toml::from_str(&text).map_err(|e| SweepError::Spec {
+        let parsed = toml::from_str::<toml::Table>(&text);
+        if let Some(kind) = engine::other_file_kind(&text, parsed.as_ref().ok()) {
+            return Err(SweepError::Output {
+                file: file.clone(),
+                message: engine::wants_a_sweep_file(kind),
+            });
+        }
+        let top: toml::Table = parsed.map_err(|e| SweepError::Spec {
             file: file.clone(),
             key: "(syntax)".into(),
             message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
@@ -659,8 +631,13 @@ impl SweepSpec {
         h
     }
 
-    /// The results.csv row of a rollout (no trailing newline).
-    pub fn csv_row(&self, index: usize, values: &[(ParamPath, f64)], r: &RolloutRecord) -> String {
+    /// The results.csv fields of a rollout, in [`SweepSpec::header`] order.
+    pub fn row_fields(
+        &self,
+        index: usize,
+        values: &[(ParamPath, f64)],
+        r: &RolloutRecord,
+    ) -> Vec<String> {
         let (g, s) = self.split_index(index);
         let mut f: Vec<String> = vec![index.to_string(), g.to_string(), s.to_string()];
         f.push(
@@ -674,8 +651,20 @@ impl SweepSpec {
         }
         f.push(r.stable.to_string());
         f.push(r.unstable_t_s.map_or(String::new(), |t| format!("{t}")));
-        f.push(r.unstable_joint.as_deref().map_or(String::new(), csv_quote));
-        f.join(",")
+        f.push(r.unstable_joint.clone().unwrap_or_default());
+        f
+    }
+
+    /// The results.csv row of a rollout as written (no trailing newline).
+    pub fn csv_row(&self, index: usize, values: &[(ParamPath, f64)], r: &RolloutRecord) -> String {
+        let mut w = csv::WriterBuilder::new()
+            .has_headers(false)
+            .from_writer(Vec::new());
+        let _ = w.write_record(self.row_fields(index, values, r));
+        let bytes = w.into_inner().unwrap_or_default();
+        String::from_utf8_lossy(&bytes)
+            .trim_end_matches('\n')
+            .to_string()
     }
 
     /// Checks that every grid point (nominal plant) and every MC sample (at grid point 0)
@@ -719,36 +708,6 @@ impl SweepSpec {
     }
 }
 
-fn csv_quote(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
-/// Splits a CSV line (RFC 4180 quoting).
-fn csv_split(line: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match (c, quoted) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            ('"', true) => quoted = false,
-            ('"', false) if cur.is_empty() => quoted = true,
-            (',', false) => out.push(std::mem::take(&mut cur)),
-            (c, _) => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out
-}
-
 /// Options of a sweep run.
 #[derive(Debug, Clone, Default)]
 pub struct SweepOptions {
@@ -790,21 +749,6 @@ pub struct SweepOutcome {
     pub files: Vec<PathBuf>,
 }
 
-/// One parsed row of results.csv.
-#[derive(Debug, Clone)]
-pub struct Row {
-    /// The line as written.
-    pub raw: String,
-    /// Rollout index.
-    pub index: usize,
-    /// Grid point.
-    pub grid_point: usize,
-    /// MC sample.
-    pub sample: usize,
-    /// The rollout's record (metrics, stability).
-    pub record: RolloutRecord,
-}
-
 fn io_err(file: &Path, e: impl std::fmt::Display) -> SweepError {
     SweepError::Output {
         file: file.display().to_string(),
@@ -812,127 +756,105 @@ fn io_err(file: &Path, e: impl std::fmt::Display) -> SweepError {
     }
 }
 
-/// Reads results.csv: its header and rows (a torn last line, without newline, is dropped).
-pub fn read_results(path: &Path) -> Result<(Vec<String>, Vec<Row>), SweepError> {
-    let text = std::fs::read_to_string(path).map_err(|e| io_err(path, e))?;
-    let complete_text = match text.rfind('\n') {
-        Some(i) => &text[..=i],
-        None => "",
-    };
-    let mut lines = complete_text.lines();
-    let header: Vec<String> = match lines.next() {
-        Some(h) => csv_split(h),
-        None => return Ok((Vec::new(), Vec::new())),
-    };
-    let col = |name: &str| header.iter().position(|h| h == name);
-    let (Some(ci), Some(cg), Some(cs), Some(cst), Some(ct), Some(cj)) = (
-        col("index"),
-        col("grid_point"),
-        col("sample"),
-        col("stable"),
-        col("unstable_t_s"),
-        col("unstable_joint"),
-    ) else {
-        return Err(io_err(path, "not a results.csv of flexarm sweep (header)"));
-    };
-    let metric_cols: Vec<(usize, String)> = header
-        .iter()
-        .enumerate()
-        .filter(|(_, h)| h.starts_with("tip.") || h.starts_with("joints."))
-        .map(|(i, h)| (i, h.clone()))
-        .collect();
-    let mut rows = Vec::new();
-    for (n, line) in lines.enumerate() {
-        let f = csv_split(line);
-        let bad = |what: &str| io_err(path, format!("line {}: {what}", n + 2));
-        if f.len() != header.len() {
-            return Err(bad("wrong number of fields"));
-        }
-        let int = |i: usize| f[i].parse::<usize>().map_err(|_| bad("not a whole number"));
-        let mut metrics = BTreeMap::new();
-        for (i, name) in &metric_cols {
-            if !f[*i].is_empty() {
-                let v: f64 = f[*i].parse().map_err(|_| bad("not a number"))?;
-                metrics.insert(name.clone(), v);
+impl SweepSpec {
+    fn engine_err(&self, e: EngineError) -> SweepError {
+        match e {
+            EngineError::Output { file, message } => SweepError::Output { file, message },
+            EngineError::Block { first, message } => SweepError::Output {
+                file: self.file.display().to_string(),
+                message: format!("rollouts from {first}: {message}"),
+            },
+            EngineError::Job { index, message } => {
+                let values = self.rollout_values(index).unwrap_or_default();
+                self.rollout_error(index, &values, message)
             }
         }
-        let record = RolloutRecord {
-            metrics,
-            stable: f[cst] == "true",
-            unstable_t_s: if f[ct].is_empty() {
-                None
-            } else {
-                Some(f[ct].parse().map_err(|_| bad("not a number"))?)
-            },
-            unstable_joint: (!f[cj].is_empty()).then(|| f[cj].clone()),
-            steps: 0,
-            trajectory: None,
+    }
+}
+
+/// The arm family of the batch engine: rollouts of a base scenario with grid and Monte Carlo
+/// values set, on the CPU threads or a GPU context.
+pub struct ArmFamily<'a> {
+    /// The sweep.
+    pub spec: &'a SweepSpec,
+    /// The GPU context the rollouts run on (None: the CPU threads).
+    pub gpu: Option<Arc<super::gpu::GpuContext>>,
+}
+
+impl Family for ArmFamily<'_> {
+    type Job = Vec<(ParamPath, f64)>;
+    type Record = RolloutRecord;
+
+    fn rollouts(&self) -> usize {
+        self.spec.rollouts()
+    }
+
+    fn header(&self) -> Vec<String> {
+        self.spec.header()
+    }
+
+    fn job(&self, index: usize) -> Result<Self::Job, String> {
+        self.spec.rollout_values(index)
+    }
+
+    fn run_block(
+        &self,
+        jobs: &[(usize, Self::Job)],
+        exec: &Exec<'_>,
+        done: &mut dyn FnMut(usize, Result<RolloutRecord, String>),
+    ) -> Result<(), String> {
+        let opts = ExecOptions {
+            gpu: self.gpu.clone(),
+            threads: Some(exec.threads),
+            progress: false,
+            cancel: Some(exec.cancel.clone()),
+            label: String::new(),
+            trajectory_every: self.spec.trajectory_every,
         };
-        rows.push(Row {
-            raw: line.to_string(),
-            index: int(ci)?,
-            grid_point: int(cg)?,
-            sample: int(cs)?,
-            record,
+        run_jobs(&self.spec.base, jobs, &opts, |i, r| {
+            (exec.tick)(1);
+            done(i, r)
         });
+        Ok(())
     }
-    Ok((header, rows))
-}
 
-/// Is this a file a sweep writes (removed by `--force`)?
-fn owned_output(name: &str) -> bool {
-    name == "results.csv"
-        || name == "summary.json"
-        || name == "pareto.png"
-        || (name.starts_with("best_") && name.ends_with(".toml"))
-        || ((name.starts_with("heatmap_")
-            || name.starts_with("hist_")
-            || name.starts_with("line_"))
-            && name.ends_with(".png"))
-}
-
-fn remove_owned(dir: &Path) -> Result<(), SweepError> {
-    let traj = dir.join("trajectories");
-    if traj.is_dir() {
-        std::fs::remove_dir_all(&traj).map_err(|e| io_err(&traj, e))?;
+    fn row(&self, index: usize, job: &Self::Job, r: &RolloutRecord) -> Vec<String> {
+        self.spec.row_fields(index, job, r)
     }
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return Ok(());
-    };
-    for e in rd.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        if owned_output(&name) && e.path().is_file() {
-            std::fs::remove_file(e.path()).map_err(|er| io_err(&e.path(), er))?;
+
+    fn steps(&self, r: &RolloutRecord) -> usize {
+        r.steps
+    }
+
+    fn side_output(&self, dir: &Path, index: usize, r: &RolloutRecord) -> Result<(), EngineError> {
+        if let Some(t) = &r.trajectory {
+            let p = dir
+                .join("trajectories")
+                .join(format!("rollout_{index}.csv"));
+            crate::scenario::report::write_timeseries(&p, t)
+                .map_err(|e| super::engine::io_err(&p, e))?;
         }
+        Ok(())
     }
-    Ok(())
-}
 
-/// The run fields of an earlier summary.json (None if absent or unreadable).
-fn previous_facts(path: &Path) -> Option<RunFacts> {
-    let v: Value = serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()?;
-    Some(RunFacts {
-        threads: v["threads"].as_u64()? as usize,
-        wall_time_s: v["wall_time_s"].as_f64()?,
-        rollouts_run: v["rollouts_run"].as_u64()? as usize,
-        steps_run: v["steps_run"].as_u64()? as usize,
-        backend: None,
-    })
-}
+    fn owns(&self, name: &str) -> bool {
+        name == "pareto.png"
+            || (name.starts_with("best_") && name.ends_with(".toml"))
+            || ((name.starts_with("heatmap_")
+                || name.starts_with("hist_")
+                || name.starts_with("line_"))
+                && name.ends_with(".png"))
+    }
 
-/// Facts about the invocation(s) for summary.json.
-#[derive(Debug, Clone, Default)]
-pub struct RunFacts {
-    /// Worker threads.
-    pub threads: usize,
-    /// Wall time, s.
-    pub wall_time_s: f64,
-    /// Rollouts run.
-    pub rollouts_run: usize,
-    /// Integration steps of those rollouts.
-    pub steps_run: usize,
-    /// The GPU adapter that ran them (None: the CPU).
-    pub backend: Option<super::gpu::AdapterInfo>,
+    fn side_dir(&self) -> Option<&str> {
+        self.spec.trajectory_every.map(|_| "trajectories")
+    }
+
+    fn block_size(&self) -> usize {
+        // The executors (CPU threads, GPU batches) stream and cancel within a block: one
+        // block holds every pending rollout, so the GPU packs as many as it can.
+        usize::MAX
+    }
 }
 
 /// Runs a sweep (or its shard) into `opts.out`: results.csv (streamed in index order),
@@ -940,186 +862,116 @@ pub struct RunFacts {
 /// written. When interrupted (cancel flag, `stop_after`) the finished rows are kept and
 /// summary.json says `"complete": false`; `resume` completes it.
 pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, SweepError> {
-    let total = spec.rollouts();
-    let (lo, hi) = opts.shard.map_or((0, total), |s| s.range(total));
     spec.prevalidate()?;
-    let dir = &opts.out;
-    let results = dir.join("results.csv");
-    let header = spec.header();
-    let header_line = header
-        .iter()
-        .map(|h| csv_quote(h))
-        .collect::<Vec<_>>()
-        .join(",");
-    let mut done = 0usize;
-    let mut previous: Option<RunFacts> = None;
-    if results.exists() {
-        if opts.force {
-            remove_owned(dir)?;
-        } else if opts.resume {
-            let (h, rows) = read_results(&results)?;
-            if !h.is_empty() && h != header {
-                return Err(io_err(
-                    &results,
-                    "its header differs from this sweep's (different sweep file?): cannot \
-                     --resume; use --force to start over",
-                ));
-            }
-            for (k, r) in rows.iter().enumerate() {
-                if r.index != lo + k {
-                    return Err(io_err(
-                        &results,
-                        format!(
-                            "row {} has index {}, expected {} (another shard?): cannot --resume",
-                            k + 1,
-                            r.index,
-                            lo + k
-                        ),
-                    ));
-                }
-            }
-            if lo + rows.len() > hi {
-                return Err(io_err(&results, "more rows than this shard has rollouts"));
-            }
-            done = rows.len();
-            previous = previous_facts(&dir.join("summary.json"));
-            // Drop a torn last line and rewrite the file as its complete rows.
-            let mut text = format!("{header_line}\n");
-            for r in &rows {
-                text.push_str(&r.raw);
-                text.push('\n');
-            }
-            std::fs::write(&results, text).map_err(|e| io_err(&results, e))?;
-        } else {
-            return Err(io_err(
-                &results,
-                "exists: use --resume to continue this sweep, or --force to start over",
-            ));
-        }
-    }
-    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
-    if !results.exists() {
-        std::fs::write(&results, format!("{header_line}\n")).map_err(|e| io_err(&results, e))?;
-    }
-    let mut pending: Vec<usize> = (lo + done..hi).collect();
-    if let Some(k) = opts.stop_after {
-        pending.truncate(k);
-    }
-    let jobs: Vec<(usize, Vec<(ParamPath, f64)>)> = pending
-        .iter()
-        .map(|&i| {
-            spec.rollout_values(i)
-                .map(|v| (i, v))
-                .map_err(|m| spec.rollout_error(i, &[], m))
-        })
-        .collect::<Result<_, _>>()?;
-    let mut file = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&results)
-        .map_err(|e| io_err(&results, e))?;
-    let threads = opts
-        .threads
-        .unwrap_or_else(rayon::current_num_threads)
-        .max(1);
-    let cancel = opts
-        .cancel
-        .clone()
-        .unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
-    let exec = ExecOptions {
+    let fam = ArmFamily {
+        spec,
         gpu: opts.gpu.clone(),
-        threads: Some(threads),
+    };
+    let eo = engine::RunOptions {
+        out: opts.out.clone(),
+        threads: opts.threads,
+        resume: opts.resume,
+        force: opts.force,
+        shard: opts.shard,
+        stop_after: opts.stop_after,
         progress: opts.progress,
-        cancel: Some(cancel.clone()),
+        cancel: opts.cancel.clone(),
         label: spec
             .file
             .file_stem()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default(),
-        trajectory_every: spec.trajectory_every,
     };
-    let traj_dir = dir.join("trajectories");
-    if spec.trajectory_every.is_some() {
-        std::fs::create_dir_all(&traj_dir).map_err(|e| io_err(&traj_dir, e))?;
+    let r = engine::run(&fam, &eo).map_err(|e| spec.engine_err(e))?;
+    let backend = opts.gpu.as_ref().map(|g| g.info().clone());
+    let shard = opts.shard.map(|s| s.label());
+    let out = finish(spec, &opts.out, r.range, shard, &r.facts, backend.as_ref())?;
+    if let Some(e) = r.failed {
+        return Err(spec.engine_err(e));
     }
-    let start = std::time::Instant::now();
-    let mut steps = 0usize;
-    let mut first_err: Option<SweepError> = None;
-    let mut write_err: Option<SweepError> = None;
-    let mut ran = 0usize;
-    let by_index: BTreeMap<usize, usize> = jobs.iter().enumerate().map(|(k, j)| (j.0, k)).collect();
-    run_jobs(&spec.base, &jobs, &exec, |index, r| {
-        if first_err.is_some() || write_err.is_some() {
-            return;
-        }
-        let values = &jobs[by_index[&index]].1;
-        match r {
-            Ok(rec) => {
-                steps += rec.steps;
-                ran += 1;
-                if let Some(t) = &rec.trajectory {
-                    let p = traj_dir.join(format!("rollout_{index}.csv"));
-                    if let Err(e) = crate::scenario::report::write_timeseries(&p, t) {
-                        write_err = Some(io_err(&p, e));
-                        cancel.store(true, std::sync::atomic::Ordering::SeqCst);
-                        return;
-                    }
-                }
-                let line = spec.csv_row(index, values, &rec);
-                if let Err(e) = writeln!(file, "{line}").and_then(|_| file.flush()) {
-                    write_err = Some(io_err(&results, e));
-                    cancel.store(true, std::sync::atomic::Ordering::SeqCst);
-                }
-            }
-            Err(m) => {
-                first_err = Some(spec.rollout_error(index, values, m));
-                cancel.store(true, std::sync::atomic::Ordering::SeqCst);
-            }
-        }
-    });
-    drop(file);
-    let mut facts = RunFacts {
-        threads,
-        wall_time_s: start.elapsed().as_secs_f64(),
-        rollouts_run: ran,
-        steps_run: steps,
-        backend: opts.gpu.as_ref().map(|g| g.info().clone()),
-    };
-    if let Some(p) = &previous {
-        // A resumed sweep reports the invocations together.
-        facts.wall_time_s += p.wall_time_s;
-        facts.rollouts_run += p.rollouts_run;
-        facts.steps_run += p.steps_run;
-    }
-    if let Some(e) = write_err {
-        return Err(e);
-    }
-    let (_, rows) = read_results(&results)?;
-    let shard_txt = opts.shard.map(|s| format!("{}/{}", s.index, s.count));
-    let out = finish(spec, dir, &rows, (lo, hi), shard_txt, &facts)?;
-    if let Some(e) = first_err {
-        return Err(e);
-    }
-    Ok(SweepOutcome { ran, ..out })
+    Ok(SweepOutcome { ran: r.ran, ..out })
 }
 
-/// Writes summary.json, best_<objective>.toml and plots from the rows.
+/// An objective's value in a row: +inf when the rollout is unstable or lacks the metric
+/// (or it is NaN), as [`super::rollout::objective`] of the record.
+fn row_objective(stable: bool, field: &str) -> Result<f64, String> {
+    if !stable || field.is_empty() {
+        return Ok(f64::INFINITY);
+    }
+    let v: f64 = field
+        .parse()
+        .map_err(|_| format!("'{field}' is not a number"))?;
+    Ok(if v.is_nan() { f64::INFINITY } else { v })
+}
+
+/// Per grid point: rows present and, per objective, how many have no finite value.
+#[derive(Debug, Clone)]
+pub struct PointStats {
+    /// Rows of each grid point.
+    pub done: Vec<usize>,
+    /// `unstable[g][k]`: rows of grid point g without a finite value of objective k.
+    pub unstable: Vec<Vec<usize>>,
+}
+
+/// The column positions a summary reads.
+struct Cols {
+    grid_point: usize,
+    stable: usize,
+    objectives: Vec<usize>,
+}
+
+fn cols(r: &engine::ResultsReader, spec: &SweepSpec) -> Result<Cols, EngineError> {
+    Ok(Cols {
+        grid_point: r.column("grid_point")?,
+        stable: r.column("stable")?,
+        objectives: spec
+            .objectives
+            .iter()
+            .map(|o| r.column(o))
+            .collect::<Result<_, _>>()?,
+    })
+}
+
+/// Streams results.csv once more and returns objective k's values of the rows of grid
+/// point g with their indices (for a histogram and the row a best_*.toml reproduces).
+fn point_values(
+    spec: &SweepSpec,
+    path: &Path,
+    g: usize,
+    k: usize,
+) -> Result<Vec<(usize, f64)>, EngineError> {
+    let mut r = engine::ResultsReader::open(path)?;
+    let c = cols(&r, spec)?;
+    let mut out = Vec::new();
+    while let Some((i, rec)) = r.next_row()? {
+        let gp: usize = rec[c.grid_point]
+            .parse()
+            .map_err(|_| r.error("grid_point: not a whole number"))?;
+        if gp == g {
+            let v = row_objective(&rec[c.stable] == "true", &rec[c.objectives[k]])
+                .map_err(|m| r.error(m))?;
+            out.push((i, v));
+        } else if gp > g {
+            break;
+        }
+    }
+    Ok(out)
+}
+
+/// Writes summary.json, best_<objective>.toml and plots from results.csv, streamed: one grid
+/// point's samples are held at a time.
 fn finish(
     spec: &SweepSpec,
     dir: &Path,
-    rows: &[Row],
     range: (usize, usize),
     shard: Option<String>,
     facts: &RunFacts,
+    backend: Option<&super::gpu::AdapterInfo>,
 ) -> Result<SweepOutcome, SweepError> {
-    let complete = rows.len() == range.1 - range.0;
+    let results = engine::results_path(dir);
     let s = spec.samples();
     let g_n = spec.grid_points();
-    let mut per_point: Vec<Vec<&Row>> = vec![Vec::new(); g_n];
-    for r in rows {
-        if r.grid_point < g_n {
-            per_point[r.grid_point].push(r);
-        }
-    }
+    let n_obj = spec.objectives.len();
     let values_json = |g: usize| -> Value {
         Value::Object(
             spec.grid_values(g)
@@ -1130,28 +982,28 @@ fn finish(
     };
     let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
     // robust aggregate [grid point][objective]
-    let mut robust_of = vec![vec![f64::NAN; spec.objectives.len()]; g_n];
-    let mut points = Vec::new();
-    for g in 0..g_n {
-        let rs = &per_point[g];
-        let unstable = rs.iter().filter(|r| !r.record.stable).count();
+    let mut robust_of = vec![vec![f64::NAN; n_obj]; g_n];
+    let mut stats = PointStats {
+        done: vec![0; g_n],
+        unstable: vec![vec![0; n_obj]; g_n],
+    };
+    let mut points = Vec::with_capacity(g_n);
+    // One grid point's objective values [k][sample] and its unstable rows.
+    let mut close = |g: usize, vals: &[Vec<f64>], unstable_rows: usize| {
         let mut objs = serde_json::Map::new();
+        let n_rows = vals.first().map_or(0, Vec::len);
         for (k, o) in spec.objectives.iter().enumerate() {
-            let vals: Vec<f64> = rs
-                .iter()
-                .map(|r| super::rollout::objective(&r.record, o))
-                .collect();
-            let a = aggregate(&vals, spec.robust);
-            robust_of[g][k] = if rs.len() == s { a } else { f64::NAN };
+            let vals = &vals[k];
+            let a = aggregate(vals, spec.robust);
+            robust_of[g][k] = if n_rows == s { a } else { f64::NAN };
             let mut m = serde_json::Map::new();
             m.insert(spec.robust.name().into(), num(a));
             for r in &spec.report {
-                m.insert(r.name().into(), num(aggregate(&vals, *r)));
+                m.insert(r.name().into(), num(aggregate(vals, *r)));
             }
-            m.insert(
-                "unstable".into(),
-                json!(vals.iter().filter(|v| !v.is_finite()).count()),
-            );
+            let unstable = vals.iter().filter(|v| !v.is_finite()).count();
+            stats.unstable[g][k] = unstable;
+            m.insert("unstable".into(), json!(unstable));
             // The same aggregates over the samples with a finite value only (null if none).
             let fin: Vec<f64> = vals.iter().copied().filter(|v| v.is_finite()).collect();
             let mut st = serde_json::Map::new();
@@ -1161,14 +1013,59 @@ fn finish(
             m.insert("stable_only".into(), Value::Object(st));
             objs.insert(o.clone(), Value::Object(m));
         }
+        stats.done[g] = n_rows;
         points.push(json!({
             "grid_point": g,
             "values": values_json(g),
-            "samples_done": rs.len(),
-            "unstable_samples": unstable,
+            "samples_done": n_rows,
+            "unstable_samples": unstable_rows,
             "objectives": objs,
         }));
+    };
+    let empty = vec![Vec::new(); n_obj];
+    let mut cur_g = 0usize;
+    let mut cur: Vec<Vec<f64>> = vec![Vec::new(); n_obj];
+    let mut cur_unstable = 0usize;
+    let mut rows = 0usize;
+    {
+        let mut r = engine::ResultsReader::open(&results).map_err(|e| spec.engine_err(e))?;
+        if !r.header().is_empty() {
+            let c = cols(&r, spec).map_err(|e| spec.engine_err(e))?;
+            while let Some((_, rec)) = r.next_row().map_err(|e| spec.engine_err(e))? {
+                let g: usize = rec[c.grid_point]
+                    .parse()
+                    .map_err(|_| spec.engine_err(r.error("grid_point: not a whole number")))?;
+                if g >= g_n || g < cur_g {
+                    return Err(spec.engine_err(r.error(format!(
+                        "grid point {g} out of order or beyond the {g_n} of this sweep"
+                    ))));
+                }
+                while cur_g < g {
+                    close(cur_g, &cur, cur_unstable);
+                    cur.iter_mut().for_each(Vec::clear);
+                    cur_unstable = 0;
+                    cur_g += 1;
+                }
+                let stable = &rec[c.stable] == "true";
+                if !stable {
+                    cur_unstable += 1;
+                }
+                for (k, &ci) in c.objectives.iter().enumerate() {
+                    let v =
+                        row_objective(stable, &rec[ci]).map_err(|m| spec.engine_err(r.error(m)))?;
+                    cur[k].push(v);
+                }
+                rows += 1;
+            }
+        }
     }
+    if g_n > 0 {
+        close(cur_g, &cur, cur_unstable);
+        for g in cur_g + 1..g_n {
+            close(g, &empty, 0);
+        }
+    }
+    let complete = rows == range.1 - range.0;
     let mut best = serde_json::Map::new();
     let mut best_points = Vec::new();
     for (k, o) in spec.objectives.iter().enumerate() {
@@ -1207,17 +1104,10 @@ fn finish(
             })
         })
         .collect();
-    let per_s = |n: usize| {
-        if facts.wall_time_s > 0.0 {
-            n as f64 / facts.wall_time_s
-        } else {
-            0.0
-        }
-    };
     let summary = json!({
         "sweep_file": spec.file_abs.display().to_string(),
         "base": spec.base_key,
-        "backend": facts.backend.as_ref().map_or(json!("cpu"), |a| json!({
+        "backend": backend.map_or(json!("cpu"), |a| json!({
             "kind": "gpu", "adapter": a.name, "driver": a.driver, "api": a.api,
             "device_type": a.device_type, "precision": a.precision,
         })),
@@ -1225,9 +1115,9 @@ fn finish(
         "wall_time_s": facts.wall_time_s,
         "rollouts_run": facts.rollouts_run,
         "steps_run": facts.steps_run,
-        "rollouts_per_s": per_s(facts.rollouts_run),
-        "steps_per_s": per_s(facts.steps_run),
-        "rollouts": rows.len(),
+        "rollouts_per_s": facts.rollouts_per_s(),
+        "steps_per_s": facts.steps_per_s(),
+        "rollouts": rows,
         "rollouts_total": spec.rollouts(),
         "range": [range.0, range.1],
         "shard": shard,
@@ -1245,15 +1135,45 @@ fn finish(
         "best": best,
         "pareto": pareto,
     });
-    let mut files = vec![dir.join("results.csv")];
+    let mut files = vec![results.clone()];
     let sp = dir.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).map_err(|e| io_err(&sp, e))?;
     std::fs::write(&sp, text + "\n").map_err(|e| io_err(&sp, e))?;
     files.push(sp);
-    for (o, b) in spec.objectives.iter().zip(&best_points) {
+    for (k, (o, b)) in spec.objectives.iter().zip(&best_points).enumerate() {
         if let Some((g, v)) = b {
             let p = dir.join(format!("best_{o}.toml"));
-            let mut t = spec.base.table_with(&spec.grid_values(*g));
+            // With Monte Carlo: the sample of the grid point with the largest value of the
+            // objective (the worst case, lowest sample on ties), its sampled values set, so
+            // that `flexarm run` of the file reproduces that row.
+            let (values, which) = if spec.monte_carlo.is_some() {
+                let vals = point_values(spec, &results, *g, k).map_err(|e| spec.engine_err(e))?;
+                let worst = vals
+                    .iter()
+                    .copied()
+                    .reduce(|a, b| if b.1 > a.1 { b } else { a });
+                match worst {
+                    Some((i, w)) => {
+                        let (_, smp) = spec.split_index(i);
+                        let seed = spec
+                            .monte_carlo
+                            .as_ref()
+                            .map_or(0, |m| sample_seed(m.seed, smp));
+                        (
+                            spec.rollout_values(i)
+                                .map_err(|m| spec.rollout_error(i, &[], m))?,
+                            format!(
+                                "rollout {i} = sample {smp} (seed {seed}), the largest {o} = {w} \
+                                 of its samples, with its Monte Carlo values"
+                            ),
+                        )
+                    }
+                    None => (spec.grid_values(*g), "nominal plant".to_string()),
+                }
+            } else {
+                (spec.grid_values(*g), "nominal plant".to_string())
+            };
+            let mut t = spec.base.table_with(&values);
             let name = t
                 .get("name")
                 .and_then(|n| n.as_str())
@@ -1264,16 +1184,14 @@ fn finish(
                 toml::Value::String(format!("{name}_best_{}", o.replace('.', "_"))),
             );
             let body = toml::to_string(&t).map_err(|e| io_err(&p, e))?;
-            let vals = spec
-                .grid_values(*g)
+            let vals = values
                 .iter()
                 .map(|(p, v)| format!("{p} = {v}"))
                 .collect::<Vec<_>>()
                 .join(", ");
             let head = format!(
                 "# Written by `flexarm sweep {}`: the base scenario at the grid point best in \
-                 {o} ({} = {v} over {} samples),\n# grid point {g}: {vals}; nominal plant \
-                 (no Monte Carlo values).\n",
+                 {o} ({} = {v} over {} samples),\n# grid point {g}; {which}:\n# {vals}\n",
                 spec.file.display(),
                 spec.robust.name(),
                 s
@@ -1282,12 +1200,17 @@ fn finish(
             files.push(p);
         }
     }
-    let plots = super::charts::sweep_plots(dir, spec, &per_point, &robust_of, &front)
+    let mut values_at = |g: usize, k: usize| -> Result<Vec<f64>, String> {
+        point_values(spec, &results, g, k)
+            .map(|v| v.into_iter().map(|x| x.1).collect())
+            .map_err(|e| e.to_string())
+    };
+    let plots = super::charts::sweep_plots(dir, spec, &stats, &robust_of, &front, &mut values_at)
         .map_err(|e| io_err(dir, e))?;
     files.extend(plots);
     Ok(SweepOutcome {
         out: dir.to_path_buf(),
-        rows: rows.len(),
+        rows,
         ran: facts.rollouts_run,
         complete,
         summary,
@@ -1298,103 +1221,21 @@ fn finish(
 /// Joins shard directories into `out`: results.csv with every row in index order
 /// (byte-identical to the unsharded sweep's), summary.json and plots. The sweep file is the
 /// one the shards' summary.json names. Run fields: threads = the most of the shards', wall
-/// time, rollouts and steps run = their sums.
+/// time, rollouts and steps run = their sums. Streamed: rows are copied, not held.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<SweepOutcome, SweepError> {
-    if dirs.is_empty() {
-        return Err(io_err(
-            out,
-            "sweep merge needs at least one shard directory",
-        ));
-    }
-    let mut sweep_file: Option<String> = None;
-    let mut facts = RunFacts::default();
-    let mut header: Option<Vec<String>> = None;
-    let mut all: Vec<Row> = Vec::new();
-    for d in dirs {
-        let sp = d.join("summary.json");
-        let text = std::fs::read_to_string(&sp).map_err(|e| io_err(&sp, e))?;
-        let v: Value = serde_json::from_str(&text).map_err(|e| io_err(&sp, e))?;
-        let f = v["sweep_file"]
-            .as_str()
-            .ok_or_else(|| io_err(&sp, "key 'sweep_file' missing"))?
-            .to_string();
-        match &sweep_file {
-            None => sweep_file = Some(f),
-            Some(s) if *s != f => {
-                return Err(io_err(
-                    &sp,
-                    format!("key 'sweep_file': {f} differs from the other shards' {s}"),
-                ));
-            }
-            _ => {}
-        }
-        facts.threads = facts
-            .threads
-            .max(v["threads"].as_u64().unwrap_or(0) as usize);
-        facts.wall_time_s += v["wall_time_s"].as_f64().unwrap_or(0.0);
-        facts.rollouts_run += v["rollouts_run"].as_u64().unwrap_or(0) as usize;
-        facts.steps_run += v["steps_run"].as_u64().unwrap_or(0) as usize;
-        let rp = d.join("results.csv");
-        let (h, rows) = read_results(&rp)?;
-        match &header {
-            None => header = Some(h),
-            Some(h0) if *h0 != h => {
-                return Err(io_err(&rp, "header differs from the other shards'"));
-            }
-            _ => {}
-        }
-        all.extend(rows);
-    }
-    let sweep_file = sweep_file.unwrap_or_default();
+    let (sweep_file, summaries, facts) =
+        engine::shard_summaries(dirs, out).map_err(|e| match e {
+            EngineError::Output { file, message } => SweepError::Output { file, message },
+            e => io_err(out, e),
+        })?;
     let spec = SweepSpec::load(Path::new(&sweep_file))?;
-    if header.as_ref() != Some(&spec.header()) {
-        return Err(io_err(
-            Path::new(&sweep_file),
-            "the shards' results.csv header differs from this sweep file's (changed since?)",
-        ));
-    }
-    all.sort_by_key(|r| r.index);
-    for w in all.windows(2) {
-        if w[0].index == w[1].index {
-            return Err(io_err(
-                out,
-                format!("rollout {} appears in more than one shard", w[0].index),
-            ));
-        }
-    }
-    if out.join("results.csv").exists() && !dirs.iter().any(|d| d == out) {
-        remove_owned(out)?;
-    }
-    std::fs::create_dir_all(out).map_err(|e| io_err(out, e))?;
-    let rp = out.join("results.csv");
-    let mut text = spec
-        .header()
-        .iter()
-        .map(|h| csv_quote(h))
-        .collect::<Vec<_>>()
-        .join(",");
-    text.push('\n');
-    for r in &all {
-        text.push_str(&r.raw);
-        text.push('\n');
-    }
-    std::fs::write(&rp, text).map_err(|e| io_err(&rp, e))?;
-    // Per-rollout trajectories (`[trajectories]`) come along.
-    for d in dirs.iter().filter(|d| *d != out) {
-        let td = d.join("trajectories");
-        let Ok(rd) = std::fs::read_dir(&td) else {
-            continue;
-        };
-        let to = out.join("trajectories");
-        std::fs::create_dir_all(&to).map_err(|e| io_err(&to, e))?;
-        for e in rd.flatten() {
-            let dst = to.join(e.file_name());
-            std::fs::copy(e.path(), &dst).map_err(|er| io_err(&dst, er))?;
-        }
-    }
+    let fam = ArmFamily {
+        spec: &spec,
+        gpu: None,
+    };
+    let m = engine::merge(&fam, dirs, out, facts, summaries).map_err(|e| spec.engine_err(e))?;
     let total = spec.rollouts();
-    let complete_cover = all.len() == total && all.iter().enumerate().all(|(k, r)| r.index == k);
-    let mut o = finish(&spec, out, &all, (0, total), None, &facts)?;
-    o.complete = complete_cover;
+    let mut o = finish(&spec, out, (0, total), None, &m.facts, None)?;
+    o.complete = m.complete;
     Ok(o)
 }

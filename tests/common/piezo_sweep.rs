@@ -15,6 +15,9 @@ pub fn write_small_piezo_sweep(
     duration_s: f64,
 ) -> PathBuf {
     let root = env!("CARGO_MANIFEST_DIR");
+    // The mesh nodes k/elements ≤ x_max whose 0.1 l_b patch fits.
+    let patch = (0.1 * elements as f64).round() as usize;
+    let k_max = ((x_max * elements as f64 + 1e-9).floor() as usize).min(elements - patch);
     let text = std::fs::read_to_string(format!("{root}/scenarios/sweep_piezo.toml"))
         .unwrap()
         .replace(
@@ -23,12 +26,16 @@ pub fn write_small_piezo_sweep(
         )
         .replace("elements = 110 ", &format!("elements = {elements} "))
         .replace("duration_s = 2.0", &format!("duration_s = {duration_s:?}"))
-        .replace("max = 1.0 }", &format!("max = {x_max:?} }}"))
-        .replace("points = 100 }", &format!("points = {gains} }}"))
         .replace(
-            "to = 1.8e-3, points = 10",
-            &format!("to = 1.6e-3, points = {delays}"),
-        );
+            "linspace = [0.0, 0.9, 100]",
+            &format!(
+                "linspace = [0.0, {:?}, {}]",
+                k_max as f64 / elements as f64,
+                k_max + 1
+            ),
+        )
+        .replace("3.0e6, 100]", &format!("3.0e6, {gains}]"))
+        .replace("1.8e-3, 10]", &format!("1.6e-3, {delays}]"));
     std::fs::create_dir_all(dir).unwrap();
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();

@@ -21,9 +21,9 @@
 //! ppf_omega_ratio = 1.0          # PPF: ω_f / ω_1 at each position
 //! ppf_zeta = 0.3                 # PPF: ζ_f
 //! [grid]
-//! x_frac = { min = 0.0, max = 1.0 }                # every node whose patch fits
-//! gain = { from = -3e6, to = 3e6, points = 100 }   # or a list
-//! delay_s = { from = 0.0, to = 1.8e-3, points = 10 } # rounded to whole samples
+//! x_frac = { linspace = [0.0, 0.9, 100] }  # mesh nodes k/elements whose patch fits
+//! gain = { linspace = [-3e6, 3e6, 100] }    # or { values = [...] }, { logspace = [lo, hi, n] }
+//! delay_s = { linspace = [0.0, 1.8e-3, 10] } # rounded to whole samples
 //! ```
 //!
 //! Outputs in the output directory: `results.csv` (one row per rollout), `summary.json`
@@ -33,8 +33,8 @@
 //! `best_placement.png` (the best x_p per gain, per delay) and `stability_map.png` (stable /
 //! unstable in the (τ_d, K) plane at the best x_p, with the critical-gain curves).
 //!
-//! `--resume`, `--shard i/N`, `--stop-after` and `flexarm sweep merge` work as for the arm
-//! sweeps ([`crate::batch::sweep`]): the rollout index is (i_d n_x + i_x) n_g + i_g, a shard is
+//! `--resume`, `--shard i/N`, `--stop-after` and `flexarm sweep merge` are the batch engine's
+//! ([`crate::batch::engine`]), the same as for the arm sweeps: the rollout index is (i_d n_x + i_x) n_g + i_g, a shard is
 //! the contiguous block [⌊iR/N⌋, ⌊(i+1)R/N⌋), results.csv holds one row per rollout in index
 //! order with numbers in shortest round-trip form (so rows read back are the metrics), and a
 //! resumed or merged sweep writes the same results.csv and summary.json (but its run fields)
@@ -44,13 +44,12 @@ use super::gpu::run_gpu;
 use super::{
     ConfigSpec, ConfigTable, Law, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, run_cpu,
 };
+use crate::batch::engine::{self, Exec, Family, Shard};
 use crate::batch::gpu::{Backend, GpuContext};
-use crate::batch::sweep::Shard;
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use crate::piezo::delay::critical_gains;
 use crate::piezo::{FlpFile, Mount, Sensor};
 use serde::Deserialize;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -118,72 +117,46 @@ fn ppf_zeta() -> f64 {
     0.3
 }
 
-/// A grid axis: a list, or `points` values evenly spaced over [from, to].
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(untagged)]
-pub enum Axis {
-    /// Explicit values.
-    List(Vec<f64>),
-    /// Evenly spaced.
-    Lin {
-        /// First value.
-        from: f64,
-        /// Last value.
-        to: f64,
-        /// Number of values (≥ 1).
-        points: usize,
-    },
-}
-
-impl Axis {
-    fn values(&self, key: &str) -> Result<Vec<f64>, String> {
-        let v = match self {
-            Axis::List(v) => v.clone(),
-            Axis::Lin { from, to, points } => {
-                if *points == 0 {
-                    return Err(format!("{key}.points = 0: must be ≥ 1"));
-                }
-                (0..*points)
-                    .map(|i| {
-                        if *points == 1 {
-                            *from
-                        } else {
-                            from + (to - from) * i as f64 / (*points - 1) as f64
-                        }
-                    })
-                    .collect()
-            }
-        };
-        if v.is_empty() {
-            return Err(format!("{key}: no values"));
-        }
-        if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-            return Err(format!("{key}: value {x} is not finite"));
-        }
-        Ok(v)
-    }
-}
-
-/// Range of patch positions (fractions of l_b).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct XRange {
-    /// Smallest x_p / l_b.
-    pub min: f64,
-    /// Largest x_p / l_b.
-    pub max: f64,
-}
-
-/// The `[grid]` table.
+/// The `[grid]` table: each axis in the sweep files' one spelling, `{ values = [...] }` (or
+/// a plain list), `{ linspace = [lo, hi, n] }` or `{ logspace = [lo, hi, n] }` (see
+/// [`crate::batch::sweep`]).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GridTable {
-    /// Patch positions.
-    pub x_frac: XRange,
+    /// Patch positions x_p / l_b: each a node k / elements of the mesh whose patch fits,
+    /// increasing.
+    pub x_frac: toml::Value,
     /// Gains (V/strain; V·s/strain for rate).
-    pub gain: Axis,
+    pub gain: toml::Value,
     /// Loop delays, s.
-    pub delay_s: Axis,
+    pub delay_s: toml::Value,
+}
+
+/// The values of grid axis `key`; the old `{ from, to, points }` and `{ min, max }`
+/// spellings are errors that show the new one.
+fn axis_values(v: &toml::Value, file: &str, key: &str) -> Result<Vec<f64>, String> {
+    if let Some(t) = v.as_table() {
+        let num = |k: &str| t.get(k).map_or("…".to_string(), |x| x.to_string());
+        if t.contains_key("from") || t.contains_key("to") || t.contains_key("points") {
+            return Err(format!(
+                "{file}: key '{key}': {{ from, to, points }} is the old spelling: write {key} = \
+                 {{ linspace = [{}, {}, {}] }}",
+                num("from"),
+                num("to"),
+                num("points")
+            ));
+        }
+        if t.contains_key("min") || t.contains_key("max") {
+            return Err(format!(
+                "{file}: key '{key}': {{ min, max }} is the old spelling: list the mesh nodes \
+                 k / elements, e.g. {key} = {{ linspace = [{}, x_last, n] }} with x_last ≤ {} \
+                 a node",
+                num("min"),
+                num("max")
+            ));
+        }
+    }
+    crate::batch::sweep::grid_values(v, file, key).map_err(|e| e.to_string())
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -302,29 +275,28 @@ impl PiezoSweep {
                 p.duration_s, p.dt_s
             )));
         }
-        let xr = f.grid.x_frac;
-        if !(xr.min.is_finite() && xr.max.is_finite() && xr.min <= xr.max) {
-            return Err(err(format!(
-                "grid.x_frac = {{ min = {}, max = {} }}: need finite min ≤ max",
-                xr.min, xr.max
-            )));
-        }
         let n = p.elements;
-        let first_elements: Vec<usize> = (0..=n - np)
-            .filter(|&e| {
-                let x = e as f64 / n as f64;
-                x >= xr.min - 1e-12 && x <= xr.max + 1e-12
-            })
-            .collect();
-        if first_elements.is_empty() {
-            return Err(err(format!(
-                "grid.x_frac = {{ min = {}, max = {} }}: no node of the {n}-element mesh with the \
-                 patch on the beam",
-                xr.min, xr.max
-            )));
+        let fname = path.display().to_string();
+        let xs = axis_values(&f.grid.x_frac, &fname, "grid.x_frac")?;
+        let mut first_elements: Vec<usize> = Vec::with_capacity(xs.len());
+        for &x in &xs {
+            let k = (x * n as f64).round();
+            if (x - k / n as f64).abs() > 1e-9 || k < 0.0 || k as usize > n - np {
+                return Err(err(format!(
+                    "grid.x_frac: {x} is not a node k/{n} (k = 0..={}) of the {n}-element mesh \
+                     with the {np}-element patch on the beam",
+                    n - np
+                )));
+            }
+            if first_elements.last().is_some_and(|&l| k as usize <= l) {
+                return Err(err(format!(
+                    "grid.x_frac: {x} does not increase (positions ascending, each once)"
+                )));
+            }
+            first_elements.push(k as usize);
         }
-        let gains = f.grid.gain.values("grid.gain").map_err(err)?;
-        let delays_s = f.grid.delay_s.values("grid.delay_s").map_err(err)?;
+        let gains = axis_values(&f.grid.gain, &fname, "grid.gain")?;
+        let delays_s = axis_values(&f.grid.delay_s, &fname, "grid.delay_s")?;
         let mut delays = Vec::new();
         for &d in &delays_s {
             let k = (d / p.dt_s).round();
@@ -462,137 +434,211 @@ pub fn select(backend: Backend) -> Result<Option<GpuContext>, String> {
 /// The header of a piezo sweep's results.csv.
 pub const RESULTS_HEADER: &str = "index,x_frac,gain,delay_s,delay_samples,j1,j2,energy_ratio,peak_v,sat_frac,growth,stable,diverged_at_s";
 
-/// One row of results.csv: numbers in Rust's shortest round-trip `{}` form (as the arm
-/// sweeps), so that the rows read back by `--resume` and `sweep merge` are the metrics
-/// themselves and every output is the same whether the sweep ran in one go or not.
-fn csv_row(i: usize, x_frac: f64, r: &Rollout, dt: f64, m: &Metrics) -> String {
-    format!(
-        "{},{},{},{},{},{},{},{},{}",
-        row_key(i, x_frac, r, dt),
-        m.j1,
-        m.j2,
-        m.energy_ratio,
-        m.peak_v,
-        m.sat_frac,
-        m.growth,
-        m.stable,
-        m.diverged_at_s.map_or(String::new(), |t| format!("{t}"))
-    )
+/// The piezo family of the batch engine ([`crate::batch::engine`]): rollout `index` is
+/// [`PiezoSweep::rollouts`]`[index]`, run in blocks on the CPU batch kernel or the GPU.
+pub struct PiezoFamily<'a> {
+    /// The sweep.
+    pub sweep: &'a PiezoSweep,
+    /// Its modal tables.
+    pub table: &'a ConfigTable,
+    /// Every rollout of the sweep, in index order.
+    pub rollouts: &'a [Rollout],
+    /// The engine `--backend` asks for; the GPU context is made when the first block runs.
+    pub backend: Backend,
+    gpu: std::sync::OnceLock<Option<GpuContext>>,
+}
+
+impl<'a> PiezoFamily<'a> {
+    /// The family of `sweep` with its tables and rollouts.
+    pub fn new(
+        sweep: &'a PiezoSweep,
+        table: &'a ConfigTable,
+        rollouts: &'a [Rollout],
+        backend: Backend,
+    ) -> PiezoFamily<'a> {
+        PiezoFamily {
+            sweep,
+            table,
+            rollouts,
+            backend,
+            gpu: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// "cpu", or the GPU adapter that ran the blocks.
+    fn backend_name(&self) -> String {
+        match self.gpu.get() {
+            Some(Some(c)) => c.info().to_string(),
+            _ => "cpu".to_string(),
+        }
+    }
+
+    fn uses_gpu(&self) -> bool {
+        matches!(self.gpu.get(), Some(Some(_)))
+    }
+}
+
+impl Family for PiezoFamily<'_> {
+    type Job = ();
+    type Record = Metrics;
+
+    fn rollouts(&self) -> usize {
+        self.rollouts.len()
+    }
+
+    fn header(&self) -> Vec<String> {
+        RESULTS_HEADER.split(',').map(String::from).collect()
+    }
+
+    fn job(&self, _index: usize) -> Result<(), String> {
+        Ok(())
+    }
+
+    fn run_block(
+        &self,
+        jobs: &[(usize, ())],
+        exec: &Exec<'_>,
+        done: &mut dyn FnMut(usize, Result<Metrics, String>),
+    ) -> Result<(), String> {
+        let Some(&(lo, _)) = jobs.first() else {
+            return Ok(());
+        };
+        let part = &self.rollouts[lo..lo + jobs.len()];
+        if self.gpu.get().is_none() {
+            let g = select(self.backend)?;
+            let _ = self.gpu.set(g);
+        }
+        let got = match self.gpu.get().and_then(Option::as_ref) {
+            Some(ctx) => run_gpu(ctx, self.table, part, self.sweep.steps, &|n| {
+                (exec.tick)(n as u64)
+            })?,
+            None => run_cpu(
+                self.table,
+                part,
+                self.sweep.steps,
+                Some(exec.threads),
+                &|| (exec.tick)(1),
+            )?,
+        };
+        for (k, m) in got.into_iter().enumerate() {
+            done(lo + k, Ok(m));
+        }
+        Ok(())
+    }
+
+    fn row(&self, index: usize, _job: &(), m: &Metrics) -> Vec<String> {
+        let r = &self.rollouts[index];
+        let mut f = row_key(
+            index,
+            self.table.nodes[r.node].x_frac,
+            r,
+            self.sweep.config.dt_s,
+        );
+        f.extend([
+            format!("{}", m.j1),
+            format!("{}", m.j2),
+            format!("{}", m.energy_ratio),
+            format!("{}", m.peak_v),
+            format!("{}", m.sat_frac),
+            format!("{}", m.growth),
+            m.stable.to_string(),
+            m.diverged_at_s.map_or(String::new(), |t| format!("{t}")),
+        ]);
+        f
+    }
+
+    fn steps(&self, m: &Metrics) -> usize {
+        m.steps
+    }
+
+    /// A row read back must be the rollout of its index in this sweep (a changed sweep file
+    /// cannot be resumed or merged into).
+    fn check_row(&self, i: usize, row: &csv::StringRecord) -> Result<(), String> {
+        let Some(r) = self.rollouts.get(i) else {
+            return Err(format!(
+                "rollout {i} is beyond the {} rollouts of {} (changed since?)",
+                self.rollouts.len(),
+                self.sweep.path.display()
+            ));
+        };
+        let key = row_key(
+            i,
+            self.table.nodes[r.node].x_frac,
+            r,
+            self.sweep.config.dt_s,
+        );
+        if key.iter().zip(row.iter()).any(|(a, b)| a != b) {
+            return Err(format!(
+                "row of rollout {i} is not that rollout of {} (position, gain or delay \
+                 differ: changed since?); use --force to start over",
+                self.sweep.path.display()
+            ));
+        }
+        Ok(())
+    }
+
+    fn owns(&self, name: &str) -> bool {
+        name == "best_placement.png"
+            || name == "stability_map.png"
+            || (name.starts_with("j1_delay_") && name.ends_with(".png"))
+    }
 }
 
 /// The rollout's own columns of its row: index, x_frac, gain, delay_s, delay_samples.
-fn row_key(i: usize, x_frac: f64, r: &Rollout, dt: f64) -> String {
-    format!(
-        "{i},{x_frac:.6},{},{},{}",
-        r.gain,
-        r.delay_samples as f64 * dt,
-        r.delay_samples
-    )
+fn row_key(i: usize, x_frac: f64, r: &Rollout, dt: f64) -> Vec<String> {
+    vec![
+        i.to_string(),
+        format!("{x_frac:.6}"),
+        format!("{}", r.gain),
+        format!("{}", r.delay_samples as f64 * dt),
+        r.delay_samples.to_string(),
+    ]
 }
 
-/// Checks that every row read back is the rollout of its index in this sweep (a changed
-/// sweep file cannot be resumed or merged into).
-fn check_rows<'a>(
-    sweep: &PiezoSweep,
-    table: &ConfigTable,
-    rollouts: &[Rollout],
-    rows: impl Iterator<Item = (usize, &'a str)>,
-    file: &Path,
-) -> Result<(), String> {
-    for (i, raw) in rows {
-        let Some(r) = rollouts.get(i) else {
-            return Err(format!(
-                "{}: rollout {i} is beyond the {} rollouts of {} (changed since?)",
-                file.display(),
-                rollouts.len(),
-                sweep.path.display()
-            ));
-        };
-        let key = row_key(i, table.nodes[r.node].x_frac, r, sweep.config.dt_s);
-        if !raw.starts_with(&format!("{key},")) {
-            return Err(format!(
-                "{}: row of rollout {i} is not that rollout of {} (position, gain or delay \
-                 differ: changed since?); use --force to start over",
-                file.display(),
-                sweep.path.display()
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// Reads a piezo results.csv: (index, raw line, metrics) per complete row (a torn last line,
-/// without its newline, is dropped). Errors name the file and line.
-pub fn read_results(path: &Path) -> Result<Vec<(usize, String, Metrics)>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let text = match text.rfind('\n') {
-        Some(i) => &text[..=i],
-        None => "",
+/// The metrics of a results.csv row (columns of [`RESULTS_HEADER`]).
+fn parse_metrics(f: &csv::StringRecord) -> Result<Metrics, String> {
+    let num = |i: usize| {
+        f[i].parse::<f64>()
+            .map_err(|_| format!("'{}' is not a number", &f[i]))
     };
-    let mut lines = text.lines();
-    match lines.next() {
-        None => return Ok(Vec::new()),
-        Some(h) if h == RESULTS_HEADER => {}
-        Some(_) => {
-            return Err(format!(
-                "{}: not the results.csv of a piezo sweep (header)",
-                path.display()
-            ));
-        }
-    }
-    let mut rows = Vec::new();
-    for (k, line) in lines.enumerate() {
-        let bad = |what: &str| format!("{}: line {}: {what}", path.display(), k + 2);
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() != 13 {
-            return Err(bad("wrong number of fields"));
-        }
-        let num = |i: usize| f[i].parse::<f64>().map_err(|_| bad("not a number"));
-        let m = Metrics {
-            j1: num(5)?,
-            j2: num(6)?,
-            energy_ratio: num(7)?,
-            peak_v: num(8)?,
-            sat_frac: num(9)?,
-            growth: num(10)?,
-            stable: match f[11] {
-                "true" => true,
-                "false" => false,
-                _ => return Err(bad("stable: not true/false")),
-            },
-            diverged_at_s: if f[12].is_empty() {
-                None
-            } else {
-                Some(num(12)?)
-            },
-            steps: 0,
-        };
-        let index = f[0].parse().map_err(|_| bad("index: not a whole number"))?;
-        rows.push((index, line.to_string(), m));
-    }
-    Ok(rows)
+    Ok(Metrics {
+        j1: num(5)?,
+        j2: num(6)?,
+        energy_ratio: num(7)?,
+        peak_v: num(8)?,
+        sat_frac: num(9)?,
+        growth: num(10)?,
+        stable: match &f[11] {
+            "true" => true,
+            "false" => false,
+            _ => return Err("stable: not true/false".into()),
+        },
+        diverged_at_s: if f[12].is_empty() {
+            None
+        } else {
+            Some(num(12)?)
+        },
+        steps: 0,
+    })
 }
 
-/// Is this a file a piezo sweep writes (removed by `--force`)?
-fn owned_output(name: &str) -> bool {
-    name == "results.csv"
-        || name == "summary.json"
-        || name == "best_placement.png"
-        || name == "stability_map.png"
-        || (name.starts_with("j1_delay_") && name.ends_with(".png"))
-}
-
-fn remove_owned(dir: &Path) -> Result<(), String> {
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return Ok(());
-    };
-    for e in rd.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        if owned_output(&name) && e.path().is_file() {
-            std::fs::remove_file(e.path()).map_err(|er| format!("{}: {er}", e.path().display()))?;
-        }
+/// Reads the metrics of a piezo results.csv, streamed row by row (a torn last line is
+/// dropped): at most `limit` rows from the first. Errors name the file and line.
+pub fn read_metrics(path: &Path, limit: usize) -> Result<Vec<Metrics>, String> {
+    let mut out = Vec::new();
+    let mut r = engine::ResultsReader::open(path).map_err(|e| e.to_string())?;
+    if !r.header().is_empty() && r.header().join(",") != RESULTS_HEADER {
+        return Err(format!(
+            "{}: not the results.csv of a piezo sweep (header)",
+            path.display()
+        ));
     }
-    Ok(())
+    while out.len() < limit
+        && let Some((_, rec)) = r.next_row().map_err(|e| e.to_string())?
+    {
+        out.push(parse_metrics(&rec).map_err(|m| r.error(m).to_string())?);
+    }
+    Ok(out)
 }
 
 /// Run fields of summary.json: summed over the invocations of a resumed run and over merged
@@ -605,162 +651,54 @@ struct RunFacts {
     steps_run: usize,
 }
 
-fn previous_facts(path: &Path) -> RunFacts {
-    let Some(v) = std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-    else {
-        return RunFacts::default();
-    };
-    RunFacts {
-        wall_s: v["wall_time_s"].as_f64().unwrap_or(0.0),
-        table_s: v["table_time_s"].as_f64().unwrap_or(0.0),
-        rollouts_run: v["rollouts_run"].as_u64().unwrap_or(0) as usize,
-        steps_run: v["steps_run"].as_u64().unwrap_or(0) as usize,
-    }
-}
-
-/// Rollouts per chunk: rows are appended to results.csv after each chunk, and Ctrl-C stops
-/// between chunks.
-const CHUNK: usize = 8192;
-
-/// Runs the sweep (or its shard) and writes its outputs (module docs). results.csv is
-/// appended chunk by chunk in index order; an interrupted run (Ctrl-C, `stop_after`, a killed
-/// process) keeps its finished rows and `resume` completes it. Per-delay analysis and plots
-/// need every rollout: they are written by a complete unsharded run and by `sweep merge`.
+/// Runs the sweep (or its shard) and writes its outputs (module docs) through the batch
+/// engine: results.csv is appended in index order, block by block; an interrupted run
+/// (Ctrl-C, `stop_after`, a killed process) keeps its finished rows and `resume` completes
+/// it. Per-delay analysis and plots need every rollout: they are written by a complete
+/// unsharded run and by `sweep merge`.
 pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, String> {
     let dir = &opts.out;
-    let results = dir.join("results.csv");
-    let nx = sweep.first_elements.len();
-    let total = sweep.delays.len() * nx * sweep.gains.len();
-    let (lo, hi) = opts.shard.map_or((0, total), |s| s.range(total));
-    let mut kept: Vec<(String, Metrics)> = Vec::new();
-    let mut previous = RunFacts::default();
-    if results.exists() {
-        if opts.force {
-            remove_owned(dir)?;
-        } else if opts.resume {
-            for (k, (index, raw, m)) in read_results(&results)?.into_iter().enumerate() {
-                if index != lo + k {
-                    return Err(format!(
-                        "{}: row {} has index {index}, expected {} (another shard?): cannot \
-                         --resume",
-                        results.display(),
-                        k + 1,
-                        lo + k
-                    ));
-                }
-                kept.push((raw, m));
-            }
-            if lo + kept.len() > hi {
-                return Err(format!(
-                    "{}: more rows than this shard has rollouts: cannot --resume",
-                    results.display()
-                ));
-            }
-            previous = previous_facts(&dir.join("summary.json"));
-        } else {
-            return Err(format!(
-                "{}: exists: use --resume to continue this sweep, or --force to start over",
-                results.display()
-            ));
-        }
-    }
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    // Rewrite results.csv as its complete rows (drops a torn last line).
-    let mut text = format!("{RESULTS_HEADER}\n");
-    for (raw, _) in &kept {
-        text.push_str(raw);
-        text.push('\n');
-    }
-    std::fs::write(&results, text).map_err(|e| format!("{}: {e}", results.display()))?;
     let t0 = Instant::now();
     let table = ConfigTable::build(&sweep.config, &sweep.first_elements)
         .map_err(|e| format!("{}: {e}", sweep.path.display()))?;
     let table_s = t0.elapsed().as_secs_f64();
     let rollouts = sweep.rollouts(&table);
-    let kept_rows = kept
-        .iter()
-        .enumerate()
-        .map(|(k, (raw, _))| (lo + k, raw.as_str()));
-    check_rows(sweep, &table, &rollouts, kept_rows, &results)?;
-    let mut pending = lo + kept.len()..hi;
-    if let Some(k) = opts.stop_after {
-        pending.end = pending.end.min(pending.start + k);
-    }
-    let gpu = if pending.is_empty() {
-        None
-    } else {
-        select(opts.backend)?
+    let fam = PiezoFamily::new(sweep, &table, &rollouts, opts.backend);
+    let eo = engine::RunOptions {
+        out: dir.clone(),
+        threads: opts.threads,
+        resume: opts.resume,
+        force: opts.force,
+        shard: opts.shard,
+        stop_after: opts.stop_after,
+        progress: opts.progress,
+        cancel: opts.cancel.clone(),
+        label: "piezo sweep".into(),
     };
-    let backend = gpu
-        .as_ref()
-        .map_or("cpu".to_string(), |c| c.info().to_string());
-    let dt = sweep.config.dt_s;
-    let bar = crate::batch::exec::progress_bar(opts.progress, pending.len() as u64, "piezo sweep");
-    let mut file = std::fs::OpenOptions::new()
-        .append(true)
-        .open(&results)
-        .map_err(|e| format!("{}: {e}", results.display()))?;
-    let t1 = Instant::now();
-    let (mut ran, mut steps) = (0usize, 0usize);
-    let mut metrics: Vec<Metrics> = kept.into_iter().map(|(_, m)| m).collect();
-    let mut start = pending.start;
-    while start < pending.end {
-        if opts
-            .cancel
-            .as_ref()
-            .is_some_and(|c| c.load(Ordering::SeqCst))
-        {
-            break;
-        }
-        let end = (start + CHUNK).min(pending.end);
-        let part = &rollouts[start..end];
-        let got = match gpu.as_ref() {
-            Some(ctx) => run_gpu(ctx, &table, part, sweep.steps, &|n| bar.inc(n as u64))?,
-            None => run_cpu(&table, part, sweep.steps, opts.threads, &|| bar.inc(1))?,
-        };
-        let mut text = String::new();
-        for (k, m) in got.iter().enumerate() {
-            let r = &rollouts[start + k];
-            text.push_str(&csv_row(start + k, table.nodes[r.node].x_frac, r, dt, m));
-            text.push('\n');
-        }
-        file.write_all(text.as_bytes())
-            .and_then(|_| file.flush())
-            .map_err(|e| format!("{}: {e}", results.display()))?;
-        ran += got.len();
-        steps += got.iter().map(|m| m.steps).sum::<usize>();
-        metrics.extend(got);
-        start = end;
+    let r = engine::run(&fam, &eo).map_err(|e| e.to_string())?;
+    if let Some(e) = r.failed {
+        return Err(e.to_string());
     }
-    bar.finish_and_clear();
-    drop(file);
+    let prev = r.previous.as_ref();
+    let prev_table_s = prev.and_then(|v| v["table_time_s"].as_f64()).unwrap_or(0.0);
     let facts = RunFacts {
-        wall_s: previous.wall_s + t1.elapsed().as_secs_f64(),
-        table_s: previous.table_s + table_s,
-        rollouts_run: previous.rollouts_run + ran,
-        steps_run: previous.steps_run + steps,
+        wall_s: r.facts.wall_time_s,
+        table_s: prev_table_s + table_s,
+        rollouts_run: r.facts.rollouts_run,
+        steps_run: r.facts.steps_run,
     };
-    let threads = if gpu.is_some() {
+    let threads = if fam.uses_gpu() {
         serde_json::Value::Null
     } else {
         serde_json::json!(opts.threads.unwrap_or_else(rayon::current_num_threads))
     };
-    let shard = opts.shard.map(|s| format!("{}/{}", s.index, s.count));
+    let backend = fam.backend_name();
+    let metrics = read_metrics(&engine::results_path(dir), usize::MAX)?;
+    let shard = opts.shard.map(|s| s.label());
     let o = finish(
-        sweep,
-        dir,
-        table,
-        rollouts,
-        metrics,
-        (lo, hi),
-        shard,
-        backend,
-        threads,
-        facts,
+        sweep, dir, table, rollouts, metrics, r.range, shard, backend, threads, facts,
     )?;
-    Ok(Outcome { ran, ..o })
+    Ok(Outcome { ran: r.ran, ..o })
 }
 
 /// Writes summary.json (and, when `metrics` covers every rollout, the per-delay analysis and
@@ -874,44 +812,19 @@ pub fn is_piezo_output(dir: &Path) -> bool {
 }
 
 /// `flexarm sweep merge DIR…` for piezo shards: joins their results.csv rows into `out` in
-/// index order (byte-identical to the unsharded run's), then writes summary.json and, when
-/// the rows cover the sweep, the per-delay analysis and the plots — as the arm sweeps' merge.
-/// The sweep file is the one the shards' summary.json names. Run fields: wall time, table
-/// time, rollouts and steps run are the shards' sums; threads the most of theirs.
+/// index order through the batch engine (streamed; byte-identical to the unsharded run's),
+/// then writes summary.json and, when the rows cover the sweep, the per-delay analysis and
+/// the plots — as the arm sweeps' merge. The sweep file is the one the shards'
+/// summary.json names. Run fields: wall time, table time, rollouts and steps run are the
+/// shards' sums; threads the most of theirs.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, String> {
-    if dirs.is_empty() {
-        return Err("sweep merge needs at least one shard directory".into());
-    }
-    let mut sweep_file: Option<String> = None;
-    let mut facts = RunFacts::default();
+    let (sweep_file, summaries, sums) =
+        engine::shard_summaries(dirs, out).map_err(|e| e.to_string())?;
     let mut threads = serde_json::Value::Null;
     let mut backend: Option<String> = None;
-    let mut all: Vec<(usize, String, Metrics)> = Vec::new();
-    for d in dirs {
-        let sp = d.join("summary.json");
-        let v: serde_json::Value = std::fs::read_to_string(&sp)
-            .map_err(|e| e.to_string())
-            .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
-            .map_err(|e| format!("{}: {e}", sp.display()))?;
-        let f = v["sweep_file"]
-            .as_str()
-            .ok_or_else(|| format!("{}: key 'sweep_file' missing", sp.display()))?
-            .to_string();
-        match &sweep_file {
-            None => sweep_file = Some(f),
-            Some(s) if *s != f => {
-                return Err(format!(
-                    "{}: key 'sweep_file': {f} differs from the other shards' {s}",
-                    sp.display()
-                ));
-            }
-            _ => {}
-        }
-        let p = previous_facts(&sp);
-        facts.wall_s += p.wall_s;
-        facts.table_s += p.table_s;
-        facts.rollouts_run += p.rollouts_run;
-        facts.steps_run += p.steps_run;
+    let mut table_s = 0.0;
+    for v in &summaries {
+        table_s += v["table_time_s"].as_f64().unwrap_or(0.0);
         if v["threads"].as_u64() > threads.as_u64() {
             threads = v["threads"].clone();
         }
@@ -920,46 +833,23 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, String> {
         {
             backend = Some(b.to_string());
         }
-        all.extend(read_results(&d.join("results.csv"))?);
     }
-    let sweep_file = sweep_file.unwrap_or_default();
+    let facts = RunFacts {
+        wall_s: sums.wall_time_s,
+        table_s,
+        rollouts_run: sums.rollouts_run,
+        steps_run: sums.steps_run,
+    };
     let sweep = PiezoSweep::load(Path::new(&sweep_file))?;
-    all.sort_by_key(|r| r.0);
-    for w in all.windows(2) {
-        if w[0].0 == w[1].0 {
-            return Err(format!(
-                "{}: rollout {} appears in more than one shard",
-                out.display(),
-                w[0].0
-            ));
-        }
-    }
     let table = ConfigTable::build(&sweep.config, &sweep.first_elements)
         .map_err(|e| format!("{}: {e}", sweep.path.display()))?;
     let rollouts = sweep.rollouts(&table);
     let total = rollouts.len();
-    let rows = all.iter().map(|r| (r.0, r.1.as_str()));
-    check_rows(&sweep, &table, &rollouts, rows, out)?;
-    if out.join("results.csv").exists() && !dirs.iter().any(|d| d == out) {
-        remove_owned(out)?;
-    }
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let rp = out.join("results.csv");
-    let mut text = format!("{RESULTS_HEADER}\n");
-    for (_, raw, _) in &all {
-        text.push_str(raw);
-        text.push('\n');
-    }
-    std::fs::write(&rp, text).map_err(|e| format!("{}: {e}", rp.display()))?;
+    let fam = PiezoFamily::new(&sweep, &table, &rollouts, Backend::Cpu);
+    let m = engine::merge(&fam, dirs, out, sums, summaries).map_err(|e| e.to_string())?;
     // The rows must be one contiguous block from 0 for the summary of a whole sweep; any
     // other cover is summarized as incomplete over its first contiguous run of indices.
-    let cover = all
-        .iter()
-        .enumerate()
-        .take_while(|(k, r)| r.0 == *k)
-        .count();
-    let whole = cover == all.len();
-    let metrics: Vec<Metrics> = all.into_iter().take(cover).map(|r| r.2).collect();
+    let metrics = read_metrics(&engine::results_path(out), m.prefix)?;
     let mut o = finish(
         &sweep,
         out,
@@ -972,7 +862,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, String> {
         threads,
         facts,
     )?;
-    o.complete = o.complete && whole;
+    o.complete = o.complete && m.prefix == m.rows;
     Ok(o)
 }
 
@@ -1456,13 +1346,20 @@ mod tests {
             ),
             ("dt_s = 2.0e-4", "dt_s = -1.0", "piezo.dt_s"),
             ("law = \"p\"", "law = \"pid\"", "law"),
+            ("[0.0, 1.8e-3, 10]", "[0.0, -1.8e-3, 10]", "grid.delay_s"),
+            ("3.0e6, 100]", "3.0e6, 0]", "grid.gain"),
+            ("[0.0, 0.9, 100]", "[0.0, 0.95, 100]", "grid.x_frac"),
+            ("[0.0, 0.9, 100]", "[0.9, 0.0, 100]", "grid.x_frac"),
             (
-                "to = 1.8e-3, points = 10",
-                "to = -1.8e-3, points = 10",
-                "grid.delay_s",
+                "{ linspace = [-3.0e6, 3.0e6, 100] }",
+                "{ from = -3.0e6, to = 3.0e6, points = 100 }",
+                "linspace = [-3000000.0, 3000000.0, 100]",
             ),
-            ("points = 100 }", "points = 0 }", "grid.gain.points"),
-            ("max = 1.0 }", "max = -1.0 }", "grid.x_frac"),
+            (
+                "{ linspace = [0.0, 0.9, 100] }",
+                "{ min = 0.0, max = 1.0 }",
+                "old spelling",
+            ),
             ("zeta = 0.01", "zeta = -0.01", "piezo.zeta"),
             ("kind = \"piezo\"", "kind = \"arm\"", "kind"),
         ] {
