@@ -66,7 +66,7 @@ fn merge_of_a_million_rows_runs_in_bounded_memory() {
         let before = vm_hwm_bytes();
         let o = merge(&[d.join("s1"), d.join("s0")], &d.join("merged")).unwrap();
         let after = vm_hwm_bytes();
-        println!("VMHWM before={before} after={after} rows={}", o.rows);
+        println!("\nVMHWM before={before} after={after} rows={}", o.rows);
         return;
     }
     let d = tmp("million");
@@ -95,14 +95,16 @@ robust = "cvar95"
     // Row i: tip.max_err_m = (i mod 1000) · 1e-6 + g · 1e-3 (grid point g), other metrics
     // 0.5, stable; so grid point g's cvar95 (mean of its 50 largest) is
     // g·1e-3 + 974.5e-6 and grid point 0 is best.
-    for (s, (lo, hi)) in [(0, 600_000usize), (600_000, 1_000_000)].iter().enumerate() {
-        let _ = s;
-        let sd = d.join(format!("s{}", if *lo == 0 { 0 } else { 1 }));
+    for (s, (lo, hi)) in [(0usize, 600_000usize), (600_000, 1_000_000)]
+        .into_iter()
+        .enumerate()
+    {
+        let sd = d.join(format!("s{s}"));
         std::fs::create_dir_all(&sd).unwrap();
         let mut w = std::io::BufWriter::new(std::fs::File::create(sd.join("results.csv")).unwrap());
         writeln!(w, "{}", header.join(",")).unwrap();
         let mut f = vec![String::new(); header.len()];
-        for i in *lo..*hi {
+        for i in lo..hi {
             let (g, smp) = (i / 1000, i % 1000);
             for (c, v) in f.iter_mut().enumerate() {
                 *v = match c {
@@ -140,7 +142,11 @@ robust = "cvar95"
         "{text}{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let line = text.lines().find(|l| l.starts_with("VMHWM")).unwrap();
+    // libtest may print "test … ... " on the same line first.
+    let line = text
+        .lines()
+        .find_map(|l| l.find("VMHWM").map(|k| &l[k..]))
+        .unwrap_or_else(|| panic!("no VMHWM line in the child's output: {text}"));
     let num = |k: &str| -> u64 {
         line.split_whitespace()
             .find_map(|t| t.strip_prefix(k))

@@ -296,6 +296,16 @@ impl SweepSpec {
             key: key.into(),
             message: m,
         };
+        let mut head = [0u8; 64];
+        let n = std::fs::File::open(path)
+            .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
+            .unwrap_or(0);
+        if let Some(kind) = engine::other_file_kind(&String::from_utf8_lossy(&head[..n]), None) {
+            return Err(SweepError::Output {
+                file: file.clone(),
+                message: engine::wants_a_sweep_file(kind),
+            });
+        }
         // Bounded read (size cap, UTF-8 with position) shared with scenario files.
         let text = crate::scenario::read_toml_file(path).map_err(|e| SweepError::Output {
             file: file.clone(),

@@ -33,12 +33,12 @@
 //! `best_placement.png` (the best x_p per gain, per delay) and `stability_map.png` (stable /
 //! unstable in the (τ_d, K) plane at the best x_p, with the critical-gain curves).
 //!
-//! `--resume`, `--shard i/N`, `--stop-after` and `flexarm sweep merge` are the batch engine's
-//! ([`crate::batch::engine`]), the same as for the arm sweeps: the rollout index is (i_d n_x + i_x) n_g + i_g, a shard is
-//! the contiguous block [⌊iR/N⌋, ⌊(i+1)R/N⌋), results.csv holds one row per rollout in index
-//! order with numbers in shortest round-trip form (so rows read back are the metrics), and a
-//! resumed or merged sweep writes the same results.csv and summary.json (but its run fields)
-//! as one run. The per-delay analysis and the plots are written once every rollout is there.
+//! `--resume`, `--shard i/N`, `--stop-after` and `flexarm sweep merge` are the batch
+//! engine's ([`crate::batch::engine`]), the same as for the arm sweeps: the rollout index is
+//! (i_d n_x + i_x) n_g + i_g, a shard is the contiguous block [⌊iR/N⌋, ⌊(i+1)R/N⌋),
+//! results.csv holds one row per rollout in index order with numbers in shortest round-trip
+//! form (so rows read back are the metrics), and a resumed or merged sweep writes the same
+//! results.csv and summary.json (but its run fields) as one run. The per-delay analysis and the plots are written once every rollout is there.
 
 use super::gpu::run_gpu;
 use super::{
