@@ -54,11 +54,12 @@ fn vm_hwm_bytes() -> u64 {
 
 const CHILD: &str = "FLEXARM_ENGINE_MERGE_CHILD";
 
-/// 1000 grid points × 1000 Monte Carlo samples = 1e6 synthetic rows in two shards (about
-/// 200 MB of CSV) are merged and summarized; the merge runs in a child process whose peak
-/// resident memory (VmHWM) may grow by at most 64 MiB over what loading the sweep took —
-/// a fraction of the rows' size (holding them as maps would take gigabytes). The merged
-/// file is the shards' rows in order, and the summary's aggregates are those of the rows.
+/// 1000 grid points × 1000 Monte Carlo samples = 1e6 synthetic rows (22 columns, about
+/// 100 MB of CSV) in two shards are merged and summarized; the merge runs in a child
+/// process whose peak resident memory (VmHWM) may grow by at most 64 MiB over what it had
+/// before the merge (measured: 14.7 MiB; holding the rows as maps would take gigabytes).
+/// The merged file is the shards' rows in order, and the summary's aggregates are those of
+/// the rows.
 #[test]
 fn merge_of_a_million_rows_runs_in_bounded_memory() {
     if let Ok(dir) = std::env::var(CHILD) {
