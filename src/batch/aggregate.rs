@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 /// How the values of one objective over the MC samples of a grid point are combined.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Robust {
     /// The largest value (worst case).

@@ -160,7 +160,7 @@ fn finite_end(name: &'static str, value: f64, end: f64) -> Result<f64, Trajector
 ///
 /// Units for a revolute joint (prismatic: replace rad by m): `pos` rad,
 /// `vel` rad/s, `acc` rad/s², `jerk` rad/s³, `snap` rad/s⁴.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Sample {
     /// Position `q_d` (rad or m).
     pub pos: f64,
@@ -208,7 +208,7 @@ pub trait Reference: Send + Sync + std::fmt::Debug {
 
 /// Order of a rest-to-rest polynomial `p(s)`, `s ∈ [0, 1]`, with
 /// `p(0) = 0`, `p(1) = 1`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PolyOrder {
     /// `p(s) = −2s³ + 3s²`; velocity vanishes at both ends.
@@ -790,7 +790,7 @@ fn default_cycles() -> u32 {
 }
 
 /// Shape of a [`Pulse`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PulseShape {
     /// A sin² lobe up over the first half, its mirror image down over the second: C¹.
@@ -871,7 +871,7 @@ impl Reference for Pulse {
 /// rejected. Build the reference with [`ReferenceSpec::build`].
 ///
 /// Example (JSON): `{"kind": "polynomial", "order": 9, "target": 1.0, "duration": 2.0}`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ReferenceSpec {
     /// Rest-to-rest polynomial, see [`Polynomial`]:

@@ -34,7 +34,7 @@ use std::sync::Arc;
 use tree::{Tree, TreeData};
 
 /// How the rotor inertia couples to the links (SPEC §2.1). Named in every output.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RotorCoupling {
     /// Spong (1987): rotor energy ½ J θ̇², no rotor–carrier coupling: M = diag(D(q), J).

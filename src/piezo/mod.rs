@@ -82,7 +82,7 @@ fn invalid(what: &str, value: f64, why: &str) -> PiezoError {
 }
 
 /// A rectangular beam of one isotropic material (SI units).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BeamSpec {
     /// Length l_b, m.
@@ -109,7 +109,7 @@ impl BeamSpec {
 }
 
 /// A piezoceramic patch bonded on the top surface (SI units), poled through its thickness.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PatchSpec {
     /// Patch length l_p, m.
@@ -158,7 +158,7 @@ impl PatchSpec {
 }
 
 /// Boundary configuration of the beam.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
 pub enum Mount {
     /// Clamped cantilever.
@@ -187,7 +187,7 @@ impl Mount {
 }
 
 /// Which strain the collocated sensor reports (module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Sensor {
     /// Top-surface strain at mid-patch from the element curvature (mean of the two sides if
@@ -199,7 +199,7 @@ pub enum Sensor {
 }
 
 /// The documented FLP configuration file (`scenarios/flp_beam.toml`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FlpFile {
     /// The beam.
@@ -213,7 +213,7 @@ pub struct FlpFile {
 }
 
 /// Hub and tip mass of the flexible-link configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HubSpec {
     /// Hub inertia, kg·m².
@@ -226,7 +226,7 @@ pub struct HubSpec {
 }
 
 /// Numerics of the studies.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StudySpec {
     /// Elements on the uniform mesh (placement grid spacing l_b / elements).

@@ -74,7 +74,7 @@ impl TimeSeries {
 }
 
 /// Per-joint error measures (SPEC §4); `None` when the joint has no desired motion.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct JointMetrics {
     /// Joint name.
     pub joint: String,
@@ -91,7 +91,7 @@ pub struct JointMetrics {
 }
 
 /// Tip error measures.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct TipMetrics {
     /// Tip link name.
     pub link: String,

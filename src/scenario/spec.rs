@@ -9,7 +9,7 @@ use serde::Deserialize;
 use std::collections::BTreeMap;
 
 /// Simulation settings.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SimulationSpec {
     /// Integration step Δt, s.
@@ -32,7 +32,7 @@ pub struct SimulationSpec {
 }
 
 /// Which engine simulates the plant.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Backend {
     /// flexarm's native dynamics (any rotor coupling, RK4 / semi-implicit Euler).
@@ -54,7 +54,7 @@ fn default_coupling() -> RotorCoupling {
 }
 
 /// Initial state, per joint name (missing joints start at 0). rad, rad/s.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct InitialSpec {
     /// Link positions.
@@ -72,7 +72,7 @@ pub struct InitialSpec {
 }
 
 /// A torque given as a constant or as a time signal.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum SignalSpec {
     /// Constant value.
@@ -82,7 +82,7 @@ pub enum SignalSpec {
 }
 
 /// Controller section.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ControllerSpec {
     /// Motor torques as functions of time, N·m; joints not listed get 0.
@@ -167,7 +167,7 @@ fn default_update_period() -> f64 {
 }
 
 /// Friction compensator of a model-based controller.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum CompensatorSpec {
     /// None.
@@ -218,7 +218,7 @@ fn default_fast_zeta() -> f64 {
 
 /// Plant options (SPEC §6: what made the experiments differ from simulation). Every option is
 /// off unless the scenario sets it.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSpec {
     /// Joint friction of the plant: "urdf" (as the URDF says, the default) or "none".
@@ -283,7 +283,7 @@ impl Default for PlantSpec {
 }
 
 /// Differences of the true arm from its URDF (see [`PlantSpec::robot`]).
-#[derive(Debug, Clone, Default, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlantRobotSpec {
     /// Per joint name.
@@ -295,7 +295,7 @@ pub struct PlantRobotSpec {
 }
 
 /// True values of a joint that differ from the URDF; each replaces the URDF's value.
-#[derive(Debug, Clone, Default, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JointEdit {
     /// Spring stiffness k, N·m/rad (compliant joints only).
@@ -309,7 +309,7 @@ pub struct JointEdit {
 }
 
 /// Changes to a link of the true arm.
-#[derive(Debug, Clone, Default, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LinkEdit {
     /// A point mass at the link frame's origin (e.g. a payload at the tip frame), kg, added to
@@ -325,7 +325,7 @@ pub struct LinkEdit {
 /// Changes to a joint's friction parameters (same names as the URDF `<flexarm:friction>`
 /// attributes), applied on top of a base set; `scale` multiplies every level (stiction,
 /// Coulomb, viscous, end stiction) of both directions, e.g. 1.1 for +10 %.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 #[allow(missing_docs)]
 pub struct FrictionOverride {
@@ -410,7 +410,7 @@ impl FrictionOverride {
 }
 
 /// Plant friction selection.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum PlantFriction {
     /// Friction as given in the URDF.
@@ -421,7 +421,7 @@ pub enum PlantFriction {
 }
 
 /// A whole scenario file.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioSpec {
     /// Name, used in outputs.
@@ -463,7 +463,7 @@ pub struct ScenarioSpec {
 
 /// `[reference]` section: independent models run under the same controller beside the
 /// plant, their curves drawn next to the plant's.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ReferenceModelsSpec {
     /// Run the nonlinear floating-frame finite-element arm
@@ -478,7 +478,7 @@ pub struct ReferenceModelsSpec {
 pub const MAX_ID_SPEEDS: usize = 200;
 
 /// `[identification]` section of a scenario.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct IdentificationSpec {
     /// Joints to identify (default: every joint with friction).
@@ -545,7 +545,7 @@ fn d_bw() -> PerJoint {
 }
 
 /// A value for every joint, or one per joint name.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum PerJoint {
     /// Same value for all joints.

@@ -58,7 +58,7 @@ use crate::dynamics::compiled::{cholesky_in_place, cholesky_solve};
 use nalgebra::{DMatrix, Matrix4};
 
 /// One flexible link of an [`FfrArmSpec`].
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct FfrLink {
     /// The beam from the joint (x = 0) to the tip, as uniform segments.
     pub segments: Vec<BeamSegment>,
@@ -82,7 +82,7 @@ pub struct FfrLink {
 
 /// One compliant joint of an [`FfrArmSpec`]: a rotor on the carrier (base or previous link's
 /// tip), a spring k (θ − q) and damper d (θ̇ − q̇) between rotor and link.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct FfrJoint {
     /// Spring stiffness k, N·m/rad.
     pub stiffness_n_m_per_rad: f64,
@@ -95,7 +95,7 @@ pub struct FfrJoint {
 
 /// Plain description of a planar arm of flexible links on compliant joints (one joint per
 /// link, joint i drives link i). All SI.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct FfrArmSpec {
     /// Links from the base.
     pub links: Vec<FfrLink>,

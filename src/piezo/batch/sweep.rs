@@ -57,7 +57,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Mount name in a sweep file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MountName {
     /// Clamped cantilever.
@@ -67,7 +67,7 @@ pub enum MountName {
 }
 
 /// The `[piezo]` table.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PiezoTable {
     /// FLP configuration file, relative to the sweep file (default: the built-in one).
@@ -119,7 +119,7 @@ fn ppf_zeta() -> f64 {
 }
 
 /// A grid axis: a list, or `points` values evenly spaced over [from, to].
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(untagged)]
 pub enum Axis {
     /// Explicit values.
@@ -165,7 +165,7 @@ impl Axis {
 }
 
 /// Range of patch positions (fractions of l_b).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct XRange {
     /// Smallest x_p / l_b.
@@ -175,7 +175,7 @@ pub struct XRange {
 }
 
 /// The `[grid]` table.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GridTable {
     /// Patch positions.
@@ -186,13 +186,23 @@ pub struct GridTable {
     pub delay_s: Axis,
 }
 
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+/// The piezo sweep file as written.
+#[derive(Debug, Clone, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct FileText {
+    /// `"piezo"` (optional: a `[piezo]` table alone marks a piezo sweep).
     #[serde(default)]
     kind: Option<String>,
+    /// The beam, patch, loop and control law.
     piezo: PiezoTable,
+    /// The placement × gain × delay grid.
     grid: GridTable,
+}
+
+/// The JSON schema of the piezo sweep file (every key with its doc comment); the guide's
+/// reference page is generated from it.
+pub fn file_schema() -> schemars::Schema {
+    schemars::schema_for!(FileText)
 }
 
 /// A loaded piezo sweep.
