@@ -1,4 +1,4 @@
-//! Flexible links: simulated steps per second of the TFLFJ (SPEC §1, 8 DOF with 2 modes per
+//! Flexible links: simulated steps per second of the TFLFJ (thesis app.II, 8 DOF with 2 modes per
 //! link) assumed-modes rollout through the compiled core, RK4 at Δt = 1e-4 s, with the
 //! floating-frame FE reference (10 Hermite elements per link, the thesis' mesh) in the same
 //! group for the ratio: the FE arm needs Δt ≤ 4.8e-5 s for RK4 stability, so each of its

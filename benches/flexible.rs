@@ -1,4 +1,4 @@
-//! Flexible links: steps per second of the TFLFJ (SPEC §1) finite-element FFR reference
+//! Flexible links: steps per second of the TFLFJ (thesis app.II) finite-element FFR reference
 //! (`dynamics::beam::ffr`), RK4. Criterion's throughput is in elements/s = steps/s.
 //!
 //! Meshes of 1, 2, 4 and 6 Hermite elements per link run at Δt = 1e-4 s (6 is the finest

@@ -1,8 +1,8 @@
 //! # flexarm
 //!
 //! Simulation and control of robot manipulators with elastic, friction-laden joints
-//! (harmonic drives, belts) and flexible links, after the source thesis digested in
-//! `SPEC.md`.
+//! (harmonic drives, belts) and flexible links, after a PhD thesis (the guide,
+//! `docs/`, cites it in full).
 //!
 //! * [`model`]: the immutable robot description, loaded from URDF with the flexarm extension.
 //! * [`dynamics`]: the compiled model (coordinate layout, allocation-free step over plain

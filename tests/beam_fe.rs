@@ -181,7 +181,7 @@ fn pinned_beam_with_hub_inertia_and_tip_mass_matches_characteristic_equation() {
 
 #[test]
 fn clamped_beam_with_tip_mass_matches_characteristic_equation() {
-    // The TFLFJ link 2 with its payload (SPEC §1: listed 3.6762 Hz for its first mode).
+    // The TFLFJ link 2 with its payload (thesis app.II: listed 3.6762 Hz for its first mode).
     let tip = PointMass {
         x_m: L,
         mass_kg: 0.1,
@@ -190,7 +190,7 @@ fn clamped_beam_with_tip_mass_matches_characteristic_equation() {
     let fe = BeamFe::uniform(L, EI, RHO_A, 10, LeftEnd::Clamped, &[tip]).unwrap();
     check_against_char(&fe, 0, true, 0.0, 0.1, 5e-4);
     let m = fe.modes(2).unwrap();
-    // The thesis listed 3.6762 and 24.8624 Hz (E = 202.6 GPa fitted to them, SPEC §1). The
+    // The thesis listed 3.6762 and 24.8624 Hz (E = 202.6 GPa fitted to them, thesis app.II). The
     // first agrees to 5e-5 (measured 3.6764 Hz); the second is 0.28 % below the listing
     // (measured 24.793 Hz; the characteristic equation gives the same), so the listing's
     // second value is not the exact clamped-with-end-load mode: bound 0.5 %.
@@ -337,7 +337,7 @@ fn bad_input_is_an_error_naming_the_value() {
 
 #[test]
 fn tflfj_link_frequencies_with_the_listed_end_loads() {
-    // SPEC §1: link 1 clamped carrying 0.8 kg (elbow hub 0.5 + link 2 0.2 + payload 0.1) and
+    // thesis app.II: link 1 clamped carrying 0.8 kg (elbow hub 0.5 + link 2 0.2 + payload 0.1) and
     // 0.0522 kg·m² about the elbow (rotor 2 0.01 + link 2 0.2·0.5²/3 + payload
     // 0.1·0.5² + 5e-4), no first-moment term; listed 1.2220 and 4.5214 Hz.
     let j = 0.01 + 0.2 * 0.25 / 3.0 + 0.1 * 0.25 + 5e-4;
@@ -350,7 +350,7 @@ fn tflfj_link_frequencies_with_the_listed_end_loads() {
     check_against_char(&fe, 0, true, 0.0, 0.8, j);
     let m = fe.modes(2).unwrap();
     println!("TFLFJ link 1 clamped with end load: {:?} Hz", m.freq_hz);
-    // Measured 1.22228 and 4.52045 Hz with E = 202.6 GPa (the fit of SPEC §1): both within
+    // Measured 1.22228 and 4.52045 Hz with E = 202.6 GPa (the fit of thesis app.II): both within
     // 2.3e-4 of the listing (its 4 digits and E's 4 digits); bound 5e-4.
     assert!(
         (m.freq_hz[0] / 1.2220 - 1.0).abs() < 5e-4,

@@ -1,4 +1,4 @@
-//! Assumed-modes flexible links (issue 14): the TFLFJ of SPEC §1 against the listed modal
+//! Assumed-modes flexible links: the TFLFJ of thesis app.II against the listed modal
 //! frequencies, the floating-frame FE reference, the rigid-link limit and energy conservation.
 
 use flexarm::dynamics::beam::ffr::FfrArm;
@@ -48,7 +48,7 @@ fn tflfj_loads_with_the_listed_end_loads() {
         8,
         "2 link rotations, 2 rotors, 4 modal amplitudes"
     );
-    // SPEC §1: link 1 carries 0.8 kg and 0.0522 kg·m² about the elbow (rotor 2 + link 2 +
+    // thesis app.II: link 1 carries 0.8 kg and 0.0522 kg·m² about the elbow (rotor 2 + link 2 +
     // payload), link 2 the payload 0.1 kg with 5e-4 kg·m².
     let (m1, j1) = end_load(&m, 0);
     let (m2, j2) = end_load(&m, 1);
@@ -77,7 +77,7 @@ fn clamped_free_roots_are_the_euler_bernoulli_values() {
 
 #[test]
 fn tflfj_link_frequencies_match_the_thesis_listing() {
-    // SPEC §1: listed clamped-with-end-load frequencies, Hz.
+    // thesis app.II: listed clamped-with-end-load frequencies, Hz.
     let m = tflfj();
     let listed = [[1.2220, 4.5214], [3.6762, 24.8624]];
     for (i, want) in listed.iter().enumerate() {
@@ -86,7 +86,7 @@ fn tflfj_link_frequencies_match_the_thesis_listing() {
         let got = clamped_frequencies_hz(f, mt, jt, 2);
         eprintln!("link {i}: {got:?} Hz vs listed {want:?}");
         for (k, (g, w)) in got.iter().zip(want).enumerate() {
-            // With E = 202.6 GPa (the fit of SPEC §1) three listed values agree to 0.03 %
+            // With E = 202.6 GPa (the fit of thesis app.II) three listed values agree to 0.03 %
             // (measured ≤ 2.6e-4, the listing's printed digits); link 2's second mode comes
             // out 0.28 % below the listed 24.8624 Hz (README: the listing's end inertia or
             // digits for that mode; no single E fits all four better).
@@ -587,7 +587,7 @@ fn pulse_signals_are_rest_to_rest() {
     }
 }
 
-/// The whole linearized arm: assumed modes vs the FE arm (SPEC §1: two clamped-with-end-load
+/// The whole linearized arm: assumed modes vs the FE arm (thesis app.II: two clamped-with-end-load
 /// modes per link are within 1 % for the lowest modes and miss the 6th by ≈ 16 %; three per
 /// link are within 0.3 % up to ≈ 50 Hz).
 #[test]

@@ -1,4 +1,4 @@
-//! Physical tests of the joint friction laws (SPEC §2.2), run through the simulator wherever
+//! Physical tests of the joint friction laws (thesis ch.2 eq.1–5), run through the simulator wherever
 //! the dynamics matter: stick under a sub-breakaway load, breakaway under a slow torque ramp,
 //! the steady-state sliding map, LuGre pre-sliding hysteresis, a step-size convergence study,
 //! absence of spurious limit cycles at rest, parameter validation and the thesis presets.
@@ -778,7 +778,7 @@ fn bad_parameters_are_rejected() {
 
 #[test]
 fn presets_reproduce_thesis_fits() {
-    // SPEC §2.2, ch.2 eq.7–8 and ch.3 eq.10, typed independently of src/friction.
+    // thesis ch.2 eq.7–8 and ch.3 eq.10, typed independently of src/friction.
     let e = |v: f64, vs: f64| (-(v / vs) * (v / vs)).exp();
     type Fit = fn(f64, &dyn Fn(f64, f64) -> f64) -> f64;
     let fits: [(&str, Fit); 3] = [
@@ -818,7 +818,7 @@ fn presets_reproduce_thesis_fits() {
     }
 }
 
-/// Start/end stiction (SPEC §6): a motion imposed on the law (w = 0) accelerates from rest to
+/// Start/end stiction (guide, the realistic plant): a motion imposed on the law (w = 0) accelerates from rest to
 /// 0.5 rad/s and decelerates back; at 0.01 rad/s the steady friction uses the start stiction
 /// while accelerating and the end stiction while decelerating:
 /// g(0.01) = τ_c + (τ_s − τ_c) exp(−(0.01/0.05)²). A ringing motion with |v| ≤ 1e-4 rad/s

@@ -1,4 +1,4 @@
-//! Work–Energy friction compensation (SPEC §3.5, thesis ch.3 §3.2): the energy balance is
+//! Work–Energy friction compensation (thesis ch.3 §3.2): the energy balance is
 //! checked against an independent one-dimensional search over b on the final position error.
 //!
 //! Why the plain "computed b within 5 % of the b that zeroes the final error" cannot be

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
   SRLFJ: single rigid link on a flexible joint with a harmonic drive (Quanser rotary flexible
-  joint module), thesis ch.3 §5.1 (SPEC §1). Horizontal plane (axis along z).
+  joint module), thesis ch.3 §5.1. Horizontal plane (axis along z).
 
   The thesis gives the link inertia j_L = 0.209 kg m^2 about the joint and the link length
   l = 0.223 m. A uniform bar of 1.0 kg and length l (1.0 * 0.223^2 / 3 = 0.016576 kg m^2 about

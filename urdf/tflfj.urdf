@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!--
-  TFLFJ: two flexible links on two flexible joints (SPEC §1; thesis ch.6 and the app.II
+  TFLFJ: two flexible links on two flexible joints (thesis ch.6 and the app.II
   MATLAB listing). Horizontal plane (joint axes along z), direct drive (N = 1), no gravity.
 
   Links: steel strips 0.5 m long, 25 mm wide x 2 mm thick, density 8000 kg/m^3
@@ -9,7 +9,7 @@
   1.667e-11 m^4): the only reading that gives the listed ~1.2 Hz first mode, and the one that
   keeps the strip stiff against gravity out of the plane. Young's modulus E = 202.6 GPa: the
   listing does not print E; 202.6 GPa is the value that fits its listed modal frequencies
-  (SPEC §1; nominal steel, 200 GPa, gives them 0.6-0.9 % low), so EI = 3.377 N m^2.
+  (thesis app.II; nominal steel, 200 GPa, gives them 0.6-0.9 % low), so EI = 3.377 N m^2.
   Two clamped-with-end-load assumed modes per link (shapes="clamped_mass"), as the listing.
 
   Elbow hub 0.5 kg (a point mass at the elbow, turning with link 2's root: the link's own

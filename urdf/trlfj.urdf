@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
   TRLFJ: two rigid links on two flexible joints with harmonic drives (Quanser 2-DOF serial
-  flexible joint), thesis ch.2 Table 2 and ch.4 (SPEC §1). Horizontal plane (axes along z).
+  flexible joint), thesis ch.2 Table 2 and ch.4. Horizontal plane (axes along z).
 
   The thesis gives lumped inertias only: D = 0.2300 kg m^2 about the shoulder (both links and
   the elbow motor, arm stretched) and D = 0.0107 kg m^2 for the elbow link about the elbow;
@@ -22,7 +22,7 @@
   Motors (link side, after the gear): J = 0.0110 / 0.0094 kg m^2, harmonic drive ratios
   80 / 100, spring stiffness K = 10.30 / 3.930 N m/rad (the other spring set: 7.93 / 2.94).
   Collision: a 2 cm capsule along each link (for contacts in rapier worlds).
-  Joint friction: the thesis' fitted LuGre maps (SPEC §2.2) with the default bristle
+  Joint friction: the thesis' fitted LuGre maps (thesis ch.2 eq.1–5) with the default bristle
   parameters of flexarm::friction (sigma0 = 1e5 N m/rad, sigma1 = 60 N m s/rad).
 -->
 <robot name="trlfj" xmlns:flexarm="urn:flexarm">

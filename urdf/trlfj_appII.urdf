@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!--
-  TRLFJ open-loop validation arm of the thesis, app.II §AII.2 (SPEC §1, "Fully specified
+  TRLFJ open-loop validation arm of the thesis, app.II §AII.2 ("Fully specified
   open-loop TRLFJ test"). Horizontal plane (joint axes along z), direct drive (N = 1).
 
   Links: steel bars 0.5 m long, 0.01 m x 0.01 m cross-section, density 7800 kg/m^3:

@@ -1293,14 +1293,14 @@ pub fn tuned_table(spec: &TuneSpec, x: &[f64]) -> toml::Table {
     t
 }
 
-/// The thesis' swarm design (SPEC §3.4): initial gains [K_P, K_D, K_I] per joint.
+/// The thesis' swarm design (thesis ch.4 §4): initial gains [K_P, K_D, K_I] per joint.
 const THESIS_GAINS: [(&str, [f64; 3]); 2] = [
     ("shoulder", [300.0, 40.0, 1.0]),
     ("elbow", [60.0, 5.0, 1.0]),
 ];
 
 /// The thesis' comparison values when the base design is the thesis' (initial gains of
-/// SPEC §3.4, flexarm's default α = β = 20 since the thesis' are unreadable), with its
+/// thesis ch.4 §4, flexarm's default α = β = 20 since the thesis' are unreadable), with its
 /// reported swarm results of ch.4 Table 2 where the motion matches.
 fn thesis_reference(spec: &TuneSpec) -> Option<serde_json::Value> {
     use crate::scenario::ControllerSpec;

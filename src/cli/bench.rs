@@ -4,7 +4,7 @@
 //! figures of the single-rollout cases.
 //!
 //! Cases (rows `{case, backend, threads, batch, steps_per_s, …}`):
-//! * open-loop app.II (SPEC §1) per rotor-coupling variant, RK4 at Δt = 1e-4 s, one thread;
+//! * open-loop app.II per rotor-coupling variant, RK4 at Δt = 1e-4 s, one thread;
 //! * the TRLFJ open loop with and without its two LuGre joints (the cost of one LuGre joint);
 //! * closed-loop TRLFJ swarm and composite controllers with LuGre-PD on the realistic plant
 //!   (1 kHz sampled control, encoders, velocity filter), one rollout, one thread;

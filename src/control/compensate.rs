@@ -1,4 +1,4 @@
-//! Friction compensators (SPEC §3.5): torques added by a controller to cancel joint friction.
+//! Friction compensators (thesis ch.2 eq.5, ch.3 §3.2, ch.4 eq.21): torques added by a controller to cancel joint friction.
 
 use super::Measurement;
 
@@ -32,7 +32,7 @@ pub enum MapVelocity {
     Measured,
 }
 
-/// LuGre-PD friction compensator (SPEC §3.5, ch.4 eq.21):
+/// LuGre-PD friction compensator (thesis ch.4 eq.21):
 /// τ_f = τ_f^LG(v) + K_p (θ_d − θ) + K_d (θ̇_d − θ̇) on the motor, with τ_f^LG the
 /// steady-state map the controller assumes and θ_d the desired motor motion of the
 /// controller (q_d for the rigid controller, q_d + K⁻¹ σ0 on the slow manifold for the
@@ -61,7 +61,7 @@ impl LugrePd {
     }
 }
 
-/// Work–Energy friction compensator (SPEC §3.5, thesis ch.3 §3.2):
+/// Work–Energy friction compensator (thesis ch.3 §3.2):
 /// τ_f^WE = s (a + b t) for 0 ≤ t < −a/b (then 0), plus c_m θ̇ (measured motor velocity), with
 /// s the direction of the desired motion. `a` is the breakaway torque, `b` (< 0) solves the
 /// energy balance of a rest-to-rest motion (see [`crate::identify::work_energy`]).

@@ -2,7 +2,7 @@
 //!
 //! The model-based controllers (rigid, composite, swarm) need at every control instant the
 //! slow-manifold quantities of their internal model along the desired motion — the rigid
-//! inverse dynamics τ_c0, the spring torque σ0 and its derivatives (SPEC §3.3) — plus the
+//! inverse dynamics τ_c0, the spring torque σ0 and its derivatives (thesis ch.2 §4, ch.3 §4) — plus the
 //! rigid mass matrix M_rigid(q_d) for the inertia-normalized PID and the desired tip position.
 //! When every joint has a desired motion these depend on time only, so they are computed once
 //! for the control instants of a run and shared (`Arc`) by every rollout of a batch: the inner

@@ -136,11 +136,11 @@ pub enum Controller {
     OpenLoop(open_loop::OpenLoop),
     /// Independent-joint PID on the motor coordinates (identification experiments).
     MotorPid(pid::MotorPid),
-    /// Rigid computed torque (SPEC §3.2).
+    /// Rigid computed torque (thesis ch.4 eq.4–8).
     Rigid(model_based::RigidController),
-    /// Composite controller (SPEC §3.3).
+    /// Composite controller (thesis ch.2 §4, ch.3 §4).
     Composite(model_based::CompositeController),
-    /// Swarm controller (SPEC §3.4).
+    /// Swarm controller (thesis ch.4 §4).
     Swarm(swarm::SwarmController),
 }
 

@@ -1,5 +1,5 @@
 //! Model-based controllers of the thesis: the rigid computed-torque controller τ_c0
-//! (SPEC §3.2) and the composite controller from singular perturbation (SPEC §3.3).
+//! (thesis ch.4 eq.4–8) and the composite controller from singular perturbation (thesis ch.2 §4, ch.3 §4).
 //!
 //! Notation (relative joint coordinates): σ = k (θ − q) is the spring torque on the link
 //! (the thesis' elastic torque is ξ = K (q_L − q_m) = −σ) and μ = 1/k.
@@ -292,7 +292,7 @@ pub(crate) fn mat_vec(m: &[f64], u: &[f64], out: &mut [f64]) {
     }
 }
 
-/// Rigid computed-torque controller τ_c0 = ID_rigid(q_d, q̇_d, q̈_d) + PID(e) (SPEC §3.2).
+/// Rigid computed-torque controller τ_c0 = ID_rigid(q_d, q̇_d, q̈_d) + PID(e) (thesis ch.4 eq.4–8).
 #[derive(Debug, Clone)]
 pub struct RigidController {
     /// The controller's internal model.
@@ -384,7 +384,7 @@ impl FastGains {
     }
 }
 
-/// Composite controller τ = τ_c0 + J K⁻¹ σ̈0 − K_P,f η − K_D,f η̇ (module docs; SPEC §3.3).
+/// Composite controller τ = τ_c0 + J K⁻¹ σ̈0 − K_P,f η − K_D,f η̇ (module docs; thesis ch.2 §4, ch.3 §4).
 #[derive(Debug, Clone)]
 pub struct CompositeController {
     /// The controller's internal model.

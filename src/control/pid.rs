@@ -1,5 +1,5 @@
 //! Independent-joint PID on the motor coordinates, as used by the identification experiments
-//! (a PID holds each motor on its position reference, SPEC §2.2).
+//! (a PID holds each motor on its position reference, thesis ch.2 eq.1–5).
 
 use super::{Measurement, Sample};
 

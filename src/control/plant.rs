@@ -1,6 +1,6 @@
 //! Plants: flexarm's own dynamics behind the [`Plant`] trait ([`NativePlant`], ideal sensors),
 //! and [`SensedPlant`], which puts the hardware's imperfections between any plant and its
-//! controller (SPEC §1, §6): encoder quantization, velocities from a low-pass filtered
+//! controller (guide, the realistic plant): encoder quantization, velocities from a low-pass filtered
 //! difference of encoder positions, and motor torque saturation. Sampled control with
 //! zero-order hold comes from the runner calling the controller at the control rate while the
 //! plant holds the torque (see [`crate::scenario::runner`]).

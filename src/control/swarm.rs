@@ -1,4 +1,4 @@
-//! The bio-inspired swarm controller (SPEC §3.4, thesis ch.4 §4).
+//! The bio-inspired swarm controller (thesis ch.4 §4).
 //!
 //! Each link is a particle and the end effector the swarm centre. The torque is
 //! τ = τ_id + τ_sw + τ_f: the rigid inverse dynamics along the desired motion, a variable-gain

@@ -530,7 +530,7 @@ impl CompiledModel {
     }
 
     /// Mass matrix M(x) into `s.mass` (row-major n_x × n_x) and bias forces
-    /// b(x, ẋ) = C ẋ + g(x) into `s.bias`, N·m (SPEC §2.1).
+    /// b(x, ẋ) = C ẋ + g(x) into `s.bias`, N·m (thesis ch.2 eq.11–12, ch.3 eq.29–30).
     pub fn mass_and_bias(&self, s: &mut Scratch, x: &[f64], v: &[f64]) {
         let nx = self.layout.n_x;
         match &self.kin {

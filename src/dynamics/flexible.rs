@@ -1,4 +1,4 @@
-//! Assumed-modes flexible links in planar serial chains (SPEC §2.3; thesis ch.6 and the
+//! Assumed-modes flexible links in planar serial chains (thesis ch.6 and the
 //! app.II TFLFJ listing), the evaluation path of [`super::compiled`] for models with
 //! `<flexarm:flexible_link>` links.
 //!
@@ -170,7 +170,7 @@ pub fn clamped_mass_roots(mu: f64, j: f64, count: usize) -> Vec<f64> {
 /// The end load a `clamped_mass` link carries: point mass (kg) and rotary inertia about
 /// the tip (kg·m²): bodies fixed at x = L, everything outboard of a joint at x = L (links
 /// straight, as the rigid shadow), and the rotor-side inertias J/N² of the outboard rotors;
-/// no first-moment term (SPEC §1).
+/// no first-moment term (thesis app.II).
 pub fn end_load(model: &Model, i: usize) -> (f64, f64) {
     let Some(f) = model.flexible_link(i) else {
         return (0.0, 0.0);

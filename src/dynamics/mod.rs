@@ -1,4 +1,4 @@
-//! Dynamics of fixed-base chains with compliant joints (SPEC §2.1).
+//! Dynamics of fixed-base chains with compliant joints (thesis ch.2 eq.11–12, ch.3 eq.29–30).
 //!
 //! Generalized coordinates x = [q; θ]: the link coordinates q of every movable joint, then
 //! the link-side motor coordinates θ of the compliant joints (measured relative to the same
@@ -33,7 +33,7 @@ use planar::PlanarChain;
 use std::sync::Arc;
 use tree::{Tree, TreeData};
 
-/// How the rotor inertia couples to the links (SPEC §2.1). Named in every output.
+/// How the rotor inertia couples to the links (thesis ch.2 eq.11–12, ch.3 eq.29–30). Named in every output.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RotorCoupling {
@@ -256,7 +256,7 @@ impl Dynamics {
     /// `thesis`, whose closed form is f64 only). With second-order dual numbers carrying the
     /// first and second time derivatives of (x, ẋ, ẍ) along a trajectory, the result carries
     /// the exact time derivatives of the generalized forces (used for the composite
-    /// controller's ξ̈0, SPEC §3.3).
+    /// controller's ξ̈0, thesis ch.2 §4, ch.3 §4).
     pub fn inverse_dynamics_generic<T: spatial::Scalar>(
         &self,
         x: &DVector<T>,

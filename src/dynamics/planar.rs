@@ -1,5 +1,5 @@
 //! Closed-form planar serial chain in absolute angles: the thesis form of the flexible-joint
-//! model (SPEC §2.1, ch.2 eq.11–12, app.II), independent of the recursive algorithms.
+//! model (thesis ch.2 eq.11–12, app.II), independent of the recursive algorithms.
 //!
 //! With φ_i the absolute angle of link i (about the common axis n), the centre of mass of link
 //! i is p_i = p_0 + Σ_{k<i} R(φ_k) r_k + R(φ_i) c_i, where r_k is the vector from joint k to

@@ -1,5 +1,5 @@
 //! Recursive algorithms over the *extended* kinematic tree: the model's link bodies plus,
-//! for the `full` rotor coupling, one rotor body per rotor (SPEC §2.1).
+//! for the `full` rotor coupling, one rotor body per rotor (thesis ch.2 eq.11–12, ch.3 eq.29–30).
 //!
 //! Each tree body b has a joint coordinate y_b = s_b x_{c(b)}, a fixed multiple of one
 //! generalized coordinate of x = [q; θ]: link bodies use their joint's q (s = 1); the rotor of

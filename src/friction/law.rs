@@ -13,7 +13,7 @@
 //! as physics engines treat dry friction. Set-valued laws (Coulomb, Stribeck) stick exactly
 //! (v_end = 0 with no position creep for constant loads); the LuGre bristle state is advanced
 //! with its exact exponential solution for frozen velocity over the mean velocity of the step,
-//! so its stiffness σ0 never limits the step (SPEC §2.2).
+//! so its stiffness σ0 never limits the step (thesis ch.2 eq.1–5).
 
 use super::{Branch, FrictionKind, FrictionSpec};
 

@@ -1,4 +1,4 @@
-//! Joint friction (SPEC §2.2): parameters, presets and the friction laws that act on a
+//! Joint friction (thesis ch.2 eq.1–5): parameters, presets and the friction laws that act on a
 //! joint's motor-side velocity.
 //!
 //! Sign convention: a friction torque τ_f is positive when it opposes positive velocity; it is
@@ -14,7 +14,7 @@ use serde::Serialize;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FrictionKind {
-    /// Dynamic LuGre with bristle state z (SPEC §2.2, ch.2 eq.1–2).
+    /// Dynamic LuGre with bristle state z (thesis ch.2 eq.1–2).
     Lugre,
     /// Static Stribeck map sgn(v) g(v) + c_m v, set-valued at v = 0 (stiction).
     Stribeck,
@@ -37,7 +37,7 @@ impl FrictionKind {
 /// Friction parameters for one direction of motion (magnitudes, all ≥ 0).
 ///
 /// Steady-state map for this direction: |τ_f|(v) = g(v) + c_m |v| with
-/// g(v) = τ_c + (τ_s − τ_c) exp(−(v/v_s)²) (SPEC §2.2, ch.2 eq.5).
+/// g(v) = τ_c + (τ_s − τ_c) exp(−(v/v_s)²) (thesis ch.2 eq.5).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Branch {
     /// Stiction level τ_s, N·m.
@@ -72,7 +72,7 @@ pub struct FrictionSpec {
     /// LuGre bristle damping σ1, N·m·s/rad (LuGre only).
     pub sigma1: f64,
     /// Stiction level when the joint comes to rest (decelerating), for v > 0 and v < 0,
-    /// N·m; `None` = same as `stiction` (LuGre only; SPEC §6 start/end stiction difference).
+    /// N·m; `None` = same as `stiction` (LuGre only; start/end stiction difference; guide, the realistic plant).
     pub stiction_end: Option<(f64, f64)>,
 }
 
@@ -93,7 +93,7 @@ pub const DEFAULT_SIGMA0: f64 = 1.0e5;
 /// rounded to 60. Larger rotors are then slightly under-damped, as is usual.
 pub const DEFAULT_SIGMA1: f64 = 60.0;
 
-/// Named parameter sets of the thesis (SPEC §2.2, ch.2 eq.7–8, ch.3 eq.10).
+/// Named parameter sets of the thesis (thesis ch.2 eq.7–8, ch.3 eq.10).
 pub fn preset(name: &str) -> Option<FrictionSpec> {
     // Fits are τ = ±[τ_c + (τ_s − τ_c) exp(−(v/v_s)²)] + c_m v; the printed constant is
     // τ_c and the exponential coefficient is τ_s − τ_c.
@@ -194,7 +194,7 @@ impl FrictionSpec {
     }
 
     /// Steady-state friction map τ_f(v) = sgn(v) g(v) + c_m v with the branch of v's sign,
-    /// N·m (SPEC §2.2, ch.2 eq.5). Returns 0 at v = 0.
+    /// N·m (thesis ch.2 eq.5). Returns 0 at v = 0.
     pub fn steady_state(&self, v: f64) -> f64 {
         if v > 0.0 {
             let b = &self.positive;

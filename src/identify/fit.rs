@@ -1,5 +1,5 @@
 //! Nonlinear least-squares fit of the steady-state friction map of one direction of motion,
-//! τ(v) = τ_c + (τ_s − τ_c) exp(−(v/v_s)²) + c_m v (SPEC §2.2, ch.2 eq.5; the thesis used
+//! τ(v) = τ_c + (τ_s − τ_c) exp(−(v/v_s)²) + c_m v (thesis ch.2 eq.5; the thesis used
 //! MATLAB lsqcurvefit), by Levenberg–Marquardt (the `levenberg-marquardt` crate).
 
 use crate::friction::Branch;

@@ -1,4 +1,4 @@
-//! The Work–Energy friction compensation procedure (SPEC §3.5, thesis ch.3 §3.2).
+//! The Work–Energy friction compensation procedure (thesis ch.3 §3.2).
 //!
 //! A rest-to-rest motion starts and ends with zero kinetic energy, so over the motion the work
 //! of the motor torques equals the energy friction dissipates:

@@ -1,4 +1,4 @@
-//! Flexible links: the `<flexarm:flexible_link>` URDF element (SPEC §2.3, thesis ch.6).
+//! Flexible links: the `<flexarm:flexible_link>` URDF element (thesis ch.6).
 //!
 //! A `<link>` with a `<flexarm:flexible_link>` child is an Euler–Bernoulli beam clamped at
 //! the link frame's origin and lying along the link frame's +x axis, from x = 0 to
@@ -23,8 +23,8 @@
 //! - `shapes` (default `clamped_free`): `clamped_free` (uniform cantilever, β_n L = 1.8751,
 //!   4.6941, …), `clamped_mass` (cantilever carrying the end load of everything outboard: the
 //!   masses fixed at x = L, the outboard links straight and the outboard rotors, as a point
-//!   mass and a rotary inertia about the tip, no first-moment term — the thesis' choice, SPEC
-//!   §1) or `fe` (modes of a clamped finite-element beam with every point mass the link
+//!   mass and a rotary inertia about the tip, no first-moment term — the thesis' choice, thesis
+//!   app.II) or `fe` (modes of a clamped finite-element beam with every point mass the link
 //!   carries, [`crate::dynamics::beam::fe`]).
 //! - `fe_elements` (default 20): elements of the `fe` shapes.
 //! - `stiffness_damping` (s, default 0): stiffness-proportional modal damping β, the damping

@@ -1,6 +1,6 @@
 //! The immutable robot description: a fixed-base kinematic tree of rigid bodies joined by
 //! one-degree-of-freedom joints, some of them compliant (rotor + torsional spring + link,
-//! SPEC §2.1), with rotor inertias, gear ratios and joint friction.
+//! thesis ch.2 eq.11–12, ch.3 eq.29–30), with rotor inertias, gear ratios and joint friction.
 //!
 //! A [`Model`] is built once (usually from URDF, see [`urdf`]) and never mutated by a
 //! simulation; the mutable part lives in [`crate::dynamics::State`] and the scratch space in
@@ -39,7 +39,7 @@ pub struct Limits {
 
 /// Elastic transmission of a compliant joint (`<flexarm:compliance>`): the motor coordinate
 /// θ and the link coordinate q are joined by the torque k (θ − q) + d (θ̇ − q̇)
-/// (SPEC §2.1, the K (q_L − q_m) term).
+/// (thesis ch.2 eq.11–12, ch.3 eq.29–30, the K (q_L − q_m) term).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Compliance {
     /// Torsional stiffness k, N·m/rad (link side).
@@ -52,7 +52,7 @@ pub struct Compliance {
 /// carries the stator) and spinning about the joint axis.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Rotor {
-    /// Reflected (link-side) rotor inertia J = J_r N², kg·m² (SPEC §2.1).
+    /// Reflected (link-side) rotor inertia J = J_r N², kg·m² (thesis ch.2 eq.11–12, ch.3 eq.29–30).
     pub inertia: f64,
     /// Gear ratio N (rotor turns per link-side turn), ≥ 1 for a reducer, 1 for direct drive.
     pub gear_ratio: f64,

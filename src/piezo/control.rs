@@ -1,4 +1,4 @@
-//! Piezo controllers of the FE transient and the hub manoeuvre (SPEC §2.4, §5; thesis ch.5).
+//! Piezo controllers of the FE transient and the hub manoeuvre (thesis ch.5).
 //!
 //! The plant is the FE beam of [`PiezoBeam`], M q̈ + C q̇ + K q = K_a f V(t) + e_θ τ_h(t)
 //! (τ_h: hub torque, hub mount only), with the collocated strain ε = sᵀ q. Control laws
@@ -31,7 +31,7 @@
 //! from a ring buffer allocated once; before the first sample the input is 0. The time loop is
 //! allocation-free.
 //!
-//! Hub manoeuvre ([`Manoeuvre`], SPEC §5): a bang-bang hub torque ±τ₀ turning the hub by θ_f in
+//! Hub manoeuvre ([`Manoeuvre`], thesis ch.5): a bang-bang hub torque ±τ₀ turning the hub by θ_f in
 //! T (τ₀ = 4 θ_f J_tot/T², J_tot = M_θθ: the rigid-body inertia of hub, beam, patch and tip
 //! mass, so the rigid-body angle (e_θᵀ M q)/M_θθ, whose equation is exactly J_tot ψ̈ = τ_h
 //! because K e_θ = 0 and the patch moment is internal, reaches θ_f at T with zero rate). At the

@@ -1,4 +1,4 @@
-//! Closed-loop eigenvalues of the modal model under delayed strain feedback (SPEC §5: "above
+//! Closed-loop eigenvalues of the modal model under delayed strain feedback (thesis ch.5: "above
 //! a critical gain the loop is unstable, and the critical gain depends on the delay").
 //!
 //! With V(t) = −K_c ε(t − τ) − K_r ε̇(t − τ) and ε = Σ c_j q_j, the modal loop

@@ -1,4 +1,4 @@
-//! Gain study of the hub manoeuvre (`flexarm piezo gains`; SPEC §5, thesis ch.5 §5).
+//! Gain study of the hub manoeuvre (`flexarm piezo gains`; thesis ch.5 §5).
 //!
 //! The single flexible link on the hub with its tip mass ([`Mount::Hub`]) turns by θ_f
 //! (0.8 rad) in T_m (1 s) under the bang-bang hub torque of [`Manoeuvre::bang_bang`]; then the

@@ -1,4 +1,4 @@
-//! Controllability Gramians of the modal state space (SPEC §2.4; thesis ch.5 eq.7–12).
+//! Controllability Gramians of the modal state space (thesis ch.5 eq.7–12).
 //!
 //! Infinite horizon: W solves the Lyapunov equation A W + W Aᵀ + B Bᵀ = 0 (A stable). It is
 //! solved by Bartels–Stewart: the real Schur form A = U T Uᵀ (nalgebra's `Schur`, T upper

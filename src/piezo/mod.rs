@@ -1,4 +1,4 @@
-//! Piezoelectric vibration suppression of a flexible beam (SPEC §1 FLP, §2.4, §5; thesis ch.5).
+//! Piezoelectric vibration suppression of a flexible beam (thesis ch.5).
 //!
 //! A planar Euler–Bernoulli beam (aluminium, [`BeamSpec`]) carries one surface-bonded
 //! piezoceramic patch ([`PatchSpec`]) over [x_p, x_p + l_p]. The beam is discretized with the
@@ -164,7 +164,7 @@ pub enum Mount {
     /// Clamped cantilever.
     Clamped,
     /// Clamped to a hub turning freely (inertia J_h), with a tip mass at x = l_b
-    /// ("flexible link manipulator", SPEC §1 FLP).
+    /// ("flexible link manipulator", thesis ch.5).
     Hub {
         /// Hub inertia, kg·m².
         hub_inertia_kg_m2: f64,

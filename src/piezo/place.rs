@@ -1,4 +1,4 @@
-//! Patch placement study (`flexarm piezo place`; SPEC §2.4, §5; thesis ch.5 §3–4).
+//! Patch placement study (`flexarm piezo place`; thesis ch.5 §3–4).
 //!
 //! For each mount (clamped; hub with tip mass), each patch length and each patch position
 //! x_p on the node grid, the FE model is rebuilt with the patch there and four criteria are

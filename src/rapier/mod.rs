@@ -30,8 +30,8 @@
 //! * **Gear friction** of a compliant joint (LuGre, Coulomb + viscous) acts on the outside
 //!   rotor's θ̇ with the native model's implicit step (`friction::law`), start/end stiction
 //!   included.
-//! * **LuGre friction of a rigid joint** on q with the native model's discrete law (SPEC
-//!   §2.2): per step the friction F(v) = σ0 z1 + σ1 (z1 − z0)/Δt + σ2 v, z1 the exact bristle
+//! * **LuGre friction of a rigid joint** on q with the native model's discrete law (thesis
+//!   ch.2 eq.1–5): per step the friction F(v) = σ0 z1 + σ1 (z1 − z0)/Δt + σ2 v, z1 the exact bristle
 //!   update for frozen v, held over the step and consistent with the end velocity v (rapier's
 //!   semi-implicit Euler: mean velocity = end velocity). Before the step F is linearized about
 //!   the predicted end velocity v* (from the last step's friction-free velocity increment and

@@ -28,7 +28,7 @@ struct CoulombJoint {
 }
 
 /// The rotor of a compliant joint, integrated by the driver outside rapier's multibody
-/// (SPEC §2.1, `full` coupling): motor coordinate θ (link side, relative to the carrier),
+/// (thesis ch.2 eq.11–12, ch.3 eq.29–30, `full` coupling): motor coordinate θ (link side, relative to the carrier),
 /// kinetic energy ½ J_r (a·ω_c + N θ̇)² with J_r = J/N² — the carrier-fixed part ½ J_r (a·ω_c)²
 /// is an inertia added to the carrier body, the rest gives the rotor momentum
 /// p_θ = J θ̇ + (J/N) a·ω_c — the spring k (q − θ) with damper d between rotor and link, the

@@ -1,7 +1,7 @@
 //! `flexarm reproduce`: the thesis experiments on the simulated realistic plant, with the
-//! thesis' reported figure beside ours and a verdict on each of its conclusions (SPEC §5).
+//! thesis' reported figure beside ours and a verdict on each of its conclusions (thesis ch.2–5).
 //!
-//! The plant is "realistic" (SPEC §6): control sampled at 1 kHz with zero-order hold,
+//! The plant is "realistic" (guide, the realistic plant): control sampled at 1 kHz with zero-order hold,
 //! 0.0015 rad/count encoders on motors and links, velocities from a 25 Hz low-pass filtered
 //! difference ([`VELOCITY_ESTIMATE`]), amplifier limits of 20 / 5 N·m (`amplifier`), and
 //! true friction = dynamic LuGre (the thesis' fitted maps, σ0 = 1e5 N·m/rad)

@@ -1,4 +1,4 @@
-//! Metrics: the recorded time series and the error measures of SPEC §4, accumulated while a
+//! Metrics: the recorded time series and the error measures of thesis ch.2–4, accumulated while a
 //! run goes (preallocated: recording allocates nothing per step), and the run summary.
 
 use super::Scenario;
@@ -73,7 +73,7 @@ impl TimeSeries {
     }
 }
 
-/// Per-joint error measures (SPEC §4); `None` when the joint has no desired motion.
+/// Per-joint error measures (thesis ch.2–4); `None` when the joint has no desired motion.
 #[derive(Debug, Clone, Serialize, schemars::JsonSchema)]
 pub struct JointMetrics {
     /// Joint name.

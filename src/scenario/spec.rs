@@ -91,7 +91,7 @@ pub enum ControllerSpec {
         #[serde(default)]
         torque: BTreeMap<String, SignalSpec>,
     },
-    /// Rigid computed torque τ_c0 = ID_rigid(q_d) + PID on the link error (SPEC §3.2).
+    /// Rigid computed torque τ_c0 = ID_rigid(q_d) + PID on the link error (thesis ch.4 eq.4–8).
     Rigid {
         /// Internal model variant: "reduced" or "full" (default full).
         #[serde(default = "default_coupling")]
@@ -107,7 +107,7 @@ pub enum ControllerSpec {
         #[serde(default)]
         compensator: CompensatorSpec,
     },
-    /// Composite controller: τ_c0 + J K⁻¹ σ̈0 plus fast feedback on η = σ − σ0 (SPEC §3.3).
+    /// Composite controller: τ_c0 + J K⁻¹ σ̈0 plus fast feedback on η = σ − σ0 (thesis ch.2 §4, ch.3 §4).
     Composite {
         /// Internal model variant: "reduced" or "full" (default full).
         #[serde(default = "default_coupling")]
@@ -131,7 +131,7 @@ pub enum ControllerSpec {
         #[serde(default)]
         compensator: CompensatorSpec,
     },
-    /// Swarm controller: inverse dynamics + variable-gain PID (SPEC §3.4).
+    /// Swarm controller: inverse dynamics + variable-gain PID (thesis ch.4 §4).
     Swarm {
         /// Internal model variant (default full).
         #[serde(default = "default_coupling")]
@@ -174,7 +174,7 @@ pub enum CompensatorSpec {
     #[default]
     None,
     /// LuGre-PD: the assumed steady-state map (`[plant.model_friction]`, default the true
-    /// friction) plus PD on the motor error (SPEC §3.5).
+    /// friction) plus PD on the motor error (thesis ch.4 eq.21).
     LugrePd {
         /// Map velocity: "desired" (default) or "measured".
         #[serde(default = "default_map_velocity")]
@@ -186,7 +186,7 @@ pub enum CompensatorSpec {
         #[serde(default = "default_true")]
         use_map: bool,
     },
-    /// Work–Energy: s (a + b t) for 0 < t < −a/b, plus c_m θ̇ (SPEC §3.5). `flexarm identify
+    /// Work–Energy: s (a + b t) for 0 < t < −a/b, plus c_m θ̇ (thesis ch.3 §3.2). `flexarm identify
     /// work-energy` computes a and b.
     WorkEnergy {
         /// Breakaway torque a per joint, N·m (joints not listed: 0).
@@ -216,7 +216,7 @@ fn default_fast_zeta() -> f64 {
     0.7
 }
 
-/// Plant options (SPEC §6: what made the experiments differ from simulation). Every option is
+/// Plant options (guide, the realistic plant: what made the experiments differ from simulation). Every option is
 /// off unless the scenario sets it.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]

@@ -16,7 +16,7 @@
 //! The body is kept word for word (same names, same order of operations), so a written-out
 //! kernel computes the same expressions in the same order as the loop. Why: llvmpipe (Mesa's
 //! software Vulkan device) left most of these loops as loops (measured from its loop limiter:
-//! about 240 back-edges per TRLFJ step, `docs`: /work/notes/issue-10-fast.md), and every
+//! about 240 back-edges per TRLFJ step), and every
 //! private array indexed by a loop variable then lives in per-lane stack memory; with
 //! constant indices the driver keeps the arrays in registers. The Gauss–Seidel sweep and the
 //! Newton loops (data-dependent trip counts) stay loops, and so does every loop of the 3-D

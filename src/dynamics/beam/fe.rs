@@ -1,4 +1,4 @@
-//! Euler–Bernoulli beam finite elements (SPEC §2.3: the independent reference for the
+//! Euler–Bernoulli beam finite elements (thesis ch.6, app.II: the independent reference for the
 //! assumed-modes links; thesis ch.5 eq.1 without the piezo term, ch.6).
 //!
 //! A planar beam along x ∈ [0, L] bending in its plane: transverse displacement w(x), slope

@@ -1,6 +1,6 @@
 //! Nonlinear finite-element model of a planar arm of flexible links on compliant joints
 //! (floating frame of reference): the reference the assumed-modes model is checked against
-//! (SPEC §2.3; the thesis validated its model against a nonlinear FE model with ten beam
+//! (thesis ch.6, app.II; the thesis validated its model against a nonlinear FE model with ten beam
 //! elements per link, ch.6).
 //!
 //! # Kinematics
@@ -20,7 +20,7 @@
 //! its deflection and slope, carries link i + 1's joint (the "carrier frame" of joint i + 1
 //! has angle φ_i + s_i; the base is the carrier of joint 0). Axial shortening and geometric
 //! (centrifugal) stiffening are not modelled: linear elasticity in the floating frame, the
-//! same assumption as the thesis' assumed-modes model (SPEC §2.3), so the two are comparable.
+//! same assumption as the thesis' assumed-modes model (thesis ch.6, app.II), so the two are comparable.
 //! Its known consequence: a link spinning at Ω softens, ω² ≈ ω₀² − Ω² for its bending modes
 //! (the "spin-up" defect of Kane, Ryan & Banerjee 1987), which matters when Ω approaches the
 //! first clamped frequency (TFLFJ link 1: 7.7 rad/s) and is absent from a real steel link.
@@ -111,11 +111,11 @@ pub struct FfrArmSpec {
     pub gravity_m_s2: [f64; 2],
 }
 
-/// Steel of the TFLFJ (SPEC §1): Young's modulus fitted to the thesis' listed frequencies, Pa.
+/// Steel of the TFLFJ (thesis app.II): Young's modulus fitted to the thesis' listed frequencies, Pa.
 pub const TFLFJ_YOUNG_PA: f64 = 202.6e9;
 
 impl FfrArmSpec {
-    /// The TFLFJ of SPEC §1 (thesis app.II, ch.6) with `elements` Hermite elements per link:
+    /// The TFLFJ (thesis app.II, ch.6) with `elements` Hermite elements per link:
     /// two steel links of 0.5 m, section 25 mm wide × 2 mm thick bending about its weak axis
     /// (the 2 mm dimension lies in the plane of motion: I = b t³/12 = 1.667e-11 m⁴, the only
     /// reading that gives the listed ≈ 1.2 Hz first mode), ρA = 8000 × 5e-5 = 0.4 kg/m,

@@ -1,4 +1,4 @@
-//! Flexible beams: the finite-element reference for flexible links (SPEC §2.3, thesis ch.6).
+//! Flexible beams: the finite-element reference for flexible links (thesis ch.6).
 //!
 //! - [`fe`]: planar Euler–Bernoulli Hermite beam elements, boundary conditions (clamped,
 //!   pinned, free, rotating hub), point masses, modal analysis.

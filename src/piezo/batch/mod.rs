@@ -1,4 +1,4 @@
-//! Batched modal closed loop of the beam with its patch (issue 15 part 6; SPEC §5, thesis
+//! Batched modal closed loop of the beam with its patch (thesis
 //! ch.5 §4): many rollouts of the 1 cm release transient under delayed strain feedback, on the
 //! CPU ([`run_cpu`], rayon over rollouts) or on a wgpu device ([`gpu`], the WGSL twin
 //! `shaders/70_piezo.wgsl`), and the placement × gain × delay sweep built on it ([`sweep`]).
