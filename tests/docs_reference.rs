@@ -398,6 +398,11 @@ impl Page {
         if deny {
             writeln!(self.out, "Other keys are errors.\n").unwrap();
         }
+        // Recursive types (a signal made of signals) would never end: stop at a depth no file
+        // format reaches.
+        if title.matches('.').count() >= 8 {
+            return;
+        }
         for (t, d, v) in subs {
             self.any(doc, &t, d.as_deref(), v);
         }
@@ -421,8 +426,8 @@ impl Page {
             )
             .unwrap();
             for (tag, val, v) in vars {
-                let t = format!("{title}] with {tag} = \"{val}\"");
-                self.section(doc, &t.replacen(']', "", 1), None, v);
+                let t = format!("{title} with {tag} = \"{val}\"");
+                self.section(doc, &t, None, v);
             }
             return;
         }
