@@ -309,10 +309,9 @@ fn unit_of(key: &str, desc: &str) -> String {
         let unitish = !cand.is_empty()
             && cand.chars().count() <= 24
             && !cand.contains(' ')
-            && cand.chars().all(|c| {
-                c.is_alphabetic()
-                    || "·/²³⁻¹()%°µΩ_-0123456789".contains(c)
-            })
+            && cand
+                .chars()
+                .all(|c| c.is_alphabetic() || "·/²³⁻¹()%°µΩ_-0123456789".contains(c))
             && cand.chars().any(|c| c.is_alphabetic() || c == '%');
         if unitish {
             return cand.into();
@@ -368,15 +367,15 @@ impl Page {
                 None => doc.type_name(p),
             };
             let default = match p.get("default") {
-                Some(v) if !v.is_object() || v.as_object().is_some_and(|m| m.is_empty()) => {
-                    match v {
-                        Value::Object(_) => "empty".into(),
-                        Value::Array(a) if a.is_empty() => "empty".into(),
-                        _ => format!("`{}`", toml_value(v)),
-                    }
-                }
+                Some(v) if !v.is_object() || v.as_object().is_some_and(|m| m.is_empty()) => match v
+                {
+                    Value::Object(_) => "empty".into(),
+                    Value::Array(a) if a.is_empty() => "empty".into(),
+                    _ => format!("`{}`", toml_value(v)),
+                },
                 Some(_) => "see meaning".into(),
                 None if required.contains(k.as_str()) => "**required**".into(),
+                None if section.is_some() => "its keys' defaults".into(),
                 None => "optional".into(),
             };
             writeln!(
@@ -523,10 +522,12 @@ fn fields(schema: schemars::Schema) -> Vec<(String, String)> {
 
 #[test]
 fn metrics_reference_matches_the_code() {
-    let tip: Vec<_> = fields(schemars::schema_for!(flexarm::scenario::metrics::TipMetrics))
-        .into_iter()
-        .filter(|(k, _)| k != "link")
-        .collect();
+    let tip: Vec<_> = fields(schemars::schema_for!(
+        flexarm::scenario::metrics::TipMetrics
+    ))
+    .into_iter()
+    .filter(|(k, _)| k != "link")
+    .collect();
     let joint: Vec<_> = fields(schemars::schema_for!(
         flexarm::scenario::metrics::JointMetrics
     ))
@@ -571,7 +572,13 @@ fn metrics_reference_matches_the_code() {
          | column | unit | meaning |\n|---|---|---|\n",
     );
     for (k, d) in &joint {
-        writeln!(out, "| `joints.<joint>.{k}` | {} | {} |", unit_of(k, d), prose(d)).unwrap();
+        writeln!(
+            out,
+            "| `joints.<joint>.{k}` | {} | {} |",
+            unit_of(k, d),
+            prose(d)
+        )
+        .unwrap();
     }
     check_page("docs/src/reference/metrics.md", &out);
 }
@@ -649,8 +656,14 @@ fn cli_reference_matches_the_binary() {
             stack.push(c);
         }
     }
-    assert!(seen > 3, "found only {seen} commands: the help parser is broken");
-    check_page("docs/src/reference/cli.md", &(out.trim_end().to_string() + "\n"));
+    assert!(
+        seen > 3,
+        "found only {seen} commands: the help parser is broken"
+    );
+    check_page(
+        "docs/src/reference/cli.md",
+        &(out.trim_end().to_string() + "\n"),
+    );
 }
 
 // ---------------------------------------------------------------------------------------
@@ -686,11 +699,15 @@ fn listed(msg: &str, after: &str) -> BTreeSet<String> {
         .find(after)
         .unwrap_or_else(|| panic!("no \"{after}\" in the error: {msg}"));
     let rest = &msg[i + after.len()..];
-    let rest = rest.trim_start_matches(|c| c == ' ' || c == '(' || c == ':');
+    let rest = rest.trim_start_matches(|c: char| c == ' ' || c == '(' || c == ':');
     let end = rest.find(')').unwrap_or(rest.len());
     rest[..end]
         .split(',')
-        .map(|s| s.trim().trim_matches(|c| c == '[' || c == ']').to_string())
+        .map(|s| {
+            s.trim()
+                .trim_matches(|c: char| c == '[' || c == ']')
+                .to_string()
+        })
         .filter(|s| !s.is_empty())
         .collect()
 }
@@ -735,7 +752,10 @@ fn sweep_reference_lists_the_parsers_keys() {
         "unknown key",
     );
     assert_same(rel, "[objectives]", obj);
-    let tr = listed(&sweep_error("[trajectories]\nbogus = 1\n"), "unknown key");
+    let tr = listed(
+        &sweep_error("[objectives]\nminimize = [\"tip.max_err_m\"]\n[trajectories]\nbogus = 1\n"),
+        "unknown key",
+    );
     assert_same(rel, "[trajectories]", tr);
 }
 
@@ -756,11 +776,7 @@ fn urdf_reference_lists_the_loaders_attributes() {
             .err()
             .unwrap_or_else(|| panic!("flexarm:{element} with a bogus attribute was accepted"))
             .to_string();
-        assert_same(
-            rel,
-            &format!("<flexarm:{element}>"),
-            listed(&e, "allowed"),
-        );
+        assert_same(rel, &format!("<flexarm:{element}>"), listed(&e, "allowed"));
     }
     let code: BTreeSet<String> = flexarm::model::flexible::FLEXIBLE_LINK_ATTRS
         .iter()
@@ -894,4 +910,3 @@ fn performance_page_matches_bench_json() {
     }
     check_page("docs/src/performance.md", &out);
 }
-

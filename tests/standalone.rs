@@ -24,9 +24,15 @@ const CHECKED: &[&str] = &[
 /// Built from pieces so that this file does not match itself.
 fn patterns() -> Vec<(String, &'static str)> {
     vec![
-        (["SPEC", " §"].concat(), "a section of the private thesis digest"),
+        (
+            ["SPEC", " §"].concat(),
+            "a section of the private thesis digest",
+        ),
         (["SPEC", ".md"].concat(), "the private thesis digest"),
-        (["..", "/shared"].concat(), "a folder outside the repository"),
+        (
+            ["..", "/shared"].concat(),
+            "a folder outside the repository",
+        ),
         (["/work", "/"].concat(), "a development-machine path"),
         (["/home", "/"].concat(), "a development-machine path"),
     ]

@@ -23,7 +23,9 @@ impl Compensator {
 }
 
 /// Which velocity the LuGre-PD compensator evaluates its steady-state map at.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum MapVelocity {
     /// The desired motor velocity (noise-free; the thesis' choice).

@@ -34,7 +34,9 @@ type D2 = Dual2<f64, f64>;
 /// PID gains on the link error e = q_d − q, in the units [`GainUnits`] says: torques
 /// (N·m/rad, N·m·s/rad, N·m/(rad·s); the thesis' ch.4 eq.6) or unit-inertia gains scaled by
 /// M_rigid(q_d) (1/s², 1/s, 1/s³).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct LinkPid {
     /// Proportional gain.
     pub kp: f64,

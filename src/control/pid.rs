@@ -91,7 +91,17 @@ impl MotorPid {
 /// and swarm laws, +1.50 1/s for the composite) and stable with unit-inertia gains (slowest
 /// pole −3.5·10⁻⁴ 1/s, the integral). The thesis ran these gains stably, so the default is
 /// [`GainUnits::UnitInertia`] (tests/gain_units.rs; README, Controllers).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum GainUnits {
     /// Torque gains (the thesis' eq.6–7): the PID torque is added as it is; K_P in N·m/rad,

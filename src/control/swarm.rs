@@ -43,7 +43,9 @@ impl GainLaw {
 }
 
 /// The default law (module docs): relative growth driven by local and global errors.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct ProportionalGrowth {
     /// α for [P, D, I], 1/(rad·s).
     pub alpha: [f64; 3],

@@ -17,7 +17,9 @@ use nalgebra::DVector;
 use std::sync::Arc;
 
 /// Time integration scheme.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Integrator {
     /// Classical 4th-order Runge–Kutta (the thesis used it with Δt = 1e-4 s).

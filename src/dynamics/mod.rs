@@ -34,7 +34,9 @@ use std::sync::Arc;
 use tree::{Tree, TreeData};
 
 /// How the rotor inertia couples to the links (thesis ch.2 eq.11–12, ch.3 eq.29–30). Named in every output.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum RotorCoupling {
     /// Spong (1987): rotor energy ½ J θ̇², no rotor–carrier coupling: M = diag(D(q), J).

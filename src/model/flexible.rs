@@ -60,7 +60,9 @@ pub const FLEXIBLE_LINK_ATTRS: &[&str] = &[
 pub const MAX_MODES: usize = 8;
 
 /// Mode-shape family of the assumed modes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum ShapeFamily {
     /// Uniform clamped-free cantilever modes.

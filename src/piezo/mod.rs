@@ -187,7 +187,9 @@ impl Mount {
 }
 
 /// Which strain the collocated sensor reports (module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Sensor {
     /// Top-surface strain at mid-patch from the element curvature (mean of the two sides if

@@ -32,7 +32,9 @@ pub struct SimulationSpec {
 }
 
 /// Which engine simulates the plant.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, serde::Serialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, serde::Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Backend {
     /// flexarm's native dynamics (any rotor coupling, RK4 / semi-implicit Euler).

@@ -43,7 +43,9 @@
 use nalgebra::{DMatrix, DVector, Matrix4, SymmetricEigen, Vector4};
 
 /// One uniform stretch of a beam.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct BeamSegment {
     /// Length of the stretch, m.
     pub length_m: f64,
@@ -54,7 +56,9 @@ pub struct BeamSegment {
 }
 
 /// Boundary condition at x = 0 (the right end, x = L, is free).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum LeftEnd {
     /// w(0) = 0 and w′(0) = 0.
@@ -73,7 +77,9 @@ pub enum LeftEnd {
 }
 
 /// A rigid body attached to the beam at one abscissa (hub, payload, patch mass, sensor).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct PointMass {
     /// Abscissa along the beam, m (0 ≤ x ≤ L).
     pub x_m: f64,

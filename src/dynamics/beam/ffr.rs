@@ -82,7 +82,9 @@ pub struct FfrLink {
 
 /// One compliant joint of an [`FfrArmSpec`]: a rotor on the carrier (base or previous link's
 /// tip), a spring k (θ − q) and damper d (θ̇ − q̇) between rotor and link.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct FfrJoint {
     /// Spring stiffness k, N·m/rad.
     pub stiffness_n_m_per_rad: f64,

@@ -79,7 +79,17 @@ pub const DIVERGED_FACTOR: f64 = 1e4;
 pub const GROWTH_RATE_TOL: f64 = 0.02;
 
 /// The control law of a rollout.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    Default,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Law {
     /// V = sat(−K ε(t − τ_d)), K in V per unit strain.
