@@ -1,4 +1,4 @@
-//! The bio-inspired swarm controller (SPEC §3.4, thesis ch.4 §4).
+//! The bio-inspired swarm controller (thesis ch.4 §4).
 //!
 //! Each link is a particle and the end effector the swarm centre. The torque is
 //! τ = τ_id + τ_sw + τ_f: the rigid inverse dynamics along the desired motion, a variable-gain
@@ -43,7 +43,9 @@ impl GainLaw {
 }
 
 /// The default law (module docs): relative growth driven by local and global errors.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 pub struct ProportionalGrowth {
     /// α for [P, D, I], 1/(rad·s).
     pub alpha: [f64; 3],

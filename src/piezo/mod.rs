@@ -1,4 +1,4 @@
-//! Piezoelectric vibration suppression of a flexible beam (SPEC §1 FLP, §2.4, §5; thesis ch.5).
+//! Piezoelectric vibration suppression of a flexible beam (thesis ch.5).
 //!
 //! A planar Euler–Bernoulli beam (aluminium, [`BeamSpec`]) carries one surface-bonded
 //! piezoceramic patch ([`PatchSpec`]) over [x_p, x_p + l_p]. The beam is discretized with the
@@ -82,7 +82,7 @@ fn invalid(what: &str, value: f64, why: &str) -> PiezoError {
 }
 
 /// A rectangular beam of one isotropic material (SI units).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BeamSpec {
     /// Length l_b, m.
@@ -109,7 +109,7 @@ impl BeamSpec {
 }
 
 /// A piezoceramic patch bonded on the top surface (SI units), poled through its thickness.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PatchSpec {
     /// Patch length l_p, m.
@@ -158,13 +158,13 @@ impl PatchSpec {
 }
 
 /// Boundary configuration of the beam.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
 pub enum Mount {
     /// Clamped cantilever.
     Clamped,
     /// Clamped to a hub turning freely (inertia J_h), with a tip mass at x = l_b
-    /// ("flexible link manipulator", SPEC §1 FLP).
+    /// ("flexible link manipulator", thesis ch.5).
     Hub {
         /// Hub inertia, kg·m².
         hub_inertia_kg_m2: f64,
@@ -187,7 +187,9 @@ impl Mount {
 }
 
 /// Which strain the collocated sensor reports (module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Sensor {
     /// Top-surface strain at mid-patch from the element curvature (mean of the two sides if
@@ -199,7 +201,7 @@ pub enum Sensor {
 }
 
 /// The documented FLP configuration file (`scenarios/flp_beam.toml`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FlpFile {
     /// The beam.
@@ -213,7 +215,7 @@ pub struct FlpFile {
 }
 
 /// Hub and tip mass of the flexible-link configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HubSpec {
     /// Hub inertia, kg·m².
@@ -226,7 +228,7 @@ pub struct HubSpec {
 }
 
 /// Numerics of the studies.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StudySpec {
     /// Elements on the uniform mesh (placement grid spacing l_b / elements).

@@ -1,4 +1,4 @@
-//! Batched modal closed loop of the beam with its patch (issue 15 part 6; SPEC §5, thesis
+//! Batched modal closed loop of the beam with its patch (thesis
 //! ch.5 §4): many rollouts of the 1 cm release transient under delayed strain feedback, on the
 //! CPU ([`run_cpu`], rayon over rollouts) or on a wgpu device ([`gpu`], the WGSL twin
 //! `shaders/70_piezo.wgsl`), and the placement × gain × delay sweep built on it ([`sweep`]).
@@ -79,7 +79,17 @@ pub const DIVERGED_FACTOR: f64 = 1e4;
 pub const GROWTH_RATE_TOL: f64 = 0.02;
 
 /// The control law of a rollout.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    Default,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Law {
     /// V = sat(−K ε(t − τ_d)), K in V per unit strain.

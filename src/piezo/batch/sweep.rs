@@ -56,7 +56,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Mount name in a sweep file.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MountName {
     /// Clamped cantilever.
@@ -66,7 +66,7 @@ pub enum MountName {
 }
 
 /// The `[piezo]` table.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PiezoTable {
     /// FLP configuration file, relative to the sweep file (default: the built-in one).
@@ -120,15 +120,18 @@ fn ppf_zeta() -> f64 {
 /// The `[grid]` table: each axis in the sweep files' one spelling, `{ values = [...] }` (or
 /// a plain list), `{ linspace = [lo, hi, n] }` or `{ logspace = [lo, hi, n] }` (see
 /// [`crate::batch::sweep`]).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GridTable {
     /// Patch positions x_p / l_b: each a node k / elements of the mesh whose patch fits,
     /// increasing.
+    #[schemars(with = "serde_json::Value")]
     pub x_frac: toml::Value,
     /// Gains (V/strain; V·s/strain for rate).
+    #[schemars(with = "serde_json::Value")]
     pub gain: toml::Value,
     /// Loop delays, s.
+    #[schemars(with = "serde_json::Value")]
     pub delay_s: toml::Value,
 }
 
@@ -159,13 +162,23 @@ fn axis_values(v: &toml::Value, file: &str, key: &str) -> Result<Vec<f64>, Strin
     crate::batch::sweep::grid_values(v, file, key).map_err(|e| e.to_string())
 }
 
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+/// The piezo sweep file as written.
+#[derive(Debug, Clone, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 struct FileText {
+    /// `"piezo"` (optional: a `[piezo]` table alone marks a piezo sweep).
     #[serde(default)]
     kind: Option<String>,
+    /// The beam, patch, loop and control law.
     piezo: PiezoTable,
+    /// The placement × gain × delay grid.
     grid: GridTable,
+}
+
+/// The JSON schema of the piezo sweep file (every key with its doc comment); the guide's
+/// reference page is generated from it.
+pub fn file_schema() -> schemars::Schema {
+    schemars::schema_for!(FileText)
 }
 
 /// A loaded piezo sweep.
