@@ -1,6 +1,9 @@
 //! `flexarm reproduce --quick`: the verdict table itself (which thesis conclusions hold, which
 //! do not, which cannot follow from the documented design), and run folders that repeat.
 
+use flexarm::reproduce::{
+    Measured, NEAR_PERFECT, Outcome, Status, band_verdict, utc_iso8601,
+};
 use std::path::Path;
 use std::process::Command;
 
@@ -56,6 +59,31 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
     println!("{stdout}");
     let md = std::fs::read_to_string(dir.join("reproduce.md")).unwrap();
     assert!(md.contains("| table | thesis conclusion | verdict here |"));
+    // The header: run kind, version, date (UTC) and command, before anything else.
+    let head: Vec<&str> = md.lines().take(8).collect();
+    assert!(head.contains(&"- run kind: **quick** (`--quick`: one case per table except ch.4 Table 2's three amplitudes; ch.4 Tables 4–5 and orders 7 / 5 / 3 left out)"), "{head:#?}");
+    assert!(head.contains(&format!("- flexarm version: {}", env!("CARGO_PKG_VERSION")).as_str()), "{head:#?}");
+    let date = head
+        .iter()
+        .find_map(|l| l.strip_prefix("- date (UTC): "))
+        .expect("date line");
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs();
+    // Started within the last hour (the string compares as the time it names).
+    assert!(date.len() == 20 && date.ends_with('Z'), "{date}");
+    assert!(date >= utc_iso8601(now - 3600).as_str() && date <= utc_iso8601(now).as_str(), "{date}");
+    let cmd = head
+        .iter()
+        .find_map(|l| l.strip_prefix("- command: `"))
+        .expect("command line");
+    assert!(cmd.contains(" reproduce --quick --out "), "{cmd}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("reproduce.json")).unwrap()).unwrap();
+    assert_eq!(json["header"]["run_kind"], "quick");
+    assert_eq!(json["header"]["version"], env!("CARGO_PKG_VERSION"));
+    assert_eq!(json["header"]["date_utc"], date);
     let mut rd = csv::Reader::from_path(dir.join("verdicts.csv")).unwrap();
     let verdicts: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
     let got: Vec<(String, String)> = verdicts
@@ -119,6 +147,41 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
         "{new:?} vs {old:?}"
     );
     assert!(md.contains("![") && dir.join("figures").join("bars_1.png").exists());
+    // Rows more than 3× off the thesis are flagged with a reason: the rigid shoulder at
+    // [1, 1] (thesis 1.09 %) is; no flag lacks its explanation.
+    let rows = json["rows"].as_array().unwrap();
+    let flagged: Vec<&serde_json::Value> = rows.iter().filter(|r| !r["flag"].is_null()).collect();
+    assert!(
+        flagged.iter().any(|r| r["quantity"] == "shoulder rigid" && r["case"] == "[1, 1]"),
+        "{flagged:#?}"
+    );
+    for r in &flagged {
+        let f = r["flag"].as_str().unwrap();
+        assert!(f.contains("× off the thesis: ") && !f.contains("no explanation"), "{r}");
+    }
+    // ch.3 under the thesis' own simulation conditions: "near-perfect" (RMSE and |SSE| below a
+    // tenth of the best hardware result, NEAR_PERFECT) in the thesis' simulation model and for
+    // the LuGre map on a plant whose friction is that map.
+    let near: Vec<(f64, f64)> = rows
+        .iter()
+        .filter(|r| {
+            r["table"].as_str().unwrap().starts_with("ch.3 in simulation")
+                && r["quantity"] == "RMSE ×1e-2 rad / |SSE| %"
+        })
+        .map(|r| {
+            let v: Vec<f64> = r["ours"]
+                .as_str()
+                .unwrap()
+                .split(['/', '±'])
+                .map(|x| x.trim().parse().unwrap())
+                .collect();
+            (v[0] * 1e-2, v[2])
+        })
+        .collect();
+    assert_eq!(near.len(), 2, "{near:?}");
+    for (rmse, sse) in near {
+        assert!(rmse < NEAR_PERFECT.0 && sse < NEAR_PERFECT.1, "{rmse} rad, {sse} %");
+    }
     // Every run folder holds its scenario, the URDF it names (no absolute path) and plots.
     let case = dir.join("trlfj_composite_1_1");
     let toml = std::fs::read_to_string(case.join("scenario.toml")).unwrap();
@@ -145,4 +208,60 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
         assert_eq!(a["joints"], b["joints"], "{name}");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The verdict logic on made-up numbers: a difference not larger than the sum of the two
+/// run-to-run sensitivities is "within noise", never "holds"; one larger decides.
+#[test]
+fn differences_inside_the_sensitivity_are_within_noise() {
+    let m = |v: f64, n: f64| Measured {
+        value: Some(v),
+        noise: n,
+    };
+    // The old report's "holds: 0.00954 vs 0.00955 rad" with a 1e-5 rad sensitivity each.
+    assert_eq!(Outcome::less(m(0.00954, 1e-5), m(0.00955, 1e-5)), Outcome::WithinNoise);
+    // Noises add: 0.8e-5 + 0.3e-5 > 1e-5.
+    assert_eq!(Outcome::less(m(0.00954, 0.8e-5), m(0.00955, 0.3e-5)), Outcome::WithinNoise);
+    assert_eq!(Outcome::less(m(0.00954, 0.4e-5), m(0.00955, 0.4e-5)), Outcome::Holds);
+    assert_eq!(Outcome::less(m(0.00956, 0.4e-5), m(0.00955, 0.4e-5)), Outcome::Fails);
+    // Unstable: the one that must be smaller fails, the other side holds.
+    let unstable = Measured { value: None, noise: 0.0 };
+    assert_eq!(Outcome::less(unstable, m(1.0, 0.0)), Outcome::Fails);
+    assert_eq!(Outcome::less(m(1.0, 0.0), unstable), Outcome::Holds);
+    // A threshold: 1.49 ± 0.02 is not below 1.5 by more than its noise.
+    assert_eq!(Outcome::below(m(1.49, 0.02), 1.5), Outcome::WithinNoise);
+    assert_eq!(Outcome::below(m(1.40, 0.02), 1.5), Outcome::Holds);
+    // Several amplitudes: one failing decides; else one within noise does.
+    use Outcome::*;
+    assert_eq!(Outcome::all([Holds, WithinNoise, Holds]), WithinNoise);
+    assert_eq!(Outcome::all([Holds, WithinNoise, Fails]), Fails);
+    assert_eq!(Outcome::all([Holds, Holds]), Holds);
+    assert_eq!(Outcome::all([Holds, Holds]).status(), Status::Holds);
+    assert_eq!(WithinNoise.status().label(), "within noise");
+    // Over the gain band.
+    let band = |o: &[Option<Outcome>]| {
+        let b: Vec<(f64, Option<Outcome>, String)> = o
+            .iter()
+            .enumerate()
+            .map(|(i, x)| (i as f64, *x, String::new()))
+            .collect();
+        band_verdict("t", "c".into(), &b).status
+    };
+    assert_eq!(band(&[Some(Holds), Some(Holds)]), Status::Holds);
+    assert_eq!(band(&[Some(Fails), None]), Status::DoesNotHold);
+    assert_eq!(band(&[Some(Holds), Some(WithinNoise)]), Status::WithinNoise);
+    assert_eq!(band(&[Some(Fails), Some(WithinNoise)]), Status::WithinNoise);
+    assert!(matches!(
+        band(&[Some(Holds), Some(Fails), Some(WithinNoise)]),
+        Status::NotReproducible(_)
+    ));
+}
+
+/// The report's UTC date against known instants (leap day, end of year, now-ish).
+#[test]
+fn utc_dates() {
+    assert_eq!(utc_iso8601(0), "1970-01-01T00:00:00Z");
+    assert_eq!(utc_iso8601(951_782_400), "2000-02-29T00:00:00Z");
+    assert_eq!(utc_iso8601(946_684_799), "1999-12-31T23:59:59Z");
+    assert_eq!(utc_iso8601(1_798_000_000), "2026-12-23T04:26:40Z");
 }

@@ -29,6 +29,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+/// The TRLFJ's joints (the start perturbation of its sensitivity runs).
+const TRLFJ_JOINTS: [&str; 2] = ["shoulder", "elbow"];
+/// The SRLFJ's joint.
+const SRLFJ_JOINTS: [&str; 1] = ["joint"];
+
 const TRLFJ: &str = include_str!("../../urdf/trlfj.urdf");
 const SRLFJ: &str = include_str!("../../urdf/srlfj.urdf");
 
@@ -45,7 +50,14 @@ pub struct Row {
     pub thesis: String,
     /// Ours.
     pub ours: String,
+    /// Set when a figure of ours is more than [`FLAG_RATIO`]× off the thesis' (either way):
+    /// the ratio and why.
+    pub flag: Option<String>,
 }
+
+/// Side-by-side rows whose figures differ from the thesis' by more than this factor are
+/// flagged with their explanation.
+pub const FLAG_RATIO: f64 = 3.0;
 
 /// What our simulation says of a thesis conclusion.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -55,6 +67,11 @@ pub enum Status {
     Holds,
     /// The conclusion does not hold.
     DoesNotHold,
+    /// The difference that would decide it is not larger than its run-to-run sensitivity
+    /// (the change of the compared numbers when the start is perturbed by
+    /// [`START_PERTURBATION_RAD`]): neither "holds" nor "does not hold" can be told apart from
+    /// noise.
+    WithinNoise,
     /// The conclusion cannot follow from the design the thesis documents (the reason says
     /// why): no documented gain, limit or model choice produces it, so neither a "holds" nor
     /// a "does not hold" would be a statement about the thesis.
@@ -70,11 +87,12 @@ impl Status {
             Status::DoesNotHold
         }
     }
-    /// Short label: "holds", "does not hold", "not reproducible".
+    /// Short label: "holds", "does not hold", "within noise", "not reproducible".
     pub fn label(&self) -> &'static str {
         match self {
             Status::Holds => "holds",
             Status::DoesNotHold => "does not hold",
+            Status::WithinNoise => "within noise",
             Status::NotReproducible(_) => "not reproducible",
         }
     }
@@ -127,15 +145,234 @@ impl Verdict {
             evidence,
         }
     }
+    /// A verdict from the outcome of its comparisons.
+    fn from_outcome(table: &str, conclusion: String, o: Outcome, evidence: String) -> Verdict {
+        Verdict {
+            table: table.into(),
+            conclusion,
+            status: o.status(),
+            evidence,
+        }
+    }
     /// Whether the conclusion holds.
     pub fn holds(&self) -> bool {
         self.status == Status::Holds
     }
 }
 
+/// Start perturbation of the sensitivity runs, rad: every compared run is repeated with each
+/// link (and its motor) starting this far from rest at 0, and the change of a compared number
+/// is its run-to-run sensitivity.
+pub const START_PERTURBATION_RAD: f64 = 1e-7;
+
+/// A compared number with its run-to-run sensitivity: `value` from the nominal run (None:
+/// unstable), `noise` = |value − value of the perturbed run| (infinite when only one of the
+/// two runs diverged).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measured {
+    /// The nominal value (None: the run diverged).
+    pub value: Option<f64>,
+    /// Its run-to-run sensitivity, same unit, ≥ 0.
+    pub noise: f64,
+}
+
+impl Measured {
+    /// From the nominal and the perturbed run's values.
+    pub fn new(nominal: Option<f64>, perturbed: Option<f64>) -> Measured {
+        let noise = match (nominal, perturbed) {
+            (Some(a), Some(b)) => (a - b).abs(),
+            (None, None) => 0.0,
+            _ => f64::INFINITY,
+        };
+        Measured {
+            value: nominal,
+            noise,
+        }
+    }
+    /// An exact number (an analysis, not a run): no noise.
+    pub fn exact(v: f64) -> Measured {
+        Measured {
+            value: Some(v),
+            noise: 0.0,
+        }
+    }
+    /// `f` of the nominal and of the perturbed run.
+    fn of(r: &(RunResult, RunResult), f: impl Fn(&RunResult) -> Option<f64>) -> Measured {
+        Measured::new(f(&r.0), f(&r.1))
+    }
+    /// `k × self`.
+    pub fn scale(self, k: f64) -> Measured {
+        Measured {
+            value: self.value.map(|v| v * k),
+            noise: self.noise * k.abs(),
+        }
+    }
+    /// The sum of two measured numbers (noises add).
+    pub fn plus(self, o: Measured) -> Measured {
+        Measured {
+            value: self.value.zip(o.value).map(|(a, b)| a + b),
+            noise: self.noise + o.noise,
+        }
+    }
+    /// |value|.
+    pub fn abs(self) -> Measured {
+        Measured {
+            value: self.value.map(f64::abs),
+            ..self
+        }
+    }
+    /// "v ± n" with `digits` decimals after scaling by `scale` ("unstable" for None).
+    pub fn fmt(&self, scale: f64, digits: usize) -> String {
+        match self.value {
+            Some(v) => format!(
+                "{:.*} ± {:.*}",
+                digits,
+                v * scale,
+                digits,
+                self.noise * scale.abs()
+            ),
+            None => "unstable".into(),
+        }
+    }
+}
+
+/// The outcome of one comparison of measured numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// It holds by more than the margin.
+    Holds,
+    /// It fails by more than the margin (or the run that must be better diverged).
+    Fails,
+    /// The difference is not larger than the margin (the sum of the run-to-run
+    /// sensitivities of the numbers compared).
+    WithinNoise,
+}
+
+impl Outcome {
+    /// `a < b`, decided with the margin `a.noise + b.noise`: an unstable `a` fails, an unstable
+    /// `b` against a stable `a` holds.
+    pub fn less(a: Measured, b: Measured) -> Outcome {
+        match (a.value, b.value) {
+            (None, _) => Outcome::Fails,
+            (Some(_), None) => Outcome::Holds,
+            (Some(x), Some(y)) => {
+                let margin = a.noise + b.noise;
+                if (y - x).abs() <= margin {
+                    Outcome::WithinNoise
+                } else if x < y {
+                    Outcome::Holds
+                } else {
+                    Outcome::Fails
+                }
+            }
+        }
+    }
+    /// `a < threshold` (an exact number), margin `a.noise`.
+    pub fn below(a: Measured, threshold: f64) -> Outcome {
+        Outcome::less(a, Measured::exact(threshold))
+    }
+    /// All of several comparisons: fails if any fails by more than its margin, else within
+    /// noise if any is, else holds.
+    pub fn all(outcomes: impl IntoIterator<Item = Outcome>) -> Outcome {
+        let mut noise = false;
+        for o in outcomes {
+            match o {
+                Outcome::Fails => return Outcome::Fails,
+                Outcome::WithinNoise => noise = true,
+                Outcome::Holds => {}
+            }
+        }
+        if noise {
+            Outcome::WithinNoise
+        } else {
+            Outcome::Holds
+        }
+    }
+    /// The verdict status.
+    pub fn status(self) -> Status {
+        match self {
+            Outcome::Holds => Status::Holds,
+            Outcome::Fails => Status::DoesNotHold,
+            Outcome::WithinNoise => Status::WithinNoise,
+        }
+    }
+}
+
+/// What was run: the report's first lines.
+#[derive(Debug, Clone, Serialize)]
+pub struct Header {
+    /// "quick" (`--quick`: the CI subset) or "full".
+    pub run_kind: String,
+    /// flexarm's version (Cargo package version).
+    pub version: String,
+    /// When the run started, UTC, ISO 8601 (`2026-12-22T02:34:48Z`).
+    pub date_utc: String,
+    /// The command line of the process that ran it.
+    pub command: String,
+    /// Start perturbation of the sensitivity runs, rad ([`START_PERTURBATION_RAD`]).
+    pub start_perturbation_rad: f64,
+}
+
+impl Header {
+    /// The header of a run started now by this process.
+    pub fn now(quick: bool) -> Header {
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        Header {
+            run_kind: if quick { "quick" } else { "full" }.into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            date_utc: utc_iso8601(secs),
+            command: std::env::args()
+                .map(|a| shell_quote(&a))
+                .collect::<Vec<_>>()
+                .join(" "),
+            start_perturbation_rad: START_PERTURBATION_RAD,
+        }
+    }
+}
+
+/// An argument as a POSIX shell would need it written (single-quoted when it holds anything
+/// but letters, digits and `-_./=:,+@%`).
+fn shell_quote(a: &str) -> String {
+    if !a.is_empty()
+        && a
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c))
+    {
+        a.to_string()
+    } else {
+        format!("'{}'", a.replace('\'', "'\\''"))
+    }
+}
+
+/// Seconds since 1970-01-01T00:00:00Z as `YYYY-MM-DDThh:mm:ssZ` (proleptic Gregorian
+/// calendar; days to civil date by Hinnant's `civil_from_days`).
+pub fn utc_iso8601(secs: u64) -> String {
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
 /// Everything `reproduce` produced.
 #[derive(Debug, Clone, Serialize)]
 pub struct Reproduction {
+    /// What was run.
+    pub header: Header,
     /// Side-by-side rows.
     pub rows: Vec<Row>,
     /// Verdicts.
@@ -312,6 +549,45 @@ impl Ctx {
         report::write_all(&dir, &r)?;
         self.bar.inc(1);
         Ok((sc, r))
+    }
+}
+
+impl Ctx {
+    /// [`Ctx::run`], then the same scenario with every joint of `joints` starting
+    /// [`START_PERTURBATION_RAD`] off (link and motor; not written to disk): the pair from
+    /// which [`Measured`] takes each compared number's run-to-run sensitivity.
+    fn run_measured(
+        &self,
+        name: &str,
+        toml: &str,
+        urdf_text: &str,
+        urdf_name: &str,
+        joints: &[&str],
+    ) -> Result<(Scenario, (RunResult, RunResult)), ReproduceError> {
+        let (sc, r) = self.run(name, toml, urdf_text, urdf_name)?;
+        let pname = format!("{name} (start +{START_PERTURBATION_RAD:e} rad)");
+        if self
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::SeqCst))
+        {
+            return Err(ReproduceError::Interrupted {
+                before: pname,
+                done: self.bar.position(),
+                verdicts: 0,
+            });
+        }
+        let q = joints
+            .iter()
+            .map(|j| format!("{j} = {START_PERTURBATION_RAD:e}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let perturbed = format!("{toml}\n[initial]\nq_link = {{ {q} }}\n");
+        let psc = assemble(name, &perturbed, urdf_text, urdf_name)?;
+        self.bar.set_message(pname);
+        let rp = runner::run(&psc, RunOptions::default())?;
+        self.bar.inc(1);
+        Ok((sc, (r, rp)))
     }
 }
 
@@ -502,6 +778,7 @@ pub fn reproduce_with(
     } else {
         indicatif::ProgressBar::hidden()
     };
+    let header = Header::now(quick);
     let ctx = Ctx {
         out: out.to_path_buf(),
         bar,
@@ -512,14 +789,17 @@ pub fn reproduce_with(
     let mut verdicts = vec![];
     let res = (|| {
         gain_units_analysis(&mut rows, &mut verdicts)?;
-        motor_loop_evidence(&ctx, &mut rows)?;
+        motor_loop_evidence(&ctx, quick, &mut rows)?;
         trlfj_composite_vs_rigid(&ctx, quick, &mut rows, &mut verdicts)?;
         rotor_coupling_claim(&ctx, &mut rows, &mut verdicts)?;
         trlfj_swarm(&ctx, quick, &mut rows, &mut verdicts)?;
-        srlfj_compensators(&ctx, quick, &mut rows, &mut verdicts)
+        let realistic = srlfj_compensators(&ctx, quick, &mut rows, &mut verdicts)?;
+        ch3_simulation_conditions(&ctx, quick, &realistic, &mut rows, &mut verdicts)
     })();
     ctx.bar.finish_and_clear();
+    flag_rows(&mut rows);
     let rep = Reproduction {
+        header,
         rows,
         verdicts,
         histories: ctx.histories.take(),
@@ -599,6 +879,7 @@ fn gain_units_analysis(
             });
             worst.insert((units, kind), re);
             rows.push(Row {
+                flag: None,
                 table: table.into(),
                 case: format!("{kind}, gain_units = {units}"),
                 quantity: "max Re of the closed-loop poles [1/s] (at Hz)".into(),
@@ -669,7 +950,10 @@ fn torque_stats(r: &RunResult, j: usize) -> (f64, f64, f64) {
 /// The evidence behind [`VELOCITY_ESTIMATE`]: the TRLFJ composite controller at [1.0, 1.0]
 /// with the thesis' shoulder motor PD (K_p = 500, K_d = 40 on J = 0.011 kg·m², sampled at
 /// 1 kHz) under both velocity estimates at 50 Hz, amplifier limits on.
-fn motor_loop_evidence(ctx: &Ctx, rows: &mut Vec<Row>) -> Result<(), ReproduceError> {
+///
+/// `quick` runs the two cases the verdict on the choice rests on (filtered difference at 25 and
+/// 50 Hz).
+fn motor_loop_evidence(ctx: &Ctx, quick: bool, rows: &mut Vec<Row>) -> Result<(), ReproduceError> {
     let table =
         "plant: shoulder motor loop (TRLFJ composite [1.0, 1.0], 1 kHz, 0.0015 rad encoders)";
     let joints = [("shoulder", "trlfj_shoulder"), ("elbow", "trlfj_elbow")];
@@ -686,6 +970,9 @@ fn motor_loop_evidence(ctx: &Ctx, rows: &mut Vec<Row>) -> Result<(), ReproduceEr
         ),
     ] {
         for hz in [15.0, 25.0, 50.0, 100.0] {
+            if quick && (key != VELOCITY_ESTIMATE.0 || !(hz == 25.0 || hz == 50.0)) {
+                continue;
+            }
             let name = format!("plant_velocity_{stem}_{hz}");
             let plant = plant_block_with(&joints, (key, hz));
             let controller = trlfj_controller("composite", THESIS_GAINS);
@@ -693,6 +980,7 @@ fn motor_loop_evidence(ctx: &Ctx, rows: &mut Vec<Row>) -> Result<(), ReproduceEr
             let (_, r) = ctx.run(&name, &toml, TRLFJ, "trlfj.urdf")?;
             let (peak, p95, chatter) = torque_stats(&r, 0);
             rows.push(Row {
+                flag: None,
                 table: table.into(),
                 case: format!("{what} {hz} Hz"),
                 quantity:
@@ -738,11 +1026,12 @@ fn trlfj_composite_vs_rigid(
                 2.0,
                 &trlfj_controller(kind, THESIS_GAINS),
             );
-            let (sc, r) = ctx.run(&name, &toml, TRLFJ, "trlfj.urdf")?;
+            let (sc, r) = ctx.run_measured(&name, &toml, TRLFJ, "trlfj.urdf", &TRLFJ_JOINTS)?;
             res.push(r);
             rigid_sc = Some(sc);
         }
-        let (c, r) = (&res[0], &res[1]);
+        let (cm, rm) = (&res[0], &res[1]);
+        let (c, r) = (&cm.0, &rm.0);
         let case = format!("[{}, {}]", qf[0], qf[1]);
         if rigid_base.is_none() {
             let curves = |j: usize| {
@@ -764,12 +1053,9 @@ fn trlfj_composite_vs_rigid(
                 ],
             )?;
         }
-        let ours = [
-            max_norm(c, 0),
-            max_norm(r, 0),
-            max_norm(c, 1),
-            max_norm(r, 1),
-        ];
+        let mn = |x: &(RunResult, RunResult), j: usize| Measured::of(x, |r| max_norm(r, j));
+        let ms = [mn(cm, 0), mn(rm, 0), mn(cm, 1), mn(rm, 1)];
+        let ours = ms.map(|m| m.value);
         for (k, label) in [
             "shoulder CSTT",
             "shoulder rigid",
@@ -780,6 +1066,7 @@ fn trlfj_composite_vs_rigid(
         .enumerate()
         {
             rows.push(Row {
+                flag: None,
                 table: table.into(),
                 case: case.clone(),
                 quantity: label.to_string(),
@@ -787,23 +1074,19 @@ fn trlfj_composite_vs_rigid(
                 ours: fmt_e(ours[k], 1.0, 3),
             });
         }
-        let beats = (0..2).all(|j| match (max_norm(c, j), max_norm(r, j)) {
-            (Some(a), Some(b)) => a < b,
-            (Some(_), None) => true,
-            _ => false,
-        });
-        verdicts.push(Verdict {
-            table: table.into(),
-            conclusion: format!("composite beats rigid at {case} (both joints)"),
-            status: Status::from_bool(beats),
-            evidence: format!(
+        let beats = Outcome::all([Outcome::less(ms[0], ms[1]), Outcome::less(ms[2], ms[3])]);
+        verdicts.push(Verdict::from_outcome(
+            table,
+            format!("composite beats rigid at {case} (both joints)"),
+            beats,
+            format!(
                 "max norm. error composite {} / {} %, rigid {} / {} %",
-                fmt_e(ours[0], 1.0, 3),
-                fmt_e(ours[2], 1.0, 3),
-                fmt_e(ours[1], 1.0, 3),
-                fmt_e(ours[3], 1.0, 3)
+                ms[0].fmt(1.0, 3),
+                ms[2].fmt(1.0, 3),
+                ms[1].fmt(1.0, 3),
+                ms[3].fmt(1.0, 3)
             ),
-        });
+        ));
         if rigid_base.is_none() {
             rigid_base = Some([ours[1], ours[3]]);
         }
@@ -845,9 +1128,11 @@ fn trlfj_composite_vs_rigid(
         // at [1.0, 1.0]) lies below the lag; on the elbow the quasi-static balance is only an
         // estimate (its spring mode is 4× faster and the shoulder's motion drives it), and
         // the evidence gives its numbers too.
-        let follows =
-            matches!((ours[1], ours[0]), (Some(rg), Some(cs)) if rg >= bound[0] && cs < bound[0]);
-        verdicts.push(Verdict::from_bool(
+        let follows = Outcome::all([
+            Outcome::less(Measured::exact(bound[0]), ms[1]),
+            Outcome::below(ms[0], bound[0]),
+        ]);
+        verdicts.push(Verdict::from_outcome(
             table,
             format!(
                 "(follows from the thesis' design) at {case} the rigid shoulder error is at least \
@@ -858,10 +1143,10 @@ fn trlfj_composite_vs_rigid(
                 "deflection lag max (σ0/k)·K_p/(K_p + K_L) {:.3} / {:.3} %; rigid {} / {} %, composite {} / {} % (shoulder / elbow)",
                 bound[0],
                 bound[1],
-                fmt_e(ours[1], 1.0, 3),
-                fmt_e(ours[3], 1.0, 3),
-                fmt_e(ours[0], 1.0, 3),
-                fmt_e(ours[2], 1.0, 3)
+                ms[1].fmt(1.0, 3),
+                ms[3].fmt(1.0, 3),
+                ms[0].fmt(1.0, 3),
+                ms[2].fmt(1.0, 3)
             ),
         ));
     }
@@ -935,23 +1220,26 @@ fn rotor_coupling_claim(
                     plant,
                     edits,
                 );
-                let r = ctx.run(&name, &toml, TRLFJ, "trlfj.urdf")?.1;
+                let r = ctx
+                    .run_measured(&name, &toml, TRLFJ, "trlfj.urdf", &TRLFJ_JOINTS)?
+                    .1;
                 let e = [
-                    r.summary.joints[0].max_abs_err_rad,
-                    r.summary.joints[1].max_abs_err_rad,
+                    Measured::of(&r, |r| r.summary.joints[0].max_abs_err_rad),
+                    Measured::of(&r, |r| r.summary.joints[1].max_abs_err_rad),
                 ];
                 rows.push(Row {
+                    flag: None,
                     table: table.into(),
                     case: format!("{case}internal model {label}"),
                     quantity: "max err s/e [rad]".into(),
                     thesis: thesis.into(),
                     ours: format!(
                         "{} / {}",
-                        fmt_e(e[0], 1.0, digits),
-                        fmt_e(e[1], 1.0, digits)
+                        fmt_e(e[0].value, 1.0, digits),
+                        fmt_e(e[1].value, 1.0, digits)
                     ),
                 });
-                errs.push(e);
+                errs.push(e[0].plus(e[1]));
             }
             Ok::<_, ReproduceError>(errs)
         };
@@ -975,27 +1263,26 @@ fn rotor_coupling_claim(
         6,
         "—",
     )?;
-    let sum = |e: &[Option<f64>; 2]| e.iter().map(|v| v.unwrap_or(f64::INFINITY)).sum::<f64>();
-    verdicts.push(Verdict {
-        table: table.into(),
-        conclusion: "with direct-drive rotors, the full-coupling composite controller is more accurate than the reduced one".into(),
-        status: Status::from_bool(sum(&errs_dd[0]) < sum(&errs_dd[1])),
-        evidence: format!(
-            "sum of max link errors: full {:.2e} rad, reduced {:.2e} rad",
-            sum(&errs_dd[0]),
-            sum(&errs_dd[1])
+    verdicts.push(Verdict::from_outcome(
+        table,
+        "with direct-drive rotors, the full-coupling composite controller is more accurate than the reduced one".into(),
+        Outcome::less(errs_dd[0], errs_dd[1]),
+        format!(
+            "sum of max link errors: full {} rad, reduced {} rad",
+            errs_dd[0].fmt(1.0, 7),
+            errs_dd[1].fmt(1.0, 7)
         ),
-    });
-    verdicts.push(Verdict {
-        table: table.into(),
-        conclusion: "a composite controller built on the full rotor-coupling model is more accurate than one on the reduced model".into(),
-        status: Status::from_bool(sum(&errs[0]) < sum(&errs[1])),
-        evidence: format!(
-            "sum of max link errors: full {:.5} rad, reduced {:.5} rad (gear ratios 80 / 100: the J/N coupling is small)",
-            sum(&errs[0]),
-            sum(&errs[1])
+    ));
+    verdicts.push(Verdict::from_outcome(
+        table,
+        "a composite controller built on the full rotor-coupling model is more accurate than one on the reduced model".into(),
+        Outcome::less(errs[0], errs[1]),
+        format!(
+            "sum of max link errors: full {} rad, reduced {} rad (gear ratios 80 / 100: the J/N coupling is small)",
+            errs[0].fmt(1.0, 5),
+            errs[1].fmt(1.0, 5)
         ),
-    });
+    ));
     Ok(())
 }
 
@@ -1003,18 +1290,25 @@ fn tip_mm(r: &RunResult) -> Option<f64> {
     r.summary.tip.as_ref().map(|t| t.max_err_m * 1e3)
 }
 
-/// ch.4 Tables 2–5: swarm + LuGre-PD on the TRLFJ.
+/// ch.4 Tables 2–5: swarm + LuGre-PD on the TRLFJ. Table 2's conclusion is about every
+/// amplitude, so all three run also in `quick`; Tables 4 and 5 only in a full run.
 fn trlfj_swarm(
     ctx: &Ctx,
     quick: bool,
     rows: &mut Vec<Row>,
     verdicts: &mut Vec<Verdict>,
 ) -> Result<(), ReproduceError> {
-    let swarm =
-        |name: &str, q: f64, tf: f64, gains: [[f64; 3]; 2]| -> Result<RunResult, ReproduceError> {
-            let toml = trlfj_toml(name, q, q, tf, &trlfj_controller("swarm", gains));
-            Ok(ctx.run(name, &toml, TRLFJ, "trlfj.urdf")?.1)
-        };
+    let swarm = |name: &str,
+                 q: f64,
+                 tf: f64,
+                 gains: [[f64; 3]; 2]|
+     -> Result<(RunResult, RunResult), ReproduceError> {
+        let toml = trlfj_toml(name, q, q, tf, &trlfj_controller("swarm", gains));
+        Ok(ctx
+            .run_measured(name, &toml, TRLFJ, "trlfj.urdf", &TRLFJ_JOINTS)?
+            .1)
+    };
+    let tip = |x: &(RunResult, RunResult)| Measured::of(x, tip_mm);
     // Table 2: amplitudes.
     let t2 = "ch.4 Table 2 (TRLFJ swarm, t_f = 4 s)";
     let amps: &[(f64, &str, &str, &str)] = &[
@@ -1022,16 +1316,21 @@ fn trlfj_swarm(
         (1.5, "0.0058 / 0.015", "0.39 / 1.02", "2.0 mm"),
         (2.5, "0.015 / 0.019", "0.60 / 0.77", "(unreadable)"),
     ];
-    let n = if quick { 1 } else { amps.len() };
-    let mut worst_norm: f64 = 0.0;
-    let mut all_stable = true;
-    for (q, err, norm, tip) in &amps[..n] {
-        let r = swarm(&format!("trlfj_swarm_{q}"), *q, 4.0, THESIS_GAINS)?;
+    let mut per_amp = vec![];
+    let mut evidence = vec![];
+    for (q, err, norm, tipth) in amps {
+        let rr = swarm(&format!("trlfj_swarm_{q}"), *q, 4.0, THESIS_GAINS)?;
+        let r = &rr.0;
         let j = &r.summary.joints;
-        all_stable &= r.summary.stable;
-        for jj in j {
-            worst_norm = worst_norm.max(jj.max_norm_err_pct.unwrap_or(f64::INFINITY));
-        }
+        let norms: Vec<Measured> = (0..2)
+            .map(|k| Measured::of(&rr, |r| r.summary.joints[k].max_norm_err_pct))
+            .collect();
+        per_amp.push(Outcome::all(norms.iter().map(|m| Outcome::below(*m, 1.5))));
+        evidence.push(format!(
+            "q_f = {q}: {} / {} %",
+            norms[0].fmt(1.0, 3),
+            norms[1].fmt(1.0, 3)
+        ));
         let pair = |a: Option<f64>, b: Option<f64>, d| {
             format!("{} / {}", fmt_e(a, 1.0, d), fmt_e(b, 1.0, d))
         };
@@ -1048,11 +1347,12 @@ fn trlfj_swarm(
             ),
             (
                 "max tip error",
-                tip.to_string(),
-                format!("{} mm", fmt_e(tip_mm(&r), 1.0, 2)),
+                tipth.to_string(),
+                format!("{} mm", fmt_e(tip_mm(r), 1.0, 2)),
             ),
         ] {
             rows.push(Row {
+                flag: None,
                 table: t2.into(),
                 case: format!("q_f = {q}"),
                 quantity: quantity.into(),
@@ -1061,12 +1361,16 @@ fn trlfj_swarm(
             });
         }
     }
-    verdicts.push(Verdict {
-        table: t2.into(),
-        conclusion: "swarm tracks every amplitude stably within 1.5 % normalized error".into(),
-        status: Status::from_bool(all_stable && worst_norm < 1.5),
-        evidence: format!("worst max normalized error {worst_norm:.3} %"),
-    });
+    verdicts.push(Verdict::from_outcome(
+        t2,
+        "swarm tracks every amplitude (q_f = 0.5, 1.5, 2.5 rad) stably within 1.5 % normalized error"
+            .into(),
+        Outcome::all(per_amp),
+        format!(
+            "max normalized error s/e: {}",
+            evidence.join("; ")
+        ),
+    ));
     // Table 3: swarm vs rigid at 1.0 rad.
     let t3 = "ch.4 Table 3 (TRLFJ, q_f = 1.0, t_f = 4 s)";
     let s1 = swarm("trlfj_swarm_1.0", 1.0, 4.0, THESIS_GAINS)?;
@@ -1078,13 +1382,14 @@ fn trlfj_swarm(
         &trlfj_controller("rigid", THESIS_GAINS),
     );
     let r1 = ctx
-        .run("trlfj_rigid_tf4_1.0", &toml, TRLFJ, "trlfj.urdf")?
+        .run_measured("trlfj_rigid_tf4_1.0", &toml, TRLFJ, "trlfj.urdf", &TRLFJ_JOINTS)?
         .1;
     for (label, th, r) in [
-        ("swarm", "0.0065 / 0.0063 rad, 3.6 mm", &s1),
-        ("rigid", "0.035 / 0.020 rad, 17 mm", &r1),
+        ("swarm", "0.0065 / 0.0063 rad, 3.6 mm", &s1.0),
+        ("rigid", "0.035 / 0.020 rad, 17 mm", &r1.0),
     ] {
         rows.push(Row {
+            flag: None,
             table: t3.into(),
             case: label.into(),
             quantity: "max err s/e, max tip".into(),
@@ -1104,26 +1409,18 @@ fn trlfj_swarm(
             "tip error",
             "‖p − p_d‖ [mm]",
             vec![
-                ("swarm".to_string(), &s1.series.t[..], tip_err_mm(&s1)),
-                ("rigid".to_string(), &r1.series.t[..], tip_err_mm(&r1)),
+                ("swarm".to_string(), &s1.0.series.t[..], tip_err_mm(&s1.0)),
+                ("rigid".to_string(), &r1.0.series.t[..], tip_err_mm(&r1.0)),
             ],
         )],
     )?;
-    let (ts, tr) = (tip_mm(&s1), tip_mm(&r1));
-    verdicts.push(Verdict {
-        table: t3.into(),
-        conclusion: "swarm max tip error ≥ 3× smaller than rigid".into(),
-        status: Status::from_bool(match (ts, tr) {
-            (Some(a), Some(b)) => b >= 3.0 * a,
-            (Some(_), None) => true,
-            _ => false,
-        }),
-        evidence: format!(
-            "swarm {} mm, rigid {} mm",
-            fmt_e(ts, 1.0, 2),
-            fmt_e(tr, 1.0, 2)
-        ),
-    });
+    let (ts, tr) = (tip(&s1), tip(&r1));
+    verdicts.push(Verdict::from_outcome(
+        t3,
+        "swarm max tip error ≥ 3× smaller than rigid".into(),
+        Outcome::less(ts.scale(3.0), tr),
+        format!("swarm {} mm, rigid {} mm", ts.fmt(1.0, 3), tr.fmt(1.0, 3)),
+    ));
     if quick {
         return Ok(());
     }
@@ -1136,9 +1433,11 @@ fn trlfj_swarm(
     ];
     let mut sh = vec![];
     for (tf, th) in speeds {
-        let r = swarm(&format!("trlfj_swarm_1.5_tf{tf}"), 1.5, tf, THESIS_GAINS)?;
-        sh.push(r.summary.joints[0].max_abs_err_rad);
+        let rr = swarm(&format!("trlfj_swarm_1.5_tf{tf}"), 1.5, tf, THESIS_GAINS)?;
+        sh.push(Measured::of(&rr, |r| r.summary.joints[0].max_abs_err_rad));
+        let r = &rr.0;
         rows.push(Row {
+            flag: None,
             table: t4.into(),
             case: format!("t_f = {tf} s"),
             quantity: "max err s/e [rad]".into(),
@@ -1150,58 +1449,62 @@ fn trlfj_swarm(
             ),
         });
     }
-    let grows = sh.windows(2).all(|w| match (w[0], w[1]) {
-        (Some(a), Some(b)) => b > a,
-        _ => false,
-    });
-    verdicts.push(Verdict {
-        table: t4.into(),
-        conclusion: "the shoulder error grows with speed (t_f = 4 → 3 → 2.5 s)".into(),
-        status: Status::from_bool(grows),
-        evidence: format!(
+    verdicts.push(Verdict::from_outcome(
+        t4,
+        "the shoulder error grows with speed (t_f = 4 → 3 → 2.5 s)".into(),
+        Outcome::all(sh.windows(2).map(|w| Outcome::less(w[0], w[1]))),
+        format!(
             "shoulder max error {} rad",
             sh.iter()
-                .map(|v| fmt_e(*v, 1.0, 4))
+                .map(|v| v.fmt(1.0, 5))
                 .collect::<Vec<_>>()
                 .join(" → ")
         ),
-    });
+    ));
     // Table 5: ±20 % initial gains.
     let t5 = "ch.4 Table 5 (TRLFJ swarm, q_f = 1.5, t_f = 4 s)";
     let mut tips = vec![];
     for f in [0.8, 1.0, 1.2] {
         let g = THESIS_GAINS.map(|row| row.map(|k| k * f));
-        let r = swarm(&format!("trlfj_swarm_1.5_gains{f}"), 1.5, 4.0, g)?;
-        tips.push(tip_mm(&r));
+        let rr = swarm(&format!("trlfj_swarm_1.5_gains{f}"), 1.5, 4.0, g)?;
+        tips.push(tip(&rr));
         rows.push(Row {
+            flag: None,
             table: t5.into(),
             case: format!("initial gains ×{f}"),
             quantity: "max tip error".into(),
             thesis: "1.8–2.3 mm over ±20 %".into(),
-            ours: format!("{} mm", fmt_e(tip_mm(&r), 1.0, 2)),
+            ours: format!("{} mm", fmt_e(tip_mm(&rr.0), 1.0, 2)),
         });
     }
-    let vals: Vec<f64> = tips.iter().flatten().copied().collect();
-    let spread = if vals.len() == 3 {
-        let lo = vals.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = vals.iter().copied().fold(0.0, f64::max);
-        (hi - lo) / vals[1]
-    } else {
-        f64::INFINITY
+    // Spread (max − min) / nominal, its noise the sum of the extremes' noises over the nominal.
+    let spread = match (tips[0].value, tips[1].value, tips[2].value) {
+        (Some(a), Some(n), Some(b)) => {
+            let (lo, hi) = (a.min(n).min(b), a.max(n).max(b));
+            let noise: f64 = tips.iter().map(|m| m.noise).sum::<f64>() / n;
+            Measured {
+                value: Some((hi - lo) / n),
+                noise,
+            }
+        }
+        _ => Measured {
+            value: None,
+            noise: 0.0,
+        },
     };
-    verdicts.push(Verdict {
-        table: t5.into(),
-        conclusion: "±20 % initial gains change the max tip error by less than ±25 %".into(),
-        status: Status::from_bool(spread < 0.5),
-        evidence: format!(
-            "max tip errors {} mm for ×0.8 / ×1 / ×1.2 (spread {:.0} % of nominal)",
+    verdicts.push(Verdict::from_outcome(
+        t5,
+        "±20 % initial gains change the max tip error by less than ±25 %".into(),
+        Outcome::below(spread, 0.5),
+        format!(
+            "max tip errors {} mm for ×0.8 / ×1 / ×1.2 (spread {} % of nominal)",
             tips.iter()
-                .map(|v| fmt_e(*v, 1.0, 2))
+                .map(|v| v.fmt(1.0, 3))
                 .collect::<Vec<_>>()
                 .join(" / "),
-            spread * 100.0
+            spread.fmt(100.0, 1)
         ),
-    });
+    ));
     Ok(())
 }
 
@@ -1219,8 +1522,28 @@ fn trlfj_swarm(
 /// "not reproducible" when it depends on the undocumented gain.
 pub const SRLFJ_KP_BAND: [f64; 5] = [6.0, 8.0, 10.0, 12.0, 16.0];
 
-/// SRLFJ scenario text (link PD with K_P = `kp` N·m/rad, K_D = `kp` / 10, torque units).
+/// SRLFJ scenario text (link PD with K_P = `kp` N·m/rad, K_D = `kp` / 10, torque units) on
+/// the realistic plant.
 fn srlfj_toml(name: &str, kp: f64, order: u32, kind: &str, compensator: &str) -> String {
+    srlfj_toml_on(
+        name,
+        kp,
+        order,
+        kind,
+        compensator,
+        &plant_block(&[("joint", "srlfj")]),
+    )
+}
+
+/// [`srlfj_toml`] with a given `[plant]` block.
+fn srlfj_toml_on(
+    name: &str,
+    kp: f64,
+    order: u32,
+    kind: &str,
+    compensator: &str,
+    plant: &str,
+) -> String {
     let kd = kp / 10.0;
     format!(
         "name = \"{name}\"\nrobot = \"srlfj.urdf\"\n\n[simulation]\ndt = 1e-4\nduration = 3.0\n\
@@ -1228,93 +1551,110 @@ fn srlfj_toml(name: &str, kp: f64, order: u32, kind: &str, compensator: &str) ->
          gain_units = \"torque\"\ngains = {{ joint = [{kp:?}, {kd:?}, 0.0] }}\n{compensator}\n\n[trajectory]\n\
          joint = {{ kind = \"polynomial\", order = {order}, target = 0.5, duration = 2.0 }}\n\n\
          [identification]\nbreakaway_rate = 0.05\nbreakaway_threshold_rad = 3e-3\n",
-        plant = plant_block(&[("joint", "srlfj")]),
     )
 }
 
-/// Outcome of one conclusion over [`SRLFJ_KP_BAND`]: per gain, holds? (None: could not be
-/// evaluated, e.g. no ramp) and the numbers.
-type BandOutcome = Vec<(f64, Option<bool>, String)>;
+/// Outcome of one conclusion over [`SRLFJ_KP_BAND`]: per gain, the outcome (None: could not
+/// be evaluated, e.g. no ramp) and the numbers.
+pub type BandOutcome = Vec<(f64, Option<Outcome>, String)>;
 
-/// The verdict of a conclusion evaluated over the gain band.
-fn band_verdict(table: &str, conclusion: String, out: &BandOutcome) -> Verdict {
+/// The verdict of a conclusion evaluated over the gain band: holds (does not hold) when it
+/// holds (fails) by more than the noise at every gain; not reproducible when it holds at some
+/// gains and fails at others; within noise when the gains it is not decided at are within
+/// noise.
+pub fn band_verdict(table: &str, conclusion: String, out: &BandOutcome) -> Verdict {
     let evidence = out
         .iter()
         .map(|(k, _, e)| format!("K_P = {k}: {e}"))
         .collect::<Vec<_>>()
         .join("; ");
-    let held: Vec<f64> = out
-        .iter()
-        .filter(|(_, h, _)| *h == Some(true))
-        .map(|(k, _, _)| *k)
-        .collect();
-    let failed: Vec<f64> = out
-        .iter()
-        .filter(|(_, h, _)| *h != Some(true))
-        .map(|(k, _, _)| *k)
-        .collect();
+    let pick = |f: &dyn Fn(&Option<Outcome>) -> bool| -> Vec<f64> {
+        out.iter().filter(|(_, o, _)| f(o)).map(|(k, _, _)| *k).collect()
+    };
+    let held = pick(&|o| *o == Some(Outcome::Holds));
+    let failed = pick(&|o| matches!(o, Some(Outcome::Fails) | None));
+    let noise = pick(&|o| *o == Some(Outcome::WithinNoise));
     let list = |v: &[f64]| {
         v.iter()
             .map(|k| format!("{k}"))
             .collect::<Vec<_>>()
             .join(", ")
     };
-    if failed.is_empty() {
-        Verdict::from_bool(table, conclusion, true, evidence)
-    } else if held.is_empty() {
-        Verdict::from_bool(table, conclusion, false, evidence)
+    let status = if failed.is_empty() && noise.is_empty() {
+        Status::Holds
+    } else if held.is_empty() && noise.is_empty() {
+        Status::DoesNotHold
+    } else if !held.is_empty() && !failed.is_empty() {
+        Status::NotReproducible(format!(
+            "the thesis documents no link feedback for ch.3; with the PD its protocol implies \
+             it holds at K_P = {} and not at K_P = {} N·m/rad{}",
+            list(&held),
+            list(&failed),
+            if noise.is_empty() {
+                String::new()
+            } else {
+                format!(" (within noise at K_P = {})", list(&noise))
+            }
+        ))
     } else {
-        Verdict::not_reproducible(
-            table,
-            conclusion,
-            format!(
-                "the thesis documents no link feedback for ch.3; with the PD its protocol implies \
-                 it holds at K_P = {} and not at K_P = {} N·m/rad",
-                list(&held),
-                list(&failed)
-            ),
-            evidence,
-        )
+        Status::WithinNoise
+    };
+    Verdict {
+        table: table.into(),
+        conclusion,
+        status,
+        evidence,
     }
 }
 
-/// ch.3 Table 1: SRLFJ compensators (WE with computed b, mis-tuned ±20 %, steady-state LuGre)
-/// and rigid vs composite, over the link-gain band [`SRLFJ_KP_BAND`]. As in the thesis, the
-/// Work–Energy procedure runs once, on the 9th-order trajectory, and that one compensator
-/// serves the 7th, 5th and 3rd-order ones.
-fn srlfj_compensators(
+/// What one plant gives for the ch.3 Table 1 protocol at one link gain (see
+/// [`ch3_protocol`]).
+struct Ch3Outcomes {
+    /// WE SSE below LuGre SSE, per order.
+    we_vs_lugre: Vec<(Option<Outcome>, String)>,
+    /// The energy-balance b beats ±20 %, per order (None: no ramp).
+    b_vs_mistuned: Vec<(Option<Outcome>, String)>,
+    /// Composite + WE beats rigid + WE (RMSE, order 9).
+    comp_vs_rigid: (Option<Outcome>, String),
+    /// Order-9 |SSE| % and RMSE rad of WE and of LuGre: the "near-perfect" figures.
+    order9: [(Measured, Measured); 2],
+}
+
+/// ch.3 Table 1's protocol at link gain `kp` on the plant `plant` (a `[plant]` block): the
+/// Work–Energy procedure on the 9th-order trajectory, then the composite controller with WE
+/// (computed b, ×1.2, ×0.8) and with the steady-state LuGre map for each of `orders`, and
+/// the rigid controller with WE at order 9; every run with its start-perturbed twin. Rows
+/// are written when `table` is given.
+fn ch3_protocol(
     ctx: &Ctx,
-    quick: bool,
-    rows: &mut Vec<Row>,
-    verdicts: &mut Vec<Verdict>,
-) -> Result<(), ReproduceError> {
-    let table = "ch.3 Table 1 (SRLFJ composite, θ_f = 0.5, t_f = 2 s)";
-    let orders: &[u32] = if quick { &[9] } else { &[9, 7, 5, 3] };
-    let mut we_vs_lugre: Vec<BandOutcome> = vec![vec![]; orders.len()];
-    let mut b_vs_mistuned: Vec<BandOutcome> = vec![vec![]; orders.len()];
-    let mut comp_vs_rigid: BandOutcome = vec![];
+    prefix: &str,
+    kp: f64,
+    orders: &[u32],
+    plant: &str,
+    mut rows: Option<(&str, &mut Vec<Row>)>,
+) -> Result<Ch3Outcomes, ReproduceError> {
     let we_comp = |a: f64, b: f64| {
         format!(
             "compensator = {{ kind = \"work_energy\", a = {{ joint = {a:?} }}, b = {{ joint = {b:?} }} }}"
         )
     };
-    let abs = |v: Option<f64>| v.map(f64::abs);
-    for kp in SRLFJ_KP_BAND {
-        // The Work–Energy procedure on the 9th-order trajectory.
-        let cal = format!("srlfj_kp{kp}_we_calibration");
-        let base = srlfj_toml(&cal, kp, 9, "composite", "");
-        let sc = assemble(&cal, &base, SRLFJ, "srlfj.urdf")?;
-        let spec = sc
-            .spec
-            .identification
-            .clone()
-            .unwrap_or_else(IdentificationSpec::default);
-        let we = work_energy(&sc, &spec)?;
-        let w = we.first();
-        let (a, b, w_tau_f) = w.map_or((0.0, f64::NEG_INFINITY, 0.0), |w| (w.a, w.b, w.w_tau_f));
-        let ramp = b.is_finite() && b < 0.0 && !w.is_some_and(|w| w.saturated);
+    // The Work–Energy procedure on the 9th-order trajectory.
+    let cal = format!("{prefix}_we_calibration");
+    let base = srlfj_toml_on(&cal, kp, 9, "composite", "", plant);
+    let sc = assemble(&cal, &base, SRLFJ, "srlfj.urdf")?;
+    let spec = sc
+        .spec
+        .identification
+        .clone()
+        .unwrap_or_else(IdentificationSpec::default);
+    let we = work_energy(&sc, &spec)?;
+    let w = we.first();
+    let (a, b, w_tau_f) = w.map_or((0.0, f64::NEG_INFINITY, 0.0), |w| (w.a, w.b, w.w_tau_f));
+    let ramp = b.is_finite() && b < 0.0 && !w.is_some_and(|w| w.saturated);
+    if let Some((table, rows)) = rows.as_mut() {
         rows.push(Row {
-            table: table.into(),
+            flag: None,
+            table: table.to_string(),
             case: format!("K_P = {kp} N·m/rad: Work–Energy procedure, order 9"),
             quantity: "a [N·m], W_τc / W_viscous / W_coulomb / W_τf [J], b [N·m/s]".into(),
             thesis: "1.2, 1.0377 / 0.6995 / 0.4975 / 0.1574, −0.9941".into(),
@@ -1334,42 +1674,57 @@ fn srlfj_compensators(
                 )
             }),
         });
-        let no_ramp = format!("no ramp (W_τf = {w_tau_f:.4} J)");
-        let mut rmse_we9 = None;
-        let mut rigid_comp = we_comp(a, -a / 1e-6);
-        for (oi, &order) in orders.iter().enumerate() {
-            // (label, run-name suffix, compensator, thesis RMSE / SSE)
-            let mut comps: Vec<(&str, &str, String, &str)> = vec![];
-            if ramp {
-                for (f, label, suffix, th) in [
-                    (1.0, "WE", "WE", "2.55 / 0.428"),
-                    (1.2, "WE ×1.2 b", "WE_b1_2", "4.16 / 14.6"),
-                    (0.8, "WE ×0.8 b", "WE_b0_8", "4.25 / 8.43"),
-                ] {
-                    comps.push((label, suffix, we_comp(a, f * b), th));
-                }
-                rigid_comp = we_comp(a, b);
-            } else {
-                comps.push(("WE", "WE", we_comp(a, -a / 1e-6), "2.55 / 0.428"));
+    }
+    let no_ramp = format!("no ramp (W_τf = {w_tau_f:.4} J)");
+    let mut rmse_we9 = Measured::new(None, None);
+    let mut order9 = [(Measured::new(None, None), Measured::new(None, None)); 2];
+    let mut rigid_comp = we_comp(a, -a / 1e-6);
+    let mut out = Ch3Outcomes {
+        we_vs_lugre: vec![],
+        b_vs_mistuned: vec![],
+        comp_vs_rigid: (None, String::new()),
+        order9,
+    };
+    for &order in orders {
+        // (label, run-name suffix, compensator, thesis RMSE / SSE)
+        let mut comps: Vec<(&str, &str, String, &str)> = vec![];
+        if ramp {
+            for (f, label, suffix, th) in [
+                (1.0, "WE", "WE", "2.55 / 0.428"),
+                (1.2, "WE ×1.2 b", "WE_b1_2", "4.16 / 14.6"),
+                (0.8, "WE ×0.8 b", "WE_b0_8", "4.25 / 8.43"),
+            ] {
+                comps.push((label, suffix, we_comp(a, f * b), th));
             }
-            comps.push((
-                "LuGre",
-                "LuGre",
-                "compensator = { kind = \"lugre_pd\", gains = { joint = [0.0, 0.0] } }".into(),
-                "3.44 / 9.72",
-            ));
-            let mut sse = std::collections::BTreeMap::new();
-            for (label, suffix, comp, th) in &comps {
-                let name = format!("srlfj_kp{kp}_o{order}_{suffix}");
-                let toml = srlfj_toml(&name, kp, order, "composite", comp);
-                let (_, r) = ctx.run(&name, &toml, SRLFJ, "srlfj.urdf")?;
-                let j = &r.summary.joints[0];
-                sse.insert(*label, j.sse_pct);
-                if order == 9 && *label == "WE" {
-                    rmse_we9 = j.rmse_rad;
-                }
+            rigid_comp = we_comp(a, b);
+        } else {
+            comps.push(("WE", "WE", we_comp(a, -a / 1e-6), "2.55 / 0.428"));
+        }
+        comps.push((
+            "LuGre",
+            "LuGre",
+            "compensator = { kind = \"lugre_pd\", gains = { joint = [0.0, 0.0] } }".into(),
+            "3.44 / 9.72",
+        ));
+        let mut sse = std::collections::BTreeMap::new();
+        for (label, suffix, comp, th) in &comps {
+            let name = format!("{prefix}_o{order}_{suffix}");
+            let toml = srlfj_toml_on(&name, kp, order, "composite", comp, plant);
+            let (_, rr) = ctx.run_measured(&name, &toml, SRLFJ, "srlfj.urdf", &SRLFJ_JOINTS)?;
+            let s_m = Measured::of(&rr, |r| r.summary.joints[0].sse_pct);
+            let r_m = Measured::of(&rr, |r| r.summary.joints[0].rmse_rad);
+            sse.insert(*label, s_m.abs());
+            if order == 9 && *label == "WE" {
+                rmse_we9 = r_m;
+                order9[0] = (s_m.abs(), r_m);
+            }
+            if order == 9 && *label == "LuGre" {
+                order9[1] = (s_m.abs(), r_m);
+            }
+            if let Some((table, rows)) = rows.as_mut() {
                 rows.push(Row {
-                    table: table.into(),
+                    flag: None,
+                    table: table.to_string(),
                     case: format!("K_P = {kp}: order {order}, {label}"),
                     quantity: "RMSE ×1e-2 rad / SSE %".into(),
                     thesis: if order == 9 {
@@ -1379,82 +1734,450 @@ fn srlfj_compensators(
                     },
                     ours: format!(
                         "{} / {}",
-                        fmt_e(j.rmse_rad, 100.0, 2),
-                        fmt_e(j.sse_pct, 1.0, 3)
+                        r_m.fmt(100.0, 2),
+                        Measured::of(&rr, |r| r.summary.joints[0].sse_pct).fmt(1.0, 3)
                     ),
                 });
             }
-            we_vs_lugre[oi].push((
-                kp,
-                Some(matches!((abs(sse["WE"]), abs(sse["LuGre"])), (Some(a), Some(b)) if a < b)),
-                format!(
-                    "SSE WE {} %, LuGre {} %",
-                    fmt_e(sse["WE"], 1.0, 2),
-                    fmt_e(sse["LuGre"], 1.0, 2)
-                ),
-            ));
-            b_vs_mistuned[oi].push(if ramp {
-                let (s0, s1, s2) = (abs(sse["WE"]), abs(sse["WE ×1.2 b"]), abs(sse["WE ×0.8 b"]));
-                (
-                    kp,
-                    Some(matches!((s0, s1, s2), (Some(a), Some(b), Some(c)) if a < b && a < c)),
-                    format!(
-                        "SSE b {} %, ×1.2 {} %, ×0.8 {} % (b = {b:.3})",
-                        fmt_e(sse["WE"], 1.0, 2),
-                        fmt_e(sse["WE ×1.2 b"], 1.0, 2),
-                        fmt_e(sse["WE ×0.8 b"], 1.0, 2)
-                    ),
-                )
-            } else {
-                (kp, None, no_ramp.clone())
-            });
         }
-        let name = format!("srlfj_kp{kp}_o9_rigid_WE");
-        let toml = srlfj_toml(&name, kp, 9, "rigid", &rigid_comp);
-        let (_, r) = ctx.run(&name, &toml, SRLFJ, "srlfj.urdf")?;
-        let j = &r.summary.joints[0];
+        out.we_vs_lugre.push((
+            Some(Outcome::less(sse["WE"], sse["LuGre"])),
+            format!(
+                "|SSE| WE {} %, LuGre {} %",
+                sse["WE"].fmt(1.0, 3),
+                sse["LuGre"].fmt(1.0, 3)
+            ),
+        ));
+        out.b_vs_mistuned.push(if ramp {
+            let (s0, s1, s2) = (sse["WE"], sse["WE ×1.2 b"], sse["WE ×0.8 b"]);
+            (
+                Some(Outcome::all([Outcome::less(s0, s1), Outcome::less(s0, s2)])),
+                format!(
+                    "|SSE| b {} %, ×1.2 {} %, ×0.8 {} % (b = {b:.3})",
+                    s0.fmt(1.0, 3),
+                    s1.fmt(1.0, 3),
+                    s2.fmt(1.0, 3)
+                ),
+            )
+        } else {
+            (None, no_ramp.clone())
+        });
+    }
+    out.order9 = order9;
+    let name = format!("{prefix}_o9_rigid_WE");
+    let toml = srlfj_toml_on(&name, kp, 9, "rigid", &rigid_comp, plant);
+    let (_, rr) = ctx.run_measured(&name, &toml, SRLFJ, "srlfj.urdf", &SRLFJ_JOINTS)?;
+    let rigid = Measured::of(&rr, |r| r.summary.joints[0].rmse_rad);
+    if let Some((table, rows)) = rows.as_mut() {
         rows.push(Row {
-            table: table.into(),
+            flag: None,
+            table: table.to_string(),
             case: format!("K_P = {kp}: order 9, rigid + WE"),
             quantity: "RMSE ×1e-2 rad / SSE %".into(),
             thesis: "4.10 / 5.2".into(),
             ours: format!(
                 "{} / {}",
-                fmt_e(j.rmse_rad, 100.0, 2),
-                fmt_e(j.sse_pct, 1.0, 3)
+                rigid.fmt(100.0, 2),
+                Measured::of(&rr, |r| r.summary.joints[0].sse_pct).fmt(1.0, 3)
             ),
         });
-        comp_vs_rigid.push((
-            kp,
-            Some(
-                matches!((rmse_we9, j.rmse_rad), (Some(a), Some(b)) if a < b)
-                    || (rmse_we9.is_some() && !r.summary.stable),
-            ),
-            format!(
-                "RMSE composite {}, rigid {} ×1e-2 rad",
-                fmt_e(rmse_we9, 100.0, 2),
-                fmt_e(j.rmse_rad, 100.0, 2)
-            ),
-        ));
     }
+    let rigid_eff = if rr.0.summary.stable {
+        rigid
+    } else {
+        Measured::new(None, None)
+    };
+    out.comp_vs_rigid = (
+        Some(Outcome::less(rmse_we9, rigid_eff)),
+        format!(
+            "RMSE composite {}, rigid {} ×1e-2 rad",
+            rmse_we9.fmt(100.0, 3),
+            rigid.fmt(100.0, 3)
+        ),
+    );
+    Ok(out)
+}
+
+/// The ch.3 Table 1 conclusions (title, per-gain outcome picker).
+type Ch3Conclusion = (String, Box<dyn Fn(&Ch3Outcomes) -> (Option<Outcome>, String)>);
+
+/// The ch.3 Table 1 conclusions for `orders`.
+fn ch3_conclusions(orders: &[u32]) -> Vec<Ch3Conclusion> {
+    let mut c: Vec<Ch3Conclusion> = vec![];
     for (oi, &order) in orders.iter().enumerate() {
-        verdicts.push(band_verdict(
-            table,
+        c.push((
             format!("order {order}: WE SSE below LuGre SSE"),
-            &we_vs_lugre[oi],
+            Box::new(move |o: &Ch3Outcomes| o.we_vs_lugre[oi].clone()),
         ));
-        verdicts.push(band_verdict(
-            table,
+        c.push((
             format!("order {order}: the energy-balance b beats the ±20 % mis-tuned slopes (SSE)"),
-            &b_vs_mistuned[oi],
+            Box::new(move |o: &Ch3Outcomes| o.b_vs_mistuned[oi].clone()),
         ));
     }
-    verdicts.push(band_verdict(
-        table,
+    c.push((
         "composite + WE beats rigid + WE (RMSE)".into(),
-        &comp_vs_rigid,
+        Box::new(|o: &Ch3Outcomes| o.comp_vs_rigid.clone()),
     ));
+    c
+}
+
+/// ch.3 Table 1: SRLFJ compensators (WE with computed b, mis-tuned ±20 %, steady-state LuGre)
+/// and rigid vs composite, over the link-gain band [`SRLFJ_KP_BAND`], on the realistic plant.
+/// As in the thesis, the Work–Energy procedure runs once, on the 9th-order trajectory, and that
+/// one compensator serves the 7th, 5th and 3rd-order ones.
+fn srlfj_compensators(
+    ctx: &Ctx,
+    quick: bool,
+    rows: &mut Vec<Row>,
+    verdicts: &mut Vec<Verdict>,
+) -> Result<Vec<Verdict>, ReproduceError> {
+    let table = "ch.3 Table 1 (SRLFJ composite, θ_f = 0.5, t_f = 2 s)";
+    let orders: &[u32] = if quick { &[9] } else { &[9, 7, 5, 3] };
+    let plant = plant_block(&[("joint", "srlfj")]);
+    let mut per_kp = vec![];
+    for kp in SRLFJ_KP_BAND {
+        let prefix = format!("srlfj_kp{kp}");
+        per_kp.push((
+            kp,
+            ch3_protocol(ctx, &prefix, kp, orders, &plant, Some((table, &mut *rows)))?,
+        ));
+    }
+    let mut out = vec![];
+    for (title, pick) in ch3_conclusions(orders) {
+        let band: BandOutcome = per_kp
+            .iter()
+            .map(|(kp, o)| {
+                let (x, e) = pick(o);
+                (*kp, x, e)
+            })
+            .collect();
+        out.push(band_verdict(table, title, &band));
+    }
+    verdicts.extend(out.iter().cloned());
+    Ok(out)
+}
+
+/// "Near-perfect" (the thesis on its ch.3 simulations, Figure 10: "the tracking error was
+/// almost zero for both cases"): RMSE and |SSE| at most a tenth of the best hardware result
+/// of ch.3 Table 1 (WE: 2.55e-2 rad, 0.428 %) — next to the hardware curves that set the
+/// figure's scale, a tenth of the smallest is what reads as "almost zero".
+pub const NEAR_PERFECT: (f64, f64) = (0.1 * 2.55e-2, 0.1 * 0.428);
+
+/// The ideal plant of the ch.3 simulations: exact sensors, continuous control, no torque
+/// limits, and the plant's friction the static steady-state map the LuGre compensator uses
+/// (the fitted ch.3 eq.10, stiction set-valued at rest).
+const IDEAL_SRLFJ_PLANT: &str =
+    "[plant]\nurdf_effort_limits = false\n[plant.true_friction.joint]\nmodel = \"stribeck\"\n";
+
+/// The realistic effects of [`plant_block`], each on top of [`IDEAL_SRLFJ_PLANT`] alone:
+/// (label, run-name stem, `[plant]` block).
+fn srlfj_effects() -> Vec<(&'static str, &'static str, String)> {
+    let f = crate::friction::preset("srlfj").expect("known preset");
+    let (i, kt) = amplifier("srlfj");
+    let base = "[plant]\nurdf_effort_limits = false\n";
+    let stat = "[plant.true_friction.joint]\nmodel = \"stribeck\"\n";
+    vec![
+        ("ideal (none)", "ideal", IDEAL_SRLFJ_PLANT.to_string()),
+        (
+            "dynamic LuGre (σ0 = 1e5 N·m/rad, fitted map)",
+            "dynamic_lugre",
+            base.to_string(),
+        ),
+        (
+            "dynamic LuGre with start stiction 1.54 × fitted (end: fitted)",
+            "start_end_stiction",
+            format!(
+                "{base}[plant.true_friction.joint]\nstiction = {:.4}\nstiction_neg = {:.4}\nstiction_end = {:.4}\nstiction_end_neg = {:.4}\n",
+                f.positive.stiction * START_STICTION_RATIO,
+                f.negative.stiction * START_STICTION_RATIO,
+                f.positive.stiction,
+                f.negative.stiction
+            ),
+        ),
+        (
+            "encoders 0.0015 rad/count",
+            "encoders",
+            format!("{base}encoder_resolution_rad = 0.0015\n{stat}"),
+        ),
+        (
+            "25 Hz filtered-difference velocity",
+            "filter",
+            format!("{base}{} = {:?}\n{stat}", VELOCITY_ESTIMATE.0, VELOCITY_ESTIMATE.1),
+        ),
+        (
+            "1 kHz sampled control (zero-order hold)",
+            "sampling",
+            format!("{base}control_rate_hz = 1000\n{stat}"),
+        ),
+        (
+            "amplifier limit 20 N·m",
+            "limits",
+            format!(
+                "[plant]\ncurrent_limit_a = {{ joint = {i:.4} }}\ntorque_constant_nm_per_a = {{ joint = {kt:?} }}\n{stat}"
+            ),
+        ),
+    ]
+}
+
+/// ch.3 under the thesis' own simulation conditions, then effect by effect.
+///
+/// (1) The thesis' simulation model (ch.3 eq.37–38): the compensating torque is taken equal
+/// to the joint friction ("the joint friction can be eliminated from the dynamic
+/// equations"), i.e. a frictionless plant driven by the composite torque τ_c, with exact
+/// sensors and continuous control — the same run for both compensators. (2) The plant whose
+/// friction is the LuGre compensator's steady-state map ([`IDEAL_SRLFJ_PLANT`]), each
+/// compensator as the thesis builds it (LuGre map at the measured velocity; WE by its
+/// procedure on this plant). (3) For each ch.3 Table 1 conclusion, the protocol on the plant
+/// of (2) with one realistic effect switched on at a time. At K_P = 10 N·m/rad (the middle of
+/// [`SRLFJ_KP_BAND`]) in `quick`, over the band otherwise.
+fn ch3_simulation_conditions(
+    ctx: &Ctx,
+    quick: bool,
+    realistic: &[Verdict],
+    rows: &mut Vec<Row>,
+    verdicts: &mut Vec<Verdict>,
+) -> Result<(), ReproduceError> {
+    let table = "ch.3 in simulation (SRLFJ composite, θ_f = 0.5, t_f = 2 s, K_P = 10)";
+    let (tol_rmse, tol_sse) = NEAR_PERFECT;
+    let kp = 10.0;
+    let near = |sse: Measured, rmse: Measured| {
+        Outcome::all([Outcome::below(rmse, tol_rmse), Outcome::below(sse, tol_sse)])
+    };
+    // (1) Friction eliminated (thesis eq.37–38).
+    let name = "srlfj_thesis_simulation_model";
+    let toml = srlfj_toml_on(
+        name,
+        kp,
+        9,
+        "composite",
+        "",
+        "[plant]\nfriction = \"none\"\nurdf_effort_limits = false\n",
+    );
+    let (_, rr) = ctx.run_measured(name, &toml, SRLFJ, "srlfj.urdf", &SRLFJ_JOINTS)?;
+    let sse = Measured::of(&rr, |r| r.summary.joints[0].sse_pct).abs();
+    let rmse = Measured::of(&rr, |r| r.summary.joints[0].rmse_rad);
+    rows.push(Row {
+        flag: None,
+        table: table.into(),
+        case: "thesis' simulation model: friction = compensating torque (eq.37–38)".into(),
+        quantity: "RMSE ×1e-2 rad / |SSE| %".into(),
+        thesis: "almost zero (Fig. 10, both compensators)".into(),
+        ours: format!("{} / {}", rmse.fmt(100.0, 4), sse.fmt(1.0, 4)),
+    });
+    verdicts.push(Verdict::from_outcome(
+        table,
+        format!(
+            "in the thesis' simulation model both compensators are near-perfect (RMSE < {:.3e} rad, |SSE| < {:.4} %)",
+            tol_rmse, tol_sse
+        ),
+        near(sse, rmse),
+        format!(
+            "friction eliminated (the compensator cancels it by construction, the same run for WE \
+             and LuGre): RMSE {} rad, |SSE| {} %",
+            rmse.fmt(1.0, 7),
+            sse.fmt(1.0, 5)
+        ),
+    ));
+    // (2) Plant friction = the fitted steady-state map.
+    let lugre = "compensator = { kind = \"lugre_pd\", velocity = \"measured\", gains = { joint = [0.0, 0.0] } }";
+    let name = "srlfj_ideal_map_LuGre";
+    let toml = srlfj_toml_on(name, kp, 9, "composite", lugre, IDEAL_SRLFJ_PLANT);
+    let (_, rr) = ctx.run_measured(name, &toml, SRLFJ, "srlfj.urdf", &SRLFJ_JOINTS)?;
+    let lg = (
+        Measured::of(&rr, |r| r.summary.joints[0].sse_pct).abs(),
+        Measured::of(&rr, |r| r.summary.joints[0].rmse_rad),
+    );
+    let ideal = ch3_protocol(
+        ctx,
+        "srlfj_ideal_map",
+        kp,
+        &[9],
+        IDEAL_SRLFJ_PLANT,
+        Some((table, &mut *rows)),
+    )?;
+    let we = ideal.order9[0];
+    rows.push(Row {
+        flag: None,
+        table: table.into(),
+        case: "plant friction = fitted steady-state map; LuGre map at the measured velocity".into(),
+        quantity: "RMSE ×1e-2 rad / |SSE| %".into(),
+        thesis: "almost zero (Fig. 10)".into(),
+        ours: format!("{} / {}", lg.1.fmt(100.0, 4), lg.0.fmt(1.0, 4)),
+    });
+    verdicts.push(Verdict::from_outcome(
+        table,
+        "on a plant whose friction is the fitted steady-state map (exact sensors, continuous \
+         control, no limits), the LuGre compensator is near-perfect"
+            .into(),
+        near(lg.0, lg.1),
+        format!(
+            "LuGre map at the measured / desired velocity: RMSE {} / {} rad, |SSE| {} / {} %",
+            lg.1.fmt(1.0, 6),
+            ideal.order9[1].1.fmt(1.0, 6),
+            lg.0.fmt(1.0, 4),
+            ideal.order9[1].0.fmt(1.0, 4)
+        ),
+    ));
+    verdicts.push(Verdict::from_outcome(
+        table,
+        "on the same plant, the Work–Energy compensator calibrated by its procedure is near-perfect"
+            .into(),
+        near(we.0, we.1),
+        format!(
+            "RMSE {} rad, |SSE| {} %; the fitted map's Coulomb level (1.57 N·m) is above its \
+             stiction (0.78 N·m), so a ramp a + b t that starts at the breakaway torque a and \
+             falls cannot supply the Coulomb work τ_c θ_f of a whole move once the controller's \
+             own work is short of it (the procedure then reports a saturated, longest ramp)",
+            we.1.fmt(1.0, 6),
+            we.0.fmt(1.0, 4)
+        ),
+    ));
+    // (3) Effect by effect.
+    let table3 = "ch.3 Table 1 effect by effect (SRLFJ, fitted-map plant + one realistic effect)";
+    let band: Vec<f64> = if quick {
+        vec![kp]
+    } else {
+        SRLFJ_KP_BAND.to_vec()
+    };
+    let effects = srlfj_effects();
+    let mut results = vec![];
+    for (label, stem, plant) in &effects {
+        let mut per_kp = vec![];
+        for &k in &band {
+            let prefix = format!("srlfj_effect_{stem}_kp{k}");
+            per_kp.push((k, ch3_protocol(ctx, &prefix, k, &[9], plant, None)?));
+        }
+        results.push((label, per_kp));
+    }
+    for (title, pick) in ch3_conclusions(&[9]) {
+        // Only the conclusions that do not hold on the realistic plant.
+        let on_realistic = realistic.iter().find(|v| v.conclusion == title);
+        if on_realistic.is_some_and(|v| v.holds()) {
+            continue;
+        }
+        let mut parts = vec![];
+        let mut ideal_status = Status::DoesNotHold;
+        let mut breaks = vec![];
+        for (i, (label, per_kp)) in results.iter().enumerate() {
+            let b: BandOutcome = per_kp
+                .iter()
+                .map(|(k, o)| {
+                    let (x, e) = pick(o);
+                    (*k, x, e)
+                })
+                .collect();
+            let v = band_verdict(table3, title.clone(), &b);
+            if i == 0 {
+                ideal_status = v.status.clone();
+            } else if ideal_status == Status::Holds && v.status != Status::Holds {
+                breaks.push(label.to_string());
+            }
+            parts.push(format!("{label}: {} ({})", v.status.label(), v.evidence));
+            rows.push(Row {
+                flag: None,
+                table: table3.into(),
+                case: format!("{title}; effect: {label}"),
+                quantity: "verdict at K_P (N·m/rad)".into(),
+                thesis: "holds (hardware)".into(),
+                ours: format!("{}: {}", v.status.label(), v.evidence),
+            });
+        }
+        let summary = if ideal_status != Status::Holds {
+            "already not so on the fitted-map plant with no realistic effect: the friction model \
+             and the compensator's structure decide it, not a realistic effect"
+                .to_string()
+        } else if breaks.is_empty() {
+            "no single effect breaks it: only their combination does".to_string()
+        } else {
+            format!("broken by: {}", breaks.join("; "))
+        };
+        verdicts.push(Verdict {
+            table: table3.into(),
+            conclusion: format!(
+                "{title} — on the fitted-map plant without realistic effects ({}; realistic plant: {})",
+                summary,
+                on_realistic.map_or("—".into(), |v| v.status.label().to_string())
+            ),
+            status: ideal_status,
+            evidence: parts.join(" | "),
+        });
+    }
     Ok(())
+}
+
+/// The numbers of a table cell in order, without the "± noise" parts.
+fn cell_numbers(cell: &str) -> Vec<f64> {
+    let mut out = vec![];
+    let mut skip = false;
+    for tok in cell.split(|c: char| c.is_whitespace() || c == '/' || c == ',' || c == ';') {
+        if tok == "±" {
+            skip = true;
+            continue;
+        }
+        let t = tok.trim_matches(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+' || c == 'e'));
+        let t = t.trim_end_matches('*');
+        if let Ok(v) = t.replace('−', "-").parse::<f64>() {
+            if skip {
+                skip = false;
+                continue;
+            }
+            out.push(v);
+        }
+        skip = false;
+    }
+    out
+}
+
+/// Why the figures of a table can be more than [`FLAG_RATIO`]× off the thesis' (by table
+/// prefix).
+fn flag_explanation(table: &str) -> &'static str {
+    if table.starts_with("ch.2 Table 3") {
+        "the rigid loop of the documented structure lags by the spring deflection \
+         (σ0/k)·K_p/(K_p + K_L), which the thesis' own rigid figure lies below (verdict \"follows \
+         from the thesis' design\"); starred thesis figures are responses the thesis calls \
+         unstable, which the documented rigid loop cannot produce (verdict \"not reproducible\")"
+    } else if table.starts_with("ch.3 Table 1") {
+        "hardware figures against a simulated plant whose link gain the thesis does not give \
+         (band K_P = 6–16 N·m/rad): the SSE of a PD stopped by friction scales with τ_c / K_P, and \
+         the thesis blames its errors on friction effects the fitted map cannot express"
+    } else if table.starts_with("ch.4") {
+        "the swarm update law and its coefficients α, β are unreadable in the thesis (α = 580, \
+         β = 500 tuned here on q_f = 1.5 rad), and the thesis' figures are hardware measurements"
+    } else {
+        "no explanation recorded"
+    }
+}
+
+/// Flags each row with a figure more than [`FLAG_RATIO`]× off the thesis' (numbers paired
+/// in order; a zero against a non-zero counts as off).
+fn flag_rows(rows: &mut [Row]) {
+    for r in rows.iter_mut() {
+        if r.thesis.starts_with('—') {
+            continue; // no thesis figure
+        }
+        let th = cell_numbers(&r.thesis);
+        let ours = cell_numbers(&r.ours);
+        let worst = th
+            .iter()
+            .zip(&ours)
+            .map(|(a, b)| {
+                let (a, b) = (a.abs(), b.abs());
+                if a == b {
+                    1.0
+                } else if a == 0.0 || b == 0.0 {
+                    f64::INFINITY
+                } else {
+                    (a / b).max(b / a)
+                }
+            })
+            .fold(1.0, f64::max);
+        if worst > FLAG_RATIO {
+            r.flag = Some(format!(
+                "{worst:.1}× off the thesis: {}",
+                flag_explanation(&r.table)
+            ));
+        }
+    }
 }
 
 /// Writes `reproduce.md`, `reproduce.csv`, `verdicts.csv` and `reproduce.json`.
@@ -1464,8 +2187,29 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
         message: e.to_string(),
     };
     std::fs::create_dir_all(out).map_err(|e| io(out, &e))?;
-    let mut md = String::from(
-        "# flexarm reproduce: thesis figures beside ours\n\nSimulated realistic plant: 1 kHz sampled control, \
+    let h = &rep.header;
+    let mut md = format!(
+        "# flexarm reproduce: thesis figures beside ours\n\n\
+         - run kind: **{}**{}\n- flexarm version: {}\n- date (UTC): {}\n- command: `{}`\n\n\
+         Every verdict is decided with a margin: each compared run is repeated with the start \
+         perturbed by {:e} rad, and a compared number's run-to-run sensitivity is how much it \
+         changed (written \"value ± sensitivity\"); a difference not larger than the sum of the \
+         sensitivities of the numbers compared is \"within noise\". Side-by-side rows more than \
+         {}× off the thesis are flagged (⚑) with the reason.\n\n",
+        h.run_kind,
+        if h.run_kind == "quick" {
+            " (`--quick`: one case per table except ch.4 Table 2's three amplitudes; ch.4 Tables 4–5 and orders 7 / 5 / 3 left out)"
+        } else {
+            ""
+        },
+        h.version,
+        h.date_utc,
+        h.command.replace('`', "'"),
+        h.start_perturbation_rad,
+        FLAG_RATIO
+    );
+    md.push_str(
+        "Simulated realistic plant: 1 kHz sampled control, \
          0.0015 rad encoders, 25 Hz velocity filter, amplifier limits 20 / 5 N·m, dynamic LuGre friction whose start stiction is 1.54 × \
          the fitted level on the SRLFJ and the TRLFJ shoulder (end: fitted; TRLFJ elbow: fitted map); compensators see the steady-state fit. \"unstable\" = the \
          simulation diverged.\n\n## Conclusions\n\n\
@@ -1480,6 +2224,7 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
             c(&v.conclusion),
             match &v.status {
                 Status::Holds => "holds".to_string(),
+                Status::WithinNoise => "*within noise*".to_string(),
                 Status::DoesNotHold => "**does not hold**".to_string(),
                 st => format!("*{}*", st.text()),
             },
@@ -1487,17 +2232,18 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
         );
     }
     md.push_str(
-        "\n## Side by side\n\n| table | case | quantity | thesis | ours |\n|---|---|---|---|---|\n",
+        "\n## Side by side\n\n| table | case | quantity | thesis | ours | flag |\n|---|---|---|---|---|---|\n",
     );
     for r in &rep.rows {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} |",
             c(&r.table),
             c(&r.case),
             c(&r.quantity),
             c(&r.thesis),
-            c(&r.ours)
+            c(&r.ours),
+            r.flag.as_ref().map_or(String::new(), |f| format!("⚑ {}", c(f)))
         );
     }
     // Thesis-vs-ours bars: one chart per (table, quantity), from the rows whose thesis and
@@ -1543,10 +2289,11 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
     std::fs::write(&p_md, md).map_err(|e| io(&p_md, &e))?;
     let p_csv = out.join("reproduce.csv");
     let mut w = csv::Writer::from_path(&p_csv).map_err(|e| io(&p_csv, &e))?;
-    w.write_record(["table", "case", "quantity", "thesis", "ours"])
+    w.write_record(["table", "case", "quantity", "thesis", "ours", "flag"])
         .map_err(|e| io(&p_csv, &e))?;
     for r in &rep.rows {
-        w.write_record([&r.table, &r.case, &r.quantity, &r.thesis, &r.ours])
+        let flag = r.flag.clone().unwrap_or_default();
+        w.write_record([&r.table, &r.case, &r.quantity, &r.thesis, &r.ours, &flag])
             .map_err(|e| io(&p_csv, &e))?;
     }
     w.flush().map_err(|e| io(&p_csv, &e))?;
