@@ -1,9 +1,7 @@
 //! `flexarm reproduce --quick`: the verdict table itself (which thesis conclusions hold, which
 //! do not, which cannot follow from the documented design), and run folders that repeat.
 
-use flexarm::reproduce::{
-    Measured, NEAR_PERFECT, Outcome, Status, band_verdict, utc_iso8601,
-};
+use flexarm::reproduce::{Measured, NEAR_PERFECT, Outcome, Status, band_verdict, utc_iso8601};
 use std::path::Path;
 use std::process::Command;
 
@@ -23,11 +21,16 @@ const EXPECTED: &[(&str, &str)] = &[
         "with direct-drive rotors, the full-coupling composite",
         "holds",
     ),
+    // 0.00954 vs 0.00955 rad, each ±1e-4 rad run to run: no longer "holds".
     (
         "a composite controller built on the full rotor-coupling model",
+        "within noise",
+    ),
+    // Judged on q_f = 0.5, 1.5 and 2.5 rad, also in --quick.
+    (
+        "swarm tracks every amplitude (q_f = 0.5, 1.5, 2.5 rad)",
         "holds",
     ),
-    ("swarm tracks every amplitude stably", "holds"),
     (
         "swarm max tip error ≥ 3× smaller than rigid",
         "does not hold",
@@ -35,6 +38,35 @@ const EXPECTED: &[(&str, &str)] = &[
     ("order 9: WE SSE below LuGre SSE", "not reproducible"),
     ("order 9: the energy-balance b beats", "does not hold"),
     ("composite + WE beats rigid + WE", "does not hold"),
+    // ch.3 under the thesis' simulation conditions: its simulation model (friction
+    // eliminated, eq.37–38) is near-perfect, and so is the LuGre map on a plant whose friction
+    // is that map; the Work–Energy procedure cannot be on that plant (saturated ramp).
+    (
+        "in the thesis' simulation model both compensators are near-perfect",
+        "holds",
+    ),
+    (
+        "on a plant whose friction is the fitted steady-state map",
+        "holds",
+    ),
+    (
+        "on the same plant, the Work–Energy compensator calibrated by its procedure",
+        "does not hold",
+    ),
+    // Effect by effect: each realistic-plant failure of ch.3 Table 1 is already there on the
+    // fitted-map plant.
+    (
+        "order 9: WE SSE below LuGre SSE — on the fitted-map plant without realistic effects (already not so",
+        "does not hold",
+    ),
+    (
+        "order 9: the energy-balance b beats the ±20 % mis-tuned slopes (SSE) — on the fitted-map plant without realistic effects (already not so",
+        "does not hold",
+    ),
+    (
+        "composite + WE beats rigid + WE (RMSE) — on the fitted-map plant without realistic effects (already not so",
+        "does not hold",
+    ),
 ];
 
 fn run(args: &[&str], dir: &Path) -> String {
@@ -62,7 +94,10 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
     // The header: run kind, version, date (UTC) and command, before anything else.
     let head: Vec<&str> = md.lines().take(8).collect();
     assert!(head.contains(&"- run kind: **quick** (`--quick`: one case per table except ch.4 Table 2's three amplitudes; ch.4 Tables 4–5 and orders 7 / 5 / 3 left out)"), "{head:#?}");
-    assert!(head.contains(&format!("- flexarm version: {}", env!("CARGO_PKG_VERSION")).as_str()), "{head:#?}");
+    assert!(
+        head.contains(&format!("- flexarm version: {}", env!("CARGO_PKG_VERSION")).as_str()),
+        "{head:#?}"
+    );
     let date = head
         .iter()
         .find_map(|l| l.strip_prefix("- date (UTC): "))
@@ -73,14 +108,18 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
         .as_secs();
     // Started within the last hour (the string compares as the time it names).
     assert!(date.len() == 20 && date.ends_with('Z'), "{date}");
-    assert!(date >= utc_iso8601(now - 3600).as_str() && date <= utc_iso8601(now).as_str(), "{date}");
+    assert!(
+        date >= utc_iso8601(now - 3600).as_str() && date <= utc_iso8601(now).as_str(),
+        "{date}"
+    );
     let cmd = head
         .iter()
         .find_map(|l| l.strip_prefix("- command: `"))
         .expect("command line");
     assert!(cmd.contains(" reproduce --quick --out "), "{cmd}");
     let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("reproduce.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("reproduce.json")).unwrap())
+            .unwrap();
     assert_eq!(json["header"]["run_kind"], "quick");
     assert_eq!(json["header"]["version"], env!("CARGO_PKG_VERSION"));
     assert_eq!(json["header"]["date_utc"], date);
@@ -152,12 +191,17 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
     let rows = json["rows"].as_array().unwrap();
     let flagged: Vec<&serde_json::Value> = rows.iter().filter(|r| !r["flag"].is_null()).collect();
     assert!(
-        flagged.iter().any(|r| r["quantity"] == "shoulder rigid" && r["case"] == "[1, 1]"),
+        flagged
+            .iter()
+            .any(|r| r["quantity"] == "shoulder rigid" && r["case"] == "[1, 1]"),
         "{flagged:#?}"
     );
     for r in &flagged {
         let f = r["flag"].as_str().unwrap();
-        assert!(f.contains("× off the thesis: ") && !f.contains("no explanation"), "{r}");
+        assert!(
+            f.contains("× off the thesis: ") && !f.contains("no explanation"),
+            "{r}"
+        );
     }
     // ch.3 under the thesis' own simulation conditions: "near-perfect" (RMSE and |SSE| below a
     // tenth of the best hardware result, NEAR_PERFECT) in the thesis' simulation model and for
@@ -165,7 +209,10 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
     let near: Vec<(f64, f64)> = rows
         .iter()
         .filter(|r| {
-            r["table"].as_str().unwrap().starts_with("ch.3 in simulation")
+            r["table"]
+                .as_str()
+                .unwrap()
+                .starts_with("ch.3 in simulation")
                 && r["quantity"] == "RMSE ×1e-2 rad / |SSE| %"
         })
         .map(|r| {
@@ -180,7 +227,10 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
         .collect();
     assert_eq!(near.len(), 2, "{near:?}");
     for (rmse, sse) in near {
-        assert!(rmse < NEAR_PERFECT.0 && sse < NEAR_PERFECT.1, "{rmse} rad, {sse} %");
+        assert!(
+            rmse < NEAR_PERFECT.0 && sse < NEAR_PERFECT.1,
+            "{rmse} rad, {sse} %"
+        );
     }
     // Every run folder holds its scenario, the URDF it names (no absolute path) and plots.
     let case = dir.join("trlfj_composite_1_1");
@@ -219,13 +269,28 @@ fn differences_inside_the_sensitivity_are_within_noise() {
         noise: n,
     };
     // The old report's "holds: 0.00954 vs 0.00955 rad" with a 1e-5 rad sensitivity each.
-    assert_eq!(Outcome::less(m(0.00954, 1e-5), m(0.00955, 1e-5)), Outcome::WithinNoise);
+    assert_eq!(
+        Outcome::less(m(0.00954, 1e-5), m(0.00955, 1e-5)),
+        Outcome::WithinNoise
+    );
     // Noises add: 0.8e-5 + 0.3e-5 > 1e-5.
-    assert_eq!(Outcome::less(m(0.00954, 0.8e-5), m(0.00955, 0.3e-5)), Outcome::WithinNoise);
-    assert_eq!(Outcome::less(m(0.00954, 0.4e-5), m(0.00955, 0.4e-5)), Outcome::Holds);
-    assert_eq!(Outcome::less(m(0.00956, 0.4e-5), m(0.00955, 0.4e-5)), Outcome::Fails);
+    assert_eq!(
+        Outcome::less(m(0.00954, 0.8e-5), m(0.00955, 0.3e-5)),
+        Outcome::WithinNoise
+    );
+    assert_eq!(
+        Outcome::less(m(0.00954, 0.4e-5), m(0.00955, 0.4e-5)),
+        Outcome::Holds
+    );
+    assert_eq!(
+        Outcome::less(m(0.00956, 0.4e-5), m(0.00955, 0.4e-5)),
+        Outcome::Fails
+    );
     // Unstable: the one that must be smaller fails, the other side holds.
-    let unstable = Measured { value: None, noise: 0.0 };
+    let unstable = Measured {
+        value: None,
+        noise: 0.0,
+    };
     assert_eq!(Outcome::less(unstable, m(1.0, 0.0)), Outcome::Fails);
     assert_eq!(Outcome::less(m(1.0, 0.0), unstable), Outcome::Holds);
     // A threshold: 1.49 ± 0.02 is not below 1.5 by more than its noise.

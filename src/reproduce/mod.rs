@@ -336,8 +336,7 @@ impl Header {
 /// but letters, digits and `-_./=:,+@%`).
 fn shell_quote(a: &str) -> String {
     if !a.is_empty()
-        && a
-            .chars()
+        && a.chars()
             .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c))
     {
         a.to_string()
@@ -1382,7 +1381,13 @@ fn trlfj_swarm(
         &trlfj_controller("rigid", THESIS_GAINS),
     );
     let r1 = ctx
-        .run_measured("trlfj_rigid_tf4_1.0", &toml, TRLFJ, "trlfj.urdf", &TRLFJ_JOINTS)?
+        .run_measured(
+            "trlfj_rigid_tf4_1.0",
+            &toml,
+            TRLFJ,
+            "trlfj.urdf",
+            &TRLFJ_JOINTS,
+        )?
         .1;
     for (label, th, r) in [
         ("swarm", "0.0065 / 0.0063 rad, 3.6 mm", &s1.0),
@@ -1523,19 +1528,7 @@ fn trlfj_swarm(
 pub const SRLFJ_KP_BAND: [f64; 5] = [6.0, 8.0, 10.0, 12.0, 16.0];
 
 /// SRLFJ scenario text (link PD with K_P = `kp` N·m/rad, K_D = `kp` / 10, torque units) on
-/// the realistic plant.
-fn srlfj_toml(name: &str, kp: f64, order: u32, kind: &str, compensator: &str) -> String {
-    srlfj_toml_on(
-        name,
-        kp,
-        order,
-        kind,
-        compensator,
-        &plant_block(&[("joint", "srlfj")]),
-    )
-}
-
-/// [`srlfj_toml`] with a given `[plant]` block.
+/// the plant `plant` (a `[plant]` block).
 fn srlfj_toml_on(
     name: &str,
     kp: f64,
@@ -1569,7 +1562,10 @@ pub fn band_verdict(table: &str, conclusion: String, out: &BandOutcome) -> Verdi
         .collect::<Vec<_>>()
         .join("; ");
     let pick = |f: &dyn Fn(&Option<Outcome>) -> bool| -> Vec<f64> {
-        out.iter().filter(|(_, o, _)| f(o)).map(|(k, _, _)| *k).collect()
+        out.iter()
+            .filter(|(_, o, _)| f(o))
+            .map(|(k, _, _)| *k)
+            .collect()
     };
     let held = pick(&|o| *o == Some(Outcome::Holds));
     let failed = pick(&|o| matches!(o, Some(Outcome::Fails) | None));
@@ -1657,7 +1653,11 @@ fn ch3_protocol(
             table: table.to_string(),
             case: format!("K_P = {kp} N·m/rad: Work–Energy procedure, order 9"),
             quantity: "a [N·m], W_τc / W_viscous / W_coulomb / W_τf [J], b [N·m/s]".into(),
-            thesis: "1.2, 1.0377 / 0.6995 / 0.4975 / 0.1574, −0.9941".into(),
+            thesis: if table.starts_with("ch.3 in simulation") {
+                "— (hardware: 1.2, 1.0377 / 0.6995 / 0.4975 / 0.1574, −0.9941)".into()
+            } else {
+                "1.2, 1.0377 / 0.6995 / 0.4975 / 0.1574, −0.9941".into()
+            },
             ours: w.map_or("—".into(), |w| {
                 format!(
                     "{:.3}, {:.4} / {:.4} / {:.4} / {:.4}, {}",
@@ -1727,10 +1727,13 @@ fn ch3_protocol(
                     table: table.to_string(),
                     case: format!("K_P = {kp}: order {order}, {label}"),
                     quantity: "RMSE ×1e-2 rad / SSE %".into(),
-                    thesis: if order == 9 {
-                        th.to_string()
-                    } else {
+                    thesis: if order != 9 {
                         "—".into()
+                    } else if table.starts_with("ch.3 in simulation") {
+                        // The thesis' figure is a hardware one: shown, not compared.
+                        format!("— (hardware: {th})")
+                    } else {
+                        th.to_string()
                     },
                     ours: format!(
                         "{} / {}",
@@ -1799,7 +1802,10 @@ fn ch3_protocol(
 }
 
 /// The ch.3 Table 1 conclusions (title, per-gain outcome picker).
-type Ch3Conclusion = (String, Box<dyn Fn(&Ch3Outcomes) -> (Option<Outcome>, String)>);
+type Ch3Conclusion = (
+    String,
+    Box<dyn Fn(&Ch3Outcomes) -> (Option<Outcome>, String)>,
+);
 
 /// The ch.3 Table 1 conclusions for `orders`.
 fn ch3_conclusions(orders: &[u32]) -> Vec<Ch3Conclusion> {
@@ -1902,7 +1908,10 @@ fn srlfj_effects() -> Vec<(&'static str, &'static str, String)> {
         (
             "25 Hz filtered-difference velocity",
             "filter",
-            format!("{base}{} = {:?}\n{stat}", VELOCITY_ESTIMATE.0, VELOCITY_ESTIMATE.1),
+            format!(
+                "{base}{} = {:?}\n{stat}",
+                VELOCITY_ESTIMATE.0, VELOCITY_ESTIMATE.1
+            ),
         ),
         (
             "1 kHz sampled control (zero-order hold)",
@@ -1961,7 +1970,7 @@ fn ch3_simulation_conditions(
         table: table.into(),
         case: "thesis' simulation model: friction = compensating torque (eq.37–38)".into(),
         quantity: "RMSE ×1e-2 rad / |SSE| %".into(),
-        thesis: "almost zero (Fig. 10, both compensators)".into(),
+        thesis: "— (no figure: \"almost zero\", Fig. 10, both compensators)".into(),
         ours: format!("{} / {}", rmse.fmt(100.0, 4), sse.fmt(1.0, 4)),
     });
     verdicts.push(Verdict::from_outcome(
@@ -2001,7 +2010,7 @@ fn ch3_simulation_conditions(
         table: table.into(),
         case: "plant friction = fitted steady-state map; LuGre map at the measured velocity".into(),
         quantity: "RMSE ×1e-2 rad / |SSE| %".into(),
-        thesis: "almost zero (Fig. 10)".into(),
+        thesis: "— (no figure: \"almost zero\", Fig. 10)".into(),
         ours: format!("{} / {}", lg.1.fmt(100.0, 4), lg.0.fmt(1.0, 4)),
     });
     verdicts.push(Verdict::from_outcome(
@@ -2114,7 +2123,9 @@ fn cell_numbers(cell: &str) -> Vec<f64> {
             skip = true;
             continue;
         }
-        let t = tok.trim_matches(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+' || c == 'e'));
+        let t = tok.trim_matches(|c: char| {
+            !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+' || c == 'e')
+        });
         let t = t.trim_end_matches('*');
         if let Ok(v) = t.replace('−', "-").parse::<f64>() {
             if skip {
@@ -2130,8 +2141,12 @@ fn cell_numbers(cell: &str) -> Vec<f64> {
 
 /// Why the figures of a table can be more than [`FLAG_RATIO`]× off the thesis' (by table
 /// prefix).
-fn flag_explanation(table: &str) -> &'static str {
-    if table.starts_with("ch.2 Table 3") {
+fn flag_explanation(table: &str, case: &str) -> &'static str {
+    if table.starts_with("ch.4 Table 3") && case == "rigid" {
+        "the rigid controller here is the documented τ_c0 + link PID + LuGre-PD with the thesis' \
+         gains on the simulated plant, the thesis' figure a hardware one (its ch.2 Table 3 rigid \
+         figures likewise differ from what the documented structure gives)"
+    } else if table.starts_with("ch.2 Table 3") {
         "the rigid loop of the documented structure lags by the spring deflection \
          (σ0/k)·K_p/(K_p + K_L), which the thesis' own rigid figure lies below (verdict \"follows \
          from the thesis' design\"); starred thesis figures are responses the thesis calls \
@@ -2174,7 +2189,7 @@ fn flag_rows(rows: &mut [Row]) {
         if worst > FLAG_RATIO {
             r.flag = Some(format!(
                 "{worst:.1}× off the thesis: {}",
-                flag_explanation(&r.table)
+                flag_explanation(&r.table, &r.case)
             ));
         }
     }
@@ -2243,7 +2258,9 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
             c(&r.quantity),
             c(&r.thesis),
             c(&r.ours),
-            r.flag.as_ref().map_or(String::new(), |f| format!("⚑ {}", c(f)))
+            r.flag
+                .as_ref()
+                .map_or(String::new(), |f| format!("⚑ {}", c(f)))
         );
     }
     // Thesis-vs-ours bars: one chart per (table, quantity), from the rows whose thesis and
