@@ -10,7 +10,7 @@ use flexarm::batch::sweep::{SweepOptions, SweepSpec, run_sweep};
 use flexarm::control::plant::{NativePlant, SensedPlant};
 use flexarm::dynamics::integrate::{Integrator, Simulator, State, StepReport};
 use flexarm::dynamics::{Dynamics, RotorCoupling};
-use flexarm::scenario::runner::{self, BackendInfo, RunOptions, Rollout};
+use flexarm::scenario::runner::{self, BackendInfo, Rollout, RunOptions};
 use flexarm::scenario::{Backend as SimBackend, Scenario};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -149,7 +149,9 @@ impl Sim {
             }
         };
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(format!("dt = {dt}: the step must be a positive number of seconds"));
+            return Err(format!(
+                "dt = {dt}: the step must be a positive number of seconds"
+            ));
         }
         let dynamics = Dynamics::new(model.inner.clone(), variant)
             .map_err(|e| format!("{}: coupling '{coupling}': {e}", model.inner.name))?;
@@ -327,9 +329,15 @@ fn columns(s: &runner::TimeSeries) -> Vec<(String, Vec<f64>)> {
     for (a, c) in ["tip_des_x", "tip_des_y", "tip_des_z"].iter().enumerate() {
         out.push((c.to_string(), s.tip_des[a].clone()));
     }
-    if s.tip_deflection.first().is_some_and(|c| c.len() == s.t.len()) {
+    if s.tip_deflection
+        .first()
+        .is_some_and(|c| c.len() == s.t.len())
+    {
         for (j, name) in s.joints.iter().enumerate() {
-            out.push((format!("tip_deflection.{name}"), s.tip_deflection[j].clone()));
+            out.push((
+                format!("tip_deflection.{name}"),
+                s.tip_deflection[j].clone(),
+            ));
             out.push((format!("tip_slope.{name}"), s.tip_slope[j].clone()));
         }
         for (m, name) in s.modal_names.iter().enumerate() {
@@ -475,13 +483,20 @@ pub fn batch(
     let jobs: Vec<(usize, Vec<(ParamPath, f64)>)> = (0..len)
         .map(|i| {
             let mut vals = sc.values.clone();
-            vals.extend(paths.iter().zip(params).map(|((p, _), (_, v))| (p.clone(), v[i])));
+            vals.extend(
+                paths
+                    .iter()
+                    .zip(params)
+                    .map(|((p, _), (_, v))| (p.clone(), v[i])),
+            );
             (i, vals)
         })
         .collect();
-    // Every rollout's scenario is valid (the error names the index, path and value).
-    for (i, vals) in &jobs {
-        base.scenario_with(vals).map_err(|e| format!("rollout {i}: {e}"))?;
+    // The first rollout's scenario is valid (the error names the path and value); a later
+    // invalid one stops the batch below.
+    if let Some((i, vals)) = jobs.first() {
+        base.scenario_with(vals)
+            .map_err(|e| format!("rollout {i}: {e}"))?;
     }
     let which = match backend {
         "auto" => gpu::Backend::Auto,
@@ -511,14 +526,16 @@ pub fn batch(
     let opts = ExecOptions {
         threads,
         progress: false,
-        cancel: Some(cancel),
+        cancel: Some(cancel.clone()),
         label: String::new(),
         trajectory_every: None,
         gpu: ctx,
     };
     let all = metric_names(&sc.scenario);
-    let mut metrics: Vec<(String, Vec<f64>)> =
-        all.iter().map(|m| (m.clone(), vec![f64::NAN; len])).collect();
+    let mut metrics: Vec<(String, Vec<f64>)> = all
+        .iter()
+        .map(|m| (m.clone(), vec![f64::NAN; len]))
+        .collect();
     let mut stable = vec![false; len];
     let mut ut = vec![f64::NAN; len];
     let mut uj = vec![String::new(); len];
@@ -537,6 +554,8 @@ pub fn batch(
             steps[i] = r.steps as f64;
         }
         Err(e) => {
+            // No new rollout starts after an error.
+            cancel.store(true, Ordering::SeqCst);
             if first_err.is_none() {
                 first_err = Some(format!("rollout {i}: {e}"));
             }

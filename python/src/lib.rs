@@ -68,8 +68,8 @@ fn as_f64_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>) -> PyResult<Bound
 }
 
 fn f64_vec(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<f64>, Vec<usize>)> {
-    let a = as_f64_array(py, obj)
-        .map_err(|e| err(format!("{what}: not an array of numbers ({e})")))?;
+    let a =
+        as_f64_array(py, obj).map_err(|e| err(format!("{what}: not an array of numbers ({e})")))?;
     let a = a.cast_into::<numpy::PyArrayDyn<f64>>()?;
     let ro = a.readonly();
     let shape = ro.shape().to_vec();
@@ -502,12 +502,14 @@ fn overrides_of(d: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, f64)>> {
     let mut out = Vec::new();
     if let Some(d) = d {
         for (k, v) in d.iter() {
-            let k: String = k
-                .extract()
-                .map_err(|_| err(format!("overrides: key {k}: expected a parameter path text")))?;
-            let x: f64 = v.extract().map_err(|_| {
-                err(format!("overrides: '{k}' = {v}: expected a number"))
+            let k: String = k.extract().map_err(|_| {
+                err(format!(
+                    "overrides: key {k}: expected a parameter path text"
+                ))
             })?;
+            let x: f64 = v
+                .extract()
+                .map_err(|_| err(format!("overrides: '{k}' = {v}: expected a number")))?;
             out.push((k, x));
         }
     }
@@ -679,7 +681,9 @@ fn batch<'py>(
     let c = cancel.clone();
     let sc = &scenario.inner;
     let cl = &cols;
-    let (r, sig) = interruptible(py, &cancel, move || core::batch(sc, cl, backend, threads, c));
+    let (r, sig) = interruptible(py, &cancel, move || {
+        core::batch(sc, cl, backend, threads, c)
+    });
     if let Some(e) = sig {
         return Err(e);
     }
@@ -692,11 +696,15 @@ fn batch<'py>(
         out.set_item(k, Array1::from(v).into_pyarray(py))?;
     }
     out.set_item("stable", Array1::from(r.stable).into_pyarray(py))?;
-    out.set_item("unstable_t_s", Array1::from(r.unstable_t_s).into_pyarray(py))?;
+    out.set_item(
+        "unstable_t_s",
+        Array1::from(r.unstable_t_s).into_pyarray(py),
+    )?;
     let np = py.import("numpy")?;
     out.set_item(
         "unstable_joint",
-        np.getattr("array")?.call1((PyList::new(py, r.unstable_joint)?,))?,
+        np.getattr("array")?
+            .call1((PyList::new(py, r.unstable_joint)?,))?,
     )?;
     out.set_item("steps", Array1::from(r.steps).into_pyarray(py))?;
     let _ = r.backend;

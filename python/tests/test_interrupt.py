@@ -1,0 +1,50 @@
+"""Ctrl-C (SIGINT) stops a long call: KeyboardInterrupt within seconds, the process exits."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT
+
+LONG_BATCH = """
+import numpy as np, flexarm, sys
+sc = flexarm.Scenario.load("scenarios/trlfj_swarm.toml")
+print("start", flush=True)
+try:
+    flexarm.batch(sc, {"controller.alpha": np.linspace(0, 100, 100000)}, backend="cpu")
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+    sys.exit(3)
+print("finished", flush=True)
+"""
+
+LONG_ROLLOUT = """
+import numpy as np, flexarm, sys
+m = flexarm.Model.from_urdf("urdf/trlfj.urdf")
+sim = flexarm.Simulator(m)
+s = sim.rest_state()
+print("start", flush=True)
+try:
+    sim.rollout([s] * 64, np.zeros((64, 400000, 2)))
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+    sys.exit(3)
+print("finished", flush=True)
+"""
+
+
+@pytest.mark.parametrize("code", [LONG_BATCH, LONG_ROLLOUT], ids=["batch", "rollout"])
+def test_ctrl_c_stops_long_calls(code):
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "start"
+    time.sleep(1.5)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 3, (out, err)
+    assert "interrupted" in out
+    assert time.monotonic() - t0 < 20
