@@ -351,13 +351,16 @@ fn columns(s: &runner::TimeSeries) -> Vec<(String, Vec<f64>)> {
 impl Scen {
     /// Loads a scenario file with `overrides` (sweep-file parameter paths → values).
     pub fn load(path: &Path, overrides: &[(String, f64)]) -> Result<Scen, Error> {
-        let base = BaseScenario::load(path).map_err(|e| e.to_string())?;
-        let values = checked_values(&base, overrides)?;
-        let scenario = if values.is_empty() {
-            // As `flexarm run FILE` without `--set`.
-            Scenario::load(path).map_err(|e| e.to_string())?
+        // In the order `flexarm run FILE [--set …]` loads, so that errors read the same.
+        let (base, values, scenario) = if overrides.is_empty() {
+            let scenario = Scenario::load(path).map_err(|e| e.to_string())?;
+            let base = BaseScenario::load(path).map_err(|e| e.to_string())?;
+            (base, Vec::new(), scenario)
         } else {
-            base.scenario_with(&values).map_err(|e| e.to_string())?
+            let base = BaseScenario::load(path).map_err(|e| e.to_string())?;
+            let values = checked_values(&base, overrides)?;
+            let scenario = base.scenario_with(&values).map_err(|e| e.to_string())?;
+            (base, values, scenario)
         };
         Ok(Scen {
             base: Arc::new(base),

@@ -28,7 +28,7 @@ sim = flexarm.Simulator(m)
 s = sim.rest_state()
 print("start", flush=True)
 try:
-    sim.rollout([s] * 64, np.zeros((64, 400000, 2)))
+    sim.rollout([s] * 2, np.zeros((2, 2500000, 2)))
 except KeyboardInterrupt:
     print("interrupted", flush=True)
     sys.exit(3)

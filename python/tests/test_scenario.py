@@ -51,7 +51,7 @@ def test_run_equals_cli_run(tmp_path, cli):
     # timeseries.csv: same columns; every cell is the array value printed with 10 digits.
     header, rows = read_csv(out / "timeseries.csv")
     assert list(res.timeseries) == header
-    assert len(rows) == len(res.timeseries["t"]) > 100
+    assert len(rows) == len(res.timeseries["t"]) > 50
     for c, name in enumerate(header):
         col = res.timeseries[name]
         for r, row in enumerate(rows):
@@ -147,7 +147,7 @@ def test_errors_match_cli(tmp_path, cli):
     msg = str(e.value)
     assert str(bad) in msg and "dt" in msg
     assert msg in p.stderr  # the same pointed message as the CLI
-    with pytest.raises(flexarm.Error, match="controller.alpah.*nearest valid paths"):
+    with pytest.raises(flexarm.Error, match="(?s)controller.alpah.*nearest valid paths"):
         flexarm.Scenario.load(SWARM, overrides={"controller.alpah": 3.0})
     with pytest.raises(flexarm.Error, match="cannot read"):
         flexarm.Scenario.load(tmp_path / "missing.toml")

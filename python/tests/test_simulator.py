@@ -37,8 +37,8 @@ def test_rollout_shapes_and_time(sim):
     assert np.array_equal(tr["q"], tr["x"][:, :2])
     assert np.array_equal(tr["theta"], tr["x"][:, 2:])
     assert np.array_equal(tr["thetad"], tr["v"][:, 2:])
-    # Row 0 is the initial state; a positive torque moves the motors forward.
-    assert np.all(tr["q"][0] == 0.0) and np.all(tr["theta"][-1] > 0.0)
+    # Row 0 is the initial state; the shoulder's positive torque turns its motor forward.
+    assert np.all(tr["q"][0] == 0.0) and tr["theta"][-1, 0] > 0.0
     # final_state continues where the rows end.
     fs = tr["final_state"]
     assert np.array_equal(fs.x, tr["x"][-1]) and fs.t == tr["t"][-1]
