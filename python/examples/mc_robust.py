@@ -38,7 +38,7 @@ def main() -> None:
     rng = np.random.default_rng(a.seed)
     friction_scale = rng.uniform(0.7, 1.3, a.samples)
     k_scale = rng.normal(1.0, 0.1, a.samples)
-    k_nominal = 30.0  # N·m/rad, the URDF's shoulder stiffness (trlfj)
+    k_nominal = 10.30  # N·m/rad, the shoulder stiffness of urdf/trlfj.urdf
     out = flexarm.batch(sc, {
         "plant.true_friction.elbow.scale": friction_scale,
         stiffness: k_nominal * k_scale,

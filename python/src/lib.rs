@@ -59,12 +59,14 @@ fn interrupted() -> PyErr {
     PyKeyboardInterrupt::new_err("interrupted")
 }
 
-/// A float64 C-contiguous numpy array of `obj` (list, tuple or array).
+/// A float64, C-contiguous and aligned numpy array of `obj` (list, tuple or array; arrays
+/// unpickled from out-of-band buffers may be misaligned).
 fn as_f64_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
     let np = py.import("numpy")?;
     let kw = PyDict::new(py);
     kw.set_item("dtype", "float64")?;
-    np.getattr("ascontiguousarray")?.call((obj,), Some(&kw))
+    kw.set_item("requirements", "CA")?;
+    np.getattr("require")?.call((obj,), Some(&kw))
 }
 
 fn f64_vec(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<f64>, Vec<usize>)> {
