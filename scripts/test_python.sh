@@ -9,7 +9,6 @@ VENV=${FLEXARM_VENV:-.venv-py}
 if [ ! -x "$VENV/bin/python" ]; then
     "$PY" -m venv "$VENV"
 fi
-"$VENV/bin/python" -m pip install --quiet --upgrade pip
 # The CLI binary the tests compare against (target/release/flexarm).
 cargo build --release --bin flexarm
 "$VENV/bin/python" -m pip install --quiet ./python pytest numpy matplotlib "dask[distributed]"
