@@ -239,6 +239,18 @@ fn short_and_named(msg: &str, file: &str, what: &str) {
     assert!(msg.len() <= 2000, "{what}: message of {} bytes", msg.len());
 }
 
+/// Marks of a location in the file after its name: a line/column, a key, an element or
+/// attribute, a named joint, link or robot.
+const LOCATIONS: &[&str] = &[
+    "line ", "column", "key '", "attribute '", "<", "joint '", "link '", "robot '", " at ",
+];
+
+/// Whether the message says where in the file the problem is (besides naming the file).
+fn located(msg: &str, file: &str) -> bool {
+    let rest = msg.split_once(file).map_or(msg, |(_, r)| r);
+    LOCATIONS.iter().any(|l| rest.contains(l))
+}
+
 fn timed<T>(what: &str, f: impl FnOnce() -> T) -> T {
     let t0 = Instant::now();
     let r = match catch_unwind(AssertUnwindSafe(f)) {
@@ -270,6 +282,12 @@ fn read(p: &Path) -> String {
 #[test]
 fn ten_thousand_generated_and_mutated_inputs_never_panic() {
     let rss0 = rss_bytes();
+    let mut unlocated: Vec<String> = Vec::new();
+    let mut note = |m: &str, file: &str| {
+        if !located(m, file) {
+            unlocated.push(m.chars().take(300).collect());
+        }
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(0x13f1e);
     let mut count = 0usize;
     let mut accepted = 0usize;
@@ -299,7 +317,10 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
         let name = format!("fuzz{k}.urdf");
         match timed(&name, || urdf::load_str(&doc, &name)) {
             Ok(_) => accepted += 1,
-            Err(e) => short_and_named(&e.to_string(), &name, &name),
+            Err(e) => {
+                short_and_named(&e.to_string(), &name, &name);
+                note(&e.to_string(), &name);
+            }
         }
         count += 1;
     }
@@ -325,7 +346,10 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
         timed(&name, || {
             let spec = match parse_spec(&text, &name) {
                 Ok(s) => s,
-                Err(e) => return short_and_named(&e.to_string(), &name, &name),
+                Err(e) => {
+                    note(&e.to_string(), &name);
+                    return short_and_named(&e.to_string(), &name, &name);
+                }
             };
             // Keep the built runs small: the properties are about validation, not long runs.
             match Scenario::assemble(spec, name.clone(), model.clone()) {
@@ -337,7 +361,10 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
                         let _ = checks::limit_warnings(&sc);
                     }
                 }
-                Err(e) => short_and_named(&e.to_string(), &name, &name),
+                Err(e) => {
+                    note(&e.to_string(), &name);
+                    short_and_named(&e.to_string(), &name, &name)
+                }
             }
         });
         count += 1;
@@ -367,13 +394,25 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
         let name = p.display().to_string();
         if let Err(e) = timed(&name, || SweepSpec::load(&p)) {
             let m = e.to_string();
-            assert!(m.len() <= 2000, "{name}: message of {} bytes", m.len());
+            short_and_named(&m, &name, &name);
+            note(&m, &name);
         }
         count += 1;
     }
     let _ = std::fs::remove_dir_all(&dir);
 
     assert_eq!(count, 10_100, "the README states this count");
+    assert!(
+        unlocated.is_empty(),
+        "{} errors without a location, e.g.:\n{}",
+        unlocated.len(),
+        unlocated
+            .iter()
+            .take(12)
+            .cloned()
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
     // The generator is not so destructive that nothing passes validation.
     assert!(
         accepted > 100 && built > 100,
@@ -387,4 +426,16 @@ fn ten_thousand_generated_and_mutated_inputs_never_panic() {
         );
     }
     eprintln!("{count} inputs: {accepted} URDFs accepted, {built} scenarios built, 0 panics");
+}
+
+/// A huge attribute value is echoed cut, not whole (a 200 000-character `modes` of
+/// `<flexarm:flexible_link>` gave a 200 kB message).
+#[test]
+fn huge_values_are_echoed_cut() {
+    let text = read(&root().join("urdf/tflfj.urdf"));
+    let huge = "9".repeat(200_000);
+    let doc = text.replacen("modes=\"", &format!("modes=\"{huge}"), 1);
+    assert_ne!(doc, text, "the robot has a modes attribute");
+    let e = urdf::load_str(&doc, "huge.urdf").unwrap_err().to_string();
+    assert!(e.len() < 400 && e.contains("modes"), "{} bytes: {}", e.len(), &e[..e.len().min(400)]);
 }

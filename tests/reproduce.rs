@@ -144,5 +144,18 @@ fn reproduce_quick_gives_the_expected_verdicts_and_rerunnable_folders() {
                 .unwrap();
         assert_eq!(a["joints"], b["joints"], "{name}");
     }
+    // The shipped scenario that says it is reproduce's swarm run is: equal tables but for the
+    // name and the robot path.
+    let table = |p: &Path| {
+        let mut t: toml::Table = std::fs::read_to_string(p).unwrap().parse().unwrap();
+        t.remove("name");
+        t.remove("robot");
+        t
+    };
+    assert_eq!(
+        table(&dir.join("trlfj_swarm_1.0").join("scenario.toml")),
+        table(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/trlfj_swarm_reproduce.toml")),
+        "scenarios/trlfj_swarm_reproduce.toml differs from reproduce's trlfj_swarm_1.0"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

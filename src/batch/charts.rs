@@ -5,11 +5,13 @@ use super::rollout::objective;
 use super::sweep::{Row, SweepSpec};
 use crate::output::charts::{heatmap, histogram, safe};
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
+use crate::output::units::{axis_label, metric_unit};
 use std::path::{Path, PathBuf};
 
 /// Every chart of a finished (or partial) sweep in `dir`; returns the files written.
 /// `robust[g][k]` is objective k's robust aggregate at grid point g (NaN: incomplete),
-/// `front` the Pareto grid points.
+/// `front` the Pareto grid points. Objectives are drawn in the units of the run plots (metres
+/// in mm, radians in mrad, see [`crate::output::units`]).
 pub fn sweep_plots(
     dir: &Path,
     spec: &SweepSpec,
@@ -24,10 +26,13 @@ pub fn sweep_plots(
     } else {
         "nominal plant".to_string()
     };
+    let scale = |o: &str| metric_unit(o).display().0;
     for (k, o) in spec.objectives.iter().enumerate() {
+        let f = scale(o);
+        let label = axis_label(o);
         let z: Vec<f64> = robust
             .iter()
-            .map(|r| if r[k].is_nan() { f64::INFINITY } else { r[k] })
+            .map(|r| if r[k].is_nan() { f64::INFINITY } else { r[k] * f })
             .collect();
         let any_data = per_point.iter().any(|p| !p.is_empty());
         if !any_data {
@@ -38,7 +43,7 @@ pub fn sweep_plots(
                 let p = dir.join(format!("heatmap_{}.png", safe(o)));
                 heatmap(
                     &p,
-                    &format!("{o} ({over}; × = unstable)"),
+                    &format!("{label} ({over}; × = unstable)"),
                     (spec.grid[1].path.as_str(), &spec.grid[1].values),
                     (spec.grid[0].path.as_str(), &spec.grid[0].values),
                     &z,
@@ -48,13 +53,13 @@ pub fn sweep_plots(
             1 => {
                 let p = dir.join(format!("line_{}.png", safe(o)));
                 let xs = &spec.grid[0].values;
-                let y: Vec<f64> = robust.iter().map(|r| r[k]).collect();
+                let y: Vec<f64> = robust.iter().map(|r| r[k] * f).collect();
                 let fig = Figure {
                     title: String::new(),
                     panels: vec![Panel {
-                        title: format!("{o} ({over})"),
+                        title: format!("{label} ({over})"),
                         x_label: spec.grid[0].path.as_str().to_string(),
-                        y_label: o.clone(),
+                        y_label: label.clone(),
                         series: vec![
                             Series {
                                 label: rname.to_string(),
@@ -103,18 +108,18 @@ pub fn sweep_plots(
             if let Some(g) = best {
                 let vals: Vec<f64> = per_point[g]
                     .iter()
-                    .map(|r| objective(&r.record, o))
+                    .map(|r| objective(&r.record, o) * f)
                     .collect();
                 let p = dir.join(format!("hist_{}.png", safe(o)));
                 histogram(
                     &p,
                     &format!(
-                        "{o}: {} of {} MC samples at grid point {g} ({} unstable, not shown)",
+                        "{label}: {} of {} MC samples at grid point {g} ({} unstable, not shown)",
                         vals.len() - unstable(g),
                         vals.len(),
                         unstable(g)
                     ),
-                    o,
+                    &label,
                     &vals,
                     30,
                 )?;
@@ -125,7 +130,12 @@ pub fn sweep_plots(
     if spec.objectives.len() >= 2 {
         let pick = |gs: &mut dyn Iterator<Item = usize>| -> (Vec<f64>, Vec<f64>) {
             gs.filter(|&g| robust[g][0].is_finite() && robust[g][1].is_finite())
-                .map(|g| (robust[g][0], robust[g][1]))
+                .map(|g| {
+                    (
+                        robust[g][0] * scale(&spec.objectives[0]),
+                        robust[g][1] * scale(&spec.objectives[1]),
+                    )
+                })
                 .unzip()
         };
         let (ax, ay) = pick(&mut (0..robust.len()));
@@ -138,8 +148,8 @@ pub fn sweep_plots(
                 title: String::new(),
                 panels: vec![Panel {
                     title: format!("{rname} aggregates per grid point; Pareto front"),
-                    x_label: spec.objectives[0].clone(),
-                    y_label: spec.objectives[1].clone(),
+                    x_label: axis_label(&spec.objectives[0]),
+                    y_label: axis_label(&spec.objectives[1]),
                     series: vec![
                         Series {
                             label: "grid points".into(),

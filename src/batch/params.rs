@@ -165,7 +165,7 @@ impl BaseScenario {
             message: crate::model::input::clip_lines(e.to_string().trim_end(), 200),
         })?;
         let spec = parse_spec(&text, &file)?;
-        let urdf_path: PathBuf = urdf::resolve_relative(path, &spec.robot);
+        let urdf_path: PathBuf = crate::scenario::robot_path(path, &spec.robot)?;
         let model = urdf::load_file(&urdf_path)?;
         let abs = std::fs::canonicalize(&urdf_path).unwrap_or(urdf_path);
         table.insert(
@@ -437,12 +437,18 @@ impl BaseScenario {
                     key: what(),
                     message: e.to_string().trim_end().replace('\n', " "),
                 })?;
-        Scenario::assemble(spec, file.clone(), self.model.clone()).map_err(|e| {
-            ScenarioError::Invalid {
+        Scenario::assemble(spec, file.clone(), self.model.clone()).map_err(|e| match e {
+            // Already names the file and the key: say which settings led there, once.
+            ScenarioError::Invalid { key, message, .. } => ScenarioError::Invalid {
+                file: file.clone(),
+                key,
+                message: format!("{message} (with {})", what()),
+            },
+            e => ScenarioError::Invalid {
                 file: file.clone(),
                 key: what(),
                 message: e.to_string(),
-            }
+            },
         })
     }
 }

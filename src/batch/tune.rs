@@ -1481,11 +1481,7 @@ fn write_outputs(dir: &Path, spec: &TuneSpec, res: &mut TuneResult) -> Result<()
             spec.samples
         ),
         x_label: "generation".into(),
-        y_label: if unit.is_empty() {
-            spec.objective.clone()
-        } else {
-            format!("{} [{unit}]", spec.objective)
-        },
+        y_label: crate::output::units::axis_label(&spec.objective),
         series: vec![
             Series {
                 label: "best so far".into(),

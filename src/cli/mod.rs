@@ -17,6 +17,7 @@ pub mod tune;
 use crate::model::input::num;
 use crate::model::{Model, urdf};
 use crate::output::policy::OutputDir;
+use crate::scenario::kind::FileKind;
 use crate::scenario::{Scenario, report, runner};
 use clap::{Parser, Subcommand};
 use std::collections::BTreeMap;
@@ -52,16 +53,20 @@ pub enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Override `simulation.duration`, s.
-        #[arg(long, value_name = "SECONDS")]
+        /// Override `simulation.duration`, s (> 0).
+        #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
         duration: Option<f64>,
-        /// Override `simulation.dt` (the integration step), s.
-        #[arg(long, value_name = "SECONDS")]
+        /// Override `simulation.dt` (the integration step), s (> 0).
+        #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
         dt: Option<f64>,
-        /// Set a number of the scenario, as a sweep file's path names it (repeatable), e.g.
-        /// `--set controller.alpha=30`, `--set robot.joints.elbow.stiffness=4.5`,
-        /// `--set plant.true_friction.shoulder.scale=1.2`.
-        #[arg(long = "set", value_name = "PATH=VALUE")]
+        /// Override `simulation.backend`: native (flexarm's dynamics) or rapier.
+        #[arg(long, value_parser = ["native", "rapier"])]
+        backend: Option<String>,
+        /// Set a value of the scenario (repeatable): a number as a sweep file's path names it,
+        /// e.g. `--set controller.alpha=30`, `--set robot.joints.elbow.stiffness=4.5`,
+        /// `--set plant.true_friction.shoulder.scale=1.2`; or a string or boolean at its TOML
+        /// key, e.g. `--set simulation.backend=rapier`, `--set plant.urdf_effort_limits=false`.
+        #[arg(long = "set", value_name = "PATH=VALUE", allow_hyphen_values = true)]
         set: Vec<String>,
         /// Do not saturate motor torques at the URDF effort limits (same as the scenario key
         /// `plant.urdf_effort_limits = false`).
@@ -130,7 +135,8 @@ pub enum Command {
         /// Rollout threads (default: all logical CPUs).
         #[arg(long)]
         threads: Option<usize>,
-        /// Write into an existing output directory.
+        /// Write into a non-empty output directory (also one flexarm did not write or another
+        /// command wrote).
         #[arg(long)]
         force: bool,
         /// No progress output.
@@ -154,10 +160,17 @@ pub enum Command {
         /// Frequencies per link.
         #[arg(long, default_value_t = 4)]
         count: usize,
+        /// Write into a non-empty output directory flexarm did not write (nothing in it is
+        /// deleted).
+        #[arg(long)]
+        force: bool,
     },
-    /// Piezo-patch vibration suppression studies (placement).
+    /// Piezo-patch vibration suppression studies of a flexible link: patch placement
+    /// (`place`), the gain study of the hub manoeuvre (`gains`) and the delay stability map
+    /// (`delay`).
     Piezo(piezo::PiezoArgs),
-    /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
+    /// Validate any flexarm file (robot URDF, scenario, sweep, tune or piezo configuration),
+    /// say which kind it is and print what it describes.
     Check {
         /// The file.
         file: PathBuf,
@@ -228,6 +241,13 @@ fn interrupt_flag(what: &'static str) -> std::sync::Arc<std::sync::atomic::Atomi
 
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
+    // `flexarm … | head -1`: a closed pipe ends the process quietly, as for other Unix tools,
+    // instead of a panic in `println!`.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     match execute(cli) {
         Ok(code) => code,
@@ -248,9 +268,17 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             quiet,
             duration,
             dt,
+            backend,
             set,
             ignore_effort_limits,
         } => {
+            if let Some(p) = &scenario {
+                crate::scenario::kind::expect_kind(p, "run", &[FileKind::Scenario])?;
+            }
+            let mut set = set;
+            if let Some(b) = backend {
+                set.push(format!("simulation.backend={b}"));
+            }
             let mut sc = load_with_overrides(scenario.as_deref(), duration, dt, &set)?;
             if ignore_effort_limits {
                 let mut spec = sc.spec.clone();
@@ -281,6 +309,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 },
             )?;
             let files = report::write_all(&dir, &res)?;
+            od.record_all(&files);
             od.finish()?;
             print_summary(&res.summary);
             if !res.summary.stable
@@ -305,6 +334,11 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     force,
                 },
         } => {
+            crate::scenario::kind::expect_kind(
+                &scenario,
+                "identify friction",
+                &[FileKind::Scenario],
+            )?;
             let sc = Scenario::load(&scenario)?;
             note_identification_backend(&sc);
             let spec = sc.spec.identification.clone().unwrap_or_default();
@@ -313,7 +347,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     .join(&sc.spec.name)
                     .join("identify_friction")
             });
-            let od = OutputDir::prepare(&dir, force)?;
+            let od = OutputDir::prepare_for(&dir, "identify friction", force)?;
             eprintln!(
                 "identifying friction on '{}' ({} speeds per joint, control at {} Hz)",
                 sc.spec.name,
@@ -361,6 +395,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 total,
                 stopped.as_ref().map(|s| (s.0.as_str(), s.1)),
             )?;
+            od.record_all(&written);
             od.finish()?;
             for f in written {
                 println!("wrote {}", f.display());
@@ -392,6 +427,11 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     force,
                 },
         } => {
+            crate::scenario::kind::expect_kind(
+                &scenario,
+                "identify work-energy",
+                &[FileKind::Scenario],
+            )?;
             let sc = Scenario::load(&scenario)?;
             note_identification_backend(&sc);
             let dir = out.unwrap_or_else(|| {
@@ -399,7 +439,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     .join(&sc.spec.name)
                     .join("identify_work_energy")
             });
-            let od = OutputDir::prepare(&dir, force)?;
+            let od = OutputDir::prepare_for(&dir, "identify work-energy", force)?;
             let spec = sc.spec.identification.clone().unwrap_or_default();
             let res = crate::identify::work_energy::work_energy(&sc, &spec)?;
             if sc.model.n_links() > 1 {
@@ -486,6 +526,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             }
             let written =
                 crate::identify::work_energy::write(&dir, &sc, &res, refinement.as_ref())?;
+            od.record_all(&written);
             od.finish()?;
             for f in written {
                 println!("wrote {}", f.display());
@@ -494,7 +535,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
         }
         Command::Reproduce { out, quick, force } => {
             let dir = out.unwrap_or_else(|| Path::new("out").join("reproduce"));
-            let od = OutputDir::prepare(&dir, force)?;
+            let od = OutputDir::prepare_for(&dir, "reproduce", force)?;
             eprintln!("reproducing the thesis experiments into {}", dir.display());
             let cancel = interrupt_flag("stopping after the running experiment");
             let rep = match crate::reproduce::reproduce_with(&dir, quick, true, Some(cancel)) {
@@ -502,6 +543,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 Err(e) => {
                     if matches!(e, crate::reproduce::ReproduceError::Interrupted { .. }) {
                         // The partial output is flexarm's: mark it as such.
+                        od.record_new_files();
                         od.finish()?;
                         eprintln!("{e}");
                         return Ok(ExitCode::from(INTERRUPTED));
@@ -509,6 +551,8 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     return Err(e.into());
                 }
             };
+            // The reproduction does not report its files: those new since `prepare` are its.
+            od.record_new_files();
             od.finish()?;
             let held = rep.verdicts.iter().filter(|v| v.holds()).count();
             for v in &rep.verdicts {
@@ -527,9 +571,15 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Modes { urdf, out, count } => {
+        Command::Modes {
+            urdf,
+            out,
+            count,
+            force,
+        } => {
+            crate::scenario::kind::expect_kind(&urdf, "modes", &[FileKind::Robot])?;
             let out = out.unwrap_or_else(|| Path::new("out").join("modes"));
-            modes::run(&urdf, &out, count)?;
+            modes::run(&urdf, &out, count, force)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench {
@@ -622,12 +672,69 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             gpu_precision,
         } => tune::run(&file, out, threads, force, quiet, backend, gpu_precision),
         Command::Check { file } => {
-            let is_toml = file.extension().is_some_and(|e| e == "toml");
-            if !is_toml {
-                let model = urdf::load_file(&file)?;
-                print_model(&model);
-                println!("ok");
-                return Ok(ExitCode::SUCCESS);
+            let kind = crate::scenario::kind::detect_kind(&file)?;
+            println!("{}: {}", file.display(), kind.describe());
+            match kind {
+                FileKind::Robot => {
+                    let model = urdf::load_file(&file)?;
+                    print_model(&model);
+                    println!("ok");
+                    return Ok(ExitCode::SUCCESS);
+                }
+                FileKind::Scenario => {}
+                FileKind::Sweep => {
+                    let spec = crate::batch::sweep::SweepSpec::load(&file)?;
+                    for n in &spec.notes {
+                        println!("{n}");
+                    }
+                    println!(
+                        "sweep of '{}' ({}): {} grid points × {} samples = {} rollouts",
+                        spec.base.scenario.spec.name,
+                        spec.base.file.display(),
+                        spec.grid_points(),
+                        spec.samples(),
+                        spec.rollouts()
+                    );
+                    println!("ok");
+                    return Ok(ExitCode::SUCCESS);
+                }
+                FileKind::PiezoSweep => {
+                    crate::piezo::batch::sweep::PiezoSweep::load(&file)?;
+                    println!("ok");
+                    return Ok(ExitCode::SUCCESS);
+                }
+                FileKind::Tune => {
+                    let spec = crate::batch::tune::TuneSpec::load(&file)?;
+                    println!(
+                        "tune of '{}' ({}): {} design variables ({}), {} Monte-Carlo samples per \
+                         candidate, objective {} {}",
+                        spec.base.scenario.spec.name,
+                        spec.base.file.display(),
+                        spec.design.len(),
+                        spec.design
+                            .iter()
+                            .map(|d| d.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        spec.samples,
+                        spec.robust.name(),
+                        spec.objective
+                    );
+                    println!("ok");
+                    return Ok(ExitCode::SUCCESS);
+                }
+                FileKind::Piezo => {
+                    let f = crate::piezo::FlpFile::load(&file)?;
+                    println!(
+                        "flexible link with piezo patch: beam {} m, {} elements, {} modes in the \
+                         study",
+                        num(f.beam.length_m),
+                        f.study.elements,
+                        f.study.modes
+                    );
+                    println!("ok");
+                    return Ok(ExitCode::SUCCESS);
+                }
             }
             let sc = Scenario::load(&file)?;
             let sim = &sc.spec.simulation;
@@ -705,8 +812,15 @@ pub fn load_with_overrides(
 ) -> Result<Scenario, Box<dyn std::error::Error>> {
     use crate::batch::params::{BaseScenario, ParamPath};
     let mut values: Vec<(ParamPath, f64)> = Vec::new();
-    for (k, v) in [("simulation.duration", duration), ("simulation.dt", dt)] {
+    let mut literal: Vec<(String, toml::Value)> = Vec::new();
+    for (flag, k, v) in [
+        ("--duration", "simulation.duration", duration),
+        ("--dt", "simulation.dt", dt),
+    ] {
         if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{flag} {v}: must be a positive number of seconds").into());
+            }
             values.push((ParamPath::parse(k)?, v));
         }
     }
@@ -718,18 +832,34 @@ pub fn load_with_overrides(
             )
             .into());
         };
-        let p = ParamPath::parse(k).map_err(|e| format!("--set: {e}"))?;
-        let x: f64 = v.trim().parse().map_err(|_| {
-            format!(
-                "--set {}: '{}' is not a number",
-                p.as_str(),
-                crate::model::input::shorten(v.trim())
-            )
-        })?;
-        values.push((p, x));
+        let (k, v) = (k.trim(), v.trim());
+        if let Ok(x) = v.parse::<f64>() {
+            let p = ParamPath::parse(k).map_err(|e| format!("--set: {e}"))?;
+            values.push((p, x));
+        } else {
+            // A string or a boolean, at its literal TOML key.
+            if k.is_empty()
+                || !k
+                    .split('.')
+                    .all(|s| !s.is_empty() && s.chars().all(|c| c.is_alphanumeric() || c == '_'))
+            {
+                return Err(format!(
+                    "--set '{}': a string or boolean value needs a dotted TOML key, e.g. \
+                     simulation.backend=rapier",
+                    crate::model::input::shorten(k)
+                )
+                .into());
+            }
+            let val = match v {
+                "true" => toml::Value::Boolean(true),
+                "false" => toml::Value::Boolean(false),
+                _ => toml::Value::String(v.trim_matches('"').to_string()),
+            };
+            literal.push((k.to_string(), val));
+        }
     }
     let Some(path) = scenario else {
-        if values.is_empty() {
+        if values.is_empty() && literal.is_empty() {
             return Ok(Scenario::builtin());
         }
         return Err(
@@ -738,15 +868,45 @@ pub fn load_with_overrides(
                 .into(),
         );
     };
-    if values.is_empty() {
+    if values.is_empty() && literal.is_empty() {
         return Ok(Scenario::load(path)?);
     }
-    let base = BaseScenario::load(path)?;
+    let mut base = BaseScenario::load(path)?;
     for (p, _) in &values {
         base.check_path(p)
             .map_err(|e| format!("{}: --set {e}", path.display()))?;
     }
+    for (k, v) in &literal {
+        set_literal(&mut base.table, k, v.clone())
+            .map_err(|m| format!("{}: --set {k}: {m}", path.display()))?;
+    }
     Ok(base.scenario_with(&values)?)
+}
+
+/// Sets the string or boolean `v` at the dotted key `k` of a scenario table (tables on the way
+/// are created); refuses to replace a table or a number (numbers go through the sweep paths).
+fn set_literal(t: &mut toml::Table, k: &str, v: toml::Value) -> Result<(), String> {
+    let mut segs: Vec<&str> = k.split('.').collect();
+    let last = segs.pop().unwrap_or_default();
+    let mut cur = t;
+    for s in segs {
+        cur = cur
+            .entry(s.to_string())
+            .or_insert_with(|| toml::Value::Table(Default::default()))
+            .as_table_mut()
+            .ok_or_else(|| format!("'{s}' is not a table"))?;
+    }
+    match cur.get(last) {
+        Some(toml::Value::Table(_)) => Err(format!("'{last}' is a table, not a value")),
+        Some(toml::Value::Integer(_) | toml::Value::Float(_)) => Err(format!(
+            "'{}' is not a number",
+            crate::model::input::shorten(&v.to_string())
+        )),
+        _ => {
+            cur.insert(last.to_string(), v);
+            Ok(())
+        }
+    }
 }
 
 /// Prints DOF, masses and compliant joints with their locked-rotor natural frequencies.

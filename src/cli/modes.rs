@@ -8,19 +8,47 @@ use crate::model::urdf;
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use std::path::Path;
 
-/// Prints the report and writes `mode_shapes.png` and `modes.json` into `out`.
-pub fn run(file: &Path, out: &Path, count: usize) -> Result<(), Box<dyn std::error::Error>> {
+/// Prints the report and writes `mode_shapes.png` and `modes.json` into `out` (the output
+/// policy of [`crate::output::policy`]; `force`: write into a directory flexarm did not write).
+/// A robot without flexible links gets the locked-rotor natural frequencies of its compliant
+/// joints instead, and nothing is written.
+pub fn run(
+    file: &Path,
+    out: &Path,
+    count: usize,
+    force: bool,
+) -> Result<(), Box<dyn std::error::Error>> {
     let model = urdf::load_file(file)?;
+    if count == 0 {
+        return Err("--count must be ≥ 1".into());
+    }
     if !model.has_flexible_links() {
-        return Err(format!(
-            "{}: robot '{}' has no <flexarm:flexible_link>",
-            file.display(),
-            model.name
-        )
-        .into());
+        println!(
+            "{} ({}): no <flexarm:flexible_link>, so no link modes and nothing written",
+            model.name,
+            file.display()
+        );
+        let mut any = false;
+        for (i, j) in model.joints.iter().enumerate() {
+            if let Some(f) = model.natural_frequency_hz(i) {
+                any = true;
+                println!(
+                    "  joint '{}': compliant, locked-rotor natural frequency √(k(1/J + 1/D))/2π \
+                     = {f:.4} Hz",
+                    j.name
+                );
+            } else {
+                println!("  joint '{}': rigid (no <flexarm:compliance>)", j.name);
+            }
+        }
+        if !any {
+            println!("  every joint is rigid: the arm has no elastic mode");
+        }
+        return Ok(());
     }
     let rep = modes_report(&model, RotorCoupling::Thesis, count)
         .map_err(|e| format!("{}: {e}", file.display()))?;
+    let od = crate::output::policy::OutputDir::prepare_for(out, "modes", force)?;
     let fmt = |v: &[f64]| {
         v.iter()
             .map(|f| format!("{f:.4}"))
@@ -43,6 +71,22 @@ pub fn run(file: &Path, out: &Path, count: usize) -> Result<(), Box<dyn std::err
         );
         println!("  free hub, same end load (FE): {}", fmt(&l.free_hub_hz));
     }
+    for (i, j) in model.joints.iter().enumerate() {
+        if model.flexible_link(i).is_some() {
+            continue;
+        }
+        match model.natural_frequency_hz(i) {
+            Some(f) => println!(
+                "joint '{}' moves rigid link '{}': compliant joint, locked-rotor natural \
+                 frequency {f:.4} Hz",
+                j.name, model.bodies[i].link
+            ),
+            None => println!(
+                "joint '{}' moves rigid link '{}': no link modes, rigid joint",
+                j.name, model.bodies[i].link
+            ),
+        }
+    }
     println!(
         "whole arm linearized at rest (assumed modes, thesis rotors): {}",
         fmt(&rep.arm_hz)
@@ -53,9 +97,10 @@ pub fn run(file: &Path, out: &Path, count: usize) -> Result<(), Box<dyn std::err
             fmt(fe)
         );
     }
-    std::fs::create_dir_all(out)?;
     let json = out.join("modes.json");
-    std::fs::write(&json, serde_json::to_string_pretty(&rep)? + "\n")?;
+    std::fs::write(&json, serde_json::to_string_pretty(&rep)? + "\n")
+        .map_err(|e| format!("{}: {e}", json.display()))?;
+    od.record(&json);
     // Mode shapes φ_j(x) of every flexible link.
     let mut data: Vec<(String, Vec<f64>, Vec<Vec<f64>>)> = Vec::new();
     for i in 0..model.n_links() {
@@ -100,6 +145,8 @@ pub fn run(file: &Path, out: &Path, count: usize) -> Result<(), Box<dyn std::err
             panel_size: (640, 420),
         },
     )?;
+    od.record(&png);
+    od.finish()?;
     println!("wrote {}", json.display());
     println!("wrote {}", png.display());
     Ok(())

@@ -3,7 +3,9 @@
 use crate::piezo::control::{ControlLaw, PiezoControl};
 use crate::piezo::delay::stability_map;
 use crate::piezo::gains::{GainsOptions, run as run_gains};
-use crate::piezo::place::{PlaceOptions, run};
+use crate::output::policy::OutputDir;
+use crate::piezo::place::{PlaceOptions, run_observed};
+use crate::scenario::kind::FileKind;
 use crate::piezo::{FlpFile, Mount, PiezoBeam, Sensor};
 use clap::{Args, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -33,9 +35,16 @@ pub enum PiezoWhat {
     /// against x_p/l_b for the clamped and hub beams; writes placement.csv, optimum.csv and
     /// `placement_<mount>.png`.
     Place {
-        /// FLP configuration (default: the built-in copy of scenarios/flp_beam.toml).
-        #[arg(long)]
+        /// Piezo (FLP) configuration file (default: the built-in copy of
+        /// scenarios/flp_beam.toml).
+        config: Option<PathBuf>,
+        /// The configuration file (old spelling of the positional argument).
+        #[arg(long = "file", hide = true, conflicts_with = "config")]
         file: Option<PathBuf>,
+        /// Write into a non-empty output directory flexarm did not write (nothing in it is
+        /// deleted).
+        #[arg(long)]
+        force: bool,
         /// Output directory.
         #[arg(long, default_value = "out/piezo_place")]
         out: PathBuf,
@@ -57,6 +66,9 @@ pub enum PiezoWhat {
         /// Skip the FE transients (Gramian criteria only).
         #[arg(long)]
         no_transient: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Gain study of the hub manoeuvre (bang-bang hub torque, θ_f in T_m, then locked): P,
     /// PPF and strain-rate control at lists of gains; deflection norms during / after / whole,
@@ -64,9 +76,16 @@ pub enum PiezoWhat {
     /// free-release comparison; writes gains.csv, psd.csv, release.csv, summary.json,
     /// deflection.png, spectra.png, norms.png.
     Gains {
-        /// FLP configuration (default: the built-in copy of scenarios/flp_beam.toml).
-        #[arg(long)]
+        /// Piezo (FLP) configuration file (default: the built-in copy of
+        /// scenarios/flp_beam.toml).
+        config: Option<PathBuf>,
+        /// The configuration file (old spelling of the positional argument).
+        #[arg(long = "file", hide = true, conflicts_with = "config")]
         file: Option<PathBuf>,
+        /// Write into a non-empty output directory flexarm did not write (nothing in it is
+        /// deleted).
+        #[arg(long)]
+        force: bool,
         /// Output directory.
         #[arg(long, default_value = "out/piezo_gains")]
         out: PathBuf,
@@ -103,17 +122,24 @@ pub enum PiezoWhat {
         /// PPF filter damping ratio.
         #[arg(long, default_value_t = crate::piezo::control::PPF_ZETA_DEFAULT)]
         ppf_zeta: f64,
-        /// No progress bar.
-        #[arg(long)]
-        no_progress: bool,
+        /// No progress bar (`--no-progress` is the old spelling).
+        #[arg(long, alias = "no-progress")]
+        quiet: bool,
     },
     /// Stability map of the delayed P loop: critical gains against the loop delay by crossing
     /// analysis of the modal closed loop (first --modes FE modes, modal damping ζ); writes
     /// delay_map.csv and delay_map.png.
     Delay {
-        /// FLP configuration (default: the built-in copy of scenarios/flp_beam.toml).
-        #[arg(long)]
+        /// Piezo (FLP) configuration file (default: the built-in copy of
+        /// scenarios/flp_beam.toml).
+        config: Option<PathBuf>,
+        /// The configuration file (old spelling of the positional argument).
+        #[arg(long = "file", hide = true, conflicts_with = "config")]
         file: Option<PathBuf>,
+        /// Write into a non-empty output directory flexarm did not write (nothing in it is
+        /// deleted).
+        #[arg(long)]
+        force: bool,
         /// Output directory.
         #[arg(long, default_value = "out/piezo_delay")]
         out: PathBuf,
@@ -138,11 +164,47 @@ pub enum PiezoWhat {
     },
 }
 
+/// The configuration (positional or `--file`; default the built-in one), checked to be a
+/// piezo configuration.
+fn load_config(
+    config: Option<PathBuf>,
+    file: Option<PathBuf>,
+    command: &str,
+) -> Result<FlpFile, Box<dyn std::error::Error>> {
+    match config.or(file) {
+        Some(p) => {
+            crate::scenario::kind::expect_kind(&p, command, &[FileKind::Piezo])?;
+            Ok(FlpFile::load(&p)?)
+        }
+        None => Ok(FlpFile::builtin()),
+    }
+}
+
+/// Prints the files written (recorded in the marker of the output policy).
+fn finish(od: &OutputDir) -> Result<(), Box<dyn std::error::Error>> {
+    od.record_new_files();
+    od.finish()?;
+    let mut files = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(od.path()) {
+        for e in rd.flatten() {
+            let n = e.file_name().to_string_lossy().to_string();
+            if n != crate::output::policy::MARKER {
+                files.push(n);
+            }
+        }
+    }
+    files.sort();
+    println!("wrote {} in {}", files.join(", "), od.path().display());
+    Ok(())
+}
+
 /// Executes `flexarm piezo …`.
 pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     match a.what {
         PiezoWhat::Place {
+            config,
             file,
+            force,
             out,
             modes,
             gain,
@@ -150,11 +212,9 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             delay,
             sensor,
             no_transient,
+            quiet,
         } => {
-            let f = match &file {
-                Some(p) => FlpFile::load(p)?,
-                None => FlpFile::builtin(),
-            };
+            let f = load_config(config, file, "piezo place")?;
             let modes = modes.unwrap_or(f.study.modes);
             if modes == 0 {
                 return Err("--modes must be ≥ 1".into());
@@ -178,16 +238,29 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     SensorArg::Average => Sensor::PatchAverage,
                 },
             };
-            let table = run(&f, &opt, &out)?;
-            print!("{table}");
-            println!(
-                "wrote {}/placement.csv, optimum.csv, placement_*.png",
-                out.display()
+            let od = OutputDir::prepare_for(&out, "piezo place", force)?;
+            let bar = crate::scenario::runner::progress_bar(
+                !quiet,
+                2 * f.study.patch_fractions.len() as u64,
+                "piezo place (mount × patch length)",
             );
+            let table = run_observed(&f, &opt, &out, &mut |done, _| bar.set_position(done as u64));
+            bar.finish_and_clear();
+            let table = table?;
+            println!("optimal patch positions x_p/l_b (optimum.csv):");
+            for line in table.lines().skip(1) {
+                let c: Vec<&str> = line.split(',').collect();
+                if let [mount, lp, criterion, x] = c[..] {
+                    println!("  {mount:<8} l_p/l_b = {lp}  {criterion:<15} x_p/l_b = {x}");
+                }
+            }
+            finish(&od)?;
             Ok(ExitCode::SUCCESS)
         }
         PiezoWhat::Gains {
+            config,
             file,
+            force,
             out,
             x_frac,
             sensor,
@@ -200,12 +273,9 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             rate_gains,
             ppf_omega,
             ppf_zeta,
-            no_progress,
+            quiet,
         } => {
-            let f = match &file {
-                Some(p) => FlpFile::load(p)?,
-                None => FlpFile::builtin(),
-            };
+            let f = load_config(config, file, "piezo gains")?;
             if !(delay.is_finite() && delay >= 0.0) {
                 return Err(format!("--delay {delay} must be finite and ≥ 0").into());
             }
@@ -224,8 +294,10 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 rate_gains,
                 ppf_omega,
                 ppf_zeta,
-                progress: !no_progress,
+                progress: !quiet,
             };
+            // run_gains validates the options before it writes: only check here.
+            let od = OutputDir::claim(&out, "piezo gains", force)?;
             let r = run_gains(&f, &opt, Some(&out))?;
             let fr = r.frequencies;
             println!(
@@ -240,37 +312,46 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 "PPF: ω_f = {:.2} rad/s, ζ_f = {}, static limit g_crit = {:.4e} (free hub) / {:.4e} (locked) V/strain",
                 r.ppf_omega_rad_s, r.ppf_zeta, r.ppf_g_crit[0], r.ppf_g_crit[1]
             );
-            println!("law,gain,during,after,whole,psd_man,psd_clamped,psd_hub,v_peak,stable");
-            for row in &r.rows {
-                println!(
-                    "{},{:.4e},{:.4},{:.4},{:.4},{:.3e},{:.3e},{:.3e},{:.1},{}",
-                    row.law,
-                    row.gain,
-                    row.during,
-                    row.after,
-                    row.whole,
-                    row.psd_peak[0],
-                    row.psd_peak[1],
-                    row.psd_peak[2],
-                    row.v_peak,
-                    row.diverged_at_s.is_none()
-                );
-            }
-            println!("free release (clamped, 1 cm): law,gain,J1,J2,final amplitude m");
-            for row in &r.release {
-                println!(
-                    "{},{:.4e},{:.4},{:.4},{:.3e}",
-                    row.law, row.gain, row.j1, row.j2, row.final_amplitude_m
-                );
-            }
+            // The full tables are in gains.csv and release.csv; here the best gain of each law.
+            let mut laws: Vec<&str> = r.rows.iter().map(|row| row.law.as_str()).collect();
+            laws.dedup();
             println!(
-                "wrote {}/gains.csv, psd.csv, release.csv, summary.json, deflection.png, spectra.png, norms.png",
-                out.display()
+                "smallest deflection norm after the manoeuvre per law ({} gains in gains.csv):",
+                r.rows.len()
             );
+            for law in laws {
+                let stable = r
+                    .rows
+                    .iter()
+                    .filter(|row| row.law == law && row.diverged_at_s.is_none());
+                let unstable = r
+                    .rows
+                    .iter()
+                    .filter(|row| row.law == law && row.diverged_at_s.is_some())
+                    .count();
+                match stable.min_by(|a, b| a.after.total_cmp(&b.after)) {
+                    Some(b) => println!(
+                        "  {law:<6} gain {:.4e}: after {:.4}, whole {:.4}, peak voltage {:.1} V{}",
+                        b.gain,
+                        b.after,
+                        b.whole,
+                        b.v_peak,
+                        if unstable > 0 {
+                            format!(" ({unstable} unstable gains)")
+                        } else {
+                            String::new()
+                        }
+                    ),
+                    None => println!("  {law:<6} every gain unstable"),
+                }
+            }
+            finish(&od)?;
             Ok(ExitCode::SUCCESS)
         }
         PiezoWhat::Delay {
+            config,
             file,
+            force,
             out,
             mount,
             x_frac,
@@ -279,10 +360,7 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             tau_max,
             points,
         } => {
-            let f = match &file {
-                Some(p) => FlpFile::load(p)?,
-                None => FlpFile::builtin(),
-            };
+            let f = load_config(config, file, "piezo delay")?;
             let mount = match mount.as_str() {
                 "clamped" => Mount::Clamped,
                 "hub" => f.hub_mount(),
@@ -311,15 +389,20 @@ pub fn execute(a: PiezoArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             let delays: Vec<f64> = (1..=points)
                 .map(|k| tau_max * k as f64 / points as f64)
                 .collect();
+            let od = OutputDir::prepare_for(&out, "piezo delay", force)?;
             let rows = stability_map(&pb, modes.max(1), zeta, &delays, &out)?;
-            println!("delay_s,k_crit_neg,omega_neg,k_crit_pos,omega_pos");
-            for r in rows.iter().step_by((points / 10).max(1)) {
+            println!(
+                "critical P gains of the delayed loop ({} delays in delay_map.csv):",
+                rows.len()
+            );
+            for r in [rows.first(), rows.last()].into_iter().flatten() {
                 println!(
-                    "{:.3e},{:.4e},{:.1},{:.4e},{:.1}",
-                    r.delay_s, r.k_neg, r.w_neg, r.k_pos, r.w_pos
+                    "  delay {:.3e} s: K_c ∈ ({:.4e}, {:.4e}) V per unit strain (crossings at \
+                     {:.1} / {:.1} rad/s)",
+                    r.delay_s, r.k_neg, r.k_pos, r.w_neg, r.w_pos
                 );
             }
-            println!("wrote {}/delay_map.csv, delay_map.png", out.display());
+            finish(&od)?;
             Ok(ExitCode::SUCCESS)
         }
     }

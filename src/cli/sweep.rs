@@ -3,6 +3,8 @@
 //! (see [`crate::batch::sweep`] for the file format and the outputs).
 
 use crate::batch::sweep::{self, Shard, SweepOptions, SweepSpec};
+use crate::output::policy::{self, OutputDir};
+use crate::scenario::kind::{FileKind, expect_kind};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -61,7 +63,40 @@ pub enum SweepAction {
         /// Output directory (default: `out/<sweep file stem>`).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Replace an earlier merge (or write into a directory flexarm did not write).
+        #[arg(long)]
+        force: bool,
     },
+}
+
+/// A sweep's output from before directories were marked (results.csv, or a summary.json that
+/// names its sweep file): the sweep's own `--resume` / `--force` rules apply to it.
+fn unmarked_sweep_output(dir: &Path) -> bool {
+    policy::written_by(dir).is_none()
+        && (dir.join("results.csv").is_file()
+            || std::fs::read_to_string(dir.join("summary.json"))
+                .is_ok_and(|t| t.contains("\"sweep_file\"")))
+}
+
+/// The output policy for a sweep into `out` (checked before anything is written; the sweep
+/// manages its own earlier output with `--resume` / `--force`).
+fn claim_sweep(out: &Path, force: bool) -> Result<OutputDir, policy::OutputError> {
+    OutputDir::claim(out, "sweep", force || unmarked_sweep_output(out))
+}
+
+/// Records what a sweep wrote (its files and its per-rollout trajectories) and writes the
+/// marker.
+fn record_sweep(od: &OutputDir, files: &[PathBuf]) -> Result<(), policy::OutputError> {
+    od.record_all(files);
+    let traj = od.path().join("trajectories");
+    if let Ok(rd) = std::fs::read_dir(&traj) {
+        for e in rd.flatten() {
+            if e.file_type().is_ok_and(|t| t.is_file()) {
+                od.record(&traj.join(e.file_name()));
+            }
+        }
+    }
+    od.finish()
 }
 
 fn default_out(file: &Path) -> PathBuf {
@@ -91,10 +126,15 @@ fn report(o: &sweep::SweepOutcome) {
             if b.is_null() {
                 println!("  best {k}: none (no complete grid point with a finite value)");
             } else {
+                let value = b["value"].as_f64().map_or_else(
+                    || b["value"].to_string(),
+                    |v| {
+                        crate::output::units::format_metric(v, crate::output::units::metric_unit(k))
+                    },
+                );
                 println!(
-                    "  best {k}: {} = {} at grid point {} {}",
+                    "  best {k}: {} = {value} at grid point {} {}",
                     s["robust"].as_str().unwrap_or(""),
-                    b["value"],
                     b["grid_point"],
                     b["values"]
                 );
@@ -112,7 +152,7 @@ fn report(o: &sweep::SweepOutcome) {
 /// Executes `flexarm sweep …`. Exit status: 0 done (or stopped by `--stop-after`),
 /// 130 interrupted by Ctrl-C (`--resume` continues).
 pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
-    if let Some(SweepAction::Merge { dirs, out }) = a.action {
+    if let Some(SweepAction::Merge { dirs, out, force }) = a.action {
         let out = match out {
             Some(o) => o,
             None => {
@@ -124,19 +164,49 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 default_out(Path::new(v["sweep_file"].as_str().unwrap_or("sweep")))
             }
         };
+        let same = |d: &Path| {
+            d == out
+                || std::fs::canonicalize(d)
+                    .is_ok_and(|c| std::fs::canonicalize(&out).is_ok_and(|o| o == c))
+        };
+        let od = if dirs.iter().any(|d| same(d)) {
+            // Merged into one of its shards (the shard's files are the merge's input).
+            let by = policy::written_by(&out).unwrap_or_else(|| "sweep".into());
+            OutputDir::claim(&out, &by, true)?
+        } else {
+            let earlier = policy::written_by(&out).as_deref() == Some("sweep merge")
+                || unmarked_sweep_output(&out);
+            if earlier && !force {
+                return Err(policy::OutputError {
+                    dir: out.display().to_string(),
+                    message: "holds an earlier sweep output or merge: choose another --out, or \
+                              pass --force to replace it"
+                        .into(),
+                }
+                .into());
+            }
+            OutputDir::claim(&out, "sweep merge", force)?
+        };
         if crate::piezo::batch::sweep::is_piezo_output(&dirs[0]) {
             crate::piezo::batch::sweep::merge_cli(&dirs, &out)?;
+            od.record_new_files();
+            od.finish()?;
             return Ok(ExitCode::SUCCESS);
         }
         let o = sweep::merge(&dirs, &out)?;
+        record_sweep(&od, &o.files)?;
         report(&o);
         return Ok(ExitCode::SUCCESS);
     }
     let file = a.file.ok_or("a sweep file is required")?;
+    expect_kind(&file, "sweep", &[FileKind::Sweep, FileKind::PiezoSweep])?;
     if crate::piezo::batch::sweep::is_piezo_sweep(&file) {
-        return Ok(crate::piezo::batch::sweep::execute_cli(
+        let out = a.out.clone().unwrap_or_else(|| default_out(&file));
+        crate::piezo::batch::sweep::PiezoSweep::load(&file)?;
+        let od = claim_sweep(&out, a.force)?;
+        let code = crate::piezo::batch::sweep::execute_cli(
             &file,
-            a.out,
+            Some(out.clone()),
             a.threads,
             a.backend,
             a.quiet,
@@ -144,7 +214,10 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             a.resume,
             a.shard.as_deref().map(Shard::parse).transpose()?,
             a.stop_after,
-        )?);
+        )?;
+        od.record_new_files();
+        od.finish()?;
+        return Ok(code);
     }
     let shard = a.shard.as_deref().map(Shard::parse).transpose()?;
     if a.threads == Some(0) {
@@ -155,6 +228,7 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         eprintln!("{n}");
     }
     let out = a.out.unwrap_or_else(|| default_out(&file));
+    let od = claim_sweep(&out, a.force)?;
     let cancel = Arc::new(AtomicBool::new(false));
     let flag = cancel.clone();
     let interrupted = Arc::new(AtomicBool::new(false));
@@ -198,6 +272,7 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
         gpu,
     };
     let o = sweep::run_sweep(&spec, &opts)?;
+    record_sweep(&od, &o.files)?;
     report(&o);
     Ok(if interrupted.load(Ordering::SeqCst) && !o.complete {
         ExitCode::from(130)

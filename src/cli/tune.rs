@@ -75,6 +75,7 @@ pub fn run(
     backend: crate::batch::gpu::Backend,
     precision: crate::batch::gpu::Precision,
 ) -> Result<ExitCode, Box<dyn std::error::Error>> {
+    crate::scenario::kind::expect_kind(file, "tune", &[crate::scenario::kind::FileKind::Tune])?;
     let spec = TuneSpec::load(file)?;
     // All generations' rollouts (CMA-ES's default population 4 + ⌊3 ln n⌋ when not set).
     let population = spec
@@ -89,6 +90,8 @@ pub fn run(
         return Err("--threads must be ≥ 1".into());
     }
     let dir = out.unwrap_or_else(|| spec.default_out());
+    // The output policy's refusals, before anything runs; tune writes the files itself.
+    let od = crate::output::policy::OutputDir::claim(&dir, "tune", force)?;
     let cancel = Arc::new(AtomicBool::new(false));
     {
         let c = cancel.clone();
@@ -118,7 +121,7 @@ pub fn run(
     let res = tune(
         &spec,
         &TuneOptions {
-            out: Some(dir),
+            out: Some(dir.clone()),
             force,
             threads,
             progress: !quiet,
@@ -126,9 +129,12 @@ pub fn run(
             gpu,
         },
     )?;
+    od.record_all(&res.files);
+    od.finish()?;
+    let unit = crate::output::units::metric_unit(&spec.objective);
     let fmt = |v: f64| {
         if v.is_finite() {
-            format!("{v:.6e}")
+            crate::output::units::format_metric(v, unit)
         } else {
             "inf (unstable)".into()
         }

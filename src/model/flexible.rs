@@ -248,7 +248,10 @@ pub fn parse_attrs<E>(
             Ok(v) if (lo..=hi).contains(&v) => Ok(v),
             _ => Err(invalid(
                 attr,
-                format!("'{s}' must be a whole number from {lo} to {hi}"),
+                format!(
+                    "'{}' must be a whole number from {lo} to {hi}",
+                    crate::model::input::shorten(s)
+                ),
             )),
         }
     };
@@ -262,7 +265,8 @@ pub fn parse_attrs<E>(
             return Err(invalid(
                 "shapes",
                 format!(
-                    "unknown shape family '{other}' (expected clamped_free, clamped_mass or fe)"
+                    "unknown shape family '{}' (expected clamped_free, clamped_mass or fe)",
+                    crate::model::input::shorten(other)
                 ),
             ));
         }

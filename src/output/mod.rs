@@ -3,3 +3,4 @@
 pub mod charts;
 pub mod plot;
 pub mod policy;
+pub mod units;

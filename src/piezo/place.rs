@@ -183,6 +183,19 @@ pub fn optimum(rows: &[PlaceRow], k: usize) -> Option<f64> {
 /// `placement.csv`, `placement_<mount>.png` and `optimum.csv` into `out`, and returns the
 /// text of the optimum table.
 pub fn run(file: &FlpFile, opt: &PlaceOptions, out: &Path) -> Result<String, PiezoError> {
+    run_observed(file, opt, out, &mut |_, _| {})
+}
+
+/// [`run`], calling `progress(done, total)` after each (mount, patch length) study.
+pub fn run_observed(
+    file: &FlpFile,
+    opt: &PlaceOptions,
+    out: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<String, PiezoError> {
+    let total = 2 * file.study.patch_fractions.len();
+    let mut done = 0;
+    progress(done, total);
     std::fs::create_dir_all(out)
         .map_err(|e| PiezoError::Output(format!("{}: {e}", out.display())))?;
     let mut csv = String::from(
@@ -193,6 +206,8 @@ pub fn run(file: &FlpFile, opt: &PlaceOptions, out: &Path) -> Result<String, Pie
         let mut all = Vec::new();
         for &lp in &file.study.patch_fractions {
             let rows = study(file, mount, lp, opt)?;
+            done += 1;
+            progress(done, total);
             for r in &rows {
                 let _ = writeln!(
                     csv,

@@ -88,6 +88,9 @@ pub struct JointMetrics {
     pub sse_pct: Option<f64>,
     /// e(end) = q_L − q_d at the end of the run, rad.
     pub final_err_rad: Option<f64>,
+    /// q_f − q_0 of the whole desired motion, rad: what the % errors are divided by (None:
+    /// no desired motion, or one that returns to its start).
+    pub q_f_rad: Option<f64>,
 }
 
 /// Tip error measures.
@@ -586,6 +589,7 @@ impl Recorder {
                     },
                     sse_pct: if ok { norm(self.last_err[j]) } else { None },
                     final_err_rad: ok.then_some(self.last_err[j]),
+                    q_f_rad: span.filter(|s| s.abs() > 1e-12),
                 }
             })
             .collect();

@@ -25,6 +25,7 @@
 
 pub mod build;
 pub mod checks;
+pub mod kind;
 pub mod metrics;
 pub mod report;
 pub mod runner;
@@ -69,6 +70,42 @@ pub enum ScenarioError {
     /// The robot description failed to load.
     #[error(transparent)]
     Model(#[from] urdf::ModelError),
+}
+
+/// The robot file of the scenario at `scenario` (its `robot` key, a relative path resolved
+/// against the scenario file's directory); an error names the key, the path and that directory
+/// when there is no such file.
+pub fn robot_path(scenario: &Path, robot: &str) -> Result<PathBuf, ScenarioError> {
+    let p = urdf::resolve_relative(scenario, robot);
+    if p.is_file() || Path::new(robot).is_absolute() && p.exists() {
+        return Ok(p);
+    }
+    let dir = scenario.parent().unwrap_or(Path::new("."));
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let shown = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf());
+    Err(ScenarioError::Invalid {
+        file: scenario.display().to_string(),
+        key: "robot".into(),
+        message: if Path::new(robot).is_absolute() {
+            format!(
+                "{}: no such file",
+                crate::model::input::shorten(robot)
+            )
+        } else {
+            format!(
+                "{}: no such file ({} from the scenario file's directory {}); a relative \
+                 path is resolved against the directory of the scenario file, not the \
+                 current directory",
+                crate::model::input::shorten(robot),
+                crate::model::input::shorten(&p.display().to_string()),
+                shown.display()
+            )
+        },
+    })
 }
 
 /// Largest gravity magnitude accepted, m/s² (100 g: beyond it the arm is not an arm).
@@ -129,7 +166,7 @@ impl Scenario {
         let file = path.display().to_string();
         let text = read_toml_file(path)?;
         let spec = parse_spec(&text, &file)?;
-        let urdf_path: PathBuf = urdf::resolve_relative(path, &spec.robot);
+        let urdf_path = robot_path(path, &spec.robot)?;
         let model = urdf::load_file(&urdf_path)?;
         Self::assemble(spec, file, model)
     }

@@ -426,6 +426,24 @@ pub fn joint_title(name: &str) -> String {
     }
 }
 
+/// The tracking error of joint `j` as `error.png` draws it, with its axis label: divided by
+/// q_f − q_0 of the whole desired motion (the summary's `q_f_rad`, the same normalization as
+/// its `max_norm_err_pct`, thesis ch.3), in %; in mrad when there is no such span.
+pub fn error_series(res: &RunResult, j: usize) -> (Vec<f64>, &'static str) {
+    let s = &res.series;
+    let q_f = res
+        .summary
+        .joints
+        .get(j)
+        .and_then(|m| m.q_f_rad)
+        .filter(|v| v.is_finite() && v.abs() > 1e-12);
+    let e = (0..s.t.len()).map(|r| s.q_link[j][r] - s.q_des[j][r]);
+    match q_f {
+        Some(qf) => (e.map(|e| e / qf * 100.0).collect(), "(q − q_d)/q_f [%]"),
+        None => (e.map(|e| e * 1e3).collect(), "q − q_d [mrad]"),
+    }
+}
+
 /// The standard plots of a run: `angles.png` (link, motor and desired angles), `error.png`
 /// (normalized tracking error; a joint without desired motion shows its spring deflection,
 /// and a run without any desired motion writes `spring_deflection.png` instead), `torque.png`
@@ -537,25 +555,8 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
     files.push(fig(dir, "angles.png", &title, panels, cols)?);
 
     // Error: normalized by the motion amplitude when a desired motion exists.
-    let err: Vec<Vec<f64>> = (0..nj)
-        .map(|j| {
-            let d = &s.q_des[j];
-            let span = {
-                let f: Vec<f64> = d.iter().copied().filter(|v| v.is_finite()).collect();
-                f.last().copied().unwrap_or(0.0) - f.first().copied().unwrap_or(0.0)
-            };
-            (0..s.t.len())
-                .map(|r| {
-                    let e = s.q_link[j][r] - d[r];
-                    if span.abs() > 1e-12 {
-                        e / span * 100.0
-                    } else {
-                        e
-                    }
-                })
-                .collect()
-        })
-        .collect();
+    let (err, err_labels): (Vec<Vec<f64>>, Vec<&str>) =
+        (0..nj).map(|j| error_series(res, j)).unzip();
     let has_des: Vec<bool> = (0..nj)
         .map(|j| s.q_des[j].iter().any(|v| v.is_finite()))
         .collect();
@@ -573,9 +574,17 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
         .map(|j| {
             let mut p = if has_des[j] {
                 panel(
-                    format!("{}: normalized error", joint_title(&s.joints[j])),
+                    format!(
+                        "{}: {}",
+                        joint_title(&s.joints[j]),
+                        if err_labels[j].ends_with("[%]") {
+                            "normalized error"
+                        } else {
+                            "tracking error"
+                        }
+                    ),
                     "t [s]",
-                    "(q − q_d)/q_f [%]",
+                    err_labels[j],
                     vec![line("", &s.t, &err[j], LineStyle::Solid)],
                 )
             } else {
