@@ -262,7 +262,10 @@ fn a_users_file_survives_forced_and_plain_reruns() {
         let listed = std::fs::read_to_string(d.join(".flexarm-output")).unwrap();
         assert!(!listed.contains("notes.txt"), "run {k}: {listed}");
         assert!(listed.contains("summary.json"), "run {k}: {listed}");
-        assert_eq!(std::fs::read_to_string(d.join("notes.txt")).unwrap(), "mine");
+        assert_eq!(
+            std::fs::read_to_string(d.join("notes.txt")).unwrap(),
+            "mine"
+        );
     }
     let _ = std::fs::remove_dir_all(&d);
 }
@@ -419,7 +422,11 @@ fn check_names_the_kind_and_commands_refuse_the_wrong_kind() {
         (vec!["sweep", sc.as_str()], "a scenario", "a sweep file"),
         (vec!["run", sweep.as_str()], "a sweep file", "a scenario"),
         (vec!["tune", sc.as_str()], "a scenario", "a tune file"),
-        (vec!["piezo", "delay", sc.as_str()], "a scenario", "a piezo configuration"),
+        (
+            vec!["piezo", "delay", sc.as_str()],
+            "a scenario",
+            "a piezo configuration",
+        ),
     ] {
         let (rc, _, e) = flexarm(&args);
         assert!(
@@ -433,17 +440,29 @@ fn check_names_the_kind_and_commands_refuse_the_wrong_kind() {
 /// are accepted too.
 #[test]
 fn the_backend_and_strings_can_be_set_on_the_command_line() {
-    let sc = format!("{}/scenarios/trlfj_appII_open_loop.toml", root());
+    // (a scenario without an explicit integrator: rapier has its own)
+    let sc = format!("{}/scenarios/trlfj_swarm.toml", root());
     let d = tmp("backend");
     for extra in [
         vec!["--backend", "rapier"],
         vec!["--set", "simulation.backend=rapier"],
     ] {
-        let mut args = vec!["run", &sc, "--quiet", "--duration", "0.02", "--force", "--out"];
+        let mut args = vec![
+            "run",
+            &sc,
+            "--quiet",
+            "--duration",
+            "0.02",
+            "--force",
+            "--out",
+        ];
         args.push(d.to_str().unwrap());
         args.extend(extra.iter());
         let (rc, _, e) = flexarm(&args);
-        assert!(rc == Some(0) && e.contains("rapier backend"), "{extra:?}: {e}");
+        assert!(
+            rc == Some(0) && e.contains("rapier backend"),
+            "{extra:?}: {e}"
+        );
     }
     let sw = format!("{}/scenarios/trlfj_swarm.toml", root());
     let (rc, _, e) = flexarm(&[
@@ -592,5 +611,9 @@ fn shipped_scenarios_respect_their_effort_limits_or_say_why() {
         }
     }
     assert!(ran >= 15, "{ran} scenarios");
-    assert!(bad.is_empty(), "beyond the effort limits, header silent:\n{}", bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "beyond the effort limits, header silent:\n{}",
+        bad.join("\n")
+    );
 }

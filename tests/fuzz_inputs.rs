@@ -242,7 +242,15 @@ fn short_and_named(msg: &str, file: &str, what: &str) {
 /// Marks of a location in the file after its name: a line/column, a key, an element or
 /// attribute, a named joint, link or robot.
 const LOCATIONS: &[&str] = &[
-    "line ", "column", "key '", "attribute '", "<", "joint '", "link '", "robot '", " at ",
+    "line ",
+    "column",
+    "key '",
+    "attribute '",
+    "<",
+    "joint '",
+    "link '",
+    "robot '",
+    " at ",
 ];
 
 /// Whether the message says where in the file the problem is (besides naming the file).
@@ -437,5 +445,10 @@ fn huge_values_are_echoed_cut() {
     let doc = text.replacen("modes=\"", &format!("modes=\"{huge}"), 1);
     assert_ne!(doc, text, "the robot has a modes attribute");
     let e = urdf::load_str(&doc, "huge.urdf").unwrap_err().to_string();
-    assert!(e.len() < 400 && e.contains("modes"), "{} bytes: {}", e.len(), &e[..e.len().min(400)]);
+    assert!(
+        e.len() < 400 && e.contains("modes"),
+        "{} bytes: {}",
+        e.len(),
+        &e[..e.len().min(400)]
+    );
 }

@@ -32,7 +32,13 @@ pub fn sweep_plots(
         let label = axis_label(o);
         let z: Vec<f64> = robust
             .iter()
-            .map(|r| if r[k].is_nan() { f64::INFINITY } else { r[k] * f })
+            .map(|r| {
+                if r[k].is_nan() {
+                    f64::INFINITY
+                } else {
+                    r[k] * f
+                }
+            })
             .collect();
         let any_data = per_point.iter().any(|p| !p.is_empty());
         if !any_data {

@@ -54,10 +54,10 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Override `simulation.duration`, s (> 0).
-        #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
+        #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
         duration: Option<f64>,
         /// Override `simulation.dt` (the integration step), s (> 0).
-        #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
+        #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
         dt: Option<f64>,
         /// Override `simulation.backend`: native (flexarm's dynamics) or rapier.
         #[arg(long, value_parser = ["native", "rapier"])]
@@ -672,7 +672,15 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             gpu_precision,
         } => tune::run(&file, out, threads, force, quiet, backend, gpu_precision),
         Command::Check { file } => {
-            let kind = crate::scenario::kind::detect_kind(&file)?;
+            // A file that cannot be classified (unreadable, not TOML, no known keys) goes to the
+            // loader its extension names, which reports what is wrong with it and where.
+            let kind = crate::scenario::kind::detect_kind(&file).unwrap_or(
+                if file.extension().is_some_and(|e| e == "toml") {
+                    FileKind::Scenario
+                } else {
+                    FileKind::Robot
+                },
+            );
             println!("{}: {}", file.display(), kind.describe());
             match kind {
                 FileKind::Robot => {
@@ -880,7 +888,27 @@ pub fn load_with_overrides(
         set_literal(&mut base.table, k, v.clone())
             .map_err(|m| format!("{}: --set {k}: {m}", path.display()))?;
     }
-    Ok(base.scenario_with(&values)?)
+    base.scenario_with(&values)
+        .map_err(|e| -> Box<dyn std::error::Error> {
+            match e {
+                // Only strings/booleans were set: name them as the key.
+                crate::scenario::ScenarioError::Invalid { file, key, message }
+                    if key.is_empty() =>
+                {
+                    crate::scenario::ScenarioError::Invalid {
+                        file,
+                        key: literal
+                            .iter()
+                            .map(|(k, v)| format!("{k} = {v}"))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        message,
+                    }
+                    .into()
+                }
+                e => e.into(),
+            }
+        })
 }
 
 /// Sets the string or boolean `v` at the dotted key `k` of a scenario table (tables on the way

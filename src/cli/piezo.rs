@@ -1,12 +1,12 @@
 //! `flexarm piezo …`: piezo-patch vibration suppression studies (see [`crate::piezo`]).
 
+use crate::output::policy::OutputDir;
 use crate::piezo::control::{ControlLaw, PiezoControl};
 use crate::piezo::delay::stability_map;
 use crate::piezo::gains::{GainsOptions, run as run_gains};
-use crate::output::policy::OutputDir;
 use crate::piezo::place::{PlaceOptions, run_observed};
-use crate::scenario::kind::FileKind;
 use crate::piezo::{FlpFile, Mount, PiezoBeam, Sensor};
+use crate::scenario::kind::FileKind;
 use clap::{Args, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;

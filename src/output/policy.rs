@@ -302,7 +302,10 @@ mod tests {
             let listed = std::fs::read_to_string(d.join(MARKER)).unwrap();
             assert!(!listed.contains("notes.txt"), "run {k}: {listed}");
             assert!(listed.contains("\nsummary.json\n"), "run {k}: {listed}");
-            assert_eq!(std::fs::read_to_string(d.join("notes.txt")).unwrap(), "mine");
+            assert_eq!(
+                std::fs::read_to_string(d.join("notes.txt")).unwrap(),
+                "mine"
+            );
         }
         let _ = std::fs::remove_dir_all(&d);
     }
@@ -336,7 +339,9 @@ mod tests {
         o.record(&d.join("summary.json"));
         o.finish().unwrap();
         assert_eq!(written_by(&d).as_deref(), Some("run"));
-        let e = OutputDir::claim(&d, "sweep", false).unwrap_err().to_string();
+        let e = OutputDir::claim(&d, "sweep", false)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("flexarm run") && e.contains("flexarm sweep") && e.contains("--force"),
             "{e}"

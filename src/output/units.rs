@@ -124,7 +124,10 @@ mod tests {
         );
         assert_eq!(format_metric(3.0, metric_unit("unstable")), "3.000");
         assert_eq!(axis_label("tip.max_err_m"), "tip.max_err [mm]");
-        assert_eq!(axis_label("joints.elbow.rmse_rad"), "joints.elbow.rmse [mrad]");
+        assert_eq!(
+            axis_label("joints.elbow.rmse_rad"),
+            "joints.elbow.rmse [mrad]"
+        );
         assert_eq!(axis_label("controller.alpha"), "controller.alpha");
         assert_eq!(significant(123456.0), "123456");
         assert_eq!(significant(1.5e-7), "1.500e-7");

@@ -34,6 +34,18 @@ impl FileKind {
         }
     }
 
+    /// What the kind is, in words ("a scenario").
+    pub fn what(self) -> &'static str {
+        match self {
+            FileKind::Robot => "a robot (URDF)",
+            FileKind::Scenario => "a scenario",
+            FileKind::Sweep => "a sweep file",
+            FileKind::PiezoSweep => "a piezo sweep file",
+            FileKind::Tune => "a tune file",
+            FileKind::Piezo => "a piezo configuration",
+        }
+    }
+
     /// The short name ("robot", "scenario", "sweep", "piezo sweep", "tune", "piezo").
     pub fn name(self) -> &'static str {
         match self {
@@ -62,9 +74,16 @@ pub fn kind_of_table(t: &toml::Table) -> Option<FileKind> {
     if has("beam") || has("patch") || has("study") {
         return Some(FileKind::Piezo);
     }
-    if ["robot", "controller", "simulation", "plant", "trajectory", "name"]
-        .iter()
-        .any(|k| has(k))
+    if [
+        "robot",
+        "controller",
+        "simulation",
+        "plant",
+        "trajectory",
+        "name",
+    ]
+    .iter()
+    .any(|k| has(k))
     {
         return Some(FileKind::Scenario);
     }
@@ -104,7 +123,7 @@ pub fn expect_kind(path: &Path, command: &str, wanted: &[FileKind]) -> Result<()
             k.describe(),
             wanted
                 .iter()
-                .map(|w| w.describe())
+                .map(|w| w.what())
                 .collect::<Vec<_>>()
                 .join(" or ")
         )),
@@ -155,7 +174,9 @@ mod tests {
         ));
         let e = expect_kind(p, "sweep", &[FileKind::Sweep, FileKind::PiezoSweep]).unwrap_err();
         assert!(
-            e.contains("trlfj_swarm.toml") && e.contains("a scenario") && e.contains("a sweep file"),
+            e.contains("trlfj_swarm.toml")
+                && e.contains("a scenario")
+                && e.contains("a sweep file"),
             "{e}"
         );
         assert!(expect_kind(p, "run", &[FileKind::Scenario]).is_ok());

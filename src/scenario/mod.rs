@@ -91,10 +91,7 @@ pub fn robot_path(scenario: &Path, robot: &str) -> Result<PathBuf, ScenarioError
         file: scenario.display().to_string(),
         key: "robot".into(),
         message: if Path::new(robot).is_absolute() {
-            format!(
-                "{}: no such file",
-                crate::model::input::shorten(robot)
-            )
+            format!("{}: no such file", crate::model::input::shorten(robot))
         } else {
             format!(
                 "{}: no such file ({} from the scenario file's directory {}); a relative \
