@@ -25,7 +25,7 @@ fn tflfj(c: &mut Criterion) {
     };
     for modes in [2, 3] {
         let m = model.with_flexible_edited(|_, f| f.modes = modes);
-        let mut sim = Simulator::new(
+        let mut sim = Simulator::from_dynamics(
             Dynamics::new(Arc::new(m), RotorCoupling::Thesis).unwrap(),
             Integrator::Rk4,
             1e-4,

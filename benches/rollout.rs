@@ -20,7 +20,7 @@ fn rollout(c: &mut Criterion) {
         RotorCoupling::Full,
         RotorCoupling::Thesis,
     ] {
-        let mut sim = Simulator::new(
+        let mut sim = Simulator::from_dynamics(
             Dynamics::new(model.clone(), v).unwrap(),
             Integrator::Rk4,
             1e-4,
@@ -50,7 +50,7 @@ fn lugre_cost(c: &mut Criterion) {
     g.throughput(Throughput::Elements(STEPS as u64));
     for (name, m) in [("no_friction", without), ("lugre_2_joints", with)] {
         let d = Dynamics::new(Arc::new(m), RotorCoupling::Full).unwrap();
-        let mut sim = Simulator::new(d, Integrator::Rk4, 1e-4);
+        let mut sim = Simulator::from_dynamics(d, Integrator::Rk4, 1e-4);
         let init = sim.rest_state();
         g.bench_function(name, |b| {
             b.iter(|| {
@@ -100,7 +100,7 @@ fn closed_loop(c: &mut Criterion) {
 /// rigid joints + LuGre rows for reference, and rapier steps/s vs the native model (RK4,
 /// `full`, LuGre), TRLFJ, Δt = 1e-4 s, all in one run; plugin and rigid multibody also at
 /// rapier's default of 4 substeps per step. The world is built outside the timed part.
-#[cfg(any(feature = "f32", feature = "f64"))]
+#[cfg(any(feature = "rapier", feature = "rapier-f64"))]
 fn rapier_cost(c: &mut Criterion) {
     use criterion::BatchSize;
     use flexarm::control::Plant;
@@ -143,7 +143,7 @@ fn rapier_cost(c: &mut Criterion) {
         });
     }
     let d = Dynamics::new(Arc::new(full.clone()), RotorCoupling::Full).unwrap();
-    let mut sim = Simulator::new(d, Integrator::Rk4, 1e-4);
+    let mut sim = Simulator::from_dynamics(d, Integrator::Rk4, 1e-4);
     let init = sim.rest_state();
     g.bench_function("native_compliant_lugre", |b| {
         b.iter(|| {
@@ -157,5 +157,5 @@ fn rapier_cost(c: &mut Criterion) {
     g.finish();
 }
 
-#[cfg(not(any(feature = "f32", feature = "f64")))]
+#[cfg(not(any(feature = "rapier", feature = "rapier-f64")))]
 fn rapier_cost(_: &mut Criterion) {}

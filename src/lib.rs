@@ -16,7 +16,35 @@
 //! * [`reproduce`]: the thesis experiments side by side with the thesis' figures.
 //! * [`batch`]: the CPU batch engine: grid / Monte Carlo sweeps and robust tuning.
 //! * [`piezo`]: beam with a bonded piezo patch, Gramian placement, strain feedback (FLP, ch.5).
-//! * [`cli`]: the `flexarm` command line.
+//! * [`progress`]: the progress observer and cancel flag of the long calls.
+//! * `cli`: the `flexarm` command line (feature `cli`).
+//!
+//! [`prelude`] holds the few types a program needs:
+//!
+//! ```
+//! use flexarm::prelude::*;
+//! let model = Model::from_urdf_file("urdf/trlfj_appII.urdf")?;
+//! let mut sim = Simulator::new(&model, RotorCoupling::Full, Integrator::Rk4, 1e-4)?;
+//! let mut s = sim.rest_state();
+//! for _ in 0..2000 {
+//!     sim.step(&mut s, &[0.3, 0.1]);
+//! }
+//! let (q, theta) = (s.q(), s.theta()); // link angles, link-side motor angles, rad
+//! assert!(theta[0] > q[0]); // the spring lags the motor
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! # Cargo features
+//!
+//! All on by default. Without any (`default-features = false`) the core builds alone: model,
+//! dynamics, friction, control, identification, scenarios, piezo beam and the CPU batch engine.
+//!
+//! * `gpu`: the batch engine's wgpu compute kernels (wgpu, naga, bytemuck, pollster); without
+//!   it `Backend::Auto` runs on the CPU and `Backend::Gpu` is an error.
+//! * `plots`: PNG figures (plotters); without it the figure writers return
+//!   [`output::plot::PlotError::NotBuilt`] and runs, sweeps and studies write no PNG.
+//! * `rapier` / `rapier-f64`: the rapier3d backend (f32 / f64).
+//! * `cli`: the `flexarm` binary (clap, indicatif, ctrlc; implies `gpu` and `plots`).
 #![warn(missing_docs)]
 
 /// The linear-algebra crate of flexarm's own math (f64), re-exported so that applications use
@@ -24,6 +52,7 @@
 pub use nalgebra;
 
 pub mod batch;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod control;
 pub mod dynamics;
@@ -32,7 +61,10 @@ pub mod identify;
 pub mod model;
 pub mod output;
 pub mod piezo;
-#[cfg(any(feature = "f32", feature = "f64"))]
+pub mod prelude;
+pub mod progress;
+#[cfg(any(feature = "rapier", feature = "rapier-f64"))]
 pub mod rapier;
+#[cfg(feature = "cli")]
 pub mod reproduce;
 pub mod scenario;

@@ -138,7 +138,7 @@ fn open_loop_steps_allocate_nothing_for_every_variant() {
     for (name, m, v, integ) in cases {
         let n = m.n_links();
         let tau: Vec<f64> = (0..n).map(|i| 0.3 / (1.0 + i as f64)).collect();
-        let mut sim = Simulator::new(Dynamics::new(Arc::new(m), v).unwrap(), integ, 1e-4);
+        let mut sim = Simulator::from_dynamics(Dynamics::new(Arc::new(m), v).unwrap(), integ, 1e-4);
         let mut st = sim.rest_state();
         assert_eq!(sim.step(&mut st, &tau), StepReport::Ok);
         let before = allocs();

@@ -141,7 +141,7 @@ fn stiff_limit_reproduces_the_rigid_link_compliant_joint_model() {
     let model = urdf::load_str(RIGID_TFLFJ, "tflfj_rigid.urdf").unwrap();
     let dynamics = Dynamics::new(Arc::new(model), RotorCoupling::Full).unwrap();
     let dt_rigid = 1e-4;
-    let mut rigid = Simulator::new(dynamics, Integrator::Rk4, dt_rigid);
+    let mut rigid = Simulator::from_dynamics(dynamics, Integrator::Rk4, dt_rigid);
     let mut st = rigid.rest_state();
 
     // EI × 1e6 with one element per link: its elastic modes sit at ≈ 5–100 kHz, so RK4 needs

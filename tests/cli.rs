@@ -1,4 +1,6 @@
 //! The `flexarm` binary end to end.
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use std::process::Command;
 

@@ -26,7 +26,7 @@ fn frictionless(m: &Model) -> Model {
 }
 
 fn sim(m: Model, v: RotorCoupling, integ: Integrator, dt: f64) -> Simulator {
-    Simulator::new(Dynamics::new(Arc::new(m), v).unwrap(), integ, dt)
+    Simulator::from_dynamics(Dynamics::new(Arc::new(m), v).unwrap(), integ, dt)
 }
 
 fn run(

@@ -175,6 +175,7 @@ fn gaps(am: &[[f64; 4]], fe: &[[f64; 4]]) -> [f64; 4] {
 /// The curves of [`assumed_modes_match_the_fe_reference`] in one figure:
 /// `target/flexible/tflfj_am_vs_fe.png` (tip deflections and link rotations, 1–3 modes per
 /// link against the FE arm; decimated to every 10th step).
+#[cfg(feature = "plots")]
 fn plot_curves(am: &[Vec<[f64; 4]>], fe: &[[f64; 4]], dt: f64) {
     use flexarm::output::plot::{Figure, LineStyle, Panel, Series, write_png};
     let t: Vec<f64> = (0..fe.len()).step_by(10).map(|k| k as f64 * dt).collect();
@@ -268,6 +269,7 @@ fn assumed_modes_match_the_fe_reference() {
         );
         prev = g;
     }
+    #[cfg(feature = "plots")]
     plot_curves(&curves, &fe, dt);
     // The `fe` shape family (clamped FE modes with the same end loads) is as close.
     let fe_shapes = m.with_flexible_edited(|_, f| {
@@ -616,6 +618,7 @@ fn linearized_arm_frequencies_match_the_fe_arm() {
     }
 }
 
+#[cfg(feature = "cli")]
 #[test]
 fn flexarm_modes_writes_frequencies_and_shapes() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));

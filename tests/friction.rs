@@ -70,7 +70,7 @@ fn srlfj_with(spec: FrictionSpec) -> Model {
 }
 
 fn sim(m: Model, integ: Integrator, dt: f64) -> Simulator {
-    Simulator::new(
+    Simulator::from_dynamics(
         Dynamics::new(Arc::new(m), RotorCoupling::Full).unwrap(),
         integ,
         dt,

@@ -9,9 +9,11 @@
 //!
 //! Built without the `f64` feature only: the feature switches rapier's precision, and neither
 //! the kernels nor the native CPU runner they are checked against use rapier, so CI's second
-//! pass (`--no-default-features --features f64`, `.ci/run`) would repeat these tests
+//! pass (`--no-default-features --features rapier-f64`, `.ci/run`) would repeat these tests
 //! identically (minutes of kernel compilation on llvmpipe).
-#![cfg(not(feature = "f64"))]
+#![cfg(not(feature = "rapier-f64"))]
+// The GPU batch kernels: need the `gpu` feature.
+#![cfg(feature = "gpu")]
 
 use flexarm::batch::gpu::{GpuContext, GpuJob, gpu_supported, run_batch};
 use flexarm::batch::rollout::{RolloutRecord, run_rollout};

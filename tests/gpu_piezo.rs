@@ -3,6 +3,8 @@
 //!
 //! Tests that need an adapter skip, saying why, when there is none — unless
 //! `FLEXARM_REQUIRE_GPU=1` (CI, with the software Vulkan device), where they fail.
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use flexarm::batch::gpu::SplitLimits;
 use flexarm::piezo::batch::gpu::run_gpu;

@@ -1,6 +1,8 @@
 //! `flexarm identify friction` stopped by the user (Ctrl-C) keeps what finished: the points of
 //! the finished experiments (the same as a run of just those experiments), the fits where a
 //! branch has enough points, and a summary marked `"interrupted": true`.
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use flexarm::identify::{
     IdentifyError, friction_points, identify_friction, identify_friction_cancellable, report,

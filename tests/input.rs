@@ -1,6 +1,8 @@
 //! Bad input, limits and the user's view, end to end through the `flexarm` binary: every
 //! finding of the "bad input" review has a regression test here (the URDF corpus is in
 //! `urdf_errors.rs`, the generated-input property test in `fuzz_inputs.rs`).
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -2,6 +2,8 @@
 //! PNGs from the same figures): units on every axis, finite plotted ranges, crossed URDF
 //! limits drawn, the divergence marked in every time plot of a diverged run, consistent
 //! length units.
+// Checks the PNG figures runs write: needs the `plots` feature.
+#![cfg(feature = "plots")]
 
 use flexarm::scenario::{Scenario, report, runner};
 use serde_json::Value;

@@ -1,5 +1,5 @@
 //! The rapier backend against flexarm's native model.
-#![cfg(any(feature = "f32", feature = "f64"))]
+#![cfg(any(feature = "rapier", feature = "rapier-f64"))]
 
 use flexarm::control::Plant;
 use flexarm::control::plant::NativePlant;
@@ -27,7 +27,7 @@ fn compare_substeps(
     substeps: usize,
 ) -> (f64, f64) {
     let d = Dynamics::new(Arc::new(model.clone()), RotorCoupling::Full).unwrap();
-    let sim = Simulator::new(d, Integrator::Rk4, dt);
+    let sim = Simulator::from_dynamics(d, Integrator::Rk4, dt);
     let st = sim.rest_state();
     let mut native = NativePlant::new(sim, st);
     let mut rap = RapierPlant::new(model, dt).unwrap();
@@ -583,7 +583,7 @@ fn outside_rotors_with_direct_drive_coupling_match_the_native_model_and_conserve
     let m = load("urdf/trlfj_appII.urdf");
     let dt = 1e-4;
     let d = Dynamics::new(Arc::new(m.clone()), RotorCoupling::Full).unwrap();
-    let sim = Simulator::new(d, Integrator::Rk4, dt);
+    let sim = Simulator::from_dynamics(d, Integrator::Rk4, dt);
     let mut st = sim.rest_state();
     // x = [q1, q2, θ1, θ2].
     st.x[1] = 0.05;

@@ -5,7 +5,7 @@
 //! (`bodies[h]`, `get_mut`) records it in the set's modified-body list, which `step` takes
 //! (`std::mem::take`), so the first access after a step grows a fresh list — measured here
 //! against a bare `get_mut` per step.
-#![cfg(any(feature = "f32", feature = "f64"))]
+#![cfg(any(feature = "rapier", feature = "rapier-f64"))]
 
 use flexarm::model::urdf;
 use flexarm::rapier::RapierPlant;

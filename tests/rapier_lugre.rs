@@ -1,6 +1,6 @@
 //! The rapier backend's LuGre rows against the native implicit LuGre law on a single rotor, the
 //! host's forces, and the reported friction torques.
-#![cfg(any(feature = "f32", feature = "f64"))]
+#![cfg(any(feature = "rapier", feature = "rapier-f64"))]
 
 use flexarm::control::Plant;
 use flexarm::control::plant::NativePlant;
@@ -80,7 +80,7 @@ fn compare(m: &Model, kind: usize, dt: f64) -> (f64, f64, f64) {
         .friction
         .map_or(1.0, |f| f.breakaway_level(1.0).max(f.positive.coulomb));
     let d = Dynamics::new(Arc::new(m.clone()), RotorCoupling::Full).unwrap();
-    let sim = Simulator::new(d, Integrator::Rk4, dt);
+    let sim = Simulator::from_dynamics(d, Integrator::Rk4, dt);
     let st = sim.rest_state();
     let mut native = NativePlant::new(sim, st);
     let mut rap = RapierPlant::new(m, dt).unwrap();
@@ -184,7 +184,7 @@ fn presliding_displacement_matches_the_native_model_within_one_percent() {
     for (name, spec) in cases() {
         let m = rotor(Some(spec));
         let d = Dynamics::new(Arc::new(m.clone()), RotorCoupling::Full).unwrap();
-        let sim = Simulator::new(d, Integrator::Rk4, dt);
+        let sim = Simulator::from_dynamics(d, Integrator::Rk4, dt);
         let st = sim.rest_state();
         let mut native = NativePlant::new(sim, st);
         let mut rap = RapierPlant::new(&m, dt).unwrap();
@@ -376,7 +376,7 @@ fn profile_workload() {
     }
     if which.is_empty() || which == "native" {
         let d = Dynamics::new(Arc::new(full.clone()), RotorCoupling::Full).unwrap();
-        let mut sim = Simulator::new(d, Integrator::Rk4, 1e-4);
+        let mut sim = Simulator::from_dynamics(d, Integrator::Rk4, 1e-4);
         let mut s = sim.rest_state();
         for _ in 0..20_000 {
             sim.step(&mut s, &[1.5, 0.5]);
@@ -393,7 +393,7 @@ fn substeps_keep_the_native_lugre_law() {
     for (name, spec) in cases().into_iter().step_by(2) {
         let m = rotor(Some(spec));
         let d = Dynamics::new(Arc::new(m.clone()), RotorCoupling::Full).unwrap();
-        let sim = Simulator::new(d, Integrator::Rk4, dt);
+        let sim = Simulator::from_dynamics(d, Integrator::Rk4, dt);
         let st = sim.rest_state();
         let mut native = NativePlant::new(sim, st);
         let mut rap = RapierPlant::new(&m, dt).unwrap();
@@ -413,6 +413,7 @@ fn substeps_keep_the_native_lugre_law() {
     }
 }
 
+#[cfg(feature = "cli")]
 #[test]
 fn flexarm_run_names_the_rapier_backend_in_its_header() {
     // The swarm scenario, 0.05 s, on rapier: the console header names the backend and rapier's

@@ -1,5 +1,7 @@
 //! `flexarm reproduce --quick`: the verdict table itself (which thesis conclusions hold, which
 //! do not, which cannot follow from the documented design), and run folders that repeat.
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use std::path::Path;
 use std::process::Command;

@@ -1,5 +1,7 @@
 //! `flexarm reproduce` stopped by the user (Ctrl-C) leaves partial output: the tables of the
 //! experiments that finished, and an error that says where it stopped.
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use flexarm::reproduce::{ReproduceError, reproduce_with};
 use std::sync::Arc;

@@ -1,4 +1,6 @@
 //! Scenario files, the runner and its outputs.
+// Checks the PNG figures runs write: needs the `plots` feature.
+#![cfg(feature = "plots")]
 
 use flexarm::scenario::{Scenario, ScenarioError, parse_spec, report, runner};
 use std::path::Path;

@@ -2,6 +2,8 @@
 //! elastic joints): the fastest mode of the linearized coupled plant is a bending mode, found
 //! by a second path (the symmetric K, M eigenproblem of `flexarm modes`), and the simulator
 //! itself grows a small disturbance just above the bound and not just below it.
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use flexarm::dynamics::{Integrator, RotorCoupling, StepReport};
 use flexarm::scenario::{Scenario, build, checks, parse_spec};

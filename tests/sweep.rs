@@ -1,5 +1,7 @@
 //! The batch sweep engine: determinism, shards, resume, equality with `runner::run`,
 //! validation errors, Monte Carlo sampling, aggregates and the CLI.
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use flexarm::batch::aggregate::{Robust, aggregate, pareto_front};
 use flexarm::batch::montecarlo::{Distribution, parse_distribution, sample_values};

@@ -1,5 +1,7 @@
 //! `flexarm tune`: the bounded ask/tell CMA-ES wrapper, tune runs on a tiny scenario, and
 //! the validation of tune files.
+// Runs the `flexarm` binary or its command-line modules: needs the `cli` feature.
+#![cfg(feature = "cli")]
 
 use flexarm::batch::tune::{AskTell, BoundedCmaes, BoundedVar};
 

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 pub struct ExecOptions {
     /// Worker threads (None: rayon's default, the number of logical CPUs).
     pub threads: Option<usize>,
-    /// Show a progress bar on stderr (hidden anyway when stderr is not a terminal).
+    /// Report progress to the installed [`crate::progress::ProgressObserver`].
     pub progress: bool,
     /// When set to true, no new job is started (running ones finish and are delivered).
     pub cancel: Option<Arc<AtomicBool>>,
@@ -52,7 +52,7 @@ pub fn run_one(
 /// IN THE ORDER OF `jobs` (a reorder buffer) as results become available, so streamed
 /// output is deterministic. Jobs are started in that order too, so when `cancel` is set
 /// the finished jobs are always a prefix of `jobs`: no new job starts, the running ones
-/// finish and are delivered. Progress bar (indicatif) on stderr with rollouts/s and ETA.
+/// finish and are delivered. Progress goes to the installed [`crate::progress::ProgressObserver`].
 /// Returns how many were completed (delivered).
 pub fn run_jobs(
     base: &BaseScenario,
@@ -127,18 +127,8 @@ pub fn run_jobs(
     delivered
 }
 
-/// A progress bar with rollouts/s and ETA (hidden when not wanted or not on a terminal).
-pub(crate) fn progress_bar(show: bool, len: u64, label: &str) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:40}] {pos}/{len} rollouts, {per_sec}, ETA {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar.set_message(label.to_string());
-    bar
+/// The progress of a batch of `len` rollouts, reported to the installed
+/// [`crate::progress::ProgressObserver`] when `show` (silent otherwise).
+pub(crate) fn progress_bar(show: bool, len: u64, label: &str) -> crate::progress::Task {
+    crate::progress::task(show, len, label)
 }

@@ -6,14 +6,25 @@
 //! * [`aggregate`]: robust aggregates over MC samples and Pareto fronts.
 //! * [`rollout`]: one rollout and its flattened metrics (the one call into the simulation).
 //! * [`exec`]: parallel execution with in-order delivery, cancellation and progress.
-//! * [`gpu`]: the same rollouts on wgpu compute kernels (`--backend gpu|auto`).
+//! * [`gpu`]: the same rollouts on wgpu compute kernels (`--backend gpu|auto`, feature `gpu`).
+//! * [`backend`]: the engine and precision choices.
+//! * [`front`]: one rollout per index of equal-length override arrays ([`front::run_overrides`]).
 //! * [`sweep`]: sweep files, `results.csv`, `summary.json`, shards, resume and merge.
 //! * [`charts`]: the sweep's heat maps, histograms and Pareto plot.
 //! * [`tune`]: robust tuning of design variables by CMA-ES (`flexarm tune`).
 
 pub mod aggregate;
+pub mod backend;
+#[cfg(feature = "plots")]
 pub mod charts;
 pub mod exec;
+pub mod front;
+#[cfg(feature = "gpu")]
+pub mod gpu;
+/// The GPU backend when flexarm is built without the `gpu` feature: the same names, no
+/// device (`Backend::Auto` chooses the CPU, `Backend::Gpu` is an error).
+#[cfg(not(feature = "gpu"))]
+#[path = "gpu_off.rs"]
 pub mod gpu;
 pub mod montecarlo;
 pub mod params;

@@ -1282,9 +1282,12 @@ fn finish(
             files.push(p);
         }
     }
-    let plots = super::charts::sweep_plots(dir, spec, &per_point, &robust_of, &front)
-        .map_err(|e| io_err(dir, e))?;
-    files.extend(plots);
+    // Without the `plots` feature the sweep writes its data files only.
+    #[cfg(feature = "plots")]
+    files.extend(
+        super::charts::sweep_plots(dir, spec, &per_point, &robust_of, &front)
+            .map_err(|e| io_err(dir, e))?,
+    );
     Ok(SweepOutcome {
         out: dir.to_path_buf(),
         rows: rows.len(),

@@ -103,7 +103,7 @@ pub struct BenchOptions {
 
 fn time_steps(model: Model, variant: RotorCoupling, tau: &[f64], steps: usize, reps: usize) -> f64 {
     let d = Dynamics::new(Arc::new(model), variant).expect("variant applies to the built-in arms");
-    let mut sim = Simulator::new(d, Integrator::Rk4, 1e-4);
+    let mut sim = Simulator::from_dynamics(d, Integrator::Rk4, 1e-4);
     let init = sim.rest_state();
     let mut best = f64::INFINITY;
     for _ in 0..reps {

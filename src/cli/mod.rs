@@ -13,6 +13,7 @@ pub mod modes;
 pub mod piezo;
 pub mod sweep;
 pub mod tune;
+pub mod progress;
 
 use crate::model::input::num;
 use crate::model::{Model, urdf};
@@ -109,11 +110,11 @@ pub enum Command {
         json: Option<PathBuf>,
         /// Batch rows on: auto (CPU and, when there is an adapter, GPU side by side) | gpu |
         /// cpu.
-        #[arg(long, value_enum, default_value = "auto")]
+        #[arg(long, default_value = "auto")]
         backend: crate::batch::gpu::Backend,
         /// Precisions of the GPU rows, e.g. `f32,f64` for both side by side (one row per
         /// adapter × precision × batch size).
-        #[arg(long, value_enum, value_delimiter = ',', default_value = "f32")]
+        #[arg(long, value_delimiter = ',', default_value = "f32")]
         gpu_precision: Vec<crate::batch::gpu::Precision>,
     },
     /// Grid / Monte Carlo parameter sweep of a base scenario (results.csv, summary.json,
@@ -137,10 +138,10 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Where the rollouts run: auto | gpu | cpu (as for `flexarm sweep`).
-        #[arg(long, value_enum, default_value = "auto")]
+        #[arg(long, default_value = "auto")]
         backend: crate::batch::gpu::Backend,
         /// Float precision of the GPU kernels: f32 | f64 (as for `flexarm sweep`).
-        #[arg(long, value_enum, default_value = "f32")]
+        #[arg(long, default_value = "f32")]
         gpu_precision: crate::batch::gpu::Precision,
     },
     /// Natural frequencies of a flexible-link arm (links clamped, with their end loads, on a
@@ -216,7 +217,7 @@ pub const INTERRUPTED: u8 = 130;
 /// The cancel flag a Ctrl-C sets, printing `what` ("interrupted: …") on stderr. The handler is
 /// installed once per process; where one is already installed (a second command in the same
 /// process, e.g. a test) the flag is never set by Ctrl-C.
-fn interrupt_flag(what: &'static str) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+pub(crate) fn interrupt_flag(what: &'static str) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let flag = cancel.clone();
     let _ = ctrlc::set_handler(move || {
@@ -229,6 +230,7 @@ fn interrupt_flag(what: &'static str) -> std::sync::Arc<std::sync::atomic::Atomi
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    crate::progress::set_observer(Some(std::sync::Arc::new(progress::TerminalProgress)));
     match execute(cli) {
         Ok(code) => code,
         Err(e) => {
@@ -335,7 +337,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 &sc,
                 &spec,
                 &mut |joint, done| {
-                    bar.set_message(format!("identify friction: joint '{joint}'"));
+                    bar.set_message(&format!("identify friction: joint '{joint}'"));
                     bar.set_position(done as u64);
                 },
                 Some(&cancel),
@@ -939,7 +941,7 @@ fn backend_line(sim: &crate::scenario::spec::SimulationSpec) -> String {
         ),
         crate::scenario::Backend::Rapier => format!(
             "rapier backend ({}), rapier's semi-implicit Euler, {}",
-            if cfg!(feature = "f64") { "f64" } else { "f32" },
+            if cfg!(feature = "rapier-f64") { "f64" } else { "f32" },
             sim.rotor_coupling.name()
         ),
     }

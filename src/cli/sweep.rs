@@ -42,11 +42,11 @@ pub struct SweepArgs {
     pub quiet: bool,
     /// Where the rollouts run: `auto` (a GPU adapter when there is one and the rollouts are
     /// supported, else the CPU; says which), `gpu` (an error otherwise) or `cpu`.
-    #[arg(long, value_enum, default_value = "auto")]
+    #[arg(long, default_value = "auto")]
     pub backend: crate::batch::gpu::Backend,
     /// Float precision of the GPU kernels: f32 (fast) or f64 (tracks the CPU's f64
     /// trajectories; needs an adapter with 64-bit shader floats).
-    #[arg(long, value_enum, default_value = "f32")]
+    #[arg(long, default_value = "f32")]
     pub gpu_precision: crate::batch::gpu::Precision,
 }
 
@@ -144,6 +144,7 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
             a.resume,
             a.shard.as_deref().map(Shard::parse).transpose()?,
             a.stop_after,
+            super::interrupt_flag("finishing the running chunk (run again with --resume)"),
         )?);
     }
     let shard = a.shard.as_deref().map(Shard::parse).transpose()?;

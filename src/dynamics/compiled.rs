@@ -526,6 +526,8 @@ impl CompiledModel {
             v: nalgebra::DVector::zeros(nx),
             friction: vec![Default::default(); nf],
             friction_torque: vec![0.0; nf],
+            n_q: self.layout.n_links,
+            n_theta: self.layout.n_motors,
         }
     }
 

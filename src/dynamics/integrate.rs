@@ -34,11 +34,37 @@ impl Integrator {
             Integrator::SemiImplicitEuler => "semi_implicit_euler",
         }
     }
+    /// Every integrator.
+    pub const ALL: [Integrator; 2] = [Integrator::Rk4, Integrator::SemiImplicitEuler];
     pub(crate) fn mean_velocity_factor(&self) -> f64 {
         match self {
             Integrator::Rk4 => 0.5,
             Integrator::SemiImplicitEuler => 1.0,
         }
+    }
+}
+
+impl std::fmt::Display for Integrator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Integrator {
+    type Err = String;
+    /// `rk4` or `semi_implicit_euler` (the names of [`Integrator::name`]).
+    ///
+    /// ```
+    /// use flexarm::prelude::*;
+    /// assert_eq!("rk4".parse::<Integrator>(), Ok(Integrator::Rk4));
+    /// assert_eq!(Integrator::SemiImplicitEuler.to_string(), "semi_implicit_euler");
+    /// assert!("euler".parse::<Integrator>().is_err());
+    /// ```
+    fn from_str(s: &str) -> Result<Integrator, String> {
+        Integrator::ALL
+            .into_iter()
+            .find(|v| v.name() == s.trim())
+            .ok_or_else(|| format!("integrator '{s}': expected rk4 or semi_implicit_euler"))
     }
 }
 
@@ -55,6 +81,54 @@ pub struct State {
     pub friction: Vec<FrictionState>,
     /// Friction torque of each friction coordinate during the last step, N·m.
     pub friction_torque: Vec<f64>,
+    /// Number of link coordinates q at the front of `x` (the model's movable joints).
+    pub(crate) n_q: usize,
+    /// Number of link-side motor coordinates θ following them (the compliant joints).
+    pub(crate) n_theta: usize,
+}
+
+impl State {
+    /// Link angles q, rad (or m for prismatic joints), one per movable joint in model joint
+    /// order: the first block of x = [q; θ; δ] (thesis ch.3 eq.29).
+    pub fn q(&self) -> &[f64] {
+        &self.x.as_slice()[..self.n_q]
+    }
+    /// Link-side motor angles θ (rad), one per compliant joint in model joint order: the
+    /// second block of x (rotor angle divided by the gear ratio N).
+    pub fn theta(&self) -> &[f64] {
+        &self.x.as_slice()[self.n_q..self.n_q + self.n_theta]
+    }
+    /// Link velocities q̇, rad/s (or m/s).
+    pub fn qd(&self) -> &[f64] {
+        &self.v.as_slice()[..self.n_q]
+    }
+    /// Link-side motor velocities θ̇, rad/s.
+    pub fn thetad(&self) -> &[f64] {
+        &self.v.as_slice()[self.n_q..self.n_q + self.n_theta]
+    }
+    /// Modal amplitudes δ of the flexible links (m per unit mode shape), after q and θ; empty
+    /// for a rigid robot.
+    pub fn modes(&self) -> &[f64] {
+        &self.x.as_slice()[self.n_q + self.n_theta..]
+    }
+    /// Time, s.
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+}
+
+/// Error building a [`Simulator`] with [`Simulator::new`].
+#[derive(Debug, thiserror::Error)]
+pub enum SimulatorError {
+    /// The time step is not a positive finite number.
+    #[error("time step dt = {dt} s: must be a positive finite number of seconds")]
+    Step {
+        /// The step given, s.
+        dt: f64,
+    },
+    /// The rotor-coupling variant does not apply to this robot.
+    #[error(transparent)]
+    Dynamics(#[from] super::DynamicsError),
 }
 
 /// What happened during one step.
@@ -87,9 +161,48 @@ pub struct Simulator {
 pub const DIVERGENCE_LIMIT: f64 = 1.0e6;
 
 impl Simulator {
-    /// Builds a simulator; friction laws are taken from the model's joints
+    /// Builds a simulator of `model` with rotor coupling `coupling`, integrated by
+    /// `integrator` at the fixed step `dt` (s); friction laws are taken from the model's joints
     /// (`<flexarm:friction>`, else URDF `<dynamics friction>` as Coulomb friction).
-    pub fn new(dynamics: Dynamics, integrator: Integrator, dt: f64) -> Simulator {
+    ///
+    /// ```
+    /// use flexarm::prelude::*;
+    /// let model = Model::from_urdf_file("urdf/trlfj_appII.urdf")?;
+    /// let mut sim = Simulator::new(&model, RotorCoupling::Full, Integrator::Rk4, 1e-4)?;
+    /// let mut s = sim.rest_state();
+    /// assert_eq!((s.q().len(), s.theta().len()), (2, 2));
+    /// for _ in 0..100 {
+    ///     assert_eq!(sim.step(&mut s, &[0.3, 0.1]), StepReport::Ok);
+    /// }
+    /// assert!((s.t - 0.01).abs() < 1e-12);
+    /// assert!(s.thetad()[0] > 0.0); // the motor accelerates under +0.3 N·m
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    ///
+    /// A step that is not a positive number is an error:
+    /// ```
+    /// use flexarm::prelude::*;
+    /// let model = Model::from_urdf_file("urdf/trlfj_appII.urdf")?;
+    /// let e = Simulator::new(&model, RotorCoupling::Full, Integrator::Rk4, 0.0).unwrap_err();
+    /// assert!(e.to_string().contains("dt = 0"));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn new(
+        model: &crate::model::Model,
+        coupling: super::RotorCoupling,
+        integrator: Integrator,
+        dt: f64,
+    ) -> Result<Simulator, SimulatorError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SimulatorError::Step { dt });
+        }
+        let dynamics = Dynamics::new(Arc::new(model.clone()), coupling)?;
+        Ok(Simulator::from_dynamics(dynamics, integrator, dt))
+    }
+
+    /// Builds a simulator from an already built [`Dynamics`] (model and rotor coupling),
+    /// integrated by `integrator` at step `dt` (s).
+    pub fn from_dynamics(dynamics: Dynamics, integrator: Integrator, dt: f64) -> Simulator {
         let compiled =
             CompiledModel::new(dynamics.model().clone(), dynamics.variant(), integrator, dt)
                 .expect("the variant was accepted by Dynamics::new");

@@ -64,6 +64,27 @@ impl std::fmt::Display for RotorCoupling {
     }
 }
 
+impl std::str::FromStr for RotorCoupling {
+    type Err = String;
+    /// `reduced`, `full` or `thesis` (the names of [`RotorCoupling::name`]).
+    ///
+    /// ```
+    /// use flexarm::prelude::*;
+    /// assert_eq!("full".parse::<RotorCoupling>(), Ok(RotorCoupling::Full));
+    /// assert!("fully".parse::<RotorCoupling>().unwrap_err().contains("'fully'"));
+    /// ```
+    fn from_str(s: &str) -> Result<RotorCoupling, String> {
+        [
+            RotorCoupling::Reduced,
+            RotorCoupling::Full,
+            RotorCoupling::Thesis,
+        ]
+        .into_iter()
+        .find(|v| v.name() == s.trim())
+        .ok_or_else(|| format!("rotor coupling '{s}': expected one of reduced, full, thesis"))
+    }
+}
+
 /// Error building a dynamics model.
 #[derive(Debug, thiserror::Error)]
 pub enum DynamicsError {

@@ -257,6 +257,27 @@ pub struct Model {
 }
 
 impl Model {
+    /// Loads a robot from a URDF file with the flexarm extension (at most
+    /// [`input::MAX_URDF_BYTES`] bytes of UTF-8 text); errors name the file, the element and
+    /// the value.
+    ///
+    /// ```
+    /// use flexarm::prelude::*;
+    /// let m = Model::from_urdf_file("urdf/trlfj_appII.urdf")?;
+    /// assert_eq!((m.n_links(), m.n_motors()), (2, 2));
+    /// let e = Model::from_urdf_file("urdf/missing.urdf").unwrap_err();
+    /// assert!(e.to_string().contains("urdf/missing.urdf"));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn from_urdf_file(path: impl AsRef<std::path::Path>) -> Result<Model, urdf::ModelError> {
+        urdf::load_file(path.as_ref())
+    }
+
+    /// Loads a robot from URDF text; `file` names it in error messages.
+    pub fn from_urdf_str(text: &str, file: &str) -> Result<Model, urdf::ModelError> {
+        urdf::load_str(text, file)
+    }
+
     /// Builds a model and its index tables; `joints` must be topologically ordered.
     pub fn new(
         name: String,

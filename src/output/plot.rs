@@ -9,21 +9,31 @@
 //! values (NaN, ±inf) are skipped and break the line; very long series are
 //! decimated (per-bucket min/max) before drawing so peaks are preserved.
 
+#![cfg_attr(not(feature = "plots"), allow(dead_code))]
+
 use std::path::{Path, PathBuf};
+#[cfg(feature = "plots")]
 use std::sync::OnceLock;
 
+#[cfg(feature = "plots")]
 use plotters::backend::RGBPixel;
+#[cfg(feature = "plots")]
 use plotters::coord::Shift;
+#[cfg(feature = "plots")]
 use plotters::element::DashedPathElement;
+#[cfg(feature = "plots")]
 use plotters::prelude::*;
+#[cfg(feature = "plots")]
 use plotters::style::FontStyle;
 
+#[cfg(feature = "plots")]
 /// The embedded font (DejaVu Sans, see `assets/fonts/LICENSE-DejaVu.txt`).
 static FONT_BYTES: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/assets/fonts/DejaVuSans.ttf"
 ));
 
+#[cfg(feature = "plots")]
 /// Family name under which the embedded font is registered.
 const FONT_FAMILY: &str = "sans-serif";
 
@@ -51,6 +61,7 @@ const RANGE_MARGIN: f64 = 0.05;
 const X_LABEL_AREA: u32 = 48;
 const Y_LABEL_AREA: u32 = 72;
 
+#[cfg(feature = "plots")]
 /// Fixed colour palette (matplotlib "tab10"), cycled per series in a panel.
 const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
@@ -150,6 +161,12 @@ pub enum PlotError {
         /// Underlying cause (I/O or encoder error).
         message: String,
     },
+    /// flexarm was built without the `plots` feature: no figure can be drawn.
+    #[error("cannot plot `{}`: flexarm was built without the `plots` feature", path.display())]
+    NotBuilt {
+        /// Target file.
+        path: PathBuf,
+    },
     /// Any rendering error, annotated with the file that was being written.
     #[error("cannot plot `{}`: {source}", path.display())]
     Render {
@@ -159,6 +176,22 @@ pub enum PlotError {
         #[source]
         source: Box<PlotError>,
     },
+}
+
+/// Without the `plots` feature: no PNG is drawn; always [`PlotError::NotBuilt`].
+#[cfg(not(feature = "plots"))]
+pub fn write_png(path: &Path, _fig: &Figure) -> Result<(), PlotError> {
+    Err(PlotError::NotBuilt {
+        path: path.to_path_buf(),
+    })
+}
+
+/// Without the `plots` feature: nothing is rendered; always [`PlotError::NotBuilt`].
+#[cfg(not(feature = "plots"))]
+pub fn render_rgb(_fig: &Figure) -> Result<(Vec<u8>, u32, u32), PlotError> {
+    Err(PlotError::NotBuilt {
+        path: PathBuf::new(),
+    })
 }
 
 /// What a figure shows, for `plots.json` beside the PNGs (and tests): per panel its title,
@@ -268,6 +301,7 @@ impl FigureMeta {
     }
 }
 
+#[cfg(feature = "plots")]
 /// Registers the embedded font with plotters exactly once.
 fn ensure_font() -> Result<(), PlotError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
@@ -276,11 +310,13 @@ fn ensure_font() -> Result<(), PlotError> {
     });
     if ok { Ok(()) } else { Err(PlotError::Font) }
 }
+#[cfg(feature = "plots")]
 
 fn draw_err<E: std::fmt::Display>(e: E) -> PlotError {
     PlotError::Draw(e.to_string())
 }
 
+#[cfg(feature = "plots")]
 /// Renders `fig` into a PNG file at `path`.
 ///
 /// The parent directory must exist and the extension must be `png` (the
@@ -311,6 +347,7 @@ pub fn write_png(path: &Path, fig: &Figure) -> Result<(), PlotError> {
     Ok(())
 }
 
+#[cfg(feature = "plots")]
 /// Renders `fig` into an in-memory RGB8 buffer (row-major, 3 bytes per pixel).
 ///
 /// Returns `(pixels, width, height)`. The image is
@@ -359,6 +396,7 @@ pub fn render_rgb(fig: &Figure) -> Result<(Vec<u8>, u32, u32), PlotError> {
     Ok((buf, w, h))
 }
 
+#[cfg(feature = "plots")]
 /// Text style using the embedded font.
 fn font(size: f64) -> TextStyle<'static> {
     (FONT_FAMILY, size).into_font().color(&BLACK)
@@ -546,6 +584,7 @@ fn equalize(x: (f64, f64), y: (f64, f64), w: u32, h: u32) -> ((f64, f64), (f64, 
 /// Maximum number of tick labels per axis.
 const MAX_TICKS: usize = 7;
 
+#[cfg(feature = "plots")]
 /// The tick step plotters uses on `range` with [`MAX_TICKS`] labels: the spacing of its own
 /// key points (steps of 10^k × {1, 0.5, 0.2}, chosen from the snapped end points), so the labels
 /// get exactly the decimals that step needs (an estimate from the span alone once printed a
@@ -567,6 +606,7 @@ fn tick_step(range: (f64, f64)) -> f64 {
     }
 }
 
+#[cfg(feature = "plots")]
 /// Formats a tick value with a precision suited to the axis span.
 fn fmt_tick(v: f64, range: (f64, f64)) -> String {
     let step = tick_step(range);
@@ -581,6 +621,7 @@ fn fmt_tick(v: f64, range: (f64, f64)) -> String {
         format!("{v:.decimals$}")
     }
 }
+#[cfg(feature = "plots")]
 
 fn draw_panel<DB: DrawingBackend>(
     cell: &DrawingArea<DB, Shift>,
@@ -806,6 +847,7 @@ fn clip_polyline(pts: &[(f64, f64)], xr: (f64, f64), yr: (f64, f64)) -> Vec<Vec<
     out
 }
 
+#[cfg(feature = "plots")]
 /// The legend corner that covers the fewest drawn points (ties: upper right, upper left,
 /// lower right, lower left). The legend box is estimated from its entries: about 18 px per
 /// label and 8 px per character of the longest label.
@@ -854,6 +896,7 @@ fn legend_corner(
     corners[best.1].0.clone()
 }
 
+#[cfg(feature = "plots")]
 #[cfg(test)]
 mod tick_tests {
     use super::*;
@@ -888,6 +931,7 @@ mod tick_tests {
     }
 }
 
+#[cfg(feature = "plots")]
 #[cfg(test)]
 mod tests {
     use super::*;

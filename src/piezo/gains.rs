@@ -499,16 +499,7 @@ pub fn run(
     let (ctls, gcrit, omega_f) = controllers(file, &pb, opt)?;
     let mv = Manoeuvre::bang_bang(&pb, opt.angle_rad, opt.manoeuvre_s)?;
     let fs = 1.0 / file.study.dt_s;
-    let bar = if opt.progress {
-        let b = indicatif::ProgressBar::new(ctls.len() as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template("gains [{bar:40}] {pos}/{len} {elapsed}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let bar = crate::progress::task(opt.progress, ctls.len() as u64, "gains");
     let recs: Vec<Record> = ctls
         .par_iter()
         .map(|c| {

@@ -56,10 +56,10 @@ mod plant;
 
 pub use plant::{ArmDriver, RapierPlant};
 
-#[cfg(feature = "f64")]
+#[cfg(feature = "rapier-f64")]
 pub use rapier3d_f64 as engine;
 
-#[cfg(all(feature = "f32", not(feature = "f64")))]
+#[cfg(all(feature = "rapier", not(feature = "rapier-f64")))]
 pub use rapier3d as engine;
 
 use crate::friction::law::StepCoupling;

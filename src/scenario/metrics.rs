@@ -49,6 +49,49 @@ pub struct TimeSeries {
 }
 
 impl TimeSeries {
+    /// The columns of `timeseries.csv` in file order, each with its header name: `t` (s), then
+    /// per joint J `q_link.J, q_motor.J` (rad), `v_link.J, v_motor.J` (rad/s), `q_des.J` (rad,
+    /// NaN without a desired motion), `tau_motor.J, tau_friction.J` (N·m), then `tip_x, tip_y,
+    /// tip_z, tip_des_x, tip_des_y, tip_des_z` (m); flexible arms add `tip_deflection.J` (m),
+    /// `tip_slope.J` (rad) per joint, `modal.<joint>.<k>` (m) and `tip_shadow_offset` (m).
+    pub fn columns(&self) -> Vec<(String, &[f64])> {
+        let mut out: Vec<(String, &[f64])> = vec![("t".into(), &self.t)];
+        for (j, name) in self.joints.iter().enumerate() {
+            for (c, col) in [
+                ("q_link", &self.q_link[j]),
+                ("q_motor", &self.q_motor[j]),
+                ("v_link", &self.v_link[j]),
+                ("v_motor", &self.v_motor[j]),
+                ("q_des", &self.q_des[j]),
+                ("tau_motor", &self.tau_motor[j]),
+                ("tau_friction", &self.tau_friction[j]),
+            ] {
+                out.push((format!("{c}.{name}"), col));
+            }
+        }
+        for (a, axis) in ["x", "y", "z"].iter().enumerate() {
+            out.push((format!("tip_{axis}"), &self.tip[a]));
+        }
+        for (a, axis) in ["x", "y", "z"].iter().enumerate() {
+            out.push((format!("tip_des_{axis}"), &self.tip_des[a]));
+        }
+        let flex = self
+            .tip_deflection
+            .first()
+            .is_some_and(|c| c.len() == self.t.len());
+        if flex {
+            for (j, name) in self.joints.iter().enumerate() {
+                out.push((format!("tip_deflection.{name}"), &self.tip_deflection[j]));
+                out.push((format!("tip_slope.{name}"), &self.tip_slope[j]));
+            }
+            for (m, name) in self.modal.iter().zip(&self.modal_names) {
+                out.push((format!("modal.{name}"), m));
+            }
+            out.push(("tip_shadow_offset".into(), &self.tip_shadow_offset));
+        }
+        out
+    }
+
     /// An empty series for these joints with room for `rows` rows in every rigid-arm column
     /// (the flexible-arm columns stay empty), so that recording allocates nothing.
     pub fn with_capacity(joints: Vec<String>, rows: usize) -> TimeSeries {

@@ -124,8 +124,24 @@ pub const BUILTIN_SCENARIO: &str = include_str!("../../scenarios/trlfj_appII_ope
 pub const BUILTIN_URDF: &str = include_str!("../../urdf/trlfj_appII.urdf");
 
 impl Scenario {
-    /// Loads a scenario file and its robot.
-    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+    /// Loads a scenario file (TOML) and its robot (the `robot` URDF, relative to the file).
+    ///
+    /// ```
+    /// use flexarm::prelude::*;
+    /// let sc = Scenario::load("scenarios/trlfj_swarm.toml")?;
+    /// assert_eq!(sc.model.joints.len(), 2);
+    /// assert_eq!(sc.spec.simulation.dt, 1e-4);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    ///
+    /// A missing file is an error naming it:
+    /// ```
+    /// use flexarm::prelude::*;
+    /// let e = Scenario::load("scenarios/no_such.toml").unwrap_err();
+    /// assert!(e.to_string().contains("scenarios/no_such.toml"));
+    /// ```
+    pub fn load(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
+        let path = path.as_ref();
         let file = path.display().to_string();
         let text = read_toml_file(path)?;
         let spec = parse_spec(&text, &file)?;

@@ -33,46 +33,9 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
 /// tip_des_z`. SI units; empty cells where a value does not exist (no desired motion).
 pub fn write_timeseries(path: &Path, s: &TimeSeries) -> Result<(), ReportError> {
     let mut w = csv::Writer::from_path(path).map_err(|e| io_err(path, e))?;
-    let mut header = vec!["t".to_string()];
-    for j in &s.joints {
-        for c in [
-            "q_link",
-            "q_motor",
-            "v_link",
-            "v_motor",
-            "q_des",
-            "tau_motor",
-            "tau_friction",
-        ] {
-            header.push(format!("{c}.{j}"));
-        }
-    }
-    for c in [
-        "tip_x",
-        "tip_y",
-        "tip_z",
-        "tip_des_x",
-        "tip_des_y",
-        "tip_des_z",
-    ] {
-        header.push(c.to_string());
-    }
-    // Flexible arms: tip deflection and slope per link, modal amplitudes, shadow offset.
-    let flex = s
-        .tip_deflection
-        .first()
-        .is_some_and(|c| c.len() == s.t.len());
-    if flex {
-        for j in &s.joints {
-            header.push(format!("tip_deflection.{j}"));
-            header.push(format!("tip_slope.{j}"));
-        }
-        for m in &s.modal_names {
-            header.push(format!("modal.{m}"));
-        }
-        header.push("tip_shadow_offset".into());
-    }
-    w.write_record(&header).map_err(|e| io_err(path, e))?;
+    let cols = s.columns();
+    w.write_record(cols.iter().map(|c| c.0.as_str()))
+        .map_err(|e| io_err(path, e))?;
     let fmt = |v: f64| {
         if v.is_finite() {
             format!("{v:.10e}")
@@ -80,39 +43,10 @@ pub fn write_timeseries(path: &Path, s: &TimeSeries) -> Result<(), ReportError> 
             String::new()
         }
     };
-    let mut row = Vec::with_capacity(header.len());
+    let mut row = Vec::with_capacity(cols.len());
     for r in 0..s.t.len() {
         row.clear();
-        row.push(fmt(s.t[r]));
-        for j in 0..s.joints.len() {
-            for col in [
-                &s.q_link[j],
-                &s.q_motor[j],
-                &s.v_link[j],
-                &s.v_motor[j],
-                &s.q_des[j],
-                &s.tau_motor[j],
-                &s.tau_friction[j],
-            ] {
-                row.push(fmt(col[r]));
-            }
-        }
-        for a in 0..3 {
-            row.push(fmt(s.tip[a][r]));
-        }
-        for a in 0..3 {
-            row.push(fmt(s.tip_des[a][r]));
-        }
-        if flex {
-            for j in 0..s.joints.len() {
-                row.push(fmt(s.tip_deflection[j][r]));
-                row.push(fmt(s.tip_slope[j][r]));
-            }
-            for m in &s.modal {
-                row.push(fmt(m[r]));
-            }
-            row.push(fmt(s.tip_shadow_offset[r]));
-        }
+        row.extend(cols.iter().map(|c| fmt(c.1[r])));
         w.write_record(&row).map_err(|e| io_err(path, e))?;
     }
     w.flush().map_err(|e| io_err(path, e))
@@ -155,7 +89,10 @@ pub fn write_all(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportErro
     files.push(p);
     let index = dir.join(PLOTS_INDEX);
     let _ = std::fs::remove_file(&index);
-    files.extend(write_plots(dir, res)?);
+    // Without the `plots` feature a run writes its data files only.
+    if cfg!(feature = "plots") {
+        files.extend(write_plots(dir, res)?);
+    }
     if let Some(h) = res.controller.as_ref().filter(|h| !h.t.is_empty()) {
         let t_div = res.summary.unstable.as_ref().map(|u| u.t);
         files.extend(write_histories(dir, h, &res.summary.controller, t_div)?);

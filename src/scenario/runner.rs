@@ -64,6 +64,68 @@ pub enum RunError {
     Reference(String),
 }
 
+/// What [`Scenario::run`] returns: the metrics keyed exactly like the metric columns of a
+/// sweep's `results.csv` ([`crate::batch::rollout::metric_names`]), the stability verdict and
+/// the recorded time series (the `timeseries.csv` columns, [`TimeSeries::columns`]).
+#[derive(Debug, Clone)]
+pub struct ScenarioRun {
+    /// Metric name → value: `tip.max_err_m`, `tip.rmse_m`, `tip.final_err_m` (m),
+    /// `joints.<name>.rmse_rad`, `max_abs_err_rad`, `final_err_rad` (rad), `max_norm_err_pct`,
+    /// `sse_pct` (%). A metric that does not exist (no desired motion, unstable) is absent.
+    pub metrics: std::collections::BTreeMap<String, f64>,
+    /// False when the simulation diverged.
+    pub stable: bool,
+    /// Time of the divergence, s.
+    pub unstable_t_s: Option<f64>,
+    /// Joint that diverged.
+    pub unstable_joint: Option<String>,
+    /// Integration steps taken.
+    pub steps: usize,
+    /// The recorded signals (every `simulation.record_every` control instants).
+    pub series: TimeSeries,
+    /// The run's summary (what `summary.json` holds).
+    pub summary: Summary,
+    /// The controller's internal signals (e.g. swarm gain histories).
+    pub controller: Option<crate::control::Histories>,
+    /// The run of the finite-element reference arm (`[reference] fe = true`).
+    pub reference: Option<Box<RunResult>>,
+}
+
+impl Scenario {
+    /// Runs the scenario on its backend (as `flexarm run` does, without writing files or
+    /// showing progress): the metrics equal those of `flexarm run` and of a sweep rollout of
+    /// the same scenario bit for bit.
+    ///
+    /// ```
+    /// use flexarm::prelude::*;
+    /// let mut sc = Scenario::load("scenarios/trlfj_swarm.toml")?;
+    /// // A shorter run for the example: 0.2 s.
+    /// let mut spec = sc.spec.clone();
+    /// spec.simulation.duration = 0.2;
+    /// sc = sc.with_spec(spec)?;
+    /// let r = sc.run()?;
+    /// assert!(r.stable);
+    /// assert!(r.metrics["joints.shoulder.rmse_rad"] >= 0.0);
+    /// assert_eq!(r.series.t.last().copied(), Some(0.2));
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn run(&self) -> Result<ScenarioRun, RunError> {
+        let res = run(self, RunOptions::default())?;
+        let rec = crate::batch::rollout::record_of(&res.summary);
+        Ok(ScenarioRun {
+            metrics: rec.metrics,
+            stable: rec.stable,
+            unstable_t_s: rec.unstable_t_s,
+            unstable_joint: rec.unstable_joint,
+            steps: rec.steps,
+            series: res.series,
+            summary: res.summary,
+            controller: res.controller,
+            reference: res.reference,
+        })
+    }
+}
+
 /// Runs a scenario on its backend (`simulation.backend`, native by default).
 pub fn run(sc: &Scenario, opts: RunOptions) -> Result<RunResult, RunError> {
     run_with(sc, opts, None)
@@ -135,7 +197,7 @@ pub fn run_fe_reference(
     ))
 }
 
-#[cfg(any(feature = "f32", feature = "f64"))]
+#[cfg(any(feature = "rapier", feature = "rapier-f64"))]
 fn run_rapier(
     sc: &Scenario,
     controller: &Controller,
@@ -192,7 +254,7 @@ fn run_rapier(
     Ok(run_loop(sc, &mut plant, controller, info, opts))
 }
 
-#[cfg(not(any(feature = "f32", feature = "f64")))]
+#[cfg(not(any(feature = "rapier", feature = "rapier-f64")))]
 fn run_rapier(sc: &Scenario, _: &Controller, _: RunOptions) -> Result<RunResult, RunError> {
     Err(RunError::Backend(format!(
         "{}: flexarm was built without a rapier feature (f32 or f64)",
@@ -395,18 +457,8 @@ impl<'a, P: Plant> Rollout<'a, P> {
     }
 }
 
-/// A progress bar for `len` steps (hidden when not wanted or not on a terminal).
-pub fn progress_bar(show: bool, len: u64, name: &str) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:40}] {percent:>3}% {elapsed}/{duration}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar.set_message(name.to_string());
-    bar
+/// The progress of a run of `len` control periods named `name`, reported to the installed
+/// [`crate::progress::ProgressObserver`] when `show` (silent otherwise).
+pub fn progress_bar(show: bool, len: u64, name: &str) -> crate::progress::Task {
+    crate::progress::task(show, len, name)
 }

@@ -59,74 +59,7 @@ const SHADER_FILES: [&str; 7] = [
 /// The f64 versions of 10_math's f32-only functions (`--gpu-precision f64`, [`f64_source`]).
 const MATH_F64: &str = include_str!("../../../shaders/11_math_f64.wgsl");
 
-/// Which engine runs a batch (`--backend`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Backend {
-    /// A GPU adapter when there is one and the rollouts are supported, else the CPU.
-    #[default]
-    Auto,
-    /// The GPU kernels; an error when there is no adapter or a rollout is unsupported.
-    Gpu,
-    /// The CPU batch runner.
-    Cpu,
-}
-
-/// Floating-point precision of the batch kernels on the device (`--gpu-precision`). The
-/// kernels are written in f32; the f64 variant is derived from them when the pipeline is built
-/// ([`f64_source`]) and needs an adapter with `SHADER_F64`. The piezo kernel stays f32.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Precision {
-    /// 32-bit floats with compensated (two-float) state sums: fast on any device.
-    #[default]
-    F32,
-    /// 64-bit floats, as the CPU (the state pairs become double-double): tracks the CPU's
-    /// trajectories to ~1e-12 (README "GPU backend").
-    F64,
-}
-
-impl Precision {
-    /// "f32" or "f64".
-    pub fn name(self) -> &'static str {
-        match self {
-            Precision::F32 => "f32",
-            Precision::F64 => "f64",
-        }
-    }
-    /// Bytes per float on the device.
-    pub fn bytes(self) -> usize {
-        match self {
-            Precision::F32 => 4,
-            Precision::F64 => 8,
-        }
-    }
-}
-
-/// The adapter a context runs on.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct AdapterInfo {
-    /// Adapter name (e.g. "llvmpipe (LLVM 19.1.7, 256 bits)", "NVIDIA H100").
-    pub name: String,
-    /// Driver name and version.
-    pub driver: String,
-    /// Graphics API backend ("vulkan", …).
-    pub api: String,
-    /// Device type ("Cpu" for a software rasterizer, "DiscreteGpu", …).
-    pub device_type: String,
-    /// Precision of the batch kernels on this context ("f32" or "f64", [`Precision`]).
-    pub precision: String,
-}
-
-impl std::fmt::Display for AdapterInfo {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{} ({}, {}, {}), {} kernels",
-            self.name, self.driver, self.api, self.device_type, self.precision
-        )
-    }
-}
+pub use super::backend::{AdapterInfo, Backend, Precision};
 
 /// Device limits that decide how a batch is split (the device's own, or forced smaller).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -52,6 +52,11 @@
 //! that over [T/2, 3T/4] — the rollout is `stable` when it did not diverge and that ratio is
 //! ≤ 1 (a slowly growing mode that has not diverged within T counts as unstable).
 
+#[cfg(feature = "gpu")]
+pub mod gpu;
+/// The piezo device kernel when flexarm is built without the `gpu` feature.
+#[cfg(not(feature = "gpu"))]
+#[path = "gpu_off.rs"]
 pub mod gpu;
 pub mod sweep;
 

@@ -46,6 +46,7 @@ use super::{
 };
 use crate::batch::gpu::{Backend, GpuContext};
 use crate::batch::sweep::Shard;
+#[cfg(feature = "plots")]
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use crate::piezo::delay::critical_gains;
 use crate::piezo::{FlpFile, Mount, Sensor};
@@ -846,6 +847,8 @@ fn finish(
     )
     .map_err(|e| format!("{}: {e}", sp.display()))?;
     let mut files = vec![dir.join("results.csv"), sp];
+    // Without the `plots` feature the sweep writes its data files only.
+    #[cfg(feature = "plots")]
     if all {
         files.extend(plots(dir, sweep, &table, &rollouts, &metrics, best_node)?);
     }
@@ -1047,6 +1050,7 @@ fn observed_boundary(
     (neg, pos)
 }
 
+#[cfg(feature = "plots")]
 fn plots(
     dir: &Path,
     sweep: &PiezoSweep,
@@ -1223,6 +1227,7 @@ fn plots(
 
 /// Heat map of z[ix · ny + iy] (x = position, y = gain) without cell labels; non-finite cells
 /// grey.
+#[cfg(feature = "plots")]
 fn heatmap(
     path: &Path,
     title: &str,
@@ -1292,8 +1297,8 @@ fn heatmap(
 }
 
 /// `flexarm sweep FILE` for a piezo sweep file (the hook of `cli::sweep`): runs it (or its
-/// shard, or resumes it) and prints the summary. Exit status 130 when Ctrl-C stopped it
-/// (`--resume` continues).
+/// shard, or resumes it) and prints the summary. Exit status 130 when `cancel` was set
+/// (the command line sets it on Ctrl-C; `--resume` continues).
 #[allow(clippy::too_many_arguments)]
 pub fn execute_cli(
     file: &Path,
@@ -1305,6 +1310,7 @@ pub fn execute_cli(
     resume: bool,
     shard: Option<Shard>,
     stop_after: Option<usize>,
+    cancel: Arc<AtomicBool>,
 ) -> Result<std::process::ExitCode, String> {
     if threads == Some(0) {
         return Err("--threads: must be ≥ 1".into());
@@ -1331,13 +1337,6 @@ pub fn execute_cli(
         }),
         out.display()
     );
-    let cancel = Arc::new(AtomicBool::new(false));
-    let flag = cancel.clone();
-    // A second handler cannot be installed in the same process; then run without one.
-    let _ = ctrlc::set_handler(move || {
-        flag.store(true, Ordering::SeqCst);
-        eprintln!("\ninterrupted: finishing the running chunk (run again with --resume)");
-    });
     let o = run(
         &sweep,
         &RunOptions {

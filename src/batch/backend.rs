@@ -1,0 +1,143 @@
+//! The choice of batch engine ([`Backend`]) and of the device kernels' precision
+//! ([`Precision`]), and the description of a device ([`AdapterInfo`]): always compiled, so that
+//! sweeps, tuning and their files are the same with or without the `gpu` feature.
+
+/// Which engine runs a batch (`--backend`; [`std::str::FromStr`] / [`std::fmt::Display`] spell it `auto`, `gpu`, `cpu`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// A GPU adapter when there is one and the rollouts are supported, else the CPU.
+    #[default]
+    Auto,
+    /// The GPU kernels; an error when there is no adapter or a rollout is unsupported.
+    Gpu,
+    /// The CPU batch runner.
+    Cpu,
+}
+
+/// Floating-point precision of the batch kernels on the device (`--gpu-precision`). The
+/// kernels are written in f32; the f64 variant is derived from them when the pipeline is built
+/// (`batch::gpu::f64_source`) and needs an adapter with `SHADER_F64`. The piezo kernel stays f32.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// 32-bit floats with compensated (two-float) state sums: fast on any device.
+    #[default]
+    F32,
+    /// 64-bit floats, as the CPU (the state pairs become double-double): tracks the CPU's
+    /// trajectories to ~1e-12 (README "GPU backend").
+    F64,
+}
+
+impl Precision {
+    /// "f32" or "f64".
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    }
+    /// Bytes per float on the device.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F32 => 4,
+            Precision::F64 => 8,
+        }
+    }
+}
+
+/// The adapter a context runs on.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AdapterInfo {
+    /// Adapter name (e.g. "llvmpipe (LLVM 19.1.7, 256 bits)", "NVIDIA H100").
+    pub name: String,
+    /// Driver name and version.
+    pub driver: String,
+    /// Graphics API backend ("vulkan", …).
+    pub api: String,
+    /// Device type ("Cpu" for a software rasterizer, "DiscreteGpu", …).
+    pub device_type: String,
+    /// Precision of the batch kernels on this context ("f32" or "f64", [`Precision`]).
+    pub precision: String,
+}
+
+impl std::fmt::Display for AdapterInfo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} ({}, {}, {}), {} kernels",
+            self.name, self.driver, self.api, self.device_type, self.precision
+        )
+    }
+}
+
+impl std::str::FromStr for Backend {
+    type Err = String;
+    /// `auto`, `gpu` or `cpu`.
+    fn from_str(s: &str) -> Result<Backend, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "auto" => Ok(Backend::Auto),
+            "gpu" => Ok(Backend::Gpu),
+            "cpu" => Ok(Backend::Cpu),
+            other => Err(format!(
+                "backend '{other}': expected one of auto, gpu, cpu"
+            )),
+        }
+    }
+}
+
+impl Backend {
+    /// "auto", "gpu" or "cpu".
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Auto => "auto",
+            Backend::Gpu => "gpu",
+            Backend::Cpu => "cpu",
+        }
+    }
+    /// Every backend, in the order of the command line's help.
+    pub const ALL: [Backend; 3] = [Backend::Auto, Backend::Gpu, Backend::Cpu];
+}
+
+impl std::fmt::Display for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+    /// `f32` or `f64`.
+    fn from_str(s: &str) -> Result<Precision, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "f32" => Ok(Precision::F32),
+            "f64" => Ok(Precision::F64),
+            other => Err(format!("precision '{other}': expected f32 or f64")),
+        }
+    }
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_bad_names_are_named() {
+        for b in Backend::ALL {
+            assert_eq!(b.to_string().parse::<Backend>(), Ok(b));
+        }
+        for p in [Precision::F32, Precision::F64] {
+            assert_eq!(p.to_string().parse::<Precision>(), Ok(p));
+        }
+        assert_eq!("GPU".parse::<Backend>(), Ok(Backend::Gpu));
+        let e = "tpu".parse::<Backend>().unwrap_err();
+        assert!(e.contains("'tpu'") && e.contains("auto, gpu, cpu"), "{e}");
+        assert!("f16".parse::<Precision>().unwrap_err().contains("'f16'"));
+    }
+}

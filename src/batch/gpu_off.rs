@@ -1,0 +1,72 @@
+//! Without the `gpu` feature there is no device: [`GpuContext`] has no value, so every path
+//! that would run kernels is unreachable, [`select`] and [`select_sized`] choose the CPU for
+//! `auto` and refuse `gpu` with the reason.
+
+pub use super::backend::{AdapterInfo, Backend, Precision};
+use super::rollout::RolloutRecord;
+use crate::control::Controller;
+use crate::scenario::Scenario;
+
+/// Why there is no GPU context in this build.
+pub const NOT_BUILT: &str = "flexarm was built without the `gpu` feature (no GPU backend)";
+
+/// A GPU device context; none exists without the `gpu` feature (the type has no value).
+#[derive(Debug)]
+pub enum GpuContext {}
+
+impl GpuContext {
+    /// Always the error [`NOT_BUILT`].
+    pub fn new() -> Result<GpuContext, String> {
+        Err(NOT_BUILT.into())
+    }
+    /// Always the error [`NOT_BUILT`].
+    pub fn with_precision(_precision: Precision) -> Result<GpuContext, String> {
+        Err(NOT_BUILT.into())
+    }
+    /// The adapter (unreachable: there is no context).
+    pub fn info(&self) -> &AdapterInfo {
+        match *self {}
+    }
+}
+
+/// Integration steps of one rollout of `sc` (duration / dt).
+pub fn rollout_steps(sc: &Scenario) -> f64 {
+    (sc.spec.simulation.duration / sc.plant.dt()).round()
+}
+
+/// [`select_sized`] in f32 for a batch of unknown size.
+pub fn select(
+    backend: Backend,
+    sc: &Scenario,
+    c: &Controller,
+    trajectories: bool,
+) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+    select_sized(backend, Precision::F32, sc, c, trajectories, None)
+}
+
+/// The engine for `backend`: the CPU (`Ok(None)`) for `auto` and `cpu`; for `gpu` the error
+/// [`NOT_BUILT`].
+pub fn select_sized(
+    backend: Backend,
+    _precision: Precision,
+    _sc: &Scenario,
+    _c: &Controller,
+    _trajectories: bool,
+    _batch_steps: Option<f64>,
+) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+    match backend {
+        Backend::Gpu => Err(format!("--backend gpu: {NOT_BUILT}")),
+        Backend::Auto | Backend::Cpu => Ok(None),
+    }
+}
+
+/// Runs jobs on a context (unreachable: there is no context).
+pub fn run_jobs_gpu(
+    ctx: &GpuContext,
+    _base: &super::params::BaseScenario,
+    _jobs: &[(usize, Vec<(super::params::ParamPath, f64)>)],
+    _opts: &super::exec::ExecOptions,
+    _on_done: impl FnMut(usize, Result<RolloutRecord, String>),
+) -> usize {
+    match *ctx {}
+}
