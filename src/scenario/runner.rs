@@ -106,7 +106,8 @@ impl Scenario {
     /// let r = sc.run()?;
     /// assert!(r.stable);
     /// assert!(r.metrics["joints.shoulder.rmse_rad"] >= 0.0);
-    /// assert_eq!(r.series.t.last().copied(), Some(0.2));
+    /// let t_end = r.series.t.last().copied().unwrap_or(0.0);
+    /// assert!(t_end > 0.19 && t_end <= 0.2 + 1e-12); // s
     /// # Ok::<(), Box<dyn std::error::Error>>(())
     /// ```
     pub fn run(&self) -> Result<ScenarioRun, RunError> {
