@@ -19,11 +19,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "scenarios/trlfj_swarm_robust_base.toml",
     ))?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);
-    let mut draw = |lo: f64, hi: f64| -> Vec<f64> { (0..n).map(|_| rng.random_range(lo..hi)).collect() };
+    let mut draw =
+        |lo: f64, hi: f64| -> Vec<f64> { (0..n).map(|_| rng.random_range(lo..hi)).collect() };
     // Stiffness overrides are absolute (N·m/rad): the nominal URDF value times the factor.
     let nominal = |path: &str| -> Result<f64, Box<dyn std::error::Error>> {
         let p = flexarm::batch::params::ParamPath::parse(path)?;
-        Ok(base.base_value(&p).ok_or(format!("{path}: no nominal value"))?)
+        Ok(base
+            .base_value(&p)
+            .ok_or(format!("{path}: no nominal value"))?)
     };
     let (k_sh, k_el) = (
         nominal("robot.joints.shoulder.stiffness")?,
@@ -32,8 +35,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let f_sh = draw(0.8, 1.2);
     let f_el = draw(0.8, 1.2);
     let overrides = vec![
-        ("robot.joints.shoulder.stiffness", f_sh.iter().map(|f| f * k_sh).collect::<Vec<_>>()),
-        ("robot.joints.elbow.stiffness", f_el.iter().map(|f| f * k_el).collect()),
+        (
+            "robot.joints.shoulder.stiffness",
+            f_sh.iter().map(|f| f * k_sh).collect::<Vec<_>>(),
+        ),
+        (
+            "robot.joints.elbow.stiffness",
+            f_el.iter().map(|f| f * k_el).collect(),
+        ),
         ("plant.true_friction.shoulder.scale", draw(0.7, 1.3)),
         ("plant.true_friction.elbow.scale", draw(0.7, 1.3)),
         ("robot.links.tip.added_mass", draw(0.0, 0.1)),
@@ -98,7 +107,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             tip[i]
         );
     }
-    if let Some((i, e)) = out.error.iter().enumerate().find_map(|(i, e)| e.as_ref().map(|e| (i, e))) {
+    if let Some((i, e)) = out
+        .error
+        .iter()
+        .enumerate()
+        .find_map(|(i, e)| e.as_ref().map(|e| (i, e)))
+    {
         println!("\nfirst failed rollout {i}: {e}");
     }
     Ok(())

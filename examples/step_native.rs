@@ -14,7 +14,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let names: Vec<String> = model.joints.iter().map(|j| j.name.clone()).collect();
     let (mut t, mut q_hist) = (vec![s.t], vec![s.q().to_vec()]);
     for k in 0..20000 {
-        if let StepReport::Unstable { t: t_s, joint, what } = sim.step(&mut s, &[0.3, 0.1]) {
+        if let StepReport::Unstable {
+            t: t_s,
+            joint,
+            what,
+        } = sim.step(&mut s, &[0.3, 0.1])
+        {
             return Err(format!("unstable at t = {t_s} s, joint {joint}: {what}").into());
         }
         if (k + 1) % 10 == 0 {

@@ -53,7 +53,11 @@ fn simulator_new_rejects_a_bad_step_and_model_loading_names_the_file() {
 
 #[test]
 fn names_parse_back() {
-    for c in [RotorCoupling::Reduced, RotorCoupling::Full, RotorCoupling::Thesis] {
+    for c in [
+        RotorCoupling::Reduced,
+        RotorCoupling::Full,
+        RotorCoupling::Thesis,
+    ] {
         assert_eq!(c.to_string().parse::<RotorCoupling>(), Ok(c));
     }
     for i in Integrator::ALL {
@@ -116,7 +120,12 @@ fn timeseries_columns_are_the_csv_header() {
     let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), r.series.t.len());
     let last: f64 = rows[rows.len() - 1][0].parse().unwrap();
-    assert_eq!(last, r.series.t[r.series.t.len() - 1]);
+    // The file holds 11 significant digits (`{:.10e}`).
+    let want = r.series.t[r.series.t.len() - 1];
+    assert!(
+        (last - want).abs() <= 1e-10 * want.abs(),
+        "{last} vs {want}"
+    );
 }
 
 #[test]
@@ -171,15 +180,24 @@ fn run_overrides_names_the_file_and_path_of_bad_input() {
     let file = base.file.display().to_string();
     let e = run_overrides(
         &base,
-        &[("controller.alpha", vec![1.0, 2.0]), ("simulation.duration", vec![0.1])],
+        &[
+            ("controller.alpha", vec![1.0, 2.0]),
+            ("simulation.duration", vec![0.1]),
+        ],
         Backend::Cpu,
     )
     .unwrap_err();
     let m = e.to_string();
-    assert!(m.contains(&file) && m.contains("'simulation.duration' has 1 values"), "{m}");
+    assert!(
+        m.contains(&file) && m.contains("'simulation.duration' has 1 values"),
+        "{m}"
+    );
     let e = run_overrides(&base, &[("controller.alpah", vec![1.0])], Backend::Cpu).unwrap_err();
     let m = e.to_string();
-    assert!(m.contains("controller.alpah") && m.contains("controller.alpha"), "{m}");
+    assert!(
+        m.contains("controller.alpah") && m.contains("controller.alpha"),
+        "{m}"
+    );
     let none: [(&str, Vec<f64>); 0] = [];
     assert!(matches!(
         run_overrides(&base, &none, Backend::Cpu),
@@ -187,7 +205,10 @@ fn run_overrides_names_the_file_and_path_of_bad_input() {
     ));
     let e = run_overrides(
         &base,
-        &[("controller.alpha", vec![1.0]), ("controller.alpha", vec![2.0])],
+        &[
+            ("controller.alpha", vec![1.0]),
+            ("controller.alpha", vec![2.0]),
+        ],
         Backend::Cpu,
     )
     .unwrap_err();
@@ -231,7 +252,10 @@ fn a_cancelled_batch_returns_the_finished_prefix() {
 fn without_the_gpu_feature_auto_runs_on_the_cpu_and_gpu_is_refused() {
     let base = short_base();
     let o = [("simulation.duration", vec![0.02])];
-    assert_eq!(run_overrides(&base, &o, Backend::Auto).unwrap().backend, "cpu");
+    assert_eq!(
+        run_overrides(&base, &o, Backend::Auto).unwrap().backend,
+        "cpu"
+    );
     let e = run_overrides(&base, &o, Backend::Gpu).unwrap_err();
     assert!(e.to_string().contains("without the `gpu` feature"), "{e}");
 }

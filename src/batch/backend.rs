@@ -79,9 +79,7 @@ impl std::str::FromStr for Backend {
             "auto" => Ok(Backend::Auto),
             "gpu" => Ok(Backend::Gpu),
             "cpu" => Ok(Backend::Cpu),
-            other => Err(format!(
-                "backend '{other}': expected one of auto, gpu, cpu"
-            )),
+            other => Err(format!("backend '{other}': expected one of auto, gpu, cpu")),
         }
     }
 }

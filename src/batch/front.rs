@@ -253,10 +253,8 @@ pub fn run_overrides_with<S: AsRef<str>, V: AsRef<[f64]>>(
         }
     });
     for (name, values) in overrides {
-        out.overrides.insert(
-            name.as_ref().to_string(),
-            values.as_ref()[..done].to_vec(),
-        );
+        out.overrides
+            .insert(name.as_ref().to_string(), values.as_ref()[..done].to_vec());
     }
     out.complete = done == n;
     Ok(out)

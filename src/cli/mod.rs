@@ -11,9 +11,9 @@
 pub mod bench;
 pub mod modes;
 pub mod piezo;
+pub mod progress;
 pub mod sweep;
 pub mod tune;
-pub mod progress;
 
 use crate::model::input::num;
 use crate::model::{Model, urdf};
@@ -941,7 +941,11 @@ fn backend_line(sim: &crate::scenario::spec::SimulationSpec) -> String {
         ),
         crate::scenario::Backend::Rapier => format!(
             "rapier backend ({}), rapier's semi-implicit Euler, {}",
-            if cfg!(feature = "rapier-f64") { "f64" } else { "f32" },
+            if cfg!(feature = "rapier-f64") {
+                "f64"
+            } else {
+                "f32"
+            },
             sim.rotor_coupling.name()
         ),
     }
