@@ -1253,6 +1253,7 @@ fn planar_kernel<const N: usize>(
 
 /// Read access for the GPU kernels' parameter packing (`batch::gpu`): the planar parameters,
 /// the constant mass and Schur parts, the joint forces and the gravity of the compiled model.
+#[cfg_attr(not(feature = "gpu"), allow(dead_code))]
 impl CompiledModel {
     /// The planar fast path's parameters (None on the tree path).
     pub(crate) fn planar_fast(&self) -> Option<&PlanarFast> {

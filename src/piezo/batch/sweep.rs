@@ -846,6 +846,7 @@ fn finish(
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
     )
     .map_err(|e| format!("{}: {e}", sp.display()))?;
+    #[cfg_attr(not(feature = "plots"), allow(unused_mut))]
     let mut files = vec![dir.join("results.csv"), sp];
     // Without the `plots` feature the sweep writes its data files only.
     #[cfg(feature = "plots")]
