@@ -1210,14 +1210,19 @@ fn finish(
             files.push(p);
         }
     }
-    let mut values_at = |g: usize, k: usize| -> Result<Vec<f64>, String> {
-        point_values(spec, &results, g, k)
-            .map(|v| v.into_iter().map(|x| x.1).collect())
-            .map_err(|e| e.to_string())
-    };
-    let plots = super::charts::sweep_plots(dir, spec, &stats, &robust_of, &front, &mut values_at)
-        .map_err(|e| io_err(dir, e))?;
-    files.extend(plots);
+    // Without the `plots` feature the sweep writes its data files only.
+    #[cfg(feature = "plots")]
+    {
+        let mut values_at = |g: usize, k: usize| -> Result<Vec<f64>, String> {
+            point_values(spec, &results, g, k)
+                .map(|v| v.into_iter().map(|x| x.1).collect())
+                .map_err(|e| e.to_string())
+        };
+        let plots =
+            super::charts::sweep_plots(dir, spec, &stats, &robust_of, &front, &mut values_at)
+                .map_err(|e| io_err(dir, e))?;
+        files.extend(plots);
+    }
     Ok(SweepOutcome {
         out: dir.to_path_buf(),
         rows,

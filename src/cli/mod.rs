@@ -11,6 +11,7 @@
 pub mod bench;
 pub mod modes;
 pub mod piezo;
+pub mod progress;
 pub mod sweep;
 pub mod tune;
 
@@ -114,11 +115,11 @@ pub enum Command {
         json: Option<PathBuf>,
         /// Batch rows on: auto (CPU and, when there is an adapter, GPU side by side) | gpu |
         /// cpu.
-        #[arg(long, value_enum, default_value = "auto")]
+        #[arg(long, default_value = "auto")]
         backend: crate::batch::gpu::Backend,
         /// Precisions of the GPU rows, e.g. `f32,f64` for both side by side (one row per
         /// adapter × precision × batch size).
-        #[arg(long, value_enum, value_delimiter = ',', default_value = "f32")]
+        #[arg(long, value_delimiter = ',', default_value = "f32")]
         gpu_precision: Vec<crate::batch::gpu::Precision>,
     },
     /// Grid / Monte Carlo parameter sweep of a base scenario (results.csv, summary.json,
@@ -143,10 +144,10 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
         /// Where the rollouts run: auto | gpu | cpu (as for `flexarm sweep`).
-        #[arg(long, value_enum, default_value = "auto")]
+        #[arg(long, default_value = "auto")]
         backend: crate::batch::gpu::Backend,
         /// Float precision of the GPU kernels: f32 | f64 (as for `flexarm sweep`).
-        #[arg(long, value_enum, default_value = "f32")]
+        #[arg(long, default_value = "f32")]
         gpu_precision: crate::batch::gpu::Precision,
     },
     /// Natural frequencies of a flexible-link arm (links clamped, with their end loads, on a
@@ -229,7 +230,7 @@ pub const INTERRUPTED: u8 = 130;
 /// The cancel flag a Ctrl-C sets, printing `what` ("interrupted: …") on stderr. The handler is
 /// installed once per process; where one is already installed (a second command in the same
 /// process, e.g. a test) the flag is never set by Ctrl-C.
-fn interrupt_flag(what: &'static str) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+pub(crate) fn interrupt_flag(what: &'static str) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     let cancel = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let flag = cancel.clone();
     let _ = ctrlc::set_handler(move || {
@@ -249,6 +250,7 @@ pub fn main() -> ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
+    crate::progress::set_observer(Some(std::sync::Arc::new(progress::TerminalProgress)));
     match execute(cli) {
         Ok(code) => code,
         Err(e) => {
@@ -369,7 +371,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                 &sc,
                 &spec,
                 &mut |joint, done| {
-                    bar.set_message(format!("identify friction: joint '{joint}'"));
+                    bar.set_message(&format!("identify friction: joint '{joint}'"));
                     bar.set_position(done as u64);
                 },
                 Some(&cancel),
@@ -1127,7 +1129,11 @@ fn backend_line(sim: &crate::scenario::spec::SimulationSpec) -> String {
         ),
         crate::scenario::Backend::Rapier => format!(
             "rapier backend ({}), rapier's semi-implicit Euler, {}",
-            if cfg!(feature = "f64") { "f64" } else { "f32" },
+            if cfg!(feature = "rapier-f64") {
+                "f64"
+            } else {
+                "f32"
+            },
             sim.rotor_coupling.name()
         ),
     }

@@ -582,20 +582,11 @@ pub fn merge<F: Family + ?Sized>(
     })
 }
 
-/// A progress bar with rollouts/s and ETA (hidden when not wanted or not on a terminal).
-pub fn progress_bar(show: bool, len: u64, label: &str) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:40}] {pos}/{len} rollouts, {per_sec}, ETA {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar.set_message(label.to_string());
-    bar
+/// The progress of a batch of `len` rollouts, reported to the installed
+/// [`crate::progress::ProgressObserver`] when `show` (silent otherwise; the CLI installs a
+/// terminal bar with rollouts/s and ETA).
+pub fn progress_bar(show: bool, len: u64, label: &str) -> crate::progress::Task {
+    crate::progress::task(show, len, label)
 }
 
 /// What kind of flexarm file `text` (parsed as `top`, if it parses) is when it is not a sweep

@@ -46,6 +46,7 @@ use super::{
 };
 use crate::batch::engine::{self, Exec, Family, Shard};
 use crate::batch::gpu::{Backend, GpuContext};
+#[cfg(feature = "plots")]
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use crate::piezo::delay::critical_gains;
 use crate::piezo::{FlpFile, Mount, Sensor};
@@ -796,7 +797,10 @@ fn finish(
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
     )
     .map_err(|e| format!("{}: {e}", sp.display()))?;
+    #[cfg_attr(not(feature = "plots"), allow(unused_mut))]
     let mut files = vec![dir.join("results.csv"), sp];
+    // Without the `plots` feature the sweep writes its data files only.
+    #[cfg(feature = "plots")]
     if all {
         files.extend(plots(dir, sweep, &table, &rollouts, &metrics, best_node)?);
     }
@@ -950,6 +954,7 @@ fn observed_boundary(
     (neg, pos)
 }
 
+#[cfg(feature = "plots")]
 fn plots(
     dir: &Path,
     sweep: &PiezoSweep,
@@ -1126,6 +1131,7 @@ fn plots(
 
 /// Heat map of z[ix · ny + iy] (x = position, y = gain) without cell labels; non-finite cells
 /// grey.
+#[cfg(feature = "plots")]
 fn heatmap(
     path: &Path,
     title: &str,
@@ -1195,8 +1201,8 @@ fn heatmap(
 }
 
 /// `flexarm sweep FILE` for a piezo sweep file (the hook of `cli::sweep`): runs it (or its
-/// shard, or resumes it) and prints the summary. Exit status 130 when Ctrl-C stopped it
-/// (`--resume` continues).
+/// shard, or resumes it) and prints the summary. Exit status 130 when `cancel` was set
+/// (the command line sets it on Ctrl-C; `--resume` continues).
 #[allow(clippy::too_many_arguments)]
 pub fn execute_cli(
     file: &Path,
@@ -1208,6 +1214,7 @@ pub fn execute_cli(
     resume: bool,
     shard: Option<Shard>,
     stop_after: Option<usize>,
+    cancel: Arc<AtomicBool>,
 ) -> Result<std::process::ExitCode, String> {
     if threads == Some(0) {
         return Err("--threads: must be ≥ 1".into());
@@ -1234,13 +1241,6 @@ pub fn execute_cli(
         }),
         out.display()
     );
-    let cancel = Arc::new(AtomicBool::new(false));
-    let flag = cancel.clone();
-    // A second handler cannot be installed in the same process; then run without one.
-    let _ = ctrlc::set_handler(move || {
-        flag.store(true, Ordering::SeqCst);
-        eprintln!("\ninterrupted: finishing the running chunk (run again with --resume)");
-    });
     let o = run(
         &sweep,
         &RunOptions {
