@@ -9,6 +9,7 @@
 //!   Monte-Carlo plants (see [`tune`]).
 
 pub mod bench;
+pub mod export;
 pub mod modes;
 pub mod piezo;
 pub mod sweep;
@@ -67,6 +68,9 @@ pub enum Command {
         /// `plant.urdf_effort_limits = false`).
         #[arg(long)]
         ignore_effort_limits: bool,
+        /// Also write `arm.gif` (and `arm.mp4` when ffmpeg is on the PATH): the arm moving.
+        #[command(flatten)]
+        animate: AnimateArgs,
     },
     /// Identification experiments on the simulated plant.
     Identify {
@@ -157,11 +161,42 @@ pub enum Command {
     },
     /// Piezo-patch vibration suppression studies (placement).
     Piezo(piezo::PiezoArgs),
+    /// Export an arm to another simulator: `flexarm export mjcf FILE --out FILE.xml`.
+    Export(export::ExportArgs),
     /// Validate a URDF (.urdf) or scenario (.toml) file and print the model.
     Check {
         /// The file.
         file: PathBuf,
     },
+}
+
+/// Animation options of `flexarm run` and `flexarm sweep` ([`crate::output::animate`]).
+#[derive(Debug, Clone, clap::Args)]
+pub struct AnimateArgs {
+    /// Write `arm.gif` (and `arm.mp4` when ffmpeg is on the PATH) of the arm moving.
+    #[arg(long)]
+    pub animate: bool,
+    /// Frames per second of the animation (1–50).
+    #[arg(long, default_value_t = 20.0, value_name = "FPS")]
+    pub fps: f64,
+    /// Orthographic view: along x, y, z (top view) or iso.
+    #[arg(long, value_enum, default_value = "z")]
+    pub view: crate::output::animate::View,
+    /// Exaggeration factor of the flexible links' bending in the animation.
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
+    pub exaggerate: f64,
+}
+
+impl AnimateArgs {
+    /// The drawing options.
+    pub fn options(&self) -> crate::output::animate::AnimateOptions {
+        crate::output::animate::AnimateOptions {
+            fps: self.fps,
+            view: self.view,
+            exaggeration: self.exaggerate,
+            ..Default::default()
+        }
+    }
 }
 
 /// Identification experiments.
@@ -250,6 +285,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
             dt,
             set,
             ignore_effort_limits,
+            animate,
         } => {
             let mut sc = load_with_overrides(scenario.as_deref(), duration, dt, &set)?;
             if ignore_effort_limits {
@@ -280,7 +316,15 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     ..Default::default()
                 },
             )?;
-            let files = report::write_all(&dir, &res)?;
+            let mut files = report::write_all(&dir, &res)?;
+            if animate.animate {
+                files.extend(crate::output::animate::write(
+                    &dir,
+                    &sc.plant_model,
+                    &res,
+                    &animate.options(),
+                )?);
+            }
             od.finish()?;
             print_summary(&res.summary);
             if !res.summary.stable
@@ -612,6 +656,7 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
         }
         Command::Sweep(args) => sweep::execute(args),
         Command::Piezo(args) => piezo::execute(args),
+        Command::Export(args) => export::execute(args),
         Command::Tune {
             file,
             out,

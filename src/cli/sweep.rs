@@ -48,6 +48,19 @@ pub struct SweepArgs {
     /// trajectories; needs an adapter with 64-bit shader floats).
     #[arg(long, value_enum, default_value = "f32")]
     pub gpu_precision: crate::batch::gpu::Precision,
+    /// Re-run the grid point best in the first objective (nominal plant) and animate it into
+    /// `<out>/best_animation/arm.gif` (with --fps, --view, --exaggerate).
+    #[arg(long)]
+    pub animate_best: bool,
+    /// Frames per second of `--animate-best`.
+    #[arg(long, default_value_t = 20.0, value_name = "FPS")]
+    pub fps: f64,
+    /// View of `--animate-best`: x, y, z or iso.
+    #[arg(long, value_enum, default_value = "z")]
+    pub view: crate::output::animate::View,
+    /// Bending exaggeration of `--animate-best`.
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
+    pub exaggerate: f64,
 }
 
 /// Subcommands of `flexarm sweep`.
@@ -199,6 +212,15 @@ pub fn execute(a: SweepArgs) -> Result<ExitCode, Box<dyn std::error::Error>> {
     };
     let o = sweep::run_sweep(&spec, &opts)?;
     report(&o);
+    if a.animate_best {
+        let anim = crate::output::animate::AnimateOptions {
+            fps: a.fps,
+            view: a.view,
+            exaggeration: a.exaggerate,
+            ..Default::default()
+        };
+        animate_best(&spec, &o, &anim)?;
+    }
     Ok(if interrupted.load(Ordering::SeqCst) && !o.complete {
         ExitCode::from(130)
     } else {
@@ -227,4 +249,28 @@ pub fn select_backend(
         trajectories,
         batch_steps,
     )?)
+}
+
+/// `--animate-best`: the base scenario at the grid point best in the first objective (as its
+/// `best_<objective>.toml`), run once and animated into `<out>/best_animation/`.
+fn animate_best(
+    spec: &SweepSpec,
+    o: &sweep::SweepOutcome,
+    anim: &crate::output::animate::AnimateOptions,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let Some(obj) = spec.objectives.first() else {
+        return Err("--animate-best: the sweep has no objective".into());
+    };
+    let Some(g) = o.summary["best"][obj.as_str()]["grid_point"].as_u64() else {
+        eprintln!("--animate-best: no best grid point for {obj}; nothing animated");
+        return Ok(());
+    };
+    let sc = spec.base.scenario_with(&spec.grid_values(g as usize))?;
+    let res = crate::scenario::runner::run(&sc, Default::default())?;
+    let dir = o.out.join("best_animation");
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    for f in crate::output::animate::write(&dir, &sc.plant_model, &res, anim)? {
+        println!("wrote {} (best {obj}, grid point {g})", f.display());
+    }
+    Ok(())
 }

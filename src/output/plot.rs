@@ -25,7 +25,7 @@ static FONT_BYTES: &[u8] = include_bytes!(concat!(
 ));
 
 /// Family name under which the embedded font is registered.
-const FONT_FAMILY: &str = "sans-serif";
+pub(crate) const FONT_FAMILY: &str = "sans-serif";
 
 /// Maximum number of points drawn per series after decimation.
 const MAX_DRAW_POINTS: usize = 4000;
@@ -269,7 +269,7 @@ impl FigureMeta {
 }
 
 /// Registers the embedded font with plotters exactly once.
-fn ensure_font() -> Result<(), PlotError> {
+pub(crate) fn ensure_font() -> Result<(), PlotError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| {
         plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, FONT_BYTES).is_ok()
