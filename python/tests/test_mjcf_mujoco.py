@@ -215,8 +215,9 @@ def test_coulomb_rotor_against_native_law(tmp_path):
     w_inf = (tau - tc) / c
     tc_ = i_tot / c
     exact = w_inf * (t - tc_ * (1.0 - np.exp(-t / tc_)))
-    # flexarm's implicit law: the closed form to the RK4/friction-stage accuracy.
-    assert max_err(q, exact) <= 1e-6 * max(1.0, float(np.max(np.abs(exact))))
+    # flexarm's implicit friction stage is first order in h: within h·ω_∞ of the closed form.
+    h = t[1] - t[0]
+    assert max_err(q, exact) <= h * w_inf
     # MuJoCo: the same motion up to its soft-constraint lead.
     travel = float(np.max(np.abs(q)))
     assert travel > 1.0

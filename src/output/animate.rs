@@ -139,7 +139,9 @@ impl Drawer<'_> {
         let mut ticks = Vec::new();
         let mut bend: Vec<Option<(f64, f64)>> = vec![None; n];
         for (i, j) in m.joints.iter().enumerate() {
-            let parent = j.parent.map_or(nalgebra::Isometry3::identity(), |p| poses[p]);
+            let parent = j
+                .parent
+                .map_or(nalgebra::Isometry3::identity(), |p| poses[p]);
             let mut origin = j.origin;
             if let Some(p) = j.parent
                 && let Some((w, s)) = bend[p]
@@ -266,7 +268,7 @@ pub fn write(
         })
         .collect();
     let has_des = (0..n).all(|j| s.q_des[j].iter().all(|v| v.is_finite()));
-    let row_q = |r: usize, src: &Vec<Vec<f64>>| -> Vec<f64> { (0..n).map(|j| src[j][r]).collect() };
+    let row_q = |r: usize, src: &[Vec<f64>]| -> Vec<f64> { (0..n).map(|j| src[j][r]).collect() };
     let row_modal = |r: usize| -> Vec<f64> { s.modal.iter().map(|c| c[r]).collect() };
     let mut geo = Vec::with_capacity(frames);
     for &r in &frame_rows {
@@ -313,7 +315,9 @@ pub fn write(
             .map_err(|e| werr(e.to_string()))?
             .into_drawing_area();
         let font = |sz: f64| {
-            TextStyle::from((crate::output::plot::FONT_FAMILY, sz).into_font()).color(&BLACK)
+            (crate::output::plot::FONT_FAMILY, sz)
+                .into_font()
+                .color(&BLACK)
         };
         let ghost_col = RGBColor(190, 190, 190);
         let link_col = RGBColor(30, 80, 160);

@@ -204,6 +204,68 @@ fn turns_only_about(model: &Model, b: Option<usize>, dir: &Vector3<f64>) -> bool
     true
 }
 
+/// True when the point `p` (body `b` frame) never moves: every joint from the base to `b` is
+/// revolute with its axis through that point.
+fn fixed_point(model: &Model, b: Option<usize>, p: &Vector3<f64>) -> bool {
+    let poses = model.body_poses(&vec![0.0; model.n_links()]);
+    let Some(b) = b else { return true };
+    let pw = poses[b] * nalgebra::Point3::from(*p);
+    let mut cur = Some(b);
+    while let Some(i) = cur {
+        let j = &model.joints[i];
+        if j.kind != JointKind::Revolute {
+            return false;
+        }
+        let a = poses[i].rotation * j.axis.into_inner();
+        let r = pw.coords - poses[i].translation.vector;
+        if a.cross(&r).norm() > 1e-12 {
+            return false;
+        }
+        cur = j.parent;
+    }
+    true
+}
+
+/// Adds the massless rotational inertia `d` (carrier frame) to body `c`, keeping it physical:
+/// directly when possible, else by moving the part α (I − a_c a_cᵀ) that does not notice the
+/// carrier's own joint angle (a_c its axis) onto the carrier's parent, where the kinetic energy
+/// is the same. Returns false when neither works.
+fn add_rotational(model: &Model, inertia: &mut [OriginInertia], c: usize, d: &Matrix3<f64>) -> bool {
+    let mut trial = inertia[c];
+    trial.add(0.0, &Vector3::zeros(), d);
+    if trial.valid() {
+        inertia[c] = trial;
+        return true;
+    }
+    let jc = &model.joints[c];
+    let (Some(g), JointKind::Revolute) = (jc.parent, jc.kind) else {
+        return false;
+    };
+    let ac = jc.axis.into_inner();
+    let perp = Matrix3::identity() - ac * ac.transpose();
+    let rot = jc.origin.rotation.to_rotation_matrix();
+    let scale = d.norm();
+    for k in 1..=40 {
+        for sign in [-1.0, 1.0] {
+            let alpha = sign * scale * k as f64 / 20.0;
+            let mut tc = inertia[c];
+            tc.add(0.0, &Vector3::zeros(), &(d - perp * alpha));
+            let mut tg = inertia[g];
+            tg.add(
+                0.0,
+                &Vector3::zeros(),
+                &(rot.matrix() * perp * rot.matrix().transpose() * alpha),
+            );
+            if tc.valid() && tg.valid() {
+                inertia[c] = tc;
+                inertia[g] = tg;
+                return true;
+            }
+        }
+    }
+    false
+}
+
 /// Per-joint construction facts.
 struct JointPlan {
     /// Gear ratio used for the rotor hinge (1 for `reduced`, N for `full`).
@@ -266,14 +328,40 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
         .iter()
         .map(|b| OriginInertia::from(&b.inertia))
         .collect();
+    let poses_0 = model.body_poses(&vec![0.0; nl]);
+    for (i, b) in inertia.iter_mut().enumerate() {
+        if b.m <= 1e-12 && fixed_point(model, Some(i), &Vector3::zeros()) {
+            // A massless link turning about a fixed axis: a point mass on that axis never
+            // moves, so MuJoCo's minimum mass costs nothing there.
+            b.add(ROTOR_MASS_KG, &Vector3::zeros(), &Matrix3::zeros());
+        }
+        // A link that only ever turns about one direction d (a planar chain) never feels its
+        // inertia across d: fill in what MuJoCo needs there (e.g. a rod's zero moment about
+        // its own axis).
+        let j = &model.joints[i];
+        let d = poses_0[i].rotation * j.axis.into_inner();
+        if !b.valid() && b.m > 1e-12 && turns_only_about(model, Some(i), &d) {
+            let db = j.axis.into_inner();
+            let perp = Matrix3::identity() - db * db.transpose();
+            let scale = b.io.norm().max(1e-12);
+            let mut alpha = 1e-9 * scale;
+            while alpha <= scale {
+                let mut t = *b;
+                t.add(0.0, &Vector3::zeros(), &(perp * alpha));
+                if t.valid() {
+                    *b = t;
+                    break;
+                }
+                alpha *= 10.0;
+            }
+        }
+    }
     let mut plans = Vec::with_capacity(nl);
     for (i, j) in model.joints.iter().enumerate() {
         let a = j.axis.into_inner();
         let jl = j.rotor_inertia();
         let gear_true = j.rotor.map_or(1.0, |r| r.gear_ratio);
-        let gear = if !full {
-            1.0
-        } else if opts.coupling == RotorCoupling::Thesis {
+        let gear = if !full || opts.coupling == RotorCoupling::Thesis {
             1.0
         } else {
             gear_true
@@ -314,14 +402,23 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
                 let ac = j.origin.rotation * a;
                 let transverse = (Matrix3::identity() - ac * ac.transpose()) * jt;
                 let parallel = turns_only_about(model, Some(p), &carrier_dir.unwrap());
-                let mut trial = inertia[p];
-                trial.add(-ROTOR_MASS_KG, &pos, &Matrix3::zeros());
-                if !parallel {
-                    trial.add(0.0, &pos, &(-transverse));
+                let mut ok = true;
+                if !fixed_point(model, Some(p), &pos) {
+                    let mut trial = inertia[p];
+                    trial.add(-ROTOR_MASS_KG, &pos, &Matrix3::zeros());
+                    ok = trial.valid();
+                    if ok {
+                        inertia[p] = trial;
+                    } else {
+                        notes.push(format!(
+                            "joint '{}': the rotor body's {} kg could not be taken off link '{}'",
+                            j.name,
+                            n(ROTOR_MASS_KG),
+                            model.bodies[p].link
+                        ));
+                    }
                 }
-                if trial.valid() {
-                    inertia[p] = trial;
-                } else {
+                if ok && !parallel && !add_rotational(model, &mut inertia, p, &(-transverse)) {
                     notes.push(format!(
                         "joint '{}': the rotor body's transverse inertia {} kg·m² (MuJoCo needs \
                          one) could not be taken off link '{}' (its inertia would not be \
@@ -352,11 +449,8 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
                     let ac = j.origin.rotation * a;
                     let y = jr * (gear - 1.0);
                     if y > 0.0 {
-                        let mut trial = inertia[p];
-                        trial.add(0.0, &Vector3::zeros(), &(-(ac * ac.transpose()) * y));
-                        if trial.valid() {
-                            inertia[p] = trial;
-                        } else {
+                        let d = -(ac * ac.transpose()) * y;
+                        if !add_rotational(model, &mut inertia, p, &d) {
                             notes.push(format!(
                                 "joint '{}': J_r (N − 1) = {} kg·m² could not be taken off link \
                                  '{}' about the rotor axis (its inertia would not be physical): \
@@ -805,4 +899,129 @@ pub fn export_scenario(sc: &crate::scenario::Scenario) -> Result<MjcfExport, Mjc
         ));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn doc(xml: &str) -> roxmltree::Document<'_> {
+        roxmltree::Document::parse(xml).expect("well-formed XML")
+    }
+
+    fn names<'a>(d: &'a roxmltree::Document<'a>, tag: &str) -> Vec<&'a str> {
+        d.descendants()
+            .filter(|n| n.has_tag_name(tag))
+            .filter_map(|n| n.attribute("name"))
+            .collect()
+    }
+
+    fn appii() -> Model {
+        crate::model::urdf::load_str(crate::scenario::BUILTIN_URDF, "trlfj_appII.urdf").unwrap()
+    }
+
+    #[test]
+    fn appii_full_structure() {
+        let m = appii();
+        let e = export(&m, &ExportOptions::for_model(&m)).unwrap();
+        let d = doc(&e.xml);
+        assert_eq!(names(&d, "body"), ["rotor.shoulder", "link1", "rotor.elbow", "link2"]);
+        assert_eq!(names(&d, "joint").len(), 4, "the tendons' joint references have no name");
+        let hinges: Vec<_> = d
+            .descendants()
+            .filter(|n| n.has_tag_name("joint") && n.attribute("type").is_some())
+            .filter_map(|n| n.attribute("name"))
+            .collect();
+        assert_eq!(hinges, ["rotor.shoulder", "shoulder", "rotor.elbow", "elbow"]);
+        assert_eq!(
+            names(&d, "fixed"),
+            ["spring.shoulder", "theta.shoulder", "spring.elbow", "theta.elbow"]
+        );
+        assert_eq!(names(&d, "motor"), ["shoulder", "elbow"]);
+        assert_eq!(names(&d, "general"), ["spring.shoulder", "spring.elbow"]);
+        let sensors: Vec<_> = ["jointpos", "tendonpos", "actuatorfrc"]
+            .iter()
+            .flat_map(|t| names(&d, t))
+            .collect();
+        assert_eq!(
+            sensors,
+            [
+                "q.shoulder",
+                "q.elbow",
+                "theta.shoulder",
+                "theta.elbow",
+                "tau_spring.shoulder",
+                "tau_spring.elbow"
+            ]
+        );
+        let key = d.descendants().find(|n| n.has_tag_name("key")).unwrap();
+        assert_eq!(key.attribute("name"), Some("initial"));
+        assert_eq!(key.attribute("qpos").unwrap().split(' ').count(), 4);
+        // The elbow rotor rides on link 1, whose turning axis is parallel to it: only the
+        // 1e-9 kg rotor mass is taken off link 1.
+        let link1 = d
+            .descendants()
+            .find(|n| n.attribute("name") == Some("link1") && n.has_tag_name("body"))
+            .unwrap();
+        let mass: f64 = link1
+            .children()
+            .find(|n| n.has_tag_name("inertial"))
+            .and_then(|n| n.attribute("mass"))
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!((mass - (0.39 - ROTOR_MASS_KG)).abs() < 1e-15, "{mass}");
+        // The spring bias is −k, the rotor coefficient −1/N (N = 1).
+        assert!(e.xml.contains("biasprm=\"0 -30.0 -0.0\"") || e.xml.contains("biasprm=\"0 -30.0 0.0\""));
+    }
+
+    #[test]
+    fn reduced_rotors_hang_from_the_world() {
+        let m = appii();
+        let mut o = ExportOptions::for_model(&m);
+        o.coupling = RotorCoupling::Reduced;
+        let e = export(&m, &o).unwrap();
+        let d = doc(&e.xml);
+        let world = d.descendants().find(|n| n.has_tag_name("worldbody")).unwrap();
+        let top: Vec<_> = world
+            .children()
+            .filter(|n| n.has_tag_name("body"))
+            .filter_map(|n| n.attribute("name"))
+            .collect();
+        assert_eq!(top, ["rotor.shoulder", "rotor.elbow", "link1"]);
+        // The rotor hinge is θ itself (gear 1), the rotor inertia J = 0.001 about z.
+        assert!(e.xml.contains("fullinertia=\"0.0005 0.0005 0.001 0.0 0.0 0.0\""));
+    }
+
+    #[test]
+    fn puma_full_mass_bookkeeping_and_notes() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/urdf/puma560_flex.urdf");
+        let m = crate::model::urdf::load_file(std::path::Path::new(path)).unwrap();
+        let e = export(&m, &ExportOptions::for_model(&m)).unwrap();
+        let d = doc(&e.xml);
+        assert_eq!(names(&d, "motor").len(), 6);
+        assert_eq!(names(&d, "general").len(), 3, "j1–j3 are compliant");
+        assert_eq!(names(&d, "body").len(), 6 + 3);
+        // Every rotor's mass is taken off its carrier: the exported masses sum to the model's.
+        let total: f64 = d
+            .descendants()
+            .filter(|n| n.has_tag_name("inertial"))
+            .map(|n| n.attribute("mass").unwrap().parse::<f64>().unwrap())
+            .sum();
+        // 1e-9 kg each where nothing is taken off because the point never moves: j1's rotor
+        // (on the base), j2's rotor and the massless link 1 (both on the j1 axis).
+        let rotors_on_world = 3.0;
+        assert!(
+            (total - (m.moving_mass() + rotors_on_world * ROTOR_MASS_KG)).abs() < 1e-12,
+            "{total} vs {}",
+            m.moving_mass()
+        );
+        // Rigid geared joints: armature J − J/N on the link hinge.
+        let j4 = &m.joints[3];
+        let r = j4.rotor.unwrap();
+        let want = n(r.inertia - r.inertia / (r.gear_ratio * r.gear_ratio) * r.gear_ratio);
+        assert!(e.xml.contains(&format!("armature=\"{want}\"")), "{want}");
+        assert!(e.notes.iter().any(|s| s.contains("LuGre friction exported")));
+        assert!(!e.notes.iter().any(|s| s.contains("could not be taken off")), "{:?}", e.notes);
+    }
 }
