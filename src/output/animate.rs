@@ -243,7 +243,8 @@ pub fn write(
     crate::output::plot::ensure_font().map_err(|e| werr(e.to_string()))?;
     let n = model.n_links();
     let t_end = *s.t.last().unwrap_or(&0.0);
-    let wanted = ((t_end * opts.fps).floor() as usize + 1).max(1);
+    // (the recorded end time is a sum of steps: allow for its rounding)
+    let wanted = ((t_end * opts.fps + 1e-6).floor() as usize + 1).max(1);
     let frames = wanted.min(opts.max_frames);
     let speed = wanted as f64 / frames as f64;
     let mut shapes = Vec::with_capacity(n);

@@ -149,7 +149,12 @@ impl OriginInertia {
         let e = SymmetricEigen::new(ic).eigenvalues;
         let (a, b, c) = (e[0], e[1], e[2]);
         let tol = 1e-12 * (a.abs() + b.abs() + c.abs());
-        a > 1e-15 && b > 1e-15 && c > 1e-15 && a + b >= c - tol && a + c >= b - tol && b + c >= a - tol
+        a > 1e-15
+            && b > 1e-15
+            && c > 1e-15
+            && a + b >= c - tol
+            && a + c >= b - tol
+            && b + c >= a - tol
     }
 }
 
@@ -230,7 +235,12 @@ fn fixed_point(model: &Model, b: Option<usize>, p: &Vector3<f64>) -> bool {
 /// directly when possible, else by moving the part α (I − a_c a_cᵀ) that does not notice the
 /// carrier's own joint angle (a_c its axis) onto the carrier's parent, where the kinetic energy
 /// is the same. Returns false when neither works.
-fn add_rotational(model: &Model, inertia: &mut [OriginInertia], c: usize, d: &Matrix3<f64>) -> bool {
+fn add_rotational(
+    model: &Model,
+    inertia: &mut [OriginInertia],
+    c: usize,
+    d: &Matrix3<f64>,
+) -> bool {
     let mut trial = inertia[c];
     trial.add(0.0, &Vector3::zeros(), d);
     if trial.valid() {
@@ -380,9 +390,9 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
             plan.damping += cm;
             plan.frictionloss = tc;
         }
-        let carrier_dir = j.parent.map(|p| {
-            model.body_poses(&vec![0.0; nl])[p].rotation * (j.origin.rotation * a)
-        });
+        let carrier_dir = j
+            .parent
+            .map(|p| model.body_poses(&vec![0.0; nl])[p].rotation * (j.origin.rotation * a));
         if j.is_compliant() {
             if jl <= 0.0 {
                 return Err(err(format!(
@@ -518,7 +528,10 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
     // Reduced rotors hang from the world at the joint's pose at q = 0.
     for (i, j) in model.joints.iter().enumerate() {
         if j.is_compliant() && !plans[i].rotor_on_parent {
-            let pose = j.parent.map_or(nalgebra::Isometry3::identity(), |p| poses0[p]) * j.origin;
+            let pose = j
+                .parent
+                .map_or(nalgebra::Isometry3::identity(), |p| poses0[p])
+                * j.origin;
             write_rotor(&mut x, 2, j, &plans[i], &pose);
         }
     }
@@ -526,7 +539,9 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
     x.push_str("  </worldbody>\n");
 
     // Tendons.
-    let compliant: Vec<usize> = (0..nl).filter(|&i| model.joints[i].is_compliant()).collect();
+    let compliant: Vec<usize> = (0..nl)
+        .filter(|&i| model.joints[i].is_compliant())
+        .collect();
     if !compliant.is_empty() {
         x.push_str("  <tendon>\n");
         for &i in &compliant {
@@ -800,7 +815,12 @@ fn write_children(
             let (ty, size) = match col.shape {
                 crate::model::Shape::Box { size } => (
                     "box",
-                    format!("{} {} {}", n(size[0] / 2.0), n(size[1] / 2.0), n(size[2] / 2.0)),
+                    format!(
+                        "{} {} {}",
+                        n(size[0] / 2.0),
+                        n(size[1] / 2.0),
+                        n(size[2] / 2.0)
+                    ),
                 ),
                 crate::model::Shape::Cylinder { radius, length } => {
                     ("cylinder", format!("{} {}", n(radius), n(length / 2.0)))
@@ -925,17 +945,32 @@ mod tests {
         let m = appii();
         let e = export(&m, &ExportOptions::for_model(&m)).unwrap();
         let d = doc(&e.xml);
-        assert_eq!(names(&d, "body"), ["rotor.shoulder", "link1", "rotor.elbow", "link2"]);
-        assert_eq!(names(&d, "joint").len(), 4, "the tendons' joint references have no name");
+        assert_eq!(
+            names(&d, "body"),
+            ["rotor.shoulder", "link1", "rotor.elbow", "link2"]
+        );
+        assert_eq!(
+            names(&d, "joint").len(),
+            4,
+            "the tendons' joint references have no name"
+        );
         let hinges: Vec<_> = d
             .descendants()
             .filter(|n| n.has_tag_name("joint") && n.attribute("type").is_some())
             .filter_map(|n| n.attribute("name"))
             .collect();
-        assert_eq!(hinges, ["rotor.shoulder", "shoulder", "rotor.elbow", "elbow"]);
+        assert_eq!(
+            hinges,
+            ["rotor.shoulder", "shoulder", "rotor.elbow", "elbow"]
+        );
         assert_eq!(
             names(&d, "fixed"),
-            ["spring.shoulder", "theta.shoulder", "spring.elbow", "theta.elbow"]
+            [
+                "spring.shoulder",
+                "theta.shoulder",
+                "spring.elbow",
+                "theta.elbow"
+            ]
         );
         assert_eq!(names(&d, "motor"), ["shoulder", "elbow"]);
         assert_eq!(names(&d, "general"), ["spring.shoulder", "spring.elbow"]);
@@ -972,7 +1007,9 @@ mod tests {
             .unwrap();
         assert!((mass - (0.39 - ROTOR_MASS_KG)).abs() < 1e-15, "{mass}");
         // The spring bias is −k, the rotor coefficient −1/N (N = 1).
-        assert!(e.xml.contains("biasprm=\"0 -30.0 -0.0\"") || e.xml.contains("biasprm=\"0 -30.0 0.0\""));
+        assert!(
+            e.xml.contains("biasprm=\"0 -30.0 -0.0\"") || e.xml.contains("biasprm=\"0 -30.0 0.0\"")
+        );
     }
 
     #[test]
@@ -982,7 +1019,10 @@ mod tests {
         o.coupling = RotorCoupling::Reduced;
         let e = export(&m, &o).unwrap();
         let d = doc(&e.xml);
-        let world = d.descendants().find(|n| n.has_tag_name("worldbody")).unwrap();
+        let world = d
+            .descendants()
+            .find(|n| n.has_tag_name("worldbody"))
+            .unwrap();
         let top: Vec<_> = world
             .children()
             .filter(|n| n.has_tag_name("body"))
@@ -990,7 +1030,10 @@ mod tests {
             .collect();
         assert_eq!(top, ["rotor.shoulder", "rotor.elbow", "link1"]);
         // The rotor hinge is θ itself (gear 1), the rotor inertia J = 0.001 about z.
-        assert!(e.xml.contains("fullinertia=\"0.0005 0.0005 0.001 0.0 0.0 0.0\""));
+        assert!(
+            e.xml
+                .contains("fullinertia=\"0.0005 0.0005 0.001 0.0 0.0 0.0\"")
+        );
     }
 
     #[test]
@@ -1021,7 +1064,15 @@ mod tests {
         let r = j4.rotor.unwrap();
         let want = n(r.inertia - r.inertia / (r.gear_ratio * r.gear_ratio) * r.gear_ratio);
         assert!(e.xml.contains(&format!("armature=\"{want}\"")), "{want}");
-        assert!(e.notes.iter().any(|s| s.contains("LuGre friction exported")));
-        assert!(!e.notes.iter().any(|s| s.contains("could not be taken off")), "{:?}", e.notes);
+        assert!(
+            e.notes
+                .iter()
+                .any(|s| s.contains("LuGre friction exported"))
+        );
+        assert!(
+            !e.notes.iter().any(|s| s.contains("could not be taken off")),
+            "{:?}",
+            e.notes
+        );
     }
 }
