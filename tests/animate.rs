@@ -94,7 +94,10 @@ fn iso_view_projects_orthographically() {
     let b = View::Iso.project(&nalgebra::Vector3::new(1.0, 1.0, 1.0));
     assert!((a.0 - b.0).abs() < 1e-15 && (a.1 - b.1).abs() < 1e-15);
     assert!(View::Iso.project(&nalgebra::Vector3::z()).1 > 0.0);
-    assert_eq!(View::Y.project(&nalgebra::Vector3::new(1.0, 2.0, 3.0)), (1.0, 3.0));
+    assert_eq!(
+        View::Y.project(&nalgebra::Vector3::new(1.0, 2.0, 3.0)),
+        (1.0, 3.0)
+    );
 }
 
 #[test]
@@ -107,13 +110,24 @@ fn cli_animates_a_flexible_arm_and_a_3d_arm() {
     ] {
         let dir = tmp(Path::new(sc).file_stem().unwrap().to_str().unwrap());
         let out = std::process::Command::new(bin)
-            .args(["run", &format!("{root}/{sc}"), "--quiet", "--force", "--duration", "0.2"])
+            .args([
+                "run",
+                &format!("{root}/{sc}"),
+                "--quiet",
+                "--force",
+                "--duration",
+                "0.2",
+            ])
             .args(["--out", dir.to_str().unwrap(), "--animate"])
             .args(&extra)
             .output()
             .unwrap();
         let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(out.status.success(), "{sc}: {stdout}{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{sc}: {stdout}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         assert!(stdout.contains("arm.gif"), "{stdout}");
         let fr = frames(&dir.join("arm.gif"));
         assert_eq!(fr.len(), 5, "0.2 s at 20 frames/s, t = 0 included");

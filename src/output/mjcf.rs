@@ -148,7 +148,8 @@ impl OriginInertia {
         let (_, ic) = self.com_form();
         let e = SymmetricEigen::new(ic).eigenvalues;
         let (a, b, c) = (e[0], e[1], e[2]);
-        let tol = 1e-12 * (a.abs() + b.abs() + c.abs());
+        // MuJoCo recomputes the principal moments: keep a margin above its rounding.
+        let tol = -1e-9 * (a.abs() + b.abs() + c.abs());
         a > 1e-15
             && b > 1e-15
             && c > 1e-15
@@ -453,24 +454,30 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
             } else {
                 let jr = jl / (gear * gear);
                 let x = jr * gear;
-                plan.armature = jl - x;
-                inertia[i].add(0.0, &Vector3::zeros(), &(a * a.transpose() * x));
-                if let Some(p) = j.parent {
+                let y = jr * (gear - 1.0);
+                let mut trial = inertia.clone();
+                let mut ok = add_rotational(model, &mut trial, i, &(a * a.transpose() * x));
+                if let Some(p) = j.parent
+                    && ok
+                    && y > 0.0
+                {
                     let ac = j.origin.rotation * a;
-                    let y = jr * (gear - 1.0);
-                    if y > 0.0 {
-                        let d = -(ac * ac.transpose()) * y;
-                        if !add_rotational(model, &mut inertia, p, &d) {
-                            notes.push(format!(
-                                "joint '{}': J_r (N − 1) = {} kg·m² could not be taken off link \
-                                 '{}' about the rotor axis (its inertia would not be physical): \
-                                 the carrier is heavier by that much about that axis",
-                                j.name,
-                                n(y),
-                                model.bodies[p].link
-                            ));
-                        }
-                    }
+                    ok = add_rotational(model, &mut trial, p, &(-(ac * ac.transpose()) * y));
+                }
+                if ok {
+                    inertia = trial;
+                    plan.armature = jl - x;
+                } else {
+                    plan.armature = jl;
+                    notes.push(format!(
+                        "joint '{}': its rigid geared rotor is exported as armature J = {} kg·m²: \
+                         the rotor–carrier coupling J/N = {} kg·m² and the rotor's gyroscopic \
+                         terms are left out (the exact construction needs more inertia than the \
+                         links around it have to give up)",
+                        j.name,
+                        n(jl),
+                        n(x)
+                    ));
                 }
             }
         }
