@@ -148,8 +148,7 @@ impl OriginInertia {
         let (_, ic) = self.com_form();
         let e = SymmetricEigen::new(ic).eigenvalues;
         let (a, b, c) = (e[0], e[1], e[2]);
-        // MuJoCo recomputes the principal moments: keep a margin above its rounding.
-        let tol = -1e-9 * (a.abs() + b.abs() + c.abs());
+        let tol = 1e-12 * (a.abs() + b.abs() + c.abs());
         a > 1e-15
             && b > 1e-15
             && c > 1e-15
