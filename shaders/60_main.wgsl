@@ -7,18 +7,25 @@
 // rows, committed state slot, back-edges burnt by the test hook): phase 0 running,
 // 1 finished, 2 diverged, 3 cut by the driver.
 
+// What one dispatch of any batch kernel is told (uniform, binding 4).
 struct Dispatch {
+    // Rollouts of the chunk.
     count: u32,
-    // Control periods one dispatch runs at most (pack::periods_per_dispatch).
+    // Control periods one dispatch runs at most (arm kernels; pack::periods_per_dispatch).
     periods: u32,
-    // Trip count of the loop-limiter probe (limiter_left), PROBE_TRIPS: read from this
-    // uniform so that no compiler can unroll the probe away.
+    // Trip count of the loop-limiter probe (arm kernels), read from this uniform so that
+    // no compiler can unroll the probe away.
     probe: u32,
+    // Invocations per row of the dispatch grid: rollout = gid.y * row_x + gid.x.
     row_x: u32,
-    // Back-edges burnt after each dispatch's first period (0; tests of the roll-back only).
+    // Back-edges burnt after each dispatch's first period (arm kernels; 0 except in the
+    // tests of the roll-back).
     burn: u32,
+    // Padding to 32 bytes.
     pad0: u32,
+    // Padding.
     pad1: u32,
+    // Padding.
     pad2: u32,
 }
 

@@ -7,23 +7,60 @@
 // operations follow the CPU code; each says which Rust function it mirrors.
 //
 // Buffers: table[node * NODE_STRIDE + 12 i + j] = mode i of a patch position (Φ00, Φ01, Φ10,
-// Φ11, Γ0q, Γ0v, Γ1q, Γ1v, c, t, q0, ω) (piezo::batch::gpu::node_block); params[r * P_STRIDE]
-// = (node, law, gain, d, v_max, the PPF filter's Φ, Γ0, Γ1) (gpu::rollout_block); state[r *
+// Φ11, Γ0q, Γ0v, Γ1q, Γ1v, c, t, q0, ω) (piezo::batch::gpu::node_block); params[r] = the
+// PiezoRollout below (gpu::rollout_block); state[r *
 // S_STRIDE] = (q[M], q̇[M], xq, xv, volt, yt, y, w0, e0, gy, energy, peak, s1, s2 (pairs),
 // ea[M], eb[M] (per-mode window sums, pairs), ring[RING]); status[4 r] = (phase, steps taken, saturated samples, 0):
 // phase 0 running, 1 finished, 2 diverged, 3 cut short by the driver's loop limiter.
 // A dispatch advances every rollout by at most STEPS_PER_DISPATCH steps (llvmpipe caps an
 // outermost loop nest at 65 535 back-edges, see src/batch/gpu/mod.rs).
 
-struct Dispatch {
-    count: u32,
-    row_x: u32,
-    pad0: u32,
-    pad1: u32,
+// What one dispatch of any batch kernel is told (uniform, binding 4).
+// One piezo rollout's parameters on the device (`params[r]`).
+struct PiezoRollout {
+    // Patch position: the node of the modal table.
+    node: u32,
+    // Control law (`ControlLaw::code`).
+    law: u32,
+    // Feedback gain (units of the law).
+    gain: f32,
+    // Sensor-to-actuator delay, samples.
+    delay: u32,
+    // Voltage limit, V (3e38: none).
+    v_max: f32,
+    // The PPF filter's transition matrix Φ (row-major).
+    fphi: array<f32, 4>,
+    // The filter's input matrix Γ0.
+    fg0: array<f32, 2>,
+    // The filter's input matrix Γ1.
+    fg1: array<f32, 2>,
+    // Padding to 64 bytes.
+    pad: array<u32, 3>,
 }
 
-@group(0) @binding(0) var<storage, read> table: array<f32>;
-@group(0) @binding(1) var<storage, read> params: array<f32>;
+struct Dispatch {
+    // Rollouts of the chunk.
+    count: u32,
+    // Control periods one dispatch runs at most (arm kernels; pack::periods_per_dispatch).
+    periods: u32,
+    // Trip count of the loop-limiter probe (arm kernels), read from this uniform so that
+    // no compiler can unroll the probe away.
+    probe: u32,
+    // Invocations per row of the dispatch grid: rollout = gid.y * row_x + gid.x.
+    row_x: u32,
+    // Back-edges burnt after each dispatch's first period (arm kernels; 0 except in the
+    // tests of the roll-back).
+    burn: u32,
+    // Padding to 32 bytes.
+    pad0: u32,
+    // Padding.
+    pad1: u32,
+    // Padding.
+    pad2: u32,
+}
+
+@group(0) @binding(0) var<storage, read> params: array<PiezoRollout>;
+@group(0) @binding(1) var<storage, read> table: array<f32>;
 @group(0) @binding(2) var<storage, read_write> state: array<f32>;
 @group(0) @binding(3) var<storage, read_write> status: array<u32>;
 @group(0) @binding(4) var<uniform> disp: Dispatch;
@@ -242,15 +279,15 @@ fn rollout_step(k: u32) -> bool {
 }
 
 fn load(r: u32) {
-    let pb = r * P_STRIDE;
-    let node = u32(params[pb]);
-    LAW = u32(params[pb + 1u]);
-    GAIN = params[pb + 2u];
-    D = u32(params[pb + 3u]);
-    VMAX = params[pb + 4u];
-    FPHI = vec4<f32>(params[pb + 5u], params[pb + 6u], params[pb + 7u], params[pb + 8u]);
-    FG0 = vec2<f32>(params[pb + 9u], params[pb + 10u]);
-    FG1 = vec2<f32>(params[pb + 11u], params[pb + 12u]);
+    let p = params[r];
+    let node = p.node;
+    LAW = p.law;
+    GAIN = p.gain;
+    D = p.delay;
+    VMAX = p.v_max;
+    FPHI = vec4<f32>(p.fphi[0], p.fphi[1], p.fphi[2], p.fphi[3]);
+    FG0 = vec2<f32>(p.fg0[0], p.fg0[1]);
+    FG1 = vec2<f32>(p.fg1[0], p.fg1[1]);
     let nb = node * NODE_STRIDE;
     for (var i = 0u; i < M; i++) {
         let o = nb + 12u * i;

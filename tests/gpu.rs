@@ -640,7 +640,7 @@ fn motor_pid_matches_cpu() {
 /// nearly equal f32 values: over the stick, 0.25–0.436 s, it is 7e-10 rad/s RMS and 3.3e-9 at
 /// most from the CPU's, in steps of 2^-31 = 4.7e-10), so it passes the test, takes the start
 /// stiction, and the motor breaks away at 0.44 s. Measured on llvmpipe: the f64 kernels with
-/// the rest test moved from 1e-9 to 1.1e-9 rad/s (`FLEXARM_SHADER_DIR`) give the f32 result
+/// the rest test moved from 1e-9 to 1.1e-9 rad/s (edited kernel files) give the f32 result
 /// (−0.1433590), with 0.95e-9 the CPU's. The stuck joint's friction torque is 1.2e-6 N·m
 /// (2e-6 relative) apart between f32 and the CPU; the CPU with the elbow torque moved by
 /// 3e-6 relative keeps its result, by 5e-6 (2.9e-6 N·m) it flips to the f32 kernel's. No

@@ -1,7 +1,7 @@
 //! Parallel execution of rollouts with in-order delivery.
 
 use super::params::{BaseScenario, ParamPath};
-use super::rollout::{RolloutRecord, run_rollout_cached};
+use super::rollout::RolloutRecord;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -24,29 +24,7 @@ pub struct ExecOptions {
     pub gpu: Option<Arc<super::gpu::GpuContext>>,
 }
 
-/// Runs one job: the base scenario with `values` set, then the rollout; errors (invalid
-/// values, a controller that cannot be built, a panic in the simulation) become messages.
-pub fn run_one(
-    base: &BaseScenario,
-    values: &[(ParamPath, f64)],
-    trajectory_every: Option<usize>,
-) -> Result<RolloutRecord, String> {
-    let sc = base.scenario_with(values).map_err(|e| e.to_string())?;
-    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        run_rollout_cached(&sc, Some(&base.ff_cache), trajectory_every)
-    }));
-    match res {
-        Ok(Ok(r)) => Ok(r),
-        Ok(Err(e)) => Err(e.to_string()),
-        Err(p) => Err(format!(
-            "the simulation panicked: {}",
-            p.downcast_ref::<String>()
-                .map(String::as_str)
-                .or_else(|| p.downcast_ref::<&str>().copied())
-                .unwrap_or("(no message)")
-        )),
-    }
-}
+pub use super::job::run_one;
 
 /// Runs `jobs` (index, values) in parallel on a rayon pool of `threads`; calls `on_done`
 /// IN THE ORDER OF `jobs` (a reorder buffer) as results become available, so streamed
@@ -64,7 +42,14 @@ pub fn run_jobs(
         return 0;
     }
     if let Some(ctx) = &opts.gpu {
-        return super::gpu::run_jobs_gpu(ctx, base, jobs, opts, on_done);
+        let gpu_opts = super::gpu::GpuJobOptions {
+            threads: opts.threads,
+            progress: opts.progress,
+            cancel: opts.cancel.clone(),
+            label: opts.label.clone(),
+            trajectory_every: opts.trajectory_every,
+        };
+        return super::gpu::run_jobs_gpu(ctx, base, jobs, &gpu_opts, on_done);
     }
     let threads = opts
         .threads
@@ -127,18 +112,4 @@ pub fn run_jobs(
     delivered
 }
 
-/// A progress bar with rollouts/s and ETA (hidden when not wanted or not on a terminal).
-pub(crate) fn progress_bar(show: bool, len: u64, label: &str) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:40}] {pos}/{len} rollouts, {per_sec}, ETA {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar.set_message(label.to_string());
-    bar
-}
+pub(crate) use super::job::progress_bar;

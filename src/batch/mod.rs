@@ -5,6 +5,7 @@
 //! * [`montecarlo`]: seeded distributions of uncertain parameters.
 //! * [`aggregate`]: robust aggregates over MC samples and Pareto fronts.
 //! * [`rollout`]: one rollout and its flattened metrics (the one call into the simulation).
+//! * [`job`]: one job on the CPU and the progress bar, below both executors.
 //! * [`exec`]: parallel execution with in-order delivery, cancellation and progress.
 //! * [`gpu`]: the same rollouts on wgpu compute kernels (`--backend gpu|auto`).
 //! * [`sweep`]: sweep files, `results.csv`, `summary.json`, shards, resume and merge.
@@ -15,6 +16,7 @@ pub mod aggregate;
 pub mod charts;
 pub mod exec;
 pub mod gpu;
+pub mod job;
 pub mod montecarlo;
 pub mod params;
 pub mod rollout;

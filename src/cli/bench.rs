@@ -240,7 +240,10 @@ fn batch_rows(o: &BenchOptions) -> Vec<BenchRow> {
     if o.backend != crate::batch::gpu::Backend::Cpu {
         for &p in &o.gpu_precision {
             match crate::batch::gpu::GpuContext::with_precision(p) {
-                Ok(c) => gpus.push((c, f64::NAN)),
+                Ok(c) => {
+                    eprintln!("bench: GPU {} rows on adapter {}", p.name(), c.info());
+                    gpus.push((c, f64::NAN))
+                }
                 Err(e) => eprintln!("bench: no GPU {} rows ({e})", p.name()),
             }
         }

@@ -75,7 +75,7 @@ fn default_out(file: &Path) -> PathBuf {
 fn report(o: &sweep::SweepOutcome) {
     let s = &o.summary;
     println!(
-        "{} of {} rollouts in {} ({}); ran {} in {:.2} s ({:.2} rollouts/s, {:.3e} steps/s, {} threads)",
+        "{} of {} rollouts in {} ({}); ran {} in {:.2} s ({:.2} rollouts/s, {:.3e} steps/s, {})",
         o.rows,
         s["range"][1].as_u64().unwrap_or(0) - s["range"][0].as_u64().unwrap_or(0),
         o.out.join("results.csv").display(),
@@ -84,7 +84,14 @@ fn report(o: &sweep::SweepOutcome) {
         s["wall_time_s"].as_f64().unwrap_or(0.0),
         s["rollouts_per_s"].as_f64().unwrap_or(0.0),
         s["steps_per_s"].as_f64().unwrap_or(0.0),
-        s["threads"]
+        match s["backend"]["adapter"].as_str() {
+            Some(a) => format!(
+                "GPU adapter {a}, {} {} kernels",
+                s["backend"]["api"].as_str().unwrap_or("?"),
+                s["backend"]["precision"].as_str().unwrap_or("?")
+            ),
+            None => format!("{} threads", s["threads"]),
+        }
     );
     if let Some(best) = s["best"].as_object() {
         for (k, b) in best {

@@ -21,10 +21,14 @@
 //! where the closed loop itself is hypersensitive.
 
 mod chain3d;
+mod dispatch;
+pub mod layout;
 pub mod pack;
 mod traj;
 mod unroll;
 
+pub use dispatch::{Kernel, slot};
+pub use layout::{Dispatch, GpuStruct};
 pub use pack::{MAX_JOINTS, gpu_supported};
 
 use super::rollout::RolloutRecord;
@@ -45,17 +49,6 @@ const SHADERS: [&str; 7] = [
     include_str!("../../../shaders/65_trajectory.wgsl"),
 ];
 
-/// File names of [`SHADERS`], in order.
-const SHADER_FILES: [&str; 7] = [
-    "10_math.wgsl",
-    "30_friction.wgsl",
-    "20_compiled.wgsl",
-    "25_chain3d.wgsl",
-    "40_control.wgsl",
-    "60_main.wgsl",
-    "65_trajectory.wgsl",
-];
-
 /// The f64 versions of 10_math's f32-only functions (`--gpu-precision f64`, [`f64_source`]).
 const MATH_F64: &str = include_str!("../../../shaders/11_math_f64.wgsl");
 
@@ -73,8 +66,10 @@ pub enum Backend {
 }
 
 /// Floating-point precision of the batch kernels on the device (`--gpu-precision`). The
-/// kernels are written in f32; the f64 variant is derived from them when the pipeline is built
-/// ([`f64_source`]) and needs an adapter with `SHADER_F64`. The piezo kernel stays f32.
+/// kernels are written in f32 and run on every backend ([`backends`]); the f64 variant is
+/// derived from them when the pipeline is built ([`f64_source`]) and needs an adapter with
+/// `SHADER_F64` and `SHADER_INT64`, which wgpu 30 offers on Vulkan only (not Metal, not
+/// DX12). The piezo kernel stays f32.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Precision {
@@ -128,6 +123,52 @@ impl std::fmt::Display for AdapterInfo {
     }
 }
 
+/// The graphics APIs a context may open: every primary backend this build has (Vulkan on
+/// Linux and Windows, Metal on Apple, DX12 on Windows), or those named in wgpu's own
+/// `WGPU_BACKEND` variable (e.g. `vulkan`, `dx12`, `metal`). The f32 kernels run on all of
+/// them; the f64 kernels need `SHADER_F64` and `SHADER_INT64`, which wgpu offers on Vulkan
+/// only (an adapter of another API refuses `--gpu-precision f64` with that reason).
+pub fn backends() -> wgpu::Backends {
+    wgpu::Backends::PRIMARY.with_env()
+}
+
+/// A wgpu instance over [`backends`], created without the noise of Mesa's Vulkan
+/// device-selection layer.
+///
+/// wgpu enables `VK_KHR_wayland_surface` whenever the driver offers it; the implicit layer
+/// `VK_LAYER_MESA_device_select` (installed with `mesa-vulkan-drivers`) then asks the Wayland
+/// compositor which GPU it renders on, and libwayland prints "error: XDG_RUNTIME_DIR is
+/// invalid or not set in the environment." on each physical-device enumeration when there is
+/// no session. Without `XDG_RUNTIME_DIR` there is no compositor to ask, so the layer can only
+/// reorder the devices, which wgpu's own adapter choice does not use: the layer's documented
+/// switch `NODEVICE_SELECT=1` is set for the instance creation only (the loader reads it when
+/// the instance is created), unless the user set it or asked the layer for a device
+/// (`MESA_VK_DEVICE_SELECT`, `DRI_PRIME`).
+fn instance() -> wgpu::Instance {
+    let desc = wgpu::InstanceDescriptor {
+        backends: backends(),
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    };
+    let no_session =
+        std::env::var_os("XDG_RUNTIME_DIR").is_none_or(|d| !std::path::Path::new(&d).is_dir());
+    let user_choice = ["NODEVICE_SELECT", "MESA_VK_DEVICE_SELECT", "DRI_PRIME"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some());
+    if !(cfg!(target_os = "linux") && no_session && !user_choice) {
+        return wgpu::Instance::new(desc);
+    }
+    let _guard = ENV_LOCK.lock();
+    // SAFETY: set and removed under ENV_LOCK around the one call that reads it; no other code
+    // of this crate reads or writes the process environment while a context is created.
+    unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    let instance = wgpu::Instance::new(desc);
+    unsafe { std::env::remove_var("NODEVICE_SELECT") };
+    instance
+}
+
+/// Serializes [`instance`]'s environment edit between threads creating contexts.
+static ENV_LOCK: Mutex<()> = Mutex::new(());
+
 /// Device limits that decide how a batch is split (the device's own, or forced smaller).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SplitLimits {
@@ -163,10 +204,14 @@ pub struct GpuContext {
     burn: u32,
     /// Dispatch counts of the runs so far ([`Self::dispatch_stats`]).
     stats: Mutex<DispatchStats>,
+    /// Print the time of each stage of a batch on stderr ([`Self::set_timing`]).
+    timing: bool,
+    /// Folder the source of each compiled kernel goes to ([`Self::set_dump_dir`]).
+    dump_dir: Option<std::path::PathBuf>,
 }
 
-/// What the dispatch loop did over a context's runs so far (`FLEXARM_GPU_TIMING=1` prints
-/// it per chunk): dispatches issued and the control periods run in them.
+/// What the dispatch loop did over a context's runs so far ([`GpuContext::set_timing`]
+/// prints it per chunk): dispatches issued and the control periods run in them.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct DispatchStats {
     /// Dispatches issued.
@@ -195,10 +240,7 @@ impl GpuContext {
     /// [`Self::new`] with the batch kernels in `precision`; f64 requests the adapter's
     /// `SHADER_F64` feature and is an error naming the adapter when it lacks it.
     pub fn with_precision(precision: Precision) -> Result<GpuContext, String> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-            backends: wgpu::Backends::VULKAN,
-            ..wgpu::InstanceDescriptor::new_without_display_handle()
-        });
+        let instance = instance();
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
             force_fallback_adapter: false,
@@ -230,9 +272,10 @@ impl GpuContext {
                 let missing = need - adapter.features();
                 if !missing.is_empty() {
                     return Err(format!(
-                        "--gpu-precision f64: GPU adapter '{}' ({}) lacks the shader feature(s) \
-                         {missing:?} (64-bit floats and integers); use --gpu-precision f32",
-                        info.name, info.driver
+                        "--gpu-precision f64: GPU adapter '{}' ({}, {}) lacks the shader \
+                         feature(s) {missing:?} (64-bit floats and integers, which wgpu offers \
+                         on Vulkan only); use --gpu-precision f32",
+                        info.name, info.driver, info.api
                     ));
                 }
                 need
@@ -263,7 +306,14 @@ impl GpuContext {
             periods_override: None,
             burn: 0,
             stats: Mutex::new(DispatchStats::default()),
+            timing: false,
+            dump_dir: None,
         })
+    }
+
+    /// The device's own storage-binding limit, bytes (whatever [`Self::set_limits`] forced).
+    pub fn device_buffer_bytes(&self) -> u64 {
+        self.device_buffer_bytes
     }
 
     /// Precision of the batch kernels.
@@ -309,30 +359,49 @@ impl GpuContext {
         self.burn = back_edges;
     }
 
+    /// Prints the wall time of each stage of a batch (packing, tables, kernel, records) and
+    /// the dispatch counts of each chunk on stderr (kernel development; no effect on results).
+    pub fn set_timing(&mut self, on: bool) {
+        self.timing = on;
+    }
+
+    /// Writes the complete WGSL source of every kernel this context compiles to `dir`
+    /// (`<label>-<hash>.wgsl`), so that the kernel that runs can be read and diffed; None: off.
+    pub fn set_dump_dir(&mut self, dir: Option<std::path::PathBuf>) {
+        self.dump_dir = dir;
+    }
+
     /// Dispatches, rounds and committed periods of this context's runs so far.
     pub fn dispatch_stats(&self) -> DispatchStats {
         self.stats.lock().map(|s| *s).unwrap_or_default()
     }
 
-    fn pipeline(&self, header: &str) -> Result<wgpu::ComputePipeline, String> {
-        if let Some(p) = self
-            .pipelines
-            .lock()
-            .ok()
-            .and_then(|m| m.get(header).cloned())
-        {
-            return Ok(p);
+    fn pipeline(&self, shape: &pack::Shape) -> Result<wgpu::ComputePipeline, String> {
+        self.pipeline_of(&ArmKernel {
+            shape,
+            precision: self.precision,
+        })
+    }
+}
+
+/// The arm's rollout kernel for one [`pack::Shape`] (its header of constants) and precision.
+struct ArmKernel<'a> {
+    shape: &'a pack::Shape,
+    precision: Precision,
+}
+
+impl Kernel for ArmKernel<'_> {
+    fn label(&self) -> &'static str {
+        match self.precision {
+            Precision::F32 => "rollout-f32",
+            Precision::F64 => "rollout-f64",
         }
-        // FLEXARM_SHADER_DIR: read the kernels from that folder instead of the built-in
-        // copies (kernel development without rebuilding the crate).
-        let sources: Vec<String> = match std::env::var_os("FLEXARM_SHADER_DIR") {
-            Some(dir) => SHADER_FILES
-                .iter()
-                .map(|f| std::fs::read_to_string(std::path::Path::new(&dir).join(f)))
-                .collect::<Result<_, _>>()
-                .map_err(|e| format!("FLEXARM_SHADER_DIR: {e}"))?,
-            None => SHADERS.iter().map(|s| s.to_string()).collect(),
-        };
+    }
+    fn key(&self) -> &str {
+        &self.shape.header
+    }
+    fn source(&self) -> Result<String, String> {
+        let header: &str = &self.shape.header;
         // friction_stage's Gauss–Seidel sweep, one call per friction coordinate (constant
         // indices keep the arrays in registers, `shaders/20_compiled.wgsl`).
         let nf = header
@@ -343,8 +412,8 @@ impl GpuContext {
         let sweep: String = (0..nf)
             .map(|a| format!("gs_coordinate({a}u);\n        "))
             .collect();
-        let src = std::iter::once(header.to_string())
-            .chain(sources)
+        let src = std::iter::once(header)
+            .chain(SHADERS)
             .collect::<Vec<_>>()
             .join("\n")
             .replace("// FRICTION_SWEEP", &sweep);
@@ -356,67 +425,36 @@ impl GpuContext {
         } else {
             src
         };
-        let (src, caps) = match self.precision {
-            Precision::F32 => (src, naga::valid::Capabilities::empty()),
+        match self.precision {
+            Precision::F32 => Ok(src),
+            Precision::F64 => f64_source(&src, MATH_F64),
+        }
+    }
+    fn capabilities(&self) -> naga::valid::Capabilities {
+        match self.precision {
+            Precision::F32 => naga::valid::Capabilities::empty(),
             Precision::F64 => {
-                let math = match std::env::var_os("FLEXARM_SHADER_DIR") {
-                    Some(dir) => {
-                        std::fs::read_to_string(std::path::Path::new(&dir).join("11_math_f64.wgsl"))
-                            .map_err(|e| format!("FLEXARM_SHADER_DIR: {e}"))?
-                    }
-                    None => MATH_F64.to_string(),
-                };
-                (
-                    f64_source(&src, &math)?,
-                    naga::valid::Capabilities::FLOAT64 | naga::valid::Capabilities::SHADER_INT64,
-                )
+                naga::valid::Capabilities::FLOAT64 | naga::valid::Capabilities::SHADER_INT64
             }
-        };
-        // FLEXARM_GPU_DUMP=dir: the generated source of each kernel shape goes to that folder
-        // (kernel development).
-        if let Some(dir) = std::env::var_os("FLEXARM_GPU_DUMP") {
-            let mut hash = std::collections::hash_map::DefaultHasher::new();
-            std::hash::Hash::hash(&src, &mut hash);
-            let name = format!("kernel-{:016x}.wgsl", std::hash::Hasher::finish(&hash));
-            let _ = std::fs::write(std::path::Path::new(&dir).join(name), &src);
         }
-        // Validate with naga first, for a readable error instead of a device-lost panic.
-        let module = naga::front::wgsl::parse_str(&src)
-            .map_err(|e| format!("GPU kernel does not compile: {}", e.emit_to_string(&src)))?;
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps)
-            .validate(&module)
-            .map_err(|e| format!("GPU kernel does not validate: {}", e.emit_to_string(&src)))?;
-        // wgpu's checks minus its loop bounding: naga would give every loop an extra 64-bit
-        // iteration counter (decremented with carry on every pass) and exit, pure overhead
-        // for kernels whose loops are all bounded. Bounds checks stay on.
-        // FLEXARM_GPU_LOOP_BOUNDING=1 puts it back (benchmarks).
-        let checks = wgpu::ShaderRuntimeChecks {
-            force_loop_bounding: std::env::var_os("FLEXARM_GPU_LOOP_BOUNDING").is_some(),
-            ..wgpu::ShaderRuntimeChecks::checked()
-        };
-        let desc = wgpu::ShaderModuleDescriptor {
-            label: Some("flexarm rollout"),
-            source: wgpu::ShaderSource::Wgsl(src.into()),
-        };
-        // SAFETY: the one check left out is loop bounding, whose only purpose is to stop
-        // infinite loops; every loop of the kernels has a bounded trip count (constants of
-        // the header: joints, coordinates, stages, STEPS; at most 48 Newton passes and 50
-        // Gauss–Seidel sweeps; the uniform's period count and probe trips).
-        let sm = unsafe { self.device.create_shader_module_trusted(desc, checks) };
-        let p = self
-            .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("flexarm rollout"),
-                layout: None,
-                module: &sm,
-                entry_point: Some("main"),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-        if let Ok(mut m) = self.pipelines.lock() {
-            m.insert(header.to_string(), p.clone());
-        }
-        Ok(p)
+    }
+    /// Every loop of the kernels has a bounded trip count (constants of the header: joints,
+    /// coordinates, stages, STEPS; at most 48 Newton passes and 50 Gauss–Seidel sweeps; the
+    /// uniform's period count and probe trips).
+    fn loops_bounded(&self) -> bool {
+        true
+    }
+    fn workgroup(&self) -> u32 {
+        pack::WORKGROUP
+    }
+    fn bytes_per_rollout(&self) -> u64 {
+        let shape = self.shape;
+        self.precision.bytes() as u64
+            * shape
+                .p_stride
+                .max(2 * shape.s_stride)
+                .max(STATUS)
+                .max(shape.traj_rows * shape.traj_row) as u64
     }
 }
 
@@ -427,20 +465,6 @@ pub struct GpuJob<'a> {
     pub scenario: &'a Scenario,
     /// Its controller ([`crate::scenario::build::build_controller_with`]).
     pub controller: &'a Controller,
-}
-
-fn storage(
-    device: &wgpu::Device,
-    label: &str,
-    data: &[u8],
-    extra: wgpu::BufferUsages,
-) -> wgpu::Buffer {
-    use wgpu::util::DeviceExt;
-    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some(label),
-        contents: data,
-        usage: wgpu::BufferUsages::STORAGE | extra,
-    })
 }
 
 /// Runs the rollouts on the device; the records come back in the order of `jobs`. A job the
@@ -462,7 +486,7 @@ pub fn run_batch_with(
     trajectory_every: Option<usize>,
 ) -> Result<Vec<Result<RolloutRecord, String>>, String> {
     let t_start = std::time::Instant::now();
-    let timing = std::env::var_os("FLEXARM_GPU_TIMING").is_some();
+    let timing = ctx.timing;
     let mut out: Vec<Option<Result<RolloutRecord, String>>> = Vec::with_capacity(jobs.len());
     for block in jobs.chunks(PACK_BLOCK) {
         out.extend(run_block(ctx, block, trajectory_every, t_start, timing)?);
@@ -524,27 +548,16 @@ fn run_block(
     }
     for members in groups.values() {
         let shape = &members[0].1.shape;
-        let pipeline = ctx.pipeline(&shape.header)?;
-        let l = ctx.limits;
-        let per_rollout = ctx.precision.bytes() as u64
-            * shape
-                .p_stride
-                .max(2 * shape.s_stride)
-                .max(STATUS)
-                .max(shape.traj_rows * shape.traj_row) as u64;
-        let by_buffer = (l.max_buffer_bytes / per_rollout).max(1) as usize;
-        let by_dispatch = l.max_workgroups as usize
-            * l.max_workgroups.min(65535) as usize
-            * pack::WORKGROUP as usize;
+        let pipeline = ctx.pipeline(shape)?;
         // Every rollout of a chunk may have its own desired motion: cut the chunk so that its
         // tables (row_stride × (periods + 1) floats each) fit one storage buffer.
         let table_bytes = (ctx.precision.bytes() * shape.row_stride * (shape.periods + 1)) as u64;
         let by_table = (ctx.device_buffer_bytes / table_bytes.max(1)).max(1) as usize;
-        let chunk = by_buffer
-            .min(by_dispatch)
-            .min(l.max_rollouts)
-            .min(by_table)
-            .max(1);
+        let kernel = ArmKernel {
+            shape,
+            precision: ctx.precision,
+        };
+        let chunk = ctx.chunk_len(&kernel).min(by_table).max(1);
         for part in members.chunks(chunk) {
             // The distinct tables of this chunk, concatenated.
             let mut table: Vec<f64> = Vec::new();
@@ -571,8 +584,7 @@ fn run_block(
                     ctx.device_buffer_bytes
                 ));
             }
-            let table_buf = storage(
-                &ctx.device,
+            let table_buf = ctx.storage(
                 "table",
                 &to_device(ctx.precision, &table),
                 wgpu::BufferUsages::empty(),
@@ -620,7 +632,6 @@ fn run_chunk(
     part: &[(usize, pack::Packed)],
     table_bases: &[u32],
 ) -> Result<Vec<Result<Finisher, String>>, String> {
-    let dev = &ctx.device;
     let count = part.len();
     let mut params = Vec::with_capacity(count * shape.p_stride);
     // Two state slots per rollout (the kernel commits each period to the other one).
@@ -636,97 +647,51 @@ fn run_chunk(
     }
     // The trajectory rows (one float when none is recorded: the binding always exists).
     let traj_len = (count * shape.traj_rows * shape.traj_row).max(1);
-    let tbuf = storage(
-        dev,
+    let tbuf = ctx.storage(
         "trajectory",
         &to_device(ctx.precision, &vec![0.0; traj_len]),
         wgpu::BufferUsages::COPY_SRC,
     );
-    let pbuf = storage(
-        dev,
+    let pbuf = ctx.storage(
         "params",
         &to_device(ctx.precision, &params),
         wgpu::BufferUsages::empty(),
     );
-    let sbuf = storage(
-        dev,
+    let sbuf = ctx.storage(
         "state",
         &to_device(ctx.precision, &state),
         wgpu::BufferUsages::COPY_SRC,
     );
-    let stbuf = storage(
-        dev,
+    let stbuf = ctx.storage(
         "status",
         bytemuck::cast_slice(&status),
         wgpu::BufferUsages::COPY_SRC,
     );
-    let ubuf = dev.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("dispatch"),
-        size: 32,
-        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("rollouts"),
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &[
-            wgpu::BindGroupEntry {
-                binding: 0,
-                resource: pbuf.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 1,
-                resource: table.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 2,
-                resource: sbuf.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 3,
-                resource: stbuf.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 4,
-                resource: ubuf.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 5,
-                resource: tbuf.as_entire_binding(),
-            },
-        ],
-    });
-    let l = ctx.limits;
-    let groups = count.div_ceil(pack::WORKGROUP as usize) as u32;
-    let gx = groups.min(l.max_workgroups).max(1);
-    let gy = groups.div_ceil(gx);
-    // FLEXARM_GPU_PERIODS=n: at most n periods per dispatch (benchmarks of the dispatch loop).
-    let per = ctx
-        .periods_override
-        .or_else(|| {
-            std::env::var("FLEXARM_GPU_PERIODS")
-                .ok()
-                .and_then(|v| v.parse().ok())
-        })
-        .unwrap_or(shape.unroll)
-        .max(1);
-    // `shaders/60_main.wgsl`'s Dispatch: count, periods, probe trips, row length, burn.
-    let u: [u32; 8] = [
-        count as u32,
-        per as u32,
-        PROBE_TRIPS,
-        gx * pack::WORKGROUP,
-        ctx.burn,
-        0,
-        0,
-        0,
-    ];
-    ctx.queue.write_buffer(&ubuf, 0, bytemuck::cast_slice(&u));
-    let per_submit = if l.dispatches_per_submit > 0 {
-        l.dispatches_per_submit
-    } else {
-        64
+    let kernel = ArmKernel {
+        shape,
+        precision: ctx.precision,
     };
+    let grid = ctx.grid(&kernel, count);
+    let per = ctx.periods_override.unwrap_or(shape.unroll).max(1);
+    let ubuf = ctx.dispatch_uniform(&Dispatch {
+        count: count as u32,
+        periods: per as u32,
+        probe: PROBE_TRIPS,
+        row_x: grid.0 * pack::WORKGROUP,
+        burn: ctx.burn,
+        ..Dispatch::default()
+    });
+    let bind = ctx.bind(
+        pipeline,
+        &[
+            (slot::PARAMS, &pbuf),
+            (slot::TABLE, table),
+            (slot::STATE, &sbuf),
+            (slot::STATUS, &stbuf),
+            (slot::DISPATCH, &ubuf),
+            (slot::OUTPUT, &tbuf),
+        ],
+    );
     // Rounds of dispatches, each followed by a look at the status: a dispatch commits up to
     // `per` periods of every running rollout, fewer where a software device's loop limiter
     // ran out (the kernel then redoes the period in the next dispatch), and at least one or
@@ -747,26 +712,10 @@ fn run_chunk(
     let mut stats = DispatchStats::default();
     let status = loop {
         let dispatches = remaining.div_ceil(rate).max(1);
-        let mut done = 0;
-        while done < dispatches {
-            let n = per_submit.min(dispatches - done);
-            let mut enc = dev.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                for _ in 0..n {
-                    pass.dispatch_workgroups(gx, gy, 1);
-                }
-            }
-            ctx.queue.submit([enc.finish()]);
-            dev.poll(wgpu::PollType::wait_indefinitely())
-                .map_err(|e| format!("GPU device: {e}"))?;
-            done += n;
-        }
+        ctx.dispatch(pipeline, &bind, grid, dispatches)?;
         stats.dispatches += dispatches;
         stats.rounds += 1;
-        let st = read_back::<u32>(ctx, &stbuf, STATUS * count)?;
+        let st = ctx.read_back::<u32>(&stbuf, STATUS * count)?;
         let (most, running) = left(&st);
         if running == 0 {
             break st;
@@ -776,7 +725,7 @@ fn run_chunk(
         remaining = most;
     };
     stats.periods = (0..count).map(|r| status[STATUS * r + 3] as usize).sum();
-    if std::env::var_os("FLEXARM_GPU_TIMING").is_some() {
+    if ctx.timing {
         eprintln!(
             "gpu timing: {count} rollouts, {} periods of {} steps, up to {per} per dispatch \
              (static loop-limiter bound: {} back-edges per period): {} dispatches in {} rounds",
@@ -846,47 +795,13 @@ fn to_device(p: Precision, v: &[f64]) -> Vec<u8> {
 /// `len` device floats of `buf`, as f64.
 fn read_floats(ctx: &GpuContext, buf: &wgpu::Buffer, len: usize) -> Result<Vec<f64>, String> {
     Ok(match ctx.precision {
-        Precision::F32 => read_back::<f32>(ctx, buf, len)?
+        Precision::F32 => ctx
+            .read_back::<f32>(buf, len)?
             .into_iter()
             .map(f64::from)
             .collect(),
-        Precision::F64 => read_back::<f64>(ctx, buf, len)?,
+        Precision::F64 => ctx.read_back::<f64>(buf, len)?,
     })
-}
-
-fn read_back<T: bytemuck::Pod>(
-    ctx: &GpuContext,
-    buf: &wgpu::Buffer,
-    len: usize,
-) -> Result<Vec<T>, String> {
-    let size = (len * std::mem::size_of::<T>()) as u64;
-    let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("read back"),
-        size,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut enc = ctx.device.create_command_encoder(&Default::default());
-    enc.copy_buffer_to_buffer(buf, 0, &staging, 0, size);
-    ctx.queue.submit([enc.finish()]);
-    let slice = staging.slice(..);
-    let (tx, rx) = std::sync::mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    ctx.device
-        .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| format!("GPU device: {e}"))?;
-    rx.recv()
-        .map_err(|e| format!("GPU read back: {e}"))?
-        .map_err(|e| format!("GPU read back: {e}"))?;
-    let data = slice
-        .get_mapped_range()
-        .map_err(|e| format!("GPU read back: {e}"))?;
-    let v = bytemuck::cast_slice::<u8, T>(&data).to_vec();
-    drop(data);
-    staging.unmap();
-    Ok(v)
 }
 
 /// `status` code of a run stopped by the URDF-limit divergence check (`shaders/60_main.wgsl`).
@@ -970,19 +885,34 @@ fn record(shape: &pack::Shape, sc: &Scenario, st: &[f64], status: [u32; 3]) -> R
 /// blocks and lets a cancellation stop between batches).
 const JOBS_PER_BATCH: usize = 1 << 16;
 
-/// [`super::exec::run_jobs`] on the GPU: the scenarios and controllers are built on the CPU
+/// How [`run_jobs_gpu`] runs (the GPU executor's share of the batch engine's options).
+#[derive(Debug, Clone, Default)]
+pub struct GpuJobOptions {
+    /// Threads that build the scenarios and controllers (None: all CPUs).
+    pub threads: Option<usize>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// When set to true, no new device batch is started.
+    pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// Text in front of the progress bar.
+    pub label: String,
+    /// Keep each rollout's trajectory every this many control instants.
+    pub trajectory_every: Option<usize>,
+}
+
+/// The batch engine's `run_jobs` on the GPU: the scenarios and controllers are built on the CPU
 /// threads, the rollouts run on `ctx` in batches, and `on_done` is called in the order of
-/// `jobs`. A job the kernels do not support runs on the CPU ([`super::exec::run_one`]), as
+/// `jobs`. A job the kernels do not support runs on the CPU ([`super::job::run_one`]), as
 /// does every job when the device fails (after a message on stderr).
 pub fn run_jobs_gpu(
     ctx: &GpuContext,
     base: &super::params::BaseScenario,
     jobs: &[(usize, Vec<(super::params::ParamPath, f64)>)],
-    opts: &super::exec::ExecOptions,
+    opts: &GpuJobOptions,
     mut on_done: impl FnMut(usize, Result<RolloutRecord, String>),
 ) -> usize {
     use rayon::prelude::*;
-    let bar = super::exec::progress_bar(opts.progress, jobs.len() as u64, &opts.label);
+    let bar = super::job::progress_bar(opts.progress, jobs.len() as u64, &opts.label);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(
             opts.threads
@@ -1045,7 +975,7 @@ pub fn run_jobs_gpu(
             let r = match (results[i].take(), &built[i]) {
                 (_, Err(e)) => Err(e.clone()),
                 (Some(Ok(r)), _) => Ok(r),
-                _ => super::exec::run_one(base, &job.1, opts.trajectory_every),
+                _ => super::job::run_one(base, &job.1, opts.trajectory_every),
             };
             on_done(job.0, r);
             delivered += 1;
@@ -1081,6 +1011,25 @@ pub const SOFTWARE_DEVICE_MIN_STEPS: f64 = 5e7;
 /// only from [`SOFTWARE_DEVICE_MIN_STEPS`] on.
 pub fn auto_prefers_device(device_type: &str, batch_steps: Option<f64>) -> bool {
     device_type != "Cpu" || batch_steps.is_some_and(|s| s >= SOFTWARE_DEVICE_MIN_STEPS)
+}
+
+/// Why `auto` took the adapter `info` for a batch of `batch_steps` steps: one clause naming
+/// the adapter, whether it is hardware or software, and the criterion
+/// ([`auto_prefers_device`]).
+pub fn auto_reason(info: &AdapterInfo, batch_steps: Option<f64>) -> String {
+    if info.device_type == "Cpu" {
+        format!(
+            "adapter {info}: a software device, taken because this batch of {} steps reaches \
+             the {SOFTWARE_DEVICE_MIN_STEPS:.0e} steps from which its measured speed-up over \
+             the CPU runner repays its kernel compilation",
+            batch_steps.map_or("?".into(), |s| format!("{s:.2e}"))
+        )
+    } else {
+        format!(
+            "adapter {info}: a hardware GPU ({}), taken for any batch size",
+            info.device_type
+        )
+    }
 }
 
 /// [`select_sized`] in f32 for a batch of unknown size (`auto` then keeps the CPU on a
@@ -1141,7 +1090,10 @@ pub fn select_sized(
                     );
                     return Ok(None);
                 }
-                eprintln!("backend auto: GPU adapter {}", ctx.info());
+                eprintln!(
+                    "backend auto: GPU ({})",
+                    auto_reason(ctx.info(), batch_steps)
+                );
             } else {
                 eprintln!("backend gpu: adapter {}", ctx.info());
             }
@@ -1149,42 +1101,6 @@ pub fn select_sized(
         }
         Err(e) => refuse(e),
     }
-}
-
-// ---- Hooks for other kernels on the same context (the piezo batch,
-// `crate::piezo::batch::gpu`): the device and queue, buffers and read-back.
-impl GpuContext {
-    /// The wgpu device.
-    pub(crate) fn device(&self) -> &wgpu::Device {
-        &self.device
-    }
-    /// The queue.
-    pub(crate) fn queue(&self) -> &wgpu::Queue {
-        &self.queue
-    }
-    /// The device's own storage-binding limit, bytes.
-    pub(crate) fn device_buffer_bytes(&self) -> u64 {
-        self.device_buffer_bytes
-    }
-}
-
-/// A storage buffer initialized with `data` (hook of [`GpuContext`]'s users).
-pub(crate) fn storage_buffer(
-    ctx: &GpuContext,
-    label: &str,
-    data: &[u8],
-    extra: wgpu::BufferUsages,
-) -> wgpu::Buffer {
-    storage(&ctx.device, label, data, extra)
-}
-
-/// Copies `len` values of `buf` back to the host (hook of [`GpuContext`]'s users).
-pub(crate) fn read_back_buffer<T: bytemuck::Pod>(
-    ctx: &GpuContext,
-    buf: &wgpu::Buffer,
-    len: usize,
-) -> Result<Vec<T>, String> {
-    read_back(ctx, buf, len)
 }
 
 // ---- The f64 kernels (`--gpu-precision f64`), derived from the f32 sources ----------------

@@ -1,15 +1,17 @@
 //! The piezo batch on a wgpu device: host side of `shaders/70_piezo.wgsl`, the WGSL twin of
 //! [`super::rollout`] (f32 on the device; the transition matrices are computed in f64 on the
-//! CPU and uploaded, the metric sums are two-float pairs). Reuses the adapter and device of
-//! [`crate::batch::gpu::GpuContext`] and its split limits: a batch is cut into chunks that fit
-//! the storage-binding and dispatch limits, and each chunk advances by a bounded number of
-//! steps per dispatch (llvmpipe's loop limiter; see `src/batch/gpu/mod.rs`). The read-back goes
-//! through [`super::finish`], the CPU's own formulas for the metrics.
+//! CPU and uploaded, the metric sums are two-float pairs). What is piezo-specific lives here:
+//! the kernel's header of constants, the typed rollout block ([`PiezoRollout`]), the modal
+//! table and the read-back through [`super::finish`] (the CPU's own formulas for the
+//! metrics). Compiling, chunking to the adapter's limits, binding, dispatching and reading
+//! back are the batch dispatcher's ([`crate::batch::gpu::Kernel`]); each dispatch advances a
+//! rollout by a bounded number of steps (llvmpipe's loop limiter; see `src/batch/gpu/mod.rs`).
 
 use super::{
     ConfigTable, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, Sums, check, filter_step,
 };
-use crate::batch::gpu::{GpuContext, read_back_buffer, storage_buffer};
+use crate::gpu_struct;
+use crate::batch::gpu::{Dispatch, GpuContext, Kernel, slot};
 
 /// Sources of the kernel, in concatenation order after the header.
 const SOURCES: [&str; 2] = [
@@ -17,8 +19,29 @@ const SOURCES: [&str; 2] = [
     include_str!("../../../shaders/70_piezo.wgsl"),
 ];
 
-/// f32 per rollout in the parameter buffer.
-const P_STRIDE: usize = 16;
+gpu_struct! {
+    /// One piezo rollout's parameters on the device (`params[r]`).
+    pub struct PiezoRollout {
+        /// Patch position: the node of the modal table.
+        pub node: u32 => "u32",
+        /// Control law (`ControlLaw::code`).
+        pub law: u32 => "u32",
+        /// Feedback gain (units of the law).
+        pub gain: f32 => "f32",
+        /// Sensor-to-actuator delay, samples.
+        pub delay: u32 => "u32",
+        /// Voltage limit, V (3e38: none).
+        pub v_max: f32 => "f32",
+        /// The PPF filter's transition matrix Φ (row-major).
+        pub fphi: [f32; 4] => "array<f32, 4>",
+        /// The filter's input matrix Γ0.
+        pub fg0: [f32; 2] => "array<f32, 2>",
+        /// The filter's input matrix Γ1.
+        pub fg1: [f32; 2] => "array<f32, 2>",
+        /// Padding to 64 bytes.
+        pub pad: [u32; 3] => "array<u32, 3>",
+    }
+}
 
 /// Floats per mode in the table.
 const MODE_STRIDE: usize = 12;
@@ -48,7 +71,7 @@ fn header(m: usize, ring: usize, steps: usize) -> String {
     let (k_half, k_q3) = super::windows(steps);
     let s_ring = S_FIXED + 6 * m;
     format!(
-        "const M: u32 = {m}u;\nconst NODE_STRIDE: u32 = {}u;\nconst P_STRIDE: u32 = {P_STRIDE}u;\n\
+        "const M: u32 = {m}u;\nconst NODE_STRIDE: u32 = {}u;\n\
          const S_RING: u32 = {s_ring}u;\nconst S_STRIDE: u32 = {}u;\nconst STEPS: u32 = {steps}u;\n\
          const K_HALF: u32 = {k_half}u;\nconst K_Q3: u32 = {k_q3}u;\n\
          const STEPS_PER_DISPATCH: u32 = {}u;\n",
@@ -56,6 +79,18 @@ fn header(m: usize, ring: usize, steps: usize) -> String {
         s_ring + ring,
         steps_per_dispatch(m),
     )
+}
+
+/// The complete WGSL source of the piezo kernel for `modes` modes, a delay ring of `ring`
+/// samples and `steps` steps: the header of constants and the kernel files, as compiled
+/// (kernel development and the layout tests).
+pub fn kernel_source(modes: usize, ring: usize, steps: usize) -> String {
+    PiezoKernel {
+        header: header(modes, ring, steps),
+        s_stride: 0,
+    }
+    .source()
+    .unwrap_or_default()
 }
 
 /// The table of a configuration: per node, per mode (Φ, Γ0, Γ1, c, t, q0, ω) in f32.
@@ -77,66 +112,51 @@ fn node_blocks(table: &ConfigTable) -> Vec<f32> {
 }
 
 /// A rollout's parameter block.
-fn rollout_block(r: &Rollout, dt: f64) -> [f32; P_STRIDE] {
+fn rollout_block(r: &Rollout, dt: f64) -> PiezoRollout {
     let f = filter_step(r, dt);
     let vmax = if r.v_max.is_finite() {
         r.v_max as f32
     } else {
         NO_LIMIT
     };
-    let mut p = [0.0f32; P_STRIDE];
-    p[0] = r.node as f32;
-    p[1] = r.law.code() as f32;
-    p[2] = r.gain as f32;
-    p[3] = r.delay_samples as f32;
-    p[4] = vmax;
-    for j in 0..4 {
-        p[5 + j] = f.phi[j] as f32;
+    PiezoRollout {
+        node: r.node as u32,
+        law: r.law.code() as u32,
+        gain: r.gain as f32,
+        delay: r.delay_samples as u32,
+        v_max: vmax,
+        fphi: f.phi.map(|v| v as f32),
+        fg0: [f.g0[0] as f32, f.g0[1] as f32],
+        fg1: [f.g1[0] as f32, f.g1[1] as f32],
+        pad: [0; 3],
     }
-    p[9] = f.g0[0] as f32;
-    p[10] = f.g0[1] as f32;
-    p[11] = f.g1[0] as f32;
-    p[12] = f.g1[1] as f32;
-    p
 }
 
-fn compile(ctx: &GpuContext, header: &str) -> Result<wgpu::ComputePipeline, String> {
-    let src = std::iter::once(header.to_string())
-        .chain(SOURCES.iter().map(|s| s.to_string()))
-        .collect::<Vec<_>>()
-        .join("\n");
-    let module = naga::front::wgsl::parse_str(&src).map_err(|e| {
-        format!(
-            "piezo GPU kernel does not compile: {}",
-            e.emit_to_string(&src)
-        )
-    })?;
-    naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::empty(),
-    )
-    .validate(&module)
-    .map_err(|e| {
-        format!(
-            "piezo GPU kernel does not validate: {}",
-            e.emit_to_string(&src)
-        )
-    })?;
-    let dev = ctx.device();
-    let sm = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("flexarm piezo"),
-        source: wgpu::ShaderSource::Wgsl(src.into()),
-    });
-    Ok(
-        dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("flexarm piezo"),
-            layout: None,
-            module: &sm,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        }),
-    )
+/// The piezo kernel for one header of constants ([`header`]).
+struct PiezoKernel {
+    header: String,
+    s_stride: usize,
+}
+
+impl Kernel for PiezoKernel {
+    fn label(&self) -> &'static str {
+        "piezo"
+    }
+    fn key(&self) -> &str {
+        &self.header
+    }
+    fn source(&self) -> Result<String, String> {
+        Ok(std::iter::once(self.header.as_str())
+            .chain(SOURCES)
+            .collect::<Vec<_>>()
+            .join("\n"))
+    }
+    fn workgroup(&self) -> u32 {
+        WORKGROUP
+    }
+    fn bytes_per_rollout(&self) -> u64 {
+        (4 * self.s_stride).max(std::mem::size_of::<PiezoRollout>()) as u64
+    }
 }
 
 /// Runs the rollouts on the device (results in the order of `rollouts`); `on_done(n)` after
@@ -166,9 +186,12 @@ pub fn run_gpu(
         .max()
         .unwrap_or(1)
         .clamp(1, MAX_DELAY_SAMPLES);
-    let head = header(m, ring, steps);
-    let pipeline = compile(ctx, &head)?;
     let s_stride = S_FIXED + 6 * m + ring;
+    let kernel = PiezoKernel {
+        header: header(m, ring, steps),
+        s_stride,
+    };
+    let pipeline = ctx.pipeline_of(&kernel)?;
     let nodes = node_blocks(table);
     if 4 * nodes.len() as u64 > ctx.device_buffer_bytes() {
         return Err(format!(
@@ -177,108 +200,53 @@ pub fn run_gpu(
             ctx.device_buffer_bytes()
         ));
     }
-    let tbuf = storage_buffer(
-        ctx,
+    let tbuf = ctx.storage(
         "piezo modes",
         bytemuck::cast_slice(&nodes),
         wgpu::BufferUsages::empty(),
     );
-    let l = ctx.limits();
-    let per_rollout = 4 * s_stride.max(P_STRIDE) as u64;
-    let by_buffer = (l.max_buffer_bytes / per_rollout).max(1) as usize;
-    let by_dispatch =
-        l.max_workgroups as usize * l.max_workgroups.min(65535) as usize * WORKGROUP as usize;
-    let chunk = by_buffer.min(by_dispatch).min(l.max_rollouts).max(1);
+    let chunk = ctx.chunk_len(&kernel);
     let dispatches = steps.div_ceil(steps_per_dispatch(m));
-    let per_submit = if l.dispatches_per_submit > 0 {
-        l.dispatches_per_submit
-    } else {
-        64
-    };
     let mut out = Vec::with_capacity(rollouts.len());
     for part in rollouts.chunks(chunk) {
         let count = part.len();
-        let mut params = Vec::with_capacity(count * P_STRIDE);
-        for r in part {
-            params.extend_from_slice(&rollout_block(r, dt));
-        }
+        let params: Vec<PiezoRollout> = part.iter().map(|r| rollout_block(r, dt)).collect();
         let state = vec![0.0f32; count * s_stride];
         let status = vec![0u32; STATUS * count];
-        let pbuf = storage_buffer(
-            ctx,
+        let pbuf = ctx.storage(
             "piezo params",
             bytemuck::cast_slice(&params),
             wgpu::BufferUsages::empty(),
         );
-        let sbuf = storage_buffer(
-            ctx,
+        let sbuf = ctx.storage(
             "piezo state",
             bytemuck::cast_slice(&state),
             wgpu::BufferUsages::COPY_SRC,
         );
-        let stbuf = storage_buffer(
-            ctx,
+        let stbuf = ctx.storage(
             "piezo status",
             bytemuck::cast_slice(&status),
             wgpu::BufferUsages::COPY_SRC,
         );
-        let dev = ctx.device();
-        let ubuf = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("piezo dispatch"),
-            size: 16,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
+        let grid = ctx.grid(&kernel, count);
+        let ubuf = ctx.dispatch_uniform(&Dispatch {
+            count: count as u32,
+            row_x: grid.0 * WORKGROUP,
+            ..Dispatch::default()
         });
-        let groups = count.div_ceil(WORKGROUP as usize) as u32;
-        let gx = groups.min(l.max_workgroups).max(1);
-        let gy = groups.div_ceil(gx);
-        let u: [u32; 4] = [count as u32, gx * WORKGROUP, 0, 0];
-        ctx.queue().write_buffer(&ubuf, 0, bytemuck::cast_slice(&u));
-        let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("piezo rollouts"),
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: tbuf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: pbuf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: sbuf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: stbuf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: ubuf.as_entire_binding(),
-                },
+        let bind = ctx.bind(
+            &pipeline,
+            &[
+                (slot::PARAMS, &pbuf),
+                (slot::TABLE, &tbuf),
+                (slot::STATE, &sbuf),
+                (slot::STATUS, &stbuf),
+                (slot::DISPATCH, &ubuf),
             ],
-        });
-        let mut done = 0;
-        while done < dispatches {
-            let n = per_submit.min(dispatches - done);
-            let mut enc = dev.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                for _ in 0..n {
-                    pass.dispatch_workgroups(gx, gy, 1);
-                }
-            }
-            ctx.queue().submit([enc.finish()]);
-            dev.poll(wgpu::PollType::wait_indefinitely())
-                .map_err(|e| format!("GPU device: {e}"))?;
-            done += n;
-        }
-        let st = read_back_buffer::<f32>(ctx, &sbuf, state.len())?;
-        let stat = read_back_buffer::<u32>(ctx, &stbuf, status.len())?;
+        );
+        ctx.dispatch(&pipeline, &bind, grid, dispatches)?;
+        let st = ctx.read_back::<f32>(&sbuf, state.len())?;
+        let stat = ctx.read_back::<u32>(&stbuf, status.len())?;
         for (j, r) in part.iter().enumerate() {
             let (phase, taken, sat) =
                 (stat[STATUS * j], stat[STATUS * j + 1], stat[STATUS * j + 2]);

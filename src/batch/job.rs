@@ -1,0 +1,46 @@
+//! One job of a batch on the CPU and the progress bar of a batch: the ground floor shared by
+//! the CPU executor ([`super::exec`]) and the GPU executor ([`super::gpu`]), which runs the
+//! jobs its kernels do not support through [`run_one`].
+
+use super::params::{BaseScenario, ParamPath};
+use super::rollout::{RolloutRecord, run_rollout_cached};
+
+/// Runs one job: the base scenario with `values` set, then the rollout; errors (invalid
+/// values, a controller that cannot be built, a panic in the simulation) become messages.
+pub fn run_one(
+    base: &BaseScenario,
+    values: &[(ParamPath, f64)],
+    trajectory_every: Option<usize>,
+) -> Result<RolloutRecord, String> {
+    let sc = base.scenario_with(values).map_err(|e| e.to_string())?;
+    let res = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run_rollout_cached(&sc, Some(&base.ff_cache), trajectory_every)
+    }));
+    match res {
+        Ok(Ok(r)) => Ok(r),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(p) => Err(format!(
+            "the simulation panicked: {}",
+            p.downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| p.downcast_ref::<&str>().copied())
+                .unwrap_or("(no message)")
+        )),
+    }
+}
+
+/// A progress bar with rollouts/s and ETA (hidden when not wanted or not on a terminal).
+pub(crate) fn progress_bar(show: bool, len: u64, label: &str) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:40}] {pos}/{len} rollouts, {per_sec}, ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message(label.to_string());
+    bar
+}
