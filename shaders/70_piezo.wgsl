@@ -16,6 +16,27 @@
 // outermost loop nest at 65 535 back-edges, see src/batch/gpu/mod.rs).
 
 // What one dispatch of any batch kernel is told (uniform, binding 4).
+struct Dispatch {
+    // Rollouts of the chunk.
+    count: u32,
+    // Control periods one dispatch runs at most (arm kernels; pack::periods_per_dispatch).
+    periods: u32,
+    // Trip count of the loop-limiter probe (arm kernels), read from this uniform so that
+    // no compiler can unroll the probe away.
+    probe: u32,
+    // Invocations per row of the dispatch grid: rollout = gid.y * row_x + gid.x.
+    row_x: u32,
+    // Back-edges burnt after each dispatch's first period (arm kernels; 0 except in the
+    // tests of the roll-back).
+    burn: u32,
+    // Padding to 32 bytes.
+    pad0: u32,
+    // Padding.
+    pad1: u32,
+    // Padding.
+    pad2: u32,
+}
+
 // One piezo rollout's parameters on the device (`params[r]`).
 struct PiezoRollout {
     // Patch position: the node of the modal table.
@@ -36,27 +57,6 @@ struct PiezoRollout {
     fg1: array<f32, 2>,
     // Padding to 64 bytes.
     pad: array<u32, 3>,
-}
-
-struct Dispatch {
-    // Rollouts of the chunk.
-    count: u32,
-    // Control periods one dispatch runs at most (arm kernels; pack::periods_per_dispatch).
-    periods: u32,
-    // Trip count of the loop-limiter probe (arm kernels), read from this uniform so that
-    // no compiler can unroll the probe away.
-    probe: u32,
-    // Invocations per row of the dispatch grid: rollout = gid.y * row_x + gid.x.
-    row_x: u32,
-    // Back-edges burnt after each dispatch's first period (arm kernels; 0 except in the
-    // tests of the roll-back).
-    burn: u32,
-    // Padding to 32 bytes.
-    pad0: u32,
-    // Padding.
-    pad1: u32,
-    // Padding.
-    pad2: u32,
 }
 
 @group(0) @binding(0) var<storage, read> params: array<PiezoRollout>;

@@ -2,8 +2,8 @@
 //! text its Rust twin generates, and naga's layout of the parsed kernel (size, member
 //! offsets and sizes) equals Rust's. No device needed.
 
-use flexarm::batch::gpu::layout::{GpuStruct, check_struct, naga_layout};
 use flexarm::batch::gpu::Dispatch;
+use flexarm::batch::gpu::layout::{GpuStruct, check_struct, naga_layout};
 use flexarm::piezo::batch::gpu::{PiezoRollout, kernel_source};
 
 flexarm::gpu_struct! {
@@ -46,7 +46,11 @@ fn the_check_finds_a_misaligned_member_and_a_changed_declaration() {
     );
     let module = naga::front::wgsl::parse_str(&src).unwrap();
     let (size, members) = naga_layout(&module, "Misaligned").unwrap();
-    assert_eq!((size, members[1].1), (32, 16), "naga aligns vec4 to 16 bytes");
+    assert_eq!(
+        (size, members[1].1),
+        (32, 16),
+        "naga aligns vec4 to 16 bytes"
+    );
     let e = check_struct::<Misaligned>(&src, "t.wgsl").unwrap_err();
     assert!(e.contains("32 bytes in WGSL, 20 in Rust"), "{e}");
     let e = check_struct::<Dispatch>(&src, "t.wgsl").unwrap_err();

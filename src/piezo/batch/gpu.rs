@@ -10,8 +10,8 @@
 use super::{
     ConfigTable, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, Sums, check, filter_step,
 };
-use crate::gpu_struct;
 use crate::batch::gpu::{Dispatch, GpuContext, Kernel, slot};
+use crate::gpu_struct;
 
 /// Sources of the kernel, in concatenation order after the header.
 const SOURCES: [&str; 2] = [
