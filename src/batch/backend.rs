@@ -16,8 +16,10 @@ pub enum Backend {
 }
 
 /// Floating-point precision of the batch kernels on the device (`--gpu-precision`). The
-/// kernels are written in f32; the f64 variant is derived from them when the pipeline is built
-/// (`batch::gpu::f64_source`) and needs an adapter with `SHADER_F64`. The piezo kernel stays f32.
+/// kernels are written in f32 and run on every backend (Vulkan, Metal, DX12); the f64 variant
+/// is derived from them when the pipeline is built (`batch::gpu::f64_source`) and needs an
+/// adapter with `SHADER_F64` and `SHADER_INT64`, which wgpu 30 offers on Vulkan only (not
+/// Metal, not DX12). The piezo kernel stays f32.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Precision {

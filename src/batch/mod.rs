@@ -7,6 +7,7 @@
 //! * [`rollout`]: one rollout and its flattened metrics (the one call into the simulation).
 //! * [`engine`]: the one batch engine (shards, streamed results.csv, resume, merge) that
 //!   every family of rollouts (arm sweeps, piezo sweeps) runs on.
+//! * [`job`]: one job on the CPU and the progress bar, below both executors.
 //! * [`exec`]: parallel execution with in-order delivery, cancellation and progress.
 //! * [`gpu`]: the same rollouts on wgpu compute kernels (`--backend gpu|auto`, feature `gpu`).
 //! * [`backend`]: the engine and precision choices.
@@ -31,6 +32,7 @@ pub mod gpu;
 #[cfg(not(feature = "gpu"))]
 #[path = "gpu_off.rs"]
 pub mod gpu;
+pub mod job;
 pub mod montecarlo;
 pub mod params;
 pub mod rollout;

@@ -582,12 +582,7 @@ pub fn merge<F: Family + ?Sized>(
     })
 }
 
-/// The progress of a batch of `len` rollouts, reported to the installed
-/// [`crate::progress::ProgressObserver`] when `show` (silent otherwise; the CLI installs a
-/// terminal bar with rollouts/s and ETA).
-pub fn progress_bar(show: bool, len: u64, label: &str) -> crate::progress::Task {
-    crate::progress::task(show, len, label)
-}
+pub use super::job::progress_bar;
 
 /// What kind of flexarm file `text` (parsed as `top`, if it parses) is when it is not a sweep
 /// file: a robot (URDF), a tune file, a scenario, an FLP beam configuration. None when it
