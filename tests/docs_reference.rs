@@ -532,7 +532,9 @@ fn metrics_reference_matches_the_code() {
         flexarm::scenario::metrics::JointMetrics
     ))
     .into_iter()
-    .filter(|(k, _)| k != "joint")
+    // `q_f_rad` is the span that normalizes `max_norm_err_pct` (summary.json), not a result
+    // column of its own.
+    .filter(|(k, _)| k != "joint" && k != "q_f_rad")
     .collect();
 
     // The columns the sweep writes for a real scenario are exactly these, per joint.

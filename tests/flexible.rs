@@ -624,7 +624,7 @@ fn flexarm_modes_writes_frequencies_and_shapes() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let out = root.join("target/flexible/modes");
     let _ = std::fs::remove_dir_all(&out);
-    flexarm::cli::modes::run(&root.join("urdf/tflfj.urdf"), &out, 3).unwrap();
+    flexarm::cli::modes::run(&root.join("urdf/tflfj.urdf"), &out, 3, false).unwrap();
     assert!(
         std::fs::metadata(out.join("mode_shapes.png"))
             .unwrap()
@@ -639,6 +639,10 @@ fn flexarm_modes_writes_frequencies_and_shapes() {
     // the free-hub first mode is the rigid rotation.
     assert!((l1["clamped_end_load_hz"][0].as_f64().unwrap() - 1.2222).abs() < 1e-3);
     assert!(l1["free_hub_hz"][0].as_f64().unwrap() < 1e-3);
-    // A rigid robot has no modes to report.
-    assert!(flexarm::cli::modes::run(&root.join("urdf/trlfj.urdf"), &out, 3).is_err());
+    // A robot with rigid links has no link modes: it gets its joints' locked-rotor
+    // frequencies on stdout and nothing is written.
+    let rigid_out = root.join("target/flexible/modes_rigid");
+    let _ = std::fs::remove_dir_all(&rigid_out);
+    flexarm::cli::modes::run(&root.join("urdf/trlfj.urdf"), &rigid_out, 3, false).unwrap();
+    assert!(!rigid_out.join("modes.json").exists());
 }

@@ -156,7 +156,7 @@ impl Sim {
         let dynamics = Dynamics::new(model.inner.clone(), variant)
             .map_err(|e| format!("{}: coupling '{coupling}': {e}", model.inner.name))?;
         let n_x = dynamics.n_x();
-        let inner = Simulator::new(dynamics, integ, dt);
+        let inner = Simulator::from_dynamics(dynamics, integ, dt);
         Ok(Sim {
             inner,
             n_links: model.n_links(),

@@ -194,7 +194,7 @@ pub struct AnimateArgs {
     #[arg(long, default_value_t = 20.0, value_name = "FPS")]
     pub fps: f64,
     /// Orthographic view: along x, y, z (top view) or iso.
-    #[arg(long, value_enum, default_value = "z")]
+    #[arg(long, default_value = "z", value_name = "x|y|z|iso")]
     pub view: crate::output::animate::View,
     /// Exaggeration factor of the flexible links' bending in the animation.
     #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]

@@ -16,7 +16,7 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Orthographic view direction.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum View {
     /// Looking along −x (screen: y right, z up).
     X,
@@ -26,6 +26,20 @@ pub enum View {
     Z,
     /// Isometric, from (1, 1, 1).
     Iso,
+}
+
+impl std::str::FromStr for View {
+    type Err = String;
+    /// `x`, `y`, `z` or `iso`.
+    fn from_str(s: &str) -> Result<View, String> {
+        match s {
+            "x" => Ok(View::X),
+            "y" => Ok(View::Y),
+            "z" => Ok(View::Z),
+            "iso" => Ok(View::Iso),
+            _ => Err(format!("view '{s}': expected x, y, z or iso")),
+        }
+    }
 }
 
 impl View {
