@@ -30,7 +30,6 @@ cargo test --release --no-default-features
 
 echo "== 4/5 Python package and MuJoCo export"
 bash scripts/test_python.sh
-FLEXARM_BIN="$PWD/target/release/flexarm" bash scripts/test_mujoco.sh
 
 echo "== 5/5 user guide"
 command -v mdbook >/dev/null || cargo install mdbook --locked

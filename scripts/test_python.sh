@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Builds the Python package (pip install ./python: maturin through the build backend) into a
-# venv in the checkout (.venv-py), then runs python/tests with pytest and both examples.
+# venv in the checkout (.venv-py), then runs python/tests with pytest (the MuJoCo cross-checks of
+# `flexarm export mjcf` included) and both examples.
 # Exits non-zero on any failure. Needs Rust (cargo) and Python >= 3.10.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,7 +12,7 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 # The CLI binary the tests compare against (target/release/flexarm).
 cargo build --release --bin flexarm
-"$VENV/bin/python" -m pip install --quiet ./python pytest numpy matplotlib "dask[distributed]"
+"$VENV/bin/python" -m pip install --quiet ./python pytest numpy matplotlib "dask[distributed]" mujoco
 export MPLBACKEND=Agg
 "$VENV/bin/python" -m pytest -q python/tests
 tmp=$(mktemp -d)

@@ -277,7 +277,9 @@ fn a_urdf_given_to_run_gets_a_hint() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o).contains("not a scenario"), "{}", text(&o));
+    // The kind is named, what `run` wants, and where a robot goes instead.
+    assert!(text(&o).contains("this is a robot"), "{}", text(&o));
+    assert!(text(&o).contains("wants a scenario"), "{}", text(&o));
     assert!(text(&o).contains("flexarm check"), "{}", text(&o));
     // The same robot under a .toml name.
     let d = tmp("xml");
@@ -285,8 +287,9 @@ fn a_urdf_given_to_run_gets_a_hint() {
     std::fs::copy(root().join("urdf/trlfj.urdf"), &p).unwrap();
     let o = bin().arg("run").arg(&p).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
+    // The kind is told by the content, not the extension.
     assert!(
-        text(&o).contains("looks like XML (a URDF?)"),
+        text(&o).contains("this is a robot (URDF"),
         "{}",
         text(&o)
     );

@@ -142,21 +142,32 @@ impl OriginInertia {
     /// True when MuJoCo accepts it for a moving body: positive mass, positive principal
     /// inertias satisfying the triangle inequality.
     fn valid(&self) -> bool {
+        self.valid_by(-1e-12)
+    }
+    /// [`valid`](Self::valid) with the triangle inequality held by a relative `margin` of the
+    /// inertia's trace (negative: a tolerance). MuJoCo's own eigen decomposition of what we
+    /// write rejects an inertia that sits exactly on the limit (A + B = C), so a link whose
+    /// extra transverse inertia costs nothing is filled up to a positive margin.
+    fn valid_by(&self, margin: f64) -> bool {
         if self.m <= 1e-12 {
             return false;
         }
         let (_, ic) = self.com_form();
         let e = SymmetricEigen::new(ic).eigenvalues;
         let (a, b, c) = (e[0], e[1], e[2]);
-        let tol = 1e-12 * (a.abs() + b.abs() + c.abs());
+        let m = margin * (a.abs() + b.abs() + c.abs());
         a > 1e-15
             && b > 1e-15
             && c > 1e-15
-            && a + b >= c - tol
-            && a + c >= b - tol
-            && b + c >= a - tol
+            && a + b >= c + m
+            && a + c >= b + m
+            && b + c >= a + m
     }
 }
+
+/// Relative margin (of the inertia's trace) by which the triangle inequality of a filled
+/// single-axis link's inertia must hold ([`OriginInertia::valid_by`]).
+const FILL_MARGIN: f64 = 1e-9;
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -350,19 +361,24 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
         // its own axis).
         let j = &model.joints[i];
         let d = poses_0[i].rotation * j.axis.into_inner();
-        if !b.valid() && b.m > 1e-12 && turns_only_about(model, Some(i), &d) {
+        if !b.valid_by(FILL_MARGIN) && b.m > 1e-12 && turns_only_about(model, Some(i), &d) {
             let db = j.axis.into_inner();
             let perp = Matrix3::identity() - db * db.transpose();
             let scale = b.io.norm().max(1e-12);
-            let mut alpha = 1e-9 * scale;
-            while alpha <= scale {
-                let mut t = *b;
-                t.add(0.0, &Vector3::zeros(), &(perp * alpha));
-                if t.valid() {
-                    *b = t;
-                    break;
+            // Fill to the margin where adding across d can reach it; where it cannot (a rod
+            // about its own axis keeps A + B = C whatever is added across d), to the limit,
+            // which MuJoCo then accepts as written.
+            'fill: for margin in [FILL_MARGIN, -1e-12] {
+                let mut alpha = 1e-9 * scale;
+                while alpha <= scale {
+                    let mut t = *b;
+                    t.add(0.0, &Vector3::zeros(), &(perp * alpha));
+                    if t.valid_by(margin) {
+                        *b = t;
+                        break 'fill;
+                    }
+                    alpha *= 10.0;
                 }
-                alpha *= 10.0;
             }
         }
     }
