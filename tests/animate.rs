@@ -1,4 +1,5 @@
 //! `flexarm run --animate`: the GIF's frames, size bound and content.
+#![cfg(feature = "cli")] // runs the flexarm binary and draws GIFs
 
 use flexarm::output::animate::{self, AnimateOptions, View};
 use flexarm::scenario::{Scenario, runner};

@@ -15,6 +15,7 @@
 //!
 //! Rewrite the generated pages with `FLEXARM_BLESS=1 cargo test --release --test
 //! docs_reference`, then review the diff.
+#![cfg(feature = "cli")] // captures the --help of the flexarm binary
 
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};

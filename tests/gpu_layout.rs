@@ -1,6 +1,7 @@
 //! The typed host ↔ device structs against the kernel files: each WGSL declaration is the
 //! text its Rust twin generates, and naga's layout of the parsed kernel (size, member
 //! offsets and sizes) equals Rust's. No device needed.
+#![cfg(feature = "gpu")] // the WGSL structs of the GPU kernels
 
 use flexarm::batch::gpu::Dispatch;
 use flexarm::batch::gpu::layout::{GpuStruct, check_struct, naga_layout};
