@@ -21,7 +21,7 @@ fn root() -> &'static Path {
 /// Allocations during control periods 2 … end of a scenario's rollout (period 1 is the
 /// warm-up: the first measurement starts the sensor filters).
 fn closed_loop_allocations(file: &str, record: Recording) -> (usize, usize) {
-    let sc = Scenario::load(&root().join(file)).unwrap();
+    let sc = Scenario::load(root().join(file)).unwrap();
     let controller = runner::build_controller(&sc).unwrap();
     let sim = runner::build_simulator(&sc);
     let st = runner::initial_state(&sc, &sim);

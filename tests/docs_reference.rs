@@ -169,10 +169,9 @@ impl Doc {
             "object" => {
                 if let Some(ap) = s.get("additionalProperties")
                     && ap.is_object()
+                    && s.get("properties").is_none()
                 {
-                    if s.get("properties").is_none() {
-                        return format!("table of {} per name", self.type_name(ap));
-                    }
+                    return format!("table of {} per name", self.type_name(ap));
                 }
                 "table".into()
             }
@@ -679,8 +678,8 @@ fn page_keys(rel: &str, title: &str) -> BTreeSet<String> {
     let mut keys = BTreeSet::new();
     let mut inside = false;
     for line in text.lines() {
-        if line.starts_with("## ") {
-            inside = line[3..].trim().trim_matches('`') == title;
+        if let Some(heading) = line.strip_prefix("## ") {
+            inside = heading.trim().trim_matches('`') == title;
             continue;
         }
         if inside && line.starts_with("| `") {
@@ -702,7 +701,7 @@ fn listed(msg: &str, after: &str) -> BTreeSet<String> {
         .find(after)
         .unwrap_or_else(|| panic!("no \"{after}\" in the error: {msg}"));
     let rest = &msg[i + after.len()..];
-    let rest = rest.trim_start_matches(|c: char| c == ' ' || c == '(' || c == ':');
+    let rest = rest.trim_start_matches([' ', '(', ':']);
     let end = rest.find(')').unwrap_or(rest.len());
     rest[..end]
         .split(',')
@@ -730,9 +729,8 @@ fn sweep_error(body: &str) -> String {
         format!("base = {:?}\n{body}", base.to_string_lossy().into_owned()),
     )
     .unwrap();
-    let e = flexarm::batch::sweep::SweepSpec::load(&p)
-        .err()
-        .expect("the probe sweep must be refused");
+    let e =
+        flexarm::batch::sweep::SweepSpec::load(&p).expect_err("the probe sweep must be refused");
     e.to_string()
 }
 
@@ -797,9 +795,8 @@ fn tune_error(body: &str) -> String {
         format!("base = {:?}\n{body}", base.to_string_lossy().into_owned()),
     )
     .unwrap();
-    let e = flexarm::batch::tune::TuneSpec::load(&p)
-        .err()
-        .expect("the probe tune file must be refused");
+    let e =
+        flexarm::batch::tune::TuneSpec::load(&p).expect_err("the probe tune file must be refused");
     e.to_string()
 }
 

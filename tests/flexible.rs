@@ -429,7 +429,7 @@ fn controllers_run_on_flexible_arms() {
     use flexarm::scenario::{LinkEdit, Scenario};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     for name in ["tflfj_rigid", "tflfj_composite", "tflfj_swarm"] {
-        let base = Scenario::load(&root.join(format!("scenarios/{name}.toml"))).unwrap();
+        let base = Scenario::load(root.join(format!("scenarios/{name}.toml"))).unwrap();
         let variant = |edit: LinkEdit| {
             let mut spec = base.spec.clone();
             for l in ["link1", "link2"] {

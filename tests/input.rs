@@ -288,11 +288,7 @@ fn a_urdf_given_to_run_gets_a_hint() {
     let o = bin().arg("run").arg(&p).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     // The kind is told by the content, not the extension.
-    assert!(
-        text(&o).contains("this is a robot (URDF"),
-        "{}",
-        text(&o)
-    );
+    assert!(text(&o).contains("this is a robot (URDF"), "{}", text(&o));
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -14,7 +14,7 @@ fn root() -> PathBuf {
 }
 
 fn run_and_index(file: &str, duration: f64, tag: &str) -> (Vec<Value>, runner::RunResult) {
-    let sc = Scenario::load(&root().join("scenarios").join(file)).unwrap();
+    let sc = Scenario::load(root().join("scenarios").join(file)).unwrap();
     let mut spec = sc.spec.clone();
     spec.simulation.duration = duration;
     let sc = sc.with_spec(spec).unwrap();

@@ -267,7 +267,7 @@ fn tiny_tune_is_deterministic_beats_base_and_writes_outputs() {
         s["thesis"]
     );
     // best.toml is a scenario `flexarm run` accepts, with the best design in it.
-    let best = flexarm::scenario::Scenario::load(&a.join("best.toml")).unwrap();
+    let best = flexarm::scenario::Scenario::load(a.join("best.toml")).unwrap();
     let flexarm::scenario::ControllerSpec::Swarm {
         alpha,
         beta,

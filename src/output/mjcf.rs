@@ -156,12 +156,7 @@ impl OriginInertia {
         let e = SymmetricEigen::new(ic).eigenvalues;
         let (a, b, c) = (e[0], e[1], e[2]);
         let m = margin * (a.abs() + b.abs() + c.abs());
-        a > 1e-15
-            && b > 1e-15
-            && c > 1e-15
-            && a + b >= c + m
-            && a + c >= b + m
-            && b + c >= a + m
+        a > 1e-15 && b > 1e-15 && c > 1e-15 && a + b >= c + m && a + c >= b + m && b + c >= a + m
     }
 }
 

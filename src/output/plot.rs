@@ -310,8 +310,8 @@ pub(crate) fn ensure_font() -> Result<(), PlotError> {
     });
     if ok { Ok(()) } else { Err(PlotError::Font) }
 }
-#[cfg(feature = "plots")]
 
+#[cfg(feature = "plots")]
 fn draw_err<E: std::fmt::Display>(e: E) -> PlotError {
     PlotError::Draw(e.to_string())
 }
@@ -621,8 +621,8 @@ fn fmt_tick(v: f64, range: (f64, f64)) -> String {
         format!("{v:.decimals$}")
     }
 }
-#[cfg(feature = "plots")]
 
+#[cfg(feature = "plots")]
 fn draw_panel<DB: DrawingBackend>(
     cell: &DrawingArea<DB, Shift>,
     panel: &Panel,

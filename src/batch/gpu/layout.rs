@@ -80,9 +80,12 @@ gpu_struct! {
     }
 }
 
+/// A struct's byte layout: its size and its members' (name, offset, size), bytes.
+pub type StructLayout = (u32, Vec<(String, u32, u32)>);
+
 /// The byte layout naga gives the struct `name` of a WGSL module: its size and its members'
 /// (name, offset, size); None when the module has no such struct.
-pub fn naga_layout(module: &naga::Module, name: &str) -> Option<(u32, Vec<(String, u32, u32)>)> {
+pub fn naga_layout(module: &naga::Module, name: &str) -> Option<StructLayout> {
     let mut layouter = naga::proc::Layouter::default();
     layouter.update(module.to_ctx()).ok()?;
     module.types.iter().find_map(|(h, ty)| match &ty.inner {

@@ -121,7 +121,7 @@ fn rollout_block(r: &Rollout, dt: f64) -> PiezoRollout {
     };
     PiezoRollout {
         node: r.node as u32,
-        law: r.law.code() as u32,
+        law: r.law.code(),
         gain: r.gain as f32,
         delay: r.delay_samples as u32,
         v_max: vmax,
