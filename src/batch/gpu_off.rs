@@ -60,20 +60,7 @@ pub fn select_sized(
     }
 }
 
-/// The options of [`run_jobs_gpu`] (the same fields as with the `gpu` feature).
-#[derive(Debug, Clone, Default)]
-pub struct GpuJobOptions {
-    /// Threads that build the scenarios and controllers (None: all CPUs).
-    pub threads: Option<usize>,
-    /// Show a progress bar on stderr.
-    pub progress: bool,
-    /// When set to true, no new device batch is started.
-    pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
-    /// Text in front of the progress bar.
-    pub label: String,
-    /// Keep each rollout's trajectory every this many control instants.
-    pub trajectory_every: Option<usize>,
-}
+pub use super::job::GpuJobOptions;
 
 /// Runs jobs on a context (unreachable: there is no context).
 pub fn run_jobs_gpu(

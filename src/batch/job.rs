@@ -35,3 +35,18 @@ pub fn run_one(
 pub fn progress_bar(show: bool, len: u64, label: &str) -> crate::progress::Task {
     crate::progress::task(show, len, label)
 }
+
+/// How the GPU executor (`batch::gpu::run_jobs_gpu`) runs (the GPU executor's share of the batch engine's options).
+#[derive(Debug, Clone, Default)]
+pub struct GpuJobOptions {
+    /// Threads that build the scenarios and controllers (None: all CPUs).
+    pub threads: Option<usize>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+    /// When set to true, no new device batch is started.
+    pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// Text in front of the progress bar.
+    pub label: String,
+    /// Keep each rollout's trajectory every this many control instants.
+    pub trajectory_every: Option<usize>,
+}

@@ -816,20 +816,7 @@ fn record(shape: &pack::Shape, sc: &Scenario, st: &[f64], status: [u32; 3]) -> R
 /// blocks and lets a cancellation stop between batches).
 const JOBS_PER_BATCH: usize = 1 << 16;
 
-/// How [`run_jobs_gpu`] runs (the GPU executor's share of the batch engine's options).
-#[derive(Debug, Clone, Default)]
-pub struct GpuJobOptions {
-    /// Threads that build the scenarios and controllers (None: all CPUs).
-    pub threads: Option<usize>,
-    /// Show a progress bar on stderr.
-    pub progress: bool,
-    /// When set to true, no new device batch is started.
-    pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
-    /// Text in front of the progress bar.
-    pub label: String,
-    /// Keep each rollout's trajectory every this many control instants.
-    pub trajectory_every: Option<usize>,
-}
+pub use super::job::GpuJobOptions;
 
 /// The batch engine's `run_jobs` on the GPU: the scenarios and controllers are built on the CPU
 /// threads, the rollouts run on `ctx` in batches, and `on_done` is called in the order of
