@@ -687,7 +687,7 @@ fn flexible_builders_name_the_element_in_typed_errors() {
     assert!(
         matches!(
             e,
-            DynamicsError::NotPlanarChain { .. } | DynamicsError::Unsupported { .. }
+            DynamicsError::NotPlanarChain(_) | DynamicsError::Unsupported { .. }
         ),
         "{e:?}"
     );

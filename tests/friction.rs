@@ -782,7 +782,9 @@ fn bad_parameters_are_rejected() {
         edit(&mut s);
         let r = s.validate();
         println!("validate {what}: {r:?}");
-        let msg = r.expect_err(what);
+        let err = r.expect_err(what);
+        assert_eq!(err.attributes(), vec![attr.to_string()], "{what}");
+        let msg = err.to_string();
         // The message must start with the attribute's name (so "stiction" does not pass for
         // "stiction_neg" by accident, the name is followed by " =").
         assert!(

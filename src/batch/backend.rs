@@ -73,17 +73,7 @@ impl std::fmt::Display for AdapterInfo {
     }
 }
 
-/// A backend or precision name that is none of the allowed ones.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{what} '{value}': expected {expected}")]
-pub struct ParseChoiceError {
-    /// `backend` or `precision`.
-    pub what: &'static str,
-    /// The name given (lower-cased).
-    pub value: String,
-    /// The allowed names.
-    pub expected: &'static str,
-}
+pub use crate::error::ParseChoiceError;
 
 impl std::str::FromStr for Backend {
     type Err = ParseChoiceError;

@@ -251,7 +251,7 @@ impl CompiledModel {
                 return Err(DynamicsError::Variant {
                     variant: variant.name(),
                     robot: model.name.clone(),
-                    reason,
+                    reason: reason.to_string(),
                 });
             }
             (_, Err(_)) => Kinematics::Tree(Tree::new(&model, variant == RotorCoupling::Full)),
@@ -369,7 +369,7 @@ impl CompiledModel {
         integrator: Integrator,
         dt: f64,
         layout: Layout,
-        planar: Result<PlanarFast, String>,
+        planar: Result<PlanarFast, NotPlanar>,
     ) -> Result<CompiledModel, DynamicsError> {
         let err = |reason: String| DynamicsError::Variant {
             variant: variant.name(),
@@ -1121,26 +1121,59 @@ pub(crate) fn cholesky_solve_lanes<L: Lane>(l: &[L], n: usize, b: &mut [L]) {
     }
 }
 
+/// Why a model is not a planar serial chain of revolute joints about parallel axes (the
+/// chain of the planar closed form, thesis ch.3 eq.29, and of the flexible-link model).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NotPlanar {
+    /// The model has no movable joint.
+    #[error("the model has no movable joint")]
+    NoJoint,
+    /// The joints branch.
+    #[error("the thesis variant needs a serial chain")]
+    NotSerial,
+    /// A joint is not revolute.
+    #[error("joint '{joint}' is not revolute")]
+    NotRevolute {
+        /// The URDF joint name.
+        joint: String,
+    },
+    /// A joint's parent is not the joint before it.
+    #[error("joint '{joint}' does not follow joint {previous}")]
+    OutOfOrder {
+        /// The URDF joint name.
+        joint: String,
+        /// Index of the joint it should follow.
+        previous: usize,
+    },
+    /// A joint's axis is not parallel to the first joint's.
+    #[error("joint '{joint}' axis is not parallel to the first joint axis")]
+    AxisNotParallel {
+        /// The URDF joint name.
+        joint: String,
+    },
+}
+
 /// The planar fast path's parameters, or why the model is not a planar serial chain of
 /// revolute joints with parallel axes.
-pub(crate) fn planar_params(model: &Model) -> Result<PlanarFast, String> {
+pub(crate) fn planar_params(model: &Model) -> Result<PlanarFast, NotPlanar> {
     let n = model.n_links();
     if n == 0 {
-        return Err("the model has no movable joint".into());
+        return Err(NotPlanar::NoJoint);
     }
     if !model.is_serial_chain() {
-        return Err("the thesis variant needs a serial chain".into());
+        return Err(NotPlanar::NotSerial);
     }
     for (i, j) in model.joints.iter().enumerate() {
         if j.kind != JointKind::Revolute {
-            return Err(format!("joint '{}' is not revolute", j.name));
+            return Err(NotPlanar::NotRevolute {
+                joint: j.name.clone(),
+            });
         }
         if i > 0 && j.parent != Some(i - 1) {
-            return Err(format!(
-                "joint '{}' does not follow joint {}",
-                j.name,
-                i - 1
-            ));
+            return Err(NotPlanar::OutOfOrder {
+                joint: j.name.clone(),
+                previous: i - 1,
+            });
         }
     }
     let q0 = vec![0.0; n];
@@ -1151,10 +1184,9 @@ pub(crate) fn planar_params(model: &Model) -> Result<PlanarFast, String> {
     for i in 0..n {
         let d = axis_w(i).dot(&nrm);
         if (d.abs() - 1.0).abs() > 1e-9 {
-            return Err(format!(
-                "joint '{}' axis is not parallel to the first joint axis",
-                model.joints[i].name
-            ));
+            return Err(NotPlanar::AxisNotParallel {
+                joint: model.joints[i].name.clone(),
+            });
         }
         sign.push(d.signum());
     }

@@ -662,7 +662,7 @@ impl FlexChain {
             return Ok(None);
         }
         let planar = super::compiled::planar_params(model)
-            .map_err(|reason| DynamicsError::NotPlanarChain { reason })?;
+            ?;
         FlexChain::new(model, &planar, &Layout::of(model)).map(Some)
     }
 
@@ -1076,7 +1076,7 @@ pub fn ffr_spec(
     use super::beam::fe::{BeamSegment, PointMass};
     use super::beam::ffr::{FfrArmSpec, FfrJoint, FfrLink};
     let planar = super::compiled::planar_params(model)
-        .map_err(|reason| DynamicsError::NotPlanarChain { reason })?;
+        ?;
     let joint = |name: &str, reason: &str| DynamicsError::Unsupported {
         element: "joint",
         name: name.to_string(),

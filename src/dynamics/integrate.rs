@@ -53,7 +53,7 @@ impl std::fmt::Display for Integrator {
 }
 
 impl std::str::FromStr for Integrator {
-    type Err = String;
+    type Err = crate::error::ParseChoiceError;
     /// `rk4` or `semi_implicit_euler` (the names of [`Integrator::name`]).
     ///
     /// ```
@@ -62,11 +62,15 @@ impl std::str::FromStr for Integrator {
     /// assert_eq!(Integrator::SemiImplicitEuler.to_string(), "semi_implicit_euler");
     /// assert!("euler".parse::<Integrator>().is_err());
     /// ```
-    fn from_str(s: &str) -> Result<Integrator, String> {
+    fn from_str(s: &str) -> Result<Integrator, Self::Err> {
         Integrator::ALL
             .into_iter()
             .find(|v| v.name() == s.trim())
-            .ok_or_else(|| format!("integrator '{s}': expected rk4 or semi_implicit_euler"))
+            .ok_or_else(|| crate::error::ParseChoiceError {
+                what: "integrator",
+                value: s.to_string(),
+                expected: "rk4 or semi_implicit_euler",
+            })
     }
 }
 

@@ -68,15 +68,15 @@ impl std::fmt::Display for RotorCoupling {
 }
 
 impl std::str::FromStr for RotorCoupling {
-    type Err = String;
+    type Err = crate::error::ParseChoiceError;
     /// `reduced`, `full` or `thesis` (the names of [`RotorCoupling::name`]).
     ///
     /// ```
     /// use flexarm::prelude::*;
     /// assert_eq!("full".parse::<RotorCoupling>(), Ok(RotorCoupling::Full));
-    /// assert!("fully".parse::<RotorCoupling>().unwrap_err().contains("'fully'"));
+    /// assert!("fully".parse::<RotorCoupling>().unwrap_err().to_string().contains("'fully'"));
     /// ```
-    fn from_str(s: &str) -> Result<RotorCoupling, String> {
+    fn from_str(s: &str) -> Result<RotorCoupling, Self::Err> {
         [
             RotorCoupling::Reduced,
             RotorCoupling::Full,
@@ -84,7 +84,11 @@ impl std::str::FromStr for RotorCoupling {
         ]
         .into_iter()
         .find(|v| v.name() == s.trim())
-        .ok_or_else(|| format!("rotor coupling '{s}': expected one of reduced, full, thesis"))
+        .ok_or_else(|| crate::error::ParseChoiceError {
+            what: "rotor coupling",
+            value: s.to_string(),
+            expected: "one of reduced, full, thesis",
+        })
     }
 }
 
@@ -104,11 +108,8 @@ pub enum DynamicsError {
     },
     /// The model is not the serial chain of revolute joints about parallel axes that the
     /// planar closed form (and so the flexible-link model) needs.
-    #[error("{reason}")]
-    NotPlanarChain {
-        /// Which joint or property breaks it.
-        reason: String,
-    },
+    #[error(transparent)]
+    NotPlanarChain(#[from] compiled::NotPlanar),
     /// A numerical step of building the model failed (an eigenproblem, a factorization).
     #[error("{what}: {reason}")]
     Numerical {
@@ -180,7 +181,7 @@ impl Dynamics {
                 PlanarChain::new(&model).map_err(|reason| DynamicsError::Variant {
                     variant: variant.name(),
                     robot: model.name.clone(),
-                    reason,
+                    reason: reason.to_string(),
                 })?,
             )
         } else {

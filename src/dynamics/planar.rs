@@ -49,7 +49,7 @@ fn rot2(phi: f64, u: &Vector2<f64>) -> Vector2<f64> {
 impl PlanarChain {
     /// Extracts the planar chain; errors when the model is not a planar serial chain of
     /// revolute joints with parallel axes.
-    pub fn new(model: &Model) -> Result<PlanarChain, String> {
+    pub fn new(model: &Model) -> Result<PlanarChain, crate::dynamics::compiled::NotPlanar> {
         let p = crate::dynamics::compiled::planar_params(model)?;
         let n = p.n;
         let a = DMatrix::from_row_slice(n, n, &p.a);

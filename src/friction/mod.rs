@@ -128,6 +128,63 @@ pub fn preset(name: &str) -> Option<FrictionSpec> {
 /// Names of the presets accepted by [`preset`].
 pub const PRESET_NAMES: [&str; 3] = ["trlfj_shoulder", "trlfj_elbow", "srlfj"];
 
+/// A friction parameter out of range ([`FrictionSpec::validate`]): the attribute (as the
+/// URDF and scenario files spell it) and its value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FrictionError {
+    /// Not a finite number.
+    #[error("{attribute} = {value} is not a finite number")]
+    NotFinite {
+        /// Attribute name (`coulomb`, `viscous_neg`, `sigma0`, …).
+        attribute: String,
+        /// Its value.
+        value: f64,
+    },
+    /// Must be > 0.
+    #[error("{attribute} = {value} must be > 0")]
+    NotPositive {
+        /// Attribute name.
+        attribute: String,
+        /// Its value.
+        value: f64,
+    },
+    /// Must be ≥ 0.
+    #[error("{attribute} = {value} must be ≥ 0")]
+    Negative {
+        /// Attribute name.
+        attribute: String,
+        /// Its value.
+        value: f64,
+    },
+    /// LuGre's g(v) would vanish (thesis ch.2 eq.4): neither level is > 0 on one branch.
+    #[error(
+        "LuGre needs stiction{suffix} or coulomb{suffix} > 0 (g(v) > 0), got \
+         stiction{suffix} = {stiction} and coulomb{suffix} = {coulomb}"
+    )]
+    NoLugreLevel {
+        /// Branch: "" (positive velocities) or "_neg".
+        suffix: &'static str,
+        /// The branch's stiction level, N·m.
+        stiction: f64,
+        /// The branch's Coulomb level, N·m.
+        coulomb: f64,
+    },
+}
+
+impl FrictionError {
+    /// The attribute(s) the error is about, as the files spell them.
+    pub fn attributes(&self) -> Vec<String> {
+        match self {
+            FrictionError::NotFinite { attribute, .. }
+            | FrictionError::NotPositive { attribute, .. }
+            | FrictionError::Negative { attribute, .. } => vec![attribute.clone()],
+            FrictionError::NoLugreLevel { suffix, .. } => {
+                vec![format!("stiction{suffix}"), format!("coulomb{suffix}")]
+            }
+        }
+    }
+}
+
 impl FrictionSpec {
     /// A plain Coulomb + viscous spec (symmetric), e.g. from URDF `<dynamics friction>`.
     pub fn coulomb_viscous(coulomb: f64, viscous: f64) -> FrictionSpec {
@@ -148,16 +205,36 @@ impl FrictionSpec {
     }
 
     /// Checks every parameter; the error names the offending attribute and value.
-    pub fn validate(&self) -> Result<(), String> {
-        let check = |name: &str, v: f64, positive: bool| -> Result<(), String> {
+    ///
+    /// ```
+    /// use flexarm::friction::{FrictionSpec, FrictionError};
+    /// let mut f = FrictionSpec::coulomb_viscous(0.1, 0.01);
+    /// f.positive.viscous = -1.0;
+    /// assert_eq!(
+    ///     f.validate(),
+    ///     Err(FrictionError::Negative { attribute: "viscous".into(), value: -1.0 })
+    /// );
+    /// ```
+    pub fn validate(&self) -> Result<(), FrictionError> {
+        let check = |name: &str, v: f64, positive: bool| -> Result<(), FrictionError> {
+            let attribute = name.to_string();
             if !v.is_finite() {
-                return Err(format!("{name} = {v} is not a finite number"));
+                return Err(FrictionError::NotFinite {
+                    attribute,
+                    value: v,
+                });
             }
             if positive && v <= 0.0 {
-                return Err(format!("{name} = {v} must be > 0"));
+                return Err(FrictionError::NotPositive {
+                    attribute,
+                    value: v,
+                });
             }
             if v < 0.0 {
-                return Err(format!("{name} = {v} must be ≥ 0"));
+                return Err(FrictionError::Negative {
+                    attribute,
+                    value: v,
+                });
             }
             Ok(())
         };
@@ -182,11 +259,11 @@ impl FrictionSpec {
             }
             for (suffix, br) in [("", &self.positive), ("_neg", &self.negative)] {
                 if br.stiction.max(br.coulomb) <= 0.0 {
-                    return Err(format!(
-                        "LuGre needs stiction{suffix} or coulomb{suffix} > 0 (g(v) > 0), got \
-                         stiction{suffix} = {} and coulomb{suffix} = {}",
-                        br.stiction, br.coulomb
-                    ));
+                    return Err(FrictionError::NoLugreLevel {
+                        suffix,
+                        stiction: br.stiction,
+                        coulomb: br.coulomb,
+                    });
                 }
             }
         }

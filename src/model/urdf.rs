@@ -904,19 +904,8 @@ impl<'a> Loader<'a> {
             let p = se.unwrap_or(spec.positive.stiction);
             spec.stiction_end = Some((p, sen.unwrap_or(p)));
         }
-        spec.validate().map_err(|msg| {
-            // The attribute(s) the message is about: the attribute names it mentions, in order
-            // (e.g. "sigma0 = 0 must be > 0", "LuGre needs stiction or coulomb > 0 …").
-            let mut attrs: Vec<&str> = Vec::new();
-            for w in msg.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')) {
-                if let Some(a) = FRICTION_ATTRS.iter().find(|a| **a == w)
-                    && !attrs.contains(a)
-                {
-                    attrs.push(a);
-                }
-            }
-            self.invalid(e, &attrs.join(", "), msg)
-        })?;
+        spec.validate()
+            .map_err(|err| self.invalid(e, &err.attributes().join(", "), err.to_string()))?;
         Ok(spec)
     }
 

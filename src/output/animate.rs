@@ -29,15 +29,19 @@ pub enum View {
 }
 
 impl std::str::FromStr for View {
-    type Err = String;
+    type Err = crate::error::ParseChoiceError;
     /// `x`, `y`, `z` or `iso`.
-    fn from_str(s: &str) -> Result<View, String> {
+    fn from_str(s: &str) -> Result<View, Self::Err> {
         match s {
             "x" => Ok(View::X),
             "y" => Ok(View::Y),
             "z" => Ok(View::Z),
             "iso" => Ok(View::Iso),
-            _ => Err(format!("view '{s}': expected x, y, z or iso")),
+            _ => Err(crate::error::ParseChoiceError {
+                what: "view",
+                value: s.to_string(),
+                expected: "x, y, z or iso",
+            }),
         }
     }
 }

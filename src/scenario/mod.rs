@@ -224,7 +224,7 @@ impl Scenario {
             key: key.to_string(),
             message,
         };
-        check_name(&spec.name).map_err(|m| inv("name", m))?;
+        check_name(&spec.name).map_err(|m| inv("name", m.to_string()))?;
         let model = apply_robot_edits(&model, &spec.robot_edits, "robot_edits")
             .map_err(|(k, m)| inv(&k, m))?;
         let sim = &spec.simulation;
@@ -519,7 +519,7 @@ impl Scenario {
             let base = model.joints[j].friction;
             let spec_j = override_magnitudes(o)
                 .and_then(|_| o.apply(base))
-                .map_err(|e| inv(&format!("plant.true_friction.{name}"), e))?;
+                .map_err(|e| inv(&format!("plant.true_friction.{name}"), e.to_string()))?;
             model = model.with_joints_edited(|i, jt| {
                 if i == j {
                     jt.friction = Some(spec_j);
@@ -540,7 +540,7 @@ impl Scenario {
                              give the assumed friction explicitly, e.g. preset = \"…\")"
                         )
                     } else {
-                        e
+                        e.to_string()
                     };
                     inv(&format!("plant.model_friction.{}", jt.name), why)
                 })?),
@@ -619,7 +619,7 @@ impl Scenario {
 
 /// Every number of a friction override at most [`urdf::MAX_MAGNITUDE`] (as in the URDF),
 /// checked before the override is applied so that the message names the value.
-fn override_magnitudes(o: &FrictionOverride) -> Result<(), String> {
+fn override_magnitudes(o: &FrictionOverride) -> Result<(), spec::FrictionOverrideError> {
     let vals = [
         ("scale", o.scale),
         ("stiction", o.stiction),
@@ -639,11 +639,10 @@ fn override_magnitudes(o: &FrictionOverride) -> Result<(), String> {
         if let Some(v) = v
             && v.abs() > urdf::MAX_MAGNITUDE
         {
-            return Err(format!(
-                "{k}: {} is beyond {:e} in magnitude: not a physical value",
-                num(v),
-                urdf::MAX_MAGNITUDE
-            ));
+            return Err(spec::FrictionOverrideError::TooLarge {
+                key: k,
+                value: v,
+            });
         }
     }
     Ok(())
@@ -852,30 +851,62 @@ pub fn read_toml_file(path: &Path) -> Result<String, ScenarioError> {
 /// A scenario's `name` is used as a directory name under the output folder: it must be one
 /// plain path component (no `/`, `\\`, `..`, `.`, leading dot, control characters; 1–100
 /// characters). The error says why.
-pub fn check_name(name: &str) -> Result<(), String> {
+pub fn check_name(name: &str) -> Result<(), NameError> {
     use crate::model::input::shorten;
     if name.trim().is_empty() {
-        return Err("the name is empty (it names the output directory)".into());
+        return Err(NameError::Empty);
     }
     if name.chars().count() > 100 {
-        return Err(format!("'{}' is longer than 100 characters", shorten(name)));
+        return Err(NameError::TooLong {
+            name: shorten(name),
+        });
     }
     if name == "." || name == ".." || name.starts_with('.') {
-        return Err(format!(
-            "'{name}' must not start with '.' (it names a directory under --out)"
-        ));
+        return Err(NameError::LeadingDot {
+            name: name.to_string(),
+        });
     }
     if let Some(c) = name
         .chars()
         .find(|c| matches!(c, '/' | '\\' | ':') || c.is_control())
     {
-        return Err(format!(
-            "'{}' contains {c:?}: the name must be a single directory name (letters, \
-             digits, '_', '-', '.', spaces)",
-            shorten(name)
-        ));
+        return Err(NameError::Separator {
+            name: shorten(name),
+            char: c,
+        });
     }
     Ok(())
+}
+
+/// Why a scenario `name` cannot name its output directory ([`check_name`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NameError {
+    /// Empty or blank.
+    #[error("the name is empty (it names the output directory)")]
+    Empty,
+    /// Over 100 characters.
+    #[error("'{name}' is longer than 100 characters")]
+    TooLong {
+        /// The name (shortened).
+        name: String,
+    },
+    /// `.`, `..` or a leading dot.
+    #[error("'{name}' must not start with '.' (it names a directory under --out)")]
+    LeadingDot {
+        /// The name.
+        name: String,
+    },
+    /// A path separator, `:` or a control character.
+    #[error(
+        "'{name}' contains {char:?}: the name must be a single directory name (letters, \
+         digits, '_', '-', '.', spaces)"
+    )]
+    Separator {
+        /// The name (shortened).
+        name: String,
+        /// The character.
+        char: char,
+    },
 }
 
 /// Parses scenario TOML text (`file` names it in errors; the parser's quote of the offending

@@ -63,18 +63,41 @@ pub enum OverrideError {
         source: ParamError,
     },
     /// A string or boolean that cannot be set at its key.
-    #[error("{file}: --set {key}: {message}")]
+    #[error("{file}: --set {key}: {why}")]
     Literal {
         /// The scenario file.
         file: String,
         /// The dotted key.
         key: String,
         /// What is in the way.
-        message: String,
+        why: LiteralError,
     },
     /// The scenario (with the overrides) does not validate.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
+}
+
+/// What is in the way of a string or boolean `--set` ([`OverrideError::Literal`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LiteralError {
+    /// A segment of the dotted key holds a value, not a table.
+    #[error("'{segment}' is not a table")]
+    NotATable {
+        /// The segment.
+        segment: String,
+    },
+    /// The key names a table.
+    #[error("'{key}' is a table, not a value")]
+    IsTable {
+        /// The last segment.
+        key: String,
+    },
+    /// The key holds a number: the value given is not one.
+    #[error("'{value}' is not a number")]
+    IsNumber {
+        /// The value given (shortened).
+        value: String,
+    },
 }
 
 /// Loads the scenario at `scenario` (None: the built-in one, [`Scenario::builtin`], which
@@ -141,10 +164,10 @@ pub fn load_with_overrides(
             })?;
     }
     for (k, v) in &literal {
-        set_literal(&mut base.table, k, v.clone()).map_err(|message| OverrideError::Literal {
+        set_literal(&mut base.table, k, v.clone()).map_err(|why| OverrideError::Literal {
             file: path.display().to_string(),
             key: k.clone(),
-            message,
+            why,
         })?;
     }
     base.scenario_with(&values).map_err(|e| match e {
@@ -166,7 +189,7 @@ pub fn load_with_overrides(
 /// Sets the string or boolean `v` at the dotted key `k` of a scenario table (tables on the way
 /// are created); refuses to replace a table or a number (numbers go through the sweep paths).
 /// The error says what is in the way.
-fn set_literal(t: &mut toml::Table, k: &str, v: toml::Value) -> Result<(), String> {
+fn set_literal(t: &mut toml::Table, k: &str, v: toml::Value) -> Result<(), LiteralError> {
     let mut segs: Vec<&str> = k.split('.').collect();
     let last = segs.pop().unwrap_or_default();
     let mut cur = t;
@@ -175,13 +198,17 @@ fn set_literal(t: &mut toml::Table, k: &str, v: toml::Value) -> Result<(), Strin
             .entry(s.to_string())
             .or_insert_with(|| toml::Value::Table(Default::default()))
             .as_table_mut()
-            .ok_or_else(|| format!("'{s}' is not a table"))?;
+            .ok_or_else(|| LiteralError::NotATable {
+                segment: s.to_string(),
+            })?;
     }
     match cur.get(last) {
-        Some(toml::Value::Table(_)) => Err(format!("'{last}' is a table, not a value")),
-        Some(toml::Value::Integer(_) | toml::Value::Float(_)) => {
-            Err(format!("'{}' is not a number", shorten(&v.to_string())))
-        }
+        Some(toml::Value::Table(_)) => Err(LiteralError::IsTable {
+            key: last.to_string(),
+        }),
+        Some(toml::Value::Integer(_) | toml::Value::Float(_)) => Err(LiteralError::IsNumber {
+            value: shorten(&v.to_string()),
+        }),
         _ => {
             cur.insert(last.to_string(), v);
             Ok(())

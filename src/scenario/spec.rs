@@ -352,26 +352,24 @@ pub struct FrictionOverride {
 
 impl FrictionOverride {
     /// Applies the changes to `base` (None: no friction so far); the error names the key.
-    pub fn apply(&self, base: Option<FrictionSpec>) -> Result<FrictionSpec, String> {
+    pub fn apply(&self, base: Option<FrictionSpec>) -> Result<FrictionSpec, FrictionOverrideError> {
         let mut spec = match (&self.preset, base) {
-            (Some(p), _) => friction::preset(p).ok_or_else(|| {
-                format!(
-                    "preset: unknown preset '{p}' (known: {})",
-                    friction::PRESET_NAMES.join(", ")
-                )
-            })?,
+            (Some(p), _) => {
+                friction::preset(p).ok_or_else(|| FrictionOverrideError::UnknownPreset {
+                    preset: p.clone(),
+                })?
+            }
             (None, Some(b)) => b,
             (None, None) => {
-                let c = self.coulomb.ok_or(
-                    "the joint has no friction to modify: give a preset, or at least coulomb",
-                )?;
+                let c = self.coulomb.ok_or(FrictionOverrideError::NoBase)?;
                 FrictionSpec::coulomb_viscous(c, self.viscous.unwrap_or(0.0))
             }
         };
         if let Some(m) = &self.model {
-            spec.kind = FrictionKind::parse(m).ok_or_else(|| {
-                format!("model: unknown friction model '{m}' (lugre, stribeck, coulomb_viscous)")
-            })?;
+            spec.kind =
+                FrictionKind::parse(m).ok_or_else(|| FrictionOverrideError::UnknownModel {
+                    model: m.clone(),
+                })?;
         }
         let set = |dst: &mut f64, v: Option<f64>| {
             if let Some(v) = v {
@@ -397,7 +395,7 @@ impl FrictionOverride {
         }
         if let Some(k) = self.scale {
             if !(k.is_finite() && k >= 0.0) {
-                return Err(format!("scale: {k} must be a finite factor ≥ 0"));
+                return Err(FrictionOverrideError::BadScale { scale: k });
             }
             for b in [&mut spec.positive, &mut spec.negative] {
                 b.stiction *= k;
@@ -409,6 +407,48 @@ impl FrictionOverride {
         spec.validate()?;
         Ok(spec)
     }
+}
+
+/// Why a friction override ([`FrictionOverride::apply`]) does not apply; the message starts
+/// with the key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FrictionOverrideError {
+    /// `preset` names no preset.
+    #[error("preset: unknown preset '{preset}' (known: {known})", known = friction::PRESET_NAMES.join(", "))]
+    UnknownPreset {
+        /// The name given.
+        preset: String,
+    },
+    /// Neither a preset nor a base friction nor `coulomb`.
+    #[error("the joint has no friction to modify: give a preset, or at least coulomb")]
+    NoBase,
+    /// `model` names no friction law.
+    #[error("model: unknown friction model '{model}' (lugre, stribeck, coulomb_viscous)")]
+    UnknownModel {
+        /// The name given.
+        model: String,
+    },
+    /// `scale` is negative or not finite.
+    #[error("scale: {scale} must be a finite factor ≥ 0")]
+    BadScale {
+        /// The factor given.
+        scale: f64,
+    },
+    /// A number beyond [`crate::model::urdf::MAX_MAGNITUDE`] in magnitude.
+    #[error(
+        "{key}: {shown} is beyond {max:e} in magnitude: not a physical value",
+        shown = crate::model::input::num(*value),
+        max = crate::model::urdf::MAX_MAGNITUDE
+    )]
+    TooLarge {
+        /// The key.
+        key: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The friction that results is out of range.
+    #[error(transparent)]
+    Friction(#[from] friction::FrictionError),
 }
 
 /// Plant friction selection.
