@@ -941,12 +941,25 @@ fn unsupported_refused_on_gpu_and_cpu_on_auto() {
     let sc = assemble(text, &urdf_text);
     let c = build_controller(&sc).unwrap();
     let e = gpu_supported(&sc, &c).unwrap_err();
+    assert_eq!(
+        e,
+        flexarm::batch::backend::GpuUnsupported::TooManyJoints {
+            robot: sc.model.name.clone(),
+            joints: 9,
+            max: MAX_JOINTS
+        }
+    );
+    let e = e.to_string();
     assert!(
         e.contains(&format!("at most {MAX_JOINTS} joints")) && e.contains("has 9"),
         "{e}"
     );
     let e = select(Backend::Gpu, &sc, &c, false).unwrap_err();
-    assert!(e.starts_with("--backend gpu: "), "{e}");
+    assert!(
+        matches!(e, flexarm::batch::gpu::GpuError::Refused(_)),
+        "{e:?}"
+    );
+    assert!(e.to_string().starts_with("--backend gpu: "), "{e}");
     assert!(select(Backend::Auto, &sc, &c, false).unwrap().is_none());
     assert!(select(Backend::Cpu, &sc, &c, false).unwrap().is_none());
     // A supported scenario asking for trajectories runs on the device (they are recorded

@@ -53,9 +53,15 @@ fn the_check_finds_a_misaligned_member_and_a_changed_declaration() {
         "naga aligns vec4 to 16 bytes"
     );
     let e = check_struct::<Misaligned>(&src, "t.wgsl").unwrap_err();
-    assert!(e.contains("32 bytes in WGSL, 20 in Rust"), "{e}");
-    let e = check_struct::<Dispatch>(&src, "t.wgsl").unwrap_err();
-    assert!(e.contains("declaration of struct Dispatch"), "{e}");
+    assert_eq!((e.file.as_str(), e.name), ("t.wgsl", "Misaligned"));
+    assert_eq!(e.what, "32 bytes in WGSL, 20 in Rust");
+    let e = check_struct::<Dispatch>(&src, "t.wgsl")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("t.wgsl: struct Dispatch: the declaration differs"),
+        "{e}"
+    );
     let ok = format!(
         "{}\n@group(0) @binding(0) var<uniform> u: Dispatch;\n",
         Dispatch::wgsl()

@@ -4,7 +4,7 @@
 #![cfg(feature = "cli")]
 
 use flexarm::batch::aggregate::{Robust, aggregate, pareto_front};
-use flexarm::batch::montecarlo::{Distribution, parse_distribution, sample_values};
+use flexarm::batch::montecarlo::{Distribution, McError, parse_distribution, sample_values};
 use flexarm::batch::params::{BaseScenario, ParamPath};
 use flexarm::batch::rollout::{objective, run_rollout};
 use flexarm::batch::sweep::{Shard, SweepOptions, SweepSpec, merge, run_sweep};
@@ -537,14 +537,49 @@ fn monte_carlo_values_are_reproducible_from_the_seed_and_differ_between_samples(
         "mean {}",
         sum / 400.0
     );
-    for (bad, needle) in [
-        ("{ normal = { mean = 1.0, std = -0.1 } }", "negative"),
-        ("{ uniform = [2.0, 1.0] }", "reversed"),
-        ("{ uniform_scale = [1.0] }", "[lo, hi]"),
-        ("{ gamma = [1.0, 2.0] }", "unknown distribution"),
-        ("{ normal = { mean = 1.0 } }", "mean and std"),
+    let key = || "key.x".to_string();
+    for (bad, needle, want) in [
+        (
+            "{ normal = { mean = 1.0, std = -0.1 } }",
+            "negative",
+            McError::NegativeStd {
+                key: key(),
+                std: -0.1,
+            },
+        ),
+        (
+            "{ uniform = [2.0, 1.0] }",
+            "reversed",
+            McError::Reversed {
+                key: "key.x.uniform".into(),
+                lo: 2.0,
+                hi: 1.0,
+            },
+        ),
+        (
+            "{ uniform_scale = [1.0] }",
+            "[lo, hi]",
+            McError::NotRange {
+                key: "key.x.uniform_scale".into(),
+            },
+        ),
+        (
+            "{ gamma = [1.0, 2.0] }",
+            "unknown distribution",
+            McError::UnknownKind {
+                key: key(),
+                kind: "gamma".into(),
+            },
+        ),
+        (
+            "{ normal = { mean = 1.0 } }",
+            "mean and std",
+            McError::NormalMoments { key: key() },
+        ),
     ] {
         let e = parse_distribution(&v(bad), "key.x").unwrap_err();
+        assert_eq!(e, want, "{bad}");
+        let e = e.to_string();
         assert!(e.contains("key.x") && e.contains(needle), "{e}");
     }
 }

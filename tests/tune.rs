@@ -103,7 +103,7 @@ fn bounded_var_validation_and_reflection() {
         (BoundedVar { x0: 3.0, ..ok }, "outside"),
         (BoundedVar { sigma0: 0.0, ..ok }, "sigma0"),
     ] {
-        let e = v.validate().unwrap_err();
+        let e = v.validate().unwrap_err().to_string();
         assert!(e.contains(what), "{e}");
     }
     // y = 0.25 → 0.5, y = 1.25 → mirrored at hi → 1.5, y = −0.25 → mirrored at lo → 0.5.

@@ -518,7 +518,8 @@ pub fn batch(
             &c,
             false,
             Some(steps),
-        )?
+        )
+        .map_err(flexarm::Error::from)?
     };
     let used = if ctx.is_some() { "gpu" } else { "cpu" };
     let opts = ExecOptions {
@@ -652,7 +653,8 @@ pub fn sweep(
             &c,
             spec.trajectory_every.is_some(),
             Some(steps),
-        )?
+        )
+        .map_err(flexarm::Error::from)?
     };
     let opts = SweepOptions {
         out,

@@ -173,6 +173,110 @@ pub enum GpuError {
     /// flexarm was built without the `gpu` feature.
     #[error("flexarm was built without the `gpu` feature (no GPU backend)")]
     NotBuilt,
+    /// `--backend gpu` cannot be honoured (the reason: no device, or a rollout the kernels
+    /// do not support).
+    #[error("--backend gpu: {0}")]
+    Refused(Box<GpuError>),
+    /// The kernels do not implement this rollout.
+    #[error(transparent)]
+    Unsupported(#[from] GpuUnsupported),
+    /// A kernel's source could not be produced, or does not compile or validate.
+    #[error("{kernel} GPU kernel {stage}: {message}")]
+    Kernel {
+        /// The kernel's label (`rollout-f32`, `piezo-f64`, …).
+        kernel: String,
+        /// `does not compile`, `does not validate`, `source` (generation failed).
+        stage: &'static str,
+        /// naga's diagnostic, with the source line.
+        message: String,
+    },
+    /// The kernel dump folder (`--dump-kernels`) could not be written.
+    #[error("kernel dump {file}: {message}")]
+    Dump {
+        /// The file.
+        file: String,
+        /// The I/O error.
+        message: String,
+    },
+    /// The device was lost or failed while running.
+    #[error("GPU device: {message}")]
+    Lost {
+        /// wgpu's error.
+        message: String,
+    },
+    /// A buffer could not be mapped back to the host.
+    #[error("GPU read back: {message}")]
+    ReadBack {
+        /// wgpu's error.
+        message: String,
+    },
+    /// A rollout's recorded trajectory exceeds the device's buffer limit.
+    #[error(
+        "the rollout's trajectory ({rows} rows of {row} floats) exceeds the device's buffer \
+         limit ({limit_bytes} bytes); record it every more control instants"
+    )]
+    TrajectoryTooLarge {
+        /// Rows recorded.
+        rows: usize,
+        /// Floats per row.
+        row: usize,
+        /// The device's limit, bytes.
+        limit_bytes: u64,
+    },
+    /// The desired-motion tables of one chunk exceed the device's storage buffer limit.
+    #[error(
+        "the tables of {motions} distinct desired motions exceed the device's storage buffer \
+         limit ({limit_bytes} bytes)"
+    )]
+    TablesTooLarge {
+        /// Distinct desired motions in the chunk.
+        motions: usize,
+        /// The device's limit, bytes.
+        limit_bytes: u64,
+    },
+    /// The driver cut a rollout's step loop short (a software rasterizer's loop limit).
+    #[error(
+        "the GPU driver cut the rollout's step loop short (a software rasterizer's loop \
+         limit); run it on the CPU"
+    )]
+    LoopCut,
+    /// A batch whose device run failed earlier did not run this rollout.
+    #[error("not run")]
+    NotRun,
+}
+
+/// Why the GPU kernels do not implement a rollout ([`super::gpu::gpu_supported`]): the check
+/// behind `--backend gpu` (refused) and `--backend auto` (the CPU runs it).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum GpuUnsupported {
+    /// More joints than the kernels' chains take.
+    #[error("the GPU kernels take chains of at most {max} joints; '{robot}' has {joints}")]
+    TooManyJoints {
+        /// The robot.
+        robot: String,
+        /// Its joints.
+        joints: usize,
+        /// The kernels' limit.
+        max: usize,
+    },
+    /// Flexible links (the assumed-modes path is CPU-only).
+    #[error(
+        "'{robot}' has flexible links: the GPU kernels implement rigid links on compliant \
+         joints only (the assumed-modes path runs on the CPU)"
+    )]
+    FlexibleLinks {
+        /// The robot.
+        robot: String,
+    },
+    /// A model-based controller without a desired motion for every joint.
+    #[error(
+        "model-based controllers run on the GPU only with a desired motion for every joint \
+         (their feed-forward is tabulated on the CPU)"
+    )]
+    NoFeedForward,
+    /// The swarm controller's tip frame is not the scenario's.
+    #[error("the swarm controller's tip frame differs from the scenario's")]
+    TipFrame,
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! The charts of a sweep (heat maps, line plots, histograms, Pareto front) from its rows,
 //! drawn with the generic charts of [`crate::output`].
 
-use super::sweep::{PointStats, SweepSpec};
+use super::sweep::{PointStats, SweepError, SweepSpec};
 use crate::output::charts::{heatmap, histogram, safe};
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use crate::output::units::{axis_label, metric_unit};
@@ -19,8 +19,8 @@ pub fn sweep_plots(
     stats: &PointStats,
     robust: &[Vec<f64>],
     front: &[usize],
-    values_at: &mut dyn FnMut(usize, usize) -> Result<Vec<f64>, String>,
-) -> Result<Vec<PathBuf>, String> {
+    values_at: &mut dyn FnMut(usize, usize) -> Result<Vec<f64>, SweepError>,
+) -> Result<Vec<PathBuf>, SweepError> {
     let mut files = Vec::new();
     let rname = spec.robust.name();
     let over = if spec.samples() > 1 {
@@ -87,7 +87,7 @@ pub fn sweep_plots(
                     columns: 1,
                     panel_size: (900, 600),
                 };
-                write_png(&p, &fig).map_err(|e| e.to_string())?;
+                write_png(&p, &fig)?;
                 files.push(p);
             }
             _ => {}
@@ -169,7 +169,7 @@ pub fn sweep_plots(
                 columns: 1,
                 panel_size: (900, 650),
             };
-            write_png(&p, &fig).map_err(|e| e.to_string())?;
+            write_png(&p, &fig)?;
             files.push(p);
         }
     }

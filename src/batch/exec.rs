@@ -24,7 +24,7 @@ pub struct ExecOptions {
     pub gpu: Option<Arc<super::gpu::GpuContext>>,
 }
 
-pub use super::job::run_one;
+pub use super::job::{RolloutError, run_one};
 
 /// Runs `jobs` (index, values) in parallel on a rayon pool of `threads`; calls `on_done`
 /// IN THE ORDER OF `jobs` (a reorder buffer) as results become available, so streamed
@@ -36,7 +36,7 @@ pub fn run_jobs(
     base: &BaseScenario,
     jobs: &[(usize, Vec<(ParamPath, f64)>)],
     opts: &ExecOptions,
-    mut on_done: impl FnMut(usize, Result<RolloutRecord, String>),
+    mut on_done: impl FnMut(usize, Result<RolloutRecord, RolloutError>),
 ) -> usize {
     if jobs.is_empty() {
         return 0;
@@ -59,7 +59,8 @@ pub fn run_jobs(
     let never = Arc::new(AtomicBool::new(false));
     let cancel = opts.cancel.clone().unwrap_or(never);
     let next = AtomicUsize::new(0);
-    let (tx, rx) = std::sync::mpsc::channel::<(usize, Option<Result<RolloutRecord, String>>)>();
+    let (tx, rx) =
+        std::sync::mpsc::channel::<(usize, Option<Result<RolloutRecord, RolloutError>>)>();
     let mut delivered = 0;
     let work = |tx: std::sync::mpsc::Sender<_>| {
         loop {
@@ -78,8 +79,8 @@ pub fn run_jobs(
     };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build();
     let mut receive =
-        |rx: std::sync::mpsc::Receiver<(usize, Option<Result<RolloutRecord, String>>)>| {
-            let mut buffer: BTreeMap<usize, Result<RolloutRecord, String>> = BTreeMap::new();
+        |rx: std::sync::mpsc::Receiver<(usize, Option<Result<RolloutRecord, RolloutError>>)>| {
+            let mut buffer: BTreeMap<usize, Result<RolloutRecord, RolloutError>> = BTreeMap::new();
             let mut want = 0;
             for (k, r) in rx.iter() {
                 if let Some(r) = r {

@@ -249,7 +249,7 @@ pub fn run_overrides_with<S: AsRef<str>, V: AsRef<[f64]>>(
             out.stable.push(false);
             out.unstable_t_s.push(f64::NAN);
             out.steps.push(0);
-            out.error.push(Some(e));
+            out.error.push(Some(e.to_string()));
         }
     });
     for (name, values) in overrides {
@@ -286,5 +286,5 @@ fn select(
         false,
         Some(steps),
     )
-    .map_err(fail)
+    .map_err(|e| fail(e.to_string()))
 }

@@ -7,9 +7,6 @@ use super::rollout::RolloutRecord;
 use crate::control::Controller;
 use crate::scenario::Scenario;
 
-/// Why there is no GPU context in this build.
-pub const NOT_BUILT: &str = "flexarm was built without the `gpu` feature (no GPU backend)";
-
 /// A GPU device context; none exists without the `gpu` feature (the type has no value).
 #[derive(Debug)]
 pub enum GpuContext {}
@@ -40,12 +37,12 @@ pub fn select(
     sc: &Scenario,
     c: &Controller,
     trajectories: bool,
-) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+) -> Result<Option<std::sync::Arc<GpuContext>>, GpuError> {
     select_sized(backend, Precision::F32, sc, c, trajectories, None)
 }
 
 /// The engine for `backend`: the CPU (`Ok(None)`) for `auto` and `cpu`; for `gpu` the error
-/// [`NOT_BUILT`].
+/// [`GpuError::NotBuilt`] (refused).
 pub fn select_sized(
     backend: Backend,
     _precision: Precision,
@@ -53,9 +50,9 @@ pub fn select_sized(
     _c: &Controller,
     _trajectories: bool,
     _batch_steps: Option<f64>,
-) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+) -> Result<Option<std::sync::Arc<GpuContext>>, GpuError> {
     match backend {
-        Backend::Gpu => Err(format!("--backend gpu: {NOT_BUILT}")),
+        Backend::Gpu => Err(GpuError::Refused(Box::new(GpuError::NotBuilt))),
         Backend::Auto | Backend::Cpu => Ok(None),
     }
 }
@@ -68,7 +65,7 @@ pub fn run_jobs_gpu(
     _base: &super::params::BaseScenario,
     _jobs: &[(usize, Vec<(super::params::ParamPath, f64)>)],
     _opts: &GpuJobOptions,
-    _on_done: impl FnMut(usize, Result<RolloutRecord, String>),
+    _on_done: impl FnMut(usize, Result<RolloutRecord, super::job::RolloutError>),
 ) -> usize {
     match *ctx {}
 }

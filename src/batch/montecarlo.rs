@@ -53,32 +53,142 @@ impl Distribution {
     }
 }
 
-fn num(v: &toml::Value, key: &str) -> Result<f64, String> {
+/// A `[monte_carlo]` entry that is wrong: the key (as the file spells it, with the
+/// distribution's field) and the value in the way. The arm and piezo sweeps and `tune` parse
+/// their Monte Carlo tables with this one parser.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum McError {
+    /// A bound or moment is not a number.
+    #[error("{key}: expected a number, found a {found}")]
+    NotNumber {
+        /// The key.
+        key: String,
+        /// The TOML type found.
+        found: &'static str,
+    },
+    /// A bound or moment is not finite.
+    #[error("{key}: {value} is not a finite number")]
+    NotFinite {
+        /// The key.
+        key: String,
+        /// The value.
+        value: f64,
+    },
+    /// A range is not `[lo, hi]`.
+    #[error("{key}: expected [lo, hi]")]
+    NotRange {
+        /// The key.
+        key: String,
+    },
+    /// A range with lo > hi.
+    #[error("{key}: reversed range [{lo}, {hi}] (lo > hi)")]
+    Reversed {
+        /// The key.
+        key: String,
+        /// Lower bound given.
+        lo: f64,
+        /// Upper bound given.
+        hi: f64,
+    },
+    /// The value is not a one-entry table naming a distribution.
+    #[error(
+        "{key}: expected one of {{ normal = {{ mean, std }} }}, {{ normal = {{ mean_scale, \
+         std_scale }} }}, {{ uniform = [lo, hi] }}, {{ uniform_scale = [lo, hi] }}"
+    )]
+    NotDistribution {
+        /// The key.
+        key: String,
+    },
+    /// `normal = …` is not a table.
+    #[error("{key}.normal: expected a table {{ mean, std }}")]
+    NormalNotTable {
+        /// The key.
+        key: String,
+    },
+    /// `normal` has a field other than mean, std, mean_scale, std_scale.
+    #[error("{key}.normal.{field}: unknown key (mean, std or mean_scale, std_scale)")]
+    NormalField {
+        /// The key.
+        key: String,
+        /// The unknown field.
+        field: String,
+    },
+    /// `normal` mixes the absolute and the scale forms, or lacks one moment.
+    #[error("{key}.normal: give either mean and std, or mean_scale and std_scale")]
+    NormalMoments {
+        /// The key.
+        key: String,
+    },
+    /// A negative standard deviation.
+    #[error("{key}.normal: negative standard deviation {std}")]
+    NegativeStd {
+        /// The key.
+        key: String,
+        /// The value given.
+        std: f64,
+    },
+    /// An unknown distribution name.
+    #[error("{key}: unknown distribution '{kind}' (normal, uniform, uniform_scale)")]
+    UnknownKind {
+        /// The key.
+        key: String,
+        /// The name given.
+        kind: String,
+    },
+    /// A `*_scale` form on a key the base has no value for.
+    #[error(
+        "{key}: a *_scale distribution needs a base value, and the base has none for this \
+         key; give absolute bounds instead"
+    )]
+    NoBaseValue {
+        /// The key.
+        key: String,
+    },
+    /// `samples` or `seed` is wrong.
+    #[error("{key}: {why}")]
+    Count {
+        /// `monte_carlo.samples` or `monte_carlo.seed`.
+        key: &'static str,
+        /// What is wrong (with the value).
+        why: String,
+    },
+}
+
+fn num(v: &toml::Value, key: &str) -> Result<f64, McError> {
     let x = match v {
         toml::Value::Integer(i) => *i as f64,
         toml::Value::Float(f) => *f,
         other => {
-            return Err(format!(
-                "{key}: expected a number, found a {}",
-                other.type_str()
-            ));
+            return Err(McError::NotNumber {
+                key: key.to_string(),
+                found: other.type_str(),
+            });
         }
     };
     if !x.is_finite() {
-        return Err(format!("{key}: {x} is not a finite number"));
+        return Err(McError::NotFinite {
+            key: key.to_string(),
+            value: x,
+        });
     }
     Ok(x)
 }
 
-fn pair(v: &toml::Value, key: &str) -> Result<(f64, f64), String> {
+fn pair(v: &toml::Value, key: &str) -> Result<(f64, f64), McError> {
     let a = v
         .as_array()
         .filter(|a| a.len() == 2)
-        .ok_or_else(|| format!("{key}: expected [lo, hi]"))?;
+        .ok_or_else(|| McError::NotRange {
+            key: key.to_string(),
+        })?;
     let lo = num(&a[0], key)?;
     let hi = num(&a[1], key)?;
     if lo > hi {
-        return Err(format!("{key}: reversed range [{lo}, {hi}] (lo > hi)"));
+        return Err(McError::Reversed {
+            key: key.to_string(),
+            lo,
+            hi,
+        });
     }
     Ok((lo, hi))
 }
@@ -86,29 +196,29 @@ fn pair(v: &toml::Value, key: &str) -> Result<(f64, f64), String> {
 /// Parses `{ normal = { mean_scale, std_scale } }`, `{ normal = { mean, std } }`,
 /// `{ uniform = [lo, hi] }`, `{ uniform_scale = [lo, hi] }` (scale forms multiply the base
 /// value). `key` names the parameter in error messages.
-pub fn parse_distribution(v: &toml::Value, key: &str) -> Result<Distribution, String> {
-    let t = v.as_table().filter(|t| t.len() == 1).ok_or_else(|| {
-        format!(
-            "{key}: expected one of {{ normal = {{ mean, std }} }}, {{ normal = {{ mean_scale, \
-             std_scale }} }}, {{ uniform = [lo, hi] }}, {{ uniform_scale = [lo, hi] }}"
-        )
-    })?;
-    let (kind, body) = t.iter().next().ok_or_else(|| format!("{key}: empty"))?;
+pub fn parse_distribution(v: &toml::Value, key: &str) -> Result<Distribution, McError> {
+    let key_s = || key.to_string();
+    let (kind, body) = v
+        .as_table()
+        .filter(|t| t.len() == 1)
+        .and_then(|t| t.iter().next())
+        .ok_or_else(|| McError::NotDistribution { key: key_s() })?;
     match kind.as_str() {
         "normal" => {
             let b = body
                 .as_table()
-                .ok_or_else(|| format!("{key}.normal: expected a table {{ mean, std }}"))?;
-            let get = |k: &str| -> Result<Option<f64>, String> {
+                .ok_or_else(|| McError::NormalNotTable { key: key_s() })?;
+            let get = |k: &str| -> Result<Option<f64>, McError> {
                 b.get(k)
                     .map(|x| num(x, &format!("{key}.normal.{k}")))
                     .transpose()
             };
             for k in b.keys() {
                 if !["mean", "std", "mean_scale", "std_scale"].contains(&k.as_str()) {
-                    return Err(format!(
-                        "{key}.normal.{k}: unknown key (mean, std or mean_scale, std_scale)"
-                    ));
+                    return Err(McError::NormalField {
+                        key: key_s(),
+                        field: k.clone(),
+                    });
                 }
             }
             let d = match (
@@ -122,18 +232,14 @@ pub fn parse_distribution(v: &toml::Value, key: &str) -> Result<Distribution, St
                     mean_scale,
                     std_scale,
                 },
-                _ => {
-                    return Err(format!(
-                        "{key}.normal: give either mean and std, or mean_scale and std_scale"
-                    ));
-                }
+                _ => return Err(McError::NormalMoments { key: key_s() }),
             };
             match d {
                 Distribution::Normal { std, .. }
                 | Distribution::NormalScale { std_scale: std, .. }
                     if std < 0.0 =>
                 {
-                    Err(format!("{key}.normal: negative standard deviation {std}"))
+                    Err(McError::NegativeStd { key: key_s(), std })
                 }
                 d => Ok(d),
             }
@@ -146,28 +252,33 @@ pub fn parse_distribution(v: &toml::Value, key: &str) -> Result<Distribution, St
             let (lo, hi) = pair(body, &format!("{key}.uniform_scale"))?;
             Ok(Distribution::UniformScale { lo, hi })
         }
-        other => Err(format!(
-            "{key}: unknown distribution '{other}' (normal, uniform, uniform_scale)"
-        )),
+        other => Err(McError::UnknownKind {
+            key: key_s(),
+            kind: other.to_string(),
+        }),
     }
 }
 
 /// `samples` (required, ≥ 1) and `seed` (default 0) of a `[monte_carlo]` table, as both sweep
-/// families spell them; an error is (the key, what is wrong).
-pub fn samples_and_seed(t: &toml::Table) -> Result<(usize, u64), (&'static str, String)> {
+/// families spell them; the error names the key.
+pub fn samples_and_seed(t: &toml::Table) -> Result<(usize, u64), McError> {
+    let count = |key: &'static str, why: String| McError::Count { key, why };
     let samples = match t.get("samples") {
         Some(toml::Value::Integer(n)) if *n >= 1 => *n as usize,
         Some(toml::Value::Integer(n)) => {
-            return Err((
+            return Err(count(
                 "monte_carlo.samples",
                 format!("{n}: needs at least 1 sample"),
             ));
         }
         Some(_) => {
-            return Err(("monte_carlo.samples", "must be a whole number ≥ 1".into()));
+            return Err(count(
+                "monte_carlo.samples",
+                "must be a whole number ≥ 1".into(),
+            ));
         }
         None => {
-            return Err((
+            return Err(count(
                 "monte_carlo.samples",
                 "missing (plants per grid point)".into(),
             ));
@@ -175,7 +286,12 @@ pub fn samples_and_seed(t: &toml::Table) -> Result<(usize, u64), (&'static str, 
     };
     let seed = match t.get("seed") {
         Some(toml::Value::Integer(s)) if *s >= 0 => *s as u64,
-        Some(_) => return Err(("monte_carlo.seed", "must be a whole number ≥ 0".into())),
+        Some(_) => {
+            return Err(count(
+                "monte_carlo.seed",
+                "must be a whole number ≥ 0".into(),
+            ));
+        }
         None => 0,
     };
     Ok((samples, seed))
@@ -203,7 +319,7 @@ pub fn sample_values(
     base: &BaseScenario,
     seed: u64,
     sample: usize,
-) -> Result<Vec<(ParamPath, f64)>, String> {
+) -> Result<Vec<(ParamPath, f64)>, McError> {
     draw(dists, |p| base.base_value(p), seed, sample)
 }
 
@@ -217,18 +333,11 @@ pub fn draw<K: Clone + std::fmt::Display>(
     base_value: impl Fn(&K) -> Option<f64>,
     seed: u64,
     sample: usize,
-) -> Result<Vec<(K, f64)>, String> {
+) -> Result<Vec<(K, f64)>, McError> {
     let mut rng = ChaCha8Rng::seed_from_u64(sample_seed(seed, sample));
     let mut out = Vec::with_capacity(dists.len());
     for (p, d) in dists {
-        let base_v = || {
-            base_value(p).ok_or_else(|| {
-                format!(
-                    "{p}: a *_scale distribution needs a base value, and the base has none \
-                     for this key; give absolute bounds instead"
-                )
-            })
-        };
+        let base_v = || base_value(p).ok_or_else(|| McError::NoBaseValue { key: p.to_string() });
         // Draw first, so that the stream does not depend on the distribution kinds.
         let u: f64 = rng.random();
         let z: f64 = rng.sample(StandardNormal);

@@ -456,7 +456,7 @@ impl BaseScenario {
         let probe = self.base_value(p).unwrap_or(1.0);
         let table = match set_in(&self.table, p, probe) {
             Ok(t) => t,
-            Err(e) => return fail(e),
+            Err(e) => return fail(e.to_string()),
         };
         match toml::Value::Table(table).try_into::<ScenarioSpec>() {
             Ok(spec) => {
@@ -635,8 +635,58 @@ fn number_like(old: Option<&toml::Value>, v: f64) -> toml::Value {
     }
 }
 
+/// Why a number cannot be set at a path of a scenario table ([`BaseScenario::scenario_with`]):
+/// the part of the path in the way (`prefix`) and what is there.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SetError {
+    /// An array that holds other than numbers.
+    #[error("'{prefix}' is not an array of numbers")]
+    NotNumbers {
+        /// The path up to the array.
+        prefix: String,
+    },
+    /// A value that is not a number.
+    #[error("'{prefix}' is a {found}")]
+    NotNumber {
+        /// The path up to the value.
+        prefix: String,
+        /// Its TOML type.
+        found: &'static str,
+    },
+    /// An index into an array the scenario does not have (and has no default for).
+    #[error("the scenario has no array '{prefix}'")]
+    NoArray {
+        /// The path up to the array.
+        prefix: String,
+    },
+    /// An index past the array's end.
+    #[error("'{prefix}' has {entries} entries, index {index} is outside")]
+    Outside {
+        /// The path up to the array.
+        prefix: String,
+        /// Its entries.
+        entries: usize,
+        /// The index given.
+        index: usize,
+    },
+    /// An indexed table that is not there.
+    #[error("the scenario has no table at '{prefix}'")]
+    NoTable {
+        /// The path up to the table.
+        prefix: String,
+    },
+    /// A segment that holds a value where a table is needed.
+    #[error("'{prefix}' is a {found}, not a table")]
+    NotTable {
+        /// The path up to the value.
+        prefix: String,
+        /// Its TOML type.
+        found: &'static str,
+    },
+}
+
 /// `t` with `v` set at `p` (see the module docs); the error says why it cannot be set.
-fn set_in(t: &toml::Table, p: &ParamPath, v: f64) -> Result<toml::Table, String> {
+fn set_in(t: &toml::Table, p: &ParamPath, v: f64) -> Result<toml::Table, SetError> {
     let mut out = t.clone();
     let segs = p.segments();
     let mut cur: &mut toml::Table = &mut out;
@@ -652,7 +702,7 @@ fn set_in(t: &toml::Table, p: &ParamPath, v: f64) -> Result<toml::Table, String>
             match (s.index, entry) {
                 (None, Some(toml::Value::Array(a))) => {
                     if !a.iter().all(is_number) {
-                        return Err(format!("'{prefix}' is not an array of numbers"));
+                        return Err(SetError::NotNumbers { prefix });
                     }
                     for x in a.iter_mut() {
                         *x = number_like(Some(x), v);
@@ -660,7 +710,10 @@ fn set_in(t: &toml::Table, p: &ParamPath, v: f64) -> Result<toml::Table, String>
                 }
                 (None, Some(old)) => {
                     if !is_number(old) {
-                        return Err(format!("'{prefix}' is a {}", old.type_str()));
+                        return Err(SetError::NotNumber {
+                            prefix,
+                            found: old.type_str(),
+                        });
                     }
                     *old = number_like(Some(old), v);
                 }
@@ -675,23 +728,35 @@ fn set_in(t: &toml::Table, p: &ParamPath, v: f64) -> Result<toml::Table, String>
                     let arr = match entry {
                         Some(toml::Value::Array(a)) => a,
                         Some(other) => {
-                            return Err(format!("'{prefix}' is a {}", other.type_str()));
+                            return Err(SetError::NotNumber {
+                                prefix,
+                                found: other.type_str(),
+                            });
                         }
                         None => {
-                            let a = default_array(&prefix)
-                                .ok_or_else(|| format!("the scenario has no array '{prefix}'"))?;
+                            let Some(a) = default_array(&prefix) else {
+                                return Err(SetError::NoArray { prefix });
+                            };
                             cur.insert(s.key.clone(), toml::Value::Array(a));
-                            cur.get_mut(&s.key)
-                                .and_then(|x| x.as_array_mut())
-                                .ok_or("internal: array just inserted")?
+                            let Some(a) = cur.get_mut(&s.key).and_then(|x| x.as_array_mut()) else {
+                                return Err(SetError::NoArray { prefix });
+                            };
+                            a
                         }
                     };
                     let n = arr.len();
                     let Some(slot) = arr.get_mut(i) else {
-                        return Err(format!("'{prefix}' has {n} entries, index {i} is outside"));
+                        return Err(SetError::Outside {
+                            prefix,
+                            entries: n,
+                            index: i,
+                        });
                     };
                     if !is_number(slot) {
-                        return Err(format!("'{prefix}[{i}]' is a {}", slot.type_str()));
+                        return Err(SetError::NotNumber {
+                            prefix: format!("{prefix}[{i}]"),
+                            found: slot.type_str(),
+                        });
                     }
                     *slot = number_like(Some(slot), v);
                 }
@@ -705,7 +770,9 @@ fn set_in(t: &toml::Table, p: &ParamPath, v: f64) -> Result<toml::Table, String>
                 .and_then(|x| x.as_array_mut())
                 .and_then(|a| a.get_mut(i))
                 .and_then(|x| x.as_table_mut())
-                .ok_or_else(|| format!("the scenario has no table at '{prefix}[{i}]'"))?;
+                .ok_or_else(|| SetError::NoTable {
+                    prefix: format!("{prefix}[{i}]"),
+                })?;
             cur = next;
             continue;
         }
@@ -714,7 +781,12 @@ fn set_in(t: &toml::Table, p: &ParamPath, v: f64) -> Result<toml::Table, String>
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         cur = match entry {
             toml::Value::Table(t) => t,
-            other => return Err(format!("'{prefix}' is a {}, not a table", other.type_str())),
+            other => {
+                return Err(SetError::NotTable {
+                    prefix,
+                    found: other.type_str(),
+                });
+            }
         };
     }
     Ok(out)

@@ -49,7 +49,7 @@ pub use super::engine::Shard;
 use super::engine::{self, EngineError, Exec, Family, RunFacts};
 use super::exec::{ExecOptions, run_jobs};
 use super::montecarlo::{
-    Distribution, parse_distribution, sample_seed, sample_values, samples_and_seed,
+    Distribution, McError, parse_distribution, sample_seed, sample_values, samples_and_seed,
 };
 use super::params::{BaseScenario, ParamPath};
 use super::rollout::{RolloutRecord, metric_names};
@@ -86,6 +86,9 @@ pub enum SweepError {
         /// What went wrong.
         message: String,
     },
+    /// A chart could not be drawn or written.
+    #[error(transparent)]
+    Plot(#[from] crate::output::plot::PlotError),
     /// A rollout failed (invalid values, controller not buildable…).
     #[error(
         "{file}: rollout {index} (grid point {grid_point}, sample {sample}; {values}): {message}"
@@ -379,7 +382,10 @@ impl SweepSpec {
             let t = m
                 .as_table()
                 .ok_or_else(|| spec_err("monte_carlo", "expected a table".into()))?;
-            let (samples, seed) = samples_and_seed(t).map_err(|(k, m)| spec_err(k, m))?;
+            let (samples, seed) = samples_and_seed(t).map_err(|e| match e {
+                McError::Count { key, why } => spec_err(key, why),
+                e => spec_err("monte_carlo", e.to_string()),
+            })?;
             let mut dists = Vec::new();
             for k in keys_in_file_order(&text, "monte_carlo", t) {
                 if k == "samples" || k == "seed" {
@@ -391,10 +397,12 @@ impl SweepSpec {
                 if grid.iter().any(|a| a.path.resolved() == p.resolved()) {
                     return Err(spec_err(&key, "is also a grid key".into()));
                 }
-                let d = parse_distribution(&t[&k], &k).map_err(|m| spec_err(&key, m))?;
+                let d =
+                    parse_distribution(&t[&k], &k).map_err(|m| spec_err(&key, m.to_string()))?;
                 dists.push((p, d));
             }
-            sample_values(&dists, &base, seed, 0).map_err(|m| spec_err("monte_carlo", m))?;
+            sample_values(&dists, &base, seed, 0)
+                .map_err(|m| spec_err("monte_carlo", m.to_string()))?;
             monte_carlo = Some(MonteCarlo {
                 samples,
                 seed,
@@ -586,7 +594,7 @@ impl SweepSpec {
     }
 
     /// Every value a rollout sets: its grid point's, then its MC sample's.
-    pub fn rollout_values(&self, index: usize) -> Result<Vec<(ParamPath, f64)>, String> {
+    pub fn rollout_values(&self, index: usize) -> Result<Vec<(ParamPath, f64)>, McError> {
         let (g, s) = self.split_index(index);
         let mut v = self.grid_values(g);
         if let Some(m) = &self.monte_carlo {
@@ -680,7 +688,12 @@ impl SweepSpec {
         Ok(())
     }
 
-    fn rollout_error(&self, index: usize, values: &[(ParamPath, f64)], m: String) -> SweepError {
+    fn rollout_error(
+        &self,
+        index: usize,
+        values: &[(ParamPath, f64)],
+        m: impl std::fmt::Display,
+    ) -> SweepError {
         let (g, s) = self.split_index(index);
         SweepError::Rollout {
             file: self.file.display().to_string(),
@@ -692,7 +705,7 @@ impl SweepSpec {
                 .map(|(p, v)| format!("{p} = {v}"))
                 .collect::<Vec<_>>()
                 .join(", "),
-            message: m,
+            message: m.to_string(),
         }
     }
 }
@@ -773,6 +786,7 @@ pub struct ArmFamily<'a> {
 impl Family for ArmFamily<'_> {
     type Job = Vec<(ParamPath, f64)>;
     type Record = RolloutRecord;
+    type Error = super::job::RolloutError;
 
     fn rollouts(&self) -> usize {
         self.spec.rollouts()
@@ -782,16 +796,16 @@ impl Family for ArmFamily<'_> {
         self.spec.header()
     }
 
-    fn job(&self, index: usize) -> Result<Self::Job, String> {
-        self.spec.rollout_values(index)
+    fn job(&self, index: usize) -> Result<Self::Job, Self::Error> {
+        Ok(self.spec.rollout_values(index)?)
     }
 
     fn run_block(
         &self,
         jobs: &[(usize, Self::Job)],
         exec: &Exec<'_>,
-        done: &mut dyn FnMut(usize, Result<RolloutRecord, String>),
-    ) -> Result<(), String> {
+        done: &mut dyn FnMut(usize, Result<RolloutRecord, Self::Error>),
+    ) -> Result<(), Self::Error> {
         let opts = ExecOptions {
             gpu: self.gpu.clone(),
             threads: Some(exec.threads),
@@ -883,13 +897,13 @@ pub fn run_sweep(spec: &SweepSpec, opts: &SweepOptions) -> Result<SweepOutcome, 
 
 /// An objective's value in a row: +inf when the rollout is unstable or lacks the metric
 /// (or it is NaN), as [`super::rollout::objective`] of the record.
-fn row_objective(stable: bool, field: &str) -> Result<f64, String> {
+fn row_objective(stable: bool, field: &str) -> Result<f64, engine::NotANumber> {
     if !stable || field.is_empty() {
         return Ok(f64::INFINITY);
     }
-    let v: f64 = field
-        .parse()
-        .map_err(|_| format!("'{field}' is not a number"))?;
+    let v: f64 = field.parse().map_err(|_| engine::NotANumber {
+        value: field.to_string(),
+    })?;
     Ok(if v.is_nan() { f64::INFINITY } else { v })
 }
 
@@ -1192,14 +1206,13 @@ fn finish(
     // Without the `plots` feature the sweep writes its data files only.
     #[cfg(feature = "plots")]
     {
-        let mut values_at = |g: usize, k: usize| -> Result<Vec<f64>, String> {
+        let mut values_at = |g: usize, k: usize| -> Result<Vec<f64>, SweepError> {
             point_values(spec, &results, g, k)
                 .map(|v| v.into_iter().map(|x| x.1).collect())
-                .map_err(|e| e.to_string())
+                .map_err(|e| spec.engine_err(e))
         };
         let plots =
-            super::charts::sweep_plots(dir, spec, &stats, &robust_of, &front, &mut values_at)
-                .map_err(|e| io_err(dir, e))?;
+            super::charts::sweep_plots(dir, spec, &stats, &robust_of, &front, &mut values_at)?;
         files.extend(plots);
     }
     Ok(SweepOutcome {

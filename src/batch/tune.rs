@@ -30,27 +30,20 @@ pub struct BoundedVar {
 }
 
 impl BoundedVar {
-    /// Checks lo < hi (both finite), x0 ∈ [lo, hi] and sigma0 > 0; the message says which.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks lo < hi (both finite), x0 ∈ [lo, hi] and sigma0 > 0; the error says which.
+    pub fn validate(&self) -> Result<(), VarError> {
         let BoundedVar { lo, hi, x0, sigma0 } = *self;
         if !(lo.is_finite() && hi.is_finite()) {
-            return Err(format!("bounds [{lo}, {hi}] must be finite"));
+            return Err(VarError::NotFinite { lo, hi });
         }
         if lo >= hi {
-            return Err(format!(
-                "bounds [{lo}, {hi}] are {} (need lo < hi)",
-                if lo > hi { "reversed" } else { "empty" }
-            ));
+            return Err(VarError::Empty { lo, hi });
         }
         if !(x0.is_finite() && (lo..=hi).contains(&x0)) {
-            return Err(format!(
-                "the base value {x0} lies outside the bounds [{lo}, {hi}]"
-            ));
+            return Err(VarError::Outside { x0, lo, hi });
         }
         if !(sigma0.is_finite() && sigma0 > 0.0) {
-            return Err(format!(
-                "sigma0 = {sigma0} must be a positive fraction of the range"
-            ));
+            return Err(VarError::Sigma0 { sigma0 });
         }
         Ok(())
     }
@@ -68,6 +61,62 @@ impl BoundedVar {
     }
 }
 
+/// A [`BoundedVar`] that is not a box with a start inside it.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum VarError {
+    /// A bound is not finite.
+    #[error("bounds [{lo}, {hi}] must be finite")]
+    NotFinite {
+        /// Lower bound.
+        lo: f64,
+        /// Upper bound.
+        hi: f64,
+    },
+    /// lo ≥ hi.
+    #[error(
+        "bounds [{lo}, {hi}] are {} (need lo < hi)",
+        if lo > hi { "reversed" } else { "empty" }
+    )]
+    Empty {
+        /// Lower bound.
+        lo: f64,
+        /// Upper bound.
+        hi: f64,
+    },
+    /// The start is outside the box.
+    #[error("the base value {x0} lies outside the bounds [{lo}, {hi}]")]
+    Outside {
+        /// The start.
+        x0: f64,
+        /// Lower bound.
+        lo: f64,
+        /// Upper bound.
+        hi: f64,
+    },
+    /// sigma0 ≤ 0 or not finite.
+    #[error("sigma0 = {sigma0} must be a positive fraction of the range")]
+    Sigma0 {
+        /// The fraction given.
+        sigma0: f64,
+    },
+}
+
+/// Why a [`BoundedCmaes`] cannot start.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BoundedCmaesError {
+    /// Variable `index` is wrong.
+    #[error("variable {index}: {why}")]
+    Var {
+        /// The variable's position.
+        index: usize,
+        /// Why.
+        why: VarError,
+    },
+    /// The optimizer's settings are wrong.
+    #[error(transparent)]
+    Cmaes(#[from] CmaesError),
+}
+
 /// CMA-ES on a box, ask/tell (module docs: reflection mapping, per-variable steps).
 #[derive(Debug, Clone)]
 pub struct BoundedCmaes {
@@ -82,9 +131,10 @@ impl BoundedCmaes {
         vars: &[BoundedVar],
         population: Option<usize>,
         seed: u64,
-    ) -> Result<BoundedCmaes, String> {
-        for (i, v) in vars.iter().enumerate() {
-            v.validate().map_err(|e| format!("variable {i}: {e}"))?;
+    ) -> Result<BoundedCmaes, BoundedCmaesError> {
+        for (index, v) in vars.iter().enumerate() {
+            v.validate()
+                .map_err(|why| BoundedCmaesError::Var { index, why })?;
         }
         let smax = vars.iter().map(|v| v.sigma0).fold(0.0, f64::max);
         let k: Vec<f64> = vars.iter().map(|v| v.sigma0 / smax).collect();
@@ -96,7 +146,7 @@ impl BoundedCmaes {
         Ok(BoundedCmaes {
             vars: vars.to_vec(),
             k,
-            inner: Cmaes::new(u0, smax, population, seed).map_err(|e| e.to_string())?,
+            inner: Cmaes::new(u0, smax, population, seed)?,
         })
     }
 
@@ -590,12 +640,9 @@ impl TuneSpec {
                 sigma0,
             }
             .validate()
-            .map_err(|e| {
-                if e.contains("sigma0") {
-                    inv(&format!("{key}.sigma0"), e)
-                } else {
-                    inv(&bkey, e)
-                }
+            .map_err(|e| match e {
+                VarError::Sigma0 { .. } => inv(&format!("{key}.sigma0"), e.to_string()),
+                _ => inv(&bkey, e.to_string()),
             })?;
             design.push(var);
         }
@@ -643,7 +690,7 @@ impl TuneSpec {
         };
         // The optimizer accepts the settings…
         BoundedCmaes::new(&spec.bounded_vars(), spec.cmaes.population, spec.cmaes.seed)
-            .map_err(|e| inv("cmaes", e))?;
+            .map_err(|e| inv("cmaes", e.to_string()))?;
         // …and every bound, and the first MC sample, give a valid scenario.
         for (i, d) in spec.design.iter().enumerate() {
             for x in [d.lo, d.hi] {
@@ -658,7 +705,7 @@ impl TuneSpec {
             }
         }
         let s0 = sample_values(&spec.monte_carlo, &spec.base, spec.mc_seed, 0)
-            .map_err(|e| inv("monte_carlo", e))?;
+            .map_err(|e| inv("monte_carlo", e.to_string()))?;
         spec.base.scenario_with(&s0).map_err(|e| {
             inv(
                 "monte_carlo",
@@ -849,7 +896,7 @@ impl Evaluator<'_> {
                 Err(e) => {
                     bad[c] += 1;
                     if first_error.is_none() {
-                        *first_error = Some(e);
+                        *first_error = Some(e.to_string());
                     }
                 }
             }
@@ -886,7 +933,7 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
         .map_err(|e| TuneError::Invalid {
             file: spec.file.display().to_string(),
             key: "monte_carlo".into(),
-            message: e,
+            message: e.to_string(),
         })?;
     let mut ev = Evaluator {
         spec,
@@ -896,7 +943,7 @@ pub fn tune(spec: &TuneSpec, opts: &TuneOptions) -> Result<TuneResult, TuneError
         first_error: None,
     };
     let mut es = BoundedCmaes::new(&spec.bounded_vars(), spec.cmaes.population, spec.cmaes.seed)
-        .map_err(TuneError::Run)?;
+        .map_err(|e| TuneError::Run(e.to_string()))?;
     let mut csv_out: Option<(PathBuf, std::io::BufWriter<std::fs::File>)> = None;
     let mut files = vec![];
     let mut generations: Vec<Generation> = vec![];

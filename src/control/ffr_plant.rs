@@ -24,8 +24,12 @@ pub struct FfrPlant {
 impl FfrPlant {
     /// Wraps `arm` (joint names `names`) stepped at `dt` (s) in stable sub-steps (80 % of the
     /// RK4 limit about the rest configuration).
-    pub fn new(arm: FfrArm, names: Vec<String>, dt: f64) -> Result<FfrPlant, String> {
-        let lim = arm.max_stable_dt().map_err(|e| e.to_string())?;
+    pub fn new(
+        arm: FfrArm,
+        names: Vec<String>,
+        dt: f64,
+    ) -> Result<FfrPlant, crate::dynamics::beam::fe::BeamError> {
+        let lim = arm.max_stable_dt()?;
         let sub = (dt / (0.8 * lim)).ceil().max(1.0) as usize;
         let n = arm.n_links();
         Ok(FfrPlant {

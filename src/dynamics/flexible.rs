@@ -661,8 +661,7 @@ impl FlexChain {
         if !model.has_flexible_links() {
             return Ok(None);
         }
-        let planar = super::compiled::planar_params(model)
-            ?;
+        let planar = super::compiled::planar_params(model)?;
         FlexChain::new(model, &planar, &Layout::of(model)).map(Some)
     }
 
@@ -1075,8 +1074,7 @@ pub fn ffr_spec(
 ) -> Result<super::beam::ffr::FfrArmSpec, DynamicsError> {
     use super::beam::fe::{BeamSegment, PointMass};
     use super::beam::ffr::{FfrArmSpec, FfrJoint, FfrLink};
-    let planar = super::compiled::planar_params(model)
-        ?;
+    let planar = super::compiled::planar_params(model)?;
     let joint = |name: &str, reason: &str| DynamicsError::Unsupported {
         element: "joint",
         name: name.to_string(),

@@ -161,12 +161,11 @@ pub fn identify_friction_cancellable(
     progress: &mut dyn FnMut(&str, usize),
     cancel: Option<&AtomicBool>,
 ) -> Result<Vec<JointIdentification>, IdentifyError> {
-    spec.validate()
-        .map_err(|(key, message)| IdentifyError::Invalid {
-            file: sc.source.clone(),
-            key,
-            message,
-        })?;
+    spec.validate().map_err(|e| IdentifyError::Invalid {
+        file: sc.source.clone(),
+        key: e.key,
+        message: e.message,
+    })?;
     let joints = selected_joints(sc, spec)?;
     let total = joints.len() * experiments_per_joint(spec);
     let mut out = vec![];

@@ -1,6 +1,7 @@
 //! Grid charts (headless PNG, embedded font, as [`super::plot`]): heat maps of a value over
 //! a 2-D grid and histograms (the sweep assembles them: `crate::batch::charts`).
 
+use super::plot::PlotError;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use std::path::Path;
@@ -13,16 +14,12 @@ static FONT_BYTES: &[u8] = include_bytes!(concat!(
 ));
 const FONT_FAMILY: &str = "sans-serif";
 
-pub(crate) fn ensure_font() -> Result<(), String> {
+pub(crate) fn ensure_font() -> Result<(), PlotError> {
     static OK: OnceLock<bool> = OnceLock::new();
     let ok = *OK.get_or_init(|| {
         plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, FONT_BYTES).is_ok()
     });
-    if ok {
-        Ok(())
-    } else {
-        Err("embedded font could not be loaded".into())
-    }
+    if ok { Ok(()) } else { Err(PlotError::Font) }
 }
 
 pub(crate) fn font(size: f64) -> TextStyle<'static> {
@@ -85,17 +82,24 @@ pub fn heatmap(
     x: (&str, &[f64]),
     y: (&str, &[f64]),
     z: &[f64],
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     ensure_font()?;
     let (nx, ny) = (x.1.len(), y.1.len());
     if nx == 0 || ny == 0 || z.len() != nx * ny {
-        return Err(format!("{}: heatmap needs nx × ny values", path.display()));
+        return Err(PlotError::InvalidFigure(format!(
+            "{}: a heatmap needs nx × ny values ({nx} × {ny}), got {}",
+            path.display(),
+            z.len()
+        )));
     }
     let fin: Vec<f64> = z.iter().copied().filter(|v| v.is_finite()).collect();
     let lo = fin.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = fin.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let (w, h) = (900u32, 720u32);
-    let e = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let e = |e: &dyn std::fmt::Display| PlotError::Write {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let (main, bar) = root.split_horizontally(w - 110);
@@ -228,10 +232,13 @@ pub fn histogram(
     x_label: &str,
     values: &[f64],
     bins: usize,
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     ensure_font()?;
     let fin: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
-    let e = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let e = |e: &dyn std::fmt::Display| PlotError::Write {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
     let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let lo = fin.iter().copied().fold(f64::INFINITY, f64::min);

@@ -132,6 +132,72 @@ pub struct MjcfError {
     pub message: String,
 }
 
+/// Why a flexible link cannot be exported as a chain of rigid segments ([`segment_link`]):
+/// the link (URDF name) and the values in the way.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SegmentError {
+    /// A chain of zero hinges was asked for.
+    #[error("a segment chain needs at least one hinge")]
+    NoHinge,
+    /// The clamped beam has no natural frequency (no mode).
+    #[error("link '{link}': no clamped beam frequency found")]
+    NoBeamFrequency {
+        /// The link.
+        link: String,
+    },
+    /// `--segments` outside 1..=[`MAX_SEGMENTS`].
+    #[error("{segments} segments per flexible link (--segments): must be from 1 to {MAX_SEGMENTS}")]
+    SegmentsOutOfRange {
+        /// The count given.
+        segments: usize,
+    },
+    /// The chain of `--segments` segments is too stiff for the time step.
+    #[error(
+        "link '{link}': {segments} segments (--segments) give a stiffest mode of \
+         {stiffest_hz:.1} Hz, above the {max_hz:.1} Hz the time step integrates stably: use \
+         fewer segments or a smaller step"
+    )]
+    TooStiff {
+        /// The link.
+        link: String,
+        /// Segments asked for.
+        segments: usize,
+        /// The chain's stiffest mode, Hz.
+        stiffest_hz: f64,
+        /// The highest frequency the step integrates stably, Hz.
+        max_hz: f64,
+    },
+    /// Even one segment is too stiff for the time step.
+    #[error(
+        "link '{link}': even one segment has a mode of {stiffest_hz:.1} Hz, above the \
+         {max_hz:.1} Hz the time step integrates stably: use a smaller step"
+    )]
+    StepTooLong {
+        /// The link.
+        link: String,
+        /// The one-segment chain's mode, Hz.
+        stiffest_hz: f64,
+        /// The highest frequency the step integrates stably, Hz.
+        max_hz: f64,
+    },
+    /// Initial modal values of the wrong count.
+    #[error("link '{link}': {given} initial modal values for its {modes} modes")]
+    ModalValues {
+        /// The link.
+        link: String,
+        /// Values given.
+        given: usize,
+        /// The link's modes.
+        modes: usize,
+    },
+    /// The chain's eigenproblem failed.
+    #[error(transparent)]
+    Eigen(#[from] crate::dynamics::beam::fe::BeamError),
+    /// The link's mode shapes could not be built.
+    #[error(transparent)]
+    Dynamics(#[from] crate::dynamics::DynamicsError),
+}
+
 /// Inertia about the body-frame origin: mass, first moment m c, rotational inertia I_o.
 #[derive(Debug, Clone, Copy)]
 struct OriginInertia {
@@ -410,9 +476,9 @@ pub fn chain_clamped_frequencies_hz(
     n: usize,
     m_tip: f64,
     j_tip: f64,
-) -> Result<Vec<f64>, String> {
+) -> Result<Vec<f64>, SegmentError> {
     if n == 0 {
-        return Err("a segment chain needs at least one hinge".into());
+        return Err(SegmentError::NoHinge);
     }
     let h = f.length / n as f64;
     let pieces = piece_bounds(f.length, n);
@@ -434,8 +500,7 @@ pub fn chain_clamped_frequencies_hz(
         }
     }
     let stiff = nalgebra::DMatrix::identity(n, n) * (f.ei / h);
-    let (lambda, _) = crate::dynamics::beam::fe::generalized_symmetric_eigen(&mass, &stiff)
-        .map_err(|e| e.to_string())?;
+    let (lambda, _) = crate::dynamics::beam::fe::generalized_symmetric_eigen(&mass, &stiff)?;
     let mut hz: Vec<f64> = lambda
         .iter()
         .map(|l| l.max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
@@ -467,7 +532,7 @@ pub fn segment_link(
     i: usize,
     n: Option<usize>,
     max_hz: f64,
-) -> Result<Option<SegmentedLink>, String> {
+) -> Result<Option<SegmentedLink>, SegmentError> {
     let Some(f) = model.flexible_link(i) else {
         return Ok(None);
     };
@@ -475,26 +540,24 @@ pub fn segment_link(
     let (m_tip, j_tip) = crate::dynamics::flexible::end_load(model, i);
     let beam = crate::dynamics::flexible::clamped_frequencies_hz(f, m_tip, j_tip, REPORTED_MODES);
     let Some(&beam1) = beam.first() else {
-        return Err(format!("link '{link}': no clamped beam frequency found"));
+        return Err(SegmentError::NoBeamFrequency { link: link.clone() });
     };
     let top = |c: &[f64]| c.last().copied().unwrap_or(0.0);
     let n = match n {
         Some(n) if (1..=MAX_SEGMENTS).contains(&n) => {
             let c = chain_clamped_frequencies_hz(f, n, m_tip, j_tip)?;
             if top(&c) > max_hz {
-                return Err(format!(
-                    "link '{link}': {n} segments (--segments) give a stiffest mode of {:.1} Hz, \
-                     above the {max_hz:.1} Hz the time step integrates stably: use fewer \
-                     segments or a smaller step",
-                    top(&c)
-                ));
+                return Err(SegmentError::TooStiff {
+                    link: link.clone(),
+                    segments: n,
+                    stiffest_hz: top(&c),
+                    max_hz,
+                });
             }
             n
         }
         Some(n) => {
-            return Err(format!(
-                "{n} segments per flexible link (--segments): must be from 1 to {MAX_SEGMENTS}"
-            ));
+            return Err(SegmentError::SegmentsOutOfRange { segments: n });
         }
         None => {
             let mut pick = 1;
@@ -510,11 +573,11 @@ pub fn segment_link(
             }
             let c = chain_clamped_frequencies_hz(f, pick, m_tip, j_tip)?;
             if top(&c) > max_hz {
-                return Err(format!(
-                    "link '{link}': even one segment has a mode of {:.1} Hz, above the \
-                     {max_hz:.1} Hz the time step integrates stably: use a smaller step",
-                    top(&c)
-                ));
+                return Err(SegmentError::StepTooLong {
+                    link: link.clone(),
+                    stiffest_hz: top(&c),
+                    max_hz,
+                });
             }
             pick
         }
@@ -582,7 +645,7 @@ fn build_pieces(
     i: usize,
     opts: &ExportOptions,
     root: &mut OriginInertia,
-) -> Result<Option<Pieces>, String> {
+) -> Result<Option<Pieces>, SegmentError> {
     let max_hz =
         STEP_SAFETY * stability_limit(opts.integrator) / (2.0 * std::f64::consts::PI * opts.dt);
     let Some(seg) = segment_link(model, i, opts.segments, max_hz)? else {
@@ -628,19 +691,17 @@ fn build_pieces(
         .flatten()
     {
         if d.len() != f.modes {
-            return Err(format!(
-                "link '{}': {} initial modal values for its {} modes",
-                model.bodies[i].link,
-                d.len(),
-                f.modes
-            ));
+            return Err(SegmentError::ModalValues {
+                link: model.bodies[i].link.clone(),
+                given: d.len(),
+                modes: f.modes,
+            });
         }
     }
     let (alpha0, alpha_v0) = match (delta(&opts.modal0), delta(&opts.modal_v0)) {
         (None, None) => (vec![0.0; seg.segments], vec![0.0; seg.segments]),
         (d0, dv) => {
-            let shapes =
-                crate::dynamics::flexible::mode_shapes(model, i).map_err(|e| e.to_string())?;
+            let shapes = crate::dynamics::flexible::mode_shapes(model, i)?;
             let w = |d: &Option<Vec<f64>>| {
                 let d = d.clone().unwrap_or_default();
                 let shapes = &shapes;
@@ -732,7 +793,7 @@ pub fn export(model: &Model, opts: &ExportOptions) -> Result<MjcfExport, MjcfErr
                 )));
             }
         }
-        pieces.push(build_pieces(model, i, opts, &mut inertia[i]).map_err(&err)?);
+        pieces.push(build_pieces(model, i, opts, &mut inertia[i]).map_err(|e| err(e.to_string()))?);
     }
     for p in pieces.iter().flatten() {
         let s = &p.seg;

@@ -133,6 +133,13 @@ enum Col {
     S(StringBuilder),
 }
 
+/// A cell that does not parse as its column's type (the CSV changed between the passes).
+#[derive(Debug, thiserror::Error)]
+#[error("'{cell}' does not parse as the column's type")]
+struct BadCell {
+    cell: String,
+}
+
 impl Col {
     fn new(t: ColumnType) -> Col {
         match t {
@@ -144,8 +151,10 @@ impl Col {
     }
     /// Appends `cell` (already typed by [`column_types`]; a parse failure here means the file
     /// changed between the passes).
-    fn push(&mut self, cell: &str) -> Result<(), String> {
-        let bad = || format!("'{cell}' does not parse as the column's type");
+    fn push(&mut self, cell: &str) -> Result<(), BadCell> {
+        let bad = || BadCell {
+            cell: cell.to_string(),
+        };
         match self {
             _ if cell.is_empty() => {
                 match self {

@@ -79,12 +79,12 @@ struct Marker {
     files: BTreeSet<PathBuf>,
 }
 
-fn read_marker(dir: &Path) -> Result<Option<Marker>, String> {
+fn read_marker(dir: &Path) -> Result<Option<Marker>, crate::model::input::ReadError> {
     let marker = dir.join(MARKER);
     if !marker.is_file() {
         return Ok(None);
     }
-    let text = crate::model::input::read_text(&marker, 1 << 20).map_err(|e| format!("{e}"))?;
+    let text = crate::model::input::read_text(&marker, 1 << 20)?;
     let mut m = Marker {
         command: None,
         files: BTreeSet::new(),

@@ -33,9 +33,12 @@ const COLORS: [RGBColor; 6] = [
 
 /// Writes `chart` as a grouped bar chart to `path` (log scale when the values span more than
 /// two decades; missing values leave a gap).
-pub fn write_bars(path: &Path, chart: &BarChart) -> Result<(), String> {
+pub fn write_bars(path: &Path, chart: &BarChart) -> Result<(), crate::output::plot::PlotError> {
     ensure_font()?;
-    let e = |x: &dyn std::fmt::Display| format!("{}: {x}", path.display());
+    let e = |x: &dyn std::fmt::Display| crate::output::plot::PlotError::Write {
+        path: path.to_path_buf(),
+        message: x.to_string(),
+    };
     let vals: Vec<f64> = chart
         .groups
         .iter()

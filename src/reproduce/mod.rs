@@ -2306,7 +2306,7 @@ pub fn write_tables(out: &Path, rep: &Reproduction) -> Result<Vec<PathBuf>, Repo
         let name = format!("{}.png", c.file);
         figures::write_bars(&fig_dir.join(&name), c).map_err(|m| ReportError::Io {
             path: fig_dir.join(&name).display().to_string(),
-            message: m,
+            message: m.to_string(),
         })?;
         bars.push(fig_dir.join(&name));
         let _ = writeln!(md, "{}\n\n![{}](figures/{name})\n", c.title, c.title);

@@ -226,7 +226,7 @@ impl Scenario {
         };
         check_name(&spec.name).map_err(|m| inv("name", m.to_string()))?;
         let model = apply_robot_edits(&model, &spec.robot_edits, "robot_edits")
-            .map_err(|(k, m)| inv(&k, m))?;
+            .map_err(|e| inv(&e.key, e.message))?;
         let sim = &spec.simulation;
         if !(sim.dt.is_finite() && sim.dt > 0.0) {
             return Err(inv(
@@ -436,7 +436,7 @@ impl Scenario {
             }
         }
         if let Some(id) = &spec.identification {
-            id.validate().map_err(|(k, m)| inv(&k, m))?;
+            id.validate().map_err(|e| inv(&e.key, e.message))?;
             if let Some(js) = &id.joints {
                 known("identification.joints", &mut js.iter())?;
             }
@@ -556,7 +556,8 @@ impl Scenario {
             None => model.default_tip_frame(),
         };
         let model = model.with_gravity(nalgebra::Vector3::from(spec.gravity));
-        let mut plant_model = apply_plant_robot(&model, &p.robot).map_err(|(k, m)| inv(&k, m))?;
+        let mut plant_model =
+            apply_plant_robot(&model, &p.robot).map_err(|e| inv(&e.key, e.message))?;
         if p.friction == PlantFriction::None {
             plant_model = plant_model.with_joints_edited(|_, j| {
                 j.friction = None;
@@ -639,17 +640,14 @@ fn override_magnitudes(o: &FrictionOverride) -> Result<(), spec::FrictionOverrid
         if let Some(v) = v
             && v.abs() > urdf::MAX_MAGNITUDE
         {
-            return Err(spec::FrictionOverrideError::TooLarge {
-                key: k,
-                value: v,
-            });
+            return Err(spec::FrictionOverrideError::TooLarge { key: k, value: v });
         }
     }
     Ok(())
 }
 
-/// The true arm: `model` with the `[plant.robot]` changes; the error is (key, message).
-fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, (String, String)> {
+/// The true arm: `model` with the `[plant.robot]` changes; the error names the key.
+fn apply_plant_robot(model: &Model, edits: &PlantRobotSpec) -> Result<Model, InvalidKey> {
     apply_robot_edits(model, edits, "plant.robot")
 }
 
@@ -658,12 +656,12 @@ fn apply_robot_edits(
     model: &Model,
     edits: &PlantRobotSpec,
     section: &str,
-) -> Result<Model, (String, String)> {
+) -> Result<Model, InvalidKey> {
     let mut out = model.clone();
     for (name, e) in &edits.joints {
         let key = |f: &str| format!("{section}.joints.{name}.{f}");
         let Some(j) = model.joint_index(name) else {
-            return Err((
+            return Err(InvalidKey::new(
                 format!("{section}.joints.{name}"),
                 format!(
                     "no movable joint '{name}' in robot '{}' (joints: {})",
@@ -678,7 +676,7 @@ fn apply_robot_edits(
             ));
         };
         let jt = &mut out.joints[j];
-        let check = |f: &str, v: f64, strictly: bool| -> Result<f64, (String, String)> {
+        let check = |f: &str, v: f64, strictly: bool| -> Result<f64, InvalidKey> {
             let cap = if f == "gear_ratio" {
                 urdf::MAX_GEAR_RATIO
             } else {
@@ -686,7 +684,7 @@ fn apply_robot_edits(
             };
             if !v.is_finite() || v < 0.0 || (strictly && v <= 0.0) || v > cap {
                 let bound = if strictly { "> 0" } else { "≥ 0" };
-                return Err((
+                return Err(InvalidKey::new(
                     key(f),
                     format!("{} must be finite, {bound} and ≤ {cap:e}", num(v)),
                 ));
@@ -700,7 +698,7 @@ fn apply_robot_edits(
                 } else {
                     "damping"
                 };
-                return Err((
+                return Err(InvalidKey::new(
                     key(f),
                     format!("joint '{name}' is rigid in the URDF (no <flexarm:compliance>)"),
                 ));
@@ -719,7 +717,7 @@ fn apply_robot_edits(
                 } else {
                     "gear_ratio"
                 };
-                return Err((
+                return Err(InvalidKey::new(
                     key(f),
                     format!("joint '{name}' has no rotor in the URDF (no <flexarm:rotor>)"),
                 ));
@@ -734,7 +732,7 @@ fn apply_robot_edits(
     }
     for (name, e) in &edits.links {
         let Some(f) = model.frame_index(name) else {
-            return Err((
+            return Err(InvalidKey::new(
                 format!("{section}.links.{name}"),
                 format!(
                     "no link '{name}' in robot '{}' (links: {})",
@@ -750,14 +748,14 @@ fn apply_robot_edits(
         };
         if let Some(m) = e.added_mass {
             if !(m.is_finite() && m >= 0.0) {
-                return Err((
+                return Err(InvalidKey::new(
                     format!("{section}.links.{name}.added_mass"),
                     format!("{m} must be finite and ≥ 0"),
                 ));
             }
             let fr = &model.frames[f];
             let Some(b) = fr.body else {
-                return Err((
+                return Err(InvalidKey::new(
                     format!("{section}.links.{name}.added_mass"),
                     format!("link '{name}' is fixed to the base: a mass there does not move"),
                 ));
@@ -776,7 +774,7 @@ fn apply_robot_edits(
                     fl.length,
                 );
                 if let Some(msg) = on_axis {
-                    return Err((
+                    return Err(InvalidKey::new(
                         format!("plant.robot.links.{name}.added_mass"),
                         format!("link '{name}' is on a flexible link and its origin {msg}"),
                     ));
@@ -790,10 +788,13 @@ fn apply_robot_edits(
         if let Some(k) = e.ei_scale {
             let key = format!("plant.robot.links.{name}.ei_scale");
             let Some(b) = flex_body else {
-                return Err((key, format!("link '{name}' is not a flexible link")));
+                return Err(InvalidKey::new(
+                    key,
+                    format!("link '{name}' is not a flexible link"),
+                ));
             };
             if !(k.is_finite() && k > 0.0) {
-                return Err((key, format!("{k} must be finite and > 0")));
+                return Err(InvalidKey::new(key, format!("{k} must be finite and > 0")));
             }
             if let Some(fl) = out.flexible_link_mut(b) {
                 fl.ei *= k;
@@ -801,7 +802,7 @@ fn apply_robot_edits(
         }
         if e.rigid == Some(true) {
             let Some(b) = flex_body else {
-                return Err((
+                return Err(InvalidKey::new(
                     format!("plant.robot.links.{name}.rigid"),
                     format!("link '{name}' is not a flexible link"),
                 ));

@@ -235,8 +235,8 @@ fn fe_reference(
         crate::dynamics::flexible::ffr_spec(&sc.model, elements).map_err(|e| bad(e.to_string()))?;
     let arm = crate::dynamics::beam::ffr::FfrArm::new(spec).map_err(|e| bad(e.to_string()))?;
     let names = sc.model.joints.iter().map(|j| j.name.clone()).collect();
-    let mut plant =
-        crate::control::ffr_plant::FfrPlant::new(arm, names, sc.spec.simulation.dt).map_err(bad)?;
+    let mut plant = crate::control::ffr_plant::FfrPlant::new(arm, names, sc.spec.simulation.dt)
+        .map_err(|e| bad(e.to_string()))?;
     let info = BackendInfo {
         backend: format!("fe_ffr ({elements} elements per link)"),
         rotor_coupling: "thesis".into(),

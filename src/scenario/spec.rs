@@ -354,11 +354,8 @@ impl FrictionOverride {
     /// Applies the changes to `base` (None: no friction so far); the error names the key.
     pub fn apply(&self, base: Option<FrictionSpec>) -> Result<FrictionSpec, FrictionOverrideError> {
         let mut spec = match (&self.preset, base) {
-            (Some(p), _) => {
-                friction::preset(p).ok_or_else(|| FrictionOverrideError::UnknownPreset {
-                    preset: p.clone(),
-                })?
-            }
+            (Some(p), _) => friction::preset(p)
+                .ok_or_else(|| FrictionOverrideError::UnknownPreset { preset: p.clone() })?,
             (None, Some(b)) => b,
             (None, None) => {
                 let c = self.coulomb.ok_or(FrictionOverrideError::NoBase)?;
@@ -366,10 +363,8 @@ impl FrictionOverride {
             }
         };
         if let Some(m) = &self.model {
-            spec.kind =
-                FrictionKind::parse(m).ok_or_else(|| FrictionOverrideError::UnknownModel {
-                    model: m.clone(),
-                })?;
+            spec.kind = FrictionKind::parse(m)
+                .ok_or_else(|| FrictionOverrideError::UnknownModel { model: m.clone() })?;
         }
         let set = |dst: &mut f64, v: Option<f64>| {
             if let Some(v) = v {
@@ -640,14 +635,38 @@ impl Default for IdentificationSpec {
     }
 }
 
+/// A value of a scenario file that is wrong: the dotted key and what is wrong with its value
+/// (the scenario loader adds the file, [`crate::scenario::ScenarioError::Invalid`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("key '{key}': {message}")]
+pub struct InvalidKey {
+    /// Dotted key.
+    pub key: String,
+    /// What is wrong, with the value.
+    pub message: String,
+}
+
+impl InvalidKey {
+    /// The error of `key`.
+    pub fn new(key: impl Into<String>, message: impl Into<String>) -> InvalidKey {
+        InvalidKey {
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+}
+
 impl IdentificationSpec {
     /// Checks the values; the error names the key.
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    pub fn validate(&self) -> Result<(), InvalidKey> {
         let pos = |k: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err((format!("identification.{k}"), format!("{v} must be > 0")))
+                Err(InvalidKey::new(
+                    format!("identification.{k}"),
+                    format!("{v} must be > 0"),
+                ))
             }
         };
         pos("speed_min", self.speed_min)?;
@@ -660,14 +679,14 @@ impl IdentificationSpec {
         pos("breakaway_rate", self.breakaway_rate)?;
         pos("breakaway_threshold_rad", self.breakaway_threshold_rad)?;
         if self.speed_max <= self.speed_min {
-            return Err((
-                "identification.speed_max".into(),
-                "must exceed speed_min".into(),
+            return Err(InvalidKey::new(
+                "identification.speed_max",
+                "must exceed speed_min",
             ));
         }
         if self.n_speeds < 5 {
-            return Err((
-                "identification.n_speeds".into(),
+            return Err(InvalidKey::new(
+                "identification.n_speeds",
                 format!(
                     "{} is too few for a 4-parameter fit per sign (≥ 5)",
                     self.n_speeds
@@ -681,13 +700,12 @@ impl IdentificationSpec {
                 .is_some_and(|s| s.len() > MAX_ID_SPEEDS)
         {
             let n = self.speeds.as_ref().map_or(self.n_speeds, |s| s.len());
-            return Err((
+            return Err(InvalidKey::new(
                 if self.speeds.is_some() {
                     "identification.speeds"
                 } else {
                     "identification.n_speeds"
-                }
-                .into(),
+                },
                 format!(
                     "{n} speeds is more than {MAX_ID_SPEEDS} (each is a triangle-wave run; the \
                      thesis used 22–57)"
@@ -695,8 +713,8 @@ impl IdentificationSpec {
             ));
         }
         if self.breakaway_threshold_rad >= self.max_amplitude_rad {
-            return Err((
-                "identification.breakaway_threshold_rad".into(),
+            return Err(InvalidKey::new(
+                "identification.breakaway_threshold_rad",
                 format!(
                     "{} rad must be below max_amplitude_rad = {} rad (the motion that counts \
                      as breakaway must be small; default 1e-3 rad)",
@@ -706,17 +724,17 @@ impl IdentificationSpec {
             ));
         }
         if !(0.0..0.9).contains(&self.settle_fraction) {
-            return Err((
-                "identification.settle_fraction".into(),
+            return Err(InvalidKey::new(
+                "identification.settle_fraction",
                 format!("{} must be in [0, 0.9)", self.settle_fraction),
             ));
         }
         if let Some(s) = &self.speeds
             && (s.len() < 5 || s.iter().any(|v| !(v.is_finite() && *v > 0.0)))
         {
-            return Err((
-                "identification.speeds".into(),
-                "needs at least 5 positive speeds".into(),
+            return Err(InvalidKey::new(
+                "identification.speeds",
+                "needs at least 5 positive speeds",
             ));
         }
         Ok(())

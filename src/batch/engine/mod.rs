@@ -16,7 +16,7 @@
 
 pub mod results;
 
-pub use results::{ResultsReader, copy_side_dir, for_each_row};
+pub use results::{NotANumber, ResultsReader, copy_side_dir, for_each_row};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -144,12 +144,15 @@ pub trait Family {
     type Job;
     /// What one rollout gives.
     type Record;
+    /// Why a job could not be made or run, why a block failed, why a row read back is not
+    /// this sweep's (the family's typed error; the engine names the index or the file).
+    type Error: std::fmt::Display;
     /// Number of rollouts of the whole sweep.
     fn rollouts(&self) -> usize;
     /// Column names of results.csv.
     fn header(&self) -> Vec<String>;
     /// The job of rollout `index`.
-    fn job(&self, index: usize) -> Result<Self::Job, String>;
+    fn job(&self, index: usize) -> Result<Self::Job, Self::Error>;
     /// Runs `jobs` (index, job), calling `done` IN THE ORDER OF `jobs`; stops starting work
     /// once `exec.cancel` is set, so the delivered jobs are a prefix. An `Err` of the
     /// block as a whole (e.g. the device failed) ends the run.
@@ -157,15 +160,15 @@ pub trait Family {
         &self,
         jobs: &[(usize, Self::Job)],
         exec: &Exec<'_>,
-        done: &mut dyn FnMut(usize, Result<Self::Record, String>),
-    ) -> Result<(), String>;
+        done: &mut dyn FnMut(usize, Result<Self::Record, Self::Error>),
+    ) -> Result<(), Self::Error>;
     /// The fields of rollout `index`'s row, in [`Family::header`] order.
     fn row(&self, index: usize, job: &Self::Job, record: &Self::Record) -> Vec<String>;
     /// Integration steps a record took (for steps/s).
     fn steps(&self, record: &Self::Record) -> usize;
     /// Checks that a row read back (resume, merge) is rollout `index` of this sweep; the
     /// message says why not.
-    fn check_row(&self, _index: usize, _row: &csv::StringRecord) -> Result<(), String> {
+    fn check_row(&self, _index: usize, _row: &csv::StringRecord) -> Result<(), Self::Error> {
         Ok(())
     }
     /// Writes what a record has besides its row (e.g. a trajectory file) into `dir`.
@@ -410,7 +413,7 @@ pub fn run<F: Family + ?Sized>(fam: &F, opts: &RunOptions) -> Result<RunReport, 
                 Err(m) => {
                     make_err = Some(EngineError::Job {
                         index: i,
-                        message: m,
+                        message: m.to_string(),
                     });
                     break;
                 }
@@ -441,7 +444,10 @@ pub fn run<F: Family + ?Sized>(fam: &F, opts: &RunOptions) -> Result<RunReport, 
                     ran += 1;
                 }
                 Err(m) => {
-                    failed = Some(EngineError::Job { index, message: m });
+                    failed = Some(EngineError::Job {
+                        index,
+                        message: m.to_string(),
+                    });
                     cancel.store(true, Ordering::SeqCst);
                 }
             }
@@ -450,7 +456,7 @@ pub fn run<F: Family + ?Sized>(fam: &F, opts: &RunOptions) -> Result<RunReport, 
             bar.finish_and_clear();
             return Err(EngineError::Block {
                 first: at,
-                message: m,
+                message: m.to_string(),
             });
         }
         if failed.is_none() {

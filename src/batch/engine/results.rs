@@ -115,11 +115,19 @@ impl ResultsReader {
     }
 }
 
+/// A cell of results.csv that should hold a number and does not.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("'{value}' is not a number")]
+pub struct NotANumber {
+    /// The cell.
+    pub value: String,
+}
+
 /// Calls `f` on every row of a results.csv in file order, one at a time (bounded memory);
 /// returns the header. `f`'s error message is given the file and line.
-pub fn for_each_row(
+pub fn for_each_row<E: std::fmt::Display>(
     path: &Path,
-    mut f: impl FnMut(&ResultsReader, usize, &csv::StringRecord) -> Result<(), String>,
+    mut f: impl FnMut(&ResultsReader, usize, &csv::StringRecord) -> Result<(), E>,
 ) -> Result<Vec<String>, EngineError> {
     let mut r = ResultsReader::open(path)?;
     while let Some((i, rec)) = r.next_row()? {

@@ -5,6 +5,7 @@
 //! rounds sized by its status, the piezo's fixed step count) stays with it.
 
 use super::GpuContext;
+use super::GpuError;
 use super::layout::Dispatch;
 
 /// Binding slots of group 0, the same in every kernel (`@group(0) @binding(n)`).
@@ -31,7 +32,7 @@ pub trait Kernel {
     /// key, with [`Self::label`]).
     fn key(&self) -> &str;
     /// The complete WGSL source of this specialization.
-    fn source(&self) -> Result<String, String>;
+    fn source(&self) -> Result<String, GpuError>;
     /// The naga capabilities the source needs (64-bit floats for f64 kernels).
     fn capabilities(&self) -> naga::valid::Capabilities {
         naga::valid::Capabilities::empty()
@@ -52,7 +53,7 @@ impl GpuContext {
     /// validated by naga first (a readable error instead of a device loss), written to the
     /// dump folder when one is set ([`Self::set_dump_dir`]), and compiled with wgpu's runtime
     /// checks (loop bounding left out where [`Kernel::loops_bounded`]).
-    pub fn pipeline_of(&self, k: &dyn Kernel) -> Result<wgpu::ComputePipeline, String> {
+    pub fn pipeline_of(&self, k: &dyn Kernel) -> Result<wgpu::ComputePipeline, GpuError> {
         let cache_key = format!("{}\n{}", k.label(), k.key());
         if let Some(p) = self
             .pipelines
@@ -72,23 +73,23 @@ impl GpuContext {
                 std::hash::Hasher::finish(&hash)
             );
             let path = dir.join(name);
-            std::fs::write(&path, &src)
-                .map_err(|e| format!("kernel dump {}: {e}", path.display()))?;
+            std::fs::write(&path, &src).map_err(|e| GpuError::Dump {
+                file: path.display().to_string(),
+                message: e.to_string(),
+            })?;
         }
         let label = k.label();
-        let module = naga::front::wgsl::parse_str(&src).map_err(|e| {
-            format!(
-                "{label} GPU kernel does not compile: {}",
-                e.emit_to_string(&src)
-            )
+        let module = naga::front::wgsl::parse_str(&src).map_err(|e| GpuError::Kernel {
+            kernel: label.to_string(),
+            stage: "does not compile",
+            message: e.emit_to_string(&src),
         })?;
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), k.capabilities())
             .validate(&module)
-            .map_err(|e| {
-                format!(
-                    "{label} GPU kernel does not validate: {}",
-                    e.emit_to_string(&src)
-                )
+            .map_err(|e| GpuError::Kernel {
+                kernel: label.to_string(),
+                stage: "does not validate",
+                message: e.emit_to_string(&src),
             })?;
         let desc = wgpu::ShaderModuleDescriptor {
             label: Some(label),
@@ -184,7 +185,7 @@ impl GpuContext {
         bind: &wgpu::BindGroup,
         grid: (u32, u32),
         n: usize,
-    ) -> Result<(), String> {
+    ) -> Result<(), GpuError> {
         let per_submit = if self.limits.dispatches_per_submit > 0 {
             self.limits.dispatches_per_submit
         } else {
@@ -205,7 +206,9 @@ impl GpuContext {
             self.queue.submit([enc.finish()]);
             self.device
                 .poll(wgpu::PollType::wait_indefinitely())
-                .map_err(|e| format!("GPU device: {e}"))?;
+                .map_err(|e| GpuError::Lost {
+                    message: e.to_string(),
+                })?;
             done += m;
         }
         Ok(())
@@ -227,7 +230,7 @@ impl GpuContext {
         &self,
         buf: &wgpu::Buffer,
         len: usize,
-    ) -> Result<Vec<T>, String> {
+    ) -> Result<Vec<T>, GpuError> {
         let size = (len * std::mem::size_of::<T>()) as u64;
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("read back"),
@@ -245,13 +248,16 @@ impl GpuContext {
         });
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| format!("GPU device: {e}"))?;
+            .map_err(|e| GpuError::Lost {
+                message: e.to_string(),
+            })?;
+        let read_back = |e: &dyn std::fmt::Display| GpuError::ReadBack {
+            message: e.to_string(),
+        };
         rx.recv()
-            .map_err(|e| format!("GPU read back: {e}"))?
-            .map_err(|e| format!("GPU read back: {e}"))?;
-        let data = slice
-            .get_mapped_range()
-            .map_err(|e| format!("GPU read back: {e}"))?;
+            .map_err(|e| read_back(&e))?
+            .map_err(|e| read_back(&e))?;
+        let data = slice.get_mapped_range().map_err(|e| read_back(&e))?;
         let v = bytemuck::cast_slice::<u8, T>(&data).to_vec();
         drop(data);
         staging.unmap();

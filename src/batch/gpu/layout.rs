@@ -112,34 +112,48 @@ pub fn naga_layout(module: &naga::Module, name: &str) -> Option<StructLayout> {
 /// Checks that `T` and the struct of the same name in the WGSL `src` agree: the declaration
 /// text is [`GpuStruct::wgsl`] verbatim, and naga's size and member offsets and sizes equal
 /// Rust's. The error says what differs.
-pub fn check_struct<T: GpuStruct>(src: &str, file: &str) -> Result<(), String> {
+pub fn check_struct<T: GpuStruct>(src: &str, file: &str) -> Result<(), LayoutError> {
+    let err = |what: String| LayoutError {
+        file: file.to_string(),
+        name: T::NAME,
+        what,
+    };
     if !src.contains(&T::wgsl()) {
-        return Err(format!(
-            "{file}: the declaration of struct {} differs from the one its Rust twin generates:\n{}",
-            T::NAME,
+        return Err(err(format!(
+            "the declaration differs from the one its Rust twin generates:\n{}",
             T::wgsl()
-        ));
+        )));
     }
-    let module = naga::front::wgsl::parse_str(src)
-        .map_err(|e| format!("{file}: {}", e.emit_to_string(src)))?;
+    let module = naga::front::wgsl::parse_str(src).map_err(|e| err(e.emit_to_string(src)))?;
     let (size, members) =
-        naga_layout(&module, T::NAME).ok_or_else(|| format!("{file}: no struct {}", T::NAME))?;
+        naga_layout(&module, T::NAME).ok_or_else(|| err("no such struct".into()))?;
     if size as usize != std::mem::size_of::<T>() {
-        return Err(format!(
-            "{file}: struct {} is {size} bytes in WGSL, {} in Rust",
-            T::NAME,
+        return Err(err(format!(
+            "{size} bytes in WGSL, {} in Rust",
             std::mem::size_of::<T>()
-        ));
+        )));
     }
     let rust: Vec<(String, u32, u32)> = T::members()
         .into_iter()
         .map(|(n, _, o, s)| (n.to_string(), o as u32, s as u32))
         .collect();
     if rust != members {
-        return Err(format!(
-            "{file}: struct {} members (name, offset, size) differ: WGSL {members:?}, Rust {rust:?}",
-            T::NAME
-        ));
+        return Err(err(format!(
+            "members (name, offset, size) differ: WGSL {members:?}, Rust {rust:?}"
+        )));
     }
     Ok(())
+}
+
+/// A WGSL struct that disagrees with its Rust twin ([`check_struct`]): the file, the struct
+/// and what differs (declaration text, size, member offsets).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{file}: struct {name}: {what}")]
+pub struct LayoutError {
+    /// The WGSL file.
+    pub file: String,
+    /// The struct.
+    pub name: &'static str,
+    /// What differs.
+    pub what: String,
 }

@@ -36,6 +36,7 @@ pub use dispatch::{Kernel, slot};
 pub use layout::{Dispatch, GpuStruct};
 pub use pack::{MAX_JOINTS, gpu_supported};
 
+use super::job::RolloutError;
 use super::rollout::RolloutRecord;
 use crate::control::Controller;
 use crate::scenario::Scenario;
@@ -297,7 +298,7 @@ impl GpuContext {
         self.stats.lock().map(|s| *s).unwrap_or_default()
     }
 
-    fn pipeline(&self, shape: &pack::Shape) -> Result<wgpu::ComputePipeline, String> {
+    fn pipeline(&self, shape: &pack::Shape) -> Result<wgpu::ComputePipeline, GpuError> {
         self.pipeline_of(&ArmKernel {
             shape,
             precision: self.precision,
@@ -323,8 +324,11 @@ impl Kernel for ArmKernel<'_> {
     }
     /// [`specialize::kernel_source`] of the shape, compiled from its checked-in file when it
     /// is one (`shaders/generated/`, [`specialize::checked_in`]).
-    fn source(&self) -> Result<String, String> {
-        specialize::kernel_source(self.shape.key(), self.precision).map(specialize::compiled_text)
+    fn source(&self) -> Result<String, GpuError> {
+        Ok(specialize::compiled_text(specialize::kernel_source(
+            self.shape.key(),
+            self.precision,
+        )?))
     }
     fn capabilities(&self) -> naga::valid::Capabilities {
         match self.precision {
@@ -364,12 +368,12 @@ pub struct GpuJob<'a> {
 }
 
 /// Runs the rollouts on the device; the records come back in the order of `jobs`. A job the
-/// kernels do not support ([`gpu_supported`]) gets `Err(reason)`; a device failure is an
-/// `Err` of the whole call.
+/// kernels do not support ([`gpu_supported`]) gets `Err(`[`GpuError::Unsupported`]`)`; a
+/// device failure is an `Err` of the whole call.
 pub fn run_batch(
     ctx: &GpuContext,
     jobs: &[GpuJob],
-) -> Result<Vec<Result<RolloutRecord, String>>, String> {
+) -> Result<Vec<Result<RolloutRecord, GpuError>>, GpuError> {
     run_batch_with(ctx, jobs, None)
 }
 
@@ -380,16 +384,16 @@ pub fn run_batch_with(
     ctx: &GpuContext,
     jobs: &[GpuJob],
     trajectory_every: Option<usize>,
-) -> Result<Vec<Result<RolloutRecord, String>>, String> {
+) -> Result<Vec<Result<RolloutRecord, GpuError>>, GpuError> {
     let t_start = std::time::Instant::now();
     let timing = ctx.timing;
-    let mut out: Vec<Option<Result<RolloutRecord, String>>> = Vec::with_capacity(jobs.len());
+    let mut out: Vec<Option<Result<RolloutRecord, GpuError>>> = Vec::with_capacity(jobs.len());
     for block in jobs.chunks(PACK_BLOCK) {
         out.extend(run_block(ctx, block, trajectory_every, t_start, timing)?);
     }
     Ok(out
         .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err("not run".into())))
+        .map(|r| r.unwrap_or(Err(GpuError::NotRun)))
         .collect())
 }
 
@@ -405,26 +409,26 @@ fn run_block(
     trajectory_every: Option<usize>,
     t_start: std::time::Instant,
     timing: bool,
-) -> Result<Vec<Option<Result<RolloutRecord, String>>>, String> {
-    let mut out: Vec<Option<Result<RolloutRecord, String>>> = vec![None; jobs.len()];
+) -> Result<Vec<Option<Result<RolloutRecord, GpuError>>>, GpuError> {
+    let mut out: Vec<Option<Result<RolloutRecord, GpuError>>> = vec![None; jobs.len()];
     // Packing is host work of about 10 µs per rollout, as much as a short rollout's share of
     // the kernel on a software device: it runs on all CPU threads (each job on its own; the
     // order of `jobs` is kept).
-    let pack_one = |j: &GpuJob| -> Result<pack::Packed, String> {
+    let pack_one = |j: &GpuJob| -> Result<pack::Packed, GpuError> {
         gpu_supported(j.scenario, j.controller)?;
         let p = pack::pack_with(j.scenario, j.controller, ctx.general_path, trajectory_every);
         let traj_bytes =
             ctx.precision.bytes() as u64 * (p.shape.traj_rows * p.shape.traj_row) as u64;
         if traj_bytes > ctx.limits.max_buffer_bytes {
-            return Err(format!(
-                "the rollout's trajectory ({} rows of {} floats) exceeds the device's buffer \
-                 limit ({} bytes); record it every more control instants",
-                p.shape.traj_rows, p.shape.traj_row, ctx.limits.max_buffer_bytes
-            ));
+            return Err(GpuError::TrajectoryTooLarge {
+                rows: p.shape.traj_rows,
+                row: p.shape.traj_row,
+                limit_bytes: ctx.limits.max_buffer_bytes,
+            });
         }
         Ok(p)
     };
-    let packed: Vec<Result<pack::Packed, String>> = {
+    let packed: Vec<Result<pack::Packed, GpuError>> = {
         use rayon::prelude::*;
         jobs.par_iter().map(pack_one).collect()
     };
@@ -473,12 +477,10 @@ fn run_block(
                 bases.push(b);
             }
             if (ctx.precision.bytes() * table.len()) as u64 > ctx.device_buffer_bytes {
-                return Err(format!(
-                    "the tables of {} distinct desired motions exceed the device's storage \
-                     buffer limit ({} bytes)",
-                    base_of.len(),
-                    ctx.device_buffer_bytes
-                ));
+                return Err(GpuError::TablesTooLarge {
+                    motions: base_of.len(),
+                    limit_bytes: ctx.device_buffer_bytes,
+                });
             }
             let table_buf = ctx.storage(
                 "table",
@@ -527,7 +529,7 @@ fn run_chunk(
     table: &wgpu::Buffer,
     part: &[(usize, pack::Packed)],
     table_bases: &[u32],
-) -> Result<Vec<Result<Finisher, String>>, String> {
+) -> Result<Vec<Result<Finisher, GpuError>>, GpuError> {
     let count = part.len();
     let mut params = Vec::with_capacity(count * shape.p_stride);
     // Two state slots per rollout (the kernel commits each period to the other one).
@@ -643,7 +645,7 @@ fn run_chunk(
     } else {
         vec![]
     };
-    let mut out: Vec<Result<Finisher, String>> = Vec::with_capacity(count);
+    let mut out: Vec<Result<Finisher, GpuError>> = Vec::with_capacity(count);
     for r in 0..count {
         // The committed slot (status[STATUS r + 6]).
         let slot = 2 * r + status[STATUS * r + 6] as usize;
@@ -654,11 +656,7 @@ fn run_chunk(
             status[STATUS * r + 2],
         ];
         if stat[0] == 3 || stat[0] == 0 {
-            out.push(Err(
-                "the GPU driver cut the rollout's step loop short (a software rasterizer's loop \
-                 limit); run it on the CPU"
-                    .into(),
-            ));
+            out.push(Err(GpuError::LoopCut));
             continue;
         }
         let shape = shape.clone();
@@ -689,7 +687,7 @@ fn to_device(p: Precision, v: &[f64]) -> Vec<u8> {
 }
 
 /// `len` device floats of `buf`, as f64.
-fn read_floats(ctx: &GpuContext, buf: &wgpu::Buffer, len: usize) -> Result<Vec<f64>, String> {
+fn read_floats(ctx: &GpuContext, buf: &wgpu::Buffer, len: usize) -> Result<Vec<f64>, GpuError> {
     Ok(match ctx.precision {
         Precision::F32 => ctx
             .read_back::<f32>(buf, len)?
@@ -792,7 +790,7 @@ pub fn run_jobs_gpu(
     base: &super::params::BaseScenario,
     jobs: &[(usize, Vec<(super::params::ParamPath, f64)>)],
     opts: &GpuJobOptions,
-    mut on_done: impl FnMut(usize, Result<RolloutRecord, String>),
+    mut on_done: impl FnMut(usize, Result<RolloutRecord, RolloutError>),
 ) -> usize {
     use rayon::prelude::*;
     let bar = super::job::progress_bar(opts.progress, jobs.len() as u64, &opts.label);
@@ -815,12 +813,12 @@ pub fn run_jobs_gpu(
             break;
         }
         let build = |(_, values): &(usize, Vec<(super::params::ParamPath, f64)>)| {
-            let sc = base.scenario_with(values).map_err(|e| e.to_string())?;
+            let sc = base.scenario_with(values)?;
             let c = crate::scenario::build::build_controller_with(&sc, Some(&base.ff_cache))
-                .map_err(|e| e.to_string())?;
-            Ok::<_, String>((sc, c))
+                .map_err(|e| RolloutError::Run(e.into()))?;
+            Ok::<_, RolloutError>((sc, c))
         };
-        let built: Vec<Result<(Scenario, Controller), String>> = match &pool {
+        let mut built: Vec<Result<(Scenario, Controller), RolloutError>> = match &pool {
             Some(p) => p.install(|| block.par_iter().map(build).collect()),
             None => block.iter().map(build).collect(),
         };
@@ -839,7 +837,7 @@ pub fn run_jobs_gpu(
                 )
             })
             .collect();
-        let mut results: Vec<Option<Result<RolloutRecord, String>>> = vec![None; block.len()];
+        let mut results: Vec<Option<Result<RolloutRecord, GpuError>>> = vec![None; block.len()];
         if !device_failed {
             let gjobs: Vec<GpuJob> = ok.iter().map(|(_, j)| *j).collect();
             match run_batch_with(ctx, &gjobs, opts.trajectory_every) {
@@ -855,8 +853,10 @@ pub fn run_jobs_gpu(
             }
         }
         for (i, job) in block.iter().enumerate() {
-            let r = match (results[i].take(), &built[i]) {
-                (_, Err(e)) => Err(e.clone()),
+            let built_i =
+                std::mem::replace(&mut built[i], Err(RolloutError::Gpu(GpuError::NotRun)));
+            let r = match (results[i].take(), built_i) {
+                (_, Err(e)) => Err(e),
                 (Some(Ok(r)), _) => Ok(r),
                 _ => super::job::run_one(base, &job.1, opts.trajectory_every),
             };
@@ -922,7 +922,7 @@ pub fn select(
     sc: &Scenario,
     c: &Controller,
     trajectories: bool,
-) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+) -> Result<Option<std::sync::Arc<GpuContext>>, GpuError> {
     select_sized(backend, Precision::F32, sc, c, trajectories, None)
 }
 
@@ -942,22 +942,22 @@ pub fn select_sized(
     c: &Controller,
     trajectories: bool,
     batch_steps: Option<f64>,
-) -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+) -> Result<Option<std::sync::Arc<GpuContext>>, GpuError> {
     if backend == Backend::Cpu {
         return Ok(None);
     }
     let _ = trajectories;
     let why_not = gpu_supported(sc, c);
-    let refuse = |e: String| -> Result<Option<std::sync::Arc<GpuContext>>, String> {
+    let refuse = |e: GpuError| -> Result<Option<std::sync::Arc<GpuContext>>, GpuError> {
         if backend == Backend::Gpu {
-            Err(format!("--backend gpu: {e}"))
+            Err(GpuError::Refused(Box::new(e)))
         } else {
             eprintln!("backend auto: CPU ({e})");
             Ok(None)
         }
     };
     if let Err(e) = why_not {
-        return refuse(e);
+        return refuse(e.into());
     }
     match GpuContext::with_precision(precision) {
         Ok(ctx) => {
@@ -982,7 +982,7 @@ pub fn select_sized(
             }
             Ok(Some(std::sync::Arc::new(ctx)))
         }
-        Err(e) => refuse(e.to_string()),
+        Err(e) => refuse(e),
     }
 }
 

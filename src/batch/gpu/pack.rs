@@ -4,6 +4,7 @@
 //! feed-forward rows, open-loop torques, the swarm's gain-update schedule).
 
 use super::Precision;
+use crate::batch::backend::GpuUnsupported;
 use crate::control::Controller;
 use crate::control::compensate::{Compensator, MapVelocity};
 use crate::control::pid::GainUnits;
@@ -210,23 +211,22 @@ pub struct Packed {
     pub table_key: String,
 }
 
-/// Why a rollout cannot run on the kernels, or None when it can: the check behind
+/// Why a rollout cannot run on the kernels, or `Ok` when it can: the check behind
 /// `--backend gpu` (refused) and `--backend auto` (falls back to the CPU).
-pub fn gpu_supported(sc: &Scenario, c: &Controller) -> Result<(), String> {
+pub fn gpu_supported(sc: &Scenario, c: &Controller) -> Result<(), GpuUnsupported> {
     let plant = &sc.plant;
     let n = plant.layout().n_links;
     if n > MAX_JOINTS {
-        return Err(format!(
-            "the GPU kernels take chains of at most {MAX_JOINTS} joints; '{}' has {n}",
-            sc.model.name
-        ));
+        return Err(GpuUnsupported::TooManyJoints {
+            robot: sc.model.name.clone(),
+            joints: n,
+            max: MAX_JOINTS,
+        });
     }
     if plant.flexible().is_some() {
-        return Err(format!(
-            "'{}' has flexible links: the GPU kernels implement rigid links on compliant joints \
-             only (the assumed-modes path runs on the CPU)",
-            sc.model.name
-        ));
+        return Err(GpuUnsupported::FlexibleLinks {
+            robot: sc.model.name.clone(),
+        });
     }
     let needs_ff = matches!(
         c,
@@ -240,17 +240,13 @@ pub fn gpu_supported(sc: &Scenario, c: &Controller) -> Result<(), String> {
             _ => None,
         };
         if ff.is_none() {
-            return Err(
-                "model-based controllers run on the GPU only with a desired motion for every \
-                 joint (their feed-forward is tabulated on the CPU)"
-                    .into(),
-            );
+            return Err(GpuUnsupported::NoFeedForward);
         }
     }
     if let Controller::Swarm(s) = c
         && s.tip_frame != sc.tip_frame
     {
-        return Err("the swarm controller's tip frame differs from the scenario's".into());
+        return Err(GpuUnsupported::TipFrame);
     }
     Ok(())
 }

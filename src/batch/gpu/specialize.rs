@@ -99,12 +99,65 @@ pub const BODIES_F64: [(&str, &str); 8] = [
 /// The f64 versions of 10_math's f32-only functions (`--gpu-precision f64`).
 pub const MATH_F64: &str = include_str!("../../../shaders/11_math_f64.wgsl");
 
+/// Why a kernel's source could not be written (a body file the generator cannot take): the
+/// file, the loop or the built-in in the way. Errors of the shader files themselves, found by
+/// the tests that regenerate `shaders/f64/` and `shaders/generated/`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SourceError {
+    /// A loop marked `// unroll` that cannot be written out.
+    #[error("unroll: `{head}`: {why}")]
+    Unroll {
+        /// The loop's first line.
+        head: String,
+        /// Why (no closing brace, not a counting loop, a `break`, a non-constant trip count).
+        why: String,
+    },
+    /// The f64 twin would call 32-bit-only built-ins.
+    #[error(
+        "GPU kernel: the f64 variant calls {builtins} (32-bit-only built-ins in SPIR-V); add an \
+         f64 version to shaders/11_math_f64.wgsl"
+    )]
+    F32Only {
+        /// The built-ins, comma-separated.
+        builtins: String,
+    },
+    /// An f64 tolerance declared by other than one body file.
+    #[error(
+        "GPU kernel: `const {name}: f32 = …;` (an f64 tolerance) is declared by {count} body \
+         files, not one"
+    )]
+    Tolerance {
+        /// The constant.
+        name: &'static str,
+        /// Files declaring it.
+        count: usize,
+    },
+    /// The error of one body file.
+    #[error("shaders/{file}: {source}")]
+    InFile {
+        /// The file, under `shaders/`.
+        file: String,
+        /// The error.
+        source: Box<SourceError>,
+    },
+}
+
+impl From<SourceError> for super::GpuError {
+    fn from(e: SourceError) -> super::GpuError {
+        super::GpuError::Kernel {
+            kernel: "generated".into(),
+            stage: "source",
+            message: e.to_string(),
+        }
+    }
+}
+
 /// The complete WGSL source of the arm's rollout kernel for the shape `key` in `precision`:
 /// the header of constants ([`super::pack::HeaderKey`], in the precision's float type, with
 /// `friction_sweep`), then the body files of the precision ([`BODIES_F32`] or
 /// [`BODIES_F64`]), joined by newlines, with the constant-trip loops marked `// unroll`
 /// written out on the planar path (`unroll.rs`). A pure function: equal keys give equal text.
-pub fn kernel_source(key: &HeaderKey, precision: Precision) -> Result<String, String> {
+pub fn kernel_source(key: &HeaderKey, precision: Precision) -> Result<String, SourceError> {
     let header = super::pack::header(key, precision);
     let bodies: &[(&str, &str)] = match precision {
         Precision::F32 => &BODIES_F32,
@@ -115,7 +168,7 @@ pub fn kernel_source(key: &HeaderKey, precision: Precision) -> Result<String, St
         .collect::<Vec<_>>()
         .join("\n");
     if key.planar() {
-        super::unroll::unroll(&src, &header.u32s).map_err(|e| format!("GPU kernel: {e}"))
+        super::unroll::unroll(&src, &header.u32s)
     } else {
         Ok(src)
     }
@@ -385,7 +438,7 @@ fn function_names(math: &str) -> Vec<String> {
 /// tolerance the file declares becomes the CPU's (`F64_TOLERANCES`). A call of a
 /// 32-bit-only built-in is an error naming it. `math` itself is not appended (it is the last
 /// file of [`BODIES_F64`]).
-pub fn f64_source(src: &str, math: &str) -> Result<String, String> {
+pub fn f64_source(src: &str, math: &str) -> Result<String, SourceError> {
     let body = drop_functions(src, &function_names(math));
     let mut refused = vec![];
     let body = map_identifiers(&body, |tok, next| match (tok, next) {
@@ -400,11 +453,9 @@ pub fn f64_source(src: &str, math: &str) -> Result<String, String> {
     if !refused.is_empty() {
         refused.sort();
         refused.dedup();
-        return Err(format!(
-            "GPU kernel: the f64 variant calls {} (32-bit-only built-ins in SPIR-V); add an \
-             f64 version to shaders/11_math_f64.wgsl",
-            refused.join(", ")
-        ));
+        return Err(SourceError::F32Only {
+            builtins: refused.join(", "),
+        });
     }
     let mut out = String::with_capacity(body.len());
     for line in body.lines() {
@@ -435,20 +486,20 @@ fn f64_preamble(name: &str) -> String {
 /// The f64 body files of `files` ((name, f32 text), [`f64_source`] of each, opened by a
 /// comment saying how it was written): (`f64/<name>`, text). Every tolerance of
 /// `F64_TOLERANCES` must be declared by exactly one file (an error names it otherwise).
-pub fn f64_set(files: &[(&str, &str)], math: &str) -> Result<Vec<(String, String)>, String> {
+pub fn f64_set(files: &[(&str, &str)], math: &str) -> Result<Vec<(String, String)>, SourceError> {
     let mut out = Vec::with_capacity(files.len());
     for (name, src) in files {
-        let body = f64_source(src, math).map_err(|e| format!("shaders/{name}: {e}"))?;
+        let body = f64_source(src, math).map_err(|e| SourceError::InFile {
+            file: name.to_string(),
+            source: Box::new(e),
+        })?;
         out.push((format!("f64/{name}"), f64_preamble(name) + &body));
     }
     for (name, _) in F64_TOLERANCES {
         let key = format!("const {name}: f64 = ");
         let n = out.iter().filter(|(_, t)| t.contains(&key)).count();
         if n != 1 {
-            return Err(format!(
-                "GPU kernel: `const {name}: f32 = …;` (an f64 tolerance) is declared by {n} body \
-                 files, not one"
-            ));
+            return Err(SourceError::Tolerance { name, count: n });
         }
     }
     Ok(out)
@@ -456,7 +507,7 @@ pub fn f64_set(files: &[(&str, &str)], math: &str) -> Result<Vec<(String, String
 
 /// The f64 body files as [`f64_set`] writes them from the f32 body files ([`BODIES_F32`]):
 /// what `shaders/f64/` must hold.
-pub fn f64_bodies() -> Result<Vec<(String, String)>, String> {
+pub fn f64_bodies() -> Result<Vec<(String, String)>, SourceError> {
     f64_set(&BODIES_F32, MATH_F64)
 }
 
@@ -616,12 +667,23 @@ mod tests {
             "math is not appended: {out}"
         );
         let e = f64_source("const GS_TOL: f32 = 1e-6;\nconst LUGRE_TOL: f32 = 1.0;\nfn h(x: f32) -> f32 { return sin(x) + tanh(x); }", "").unwrap_err();
-        assert!(e.contains("sin, tanh"), "{e}");
+        assert_eq!(
+            e,
+            SourceError::F32Only {
+                builtins: "sin, tanh".into()
+            }
+        );
         let e = f64_set(&[("a.wgsl", "fn h() {}")], "").unwrap_err();
-        assert!(e.contains("LUGRE_TOL"), "{e}");
+        assert!(e.to_string().contains("LUGRE_TOL"), "{e}");
         let two = "const LUGRE_TOL: f32 = 2e-6;\n";
         let e = f64_set(&[("a.wgsl", two), ("b.wgsl", two)], "").unwrap_err();
-        assert!(e.contains("LUGRE_TOL") && e.contains("2 body files"), "{e}");
+        assert_eq!(
+            e,
+            SourceError::Tolerance {
+                name: "LUGRE_TOL",
+                count: 2
+            }
+        );
         let set = f64_set(&[("a.wgsl", src)], math).unwrap();
         assert_eq!(set[0].0, "f64/a.wgsl");
         assert!(set[0].1.starts_with("// GENERATED FILE shaders/f64/a.wgsl"));

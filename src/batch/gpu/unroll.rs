@@ -28,6 +28,7 @@
 //! the loop). Loops of more than [`MAX_TRIPS`] trips stay loops (larger chains: compile time).
 //! Written by hand: no crate rewrites WGSL loops (naga has no unrolling pass).
 
+use super::specialize::SourceError;
 use std::collections::HashMap;
 
 /// The marker at the end of a `for` line.
@@ -39,7 +40,7 @@ pub(super) const MAX_TRIPS: i64 = 16;
 
 /// `src` with its marked loops written out (see the module docs); `consts`: the header's
 /// scalar `u32` constants by name, as the header writer recorded them (`pack::Header`).
-pub(super) fn unroll(src: &str, consts: &HashMap<String, i64>) -> Result<String, String> {
+pub(super) fn unroll(src: &str, consts: &HashMap<String, i64>) -> Result<String, SourceError> {
     let mut out = String::with_capacity(src.len() * 3);
     expand(src, consts, false, &mut out)?;
     Ok(out)
@@ -53,7 +54,7 @@ fn expand(
     env: &HashMap<String, i64>,
     in_body: bool,
     out: &mut String,
-) -> Result<(), String> {
+) -> Result<(), SourceError> {
     let mut env = env.clone();
     let mut rest = src;
     while !rest.is_empty() {
@@ -72,14 +73,13 @@ fn expand(
             rest = tail;
             continue;
         };
-        let (body, after) =
-            block(tail).ok_or_else(|| format!("unroll: `{t}`: no closing brace"))?;
-        let (var, init, cond) = parse_for(head)
-            .ok_or_else(|| format!("unroll: `{t}`: not `for (var i = …; …; i++) {{`"))?;
-        check_body(body, &var).map_err(|e| format!("unroll: `{head}`: {e}"))?;
+        let (body, after) = block(tail).ok_or_else(|| unroll_err(t, "no closing brace"))?;
+        let (var, init, cond) =
+            parse_for(head).ok_or_else(|| unroll_err(t, "not `for (var i = …; …; i++) {`"))?;
+        check_body(body, &var, head)?;
         let indent = &line[..line.len() - line.trim_start().len()];
         let trips = trip_values(&var, &init, &cond, &env)
-            .ok_or_else(|| format!("unroll: `{head}`: the trip count is not a constant"))?;
+            .ok_or_else(|| unroll_err(head, "the trip count is not a constant"))?;
         match trips {
             Some(values) => {
                 let for_ = head.trim_end_matches('{').trim_end();
@@ -162,12 +162,21 @@ fn parse_for(head: &str) -> Option<(String, String, String)> {
     (step == format!("{var}++")).then(|| (var.to_string(), init.to_string(), cond.to_string()))
 }
 
-/// No `break`/`continue`, no declaration of or assignment to the loop variable.
-fn check_body(body: &str, var: &str) -> Result<(), String> {
+/// The error of the marked loop that starts with `head`.
+fn unroll_err(head: &str, why: &str) -> SourceError {
+    SourceError::Unroll {
+        head: head.to_string(),
+        why: why.to_string(),
+    }
+}
+
+/// No `break`/`continue`, no declaration of or assignment to the loop variable (the error
+/// names the loop, `head`, and says which).
+fn check_body(body: &str, var: &str, head: &str) -> Result<(), SourceError> {
     let toks = tokens(body);
     for (k, t) in toks.iter().enumerate() {
         if t == "break" || t == "continue" {
-            return Err(format!("the body has `{t}`"));
+            return Err(unroll_err(head, &format!("the body has `{t}`")));
         }
         if t == var {
             let prev = k.checked_sub(1).map(|p| toks[p].as_str());
@@ -175,7 +184,10 @@ fn check_body(body: &str, var: &str) -> Result<(), String> {
             if matches!(prev, Some("let" | "var"))
                 || matches!(next, Some("=" | "+=" | "-=" | "*=" | "++" | "--"))
             {
-                return Err(format!("the body declares or assigns `{var}`"));
+                return Err(unroll_err(
+                    head,
+                    &format!("the body declares or assigns `{var}`"),
+                ));
             }
         }
     }
@@ -374,11 +386,18 @@ fn f() {
         let plain = "for (var i = 0u; i < N; i++) {\n    x += 1.0;\n}\n";
         assert_eq!(unroll(plain, &env()).unwrap(), plain);
         let brk = "for (var i = 0u; i < N; i++) { // unroll\n    if x { break; }\n}\n";
-        assert!(unroll(brk, &env()).unwrap_err().contains("break"));
+        assert_eq!(
+            unroll(brk, &env()).unwrap_err(),
+            SourceError::Unroll {
+                head: "for (var i = 0u; i < N; i++) {".into(),
+                why: "the body has `break`".into()
+            }
+        );
         let runtime = "for (var i = 0u; i < n; i++) { // unroll\n    x += 1.0;\n}\n";
         assert!(
             unroll(runtime, &env())
                 .unwrap_err()
+                .to_string()
                 .contains("not a constant")
         );
     }

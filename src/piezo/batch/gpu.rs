@@ -8,9 +8,10 @@
 //! rollout by a bounded number of steps (llvmpipe's loop limiter; see `src/batch/gpu/mod.rs`).
 
 use super::{
-    ConfigTable, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, Sums, check, filter_step,
+    ConfigTable, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, PiezoBatchError, Rollout, Sums, check_all,
+    filter_step,
 };
-use crate::batch::gpu::{Dispatch, GpuContext, Kernel, slot};
+use crate::batch::gpu::{Dispatch, GpuContext, GpuError, Kernel, slot};
 use crate::gpu_struct;
 
 /// Sources of the kernel, in concatenation order after the header.
@@ -148,7 +149,7 @@ impl Kernel for PiezoKernel {
     fn key(&self) -> &str {
         &self.header
     }
-    fn source(&self) -> Result<String, String> {
+    fn source(&self) -> Result<String, GpuError> {
         let src = source_of(&self.header);
         // Compiled from its checked-in file when it is the shipped sweep's kernel
         // (`shaders/generated/`).
@@ -171,16 +172,14 @@ pub fn run_gpu(
     rollouts: &[Rollout],
     steps: usize,
     on_done: &dyn Fn(usize),
-) -> Result<Vec<Metrics>, String> {
+) -> Result<Vec<Metrics>, PiezoBatchError> {
     if steps == 0 {
-        return Err("a piezo batch needs at least one step".into());
+        return Err(PiezoBatchError::NoSteps);
     }
     if steps > u32::MAX as usize / 2 {
-        return Err(format!("{steps} steps exceed the kernel's counter"));
+        return Err(PiezoBatchError::TooManySteps { steps });
     }
-    for (i, r) in rollouts.iter().enumerate() {
-        check(table, r).map_err(|e| format!("rollout {i}: {e}"))?;
-    }
+    check_all(table, rollouts)?;
     let m = table.spec.modes;
     let dt = table.spec.dt_s;
     let ring = rollouts
@@ -197,11 +196,10 @@ pub fn run_gpu(
     let pipeline = ctx.pipeline_of(&kernel)?;
     let nodes = node_blocks(table);
     if 4 * nodes.len() as u64 > ctx.device_buffer_bytes() {
-        return Err(format!(
-            "the modal table ({} bytes) exceeds the device's storage buffer limit ({} bytes)",
-            4 * nodes.len(),
-            ctx.device_buffer_bytes()
-        ));
+        return Err(PiezoBatchError::TableTooLarge {
+            bytes: 4 * nodes.len() as u64,
+            limit_bytes: ctx.device_buffer_bytes(),
+        });
     }
     let tbuf = ctx.storage(
         "piezo modes",
@@ -254,13 +252,14 @@ pub fn run_gpu(
             let (phase, taken, sat) =
                 (stat[STATUS * j], stat[STATUS * j + 1], stat[STATUS * j + 2]);
             if phase != 1 && phase != 2 {
-                return Err(format!(
-                    "the GPU driver cut a piezo rollout short (status {phase} after {taken} of \
-                     {steps} steps; a software rasterizer's loop limit?): node {}, {} gain {}",
-                    r.node,
-                    r.law.name(),
-                    r.gain
-                ));
+                return Err(PiezoBatchError::LoopCut {
+                    phase,
+                    taken,
+                    steps,
+                    node: r.node,
+                    law: r.law.name(),
+                    gain: r.gain,
+                });
             }
             let o = j * s_stride + 2 * m;
             let pair = |i: usize| st[o + i] as f64 + st[o + i + 1] as f64;

@@ -11,6 +11,6 @@ pub fn run_gpu(
     _rollouts: &[Rollout],
     _steps: usize,
     _on_done: &dyn Fn(usize),
-) -> Result<Vec<Metrics>, String> {
+) -> Result<Vec<Metrics>, super::PiezoBatchError> {
     match *ctx {}
 }

@@ -708,32 +708,138 @@ pub fn finish(s: &Sums, steps: usize, dt: f64) -> Metrics {
     }
 }
 
+/// Why a rollout cannot run on its table ([`check`]): the field and its value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BadRollout {
+    /// The patch position is not a node of the table.
+    #[error("node {node} out of range ({nodes} positions)")]
+    Node {
+        /// The node given.
+        node: usize,
+        /// Positions in the table.
+        nodes: usize,
+    },
+    /// The delay exceeds the kernels' ring buffer.
+    #[error("delay of {samples} samples exceeds the ring buffer ({MAX_DELAY_SAMPLES})")]
+    Delay {
+        /// Delay, samples.
+        samples: usize,
+    },
+    /// A gain that is not finite.
+    #[error("gain {gain} is not finite")]
+    Gain {
+        /// The gain.
+        gain: f64,
+    },
+    /// A voltage limit that is not > 0.
+    #[error("v_max {v_max} must be > 0 (inf: none)")]
+    VMax {
+        /// The limit, V.
+        v_max: f64,
+    },
+    /// A PPF filter that is not a filter.
+    #[error("PPF filter ω_f = {omega} rad/s, ζ_f = {zeta} must be > 0 and ≥ 0")]
+    Ppf {
+        /// ω_f, rad/s.
+        omega: f64,
+        /// ζ_f.
+        zeta: f64,
+    },
+}
+
+/// Why a piezo batch ([`run_cpu`], [`gpu::run_gpu`]) cannot run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PiezoBatchError {
+    /// Rollout `index` (of the batch) cannot run on its table.
+    #[error("rollout {index}: {why}")]
+    Rollout {
+        /// Position in the batch.
+        index: usize,
+        /// Why.
+        why: BadRollout,
+    },
+    /// Zero steps.
+    #[error("a piezo batch needs at least one step")]
+    NoSteps,
+    /// More steps than the kernel's 32-bit counter.
+    #[error("{steps} steps exceed the kernel's counter")]
+    TooManySteps {
+        /// Steps asked for.
+        steps: usize,
+    },
+    /// The modal table exceeds the device's storage buffer.
+    #[error(
+        "the modal table ({bytes} bytes) exceeds the device's storage buffer limit \
+         ({limit_bytes} bytes)"
+    )]
+    TableTooLarge {
+        /// The table's size, bytes.
+        bytes: u64,
+        /// The device's limit, bytes.
+        limit_bytes: u64,
+    },
+    /// The driver cut a rollout short (never a silent result).
+    #[error(
+        "the GPU driver cut a piezo rollout short (status {phase} after {taken} of {steps} \
+         steps; a software rasterizer's loop limit?): node {node}, {law} gain {gain}"
+    )]
+    LoopCut {
+        /// The kernel's status.
+        phase: u32,
+        /// Steps taken.
+        taken: u32,
+        /// Steps asked for.
+        steps: usize,
+        /// The rollout's node.
+        node: usize,
+        /// Its law.
+        law: &'static str,
+        /// Its gain.
+        gain: f64,
+    },
+    /// The device failed.
+    #[error(transparent)]
+    Gpu(#[from] crate::batch::backend::GpuError),
+    /// The worker threads could not be started.
+    #[error("thread pool: {message}")]
+    Threads {
+        /// rayon's error.
+        message: String,
+    },
+}
+
 /// Checks a rollout against its table; the reason when it cannot run.
-pub fn check(table: &ConfigTable, r: &Rollout) -> Result<(), String> {
+pub fn check(table: &ConfigTable, r: &Rollout) -> Result<(), BadRollout> {
     if r.node >= table.nodes.len() {
-        return Err(format!(
-            "node {} out of range ({} positions)",
-            r.node,
-            table.nodes.len()
-        ));
+        return Err(BadRollout::Node {
+            node: r.node,
+            nodes: table.nodes.len(),
+        });
     }
     if r.delay_samples > MAX_DELAY_SAMPLES {
-        return Err(format!(
-            "delay of {} samples exceeds the ring buffer ({MAX_DELAY_SAMPLES})",
-            r.delay_samples
-        ));
+        return Err(BadRollout::Delay {
+            samples: r.delay_samples,
+        });
     }
     if !r.gain.is_finite() {
-        return Err(format!("gain {} is not finite", r.gain));
+        return Err(BadRollout::Gain { gain: r.gain });
     }
     if r.v_max.is_nan() || r.v_max <= 0.0 {
-        return Err(format!("v_max {} must be > 0 (inf: none)", r.v_max));
+        return Err(BadRollout::VMax { v_max: r.v_max });
     }
     if r.law == Law::Ppf && !(r.ppf_omega.is_finite() && r.ppf_omega > 0.0 && r.ppf_zeta >= 0.0) {
-        return Err(format!(
-            "PPF filter ω_f = {} rad/s, ζ_f = {} must be > 0 and ≥ 0",
-            r.ppf_omega, r.ppf_zeta
-        ));
+        return Err(BadRollout::Ppf {
+            omega: r.ppf_omega,
+            zeta: r.ppf_zeta,
+        });
+    }
+    Ok(())
+}
+
+/// Every rollout of a batch checked ([`check`]); the error names the first bad one.
+pub fn check_all(table: &ConfigTable, rollouts: &[Rollout]) -> Result<(), PiezoBatchError> {
+    for (index, r) in rollouts.iter().enumerate() {
+        check(table, r).map_err(|why| PiezoBatchError::Rollout { index, why })?;
     }
     Ok(())
 }
@@ -746,10 +852,8 @@ pub fn run_cpu(
     steps: usize,
     threads: Option<usize>,
     on_done: &(dyn Fn() + Sync),
-) -> Result<Vec<Metrics>, String> {
-    for (i, r) in rollouts.iter().enumerate() {
-        check(table, r).map_err(|e| format!("rollout {i}: {e}"))?;
-    }
+) -> Result<Vec<Metrics>, PiezoBatchError> {
+    check_all(table, rollouts)?;
     let dt = table.spec.dt_s;
     let work = || {
         rollouts
@@ -766,7 +870,9 @@ pub fn run_cpu(
         Some(n) => rayon::ThreadPoolBuilder::new()
             .num_threads(n.max(1))
             .build()
-            .map_err(|e| e.to_string())
+            .map_err(|e| PiezoBatchError::Threads {
+                message: e.to_string(),
+            })
             .map(|p| p.install(work)),
         None => Ok(work()),
     }

@@ -62,15 +62,18 @@
 
 use super::gpu::run_gpu;
 use super::{
-    ConfigSpec, ConfigTable, Law, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, Rollout, run_cpu,
+    ConfigSpec, ConfigTable, Law, MAX_DELAY_SAMPLES, MAX_MODES, Metrics, PiezoBatchError, Rollout,
+    run_cpu,
 };
 use crate::batch::aggregate::{Robust, aggregate};
 use crate::batch::engine::{self, EngineError, Exec, Family, Shard};
-use crate::batch::gpu::{Backend, GpuContext};
+use crate::batch::gpu::{Backend, GpuContext, GpuError};
 use crate::batch::montecarlo::{
-    Distribution, draw, parse_distribution, sample_seed, samples_and_seed,
+    Distribution, McError, draw, parse_distribution, sample_seed, samples_and_seed,
 };
 use crate::batch::sweep::{SweepError, keys_in_file_order};
+#[cfg(feature = "plots")]
+use crate::output::plot::PlotError;
 #[cfg(feature = "plots")]
 use crate::output::plot::{Figure, LineStyle, Panel, Series, write_png};
 use crate::piezo::delay::critical_gains;
@@ -210,13 +213,76 @@ pub enum PiezoSweepError {
     /// The batch engine failed (an output in the way, a block of rollouts).
     #[error(transparent)]
     Engine(#[from] EngineError),
-    /// Reading results back or writing the summary and plots failed (the message names the
-    /// file).
-    #[error("{0}")]
-    Output(String),
-    /// The GPU backend could not be selected (the GPU executor's message).
-    #[error("{0}")]
-    Gpu(String),
+    /// A plot could not be drawn or written.
+    #[error(transparent)]
+    Plot(#[from] crate::output::plot::PlotError),
+    /// The GPU backend could not be selected.
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+/// Why a block of the piezo family could not run, or why a row read back is not this sweep's
+/// (the engine adds the rollout index or the file).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PiezoFamilyError {
+    /// The batch kernels refused or failed.
+    #[error(transparent)]
+    Batch(#[from] PiezoBatchError),
+    /// The GPU backend could not be selected.
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    /// A Monte Carlo sweep run without its samples' tables (a bug of the caller).
+    #[error("the samples' modal tables were not built")]
+    NoSampleTables,
+    /// A row read back lies beyond the sweep.
+    #[error("rollout {index} is beyond the {total} rollouts of {file} (changed since?)")]
+    Beyond {
+        /// The row's index.
+        index: usize,
+        /// Rollouts of the sweep.
+        total: usize,
+        /// The sweep file.
+        file: String,
+    },
+    /// A row read back is not the rollout of its index.
+    #[error(
+        "row of rollout {index} is not that rollout of {file} (position, gain, delay or \
+         sampled values differ: changed since?); use --force to start over"
+    )]
+    NotThisRollout {
+        /// The row's index.
+        index: usize,
+        /// The sweep file.
+        file: String,
+    },
+}
+
+/// Why a `[monte_carlo]` table of a piezo sweep is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PiezoMcError {
+    /// `samples`, `seed` or a distribution is wrong.
+    #[error(transparent)]
+    Mc(#[from] McError),
+    /// A key that is no uncertain parameter.
+    #[error(
+        "monte_carlo.{key}: unknown key{hint}; the uncertain keys are samples, seed, {keys}",
+        keys = MC_KEYS.join(", ")
+    )]
+    UnknownKey {
+        /// The key.
+        key: String,
+        /// A hint on quoting dotted keys (or empty).
+        hint: String,
+    },
+    /// A hub key on the clamped beam.
+    #[error("monte_carlo.\"{key}\": the clamped beam has no hub (mount = \"hub\" uses it)")]
+    NoHub {
+        /// The key.
+        key: String,
+    },
+    /// No uncertain key.
+    #[error("monte_carlo: no uncertain key (e.g. zeta = {{ uniform = [0.005, 0.02] }})")]
+    Empty,
 }
 
 /// The piezo sweep file as written.
@@ -515,7 +581,7 @@ impl PiezoSweep {
             tip_deflection_m: p.tip_deflection_m,
         };
         let monte_carlo = match &f.monte_carlo {
-            Some(t) => Some(parse_monte_carlo(t, &text, p.mount).map_err(err)?),
+            Some(t) => Some(parse_monte_carlo(t, &text, p.mount).map_err(|e| err(e.to_string()))?),
             None => None,
         };
         let mut objective = Objective::J1;
@@ -579,7 +645,7 @@ impl PiezoSweep {
 
     /// The values sample `s` draws for the keys of `[monte_carlo]` (in its order; empty
     /// without one). They depend on (seed, s) only.
-    pub fn sample_values(&self, s: usize) -> Result<Vec<f64>, String> {
+    pub fn sample_values(&self, s: usize) -> Result<Vec<f64>, McError> {
         let Some(mc) = &self.monte_carlo else {
             return Ok(Vec::new());
         };
@@ -753,8 +819,8 @@ fn parse_monte_carlo(
     t: &toml::Table,
     text: &str,
     mount: MountName,
-) -> Result<PiezoMonteCarlo, String> {
-    let (samples, seed) = samples_and_seed(t).map_err(|(k, m)| format!("{k}: {m}"))?;
+) -> Result<PiezoMonteCarlo, PiezoMcError> {
+    let (samples, seed) = samples_and_seed(t)?;
     let mut dists = Vec::new();
     for k in keys_in_file_order(text, "monte_carlo", t) {
         if k == "samples" || k == "seed" {
@@ -767,23 +833,16 @@ fn parse_monte_carlo(
             } else {
                 String::new()
             };
-            return Err(format!(
-                "monte_carlo.{k}: unknown key{hint}; the uncertain keys are samples, seed, {}",
-                MC_KEYS.join(", ")
-            ));
+            return Err(PiezoMcError::UnknownKey { key: k, hint });
         }
         if k.starts_with("hub.") && mount == MountName::Clamped {
-            return Err(format!(
-                "monte_carlo.\"{k}\": the clamped beam has no hub (mount = \"hub\" uses it)"
-            ));
+            return Err(PiezoMcError::NoHub { key: k });
         }
         let d = parse_distribution(v, &format!("monte_carlo.\"{k}\""))?;
         dists.push((k, d));
     }
     if dists.is_empty() {
-        return Err(
-            "monte_carlo: no uncertain key (e.g. zeta = { uniform = [0.005, 0.02] })".into(),
-        );
+        return Err(PiezoMcError::Empty);
     }
     Ok(PiezoMonteCarlo {
         samples,
@@ -855,12 +914,12 @@ pub struct Outcome {
 /// The engine for `backend`: Some(context) for the GPU. Unlike the arm sweeps, `auto` takes
 /// a software adapter too: the piezo kernel was measured faster on llvmpipe than on the CPU
 /// batch kernel (`cargo bench --bench piezo_sweep`, README "Batched piezo sweep").
-pub fn select(backend: Backend) -> Result<Option<GpuContext>, String> {
+pub fn select(backend: Backend) -> Result<Option<GpuContext>, GpuError> {
     match backend {
         Backend::Cpu => Ok(None),
         Backend::Gpu => GpuContext::new()
             .map(Some)
-            .map_err(|e| format!("--backend gpu: {e}")),
+            .map_err(|e| GpuError::Refused(Box::new(e))),
         Backend::Auto => match GpuContext::new() {
             Ok(c) => {
                 eprintln!("backend auto: GPU adapter {}", c.info());
@@ -945,6 +1004,7 @@ impl<'a> PiezoFamily<'a> {
 impl Family for PiezoFamily<'_> {
     type Job = ();
     type Record = Metrics;
+    type Error = PiezoFamilyError;
 
     fn rollouts(&self) -> usize {
         self.sweep.total_rollouts()
@@ -954,7 +1014,7 @@ impl Family for PiezoFamily<'_> {
         self.sweep.results_header()
     }
 
-    fn job(&self, _index: usize) -> Result<(), String> {
+    fn job(&self, _index: usize) -> Result<(), PiezoFamilyError> {
         Ok(())
     }
 
@@ -962,13 +1022,13 @@ impl Family for PiezoFamily<'_> {
         &self,
         jobs: &[(usize, ())],
         exec: &Exec<'_>,
-        done: &mut dyn FnMut(usize, Result<Metrics, String>),
-    ) -> Result<(), String> {
+        done: &mut dyn FnMut(usize, Result<Metrics, PiezoFamilyError>),
+    ) -> Result<(), PiezoFamilyError> {
         let Some(&(lo, _)) = jobs.first() else {
             return Ok(());
         };
         if self.sweep.monte_carlo.is_some() && self.tables.samples.is_none() {
-            return Err("the samples' modal tables were not built".into());
+            return Err(PiezoFamilyError::NoSampleTables);
         }
         let table = self.tables.samples.as_ref().unwrap_or(&self.tables.nominal);
         let part: Vec<Rollout> = (lo..lo + jobs.len())
@@ -1013,20 +1073,19 @@ impl Family for PiezoFamily<'_> {
 
     /// A row read back must be the rollout of its index in this sweep (a changed sweep file
     /// cannot be resumed or merged into).
-    fn check_row(&self, i: usize, row: &csv::StringRecord) -> Result<(), String> {
+    fn check_row(&self, i: usize, row: &csv::StringRecord) -> Result<(), PiezoFamilyError> {
         if i >= self.sweep.total_rollouts() {
-            return Err(format!(
-                "rollout {i} is beyond the {} rollouts of {} (changed since?)",
-                self.sweep.total_rollouts(),
-                self.sweep.path.display()
-            ));
+            return Err(PiezoFamilyError::Beyond {
+                index: i,
+                total: self.sweep.total_rollouts(),
+                file: self.sweep.path.display().to_string(),
+            });
         }
         if self.key(i).iter().zip(row.iter()).any(|(a, b)| a != b) {
-            return Err(format!(
-                "row of rollout {i} is not that rollout of {} (position, gain, delay or \
-                 sampled values differ: changed since?); use --force to start over",
-                self.sweep.path.display()
-            ));
+            return Err(PiezoFamilyError::NotThisRollout {
+                index: i,
+                file: self.sweep.path.display().to_string(),
+            });
         }
         Ok(())
     }
@@ -1052,11 +1111,15 @@ fn row_key(i: usize, x_frac: f64, r: &Rollout, dt: f64) -> Vec<String> {
 
 /// The metrics of a results.csv row whose metric columns start at `off` (the columns of
 /// [`RESULTS_HEADER`] after its keys).
-fn parse_metrics(f: &csv::StringRecord, off: usize) -> Result<Metrics, String> {
+fn parse_metrics(
+    r: &engine::ResultsReader,
+    f: &csv::StringRecord,
+    off: usize,
+) -> Result<Metrics, EngineError> {
     let num = |i: usize| {
         f[off + i]
             .parse::<f64>()
-            .map_err(|_| format!("'{}' is not a number", &f[off + i]))
+            .map_err(|_| r.error(format!("'{}' is not a number", &f[off + i])))
     };
     Ok(Metrics {
         j1: num(0)?,
@@ -1068,7 +1131,7 @@ fn parse_metrics(f: &csv::StringRecord, off: usize) -> Result<Metrics, String> {
         stable: match &f[off + 6] {
             "true" => true,
             "false" => false,
-            _ => return Err("stable: not true/false".into()),
+            _ => return Err(r.error("stable: not true/false")),
         },
         diverged_at_s: if f[off + 7].is_empty() {
             None
@@ -1138,12 +1201,12 @@ pub struct GridRows {
 /// Reads a piezo results.csv, streamed row by row (a torn last line is dropped), at most
 /// `limit` rows from the first, and combines each grid point's samples as they come: one
 /// grid point's rows are held at a time. Errors name the file and line.
-pub fn read_grid(sweep: &PiezoSweep, path: &Path, limit: usize) -> Result<GridRows, String> {
-    let mut r = engine::ResultsReader::open(path).map_err(|e| e.to_string())?;
+pub fn read_grid(sweep: &PiezoSweep, path: &Path, limit: usize) -> Result<GridRows, EngineError> {
+    let mut r = engine::ResultsReader::open(path)?;
     if !r.header().is_empty() && r.header() != sweep.results_header().as_slice() {
-        return Err(format!(
-            "{}: not the results.csv of this piezo sweep (header)",
-            path.display()
+        return Err(engine::io_err(
+            path,
+            "not the results.csv of this piezo sweep (header)",
         ));
     }
     let (s, off) = (sweep.samples(), sweep.key_columns());
@@ -1151,10 +1214,10 @@ pub fn read_grid(sweep: &PiezoSweep, path: &Path, limit: usize) -> Result<GridRo
     let mut cur: Vec<Metrics> = Vec::with_capacity(s);
     let mut cur_g: Option<usize> = None;
     while out.rows < limit
-        && let Some((i, rec)) = r.next_row().map_err(|e| e.to_string())?
+        && let Some((i, rec)) = r.next_row()?
     {
         out.rows += 1;
-        let m = parse_metrics(&rec, off).map_err(|m| r.error(m).to_string())?;
+        let m = parse_metrics(&r, &rec, off)?;
         let (g, smp) = sweep.split_index(i);
         if cur_g != Some(g) {
             cur.clear();
@@ -1168,7 +1231,7 @@ pub fn read_grid(sweep: &PiezoSweep, path: &Path, limit: usize) -> Result<GridRo
         if cur.len() == s {
             let first = *out.first.get_or_insert(g);
             if g != first + out.metrics.len() {
-                return Err(r.error(format!("grid point {g} out of order")).to_string());
+                return Err(r.error(format!("grid point {g} out of order")));
             }
             let obj: Vec<f64> = cur
                 .iter()
@@ -1240,8 +1303,7 @@ pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, PiezoSweepE
         serde_json::json!(opts.threads.unwrap_or_else(rayon::current_num_threads))
     };
     let backend = fam.backend_name();
-    let grid = read_grid(sweep, &engine::results_path(dir), usize::MAX)
-        .map_err(PiezoSweepError::Output)?;
+    let grid = read_grid(sweep, &engine::results_path(dir), usize::MAX)?;
     let shard = opts.shard.map(|s| s.label());
     let o = finish(
         sweep,
@@ -1253,8 +1315,7 @@ pub fn run(sweep: &PiezoSweep, opts: &RunOptions) -> Result<Outcome, PiezoSweepE
         backend,
         threads,
         facts,
-    )
-    .map_err(PiezoSweepError::Output)?;
+    )?;
     Ok(Outcome { ran: r.ran, ..o })
 }
 
@@ -1271,7 +1332,7 @@ fn finish(
     backend: String,
     threads: serde_json::Value,
     facts: RunFacts,
-) -> Result<Outcome, String> {
+) -> Result<Outcome, PiezoSweepError> {
     let dt = sweep.config.dt_s;
     let (nx, ng) = (table.nodes.len(), sweep.gains.len());
     let s = sweep.samples();
@@ -1376,7 +1437,7 @@ fn finish(
         &sp,
         serde_json::to_string_pretty(&summary).unwrap_or_default(),
     )
-    .map_err(|e| format!("{}: {e}", sp.display()))?;
+    .map_err(|e| engine::io_err(&sp, e))?;
     #[cfg_attr(not(feature = "plots"), allow(unused_mut))]
     let mut files = vec![dir.join("results.csv"), sp];
     // Without the `plots` feature the sweep writes its data files only.
@@ -1445,8 +1506,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, PiezoSweepError> {
     let m = engine::merge(&fam, dirs, out, sums, summaries)?;
     // The rows must be one contiguous block from 0 for the summary of a whole sweep; any
     // other cover is summarized as incomplete over its first contiguous run of indices.
-    let grid =
-        read_grid(&sweep, &engine::results_path(out), m.prefix).map_err(PiezoSweepError::Output)?;
+    let grid = read_grid(&sweep, &engine::results_path(out), m.prefix)?;
     let mut o = finish(
         &sweep,
         out,
@@ -1457,8 +1517,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Outcome, PiezoSweepError> {
         backend.unwrap_or_else(|| "cpu".into()),
         threads,
         facts,
-    )
-    .map_err(PiezoSweepError::Output)?;
+    )?;
     o.complete = o.complete && m.prefix == m.rows;
     Ok(o)
 }
@@ -1542,7 +1601,7 @@ fn plots(
     rollouts: &[Rollout],
     metrics: &[Metrics],
     best_node: Option<usize>,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     let mut files = Vec::new();
     let dt = sweep.config.dt_s;
     let (nx, ng) = (table.nodes.len(), sweep.gains.len());
@@ -1625,7 +1684,7 @@ fn plots(
         panel_size: (900, 560),
     };
     let p = dir.join("best_placement.png");
-    write_png(&p, &fig).map_err(|e| e.to_string())?;
+    write_png(&p, &fig)?;
     files.push(p);
     // Stability map at the best position.
     if let Some(bn) = best_node {
@@ -1713,7 +1772,7 @@ fn plots(
             panel_size: (900, 600),
         };
         let p = dir.join("stability_map.png");
-        write_png(&p, &fig).map_err(|e| e.to_string())?;
+        write_png(&p, &fig)?;
         files.push(p);
     }
     Ok(files)
@@ -1729,11 +1788,14 @@ fn heatmap(
     y: &[f64],
     z: &[f64],
     y_label: &str,
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     use crate::output::charts::{ensure_font, font, ramp};
     use plotters::prelude::*;
     ensure_font()?;
-    let e = |x: &dyn std::fmt::Display| format!("{}: {x}", path.display());
+    let e = |x: &dyn std::fmt::Display| PlotError::Write {
+        path: path.to_path_buf(),
+        message: x.to_string(),
+    };
     let fin: Vec<f64> = z.iter().copied().filter(|v| v.is_finite()).collect();
     let lo = fin.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = fin.iter().copied().fold(f64::NEG_INFINITY, f64::max);

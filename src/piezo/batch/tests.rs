@@ -364,10 +364,24 @@ fn deterministic_and_checked() {
     let mut bad = rs[0];
     bad.delay_samples = MAX_DELAY_SAMPLES + 1;
     let e = run_cpu(&table, &[rs[1], bad], 10, None, &|| {}).unwrap_err();
-    assert!(e.contains("rollout 1") && e.contains("ring buffer"), "{e}");
+    assert_eq!(
+        e,
+        PiezoBatchError::Rollout {
+            index: 1,
+            why: BadRollout::Delay {
+                samples: MAX_DELAY_SAMPLES + 1
+            }
+        }
+    );
+    assert!(e.to_string().contains("ring buffer"), "{e}");
     bad = rs[0];
     bad.node = 3;
-    assert!(check(&table, &bad).unwrap_err().contains("node 3"));
+    assert!(
+        check(&table, &bad)
+            .unwrap_err()
+            .to_string()
+            .contains("node 3")
+    );
 }
 
 /// The kernel's stability flag against the critical gains of `piezo::delay` (crossing
