@@ -44,13 +44,15 @@ print("finished", flush=True)
 """
 
 # Scenario.run goes through the library's cancellable run (runner::run_cancellable): a
-# 600 s scenario (6e6 steps) stops within a check of 64 control periods once its loop runs
-# (the run's set-up, proportional to the duration, is not interruptible: about 4 s here).
+# 3000 s scenario (3e7 steps) whose set-up alone (the controller's feed-forward table, one row
+# per control instant) takes about 15 s. The signal comes 1.5 s after the call starts, i.e.
+# during that set-up, which stops within 2048 rows (build_controller_cancellable), as the run
+# loop stops within 64 control periods.
 LONG_RUN = """
 import signal
 signal.signal(signal.SIGINT, signal.default_int_handler)  # even if SIGINT came in ignored
 import flexarm, sys
-sc = flexarm.Scenario.load("scenarios/trlfj_swarm.toml", overrides={"simulation.duration": 600.0})
+sc = flexarm.Scenario.load("scenarios/trlfj_swarm.toml", overrides={"simulation.duration": 3000.0})
 print("start", flush=True)
 try:
     sc.run()
@@ -73,4 +75,9 @@ def test_ctrl_c_stops_long_calls(code):
     out, err = p.communicate(timeout=60)
     assert p.returncode == 3, (out, err)
     assert "interrupted" in out
-    assert time.monotonic() - t0 < 20
+    latency = time.monotonic() - t0
+    print(f"Ctrl-C latency {latency:.2f} s")
+    assert latency < 20
+    if code is LONG_RUN:
+        # Interrupted during the set-up, which would otherwise end ~13 s later.
+        assert latency < 5, latency

@@ -73,7 +73,7 @@ impl std::fmt::Display for AdapterInfo {
     }
 }
 
-pub use crate::error::ParseChoiceError;
+pub use crate::model::input::ParseChoiceError;
 
 impl std::str::FromStr for Backend {
     type Err = ParseChoiceError;

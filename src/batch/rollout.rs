@@ -25,48 +25,11 @@ pub struct RolloutRecord {
     pub trajectory: Option<Box<crate::scenario::runner::TimeSeries>>,
 }
 
-/// Every metric name a rollout of a scenario with these joints may report (sorted).
-pub fn metric_names(sc: &Scenario) -> Vec<String> {
-    let mut out: Vec<String> = ["tip.max_err_m", "tip.rmse_m", "tip.final_err_m"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    for j in &sc.model.joints {
-        for m in [
-            "rmse_rad",
-            "max_abs_err_rad",
-            "max_norm_err_pct",
-            "sse_pct",
-            "final_err_rad",
-        ] {
-            out.push(format!("joints.{}.{m}", j.name));
-        }
-    }
-    out.sort();
-    out
-}
+pub use crate::scenario::metrics::metric_names;
 
 /// Flattens a run summary into a record.
 pub fn record_of(s: &runner::Summary) -> RolloutRecord {
-    let mut metrics = BTreeMap::new();
-    if let Some(t) = &s.tip {
-        metrics.insert("tip.max_err_m".into(), t.max_err_m);
-        metrics.insert("tip.rmse_m".into(), t.rmse_m);
-        metrics.insert("tip.final_err_m".into(), t.final_err_m);
-    }
-    for j in &s.joints {
-        for (m, v) in [
-            ("rmse_rad", j.rmse_rad),
-            ("max_abs_err_rad", j.max_abs_err_rad),
-            ("max_norm_err_pct", j.max_norm_err_pct),
-            ("sse_pct", j.sse_pct),
-            ("final_err_rad", j.final_err_rad),
-        ] {
-            if let Some(v) = v {
-                metrics.insert(format!("joints.{}.{m}", j.joint), v);
-            }
-        }
-    }
+    let metrics = s.metrics();
     RolloutRecord {
         metrics,
         stable: s.stable,

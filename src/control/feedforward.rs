@@ -11,7 +11,7 @@
 //! row is computed on the fly with the very same functions, so results do not depend on
 //! whether a table is used.
 
-use super::model_based::SlowModel;
+use super::slow_model::SlowModel;
 use super::trajectory::{Sample, Trajectory};
 
 /// One row of feed-forward, borrowed from a table or a buffer (per joint, model joint order).
@@ -110,6 +110,10 @@ pub struct FeedForward {
     tip_des: Vec<[f64; 3]>,
 }
 
+/// Rows of a feed-forward table between two looks at the cancel flag of
+/// [`FeedForward::build_cancellable`] (about 10 ms of work).
+pub const FF_CANCEL_ROWS: usize = 2048;
+
 impl FeedForward {
     /// Tabulates the rows at `times` (s) for the desired motion of every joint.
     pub fn build(
@@ -118,6 +122,21 @@ impl FeedForward {
         desired: &[Trajectory],
         times: &[f64],
     ) -> FeedForward {
+        let never = std::sync::atomic::AtomicBool::new(false);
+        Self::build_cancellable(model, tip_frame, desired, times, &never)
+            .expect("never cancelled")
+    }
+
+    /// [`FeedForward::build`] that gives up (None) once `cancel` is set, checked every
+    /// [`FF_CANCEL_ROWS`] rows: the table of a long scenario takes seconds (one row per
+    /// control instant), and a Ctrl-C must not wait for it.
+    pub fn build_cancellable(
+        model: &SlowModel,
+        tip_frame: Option<usize>,
+        desired: &[Trajectory],
+        times: &[f64],
+        cancel: &std::sync::atomic::AtomicBool,
+    ) -> Option<FeedForward> {
         let n = desired.len();
         let k = times.len();
         let mut ff = FeedForward {
@@ -132,7 +151,10 @@ impl FeedForward {
         };
         let mut buf = FfBuf::new(n);
         let mut des = vec![Sample::default(); n];
-        for &t in times {
+        for (k, &t) in times.iter().enumerate() {
+            if k % FF_CANCEL_ROWS == 0 && cancel.load(std::sync::atomic::Ordering::Relaxed) {
+                return None;
+            }
             for (d, r) in des.iter_mut().zip(desired) {
                 *d = r.sample(t);
             }
@@ -144,7 +166,7 @@ impl FeedForward {
             ff.m_rigid.extend_from_slice(&buf.m_rigid);
             ff.tip_des.push(buf.tip_des);
         }
-        ff
+        Some(ff)
     }
 
     /// Row `k` if the table has one for time `t` exactly (the runner's clock), else `None`.

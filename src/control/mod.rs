@@ -11,6 +11,7 @@ pub mod model_based;
 pub mod open_loop;
 pub mod pid;
 pub mod plant;
+pub mod slow_model;
 pub mod stability;
 pub mod swarm;
 pub mod trajectory;

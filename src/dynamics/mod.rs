@@ -23,6 +23,7 @@ pub mod flexible;
 pub mod integrate;
 pub mod lane;
 pub mod planar;
+pub mod state;
 pub mod spatial;
 pub mod tree;
 
@@ -68,7 +69,7 @@ impl std::fmt::Display for RotorCoupling {
 }
 
 impl std::str::FromStr for RotorCoupling {
-    type Err = crate::error::ParseChoiceError;
+    type Err = crate::model::input::ParseChoiceError;
     /// `reduced`, `full` or `thesis` (the names of [`RotorCoupling::name`]).
     ///
     /// ```
@@ -84,7 +85,7 @@ impl std::str::FromStr for RotorCoupling {
         ]
         .into_iter()
         .find(|v| v.name() == s.trim())
-        .ok_or_else(|| crate::error::ParseChoiceError {
+        .ok_or_else(|| crate::model::input::ParseChoiceError {
             what: "rotor coupling",
             value: s.to_string(),
             expected: "one of reduced, full, thesis",

@@ -255,3 +255,23 @@ mod tests {
         }
     }
 }
+
+/// A name that is none of the allowed ones (a backend, precision, integrator, rotor coupling,
+/// view …): what it names, the text given and the allowed names.
+///
+/// ```
+/// use flexarm::prelude::*;
+/// let e = "euler".parse::<Integrator>().unwrap_err();
+/// assert_eq!((e.what, e.value.as_str()), ("integrator", "euler"));
+/// assert_eq!(e.to_string(), "integrator 'euler': expected rk4 or semi_implicit_euler");
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{what} '{value}': expected {expected}")]
+pub struct ParseChoiceError {
+    /// What the name names: `backend`, `precision`, `integrator`, `rotor coupling`, `view`.
+    pub what: &'static str,
+    /// The name given.
+    pub value: String,
+    /// The allowed names.
+    pub expected: &'static str,
+}

@@ -1316,7 +1316,7 @@ impl<'a> Loader<'a> {
         if joints.is_empty() {
             return Err(self.structure("<robot>".into(), "the robot has no movable joint"));
         }
-        let flexible = super::flexible::collect(
+        let flexible = collect_flexible(
             &self.robot,
             &link_nodes,
             &joints,
@@ -1419,4 +1419,151 @@ pub fn resolve_relative(base_file: &Path, rel: &str) -> PathBuf {
     } else {
         base_file.parent().unwrap_or(Path::new(".")).join(p)
     }
+}
+
+/// The loader's pass over the flexible links (once the bodies are built): parses every `<flexarm:flexible_link>`, checks the geometry (beam axis normal to
+/// the joint axis, the next joint and the fixed bodies on the beam axis), adds the beam as a
+/// rigid rod to the body inertia, and returns one entry per body. `invalid(node, attribute,
+/// message)` builds the loader's error.
+fn collect_flexible<'a, 'input: 'a, E>(
+    robot: &urdf_rs::Robot,
+    link_nodes: &std::collections::HashMap<&str, roxmltree::Node<'a, 'input>>,
+    joints: &[super::Joint],
+    bodies: &mut [super::Body],
+    invalid: &dyn Fn(roxmltree::Node<'a, 'input>, &str, String) -> E,
+) -> Result<Vec<Option<super::flexible::FlexibleLink>>, E> {
+    use super::flexible::{AXIS_TOL, FlexibleLink, check_on_axis, parse_attrs};
+    let flex_node = |link: &str| {
+        link_nodes.get(link).and_then(|n| {
+            n.children().find(|c| {
+                c.is_element()
+                    && c.tag_name().namespace() == Some(FLEXARM_NS)
+                    && c.tag_name().name() == "flexible_link"
+            })
+        })
+    };
+    // A flexible link that became no body (root link, or fixed to another link).
+    for l in &robot.links {
+        if let Some(e) = flex_node(&l.name)
+            && !bodies.iter().any(|b| b.link == l.name)
+        {
+            return Err(invalid(
+                e,
+                "(element)",
+                format!(
+                    "link '{}' is not moved by a movable joint (it is the root or fixed to \
+                     another link): a flexible link must be the child of a revolute joint",
+                    l.name
+                ),
+            ));
+        }
+    }
+    let inertia_of = |l: &urdf_rs::Link| -> Inertia {
+        let has = link_nodes
+            .get(l.name.as_str())
+            .is_some_and(|n| n.children().any(|c| c.has_tag_name("inertial")));
+        if !has {
+            return Inertia::zero();
+        }
+        let i = &l.inertial.inertia;
+        Inertia {
+            mass: l.inertial.mass.value,
+            com: Vector3::zeros(),
+            inertia_com: Matrix3::new(
+                i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+            ),
+        }
+        .transformed(&pose_of(&l.inertial.origin))
+    };
+    let mut out = vec![None; bodies.len()];
+    for (bi, body) in bodies.iter_mut().enumerate() {
+        let Some(e) = flex_node(&body.link) else {
+            continue;
+        };
+        let a = parse_attrs(e, &|attr, msg| invalid(e, attr, msg))?;
+        let joint = &joints[bi];
+        if joint.kind != super::JointKind::Revolute {
+            return Err(invalid(
+                e,
+                "(element)",
+                format!(
+                    "joint '{}' moving a flexible link must be revolute or continuous",
+                    joint.name
+                ),
+            ));
+        }
+        let normal = joint.axis.into_inner();
+        if normal.x.abs() > AXIS_TOL {
+            return Err(invalid(
+                e,
+                "(element)",
+                format!(
+                    "the beam lies along the link's x axis, which must be normal to the axis \
+                     of joint '{}' ({:?} in the link frame)",
+                    joint.name,
+                    normal.as_slice()
+                ),
+            ));
+        }
+        let Some(link) = robot.links.iter().find(|l| l.name == body.link) else {
+            continue;
+        };
+        let root = inertia_of(link);
+        // Bodies fixed to this link, through chains of fixed joints.
+        let mut attachments = Vec::new();
+        let mut stack = vec![(body.link.clone(), nalgebra::Isometry3::identity())];
+        while let Some((name, pose)) = stack.pop() {
+            for j in &robot.joints {
+                if j.parent.link != name || j.joint_type != urdf_rs::JointType::Fixed {
+                    continue;
+                }
+                let p = pose * pose_of(&j.origin);
+                if let Some(child) = robot.links.iter().find(|l| l.name == j.child.link) {
+                    let inr = inertia_of(child).transformed(&p);
+                    if inr.mass > 0.0 || inr.inertia_com.norm() > 0.0 {
+                        if let Some(msg) = check_on_axis(&inr.com, &normal, a.length) {
+                            let node = link_nodes.get(child.name.as_str()).copied().unwrap_or(e);
+                            return Err(invalid(
+                                node,
+                                "inertial",
+                                format!(
+                                    "link '{}' is fixed to flexible link '{}' and its centre of \
+                                     mass {msg}",
+                                    child.name, body.link
+                                ),
+                            ));
+                        }
+                        attachments.push(inr);
+                    }
+                }
+                stack.push((j.child.link.clone(), p));
+            }
+        }
+        for cj in joints.iter().filter(|j| j.parent == Some(bi)) {
+            if let Some(msg) = check_on_axis(&cj.origin.translation.vector, &normal, a.length) {
+                return Err(invalid(
+                    e,
+                    "length",
+                    format!(
+                        "the origin of joint '{}' (on flexible link '{}') {msg}",
+                        cj.name, body.link
+                    ),
+                ));
+            }
+        }
+        let flex = FlexibleLink {
+            length: a.length,
+            ei: a.ei,
+            rho_a: a.rho_a,
+            modes: a.modes,
+            shapes: a.shapes,
+            fe_elements: a.fe_elements,
+            stiffness_damping: a.stiffness_damping,
+            root,
+            attachments,
+        };
+        body.inertia = body.inertia.combined(&flex.rod_inertia());
+        out[bi] = Some(flex);
+    }
+    Ok(out)
 }

@@ -29,7 +29,7 @@ pub enum View {
 }
 
 impl std::str::FromStr for View {
-    type Err = crate::error::ParseChoiceError;
+    type Err = crate::model::input::ParseChoiceError;
     /// `x`, `y`, `z` or `iso`.
     fn from_str(s: &str) -> Result<View, Self::Err> {
         match s {
@@ -37,7 +37,7 @@ impl std::str::FromStr for View {
             "y" => Ok(View::Y),
             "z" => Ok(View::Z),
             "iso" => Ok(View::Iso),
-            _ => Err(crate::error::ParseChoiceError {
+            _ => Err(crate::model::input::ParseChoiceError {
                 what: "view",
                 value: s.to_string(),
                 expected: "x, y, z or iso",

@@ -16,6 +16,7 @@ use crate::control::trajectory::{Sample, Trajectory};
 use crate::dynamics::Simulator;
 use std::collections::BTreeMap;
 use std::collections::HashMap;
+use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 
 /// The native simulator of a scenario's plant (the true arm, `[plant.robot]` applied).
@@ -79,29 +80,42 @@ impl FeedForwardCache {
         FeedForwardCache::default()
     }
 
-    fn get_or_build(&self, key: String, build: impl FnOnce() -> FeedForward) -> Arc<FeedForward> {
+    fn get_or_build<E>(
+        &self,
+        key: String,
+        build: impl FnOnce() -> Result<FeedForward, E>,
+    ) -> Result<Arc<FeedForward>, E> {
         if let Some(t) = self.tables.lock().ok().and_then(|m| m.get(&key).cloned()) {
-            return t;
+            return Ok(t);
         }
-        let t = Arc::new(build());
+        let t = Arc::new(build()?);
         if let Ok(mut m) = self.tables.lock() {
             m.insert(key, t.clone());
         }
-        t
+        Ok(t)
     }
 }
 
 /// The feed-forward table of a model-based controller, when every joint has a desired motion.
+/// `Err(Interrupted)` once `cancel` is set while the table is built (nothing is cached then).
 fn feedforward(
     sc: &Scenario,
     model: &SlowModel,
     tip_frame: Option<usize>,
     cache: Option<&FeedForwardCache>,
-) -> Option<Arc<FeedForward>> {
-    let desired: Vec<Trajectory> = sc.desired.iter().cloned().collect::<Option<Vec<_>>>()?;
+    cancel: Option<&AtomicBool>,
+) -> Result<Option<Arc<FeedForward>>, ControllerError> {
+    let Some(desired) = sc.desired.iter().cloned().collect::<Option<Vec<Trajectory>>>() else {
+        return Ok(None);
+    };
     let times = control_times(sc);
-    let build = || FeedForward::build(model, tip_frame, &desired, &times);
-    Some(match cache {
+    let never = AtomicBool::new(false);
+    let cancel = cancel.unwrap_or(&never);
+    let build = || {
+        FeedForward::build_cancellable(model, tip_frame, &desired, &times, cancel)
+            .ok_or(ControllerError::Interrupted)
+    };
+    Ok(Some(match cache {
         Some(c) => {
             // Everything the table depends on: the nominal model (fixed per cache user: one
             // base scenario), the controller's variant, tip frame, desired motion and clock.
@@ -116,10 +130,10 @@ fn feedforward(
                 sc.spec.plant.control_rate_hz,
                 sc.spec.gravity,
             );
-            c.get_or_build(key, build)
+            c.get_or_build(key, build)?
         }
-        None => Arc::new(build()),
-    })
+        None => Arc::new(build()?),
+    }))
 }
 
 /// Builds the scenario's controller; model-based controllers use the URDF's model (the
@@ -132,6 +146,17 @@ pub fn build_controller(sc: &Scenario) -> Result<Controller, ControllerError> {
 pub fn build_controller_with(
     sc: &Scenario,
     cache: Option<&FeedForwardCache>,
+) -> Result<Controller, ControllerError> {
+    build_controller_cancellable(sc, cache, None)
+}
+
+/// [`build_controller_with`] that stops building once `cancel` is set
+/// ([`ControllerError::Interrupted`]): the feed-forward table of a long scenario takes
+/// seconds.
+pub fn build_controller_cancellable(
+    sc: &Scenario,
+    cache: Option<&FeedForwardCache>,
+    cancel: Option<&AtomicBool>,
 ) -> Result<Controller, ControllerError> {
     let link_gains = |g: &BTreeMap<String, [f64; 3]>| -> Vec<LinkPid> {
         sc.model
@@ -157,7 +182,7 @@ pub fn build_controller_with(
             let m = SlowModel::new(&sc.model, *model)?;
             let mut c = RigidController::new(m, link_gains(gains), *gain_units);
             c.comp = build_compensator(sc, compensator);
-            c.ff = feedforward(sc, &c.model, None, cache);
+            c.ff = feedforward(sc, &c.model, None, cache, cancel)?;
             Controller::Rigid(c)
         }
         ControllerSpec::Composite {
@@ -197,7 +222,7 @@ pub fn build_controller_with(
                 .collect();
             let mut c = CompositeController::new(m, link_gains(gains), *gain_units, fg, &checks)?;
             c.comp = build_compensator(sc, compensator);
-            c.ff = feedforward(sc, &c.model, None, cache);
+            c.ff = feedforward(sc, &c.model, None, cache, cancel)?;
             Controller::Composite(c)
         }
         ControllerSpec::Swarm {
@@ -231,7 +256,7 @@ pub fn build_controller_with(
             );
             c.gain_units = *gain_units;
             c.comp = build_compensator(sc, compensator);
-            c.ff = feedforward(sc, &c.model, Some(sc.tip_frame), cache);
+            c.ff = feedforward(sc, &c.model, Some(sc.tip_frame), cache, cancel)?;
             Controller::Swarm(c)
         }
         ControllerSpec::OpenLoop { .. } => Controller::OpenLoop(OpenLoop::new(sc.signals.clone())),

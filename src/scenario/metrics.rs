@@ -345,6 +345,56 @@ pub struct Summary {
     pub flexible: Option<FlexMetrics>,
 }
 
+impl Summary {
+    /// The run's metrics keyed like the metric columns of a sweep's `results.csv`
+    /// ([`metric_names`]): `tip.*_m` and `joints.<joint>.*` (rad, %), only those the run has.
+    pub fn metrics(&self) -> std::collections::BTreeMap<String, f64> {
+        let mut metrics = std::collections::BTreeMap::new();
+        if let Some(t) = &self.tip {
+            metrics.insert("tip.max_err_m".into(), t.max_err_m);
+            metrics.insert("tip.rmse_m".into(), t.rmse_m);
+            metrics.insert("tip.final_err_m".into(), t.final_err_m);
+        }
+        for j in &self.joints {
+            for (m, v) in [
+                ("rmse_rad", j.rmse_rad),
+                ("max_abs_err_rad", j.max_abs_err_rad),
+                ("max_norm_err_pct", j.max_norm_err_pct),
+                ("sse_pct", j.sse_pct),
+                ("final_err_rad", j.final_err_rad),
+            ] {
+                if let Some(v) = v {
+                    metrics.insert(format!("joints.{}.{m}", j.joint), v);
+                }
+            }
+        }
+        metrics
+    }
+}
+
+/// Every metric column a run of `sc` can have (the columns of a sweep's `results.csv`,
+/// sorted): `tip.{max_err,rmse,final_err}_m` and per joint `joints.<joint>.{rmse_rad,
+/// max_abs_err_rad, max_norm_err_pct, sse_pct, final_err_rad}`.
+pub fn metric_names(sc: &Scenario) -> Vec<String> {
+    let mut out: Vec<String> = ["tip.max_err_m", "tip.rmse_m", "tip.final_err_m"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for j in &sc.model.joints {
+        for m in [
+            "rmse_rad",
+            "max_abs_err_rad",
+            "max_norm_err_pct",
+            "sse_pct",
+            "final_err_rad",
+        ] {
+            out.push(format!("joints.{}.{m}", j.name));
+        }
+    }
+    out.sort();
+    out
+}
+
 /// Deflection measures of a flexible arm's run (the tip of every link from its rigid shadow).
 #[derive(Debug, Clone, Serialize)]
 pub struct FlexMetrics {

@@ -79,7 +79,7 @@ pub enum RunError {
 }
 
 /// What [`Scenario::run`] returns: the metrics keyed exactly like the metric columns of a
-/// sweep's `results.csv` ([`crate::batch::rollout::metric_names`]), the stability verdict and
+/// sweep's `results.csv` ([`crate::scenario::metrics::metric_names`]), the stability verdict and
 /// the recorded time series (the `timeseries.csv` columns, [`TimeSeries::columns`]).
 #[derive(Debug, Clone)]
 pub struct ScenarioRun {
@@ -126,13 +126,13 @@ impl Scenario {
     /// ```
     pub fn run(&self) -> Result<ScenarioRun, RunError> {
         let res = run(self, RunOptions::default())?;
-        let rec = crate::batch::rollout::record_of(&res.summary);
+        let s = &res.summary;
         Ok(ScenarioRun {
-            metrics: rec.metrics,
-            stable: rec.stable,
-            unstable_t_s: rec.unstable_t_s,
-            unstable_joint: rec.unstable_joint,
-            steps: rec.steps,
+            metrics: s.metrics(),
+            stable: s.stable,
+            unstable_t_s: s.unstable.as_ref().map(|u| u.t),
+            unstable_joint: s.unstable.as_ref().map(|u| u.joint.clone()),
+            steps: s.steps,
             series: res.series,
             summary: res.summary,
             controller: res.controller,
@@ -184,7 +184,17 @@ fn run_inner(
     cache: Option<&FeedForwardCache>,
     cancel: Option<&AtomicBool>,
 ) -> Result<RunResult, RunError> {
-    let controller = build_controller_with(sc, cache)?;
+    let controller = match crate::scenario::build::build_controller_cancellable(sc, cache, cancel)
+    {
+        Err(ControllerError::Interrupted) => {
+            return Err(RunError::Interrupted {
+                file: sc.source.clone(),
+                t_s: 0.0,
+                duration_s: sc.spec.simulation.duration,
+            });
+        }
+        r => r?,
+    };
     if sc.spec.simulation.backend == Backend::Rapier && sc.model.has_flexible_links() {
         return Err(RunError::Backend(format!(
             "{}: simulation.backend = \"rapier\": rapier has no flexible links (use the native \

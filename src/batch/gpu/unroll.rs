@@ -28,11 +28,63 @@
 //! the loop). Loops of more than [`MAX_TRIPS`] trips stay loops (larger chains: compile time).
 //! Written by hand: no crate rewrites WGSL loops (naga has no unrolling pass).
 
-use super::specialize::SourceError;
 use std::collections::HashMap;
 
 /// The marker at the end of a `for` line.
 pub(super) const MARK: &str = "// unroll";
+
+/// Why a kernel's source could not be written (a body file the generator cannot take): the
+/// file, the loop or the built-in in the way. Errors of the shader files themselves, found by
+/// the tests that regenerate `shaders/f64/` and `shaders/generated/`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SourceError {
+    /// A loop marked `// unroll` that cannot be written out.
+    #[error("unroll: `{head}`: {why}")]
+    Unroll {
+        /// The loop's first line.
+        head: String,
+        /// Why (no closing brace, not a counting loop, a `break`, a non-constant trip count).
+        why: String,
+    },
+    /// The f64 twin would call 32-bit-only built-ins.
+    #[error(
+        "GPU kernel: the f64 variant calls {builtins} (32-bit-only built-ins in SPIR-V); add an \
+         f64 version to shaders/11_math_f64.wgsl"
+    )]
+    F32Only {
+        /// The built-ins, comma-separated.
+        builtins: String,
+    },
+    /// An f64 tolerance declared by other than one body file.
+    #[error(
+        "GPU kernel: `const {name}: f32 = …;` (an f64 tolerance) is declared by {count} body \
+         files, not one"
+    )]
+    Tolerance {
+        /// The constant.
+        name: &'static str,
+        /// Files declaring it.
+        count: usize,
+    },
+    /// The error of one body file.
+    #[error("shaders/{file}: {source}")]
+    InFile {
+        /// The file, under `shaders/`.
+        file: String,
+        /// The error.
+        source: Box<SourceError>,
+    },
+}
+
+impl From<SourceError> for super::GpuError {
+    fn from(e: SourceError) -> super::GpuError {
+        super::GpuError::Kernel {
+            kernel: "generated".into(),
+            stage: "source",
+            message: e.to_string(),
+        }
+    }
+}
 
 /// Loops of more trips than this stay loops (a 2-link, 2-rotor TRLFJ has at most 16: its
 /// 4 × 4 mass matrix).
