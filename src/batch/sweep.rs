@@ -1211,8 +1211,22 @@ fn finish(
                 .map(|v| v.into_iter().map(|x| x.1).collect())
                 .map_err(|e| spec.engine_err(e))
         };
-        let plots =
-            super::charts::sweep_plots(dir, spec, &stats, &robust_of, &front, &mut values_at)?;
+        let axes: Vec<(&str, &[f64])> = spec
+            .grid
+            .iter()
+            .map(|a| (a.path.as_str(), a.values.as_slice()))
+            .collect();
+        let data = super::charts::SweepChartData {
+            axes: &axes,
+            objectives: &spec.objectives,
+            robust: spec.robust,
+            samples: spec.samples(),
+            done: &stats.done,
+            unstable: &stats.unstable,
+            robust_values: &robust_of,
+            front: &front,
+        };
+        let plots = super::charts::sweep_plots(dir, &data, &mut values_at)?;
         files.extend(plots);
     }
     Ok(SweepOutcome {

@@ -123,8 +123,7 @@ impl FeedForward {
         times: &[f64],
     ) -> FeedForward {
         let never = std::sync::atomic::AtomicBool::new(false);
-        Self::build_cancellable(model, tip_frame, desired, times, &never)
-            .expect("never cancelled")
+        Self::build_cancellable(model, tip_frame, desired, times, &never).expect("never cancelled")
     }
 
     /// [`FeedForward::build`] that gives up (None) once `cancel` is set, checked every

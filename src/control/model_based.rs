@@ -19,10 +19,10 @@
 //! A_f = [[0, I], [−K (J⁻¹ (I + K_P,f) + D⁻¹), −K J⁻¹ K_D,f]],
 //! whose eigenvalues are checked at construction along the desired motion.
 
-pub use super::slow_model::{ControllerError, ManifoldPoint, SlowModel};
 use super::compensate::Compensator;
 use super::feedforward::{FeedForward, FfBuf, FfRow};
 use super::pid::GainUnits;
+pub use super::slow_model::{ControllerError, ManifoldPoint, SlowModel};
 use super::{ControllerState, Measurement, Sample};
 use nalgebra::DMatrix;
 use std::sync::Arc;

@@ -169,4 +169,3 @@ impl SlowModel {
         self.full_mass(q).view((0, 0), (n, n)).into_owned()
     }
 }
-

@@ -35,8 +35,8 @@
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)] // index loops mirror the WGSL twins; `!(d > 0.0)` also rejects NaN
 
 use super::flexible::{FlexChain, FlexWork, flex_mass_and_bias};
-use super::state::{DIVERGENCE_LIMIT, Integrator, State, StepReport};
 use super::lane::Lane;
+use super::state::{DIVERGENCE_LIMIT, Integrator, State, StepReport};
 use super::tree::{Tree, TreeData};
 use super::{DynamicsError, RotorCoupling};
 use crate::friction::law::{FrictionLaw, StepCoupling};

@@ -23,8 +23,8 @@ pub mod flexible;
 pub mod integrate;
 pub mod lane;
 pub mod planar;
-pub mod state;
 pub mod spatial;
+pub mod state;
 pub mod tree;
 
 pub use integrate::{Integrator, Simulator, State, StepReport};

@@ -131,4 +131,3 @@ pub enum StepReport {
 
 /// Bound on |ẋ| (rad/s or m/s) and |x| beyond which a simulation is declared unstable.
 pub const DIVERGENCE_LIMIT: f64 = 1.0e6;
-

@@ -105,7 +105,12 @@ fn feedforward(
     cache: Option<&FeedForwardCache>,
     cancel: Option<&AtomicBool>,
 ) -> Result<Option<Arc<FeedForward>>, ControllerError> {
-    let Some(desired) = sc.desired.iter().cloned().collect::<Option<Vec<Trajectory>>>() else {
+    let Some(desired) = sc
+        .desired
+        .iter()
+        .cloned()
+        .collect::<Option<Vec<Trajectory>>>()
+    else {
         return Ok(None);
     };
     let times = control_times(sc);

@@ -184,8 +184,7 @@ fn run_inner(
     cache: Option<&FeedForwardCache>,
     cancel: Option<&AtomicBool>,
 ) -> Result<RunResult, RunError> {
-    let controller = match crate::scenario::build::build_controller_cancellable(sc, cache, cancel)
-    {
+    let controller = match crate::scenario::build::build_controller_cancellable(sc, cache, cancel) {
         Err(ControllerError::Interrupted) => {
             return Err(RunError::Interrupted {
                 file: sc.source.clone(),

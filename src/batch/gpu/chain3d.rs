@@ -139,7 +139,7 @@ impl TreeKey {
 }
 
 /// The general path's WGSL constants of `k` ([`header_key`]), appended to `h`.
-pub(super) fn header(k: &TreeKey, h: &mut super::pack::Header) {
+pub(super) fn header(k: &TreeKey, h: &mut super::header::Header) {
     let nb = k.nb;
     h.bool("TREE", k.tree);
     h.u32("NB", nb);

@@ -26,6 +26,7 @@
 
 mod chain3d;
 mod dispatch;
+mod header;
 pub mod layout;
 pub mod pack;
 pub mod specialize;

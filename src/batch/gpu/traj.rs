@@ -24,7 +24,7 @@ pub(super) fn header(
     periods: usize,
     n: usize,
     fr_joint: &[u32],
-    h: &mut super::pack::Header,
+    h: &mut super::header::Header,
 ) {
     let (e, rows) = match every {
         Some(e) => (e.max(1), max_rows(periods, e.max(1))),
