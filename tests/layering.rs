@@ -214,8 +214,11 @@ fn at_most_one_import_circle_in_src() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let found = circles(&root);
     println!("import circles in src/: {found:?}");
-    let allowed: BTreeSet<(String, String)> =
-        [("dynamics::compiled".to_string(), "dynamics::flexible".to_string())].into();
+    let allowed: BTreeSet<(String, String)> = [(
+        "dynamics::compiled".to_string(),
+        "dynamics::flexible".to_string(),
+    )]
+    .into();
     let new: Vec<_> = found.difference(&allowed).collect();
     assert!(
         new.is_empty(),

@@ -299,22 +299,39 @@ pub fn parse_attrs<E>(
 /// Relative tolerance of "on the beam axis" checks.
 pub(crate) const AXIS_TOL: f64 = 1e-9;
 
+/// Where a point that should ride a flexible link's beam lies instead ([`check_on_axis`]); the
+/// message completes a sentence naming the point ("the origin of joint 'j' …").
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum OffAxis {
+    /// Off the beam axis (the body x axis) in the plane of motion.
+    #[error("lies {lateral_m:e} m off the beam axis (the body x axis) in the plane of motion")]
+    Lateral {
+        /// Distance from the axis in the plane of motion, m.
+        lateral_m: f64,
+    },
+    /// On the axis but beyond the beam's ends.
+    #[error("lies at x = {x_m} m, outside the beam (0 … {length_m} m)")]
+    Outside {
+        /// Abscissa, m.
+        x_m: f64,
+        /// Beam length, m.
+        length_m: f64,
+    },
+}
+
 /// Checks that a point `p` (body frame, m) lies on the beam axis of a flexible link of length
-/// `length` whose plane normal in the body frame is `normal`, between x = 0 and x = L;
-/// returns a message otherwise.
-pub fn check_on_axis(p: &Vector3<f64>, normal: &Vector3<f64>, length: f64) -> Option<String> {
+/// `length` whose plane normal in the body frame is `normal`, between x = 0 and x = L.
+pub fn check_on_axis(p: &Vector3<f64>, normal: &Vector3<f64>, length: f64) -> Result<(), OffAxis> {
     let lateral = normal.cross(&Vector3::x()).dot(p);
     let tol = AXIS_TOL * (1.0 + length);
     if lateral.abs() > tol {
-        return Some(format!(
-            "lies {lateral:e} m off the beam axis (the body x axis) in the plane of motion"
-        ));
+        return Err(OffAxis::Lateral { lateral_m: lateral });
     }
     if p.x < -tol || p.x > length + tol {
-        return Some(format!(
-            "lies at x = {} m, outside the beam (0 … {length} m)",
-            p.x
-        ));
+        return Err(OffAxis::Outside {
+            x_m: p.x,
+            length_m: length,
+        });
     }
-    None
+    Ok(())
 }

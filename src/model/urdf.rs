@@ -1521,7 +1521,7 @@ fn collect_flexible<'a, 'input: 'a, E>(
                 if let Some(child) = robot.links.iter().find(|l| l.name == j.child.link) {
                     let inr = inertia_of(child).transformed(&p);
                     if inr.mass > 0.0 || inr.inertia_com.norm() > 0.0 {
-                        if let Some(msg) = check_on_axis(&inr.com, &normal, a.length) {
+                        if let Err(msg) = check_on_axis(&inr.com, &normal, a.length) {
                             let node = link_nodes.get(child.name.as_str()).copied().unwrap_or(e);
                             return Err(invalid(
                                 node,
@@ -1540,7 +1540,7 @@ fn collect_flexible<'a, 'input: 'a, E>(
             }
         }
         for cj in joints.iter().filter(|j| j.parent == Some(bi)) {
-            if let Some(msg) = check_on_axis(&cj.origin.translation.vector, &normal, a.length) {
+            if let Err(msg) = check_on_axis(&cj.origin.translation.vector, &normal, a.length) {
                 return Err(invalid(
                     e,
                     "length",

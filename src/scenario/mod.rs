@@ -773,7 +773,7 @@ fn apply_robot_edits(
                     &model.joints[b].axis.into_inner(),
                     fl.length,
                 );
-                if let Some(msg) = on_axis {
+                if let Err(msg) = on_axis {
                     return Err(InvalidKey::new(
                         format!("plant.robot.links.{name}.added_mass"),
                         format!("link '{name}' is on a flexible link and its origin {msg}"),
