@@ -124,6 +124,36 @@ fn poly(q: f64, tf: f64) -> Polynomial {
     Polynomial::new(PolyOrder::Ninth, 0.0, q, 0.0, tf).unwrap()
 }
 
+/// The plain-f64 rigid torque (`SlowModel::rigid_torque`, used by the limit checks) equals the
+/// real part of the dual-number evaluation along a motion, both couplings, with gravity.
+#[test]
+fn rigid_torque_equals_the_dual_evaluation() {
+    for variant in [RotorCoupling::Reduced, RotorCoupling::Full] {
+        let sm = SlowModel::new(
+            &trlfj().with_gravity(nalgebra::Vector3::new(0.0, -9.81, 0.0)),
+            variant,
+        )
+        .unwrap();
+        let p = [poly(1.2, 2.0), poly(-0.8, 2.0)];
+        let mut largest = 0.0f64;
+        for k in 0..=40 {
+            let des: Vec<Sample> = p.iter().map(|r| r.sample(0.05 * k as f64)).collect();
+            let dual = sm.evaluate(&des).tau_rigid;
+            let plain = sm.rigid_torque(&des);
+            for (a, b) in dual.iter().zip(&plain) {
+                assert!(a.is_finite() && b.is_finite());
+                largest = largest.max(a.abs());
+                // The same operations on the real parts: equal up to the last bit.
+                assert!(
+                    (a - b).abs() <= 1e-12 * a.abs().max(1.0),
+                    "{variant}: {a} vs {b}"
+                );
+            }
+        }
+        assert!(largest > 0.1, "the motion must load the joints: {largest}");
+    }
+}
+
 #[test]
 fn sigma_ddot_matches_a_high_order_finite_difference() {
     for variant in [RotorCoupling::Reduced, RotorCoupling::Full] {

@@ -932,6 +932,9 @@ fn performance_page_matches_bench_json() {
 fn sig2(v: f64) -> String {
     if v == 0.0 {
         "0".into()
+    } else if v.fract() == 0.0 && v.abs() < 1e4 {
+        // Counts (rollouts beyond a bound) as integers.
+        format!("{v}")
     } else if v.abs() < 1e-13 {
         "< 1e-13".into()
     } else {
@@ -977,14 +980,20 @@ fn validation_page_matches_the_measured_gaps() {
             .unwrap_or_else(|| panic!("{id}: test '{test}' is not 'FILE FUNCTION'"));
         let src = std::fs::read_to_string(root().join(file))
             .unwrap_or_else(|e| panic!("{id}: {file}: {e}"));
+        let def = if file.ends_with(".py") { "def" } else { "fn" };
         assert!(
-            src.contains(&format!("fn {func}(")),
-            "{id}: {file} has no fn {func}; remove the entry from docs/validation.json"
+            src.contains(&format!("{def} {func}(")),
+            "{id}: {file} has no {def} {func}; remove the entry from docs/validation.json"
         );
+        // A GPU or MuJoCo check names the adapter or MuJoCo version it was measured on
+        // (tests/common/validation.rs, python/tests/validation.py).
+        let claim = match e.get("measured_on").and_then(Value::as_str) {
+            Some(a) => format!("{} — measured on {}", s("claim"), a.replace('|', "\\|")),
+            None => s("claim"),
+        };
         writeln!(
             out,
-            "| `{id}` | {} | {} | {} | {} | {} | `{file}` `{func}` |",
-            s("claim"),
+            "| `{id}` | {claim} | {} | {} | {} | {} | `{file}` `{func}` |",
             s("against"),
             s("gap"),
             sig2(num("measured")),

@@ -23,6 +23,15 @@ use rand_chacha::ChaCha8Rng;
 #[path = "common/gpu_context.rs"]
 mod gpu_context;
 use gpu_context::context;
+#[path = "common/validation.rs"]
+mod validation;
+use validation::{Check, record_gpu};
+
+/// The adapter a registry entry names: its name and driver (llvmpipe's name carries the LLVM
+/// version and vector width, its driver the Mesa version).
+fn adapter_of(ctx: &GpuContext) -> String {
+    format!("{} ({})", ctx.info().name, ctx.info().driver)
+}
 
 const TRLFJ: &str = include_str!("../urdf/trlfj.urdf");
 const SRLFJ: &str = include_str!("../urdf/srlfj.urdf");
@@ -501,6 +510,17 @@ fn random_texts(
 /// by (its parameters alone are rounded by up to 6e-8 relative).
 const F32_PERTURBATION: f64 = 1e-7;
 
+/// The controller kind's name in test names and registry ids.
+fn kind_name(kind: Kind) -> &'static str {
+    match kind {
+        Kind::OpenLoop => "open_loop",
+        Kind::Rigid => "rigid",
+        Kind::Composite => "composite",
+        Kind::Swarm => "swarm",
+        Kind::MotorPid => "motor_pid",
+    }
+}
+
 /// GPU against CPU over 256 random rollouts of `kind` (URDF effort saturation on, the
 /// default). A rollout whose metrics differ beyond 1 % / 1e-5 must be one where the CPU
 /// itself differs beyond 1 % from its own run with the initial link positions moved by
@@ -595,6 +615,26 @@ fn check_kind_with(kind: Kind, seed: u64, max_gpu_only: usize, count: usize, opt
         "{:#?}",
         gap.stability_mismatch
     );
+    if opts == BatchOptions::default() && count == 256 {
+        let name = kind_name(kind);
+        record_gpu(
+            &adapter_of(&ctx),
+            Check {
+                id: &format!("gpu-f32-trlfj-{}", name.replace('_', "-")),
+                claim: &format!(
+                    "WGSL kernels in f32, 256 random TRLFJ {name} rollouts (LuGre, \
+                     Coulomb–viscous or no friction; ideal or realistic plant); stability \
+                     flags all equal"
+                ),
+                against: "the CPU runner (f64) on the same rollouts, and the CPU's own run with \
+                          the start moved by 1e-7 rad (one f32 ulp)",
+                test: &format!("tests/gpu.rs {name}_matches_cpu"),
+                gap: "rollouts with a metric beyond 1 % that the moved CPU run does not reach",
+                measured: gpu_only.len() as f64,
+                bound: max_gpu_only as f64,
+            },
+        );
+    }
 }
 
 #[test]
@@ -1093,6 +1133,25 @@ fn check_kind_f64(kind: Kind, seed: u64, count: usize, tol: f64) {
         cpu_only.is_empty(),
         "{kind:?}: rollouts beyond {tol:e} on the f64 kernels that the CPU does not reach \
          under a 1e-13 rad perturbation: {cpu_only:?}"
+    );
+    // The typical rollout agrees to rounding: measured 0 to 3e-15 on llvmpipe.
+    record_gpu(
+        &adapter_of(&ctx),
+        Check {
+            id: &format!("gpu-f64-trlfj-{}", kind_name(kind).replace('_', "-")),
+            claim: &format!(
+                "WGSL kernels in f64, {count} random TRLFJ {} rollouts; stability flags, \
+                 steps and divergence times equal; every rollout beyond {tol:e} one the CPU \
+                 itself moves by more under a 1e-13 rad perturbation",
+                kind_name(kind)
+            ),
+            against: "the CPU runner (f64) on the same rollouts",
+            test: "tests/gpu.rs f64_kernels_match_cpu_per_kind",
+            gap: "median over the rollouts of the largest relative metric gap (1e-12 absolute \
+                  floor)",
+            measured: med,
+            bound: 1e-12,
+        },
     );
 }
 

@@ -27,6 +27,25 @@ use rand_chacha::ChaCha8Rng;
 #[path = "common/gpu_context.rs"]
 mod gpu_context;
 use gpu_context::context;
+#[path = "common/validation.rs"]
+mod validation;
+use validation::{Check, record_gpu};
+
+/// The adapter a registry entry names: its name and driver (llvmpipe's name carries the LLVM
+/// version and vector width, its driver the Mesa version).
+fn adapter_of(ctx: &GpuContext) -> String {
+    format!("{} ({})", ctx.info().name, ctx.info().driver)
+}
+
+/// The controller kind's name in test names and registry ids.
+fn kind_name(kind: Kind) -> &'static str {
+    match kind {
+        Kind::OpenLoop => "open_loop",
+        Kind::Rigid => "rigid",
+        Kind::Composite => "composite",
+        Kind::Swarm => "swarm",
+    }
+}
 
 const PUMA: &str = include_str!("../urdf/puma560_flex.urdf");
 const TRLFJ: &str = include_str!("../urdf/trlfj.urdf");
@@ -596,6 +615,28 @@ fn check(
         gap.rollouts_beyond.len(),
         gap.rollouts_beyond
     );
+    let (name, arm_name) = (kind_name(kind), label.split(' ').next().unwrap_or_default());
+    let robot = match arm_name {
+        "puma" => "PUMA 560",
+        "chain8" => "8-joint 3-D chain",
+        other => other,
+    };
+    record_gpu(
+        &adapter_of(&ctx),
+        Check {
+            id: &format!("gpu-f32-{arm_name}-{}", name.replace('_', "-")),
+            claim: &format!(
+                "WGSL kernels in f32, general (3-D tree) path, {count} random {robot} {name} \
+                 rollouts, LuGre on every joint; stability flags all equal"
+            ),
+            against: "the CPU runner (f64) on the same rollouts, and the CPU's own run with the \
+                      start moved by 1e-5 rad",
+            test: &format!("tests/gpu_chain3d.rs {arm_name}_{name}_matches_cpu"),
+            gap: "rollouts with a metric beyond 1 % that the moved CPU run does not reach",
+            measured: only.len() as f64,
+            bound: max_device_only as f64,
+        },
+    );
 }
 
 #[test]
@@ -966,7 +1007,8 @@ fn trlfj_swarm_45_divergence_time_is_ill_conditioned() {
 /// `arm` through the general path (one kernel shape) against the CPU, stability equal and
 /// every metric within `tol` relative (1e-12 absolute floor); then the same batch with the
 /// device limits forced small gives identical records.
-fn general_f64_check(arm: &Arm, label: &str, count: usize, tol: f64) {
+/// `test`: the calling test function (the registry entry names it).
+fn general_f64_check(arm: &Arm, label: &str, test: &str, count: usize, tol: f64) {
     use flexarm::batch::gpu::SplitLimits;
     let Some(mut ctx) = gpu_context::context_f64() else {
         return;
@@ -997,6 +1039,23 @@ fn general_f64_check(arm: &Arm, label: &str, count: usize, tol: f64) {
     }
     eprintln!("{label} f64 general path: largest relative gap {worst:?}");
     assert!(worst.0 <= tol, "{label}: {worst:?}");
+    record_gpu(
+        &adapter_of(&ctx),
+        Check {
+            id: &format!("gpu-f64-{label}-general-composite"),
+            claim: &format!(
+                "WGSL kernels in f64, general (3-D tree) path, {count} random {} composite \
+                 rollouts (`full` coupling, LuGre); stability flags and steps equal; split \
+                 dispatches identical",
+                label.to_uppercase()
+            ),
+            against: "the CPU runner (f64) on the same rollouts",
+            test: &format!("tests/gpu_chain3d.rs {test}"),
+            gap: "largest relative metric gap (1e-12 absolute floor)",
+            measured: worst.0,
+            bound: tol,
+        },
+    );
     ctx.set_limits(SplitLimits {
         max_buffer_bytes: 1 << 16,
         max_workgroups: 1,
@@ -1011,7 +1070,13 @@ fn general_f64_check(arm: &Arm, label: &str, count: usize, tol: f64) {
 /// bodies: compiles in CI time on llvmpipe).
 #[test]
 fn trlfj_general_path_f64_matches_cpu_and_splits() {
-    general_f64_check(&trlfj(), "trlfj", 16, 1e-9);
+    general_f64_check(
+        &trlfj(),
+        "trlfj",
+        "trlfj_general_path_f64_matches_cpu_and_splits",
+        16,
+        1e-9,
+    );
 }
 
 /// The PUMA 560 in f64: measured on llvmpipe, 16 composite rollouts, largest relative gap
@@ -1020,5 +1085,5 @@ fn trlfj_general_path_f64_matches_cpu_and_splits() {
 #[test]
 #[ignore]
 fn puma_f64_matches_cpu_and_splits() {
-    general_f64_check(&puma(), "puma", 16, 1e-9);
+    general_f64_check(&puma(), "puma", "puma_f64_matches_cpu_and_splits", 16, 1e-9);
 }

@@ -19,6 +19,9 @@ use piezo_sweep::write_small_piezo_sweep;
 #[path = "common/gpu_context.rs"]
 mod gpu_context;
 use gpu_context::context;
+#[path = "common/validation.rs"]
+mod validation;
+use validation::{Check, record_gpu};
 
 /// The sweep's configuration (scenarios/sweep_piezo.toml): clamped, mid-patch sensor,
 /// l_p = 0.1 l_b on 40 elements, 6 modes, ζ = 1 %, Δt = 0.2 ms.
@@ -119,6 +122,19 @@ fn piezo_kernel_gpu_vs_cpu() {
     );
     // The draw has both outcomes, so the flags are compared on both.
     assert!(unstable > 10 && unstable < 246, "{unstable}");
+    record_gpu(
+        &format!("{} ({})", ctx.info().name, ctx.info().driver),
+        Check {
+            id: "gpu-f32-piezo-beam",
+            claim: "piezo beam WGSL kernel in f32, 256 random (patch position, gain, delay, law, \
+                    saturation) rollouts of 2 s; stability flags equal, divergence within 5 steps",
+            against: "the CPU piezo batch runner (f64) on the same rollouts",
+            test: "tests/gpu_piezo.rs piezo_kernel_gpu_vs_cpu",
+            gap: "largest |ΔJ| / max(|J|, 1e-6) over J1 and J2",
+            measured: worst_j,
+            bound: 0.01,
+        },
+    );
 }
 
 /// Splitting with forced-small limits (chunks of 37 rollouts, one dispatch per submission,

@@ -19,6 +19,9 @@ import subprocess
 import mujoco
 import numpy as np
 import pytest
+from validation import record
+
+MUJOCO = f"MuJoCo {mujoco.__version__}"
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 BIN = os.environ.get("FLEXARM_BIN", str(ROOT / "target" / "release" / "flexarm"))
@@ -113,14 +116,27 @@ def test_appII_open_loop_matches(tmp_path, coupling):
     series, xml, _ = run_and_export(tmp_path, sc, 2.0)
     joints = joints_of(series)
     mj, _ = simulate(xml, series, joints)
-    moved = 0.0
+    moved, gap = 0.0, 0.0
     for i, j in enumerate(joints):
         q, th = series[f"q_link.{j}"], series[f"q_motor.{j}"]
         moved = max(moved, float(np.max(np.abs(q))))
         assert max_err(mj["q"][i], q) <= 1e-6, (j, max_err(mj["q"][i], q))
         assert max_err(mj["theta"][i], th) <= 1e-6, (j, max_err(mj["theta"][i], th))
         assert max_err(mj["tau_spring"][i], 30.0 * (th - q)) <= 1e-4
+        gap = max(gap, max_err(mj["q"][i], q), max_err(mj["theta"][i], th))
     assert moved > 0.5, "the arm must actually move for the comparison to mean anything"
+    record(
+        id=f"mujoco-appII-open-loop-{coupling}",
+        claim=f"`flexarm export mjcf` of the app.II TRLFJ, `{coupling}` coupling, open loop "
+        "(τ = 0.3, 0.1 N·m, RK4 1e-4 s), 2 s",
+        against="the native model's `flexarm run` (its timeseries.csv)",
+        test="python/tests/test_mjcf_mujoco.py test_appII_open_loop_matches",
+        gap="max |Δq|, |Δθ|, rad (timeseries.csv holds 11 significant digits: ≈ 5e-11 rad "
+        "at 1 rad)",
+        measured=gap,
+        bound=1e-6,
+        measured_on=MUJOCO,
+    )
 
 
 def puma_rigid_variant(tmp):
@@ -156,13 +172,26 @@ def test_puma560_geared_rotors_gravity(tmp_path, coupling):
     joints = joints_of(series)
     mj, _ = simulate(xml, series, joints)
     assert "could not be taken off" not in notes, notes
-    moved = 0.0
+    moved, gap = 0.0, 0.0
     for i, j in enumerate(joints):
         q, th = series[f"q_link.{j}"], series[f"q_motor.{j}"]
         moved = max(moved, float(np.max(np.abs(q - q[0]))))
         assert max_err(mj["q"][i], q) <= 1e-6, (j, max_err(mj["q"][i], q))
         assert max_err(mj["theta"][i], th) <= 1e-6, (j, max_err(mj["theta"][i], th))
+        gap = max(gap, max_err(mj["q"][i], q), max_err(mj["theta"][i], th))
     assert moved > 0.1
+    record(
+        id=f"mujoco-puma560-gravity-{coupling}",
+        claim=f"`flexarm export mjcf` of the PUMA 560, geared rotors, compliant j1–j3, "
+        f"`{coupling}` coupling, open loop under gravity, 1 s",
+        against="the native model's `flexarm run` (its timeseries.csv)",
+        test="python/tests/test_mjcf_mujoco.py test_puma560_geared_rotors_gravity",
+        gap="max |Δq|, |Δθ|, rad (timeseries.csv holds 11 significant digits: ≈ 5e-11 rad "
+        "at 1 rad)",
+        measured=gap,
+        bound=1e-6,
+        measured_on=MUJOCO,
+    )
 
 
 def single_rotor_urdf(tmp, friction):
@@ -222,6 +251,17 @@ def test_coulomb_rotor_against_native_law(tmp_path):
     travel = float(np.max(np.abs(q)))
     assert travel > 1.0
     assert max_err(q_mj, q) <= 1e-3 * travel, max_err(q_mj, q)
+    record(
+        id="mujoco-coulomb-rotor",
+        claim="`flexarm export mjcf` of a Coulomb + viscous rotor driven from rest, 1 s "
+        "(MuJoCo's frictionloss is a soft constraint)",
+        against="the native model's exact set-valued law (`flexarm run`)",
+        test="python/tests/test_mjcf_mujoco.py test_coulomb_rotor_against_native_law",
+        gap="max |Δq| / travel",
+        measured=max_err(q_mj, q) / travel,
+        bound=1e-3,
+        measured_on=MUJOCO,
+    )
 
 
 def test_coulomb_rotor_stuck_below_breakaway(tmp_path):

@@ -127,6 +127,40 @@ impl SlowModel {
         p
     }
 
+    /// τ_c0 = ID(q_d, q̇_d, q̈_d) alone, N·m per joint (the rigid feed-forward torque of
+    /// [`SlowModel::evaluate`], thesis ch.2 §4), in plain `f64`: the same recursion without
+    /// the second-order dual numbers σ̇0, σ̈0 need, for callers that want the torque only
+    /// (the limit checks sample it along a whole run).
+    pub fn rigid_torque(&self, des: &[Sample]) -> Vec<f64> {
+        let m = self.dynamics.model();
+        let n = m.n_links();
+        let nx = m.n_dof();
+        let mut x = DVector::zeros(nx);
+        let mut xd = DVector::zeros(nx);
+        let mut xdd = DVector::zeros(nx);
+        for j in 0..n {
+            let s = des[j];
+            x[j] = s.pos;
+            xd[j] = s.vel;
+            xdd[j] = s.acc;
+            if let Some(mi) = m.motor_of_joint(j) {
+                x[n + mi] = s.pos;
+                xd[n + mi] = s.vel;
+                xdd[n + mi] = s.acc;
+            }
+        }
+        let out = self
+            .dynamics
+            .inverse_dynamics_generic(&x, &xd, &xdd)
+            .expect("reduced/full variants are generic");
+        (0..n)
+            .map(|j| match m.motor_of_joint(j) {
+                Some(mi) => out[j] + out[n + mi],
+                None => out[j],
+            })
+            .collect()
+    }
+
     /// Mass matrix of the rigid model (θ ≡ q), (D + J + couplings)(q), kg·m².
     pub fn rigid_inertia(&self, q: &[f64]) -> DMatrix<f64> {
         let m = self.dynamics.model();

@@ -522,8 +522,7 @@ pub fn limit_warnings(sc: &Scenario) -> Vec<String> {
                 for (j, d) in sc.desired.iter().enumerate() {
                     des[j] = d.as_ref().map_or(Sample::default(), |d| d.sample(t));
                 }
-                let p = slow.evaluate(&des);
-                for (pk, &v) in peak.iter_mut().zip(&p.tau_rigid) {
+                for (pk, v) in peak.iter_mut().zip(slow.rigid_torque(&des)) {
                     if v.abs() > pk.1.abs() {
                         *pk = (t, v);
                     }

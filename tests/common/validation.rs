@@ -59,13 +59,24 @@ fn agrees(registered: f64, measured: f64) -> bool {
 /// Checks `c` against its bound and the registry (or rewrites its entry under
 /// `FLEXARM_BLESS=1`).
 pub fn record(c: Check) {
+    record_on(None, c);
+}
+
+fn assert_bound(c: &Check, on: &str) {
     assert!(
         c.measured.is_finite() && c.measured <= c.bound,
-        "{}: measured {} exceeds the bound {}",
+        "{}{on}: measured {} exceeds the bound {}",
         c.id,
         c.measured,
         c.bound
     );
+}
+
+/// [`record`], the entry naming the adapter it was measured on (GPU checks) when `adapter`
+/// is given. An entry measured on another adapter is not compared (only the bound is
+/// asserted, and the measurement printed): see [`record_gpu`].
+fn record_on(adapter: Option<&str>, c: Check) {
+    assert_bound(&c, "");
     let path = registry_path();
     let lock = std::fs::OpenOptions::new()
         .create(true)
@@ -76,7 +87,7 @@ pub fn record(c: Check) {
     lock.lock().expect("lock docs/validation.json.lock");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|_| "{}".into());
     let mut reg: Map<String, Value> = serde_json::from_str(&text).expect("docs/validation.json");
-    let entry = serde_json::json!({
+    let mut entry = serde_json::json!({
         "claim": c.claim,
         "against": c.against,
         "test": c.test,
@@ -84,6 +95,9 @@ pub fn record(c: Check) {
         "measured": c.measured,
         "bound": c.bound,
     });
+    if let Some(a) = adapter {
+        entry["measured_on"] = Value::String(a.to_string());
+    }
     if bless() {
         reg.insert(c.id.to_string(), entry);
         let text = serde_json::to_string_pretty(&Value::Object(reg)).unwrap() + "\n";
@@ -103,6 +117,21 @@ pub fn record(c: Check) {
             c.id
         );
     }
+    if old.get("measured_on") != entry.get("measured_on") {
+        eprintln!(
+            "{}: measured {:e} on {}; docs/validation.json states {} measured on {} (not \
+             compared: another adapter rounds differently; the bound {:e} holds)",
+            c.id,
+            c.measured,
+            adapter.unwrap_or("the CPU"),
+            old["measured"],
+            old.get("measured_on")
+                .and_then(Value::as_str)
+                .unwrap_or("the CPU"),
+            c.bound
+        );
+        return;
+    }
     let registered = old["measured"].as_f64().expect("measured is a number");
     assert!(
         agrees(registered, c.measured),
@@ -114,26 +143,22 @@ pub fn record(c: Check) {
     );
 }
 
-/// The adapter whose measurements the registry states for the GPU checks: the software Vulkan
-/// device of CI (Mesa's llvmpipe). Other adapters round differently (fused multiply-adds,
-/// transcendental built-ins), so their gaps are held to the bounds only.
+/// The kind of adapter whose measurements the registry states for the GPU checks: the
+/// software Vulkan device of CI (Mesa's llvmpipe).
 pub const REFERENCE_ADAPTER: &str = "llvmpipe";
 
-/// [`record`] for a GPU check measured on `adapter` (its name): the registry entry's id gets
-/// the suffix `-llvmpipe` on the reference adapter; on any other adapter only the bound is
-/// asserted (and the measurement printed).
+/// [`record`] for a GPU check measured on `adapter` (its full name, e.g. `llvmpipe (LLVM
+/// 15.0.7, 256 bits)`). On the reference adapter the entry records the adapter's name and is
+/// compared like any other, but only against a measurement on an adapter of exactly that
+/// name: llvmpipe's code depends on its LLVM version and on the host's vector width (fused
+/// multiply-adds, transcendental built-ins), so another build or CPU rounds differently and
+/// is held to the bound only (and its measurement printed). Every other adapter is held to
+/// the bound only.
 pub fn record_gpu(adapter: &str, c: Check) {
     if adapter.to_lowercase().contains(REFERENCE_ADAPTER) {
-        let id = format!("{}-{REFERENCE_ADAPTER}", c.id);
-        record(Check { id: &id, ..c });
+        record_on(Some(adapter), c);
     } else {
-        assert!(
-            c.measured.is_finite() && c.measured <= c.bound,
-            "{} on {adapter}: measured {} exceeds the bound {}",
-            c.id,
-            c.measured,
-            c.bound
-        );
+        assert_bound(&c, &format!(" on {adapter}"));
         eprintln!(
             "{} on {adapter}: {} (bound {}; the registry states the reference adapter's)",
             c.id, c.measured, c.bound
