@@ -145,6 +145,8 @@ fn bench_json_has_every_case_and_the_targets() {
         "app.II open loop, reduced",
         "app.II open loop, full",
         "app.II open loop, thesis",
+        "4 rollouts, scalar step",
+        "4 rollouts, f64x4 SIMD lanes",
         "TRLFJ closed loop, swarm",
         "TRLFJ closed loop, composite",
         "batch: TRLFJ swarm + LuGre, 100 rollouts",
@@ -165,6 +167,16 @@ fn bench_json_has_every_case_and_the_targets() {
     // The targeted rows say how far they are from the target.
     let targeted = rows.iter().filter(|r| !r["target_ratio"].is_null()).count();
     assert!(targeted >= 3, "{targeted} targeted rows");
+    // The SIMD row states its ratio to the scalar row of the same run (a ratio, not a speed
+    // asserted: no timing in tests).
+    let lanes = rows
+        .iter()
+        .find(|r| r["case"].as_str().unwrap().contains("SIMD lanes"))
+        .unwrap();
+    assert!(
+        lanes["vs_scalar"].as_f64().is_some_and(|x| x > 0.0),
+        "{lanes}"
+    );
     // With an adapter (CI: the software Vulkan device) the batch rows have a GPU twin.
     if std::env::var("FLEXARM_REQUIRE_GPU").as_deref() == Ok("1") {
         assert!(

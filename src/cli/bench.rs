@@ -5,6 +5,8 @@
 //!
 //! Cases (rows `{case, backend, threads, batch, steps_per_s, …}`):
 //! * open-loop app.II per rotor-coupling variant, RK4 at Δt = 1e-4 s, one thread;
+//! * four app.II open-loop rollouts on the scalar step and in one block of `f64x4` SIMD lanes
+//!   (`batch::simd`), one thread, with the ratio (`vs_scalar`);
 //! * the TRLFJ open loop with and without its two LuGre joints (the cost of one LuGre joint);
 //! * closed-loop TRLFJ swarm and composite controllers with LuGre-PD on the realistic plant
 //!   (1 kHz sampled control, encoders, velocity filter), one rollout, one thread;
@@ -56,6 +58,9 @@ pub struct BenchRow {
     pub target_steps_per_s: Option<f64>,
     /// steps_per_s / target (≥ 1: met).
     pub target_ratio: Option<f64>,
+    /// SIMD rows: steps_per_s over that of the same rollouts on the scalar step, measured
+    /// in the same run (the row above).
+    pub vs_scalar: Option<f64>,
 }
 
 impl BenchRow {
@@ -72,6 +77,7 @@ impl BenchRow {
             rollouts_per_s: None,
             target_steps_per_s: None,
             target_ratio: None,
+            vs_scalar: None,
         }
     }
     fn target(mut self, t: f64) -> BenchRow {
@@ -214,6 +220,65 @@ fn time_steps(model: Model, variant: RotorCoupling, tau: &[f64], steps: usize, r
     best / steps as f64
 }
 
+/// The SIMD lane path against the scalar step on the same rollouts, one thread: four app.II
+/// open-loop rollouts (`full`, RK4 1e-4 s, different torques, `steps` steps each) one after
+/// another on the scalar step, then in one block of `f64x4` lanes (`batch::simd`; every lane
+/// equals its scalar rollout bit for bit, tests/simd.rs). Steps/s count rollout steps.
+fn simd_rows(appii: &Model, steps: usize, reps: usize) -> Vec<BenchRow> {
+    use flexarm::batch::simd::{OpenLoopRollout, run_lanes, run_scalar};
+    use flexarm::dynamics::compiled::CompiledModel;
+    let cm = Arc::new(
+        CompiledModel::new(
+            Arc::new(appii.clone()),
+            RotorCoupling::Full,
+            Integrator::Rk4,
+            1e-4,
+        )
+        .expect("the built-in arm compiles"),
+    );
+    let nx = cm.layout().n_x;
+    let rs: Vec<OpenLoopRollout> = (0..4)
+        .map(|i| OpenLoopRollout {
+            model: cm.clone(),
+            x0: vec![0.0; nx],
+            v0: vec![0.0; nx],
+            tau: vec![0.3 + 0.1 * i as f64, 0.1],
+            steps,
+        })
+        .collect();
+    let best = |f: &dyn Fn() -> f64| {
+        let mut t = f64::INFINITY;
+        for _ in 0..reps {
+            let t0 = Instant::now();
+            std::hint::black_box(f());
+            t = t.min(t0.elapsed().as_secs_f64());
+        }
+        (4 * steps) as f64 / t
+    };
+    let scalar = best(&|| rs.iter().map(|r| run_scalar(r).x[0]).sum());
+    let Ok(lanes) = run_lanes::<wide::f64x4>(&rs) else {
+        return vec![];
+    };
+    std::hint::black_box(lanes);
+    let simd = best(&|| run_lanes::<wide::f64x4>(&rs).map_or(f64::NAN, |e| e[0].x[0]));
+    let mut lane_row = BenchRow::new(
+        "app.II open loop, full, 4 rollouts, f64x4 SIMD lanes".into(),
+        1,
+        4,
+        simd,
+    );
+    lane_row.vs_scalar = Some(simd / scalar);
+    vec![
+        BenchRow::new(
+            "app.II open loop, full, 4 rollouts, scalar step".into(),
+            1,
+            4,
+            scalar,
+        ),
+        lane_row,
+    ]
+}
+
 /// Closed-loop rollout of a scenario (metrics only, no recording): steps/s of the best of
 /// `reps` runs, one thread.
 pub fn closed_loop_steps_per_s(sc: &Scenario, reps: usize) -> f64 {
@@ -276,6 +341,7 @@ pub fn run(o: BenchOptions) -> Vec<BenchRow> {
         }
         out.push(row);
     }
+    out.extend(simd_rows(&appii, steps, reps));
     let trlfj = urdf::load_str(TRLFJ, "builtin:urdf/trlfj.urdf").expect("built-in URDF");
     let bare = trlfj.with_joints_edited(|_, j| j.friction = None);
     let t0 = time_steps(bare, RotorCoupling::Full, &[1.5, 0.5], steps, reps);

@@ -693,7 +693,9 @@ pub fn execute(cli: Cli) -> Result<ExitCode, Box<dyn std::error::Error>> {
                     (Some(t), Some(x)) => format!("{:.0} % of {:.1e}", 100.0 * x, t),
                     (None, Some(x)) if x >= 1.0 => "≤ 1.5: met".into(),
                     (None, Some(_)) => "> 1.5: missed".into(),
-                    _ => String::new(),
+                    _ => r
+                        .vs_scalar
+                        .map_or(String::new(), |x| format!("{x:.2}× the scalar row")),
                 };
                 println!(
                     "{:<62} {:>7} {:>7} {:>13} {:>10} {:>12} {}",
