@@ -274,23 +274,6 @@ pub struct BaseScenario {
     catalogue: Vec<String>,
 }
 
-/// Names of the friction parameters of `[plant.true_friction.<j>]` / `model_friction`.
-const FRICTION_KEYS: [&str; 13] = [
-    "scale",
-    "stiction",
-    "coulomb",
-    "stribeck_velocity",
-    "viscous",
-    "stiction_neg",
-    "coulomb_neg",
-    "stribeck_velocity_neg",
-    "viscous_neg",
-    "sigma0",
-    "sigma1",
-    "stiction_end",
-    "stiction_end_neg",
-];
-
 impl BaseScenario {
     /// Loads a scenario file and its URDF (relative to the file) and validates it.
     pub fn load(path: &Path) -> Result<BaseScenario, ScenarioError> {
@@ -366,7 +349,8 @@ impl BaseScenario {
             }
             if j.friction.is_some() || j.coulomb_friction > 0.0 {
                 for sec in ["true_friction", "model_friction"] {
-                    for k in FRICTION_KEYS {
+                    // `scale` and the law's parameters.
+                    for k in std::iter::once("scale").chain(crate::friction::PARAMETERS) {
                         out.push(format!("plant.{sec}.{}.{k}", j.name));
                     }
                 }

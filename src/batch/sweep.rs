@@ -318,10 +318,7 @@ impl SweepSpec {
         let text = crate::scenario::read_toml_file(path).map_err(|e| SweepError::Output {
             file: file.clone(),
             // The error names the file already; keep it once.
-            message: e
-                .to_string()
-                .trim_start_matches(&format!("{file}: "))
-                .to_string(),
+            message: e.detail(&file),
         })?;
         let parsed = toml::from_str::<toml::Table>(&text);
         if let Some(kind) = engine::other_file_kind(&text, parsed.as_ref().ok()) {

@@ -357,10 +357,7 @@ impl TuneSpec {
         let text = crate::scenario::read_toml_file(path).map_err(|e| TuneError::Parse {
             file: file.clone(),
             // The error names the file already; keep it once.
-            message: e
-                .to_string()
-                .trim_start_matches(&format!("{file}: "))
-                .to_string(),
+            message: e.detail(&file),
         })?;
         let table: toml::Table = toml::from_str(&text).map_err(|e| TuneError::Parse {
             file: file.clone(),

@@ -93,6 +93,25 @@ pub const DEFAULT_SIGMA0: f64 = 1.0e5;
 /// rounded to 60. Larger rotors are then slightly under-damped, as is usual.
 pub const DEFAULT_SIGMA1: f64 = 60.0;
 
+/// The numeric parameters of a friction law as the files spell them: the attributes of
+/// URDF `<flexarm:friction>` beside `model` and `preset`, and the keys of a scenario's
+/// `[plant.true_friction.<joint>]` / `[plant.model_friction.<joint>]` beside `scale`. N·m,
+/// rad/s, N·m·s/rad (viscous), N·m/rad (σ0), N·m·s/rad (σ1).
+pub const PARAMETERS: [&str; 12] = [
+    "stiction",
+    "coulomb",
+    "stribeck_velocity",
+    "viscous",
+    "stiction_neg",
+    "coulomb_neg",
+    "stribeck_velocity_neg",
+    "viscous_neg",
+    "sigma0",
+    "sigma1",
+    "stiction_end",
+    "stiction_end_neg",
+];
+
 /// Named parameter sets of the thesis (thesis ch.2 eq.7–8, ch.3 eq.10).
 pub fn preset(name: &str) -> Option<FrictionSpec> {
     // Fits are τ = ±[τ_c + (τ_s − τ_c) exp(−(v/v_s)²)] + c_m v; the printed constant is

@@ -41,23 +41,8 @@ pub const MAX_MAGNITUDE: f64 = 1e12;
 /// Largest gear ratio accepted (harmonic drives reach a few hundred).
 pub const MAX_GEAR_RATIO: f64 = 1e4;
 
-/// Attributes of `<flexarm:friction>`.
-const FRICTION_ATTRS: &[&str] = &[
-    "model",
-    "preset",
-    "stiction",
-    "coulomb",
-    "stribeck_velocity",
-    "viscous",
-    "stiction_neg",
-    "coulomb_neg",
-    "stribeck_velocity_neg",
-    "viscous_neg",
-    "sigma0",
-    "sigma1",
-    "stiction_end",
-    "stiction_end_neg",
-];
+/// Attributes of `<flexarm:friction>` beside the law's parameters ([`friction::PARAMETERS`]).
+const FRICTION_ATTRS: &[&str] = &["model", "preset"];
 
 /// Error while loading a robot description. Messages name the file, the element (with its
 /// line) and the attribute.
@@ -739,14 +724,20 @@ impl<'a> Loader<'a> {
                     ));
                 }
             };
+            let params: &[&str] = if name == "friction" {
+                &friction::PARAMETERS
+            } else {
+                &[]
+            };
             for a in e.attributes() {
-                if !allowed.contains(&a.name()) || a.namespace().is_some() {
+                let known = allowed.contains(&a.name()) || params.contains(&a.name());
+                if !known || a.namespace().is_some() {
                     return Err(self.invalid(
                         e,
                         a.name(),
                         format!(
                             "unknown attribute of flexarm:{name} (allowed: {})",
-                            allowed.join(", ")
+                            [allowed, params].concat().join(", ")
                         ),
                     ));
                 }

@@ -241,12 +241,7 @@ pub fn build_controller_cancellable(
             compensator,
         } => {
             let m = SlowModel::new(&sc.model, *model)?;
-            let tf = sc
-                .desired
-                .iter()
-                .flatten()
-                .map(|r| r.final_time())
-                .fold(0.0, f64::max);
+            let tf = super::metrics::desired_end(&sc.desired);
             let law = GainLaw::Proportional(ProportionalGrowth {
                 alpha: *alpha,
                 beta: *beta,

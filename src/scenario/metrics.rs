@@ -464,18 +464,28 @@ struct FlexAcc {
     max_offset: f64,
 }
 
+/// The latest end time of the desired motions, s (0 when no joint has one).
+pub fn desired_end(desired: &[Option<Trajectory>]) -> f64 {
+    desired
+        .iter()
+        .flatten()
+        .map(|r| r.final_time())
+        .fold(0.0, f64::max)
+}
+
+/// The window the tracking metrics cover, s: until the desired motions end, at most the
+/// run's `duration` (the whole run when no joint has a desired motion).
+pub fn metrics_window(desired: &[Option<Trajectory>], duration: f64) -> f64 {
+    let tf = desired_end(desired);
+    if tf > 0.0 { tf.min(duration) } else { duration }
+}
+
 impl Recorder {
     /// A recorder for a scenario with the given desired motions, with room for `rows`
     /// recorded rows (so recording allocates nothing while the run goes).
     pub fn new(sc: &Scenario, desired: &[Option<Trajectory>], rows: usize) -> Recorder {
         let n = sc.model.n_links();
-        let tf = desired
-            .iter()
-            .flatten()
-            .map(|r| r.final_time())
-            .fold(0.0, f64::max);
-        let dur = sc.spec.simulation.duration;
-        let window = if tf > 0.0 { tf.min(dur) } else { dur };
+        let window = metrics_window(desired, sc.spec.simulation.duration);
         let col = || Vec::with_capacity(rows);
         let cols = || (0..n).map(|_| col()).collect::<Vec<_>>();
         let joints = sc.model.joints.iter().map(|j| j.name.clone()).collect();

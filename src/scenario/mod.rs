@@ -813,6 +813,16 @@ fn apply_robot_edits(
     Ok(out.with_joints_edited(|_, _| {}))
 }
 
+impl ScenarioError {
+    /// The error's text without its leading `FILE: ` (for a caller whose own error names
+    /// `file` already).
+    pub fn detail(&self, file: &str) -> String {
+        self.to_string()
+            .trim_start_matches(&format!("{file}: "))
+            .to_string()
+    }
+}
+
 /// Reads a scenario (or sweep, tune) TOML file: at most
 /// [`crate::model::input::MAX_TOML_BYTES`] bytes of UTF-8 text; the error names the file.
 /// A URDF given by mistake gets a hint.

@@ -21,6 +21,32 @@ pub enum ReportError {
     Plot(#[from] crate::output::plot::PlotError),
 }
 
+/// The divergence marker of the time plots: x = [t, t] of a vertical line at the divergence
+/// time `t_div` (s; none for a stable run) and its legend label.
+fn divergence_marker(t_div: Option<f64>) -> (Vec<f64>, String) {
+    (
+        t_div.map_or(vec![], |t| vec![t, t]),
+        t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)")),
+    )
+}
+
+/// [lo, hi] of the finite values of `ys` ([0, 0] when there are none): the range a
+/// divergence marker spans.
+fn finite_span<S: AsRef<[f64]>>(ys: &[S]) -> Vec<f64> {
+    let (lo, hi) = ys
+        .iter()
+        .flat_map(|v| v.as_ref().iter())
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    if lo <= hi {
+        vec![lo, hi]
+    } else {
+        vec![0.0, 0.0]
+    }
+}
+
 fn io_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
     ReportError::Io {
         path: path.display().to_string(),
@@ -127,22 +153,8 @@ pub fn write_flexible(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, Repor
         .unwrap_or_default();
     // The divergence marker of the other time plots (write_plots), here too.
     let t_div = res.summary.unstable.as_ref().map(|u| u.t);
-    let div_x: Vec<f64> = t_div.map_or(vec![], |t| vec![t, t]);
-    let div_label = t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)"));
-    let span_of = |ys: &[&[f64]]| -> Vec<f64> {
-        let (lo, hi) = ys
-            .iter()
-            .flat_map(|v| v.iter())
-            .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                (a.min(x), b.max(x))
-            });
-        if lo <= hi {
-            vec![lo, hi]
-        } else {
-            vec![0.0, 0.0]
-        }
-    };
+    let (div_x, div_label) = divergence_marker(t_div);
+    let span_of = finite_span::<&[f64]>;
     let w_spans: Vec<Vec<f64>> = (0..s.joints.len()).map(|j| span_of(&[&am_w[j]])).collect();
     let q_spans: Vec<Vec<f64>> = (0..s.joints.len())
         .map(|j| span_of(&[&s.q_link[j]]))
@@ -306,8 +318,7 @@ pub fn write_histories(
             &mm[i]
         }
     };
-    let div_x: Vec<f64> = t_div.map_or(vec![], |t| vec![t, t]);
-    let div_label = t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)"));
+    let (div_x, div_label) = divergence_marker(t_div);
     let div_spans: Vec<Vec<f64>> = groups
         .iter()
         .map(|(_, _, idx)| {
@@ -398,22 +409,8 @@ pub fn write_plots(dir: &Path, res: &RunResult) -> Result<Vec<PathBuf>, ReportEr
     let mut files = vec![];
     let t_div = sm.unstable.as_ref().map(|u| u.t);
     // A vertical dashed line at the divergence over the range of `ys`.
-    let div_x: Vec<f64> = t_div.map_or(vec![], |t| vec![t, t]);
-    let span_of = |ys: &[&Vec<f64>]| -> Vec<f64> {
-        let (lo, hi) = ys
-            .iter()
-            .flat_map(|v| v.iter())
-            .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                (a.min(x), b.max(x))
-            });
-        if lo <= hi {
-            vec![lo, hi]
-        } else {
-            vec![0.0, 0.0]
-        }
-    };
-    let div_label = t_div.map_or(String::new(), |t| format!("diverged (t = {t:.4} s)"));
+    let (div_x, div_label) = divergence_marker(t_div);
+    let span_of = finite_span::<&Vec<f64>>;
     // URDF limits the run crossed (summary.limit_violations), drawn as horizontal dashed
     // lines over the run: the effort limit ± in torque.png, the crossed position bound in
     // angles.png. Only crossed limits are drawn, so they never set the range of a plot whose

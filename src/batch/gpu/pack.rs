@@ -535,14 +535,7 @@ pub fn split_11(x: f64) -> [f64; 2] {
 
 /// The metrics window of the recorder, s ([`crate::scenario::runner::Recorder`]).
 pub fn metrics_window(sc: &Scenario) -> f64 {
-    let tf = sc
-        .desired
-        .iter()
-        .flatten()
-        .map(|r| r.final_time())
-        .fold(0.0, f64::max);
-    let dur = sc.spec.simulation.duration;
-    if tf > 0.0 { tf.min(dur) } else { dur }
+    crate::scenario::metrics::metrics_window(&sc.desired, sc.spec.simulation.duration)
 }
 
 /// Packs one rollout (call [`gpu_supported`] first).
