@@ -167,6 +167,15 @@ fn bench_json_has_every_case_and_the_targets() {
     // The targeted rows say how far they are from the target.
     let targeted = rows.iter().filter(|r| !r["target_ratio"].is_null()).count();
     assert!(targeted >= 3, "{targeted} targeted rows");
+    // A GPU row's precision is its kernels' (the label says it too).
+    for r in &rows {
+        let case = r["case"].as_str().unwrap();
+        for p in ["f32", "f64"] {
+            if case.ends_with(&format!("(GPU {p})")) {
+                assert_eq!(r["precision"], p, "{r}");
+            }
+        }
+    }
     // The SIMD row states its ratio to the scalar row of the same run (a ratio, not a speed
     // asserted: no timing in tests).
     let lanes = rows

@@ -678,6 +678,7 @@ fn chain3d_rows(o: &BenchOptions) -> Vec<BenchRow> {
                 let label = format!("{} (GPU {})", case(batch), ctx.precision().name());
                 let mut row = BenchRow::new(label, 1, batch, steps as f64 / wall);
                 row.backend = format!("gpu: {}", ctx.info().name);
+                row.precision = ctx.precision().name().into();
                 row.rollouts_per_s = Some(done as f64 / wall);
                 out.push(row);
             }
