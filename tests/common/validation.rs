@@ -143,20 +143,44 @@ fn record_on(adapter: Option<&str>, c: Check) {
     );
 }
 
+/// The host as llvmpipe's code generation sees it: the CPU's model name and the vector
+/// extensions that change the code LLVM emits (x86-64: avx, avx2, fma, avx512f), e.g. `AMD
+/// EPYC (avx, avx2, fma)`. Part of a GPU entry's `measured_on`: the software device compiles
+/// its kernels for the host, so another CPU may round differently under the same adapter name.
+pub fn host() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = info
+        .lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split_once(':'))
+        .map_or("unknown CPU", |(_, v)| v.trim());
+    let flags: Vec<&str> = info
+        .lines()
+        .find(|l| l.starts_with("flags"))
+        .and_then(|l| l.split_once(':'))
+        .map(|(_, v)| v.split_whitespace().collect())
+        .unwrap_or_default();
+    let simd: Vec<&str> = ["avx", "avx2", "fma", "avx512f"]
+        .into_iter()
+        .filter(|f| flags.contains(f))
+        .collect();
+    format!("{model} ({})", simd.join(", "))
+}
+
 /// The kind of adapter whose measurements the registry states for the GPU checks: the
 /// software Vulkan device of CI (Mesa's llvmpipe).
 pub const REFERENCE_ADAPTER: &str = "llvmpipe";
 
 /// [`record`] for a GPU check measured on `adapter` (its full name, e.g. `llvmpipe (LLVM
-/// 15.0.7, 256 bits)`). On the reference adapter the entry records the adapter's name and is
-/// compared like any other, but only against a measurement on an adapter of exactly that
-/// name: llvmpipe's code depends on its LLVM version and on the host's vector width (fused
-/// multiply-adds, transcendental built-ins), so another build or CPU rounds differently and
-/// is held to the bound only (and its measurement printed). Every other adapter is held to
-/// the bound only.
+/// 15.0.7, 256 bits)`). On the reference adapter the entry records the adapter's name and the
+/// [`host`] and is compared like any other, but only against a measurement on exactly that
+/// adapter and host: llvmpipe's code depends on its LLVM version and on the host CPU (vector
+/// width, fused multiply-adds, transcendental built-ins), so another build or CPU rounds
+/// differently and is held to the bound only (and its measurement printed). Every other
+/// adapter is held to the bound only.
 pub fn record_gpu(adapter: &str, c: Check) {
     if adapter.to_lowercase().contains(REFERENCE_ADAPTER) {
-        record_on(Some(adapter), c);
+        record_on(Some(&format!("{adapter} on {}", host())), c);
     } else {
         assert_bound(&c, &format!(" on {adapter}"));
         eprintln!(
